@@ -1,0 +1,1 @@
+"""Path-tracking control: the feedback-linearized law and spatial iterative learning control."""

@@ -1,0 +1,96 @@
+"""Spatially indexed P-type iterative learning control (paper section IV-B, eqs. 2 and 3).
+
+The feedforward is one yaw rate per path vertex. After trial j, each vertex's error is the mean
+of the errors of the control steps at which that vertex was the nearest (``vertex_errors``); the
+update of eq. (2) then uses the lookahead average of those errors over vertices i+2 .. i+m.
+Near the route's end that window is cut to the vertices that exist (at least the last one), so
+the last vertices' feedforward settles too.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from vtr_cli.sim.scenario import IlcParams
+
+
+def vertex_errors(
+    step_vertex: np.ndarray, step_values: np.ndarray, n_vertices: int
+) -> np.ndarray:
+    """Mean of ``step_values`` per vertex (NaN where no step was nearest to that vertex).
+
+    Vertices skipped between two visited ones (a fast robot can pass a 0.2 m vertex between two
+    control steps) get values interpolated linearly from their visited neighbours.
+    """
+    step_vertex = np.asarray(step_vertex, dtype=int)
+    values = np.asarray(step_values, dtype=float)
+    ok = np.isfinite(values)
+    sums = np.bincount(step_vertex[ok], weights=values[ok], minlength=n_vertices)
+    counts = np.bincount(step_vertex[ok], minlength=n_vertices)
+    out = np.full(n_vertices, np.nan)
+    seen = counts > 0
+    out[seen] = sums[seen] / counts[seen]
+    idx = np.flatnonzero(seen)
+    if idx.size >= 2:
+        inside = np.arange(idx[0], idx[-1] + 1)
+        gaps = inside[~seen[inside]]
+        out[gaps] = np.interp(gaps, idx, out[idx])
+    return out
+
+
+def lookahead_average(errors: np.ndarray, lookahead: int) -> np.ndarray:
+    """For each vertex i, the mean of ``errors`` over vertices i+2 .. i+m that exist (eq. 2).
+
+    The window is clipped to the last vertex and, when i+2 is already past it, is the last vertex
+    alone. NaN entries (unvisited vertices) are left out; a window with none gives NaN.
+    """
+    e = np.asarray(errors, dtype=float)
+    n = e.size
+    i = np.arange(n)
+    lo = np.minimum(i + 2, n - 1)
+    hi = np.minimum(i + lookahead, n - 1)
+    ok = np.isfinite(e)
+    csum = np.concatenate(([0.0], np.cumsum(np.where(ok, e, 0.0))))
+    ccount = np.concatenate(([0], np.cumsum(ok)))
+    total = csum[hi + 1] - csum[lo]
+    count = ccount[hi + 1] - ccount[lo]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(count > 0, total / np.maximum(count, 1), np.nan)
+
+
+def p_update(
+    omega_ff_radps: np.ndarray,
+    lateral_error_m: np.ndarray,
+    heading_error_rad: np.ndarray,
+    params: IlcParams,
+) -> np.ndarray:
+    """Eq. (2): next trial's feedforward from this trial's and its per-vertex errors.
+
+    ``omega_next[i] = gamma_u omega[i] + (-gamma_L eL_i - gamma_H sin eH_i) / cos eH_i`` with the
+    lookahead errors eL_i, eH_i. Vertices whose lookahead window holds no measured error (never
+    reached, or localization lost there) keep their previous feedforward unchanged. The result is
+    bounded to +-``max_ff_dps``.
+    """
+    e_l = lookahead_average(lateral_error_m, params.lookahead)
+    e_h = lookahead_average(heading_error_rad, params.lookahead)
+    known = np.isfinite(e_l) & np.isfinite(e_h)
+    cos_h = np.maximum(np.cos(np.where(known, e_h, 0.0)), 0.2)
+    correction = (-params.gamma_l * np.where(known, e_l, 0.0)
+                  - params.gamma_h * np.sin(np.where(known, e_h, 0.0))) / cos_h
+    omega = np.asarray(omega_ff_radps, dtype=float)
+    updated = np.where(known, params.gamma_u * omega + correction, omega)
+    bound = math.radians(params.max_ff_dps)
+    return np.clip(updated, -bound, bound)
+
+
+def initial_condition_weight(vertex: int, k_ic: int) -> float:
+    """Eq. (3): weight (k_ic - i) / k_ic of the trial's initial error in the desired state at vertex i.
+
+    The desired state over the first ``k_ic`` vertices is ``w * z_start`` (z_d = 0 otherwise), so
+    a trial that starts off the path is led back smoothly and its start error is not learned.
+    """
+    if k_ic <= 0 or vertex >= k_ic:
+        return 0.0
+    return (k_ic - max(vertex, 0)) / k_ic

@@ -1,0 +1,91 @@
+"""The repeat controller: from a pose estimate to a yaw-rate command, one control step at a time.
+
+``omega_cmd = omega_fb + omega_ff[vertex] + curvature[vertex] * v``, saturated, where the errors
+fed to omega_fb are taken relative to the desired state of eq. (3) (the start error fades out
+over the first ``k_ic`` vertices). The same class serves the simulator and recorded logs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vtr_cli.control.feedback import feedback_yaw_rate
+from vtr_cli.control.ilc import initial_condition_weight
+from vtr_cli.geometry import NearestVertexTracker, planar_errors
+from vtr_cli.sim.scenario import ControllerParams, IlcParams
+from vtr_cli.store.mapstore import Vertices
+
+
+@dataclass(frozen=True)
+class StepCommand:
+    """What the controller computed for one control step (m, rad, rad/s)."""
+
+    vertex: int
+    longitudinal_error_m: float
+    lateral_error_m: float
+    heading_error_rad: float
+    ilc_lateral_error_m: float
+    ilc_heading_error_rad: float
+    omega_fb_radps: float
+    omega_ff_radps: float
+    omega_curvature_radps: float
+    omega_cmd_radps: float
+
+
+class PathController:
+    """Tracks a taught path with feedback linearization plus a per-vertex feedforward."""
+
+    def __init__(
+        self,
+        vertices: Vertices,
+        controller: ControllerParams,
+        ilc: IlcParams,
+        omega_ff_radps: np.ndarray,
+        max_yaw_rate_radps: float,
+    ):
+        self._x = vertices.x_m.tolist()
+        self._y = vertices.y_m.tolist()
+        self._yaw = vertices.yaw_rad.tolist()
+        self._curv = (vertices.curvature_per_m if controller.curvature_ff
+                      else np.zeros(len(vertices))).tolist()
+        self._ff = np.asarray(omega_ff_radps, dtype=float).tolist()
+        self._gains = (controller.gamma1, controller.gamma2)
+        self._k_ic = ilc.k_ic
+        self._max_w = max_yaw_rate_radps
+        self._nearest = NearestVertexTracker(vertices.x_m, vertices.y_m)
+        self._start: tuple[float, float] | None = None
+        self.last_vertex = len(self._x) - 1
+
+    def errors(self, x_m: float, y_m: float, yaw_rad: float) -> tuple[int, float, float, float]:
+        """Nearest vertex (windowed search) and the errors of the pose relative to it."""
+        i = self._nearest.update(x_m, y_m)
+        e = planar_errors(x_m, y_m, yaw_rad, self._x[i], self._y[i], self._yaw[i])
+        return i, e.longitudinal_error_m, e.lateral_error_m, e.heading_error_rad
+
+    def relocate(self, vertex: int) -> None:
+        """Restart the nearest-vertex search at ``vertex`` (after an intervention)."""
+        self._nearest.reset(vertex)
+
+    def vertex_pose(self, vertex: int) -> tuple[float, float, float]:
+        return self._x[vertex], self._y[vertex], self._yaw[vertex]
+
+    def command(
+        self, vertex: int, lon_m: float, lat_m: float, head_rad: float, speed_mps: float
+    ) -> StepCommand:
+        """The yaw-rate command for errors measured at ``vertex`` while driving at ``speed_mps``.
+
+        The first call fixes the trial's start errors for the initial-condition blend of eq. (3).
+        """
+        if self._start is None:
+            self._start = (lat_m, head_rad)
+        w = initial_condition_weight(vertex, self._k_ic)
+        e_l = lat_m - w * self._start[0]
+        e_h = head_rad - w * self._start[1]
+        fb = feedback_yaw_rate(e_l, e_h, speed_mps, *self._gains)
+        ff = self._ff[vertex]
+        curv = self._curv[vertex] * speed_mps
+        cmd = max(-self._max_w, min(self._max_w, fb + ff + curv))
+        return StepCommand(vertex, lon_m, lat_m, head_rad, e_l, e_h, fb, ff, curv, cmd)
+

@@ -1,0 +1,55 @@
+"""The one error hierarchy of vtr.
+
+Every failure a user can cause (bad input, a missing file, a map of the wrong version) raises a
+subclass of :class:`VtrError` whose message names the file and says how to fix it. The CLI maps
+these to exit code 1 in one place (``vtr_cli.cli``); nothing else catches them.
+"""
+
+from __future__ import annotations
+
+EXIT_OK = 0
+EXIT_ERROR = 1
+EXIT_USAGE = 2
+EXIT_DEGRADED = 3
+
+
+class VtrError(Exception):
+    """Base of all errors vtr raises on purpose; the message is shown to the user as one line."""
+
+    exit_code = EXIT_ERROR
+
+
+class ScenarioError(VtrError):
+    """A simulator scenario file is missing, malformed or has impossible values."""
+
+
+class MapFormatError(VtrError):
+    """A map folder is not a vtr map, is damaged, or is of a format version this vtr cannot read."""
+
+
+class IlcMemoryError(VtrError):
+    """An ILC memory file is damaged, of an unknown version, or belongs to another map."""
+
+
+class TrialError(VtrError):
+    """A trial number breaks the numbering rules (gap, or overwrite without --force)."""
+
+
+class LockError(VtrError):
+    """Another vtr process holds the map's lock."""
+
+
+class OutputExistsError(VtrError):
+    """A result would overwrite existing files and --force was not given."""
+
+
+class LogError(VtrError):
+    """A sensor log cannot be read."""
+
+
+class CalibrationError(VtrError):
+    """Camera calibration is missing or implausible."""
+
+
+class LocalizationError(VtrError):
+    """Localization against the map failed beyond what the run can tolerate."""

@@ -1,0 +1,1 @@
+"""The built-in simulator: scenario files, the designed route, terrain and the robot plant."""

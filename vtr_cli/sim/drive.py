@@ -1,0 +1,180 @@
+"""Driving the simulated robot: the teach operator and the closed-loop repeat trial.
+
+Randomness is drawn from ``numpy.random.default_rng([scenario.seed, trial, stream])`` so that a
+trial is reproducible from the scenario file and its number alone.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from vtr_cli.control.tracker import PathController
+from vtr_cli.geometry import NearestVertexTracker, wrap_angle
+from vtr_cli.sim.robot import Robot, RobotState
+from vtr_cli.sim.route import Route, build_route
+from vtr_cli.sim.scenario import ControllerParams, IlcParams, Scenario
+from vtr_cli.sim.terrain import Terrain
+from vtr_cli.store.mapstore import Vertices
+
+STREAM_START, STREAM_LOCALIZATION = 1, 2
+OPERATOR_LOOKAHEAD_S = 2.0  # the operator aims at the route point this many seconds ahead
+TIME_LIMIT_FACTOR = 3.0  # a trial taking 3x its nominal time (+30 s) is stopped as not finished
+
+
+def _rng(scenario: Scenario, trial: int, stream: int) -> np.random.Generator:
+    return np.random.default_rng([scenario.seed, trial, stream])
+
+
+@dataclass(frozen=True)
+class TeachPass:
+    """The taught path as driven, and the true trajectory of the teach pass."""
+
+    vertices: Vertices
+    route: Route
+    duration_s: float
+    steps: int
+
+
+def drive_teach(scenario: Scenario) -> TeachPass:
+    """An operator drives the designed route at the teach speed; vertices are cut as in VT&R.
+
+    The operator steers by pure pursuit on the designed route (a point ``OPERATOR_LOOKAHEAD_S``
+    ahead, at least 0.6 m) plus the route's curvature, through the same plant and terrain as the
+    repeats, so the taught path is what was really driven. A new vertex is made after
+    ``vertex_spacing_m`` of travel or ``vertex_rotation_deg`` of rotation since the last one,
+    and one more at the end of the pass.
+    """
+    route = build_route(scenario.segments)
+    terrain = Terrain(route, scenario.zones)
+    robot = Robot(scenario.robot, terrain)
+    v = scenario.teach_speed_mps
+    dt = robot.dt_s
+    lookahead_m = max(0.6, OPERATOR_LOOKAHEAD_S * v)
+    near = NearestVertexTracker(route.x_m, route.y_m, behind=10, ahead=40)
+    step_m = float(route.distance_m[1] - route.distance_m[0])
+    ahead_n = max(1, round(lookahead_m / step_m))
+    spacing = scenario.teach.vertex_spacing_m
+    rotation = math.radians(scenario.teach.vertex_rotation_deg)
+    last = len(route.x_m) - 1
+
+    st = robot.state
+    stamps, dist, xs, ys, yaws = [0], [0.0], [st.x_m], [st.y_m], [st.yaw_rad]
+    travelled = 0.0
+    max_steps = int(TIME_LIMIT_FACTOR * route.length_m / v / dt) + 300
+    k = 0
+    for k in range(1, max_steps + 1):
+        i = near.update(st.x_m, st.y_m)
+        dx_end = (st.x_m - route.x_m[last]) * math.cos(route.yaw_rad[last]) + (
+            st.y_m - route.y_m[last]) * math.sin(route.yaw_rad[last])
+        if i == last and dx_end >= 0.0:
+            break
+        j = min(i + ahead_n, last)
+        tx, ty = route.x_m[j] - st.x_m, route.y_m[j] - st.y_m
+        alpha = wrap_angle(math.atan2(ty, tx) - st.yaw_rad)
+        dist_t = max(math.hypot(tx, ty), 1e-3)
+        omega = 2.0 * v * math.sin(alpha) / dist_t + route.curvature_per_m[i] * v
+        x0, y0 = st.x_m, st.y_m
+        st = robot.step(v, omega)
+        travelled += math.hypot(st.x_m - x0, st.y_m - y0)
+        if (travelled - dist[-1] >= spacing
+                or abs(wrap_angle(st.yaw_rad - yaws[-1])) >= rotation):
+            stamps.append(round(k * dt * 1e9))
+            dist.append(travelled)
+            xs.append(st.x_m)
+            ys.append(st.y_m)
+            yaws.append(st.yaw_rad)
+    if travelled - dist[-1] > 1e-3:
+        stamps.append(round(k * dt * 1e9))
+        dist.append(travelled)
+        xs.append(st.x_m)
+        ys.append(st.y_m)
+        yaws.append(st.yaw_rad)
+    return TeachPass(Vertices.planar(stamps, dist, xs, ys, yaws), route, k * dt, k)
+
+
+@dataclass(frozen=True)
+class RepeatRun:
+    """One simulated closed-loop trial: its step table and what happened."""
+
+    steps: pd.DataFrame
+    interventions: int
+    completed: bool
+    start_lateral_offset_m: float
+
+
+def start_offset(scenario: Scenario, trial: int) -> float:
+    """This trial's start lateral offset (m): random sign, size 50-100 % of the scenario's."""
+    rng = _rng(scenario, trial, STREAM_START)
+    return float(rng.choice([-1.0, 1.0]) * rng.uniform(0.5, 1.0) * scenario.start_lateral_offset_m)
+
+
+def drive_repeat(
+    scenario: Scenario,
+    vertices: Vertices,
+    trial: int,
+    speed_mps: float,
+    omega_ff_radps: np.ndarray,
+    controller: ControllerParams,
+    ilc: IlcParams,
+) -> RepeatRun:
+    """Run trial ``trial`` closed loop at ``speed_mps`` with the given feedforward.
+
+    Localization is the truth plus Gaussian noise (scenario ``[localization]``). When the true
+    lateral error leaves the corridor (``[repeat] corridor_m``) an operator intervenes: the
+    robot is put back at rest on the nearest vertex and the run goes on (counted, and marked
+    ``intervention`` in the step table). The trial ends when the robot passes the last vertex,
+    or unfinished after ``TIME_LIMIT_FACTOR`` times its nominal duration.
+    """
+    route = build_route(scenario.segments)
+    terrain = Terrain(route, scenario.zones)
+    offset = start_offset(scenario, trial)
+    vx, vy, vyaw = float(vertices.x_m[0]), float(vertices.y_m[0]), float(vertices.yaw_rad[0])
+    robot = Robot(scenario.robot, terrain, RobotState(
+        vx - offset * math.sin(vyaw), vy + offset * math.cos(vyaw), vyaw))
+    ctl = PathController(vertices, controller, ilc, omega_ff_radps,
+                         math.radians(scenario.robot.max_yaw_rate_dps))
+    noise = _rng(scenario, trial, STREAM_LOCALIZATION)
+    sig_l = scenario.lateral_noise_m
+    sig_h = math.radians(scenario.heading_noise_deg)
+    dt = robot.dt_s
+    length = float(vertices.distance_m[-1])
+    max_steps = int(TIME_LIMIT_FACTOR * length / speed_mps / dt) + 300
+    rows: list[tuple] = []
+    interventions = 0
+    completed = False
+    st = robot.state
+    for k in range(max_steps):
+        i, lon, lat, head = ctl.errors(st.x_m, st.y_m, st.yaw_rad)
+        if i == ctl.last_vertex and lon >= 0.0:
+            completed = True
+            break
+        status = "localized"
+        if abs(lat) > scenario.corridor_m:
+            interventions += 1
+            status = "intervention"
+            robot.place(*ctl.vertex_pose(i))
+            st = robot.state
+            ctl.relocate(i)
+            i, lon, lat, head = ctl.errors(st.x_m, st.y_m, st.yaw_rad)
+        n = noise.standard_normal(3)
+        c = ctl.command(i, lon + sig_l * n[0], lat + sig_l * n[1],
+                        wrap_angle(head + sig_h * n[2]), speed_mps)
+        rows.append((
+            k, k * dt, i, float(vertices.distance_m[i]) + c.longitudinal_error_m,
+            c.longitudinal_error_m, c.lateral_error_m, c.heading_error_rad, speed_mps,
+            c.omega_fb_radps, c.omega_ff_radps, c.omega_cmd_radps, status,
+            c.ilc_lateral_error_m, c.ilc_heading_error_rad, st.speed_mps,
+            st.x_m, st.y_m, st.yaw_rad, lat, head,
+        ))
+        st = robot.step(speed_mps, c.omega_cmd_radps)
+    steps = pd.DataFrame(rows, columns=[
+        "step", "time_s", "vertex", "distance_m", "longitudinal_error_m", "lateral_error_m",
+        "heading_error_rad", "speed_mps", "omega_fb_radps", "omega_ff_radps", "omega_cmd_radps",
+        "status", "ilc_lateral_error_m", "ilc_heading_error_rad", "true_speed_mps",
+        "true_x_m", "true_y_m", "true_yaw_rad", "true_lateral_error_m", "true_heading_error_rad",
+    ])
+    return RepeatRun(steps, interventions, completed, offset)

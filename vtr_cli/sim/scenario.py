@@ -1,0 +1,346 @@
+"""Simulator scenario files (TOML): the route, the robot, the terrain and the trial settings.
+
+Reading validates every key and raises :class:`~vtr_cli.errors.ScenarioError` with a message
+that names the file, the key and what a valid value looks like. The key names are documented in
+the README ("Scenario file").
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from vtr_cli.errors import ScenarioError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
+
+ZONE_KINDS = ("side-slope", "sand")
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    """Plant of the simulated skid-steer robot (see ``vtr_cli.sim.robot`` for the model)."""
+
+    control_rate_hz: float
+    lag_s: float
+    delay_s: float
+    yaw_gain: float
+    understeer: float
+    max_yaw_rate_dps: float
+    accel_mps2: float = 0.5
+    slope_yaw_per_m: float = 0.8
+    slope_yaw_speed_s_per_m: float = 1.0
+    slope_slip: float = 0.05
+
+
+@dataclass(frozen=True)
+class Zone:
+    """A patch of terrain: a corridor ``width_m`` either side of the route from ``from_m`` to ``to_m``.
+
+    Effects fade in and out linearly over ``ramp_m`` at both ends.
+    """
+
+    kind: str
+    from_m: float
+    to_m: float
+    slope_deg: float = 0.0
+    yaw_gain: float = 1.0
+    speed_gain: float = 1.0
+    width_m: float = 3.0
+    ramp_m: float = 0.5
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """Feedback-linearized path tracker (paper eq. 1): gains in 1/s^2 and 1/s."""
+
+    gamma1: float = 0.6
+    gamma2: float = 1.4
+    curvature_ff: bool = True
+
+
+@dataclass(frozen=True)
+class IlcParams:
+    """P-type spatial ILC (paper eqs. 2 and 3)."""
+
+    gamma_u: float = 1.0
+    gamma_l: float = 0.3
+    gamma_h: float = 0.6
+    lookahead: int = 5
+    k_ic: int = 10
+    max_ff_dps: float = 45.0
+
+
+@dataclass(frozen=True)
+class TeachParams:
+    """When the teach pass makes a new vertex."""
+
+    vertex_spacing_m: float = 0.2
+    vertex_rotation_deg: float = 3.5
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A parsed, validated scenario file."""
+
+    name: str
+    seed: int
+    segments: tuple[tuple[float, float], ...]
+    teach_speed_mps: float
+    robot: RobotParams
+    zones: tuple[Zone, ...]
+    lateral_noise_m: float
+    heading_noise_deg: float
+    speeds_mps: tuple[float, ...]
+    start_lateral_offset_m: float
+    corridor_m: float = 0.5
+    controller: ControllerParams = field(default_factory=ControllerParams)
+    ilc: IlcParams = field(default_factory=IlcParams)
+    teach: TeachParams = field(default_factory=TeachParams)
+    source: str = "<memory>"
+    sha256: str = ""
+
+    @property
+    def length_m(self) -> float:
+        """Length of the designed route (m)."""
+        return sum(length for length, _ in self.segments)
+
+    def speed_for_trial(self, trial: int) -> float:
+        """Repeat speed of ``trial`` (1-based): the trial's entry of ``speeds``, or the last one."""
+        return self.speeds_mps[min(trial, len(self.speeds_mps)) - 1]
+
+
+class _Reader:
+    """Typed access to one TOML table with messages naming the file and the key."""
+
+    def __init__(self, source: str, table: dict[str, Any], prefix: str):
+        self.source = source
+        self.table = table
+        self.prefix = prefix
+
+    def fail(self, key: str, problem: str) -> ScenarioError:
+        return ScenarioError(f"{self.source}: {self.prefix}{key} {problem}")
+
+    def has(self, key: str) -> bool:
+        return key in self.table
+
+    def number(
+        self, key: str, default: float | None = None, *, minimum: float | None = None,
+        positive: bool = False, maximum: float | None = None,
+    ) -> float:
+        if key not in self.table:
+            if default is None:
+                raise self.fail(key, "is missing: add it (a number)")
+            return default
+        value = self.table[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(key, f"must be a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise self.fail(key, f"must be finite, got {value!r}")
+        if positive and value <= 0:
+            raise self.fail(key, f"must be > 0, got {value!r}")
+        if minimum is not None and value < minimum:
+            raise self.fail(key, f"must be >= {minimum:g}, got {value!r}")
+        if maximum is not None and value > maximum:
+            raise self.fail(key, f"must be <= {maximum:g}, got {value!r}")
+        return value
+
+    def integer(self, key: str, default: int | None = None, *, minimum: int | None = None) -> int:
+        if key not in self.table:
+            if default is None:
+                raise self.fail(key, "is missing: add it (an integer)")
+            return default
+        value = self.table[key]
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(key, f"must be an integer, got {value!r}")
+        if minimum is not None and value < minimum:
+            raise self.fail(key, f"must be >= {minimum}, got {value!r}")
+        return value
+
+    def string(self, key: str, default: str | None = None) -> str:
+        if key not in self.table:
+            if default is None:
+                raise self.fail(key, "is missing: add it (a string)")
+            return default
+        value = self.table[key]
+        if not isinstance(value, str) or not value:
+            raise self.fail(key, f"must be a non-empty string, got {value!r}")
+        return value
+
+    def boolean(self, key: str, default: bool) -> bool:
+        value = self.table.get(key, default)
+        if not isinstance(value, bool):
+            raise self.fail(key, f"must be true or false, got {value!r}")
+        return value
+
+    def sub(self, key: str, required: bool = True) -> _Reader:
+        if key not in self.table:
+            if required:
+                raise ScenarioError(f"{self.source}: table [{key}] is missing: add it")
+            return _Reader(self.source, {}, f"[{key}] ")
+        value = self.table[key]
+        if not isinstance(value, dict):
+            raise ScenarioError(f"{self.source}: {key} must be a table [{key}], got {value!r}")
+        return _Reader(self.source, value, f"[{key}] ")
+
+
+def _segments(path: _Reader) -> tuple[tuple[float, float], ...]:
+    raw = path.table.get("segments")
+    if raw is None:
+        raise path.fail("segments", "is missing: add [[length_m, curvature_per_m], ...]")
+    if not isinstance(raw, list) or not raw:
+        raise path.fail("segments", "must be a non-empty list of [length_m, curvature_per_m]")
+    segments = []
+    for i, seg in enumerate(raw):
+        ok = (
+            isinstance(seg, list) and len(seg) == 2
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in seg)
+        )
+        if not ok:
+            raise path.fail(f"segments[{i}]", f"must be [length_m, curvature_per_m], got {seg!r}")
+        length, curvature = float(seg[0]), float(seg[1])
+        if not (math.isfinite(length) and math.isfinite(curvature)):
+            raise path.fail(f"segments[{i}]", f"must be finite, got {seg!r}")
+        if length <= 0:
+            raise path.fail(f"segments[{i}]", f"length must be > 0 m, got {length!r}")
+        if abs(curvature) > 5.0:
+            raise path.fail(f"segments[{i}]", f"curvature must be within +-5 1/m, got {curvature!r}")
+        segments.append((length, curvature))
+    return tuple(segments)
+
+
+def _zone(source: str, index: int, raw: Any, length_m: float) -> Zone:
+    if not isinstance(raw, dict):
+        raise ScenarioError(f"{source}: zones[{index}] must be a table [[zones]], got {raw!r}")
+    z = _Reader(source, raw, f"zones[{index}].")
+    kind = z.string("kind")
+    if kind not in ZONE_KINDS:
+        raise z.fail("kind", f"is unknown: {kind!r}; use one of {', '.join(ZONE_KINDS)}")
+    from_m = z.number("from_m", minimum=0.0)
+    to_m = z.number("to_m", minimum=0.0)
+    if to_m <= from_m:
+        raise z.fail("to_m", f"must be greater than from_m ({from_m:g}), got {to_m:g}")
+    if from_m >= length_m:
+        raise z.fail("from_m", f"lies beyond the route's end ({length_m:g} m)")
+    common = dict(
+        kind=kind, from_m=from_m, to_m=to_m,
+        width_m=z.number("width_m", 3.0, positive=True),
+        ramp_m=z.number("ramp_m", 0.5, minimum=0.0),
+    )
+    if kind == "side-slope":
+        return Zone(slope_deg=z.number("slope_deg", minimum=-45.0, maximum=45.0), **common)
+    return Zone(
+        yaw_gain=z.number("yaw_gain", 0.6, positive=True, maximum=2.0),
+        speed_gain=z.number("speed_gain", 0.9, positive=True, maximum=2.0),
+        **common,
+    )
+
+
+def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
+    """Parse and validate scenario TOML ``text``; ``source`` names the file in messages."""
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{source}: not valid TOML ({exc}); fix the syntax") from None
+    top = _Reader(source, doc, "")
+    path = top.sub("path")
+    segments = _segments(path)
+    length_m = sum(s[0] for s in segments)
+
+    r = top.sub("robot")
+    robot = RobotParams(
+        control_rate_hz=r.number("control_rate_hz", positive=True, maximum=1000.0),
+        lag_s=r.number("lag_s", minimum=0.0, maximum=10.0),
+        delay_s=r.number("delay_s", minimum=0.0, maximum=5.0),
+        yaw_gain=r.number("yaw_gain", positive=True, maximum=5.0),
+        understeer=r.number("understeer", minimum=0.0),
+        max_yaw_rate_dps=r.number("max_yaw_rate_dps", positive=True),
+        accel_mps2=r.number("accel_mps2", RobotParams.accel_mps2, positive=True),
+        slope_yaw_per_m=r.number("slope_yaw_per_m", RobotParams.slope_yaw_per_m, minimum=0.0),
+        slope_yaw_speed_s_per_m=r.number(
+            "slope_yaw_speed_s_per_m", RobotParams.slope_yaw_speed_s_per_m, minimum=0.0
+        ),
+        slope_slip=r.number("slope_slip", RobotParams.slope_slip, minimum=0.0, maximum=1.0),
+    )
+
+    raw_zones = doc.get("zones", [])
+    if not isinstance(raw_zones, list):
+        raise ScenarioError(f"{source}: zones must be an array of tables [[zones]]")
+    zones = tuple(_zone(source, i, z, length_m) for i, z in enumerate(raw_zones))
+
+    loc = top.sub("localization")
+    rep = top.sub("repeat")
+    if rep.has("speeds"):
+        raw = rep.table["speeds"]
+        if not isinstance(raw, list) or not raw:
+            raise rep.fail("speeds", "must be a non-empty list of speeds in m/s")
+        speeds = tuple(
+            _Reader(source, {"speeds": v}, f"[repeat] speeds[{i}] ").number("speeds", positive=True)
+            for i, v in enumerate(raw)
+        )
+    elif rep.has("speed_mps"):
+        speeds = (rep.number("speed_mps", positive=True, maximum=10.0),)
+    else:
+        raise rep.fail("speed_mps", "is missing: add speed_mps = 0.35 (or speeds = [...])")
+    if max(speeds) > 10.0:
+        raise rep.fail("speeds", "must be <= 10 m/s")
+
+    c = top.sub("controller", required=False)
+    controller = ControllerParams(
+        gamma1=c.number("gamma1", ControllerParams.gamma1, positive=True),
+        gamma2=c.number("gamma2", ControllerParams.gamma2, positive=True),
+        curvature_ff=c.boolean("curvature_ff", ControllerParams.curvature_ff),
+    )
+    i = top.sub("ilc", required=False)
+    ilc = IlcParams(
+        gamma_u=i.number("gamma_u", IlcParams.gamma_u, minimum=0.0, maximum=1.0),
+        gamma_l=i.number("gamma_l", IlcParams.gamma_l, minimum=0.0),
+        gamma_h=i.number("gamma_h", IlcParams.gamma_h, minimum=0.0),
+        lookahead=i.integer("lookahead", IlcParams.lookahead, minimum=2),
+        k_ic=i.integer("k_ic", IlcParams.k_ic, minimum=0),
+        max_ff_dps=i.number("max_ff_dps", IlcParams.max_ff_dps, positive=True),
+    )
+    t = top.sub("teach", required=False)
+    teach = TeachParams(
+        vertex_spacing_m=t.number("vertex_spacing_m", TeachParams.vertex_spacing_m, positive=True),
+        vertex_rotation_deg=t.number(
+            "vertex_rotation_deg", TeachParams.vertex_rotation_deg, positive=True
+        ),
+    )
+    return Scenario(
+        name=top.string("name"),
+        seed=top.integer("seed", minimum=0),
+        segments=segments,
+        teach_speed_mps=path.number("teach_speed_mps", 0.3, positive=True, maximum=10.0),
+        robot=robot,
+        zones=zones,
+        lateral_noise_m=loc.number("lateral_noise_m", minimum=0.0, maximum=1.0),
+        heading_noise_deg=loc.number("heading_noise_deg", minimum=0.0, maximum=45.0),
+        speeds_mps=speeds,
+        start_lateral_offset_m=rep.number("start_lateral_offset_m", minimum=0.0, maximum=5.0),
+        corridor_m=rep.number("corridor_m", 0.5, positive=True),
+        controller=controller,
+        ilc=ilc,
+        teach=teach,
+        source=source,
+        sha256=hashlib.sha256(text.encode()).hexdigest(),
+    )
+
+
+def load_scenario(path: Path) -> Scenario:
+    """Read and validate the scenario file at ``path``."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(f"{path}: no such scenario file; check the path") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"{path}: cannot read scenario ({exc})") from None
+    return parse_scenario(text, str(path))

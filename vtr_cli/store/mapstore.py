@@ -1,0 +1,227 @@
+"""The map folder: ``map.json`` (identity and provenance) and ``vertices.csv`` (the taught path).
+
+See docs/FORMAT.md. A map is written once, by teach, into a staged folder that is renamed into
+place; trials are added later under ``trials/`` (``vtr_cli.store.trials``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import uuid
+from dataclasses import asdict, dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from vtr_cli.errors import MapFormatError, OutputExistsError
+from vtr_cli.geometry import heading_rate_per_m, yaw_from_quat
+from vtr_cli.store.atomic import atomic_write_text, staged_dir
+from vtr_cli.store.table import read_table, write_table
+
+MAP_FORMAT = "vtr-map"
+MAP_VERSION = 1
+VERTICES_FORMAT = "vtr-vertices"
+VERTICES_VERSION = 1
+MAP_FILE = "map.json"
+VERTICES_FILE = "vertices.csv"
+TRIALS_DIR = "trials"
+
+VERTEX_COLUMNS = (
+    "vertex_id", "stamp_ns", "distance_m", "x_m", "y_m", "z_m", "qx", "qy", "qz", "qw",
+)
+
+
+@dataclass(frozen=True)
+class Vertices:
+    """The taught path: vertex ``i`` has pose ``T_map_vertex`` (position + unit quaternion).
+
+    ``distance_m`` is the distance travelled along the teach pass up to the vertex.
+    """
+
+    stamp_ns: np.ndarray
+    distance_m: np.ndarray
+    x_m: np.ndarray
+    y_m: np.ndarray
+    z_m: np.ndarray
+    qx: np.ndarray
+    qy: np.ndarray
+    qz: np.ndarray
+    qw: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.x_m.size)
+
+    @property
+    def yaw_rad(self) -> np.ndarray:
+        """Vertex yaws (rad)."""
+        return yaw_from_quat(self.qx, self.qy, self.qz, self.qw)
+
+    @property
+    def curvature_per_m(self) -> np.ndarray:
+        """Curvature of the taught path at each vertex (1/m, + = left)."""
+        return heading_rate_per_m(self.distance_m, self.yaw_rad)
+
+    @classmethod
+    def planar(cls, stamp_ns, distance_m, x_m, y_m, yaw_rad) -> Vertices:
+        """Vertices on the ground plane z = 0 from 2D poses."""
+        yaw = np.asarray(yaw_rad, dtype=float)
+        zeros = np.zeros_like(yaw)
+        return cls(
+            np.asarray(stamp_ns, dtype=np.int64), np.asarray(distance_m, dtype=float),
+            np.asarray(x_m, dtype=float), np.asarray(y_m, dtype=float), zeros,
+            zeros.copy(), zeros.copy(), np.sin(yaw / 2.0), np.cos(yaw / 2.0),
+        )
+
+    def frame(self) -> pd.DataFrame:
+        return pd.DataFrame(
+            {"vertex_id": np.arange(len(self)), **{c: getattr(self, c) for c in VERTEX_COLUMNS[1:]}}
+        )
+
+
+@dataclass(frozen=True)
+class MapInfo:
+    """Contents of ``map.json``."""
+
+    map_id: str
+    created_utc: str
+    source: dict[str, Any]
+    vertex_spacing_m: float
+    vertex_rotation_deg: float
+    num_vertices: int
+    length_m: float
+    keyframes: dict[str, Any] | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class VtrMap:
+    """A loaded map."""
+
+    path: Path
+    info: MapInfo
+    vertices: Vertices
+
+    @property
+    def trials_dir(self) -> Path:
+        return self.path / TRIALS_DIR
+
+
+def new_map_info(source: dict[str, Any], vertices: Vertices, spacing_m: float,
+                 rotation_deg: float) -> MapInfo:
+    """A fresh identity for a map about to be written."""
+    return MapInfo(
+        map_id=str(uuid.uuid4()),
+        created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        source=source,
+        vertex_spacing_m=spacing_m,
+        vertex_rotation_deg=rotation_deg,
+        num_vertices=len(vertices),
+        length_m=float(vertices.distance_m[-1]),
+    )
+
+
+def is_map_dir(path: Path) -> bool:
+    return (Path(path) / MAP_FILE).is_file()
+
+
+def write_map(path: Path, info: MapInfo, vertices: Vertices, force: bool = False) -> None:
+    """Write a new map folder at ``path`` atomically (a staged folder renamed into place).
+
+    An existing map is replaced only with ``force`` (its trials go with it: they belong to the old
+    map's identity). A folder that exists and is not a map is never touched unless it is empty.
+    """
+    path = Path(path)
+    if path.exists():
+        if not path.is_dir():
+            raise OutputExistsError(f"{path}: exists and is not a folder; choose another --map")
+        if is_map_dir(path):
+            if not force:
+                raise OutputExistsError(
+                    f"{path}: a vtr map is already there; pass --force to replace it and its trials"
+                )
+        elif any(path.iterdir()):
+            raise OutputExistsError(
+                f"{path}: folder is not empty and not a vtr map; choose another --map"
+            )
+    path.parent.mkdir(parents=True, exist_ok=True)
+    doc = {"format": MAP_FORMAT, "version": MAP_VERSION, **asdict(info)}
+    try:
+        with staged_dir(path) as tmp:
+            write_table(tmp / VERTICES_FILE, VERTICES_FORMAT, VERTICES_VERSION,
+                        {"map_id": info.map_id, "rows": len(vertices)}, vertices.frame())
+            (tmp / TRIALS_DIR).mkdir()
+            atomic_write_text(tmp / MAP_FILE, json.dumps(doc, indent=2, sort_keys=True) + "\n")
+    except OSError as exc:
+        raise MapFormatError(f"{path}: cannot write the map ({exc.strerror}); "
+                             "check free space and permissions") from None
+
+
+def read_map_info(path: Path) -> MapInfo:
+    """Read and check ``map.json`` of the map at ``path``."""
+    path = Path(path)
+    f = path / MAP_FILE
+    if not path.is_dir():
+        raise MapFormatError(f"{path}: no such map folder; create it with `vtr teach ... --map {path}`")
+    try:
+        doc = json.loads(f.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise MapFormatError(
+            f"{path}: not a vtr map (no {MAP_FILE}); create one with `vtr teach ... --map {path}`"
+        ) from None
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise MapFormatError(f"{f}: damaged ({exc}); re-create the map with `vtr teach`") from None
+    if not isinstance(doc, dict) or doc.get("format") != MAP_FORMAT:
+        raise MapFormatError(f"{f}: not a vtr map file (format is not {MAP_FORMAT!r})")
+    version = doc.get("version")
+    if not isinstance(version, int) or version < 1:
+        raise MapFormatError(f"{f}: bad format version {version!r}")
+    if version > MAP_VERSION:
+        raise MapFormatError(
+            f"{f}: map format version {version} is newer than this vtr reads (up to "
+            f"{MAP_VERSION}); upgrade vtr"
+        )
+    known = {k: doc[k] for k in MapInfo.__dataclass_fields__ if k in doc and k != "extra"}
+    try:
+        info = MapInfo(**known, extra={k: v for k, v in doc.items()
+                                       if k not in MapInfo.__dataclass_fields__
+                                       and k not in ("format", "version")})
+    except TypeError as exc:
+        raise MapFormatError(f"{f}: damaged, {exc}; re-create the map with `vtr teach`") from None
+    if not isinstance(info.map_id, str) or not isinstance(info.num_vertices, int):
+        raise MapFormatError(f"{f}: damaged (map_id / num_vertices); re-create the map")
+    return info
+
+
+def load_map(path: Path) -> VtrMap:
+    """Load and check a whole map (its identity and its vertices)."""
+    path = Path(path)
+    info = read_map_info(path)
+    f = path / VERTICES_FILE
+    meta, frame = read_table(f, VERTICES_FORMAT, VERTICES_VERSION, VERTEX_COLUMNS, MapFormatError)
+    if meta.get("map_id") != info.map_id:
+        raise MapFormatError(f"{f}: belongs to another map (map_id differs from {MAP_FILE})")
+    if len(frame) != info.num_vertices or len(frame) == 0:
+        raise MapFormatError(
+            f"{f}: holds {len(frame)} vertices, {MAP_FILE} says {info.num_vertices}; re-create the map"
+        )
+    try:
+        cols = {c: frame[c].to_numpy(dtype=float) for c in VERTEX_COLUMNS[2:]}
+        stamps = frame["stamp_ns"].to_numpy(dtype=np.int64)
+        ids = frame["vertex_id"].to_numpy(dtype=np.int64)
+    except (ValueError, TypeError):
+        raise MapFormatError(f"{f}: damaged (non-numeric values); re-create the map") from None
+    if not all(np.all(np.isfinite(v)) for v in cols.values()):
+        raise MapFormatError(f"{f}: damaged (NaN or infinite values); re-create the map")
+    if not np.array_equal(ids, np.arange(len(frame))) or np.any(np.diff(cols["distance_m"]) <= 0):
+        raise MapFormatError(f"{f}: damaged (vertex ids or distances out of order)")
+    norms = np.sqrt(cols["qx"] ** 2 + cols["qy"] ** 2 + cols["qz"] ** 2 + cols["qw"] ** 2)
+    if np.any(np.abs(norms - 1.0) > 1e-6):
+        raise MapFormatError(f"{f}: damaged (quaternions are not unit length)")
+    vertices = Vertices(stamp_ns=stamps, **cols)
+    if not math.isclose(float(vertices.distance_m[-1]), float(info.length_m), rel_tol=1e-9):
+        raise MapFormatError(f"{f}: path length disagrees with {MAP_FILE}; re-create the map")
+    return VtrMap(path, info, vertices)

@@ -1,0 +1,95 @@
+"""Versioned CSV tables: one JSON header line naming the format, then plain CSV.
+
+The first line is ``# {"format": NAME, "version": N, ...}``; the rest is a CSV with a header row
+that pandas (``comment`` off, ``skiprows=1``) or any spreadsheet reads. Floats are written with
+``repr`` precision, so a table round-trips exactly. Readers accept unknown extra columns (later
+minor additions) but refuse a newer version or another format.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from vtr_cli.errors import VtrError
+from vtr_cli.store.atomic import atomic_write_text
+
+
+def dump_table(format_name: str, version: int, meta: dict[str, Any], frame: pd.DataFrame) -> str:
+    """The text of a versioned table."""
+    header = json.dumps({"format": format_name, "version": version, **meta}, sort_keys=True)
+    return "# " + header + "\n" + frame.to_csv(index=False, lineterminator="\n")
+
+
+def write_table(
+    path: Path, format_name: str, version: int, meta: dict[str, Any], frame: pd.DataFrame
+) -> None:
+    """Write a versioned table atomically."""
+    atomic_write_text(path, dump_table(format_name, version, meta, frame))
+
+
+def read_header(path: Path, format_name: str, max_version: int, error: type[VtrError]) -> dict:
+    """Read and check a table's header line; raise ``error`` naming the file when it is wrong."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            first = f.readline()
+    except FileNotFoundError:
+        raise error(f"{path}: missing; the folder is incomplete (re-create it)") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise error(f"{path}: cannot read ({exc})") from None
+    return _check_header(path, first, format_name, max_version, error)
+
+
+def _check_header(path: Path, first: str, format_name: str, max_version: int,
+                  error: type[VtrError]) -> dict:
+    try:
+        if not first.startswith("# "):
+            raise ValueError
+        meta = json.loads(first[2:])
+        if not isinstance(meta, dict):
+            raise ValueError
+    except ValueError:
+        raise error(f"{path}: not a {format_name} table (no format header line)") from None
+    if meta.get("format") != format_name:
+        raise error(f"{path}: holds {meta.get('format')!r}, expected {format_name!r}")
+    version = meta.get("version")
+    if not isinstance(version, int) or version < 1:
+        raise error(f"{path}: bad format version {version!r}")
+    if version > max_version:
+        raise error(
+            f"{path}: {format_name} version {version} is newer than this vtr reads "
+            f"(up to {max_version}); upgrade vtr"
+        )
+    return meta
+
+
+def read_table(
+    path: Path,
+    format_name: str,
+    max_version: int,
+    required: tuple[str, ...],
+    error: type[VtrError],
+) -> tuple[dict, pd.DataFrame]:
+    """Read a versioned table; check its header and that the ``required`` columns are there."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise error(f"{path}: missing; the folder is incomplete (re-create it)") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise error(f"{path}: cannot read ({exc})") from None
+    first, _, body = text.partition("\n")
+    meta = _check_header(Path(path), first, format_name, max_version, error)
+    try:
+        frame = pd.read_csv(io.StringIO(body), float_precision="round_trip")
+    except (ValueError, pd.errors.ParserError) as exc:
+        raise error(f"{path}: damaged table ({exc}); re-create it") from None
+    missing = [c for c in required if c not in frame.columns]
+    if missing:
+        raise error(f"{path}: damaged table, columns missing: {', '.join(missing)}")
+    if "rows" in meta and meta["rows"] != len(frame):
+        raise error(f"{path}: truncated: {len(frame)} of {meta['rows']} rows; re-create it")
+    return meta, frame

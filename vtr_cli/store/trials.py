@@ -1,0 +1,189 @@
+"""Trials and the ILC memory they produce, stored under ``MAP/trials/NNNN/``.
+
+A trial folder holds ``summary.json`` (its figures and settings), ``steps.csv`` (one row per
+control step) and ``memory.csv`` (the feedforward learned from it, used by the next trial).
+It is written as a staged folder renamed into place: a trial is either complete or absent. The
+memory trial N runs with is the one of trial N-1 (all zero for trial 1); nothing else holds state.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from vtr_cli.errors import IlcMemoryError, MapFormatError, TrialError
+from vtr_cli.store.atomic import TMP_PREFIX, atomic_write_text, staged_dir
+from vtr_cli.store.mapstore import VtrMap
+from vtr_cli.store.table import read_table, write_table
+
+SUMMARY_FORMAT = "vtr-trial"
+SUMMARY_VERSION = 1
+STEPS_FORMAT = "vtr-steps"
+STEPS_VERSION = 1
+MEMORY_FORMAT = "vtr-ilc-memory"
+MEMORY_VERSION = 1
+SUMMARY_FILE = "summary.json"
+STEPS_FILE = "steps.csv"
+MEMORY_FILE = "memory.csv"
+
+STEP_COLUMNS = (
+    "step", "time_s", "vertex", "distance_m", "longitudinal_error_m", "lateral_error_m",
+    "heading_error_rad", "speed_mps", "omega_fb_radps", "omega_ff_radps", "omega_cmd_radps",
+    "status",
+)
+MEMORY_COLUMNS = ("vertex_id", "omega_ff_radps", "lateral_error_m", "heading_error_rad")
+
+
+@dataclass(frozen=True)
+class Memory:
+    """The ILC memory: one feedforward yaw rate per vertex (rad/s).
+
+    ``trial`` is the trial it was learned from (0: the empty memory of a new map);
+    ``lateral_error_m`` / ``heading_error_rad`` are that trial's per-vertex errors (NaN where
+    not measured) that the update used.
+    """
+
+    map_id: str
+    trial: int
+    omega_ff_radps: np.ndarray
+    lateral_error_m: np.ndarray
+    heading_error_rad: np.ndarray
+    law: str = "p"
+    params: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def empty(cls, vmap: VtrMap) -> Memory:
+        n = len(vmap.vertices)
+        return cls(vmap.info.map_id, 0, np.zeros(n), np.full(n, np.nan), np.full(n, np.nan))
+
+
+def trial_dir(vmap: VtrMap, trial: int) -> Path:
+    return vmap.trials_dir / f"{trial:04d}"
+
+
+def list_trials(vmap: VtrMap) -> list[int]:
+    """Numbers of the complete trials of a map, ascending."""
+    if not vmap.trials_dir.is_dir():
+        return []
+    found = []
+    for p in vmap.trials_dir.iterdir():
+        if p.is_dir() and p.name.isdigit() and (p / SUMMARY_FILE).is_file():
+            found.append(int(p.name))
+    return sorted(found)
+
+
+def trials_to_discard(existing: list[int], trial: int, force: bool, map_dir: Path) -> list[int]:
+    """Check the numbering rules for a new trial ``trial``; return the trials ``--force`` discards.
+
+    Trial 1 may always run; trial N > 1 needs trial N-1. An existing N is refused unless
+    ``force``, which discards N and every later trial.
+    """
+    if trial < 1:
+        raise TrialError(f"{map_dir}: trial numbers start at 1, got {trial}")
+    if trial > 1 and trial - 1 not in existing:
+        have = f"trials {existing[0]}-{existing[-1]}" if existing else "no trials yet"
+        nxt = (existing[-1] + 1) if existing else 1
+        raise TrialError(
+            f"{map_dir}: trial {trial} needs trial {trial - 1} first ({have}); run --trial {nxt}"
+        )
+    later = [t for t in existing if t >= trial]
+    if later and not force:
+        raise TrialError(
+            f"{map_dir}: trial {trial} exists; pass --force to discard trials "
+            f"{later[0]}-{later[-1]} and run it again, or run --trial {existing[-1] + 1}"
+        )
+    return later
+
+
+def discard_trials(vmap: VtrMap, trials: list[int]) -> None:
+    """Remove trials, newest first, so that what remains is always a gap-free sequence."""
+    for t in sorted(trials, reverse=True):
+        d = trial_dir(vmap, t)
+        aside = vmap.trials_dir / f"{TMP_PREFIX}discard-{t:04d}-{os.getpid()}"
+        os.replace(d, aside)
+        shutil.rmtree(aside, ignore_errors=True)
+
+
+def write_trial(
+    vmap: VtrMap, trial: int, summary: dict[str, Any], steps: pd.DataFrame, memory: Memory
+) -> Path:
+    """Write a complete trial folder atomically and return its path."""
+    final = trial_dir(vmap, trial)
+    vmap.trials_dir.mkdir(exist_ok=True)
+    meta = {"map_id": vmap.info.map_id, "trial": trial}
+    doc = {"format": SUMMARY_FORMAT, "version": SUMMARY_VERSION, **meta, **summary}
+    mem_meta = {**meta, "law": memory.law, "params": memory.params,
+                "rows": int(memory.omega_ff_radps.size)}
+    mem_frame = pd.DataFrame({
+        "vertex_id": np.arange(memory.omega_ff_radps.size),
+        "omega_ff_radps": memory.omega_ff_radps,
+        "lateral_error_m": memory.lateral_error_m,
+        "heading_error_rad": memory.heading_error_rad,
+    })
+    with staged_dir(final) as tmp:
+        write_table(tmp / STEPS_FILE, STEPS_FORMAT, STEPS_VERSION, {**meta, "rows": len(steps)},
+                    steps)
+        write_table(tmp / MEMORY_FILE, MEMORY_FORMAT, MEMORY_VERSION, mem_meta, mem_frame)
+        atomic_write_text(tmp / SUMMARY_FILE, json.dumps(doc, indent=2, sort_keys=True) + "\n")
+    return final
+
+
+def read_summary(vmap: VtrMap, trial: int) -> dict[str, Any]:
+    """The summary of a stored trial, checked against the map's identity."""
+    f = trial_dir(vmap, trial) / SUMMARY_FILE
+    try:
+        doc = json.loads(f.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise MapFormatError(f"{f}: missing; trial {trial} is incomplete") from None
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise MapFormatError(f"{f}: damaged ({exc}); re-run trial {trial} with --force") from None
+    if not isinstance(doc, dict) or doc.get("format") != SUMMARY_FORMAT:
+        raise MapFormatError(f"{f}: not a vtr trial summary")
+    if not isinstance(doc.get("version"), int) or doc["version"] > SUMMARY_VERSION:
+        raise MapFormatError(f"{f}: trial format version {doc.get('version')!r} is newer than "
+                             f"this vtr reads (up to {SUMMARY_VERSION}); upgrade vtr")
+    if doc.get("map_id") != vmap.info.map_id:
+        raise MapFormatError(f"{f}: belongs to another map (map_id differs)")
+    return doc
+
+
+def read_steps(vmap: VtrMap, trial: int) -> pd.DataFrame:
+    """The per-step table of a stored trial."""
+    f = trial_dir(vmap, trial) / STEPS_FILE
+    meta, frame = read_table(f, STEPS_FORMAT, STEPS_VERSION, STEP_COLUMNS, MapFormatError)
+    if meta.get("map_id") != vmap.info.map_id:
+        raise MapFormatError(f"{f}: belongs to another map (map_id differs)")
+    return frame
+
+
+def read_memory(vmap: VtrMap, trial: int) -> Memory:
+    """The memory learned from ``trial`` (trial 0: the empty memory)."""
+    if trial == 0:
+        return Memory.empty(vmap)
+    f = trial_dir(vmap, trial) / MEMORY_FILE
+    meta, frame = read_table(f, MEMORY_FORMAT, MEMORY_VERSION, MEMORY_COLUMNS, IlcMemoryError)
+    if meta.get("map_id") != vmap.info.map_id:
+        raise IlcMemoryError(
+            f"{f}: ILC memory of another map (map_id {meta.get('map_id')!r}, this map is "
+            f"{vmap.info.map_id!r}); re-run the trial on this map"
+        )
+    n = len(vmap.vertices)
+    if len(frame) != n:
+        raise IlcMemoryError(f"{f}: {len(frame)} vertices, the map has {n}; re-run trial {trial}")
+    try:
+        omega = frame["omega_ff_radps"].to_numpy(dtype=float)
+        e_l = frame["lateral_error_m"].to_numpy(dtype=float)
+        e_h = frame["heading_error_rad"].to_numpy(dtype=float)
+    except (ValueError, TypeError):
+        raise IlcMemoryError(f"{f}: damaged (non-numeric values); re-run trial {trial}") from None
+    if not np.all(np.isfinite(omega)):
+        raise IlcMemoryError(f"{f}: damaged (feedforward not finite); re-run trial {trial}")
+    return Memory(vmap.info.map_id, trial, omega, e_l, e_h, str(meta.get("law", "p")),
+                  dict(meta.get("params", {})))
