@@ -88,7 +88,8 @@ def teach(scenario: Path, map_dir: Path, force: bool, as_json: bool) -> None:
               help="Apply and update the learned feedforward.")
 @click.option("--no-curvature-ff", is_flag=True,
               help="Leave out the path-curvature feedforward (the paper's bare law).")
-@click.option("--force", is_flag=True, help="Re-run an existing trial, discarding it and later ones.")
+@click.option("--force", is_flag=True,
+              help="Re-run an existing trial, discarding it and later ones.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
 def repeat(scenario: Path, map_dir: Path, trial: int, speed: float | None, ilc: str,
            no_curvature_ff: bool, force: bool, as_json: bool) -> None:

@@ -125,17 +125,33 @@ class NearestVertexTracker:
         return best
 
 
-def heading_rate_per_m(distance_m: np.ndarray, yaw_rad: np.ndarray) -> np.ndarray:
+def heading_rate_per_m(
+    distance_m: np.ndarray, yaw_rad: np.ndarray, half_window_m: float = 0.5
+) -> np.ndarray:
     """Curvature of a path (1/m, + = left) from its vertex distances and yaws.
 
-    Central differences of the unwrapped yaw over distance; one-sided at the ends. A path of one
-    vertex has zero curvature.
+    At each vertex, the least-squares slope of the unwrapped yaw over the vertices within
+    ``half_window_m`` of it (at least its two neighbours), so that the wiggles of a hand-driven
+    teach pass are not fed forward as steering. A path of one vertex has zero curvature.
     """
     s = np.asarray(distance_m, dtype=float)
     yaw = np.unwrap(np.asarray(yaw_rad, dtype=float))
-    if s.size < 2:
+    n = s.size
+    if n < 2:
         return np.zeros_like(s)
-    ds = np.diff(s)
-    if np.any(ds <= 0):
+    if np.any(np.diff(s) <= 0):
         raise ValueError("vertex distances must increase strictly")
-    return np.gradient(yaw, s)
+    idx = np.arange(n)
+    lo = np.minimum(np.searchsorted(s, s - half_window_m, side="left"), np.maximum(idx - 1, 0))
+    hi = np.maximum(np.searchsorted(s, s + half_window_m, side="right") - 1,
+                    np.minimum(idx + 1, n - 1))
+    s0 = s - s[0]  # centred sums keep the normal equations well conditioned on long paths
+
+    def window_sum(v: np.ndarray) -> np.ndarray:
+        c = np.concatenate(([0.0], np.cumsum(v)))
+        return c[hi + 1] - c[lo]
+
+    count = (hi - lo + 1).astype(float)
+    sum_s, sum_y = window_sum(s0), window_sum(yaw)
+    sum_ss, sum_sy = window_sum(s0 * s0), window_sum(s0 * yaw)
+    return (count * sum_sy - sum_s * sum_y) / (count * sum_ss - sum_s * sum_s)

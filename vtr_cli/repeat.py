@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vtr_cli.control.ilc import p_update, vertex_errors
+from vtr_cli.control.ilc import learn, vertex_errors
 from vtr_cli.metrics import error_figures
 from vtr_cli.sim.drive import drive_repeat
 from vtr_cli.sim.scenario import load_scenario
@@ -99,7 +99,7 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
         steps = run.steps
         e_l = vertex_errors(steps["vertex"], steps["ilc_lateral_error_m"], n)
         e_h = vertex_errors(steps["vertex"], steps["ilc_heading_error_rad"], n)
-        learned = (p_update(previous.omega_ff_radps, e_l, e_h, scenario.ilc) if cfg.ilc
+        learned = (learn(previous.omega_ff_radps, e_l, e_h, scenario.ilc) if cfg.ilc
                    else previous.omega_ff_radps)
         memory = Memory(vmap.info.map_id, cfg.trial, learned, e_l, e_h, "p",
                         dataclasses.asdict(scenario.ilc))

@@ -99,7 +99,7 @@ def _error_vs_trial(table: pd.DataFrame) -> plt.Figure:
 
 def _error_vs_distance(steps: dict[int, pd.DataFrame]) -> plt.Figure:
     fig, (ax_l, ax_h) = plt.subplots(2, 1, figsize=(8.0, 5.6), sharex=True)
-    for (t, s), c in zip(steps.items(), _trial_colors(len(steps))):
+    for (t, s), c in zip(steps.items(), _trial_colors(len(steps)), strict=False):
         ax_l.plot(s["distance_m"], s["lateral_error_m"], color=c, lw=1.0, label=f"trial {t}")
         ax_h.plot(s["distance_m"], np.degrees(s["heading_error_rad"]), color=c, lw=1.0)
     ax_l.set_ylabel("lateral error [m]")
@@ -127,7 +127,7 @@ def driven_path(vmap: VtrMap, s: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
 def _path(vmap: VtrMap, steps: dict[int, pd.DataFrame]) -> plt.Figure:
     fig, ax = plt.subplots(figsize=(7.0, 6.0))
     ax.plot(vmap.vertices.x_m, vmap.vertices.y_m, "k-", lw=2.0, label="taught path")
-    for (t, s), c in zip(steps.items(), _trial_colors(len(steps))):
+    for (t, s), c in zip(steps.items(), _trial_colors(len(steps)), strict=False):
         x, y = driven_path(vmap, s)
         ax.plot(x, y, color=c, lw=1.0, label=f"trial {t}")
         hit = (s["status"] == "intervention").to_numpy()
@@ -194,7 +194,7 @@ def report(cfg: ReportConfig) -> ReportResult:
         "path": lambda: _path(vmap, steps),
         "speed_vs_trial": lambda: _speed_vs_trial(table),
     }
-    for name, path in zip(names, targets):
+    for name, path in zip(names, targets, strict=False):
         _save(figures[name](), path, cfg.fmt)
     atomic_write_text(targets[-1], table.to_csv(index=False, lineterminator="\n"))
     return ReportResult(table.to_dict(orient="records"), [str(p) for p in targets])

@@ -86,7 +86,7 @@ def p_update(
 
 
 def initial_condition_weight(vertex: int, k_ic: int) -> float:
-    """Eq. (3): weight (k_ic - i) / k_ic of the trial's initial error in the desired state at vertex i.
+    """Eq. (3): weight (k_ic - i) / k_ic of the start error in the desired state at vertex i.
 
     The desired state over the first ``k_ic`` vertices is ``w * z_start`` (z_d = 0 otherwise), so
     a trial that starts off the path is led back smoothly and its start error is not learned.
@@ -94,3 +94,26 @@ def initial_condition_weight(vertex: int, k_ic: int) -> float:
     if k_ic <= 0 or vertex >= k_ic:
         return 0.0
     return (k_ic - max(vertex, 0)) / k_ic
+
+
+def learn(
+    omega_ff_radps: np.ndarray,
+    lateral_error_m: np.ndarray,
+    heading_error_rad: np.ndarray,
+    params: IlcParams,
+) -> np.ndarray:
+    """One trial-to-trial update: eq. (2), faded in over the initial-condition blend of eq. (3).
+
+    Inside the first ``k_ic`` vertices the errors are dominated by this trial's own start offset,
+    which the next trial does not repeat (its sign and size are random): the plant cannot follow
+    the blended desired state exactly, and what it leaves over would be learned as if it were a
+    repeating disturbance. With ``ic_learning_ramp`` on (the default) the eq. (2) change at vertex
+    i is therefore weighted by ``1 - w_i``, the complement of the eq. (3) weight: no learning at
+    the start vertex, full learning from vertex ``k_ic`` on. Off, eq. (2) applies unweighted.
+    """
+    updated = p_update(omega_ff_radps, lateral_error_m, heading_error_rad, params)
+    if not params.ic_learning_ramp or params.k_ic <= 0:
+        return updated
+    previous = np.asarray(omega_ff_radps, dtype=float)
+    w = np.clip((params.k_ic - np.arange(previous.size)) / params.k_ic, 0.0, 1.0)
+    return previous + (1.0 - w) * (updated - previous)

@@ -162,19 +162,19 @@ def drive_repeat(
             i, lon, lat, head = ctl.errors(st.x_m, st.y_m, st.yaw_rad)
         n = noise.standard_normal(3)
         c = ctl.command(i, lon + sig_l * n[0], lat + sig_l * n[1],
-                        wrap_angle(head + sig_h * n[2]), speed_mps)
+                        wrap_angle(head + sig_h * n[2]), st.speed_mps)
         rows.append((
             k, k * dt, i, float(vertices.distance_m[i]) + c.longitudinal_error_m,
-            c.longitudinal_error_m, c.lateral_error_m, c.heading_error_rad, speed_mps,
+            c.longitudinal_error_m, c.lateral_error_m, c.heading_error_rad, st.speed_mps,
             c.omega_fb_radps, c.omega_ff_radps, c.omega_cmd_radps, status,
-            c.ilc_lateral_error_m, c.ilc_heading_error_rad, st.speed_mps,
+            c.ilc_lateral_error_m, c.ilc_heading_error_rad, speed_mps,
             st.x_m, st.y_m, st.yaw_rad, lat, head,
         ))
         st = robot.step(speed_mps, c.omega_cmd_radps)
     steps = pd.DataFrame(rows, columns=[
         "step", "time_s", "vertex", "distance_m", "longitudinal_error_m", "lateral_error_m",
         "heading_error_rad", "speed_mps", "omega_fb_radps", "omega_ff_radps", "omega_cmd_radps",
-        "status", "ilc_lateral_error_m", "ilc_heading_error_rad", "true_speed_mps",
+        "status", "ilc_lateral_error_m", "ilc_heading_error_rad", "speed_cmd_mps",
         "true_x_m", "true_y_m", "true_yaw_rad", "true_lateral_error_m", "true_heading_error_rad",
     ])
     return RepeatRun(steps, interventions, completed, offset)

@@ -62,7 +62,8 @@ class Robot:
         """Apply one control step of commands and return the new true state."""
         p = self.params
         st = self.state
-        self._delay.append((speed_cmd_mps, max(-self._max_yaw, min(self._max_yaw, yaw_rate_cmd_radps))))
+        w_sat = max(-self._max_yaw, min(self._max_yaw, yaw_rate_cmd_radps))
+        self._delay.append((speed_cmd_mps, w_sat))
         v_cmd, w_cmd = self._delay.popleft()
         h = self.dt_s / SUBSTEPS
         alpha = 1.0 if p.lag_s == 0.0 else 1.0 - math.exp(-h / p.lag_s)

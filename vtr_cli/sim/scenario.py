@@ -42,7 +42,7 @@ class RobotParams:
 
 @dataclass(frozen=True)
 class Zone:
-    """A patch of terrain: a corridor ``width_m`` either side of the route from ``from_m`` to ``to_m``.
+    """Terrain: a corridor ``width_m`` either side of the route from ``from_m`` to ``to_m``.
 
     Effects fade in and out linearly over ``ramp_m`` at both ends.
     """
@@ -61,8 +61,8 @@ class Zone:
 class ControllerParams:
     """Feedback-linearized path tracker (paper eq. 1): gains in 1/s^2 and 1/s."""
 
-    gamma1: float = 0.6
-    gamma2: float = 1.4
+    gamma1: float = 0.3
+    gamma2: float = 1.0
     curvature_ff: bool = True
 
 
@@ -71,11 +71,12 @@ class IlcParams:
     """P-type spatial ILC (paper eqs. 2 and 3)."""
 
     gamma_u: float = 1.0
-    gamma_l: float = 0.3
-    gamma_h: float = 0.6
+    gamma_l: float = 0.6
+    gamma_h: float = 1.0
     lookahead: int = 5
-    k_ic: int = 10
+    k_ic: int = 30
     max_ff_dps: float = 45.0
+    ic_learning_ramp: bool = True
 
 
 @dataclass(frozen=True)
@@ -212,7 +213,8 @@ def _segments(path: _Reader) -> tuple[tuple[float, float], ...]:
         if length <= 0:
             raise path.fail(f"segments[{i}]", f"length must be > 0 m, got {length!r}")
         if abs(curvature) > 5.0:
-            raise path.fail(f"segments[{i}]", f"curvature must be within +-5 1/m, got {curvature!r}")
+            raise path.fail(f"segments[{i}]",
+                            f"curvature must be within +-5 1/m, got {curvature!r}")
         segments.append((length, curvature))
     return tuple(segments)
 
@@ -307,6 +309,7 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
         lookahead=i.integer("lookahead", IlcParams.lookahead, minimum=2),
         k_ic=i.integer("k_ic", IlcParams.k_ic, minimum=0),
         max_ff_dps=i.number("max_ff_dps", IlcParams.max_ff_dps, positive=True),
+        ic_learning_ramp=i.boolean("ic_learning_ramp", IlcParams.ic_learning_ramp),
     )
     t = top.sub("teach", required=False)
     teach = TeachParams(

@@ -165,7 +165,9 @@ def read_map_info(path: Path) -> MapInfo:
     path = Path(path)
     f = path / MAP_FILE
     if not path.is_dir():
-        raise MapFormatError(f"{path}: no such map folder; create it with `vtr teach ... --map {path}`")
+        raise MapFormatError(
+            f"{path}: no such map folder; create it with `vtr teach ... --map {path}`"
+        )
     try:
         doc = json.loads(f.read_text(encoding="utf-8"))
     except FileNotFoundError:
@@ -206,7 +208,8 @@ def load_map(path: Path) -> VtrMap:
         raise MapFormatError(f"{f}: belongs to another map (map_id differs from {MAP_FILE})")
     if len(frame) != info.num_vertices or len(frame) == 0:
         raise MapFormatError(
-            f"{f}: holds {len(frame)} vertices, {MAP_FILE} says {info.num_vertices}; re-create the map"
+            f"{f}: holds {len(frame)} vertices, {MAP_FILE} says {info.num_vertices}; "
+            "re-create the map"
         )
     try:
         cols = {c: frame[c].to_numpy(dtype=float) for c in VERTEX_COLUMNS[2:]}
