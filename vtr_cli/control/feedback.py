@@ -30,5 +30,10 @@ def closed_loop_matrix(dt_s: float, gamma1: float, gamma2: float) -> np.ndarray:
 
 
 def is_stable(dt_s: float, gamma1: float, gamma2: float) -> bool:
-    """True when both eigenvalues of eq. (1) lie strictly inside the unit circle."""
+    """True when both eigenvalues of eq. (1) lie strictly inside the unit circle.
+
+    Positive gains are stable in continuous time. Sampled at ``dt_s`` (Jury's test on
+    ``l^2 - (2 - dt g2) l + (1 - dt g2 + dt^2 g1)``) they also need ``dt g1 < g2`` and
+    ``2 dt g2 < 4 + dt^2 g1``: true for the gains used here at 10 Hz.
+    """
     return bool(np.max(np.abs(np.linalg.eigvals(closed_loop_matrix(dt_s, gamma1, gamma2)))) < 1.0)

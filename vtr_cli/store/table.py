@@ -18,6 +18,9 @@ import pandas as pd
 from vtr_cli.errors import VtrError
 from vtr_cli.store.atomic import atomic_write_text
 
+# pandas < 3 parses floats with a fast, not always exact, parser unless asked; 3 is exact
+_EXACT_FLOATS = {"float_precision": "round_trip"} if int(pd.__version__.split(".")[0]) < 3 else {}
+
 
 def dump_table(format_name: str, version: int, meta: dict[str, Any], frame: pd.DataFrame) -> str:
     """The text of a versioned table."""
@@ -84,7 +87,7 @@ def read_table(
     first, _, body = text.partition("\n")
     meta = _check_header(Path(path), first, format_name, max_version, error)
     try:
-        frame = pd.read_csv(io.StringIO(body), float_precision="round_trip")
+        frame = pd.read_csv(io.StringIO(body), **_EXACT_FLOATS)
     except (ValueError, pd.errors.ParserError) as exc:
         raise error(f"{path}: damaged table ({exc}); re-create it") from None
     missing = [c for c in required if c not in frame.columns]

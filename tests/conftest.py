@@ -1,0 +1,60 @@
+"""Shared fixtures: small scenarios written to tmp_path and maps taught with vtr's own code."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+from vtr_cli.teach import TeachConfig, teach
+
+REPO = Path(__file__).resolve().parents[1]
+SAMPLE = REPO / "sample_data"
+EXP1 = SAMPLE / "exp1-side-slope.toml"
+EXP2 = SAMPLE / "exp2-valley-speed.toml"
+
+SMALL_SCENARIO = """\
+name = "small"
+seed = 7
+[path]
+segments = [[3.0, 0.0], [3.0, 0.3], [3.0, 0.0]]
+teach_speed_mps = 0.4
+[robot]
+control_rate_hz = 10
+lag_s = 0.3
+delay_s = 0.1
+yaw_gain = 0.9
+understeer = 0.5
+max_yaw_rate_dps = 60
+[[zones]]
+kind = "side-slope"
+from_m = 3.0
+to_m = 6.0
+slope_deg = 12.0
+[localization]
+lateral_noise_m = 0.005
+heading_noise_deg = 0.2
+[repeat]
+speed_mps = 0.5
+start_lateral_offset_m = 0.1
+"""
+
+
+def with_seed(text: str, seed: int) -> str:
+    """Scenario text with another top-level seed."""
+    return re.sub(r"(?m)^seed = \d+", f"seed = {seed}", text, count=1)
+
+
+@pytest.fixture
+def small_scenario(tmp_path: Path) -> Path:
+    path = tmp_path / "small.toml"
+    path.write_text(SMALL_SCENARIO)
+    return path
+
+
+@pytest.fixture
+def small_map(tmp_path: Path, small_scenario: Path) -> Path:
+    map_dir = tmp_path / "map"
+    teach(TeachConfig(map_dir=map_dir, scenario_path=small_scenario))
+    return map_dir

@@ -1,0 +1,100 @@
+import json
+
+import numpy as np
+import pytest
+
+from vtr_cli.errors import MapFormatError, OutputExistsError
+from vtr_cli.store.mapstore import (
+    MAP_FILE,
+    VERTICES_FILE,
+    Vertices,
+    load_map,
+    new_map_info,
+    write_map,
+)
+
+
+def make_vertices(n: int = 25) -> Vertices:
+    rng = np.random.default_rng(3)
+    s = np.cumsum(np.r_[0.0, rng.uniform(0.1, 0.25, n - 1)])
+    return Vertices.planar((s * 1e9).astype(np.int64), s, np.cos(s) * s, np.sin(s) * s,
+                           rng.uniform(-3, 3, n))
+
+
+def write(tmp_path, n=25):
+    v = make_vertices(n)
+    info = new_map_info({"kind": "test"}, v, 0.2, 3.5)
+    write_map(tmp_path / "m", info, v)
+    return tmp_path / "m", info, v
+
+
+def test_round_trip_is_exact(tmp_path):
+    path, info, v = write(tmp_path)
+    m = load_map(path)
+    assert m.info == info
+    for name in ("stamp_ns", "distance_m", "x_m", "y_m", "z_m", "qx", "qy", "qz", "qw"):
+        np.testing.assert_array_equal(getattr(m.vertices, name), getattr(v, name))
+
+
+def test_refuses_to_overwrite_without_force(tmp_path):
+    path, info, v = write(tmp_path)
+    with pytest.raises(OutputExistsError, match="--force"):
+        write_map(path, new_map_info({}, v, 0.2, 3.5), v)
+    other = new_map_info({}, v, 0.2, 3.5)
+    write_map(path, other, v, force=True)
+    assert load_map(path).info.map_id == other.map_id
+    (tmp_path / "notes").mkdir()
+    (tmp_path / "notes" / "a.txt").write_text("mine")
+    with pytest.raises(OutputExistsError, match="not a vtr map"):
+        write_map(tmp_path / "notes", other, v, force=True)
+    assert (tmp_path / "notes" / "a.txt").read_text() == "mine"
+
+
+def test_not_a_map_and_missing(tmp_path):
+    with pytest.raises(MapFormatError, match="no such map folder"):
+        load_map(tmp_path / "none")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(MapFormatError, match="not a vtr map"):
+        load_map(tmp_path / "empty")
+
+
+def test_newer_version_is_refused(tmp_path):
+    path, _, _ = write(tmp_path)
+    doc = json.loads((path / MAP_FILE).read_text())
+    doc["version"] = 99
+    (path / MAP_FILE).write_text(json.dumps(doc))
+    with pytest.raises(MapFormatError, match="version 99 is newer.*upgrade vtr"):
+        load_map(path)
+
+
+@pytest.mark.parametrize("damage", ["truncate", "garble", "delete", "header", "nan", "other-id"])
+def test_damaged_vertices_are_refused(tmp_path, damage):
+    path, _, _ = write(tmp_path)
+    f = path / VERTICES_FILE
+    text = f.read_text()
+    lines = text.splitlines(keepends=True)
+    if damage == "truncate":
+        f.write_text("".join(lines[:10]))
+    elif damage == "garble":
+        f.write_text(text.replace("0.", "x.", 5))
+    elif damage == "delete":
+        f.unlink()
+    elif damage == "header":
+        f.write_text("".join(lines[1:]))
+    elif damage == "nan":
+        parts = lines[5].split(",")
+        parts[3] = "nan"
+        lines[5] = ",".join(parts)
+        f.write_text("".join(lines))
+    else:
+        f.write_text(text.replace('"map_id": "', '"map_id": "x', 1))
+    with pytest.raises(MapFormatError) as err:
+        load_map(path)
+    assert str(f) in str(err.value) or str(path) in str(err.value)
+
+
+def test_damaged_map_json(tmp_path):
+    path, _, _ = write(tmp_path)
+    (path / MAP_FILE).write_text('{"format": "vtr-map", "version": 1, "map_id": ')
+    with pytest.raises(MapFormatError, match="damaged"):
+        load_map(path)

@@ -1,0 +1,122 @@
+"""End-to-end: the real ``vtr`` command in subprocesses, its exit codes, output and files."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import EXP1, SMALL_SCENARIO
+
+VTR = Path(sys.executable).with_name("vtr")
+REQUIRED = ("trial", "speed_mps", "max_lateral_error_m", "rms_lateral_error_m",
+            "max_heading_error_deg", "rms_heading_error_deg", "interventions")
+
+
+def vtr(*args, cwd=None) -> subprocess.CompletedProcess:
+    cmd = [str(VTR)] if VTR.exists() else [sys.executable, "-m", "vtr_cli"]
+    return subprocess.run(cmd + [str(a) for a in args], capture_output=True, text=True, cwd=cwd,
+                          env=os.environ | {"MPLBACKEND": "Agg"}, timeout=300)
+
+
+def one_line_error(p: subprocess.CompletedProcess, code: int, *fragments: str) -> None:
+    assert p.returncode == code, (p.returncode, p.stdout, p.stderr)
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in p.stderr, p.stderr
+    for f in fragments:
+        assert f in lines[0], lines[0]
+
+
+@pytest.fixture
+def scen(tmp_path):
+    p = tmp_path / "s.toml"
+    p.write_text(SMALL_SCENARIO)
+    return p
+
+
+def test_teach_repeat_report_through_the_command(tmp_path, scen):
+    m = tmp_path / "map"
+    p = vtr("teach", "--sim", scen, "--map", m, "--json")
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["vertices"] > 30
+    assert (m / "map.json").is_file() and (m / "vertices.csv").is_file()
+    for t in (1, 2):
+        p = vtr("repeat", "--sim", scen, "--map", m, "--trial", t, "--json")
+        assert p.returncode == 0, p.stderr
+        res = json.loads(p.stdout)
+        assert all(k in res for k in REQUIRED) and res["trial"] == t
+        assert sorted(os.listdir(m / "trials" / f"{t:04d}")) == [
+            "memory.csv", "steps.csv", "summary.json"]
+    p = vtr("repeat", "--sim", scen, "--map", m, "--trial", 2)
+    one_line_error(p, 1, "trial 2 exists", "--force")
+    p = vtr("repeat", "--sim", scen, "--map", m, "--trial", 1, "--force")
+    assert p.returncode == 0 and "max_lateral_error_m:" in p.stdout
+    assert "discarding trials 1-2" in p.stderr
+    p = vtr("report", "--map", m, "--out", tmp_path / "rep", "--json")
+    assert p.returncode == 0, p.stderr
+    assert [r["trial"] for r in json.loads(p.stdout)["trials"]] == [1]
+    assert (tmp_path / "rep" / "error_vs_trial.png").is_file()
+    one_line_error(vtr("report", "--map", m, "--out", tmp_path / "rep"), 1, "exists", "--force")
+
+
+def test_bad_input_is_one_line_exit_1(tmp_path, scen):
+    m = tmp_path / "map"
+    bad = tmp_path / "bad.toml"
+    bad.write_text(SMALL_SCENARIO.replace('kind = "side-slope"', 'kind = "lava"'))
+    one_line_error(vtr("teach", "--sim", bad, "--map", m), 1, str(bad), "zones[0].kind", "lava")
+    bad.write_text(SMALL_SCENARIO.replace("delay_s = 0.1\n", ""))
+    one_line_error(vtr("teach", "--sim", bad, "--map", m), 1, str(bad), "[robot] delay_s")
+    bad.write_text(SMALL_SCENARIO.replace("yaw_gain = 0.9", "yaw_gain = true"))
+    one_line_error(vtr("teach", "--sim", bad, "--map", m), 1, "yaw_gain", "number")
+    (tmp_path / "plain").mkdir()
+    one_line_error(vtr("repeat", "--sim", scen, "--map", tmp_path / "plain", "--trial", 1), 1,
+                   "not a vtr map", "vtr teach")
+    assert vtr("teach", "--sim", scen, "--map", m).returncode == 0
+    one_line_error(vtr("repeat", "--sim", scen, "--map", m, "--trial", 3), 1,
+                   "needs trial 2", "--trial 1")
+    doc = json.loads((m / "map.json").read_text())
+    doc["version"] = 2
+    (m / "map.json").write_text(json.dumps(doc))
+    one_line_error(vtr("repeat", "--sim", scen, "--map", m, "--trial", 1), 1, "newer",
+                   "upgrade vtr")
+
+
+def test_usage_errors_exit_2(tmp_path, scen):
+    assert vtr("repeat", "--sim", scen, "--map", tmp_path / "m").returncode == 2
+    assert vtr("repeat", "--sim", scen, "--map", tmp_path / "m", "--trial", 0).returncode == 2
+    assert vtr("teach", "--sim", tmp_path / "missing.toml", "--map", "m").returncode == 2
+    assert vtr("frobnicate").returncode == 2
+
+
+def test_interventions_finish_degraded_exit_3(tmp_path):
+    s = tmp_path / "tight.toml"
+    s.write_text(SMALL_SCENARIO.replace("start_lateral_offset_m = 0.1",
+                                        "start_lateral_offset_m = 0.1\ncorridor_m = 0.06"))
+    m = tmp_path / "m"
+    assert vtr("teach", "--sim", s, "--map", m).returncode == 0
+    p = vtr("repeat", "--sim", s, "--map", m, "--trial", 1, "--speed", 2.0, "--json")
+    assert p.returncode == 3, p.stderr
+    res = json.loads(p.stdout)
+    assert res["interventions"] > 0 and res["degraded"]
+    assert (m / "trials" / "0001" / "summary.json").is_file()  # its data kept
+
+
+def test_module_entry_point_and_version():
+    p = subprocess.run([sys.executable, "-m", "vtr_cli", "--version"], capture_output=True,
+                       text=True)
+    assert p.returncode == 0 and p.stdout.startswith("vtr, version")
+
+
+def test_sample_experiment_one_through_the_command(tmp_path):
+    m = tmp_path / "m"
+    assert vtr("teach", "--sim", EXP1, "--map", m).returncode == 0
+    first = last = None
+    for t in range(1, 7):
+        p = vtr("repeat", "--sim", EXP1, "--map", m, "--trial", t, "--json")
+        assert p.returncode == 0, p.stderr
+        last = json.loads(p.stdout)
+        first = first or last
+    assert first["max_lateral_error_m"] / last["max_lateral_error_m"] >= 3.0
+    assert first["max_heading_error_deg"] / last["max_heading_error_deg"] >= 3.0

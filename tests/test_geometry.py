@@ -1,0 +1,77 @@
+import math
+
+import numpy as np
+import pytest
+
+from vtr_cli.geometry import (
+    NearestVertexTracker,
+    heading_rate_per_m,
+    planar_errors,
+    project_to_vertex,
+    quat_from_yaw,
+    rotation_from_quat,
+    wrap_angle,
+    yaw_from_quat,
+)
+
+
+def test_wrap_angle_range():
+    assert wrap_angle(math.pi) == pytest.approx(math.pi)
+    assert wrap_angle(-math.pi) == pytest.approx(math.pi)
+    assert wrap_angle(1.5 * math.pi) == pytest.approx(-0.5 * math.pi)
+    assert wrap_angle(-0.25) == pytest.approx(-0.25)
+
+
+def test_planar_errors_in_vertex_frame():
+    # vertex at the origin facing +x; robot ahead, right of the path, yawed right
+    e = planar_errors(0.5, -0.2, -0.3, 0.0, 0.0, 0.0)
+    assert (e.longitudinal_error_m, e.lateral_error_m, e.heading_error_rad) == pytest.approx(
+        (0.5, -0.2, -0.3))
+    # vertex facing +y: a robot at x = -0.3 is on the path's left
+    e = planar_errors(-0.3, 0.0, math.pi / 2, 0.0, 0.0, math.pi / 2)
+    assert e.longitudinal_error_m == pytest.approx(0.0, abs=1e-12)
+    assert e.lateral_error_m == pytest.approx(0.3)
+    # heading error wraps across +-pi
+    e = planar_errors(0.0, 0.0, -3.1, 0.0, 0.0, 3.1)
+    assert e.heading_error_rad == pytest.approx(2 * math.pi - 6.2)
+
+
+def test_project_to_vertex_on_pitched_vertex():
+    pitch = math.radians(10.0)
+    T_map_vertex = np.eye(4)
+    T_map_vertex[:3, :3] = np.array([[math.cos(pitch), 0, math.sin(pitch)], [0, 1, 0],
+                                     [-math.sin(pitch), 0, math.cos(pitch)]])
+    T_map_vertex[:3, 3] = [1.0, 2.0, 0.5]
+    T_vertex_robot = np.eye(4)
+    c, s = math.cos(0.1), math.sin(0.1)
+    T_vertex_robot[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
+    T_vertex_robot[:3, 3] = [0.3, 0.2, 0.05]
+    e = project_to_vertex(T_map_vertex, T_map_vertex @ T_vertex_robot)
+    assert (e.longitudinal_error_m, e.lateral_error_m, e.heading_error_rad) == pytest.approx(
+        (0.3, 0.2, 0.1))
+
+
+def test_quaternion_yaw_round_trip():
+    for yaw in (-3.0, -0.5, 0.0, 1.0, 3.1):
+        q = quat_from_yaw(yaw)
+        assert float(yaw_from_quat(*q)) == pytest.approx(yaw)
+        r = rotation_from_quat(*q)
+        assert r[0, 0] == pytest.approx(math.cos(yaw))
+        assert r[1, 0] == pytest.approx(math.sin(yaw))
+
+
+def test_tracker_follows_and_catches_up_past_its_window():
+    xs = np.arange(0.0, 100.0, 0.2)
+    tracker = NearestVertexTracker(xs, np.zeros_like(xs), behind=3, ahead=5)
+    assert tracker.update(0.05, 0.0) == 0
+    assert tracker.update(0.31, 0.1) == 2
+    assert tracker.update(10.01, 0.0) == 50  # 48 vertices ahead, far beyond the window
+    assert tracker.update(9.61, 0.0) == 48  # a little back
+    assert tracker.update(500.0, 0.0) == xs.size - 1
+
+
+def test_curvature_of_an_arc_is_exact():
+    s = np.cumsum(np.r_[0.0, np.full(40, 0.2)])
+    kappa = heading_rate_per_m(s, 0.25 * s + 0.1)
+    np.testing.assert_allclose(kappa, 0.25, atol=1e-9)
+    assert heading_rate_per_m(np.array([0.0]), np.array([0.3])).tolist() == [0.0]

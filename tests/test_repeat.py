@@ -1,0 +1,66 @@
+import logging
+
+import numpy as np
+import pytest
+
+from vtr_cli.errors import LockError, TrialError
+from vtr_cli.repeat import RepeatConfig, repeat
+from vtr_cli.store.lock import map_lock
+from vtr_cli.store.mapstore import load_map
+from vtr_cli.store.trials import list_trials, read_memory, read_steps
+
+
+def run(small_map, small_scenario, trial, **kw):
+    return repeat(RepeatConfig(map_dir=small_map, scenario_path=small_scenario, trial=trial, **kw))
+
+
+def test_trials_chain_through_the_memory(small_map, small_scenario):
+    r1 = run(small_map, small_scenario, 1)
+    assert r1.completed and not r1.degraded and r1.interventions == 0
+    assert r1.max_lateral_error_m >= abs(r1.start_lateral_offset_m) - 0.02
+    vmap = load_map(small_map)
+    mem1 = read_memory(vmap, 1)
+    assert np.any(mem1.omega_ff_radps != 0.0)
+    run(small_map, small_scenario, 2)
+    steps2 = read_steps(vmap, 2)
+    # trial 2 applied trial 1's memory at each step's vertex
+    np.testing.assert_allclose(steps2["omega_ff_radps"],
+                               mem1.omega_ff_radps[steps2["vertex"].to_numpy()])
+    assert list_trials(vmap) == [1, 2]
+
+
+def test_numbering_and_force(small_map, small_scenario, caplog):
+    run(small_map, small_scenario, 1)
+    run(small_map, small_scenario, 2)
+    with pytest.raises(TrialError, match="needs trial 3"):
+        run(small_map, small_scenario, 4)
+    with pytest.raises(TrialError, match="exists"):
+        run(small_map, small_scenario, 1)
+    with caplog.at_level(logging.WARNING):
+        r = run(small_map, small_scenario, 1, force=True)
+    assert r.discarded_trials == [1, 2]
+    assert "discarding trials 1-2" in caplog.text
+    assert list_trials(load_map(small_map)) == [1]
+
+
+def test_ilc_off_keeps_the_memory_and_applies_none(small_map, small_scenario):
+    run(small_map, small_scenario, 1)
+    r = run(small_map, small_scenario, 2, ilc=False, speed_mps=0.3)
+    assert r.speed_mps == 0.3 and r.ilc is False
+    vmap = load_map(small_map)
+    np.testing.assert_array_equal(read_memory(vmap, 2).omega_ff_radps,
+                                  read_memory(vmap, 1).omega_ff_radps)
+    assert (read_steps(vmap, 2)["omega_ff_radps"] == 0.0).all()
+
+
+def test_a_locked_map_is_refused(small_map, small_scenario):
+    with map_lock(small_map), pytest.raises(LockError, match="in use"):
+        run(small_map, small_scenario, 1)
+    assert list_trials(load_map(small_map)) == []
+
+
+def test_repeat_is_deterministic(small_map, small_scenario):
+    a = run(small_map, small_scenario, 1)
+    b = run(small_map, small_scenario, 1, force=True)
+    assert a.max_lateral_error_m == b.max_lateral_error_m
+    assert a.rms_heading_error_deg == b.rms_heading_error_deg

@@ -1,0 +1,32 @@
+import pandas as pd
+import pytest
+
+from vtr_cli.errors import OutputExistsError, VtrError
+from vtr_cli.repeat import RepeatConfig, repeat
+from vtr_cli.report import ReportConfig, report
+
+
+def test_report_draws_figures_and_table(small_map, small_scenario, tmp_path):
+    with pytest.raises(VtrError, match="no trials"):
+        report(ReportConfig(map_dir=small_map, out_dir=tmp_path / "r0"))
+    for t in (1, 2):
+        repeat(RepeatConfig(map_dir=small_map, scenario_path=small_scenario, trial=t))
+    out = tmp_path / "r"
+    res = report(ReportConfig(map_dir=small_map, out_dir=out))
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["error_vs_distance.png", "error_vs_trial.png", "path.png", "summary.csv"]
+    for p in out.glob("*.png"):
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    table = pd.read_csv(out / "summary.csv")
+    assert table["trial"].tolist() == [1, 2]
+    assert {"max_lateral_error_m", "rms_heading_error_deg", "interventions"} <= set(table.columns)
+    assert [r["trial"] for r in res.rows] == [1, 2]
+    with pytest.raises(OutputExistsError, match="--force"):
+        report(ReportConfig(map_dir=small_map, out_dir=out))
+
+
+def test_speed_figure_when_speeds_differ(small_map, small_scenario, tmp_path):
+    repeat(RepeatConfig(map_dir=small_map, scenario_path=small_scenario, trial=1))
+    repeat(RepeatConfig(map_dir=small_map, scenario_path=small_scenario, trial=2, speed_mps=0.7))
+    report(ReportConfig(map_dir=small_map, out_dir=tmp_path / "r", fmt="svg"))
+    assert (tmp_path / "r" / "speed_vs_trial.svg").read_text().lstrip().startswith("<?xml")
