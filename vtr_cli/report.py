@@ -108,7 +108,7 @@ def _error_vs_distance(steps: dict[int, pd.DataFrame]) -> plt.Figure:
     for ax in (ax_l, ax_h):
         ax.axhline(0.0, color="k", lw=0.5)
         ax.grid(alpha=0.3)
-    ax_l.legend(ncol=min(len(steps), 5), fontsize="small")
+    ax_l.legend(ncol=min(len(steps), 5), fontsize="small", loc="best")
     ax_l.set_title("Path-tracking error along the route")
     return fig
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 import math
 import uuid
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -94,7 +94,6 @@ class MapInfo:
     num_vertices: int
     length_m: float
     keyframes: dict[str, Any] | None = None
-    extra: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -186,11 +185,10 @@ def read_map_info(path: Path) -> MapInfo:
             f"{f}: map format version {version} is newer than this vtr reads (up to "
             f"{MAP_VERSION}); upgrade vtr"
         )
-    known = {k: doc[k] for k in MapInfo.__dataclass_fields__ if k in doc and k != "extra"}
+    # keys this version does not know are ignored: later minor additions stay readable
+    known = {k: doc[k] for k in MapInfo.__dataclass_fields__ if k in doc}
     try:
-        info = MapInfo(**known, extra={k: v for k, v in doc.items()
-                                       if k not in MapInfo.__dataclass_fields__
-                                       and k not in ("format", "version")})
+        info = MapInfo(**known)
     except TypeError as exc:
         raise MapFormatError(f"{f}: damaged, {exc}; re-create the map with `vtr teach`") from None
     if not isinstance(info.map_id, str) or not isinstance(info.num_vertices, int):

@@ -1,0 +1,48 @@
+# vtr: every target creates/uses the local virtual environment .venv and installs what it needs.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed-stamp
+OUT    := demo_out
+EXP1   := sample_data/exp1-side-slope.toml
+EXP2   := sample_data/exp2-valley-speed.toml
+
+.PHONY: demo demo-exp2 test bench lint clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[dev]'
+	touch $(STAMP)
+
+# Experiment 1 of the paper: teach, 6 repeat trials with ILC, report (figures + table).
+demo: $(STAMP)
+	$(BIN)/vtr teach --sim $(EXP1) --map $(OUT)/exp1-map --force
+	for t in 1 2 3 4 5 6; do \
+	  $(BIN)/vtr repeat --sim $(EXP1) --map $(OUT)/exp1-map --trial $$t --force --json \
+	    > $(OUT)/exp1-trial-$$t.json || exit $$?; \
+	done
+	$(BIN)/vtr report --map $(OUT)/exp1-map --out $(OUT)/exp1-report --force
+
+# Experiment 2: speed raised 0.35 -> 1.0 m/s over 10 trials, and 1.0 m/s without ILC.
+demo-exp2: $(STAMP)
+	$(BIN)/vtr teach --sim $(EXP2) --map $(OUT)/exp2-map --force
+	for t in 1 2 3 4 5 6 7 8 9 10; do \
+	  $(BIN)/vtr repeat --sim $(EXP2) --map $(OUT)/exp2-map --trial $$t --force --json \
+	    > $(OUT)/exp2-trial-$$t.json || exit $$?; \
+	done
+	$(BIN)/vtr report --map $(OUT)/exp2-map --out $(OUT)/exp2-report --force
+	$(BIN)/vtr teach --sim $(EXP2) --map $(OUT)/exp2-no-ilc-map --force
+	$(BIN)/vtr repeat --sim $(EXP2) --map $(OUT)/exp2-no-ilc-map --trial 1 --speed 1.0 --force; \
+	  test $$? -eq 3  # leaves the corridor: interventions, a degraded finish
+
+test: $(STAMP)
+	$(BIN)/python -m pytest
+
+bench: $(STAMP)
+	$(BIN)/python bench/bench.py
+
+lint: $(STAMP)
+	$(BIN)/ruff check vtr_cli tests bench
+
+clean:
+	rm -rf $(OUT) .pytest_cache .ruff_cache

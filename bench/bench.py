@@ -1,0 +1,100 @@
+"""Benchmarks of vtr (``make bench``): figures printed, nothing asserted.
+
+- simulated closed-loop control steps per second (experiment 1 and 2 scenarios),
+- teach (operator drive + vertex cutting) steps per second,
+- ILC memory update time (per-vertex errors + eq. 2 + eq. 3 ramp) for 250, 2,500 and 25,000
+  vertices, to show it grows linearly,
+- nearest-vertex search cost per call for maps of 250 to 250,000 vertices (constant).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from vtr_cli.control.ilc import learn, vertex_errors
+from vtr_cli.geometry import NearestVertexTracker
+from vtr_cli.sim.drive import drive_repeat, drive_teach
+from vtr_cli.sim.scenario import IlcParams, load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def best_of(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def bench_sim() -> None:
+    print("closed-loop simulation (truth + noise localization, 5 plant sub-steps per step)")
+    for name in ("exp1-side-slope.toml", "exp2-valley-speed.toml"):
+        sc = load_scenario(ROOT / "sample_data" / name)
+        t0 = time.perf_counter()
+        taught = drive_teach(sc)
+        teach_s = time.perf_counter() - t0
+        v = taught.vertices
+        ff = np.zeros(len(v))
+        runs = []
+        for trial in (1, 2, 3):
+            t0 = time.perf_counter()
+            run = drive_repeat(sc, v, trial, sc.speed_for_trial(1), ff, sc.controller, sc.ilc)
+            runs.append((len(run.steps), time.perf_counter() - t0))
+        steps, secs = max(runs, key=lambda r: r[0] / r[1])
+        rate = sc.robot.control_rate_hz
+        print(f"  {sc.name:24s} repeat {steps / secs:8.0f} steps/s ({steps / secs / rate:5.0f}x "
+              f"real time at {rate:g} Hz); teach {taught.steps / teach_s:8.0f} steps/s, "
+              f"{len(v)} vertices")
+
+
+def bench_ilc() -> None:
+    print("ILC update (per-vertex errors from the step table + eq. 2 + eq. 3 ramp)")
+    params = IlcParams()
+    rng = np.random.default_rng(0)
+    base = None
+    for n in (250, 2_500, 25_000):
+        steps = 6 * n  # about 6 control steps per 0.2 m vertex at 0.35 m/s and 10 Hz
+        step_vertex = np.sort(rng.integers(0, n, steps))
+        e_l = rng.normal(0, 0.05, steps)
+        e_h = rng.normal(0, 0.03, steps)
+        omega = rng.normal(0, 0.05, n)
+
+        def update(sv=step_vertex, el=e_l, eh=e_h, om=omega, n=n) -> None:
+            learn(om, vertex_errors(sv, el, n), vertex_errors(sv, eh, n), params)
+
+        secs = best_of(update, 7 if n < 25_000 else 5)
+        base = base or secs / n
+        print(f"  {n:7d} vertices: {secs * 1e3:8.3f} ms  ({secs / n * 1e9:6.0f} ns/vertex, "
+              f"{secs / n / base:4.1f}x the per-vertex cost at 250)")
+
+
+def bench_nearest() -> None:
+    print("nearest-vertex windowed search, per call (robot moving 0.035 m per call)")
+    for n in (250, 25_000, 250_000):
+        s = np.arange(n) * 0.2
+        tracker = NearestVertexTracker(s, 0.1 * np.sin(s / 5.0))
+        xs = np.arange(0.0, min(s[-1], 2000.0), 0.035)
+        calls = xs.size
+        t0 = time.perf_counter()
+        for x in xs:
+            tracker.update(x, 0.05)
+        secs = time.perf_counter() - t0
+        print(f"  {n:7d} vertices: {secs / calls * 1e6:6.2f} us/call")
+
+
+def main() -> int:
+    print(f"vtr benchmarks (python {sys.version.split()[0]}, numpy {np.__version__})")
+    bench_sim()
+    bench_ilc()
+    bench_nearest()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
