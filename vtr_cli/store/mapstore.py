@@ -20,7 +20,7 @@ import pandas as pd
 from vtr_cli.errors import MapFormatError, OutputExistsError
 from vtr_cli.geometry import heading_rate_per_m, yaw_from_quat
 from vtr_cli.store.atomic import atomic_write_text, staged_dir
-from vtr_cli.store.table import read_table, write_table
+from vtr_cli.store.table import read_json, read_table, write_table
 
 MAP_FORMAT = "vtr-map"
 MAP_VERSION = 1
@@ -167,24 +167,12 @@ def read_map_info(path: Path) -> MapInfo:
         raise MapFormatError(
             f"{path}: no such map folder; create it with `vtr teach ... --map {path}`"
         )
-    try:
-        doc = json.loads(f.read_text(encoding="utf-8"))
-    except FileNotFoundError:
+    if not f.is_file():
         raise MapFormatError(
             f"{path}: not a vtr map (no {MAP_FILE}); create one with `vtr teach ... --map {path}`"
-        ) from None
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise MapFormatError(f"{f}: damaged ({exc}); re-create the map with `vtr teach`") from None
-    if not isinstance(doc, dict) or doc.get("format") != MAP_FORMAT:
-        raise MapFormatError(f"{f}: not a vtr map file (format is not {MAP_FORMAT!r})")
-    version = doc.get("version")
-    if not isinstance(version, int) or version < 1:
-        raise MapFormatError(f"{f}: bad format version {version!r}")
-    if version > MAP_VERSION:
-        raise MapFormatError(
-            f"{f}: map format version {version} is newer than this vtr reads (up to "
-            f"{MAP_VERSION}); upgrade vtr"
         )
+    doc = read_json(f, MAP_FORMAT, MAP_VERSION, MapFormatError,
+                    "re-create the map with `vtr teach`")
     # keys this version does not know are ignored: later minor additions stay readable
     known = {k: doc[k] for k in MapInfo.__dataclass_fields__ if k in doc}
     try:

@@ -1,4 +1,6 @@
-"""Versioned CSV tables: one JSON header line naming the format, then plain CSV.
+"""Versioned documents: JSON files and CSV tables that name their format and version.
+
+A table is one JSON header line naming the format, then plain CSV.
 
 The first line is ``# {"format": NAME, "version": N, ...}``; the rest is a CSV with a header row
 that pandas (``comment`` off, ``skiprows=1``) or any spreadsheet reads. Floats are written with
@@ -35,31 +37,24 @@ def write_table(
     atomic_write_text(path, dump_table(format_name, version, meta, frame))
 
 
-def read_header(path: Path, format_name: str, max_version: int, error: type[VtrError]) -> dict:
-    """Read and check a table's header line; raise ``error`` naming the file when it is wrong."""
-    try:
-        with open(path, encoding="utf-8") as f:
-            first = f.readline()
-    except FileNotFoundError:
-        raise error(f"{path}: missing; the folder is incomplete (re-create it)") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise error(f"{path}: cannot read ({exc})") from None
-    return _check_header(path, first, format_name, max_version, error)
-
-
 def _check_header(path: Path, first: str, format_name: str, max_version: int,
                   error: type[VtrError]) -> dict:
     try:
         if not first.startswith("# "):
             raise ValueError
         meta = json.loads(first[2:])
-        if not isinstance(meta, dict):
-            raise ValueError
     except ValueError:
         raise error(f"{path}: not a {format_name} table (no format header line)") from None
-    if meta.get("format") != format_name:
-        raise error(f"{path}: holds {meta.get('format')!r}, expected {format_name!r}")
-    version = meta.get("version")
+    return check_format(path, meta, format_name, max_version, error)
+
+
+def check_format(path: Path, doc: Any, format_name: str, max_version: int,
+                 error: type[VtrError]) -> dict:
+    """Check a document's ``format`` name and ``version``; return it, or raise ``error``."""
+    if not isinstance(doc, dict) or doc.get("format") != format_name:
+        found = doc.get("format") if isinstance(doc, dict) else None
+        raise error(f"{path}: holds {found!r}, expected {format_name!r}")
+    version = doc.get("version")
     if not isinstance(version, int) or version < 1:
         raise error(f"{path}: bad format version {version!r}")
     if version > max_version:
@@ -67,7 +62,19 @@ def _check_header(path: Path, first: str, format_name: str, max_version: int,
             f"{path}: {format_name} version {version} is newer than this vtr reads "
             f"(up to {max_version}); upgrade vtr"
         )
-    return meta
+    return doc
+
+
+def read_json(path: Path, format_name: str, max_version: int, error: type[VtrError],
+              fix: str) -> dict:
+    """Read a versioned JSON document; ``fix`` says how to repair a missing or damaged one."""
+    try:
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise error(f"{path}: missing; {fix}") from None
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise error(f"{path}: damaged ({exc}); {fix}") from None
+    return check_format(path, doc, format_name, max_version, error)
 
 
 def read_table(

@@ -21,7 +21,7 @@ import pandas as pd
 from vtr_cli.errors import IlcMemoryError, MapFormatError, TrialError
 from vtr_cli.store.atomic import TMP_PREFIX, atomic_write_text, staged_dir
 from vtr_cli.store.mapstore import VtrMap
-from vtr_cli.store.table import read_table, write_table
+from vtr_cli.store.table import read_json, read_table, write_table
 
 SUMMARY_FORMAT = "vtr-trial"
 SUMMARY_VERSION = 1
@@ -138,17 +138,8 @@ def write_trial(
 def read_summary(vmap: VtrMap, trial: int) -> dict[str, Any]:
     """The summary of a stored trial, checked against the map's identity."""
     f = trial_dir(vmap, trial) / SUMMARY_FILE
-    try:
-        doc = json.loads(f.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise MapFormatError(f"{f}: missing; trial {trial} is incomplete") from None
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise MapFormatError(f"{f}: damaged ({exc}); re-run trial {trial} with --force") from None
-    if not isinstance(doc, dict) or doc.get("format") != SUMMARY_FORMAT:
-        raise MapFormatError(f"{f}: not a vtr trial summary")
-    if not isinstance(doc.get("version"), int) or doc["version"] > SUMMARY_VERSION:
-        raise MapFormatError(f"{f}: trial format version {doc.get('version')!r} is newer than "
-                             f"this vtr reads (up to {SUMMARY_VERSION}); upgrade vtr")
+    doc = read_json(f, SUMMARY_FORMAT, SUMMARY_VERSION, MapFormatError,
+                    f"re-run trial {trial} with --force")
     if doc.get("map_id") != vmap.info.map_id:
         raise MapFormatError(f"{f}: belongs to another map (map_id differs)")
     return doc
