@@ -17,8 +17,9 @@ import numpy as np
 
 from vtr_cli.control.ilc import learn, vertex_errors
 from vtr_cli.geometry import NearestVertexTracker
+from vtr_cli.params import IlcParams
 from vtr_cli.sim.drive import drive_repeat, drive_teach
-from vtr_cli.sim.scenario import IlcParams, load_scenario
+from vtr_cli.sim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 

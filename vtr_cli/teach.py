@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from vtr_cli.sim.drive import drive_teach
 from vtr_cli.sim.scenario import load_scenario
-from vtr_cli.store.mapstore import new_map_info, write_map
+from vtr_cli.store.lock import map_lock
+from vtr_cli.store.mapstore import is_map_dir, new_map_info, write_map
 
 
 @dataclass(frozen=True)
@@ -49,6 +51,9 @@ def teach(cfg: TeachConfig) -> TeachResult:
     }
     info = new_map_info(source, taught.vertices, scenario.teach.vertex_spacing_m,
                         scenario.teach.vertex_rotation_deg)
-    write_map(cfg.map_dir, info, taught.vertices, force=cfg.force)
+    # a map being replaced may be in use by a repeat: refuse while it is locked
+    replacing = cfg.force and is_map_dir(cfg.map_dir)
+    with map_lock(cfg.map_dir) if replacing else contextlib.nullcontext():
+        write_map(cfg.map_dir, info, taught.vertices, force=cfg.force)
     return TeachResult(str(cfg.map_dir), info.map_id, len(taught.vertices), info.length_m,
                        taught.duration_s, time.perf_counter() - t0)

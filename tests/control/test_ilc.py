@@ -10,7 +10,7 @@ from vtr_cli.control.ilc import (
     p_update,
     vertex_errors,
 )
-from vtr_cli.sim.scenario import IlcParams
+from vtr_cli.params import IlcParams
 
 
 def test_lookahead_window_and_its_end():

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from vtr_cli.sim.scenario import IlcParams
+from vtr_cli.params import IlcParams
 
 
 def vertex_errors(

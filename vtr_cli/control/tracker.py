@@ -14,7 +14,7 @@ import numpy as np
 from vtr_cli.control.feedback import feedback_yaw_rate
 from vtr_cli.control.ilc import initial_condition_weight
 from vtr_cli.geometry import NearestVertexTracker, planar_errors
-from vtr_cli.sim.scenario import ControllerParams, IlcParams
+from vtr_cli.params import ControllerParams, IlcParams
 from vtr_cli.store.mapstore import Vertices
 
 

@@ -14,9 +14,10 @@ import pandas as pd
 
 from vtr_cli.control.tracker import PathController
 from vtr_cli.geometry import NearestVertexTracker, wrap_angle
+from vtr_cli.params import ControllerParams, IlcParams
 from vtr_cli.sim.robot import Robot, RobotState
 from vtr_cli.sim.route import Route, build_route
-from vtr_cli.sim.scenario import ControllerParams, IlcParams, Scenario
+from vtr_cli.sim.scenario import Scenario
 from vtr_cli.sim.terrain import Terrain
 from vtr_cli.store.mapstore import Vertices
 

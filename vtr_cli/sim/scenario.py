@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from vtr_cli.errors import ScenarioError
+from vtr_cli.params import ControllerParams, IlcParams, TeachParams
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -55,36 +56,6 @@ class Zone:
     speed_gain: float = 1.0
     width_m: float = 3.0
     ramp_m: float = 0.5
-
-
-@dataclass(frozen=True)
-class ControllerParams:
-    """Feedback-linearized path tracker (paper eq. 1): gains in 1/s^2 and 1/s."""
-
-    gamma1: float = 0.3
-    gamma2: float = 1.0
-    curvature_ff: bool = True
-
-
-@dataclass(frozen=True)
-class IlcParams:
-    """P-type spatial ILC (paper eqs. 2 and 3)."""
-
-    gamma_u: float = 1.0
-    gamma_l: float = 0.6
-    gamma_h: float = 1.0
-    lookahead: int = 5
-    k_ic: int = 30
-    max_ff_dps: float = 45.0
-    ic_learning_ramp: bool = True
-
-
-@dataclass(frozen=True)
-class TeachParams:
-    """When the teach pass makes a new vertex."""
-
-    vertex_spacing_m: float = 0.2
-    vertex_rotation_deg: float = 3.5
 
 
 @dataclass(frozen=True)

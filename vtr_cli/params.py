@@ -1,0 +1,35 @@
+"""Tuning parameters shared by the simulator, the controller and the stores (with defaults)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """Feedback-linearized path tracker (paper eq. 1): gains in 1/s^2 and 1/s."""
+
+    gamma1: float = 0.3
+    gamma2: float = 1.0
+    curvature_ff: bool = True
+
+
+@dataclass(frozen=True)
+class IlcParams:
+    """P-type spatial ILC (paper eqs. 2 and 3)."""
+
+    gamma_u: float = 1.0
+    gamma_l: float = 0.6
+    gamma_h: float = 1.0
+    lookahead: int = 5
+    k_ic: int = 30
+    max_ff_dps: float = 45.0
+    ic_learning_ramp: bool = True
+
+
+@dataclass(frozen=True)
+class TeachParams:
+    """When the teach pass makes a new vertex."""
+
+    vertex_spacing_m: float = 0.2
+    vertex_rotation_deg: float = 3.5
