@@ -1,0 +1,109 @@
+"""Decoding sensor_msgs Image and CompressedImage payloads to 8-bit grayscale for vision.
+
+Encodings: mono8, mono16, 8/16-bit rgb, bgr, rgba, bgra, bayer_{rggb,bggr,gbrg,grbg}{8,16}, and
+CompressedImage jpeg/png. 16-bit images are reduced to 8 bits by a fixed shift (4 bits when the
+frame's values fit in 12 bits, else 8), so brightness stays comparable across frames.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from vtr_cli.errors import LogError
+
+# cv_bridge's mapping: OpenCV names a Bayer pattern by its second row's first two pixels
+_BAYER = {
+    "rggb": cv2.COLOR_BayerBG2GRAY,
+    "bggr": cv2.COLOR_BayerRG2GRAY,
+    "gbrg": cv2.COLOR_BayerGR2GRAY,
+    "grbg": cv2.COLOR_BayerGB2GRAY,
+}
+_COLOR = {
+    "rgb8": (3, cv2.COLOR_RGB2GRAY), "bgr8": (3, cv2.COLOR_BGR2GRAY),
+    "rgba8": (4, cv2.COLOR_RGBA2GRAY), "bgra8": (4, cv2.COLOR_BGRA2GRAY),
+    "rgb16": (3, cv2.COLOR_RGB2GRAY), "bgr16": (3, cv2.COLOR_BGR2GRAY),
+    "rgba16": (4, cv2.COLOR_RGBA2GRAY), "bgra16": (4, cv2.COLOR_BGRA2GRAY),
+}
+ENCODINGS = ("mono8", "mono16", "8UC1", "16UC1", *_COLOR,
+             *(f"bayer_{p}{b}" for p in _BAYER for b in (8, 16)))
+
+
+def _to8(img: np.ndarray) -> np.ndarray:
+    if img.dtype == np.uint8:
+        return img
+    shift = 4 if int(img.max(initial=0)) < 4096 else 8
+    return (img >> shift).astype(np.uint8)
+
+
+def decode_raw(width: int, height: int, encoding: str, step: int, data: bytes,
+               is_bigendian: bool, where: str) -> np.ndarray:
+    """A sensor_msgs/Image payload as an 8-bit grayscale array (height x width)."""
+    if width <= 0 or height <= 0:
+        raise LogError(f"{where}: image of zero size ({width}x{height}); the driver sent no pixels")
+    enc = encoding.lower()
+    if enc in ("mono8", "8uc1"):
+        channels, depth = 1, 1
+    elif enc in ("mono16", "16uc1"):
+        channels, depth = 1, 2
+    elif enc in _COLOR:
+        channels, depth = _COLOR[enc][0], 2 if enc.endswith("16") else 1
+    elif enc.startswith("bayer_") and enc[6:10] in _BAYER and enc[10:] in ("8", "16"):
+        channels, depth = 1, 2 if enc.endswith("16") else 1
+    else:
+        raise LogError(f"{where}: unknown image encoding {encoding!r}; supported: "
+                       f"{', '.join(ENCODINGS)}")
+    row = width * channels * depth
+    if step < row or len(data) < step * (height - 1) + row:
+        raise LogError(f"{where}: image data too short for {width}x{height} {encoding} "
+                       f"(step {step}, {len(data)} bytes)")
+    buf = np.frombuffer(data, dtype=np.uint8, count=step * (height - 1) + row)
+    rows = np.lib.stride_tricks.as_strided(buf, shape=(height, row), strides=(step, 1))
+    if depth == 2:
+        dt = np.dtype(">u2" if is_bigendian else "<u2")
+        pix = np.ascontiguousarray(rows).view(dt).astype(np.uint16)
+    else:
+        pix = rows
+    img = pix.reshape(height, width, channels) if channels > 1 else pix.reshape(height, width)
+    if enc in _COLOR:
+        return _to8(cv2.cvtColor(np.ascontiguousarray(img), _COLOR[enc][1]))
+    if enc.startswith("bayer_"):
+        return cv2.cvtColor(np.ascontiguousarray(_to8(img)), _BAYER[enc[6:10]])
+    return np.ascontiguousarray(_to8(img))
+
+
+def decode_compressed(fmt: str, data: bytes, where: str) -> np.ndarray:
+    """A sensor_msgs/CompressedImage payload (jpeg or png) as 8-bit grayscale."""
+    if not data:
+        raise LogError(f"{where}: compressed image is empty")
+    img = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise LogError(f"{where}: cannot decode compressed image (format {fmt!r})")
+    if img.ndim == 3:
+        img = cv2.cvtColor(img, cv2.COLOR_BGRA2GRAY if img.shape[2] == 4 else cv2.COLOR_BGR2GRAY)
+    return _to8(img)
+
+
+def decode_image_message(msg, schema_name: str, where: str) -> np.ndarray:
+    """A decoded Image or CompressedImage message as 8-bit grayscale."""
+    if schema_name.endswith("CompressedImage"):
+        return decode_compressed(msg.format, bytes(msg.data), where)
+    return decode_raw(int(msg.width), int(msg.height), msg.encoding, int(msg.step),
+                      bytes(msg.data), bool(msg.is_bigendian), where)
+
+
+def encode_mono8(img: np.ndarray) -> dict:
+    """Fields of a mono8 sensor_msgs/Image (without header) for an 8-bit array."""
+    h, w = img.shape
+    return {"height": h, "width": w, "encoding": "mono8", "is_bigendian": 0, "step": w,
+            "data": np.ascontiguousarray(img, dtype=np.uint8).tobytes()}
+
+
+def encode_compressed(img: np.ndarray, fmt: str) -> dict:
+    """Fields of a sensor_msgs/CompressedImage (without header): ``fmt`` is png or jpeg."""
+    ext = {"png": ".png", "jpeg": ".jpg", "jpg": ".jpg"}[fmt]
+    params = [cv2.IMWRITE_JPEG_QUALITY, 95] if ext == ".jpg" else [cv2.IMWRITE_PNG_COMPRESSION, 3]
+    ok, buf = cv2.imencode(ext, img, params)
+    if not ok:  # pragma: no cover - OpenCV fails only without codecs
+        raise LogError(f"cannot encode image as {fmt}")
+    return {"format": "jpeg" if ext == ".jpg" else "png", "data": buf.tobytes()}

@@ -1,0 +1,212 @@
+"""Finding the stereo pair in a log, its calibration, and streaming time-paired rectified frames.
+
+Detected layouts (left/right swapped by name): ``.../left|right/image_raw``, ``image_rect``,
+``image_rect_color`` (ZED), RealSense ``.../infra1|infra2/image_rect_raw``, T265
+``fisheye1|fisheye2``, EuRoC ``/cam0|cam1/image_raw``, each also as ``<image>/compressed``.
+Rectified topics are preferred to raw ones, uncompressed to compressed.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import deque
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from vtr_cli.errors import CalibrationError, LogError
+from vtr_cli.logs.calib import Rectifier, StereoCalibration, from_camera_infos, load_calibration
+from vtr_cli.logs.images import decode_image_message
+from vtr_cli.logs.messages import CAMERA_INFO, COMPRESSED_IMAGE, IMAGE, stamp_ns
+from vtr_cli.logs.reader import Log
+
+log = logging.getLogger(__name__)
+
+IMAGE_TYPES = (IMAGE, COMPRESSED_IMAGE)
+_SWAPS = (("left", "right"), ("infra1", "infra2"), ("fisheye1", "fisheye2"), ("cam0", "cam1"))
+DEFAULT_PAIR_TOLERANCE_NS = 10_000_000
+
+
+@dataclass(frozen=True)
+class StereoTopics:
+    """The chosen left/right image topics and their CameraInfo topics (None: not in the log)."""
+
+    left: str
+    right: str
+    left_info: str | None
+    right_info: str | None
+    image_type: str
+
+    @property
+    def rectified(self) -> bool:
+        return "rect" in self.left.split("/")[-1] or "rect" in self.left.split("/")[-2:][0]
+
+
+def camera_info_topic(image_topic: str) -> str:
+    """The CameraInfo topic of ``/ns/image_raw[/compressed]`` -> ``/ns/camera_info``."""
+    parts = image_topic.rstrip("/").split("/")
+    if parts[-1] == "compressed":
+        parts = parts[:-1]
+    return "/".join(parts[:-1]) + "/camera_info"
+
+
+def _partner(topic: str) -> str | None:
+    parts = topic.split("/")
+    for i, p in enumerate(parts):
+        for a, b in _SWAPS:
+            if p == a:
+                return "/".join(parts[:i] + [b] + parts[i + 1:])
+    return None
+
+
+def detect_stereo(log_: Log, left: str | None = None, right: str | None = None,
+                  left_info: str | None = None, right_info: str | None = None) -> StereoTopics:
+    """Choose the stereo pair (or check the user's choice) and find its CameraInfo topics."""
+    topics = {t.name: t for t in log_.topics()}
+    images = {n: t for n, t in topics.items() if t.type in IMAGE_TYPES}
+    there = ", ".join(f"{n} ({t.type})" for n, t in sorted(topics.items())) or "none"
+    if left or right:
+        for name, opt in ((left, "--left"), (right, "--right")):
+            if not name:
+                raise LogError(f"{log_.path}: give both --left and --right")
+            if name not in topics:
+                raise LogError(f"{log_.path}: no topic {name} ({opt}); topics there: {there}")
+            if name not in images:
+                raise LogError(f"{log_.path}: {name} is {topics[name].type}, not an image topic")
+        pair = (left, right)
+    else:
+        pairs = [(n, _partner(n)) for n in images if _partner(n) in images]
+        if not pairs:
+            raise LogError(f"{log_.path}: no stereo image pair found; topics there: {there}; "
+                           "choose with --left/--right")
+
+        def rank(p: tuple[str, str]) -> tuple:
+            return ("rect" not in p[0], images[p[0]].type == COMPRESSED_IMAGE, p[0])
+
+        pair = min(pairs, key=rank)
+    if images[pair[0]].type != images[pair[1]].type:
+        raise LogError(f"{log_.path}: {pair[0]} and {pair[1]} differ in type")
+    infos = []
+    for img, given in zip(pair, (left_info, right_info), strict=True):
+        name = given or camera_info_topic(img)
+        if given and topics.get(given) is None:
+            raise LogError(f"{log_.path}: no topic {given}; topics there: {there}")
+        infos.append(name if name in topics and topics[name].type == CAMERA_INFO else None)
+    return StereoTopics(pair[0], pair[1], infos[0], infos[1], images[pair[0]].type)
+
+
+def _first_image_size(log_: Log, topics: StereoTopics) -> tuple[int, int, str]:
+    for m in log_.messages([topics.left]):
+        img = decode_image_message(m.msg, m.type, f"{log_.path}: {topics.left}")
+        enc = m.msg.format if m.type == COMPRESSED_IMAGE else m.msg.encoding
+        return img.shape[1], img.shape[0], enc
+    raise LogError(f"{log_.path}: {topics.left} has no messages")
+
+
+def resolve_calibration(log_: Log, topics: StereoTopics, calib: list[Path] | None = None,
+                        baseline_m: float | None = None) -> StereoCalibration:
+    """The pair's calibration: ``--calib`` files, else the log's CameraInfo; ``--baseline`` wins."""
+    width, height, _ = _first_image_size(log_, topics)
+    if calib:
+        cal = load_calibration(list(calib), width, height, baseline_m)
+    else:
+        if topics.left_info is None or topics.right_info is None:
+            missing = camera_info_topic(topics.left) if topics.left_info is None \
+                else camera_info_topic(topics.right)
+            raise CalibrationError(
+                f"{log_.path}: no CameraInfo for {topics.left} / {topics.right} (looked for "
+                f"{missing}); give the calibration with --calib FILE")
+        first: dict[str, object] = {}
+        for m in log_.messages([topics.left_info, topics.right_info]):
+            first.setdefault(m.topic, m.msg)
+            if len(first) == 2:
+                break
+        if len(first) < 2:
+            raise CalibrationError(f"{log_.path}: CameraInfo topics hold no messages; "
+                                   "give the calibration with --calib FILE")
+        cal = from_camera_infos(first[topics.left_info], first[topics.right_info],
+                                topics.left_info, topics.right_info, topics.rectified,
+                                baseline_m)
+    if (cal.width, cal.height) not in ((width, height), (0, 0)):
+        raise CalibrationError(f"{cal.source}: calibration is for {cal.width}x{cal.height}, the "
+                               f"images of {topics.left} are {width}x{height}")
+    return cal
+
+
+@dataclass
+class PairStats:
+    """How pairing went: pairs made and frames left without a partner."""
+
+    pairs: int = 0
+    unpaired_left: int = 0
+    unpaired_right: int = 0
+
+
+@dataclass(frozen=True)
+class StereoFrame:
+    """A rectified grayscale stereo pair and its (left) header stamp in ns."""
+
+    stamp_ns: int
+    left: np.ndarray
+    right: np.ndarray
+
+
+@dataclass
+class StereoStream:
+    """Streams time-paired, decoded, rectified stereo frames of a log.
+
+    Left and right are paired by header stamp within ``tolerance_ns``; a frame whose partner
+    never comes is counted in :attr:`stats`, never paired with another one.
+    """
+
+    log: Log
+    topics: StereoTopics
+    calibration: StereoCalibration
+    tolerance_ns: int = DEFAULT_PAIR_TOLERANCE_NS
+    stats: PairStats = field(default_factory=PairStats)
+
+    def __iter__(self) -> Iterator[StereoFrame]:
+        rectify = Rectifier(self.calibration)
+        queues: dict[str, deque] = {self.topics.left: deque(), self.topics.right: deque()}
+        other = {self.topics.left: self.topics.right, self.topics.right: self.topics.left}
+        for m in self.log.messages([self.topics.left, self.topics.right]):
+            t = stamp_ns(m.msg.header)
+            mine, theirs = queues[m.topic], queues[other[m.topic]]
+            # drop partner frames too old to ever pair with this or a later frame
+            while theirs and theirs[0][0] < t - self.tolerance_ns:
+                theirs.popleft()
+                self._count_unpaired(other[m.topic])
+            if theirs and abs(theirs[0][0] - t) <= self.tolerance_ns:
+                t2, msg2 = theirs.popleft()
+                lm, rm = ((m.msg, msg2) if m.topic == self.topics.left else (msg2, m.msg))
+                yield self._frame(t if m.topic == self.topics.left else t2, lm, rm, rectify)
+            else:
+                mine.append((t, m.msg))
+        for topic, q in queues.items():
+            for _ in q:
+                self._count_unpaired(topic)
+
+    def _count_unpaired(self, topic: str) -> None:
+        if topic == self.topics.left:
+            self.stats.unpaired_left += 1
+        else:
+            self.stats.unpaired_right += 1
+
+    def _frame(self, t: int, lm, rm, rectify: Rectifier) -> StereoFrame:
+        where = f"{self.log.path}: {self.topics.left} @ {t} ns"
+        left = decode_image_message(lm, self.topics.image_type, where)
+        right = decode_image_message(rm, self.topics.image_type, where.replace(
+            self.topics.left, self.topics.right))
+        if left.shape != right.shape:
+            (lh, lw), (rh, rw) = left.shape, right.shape
+            raise LogError(f"{where}: left and right images differ in size "
+                           f"({lw}x{lh} vs {rw}x{rh})")
+        if (left.shape[1], left.shape[0]) != (self.calibration.width, self.calibration.height) \
+                and self.calibration.width:
+            raise LogError(f"{where}: image size {left.shape[1]}x{left.shape[0]} differs from the "
+                           f"calibration's {self.calibration.width}x{self.calibration.height}")
+        self.stats.pairs += 1
+        lr, rr = rectify(left, right)
+        return StereoFrame(t, lr, rr)
