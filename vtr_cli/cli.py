@@ -125,3 +125,76 @@ def report(map_dir: Path, out_dir: Path, fmt: str, force: bool, as_json: bool) -
     for f in result.files:
         click.echo(f"wrote {f}", err=True)
     sys.exit(EXIT_OK)
+
+
+def _stereo_options(f: Callable) -> Callable:
+    """The options that choose a log's stereo pair and its calibration."""
+    opts = [
+        click.option("--left", help="Left image topic (default: detected)."),
+        click.option("--right", help="Right image topic (default: detected)."),
+        click.option("--left-info", help="Left CameraInfo topic (default: beside the image)."),
+        click.option("--right-info", help="Right CameraInfo topic (default: beside the image)."),
+        click.option("--calib", multiple=True, type=_existing_file,
+                     help="Calibration instead of CameraInfo: a KITTI calib.txt, or twice (left, "
+                          "right) a ROS camera_info YAML or EuRoC sensor.yaml."),
+        click.option("--baseline", type=float, default=None,
+                     help="Stereo baseline [m], overriding the calibration's."),
+    ]
+    for opt in reversed(opts):
+        f = opt(f)
+    return f
+
+
+def _stereo(left, right, left_info, right_info, calib, baseline):
+    from vtr_cli.info import StereoOptions
+
+    return StereoOptions(left, right, left_info, right_info, tuple(calib), baseline)
+
+
+@main.command()
+@click.argument("log", type=click.Path(exists=True, path_type=Path))
+@_stereo_options
+@click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
+def info(log: Path, left, right, left_info, right_info, calib, baseline, as_json: bool) -> None:
+    """Show a log's topics and the stereo pair and calibration vtr would use."""
+    from vtr_cli.info import InfoConfig
+    from vtr_cli.info import info as run
+
+    result = _call(run, InfoConfig(log, _stereo(left, right, left_info, right_info, calib,
+                                                baseline)))
+    if as_json:
+        _finish(result, True)
+    click.echo(f"log: {result.log}  ({result.duration_s:.2f} s"
+               f"{'' if result.indexed else ', no index: truncated?'})")
+    for t in result.topics:
+        click.echo(f"  {t['topic']:45s} {t['type']:32s} {t['count']:7d}")
+    s = result.stereo
+    click.echo(f"stereo: {s['left']} + {s['right']} ({s['encoding']}, {s['width']}x{s['height']})")
+    click.echo(f"  fx {s['fx_px']:.2f} px, baseline {s['baseline_m']:.4f} m, from {s['source']}"
+               f"{', rectified by vtr' if s['rectify'] else ''}")
+    sys.exit(EXIT_OK)
+
+
+@main.group()
+def convert() -> None:
+    """Convert dataset folders to ROS 2 MCAP stereo logs."""
+
+
+def _convert_command(kind: str, title: str) -> None:
+    @convert.command(name=kind, help=f"Convert a {title} folder to an MCAP log.")
+    @click.argument("source", type=click.Path(exists=True, file_okay=False, path_type=Path))
+    @click.option("--out", type=click.Path(path_type=Path), required=True,
+                  help="LOG.mcap, or a folder (DIR/) for a rosbag2 folder with metadata.yaml.")
+    @click.option("--compressed", type=click.Choice(["png", "jpeg"]), default=None,
+                  help="Store CompressedImage instead of raw Image.")
+    @click.option("--force", is_flag=True, help="Overwrite an existing log.")
+    @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
+    def cmd(source: Path, out: Path, compressed: str | None, force: bool, as_json: bool) -> None:
+        from vtr_cli.convert import ConvertConfig
+        from vtr_cli.convert import convert as run
+
+        _finish(_call(run, ConvertConfig(kind, source, out, compressed, force)), as_json)
+
+
+_convert_command("kitti", "KITTI odometry (image_l/ image_r/ calib.txt [poses.txt])")
+_convert_command("euroc", "EuRoC (cam0/ cam1/ with data.csv and sensor.yaml)")

@@ -165,7 +165,8 @@ def _ros_yaml_camera(path: Path) -> CameraModel:
                        str(doc.get("distortion_model", "plumb_bob")))
 
 
-def _euroc_camera(path: Path) -> tuple[CameraModel, np.ndarray]:
+def euroc_camera(path: Path) -> tuple[CameraModel, np.ndarray]:
+    """One camera of an EuRoC ``sensor.yaml`` and its ``T_BS`` (camera pose in the body frame)."""
     doc = _yaml(path)
     try:
         fu, fv, cu, cv = (float(v) for v in doc["intrinsics"])
@@ -207,7 +208,7 @@ def load_calibration(files: list[Path], width: int = 0, height: int = 0,
         raise CalibrationError("--calib: give one KITTI calib.txt or two files (left, right)")
     first = _yaml(files[0])
     if "T_BS" in first:
-        (left, T_BS_l), (right, T_BS_r) = _euroc_camera(files[0]), _euroc_camera(files[1])
+        (left, T_BS_l), (right, T_BS_r) = euroc_camera(files[0]), euroc_camera(files[1])
         return rectify_pair(left, right, np.linalg.inv(T_BS_r) @ T_BS_l, f"{files[1]}",
                             baseline_m)
     left, right = _ros_yaml_camera(files[0]), _ros_yaml_camera(files[1])

@@ -94,7 +94,10 @@ def detect_stereo(log_: Log, left: str | None = None, right: str | None = None,
         if given and topics.get(given) is None:
             raise LogError(f"{log_.path}: no topic {given}; topics there: {there}")
         infos.append(name if name in topics and topics[name].type == CAMERA_INFO else None)
-    return StereoTopics(pair[0], pair[1], infos[0], infos[1], images[pair[0]].type)
+    chosen = StereoTopics(pair[0], pair[1], infos[0], infos[1], images[pair[0]].type)
+    log.info("stereo pair: %s + %s (CameraInfo: %s, %s)", chosen.left, chosen.right,
+             chosen.left_info or "none", chosen.right_info or "none")
+    return chosen
 
 
 def _first_image_size(log_: Log, topics: StereoTopics) -> tuple[int, int, str]:

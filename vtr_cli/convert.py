@@ -1,0 +1,168 @@
+"""``vtr convert kitti|euroc``: dataset folders to ROS 2 MCAP stereo logs.
+
+- KITTI odometry (``image_l/`` + ``image_r/`` or ``image_0/`` + ``image_1/``, ``calib.txt``,
+  optional ``times.txt`` and ``poses.txt``): rectified images on ``/stereo/{left,right}/image_rect``
+  with CameraInfo from the projection matrices, ground truth on ``/ground_truth/pose``.
+- EuRoC (``cam0/``, ``cam1/`` with ``data.csv`` and ``sensor.yaml``, optionally below ``mav0/``):
+  raw images on ``/cam0/image_raw`` and ``/cam1/image_raw`` with CameraInfo holding K, D and the
+  stereo rectification R, P, so readers rectify them; ``/tf_static`` from ``T_BS``.
+
+Ground-truth poses are of ``base_link`` in ``world`` (REP 103 axes). For KITTI ``base_link`` is at
+the left camera with x along its optical axis; for EuRoC it is the body frame.
+"""
+
+from __future__ import annotations
+
+import csv
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from vtr_cli.errors import LogError
+from vtr_cli.geometry import quat_from_matrix
+from vtr_cli.logs.calib import euroc_camera, load_calibration
+from vtr_cli.logs.writer import LogWriter, camera_info_fields
+
+# base_link (x forward, y left, z up) from camera optical (z forward, x right, y down)
+R_BASE_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+KITTI_RATE_HZ = 10.0
+STAMP_ORIGIN_NS = 1_000_000_000
+
+
+@dataclass(frozen=True)
+class ConvertConfig:
+    """What to convert: ``kind`` is ``kitti`` or ``euroc``."""
+
+    kind: str
+    source: Path
+    out: Path
+    compressed: str | None = None
+    force: bool = False
+
+
+@dataclass(frozen=True)
+class ConvertResult:
+    log: str
+    pairs: int
+    ground_truth_poses: int
+    baseline_m: float
+    wall_time_s: float
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _images(folder: Path) -> list[Path]:
+    return sorted(p for p in folder.iterdir() if p.suffix.lower() in (".png", ".jpg", ".pgm"))
+
+
+def _read_gray(path: Path) -> np.ndarray:
+    img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    if img is None:
+        raise LogError(f"{path}: cannot read image")
+    return img
+
+
+def _pose_fields(T: np.ndarray) -> tuple[tuple, tuple]:
+    return tuple(T[:3, 3]), quat_from_matrix(T[:3, :3])
+
+
+def convert_kitti(cfg: ConvertConfig) -> ConvertResult:
+    t0 = time.perf_counter()
+    src = Path(cfg.source)
+    pairs = [(src / a, src / b) for a, b in (("image_l", "image_r"), ("image_0", "image_1"))
+             if (src / a).is_dir() and (src / b).is_dir()]
+    if not pairs:
+        raise LogError(f"{src}: no KITTI stereo folders (image_l/image_r or image_0/image_1)")
+    left_dir, right_dir = pairs[0]
+    lefts, rights = _images(left_dir), _images(right_dir)
+    if [p.name for p in lefts] != [p.name for p in rights] or not lefts:
+        raise LogError(f"{src}: {left_dir.name}/ and {right_dir.name}/ hold different frames")
+    h, w = _read_gray(lefts[0]).shape
+    cal = load_calibration([src / "calib.txt"], w, h)
+    times_file = src / "times.txt"
+    if times_file.is_file():
+        stamps = [STAMP_ORIGIN_NS + round(float(x) * 1e9)
+                  for x in times_file.read_text().split()]
+    else:
+        stamps = [STAMP_ORIGIN_NS + round(i * 1e9 / KITTI_RATE_HZ) for i in range(len(lefts))]
+    poses = []
+    if (src / "poses.txt").is_file():
+        rows = np.loadtxt(src / "poses.txt", ndmin=2)
+        for r in rows:
+            T_cam0_cam = np.vstack([r.reshape(3, 4), [0, 0, 0, 1]])
+            C = np.eye(4)
+            C[:3, :3] = R_BASE_OPTICAL
+            poses.append(C @ T_cam0_cam @ np.linalg.inv(C))
+    info_l = camera_info_fields(w, h, cal.fx_px, cal.fy_px, cal.cx_px, cal.cy_px)
+    info_r = camera_info_fields(w, h, cal.fx_px, cal.fy_px, cal.cx_px, cal.cy_px,
+                                -cal.fx_px * cal.baseline_m)
+    q_opt = quat_from_matrix(R_BASE_OPTICAL)
+    with LogWriter(cfg.out, force=cfg.force) as out:
+        out.tf_static(stamps[0], [
+            ("base_link", "stereo_left_optical", (0.0, 0.0, 0.0), q_opt),
+            ("base_link", "stereo_right_optical", (0.0, -cal.baseline_m, 0.0), q_opt)])
+        for i, (lp, rp) in enumerate(zip(lefts, rights, strict=True)):
+            t = stamps[i]
+            for side, path, info in (("left", lp, info_l), ("right", rp, info_r)):
+                frame = f"stereo_{side}_optical"
+                out.camera_info(f"/stereo/{side}/camera_info", t, frame, info)
+                out.image(f"/stereo/{side}/image_rect", t, frame, _read_gray(path),
+                          cfg.compressed)
+            if i < len(poses):
+                out.pose("/ground_truth/pose", t, "world", *_pose_fields(poses[i]))
+        path = out.close()
+    return ConvertResult(str(path), len(lefts), min(len(poses), len(lefts)), cal.baseline_m,
+                         time.perf_counter() - t0)
+
+
+def _euroc_list(cam_dir: Path) -> dict[int, Path]:
+    f = cam_dir / "data.csv"
+    try:
+        with open(f, newline="") as fh:
+            rows = [r for r in csv.reader(fh) if r and not r[0].startswith("#")]
+        return {int(r[0]): cam_dir / "data" / r[1].strip() for r in rows}
+    except (OSError, ValueError, IndexError):
+        raise LogError(f"{f}: not an EuRoC data.csv (timestamp [ns], filename)") from None
+
+
+def convert_euroc(cfg: ConvertConfig) -> ConvertResult:
+    t0 = time.perf_counter()
+    src = Path(cfg.source)
+    root = src / "mav0" if (src / "mav0" / "cam0").is_dir() else src
+    cams = [root / "cam0", root / "cam1"]
+    if not all(c.is_dir() for c in cams):
+        raise LogError(f"{src}: no EuRoC cam0/ and cam1/ folders")
+    cal = load_calibration([c / "sensor.yaml" for c in cams])
+    lists = [_euroc_list(c) for c in cams]
+    stamps = sorted(set(lists[0]) & set(lists[1]))
+    if not stamps:
+        raise LogError(f"{src}: cam0 and cam1 share no timestamps")
+    T_BS = [euroc_camera(c / "sensor.yaml")[1] for c in cams]
+    infos = []
+    for cam in (cal.left, cal.right):
+        info = camera_info_fields(cal.width, cal.height, 0, 0, 0, 0)
+        info |= {"d": [float(v) for v in cam.D] + [0.0] * (5 - cam.D.size),
+                 "k": [float(v) for v in cam.K.ravel()], "r": [float(v) for v in cam.R.ravel()],
+                 "p": [float(v) for v in cam.P.ravel()]}
+        infos.append(info)
+    with LogWriter(cfg.out, force=cfg.force) as out:
+        out.tf_static(stamps[0], [("base_link", f"cam{i}", *_pose_fields(T)) for i, T in
+                                  enumerate(T_BS)])
+        for t in stamps:
+            for i in (0, 1):
+                out.camera_info(f"/cam{i}/camera_info", t, f"cam{i}", infos[i])
+                out.image(f"/cam{i}/image_raw", t, f"cam{i}", _read_gray(lists[i][t]),
+                          cfg.compressed)
+        path = out.close()
+    return ConvertResult(str(path), len(stamps), 0, cal.baseline_m, time.perf_counter() - t0)
+
+
+def convert(cfg: ConvertConfig) -> ConvertResult:
+    """Convert a dataset folder to a log."""
+    if not Path(cfg.source).is_dir():
+        raise LogError(f"{cfg.source}: no such dataset folder")
+    return {"kitti": convert_kitti, "euroc": convert_euroc}[cfg.kind](cfg)

@@ -1,0 +1,57 @@
+"""``vtr info LOG``: what a log holds and which stereo pair and calibration vtr would use."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from vtr_cli.logs.messages import COMPRESSED_IMAGE
+from vtr_cli.logs.reader import Log
+from vtr_cli.logs.stereo import detect_stereo, resolve_calibration
+
+
+@dataclass(frozen=True)
+class StereoOptions:
+    """How to choose the stereo pair and its calibration (the --left ... --baseline options)."""
+
+    left: str | None = None
+    right: str | None = None
+    left_info: str | None = None
+    right_info: str | None = None
+    calib: tuple[Path, ...] = ()
+    baseline_m: float | None = None
+
+
+@dataclass(frozen=True)
+class InfoConfig:
+    log: Path
+    stereo: StereoOptions = field(default_factory=StereoOptions)
+
+
+@dataclass(frozen=True)
+class InfoResult:
+    log: str
+    indexed: bool
+    duration_s: float
+    topics: list[dict]
+    stereo: dict
+
+    def to_dict(self) -> dict:
+        return {"log": self.log, "indexed": self.indexed, "duration_s": self.duration_s,
+                "topics": self.topics, "stereo": self.stereo}
+
+
+def info(cfg: InfoConfig) -> InfoResult:
+    """Topics, types, counts, duration, the detected stereo pair and its calibration."""
+    log = Log(cfg.log)
+    o = cfg.stereo
+    topics = detect_stereo(log, o.left, o.right, o.left_info, o.right_info)
+    cal = resolve_calibration(log, topics, list(o.calib) or None, o.baseline_m)
+    first = next(iter(log.messages([topics.left])))
+    encoding = first.msg.format if topics.image_type == COMPRESSED_IMAGE else first.msg.encoding
+    stereo = {"left": topics.left, "right": topics.right, "left_info": topics.left_info,
+              "right_info": topics.right_info, "type": topics.image_type, "encoding": encoding,
+              **cal.to_dict()}
+    return InfoResult(str(log.path), log.indexed, log.duration_ns() / 1e9,
+                      [{"topic": t.name, "type": t.type, "count": t.count} for t in log.topics()],
+                      stereo)

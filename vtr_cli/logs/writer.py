@@ -1,0 +1,170 @@
+"""Writing ROS 2 logs in MCAP: a ``.mcap`` file, or a rosbag2 folder (metadata.yaml + .mcap).
+
+The log is written to a temporary file and renamed into place when closed, so an interrupted
+recording never leaves a half-written log under the final name.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import yaml
+from mcap_ros2.writer import Writer
+
+from vtr_cli.errors import OutputExistsError
+from vtr_cli.logs import messages as m
+from vtr_cli.logs.images import encode_compressed, encode_mono8
+from vtr_cli.store.atomic import FILE_MODE, TMP_PREFIX, atomic_write_text
+
+
+def _quat_dict(q) -> dict:
+    x, y, z, w = (float(v) for v in q)
+    return {"x": x, "y": y, "z": z, "w": w}
+
+
+def _vec(v) -> dict:
+    x, y, z = (float(c) for c in v)
+    return {"x": x, "y": y, "z": z}
+
+
+def camera_info_fields(width: int, height: int, fx: float, fy: float, cx: float, cy: float,
+                       tx: float = 0.0) -> dict:
+    """CameraInfo fields (no header) of a rectified pinhole camera; ``tx = -fx * baseline``
+    for the right camera."""
+    return {
+        "height": height, "width": width, "distortion_model": "plumb_bob", "d": [0.0] * 5,
+        "k": [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
+        "r": [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        "p": [fx, 0.0, cx, tx, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+        "binning_x": 0, "binning_y": 0,
+        "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0, "do_rectify": False},
+    }
+
+
+class LogWriter:
+    """Writes typed ROS 2 messages to a new log; use as a context manager."""
+
+    def __init__(self, out: Path, force: bool = False):
+        out = Path(out)
+        self.folder = out if (str(out).endswith(os.sep) or out.suffix != ".mcap") else None
+        self.final = (out / f"{out.name}.mcap") if self.folder else out
+        target = self.folder or self.final
+        if target.exists() and not force:
+            raise OutputExistsError(f"{target}: exists; pass --force to overwrite it")
+        self.final.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=TMP_PREFIX, suffix=".mcap", dir=self.final.parent)
+        self._tmp = Path(tmp)
+        self._file = os.fdopen(fd, "wb")
+        self._writer = Writer(self._file)
+        self._schemas = {name: self._writer.register_msgdef(name, text)
+                         for name, text in m.MSGDEFS.items()}
+        self._counts: Counter[tuple[str, str]] = Counter()
+        self._t0: int | None = None
+        self._t1 = 0
+        self._result: Path | None = None
+
+    def write(self, topic: str, type_name: str, stamp_ns: int, fields: dict) -> None:
+        """Write one message (fields as a dict) with log time ``stamp_ns``."""
+        self._writer.write_message(topic, self._schemas[type_name], fields, log_time=stamp_ns,
+                                   publish_time=stamp_ns)
+        self._counts[(topic, type_name)] += 1
+        self._t0 = stamp_ns if self._t0 is None else min(self._t0, stamp_ns)
+        self._t1 = max(self._t1, stamp_ns)
+
+    def image(self, topic: str, stamp_ns: int, frame_id: str, img: np.ndarray,
+              compressed: str | None = None) -> None:
+        """A mono8 Image on ``topic``, or a CompressedImage on ``topic/compressed``."""
+        if compressed:
+            fields = encode_compressed(img, compressed)
+            self.write(f"{topic}/compressed", m.COMPRESSED_IMAGE, stamp_ns,
+                       {"header": m.header(stamp_ns, frame_id), **fields})
+        else:
+            self.write(topic, m.IMAGE, stamp_ns,
+                       {"header": m.header(stamp_ns, frame_id), **encode_mono8(img)})
+
+    def camera_info(self, topic: str, stamp_ns: int, frame_id: str, fields: dict) -> None:
+        self.write(topic, m.CAMERA_INFO, stamp_ns, {"header": m.header(stamp_ns, frame_id),
+                                                    **fields})
+
+    def pose(self, topic: str, stamp_ns: int, frame_id: str, xyz, quat_xyzw) -> None:
+        self.write(topic, m.POSE_STAMPED, stamp_ns, {
+            "header": m.header(stamp_ns, frame_id),
+            "pose": {"position": _vec(xyz), "orientation": _quat_dict(quat_xyzw)}})
+
+    def odometry(self, topic: str, stamp_ns: int, frame_id: str, child: str, xyz, quat_xyzw,
+                 linear, angular) -> None:
+        cov = [0.0] * 36
+        self.write(topic, m.ODOMETRY, stamp_ns, {
+            "header": m.header(stamp_ns, frame_id), "child_frame_id": child,
+            "pose": {"pose": {"position": _vec(xyz), "orientation": _quat_dict(quat_xyzw)},
+                     "covariance": cov},
+            "twist": {"twist": {"linear": _vec(linear), "angular": _vec(angular)},
+                      "covariance": cov}})
+
+    def twist(self, topic: str, stamp_ns: int, linear, angular) -> None:
+        self.write(topic, m.TWIST, stamp_ns, {"linear": _vec(linear), "angular": _vec(angular)})
+
+    def tf_static(self, stamp_ns: int, transforms: list[tuple[str, str, tuple, tuple]]) -> None:
+        """``/tf_static``: (parent, child, translation xyz, rotation xyzw) for each transform."""
+        self.write("/tf_static", m.TF_MESSAGE, stamp_ns, {"transforms": [
+            {"header": m.header(stamp_ns, parent), "child_frame_id": child,
+             "transform": {"translation": _vec(t), "rotation": _quat_dict(q)}}
+            for parent, child, t, q in transforms]})
+
+    def close(self) -> Path:
+        """Finish the file, move it into place (and write metadata.yaml); return the log path."""
+        if self._result is not None:
+            return self._result
+        self._writer.finish()  # closes the file
+        fd = os.open(self._tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.chmod(self._tmp, FILE_MODE)
+        if self.folder:
+            self.folder.mkdir(parents=True, exist_ok=True)
+        os.replace(self._tmp, self.final)
+        if self.folder:
+            atomic_write_text(self.folder / "metadata.yaml", self._metadata())
+        self._result = self.folder or self.final
+        return self._result
+
+    def abort(self) -> None:
+        with contextlib.suppress(OSError):
+            self._file.close()
+        with contextlib.suppress(FileNotFoundError):
+            self._tmp.unlink()
+
+    def _metadata(self) -> str:
+        t0 = self._t0 or 0
+        duration = {"nanoseconds": self._t1 - t0}
+        start = {"nanoseconds_since_epoch": t0}
+        total = sum(self._counts.values())
+        info = {"rosbag2_bagfile_information": {
+            "version": 5, "storage_identifier": "mcap", "duration": dict(duration),
+            "starting_time": dict(start), "message_count": total,
+            "topics_with_message_count": [
+                {"topic_metadata": {"name": t, "type": ty, "serialization_format": "cdr",
+                                    "offered_qos_profiles": ""}, "message_count": n}
+                for (t, ty), n in sorted(self._counts.items())],
+            "compression_format": "", "compression_mode": "",
+            "relative_file_paths": [self.final.name],
+            "files": [{"path": self.final.name, "starting_time": start, "duration": duration,
+                       "message_count": total}],
+        }}
+        return yaml.safe_dump(info, sort_keys=False)
+
+    def __enter__(self) -> LogWriter:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
