@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from vtr_cli.errors import ScenarioError
 from vtr_cli.params import ControllerParams, IlcParams, TeachParams
 
@@ -58,6 +60,58 @@ class Zone:
     ramp_m: float = 0.5
 
 
+# base_link (x forward, y left, z up) -> camera optical (z forward, x right, y down)
+R_OPTICAL_BASE = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
+
+
+@dataclass(frozen=True)
+class CameraParams:
+    """``[camera]``: a rectified stereo pair on the robot."""
+
+    width: int = 640
+    height: int = 480
+    fx_px: float = 400.0
+    baseline_m: float = 0.24
+    height_m: float = 0.8
+    forward_m: float = 0.3
+    pitch_deg: float = 12.0
+    rate_hz: float = 10.0
+    exposure_jitter: float = 0.1
+    noise_dn: float = 2.0
+
+    @property
+    def K(self) -> np.ndarray:
+        return np.array([[self.fx_px, 0.0, (self.width - 1) / 2.0],
+                         [0.0, self.fx_px, (self.height - 1) / 2.0], [0.0, 0.0, 1.0]])
+
+    def R_optical_base(self) -> np.ndarray:
+        """Rotation base_link -> optical of both cameras (pitched down by ``pitch_deg``)."""
+        p = math.radians(self.pitch_deg)
+        pitch = np.array([[math.cos(p), 0.0, math.sin(p)], [0.0, 1.0, 0.0],
+                          [-math.sin(p), 0.0, math.cos(p)]])  # about base y: + tilts x down
+        return R_OPTICAL_BASE @ pitch.T
+
+    def camera_in_base(self, side: str) -> np.ndarray:
+        """Position of the left or right camera's optical centre in base_link (m)."""
+        y = self.baseline_m / 2.0 if side == "left" else -self.baseline_m / 2.0
+        return np.array([self.forward_m, y, self.height_m])
+
+
+@dataclass(frozen=True)
+class WorldParams:
+    """``[world]``: the deterministic scenery."""
+
+    seed: int = 7
+    texture_contrast: float = 1.0
+    rocks_per_100m2: float = 3.0
+    rock_band_m: tuple[float, float] = (2.5, 12.0)
+    walls: bool = True
+    wall_offset_m: float = 9.0
+    wall_height_m: float = 3.0
+    ground_res_m: float = 0.02
+    ground_range_m: float = 18.0
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A parsed, validated scenario file."""
@@ -76,6 +130,8 @@ class Scenario:
     controller: ControllerParams = field(default_factory=ControllerParams)
     ilc: IlcParams = field(default_factory=IlcParams)
     teach: TeachParams = field(default_factory=TeachParams)
+    camera: CameraParams = field(default_factory=CameraParams)
+    world: WorldParams = field(default_factory=WorldParams)
     source: str = "<memory>"
     sha256: str = ""
 
@@ -289,6 +345,39 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
             "vertex_rotation_deg", TeachParams.vertex_rotation_deg, positive=True
         ),
     )
+    cam = top.sub("camera", required=False)
+    camera = CameraParams(
+        width=cam.integer("width", CameraParams.width, minimum=16),
+        height=cam.integer("height", CameraParams.height, minimum=16),
+        fx_px=cam.number("fx_px", CameraParams.fx_px, positive=True),
+        baseline_m=cam.number("baseline_m", CameraParams.baseline_m, positive=True, maximum=2.0),
+        height_m=cam.number("height_m", CameraParams.height_m, positive=True, maximum=5.0),
+        forward_m=cam.number("forward_m", CameraParams.forward_m),
+        pitch_deg=cam.number("pitch_deg", CameraParams.pitch_deg, minimum=-30.0, maximum=60.0),
+        rate_hz=cam.number("rate_hz", CameraParams.rate_hz, positive=True, maximum=100.0),
+        exposure_jitter=cam.number("exposure_jitter", CameraParams.exposure_jitter, minimum=0.0,
+                                   maximum=0.5),
+        noise_dn=cam.number("noise_dn", CameraParams.noise_dn, minimum=0.0, maximum=50.0),
+    )
+    wo = top.sub("world", required=False)
+    band = (wo.number("rock_min_offset_m", WorldParams.rock_band_m[0], minimum=0.0),
+            wo.number("rock_max_offset_m", WorldParams.rock_band_m[1], positive=True))
+    if band[1] <= band[0]:
+        raise wo.fail("rock_max_offset_m", "must be greater than rock_min_offset_m")
+    world = WorldParams(
+        seed=wo.integer("seed", WorldParams.seed, minimum=0),
+        texture_contrast=wo.number("texture_contrast", WorldParams.texture_contrast,
+                                   positive=True, maximum=3.0),
+        rocks_per_100m2=wo.number("rocks_per_100m2", WorldParams.rocks_per_100m2, minimum=0.0,
+                                  maximum=50.0),
+        rock_band_m=band,
+        walls=wo.boolean("walls", WorldParams.walls),
+        wall_offset_m=wo.number("wall_offset_m", WorldParams.wall_offset_m, positive=True),
+        wall_height_m=wo.number("wall_height_m", WorldParams.wall_height_m, positive=True),
+        ground_res_m=wo.number("ground_res_m", WorldParams.ground_res_m, minimum=0.005,
+                               maximum=0.2),
+        ground_range_m=wo.number("ground_range_m", WorldParams.ground_range_m, positive=True),
+    )
     return Scenario(
         name=top.string("name"),
         seed=top.integer("seed", minimum=0),
@@ -304,6 +393,8 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
         controller=controller,
         ilc=ilc,
         teach=teach,
+        camera=camera,
+        world=world,
         source=source,
         sha256=hashlib.sha256(text.encode()).hexdigest(),
     )

@@ -1,0 +1,253 @@
+"""The simulator's stereo camera: a deterministic textured world rendered from the robot's pose.
+
+The world (``[world]`` in the scenario) has three layers, all bound to world coordinates so a
+feature seen on the teach pass looks the same from an offset repeat pose:
+
+- a flat ground (z = 0) with a multi-scale texture and pebbles, drawn by one homography of a
+  texture map up to ``ground_range_m``;
+- boxes (rocks and boulders) scattered beside the route, and optional valley walls: planar faces
+  with their own textures, back-faces culled, drawn far to near, each warped only into its
+  projected bounding box;
+- a far background panorama (hills and sky) at infinity, indexed by azimuth and elevation.
+
+Per pass the image can get an exposure gain and offset and sensor noise (``[camera]``), so a
+repeat is never pixel-identical to the teach pass. The pair is rectified by construction: two
+pinhole cameras with identical intrinsics and orientation, ``baseline_m`` apart along the
+robot's y axis.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from vtr_cli.sim.route import Route
+from vtr_cli.sim.scenario import CameraParams, WorldParams
+
+
+@dataclass(frozen=True)
+class _Face:
+    corners: np.ndarray  # 4x3 world points, counter-clockwise seen from outside
+    normal: np.ndarray
+    texture: int
+
+
+def _noise_texture(rng: np.random.Generator, h: int, w: int, contrast: float,
+                   octaves: tuple[int, ...] = (4, 16, 64)) -> np.ndarray:
+    """Multi-octave value noise with blobs: plenty of corners at several scales."""
+    img = np.zeros((h, w), np.float32)
+    amp = 1.0
+    for cells in octaves:
+        small = rng.random((max(2, h * cells // max(h, w)), max(2, cells))).astype(np.float32)
+        img += amp * cv2.resize(small, (w, h), interpolation=cv2.INTER_CUBIC)
+        amp *= 0.6
+    img = (img - img.min()) / max(float(np.ptp(img)), 1e-6)
+    out = (60 + 120 * img).astype(np.float32)
+    n_blobs = h * w // 150
+    ys, xs = rng.integers(0, h, n_blobs), rng.integers(0, w, n_blobs)
+    rs = rng.integers(1, 5, n_blobs)
+    vs = rng.uniform(10.0, 245.0, n_blobs)
+    for y, x, r, v in zip(ys, xs, rs, vs, strict=True):
+        cv2.circle(out, (int(x), int(y)), int(r), float(v), -1, lineType=cv2.LINE_AA)
+    out = 128 + contrast * (out - 128)
+    return np.clip(cv2.GaussianBlur(out, (3, 3), 0.8), 0, 255).astype(np.uint8)
+
+
+class World:
+    """The scenery around a route, generated once from ``WorldParams.seed``."""
+
+    def __init__(self, route: Route, params: WorldParams):
+        self.params = params
+        rng = np.random.default_rng([params.seed, 1])
+        margin = params.ground_range_m + 2.0
+        self.x0 = float(route.x_m.min() - margin)
+        self.y0 = float(route.y_m.min() - margin)
+        res = params.ground_res_m
+        w = int(math.ceil((route.x_m.max() + margin - self.x0) / res))
+        h = int(math.ceil((route.y_m.max() + margin - self.y0) / res))
+        self.ground = _noise_texture(rng, h, w, params.texture_contrast,
+                                     octaves=(max(4, w // 200), max(8, w // 40), max(16, w // 10),
+                                              max(32, w // 4)))
+        self.textures = [_noise_texture(rng, 192, 192, params.texture_contrast)
+                         for _ in range(12)]
+        self.panorama = self._panorama(rng)
+        self.faces = self._faces(route, rng)
+
+    def _panorama(self, rng: np.random.Generator) -> np.ndarray:
+        """2048 columns = 360 deg of azimuth, 512 rows = +-45 deg of elevation."""
+        w, h = 2048, 512
+        pano = np.zeros((h, w), np.float32)
+        rows = np.arange(h, dtype=np.float32)[:, None]
+        sky = 200 - 40 * (rows / h)
+        ridge = np.zeros(w, np.float32)
+        for k, a in ((3, 40.0), (7, 25.0), (17, 12.0), (41, 6.0)):
+            phase = rng.uniform(0, 2 * np.pi)
+            ridge += a * np.sin(np.linspace(0, 2 * np.pi * k, w, endpoint=False) + phase)
+        horizon = h // 2 - 20 - ridge  # hills rise up to about 10 deg above the horizon
+        hills = _noise_texture(rng, h, w, 1.0, octaves=(8, 48, 256)).astype(np.float32) * 0.6
+        pano = np.where(rows < horizon[None, :], sky, hills)
+        return np.clip(pano, 0, 255).astype(np.uint8)
+
+    def _faces(self, route: Route, rng: np.random.Generator) -> list[_Face]:
+        p = self.params
+        faces: list[_Face] = []
+        lo, hi = p.rock_band_m
+        area = route.length_m * 2 * (hi - lo)
+        n = rng.poisson(p.rocks_per_100m2 * area / 100.0)
+        for _ in range(n):
+            i = rng.integers(0, route.x_m.size)
+            side = rng.choice([-1.0, 1.0])
+            off = side * rng.uniform(lo, hi)
+            yaw = route.yaw_rad[i]
+            cx = route.x_m[i] - off * math.sin(yaw)
+            cy = route.y_m[i] + off * math.cos(yaw)
+            size = rng.uniform(0.3, 1.6)
+            faces += _box(cx, cy, rng.uniform(0, np.pi), size * rng.uniform(0.6, 1.4),
+                          size * rng.uniform(0.6, 1.4), size * rng.uniform(0.4, 1.1),
+                          int(rng.integers(0, len(self.textures))))
+        if p.walls:  # a face every 2 m along the route, wall_offset_m to either side
+            stride = max(1, round(2.0 / float(route.distance_m[1] - route.distance_m[0])))
+            idx = sorted({*range(0, route.x_m.size, stride), route.x_m.size - 1})
+            for side in (-1.0, 1.0):
+                off = side * p.wall_offset_m
+                pts = [(route.x_m[i] - off * math.sin(route.yaw_rad[i]),
+                        route.y_m[i] + off * math.cos(route.yaw_rad[i])) for i in idx]
+                for j in range(len(pts) - 1):
+                    (ax, ay), (bx, by) = pts[j], pts[j + 1]
+                    if side < 0:
+                        (ax, ay), (bx, by) = (bx, by), (ax, ay)
+                    corners = np.array([[ax, ay, 0.0], [bx, by, 0.0], [bx, by, p.wall_height_m],
+                                        [ax, ay, p.wall_height_m]])
+                    faces.append(_Face(corners, _normal(corners), (j * 5) % len(self.textures)))
+        return faces
+
+
+def _normal(c: np.ndarray) -> np.ndarray:
+    n = np.cross(c[1] - c[0], c[3] - c[0])
+    return n / np.linalg.norm(n)
+
+
+def _box(cx: float, cy: float, yaw: float, lx: float, ly: float, hz: float,
+         tex: int) -> list[_Face]:
+    c, s = math.cos(yaw), math.sin(yaw)
+    pts = [(cx + c * dx - s * dy, cy + s * dx + c * dy)
+           for dx, dy in ((lx / 2, ly / 2), (-lx / 2, ly / 2), (-lx / 2, -ly / 2),
+                          (lx / 2, -ly / 2))]
+    faces = []
+    for k in range(4):  # vertical faces, outward normals
+        (ax, ay), (bx, by) = pts[(k + 1) % 4], pts[k]
+        corners = np.array([[ax, ay, 0.0], [bx, by, 0.0], [bx, by, hz], [ax, ay, hz]])
+        faces.append(_Face(corners, _normal(corners), tex))
+    top = np.array([[x, y, hz] for x, y in pts])
+    faces.append(_Face(top, _normal(top), (tex + 1) % 12))
+    return faces
+
+
+class StereoCamera:
+    """Renders rectified stereo pairs of a :class:`World` from robot poses."""
+
+    def __init__(self, world: World, params: CameraParams):
+        self.world = world
+        self.params = params
+        self.K = params.K
+        self.R_ob = params.R_optical_base()
+        w, h = params.width, params.height
+        u, v = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+        rays = np.stack([u, v, np.ones_like(u)], -1) @ np.linalg.inv(self.K).T.astype(np.float32)
+        rb = rays @ self.R_ob.astype(np.float32)  # each pixel's ray in base_link (row vectors)
+        horizontal = np.hypot(rb[..., 0], rb[..., 1])
+        # the robot only yaws, so a pixel's elevation, and whether its ray meets the ground
+        # within range, never change; its azimuth shifts by the yaw
+        pano_h, pano_w = world.panorama.shape
+        self._pano_per_rad = pano_w / (2 * math.pi)
+        self._pano_x0 = (-np.arctan2(rb[..., 1], rb[..., 0]) * self._pano_per_rad).astype(
+            np.float32)
+        self._pano_y = (pano_h / 2 - np.arctan2(rb[..., 2], horizontal) * pano_h / (math.pi / 2)
+                        ).astype(np.float32)
+        height = params.height_m
+        self._ground_mask = rb[..., 2] < -height / world.params.ground_range_m * horizontal
+
+    def pose_matrices(self, x_m: float, y_m: float, yaw_rad: float, side: str
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """Rotation world -> optical and the camera centre in the world."""
+        c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+        R_wb = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        centre = np.array([x_m, y_m, 0.0]) + R_wb @ self.params.camera_in_base(side)
+        return self.R_ob @ R_wb.T, centre
+
+    def render(self, x_m: float, y_m: float, yaw_rad: float, side: str) -> np.ndarray:
+        """One noiseless 8-bit image of the camera ``side`` at robot pose (x, y, yaw)."""
+        p = self.params
+        world = self.world
+        R_cw, C = self.pose_matrices(x_m, y_m, yaw_rad, side)
+        # background at infinity: the panorama column shifts with the yaw (wrapping around)
+        shift = (-yaw_rad * self._pano_per_rad) % world.panorama.shape[1]
+        img = cv2.remap(world.panorama, self._pano_x0 + np.float32(shift), self._pano_y,
+                        cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+        # ground: homography from texture pixels to image, where the ray hits z=0 in range
+        t = -R_cw @ C
+        H_world = self.K @ np.column_stack([R_cw[:, 0], R_cw[:, 1], t])
+        A = np.array([[world.params.ground_res_m, 0, world.x0],
+                      [0, world.params.ground_res_m, world.y0], [0, 0, 1.0]])
+        ground = cv2.warpPerspective(world.ground, H_world @ A, (p.width, p.height),
+                                     flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        np.copyto(img, ground, where=self._ground_mask)
+        self._draw_faces(img, R_cw, C)
+        return img
+
+    def _draw_faces(self, img: np.ndarray, R_cw: np.ndarray, C: np.ndarray) -> None:
+        p = self.params
+        rng_max = self.world.params.ground_range_m + 6.0
+        todo = []
+        for f in self.world.faces:
+            centre = f.corners.mean(0)
+            d = centre - C
+            dist = float(np.linalg.norm(d))
+            if dist > rng_max or float(f.normal @ d) >= 0:  # too far, or facing away
+                continue
+            cam = (f.corners - C) @ R_cw.T
+            if np.any(cam[:, 2] < 0.2):  # partly behind the camera: skip (near clip)
+                continue
+            uv = cam[:, :2] / cam[:, 2:3] * self.K[0, 0] + self.K[:2, 2]
+            x0, y0 = np.floor(uv.min(0)).astype(int)
+            x1, y1 = np.ceil(uv.max(0)).astype(int)
+            if x1 < 0 or y1 < 0 or x0 >= p.width or y0 >= p.height:
+                continue
+            todo.append((dist, f, uv, (max(x0, 0), max(y0, 0), min(x1, p.width - 1),
+                                       min(y1, p.height - 1))))
+        todo.sort(key=lambda e: -e[0])
+        for _, f, uv, (x0, y0, x1, y1) in todo:
+            tex = self.world.textures[f.texture]
+            th, tw = tex.shape
+            side = np.linalg.norm(f.corners[1] - f.corners[0])
+            up = np.linalg.norm(f.corners[3] - f.corners[0])
+            # texture repeats every 1.5 m of face, so its scale is the same on every face
+            sx, sy = side / 1.5 * tw, up / 1.5 * th
+            src = np.float32([[0, sy], [sx, sy], [sx, 0], [0, 0]])
+            dst = np.float32(uv - [x0, y0])
+            H = cv2.getPerspectiveTransform(src, dst)
+            size = (x1 - x0 + 1, y1 - y0 + 1)
+            patch = cv2.warpPerspective(tex, H, size, flags=cv2.INTER_LINEAR,
+                                        borderMode=cv2.BORDER_WRAP)
+            mask = np.zeros((size[1], size[0]), np.uint8)
+            cv2.fillConvexPoly(mask, np.round(dst).astype(np.int32), 1)
+            roi = img[y0:y1 + 1, x0:x1 + 1]
+            np.copyto(roi, patch, where=mask.astype(bool))
+
+    def render_pair(self, x_m: float, y_m: float, yaw_rad: float,
+                    rng: np.random.Generator | None = None, gain: float = 1.0,
+                    offset: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """Left and right images; with ``rng`` the pass's exposure and sensor noise are added."""
+        pair = [self.render(x_m, y_m, yaw_rad, s) for s in ("left", "right")]
+        if rng is None and gain == 1.0 and offset == 0.0:
+            return pair[0], pair[1]
+        out = []
+        for img in pair:
+            f = img.astype(np.float32) * gain + offset
+            if rng is not None and self.params.noise_dn > 0:
+                f += rng.standard_normal(img.shape, dtype=np.float32) * self.params.noise_dn
+            out.append(np.clip(f, 0, 255).astype(np.uint8))
+        return out[0], out[1]
