@@ -7,7 +7,7 @@ OUT    := demo_out
 EXP1   := sample_data/exp1-side-slope.toml
 EXP2   := sample_data/exp2-valley-speed.toml
 
-.PHONY: demo demo-exp2 test bench lint clean
+.PHONY: demo demo-exp2 samples test bench lint clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -34,6 +34,13 @@ demo-exp2: $(STAMP)
 	$(BIN)/vtr teach --sim $(EXP2) --map $(OUT)/exp2-no-ilc-map --force
 	$(BIN)/vtr repeat --sim $(EXP2) --map $(OUT)/exp2-no-ilc-map --trial 1 --speed 1.0 --force; \
 	  test $$? -eq 3  # leaves the corridor: interventions, a degraded finish
+
+# The sample stereo logs of experiment 1 (JPEG at 1 Hz, to keep them under 10 MB each).
+SAMPLE_REC := --compressed jpeg --jpeg-quality 60 --rate 1 --force
+samples: $(STAMP)
+	$(BIN)/vtr sim record $(EXP1) --pass teach --out sample_data/exp1-teach.mcap $(SAMPLE_REC)
+	$(BIN)/vtr sim record $(EXP1) --pass repeat --trial 1 --out sample_data/exp1-repeat.mcap \
+	  $(SAMPLE_REC)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

@@ -4,7 +4,8 @@
 - teach (operator drive + vertex cutting) steps per second,
 - ILC memory update time (per-vertex errors + eq. 2 + eq. 3 ramp) for 250, 2,500 and 25,000
   vertices, to show it grows linearly,
-- nearest-vertex search cost per call for maps of 250 to 250,000 vertices (constant).
+- nearest-vertex search cost per call for maps of 250 to 250,000 vertices (constant),
+- simulator stereo rendering (640x480 pair) and reading the sample teach log (pairs per second).
 """
 
 from __future__ import annotations
@@ -17,8 +18,12 @@ import numpy as np
 
 from vtr_cli.control.ilc import learn, vertex_errors
 from vtr_cli.geometry import NearestVertexTracker
+from vtr_cli.logs.reader import Log
+from vtr_cli.logs.stereo import StereoStream, detect_stereo, resolve_calibration
 from vtr_cli.params import IlcParams
+from vtr_cli.sim.camera import StereoCamera, World
 from vtr_cli.sim.drive import drive_repeat, drive_teach
+from vtr_cli.sim.route import build_route
 from vtr_cli.sim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -89,11 +94,47 @@ def bench_nearest() -> None:
         print(f"  {n:7d} vertices: {secs / calls * 1e6:6.2f} us/call")
 
 
+def bench_camera() -> None:
+    print("simulator stereo camera, 640x480 pair (ground, detail, boxes, walls, background)")
+    sc = load_scenario(ROOT / "sample_data" / "exp1-side-slope.toml")
+    route = build_route(sc.segments)
+    t0 = time.perf_counter()
+    cam = StereoCamera(World(route, sc.world), sc.camera)
+    world_s = time.perf_counter() - t0
+    rng = np.random.default_rng(0)
+    idx = range(0, route.x_m.size, 8)
+    times = []
+    for i in idx:
+        t0 = time.perf_counter()
+        cam.render_pair(route.x_m[i], route.y_m[i], route.yaw_rad[i], rng, 1.05, 2.0)
+        times.append(time.perf_counter() - t0)
+    times.sort()
+    print(f"  median {1e3 * times[len(times) // 2]:.1f} ms, 95th percentile "
+          f"{1e3 * times[int(0.95 * len(times))]:.1f} ms per pair over {len(times)} poses "
+          f"(world built once in {world_s:.2f} s)")
+
+
+def bench_log_read() -> None:
+    log_path = ROOT / "sample_data" / "exp1-teach.mcap"
+    if not log_path.exists():
+        print("log reading: sample_data/exp1-teach.mcap missing (make samples)")
+        return
+    log = Log(log_path)
+    topics = detect_stereo(log)
+    stream = StereoStream(log, topics, resolve_calibration(log, topics))
+    t0 = time.perf_counter()
+    n = sum(1 for _ in stream)
+    secs = time.perf_counter() - t0
+    print(f"log reading (sample teach log, JPEG, decode + pair): {n / secs:.0f} pairs/s")
+
+
 def main() -> int:
     print(f"vtr benchmarks (python {sys.version.split()[0]}, numpy {np.__version__})")
     bench_sim()
     bench_ilc()
     bench_nearest()
+    bench_camera()
+    bench_log_read()
     return 0
 
 

@@ -58,3 +58,13 @@ def small_map(tmp_path: Path, small_scenario: Path) -> Path:
     map_dir = tmp_path / "map"
     teach(TeachConfig(map_dir=map_dir, scenario_path=small_scenario))
     return map_dir
+
+SHARED = REPO.parent / "shared" / "data"
+
+
+def shared(name: str) -> Path:
+    """A folder of ../shared/data, or skip the test saying what is missing."""
+    path = SHARED / name
+    if not path.exists():
+        pytest.skip(f"{path} is absent: the real recordings live in ../shared/data")
+    return path

@@ -24,9 +24,11 @@ def vtr(*args, cwd=None) -> subprocess.CompletedProcess:
 def one_line_error(p: subprocess.CompletedProcess, code: int, *fragments: str) -> None:
     assert p.returncode == code, (p.returncode, p.stdout, p.stderr)
     lines = p.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in p.stderr, p.stderr
+    errors = [ln for ln in lines if ln.startswith("vtr: error: ")]
+    assert len(errors) == 1 and "Traceback" not in p.stderr, p.stderr
+    assert all(ln.startswith("vtr: ") for ln in lines), p.stderr  # the rest: log lines
     for f in fragments:
-        assert f in lines[0], lines[0]
+        assert f in errors[0], errors[0]
 
 
 @pytest.fixture

@@ -198,3 +198,33 @@ def _convert_command(kind: str, title: str) -> None:
 
 _convert_command("kitti", "KITTI odometry (image_l/ image_r/ calib.txt [poses.txt])")
 _convert_command("euroc", "EuRoC (cam0/ cam1/ with data.csv and sensor.yaml)")
+
+
+@main.group()
+def sim() -> None:
+    """The built-in simulator: record sensor logs of a scenario."""
+
+
+@sim.command(name="record")
+@click.argument("scenario", type=_existing_file)
+@click.option("--out", type=click.Path(path_type=Path), required=True,
+              help="LOG.mcap, or a folder (DIR/) for a rosbag2 folder with metadata.yaml.")
+@click.option("--pass", "pass_", type=click.Choice(["teach", "repeat"]), default="teach",
+              show_default=True, help="Drive as the teach operator or as the repeat controller.")
+@click.option("--trial", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Repeat pass: whose start offset, exposure and noise.")
+@click.option("--compressed", type=click.Choice(["png", "jpeg"]), default=None,
+              help="Store CompressedImage instead of raw mono8 Image.")
+@click.option("--rate", type=click.FloatRange(min=0.1, max=100.0), default=None,
+              help="Camera frame rate [Hz]; default: the scenario's [camera] rate_hz.")
+@click.option("--jpeg-quality", type=click.IntRange(10, 100), default=90, show_default=True)
+@click.option("--force", is_flag=True, help="Overwrite an existing log.")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
+def sim_record(scenario: Path, out: Path, pass_: str, trial: int, compressed: str | None,
+               rate: float | None, jpeg_quality: int, force: bool, as_json: bool) -> None:
+    """Drive SCENARIO and record a ROS 2 stereo log (MCAP)."""
+    from vtr_cli.record import RecordConfig
+    from vtr_cli.record import record as run
+
+    _finish(_call(run, RecordConfig(scenario, out, pass_, trial, compressed, force, rate,
+                                    jpeg_quality)), as_json)

@@ -99,10 +99,11 @@ def encode_mono8(img: np.ndarray) -> dict:
             "data": np.ascontiguousarray(img, dtype=np.uint8).tobytes()}
 
 
-def encode_compressed(img: np.ndarray, fmt: str) -> dict:
+def encode_compressed(img: np.ndarray, fmt: str, jpeg_quality: int = 90) -> dict:
     """Fields of a sensor_msgs/CompressedImage (without header): ``fmt`` is png or jpeg."""
     ext = {"png": ".png", "jpeg": ".jpg", "jpg": ".jpg"}[fmt]
-    params = [cv2.IMWRITE_JPEG_QUALITY, 95] if ext == ".jpg" else [cv2.IMWRITE_PNG_COMPRESSION, 3]
+    params = ([cv2.IMWRITE_JPEG_QUALITY, jpeg_quality] if ext == ".jpg"
+              else [cv2.IMWRITE_PNG_COMPRESSION, 3])
     ok, buf = cv2.imencode(ext, img, params)
     if not ok:  # pragma: no cover - OpenCV fails only without codecs
         raise LogError(f"cannot encode image as {fmt}")

@@ -49,7 +49,7 @@ def camera_info_fields(width: int, height: int, fx: float, fy: float, cx: float,
 class LogWriter:
     """Writes typed ROS 2 messages to a new log; use as a context manager."""
 
-    def __init__(self, out: Path, force: bool = False):
+    def __init__(self, out: Path, force: bool = False, jpeg_quality: int = 90):
         out = Path(out)
         self.folder = out if (str(out).endswith(os.sep) or out.suffix != ".mcap") else None
         self.final = (out / f"{out.name}.mcap") if self.folder else out
@@ -67,6 +67,7 @@ class LogWriter:
         self._t0: int | None = None
         self._t1 = 0
         self._result: Path | None = None
+        self.jpeg_quality = jpeg_quality
 
     def write(self, topic: str, type_name: str, stamp_ns: int, fields: dict) -> None:
         """Write one message (fields as a dict) with log time ``stamp_ns``."""
@@ -80,7 +81,7 @@ class LogWriter:
               compressed: str | None = None) -> None:
         """A mono8 Image on ``topic``, or a CompressedImage on ``topic/compressed``."""
         if compressed:
-            fields = encode_compressed(img, compressed)
+            fields = encode_compressed(img, compressed, self.jpeg_quality)
             self.write(f"{topic}/compressed", m.COMPRESSED_IMAGE, stamp_ns,
                        {"header": m.header(stamp_ns, frame_id), **fields})
         else:

@@ -36,13 +36,21 @@ class _Face:
 
 
 def _noise_texture(rng: np.random.Generator, h: int, w: int, contrast: float,
-                   octaves: tuple[int, ...] = (4, 16, 64)) -> np.ndarray:
-    """Multi-octave value noise with blobs: plenty of corners at several scales."""
+                   octaves: tuple[int, ...] = (4, 16, 64), periodic: bool = False) -> np.ndarray:
+    """Multi-octave value noise with blobs: plenty of corners at several scales.
+
+    ``periodic``: the texture tiles without seams (noise and blobs wrap around its edges).
+    """
     img = np.zeros((h, w), np.float32)
     amp = 1.0
     for cells in octaves:
         small = rng.random((max(2, h * cells // max(h, w)), max(2, cells))).astype(np.float32)
-        img += amp * cv2.resize(small, (w, h), interpolation=cv2.INTER_CUBIC)
+        if periodic:  # upsample the grid with its wrapped neighbours, keep the middle tile
+            big = cv2.resize(np.tile(small, (3, 3)), (3 * w, 3 * h),
+                             interpolation=cv2.INTER_CUBIC)
+            img += amp * big[h:2 * h, w:2 * w]
+        else:
+            img += amp * cv2.resize(small, (w, h), interpolation=cv2.INTER_CUBIC)
         amp *= 0.6
     img = (img - img.min()) / max(float(np.ptp(img)), 1e-6)
     out = (60 + 120 * img).astype(np.float32)
@@ -50,10 +58,18 @@ def _noise_texture(rng: np.random.Generator, h: int, w: int, contrast: float,
     ys, xs = rng.integers(0, h, n_blobs), rng.integers(0, w, n_blobs)
     rs = rng.integers(1, 5, n_blobs)
     vs = rng.uniform(10.0, 245.0, n_blobs)
+    shifts = [(dx, dy) for dx in (-w, 0, w) for dy in (-h, 0, h)] if periodic else [(0, 0)]
     for y, x, r, v in zip(ys, xs, rs, vs, strict=True):
-        cv2.circle(out, (int(x), int(y)), int(r), float(v), -1, lineType=cv2.LINE_AA)
+        for dx, dy in shifts:
+            cv2.circle(out, (int(x) + dx, int(y) + dy), int(r), float(v), -1,
+                       lineType=cv2.LINE_AA)
     out = 128 + contrast * (out - 128)
-    return np.clip(cv2.GaussianBlur(out, (3, 3), 0.8), 0, 255).astype(np.uint8)
+    padded = np.pad(out, 2, mode="wrap" if periodic else "reflect")
+    return np.clip(cv2.GaussianBlur(padded, (3, 3), 0.8)[2:-2, 2:-2], 0, 255).astype(np.uint8)
+
+
+DETAIL_TILE_M = 2.56  # the near-ground detail texture repeats every 2.56 m
+DETAIL_RANGE_M = 6.0  # and fades out by this distance, where it would only alias
 
 
 class World:
@@ -71,6 +87,9 @@ class World:
         self.ground = _noise_texture(rng, h, w, params.texture_contrast,
                                      octaves=(max(4, w // 200), max(8, w // 40), max(16, w // 10),
                                               max(32, w // 4)))
+        # fine grain for the near ground, tiled every DETAIL_TILE_M (world-bound like the rest)
+        self.detail = _noise_texture(rng, 512, 512, params.texture_contrast,
+                                     octaves=(8, 32, 128), periodic=True)
         self.textures = [_noise_texture(rng, 192, 192, params.texture_contrast)
                          for _ in range(12)]
         self.panorama = self._panorama(rng)
@@ -169,6 +188,14 @@ class StereoCamera:
                         ).astype(np.float32)
         height = params.height_m
         self._ground_mask = rb[..., 2] < -height / world.params.ground_range_m * horizontal
+        # distance along the ground of each pixel (yaw-invariant too): where detail is blended
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ground_dist = np.where(rb[..., 2] < 0, height * horizontal / -rb[..., 2], np.inf)
+        weight = np.clip((DETAIL_RANGE_M - ground_dist) / (DETAIL_RANGE_M / 2), 0.0, 1.0)
+        rows = np.flatnonzero(weight.max(axis=1) > 0)
+        self._detail_top = int(rows[0]) if rows.size else params.height
+        self._detail_w = (0.7 * weight[self._detail_top:]).astype(np.float32)
+        self._bank: np.ndarray | None = None
 
     def pose_matrices(self, x_m: float, y_m: float, yaw_rad: float, side: str
                       ) -> tuple[np.ndarray, np.ndarray]:
@@ -194,6 +221,17 @@ class StereoCamera:
                       [0, world.params.ground_res_m, world.y0], [0, 0, 1.0]])
         ground = cv2.warpPerspective(world.ground, H_world @ A, (p.width, p.height),
                                      flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        top = self._detail_top
+        if top < p.height:  # near-ground grain, warped only into the rows that show it
+            tile = world.detail.shape[0] / DETAIL_TILE_M
+            A_d = np.array([[1 / tile, 0, 0], [0, 1 / tile, 0], [0, 0, 1.0]])
+            shift = np.array([[1, 0, 0], [0, 1, -top], [0, 0, 1.0]])
+            detail = cv2.warpPerspective(world.detail, shift @ H_world @ A_d,
+                                         (p.width, p.height - top), flags=cv2.INTER_LINEAR,
+                                         borderMode=cv2.BORDER_WRAP)
+            near = ground[top:].astype(np.float32)
+            near += (detail.astype(np.float32) - 128.0) * self._detail_w
+            ground[top:] = np.clip(near, 0, 255).astype(np.uint8)
         np.copyto(img, ground, where=self._ground_mask)
         self._draw_faces(img, R_cw, C)
         return img
@@ -245,9 +283,22 @@ class StereoCamera:
         if rng is None and gain == 1.0 and offset == 0.0:
             return pair[0], pair[1]
         out = []
+        lut = np.clip(np.arange(256) * gain + offset, 0, 255).astype(np.uint8)
         for img in pair:
-            f = img.astype(np.float32) * gain + offset
+            f = cv2.LUT(img, lut)  # exposure of this pass
             if rng is not None and self.params.noise_dn > 0:
-                f += rng.standard_normal(img.shape, dtype=np.float32) * self.params.noise_dn
-            out.append(np.clip(f, 0, 255).astype(np.uint8))
+                # sensor noise: one of a bank of Gaussian frames, at a random row shift
+                bank = self._noise_bank(rng)
+                k = int(rng.integers(0, bank.shape[0]))
+                shift = int(rng.integers(0, img.shape[0]))
+                noise = np.roll(bank[k], shift, axis=0)
+                f = np.clip(f.astype(np.int16) + noise, 0, 255).astype(np.uint8)
+            out.append(f)
         return out[0], out[1]
+
+    def _noise_bank(self, rng: np.random.Generator) -> np.ndarray:
+        if self._bank is None:
+            shape = (4, self.params.height, self.params.width)
+            self._bank = np.round(rng.standard_normal(shape) * self.params.noise_dn).astype(
+                np.int16)
+        return self._bank

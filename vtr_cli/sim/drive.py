@@ -7,6 +7,7 @@ trial is reproducible from the scenario file and its number alone.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,6 +23,9 @@ from vtr_cli.sim.terrain import Terrain
 from vtr_cli.store.mapstore import Vertices
 
 STREAM_START, STREAM_LOCALIZATION = 1, 2
+
+# called after every control step with (time_s, true state, speed command, yaw-rate command)
+Observer = Callable[[float, RobotState, float, float], None]
 OPERATOR_LOOKAHEAD_S = 2.0  # the operator aims at the route point this many seconds ahead
 TIME_LIMIT_FACTOR = 3.0  # a trial taking 3x its nominal time (+30 s) is stopped as not finished
 
@@ -40,7 +44,7 @@ class TeachPass:
     steps: int
 
 
-def drive_teach(scenario: Scenario) -> TeachPass:
+def drive_teach(scenario: Scenario, observer: Observer | None = None) -> TeachPass:
     """An operator drives the designed route at the teach speed; vertices are cut as in VT&R.
 
     The operator steers by pure pursuit on the designed route (a point ``OPERATOR_LOOKAHEAD_S``
@@ -67,6 +71,8 @@ def drive_teach(scenario: Scenario) -> TeachPass:
     travelled = 0.0
     max_steps = int(TIME_LIMIT_FACTOR * route.length_m / v / dt) + 300
     k = 0
+    if observer:
+        observer(0.0, st, 0.0, 0.0)
     for k in range(1, max_steps + 1):
         i = near.update(st.x_m, st.y_m)
         dx_end = (st.x_m - route.x_m[last]) * math.cos(route.yaw_rad[last]) + (
@@ -80,6 +86,8 @@ def drive_teach(scenario: Scenario) -> TeachPass:
         omega = 2.0 * v * math.sin(alpha) / dist_t + route.curvature_per_m[i] * v
         x0, y0 = st.x_m, st.y_m
         st = robot.step(v, omega)
+        if observer:
+            observer(k * dt, st, v, omega)
         travelled += math.hypot(st.x_m - x0, st.y_m - y0)
         if (travelled - dist[-1] >= spacing
                 or abs(wrap_angle(st.yaw_rad - yaws[-1])) >= rotation):
@@ -121,6 +129,7 @@ def drive_repeat(
     omega_ff_radps: np.ndarray,
     controller: ControllerParams,
     ilc: IlcParams,
+    observer: Observer | None = None,
 ) -> RepeatRun:
     """Run trial ``trial`` closed loop at ``speed_mps`` with the given feedforward.
 
@@ -148,6 +157,8 @@ def drive_repeat(
     interventions = 0
     completed = False
     st = robot.state
+    if observer:
+        observer(0.0, st, 0.0, 0.0)
     for k in range(max_steps):
         i, lon, lat, head = ctl.errors(st.x_m, st.y_m, st.yaw_rad)
         if i == ctl.last_vertex and lon >= 0.0:
@@ -172,6 +183,8 @@ def drive_repeat(
             st.x_m, st.y_m, st.yaw_rad, lat, head,
         ))
         st = robot.step(speed_mps, c.omega_cmd_radps)
+        if observer:
+            observer((k + 1) * dt, st, speed_mps, c.omega_cmd_radps)
     steps = pd.DataFrame(rows, columns=[
         "step", "time_s", "vertex", "distance_m", "longitudinal_error_m", "lateral_error_m",
         "heading_error_rad", "speed_mps", "omega_fb_radps", "omega_ff_radps", "omega_cmd_radps",

@@ -1,0 +1,147 @@
+"""Reading logs: an MCAP built by mcap_ros2's own writer (independent of vtr's), rosbag2 folders,
+stereo detection and pairing, and every kind of bad input."""
+
+import numpy as np
+import pytest
+from mcap_ros2.writer import Writer
+
+from vtr_cli.errors import CalibrationError, LogError
+from vtr_cli.logs.messages import CAMERA_INFO, IMAGE, MSGDEFS, header
+from vtr_cli.logs.reader import Log
+from vtr_cli.logs.stereo import StereoStream, detect_stereo, resolve_calibration
+from vtr_cli.logs.writer import camera_info_fields
+
+
+def write_log(path, *, n=5, left="/stereo/left/image_raw", right="/stereo/right/image_raw",
+              baseline=0.12, right_offset_ns=0, drop_right=(), right_size=(40, 30),
+              info=True):
+    """A stereo log written with mcap_ros2.writer directly (not vtr's LogWriter)."""
+    rng = np.random.default_rng(1)
+    with open(path, "wb") as f:
+        w = Writer(f, chunk_size=4096)  # many chunks, as in a real log
+        img_s = w.register_msgdef(IMAGE, MSGDEFS[IMAGE])
+        info_s = w.register_msgdef(CAMERA_INFO, MSGDEFS[CAMERA_INFO])
+        for k in range(n):
+            t = 1_000_000_000 + k * 100_000_000
+            for topic, size, dt in ((left, (40, 30), 0), (right, right_size, right_offset_ns)):
+                if topic == right and k in drop_right:
+                    continue
+                wd, ht = size
+                img = rng.integers(0, 255, (ht, wd), dtype=np.uint8)
+                w.write_message(topic, img_s, {
+                    "header": header(t + dt, "cam"), "height": ht, "width": wd,
+                    "encoding": "mono8", "is_bigendian": 0, "step": wd, "data": img.tobytes()},
+                    log_time=t + dt)
+                if info:
+                    ns = topic.rsplit("/", 1)[0]
+                    tx = -50.0 * baseline if topic == right else 0.0
+                    w.write_message(f"{ns}/camera_info", info_s, {
+                        "header": header(t + dt, "cam"),
+                        **camera_info_fields(wd, ht, 50.0, 50.0, 20.0, 15.0, tx)}, log_time=t + dt)
+        w.finish()
+    return path
+
+
+def test_independent_writer_round_trip(tmp_path):
+    log = Log(write_log(tmp_path / "a.mcap"))
+    topics = detect_stereo(log)
+    assert (topics.left, topics.right) == ("/stereo/left/image_raw", "/stereo/right/image_raw")
+    assert topics.left_info == "/stereo/left/camera_info"
+    cal = resolve_calibration(log, topics)
+    assert cal.baseline_m == pytest.approx(0.12) and cal.fx_px == 50.0
+    assert (cal.width, cal.height) == (40, 30) and not cal.needs_rectification
+    stream = StereoStream(log, topics, cal)
+    frames = list(stream)
+    assert len(frames) == 5 and frames[0].left.shape == (30, 40)
+    assert stream.stats.unpaired_left == stream.stats.unpaired_right == 0
+
+
+def test_pairing_by_stamp_counts_unpaired(tmp_path):
+    log = Log(write_log(tmp_path / "a.mcap", n=6, drop_right=(2, 4), right_offset_ns=3_000_000))
+    stream = StereoStream(log, detect_stereo(log), resolve_calibration(log, detect_stereo(log)))
+    frames = list(stream)
+    assert len(frames) == 4
+    assert stream.stats.unpaired_left == 2 and stream.stats.unpaired_right == 0
+    far = Log(write_log(tmp_path / "b.mcap", n=4, right_offset_ns=50_000_000))
+    s = StereoStream(far, detect_stereo(far), resolve_calibration(far, detect_stereo(far)))
+    assert list(s) == [] and s.stats.unpaired_left == 4 and s.stats.unpaired_right == 4
+
+
+@pytest.mark.parametrize("left,right", [
+    ("/zed/zed_node/left/image_rect_color", "/zed/zed_node/right/image_rect_color"),
+    ("/camera/camera/infra1/image_rect_raw", "/camera/camera/infra2/image_rect_raw"),
+    ("/cam0/image_raw", "/cam1/image_raw"),
+])
+def test_common_layouts_are_detected(tmp_path, left, right):
+    log = Log(write_log(tmp_path / "a.mcap", left=left, right=right))
+    t = detect_stereo(log)
+    assert (t.left, t.right) == (left, right)
+    assert t.left_info == left.rsplit("/", 1)[0] + "/camera_info"
+
+
+def test_rosbag2_folder(tmp_path):
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    write_log(bag / "bag_0.mcap")
+    (bag / "metadata.yaml").write_text(
+        "rosbag2_bagfile_information:\n  storage_identifier: mcap\n"
+        "  relative_file_paths: [bag_0.mcap]\n")
+    assert Log(bag).path == bag / "bag_0.mcap"
+    (bag / "bag_0.mcap").unlink()
+    with pytest.raises(LogError, match="rosbag2 folder without its .mcap"):
+        Log(bag)
+
+
+def test_not_mcap_empty_and_missing(tmp_path):
+    (tmp_path / "x.mcap").write_text("hello, not a bag")
+    with pytest.raises(LogError, match="not an MCAP file"):
+        Log(tmp_path / "x.mcap")
+    (tmp_path / "e.mcap").write_bytes(b"")
+    with pytest.raises(LogError, match="empty file"):
+        Log(tmp_path / "e.mcap")
+    with pytest.raises(LogError, match="no such log"):
+        Log(tmp_path / "none.mcap")
+
+
+def test_truncated_mcap_says_how_much_was_readable(tmp_path):
+    data = write_log(tmp_path / "a.mcap", n=40).read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) * 2 // 3])
+    log = Log(cut)
+    assert not log.indexed
+    topics = detect_stereo(log)  # channels are listed from what is readable
+    with pytest.raises(LogError, match=r"truncated or damaged after \d+ readable messages"):
+        for _ in StereoStream(log, topics, resolve_calibration(log, topics)):
+            pass
+
+
+def test_missing_topics_list_what_is_there(tmp_path):
+    log = Log(write_log(tmp_path / "a.mcap"))
+    with pytest.raises(LogError, match=r"no topic /nope \(--left\); topics there: "
+                                       r"/stereo/left/camera_info"):
+        detect_stereo(log, "/nope", "/stereo/right/image_raw")
+    with pytest.raises(LogError, match="not an image topic"):
+        detect_stereo(log, "/stereo/left/camera_info", "/stereo/right/image_raw")
+    mono = Log(write_log(tmp_path / "b.mcap", right="/other/image_raw"))
+    with pytest.raises(LogError, match="no stereo image pair found; topics there"):
+        detect_stereo(mono)
+
+
+def test_left_right_of_different_sizes(tmp_path):
+    log = Log(write_log(tmp_path / "a.mcap", right_size=(32, 30), info=False))
+    topics = detect_stereo(log)
+    from vtr_cli.logs.calib import StereoCalibration
+
+    cal = StereoCalibration(40, 30, 50.0, 50.0, 20.0, 15.0, 0.12, "test")
+    with pytest.raises(LogError, match="differ in size"):
+        list(StereoStream(log, topics, cal))
+
+
+@pytest.mark.parametrize("baseline,match", [(0.0, "zero"), (-0.1, "negative"),
+                                            (7.0, "implausible")])
+def test_bad_baseline_names_topic_and_fix(tmp_path, baseline, match):
+    log = Log(write_log(tmp_path / "a.mcap", baseline=baseline))
+    topics = detect_stereo(log)
+    with pytest.raises(CalibrationError, match=f"/stereo/right/camera_info.*{match}.*--baseline"):
+        resolve_calibration(log, topics)
+    assert resolve_calibration(log, topics, baseline_m=0.2).baseline_m == 0.2

@@ -1,0 +1,74 @@
+"""vtr sim record, vtr info and vtr convert end to end through the command."""
+
+import json
+
+import numpy as np
+import pytest
+
+from tests.conftest import SMALL_SCENARIO, shared
+from tests.test_cli import one_line_error, vtr
+from vtr_cli.logs.reader import Log
+from vtr_cli.logs.stereo import StereoStream, detect_stereo, resolve_calibration
+
+
+@pytest.fixture
+def scen(tmp_path):
+    p = tmp_path / "s.toml"
+    p.write_text(SMALL_SCENARIO.replace("[localization]", "[camera]\nrate_hz = 2\n[localization]"))
+    return p
+
+
+def test_record_teach_and_repeat_logs(tmp_path, scen):
+    p = vtr("sim", "record", scen, "--out", tmp_path / "teach.mcap", "--json")
+    assert p.returncode == 0, p.stderr
+    res = json.loads(p.stdout)
+    assert res["pass"] == "teach" and res["frames"] >= 40
+    log = Log(tmp_path / "teach.mcap")
+    counts = {t.name: t.count for t in log.topics()}
+    for topic in ("/stereo/left/image_raw", "/stereo/right/image_raw", "/stereo/left/camera_info",
+                  "/ground_truth/pose", "/odom", "/cmd_vel", "/tf_static"):
+        assert counts.get(topic, 0) > 0, topic
+    assert counts["/stereo/left/image_raw"] == res["frames"]
+    topics = detect_stereo(log)
+    cal = resolve_calibration(log, topics)
+    assert cal.baseline_m == pytest.approx(0.24) and cal.fx_px == 400.0
+    frames = list(StereoStream(log, topics, cal))
+    assert len(frames) == res["frames"]
+    # wheel odometry drifts, but stays near the truth over a few metres
+    truth = [m.msg.pose.position for m in log.messages(["/ground_truth/pose"])]
+    odom = [m.msg.pose.pose.position for m in log.messages(["/odom"])]
+    err = np.hypot(truth[-1].x - odom[-1].x, truth[-1].y - odom[-1].y)
+    assert 0.0 < err < 0.05 * res["distance_m"]
+    tf = next(iter(log.messages(["/tf_static"]))).msg.transforms
+    assert {t.child_frame_id for t in tf} == {"stereo_left_optical", "stereo_right_optical"}
+
+    p = vtr("sim", "record", scen, "--pass", "repeat", "--trial", 2, "--compressed", "jpeg",
+            "--out", tmp_path / "bag/", "--json")
+    assert p.returncode == 0, p.stderr
+    assert (tmp_path / "bag" / "metadata.yaml").is_file()
+    p = vtr("info", tmp_path / "bag", "--json")
+    assert p.returncode == 0, p.stderr
+    info = json.loads(p.stdout)
+    assert info["stereo"]["left"] == "/stereo/left/image_raw/compressed"
+    assert info["stereo"]["encoding"] == "jpeg"
+    one_line_error(vtr("sim", "record", scen, "--out", tmp_path / "teach.mcap"), 1, "exists",
+                   "--force")
+
+
+def test_info_errors_exit_1(tmp_path):
+    (tmp_path / "x.mcap").write_text("nope")
+    one_line_error(vtr("info", tmp_path / "x.mcap"), 1, "not an MCAP file")
+    one_line_error(vtr("info", shared("t265-ros2")), 1, "no CameraInfo", "--calib")
+    p = vtr("info", shared("t265-ros2"), "--calib", shared("kitti-straight") / "calib.txt",
+            "--baseline", "0.064", "--json")
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["stereo"]["baseline_m"] == 0.064
+
+
+def test_convert_through_the_command(tmp_path):
+    p = vtr("convert", "kitti", shared("kitti-straight"), "--out", tmp_path / "k.mcap",
+            "--compressed", "png", "--json")
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["pairs"] == 51
+    p = vtr("info", tmp_path / "k.mcap", "--json")
+    assert json.loads(p.stdout)["stereo"]["width"] == 1226

@@ -1,0 +1,151 @@
+"""``vtr sim record``: drive a scenario in the simulator and write what the robot's sensors saw.
+
+The log is a ROS 2 bag in MCAP with the topics a real stereo robot records:
+
+- ``/stereo/{left,right}/image_raw`` (sensor_msgs/Image mono8) or ``.../image_raw/compressed``,
+- ``/stereo/{left,right}/camera_info`` (rectified; right ``p[3] = -fx * baseline``),
+- ``/ground_truth/pose`` (geometry_msgs/PoseStamped, base_link in world), at the control rate,
+- ``/odom`` (nav_msgs/Odometry): wheel odometry with a distance scale error, a yaw-rate scale
+  error and a gyro bias, so it drifts like a real robot's,
+- ``/cmd_vel`` (geometry_msgs/Twist), ``/tf_static`` (base_link to both optical frames).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from vtr_cli.geometry import quat_from_matrix, quat_from_yaw
+from vtr_cli.logs.writer import LogWriter, camera_info_fields
+from vtr_cli.sim.camera import StereoCamera, World
+from vtr_cli.sim.drive import _rng, drive_repeat, drive_teach
+from vtr_cli.sim.robot import RobotState
+from vtr_cli.sim.route import build_route
+from vtr_cli.sim.scenario import Scenario, load_scenario
+
+STREAM_EXPOSURE, STREAM_NOISE, STREAM_ODOM = 3, 4, 5
+STAMP_ORIGIN_NS = 1_700_000_000_000_000_000  # logs start at a fixed, realistic epoch
+ODOM_SCALE_ERROR = 0.015  # 1.5 % distance error (tyre radius, slip)
+ODOM_YAW_SCALE_ERROR = 0.03
+ODOM_GYRO_BIAS_DPS = 0.2
+
+
+@dataclass(frozen=True)
+class RecordConfig:
+    scenario_path: Path
+    out: Path
+    pass_: str = "teach"
+    trial: int = 1
+    compressed: str | None = None
+    force: bool = False
+    rate_hz: float | None = None
+    jpeg_quality: int = 90
+
+
+@dataclass(frozen=True)
+class RecordResult:
+    log: str
+    pass_: str
+    frames: int
+    duration_s: float
+    distance_m: float
+    wall_time_s: float
+    render_ms_per_pair: float
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["pass"] = d.pop("pass_")
+        return d
+
+
+class _Recorder:
+    """The observer of a simulated pass: renders and writes at the sensors' rates."""
+
+    def __init__(self, sc: Scenario, out: LogWriter, pass_: str, trial: int, compressed,
+                 rate_hz: float):
+        self.sc, self.out, self.compressed = sc, out, compressed
+        self.period_s = 1.0 / rate_hz
+        cam = sc.camera
+        self.camera = StereoCamera(World(build_route(sc.segments), sc.world), cam)
+        seed_trial = 0 if pass_ == "teach" else trial
+        exp = _rng(sc, seed_trial, STREAM_EXPOSURE)
+        j = cam.exposure_jitter
+        self.gain = 1.0 if pass_ == "teach" else 1.0 + j * exp.uniform(-1.0, 1.0)
+        self.offset = 0.0 if pass_ == "teach" else 60.0 * j * exp.uniform(-1.0, 1.0)
+        self.noise = _rng(sc, seed_trial, STREAM_NOISE)
+        odo = _rng(sc, seed_trial, STREAM_ODOM)
+        self.odo_scale = 1.0 + ODOM_SCALE_ERROR * odo.uniform(-1.0, 1.0)
+        self.odo_yaw_scale = 1.0 + ODOM_YAW_SCALE_ERROR * odo.uniform(-1.0, 1.0)
+        self.odo_bias = math.radians(ODOM_GYRO_BIAS_DPS) * odo.uniform(-1.0, 1.0)
+        fx, w, h = cam.fx_px, cam.width, cam.height
+        K = cam.K
+        self.info_l = camera_info_fields(w, h, fx, fx, K[0, 2], K[1, 2])
+        self.info_r = camera_info_fields(w, h, fx, fx, K[0, 2], K[1, 2], -fx * cam.baseline_m)
+        self.next_frame_s = 0.0
+        self.frames = 0
+        self.render_s = 0.0
+        self.last: RobotState | None = None
+        self.last_t = 0.0
+        self.odo = [0.0, 0.0, 0.0]
+        self.distance = 0.0
+        q = quat_from_matrix(cam.R_optical_base().T)
+        self.out.tf_static(STAMP_ORIGIN_NS, [
+            ("base_link", f"stereo_{s}_optical", tuple(cam.camera_in_base(s)), q)
+            for s in ("left", "right")])
+
+    def __call__(self, t: float, st: RobotState, v_cmd: float, w_cmd: float) -> None:
+        stamp = STAMP_ORIGIN_NS + round(t * 1e9)
+        out = self.out
+        out.pose("/ground_truth/pose", stamp, "world", (st.x_m, st.y_m, 0.0),
+                 quat_from_yaw(st.yaw_rad))
+        out.twist("/cmd_vel", stamp, (v_cmd, 0.0, 0.0), (0.0, 0.0, w_cmd))
+        if self.last is not None:
+            dt = t - self.last_t
+            ds = math.hypot(st.x_m - self.last.x_m, st.y_m - self.last.y_m)
+            dyaw = math.remainder(st.yaw_rad - self.last.yaw_rad, math.tau)
+            self.distance += ds
+            ds_o = ds * self.odo_scale
+            dyaw_o = dyaw * self.odo_yaw_scale + self.odo_bias * dt
+            mid = self.odo[2] + dyaw_o / 2.0
+            self.odo = [self.odo[0] + ds_o * math.cos(mid), self.odo[1] + ds_o * math.sin(mid),
+                        self.odo[2] + dyaw_o]
+            v, w = (ds_o / dt, dyaw_o / dt) if dt > 0 else (0.0, 0.0)
+        else:
+            v = w = 0.0
+        out.odometry("/odom", stamp, "odom", "base_link", (self.odo[0], self.odo[1], 0.0),
+                     quat_from_yaw(self.odo[2]), (v, 0.0, 0.0), (0.0, 0.0, w))
+        self.last, self.last_t = RobotState(st.x_m, st.y_m, st.yaw_rad), t
+        if t + 1e-9 >= self.next_frame_s:
+            self.next_frame_s += self.period_s
+            t0 = time.perf_counter()
+            left, right = self.camera.render_pair(st.x_m, st.y_m, st.yaw_rad, self.noise,
+                                                  self.gain, self.offset)
+            self.render_s += time.perf_counter() - t0
+            for side, img, info in (("left", left, self.info_l), ("right", right, self.info_r)):
+                frame = f"stereo_{side}_optical"
+                out.camera_info(f"/stereo/{side}/camera_info", stamp, frame, info)
+                out.image(f"/stereo/{side}/image_raw", stamp, frame, img, self.compressed)
+            self.frames += 1
+
+
+def record(cfg: RecordConfig) -> RecordResult:
+    """Drive the scenario once (teach: the operator; repeat: the repeat controller on the taught
+    path, start offset and exposure of ``trial``) and write the log."""
+    t0 = time.perf_counter()
+    sc = load_scenario(cfg.scenario_path)
+    with LogWriter(cfg.out, force=cfg.force, jpeg_quality=cfg.jpeg_quality) as out:
+        rec = _Recorder(sc, out, cfg.pass_, cfg.trial, cfg.compressed,
+                        cfg.rate_hz or sc.camera.rate_hz)
+        if cfg.pass_ == "teach":
+            drive_teach(sc, rec)
+        else:
+            taught = drive_teach(sc).vertices
+            drive_repeat(sc, taught, cfg.trial, sc.speed_for_trial(cfg.trial),
+                         np.zeros(len(taught)), sc.controller, sc.ilc, rec)
+        path = out.close()
+    return RecordResult(str(path), cfg.pass_, rec.frames, rec.last_t, rec.distance,
+                        time.perf_counter() - t0, 1e3 * rec.render_s / max(rec.frames, 1))
