@@ -172,6 +172,8 @@ def info(log: Path, left, right, left_info, right_info, calib, baseline, as_json
     click.echo(f"stereo: {s['left']} + {s['right']} ({s['encoding']}, {s['width']}x{s['height']})")
     click.echo(f"  fx {s['fx_px']:.2f} px, baseline {s['baseline_m']:.4f} m, from {s['source']}"
                f"{', rectified by vtr' if s['rectify'] else ''}")
+    click.echo(f"  {s['pairs']} pairs; unpaired: {s['unpaired_left']} left, "
+               f"{s['unpaired_right']} right")
     sys.exit(EXIT_OK)
 
 

@@ -7,7 +7,13 @@ from pathlib import Path
 
 from vtr_cli.logs.messages import COMPRESSED_IMAGE
 from vtr_cli.logs.reader import Log
-from vtr_cli.logs.stereo import detect_stereo, resolve_calibration
+from vtr_cli.logs.stereo import (
+    DEFAULT_PAIR_TOLERANCE_NS,
+    PairStats,
+    detect_stereo,
+    pair_messages,
+    resolve_calibration,
+)
 
 
 @dataclass(frozen=True)
@@ -49,9 +55,13 @@ def info(cfg: InfoConfig) -> InfoResult:
     cal = resolve_calibration(log, topics, list(o.calib) or None, o.baseline_m)
     first = next(iter(log.messages([topics.left])))
     encoding = first.msg.format if topics.image_type == COMPRESSED_IMAGE else first.msg.encoding
+    stats = PairStats()
+    for _ in pair_messages(log, topics, DEFAULT_PAIR_TOLERANCE_NS, stats):
+        pass
     stereo = {"left": topics.left, "right": topics.right, "left_info": topics.left_info,
               "right_info": topics.right_info, "type": topics.image_type, "encoding": encoding,
-              **cal.to_dict()}
+              **cal.to_dict(), "pairs": stats.pairs, "unpaired_left": stats.unpaired_left,
+              "unpaired_right": stats.unpaired_right}
     return InfoResult(str(log.path), log.indexed, log.duration_ns() / 1e9,
                       [{"topic": t.name, "type": t.type, "count": t.count} for t in log.topics()],
                       stereo)

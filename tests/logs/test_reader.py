@@ -145,3 +145,72 @@ def test_bad_baseline_names_topic_and_fix(tmp_path, baseline, match):
     with pytest.raises(CalibrationError, match=f"/stereo/right/camera_info.*{match}.*--baseline"):
         resolve_calibration(log, topics)
     assert resolve_calibration(log, topics, baseline_m=0.2).baseline_m == 0.2
+
+
+def _encoded(img, enc):
+    """(fields of an Image message) of a gray image in encoding ``enc``, built by hand."""
+    import cv2
+
+    h, w = img.shape
+    if enc == "mono8":
+        return {"encoding": enc, "step": w, "data": img.tobytes()}
+    if enc == "mono16":
+        return {"encoding": enc, "step": 2 * w, "data": (img.astype("<u2") << 8).tobytes()}
+    conv = {"rgb8": cv2.COLOR_GRAY2RGB, "bgr8": cv2.COLOR_GRAY2BGR, "rgba8": cv2.COLOR_GRAY2RGBA,
+            "bgra8": cv2.COLOR_GRAY2BGRA}
+    if enc in conv:
+        c = cv2.cvtColor(img, conv[enc])
+        return {"encoding": enc, "step": w * c.shape[2], "data": c.tobytes()}
+    return {"encoding": enc, "step": w, "data": img.tobytes()}  # bayer of a gray scene
+
+
+@pytest.mark.parametrize("enc", ["mono8", "mono16", "rgb8", "bgr8", "rgba8", "bgra8",
+                                 "bayer_rggb8", "bayer_grbg8", "jpeg", "png"])
+def test_each_encoding_through_an_independent_mcap(tmp_path, enc):
+    import cv2
+
+    from vtr_cli.logs.messages import COMPRESSED_IMAGE
+
+    img = np.full((24, 32), 100, np.uint8)
+    img[8:16, 8:24] = 200
+    with open(tmp_path / "a.mcap", "wb") as f:
+        w = Writer(f)
+        kind = COMPRESSED_IMAGE if enc in ("jpeg", "png") else IMAGE
+        sch = w.register_msgdef(kind, MSGDEFS[kind])
+        for side in ("left", "right"):
+            topic = f"/s/{side}/image_raw" + ("/compressed" if kind == COMPRESSED_IMAGE else "")
+            if kind == COMPRESSED_IMAGE:
+                ok, buf = cv2.imencode("." + ("jpg" if enc == "jpeg" else "png"), img)
+                fields = {"format": enc, "data": buf.tobytes()}
+            else:
+                fields = {"height": 24, "width": 32, "is_bigendian": 0, **_encoded(img, enc)}
+            w.write_message(topic, sch, {"header": header(5, side), **fields}, log_time=5)
+        w.finish()
+    log = Log(tmp_path / "a.mcap")
+    topics = detect_stereo(log)
+    from vtr_cli.logs.calib import StereoCalibration
+
+    cal = StereoCalibration(32, 24, 30.0, 30.0, 16.0, 12.0, 0.1, "test")
+    frame = next(iter(StereoStream(log, topics, cal)))
+    inner = frame.left[10:14, 10:22].astype(int)
+    outer = frame.left[1:5, 1:5].astype(int)
+    assert abs(inner.mean() - 200) < 6 and abs(outer.mean() - 100) < 6
+
+
+def test_ros_camera_info_yaml_pair(tmp_path):
+    from vtr_cli.logs.calib import load_calibration
+
+    for side, tx in (("left", 0.0), ("right", -60.0)):
+        (tmp_path / f"{side}.yaml").write_text(
+            "image_width: 640\nimage_height: 480\ncamera_name: " + side + "\n"
+            "camera_matrix: {rows: 3, cols: 3, data: [500, 0, 320, 0, 500, 240, 0, 0, 1]}\n"
+            "distortion_model: plumb_bob\n"
+            "distortion_coefficients: {rows: 1, cols: 5, data: [-0.1, 0.01, 0, 0, 0]}\n"
+            "rectification_matrix: {rows: 3, cols: 3, data: [1, 0, 0, 0, 1, 0, 0, 0, 1]}\n"
+            f"projection_matrix: {{rows: 3, cols: 4, data: [500, 0, 320, {tx}, 0, 500, 240, 0, "
+            "0, 0, 1, 0]}\n")
+    cal = load_calibration([tmp_path / "left.yaml", tmp_path / "right.yaml"])
+    assert cal.baseline_m == pytest.approx(0.12) and cal.needs_rectification
+    assert (cal.width, cal.height, cal.fx_px) == (640, 480, 500.0)
+    with pytest.raises(CalibrationError, match="two files"):
+        load_calibration([tmp_path / "left.yaml"])

@@ -147,6 +147,41 @@ class PairStats:
     unpaired_right: int = 0
 
 
+def pair_messages(log_: Log, topics: StereoTopics, tolerance_ns: int, stats: PairStats
+                  ) -> Iterator[tuple[int, object, object]]:
+    """(left stamp, left message, right message) of frames whose header stamps agree within
+    ``tolerance_ns``; a frame whose partner never comes is counted in ``stats``, never paired
+    with another. Only a few frames are held at a time."""
+    queues: dict[str, deque] = {topics.left: deque(), topics.right: deque()}
+    other = {topics.left: topics.right, topics.right: topics.left}
+
+    def unpaired(topic: str) -> None:
+        if topic == topics.left:
+            stats.unpaired_left += 1
+        else:
+            stats.unpaired_right += 1
+
+    for m in log_.messages([topics.left, topics.right]):
+        t = stamp_ns(m.msg.header)
+        mine, theirs = queues[m.topic], queues[other[m.topic]]
+        # drop partner frames too old to ever pair with this or a later frame
+        while theirs and theirs[0][0] < t - tolerance_ns:
+            theirs.popleft()
+            unpaired(other[m.topic])
+        if theirs and abs(theirs[0][0] - t) <= tolerance_ns:
+            t2, msg2 = theirs.popleft()
+            stats.pairs += 1
+            if m.topic == topics.left:
+                yield t, m.msg, msg2
+            else:
+                yield t2, msg2, m.msg
+        else:
+            mine.append((t, m.msg))
+    for topic, q in queues.items():
+        for _ in q:
+            unpaired(topic)
+
+
 @dataclass(frozen=True)
 class StereoFrame:
     """A rectified grayscale stereo pair and its (left) header stamp in ns."""
@@ -172,30 +207,8 @@ class StereoStream:
 
     def __iter__(self) -> Iterator[StereoFrame]:
         rectify = Rectifier(self.calibration)
-        queues: dict[str, deque] = {self.topics.left: deque(), self.topics.right: deque()}
-        other = {self.topics.left: self.topics.right, self.topics.right: self.topics.left}
-        for m in self.log.messages([self.topics.left, self.topics.right]):
-            t = stamp_ns(m.msg.header)
-            mine, theirs = queues[m.topic], queues[other[m.topic]]
-            # drop partner frames too old to ever pair with this or a later frame
-            while theirs and theirs[0][0] < t - self.tolerance_ns:
-                theirs.popleft()
-                self._count_unpaired(other[m.topic])
-            if theirs and abs(theirs[0][0] - t) <= self.tolerance_ns:
-                t2, msg2 = theirs.popleft()
-                lm, rm = ((m.msg, msg2) if m.topic == self.topics.left else (msg2, m.msg))
-                yield self._frame(t if m.topic == self.topics.left else t2, lm, rm, rectify)
-            else:
-                mine.append((t, m.msg))
-        for topic, q in queues.items():
-            for _ in q:
-                self._count_unpaired(topic)
-
-    def _count_unpaired(self, topic: str) -> None:
-        if topic == self.topics.left:
-            self.stats.unpaired_left += 1
-        else:
-            self.stats.unpaired_right += 1
+        for t, lm, rm in pair_messages(self.log, self.topics, self.tolerance_ns, self.stats):
+            yield self._frame(t, lm, rm, rectify)
 
     def _frame(self, t: int, lm, rm, rectify: Rectifier) -> StereoFrame:
         where = f"{self.log.path}: {self.topics.left} @ {t} ns"
@@ -210,6 +223,5 @@ class StereoStream:
                 and self.calibration.width:
             raise LogError(f"{where}: image size {left.shape[1]}x{left.shape[0]} differs from the "
                            f"calibration's {self.calibration.width}x{self.calibration.height}")
-        self.stats.pairs += 1
         lr, rr = rectify(left, right)
         return StereoFrame(t, lr, rr)
