@@ -98,7 +98,6 @@ class World:
     def _panorama(self, rng: np.random.Generator) -> np.ndarray:
         """2048 columns = 360 deg of azimuth, 512 rows = +-45 deg of elevation."""
         w, h = 2048, 512
-        pano = np.zeros((h, w), np.float32)
         rows = np.arange(h, dtype=np.float32)[:, None]
         sky = 200 - 40 * (rows / h)
         ridge = np.zeros(w, np.float32)
@@ -124,6 +123,8 @@ class World:
             cx = route.x_m[i] - off * math.sin(yaw)
             cy = route.y_m[i] + off * math.cos(yaw)
             size = rng.uniform(0.3, 1.6)
+            if _route_distance(route, cx, cy) < lo:  # a bend brought the route near: skip
+                continue
             faces += _box(cx, cy, rng.uniform(0, np.pi), size * rng.uniform(0.6, 1.4),
                           size * rng.uniform(0.6, 1.4), size * rng.uniform(0.4, 1.1),
                           int(rng.integers(0, len(self.textures))))
@@ -136,12 +137,21 @@ class World:
                         route.y_m[i] + off * math.cos(route.yaw_rad[i])) for i in idx]
                 for j in range(len(pts) - 1):
                     (ax, ay), (bx, by) = pts[j], pts[j + 1]
+                    # inside a bend tighter than the offset the wall would cross the route
+                    if min(_route_distance(route, ax, ay),
+                           _route_distance(route, bx, by)) < 0.8 * p.wall_offset_m:
+                        continue
                     if side < 0:
                         (ax, ay), (bx, by) = (bx, by), (ax, ay)
                     corners = np.array([[ax, ay, 0.0], [bx, by, 0.0], [bx, by, p.wall_height_m],
                                         [ax, ay, p.wall_height_m]])
                     faces.append(_Face(corners, _normal(corners), (j * 5) % len(self.textures)))
         return faces
+
+
+def _route_distance(route: Route, x: float, y: float) -> float:
+    """Distance (m) from (x, y) to the nearest sample of the route."""
+    return float(np.sqrt(np.min((route.x_m - x) ** 2 + (route.y_m - y) ** 2)))
 
 
 def _normal(c: np.ndarray) -> np.ndarray:
