@@ -149,6 +149,7 @@ def convert_euroc(cfg: ConvertConfig) -> ConvertResult:
                  "k": [float(v) for v in cam.K.ravel()], "r": [float(v) for v in cam.R.ravel()],
                  "p": [float(v) for v in cam.P.ravel()]}
         infos.append(info)
+    truth = _euroc_ground_truth(root / "state_groundtruth_estimate0" / "data.csv")
     with LogWriter(cfg.out, force=cfg.force) as out:
         out.tf_static(stamps[0], [("base_link", f"cam{i}", *_pose_fields(T)) for i, T in
                                   enumerate(T_BS)])
@@ -157,8 +158,23 @@ def convert_euroc(cfg: ConvertConfig) -> ConvertResult:
                 out.camera_info(f"/cam{i}/camera_info", t, f"cam{i}", infos[i])
                 out.image(f"/cam{i}/image_raw", t, f"cam{i}", _read_gray(lists[i][t]),
                           cfg.compressed)
+        for t, xyz, q in truth:
+            out.pose("/ground_truth/pose", t, "world", xyz, q)
         path = out.close()
-    return ConvertResult(str(path), len(stamps), 0, cal.baseline_m, time.perf_counter() - t0)
+    return ConvertResult(str(path), len(stamps), len(truth), cal.baseline_m,
+                         time.perf_counter() - t0)
+
+
+def _euroc_ground_truth(f: Path) -> list[tuple[int, tuple, tuple]]:
+    """EuRoC ``state_groundtruth_estimate0/data.csv``: (stamp, position, quaternion xyzw) of
+    the body in the world; empty when the dataset has none."""
+    if not f.is_file():
+        return []
+    try:
+        rows = np.loadtxt(f, delimiter=",", comments="#", ndmin=2)
+    except ValueError:
+        raise LogError(f"{f}: not an EuRoC ground-truth file") from None
+    return [(int(r[0]), (r[1], r[2], r[3]), (r[5], r[6], r[7], r[4])) for r in rows]
 
 
 def convert(cfg: ConvertConfig) -> ConvertResult:

@@ -62,3 +62,17 @@ def test_euroc_converted_rectified_and_read_back(tmp_path):
     matches = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True).match(dl, dr)
     dy = np.array([kl[m.queryIdx].pt[1] - kr[m.trainIdx].pt[1] for m in matches])
     assert np.median(np.abs(dy)) < 0.7
+
+
+def test_euroc_ground_truth_when_present(tmp_path):
+    src = shared("euroc-static")
+    for cam in ("cam0", "cam1"):
+        (tmp_path / cam).symlink_to(src / cam)
+    gt = tmp_path / "state_groundtruth_estimate0"
+    gt.mkdir()
+    (gt / "data.csv").write_text("#timestamp, p_x, p_y, p_z, q_w, q_x, q_y, q_z\n"
+                                 "1403715273262142976,0.88,2.14,0.95,0.0605,-0.8285,-0.059,-0.5536\n")
+    res = convert(ConvertConfig("euroc", tmp_path, tmp_path / "e.mcap"))
+    assert res.ground_truth_poses == 1
+    pose = next(iter(Log(tmp_path / "e.mcap").messages(["/ground_truth/pose"]))).msg.pose
+    assert pose.position.y == pytest.approx(2.14) and pose.orientation.w == pytest.approx(0.0605)
