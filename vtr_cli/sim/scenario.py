@@ -18,6 +18,7 @@ import numpy as np
 
 from vtr_cli.errors import ScenarioError
 from vtr_cli.params import ControllerParams, IlcParams, TeachParams
+from vtr_cli.store.table import read_text
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -402,10 +403,5 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
 
 def load_scenario(path: Path) -> Scenario:
     """Read and validate the scenario file at ``path``."""
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ScenarioError(f"{path}: no such scenario file; check the path") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"{path}: cannot read scenario ({exc})") from None
+    text = read_text(path, ScenarioError, "no such scenario file; check the path")
     return parse_scenario(text, str(path))

@@ -65,14 +65,23 @@ def check_format(path: Path, doc: Any, format_name: str, max_version: int,
     return doc
 
 
+def read_text(path: Path, error: type[VtrError], missing: str) -> str:
+    """A UTF-8 file's text; ``error`` with ``missing`` (what to do) when it is not there."""
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise error(f"{path}: {missing}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise error(f"{path}: cannot read ({exc})") from None
+
+
 def read_json(path: Path, format_name: str, max_version: int, error: type[VtrError],
               fix: str) -> dict:
     """Read a versioned JSON document; ``fix`` says how to repair a missing or damaged one."""
+    text = read_text(path, error, f"missing; {fix}")
     try:
-        doc = json.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise error(f"{path}: missing; {fix}") from None
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        doc = json.loads(text)
+    except ValueError as exc:
         raise error(f"{path}: damaged ({exc}); {fix}") from None
     return check_format(path, doc, format_name, max_version, error)
 
@@ -85,12 +94,7 @@ def read_table(
     error: type[VtrError],
 ) -> tuple[dict, pd.DataFrame]:
     """Read a versioned table; check its header and that the ``required`` columns are there."""
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise error(f"{path}: missing; the folder is incomplete (re-create it)") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise error(f"{path}: cannot read ({exc})") from None
+    text = read_text(path, error, "missing; the folder is incomplete (re-create it)")
     first, _, body = text.partition("\n")
     meta = _check_header(Path(path), first, format_name, max_version, error)
     try:
