@@ -61,19 +61,70 @@ def main(verbose: bool) -> None:
                         format="vtr: %(levelname)s: %(message)s", stream=sys.stderr)
 
 
+def _stereo_options(f: Callable) -> Callable:
+    """The options that choose a log's stereo pair and its calibration."""
+    opts = [
+        click.option("--left", help="Left image topic (default: detected)."),
+        click.option("--right", help="Right image topic (default: detected)."),
+        click.option("--left-info", help="Left CameraInfo topic (default: beside the image)."),
+        click.option("--right-info", help="Right CameraInfo topic (default: beside the image)."),
+        click.option("--calib", multiple=True, type=_existing_file,
+                     help="Calibration instead of CameraInfo: a KITTI calib.txt, or twice (left, "
+                          "right) a ROS camera_info YAML or EuRoC sensor.yaml."),
+        click.option("--baseline", type=float, default=None,
+                     help="Stereo baseline [m], overriding the calibration's."),
+    ]
+    for opt in reversed(opts):
+        f = opt(f)
+    return f
+
+
+def _stereo(left, right, left_info, right_info, calib, baseline):
+    from vtr_cli.info import StereoOptions
+
+    return StereoOptions(left, right, left_info, right_info, tuple(calib), baseline)
+
+
+class _TtyProgress:
+    """A one-line progress counter on stderr, only when stderr is a terminal."""
+
+    def __init__(self, label: str):
+        self.label = label
+        self.enabled = sys.stderr.isatty()
+
+    def __call__(self, done: int, total: int) -> None:
+        if self.enabled and (done % 20 == 0 or done == total):
+            of = f"/{total}" if total else ""
+            click.echo(f"\r{self.label}: {done}{of} frames", err=True, nl=done == total)
+
+
 @main.command()
-@click.option("--sim", "scenario", type=_existing_file, required=True,
-              help="Scenario file (TOML): the operator model drives its route.")
+@click.argument("log", required=False, type=click.Path(exists=True, path_type=Path))
+@click.option("--sim", "scenario", type=_existing_file, default=None,
+              help="Teach in the simulator instead: the operator model drives this scenario.")
 @click.option("--map", "map_dir", type=_dir, required=True, help="Map folder to create.")
+@_stereo_options
+@click.option("--odometry", "odometry_topic", default=None,
+              help="Take the route's poses from this Odometry/PoseStamped topic, not from VO.")
+@click.option("--extrinsic", nargs=7, type=float, default=None,
+              help="base_link to left camera: x y z qx qy qz qw (default: /tf_static).")
 @click.option("--force", is_flag=True, help="Replace an existing map (and its trials).")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
-def teach(scenario: Path, map_dir: Path, force: bool, as_json: bool) -> None:
-    """Teach a route: drive it once and store its path vertices as a map."""
+def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, left_info,
+          right_info, calib, baseline, odometry_topic, extrinsic, force: bool,
+          as_json: bool) -> None:
+    """Teach a route from a stereo LOG (or --sim SCENARIO) into a map of vertices and keyframes."""
     from vtr_cli.teach import TeachConfig
     from vtr_cli.teach import teach as run
 
-    _finish(_call(run, TeachConfig(map_dir=map_dir, scenario_path=scenario, force=force)),
-            as_json)
+    if (log is None) == (scenario is None):
+        raise click.UsageError("give a LOG or --sim SCENARIO (one of them)")
+    cfg = TeachConfig(map_dir=map_dir, scenario_path=scenario, log=log,
+                      stereo=_stereo(left, right, left_info, right_info, calib, baseline),
+                      odometry_topic=odometry_topic, extrinsic=extrinsic, force=force,
+                      progress=_TtyProgress("teach"))
+    result = _call(run, cfg)
+    _finish(result, as_json, degraded=result.vo_failures > 0 or result.unpaired_frames > 0)
 
 
 @main.command()
@@ -125,30 +176,6 @@ def report(map_dir: Path, out_dir: Path, fmt: str, force: bool, as_json: bool) -
     for f in result.files:
         click.echo(f"wrote {f}", err=True)
     sys.exit(EXIT_OK)
-
-
-def _stereo_options(f: Callable) -> Callable:
-    """The options that choose a log's stereo pair and its calibration."""
-    opts = [
-        click.option("--left", help="Left image topic (default: detected)."),
-        click.option("--right", help="Right image topic (default: detected)."),
-        click.option("--left-info", help="Left CameraInfo topic (default: beside the image)."),
-        click.option("--right-info", help="Right CameraInfo topic (default: beside the image)."),
-        click.option("--calib", multiple=True, type=_existing_file,
-                     help="Calibration instead of CameraInfo: a KITTI calib.txt, or twice (left, "
-                          "right) a ROS camera_info YAML or EuRoC sensor.yaml."),
-        click.option("--baseline", type=float, default=None,
-                     help="Stereo baseline [m], overriding the calibration's."),
-    ]
-    for opt in reversed(opts):
-        f = opt(f)
-    return f
-
-
-def _stereo(left, right, left_info, right_info, calib, baseline):
-    from vtr_cli.info import StereoOptions
-
-    return StereoOptions(left, right, left_info, right_info, tuple(calib), baseline)
 
 
 @main.command()
@@ -230,3 +257,25 @@ def sim_record(scenario: Path, out: Path, pass_: str, trial: int, compressed: st
 
     _finish(_call(run, RecordConfig(scenario, out, pass_, trial, compressed, force, rate,
                                     jpeg_quality)), as_json)
+
+
+@main.group()
+def export() -> None:
+    """Export a map's data for other tools."""
+
+
+@export.command(name="path")
+@click.option("--map", "map_dir", type=_dir, required=True, help="Map folder.")
+@click.option("--format", "fmt", type=click.Choice(["tum", "kitti"]), required=True)
+@click.option("--frame", type=click.Choice(["base_link", "camera"]), default="base_link",
+              show_default=True, help="camera: the left camera's poses relative to its first.")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True)
+@click.option("--force", is_flag=True, help="Overwrite an existing file.")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
+def export_path(map_dir: Path, fmt: str, frame: str, out: Path, force: bool,
+                as_json: bool) -> None:
+    """Write the vertex poses with their stamps in TUM or KITTI format (evo reads both)."""
+    from vtr_cli.export import ExportConfig
+    from vtr_cli.export import export_path as run
+
+    _finish(_call(run, ExportConfig(map_dir, fmt, frame, out, force)), as_json)

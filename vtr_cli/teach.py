@@ -1,25 +1,53 @@
-"""``vtr teach``: build a map from a teach pass (here: the simulator's operator drive)."""
+"""``vtr teach``: build a map from a teach pass, from a recorded stereo log or in the simulator.
+
+From a log (paper section III): stereo visual odometry (or the poses of ``--odometry TOPIC``)
+gives the route; a path vertex is cut every ``vertex_spacing_m`` of travel or
+``vertex_rotation_deg`` of rotation, each with a keyframe of the frame's ORB features,
+descriptors and 3D landmarks in the vertex frame. The VO tracks against the last vertex's
+keyframe. Frames VO cannot track take its motion prior and are counted; vertices cut while
+tracking failed are marked ``tracked = 0`` in the map (a gap).
+"""
 
 from __future__ import annotations
 
 import contextlib
+import math
 import time
-from dataclasses import asdict, dataclass
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
-from vtr_cli.sim.drive import drive_teach
-from vtr_cli.sim.scenario import load_scenario
+import numpy as np
+
+from vtr_cli.errors import LogError, VtrError
+from vtr_cli.geometry import quat_from_matrix, rotation_from_quat
+from vtr_cli.info import StereoOptions
+from vtr_cli.params import TeachParams
+from vtr_cli.store.keyframes import Keyframe
 from vtr_cli.store.lock import map_lock
-from vtr_cli.store.mapstore import is_map_dir, new_map_info, write_map
+from vtr_cli.store.mapstore import Vertices, is_map_dir, new_map_info, write_map
+
+Progress = Callable[[int, int], None]  # (frames done, frames in all or 0 when unknown)
+
+# default extrinsic when the log has no /tf_static and --extrinsic is not given: the left
+# camera's optical centre at base_link, looking along base_link x (REP 103 axes)
+DEFAULT_T_BASE_CAMERA = np.array([[0.0, 0.0, 1.0, 0.0], [-1.0, 0.0, 0.0, 0.0],
+                                  [0.0, -1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
 
 
 @dataclass(frozen=True)
 class TeachConfig:
-    """What to teach from and where the map goes."""
+    """What to teach from (a log, or a scenario) and where the map goes."""
 
     map_dir: Path
-    scenario_path: Path
+    scenario_path: Path | None = None
+    log: Path | None = None
+    stereo: StereoOptions = field(default_factory=StereoOptions)
+    odometry_topic: str | None = None
+    extrinsic: tuple[float, ...] | None = None  # x y z qx qy qz qw of the left camera
+    teach: TeachParams = field(default_factory=TeachParams)
     force: bool = False
+    progress: Progress | None = None
 
 
 @dataclass(frozen=True)
@@ -32,13 +60,37 @@ class TeachResult:
     distance_m: float
     duration_s: float
     wall_time_s: float
+    frames: int = 0
+    vo_failures: int = 0
+    unpaired_frames: int = 0
+    frames_per_s: float = 0.0
 
     def to_dict(self) -> dict:
         return asdict(self)
 
 
+def _write(cfg: TeachConfig, vertices: Vertices, source: dict, spacing: float, rotation: float,
+           keyframes=None, camera=None):
+    info = replace(new_map_info(source, vertices, spacing, rotation), camera=camera)
+    # a map being replaced may be in use by a repeat: refuse while it is locked
+    replacing = cfg.force and is_map_dir(cfg.map_dir)
+    with map_lock(cfg.map_dir) if replacing else contextlib.nullcontext():
+        return write_map(cfg.map_dir, info, vertices, force=cfg.force, keyframes=keyframes)
+
+
 def teach(cfg: TeachConfig) -> TeachResult:
-    """Drive the scenario's route once and store the taught path as a new map."""
+    """Teach a route from ``cfg.log`` (a stereo log) or ``cfg.scenario_path`` (the simulator)."""
+    if cfg.log is not None:
+        return _teach_log(cfg)
+    if cfg.scenario_path is None:
+        raise VtrError("teach needs a LOG or --sim SCENARIO")
+    return _teach_sim(cfg)
+
+
+def _teach_sim(cfg: TeachConfig) -> TeachResult:
+    from vtr_cli.sim.drive import drive_teach
+    from vtr_cli.sim.scenario import load_scenario
+
     t0 = time.perf_counter()
     scenario = load_scenario(cfg.scenario_path)
     taught = drive_teach(scenario)
@@ -49,11 +101,145 @@ def teach(cfg: TeachConfig) -> TeachResult:
         "scenario_sha256": scenario.sha256,
         "teach_speed_mps": scenario.teach_speed_mps,
     }
-    info = new_map_info(source, taught.vertices, scenario.teach.vertex_spacing_m,
-                        scenario.teach.vertex_rotation_deg)
-    # a map being replaced may be in use by a repeat: refuse while it is locked
-    replacing = cfg.force and is_map_dir(cfg.map_dir)
-    with map_lock(cfg.map_dir) if replacing else contextlib.nullcontext():
-        write_map(cfg.map_dir, info, taught.vertices, force=cfg.force)
+    info = _write(cfg, taught.vertices, source, scenario.teach.vertex_spacing_m,
+                  scenario.teach.vertex_rotation_deg)
     return TeachResult(str(cfg.map_dir), info.map_id, len(taught.vertices), info.length_m,
-                       taught.duration_s, time.perf_counter() - t0)
+                       taught.duration_s, time.perf_counter() - t0, taught.steps)
+
+
+def _pose(xyz, q) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = rotation_from_quat(q.x, q.y, q.z, q.w) if hasattr(q, "w") else \
+        rotation_from_quat(*q)
+    T[:3, 3] = (xyz.x, xyz.y, xyz.z) if hasattr(xyz, "x") else xyz
+    return T
+
+
+def camera_extrinsic(log, frame_id: str, given: tuple[float, ...] | None) -> tuple[np.ndarray,
+                                                                                  str]:
+    """T_base_camera of the left camera: ``--extrinsic``, else /tf_static (walking the chain
+    from the image's frame up to base_link), else the documented default."""
+    if given is not None:
+        if len(given) != 7:
+            raise VtrError("--extrinsic: give x y z qx qy qz qw (m, unit quaternion)")
+        return _pose(given[:3], given[3:]), "--extrinsic"
+    if any(t.name == "/tf_static" for t in log.topics()):
+        parent: dict[str, tuple[str, np.ndarray]] = {}
+        for m in log.messages(["/tf_static"]):
+            for tr in m.msg.transforms:
+                parent[tr.child_frame_id] = (tr.header.frame_id,
+                                             _pose(tr.transform.translation,
+                                                   tr.transform.rotation))
+        T, frame = np.eye(4), frame_id
+        while frame in parent and frame != "base_link":
+            up, T_up = parent[frame]
+            T, frame = T_up @ T, up
+        if frame == "base_link":
+            return T, "/tf_static"
+    return DEFAULT_T_BASE_CAMERA.copy(), "default (camera at base_link, looking forward)"
+
+
+def _odometry(log, topic: str) -> tuple[np.ndarray, list[np.ndarray]]:
+    types = {t.name: t.type for t in log.topics()}
+    if topic not in types:
+        raise LogError(f"{log.path}: no odometry topic {topic}; topics there: "
+                       f"{', '.join(sorted(types))}")
+    if types[topic] not in ("nav_msgs/msg/Odometry", "geometry_msgs/msg/PoseStamped"):
+        raise LogError(f"{log.path}: {topic} is {types[topic]}, not Odometry or PoseStamped")
+    stamps, poses = [], []
+    for m in log.messages([topic]):
+        pose = m.msg.pose.pose if hasattr(m.msg.pose, "pose") else m.msg.pose
+        h = m.msg.header.stamp
+        stamps.append(int(h.sec) * 1_000_000_000 + int(h.nanosec))
+        poses.append(_pose(pose.position, pose.orientation))
+    if len(stamps) < 2:
+        raise LogError(f"{log.path}: {topic} has fewer than two poses")
+    return np.array(stamps), poses
+
+
+def _interpolate(stamps: np.ndarray, poses: list[np.ndarray], t: int) -> np.ndarray:
+    """The pose at ``t`` (ns): linear in position, along the shorter arc in rotation."""
+    i = int(np.clip(np.searchsorted(stamps, t), 1, len(stamps) - 1))
+    a, b = poses[i - 1], poses[i]
+    w = float(np.clip((t - stamps[i - 1]) / max(stamps[i] - stamps[i - 1], 1), 0.0, 1.0))
+    qa, qb = np.array(quat_from_matrix(a[:3, :3])), np.array(quat_from_matrix(b[:3, :3]))
+    if qa @ qb < 0:
+        qb = -qb
+    q = (1 - w) * qa + w * qb
+    T = np.eye(4)
+    T[:3, :3] = rotation_from_quat(*q)
+    T[:3, 3] = (1 - w) * a[:3, 3] + w * b[:3, 3]
+    return T
+
+
+def _teach_log(cfg: TeachConfig) -> TeachResult:
+    from vtr_cli.logs.reader import Log
+    from vtr_cli.logs.stereo import StereoStream, detect_stereo, resolve_calibration
+    from vtr_cli.vision.vo import StereoVO, inv_T
+
+    t0 = time.perf_counter()
+    log = Log(cfg.log)
+    o = cfg.stereo
+    topics = detect_stereo(log, o.left, o.right, o.left_info, o.right_info)
+    cal = resolve_calibration(log, topics, list(o.calib) or None, o.baseline_m)
+    first = next(iter(log.messages([topics.left])))
+    T_base_cam, extrinsic_source = camera_extrinsic(log, first.msg.header.frame_id, cfg.extrinsic)
+    if cal.needs_rectification and cal.left is not None:  # the rectified frame is rotated
+        T_raw_rect = np.eye(4)
+        T_raw_rect[:3, :3] = cal.left.R.T
+        T_base_cam = T_base_cam @ T_raw_rect
+    odo = _odometry(log, cfg.odometry_topic) if cfg.odometry_topic else None
+    total = next((t.count for t in log.topics() if t.name == topics.left), 0)
+
+    vo = StereoVO(cal, T_base_cam)  # map frame = base_link at the first frame
+    spacing = cfg.teach.vertex_spacing_m
+    rotation = math.radians(cfg.teach.vertex_rotation_deg)
+    stamps, dists, poses, tracked_v, keyframes = [], [], [], [], []
+    travelled, prev, T_odo0 = 0.0, None, None
+    frames = 0
+    stream = StereoStream(log, topics, cal)
+    R_cam_base = inv_T(T_base_cam)
+    for frame in stream:
+        r = vo.process(frame.left, frame.right)
+        frames += 1
+        if odo is not None:
+            T_odo = _interpolate(*odo, frame.stamp_ns)
+            T_odo0 = T_odo if T_odo0 is None else T_odo0
+            T_map_base = inv_T(T_odo0) @ T_odo
+        else:
+            T_map_base = r.T_world_cam @ R_cam_base
+        if prev is not None:
+            travelled += float(np.linalg.norm(T_map_base[:3, 3] - prev[:3, 3]))
+        prev = T_map_base
+        cut = not poses
+        if poses:
+            last = poses[-1]
+            d_rot = inv_T(last)[:3, :3] @ T_map_base[:3, :3]
+            turn = math.acos(float(np.clip((np.trace(d_rot) - 1) / 2, -1.0, 1.0)))
+            cut = travelled - dists[-1] >= spacing or turn >= rotation
+        if cut:
+            xyz_base = (T_base_cam[:3, :3] @ r.points.xyz.T).T + T_base_cam[:3, 3]
+            stamps.append(frame.stamp_ns)
+            dists.append(travelled if poses else 0.0)
+            poses.append(T_map_base)
+            tracked_v.append(r.tracked)
+            keyframes.append(Keyframe(r.points.uv, r.points.desc, xyz_base.astype(np.float32)))
+            vo.set_reference(r.points, r.T_world_cam)
+        if cfg.progress:
+            cfg.progress(frames, total)
+    if len(poses) < 2:
+        raise LogError(f"{log.path}: the teach pass gave {len(poses)} vertex; the robot must "
+                       f"move at least {spacing} m (frames: {frames})")
+    # distances must increase strictly: merge the rare zero-length step of a pure rotation
+    dists = np.maximum.accumulate(np.asarray(dists) + np.arange(len(dists)) * 1e-9)
+    vertices = Vertices.from_poses(stamps, dists, poses, tracked_v)
+    camera = {"calibration": cal.to_dict(), "T_base_camera": T_base_cam.ravel().tolist(),
+              "extrinsic_source": extrinsic_source, "left": topics.left, "right": topics.right}
+    source = {"kind": "log", "log": str(log.path), "odometry": cfg.odometry_topic or "stereo-vo"}
+    info = _write(cfg, vertices, source, spacing, cfg.teach.vertex_rotation_deg, keyframes,
+                  camera)
+    wall = time.perf_counter() - t0
+    duration = (stamps[-1] - stamps[0]) / 1e9
+    unpaired = stream.stats.unpaired_left + stream.stats.unpaired_right
+    return TeachResult(str(cfg.map_dir), info.map_id, len(vertices), float(dists[-1]), duration,
+                       wall, frames, vo.failures, unpaired, frames / wall if wall > 0 else 0.0)

@@ -69,7 +69,8 @@ def _noise_texture(rng: np.random.Generator, h: int, w: int, contrast: float,
 
 
 DETAIL_TILE_M = 2.56  # the near-ground detail texture repeats every 2.56 m
-DETAIL_RANGE_M = 6.0  # and fades out by this distance, where it would only alias
+DETAIL_FULL_M = 8.0  # it is blended at full weight up to this distance, so a ground point
+DETAIL_RANGE_M = 12.0  # looks the same from near and from afar, and fades out by this one
 
 
 class World:
@@ -201,7 +202,8 @@ class StereoCamera:
         # distance along the ground of each pixel (yaw-invariant too): where detail is blended
         with np.errstate(divide="ignore", invalid="ignore"):
             ground_dist = np.where(rb[..., 2] < 0, height * horizontal / -rb[..., 2], np.inf)
-        weight = np.clip((DETAIL_RANGE_M - ground_dist) / (DETAIL_RANGE_M / 2), 0.0, 1.0)
+        weight = np.clip((DETAIL_RANGE_M - ground_dist) / (DETAIL_RANGE_M - DETAIL_FULL_M),
+                         0.0, 1.0)
         rows = np.flatnonzero(weight.max(axis=1) > 0)
         self._detail_top = int(rows[0]) if rows.size else params.height
         self._detail_w = (0.7 * weight[self._detail_top:]).astype(np.float32)

@@ -6,10 +6,11 @@ place; trials are added later under ``trials/`` (``vtr_cli.store.trials``).
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import uuid
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -18,8 +19,14 @@ import numpy as np
 import pandas as pd
 
 from vtr_cli.errors import MapFormatError, OutputExistsError
-from vtr_cli.geometry import heading_rate_per_m, yaw_from_quat
+from vtr_cli.geometry import (
+    heading_rate_per_m,
+    quat_from_matrix,
+    rotation_from_quat,
+    yaw_from_quat,
+)
 from vtr_cli.store.atomic import atomic_write_text, staged_dir
+from vtr_cli.store.keyframes import KEYFRAMES_DIR, Keyframe, KeyframeStore, write_keyframes
 from vtr_cli.store.table import read_json, read_table, write_table
 
 MAP_FORMAT = "vtr-map"
@@ -51,6 +58,7 @@ class Vertices:
     qy: np.ndarray
     qz: np.ndarray
     qw: np.ndarray
+    tracked: np.ndarray | None = None  # teach from a log: False where VO failed (a gap)
 
     def __len__(self) -> int:
         return int(self.x_m.size)
@@ -76,10 +84,30 @@ class Vertices:
             zeros.copy(), zeros.copy(), np.sin(yaw / 2.0), np.cos(yaw / 2.0),
         )
 
+    @classmethod
+    def from_poses(cls, stamp_ns, distance_m, T_map_vertex: list[np.ndarray],
+                   tracked=None) -> Vertices:
+        """Vertices from 4x4 poses ``T_map_vertex``."""
+        q = np.array([quat_from_matrix(T[:3, :3]) for T in T_map_vertex]).reshape(-1, 4)
+        p = np.array([T[:3, 3] for T in T_map_vertex]).reshape(-1, 3)
+        return cls(np.asarray(stamp_ns, dtype=np.int64), np.asarray(distance_m, dtype=float),
+                   p[:, 0].copy(), p[:, 1].copy(), p[:, 2].copy(), q[:, 0].copy(),
+                   q[:, 1].copy(), q[:, 2].copy(), q[:, 3].copy(),
+                   None if tracked is None else np.asarray(tracked, dtype=bool))
+
+    def T_map_vertex(self, i: int) -> np.ndarray:
+        """4x4 pose of vertex ``i``."""
+        T = np.eye(4)
+        T[:3, :3] = rotation_from_quat(self.qx[i], self.qy[i], self.qz[i], self.qw[i])
+        T[:3, 3] = (self.x_m[i], self.y_m[i], self.z_m[i])
+        return T
+
     def frame(self) -> pd.DataFrame:
-        return pd.DataFrame(
-            {"vertex_id": np.arange(len(self)), **{c: getattr(self, c) for c in VERTEX_COLUMNS[1:]}}
-        )
+        cols = {"vertex_id": np.arange(len(self)), **{c: getattr(self, c)
+                                                       for c in VERTEX_COLUMNS[1:]}}
+        if self.tracked is not None:
+            cols["tracked"] = self.tracked.astype(int)
+        return pd.DataFrame(cols)
 
 
 @dataclass(frozen=True)
@@ -94,9 +122,10 @@ class MapInfo:
     num_vertices: int
     length_m: float
     keyframes: dict[str, Any] | None = None
+    camera: dict[str, Any] | None = None  # teach from a log: calibration and T_base_camera
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class VtrMap:
     """A loaded map."""
 
@@ -107,6 +136,14 @@ class VtrMap:
     @property
     def trials_dir(self) -> Path:
         return self.path / TRIALS_DIR
+
+    @functools.cached_property
+    def keyframes(self) -> KeyframeStore | None:
+        """The keyframes, loaded block by block on demand (None: a map without them)."""
+        if not self.info.keyframes:
+            return None
+        return KeyframeStore(self.path, self.info.keyframes, self.info.map_id,
+                             self.info.num_vertices)
 
 
 def new_map_info(source: dict[str, Any], vertices: Vertices, spacing_m: float,
@@ -127,7 +164,8 @@ def is_map_dir(path: Path) -> bool:
     return (Path(path) / MAP_FILE).is_file()
 
 
-def write_map(path: Path, info: MapInfo, vertices: Vertices, force: bool = False) -> None:
+def write_map(path: Path, info: MapInfo, vertices: Vertices, force: bool = False,
+              keyframes: list[Keyframe] | None = None) -> MapInfo:
     """Write a new map folder at ``path`` atomically (a staged folder renamed into place).
 
     An existing map is replaced only with ``force`` (its trials go with it: they belong to the old
@@ -147,9 +185,14 @@ def write_map(path: Path, info: MapInfo, vertices: Vertices, force: bool = False
                 f"{path}: folder is not empty and not a vtr map; choose another --map"
             )
     path.parent.mkdir(parents=True, exist_ok=True)
-    doc = {"format": MAP_FORMAT, "version": MAP_VERSION, **asdict(info)}
     try:
         with staged_dir(path) as tmp:
+            if keyframes is not None:
+                if len(keyframes) != len(vertices):
+                    raise ValueError("one keyframe per vertex")
+                info = replace(info, keyframes=write_keyframes(tmp / KEYFRAMES_DIR, keyframes,
+                                                               info.map_id))
+            doc = {"format": MAP_FORMAT, "version": MAP_VERSION, **asdict(info)}
             write_table(tmp / VERTICES_FILE, VERTICES_FORMAT, VERTICES_VERSION,
                         {"map_id": info.map_id, "rows": len(vertices)}, vertices.frame())
             (tmp / TRIALS_DIR).mkdir()
@@ -157,6 +200,7 @@ def write_map(path: Path, info: MapInfo, vertices: Vertices, force: bool = False
     except OSError as exc:
         raise MapFormatError(f"{path}: cannot write the map ({exc.strerror}); "
                              "check free space and permissions") from None
+    return info
 
 
 def read_map_info(path: Path) -> MapInfo:
@@ -210,7 +254,8 @@ def load_map(path: Path) -> VtrMap:
     norms = np.sqrt(cols["qx"] ** 2 + cols["qy"] ** 2 + cols["qz"] ** 2 + cols["qw"] ** 2)
     if np.any(np.abs(norms - 1.0) > 1e-6):
         raise MapFormatError(f"{f}: damaged (quaternions are not unit length)")
-    vertices = Vertices(stamp_ns=stamps, **cols)
+    tracked = frame["tracked"].to_numpy(dtype=bool) if "tracked" in frame else None
+    vertices = Vertices(stamp_ns=stamps, **cols, tracked=tracked)
     if not math.isclose(float(vertices.distance_m[-1]), float(info.length_m), rel_tol=1e-9):
         raise MapFormatError(f"{f}: path length disagrees with {MAP_FILE}; re-create the map")
     return VtrMap(path, info, vertices)

@@ -1,0 +1,125 @@
+"""Teach from stereo logs: VO accuracy on simulator truth, KITTI and EuRoC, the keyframe map
+format, --odometry and path export."""
+
+import math
+
+import numpy as np
+import pytest
+
+from tests.conftest import SMALL_SCENARIO, shared
+from vtr_cli.convert import ConvertConfig, convert
+from vtr_cli.export import ExportConfig, export_path
+from vtr_cli.geometry import rotation_from_quat
+from vtr_cli.logs.reader import Log
+from vtr_cli.logs.stereo import StereoStream, detect_stereo, resolve_calibration
+from vtr_cli.record import RecordConfig, record
+from vtr_cli.store.mapstore import load_map, write_map
+from vtr_cli.teach import TeachConfig, teach
+from vtr_cli.vision.vo import StereoVO
+
+
+def truth_at(log_path, stamps):
+    """Ground-truth base_link poses (4x4) at the given stamps, relative to the first."""
+    gt = {}
+    for m in Log(log_path).messages(["/ground_truth/pose"]):
+        p = m.msg.pose
+        T = np.eye(4)
+        T[:3, :3] = rotation_from_quat(p.orientation.x, p.orientation.y, p.orientation.z,
+                                       p.orientation.w)
+        T[:3, 3] = (p.position.x, p.position.y, p.position.z)
+        gt[m.msg.header.stamp.sec * 1_000_000_000 + m.msg.header.stamp.nanosec] = T
+    first = np.linalg.inv(gt[int(stamps[0])])
+    return [first @ gt[int(s)] for s in stamps]
+
+
+@pytest.fixture(scope="module")
+def sim_log(tmp_path_factory):
+    d = tmp_path_factory.mktemp("sim")
+    scen = d / "s.toml"
+    scen.write_text(SMALL_SCENARIO)
+    record(RecordConfig(scen, d / "teach.mcap"))
+    return d / "teach.mcap"
+
+
+def test_vo_drift_on_simulator_truth(sim_log, tmp_path):
+    res = teach(TeachConfig(map_dir=tmp_path / "m", log=sim_log))
+    assert res.vo_failures == 0 and res.frames > 200
+    vmap = load_map(tmp_path / "m")
+    v = vmap.vertices
+    truth = truth_at(sim_log, v.stamp_ns)
+    est = [v.T_map_vertex(i) for i in range(len(v))]
+    dist = sum(np.linalg.norm(truth[i + 1][:3, 3] - truth[i][:3, 3]) for i in range(len(v) - 1))
+    assert dist == pytest.approx(9.0, abs=0.5)
+    err = np.linalg.norm(est[-1][:3, 3] - truth[-1][:3, 3])
+    assert err < 0.01 * dist  # measured: 0.6 % over this 9 m route
+    yaw_err = math.degrees(math.atan2(est[-1][1, 0], est[-1][0, 0])
+                           - math.atan2(truth[-1][1, 0], truth[-1][0, 0]))
+    assert abs(yaw_err) < 0.5
+    # vertices every 0.2 m or 3.5 deg of the VO path, all tracked, with keyframes
+    ds = np.diff(v.distance_m)
+    assert np.all(ds < 0.3) and v.tracked.all()
+    kf = vmap.keyframes[len(v) // 2]
+    assert len(kf) > 100 and kf.desc.shape[1] == 32
+    assert np.abs(np.median(kf.xyz[:, 2])) < 1.0  # landmarks on the ground, near z = 0
+
+
+def test_keyframe_map_round_trips_exactly_and_loads_lazily(sim_log, tmp_path):
+    teach(TeachConfig(map_dir=tmp_path / "a", log=sim_log))
+    a = load_map(tmp_path / "a")
+    kfs = [a.keyframes[i] for i in range(len(a.vertices))]
+    assert a.keyframes.cached_blocks <= 8
+    write_map(tmp_path / "b", a.info, a.vertices, keyframes=kfs)
+    b = load_map(tmp_path / "b")
+    assert b.info == a.info
+    for name in ("x_m", "y_m", "z_m", "qx", "qy", "qz", "qw", "distance_m", "stamp_ns",
+                 "tracked"):
+        np.testing.assert_array_equal(getattr(b.vertices, name), getattr(a.vertices, name))
+    assert all(b.keyframes[i] == kfs[i] for i in range(len(kfs)))
+
+
+def test_teach_from_wheel_odometry(sim_log, tmp_path):
+    res = teach(TeachConfig(map_dir=tmp_path / "m", log=sim_log, odometry_topic="/odom"))
+    v = load_map(tmp_path / "m").vertices
+    truth = truth_at(sim_log, v.stamp_ns)
+    err = np.linalg.norm(v.T_map_vertex(len(v) - 1)[:3, 3] - truth[-1][:3, 3])
+    assert res.vertices > 30 and 0.0 < err < 0.05 * res.distance_m  # wheel odometry drifts
+
+
+def test_kitti_drift_against_poses(tmp_path):
+    src = shared("kitti-straight")
+    convert(ConvertConfig("kitti", src, tmp_path / "k.mcap"))
+    teach(TeachConfig(map_dir=tmp_path / "m", log=tmp_path / "k.mcap"))
+    export_path(ExportConfig(tmp_path / "m", "kitti", "camera", tmp_path / "est.txt"))
+    est = np.loadtxt(tmp_path / "est.txt").reshape(-1, 3, 4)
+    gt = np.loadtxt(src / "poses.txt").reshape(-1, 3, 4)
+    assert est.shape == gt.shape  # one vertex per frame: KITTI moves 1.2 m a frame
+    travelled = np.sum(np.linalg.norm(np.diff(gt[:, :, 3], axis=0), axis=1))
+    drift = np.linalg.norm(est[-1, :, 3] - gt[-1, :, 3]) / travelled
+    assert drift < 0.02  # measured 1.4 %
+    assert (tmp_path / "est.times.txt").is_file()
+
+
+def test_euroc_static_drift_under_a_centimetre(tmp_path):
+    convert(ConvertConfig("euroc", shared("euroc-static"), tmp_path / "e.mcap"))
+    log = Log(tmp_path / "e.mcap")
+    topics = detect_stereo(log)
+    cal = resolve_calibration(log, topics)
+    assert cal.needs_rectification
+    vo = StereoVO(cal)
+    positions = [vo.process(f.left, f.right).T_world_cam[:3, 3].copy()
+                 for f in StereoStream(log, topics, cal)]
+    assert len(positions) == 30 and vo.failures == 0
+    assert np.max(np.linalg.norm(np.array(positions) - positions[0], axis=1)) < 0.01
+
+
+def test_export_tum_and_refusals(sim_log, tmp_path):
+    teach(TeachConfig(map_dir=tmp_path / "m", log=sim_log))
+    res = export_path(ExportConfig(tmp_path / "m", "tum", "base_link", tmp_path / "p.tum"))
+    rows = np.loadtxt(tmp_path / "p.tum")
+    assert rows.shape == (res.poses, 8)
+    np.testing.assert_allclose(rows[0, 1:], [0, 0, 0, 0, 0, 0, 1], atol=1e-9)
+    assert np.all(np.diff(rows[:, 0]) > 0)
+    from vtr_cli.errors import OutputExistsError
+
+    with pytest.raises(OutputExistsError):
+        export_path(ExportConfig(tmp_path / "m", "tum", "base_link", tmp_path / "p.tum"))

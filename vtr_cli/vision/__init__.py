@@ -1,0 +1,1 @@
+"""Stereo vision: features, stereo triangulation and visual odometry."""

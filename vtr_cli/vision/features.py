@@ -1,0 +1,104 @@
+"""ORB features of a rectified stereo pair, matched along rows and triangulated.
+
+Each stereo point has its left-image position (px), ORB descriptor (32 bytes) and 3D position
+in the left camera's optical frame (z forward, x right, y down; m).
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from vtr_cli.logs.calib import StereoCalibration
+
+MAX_ROW_ERROR_PX = 1.5
+MIN_DISPARITY_PX = 1.0
+MAX_DEPTH_M = 40.0
+MAX_HAMMING = 50  # of 256 bits: a stereo match must look alike, not only be the best
+BAND_PX = 16  # stereo matching compares only keypoints in the same band of rows
+FEATURES_PER_PIXEL = 1500 / (640 * 480)
+_SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 10, 0.01)
+
+
+@dataclass(frozen=True)
+class StereoPoints:
+    """Triangulated features of one stereo pair."""
+
+    uv: np.ndarray  # N x 2 float32, left image
+    desc: np.ndarray  # N x 32 uint8
+    xyz: np.ndarray  # N x 3 float64, left camera optical frame
+
+    def __len__(self) -> int:
+        return int(self.uv.shape[0])
+
+
+class StereoFeatures:
+    """Extracts and triangulates features with fixed settings (reused between frames)."""
+
+    def __init__(self, cal: StereoCalibration, n_features: int | None = None):
+        self.cal = cal
+        if n_features is None:  # scale with the image: 1500 at 640x480
+            n_features = int(np.clip(FEATURES_PER_PIXEL * cal.width * cal.height, 1000, 4000))
+        # one detector per image: left and right are detected in parallel (OpenCV drops the GIL)
+        self.orbs = [cv2.ORB_create(nfeatures=n_features, scaleFactor=1.2, nlevels=6,
+                                    fastThreshold=12) for _ in range(2)]
+        self.matcher = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True)
+        self.pool = ThreadPoolExecutor(max_workers=2)
+
+    def detect(self, img: np.ndarray, which: int = 0) -> tuple[list, np.ndarray | None]:
+        return self.orbs[which].detectAndCompute(img, None)
+
+    def __call__(self, left: np.ndarray, right: np.ndarray) -> StereoPoints:
+        fr = self.pool.submit(self.detect, right, 1)
+        kl, dl = self.detect(left, 0)
+        kr, dr = fr.result()
+        empty = StereoPoints(np.zeros((0, 2), np.float32), np.zeros((0, 32), np.uint8),
+                             np.zeros((0, 3)))
+        if dl is None or dr is None or len(kl) < 8 or len(kr) < 8:
+            return empty
+        ptl = np.float32([k.pt for k in kl])
+        ptr = np.float32([k.pt for k in kr])
+        qi, ti = self._match_rows(ptl, dl, ptr, dr)
+        if qi.size < 8:
+            return empty
+        pl, pr = ptl[qi], ptr[ti]
+        ok = (np.abs(pl[:, 1] - pr[:, 1]) <= MAX_ROW_ERROR_PX) & (pl[:, 0] - pr[:, 0] >=
+                                                                  MIN_DISPARITY_PX)
+        if ok.sum() < 8:
+            return empty
+        qi, pl, pr = qi[ok], pl[ok], pr[ok]
+        # sub-pixel corner positions: disparity precision is what depth precision is made of
+        pl = cv2.cornerSubPix(left, pl.reshape(-1, 1, 2).copy(), (3, 3), (-1, -1),
+                              _SUBPIX).reshape(-1, 2)
+        pr = cv2.cornerSubPix(right, pr.reshape(-1, 1, 2).copy(), (3, 3), (-1, -1),
+                              _SUBPIX).reshape(-1, 2)
+        d = pl[:, 0] - pr[:, 0]
+        c = self.cal
+        z = c.fx_px * c.baseline_m / np.maximum(d, 1e-6)
+        good = (d >= MIN_DISPARITY_PX) & (z < MAX_DEPTH_M) & (np.abs(pl[:, 1] - pr[:, 1]) <= 1.0)
+        pl, z, qi = pl[good], z[good], qi[good]
+        xyz = np.column_stack([(pl[:, 0] - c.cx_px) * z / c.fx_px,
+                               (pl[:, 1] - c.cy_px) * z / c.fy_px, z])
+        return StereoPoints(pl.astype(np.float32), dl[qi], xyz)
+
+    def _match_rows(self, ptl: np.ndarray, dl: np.ndarray, ptr: np.ndarray, dr: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """Mutual best Hamming matches between left and right keypoints in the same row band
+        (+- MAX_ROW_ERROR_PX around it): rectified pairs put a point on the same row."""
+        band_l = (ptl[:, 1] // BAND_PX).astype(int)
+        qs, ts = [], []
+        for b in np.unique(band_l):
+            li = np.flatnonzero(band_l == b)
+            lo, hi = b * BAND_PX - MAX_ROW_ERROR_PX, (b + 1) * BAND_PX + MAX_ROW_ERROR_PX
+            ri = np.flatnonzero((ptr[:, 1] >= lo) & (ptr[:, 1] < hi))
+            if ri.size == 0:
+                continue
+            for m in self.matcher.match(dl[li], dr[ri]):
+                if m.distance > MAX_HAMMING:
+                    continue
+                qs.append(li[m.queryIdx])
+                ts.append(ri[m.trainIdx])
+        return np.asarray(qs, dtype=int), np.asarray(ts, dtype=int)
