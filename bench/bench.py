@@ -128,6 +128,47 @@ def bench_log_read() -> None:
     print(f"log reading (sample teach log, JPEG, decode + pair): {n / secs:.0f} pairs/s")
 
 
+def bench_teach() -> None:
+    """Teach throughput, and where a frame's time goes (read + decode, features, tracking)."""
+    import tempfile
+
+    from vtr_cli.convert import ConvertConfig, convert
+    from vtr_cli.teach import TeachConfig, teach
+    from vtr_cli.vision.vo import StereoVO
+
+    print("teach from a stereo log (ORB, stereo matching, PnP + RANSAC, keyframe map)")
+    with tempfile.TemporaryDirectory() as tmp:
+        logs = [("sample teach log, 640x480 JPEG", ROOT / "sample_data" / "exp1-teach.mcap", 1.0)]
+        kitti = ROOT.parent / "shared" / "data" / "kitti-straight"
+        if kitti.is_dir():
+            convert(ConvertConfig("kitti", kitti, Path(tmp) / "kitti.mcap"))
+            logs.append(("KITTI, 1226x370 raw", Path(tmp) / "kitti.mcap", 10.0))
+        for name, path, rate in logs:
+            if not path.exists():
+                continue
+            res = teach(TeachConfig(map_dir=Path(tmp) / f"map-{path.stem}", log=path))
+            log = Log(path)
+            topics = detect_stereo(log)
+            cal = resolve_calibration(log, topics)
+            t0 = time.perf_counter()
+            frames = list(StereoStream(log, topics, cal))
+            read_s = time.perf_counter() - t0
+            vo = StereoVO(cal)
+            t0 = time.perf_counter()
+            pts = [vo.features(f.left, f.right) for f in frames]
+            feat_s = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            for f in frames:
+                vo.process(f.left, f.right)
+            all_s = time.perf_counter() - t0
+            n = len(frames)
+            print(f"  {name}: {res.frames_per_s:5.1f} pairs/s ({res.frames_per_s / rate:4.1f}x "
+                  f"real time at {rate:g} Hz); per pair: read+decode {1e3 * read_s / n:.1f} ms, "
+                  f"features+stereo {1e3 * feat_s / n:.1f} ms, tracking "
+                  f"{1e3 * (all_s - feat_s) / n:.1f} ms, {np.mean([len(p) for p in pts]):.0f} "
+                  "stereo points")
+
+
 def main() -> int:
     print(f"vtr benchmarks (python {sys.version.split()[0]}, numpy {np.__version__})")
     bench_sim()
@@ -135,6 +176,7 @@ def main() -> int:
     bench_nearest()
     bench_camera()
     bench_log_read()
+    bench_teach()
     return 0
 
 
