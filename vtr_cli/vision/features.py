@@ -35,6 +35,45 @@ class StereoPoints:
         return int(self.uv.shape[0])
 
 
+PATCH = 5  # half size of the 11x11 patch that refines disparity
+_OFFSETS = np.arange(-2, 3, dtype=np.float32)
+
+
+def refine_disparity(left: np.ndarray, right: np.ndarray, pl: np.ndarray, pr: np.ndarray
+                     ) -> np.ndarray:
+    """Sub-pixel correction (px) of each right x: the minimum, by a parabola through five
+    one-pixel steps, of the zero-mean SSD between 11x11 patches sampled (bilinearly) around the
+    left point and along the same row of the right image. Where the minimum is at the end of
+    the search, the correction is 0 (the corner positions stand)."""
+    n = pl.shape[0]
+    g = np.arange(-PATCH, PATCH + 1, dtype=np.float32)
+    size = g.size
+    ly = (pl[:, 1, None, None] + g[None, :, None]) * np.ones((1, 1, size), np.float32)
+    lx = (pl[:, 0, None, None] + g[None, None, :]) * np.ones((1, size, 1), np.float32)
+    # maps laid out one patch per row: remap needs fewer than 32767 rows
+    L = cv2.remap(left, lx.reshape(n, -1), ly.reshape(n, -1), cv2.INTER_LINEAR,
+                  borderMode=cv2.BORDER_REPLICATE).reshape(n, 1, size, size).astype(np.float32)
+    rx = (pr[:, 0, None, None, None] + _OFFSETS[None, :, None, None] + g[None, None, None, :]
+          ) * np.ones((1, 1, size, 1), np.float32)
+    ry = np.broadcast_to(ly[:, None], rx.shape)
+    R = cv2.remap(right, rx.reshape(n * _OFFSETS.size, -1),
+                  np.ascontiguousarray(ry).reshape(n * _OFFSETS.size, -1),
+                  cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).reshape(
+        n, _OFFSETS.size, size, size).astype(np.float32)
+    L -= L.mean(axis=(2, 3), keepdims=True)
+    R -= R.mean(axis=(2, 3), keepdims=True)
+    ssd = ((L - R) ** 2).sum(axis=(2, 3))
+    k = np.argmin(ssd, axis=1)
+    inner = (k > 0) & (k < _OFFSETS.size - 1)
+    kc = np.clip(k, 1, _OFFSETS.size - 2)
+    rows = np.arange(n)
+    a, b, c = ssd[rows, kc - 1], ssd[rows, kc], ssd[rows, kc + 1]
+    denom = a - 2 * b + c
+    with np.errstate(divide="ignore", invalid="ignore"):
+        frac = np.where(denom > 0, 0.5 * (a - c) / denom, 0.0)
+    return np.where(inner, _OFFSETS[kc] + np.clip(frac, -0.5, 0.5), 0.0).astype(np.float32)
+
+
 class StereoFeatures:
     """Extracts and triangulates features with fixed settings (reused between frames)."""
 
@@ -75,7 +114,7 @@ class StereoFeatures:
                               _SUBPIX).reshape(-1, 2)
         pr = cv2.cornerSubPix(right, pr.reshape(-1, 1, 2).copy(), (3, 3), (-1, -1),
                               _SUBPIX).reshape(-1, 2)
-        d = pl[:, 0] - pr[:, 0]
+        d = pl[:, 0] - pr[:, 0] - refine_disparity(left, right, pl, pr)
         c = self.cal
         z = c.fx_px * c.baseline_m / np.maximum(d, 1e-6)
         good = (d >= MIN_DISPARITY_PX) & (z < MAX_DEPTH_M) & (np.abs(pl[:, 1] - pr[:, 1]) <= 1.0)
