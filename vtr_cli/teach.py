@@ -104,15 +104,21 @@ def _teach_sim(cfg: TeachConfig) -> TeachResult:
     info = _write(cfg, taught.vertices, source, scenario.teach.vertex_spacing_m,
                   scenario.teach.vertex_rotation_deg)
     return TeachResult(str(cfg.map_dir), info.map_id, len(taught.vertices), info.length_m,
-                       taught.duration_s, time.perf_counter() - t0, taught.steps)
+                       taught.duration_s, time.perf_counter() - t0)
 
 
 def _pose(xyz, q) -> np.ndarray:
+    """4x4 pose from a position (x, y, z) and a quaternion (qx, qy, qz, qw)."""
     T = np.eye(4)
-    T[:3, :3] = rotation_from_quat(q.x, q.y, q.z, q.w) if hasattr(q, "w") else \
-        rotation_from_quat(*q)
-    T[:3, 3] = (xyz.x, xyz.y, xyz.z) if hasattr(xyz, "x") else xyz
+    T[:3, :3] = rotation_from_quat(*q)
+    T[:3, 3] = xyz
     return T
+
+
+def _pose_msg(position, orientation) -> np.ndarray:
+    """4x4 pose from decoded geometry_msgs Point/Vector3 and Quaternion."""
+    return _pose((position.x, position.y, position.z),
+                 (orientation.x, orientation.y, orientation.z, orientation.w))
 
 
 def camera_extrinsic(log, frame_id: str, given: tuple[float, ...] | None) -> tuple[np.ndarray,
@@ -128,8 +134,8 @@ def camera_extrinsic(log, frame_id: str, given: tuple[float, ...] | None) -> tup
         for m in log.messages(["/tf_static"]):
             for tr in m.msg.transforms:
                 parent[tr.child_frame_id] = (tr.header.frame_id,
-                                             _pose(tr.transform.translation,
-                                                   tr.transform.rotation))
+                                             _pose_msg(tr.transform.translation,
+                                                       tr.transform.rotation))
         T, frame = np.eye(4), frame_id
         while frame in parent and frame != "base_link":
             up, T_up = parent[frame]
@@ -151,7 +157,7 @@ def _odometry(log, topic: str) -> tuple[np.ndarray, list[np.ndarray]]:
         pose = m.msg.pose.pose if hasattr(m.msg.pose, "pose") else m.msg.pose
         h = m.msg.header.stamp
         stamps.append(int(h.sec) * 1_000_000_000 + int(h.nanosec))
-        poses.append(_pose(pose.position, pose.orientation))
+        poses.append(_pose_msg(pose.position, pose.orientation))
     if len(stamps) < 2:
         raise LogError(f"{log.path}: {topic} has fewer than two poses")
     return np.array(stamps), poses
@@ -198,7 +204,7 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
     travelled, prev, T_odo0 = 0.0, None, None
     frames = 0
     stream = StereoStream(log, topics, cal)
-    R_cam_base = inv_T(T_base_cam)
+    T_cam_base = inv_T(T_base_cam)
     for frame in stream:
         r = vo.process(frame.left, frame.right)
         frames += 1
@@ -207,7 +213,7 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
             T_odo0 = T_odo if T_odo0 is None else T_odo0
             T_map_base = inv_T(T_odo0) @ T_odo
         else:
-            T_map_base = r.T_world_cam @ R_cam_base
+            T_map_base = r.T_world_cam @ T_cam_base
         if prev is not None:
             travelled += float(np.linalg.norm(T_map_base[:3, 3] - prev[:3, 3]))
         prev = T_map_base
