@@ -21,6 +21,8 @@ from vtr_cli.vision.features import StereoFeatures, StereoPoints
 RATIO = 0.8
 REPROJECTION_PX = 1.5
 MIN_INLIERS = 25
+GUIDED_GATE_PX = 6.0  # the prior must put a match this close to be tried without RANSAC
+GUIDED_MIN_INLIERS = 60
 WEAK_INLIERS = 80  # below this, the current frame becomes the tracking reference
 MAX_JUMP_M = 1.0  # a pose farther than this plus the last step's length from the prior is rejected
 MAX_TURN_RAD = np.radians(20.0)
@@ -88,6 +90,22 @@ class StereoVO:
             self._ref = (pts, T)
         return VoResult(T, tracked, inliers, pts)
 
+    def _guided(self, obj: np.ndarray, img: np.ndarray, rvec: np.ndarray, tvec: np.ndarray):
+        """Pose from the motion prior without RANSAC: matches that reproject near their
+        observation under the prior are refined (LM), then the inliers are chosen again at
+        REPROJECTION_PX and refined once more. None when too few agree with the prior (the
+        caller then runs RANSAC)."""
+        rvec, tvec = rvec.copy(), tvec.copy()
+        for gate in (GUIDED_GATE_PX, REPROJECTION_PX):
+            proj = cv2.projectPoints(obj, rvec, tvec, self.K, None)[0].reshape(-1, 2)
+            inl = np.flatnonzero(np.linalg.norm(proj - img, axis=1) < gate)
+            if inl.size < GUIDED_MIN_INLIERS:
+                return None
+            rvec, tvec = cv2.solvePnPRefineLM(obj[inl], img[inl], self.K, None, rvec, tvec)
+        proj = cv2.projectPoints(obj, rvec, tvec, self.K, None)[0].reshape(-1, 2)
+        inl = np.flatnonzero(np.linalg.norm(proj - img, axis=1) < REPROJECTION_PX)
+        return (rvec, tvec, inl) if inl.size >= GUIDED_MIN_INLIERS else None
+
     def _track(self, pts: StereoPoints, prior: np.ndarray) -> tuple[np.ndarray | None, int]:
         ref_pts, T_world_ref = self._ref
         if len(pts) < MIN_INLIERS or len(ref_pts) < MIN_INLIERS:
@@ -101,13 +119,18 @@ class StereoVO:
         T_cur_ref_prior = inv_T(prior) @ T_world_ref
         rvec = cv2.Rodrigues(T_cur_ref_prior[:3, :3])[0]
         tvec = T_cur_ref_prior[:3, 3].reshape(3, 1).copy()
-        ok, rvec, tvec, inl = cv2.solvePnPRansac(
-            obj, img, self.K, None, rvec, tvec, useExtrinsicGuess=True, iterationsCount=100,
-            reprojectionError=REPROJECTION_PX, confidence=0.999, flags=cv2.SOLVEPNP_ITERATIVE)
-        if not ok or inl is None or len(inl) < MIN_INLIERS:
-            return None, 0 if inl is None else len(inl)
-        inl = inl.ravel()
-        rvec, tvec = cv2.solvePnPRefineLM(obj[inl], img[inl], self.K, None, rvec, tvec)
+        guided = self._guided(obj, img, rvec, tvec) if self._steps > 0 else None
+        if guided is not None:
+            rvec, tvec, inl = guided
+        else:
+            ok, rvec, tvec, inl = cv2.solvePnPRansac(
+                obj, img, self.K, None, rvec, tvec, useExtrinsicGuess=True,
+                iterationsCount=100, reprojectionError=REPROJECTION_PX, confidence=0.999,
+                flags=cv2.SOLVEPNP_ITERATIVE)
+            if not ok or inl is None or len(inl) < MIN_INLIERS:
+                return None, 0 if inl is None else len(inl)
+            inl = inl.ravel()
+            rvec, tvec = cv2.solvePnPRefineLM(obj[inl], img[inl], self.K, None, rvec, tvec)
         T = T_world_ref @ inv_T(to_T(rvec, tvec))
         off = inv_T(prior) @ T  # how far the estimate is from the constant-velocity prior
         turn = np.arccos(np.clip((np.trace(off[:3, :3]) - 1) / 2, -1.0, 1.0))
