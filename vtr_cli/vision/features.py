@@ -19,6 +19,8 @@ MIN_DISPARITY_PX = 1.0
 MAX_DEPTH_M = 40.0
 MAX_HAMMING = 50  # of 256 bits: a stereo match must look alike, not only be the best
 BAND_PX = 16  # stereo matching compares only keypoints in the same band of rows
+ORB_LEVELS = 4  # scale pyramid: 1.2^3 = 1.7x, for a repeat seen from nearer or farther
+ORB_FAST_THRESHOLD = 20  # strong corners only: weak ones on smooth ground drift
 FEATURES_PER_PIXEL = 1500 / (640 * 480)
 _SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 10, 0.01)
 
@@ -82,8 +84,8 @@ class StereoFeatures:
         if n_features is None:  # scale with the image: 1500 at 640x480
             n_features = int(np.clip(FEATURES_PER_PIXEL * cal.width * cal.height, 1000, 4000))
         # one detector per image: left and right are detected in parallel (OpenCV drops the GIL)
-        self.orbs = [cv2.ORB_create(nfeatures=n_features, scaleFactor=1.2, nlevels=6,
-                                    fastThreshold=12) for _ in range(2)]
+        self.orbs = [cv2.ORB_create(nfeatures=n_features, scaleFactor=1.2, nlevels=ORB_LEVELS,
+                                    fastThreshold=ORB_FAST_THRESHOLD) for _ in range(2)]
         self.matcher = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True)
         self.pool = ThreadPoolExecutor(max_workers=2)
 
