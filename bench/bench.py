@@ -138,7 +138,12 @@ def bench_teach() -> None:
 
     print("teach from a stereo log (ORB, stereo matching, PnP + RANSAC, keyframe map)")
     with tempfile.TemporaryDirectory() as tmp:
-        logs = [("sample teach log, 640x480 JPEG", ROOT / "sample_data" / "exp1-teach.mcap", 1.0)]
+        from vtr_cli.record import RecordConfig, record
+
+        sim_log = Path(tmp) / "exp1-10hz.mcap"
+        record(RecordConfig(ROOT / "sample_data" / "exp1-side-slope.toml", sim_log))
+        logs = [("sample teach log, 640x480 JPEG", ROOT / "sample_data" / "exp1-teach.mcap", 1.0),
+                ("experiment 1 recorded at 10 Hz, 640x480 raw", sim_log, 10.0)]
         kitti = ROOT.parent / "shared" / "data" / "kitti-straight"
         if kitti.is_dir():
             convert(ConvertConfig("kitti", kitti, Path(tmp) / "kitti.mcap"))

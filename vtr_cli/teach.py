@@ -63,7 +63,7 @@ class TeachResult:
     frames: int = 0
     vo_failures: int = 0
     unpaired_frames: int = 0
-    frames_per_s: float = 0.0
+    frames_per_s: float = 0.0  # teach from a log: stereo pairs processed per second of the loop
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -181,6 +181,7 @@ def _interpolate(stamps: np.ndarray, poses: list[np.ndarray], t: int) -> np.ndar
 def _teach_log(cfg: TeachConfig) -> TeachResult:
     from vtr_cli.logs.reader import Log
     from vtr_cli.logs.stereo import StereoStream, detect_stereo, resolve_calibration
+    from vtr_cli.vision.features import points_ahead
     from vtr_cli.vision.vo import StereoVO, inv_T
 
     t0 = time.perf_counter()
@@ -205,8 +206,9 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
     frames = 0
     stream = StereoStream(log, topics, cal)
     T_cam_base = inv_T(T_base_cam)
-    for frame in stream:
-        r = vo.process(frame.left, frame.right)
+    t_loop = time.perf_counter()
+    for frame, points in points_ahead(stream.pairs(), stream.decode, cal):
+        r = vo.track(points)
         frames += 1
         if odo is not None:
             T_odo = _interpolate(*odo, frame.stamp_ns)
@@ -233,6 +235,7 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
             vo.set_reference(r.points, r.T_world_cam)
         if cfg.progress:
             cfg.progress(frames, total)
+    loop_s = time.perf_counter() - t_loop
     if len(poses) < 2:
         raise LogError(f"{log.path}: the teach pass gave {len(poses)} vertex; the robot must "
                        f"move at least {spacing} m (frames: {frames})")
@@ -248,4 +251,4 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
     duration = (stamps[-1] - stamps[0]) / 1e9
     unpaired = stream.stats.unpaired_left + stream.stats.unpaired_right
     return TeachResult(str(cfg.map_dir), info.map_id, len(vertices), float(dists[-1]), duration,
-                       wall, frames, vo.failures, unpaired, frames / wall if wall > 0 else 0.0)
+                       wall, frames, vo.failures, unpaired, frames / loop_s if loop_s > 0 else 0.0)

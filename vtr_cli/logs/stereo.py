@@ -205,12 +205,19 @@ class StereoStream:
     tolerance_ns: int = DEFAULT_PAIR_TOLERANCE_NS
     stats: PairStats = field(default_factory=PairStats)
 
-    def __iter__(self) -> Iterator[StereoFrame]:
-        rectify = Rectifier(self.calibration)
-        for t, lm, rm in pair_messages(self.log, self.topics, self.tolerance_ns, self.stats):
-            yield self._frame(t, lm, rm, rectify)
+    def __post_init__(self) -> None:
+        self._rectify = Rectifier(self.calibration)
 
-    def _frame(self, t: int, lm, rm, rectify: Rectifier) -> StereoFrame:
+    def __iter__(self) -> Iterator[StereoFrame]:
+        for t, lm, rm in self.pairs():
+            yield self.decode(t, lm, rm)
+
+    def pairs(self) -> Iterator[tuple[int, object, object]]:
+        """The paired, still encoded messages (decode them with :meth:`decode`, in any thread)."""
+        return pair_messages(self.log, self.topics, self.tolerance_ns, self.stats)
+
+    def decode(self, t: int, lm, rm) -> StereoFrame:
+        """Decode and rectify one pair of messages."""
         where = f"{self.log.path}: {self.topics.left} @ {t} ns"
         left = decode_image_message(lm, self.topics.image_type, where)
         right = decode_image_message(rm, self.topics.image_type, where.replace(
@@ -223,5 +230,5 @@ class StereoStream:
                 and self.calibration.width:
             raise LogError(f"{where}: image size {left.shape[1]}x{left.shape[0]} differs from the "
                            f"calibration's {self.calibration.width}x{self.calibration.height}")
-        lr, rr = rectify(left, right)
+        lr, rr = self._rectify(left, right)
         return StereoFrame(t, lr, rr)

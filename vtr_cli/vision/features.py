@@ -6,6 +6,8 @@ in the left camera's optical frame (z forward, x right, y down; m).
 
 from __future__ import annotations
 
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -21,7 +23,7 @@ MAX_HAMMING = 50  # of 256 bits: a stereo match must look alike, not only be the
 BAND_PX = 16  # stereo matching compares only keypoints in the same band of rows
 ORB_LEVELS = 4  # scale pyramid: 1.2^3 = 1.7x, for a repeat seen from nearer or farther
 ORB_FAST_THRESHOLD = 20  # strong corners only: weak ones on smooth ground drift
-FEATURES_PER_PIXEL = 1500 / (640 * 480)
+FEATURES_PER_PIXEL = 1200 / (640 * 480)
 _SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 10, 0.01)
 
 
@@ -76,10 +78,32 @@ def refine_disparity(left: np.ndarray, right: np.ndarray, pl: np.ndarray, pr: np
     return np.where(inner, _OFFSETS[kc] + np.clip(frac, -0.5, 0.5), 0.0).astype(np.float32)
 
 
+def points_ahead(pairs: Iterable[tuple], decode: Callable, cal: StereoCalibration,
+                 workers: int = 2, depth: int = 4) -> Iterator[tuple[object, StereoPoints]]:
+    """(frame, its StereoPoints) in order. Each encoded pair is decoded (``decode(*pair)``) and
+    its points computed up to ``depth`` pairs ahead by ``workers`` threads, one pair each
+    (OpenCV releases the GIL), so both cores work while the caller tracks the current frame."""
+    extractors = [StereoFeatures(cal, parallel=False) for _ in range(workers)]
+
+    def work(i: int, pair: tuple):
+        frame = decode(*pair)
+        return frame, extractors[i % workers](frame.left, frame.right)
+
+    queue: deque = deque()
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        for i, pair in enumerate(pairs):
+            queue.append(pool.submit(work, i, pair))
+            if len(queue) >= depth:
+                yield queue.popleft().result()
+        while queue:
+            yield queue.popleft().result()
+
+
 class StereoFeatures:
     """Extracts and triangulates features with fixed settings (reused between frames)."""
 
-    def __init__(self, cal: StereoCalibration, n_features: int | None = None):
+    def __init__(self, cal: StereoCalibration, n_features: int | None = None,
+                 parallel: bool = True):
         self.cal = cal
         if n_features is None:  # scale with the image: 1500 at 640x480
             n_features = int(np.clip(FEATURES_PER_PIXEL * cal.width * cal.height, 1000, 4000))
@@ -87,21 +111,25 @@ class StereoFeatures:
         self.orbs = [cv2.ORB_create(nfeatures=n_features, scaleFactor=1.2, nlevels=ORB_LEVELS,
                                     fastThreshold=ORB_FAST_THRESHOLD) for _ in range(2)]
         self.matcher = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True)
-        self.pool = ThreadPoolExecutor(max_workers=2)
+        self.pool = ThreadPoolExecutor(max_workers=1) if parallel else None
 
     def detect(self, img: np.ndarray, which: int = 0) -> tuple[list, np.ndarray | None]:
         return self.orbs[which].detectAndCompute(img, None)
 
     def __call__(self, left: np.ndarray, right: np.ndarray) -> StereoPoints:
-        fr = self.pool.submit(self.detect, right, 1)
-        kl, dl = self.detect(left, 0)
-        kr, dr = fr.result()
+        if self.pool is not None:  # right in a second thread while this one does the left
+            fr = self.pool.submit(self.detect, right, 1)
+            kl, dl = self.detect(left, 0)
+            kr, dr = fr.result()
+        else:
+            kl, dl = self.detect(left, 0)
+            kr, dr = self.detect(right, 1)
         empty = StereoPoints(np.zeros((0, 2), np.float32), np.zeros((0, 32), np.uint8),
                              np.zeros((0, 3)))
         if dl is None or dr is None or len(kl) < 8 or len(kr) < 8:
             return empty
-        ptl = np.float32([k.pt for k in kl])
-        ptr = np.float32([k.pt for k in kr])
+        ptl = cv2.KeyPoint_convert(kl)
+        ptr = cv2.KeyPoint_convert(kr)
         qi, ti = self._match_rows(ptl, dl, ptr, dr)
         if qi.size < 8:
             return empty
@@ -124,6 +152,10 @@ class StereoFeatures:
         xyz = np.column_stack([(pl[:, 0] - c.cx_px) * z / c.fx_px,
                                (pl[:, 1] - c.cy_px) * z / c.fy_px, z])
         return StereoPoints(pl.astype(np.float32), dl[qi], xyz)
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown()
 
     def _match_rows(self, ptl: np.ndarray, dl: np.ndarray, ptr: np.ndarray, dr: np.ndarray
                     ) -> tuple[np.ndarray, np.ndarray]:

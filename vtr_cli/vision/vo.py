@@ -72,7 +72,11 @@ class StereoVO:
         self._ref = (points, T_world_cam)
 
     def process(self, left: np.ndarray, right: np.ndarray) -> VoResult:
-        pts = self.features(left, right)
+        """Track one stereo pair."""
+        return self.track(self.features(left, right))
+
+    def track(self, pts: StereoPoints) -> VoResult:
+        """Track one frame from its stereo points (computed elsewhere, e.g. ahead in threads)."""
         if self._ref is None:
             self._ref = (pts, self.T0)
             self._last_T = self.T0
