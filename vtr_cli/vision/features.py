@@ -24,7 +24,6 @@ BAND_PX = 16  # stereo matching compares only keypoints in the same band of rows
 ORB_LEVELS = 4  # scale pyramid: 1.2^3 = 1.7x, for a repeat seen from nearer or farther
 ORB_FAST_THRESHOLD = 20  # strong corners only: weak ones on smooth ground drift
 FEATURES_PER_PIXEL = 1200 / (640 * 480)
-_SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 10, 0.01)
 
 
 @dataclass(frozen=True)
@@ -139,11 +138,9 @@ class StereoFeatures:
         if ok.sum() < 8:
             return empty
         qi, pl, pr = qi[ok], pl[ok], pr[ok]
-        # sub-pixel corner positions: disparity precision is what depth precision is made of
-        pl = cv2.cornerSubPix(left, pl.reshape(-1, 1, 2).copy(), (3, 3), (-1, -1),
-                              _SUBPIX).reshape(-1, 2)
-        pr = cv2.cornerSubPix(right, pr.reshape(-1, 1, 2).copy(), (3, 3), (-1, -1),
-                              _SUBPIX).reshape(-1, 2)
+        # no cornerSubPix: on the blob-like texture it pulled corners radially as the view
+        # came nearer, which made the VO climb (0.3-0.45 m over 40 m); the disparity, what
+        # depth is made of, is refined below by a search along the row instead
         d = pl[:, 0] - pr[:, 0] - refine_disparity(left, right, pl, pr)
         c = self.cal
         z = c.fx_px * c.baseline_m / np.maximum(d, 1e-6)
@@ -152,10 +149,6 @@ class StereoFeatures:
         xyz = np.column_stack([(pl[:, 0] - c.cx_px) * z / c.fx_px,
                                (pl[:, 1] - c.cy_px) * z / c.fy_px, z])
         return StereoPoints(pl.astype(np.float32), dl[qi], xyz)
-
-    def close(self) -> None:
-        if self.pool is not None:
-            self.pool.shutdown()
 
     def _match_rows(self, ptl: np.ndarray, dl: np.ndarray, ptr: np.ndarray, dr: np.ndarray
                     ) -> tuple[np.ndarray, np.ndarray]:
