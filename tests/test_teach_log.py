@@ -51,7 +51,7 @@ def test_vo_drift_on_simulator_truth(sim_log, tmp_path):
     dist = sum(np.linalg.norm(truth[i + 1][:3, 3] - truth[i][:3, 3]) for i in range(len(v) - 1))
     assert dist == pytest.approx(9.0, abs=0.5)
     err = np.linalg.norm(est[-1][:3, 3] - truth[-1][:3, 3])
-    assert err < 0.01 * dist  # measured: 0.6 % over this 9 m route
+    assert err < 0.01 * dist  # measured: 0.4 % over this 9 m route
     yaw_err = math.degrees(math.atan2(est[-1][1, 0], est[-1][0, 0])
                            - math.atan2(truth[-1][1, 0], truth[-1][0, 0]))
     assert abs(yaw_err) < 0.5
@@ -95,7 +95,7 @@ def test_kitti_drift_against_poses(tmp_path):
     assert est.shape == gt.shape  # one vertex per frame: KITTI moves 1.2 m a frame
     travelled = np.sum(np.linalg.norm(np.diff(gt[:, :, 3], axis=0), axis=1))
     drift = np.linalg.norm(est[-1, :, 3] - gt[-1, :, 3]) / travelled
-    assert drift < 0.02  # measured 1.4 %
+    assert drift < 0.02  # measured 1.2 %
     assert (tmp_path / "est.times.txt").is_file()
 
 
@@ -123,3 +123,23 @@ def test_export_tum_and_refusals(sim_log, tmp_path):
 
     with pytest.raises(OutputExistsError):
         export_path(ExportConfig(tmp_path / "m", "tum", "base_link", tmp_path / "p.tum"))
+
+
+def test_vo_drift_on_experiment_one_at_ten_hertz(tmp_path):
+    """The issue's bar on simulator logs: <= 0.5 % of distance, <= 0.5 deg of heading per 40 m."""
+    from tests.conftest import EXP1
+
+    log = tmp_path / "exp1.mcap"
+    record(RecordConfig(EXP1, log))
+    res = teach(TeachConfig(map_dir=tmp_path / "m", log=log))
+    assert res.vo_failures == 0
+    v = load_map(tmp_path / "m").vertices
+    truth = truth_at(log, v.stamp_ns)
+    dist = sum(np.linalg.norm(truth[i + 1][:3, 3] - truth[i][:3, 3]) for i in range(len(v) - 1))
+    est = v.T_map_vertex(len(v) - 1)
+    err = np.linalg.norm(est[:3, 3] - truth[-1][:3, 3])
+    yaw = math.degrees(math.atan2(est[1, 0], est[0, 0])
+                       - math.atan2(truth[-1][1, 0], truth[-1][0, 0]))
+    assert dist == pytest.approx(40.0, abs=1.0)
+    assert err <= 0.005 * dist  # measured 0.33 %
+    assert abs(yaw) <= 0.5  # measured 0.02 deg
