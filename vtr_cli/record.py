@@ -22,7 +22,7 @@ import numpy as np
 from vtr_cli.geometry import quat_from_matrix, quat_from_yaw
 from vtr_cli.logs.writer import LogWriter, camera_info_fields
 from vtr_cli.sim.camera import StereoCamera, World
-from vtr_cli.sim.drive import _rng, drive_repeat, drive_teach
+from vtr_cli.sim.drive import drive_repeat, drive_teach, run_rng
 from vtr_cli.sim.robot import RobotState
 from vtr_cli.sim.route import build_route
 from vtr_cli.sim.scenario import Scenario, load_scenario
@@ -72,12 +72,12 @@ class _Recorder:
         cam = sc.camera
         self.camera = StereoCamera(World(build_route(sc.segments), sc.world), cam)
         seed_trial = 0 if pass_ == "teach" else trial
-        exp = _rng(sc, seed_trial, STREAM_EXPOSURE)
+        exp = run_rng(sc, seed_trial, STREAM_EXPOSURE)
         j = cam.exposure_jitter
         self.gain = 1.0 if pass_ == "teach" else 1.0 + j * exp.uniform(-1.0, 1.0)
         self.offset = 0.0 if pass_ == "teach" else 60.0 * j * exp.uniform(-1.0, 1.0)
-        self.noise = _rng(sc, seed_trial, STREAM_NOISE)
-        odo = _rng(sc, seed_trial, STREAM_ODOM)
+        self.noise = run_rng(sc, seed_trial, STREAM_NOISE)
+        odo = run_rng(sc, seed_trial, STREAM_ODOM)
         self.odo_scale = 1.0 + ODOM_SCALE_ERROR * odo.uniform(-1.0, 1.0)
         self.odo_yaw_scale = 1.0 + ODOM_YAW_SCALE_ERROR * odo.uniform(-1.0, 1.0)
         self.odo_bias = math.radians(ODOM_GYRO_BIAS_DPS) * odo.uniform(-1.0, 1.0)

@@ -41,7 +41,9 @@ class StereoTopics:
 
     @property
     def rectified(self) -> bool:
-        return "rect" in self.left.split("/")[-1] or "rect" in self.left.split("/")[-2:][0]
+        """The images are already rectified (``image_rect*`` topics, also ``/compressed``)."""
+        name = self.left.removesuffix("/compressed").rsplit("/", 1)[-1]
+        return "rect" in name
 
 
 def camera_info_topic(image_topic: str) -> str:

@@ -30,7 +30,8 @@ OPERATOR_LOOKAHEAD_S = 2.0  # the operator aims at the route point this many sec
 TIME_LIMIT_FACTOR = 3.0  # a trial taking 3x its nominal time (+30 s) is stopped as not finished
 
 
-def _rng(scenario: Scenario, trial: int, stream: int) -> np.random.Generator:
+def run_rng(scenario: Scenario, trial: int, stream: int) -> np.random.Generator:
+    """The random stream ``stream`` of ``trial`` (0: the teach pass) of a scenario."""
     return np.random.default_rng([scenario.seed, trial, stream])
 
 
@@ -117,7 +118,7 @@ class RepeatRun:
 
 def start_offset(scenario: Scenario, trial: int) -> float:
     """This trial's start lateral offset (m): random sign, size 50-100 % of the scenario's."""
-    rng = _rng(scenario, trial, STREAM_START)
+    rng = run_rng(scenario, trial, STREAM_START)
     return float(rng.choice([-1.0, 1.0]) * rng.uniform(0.5, 1.0) * scenario.start_lateral_offset_m)
 
 
@@ -147,7 +148,7 @@ def drive_repeat(
         vx - offset * math.sin(vyaw), vy + offset * math.cos(vyaw), vyaw))
     ctl = PathController(vertices, controller, ilc, omega_ff_radps,
                          math.radians(scenario.robot.max_yaw_rate_dps))
-    noise = _rng(scenario, trial, STREAM_LOCALIZATION)
+    noise = run_rng(scenario, trial, STREAM_LOCALIZATION)
     sig_l = scenario.lateral_noise_m
     sig_h = math.radians(scenario.heading_noise_deg)
     dt = robot.dt_s
