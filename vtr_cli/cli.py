@@ -80,7 +80,7 @@ def _stereo_options(f: Callable) -> Callable:
 
 
 def _stereo(left, right, left_info, right_info, calib, baseline):
-    from vtr_cli.info import StereoOptions
+    from vtr_cli.logs.stereo import StereoOptions
 
     return StereoOptions(left, right, left_info, right_info, tuple(calib), baseline)
 

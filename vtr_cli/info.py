@@ -10,22 +10,10 @@ from vtr_cli.logs.reader import Log
 from vtr_cli.logs.stereo import (
     DEFAULT_PAIR_TOLERANCE_NS,
     PairStats,
-    detect_stereo,
+    StereoOptions,
+    choose_stereo,
     pair_messages,
-    resolve_calibration,
 )
-
-
-@dataclass(frozen=True)
-class StereoOptions:
-    """How to choose the stereo pair and its calibration (the --left ... --baseline options)."""
-
-    left: str | None = None
-    right: str | None = None
-    left_info: str | None = None
-    right_info: str | None = None
-    calib: tuple[Path, ...] = ()
-    baseline_m: float | None = None
 
 
 @dataclass(frozen=True)
@@ -50,9 +38,7 @@ class InfoResult:
 def info(cfg: InfoConfig) -> InfoResult:
     """Topics, types, counts, duration, the detected stereo pair and its calibration."""
     log = Log(cfg.log)
-    o = cfg.stereo
-    topics = detect_stereo(log, o.left, o.right, o.left_info, o.right_info)
-    cal = resolve_calibration(log, topics, list(o.calib) or None, o.baseline_m)
+    topics, cal = choose_stereo(log, cfg.stereo)
     first = next(iter(log.messages([topics.left])))
     encoding = first.msg.format if topics.image_type == COMPRESSED_IMAGE else first.msg.encoding
     stats = PairStats()

@@ -21,7 +21,7 @@ import numpy as np
 
 from vtr_cli.errors import LogError, VtrError
 from vtr_cli.geometry import quat_from_matrix, rotation_from_quat
-from vtr_cli.info import StereoOptions
+from vtr_cli.logs.stereo import StereoOptions
 from vtr_cli.params import TeachParams
 from vtr_cli.store.keyframes import Keyframe
 from vtr_cli.store.lock import map_lock
@@ -180,15 +180,13 @@ def _interpolate(stamps: np.ndarray, poses: list[np.ndarray], t: int) -> np.ndar
 
 def _teach_log(cfg: TeachConfig) -> TeachResult:
     from vtr_cli.logs.reader import Log
-    from vtr_cli.logs.stereo import StereoStream, detect_stereo, resolve_calibration
+    from vtr_cli.logs.stereo import StereoStream, choose_stereo
     from vtr_cli.vision.features import points_ahead
     from vtr_cli.vision.vo import StereoVO, inv_T
 
     t0 = time.perf_counter()
     log = Log(cfg.log)
-    o = cfg.stereo
-    topics = detect_stereo(log, o.left, o.right, o.left_info, o.right_info)
-    cal = resolve_calibration(log, topics, list(o.calib) or None, o.baseline_m)
+    topics, cal = choose_stereo(log, cfg.stereo)
     first = next(iter(log.messages([topics.left])))
     T_base_cam, extrinsic_source = camera_extrinsic(log, first.msg.header.frame_id, cfg.extrinsic)
     if cal.needs_rectification and cal.left is not None:  # the rectified frame is rotated

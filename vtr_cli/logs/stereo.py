@@ -30,6 +30,18 @@ DEFAULT_PAIR_TOLERANCE_NS = 10_000_000
 
 
 @dataclass(frozen=True)
+class StereoOptions:
+    """How to choose the stereo pair and its calibration (the --left ... --baseline options)."""
+
+    left: str | None = None
+    right: str | None = None
+    left_info: str | None = None
+    right_info: str | None = None
+    calib: tuple[Path, ...] = ()
+    baseline_m: float | None = None
+
+
+@dataclass(frozen=True)
 class StereoTopics:
     """The chosen left/right image topics and their CameraInfo topics (None: not in the log)."""
 
@@ -138,6 +150,13 @@ def resolve_calibration(log_: Log, topics: StereoTopics, calib: list[Path] | Non
         raise CalibrationError(f"{cal.source}: calibration is for {cal.width}x{cal.height}, the "
                                f"images of {topics.left} are {width}x{height}")
     return cal
+
+
+def choose_stereo(log_: Log, options: StereoOptions) -> tuple[StereoTopics, StereoCalibration]:
+    """The stereo pair of a log and its calibration, as the user's options ask."""
+    o = options
+    topics = detect_stereo(log_, o.left, o.right, o.left_info, o.right_info)
+    return topics, resolve_calibration(log_, topics, list(o.calib) or None, o.baseline_m)
 
 
 @dataclass
