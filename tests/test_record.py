@@ -87,3 +87,16 @@ def test_teach_from_the_sample_log_through_the_command(tmp_path):
             tmp_path / "p.tum")
     assert p.returncode == 0, p.stderr
     assert vtr("teach", "--map", tmp_path / "x").returncode == 2  # neither LOG nor --sim
+
+
+def test_recorded_logs_say_what_made_them(tmp_path, scen):
+    from vtr_cli.record import RecordConfig, record
+    from vtr_cli.sim.scenario import load_scenario
+    from vtr_cli.store.mapstore import load_map
+    from vtr_cli.teach import TeachConfig, teach
+
+    record(RecordConfig(scen, tmp_path / "t.mcap"))
+    meta = Log(tmp_path / "t.mcap").metadata()["vtr_sim"]
+    assert meta["scenario_sha256"] == load_scenario(scen).sha256 and meta["pass"] == "teach"
+    teach(TeachConfig(map_dir=tmp_path / "m", log=tmp_path / "t.mcap"))
+    assert load_map(tmp_path / "m").info.source["recorded_by"]["scenario"] == "small"

@@ -138,6 +138,10 @@ def record(cfg: RecordConfig) -> RecordResult:
     t0 = time.perf_counter()
     sc = load_scenario(cfg.scenario_path)
     with LogWriter(cfg.out, force=cfg.force, jpeg_quality=cfg.jpeg_quality) as out:
+        # what made this log: a repeat in the simulator can find the true teach poses again
+        out.metadata("vtr_sim", {"scenario": sc.name, "scenario_sha256": sc.sha256,
+                                 "pass": cfg.pass_, "trial": cfg.trial,
+                                 "stamp_origin_ns": STAMP_ORIGIN_NS})
         rec = _Recorder(sc, out, cfg.pass_, cfg.trial, cfg.compressed,
                         cfg.rate_hz or sc.camera.rate_hz)
         if cfg.pass_ == "teach":

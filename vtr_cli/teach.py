@@ -242,7 +242,8 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
     vertices = Vertices.from_poses(stamps, dists, poses, tracked_v)
     camera = {"calibration": cal.to_dict(), "T_base_camera": T_base_cam.ravel().tolist(),
               "extrinsic_source": extrinsic_source, "left": topics.left, "right": topics.right}
-    source = {"kind": "log", "log": str(log.path), "odometry": cfg.odometry_topic or "stereo-vo"}
+    source = {"kind": "log", "log": str(log.path), "odometry": cfg.odometry_topic or "stereo-vo",
+              **({"recorded_by": sim} if (sim := log.metadata().get("vtr_sim")) else {})}
     info = _write(cfg, vertices, source, spacing, cfg.teach.vertex_rotation_deg, keyframes,
                   camera)
     wall = time.perf_counter() - t0

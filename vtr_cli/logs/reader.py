@@ -131,6 +131,16 @@ class Log:
         return sorted(TopicInfo(c.topic, schemas.get(c.schema_id, ""), counts[cid])
                       for cid, c in channels.items())
 
+    def metadata(self) -> dict[str, dict[str, str]]:
+        """The log's MCAP metadata records, by name (empty when it has none, or no index)."""
+        if not self.indexed:
+            return {}
+        try:
+            with open(self.path, "rb") as f:
+                return {m.name: dict(m.metadata) for m in SeekingReader(f).iter_metadata()}
+        except _READ_ERRORS:
+            return {}
+
     def topic_type(self, topic: str) -> str | None:
         return next((t.type for t in self.topics() if t.name == topic), None)
 

@@ -110,6 +110,10 @@ class LogWriter:
     def twist(self, topic: str, stamp_ns: int, linear, angular) -> None:
         self.write(topic, m.TWIST, stamp_ns, {"linear": _vec(linear), "angular": _vec(angular)})
 
+    def metadata(self, name: str, data: dict[str, str]) -> None:
+        """An MCAP metadata record (string keys and values), e.g. what produced the log."""
+        self._writer.add_metadata(name, {k: str(v) for k, v in data.items()})
+
     def tf_static(self, stamp_ns: int, transforms: list[tuple[str, str, tuple, tuple]]) -> None:
         """``/tf_static``: (parent, child, translation xyz, rotation xyzw) for each transform."""
         self.write("/tf_static", m.TF_MESSAGE, stamp_ns, {"transforms": [
