@@ -137,20 +137,23 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
               help="Repeat speed [m/s]; default: the scenario's speed for this trial.")
 @click.option("--ilc", type=click.Choice(["on", "off"]), default="on", show_default=True,
               help="Apply and update the learned feedforward.")
+@click.option("--localization", type=click.Choice(["vision", "truth"]), default=None,
+              help="vision: relocalize rendered images against the keyframes (default when the "
+                   "map has them); truth: the simulator's truth plus noise.")
 @click.option("--no-curvature-ff", is_flag=True,
               help="Leave out the path-curvature feedforward (the paper's bare law).")
 @click.option("--force", is_flag=True,
               help="Re-run an existing trial, discarding it and later ones.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
 def repeat(scenario: Path, map_dir: Path, trial: int, speed: float | None, ilc: str,
-           no_curvature_ff: bool, force: bool, as_json: bool) -> None:
+           localization: str | None, no_curvature_ff: bool, force: bool, as_json: bool) -> None:
     """Repeat the taught route once (trial N) and learn from it."""
     from vtr_cli.repeat import RepeatConfig
     from vtr_cli.repeat import repeat as run
 
     cfg = RepeatConfig(map_dir=map_dir, scenario_path=scenario, trial=trial, speed_mps=speed,
                        ilc=ilc == "on", curvature_ff=False if no_curvature_ff else None,
-                       force=force)
+                       force=force, localization=localization)
     result = _call(run, cfg)
     _finish(result, as_json, degraded=result.degraded)
 

@@ -10,10 +10,13 @@ import pandas as pd
 
 
 def _max_abs(values: np.ndarray) -> float:
+    """Largest magnitude, ignoring NaN (steps without an estimate: lost)."""
+    values = values[np.isfinite(values)]
     return float(np.max(np.abs(values))) if values.size else math.nan
 
 
 def _rms(values: np.ndarray) -> float:
+    values = values[np.isfinite(values)]
     return float(np.sqrt(np.mean(np.square(values)))) if values.size else math.nan
 
 
@@ -38,10 +41,18 @@ def error_figures(steps: pd.DataFrame, k_ic: int) -> dict[str, float]:
     if "true_lateral_error_m" in steps:
         true_lat = steps["true_lateral_error_m"].to_numpy(dtype=float)
         true_head = np.degrees(steps["true_heading_error_rad"].to_numpy(dtype=float))
+        diff = np.abs(lat - true_lat)
+        diff = diff[np.isfinite(diff)]
+        dh = np.abs(head - true_head)
+        dh = dh[np.isfinite(dh)]
         out |= {
             "true_max_lateral_error_m": _max_abs(true_lat),
             "true_max_heading_error_deg": _max_abs(true_head),
-            "localization_error_p50_m": float(np.percentile(np.abs(lat - true_lat), 50)),
-            "localization_error_p99_m": float(np.percentile(np.abs(lat - true_lat), 99)),
+            "localization_error_p50_m": float(np.percentile(diff, 50)) if diff.size else math.nan,
+            "localization_error_p99_m": float(np.percentile(diff, 99)) if diff.size else math.nan,
+            "localization_heading_error_p50_deg":
+                float(np.percentile(dh, 50)) if dh.size else math.nan,
+            "localization_heading_error_p99_deg":
+                float(np.percentile(dh, 99)) if dh.size else math.nan,
         }
     return out

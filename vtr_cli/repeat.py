@@ -41,6 +41,7 @@ class RepeatConfig:
     ilc: bool = True
     curvature_ff: bool | None = None
     force: bool = False
+    localization: str | None = None  # "truth" or "vision"; None: vision when the map has keyframes
 
 
 @dataclass(frozen=True)
@@ -66,6 +67,8 @@ class RepeatResult:
     true_max_heading_error_deg: float
     localization_error_p50_m: float
     localization_error_p99_m: float
+    localization_heading_error_p50_deg: float
+    localization_heading_error_p99_deg: float
     start_lateral_offset_m: float
     steps: int
     duration_s: float
@@ -94,8 +97,15 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
             controller = dataclasses.replace(controller, curvature_ff=cfg.curvature_ff)
         n = len(vmap.vertices)
         applied_ff = previous.omega_ff_radps if cfg.ilc else np.zeros(n)
+        mode = cfg.localization or ("vision" if vmap.info.keyframes else "truth")
+        extra = {}
+        if mode == "vision":
+            from vtr_cli.sim.vision import VisionLocalizer, true_vertices
+
+            extra = {"localizer": VisionLocalizer(scenario, vmap, cfg.trial),
+                     "true_vertices": true_vertices(scenario, vmap)}
         run = drive_repeat(scenario, vmap.vertices, cfg.trial, speed, applied_ff, controller,
-                           scenario.ilc)
+                           scenario.ilc, **extra)
         steps = run.steps
         e_l = vertex_errors(steps["vertex"], steps["ilc_lateral_error_m"], n)
         e_h = vertex_errors(steps["vertex"], steps["ilc_heading_error_rad"], n)
@@ -111,12 +121,13 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
             "interventions": run.interventions,
             "completed": run.completed,
             "degraded": run.interventions > 0 or not run.completed,
-            "localized_fraction": float(np.mean(steps["status"] != "lost")) if len(steps) else 0.0,
+            "localized_fraction": float(np.mean(~steps["status"].isin(["lost", "dead-reckoned"])))
+            if len(steps) else 0.0,
             **figures,
             "start_lateral_offset_m": run.start_lateral_offset_m,
             "steps": len(steps),
             "duration_s": float(steps["time_s"].iloc[-1]) if len(steps) else 0.0,
-            "localization": "truth",
+            "localization": mode,
             "scenario": scenario.name,
             "scenario_sha256": scenario.sha256,
             "seed": scenario.seed,

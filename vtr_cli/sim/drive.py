@@ -14,12 +14,13 @@ import numpy as np
 import pandas as pd
 
 from vtr_cli.control.tracker import PathController
-from vtr_cli.geometry import NearestVertexTracker, wrap_angle
+from vtr_cli.geometry import NearestVertexTracker, PathErrors, wrap_angle
 from vtr_cli.params import ControllerParams, IlcParams
 from vtr_cli.sim.robot import Robot, RobotState
 from vtr_cli.sim.route import Route, build_route
 from vtr_cli.sim.scenario import Scenario
 from vtr_cli.sim.terrain import Terrain
+from vtr_cli.sim.vision_math import dead_reckon
 from vtr_cli.store.mapstore import Vertices
 
 STREAM_START, STREAM_LOCALIZATION = 1, 2
@@ -28,6 +29,7 @@ STREAM_START, STREAM_LOCALIZATION = 1, 2
 Observer = Callable[[float, RobotState, float, float], None]
 OPERATOR_LOOKAHEAD_S = 2.0  # the operator aims at the route point this many seconds ahead
 TIME_LIMIT_FACTOR = 3.0  # a trial taking 3x its nominal time (+30 s) is stopped as not finished
+MAX_DEAD_RECKON_M = 1.0  # vision: dead-reckoned this far without a fix, the robot is lost
 
 
 def run_rng(scenario: Scenario, trial: int, stream: int) -> np.random.Generator:
@@ -131,19 +133,27 @@ def drive_repeat(
     controller: ControllerParams,
     ilc: IlcParams,
     observer: Observer | None = None,
+    localizer: Callable | None = None,
+    true_vertices: Vertices | None = None,
 ) -> RepeatRun:
     """Run trial ``trial`` closed loop at ``speed_mps`` with the given feedforward.
 
-    Localization is the truth plus Gaussian noise (scenario ``[localization]``). When the true
-    lateral error leaves the corridor (``[repeat] corridor_m``) an operator intervenes: the
-    robot is put back at rest on the nearest vertex and the run goes on (counted, and marked
-    ``intervention`` in the step table). The trial ends when the robot passes the last vertex,
-    or unfinished after ``TIME_LIMIT_FACTOR`` times its nominal duration.
+    Localization is the truth plus Gaussian noise (scenario ``[localization]``), or, with a
+    ``localizer`` (``vtr_cli.sim.vision.VisionLocalizer``), vision: each step relocalizes
+    against the keyframes; a step that does not is dead-reckoned from the last fix with the
+    wheel odometry for at most ``MAX_DEAD_RECKON_M``, after which the robot is lost and stopped.
+    ``true_vertices`` are then the teach pass's true vertex poses, for the true errors. When
+    the true lateral error leaves the corridor (``[repeat] corridor_m``) an operator
+    intervenes: the robot is put back at rest on the nearest vertex and the run goes on
+    (counted, and marked ``intervention`` in the step table). The trial ends when the robot
+    passes the last vertex, or unfinished (lost, or after ``TIME_LIMIT_FACTOR`` times its
+    nominal duration).
     """
     route = build_route(scenario.segments)
     terrain = Terrain(route, scenario.zones)
     offset = start_offset(scenario, trial)
-    vx, vy, vyaw = float(vertices.x_m[0]), float(vertices.y_m[0]), float(vertices.yaw_rad[0])
+    start = true_vertices if true_vertices is not None else vertices
+    vx, vy, vyaw = float(start.x_m[0]), float(start.y_m[0]), float(start.yaw_rad[0])
     robot = Robot(scenario.robot, terrain, RobotState(
         vx - offset * math.sin(vyaw), vy + offset * math.cos(vyaw), vyaw))
     ctl = PathController(vertices, controller, ilc, omega_ff_radps,
@@ -158,24 +168,59 @@ def drive_repeat(
     interventions = 0
     completed = False
     st = robot.state
+    # vision: true errors against the true teach poses; the estimate comes from the localizer
+    truth = ctl if localizer is None else PathController(
+        true_vertices, controller, ilc, omega_ff_radps, math.radians(60.0))
+    est_vertex, fix, fix_state, dead_m = 0, None, None, 0.0
+    lost = False
     if observer:
         observer(0.0, st, 0.0, 0.0)
     for k in range(max_steps):
-        i, lon, lat, head = ctl.errors(st.x_m, st.y_m, st.yaw_rad)
-        if i == ctl.last_vertex and lon >= 0.0:
+        ti, t_lon, t_lat, t_head = truth.errors(st.x_m, st.y_m, st.yaw_rad)
+        if ti == truth.last_vertex and t_lon >= 0.0:
             completed = True
             break
         status = "localized"
-        if abs(lat) > scenario.corridor_m:
+        if abs(t_lat) > scenario.corridor_m:
             interventions += 1
             status = "intervention"
-            robot.place(*ctl.vertex_pose(i))
+            robot.place(*truth.vertex_pose(ti))
             st = robot.state
-            ctl.relocate(i)
-            i, lon, lat, head = ctl.errors(st.x_m, st.y_m, st.yaw_rad)
-        n = noise.standard_normal(3)
-        c = ctl.command(i, lon + sig_l * n[0], lat + sig_l * n[1],
-                        wrap_angle(head + sig_h * n[2]), st.speed_mps)
+            truth.relocate(ti)
+            est_vertex, fix = ti, None
+            ti, t_lon, t_lat, t_head = truth.errors(st.x_m, st.y_m, st.yaw_rad)
+        if localizer is None:
+            i, (lon, lat, head) = ti, (t_lon, t_lat, t_head)
+            n = noise.standard_normal(3)
+            lon, lat, head = lon + sig_l * n[0], lat + sig_l * n[1], wrap_angle(head + sig_h * n[2])
+        else:
+            r = localizer(st, est_vertex)
+            if r is not None:
+                # the pose in the map through the keyframe's vertex, then the errors to the
+                # nearest vertex (the keyframe that matched best may lie a vertex or two away)
+                T = vertices.T_map_vertex(r.vertex) @ r.T_vertex_base
+                est_vertex, *e3 = ctl.errors(T[0, 3], T[1, 3], math.atan2(T[1, 0], T[0, 0]))
+                e = PathErrors(*e3)
+                fix, fix_state, dead_m = e, (st.x_m, st.y_m, st.yaw_rad), 0.0
+            elif fix is not None and dead_m <= MAX_DEAD_RECKON_M:
+                fx, fy, fyaw = fix_state
+                c0, s0 = math.cos(fyaw), math.sin(fyaw)
+                dx, dy = st.x_m - fx, st.y_m - fy
+                e = dead_reckon(fix, c0 * dx + s0 * dy, -s0 * dx + c0 * dy,
+                                wrap_angle(st.yaw_rad - fyaw))
+                dead_m = math.hypot(dx, dy)
+                status = "dead-reckoned" if status == "localized" else status
+            else:
+                lost = True
+                rows.append((k, k * dt, est_vertex, float(vertices.distance_m[est_vertex]),
+                             math.nan, math.nan, math.nan, st.speed_mps, 0.0, 0.0, 0.0, "lost",
+                             math.nan, math.nan, speed_mps, st.x_m, st.y_m, st.yaw_rad, t_lat,
+                             t_head))
+                break
+            i, lon, lat, head = est_vertex, e.longitudinal_error_m, e.lateral_error_m, \
+                e.heading_error_rad
+        c = ctl.command(i, lon, lat, head, st.speed_mps)
+        lat, head = t_lat, t_head  # the true errors, for the table
         rows.append((
             k, k * dt, i, float(vertices.distance_m[i]) + c.longitudinal_error_m,
             c.longitudinal_error_m, c.lateral_error_m, c.heading_error_rad, st.speed_mps,
@@ -192,4 +237,4 @@ def drive_repeat(
         "status", "ilc_lateral_error_m", "ilc_heading_error_rad", "speed_cmd_mps",
         "true_x_m", "true_y_m", "true_yaw_rad", "true_lateral_error_m", "true_heading_error_rad",
     ])
-    return RepeatRun(steps, interventions, completed, offset)
+    return RepeatRun(steps, interventions + int(lost), completed and not lost, offset)

@@ -1,0 +1,47 @@
+"""vtr repeat --sim with vision in the loop: rendered pairs relocalized against a VO-taught map."""
+
+import json
+
+import pytest
+
+from tests.conftest import SMALL_SCENARIO
+from tests.test_cli import one_line_error, vtr
+from vtr_cli.record import RecordConfig, record
+from vtr_cli.repeat import RepeatConfig, repeat
+from vtr_cli.store.mapstore import load_map
+from vtr_cli.store.trials import read_memory, read_steps
+from vtr_cli.teach import TeachConfig, teach
+
+
+@pytest.fixture(scope="module")
+def vision_map(tmp_path_factory):
+    d = tmp_path_factory.mktemp("vision")
+    (d / "s.toml").write_text(SMALL_SCENARIO)
+    record(RecordConfig(d / "s.toml", d / "teach.mcap"))
+    teach(TeachConfig(map_dir=d / "map", log=d / "teach.mcap"))
+    return d
+
+
+def test_vision_closed_loop_matches_the_truth(vision_map):
+    d = vision_map
+    results = [repeat(RepeatConfig(map_dir=d / "map", scenario_path=d / "s.toml", trial=t))
+               for t in (1, 2)]
+    for r in results:
+        assert r.completed and r.interventions == 0 and not r.degraded
+        assert r.localized_fraction >= 0.99
+        assert r.localization_error_p50_m < 0.02 and r.localization_error_p99_m < 0.05
+        assert r.localization_heading_error_p50_deg < 0.3
+        assert r.localization_heading_error_p99_deg < 1.0
+    vmap = load_map(d / "map")
+    steps = read_steps(vmap, 2)
+    assert set(steps["status"]) <= {"localized", "dead-reckoned"}
+    assert abs(read_memory(vmap, 2).omega_ff_radps).max() > 0  # learning from vision errors
+    summary = json.loads((d / "map" / "trials" / "0002" / "summary.json").read_text())
+    assert summary["localization"] == "vision"
+
+
+def test_vision_needs_a_map_of_this_scenario(vision_map, tmp_path):
+    other = tmp_path / "other.toml"
+    other.write_text(SMALL_SCENARIO.replace("seed = 7", "seed = 8"))
+    one_line_error(vtr("repeat", "--sim", other, "--map", vision_map / "map", "--trial", 1,
+                       "--force", "--localization", "vision"), 1, "vtr sim record")

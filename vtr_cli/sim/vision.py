@@ -1,0 +1,73 @@
+"""Vision in the simulator's loop: each control step renders the stereo pair from the true pose
+and relocalizes it against the map's keyframes (``vtr repeat --sim ... --localization vision``).
+
+The map must have been taught (``vtr teach LOG``) from a log that ``vtr sim record`` made of the
+same scenario: the simulator is deterministic, so driving the teach pass again gives the true
+pose of every vertex, against which the true errors (and the localization error) are measured.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vtr_cli.errors import LocalizationError
+from vtr_cli.logs.calib import StereoCalibration
+from vtr_cli.record import STAMP_ORIGIN_NS, STREAM_EXPOSURE, STREAM_NOISE
+from vtr_cli.sim.camera import StereoCamera, World
+from vtr_cli.sim.drive import drive_teach, run_rng
+from vtr_cli.sim.robot import RobotState
+from vtr_cli.sim.route import build_route
+from vtr_cli.sim.scenario import Scenario
+from vtr_cli.store.mapstore import Vertices, VtrMap
+from vtr_cli.vision.features import StereoFeatures
+from vtr_cli.vision.reloc import Relocalization, Relocalizer
+
+
+def true_vertices(scenario: Scenario, vmap: VtrMap) -> Vertices:
+    """The true teach-pass poses of a VO-taught map's vertices (by their stamps)."""
+    rec = (vmap.info.source or {}).get("recorded_by") or {}
+    if rec.get("scenario_sha256") != scenario.sha256 or rec.get("pass") != "teach":
+        raise LocalizationError(
+            f"{vmap.path}: vision in the simulator needs a map taught from a teach log that "
+            f"`vtr sim record {scenario.source}` made; teach one with `vtr teach LOG`")
+    poses: dict[int, tuple[float, float, float]] = {}
+
+    def keep(t: float, st: RobotState, v: float, w: float) -> None:
+        poses[STAMP_ORIGIN_NS + round(t * 1e9)] = (st.x_m, st.y_m, st.yaw_rad)
+
+    drive_teach(scenario, keep)
+    try:
+        xyz = [poses[int(s)] for s in vmap.vertices.stamp_ns]
+    except KeyError:
+        raise LocalizationError(f"{vmap.path}: vertex stamps do not match a teach pass of "
+                                f"{scenario.source}") from None
+    x, y, yaw = (np.array(c) for c in zip(*xyz, strict=True))
+    return Vertices.planar(vmap.vertices.stamp_ns, vmap.vertices.distance_m, x, y, yaw)
+
+
+class VisionLocalizer:
+    """Renders the pair at the true pose (this trial's exposure and noise) and relocalizes it."""
+
+    def __init__(self, scenario: Scenario, vmap: VtrMap, trial: int):
+        cam = vmap.info.camera or {}
+        c = cam.get("calibration")
+        if vmap.keyframes is None or c is None:
+            raise LocalizationError(f"{vmap.path}: the map has no keyframes; teach it from a "
+                                    "stereo log for --localization vision")
+        self.cal = StereoCalibration(c["width"], c["height"], c["fx_px"], c["fy_px"], c["cx_px"],
+                                     c["cy_px"], c["baseline_m"], "map")
+        T_base_cam = np.asarray(cam["T_base_camera"], dtype=float).reshape(4, 4)
+        self.camera = StereoCamera(World(build_route(scenario.segments), scenario.world),
+                                   scenario.camera)
+        self.features = StereoFeatures(self.cal)
+        self.reloc = Relocalizer(vmap, self.cal, T_base_cam)
+        exp = run_rng(scenario, trial, STREAM_EXPOSURE)
+        j = scenario.camera.exposure_jitter
+        self.gain = 1.0 + j * exp.uniform(-1.0, 1.0)
+        self.offset = 60.0 * j * exp.uniform(-1.0, 1.0)
+        self.noise = run_rng(scenario, trial, STREAM_NOISE)
+
+    def __call__(self, st: RobotState, vertex: int) -> Relocalization | None:
+        left, right = self.camera.render_pair(st.x_m, st.y_m, st.yaw_rad, self.noise,
+                                              self.gain, self.offset)
+        return self.reloc.localize(self.features(left, right), vertex)
