@@ -174,6 +174,28 @@ def bench_teach() -> None:
                   "stereo points")
 
 
+def bench_vision_loop() -> None:
+    """Closed-loop steps per second with vision: render, features, relocalize, control."""
+    import tempfile
+
+    from vtr_cli.record import RecordConfig, record
+    from vtr_cli.repeat import RepeatConfig, repeat
+    from vtr_cli.teach import TeachConfig, teach
+
+    scen = ROOT / "sample_data" / "exp1-side-slope.toml"
+    with tempfile.TemporaryDirectory() as tmp:
+        log = Path(tmp) / "teach.mcap"
+        record(RecordConfig(scen, log, rate_hz=5.0))
+        teach(TeachConfig(map_dir=Path(tmp) / "map", log=log))
+        res = repeat(RepeatConfig(map_dir=Path(tmp) / "map", scenario_path=scen, trial=1))
+        rate = res.steps / res.wall_time_s
+        p50, p99 = 1000 * res.localization_error_p50_m, 1000 * res.localization_error_p99_m
+        print(f"repeat with vision in the loop (experiment 1, trial 1): {rate:.0f} control "
+              f"steps/s ({rate / 10:.1f}x real time at 10 Hz), localized "
+              f"{100 * res.localized_fraction:.1f} %, localization error p50 {p50:.1f} mm, "
+              f"p99 {p99:.1f} mm")
+
+
 def main() -> int:
     print(f"vtr benchmarks (python {sys.version.split()[0]}, numpy {np.__version__})")
     bench_sim()
@@ -182,6 +204,7 @@ def main() -> int:
     bench_camera()
     bench_log_read()
     bench_teach()
+    bench_vision_loop()
     return 0
 
 
