@@ -46,6 +46,19 @@ def with_seed(text: str, seed: int) -> str:
     return re.sub(r"(?m)^seed = \d+", f"seed = {seed}", text, count=1)
 
 
+@pytest.fixture(scope="session")
+def sim_teach(tmp_path_factory) -> Path:
+    """A folder with the small scenario (``s.toml``), its recorded teach log (``teach.mcap``)
+    and a map taught from it by VO (``map``); shared, so tests must not write into it."""
+    from vtr_cli.record import RecordConfig, record
+
+    d = tmp_path_factory.mktemp("sim-teach")
+    (d / "s.toml").write_text(SMALL_SCENARIO)
+    record(RecordConfig(d / "s.toml", d / "teach.mcap"))
+    teach(TeachConfig(map_dir=d / "map", log=d / "teach.mcap"))
+    return d
+
+
 @pytest.fixture
 def small_scenario(tmp_path: Path) -> Path:
     path = tmp_path / "small.toml"

@@ -1,24 +1,23 @@
 """vtr repeat --sim with vision in the loop: rendered pairs relocalized against a VO-taught map."""
 
 import json
+import shutil
 
 import pytest
 
 from tests.conftest import SMALL_SCENARIO
 from tests.test_cli import one_line_error, vtr
-from vtr_cli.record import RecordConfig, record
 from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.trials import read_memory, read_steps
-from vtr_cli.teach import TeachConfig, teach
 
 
 @pytest.fixture(scope="module")
-def vision_map(tmp_path_factory):
+def vision_map(sim_teach, tmp_path_factory):
+    """A copy of the shared VO-taught map, since these tests add trials to it."""
     d = tmp_path_factory.mktemp("vision")
-    (d / "s.toml").write_text(SMALL_SCENARIO)
-    record(RecordConfig(d / "s.toml", d / "teach.mcap"))
-    teach(TeachConfig(map_dir=d / "map", log=d / "teach.mcap"))
+    shutil.copy(sim_teach / "s.toml", d / "s.toml")
+    shutil.copytree(sim_teach / "map", d / "map")
     return d
 
 

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from tests.conftest import SMALL_SCENARIO, shared
+from tests.conftest import shared
 from vtr_cli.convert import ConvertConfig, convert
 from vtr_cli.export import ExportConfig, export_path
 from vtr_cli.geometry import rotation_from_quat
@@ -32,13 +32,9 @@ def truth_at(log_path, stamps):
     return [first @ gt[int(s)] for s in stamps]
 
 
-@pytest.fixture(scope="module")
-def sim_log(tmp_path_factory):
-    d = tmp_path_factory.mktemp("sim")
-    scen = d / "s.toml"
-    scen.write_text(SMALL_SCENARIO)
-    record(RecordConfig(scen, d / "teach.mcap"))
-    return d / "teach.mcap"
+@pytest.fixture
+def sim_log(sim_teach):
+    return sim_teach / "teach.mcap"
 
 
 def test_vo_drift_on_simulator_truth(sim_log, tmp_path):

@@ -3,32 +3,22 @@
 import math
 
 import numpy as np
-import pytest
 
 from tests.conftest import SMALL_SCENARIO
 from vtr_cli.geometry import planar_errors
 from vtr_cli.logs.reader import Log
 from vtr_cli.logs.stereo import detect_stereo, resolve_calibration
-from vtr_cli.record import RecordConfig, record
 from vtr_cli.sim.camera import StereoCamera, World
 from vtr_cli.sim.route import build_route
 from vtr_cli.sim.scenario import parse_scenario
 from vtr_cli.store.mapstore import load_map
-from vtr_cli.teach import TeachConfig, camera_extrinsic, teach
+from vtr_cli.teach import camera_extrinsic
 from vtr_cli.vision.features import StereoFeatures
 from vtr_cli.vision.reloc import Relocalizer
 
 
-@pytest.fixture(scope="module")
-def taught(tmp_path_factory):
-    d = tmp_path_factory.mktemp("reloc")
-    (d / "s.toml").write_text(SMALL_SCENARIO)
-    record(RecordConfig(d / "s.toml", d / "teach.mcap"))
-    teach(TeachConfig(map_dir=d / "map", log=d / "teach.mcap"))
-    return d
-
-
-def test_offset_views_relocalize_to_the_true_errors(taught):
+def test_offset_views_relocalize_to_the_true_errors(sim_teach):
+    taught = sim_teach
     sc = parse_scenario(SMALL_SCENARIO)
     log = Log(taught / "teach.mcap")
     topics = detect_stereo(log)

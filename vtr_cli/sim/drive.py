@@ -156,8 +156,8 @@ def drive_repeat(
     vx, vy, vyaw = float(start.x_m[0]), float(start.y_m[0]), float(start.yaw_rad[0])
     robot = Robot(scenario.robot, terrain, RobotState(
         vx - offset * math.sin(vyaw), vy + offset * math.cos(vyaw), vyaw))
-    ctl = PathController(vertices, controller, ilc, omega_ff_radps,
-                         math.radians(scenario.robot.max_yaw_rate_dps))
+    max_yaw = math.radians(scenario.robot.max_yaw_rate_dps)
+    ctl = PathController(vertices, controller, ilc, omega_ff_radps, max_yaw)
     noise = run_rng(scenario, trial, STREAM_LOCALIZATION)
     sig_l = scenario.lateral_noise_m
     sig_h = math.radians(scenario.heading_noise_deg)
@@ -170,7 +170,7 @@ def drive_repeat(
     st = robot.state
     # vision: true errors against the true teach poses; the estimate comes from the localizer
     truth = ctl if localizer is None else PathController(
-        true_vertices, controller, ilc, omega_ff_radps, math.radians(60.0))
+        true_vertices, controller, ilc, omega_ff_radps, max_yaw)
     est_vertex, fix, fix_state, dead_m = 0, None, None, 0.0
     lost = False
     if observer:
