@@ -128,32 +128,53 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
 
 
 @main.command()
-@click.option("--sim", "scenario", type=_existing_file, required=True,
-              help="Scenario file (TOML): repeat closed loop in the simulator.")
+@click.argument("log", required=False, type=click.Path(exists=True, path_type=Path))
+@click.option("--sim", "scenario", type=_existing_file, default=None,
+              help="Scenario file (TOML): repeat closed loop in the simulator instead of a LOG.")
 @click.option("--map", "map_dir", type=_dir, required=True, help="Map folder made by teach.")
 @click.option("--trial", type=click.IntRange(min=1), required=True,
               help="Trial number: 1, or one more than the last stored trial.")
+@_stereo_options
+@click.option("--params", "params_path", type=_existing_file, default=None,
+              help="LOG: [controller] and [ilc] gains from this TOML (default: built-in).")
 @click.option("--speed", type=click.FloatRange(min=0.0, min_open=True, max=10.0), default=None,
-              help="Repeat speed [m/s]; default: the scenario's speed for this trial.")
+              help="--sim: repeat speed [m/s]; default: the scenario's speed for this trial.")
 @click.option("--ilc", type=click.Choice(["on", "off"]), default="on", show_default=True,
               help="Apply and update the learned feedforward.")
 @click.option("--localization", type=click.Choice(["vision", "truth"]), default=None,
-              help="vision: relocalize rendered images against the keyframes (default when the "
-                   "map has them); truth: the simulator's truth plus noise.")
+              help="--sim: vision relocalizes rendered images against the keyframes (default "
+                   "when the map has them); truth: the simulator's truth plus noise.")
+@click.option("--record", "record", type=click.Path(path_type=Path), default=None,
+              help="--sim: write the trial's stereo log (LOG.mcap, or DIR/ for a rosbag2 folder).")
+@click.option("--record-format", type=click.Choice(["raw", "png", "jpeg"]), default="jpeg",
+              show_default=True, help="Images of the --record log.")
 @click.option("--no-curvature-ff", is_flag=True,
               help="Leave out the path-curvature feedforward (the paper's bare law).")
 @click.option("--force", is_flag=True,
-              help="Re-run an existing trial, discarding it and later ones.")
+              help="Re-run an existing trial, discarding it and later ones; overwrite --record.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
-def repeat(scenario: Path, map_dir: Path, trial: int, speed: float | None, ilc: str,
-           localization: str | None, no_curvature_ff: bool, force: bool, as_json: bool) -> None:
-    """Repeat the taught route once (trial N) and learn from it."""
+def repeat(log: Path | None, scenario: Path | None, map_dir: Path, trial: int, left, right,
+           left_info, right_info, calib, baseline, params_path: Path | None,
+           speed: float | None, ilc: str, localization: str | None, record: Path | None,
+           record_format: str, no_curvature_ff: bool, force: bool, as_json: bool) -> None:
+    """Repeat the taught route once (trial N) on a recorded stereo LOG or in the simulator
+    (--sim), and learn from it."""
     from vtr_cli.repeat import RepeatConfig
     from vtr_cli.repeat import repeat as run
 
-    cfg = RepeatConfig(map_dir=map_dir, scenario_path=scenario, trial=trial, speed_mps=speed,
-                       ilc=ilc == "on", curvature_ff=False if no_curvature_ff else None,
-                       force=force, localization=localization)
+    if (log is None) == (scenario is None):
+        raise click.UsageError("give a LOG or --sim SCENARIO (one of them)")
+    if log is not None and (record or speed or localization):
+        raise click.UsageError("--record, --speed and --localization are for --sim")
+    if scenario is not None and params_path is not None:
+        raise click.UsageError("--params is for a LOG; the scenario holds the gains")
+    cfg = RepeatConfig(map_dir=map_dir, trial=trial, scenario_path=scenario, log=log,
+                       stereo=_stereo(left, right, left_info, right_info, calib, baseline),
+                       params_path=params_path, speed_mps=speed, ilc=ilc == "on",
+                       curvature_ff=False if no_curvature_ff else None, force=force,
+                       localization=localization, record=record,
+                       record_compressed=None if record_format == "raw" else record_format,
+                       progress=_TtyProgress("repeat"))
     result = _call(run, cfg)
     _finish(result, as_json, degraded=result.degraded)
 

@@ -21,13 +21,11 @@ import numpy as np
 
 from vtr_cli.geometry import quat_from_matrix, quat_from_yaw
 from vtr_cli.logs.writer import LogWriter, camera_info_fields
-from vtr_cli.sim.camera import StereoCamera, World
-from vtr_cli.sim.drive import drive_repeat, drive_teach, run_rng
+from vtr_cli.sim.drive import STREAM_ODOM, drive_repeat, drive_teach, run_rng
+from vtr_cli.sim.passcam import PassCamera
 from vtr_cli.sim.robot import RobotState
-from vtr_cli.sim.route import build_route
 from vtr_cli.sim.scenario import Scenario, load_scenario
 
-STREAM_EXPOSURE, STREAM_NOISE, STREAM_ODOM = 3, 4, 5
 STAMP_ORIGIN_NS = 1_700_000_000_000_000_000  # logs start at a fixed, realistic epoch
 ODOM_SCALE_ERROR = 0.015  # 1.5 % distance error (tyre radius, slip)
 ODOM_YAW_SCALE_ERROR = 0.03
@@ -62,22 +60,17 @@ class RecordResult:
         return d
 
 
-class _Recorder:
-    """The observer of a simulated pass: renders and writes at the sensors' rates."""
+class Recorder:
+    """The observer of a simulated pass: renders (through the pass's camera) and writes the
+    sensor topics at their rates. ``trial`` 0 is the teach pass."""
 
-    def __init__(self, sc: Scenario, out: LogWriter, pass_: str, trial: int, compressed,
-                 rate_hz: float):
+    def __init__(self, sc: Scenario, out: LogWriter, trial: int, compressed, rate_hz: float,
+                 camera: PassCamera | None = None):
         self.sc, self.out, self.compressed = sc, out, compressed
         self.period_s = 1.0 / rate_hz
         cam = sc.camera
-        self.camera = StereoCamera(World(build_route(sc.segments), sc.world), cam)
-        seed_trial = 0 if pass_ == "teach" else trial
-        exp = run_rng(sc, seed_trial, STREAM_EXPOSURE)
-        j = cam.exposure_jitter
-        self.gain = 1.0 if pass_ == "teach" else 1.0 + j * exp.uniform(-1.0, 1.0)
-        self.offset = 0.0 if pass_ == "teach" else 60.0 * j * exp.uniform(-1.0, 1.0)
-        self.noise = run_rng(sc, seed_trial, STREAM_NOISE)
-        odo = run_rng(sc, seed_trial, STREAM_ODOM)
+        self.camera = camera or PassCamera(sc, trial)
+        odo = run_rng(sc, trial, STREAM_ODOM)
         self.odo_scale = 1.0 + ODOM_SCALE_ERROR * odo.uniform(-1.0, 1.0)
         self.odo_yaw_scale = 1.0 + ODOM_YAW_SCALE_ERROR * odo.uniform(-1.0, 1.0)
         self.odo_bias = math.radians(ODOM_GYRO_BIAS_DPS) * odo.uniform(-1.0, 1.0)
@@ -122,14 +115,19 @@ class _Recorder:
         if t + 1e-9 >= self.next_frame_s:
             self.next_frame_s += self.period_s
             t0 = time.perf_counter()
-            left, right = self.camera.render_pair(st.x_m, st.y_m, st.yaw_rad, self.noise,
-                                                  self.gain, self.offset)
+            left, right = self.camera(t, st)
             self.render_s += time.perf_counter() - t0
             for side, img, info in (("left", left, self.info_l), ("right", right, self.info_r)):
                 frame = f"stereo_{side}_optical"
                 out.camera_info(f"/stereo/{side}/camera_info", stamp, frame, info)
                 out.image(f"/stereo/{side}/image_raw", stamp, frame, img, self.compressed)
             self.frames += 1
+
+
+def sim_metadata(sc: Scenario, pass_: str, trial: int) -> dict:
+    """The ``vtr_sim`` metadata record of a simulated log: what made it."""
+    return {"scenario": sc.name, "scenario_sha256": sc.sha256, "pass": pass_, "trial": trial,
+            "stamp_origin_ns": STAMP_ORIGIN_NS}
 
 
 def record(cfg: RecordConfig) -> RecordResult:
@@ -139,11 +137,9 @@ def record(cfg: RecordConfig) -> RecordResult:
     sc = load_scenario(cfg.scenario_path)
     with LogWriter(cfg.out, force=cfg.force, jpeg_quality=cfg.jpeg_quality) as out:
         # what made this log: a repeat in the simulator can find the true teach poses again
-        out.metadata("vtr_sim", {"scenario": sc.name, "scenario_sha256": sc.sha256,
-                                 "pass": cfg.pass_, "trial": cfg.trial,
-                                 "stamp_origin_ns": STAMP_ORIGIN_NS})
-        rec = _Recorder(sc, out, cfg.pass_, cfg.trial, cfg.compressed,
-                        cfg.rate_hz or sc.camera.rate_hz)
+        out.metadata("vtr_sim", sim_metadata(sc, cfg.pass_, cfg.trial))
+        rec = Recorder(sc, out, 0 if cfg.pass_ == "teach" else cfg.trial, cfg.compressed,
+                       cfg.rate_hz or sc.camera.rate_hz)
         if cfg.pass_ == "teach":
             drive_teach(sc, rec)
         else:

@@ -1,22 +1,33 @@
-"""``vtr repeat``: one repeat trial closed loop, then the ILC memory update of eq. (2)."""
+"""``vtr repeat``: one repeat trial (closed loop in the simulator, or over a recorded stereo log),
+then the ILC memory update of eq. (2); both are stored alike."""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import logging
+import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
-from vtr_cli.control.ilc import learn, vertex_errors
+from vtr_cli.control.ilc import learn, passed_while_lost, vertex_errors
+from vtr_cli.errors import VtrError
+from vtr_cli.logs.stereo import StereoOptions
+from vtr_cli.logs.writer import LogWriter
 from vtr_cli.metrics import error_figures
+from vtr_cli.params import ControllerParams, IlcParams
+from vtr_cli.record import Recorder, sim_metadata
 from vtr_cli.sim.drive import drive_repeat
-from vtr_cli.sim.scenario import load_scenario
+from vtr_cli.sim.passcam import PassCamera
+from vtr_cli.sim.scenario import Scenario, load_scenario, load_tuning
 from vtr_cli.store.atomic import remove_stale_temps
 from vtr_cli.store.lock import map_lock
-from vtr_cli.store.mapstore import load_map
+from vtr_cli.store.mapstore import VtrMap, load_map
 from vtr_cli.store.trials import (
     Memory,
     discard_trials,
@@ -31,17 +42,28 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class RepeatConfig:
-    """One repeat trial: ``speed_mps`` None takes the scenario's speed for this trial;
-    ``curvature_ff`` None takes the scenario's setting (on by default)."""
+    """One repeat trial, in the simulator (``scenario_path``) or on a recorded stereo ``log``.
+
+    Simulator: ``speed_mps`` None takes the scenario's speed for this trial; ``curvature_ff``
+    None the scenario's setting; ``localization`` None means vision when the map has keyframes;
+    ``record`` writes the trial's sensor log. Log: ``params_path`` gives [controller] and [ilc]
+    (a scenario file will do; default: the built-in gains).
+    """
 
     map_dir: Path
-    scenario_path: Path
     trial: int
+    scenario_path: Path | None = None
+    log: Path | None = None
+    stereo: StereoOptions = field(default_factory=StereoOptions)
+    params_path: Path | None = None
     speed_mps: float | None = None
     ilc: bool = True
     curvature_ff: bool | None = None
     force: bool = False
-    localization: str | None = None  # "truth" or "vision"; None: vision when the map has keyframes
+    localization: str | None = None  # "truth" or "vision"
+    record: Path | None = None
+    record_compressed: str | None = "jpeg"  # images of the recorded log: None (raw), png, jpeg
+    progress: Callable[[int, int], None] | None = None
 
 
 @dataclass(frozen=True)
@@ -63,76 +85,74 @@ class RepeatResult:
     rms_heading_error_deg: float
     max_lateral_error_after_ic_m: float
     max_heading_error_after_ic_deg: float
-    true_max_lateral_error_m: float
-    true_max_heading_error_deg: float
-    localization_error_p50_m: float
-    localization_error_p99_m: float
-    localization_heading_error_p50_deg: float
-    localization_heading_error_p99_deg: float
     start_lateral_offset_m: float
     steps: int
     duration_s: float
     wall_time_s: float
+    localization: str
+    # simulator truth beside the estimate (NaN on a recorded log, or with truth localization)
+    true_max_lateral_error_m: float = math.nan
+    true_max_heading_error_deg: float = math.nan
+    localization_error_p50_m: float = math.nan
+    localization_error_p99_m: float = math.nan
+    localization_heading_error_p50_deg: float = math.nan
+    localization_heading_error_p99_deg: float = math.nan
+    # on a recorded log
+    frames_lost: int = 0
+    frames_per_s: float = 0.0
     discarded_trials: list[int] = field(default_factory=list)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
 
+@dataclass(frozen=True)
+class _Run:
+    """What a trial produced, whichever way it was driven."""
+
+    steps: pd.DataFrame
+    summary: dict
+    controller: ControllerParams
+    ilc: IlcParams
+
+
 def repeat(cfg: RepeatConfig) -> RepeatResult:
     """Run trial ``cfg.trial`` on the map, store it with its learned memory, return its figures."""
     t0 = time.perf_counter()
-    scenario = load_scenario(cfg.scenario_path)
+    if (cfg.log is None) == (cfg.scenario_path is None):
+        raise VtrError("repeat needs a LOG or --sim SCENARIO (one of them)")
+    scenario = load_scenario(cfg.scenario_path) if cfg.scenario_path is not None else None
     with map_lock(cfg.map_dir):
         vmap = load_map(cfg.map_dir)
         remove_stale_temps(vmap.trials_dir)
         discard = trials_to_discard(list_trials(vmap), cfg.trial, cfg.force, Path(cfg.map_dir))
         previous = read_memory(vmap, cfg.trial - 1)
-        if vmap.info.source.get("scenario_sha256") not in (None, scenario.sha256):
-            log.warning("%s differs from the scenario the map was taught with (%s)",
-                        cfg.scenario_path, vmap.info.source.get("scenario_file"))
-        speed = cfg.speed_mps if cfg.speed_mps is not None else scenario.speed_for_trial(cfg.trial)
-        controller = scenario.controller
-        if cfg.curvature_ff is not None:
-            controller = dataclasses.replace(controller, curvature_ff=cfg.curvature_ff)
-        n = len(vmap.vertices)
-        applied_ff = previous.omega_ff_radps if cfg.ilc else np.zeros(n)
-        mode = cfg.localization or ("vision" if vmap.info.keyframes else "truth")
-        extra = {}
-        if mode == "vision":
-            from vtr_cli.sim.vision import VisionLocalizer, true_vertices
-
-            extra = {"localizer": VisionLocalizer(scenario, vmap, cfg.trial),
-                     "true_vertices": true_vertices(scenario, vmap)}
-        run = drive_repeat(scenario, vmap.vertices, cfg.trial, speed, applied_ff, controller,
-                           scenario.ilc, **extra)
-        steps = run.steps
+        applied_ff = previous.omega_ff_radps if cfg.ilc else np.zeros(len(vmap.vertices))
+        if scenario is not None:
+            run = _run_sim(cfg, scenario, vmap, applied_ff)
+        else:
+            run = _run_log(cfg, vmap, applied_ff)
+        steps, n = run.steps, len(vmap.vertices)
         e_l = vertex_errors(steps["vertex"], steps["ilc_lateral_error_m"], n)
         e_h = vertex_errors(steps["vertex"], steps["ilc_heading_error_rad"], n)
-        learned = (learn(previous.omega_ff_radps, e_l, e_h, scenario.ilc) if cfg.ilc
+        lost = passed_while_lost(steps["vertex"], steps["ilc_lateral_error_m"], n)
+        learned = (learn(previous.omega_ff_radps, e_l, e_h, run.ilc, keep=lost) if cfg.ilc
                    else previous.omega_ff_radps)
         memory = Memory(vmap.info.map_id, cfg.trial, learned, e_l, e_h, "p",
-                        dataclasses.asdict(scenario.ilc))
-        figures = error_figures(steps, scenario.ilc.k_ic)
+                        dataclasses.asdict(run.ilc))
         summary = {
-            "speed_mps": speed,
             "ilc": cfg.ilc,
             "law": "p",
-            "interventions": run.interventions,
-            "completed": run.completed,
-            "degraded": run.interventions > 0 or not run.completed,
+            **run.summary,
+            # interventions are localized steps too (the operator moved a localized robot)
             "localized_fraction": float(np.mean(~steps["status"].isin(["lost", "dead-reckoned"])))
             if len(steps) else 0.0,
-            **figures,
-            "start_lateral_offset_m": run.start_lateral_offset_m,
+            **error_figures(steps, run.ilc.k_ic),
             "steps": len(steps),
             "duration_s": float(steps["time_s"].iloc[-1]) if len(steps) else 0.0,
-            "localization": mode,
-            "scenario": scenario.name,
-            "scenario_sha256": scenario.sha256,
-            "seed": scenario.seed,
-            "controller": dataclasses.asdict(controller),
-            "ilc_params": dataclasses.asdict(scenario.ilc),
+            "vertices_kept_while_lost": int(lost.sum()),
+            "controller": dataclasses.asdict(run.controller),
+            "ilc_params": dataclasses.asdict(run.ilc),
         }
         if discard:
             log.warning("discarding trials %d-%d (--force)", discard[0], discard[-1])
@@ -143,3 +163,80 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
         trial=cfg.trial, trial_dir=str(folder), wall_time_s=time.perf_counter() - t0,
         discarded_trials=discard, **{k: v for k, v in summary.items() if k in fields},
     )
+
+
+def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied_ff: np.ndarray) -> _Run:
+    """The closed loop in the simulator (truth + noise, or vision), optionally recorded."""
+    if vmap.info.source.get("scenario_sha256") not in (None, scenario.sha256):
+        log.warning("%s differs from the scenario the map was taught with (%s)",
+                    cfg.scenario_path, vmap.info.source.get("scenario_file"))
+    speed = cfg.speed_mps if cfg.speed_mps is not None else scenario.speed_for_trial(cfg.trial)
+    controller = scenario.controller
+    if cfg.curvature_ff is not None:
+        controller = dataclasses.replace(controller, curvature_ff=cfg.curvature_ff)
+    mode = cfg.localization or ("vision" if vmap.info.keyframes else "truth")
+    camera = PassCamera(scenario, cfg.trial) if mode == "vision" or cfg.record else None
+    extra: dict = {}
+    if mode == "vision":
+        from vtr_cli.sim.vision import VisionLocalizer, true_vertices
+
+        extra = {"localizer": VisionLocalizer(vmap, camera),
+                 "true_vertices": true_vertices(scenario, vmap)}
+    with contextlib.ExitStack() as stack:
+        if cfg.record is not None:
+            writer = stack.enter_context(LogWriter(cfg.record, force=cfg.force))
+            writer.metadata("vtr_sim", sim_metadata(scenario, "repeat", cfg.trial))
+            extra["observer"] = Recorder(scenario, writer, cfg.trial, cfg.record_compressed,
+                                         scenario.camera.rate_hz, camera)
+        run = drive_repeat(scenario, vmap.vertices, cfg.trial, speed, applied_ff, controller,
+                           scenario.ilc, **extra)
+    summary = {
+        "speed_mps": speed,
+        "interventions": run.interventions,
+        "completed": run.completed,
+        "degraded": run.interventions > 0 or not run.completed,
+        "start_lateral_offset_m": run.start_lateral_offset_m,
+        "localization": mode,
+        "scenario": scenario.name,
+        "scenario_sha256": scenario.sha256,
+        "seed": scenario.seed,
+        **({"record": str(cfg.record)} if cfg.record else {}),
+    }
+    return _Run(run.steps, summary, controller, scenario.ilc)
+
+
+def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied_ff: np.ndarray) -> _Run:
+    """Relocalize every frame of a recorded repeat log and compute the commands."""
+    from vtr_cli.logrepeat import drive_log
+
+    controller, ilc = (load_tuning(cfg.params_path) if cfg.params_path is not None
+                       else (ControllerParams(), IlcParams()))
+    if cfg.curvature_ff is not None:
+        controller = dataclasses.replace(controller, curvature_ff=cfg.curvature_ff)
+    run = drive_log(vmap, cfg.log, cfg.stereo, applied_ff, controller, ilc,
+                    progress=cfg.progress)
+    speed = run.steps["speed_mps"].to_numpy(dtype=float)
+    speed = speed[np.isfinite(speed)]
+    summary = {
+        "speed_mps": float(np.median(speed)) if speed.size else math.nan,
+        "interventions": 0,
+        "completed": True,
+        "degraded": run.lost > 0 or run.unpaired_frames > 0,
+        "start_lateral_offset_m": _first_finite(run.steps["lateral_error_m"]),
+        "localization": "vision",
+        "log": str(cfg.log),
+        "frames": run.frames,
+        "frames_localized": run.localized,
+        "frames_dead_reckoned": run.dead_reckoned,
+        "frames_lost": run.lost,
+        "unpaired_frames": run.unpaired_frames,
+        "speed_source": run.speed_source,
+        "frames_per_s": run.frames / run.loop_s if run.loop_s > 0 else 0.0,
+    }
+    return _Run(run.steps, summary, controller, ilc)
+
+
+def _first_finite(values: pd.Series) -> float:
+    v = values.to_numpy(dtype=float)
+    v = v[np.isfinite(v)]
+    return float(v[0]) if v.size else math.nan

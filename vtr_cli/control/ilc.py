@@ -22,7 +22,8 @@ def vertex_errors(
     """Mean of ``step_values`` per vertex (NaN where no step was nearest to that vertex).
 
     Vertices skipped between two visited ones (a fast robot can pass a 0.2 m vertex between two
-    control steps) get values interpolated linearly from their visited neighbours.
+    control steps) get values interpolated linearly from their visited neighbours; vertices
+    passed while localization was lost (NaN steps between them) stay NaN.
     """
     step_vertex = np.asarray(step_vertex, dtype=int)
     values = np.asarray(step_values, dtype=float)
@@ -37,7 +38,23 @@ def vertex_errors(
         inside = np.arange(idx[0], idx[-1] + 1)
         gaps = inside[~seen[inside]]
         out[gaps] = np.interp(gaps, idx, out[idx])
+    out[passed_while_lost(step_vertex, values, n_vertices)] = np.nan
     return out
+
+
+def passed_while_lost(
+    step_vertex: np.ndarray, step_values: np.ndarray, n_vertices: int
+) -> np.ndarray:
+    """Mask of the vertices passed during a run of NaN steps (lost): those strictly between
+    the vertices of the measured steps before and after the run. They must not learn."""
+    step_vertex = np.asarray(step_vertex, dtype=int)
+    measured = np.flatnonzero(np.isfinite(np.asarray(step_values, dtype=float)))
+    mask = np.zeros(n_vertices, dtype=bool)
+    for a, b in zip(measured[:-1], measured[1:], strict=True):
+        if b - a > 1:
+            lo, hi = sorted((step_vertex[a], step_vertex[b]))
+            mask[lo + 1:hi] = True
+    return mask
 
 
 def lookahead_average(errors: np.ndarray, lookahead: int) -> np.ndarray:
@@ -101,6 +118,7 @@ def learn(
     lateral_error_m: np.ndarray,
     heading_error_rad: np.ndarray,
     params: IlcParams,
+    keep: np.ndarray | None = None,
 ) -> np.ndarray:
     """One trial-to-trial update: eq. (2), faded in over the initial-condition blend of eq. (3).
 
@@ -110,10 +128,13 @@ def learn(
     repeating disturbance. With ``ic_learning_ramp`` on (the default) the eq. (2) change at vertex
     i is therefore weighted by ``1 - w_i``, the complement of the eq. (3) weight: no learning at
     the start vertex, full learning from vertex ``k_ic`` on. Off, eq. (2) applies unweighted.
+    Vertices in the mask ``keep`` (passed while lost) keep their feedforward.
     """
     updated = p_update(omega_ff_radps, lateral_error_m, heading_error_rad, params)
-    if not params.ic_learning_ramp or params.k_ic <= 0:
-        return updated
     previous = np.asarray(omega_ff_radps, dtype=float)
-    w = np.clip((params.k_ic - np.arange(previous.size)) / params.k_ic, 0.0, 1.0)
-    return previous + (1.0 - w) * (updated - previous)
+    if params.ic_learning_ramp and params.k_ic > 0:
+        w = np.clip((params.k_ic - np.arange(previous.size)) / params.k_ic, 0.0, 1.0)
+        updated = previous + (1.0 - w) * (updated - previous)
+    if keep is not None:
+        updated = np.where(keep, previous, updated)
+    return updated

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from vtr_cli.control.tracker import PathController
-from vtr_cli.geometry import NearestVertexTracker, PathErrors, wrap_angle
+from vtr_cli.geometry import NearestVertexTracker, PathErrors, planar_errors, wrap_angle
 from vtr_cli.params import ControllerParams, IlcParams
 from vtr_cli.sim.robot import Robot, RobotState
 from vtr_cli.sim.route import Route, build_route
@@ -23,13 +23,16 @@ from vtr_cli.sim.terrain import Terrain
 from vtr_cli.sim.vision_math import dead_reckon
 from vtr_cli.store.mapstore import Vertices
 
-STREAM_START, STREAM_LOCALIZATION = 1, 2
+# random streams of a trial: start offset, localization noise, camera exposure and noise, odometry
+STREAM_START, STREAM_LOCALIZATION, STREAM_EXPOSURE, STREAM_NOISE, STREAM_ODOM = 1, 2, 3, 4, 5
 
 # called after every control step with (time_s, true state, speed command, yaw-rate command)
 Observer = Callable[[float, RobotState, float, float], None]
 OPERATOR_LOOKAHEAD_S = 2.0  # the operator aims at the route point this many seconds ahead
 TIME_LIMIT_FACTOR = 3.0  # a trial taking 3x its nominal time (+30 s) is stopped as not finished
-MAX_DEAD_RECKON_M = 1.0  # vision: dead-reckoned this far without a fix, the robot is lost
+# vision: dead-reckoned this far or this long without a fix, the robot is lost and stopped
+MAX_DEAD_RECKON_M = 1.0
+MAX_DEAD_RECKON_S = 2.0
 
 
 def run_rng(scenario: Scenario, trial: int, stream: int) -> np.random.Generator:
@@ -141,7 +144,8 @@ def drive_repeat(
     Localization is the truth plus Gaussian noise (scenario ``[localization]``), or, with a
     ``localizer`` (``vtr_cli.sim.vision.VisionLocalizer``), vision: each step relocalizes
     against the keyframes; a step that does not is dead-reckoned from the last fix with the
-    wheel odometry for at most ``MAX_DEAD_RECKON_M``, after which the robot is lost and stopped.
+    wheel odometry for at most ``MAX_DEAD_RECKON_M`` and ``MAX_DEAD_RECKON_S``, after which the
+    robot is lost and stopped (an intervention; the trial ends unfinished).
     ``true_vertices`` are then the teach pass's true vertex poses, for the true errors. When
     the true lateral error leaves the corridor (``[repeat] corridor_m``) an operator
     intervenes: the robot is put back at rest on the nearest vertex and the run goes on
@@ -171,7 +175,7 @@ def drive_repeat(
     # vision: true errors against the true teach poses; the estimate comes from the localizer
     truth = ctl if localizer is None else PathController(
         true_vertices, controller, ilc, omega_ff_radps, max_yaw)
-    est_vertex, fix, fix_state, dead_m = 0, None, None, 0.0
+    est_vertex, fix, fix_state, fix_k, dead_m = 0, None, None, 0, 0.0
     lost = False
     if observer:
         observer(0.0, st, 0.0, 0.0)
@@ -180,7 +184,7 @@ def drive_repeat(
         if ti == truth.last_vertex and t_lon >= 0.0:
             completed = True
             break
-        status = "localized"
+        status, inliers = "localized", 0
         if abs(t_lat) > scenario.corridor_m:
             interventions += 1
             status = "intervention"
@@ -194,15 +198,17 @@ def drive_repeat(
             n = noise.standard_normal(3)
             lon, lat, head = lon + sig_l * n[0], lat + sig_l * n[1], wrap_angle(head + sig_h * n[2])
         else:
-            r = localizer(st, est_vertex)
+            r = localizer(k * dt, st, est_vertex)
             if r is not None:
+                inliers = r.inliers
                 # the pose in the map through the keyframe's vertex, then the errors to the
                 # nearest vertex (the keyframe that matched best may lie a vertex or two away)
                 T = vertices.T_map_vertex(r.vertex) @ r.T_vertex_base
                 est_vertex, *e3 = ctl.errors(T[0, 3], T[1, 3], math.atan2(T[1, 0], T[0, 0]))
                 e = PathErrors(*e3)
-                fix, fix_state, dead_m = e, (st.x_m, st.y_m, st.yaw_rad), 0.0
-            elif fix is not None and dead_m <= MAX_DEAD_RECKON_M:
+                fix, fix_state, fix_k, dead_m = e, (st.x_m, st.y_m, st.yaw_rad), k, 0.0
+            elif (fix is not None and dead_m <= MAX_DEAD_RECKON_M
+                  and (k - fix_k) * dt <= MAX_DEAD_RECKON_S):
                 fx, fy, fyaw = fix_state
                 c0, s0 = math.cos(fyaw), math.sin(fyaw)
                 dx, dy = st.x_m - fx, st.y_m - fy
@@ -215,18 +221,23 @@ def drive_repeat(
                 rows.append((k, k * dt, est_vertex, float(vertices.distance_m[est_vertex]),
                              math.nan, math.nan, math.nan, st.speed_mps, 0.0, 0.0, 0.0, "lost",
                              math.nan, math.nan, speed_mps, st.x_m, st.y_m, st.yaw_rad, t_lat,
-                             t_head))
+                             t_head, 0))
                 break
             i, lon, lat, head = est_vertex, e.longitudinal_error_m, e.lateral_error_m, \
                 e.heading_error_rad
         c = ctl.command(i, lon, lat, head, st.speed_mps)
-        lat, head = t_lat, t_head  # the true errors, for the table
+        # the true errors for the table, to the vertex the estimate used (at a turn the
+        # heading to the next vertex differs by up to the 3.5 deg vertex rule)
+        lat, head = t_lat, t_head
+        if localizer is not None and i != ti:
+            e_t = planar_errors(st.x_m, st.y_m, st.yaw_rad, *truth.vertex_pose(i))
+            lat, head = e_t.lateral_error_m, e_t.heading_error_rad
         rows.append((
             k, k * dt, i, float(vertices.distance_m[i]) + c.longitudinal_error_m,
             c.longitudinal_error_m, c.lateral_error_m, c.heading_error_rad, st.speed_mps,
             c.omega_fb_radps, c.omega_ff_radps, c.omega_cmd_radps, status,
             c.ilc_lateral_error_m, c.ilc_heading_error_rad, speed_mps,
-            st.x_m, st.y_m, st.yaw_rad, lat, head,
+            st.x_m, st.y_m, st.yaw_rad, lat, head, inliers,
         ))
         st = robot.step(speed_mps, c.omega_cmd_radps)
         if observer:
@@ -236,5 +247,6 @@ def drive_repeat(
         "heading_error_rad", "speed_mps", "omega_fb_radps", "omega_ff_radps", "omega_cmd_radps",
         "status", "ilc_lateral_error_m", "ilc_heading_error_rad", "speed_cmd_mps",
         "true_x_m", "true_y_m", "true_yaw_rad", "true_lateral_error_m", "true_heading_error_rad",
+        "inliers",
     ])
     return RepeatRun(steps, interventions + int(lost), completed and not lost, offset)

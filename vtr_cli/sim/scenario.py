@@ -274,6 +274,37 @@ def _zone(source: str, index: int, raw: Any, length_m: float) -> Zone:
     )
 
 
+def _tuning(top: _Reader) -> tuple[ControllerParams, IlcParams]:
+    """The optional [controller] and [ilc] sections (defaults where absent)."""
+    c = top.sub("controller", required=False)
+    controller = ControllerParams(
+        gamma1=c.number("gamma1", ControllerParams.gamma1, positive=True),
+        gamma2=c.number("gamma2", ControllerParams.gamma2, positive=True),
+        curvature_ff=c.boolean("curvature_ff", ControllerParams.curvature_ff),
+    )
+    i = top.sub("ilc", required=False)
+    ilc = IlcParams(
+        gamma_u=i.number("gamma_u", IlcParams.gamma_u, minimum=0.0, maximum=1.0),
+        gamma_l=i.number("gamma_l", IlcParams.gamma_l, minimum=0.0),
+        gamma_h=i.number("gamma_h", IlcParams.gamma_h, minimum=0.0),
+        lookahead=i.integer("lookahead", IlcParams.lookahead, minimum=2),
+        k_ic=i.integer("k_ic", IlcParams.k_ic, minimum=0),
+        max_ff_dps=i.number("max_ff_dps", IlcParams.max_ff_dps, positive=True),
+        ic_learning_ramp=i.boolean("ic_learning_ramp", IlcParams.ic_learning_ramp),
+    )
+    return controller, ilc
+
+
+def load_tuning(path: Path) -> tuple[ControllerParams, IlcParams]:
+    """[controller] and [ilc] of a TOML file (a scenario file, or one with only those)."""
+    text = read_text(path, ScenarioError, "no such parameter file; check the path")
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid TOML ({exc}); fix the syntax") from None
+    return _tuning(_Reader(str(path), doc, ""))
+
+
 def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
     """Parse and validate scenario TOML ``text``; ``source`` names the file in messages."""
     try:
@@ -323,22 +354,7 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
     if max(speeds) > 10.0:
         raise rep.fail("speeds", "must be <= 10 m/s")
 
-    c = top.sub("controller", required=False)
-    controller = ControllerParams(
-        gamma1=c.number("gamma1", ControllerParams.gamma1, positive=True),
-        gamma2=c.number("gamma2", ControllerParams.gamma2, positive=True),
-        curvature_ff=c.boolean("curvature_ff", ControllerParams.curvature_ff),
-    )
-    i = top.sub("ilc", required=False)
-    ilc = IlcParams(
-        gamma_u=i.number("gamma_u", IlcParams.gamma_u, minimum=0.0, maximum=1.0),
-        gamma_l=i.number("gamma_l", IlcParams.gamma_l, minimum=0.0),
-        gamma_h=i.number("gamma_h", IlcParams.gamma_h, minimum=0.0),
-        lookahead=i.integer("lookahead", IlcParams.lookahead, minimum=2),
-        k_ic=i.integer("k_ic", IlcParams.k_ic, minimum=0),
-        max_ff_dps=i.number("max_ff_dps", IlcParams.max_ff_dps, positive=True),
-        ic_learning_ramp=i.boolean("ic_learning_ramp", IlcParams.ic_learning_ramp),
-    )
+    controller, ilc = _tuning(top)
     t = top.sub("teach", required=False)
     teach = TeachParams(
         vertex_spacing_m=t.number("vertex_spacing_m", TeachParams.vertex_spacing_m, positive=True),

@@ -12,11 +12,10 @@ import numpy as np
 
 from vtr_cli.errors import LocalizationError
 from vtr_cli.logs.calib import StereoCalibration
-from vtr_cli.record import STAMP_ORIGIN_NS, STREAM_EXPOSURE, STREAM_NOISE
-from vtr_cli.sim.camera import StereoCamera, World
-from vtr_cli.sim.drive import drive_teach, run_rng
+from vtr_cli.record import STAMP_ORIGIN_NS
+from vtr_cli.sim.drive import drive_teach
+from vtr_cli.sim.passcam import PassCamera
 from vtr_cli.sim.robot import RobotState
-from vtr_cli.sim.route import build_route
 from vtr_cli.sim.scenario import Scenario
 from vtr_cli.store.mapstore import Vertices, VtrMap
 from vtr_cli.vision.features import StereoFeatures
@@ -48,7 +47,7 @@ def true_vertices(scenario: Scenario, vmap: VtrMap) -> Vertices:
 class VisionLocalizer:
     """Renders the pair at the true pose (this trial's exposure and noise) and relocalizes it."""
 
-    def __init__(self, scenario: Scenario, vmap: VtrMap, trial: int):
+    def __init__(self, vmap: VtrMap, camera: PassCamera):
         cam = vmap.info.camera or {}
         c = cam.get("calibration")
         if vmap.keyframes is None or c is None:
@@ -57,17 +56,10 @@ class VisionLocalizer:
         self.cal = StereoCalibration(c["width"], c["height"], c["fx_px"], c["fy_px"], c["cx_px"],
                                      c["cy_px"], c["baseline_m"], "map")
         T_base_cam = np.asarray(cam["T_base_camera"], dtype=float).reshape(4, 4)
-        self.camera = StereoCamera(World(build_route(scenario.segments), scenario.world),
-                                   scenario.camera)
+        self.camera = camera
         self.features = StereoFeatures(self.cal)
         self.reloc = Relocalizer(vmap, self.cal, T_base_cam)
-        exp = run_rng(scenario, trial, STREAM_EXPOSURE)
-        j = scenario.camera.exposure_jitter
-        self.gain = 1.0 + j * exp.uniform(-1.0, 1.0)
-        self.offset = 60.0 * j * exp.uniform(-1.0, 1.0)
-        self.noise = run_rng(scenario, trial, STREAM_NOISE)
 
-    def __call__(self, st: RobotState, vertex: int) -> Relocalization | None:
-        left, right = self.camera.render_pair(st.x_m, st.y_m, st.yaw_rad, self.noise,
-                                              self.gain, self.offset)
+    def __call__(self, t_s: float, st: RobotState, vertex: int) -> Relocalization | None:
+        left, right = self.camera(t_s, st)
         return self.reloc.localize(self.features(left, right), vertex)

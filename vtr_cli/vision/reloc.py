@@ -16,6 +16,7 @@ import numpy as np
 
 from vtr_cli.geometry import PathErrors
 from vtr_cli.logs.calib import StereoCalibration
+from vtr_cli.store.keyframes import Keyframe
 from vtr_cli.store.mapstore import VtrMap
 from vtr_cli.vision.features import StereoPoints
 from vtr_cli.vision.vo import inv_T, to_T
@@ -49,18 +50,21 @@ class Relocalizer:
         self.neighbours = neighbours
         self.matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
 
-    def localize(self, pts: StereoPoints, vertex: int) -> Relocalization | None:
-        """The best-supported pose against ``vertex`` and its neighbours; None when lost."""
+    def localize(self, pts: StereoPoints, vertex: int, neighbours: int | None = None,
+                 stride: int = 1) -> Relocalization | None:
+        """The best-supported pose against ``vertex`` and its ``neighbours`` (every ``stride``-th
+        vertex of the window); None when none of them gives one."""
         n = len(self.vmap.vertices)
+        k = self.neighbours if neighbours is None else neighbours
         best: Relocalization | None = None
-        for v in range(max(vertex - self.neighbours, 0), min(vertex + self.neighbours, n - 1) + 1):
-            r = self._against(pts, v)
+        for v in range(max(vertex - k, 0), min(vertex + k, n - 1) + 1, stride):
+            r = self.against(pts, self.vmap.keyframes[v], v)
             if r is not None and (best is None or r.inliers > best.inliers):
                 best = r
         return best
 
-    def _against(self, pts: StereoPoints, v: int) -> Relocalization | None:
-        kf = self.vmap.keyframes[v]
+    def against(self, pts: StereoPoints, kf: Keyframe, v: int = -1) -> Relocalization | None:
+        """The pose of the frame relative to keyframe ``kf`` (landmarks in its base frame)."""
         if len(kf) < MIN_INLIERS or len(pts) < MIN_INLIERS:
             return None
         knn = self.matcher.knnMatch(pts.desc, kf.desc, k=2)

@@ -1,0 +1,213 @@
+"""Repeat on a recorded stereo log: every frame relocalized against the map, the controller's
+command computed as if it drove (``vtr repeat LOG --map DIR --trial N``).
+
+Per frame (paper section III): the nearest vertex is predicted from the last estimate moved on
+by its velocity, the frame is relocalized against that vertex's keyframe and its neighbours
+(PnP + RANSAC), the pose is put in the map through the matched vertex and the errors are taken
+to the nearest vertex, exactly as in the simulator. A frame that does not relocalize is
+dead-reckoned by visual odometry against the last localized frame for at most
+``MAX_DEAD_RECKON_M`` / ``MAX_DEAD_RECKON_S``; beyond that, or when that fails too, it is lost
+(NaN errors, never learned from) and the search widens until a frame relocalizes again.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from vtr_cli.control.tracker import PathController
+from vtr_cli.errors import LocalizationError, LogError
+from vtr_cli.logs.reader import Log
+from vtr_cli.logs.stereo import StereoOptions, StereoStream, choose_stereo
+from vtr_cli.params import ControllerParams, IlcParams
+from vtr_cli.store.keyframes import Keyframe
+from vtr_cli.store.mapstore import VtrMap
+from vtr_cli.vision.features import points_ahead
+from vtr_cli.vision.reloc import Relocalizer
+
+MAX_DEAD_RECKON_M = 1.0
+MAX_DEAD_RECKON_S = 2.0
+START_SEARCH = 30  # vertices searched (every 3rd) for the first fix, and when lost
+MAX_YAW_RATE_RADPS = math.radians(60.0)  # the command's saturation on a log (no robot model)
+MIN_SPEED_MPS = 0.05
+
+Progress = Callable[[int, int], None]
+
+
+@dataclass(frozen=True)
+class LogRun:
+    """One repeat over a recorded log: the per-frame table and what was found."""
+
+    steps: pd.DataFrame
+    frames: int
+    localized: int
+    dead_reckoned: int
+    lost: int
+    unpaired_frames: int
+    loop_s: float
+    speed_source: str
+
+
+def _twists(log: Log, topic: str) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(stamp_ns, linear x m/s, angular z rad/s) of a Twist/TwistStamped/Odometry topic."""
+    kind = log.topic_type(topic)
+    if kind is None:
+        return None
+    stamps, v, w = [], [], []
+    for m in log.messages([topic]):
+        msg = m.msg
+        if kind == "nav_msgs/msg/Odometry":
+            tw = msg.twist.twist
+        elif kind == "geometry_msgs/msg/TwistStamped":
+            tw = msg.twist
+        elif kind == "geometry_msgs/msg/Twist":
+            tw = msg
+        else:
+            raise LogError(f"{log.path}: {topic} is {kind}, not Twist, TwistStamped or Odometry")
+        stamp = m.log_time_ns
+        if hasattr(msg, "header"):
+            stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+        stamps.append(stamp)
+        v.append(float(tw.linear.x))
+        w.append(float(tw.angular.z))
+    if not stamps:
+        return None
+    order = np.argsort(stamps, kind="stable")
+    return np.asarray(stamps)[order], np.asarray(v)[order], np.asarray(w)[order]
+
+
+def _at_or_before(series, stamp_ns: int) -> tuple[float, float]:
+    """The latest (v, w) of a twist series at or before ``stamp_ns`` (NaN before the first)."""
+    if series is None:
+        return math.nan, math.nan
+    i = int(np.searchsorted(series[0], stamp_ns, side="right")) - 1
+    return (float(series[1][i]), float(series[2][i])) if i >= 0 else (math.nan, math.nan)
+
+
+def _planar(T: np.ndarray) -> tuple[float, float, float]:
+    return float(T[0, 3]), float(T[1, 3]), math.atan2(T[1, 0], T[0, 0])
+
+
+def drive_log(
+    vmap: VtrMap,
+    log_path,
+    stereo: StereoOptions,
+    omega_ff_radps: np.ndarray,
+    controller: ControllerParams,
+    ilc: IlcParams,
+    odometry_topic: str = "/odom",
+    cmd_topic: str = "/cmd_vel",
+    progress: Progress | None = None,
+) -> LogRun:
+    """Relocalize every stereo frame of a repeat log against ``vmap`` and compute the commands.
+
+    The measured speed for the feedback law is the wheel odometry's (``odometry_topic``) when
+    the log has it, else the speed of the localized poses. The table keeps the log's
+    ``cmd_topic`` (what the robot was really told) beside the computed command.
+    """
+    if vmap.keyframes is None or not vmap.info.camera:
+        raise LocalizationError(f"{vmap.path}: the map has no keyframes; teach it from a stereo "
+                                "log (vtr teach LOG) to repeat on a log")
+    log = Log(log_path)
+    topics, cal = choose_stereo(log, stereo)
+    mc = vmap.info.camera["calibration"]
+    if abs(mc["fx_px"] - cal.fx_px) > 0.05 * mc["fx_px"] or mc["width"] != cal.width:
+        raise LocalizationError(
+            f"{log.path}: the camera ({cal.width} px wide, fx {cal.fx_px:.1f} px) is not the "
+            f"map's ({mc['width']} px, fx {mc['fx_px']:.1f} px); repeat with the taught camera")
+    T_base_cam = np.asarray(vmap.info.camera["T_base_camera"], dtype=float).reshape(4, 4)
+    reloc = Relocalizer(vmap, cal, T_base_cam)
+    verts = vmap.vertices
+    ctl = PathController(verts, controller, ilc, omega_ff_radps, MAX_YAW_RATE_RADPS)
+    odo = _twists(log, odometry_topic) if odometry_topic else None
+    cmd = _twists(log, cmd_topic) if cmd_topic else None
+    total = next((t.count for t in log.topics() if t.name == topics.left), 0)
+
+    rows: list[tuple] = []
+    t_first: int | None = None
+    T_last: np.ndarray | None = None  # T_map_base of the last estimate
+    fix: tuple[int, np.ndarray, Keyframe] | None = None  # stamp, T_map_base, frame as keyframe
+    velocity = np.zeros(3)  # of the estimate in the map: vx, vy (m/s), yaw rate (rad/s)
+    t_prev: int | None = None
+    vertex, searching = 0, True
+    vision_speed = 0.0
+    counts = {"localized": 0, "dead-reckoned": 0, "lost": 0}
+    stream = StereoStream(log, topics, cal)
+    t_loop = time.perf_counter()
+    for k, (frame, pts) in enumerate(points_ahead(stream.pairs(), stream.decode, cal)):
+        stamp = frame.stamp_ns
+        t_first = stamp if t_first is None else t_first
+        dt = (stamp - t_prev) / 1e9 if t_prev is not None else 0.0
+        t_prev = stamp
+        if T_last is not None and not searching:  # predict the nearest vertex
+            x, y, _ = _planar(T_last)
+            vertex = ctl.errors(x + velocity[0] * dt, y + velocity[1] * dt, 0.0)[0]
+        if searching:
+            r = reloc.localize(pts, vertex, START_SEARCH, stride=3)
+            if r is not None:  # refine against the found vertex and its neighbours
+                r = reloc.localize(pts, r.vertex) or r
+        else:
+            r = reloc.localize(pts, vertex)
+        status, inliers, T = "lost", 0, None
+        if r is not None:
+            T = verts.T_map_vertex(r.vertex) @ r.T_vertex_base
+            status, inliers = "localized", r.inliers
+            if searching:
+                ctl.relocate(r.vertex)
+            searching = False
+            xyz = (T_base_cam[:3, :3] @ pts.xyz.T).T + T_base_cam[:3, 3]
+            fix = (stamp, T, Keyframe(pts.uv, pts.desc, xyz.astype(np.float32)))
+        elif fix is not None and not searching and (stamp - fix[0]) / 1e9 <= MAX_DEAD_RECKON_S:
+            d = reloc.against(pts, fix[2])
+            if d is not None and np.linalg.norm(d.T_vertex_base[:3, 3]) <= MAX_DEAD_RECKON_M:
+                T = fix[1] @ d.T_vertex_base
+                status, inliers = "dead-reckoned", d.inliers
+        counts[status] += 1
+        if T is None:
+            searching = True  # lost: widen the search around the last estimate
+            fix = None
+            v_log, w_log = _at_or_before(cmd, stamp)
+            rows.append((k, (stamp - t_first) / 1e9, stamp, vertex,
+                         float(verts.distance_m[vertex]), math.nan, math.nan, math.nan,
+                         math.nan, math.nan, math.nan, math.nan, "lost", math.nan, math.nan,
+                         0, v_log, w_log))
+            if progress:
+                progress(k + 1, total)
+            continue
+        if T_last is not None and dt > 0:
+            (x0, y0, a0), (x1, y1, a1) = _planar(T_last), _planar(T)
+            velocity = np.array([(x1 - x0) / dt, (y1 - y0) / dt,
+                                 math.remainder(a1 - a0, math.tau) / dt])
+            # along the robot's heading, low-passed: the vision speed when there is no odometry
+            forward = velocity[0] * math.cos(a1) + velocity[1] * math.sin(a1)
+            vision_speed += min(1.0, dt / 0.5) * (forward - vision_speed)
+        T_last = T
+        x, y, yaw = _planar(T)
+        vertex, lon, lat, head = ctl.errors(x, y, yaw)
+        v_odo = _at_or_before(odo, stamp)[0]
+        speed = v_odo if math.isfinite(v_odo) else vision_speed
+        c = ctl.command(vertex, lon, lat, head, max(speed, MIN_SPEED_MPS))
+        v_log, w_log = _at_or_before(cmd, stamp)
+        rows.append((k, (stamp - t_first) / 1e9, stamp, vertex,
+                     float(verts.distance_m[vertex]) + lon, lon, lat, head, speed,
+                     c.omega_fb_radps, c.omega_ff_radps, c.omega_cmd_radps, status,
+                     c.ilc_lateral_error_m, c.ilc_heading_error_rad, inliers, v_log, w_log))
+        if progress:
+            progress(k + 1, total)
+    loop_s = time.perf_counter() - t_loop
+    if not rows:
+        raise LogError(f"{log.path}: no stereo pairs on {topics.left} + {topics.right}")
+    steps = pd.DataFrame(rows, columns=[
+        "step", "time_s", "stamp_ns", "vertex", "distance_m", "longitudinal_error_m",
+        "lateral_error_m", "heading_error_rad", "speed_mps", "omega_fb_radps", "omega_ff_radps",
+        "omega_cmd_radps", "status", "ilc_lateral_error_m", "ilc_heading_error_rad", "inliers",
+        "logged_speed_cmd_mps", "logged_omega_cmd_radps"])
+    unpaired = stream.stats.unpaired_left + stream.stats.unpaired_right
+    return LogRun(steps, len(rows), counts["localized"], counts["dead-reckoned"], counts["lost"],
+                  unpaired, loop_s, odometry_topic if odo is not None else "vision")
+

@@ -1,0 +1,43 @@
+"""The stereo camera of one simulated pass: that pass's exposure and sensor noise.
+
+Every consumer of a pass's images (the recorder of ``vtr sim record`` / ``repeat --record``,
+the vision localizer of ``repeat --sim``) takes them from one ``PassCamera``, so a recorded
+trial holds exactly the images the closed loop relocalized, and rendering a pose twice costs
+nothing.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vtr_cli.sim.camera import StereoCamera, World
+from vtr_cli.sim.drive import STREAM_EXPOSURE, STREAM_NOISE, run_rng
+from vtr_cli.sim.robot import RobotState
+from vtr_cli.sim.route import build_route
+from vtr_cli.sim.scenario import Scenario
+
+
+class PassCamera:
+    """Renders the pair at a robot state for pass ``trial`` (0: the teach pass)."""
+
+    def __init__(self, scenario: Scenario, trial: int):
+        self.camera = StereoCamera(World(build_route(scenario.segments), scenario.world),
+                                   scenario.camera)
+        exp = run_rng(scenario, trial, STREAM_EXPOSURE)
+        j = scenario.camera.exposure_jitter
+        self.gain = 1.0 if trial == 0 else 1.0 + j * exp.uniform(-1.0, 1.0)
+        self.offset = 0.0 if trial == 0 else 60.0 * j * exp.uniform(-1.0, 1.0)
+        self.noise = run_rng(scenario, trial, STREAM_NOISE)
+        self._last: tuple[int, tuple[np.ndarray, np.ndarray]] | None = None
+        self.renders = 0
+
+    def __call__(self, t_s: float, st: RobotState) -> tuple[np.ndarray, np.ndarray]:
+        """Left and right images (mono8) at time ``t_s`` of the pass, robot state ``st``; asked
+        twice for the same instant, the same pair (one exposure)."""
+        key = round(t_s * 1e6)
+        if self._last is None or self._last[0] != key:
+            pair = self.camera.render_pair(st.x_m, st.y_m, st.yaw_rad, self.noise, self.gain,
+                                           self.offset)
+            self._last = (key, pair)
+            self.renders += 1
+        return self._last[1]
