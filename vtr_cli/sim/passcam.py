@@ -2,8 +2,9 @@
 
 Every consumer of a pass's images (the recorder of ``vtr sim record`` / ``repeat --record``,
 the vision localizer of ``repeat --sim``) takes them from one ``PassCamera``, so a recorded
-trial holds exactly the images the closed loop relocalized, and rendering a pose twice costs
-nothing.
+trial holds exactly the images the closed loop relocalized, and asking twice for one instant
+renders once. Glare zones of the scenario blind the camera of repeat passes (not the teach
+pass's), so that a stretch without relocalization can be driven reproducibly.
 """
 
 from __future__ import annotations
@@ -15,14 +16,19 @@ from vtr_cli.sim.drive import STREAM_EXPOSURE, STREAM_NOISE, run_rng
 from vtr_cli.sim.robot import RobotState
 from vtr_cli.sim.route import build_route
 from vtr_cli.sim.scenario import Scenario
+from vtr_cli.sim.terrain import Terrain
+
+GLARE_DN = 250  # a blinded camera sees an almost uniform, saturated image
 
 
 class PassCamera:
     """Renders the pair at a robot state for pass ``trial`` (0: the teach pass)."""
 
     def __init__(self, scenario: Scenario, trial: int):
-        self.camera = StereoCamera(World(build_route(scenario.segments), scenario.world),
-                                   scenario.camera)
+        route = build_route(scenario.segments)
+        self.camera = StereoCamera(World(route, scenario.world), scenario.camera)
+        # glare zones are what the teach pass did not see: they blind repeat passes only
+        self._glare = Terrain(route, scenario.zones) if trial > 0 else None
         exp = run_rng(scenario, trial, STREAM_EXPOSURE)
         j = scenario.camera.exposure_jitter
         self.gain = 1.0 if trial == 0 else 1.0 + j * exp.uniform(-1.0, 1.0)
@@ -38,6 +44,8 @@ class PassCamera:
         if self._last is None or self._last[0] != key:
             pair = self.camera.render_pair(st.x_m, st.y_m, st.yaw_rad, self.noise, self.gain,
                                            self.offset)
+            if self._glare is not None and self._glare.glare(st.x_m, st.y_m):
+                pair = tuple(np.maximum(p, GLARE_DN) for p in pair)
             self._last = (key, pair)
             self.renders += 1
         return self._last[1]

@@ -25,7 +25,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
-ZONE_KINDS = ("side-slope", "sand")
+ZONE_KINDS = ("side-slope", "sand", "glare")  # glare: the camera is blinded (repeats only)
 
 
 @dataclass(frozen=True)
@@ -267,6 +267,8 @@ def _zone(source: str, index: int, raw: Any, length_m: float) -> Zone:
     )
     if kind == "side-slope":
         return Zone(slope_deg=z.number("slope_deg", minimum=-45.0, maximum=45.0), **common)
+    if kind == "glare":
+        return Zone(**common)
     return Zone(
         yaw_gain=z.number("yaw_gain", 0.6, positive=True, maximum=2.0),
         speed_gain=z.number("speed_gain", 0.9, positive=True, maximum=2.0),

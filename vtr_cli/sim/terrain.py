@@ -39,22 +39,35 @@ class Terrain:
 
     def __init__(self, route: Route, zones: tuple[Zone, ...]):
         self._route = route
-        self._zones = zones
+        self._zones = tuple(z for z in zones if z.kind in ("sand", "side-slope"))
+        self._glare = tuple(z for z in zones if z.kind == "glare")
         self._tracker = NearestVertexTracker(route.x_m, route.y_m, behind=10, ahead=40)
 
     def reset(self) -> None:
         """Start the route search from the route's beginning again (a new pass)."""
         self._tracker.reset(0)
 
+    def _place(self, x_m: float, y_m: float) -> tuple[float, float, float]:
+        """Station along the route (m), offset from it (m, + left) and the route's yaw there."""
+        r = self._route
+        i = self._tracker.update(x_m, y_m)
+        yaw = float(r.yaw_rad[i])
+        offset = -math.sin(yaw) * (x_m - r.x_m[i]) + math.cos(yaw) * (y_m - r.y_m[i])
+        return float(r.distance_m[i]), offset, yaw
+
+    def glare(self, x_m: float, y_m: float) -> bool:
+        """Whether a glare zone blinds the camera at (x, y)."""
+        if not self._glare:
+            return False
+        station, offset, _ = self._place(x_m, y_m)
+        return any(z.from_m <= station <= z.to_m and abs(offset) <= z.width_m
+                   for z in self._glare)
+
     def at(self, x_m: float, y_m: float) -> TerrainEffect:
         """The ground's effect at (x, y) in the world frame."""
         if not self._zones:
             return LEVEL
-        r = self._route
-        i = self._tracker.update(x_m, y_m)
-        station = float(r.distance_m[i])
-        yaw = float(r.yaw_rad[i])
-        offset = -math.sin(yaw) * (x_m - r.x_m[i]) + math.cos(yaw) * (y_m - r.y_m[i])
+        station, offset, yaw = self._place(x_m, y_m)
         yaw_gain = speed_gain = 1.0
         dx = dy = 0.0
         for z in self._zones:

@@ -1,0 +1,135 @@
+"""vtr repeat on recorded logs: a --record'ed simulator trial replayed, glare (lost frames)."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from tests.conftest import SMALL_SCENARIO
+from tests.test_cli import vtr
+from vtr_cli.control.ilc import passed_while_lost
+from vtr_cli.record import STAMP_ORIGIN_NS, RecordConfig, record
+from vtr_cli.repeat import RepeatConfig, repeat
+from vtr_cli.store.mapstore import load_map
+from vtr_cli.store.trials import read_memory, read_steps
+from vtr_cli.teach import TeachConfig, teach
+
+# the camera is blinded for 0.6 m, 4.0-4.6 m along the route, in repeat passes only
+GLARE = SMALL_SCENARIO + """
+[[zones]]
+kind = "glare"
+from_m = 4.0
+to_m = 4.6
+"""
+
+
+def _copy_map(src, dst):
+    shutil.copytree(src, dst)
+    return dst
+
+
+@pytest.fixture(scope="module")
+def recorded_trial(sim_teach, tmp_path_factory):
+    """Trial 1 of the small scenario with vision in the loop, recorded with --record."""
+    d = tmp_path_factory.mktemp("recorded")
+    m = _copy_map(sim_teach / "map", d / "sim-map")
+    r = repeat(RepeatConfig(map_dir=m, scenario_path=sim_teach / "s.toml", trial=1,
+                            record=d / "trial1.mcap"))
+    assert r.completed and not r.degraded
+    return d, m
+
+
+def test_replayed_trial_reproduces_the_simulators_errors(recorded_trial, sim_teach, tmp_path):
+    d, sim_map = recorded_trial
+    replay_map = _copy_map(sim_teach / "map", tmp_path / "replay-map")
+    p = vtr("repeat", d / "trial1.mcap", "--map", replay_map, "--trial", 1, "--json")
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    assert out["localized_fraction"] == 1.0 and out["frames_lost"] == 0
+    assert out["localization"] == "vision"
+
+    sim = read_steps(load_map(sim_map), 1)
+    rep = read_steps(load_map(replay_map), 1)
+    sim["stamp_ns"] = STAMP_ORIGIN_NS + np.round(sim["time_s"] * 1e9).astype(np.int64)
+    both = sim.merge(rep, on="stamp_ns", suffixes=("_sim", "_log"))
+    assert len(both) >= 0.95 * len(rep)  # camera and control both at 10 Hz
+    # the log's frames are JPEG (q90) of what the loop saw: the same estimate within the noise
+    d_lat = np.abs(both["lateral_error_m_sim"] - both["lateral_error_m_log"])
+    d_head = np.degrees(np.abs(both["heading_error_rad_sim"] - both["heading_error_rad_log"]))
+    assert np.median(d_lat) < 0.005 and np.percentile(d_lat, 99) < 0.03
+    assert np.median(d_head) < 0.1 and np.percentile(d_head, 99) < 0.5
+    # and against the simulator's truth, as accurate as the loop itself
+    d_true = np.abs(both["true_lateral_error_m"] - both["lateral_error_m_log"])
+    assert np.median(d_true) < 0.02 and np.percentile(d_true, 99) < 0.05
+    # /cmd_vel (what the simulated robot was told) sits beside the command computed from the
+    # log; they differ through the wheel odometry's speed (1.5 % scale error) and JPEG only
+    d_cmd = np.abs(both["logged_omega_cmd_radps"] - both["omega_cmd_radps_log"])
+    assert np.median(d_cmd) < np.radians(0.5)
+    # the memory learned from the replay is the one learned in the simulator
+    ff_sim = read_memory(load_map(sim_map), 1).omega_ff_radps
+    ff_log = read_memory(load_map(replay_map), 1).omega_ff_radps
+    assert np.abs(ff_sim).max() > np.radians(1.0)
+    assert np.abs(ff_sim - ff_log).max() < 0.2 * np.abs(ff_sim).max()
+
+
+def test_log_trial_numbering_and_report(recorded_trial, sim_teach, tmp_path):
+    d, _ = recorded_trial
+    m = _copy_map(sim_teach / "map", tmp_path / "map")
+    assert vtr("repeat", d / "trial1.mcap", "--map", m, "--trial", 2).returncode == 1
+    for trial in (1, 2):
+        assert vtr("repeat", d / "trial1.mcap", "--map", m, "--trial", trial).returncode == 0
+    p = vtr("report", "--map", m, "--out", tmp_path / "report")
+    assert p.returncode == 0, p.stderr
+    assert (tmp_path / "report" / "summary.csv").is_file()
+    p = vtr("repeat", d / "trial1.mcap", "--map", m, "--trial", 3, "--speed", 1.0)
+    assert p.returncode == 2  # --speed is for the simulator
+
+
+@pytest.fixture(scope="module")
+def glare(tmp_path_factory):
+    """The small scenario with a glare zone: recorded teach log and its VO-taught map."""
+    d = tmp_path_factory.mktemp("glare")
+    (d / "s.toml").write_text(GLARE)
+    record(RecordConfig(d / "s.toml", d / "teach.mcap"))
+    teach(TeachConfig(map_dir=d / "map", log=d / "teach.mcap"))
+    return d
+
+
+def test_short_glare_is_dead_reckoned_in_the_simulator(glare, tmp_path):
+    m = _copy_map(glare / "map", tmp_path / "map")
+    r = repeat(RepeatConfig(map_dir=m, scenario_path=glare / "s.toml", trial=1,
+                            record=tmp_path / "glare.mcap"))
+    steps = read_steps(load_map(m), 1)
+    assert r.completed and r.interventions == 0 and not r.degraded
+    assert "dead-reckoned" in set(steps["status"]) and "lost" not in set(steps["status"])
+    assert 0.9 < r.localized_fraction < 1.0
+
+    # replayed, the glare frames have no features for VO either: lost, then found again
+    m2 = _copy_map(glare / "map", tmp_path / "replay")
+    p = vtr("repeat", tmp_path / "glare.mcap", "--map", m2, "--trial", 1, "--json")
+    assert p.returncode == 3, p.stderr  # finished degraded
+    out = json.loads(p.stdout)
+    assert out["frames_lost"] > 0 and out["degraded"]
+    rep = read_steps(load_map(m2), 1)
+    lost = passed_while_lost(rep["vertex"], rep["ilc_lateral_error_m"], len(load_map(m2).vertices))
+    assert lost.sum() >= 2  # 0.6 m of glare: vertices passed unseen
+    assert rep["status"].iloc[-1] == "localized"  # relocalized after the glare
+    ff = read_memory(load_map(m2), 1).omega_ff_radps
+    assert np.all(ff[lost] == 0.0) and np.abs(ff[~lost]).max() > 0  # lost vertices keep theirs
+
+
+def test_lost_longer_than_the_limit_stops_the_robot(glare, tmp_path):
+    """At 0.2 m/s the 0.6 m of glare last 3 s, longer than the 2 s of dead reckoning allowed."""
+    m = _copy_map(glare / "map", tmp_path / "map")
+    p = vtr("repeat", "--sim", glare / "s.toml", "--map", m, "--trial", 1, "--speed", 0.2,
+            "--json")
+    assert p.returncode == 3, p.stderr
+    out = json.loads(p.stdout)
+    assert out["interventions"] == 1 and not out["completed"] and out["degraded"]
+    steps = read_steps(load_map(m), 1)
+    assert steps["status"].iloc[-1] == "lost"
+    assert steps["distance_m"].iloc[-1] < 4.6  # stopped in the glare, 1 m of it at most
+    mem = read_memory(load_map(m), 1)
+    reached = int(steps["vertex"].max())
+    assert np.all(mem.omega_ff_radps[reached + 1:] == 0.0)  # never reached: nothing learned
