@@ -133,3 +133,39 @@ def test_lost_longer_than_the_limit_stops_the_robot(glare, tmp_path):
     mem = read_memory(load_map(m), 1)
     reached = int(steps["vertex"].max())
     assert np.all(mem.omega_ff_radps[reached + 1:] == 0.0)  # never reached: nothing learned
+
+
+def test_kitti_even_frames_taught_odd_frames_repeated(tmp_path):
+    """The odd frames of the KITTI drive repeat the route taught from its even frames; the
+    errors vtr reports agree with those from poses.txt (the truth to the vertex vtr chose)."""
+    import math
+
+    from tests.conftest import shared
+    from vtr_cli.convert import R_BASE_OPTICAL, STAMP_ORIGIN_NS, ConvertConfig, convert
+
+    src = shared("kitti-straight")
+    for name, first in (("even", 0), ("odd", 1)):
+        convert(ConvertConfig("kitti", src, tmp_path / f"{name}.mcap", first=first, every=2))
+    teach(TeachConfig(map_dir=tmp_path / "m", log=tmp_path / "even.mcap"))
+    r = repeat(RepeatConfig(map_dir=tmp_path / "m", trial=1, log=tmp_path / "odd.mcap"))
+    assert r.localized_fraction == 1.0 and r.frames_lost == 0
+    vmap = load_map(tmp_path / "m")
+    steps = read_steps(vmap, 1)
+    assert len(steps) == 25
+
+    C = np.eye(4)
+    C[:3, :3] = R_BASE_OPTICAL
+    poses = np.loadtxt(src / "poses.txt").reshape(-1, 3, 4)
+
+    def base(stamp_ns):  # base_link (at the left camera, REP 103) in the first frame's
+        T = np.vstack([poses[round((int(stamp_ns) - STAMP_ORIGIN_NS) / 1e8)], [0, 0, 0, 1]])
+        return C @ T @ C.T
+
+    d_lat, d_head = [], []
+    for row in steps.itertuples():
+        T = np.linalg.inv(base(vmap.vertices.stamp_ns[row.vertex])) @ base(row.stamp_ns)
+        d_lat.append(row.lateral_error_m - T[1, 3])
+        d_head.append(math.degrees(row.heading_error_rad - math.atan2(T[1, 0], T[0, 0])))
+    # measured: 1.1 cm and 0.03 deg median (frames are 1.2 m from their nearest vertex)
+    assert np.median(np.abs(d_lat)) < 0.05
+    assert np.median(np.abs(d_head)) < 0.5

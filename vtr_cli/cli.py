@@ -240,13 +240,20 @@ def _convert_command(kind: str, title: str) -> None:
                   help="LOG.mcap, or a folder (DIR/) for a rosbag2 folder with metadata.yaml.")
     @click.option("--compressed", type=click.Choice(["png", "jpeg"]), default=None,
                   help="Store CompressedImage instead of raw Image.")
+    @click.option("--first", type=click.IntRange(min=0), default=0, show_default=True,
+                  help="First frame to keep (0-based).")
+    @click.option("--every", type=click.IntRange(min=1), default=1, show_default=True,
+                  help="Keep every N-th frame from --first (--every 2: even frames; with "
+                       "--first 1 the odd ones, a repeat of the same drive).")
     @click.option("--force", is_flag=True, help="Overwrite an existing log.")
     @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
-    def cmd(source: Path, out: Path, compressed: str | None, force: bool, as_json: bool) -> None:
+    def cmd(source: Path, out: Path, compressed: str | None, first: int, every: int,
+            force: bool, as_json: bool) -> None:
         from vtr_cli.convert import ConvertConfig
         from vtr_cli.convert import convert as run
 
-        _finish(_call(run, ConvertConfig(kind, source, out, compressed, force)), as_json)
+        _finish(_call(run, ConvertConfig(kind, source, out, compressed, force, first, every)),
+                as_json)
 
 
 _convert_command("kitti", "KITTI odometry (image_l/ image_r/ calib.txt [poses.txt])")

@@ -41,6 +41,8 @@ class ConvertConfig:
     out: Path
     compressed: str | None = None
     force: bool = False
+    first: int = 0  # keep frames first, first + every, ... (e.g. even and odd ones for a
+    every: int = 1  # teach log and a repeat log of one recording)
 
 
 @dataclass(frozen=True)
@@ -53,6 +55,14 @@ class ConvertResult:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+def _kept(cfg: ConvertConfig, n: int) -> range:
+    """The frame indices a conversion keeps (``--first``, ``--every``)."""
+    if cfg.every < 1 or cfg.first < 0 or cfg.first >= n:
+        raise LogError(f"{cfg.source}: --first {cfg.first} --every {cfg.every} keeps no frame "
+                       f"of {n}; use --every >= 1 and --first < {n}")
+    return range(cfg.first, n, cfg.every)
 
 
 def _images(folder: Path) -> list[Path]:
@@ -105,8 +115,8 @@ def convert_kitti(cfg: ConvertConfig) -> ConvertResult:
         out.tf_static(stamps[0], [
             ("base_link", "stereo_left_optical", (0.0, 0.0, 0.0), q_opt),
             ("base_link", "stereo_right_optical", (0.0, -cal.baseline_m, 0.0), q_opt)])
-        for i, (lp, rp) in enumerate(zip(lefts, rights, strict=True)):
-            t = stamps[i]
+        for i in _kept(cfg, len(lefts)):
+            lp, rp, t = lefts[i], rights[i], stamps[i]
             for side, path, info in (("left", lp, info_l), ("right", rp, info_r)):
                 frame = f"stereo_{side}_optical"
                 out.camera_info(f"/stereo/{side}/camera_info", t, frame, info)
@@ -115,7 +125,8 @@ def convert_kitti(cfg: ConvertConfig) -> ConvertResult:
             if i < len(poses):
                 out.pose("/ground_truth/pose", t, "world", *_pose_fields(poses[i]))
         path = out.close()
-    return ConvertResult(str(path), len(lefts), min(len(poses), len(lefts)), cal.baseline_m,
+    kept = _kept(cfg, len(lefts))
+    return ConvertResult(str(path), len(kept), sum(i < len(poses) for i in kept), cal.baseline_m,
                          time.perf_counter() - t0)
 
 
@@ -153,7 +164,7 @@ def convert_euroc(cfg: ConvertConfig) -> ConvertResult:
     with LogWriter(cfg.out, force=cfg.force) as out:
         out.tf_static(stamps[0], [("base_link", f"cam{i}", *_pose_fields(T)) for i, T in
                                   enumerate(T_BS)])
-        for t in stamps:
+        for t in [stamps[k] for k in _kept(cfg, len(stamps))]:
             for i in (0, 1):
                 out.camera_info(f"/cam{i}/camera_info", t, f"cam{i}", infos[i])
                 out.image(f"/cam{i}/image_raw", t, f"cam{i}", _read_gray(lists[i][t]),
@@ -161,7 +172,7 @@ def convert_euroc(cfg: ConvertConfig) -> ConvertResult:
         for t, xyz, q in truth:
             out.pose("/ground_truth/pose", t, "world", xyz, q)
         path = out.close()
-    return ConvertResult(str(path), len(stamps), len(truth), cal.baseline_m,
+    return ConvertResult(str(path), len(_kept(cfg, len(stamps))), len(truth), cal.baseline_m,
                          time.perf_counter() - t0)
 
 

@@ -52,3 +52,55 @@ def test_offset_views_relocalize_to_the_true_errors(sim_teach):
     assert len(lateral) >= 8
     assert np.median(np.abs(lateral)) < 0.02
     assert np.median(np.abs(heading)) < 0.3
+
+
+def test_euroc_revisits_relocalize_to_the_ground_truth(tmp_path):
+    """Each query image relocalizes against its match image's keyframe (a two-vertex map
+    written with vtr's own writer); the relative body pose is compared with EuRoC's truth."""
+    import cv2
+
+    from tests.conftest import shared
+    from vtr_cli.geometry import rotation_from_quat
+    from vtr_cli.logs.calib import Rectifier, euroc_camera, load_calibration
+    from vtr_cli.store.keyframes import Keyframe
+    from vtr_cli.store.mapstore import Vertices, new_map_info, write_map
+
+    src = shared("euroc-revisit")
+    cal = load_calibration([src / "sensorLeft.yaml", src / "sensorRight.yaml"])
+    T_body_cam = euroc_camera(src / "sensorLeft.yaml")[1].copy()
+    T_body_cam[:3, :3] = T_body_cam[:3, :3] @ cal.left.R.T  # into the rectified left camera
+    # world_T_body of img_0..3 (w, x, y, z; m), from ../shared/data/README.md
+    truth = [((0.338337, 0.608466, -0.535476, 0.478082), (1.573832, 2.023348, 1.738755)),
+             ((0.478634, 0.415595, -0.700197, 0.328505), (1.872115, 1.786064, 1.586159)),
+             ((0.3394, -0.672895, -0.492724, -0.435018), (-0.662997, -0.495046, 1.347300)),
+             ((0.39266, -0.590667, -0.58023, -0.400326), (-0.345638, -0.501712, 1.320441))]
+
+    def pose(i):
+        (w, x, y, z), t = truth[i]
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = rotation_from_quat(x, y, z, w), t
+        return T
+
+    rectify, features = Rectifier(cal), StereoFeatures(cal)
+
+    def points(i):
+        return features(*rectify(*(cv2.imread(str(src / f"{s}_img_{i}.png"), 0)
+                                   for s in ("left", "right"))))
+
+    keyframes = []
+    for i in (0, 2):  # the match images are the map's two vertices
+        p = points(i)
+        xyz = (T_body_cam[:3, :3] @ p.xyz.T).T + T_body_cam[:3, 3]
+        keyframes.append(Keyframe(p.uv, p.desc, xyz.astype(np.float32)))
+    vertices = Vertices.from_poses([1, 2], [0.0, 1.0], [pose(0), pose(2)])
+    write_map(tmp_path / "m", new_map_info({"kind": "test"}, vertices, 0.2, 3.5), vertices,
+              keyframes=keyframes)
+    reloc = Relocalizer(load_map(tmp_path / "m"), cal, T_body_cam)
+    for query, vertex, match in ((1, 0, 0), (3, 1, 2)):
+        r = reloc.localize(points(query), vertex, neighbours=0)
+        assert r is not None and r.inliers >= 25
+        error = np.linalg.inv(np.linalg.inv(pose(match)) @ pose(query)) @ r.T_vertex_base
+        angle = math.degrees(math.acos(np.clip((np.trace(error[:3, :3]) - 1) / 2, -1, 1)))
+        # measured: img_1 5.5 cm / 1.95 deg (0.41 m, 37.5 deg from its match, 98 s apart),
+        # img_3 3.3 cm / 0.98 deg; the reverse direction agrees within 0.15 deg
+        assert np.linalg.norm(error[:3, 3]) < 0.06 and angle < 2.5
