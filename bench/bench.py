@@ -5,7 +5,11 @@
 - ILC memory update time (per-vertex errors + eq. 2 + eq. 3 ramp) for 250, 2,500 and 25,000
   vertices, to show it grows linearly,
 - nearest-vertex search cost per call for maps of 250 to 250,000 vertices (constant),
-- simulator stereo rendering (640x480 pair) and reading the sample teach log (pairs per second).
+- simulator stereo rendering (640x480 pair) and reading the sample teach log (pairs per second),
+- teach throughput, closed-loop steps per second with vision in the simulator,
+- repeat throughput on the sample repeat log (frames per second),
+- per-frame cost of finding the nearest vertex and its keyframe on maps of 250 to 25,000
+  vertices (constant: keyframes are loaded in blocks, lazily).
 """
 
 from __future__ import annotations
@@ -196,6 +200,60 @@ def bench_vision_loop() -> None:
               f"p99 {p99:.1f} mm")
 
 
+def bench_log_repeat() -> None:
+    """Repeat on the sample repeat log: frames relocalized per second against its teach map."""
+    import tempfile
+
+    from vtr_cli.repeat import RepeatConfig, repeat
+    from vtr_cli.teach import TeachConfig, teach
+
+    with tempfile.TemporaryDirectory() as tmp:
+        teach(TeachConfig(map_dir=Path(tmp) / "map", log=ROOT / "sample_data" / "exp1-teach.mcap"))
+        runs = [repeat(RepeatConfig(map_dir=Path(tmp) / "map", trial=t, force=True,
+                                    log=ROOT / "sample_data" / "exp1-repeat.mcap"))
+                for t in (1, 1, 1)]
+        best = max(runs, key=lambda r: r.frames_per_s)
+        print(f"repeat on the sample repeat log (640x480 JPEG, {best.steps} frames): "
+              f"{best.frames_per_s:.0f} frames/s (best of 3; read, decode, features, "
+              f"relocalize, control), localized {100 * best.localized_fraction:.0f} %")
+
+
+def bench_map_scale() -> None:
+    """Nearest vertex + its keyframe per frame on synthetic maps of 250 to 25,000 vertices."""
+    import tempfile
+
+    from vtr_cli.store.keyframes import Keyframe
+    from vtr_cli.store.mapstore import Vertices, load_map, new_map_info, write_map
+
+    print("per-frame map access (nearest vertex + its keyframe, 300 features each; blocks of 64 "
+          "vertices, 8 cached), robot driving the route at 0.035 m per frame")
+    rng = np.random.default_rng(0)
+    kf = Keyframe(rng.uniform(0, 640, (300, 2)).astype(np.float32),
+                  rng.integers(0, 256, (300, 32), dtype=np.uint8),
+                  rng.uniform(-5, 5, (300, 3)).astype(np.float32))
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in (250, 2_500, 25_000):
+            d = np.arange(n) * 0.2
+            v = Vertices.planar(np.arange(n), d, d, 0.1 * np.sin(d / 5.0), np.zeros(n))
+            write_map(Path(tmp) / f"m{n}", new_map_info({"kind": "bench"}, v, 0.2, 3.5), v,
+                      keyframes=[kf] * n)
+            t0 = time.perf_counter()
+            vmap = load_map(Path(tmp) / f"m{n}")
+            open_s = time.perf_counter() - t0
+            tracker = NearestVertexTracker(vmap.vertices.x_m, vmap.vertices.y_m)
+            xs = np.arange(0.0, min(d[-1], 500.0), 0.035)
+            t0 = time.perf_counter()
+            worst = 0.0
+            for x in xs:
+                t1 = time.perf_counter()
+                i = tracker.update(x, 0.0)
+                vmap.keyframes[i]
+                worst = max(worst, time.perf_counter() - t1)
+            per = (time.perf_counter() - t0) / xs.size
+            print(f"  {n:6d} vertices ({d[-1] / 1000:5.2f} km): {per * 1e6:6.1f} us/frame mean, "
+                  f"{worst * 1e3:5.2f} ms worst (a block load); opening the map {open_s:.2f} s")
+
+
 def main() -> int:
     print(f"vtr benchmarks (python {sys.version.split()[0]}, numpy {np.__version__})")
     bench_sim()
@@ -205,6 +263,8 @@ def main() -> int:
     bench_log_read()
     bench_teach()
     bench_vision_loop()
+    bench_log_repeat()
+    bench_map_scale()
     return 0
 
 

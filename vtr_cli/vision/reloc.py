@@ -24,6 +24,7 @@ from vtr_cli.vision.vo import inv_T, to_T
 RATIO = 0.8
 REPROJECTION_PX = 2.0
 MIN_INLIERS = 20
+ACCEPT_INLIERS = 100  # a pose this well supported by the first keyframe tried is taken at once
 
 
 @dataclass(frozen=True)
@@ -53,14 +54,21 @@ class Relocalizer:
     def localize(self, pts: StereoPoints, vertex: int, neighbours: int | None = None,
                  stride: int = 1) -> Relocalization | None:
         """The best-supported pose against ``vertex`` and its ``neighbours`` (every ``stride``-th
-        vertex of the window); None when none of them gives one."""
+        vertex of the window); None when none of them gives one.
+
+        ``vertex`` itself is tried first: when it gives ``ACCEPT_INLIERS`` inliers the
+        neighbours are not needed (the usual case, and a third of the cost).
+        """
         n = len(self.vmap.vertices)
         k = self.neighbours if neighbours is None else neighbours
+        window = range(max(vertex - k, 0), min(vertex + k, n - 1) + 1, stride)
         best: Relocalization | None = None
-        for v in range(max(vertex - k, 0), min(vertex + k, n - 1) + 1, stride):
+        for v in sorted(window, key=lambda v: abs(v - vertex)):
             r = self.against(pts, self.vmap.keyframes[v], v)
             if r is not None and (best is None or r.inliers > best.inliers):
                 best = r
+                if v == vertex and r.inliers >= ACCEPT_INLIERS:
+                    break
         return best
 
     def against(self, pts: StereoPoints, kf: Keyframe, v: int = -1) -> Relocalization | None:
