@@ -7,15 +7,29 @@ OUT    := demo_out
 EXP1   := sample_data/exp1-side-slope.toml
 EXP2   := sample_data/exp2-valley-speed.toml
 
-.PHONY: demo demo-exp2 samples test bench lint clean
+.PHONY: demo demo-truth demo-exp2 samples test bench lint clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[dev]'
 	touch $(STAMP)
 
-# Experiment 1 of the paper: teach, 6 repeat trials with ILC, report (figures + table).
+# Experiment 1 of the paper with vision: record the teach pass's stereo log in the simulator,
+# teach a map from it (VO, keyframes), 6 repeat trials with every step relocalized against the
+# keyframes and ILC learning from the vision errors, report (figures + table).
 demo: $(STAMP)
+	mkdir -p $(OUT)
+	$(BIN)/vtr sim record $(EXP1) --pass teach --out $(OUT)/exp1-teach.mcap --rate 5 \
+	  --compressed jpeg --force
+	$(BIN)/vtr teach $(OUT)/exp1-teach.mcap --map $(OUT)/exp1-vision-map --force
+	for t in 1 2 3 4 5 6; do \
+	  $(BIN)/vtr repeat --sim $(EXP1) --map $(OUT)/exp1-vision-map --trial $$t --force --json \
+	    > $(OUT)/exp1-vision-trial-$$t.json || exit $$?; \
+	done
+	$(BIN)/vtr report --map $(OUT)/exp1-vision-map --out $(OUT)/exp1-vision-report --force
+
+# Experiment 1 with the simulator's truth (plus noise) as localization: seconds, not minutes.
+demo-truth: $(STAMP)
 	$(BIN)/vtr teach --sim $(EXP1) --map $(OUT)/exp1-map --force
 	for t in 1 2 3 4 5 6; do \
 	  $(BIN)/vtr repeat --sim $(EXP1) --map $(OUT)/exp1-map --trial $$t --force --json \
