@@ -73,16 +73,19 @@ def _stereo_options(f: Callable) -> Callable:
                           "right) a ROS camera_info YAML or EuRoC sensor.yaml."),
         click.option("--baseline", type=float, default=None,
                      help="Stereo baseline [m], overriding the calibration's."),
+        click.option("--strict", is_flag=True,
+                     help="Stop at the first corrupt message (default: skip it, count it, and "
+                          "finish degraded, exit 3)."),
     ]
     for opt in reversed(opts):
         f = opt(f)
     return f
 
 
-def _stereo(left, right, left_info, right_info, calib, baseline):
+def _stereo(left, right, left_info, right_info, calib, baseline, strict=False):
     from vtr_cli.logs.stereo import StereoOptions
 
-    return StereoOptions(left, right, left_info, right_info, tuple(calib), baseline)
+    return StereoOptions(left, right, left_info, right_info, tuple(calib), baseline, strict)
 
 
 class _TtyProgress:
@@ -111,7 +114,7 @@ class _TtyProgress:
 @click.option("--force", is_flag=True, help="Replace an existing map (and its trials).")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
 def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, left_info,
-          right_info, calib, baseline, odometry_topic, extrinsic, force: bool,
+          right_info, calib, baseline, strict, odometry_topic, extrinsic, force: bool,
           as_json: bool) -> None:
     """Teach a route from a stereo LOG (or --sim SCENARIO) into a map of vertices and keyframes."""
     from vtr_cli.teach import TeachConfig
@@ -120,11 +123,12 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
     if (log is None) == (scenario is None):
         raise click.UsageError("give a LOG or --sim SCENARIO (one of them)")
     cfg = TeachConfig(map_dir=map_dir, scenario_path=scenario, log=log,
-                      stereo=_stereo(left, right, left_info, right_info, calib, baseline),
+                      stereo=_stereo(left, right, left_info, right_info, calib, baseline, strict),
                       odometry_topic=odometry_topic, extrinsic=extrinsic, force=force,
                       progress=_TtyProgress("teach"))
     result = _call(run, cfg)
-    _finish(result, as_json, degraded=result.vo_failures > 0 or result.unpaired_frames > 0)
+    _finish(result, as_json, degraded=result.vo_failures > 0 or result.unpaired_frames > 0
+            or result.skipped_messages > 0)
 
 
 @main.command()
@@ -154,7 +158,7 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
               help="Re-run an existing trial, discarding it and later ones; overwrite --record.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
 def repeat(log: Path | None, scenario: Path | None, map_dir: Path, trial: int, left, right,
-           left_info, right_info, calib, baseline, params_path: Path | None,
+           left_info, right_info, calib, baseline, strict, params_path: Path | None,
            speed: float | None, ilc: str, localization: str | None, record: Path | None,
            record_format: str, no_curvature_ff: bool, force: bool, as_json: bool) -> None:
     """Repeat the taught route once (trial N) on a recorded stereo LOG or in the simulator
@@ -169,7 +173,7 @@ def repeat(log: Path | None, scenario: Path | None, map_dir: Path, trial: int, l
     if scenario is not None and params_path is not None:
         raise click.UsageError("--params is for a LOG; the scenario holds the gains")
     cfg = RepeatConfig(map_dir=map_dir, trial=trial, scenario_path=scenario, log=log,
-                       stereo=_stereo(left, right, left_info, right_info, calib, baseline),
+                       stereo=_stereo(left, right, left_info, right_info, calib, baseline, strict),
                        params_path=params_path, speed_mps=speed, ilc=ilc == "on",
                        curvature_ff=False if no_curvature_ff else None, force=force,
                        localization=localization, record=record,
@@ -206,15 +210,17 @@ def report(map_dir: Path, out_dir: Path, fmt: str, force: bool, as_json: bool) -
 @click.argument("log", type=click.Path(exists=True, path_type=Path))
 @_stereo_options
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
-def info(log: Path, left, right, left_info, right_info, calib, baseline, as_json: bool) -> None:
+def info(log: Path, left, right, left_info, right_info, calib, baseline, strict,
+         as_json: bool) -> None:
     """Show a log's topics and the stereo pair and calibration vtr would use."""
     from vtr_cli.info import InfoConfig
     from vtr_cli.info import info as run
 
     result = _call(run, InfoConfig(log, _stereo(left, right, left_info, right_info, calib,
-                                                baseline)))
+                                                baseline, strict)))
+    skipped = result.stereo["skipped_messages"]
     if as_json:
-        _finish(result, True)
+        _finish(result, True, degraded=skipped > 0)
     click.echo(f"log: {result.log}  ({result.duration_s:.2f} s"
                f"{'' if result.indexed else ', no index: truncated?'})")
     for t in result.topics:
@@ -224,8 +230,8 @@ def info(log: Path, left, right, left_info, right_info, calib, baseline, as_json
     click.echo(f"  fx {s['fx_px']:.2f} px, baseline {s['baseline_m']:.4f} m, from {s['source']}"
                f"{', rectified by vtr' if s['rectify'] else ''}")
     click.echo(f"  {s['pairs']} pairs; unpaired: {s['unpaired_left']} left, "
-               f"{s['unpaired_right']} right")
-    sys.exit(EXIT_OK)
+               f"{s['unpaired_right']} right; corrupt messages skipped: {skipped}")
+    sys.exit(EXIT_DEGRADED if skipped else EXIT_OK)
 
 
 @main.group()

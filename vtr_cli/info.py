@@ -37,17 +37,18 @@ class InfoResult:
 
 def info(cfg: InfoConfig) -> InfoResult:
     """Topics, types, counts, duration, the detected stereo pair and its calibration."""
-    log = Log(cfg.log)
+    log = Log(cfg.log, strict=cfg.stereo.strict)
     topics, cal = choose_stereo(log, cfg.stereo)
     first = next(iter(log.messages([topics.left])))
-    encoding = first.msg.format if topics.image_type == COMPRESSED_IMAGE else first.msg.encoding
+    encoding = getattr(first.msg, "format" if topics.image_type == COMPRESSED_IMAGE
+                       else "encoding", "?")
     stats = PairStats()
     for _ in pair_messages(log, topics, DEFAULT_PAIR_TOLERANCE_NS, stats):
         pass
     stereo = {"left": topics.left, "right": topics.right, "left_info": topics.left_info,
               "right_info": topics.right_info, "type": topics.image_type, "encoding": encoding,
               **cal.to_dict(), "pairs": stats.pairs, "unpaired_left": stats.unpaired_left,
-              "unpaired_right": stats.unpaired_right}
+              "unpaired_right": stats.unpaired_right, "skipped_messages": log.skipped}
     return InfoResult(str(log.path), log.indexed, log.duration_ns() / 1e9,
                       [{"topic": t.name, "type": t.type, "count": t.count} for t in log.topics()],
                       stereo)

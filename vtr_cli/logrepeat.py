@@ -49,6 +49,7 @@ class LogRun:
     dead_reckoned: int
     lost: int
     unpaired_frames: int
+    skipped_messages: int
     loop_s: float
     speed_source: str
 
@@ -113,7 +114,7 @@ def drive_log(
     if vmap.keyframes is None or not vmap.info.camera:
         raise LocalizationError(f"{vmap.path}: the map has no keyframes; teach it from a stereo "
                                 "log (vtr teach LOG) to repeat on a log")
-    log = Log(log_path)
+    log = Log(log_path, strict=stereo.strict)
     topics, cal = choose_stereo(log, stereo)
     mc = vmap.info.camera["calibration"]
     if abs(mc["fx_px"] - cal.fx_px) > 0.05 * mc["fx_px"] or mc["width"] != cal.width:
@@ -209,5 +210,6 @@ def drive_log(
         "logged_speed_cmd_mps", "logged_omega_cmd_radps"])
     unpaired = stream.stats.unpaired_left + stream.stats.unpaired_right
     return LogRun(steps, len(rows), counts["localized"], counts["dead-reckoned"], counts["lost"],
-                  unpaired, loop_s, odometry_topic if odo is not None else "vision")
+                  unpaired, log.skipped + stream.stats.corrupt, loop_s,
+                  odometry_topic if odo is not None else "vision")
 

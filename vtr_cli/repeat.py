@@ -99,6 +99,7 @@ class RepeatResult:
     localization_heading_error_p99_deg: float = math.nan
     # on a recorded log
     frames_lost: int = 0
+    skipped_messages: int = 0
     frames_per_s: float = 0.0
     discarded_trials: list[int] = field(default_factory=list)
 
@@ -215,13 +216,16 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied_ff: np.ndarray) -> _Run:
         controller = dataclasses.replace(controller, curvature_ff=cfg.curvature_ff)
     run = drive_log(vmap, cfg.log, cfg.stereo, applied_ff, controller, ilc,
                     progress=cfg.progress)
+    if run.skipped_messages:
+        log.warning("%s: skipped %d corrupt messages or image pairs (--strict stops at the "
+                    "first)", cfg.log, run.skipped_messages)
     speed = run.steps["speed_mps"].to_numpy(dtype=float)
     speed = speed[np.isfinite(speed)]
     summary = {
         "speed_mps": float(np.median(speed)) if speed.size else math.nan,
         "interventions": 0,
         "completed": True,
-        "degraded": run.lost > 0 or run.unpaired_frames > 0,
+        "degraded": run.lost > 0 or run.unpaired_frames > 0 or run.skipped_messages > 0,
         "start_lateral_offset_m": _first_finite(run.steps["lateral_error_m"]),
         "localization": "vision",
         "log": str(cfg.log),
@@ -230,6 +234,7 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied_ff: np.ndarray) -> _Run:
         "frames_dead_reckoned": run.dead_reckoned,
         "frames_lost": run.lost,
         "unpaired_frames": run.unpaired_frames,
+        "skipped_messages": run.skipped_messages,
         "speed_source": run.speed_source,
         "frames_per_s": run.frames / run.loop_s if run.loop_s > 0 else 0.0,
     }

@@ -11,6 +11,7 @@ tracking failed are marked ``tracked = 0`` in the map (a gap).
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 import time
 from collections.abc import Callable
@@ -27,6 +28,7 @@ from vtr_cli.store.keyframes import Keyframe
 from vtr_cli.store.lock import map_lock
 from vtr_cli.store.mapstore import Vertices, is_map_dir, new_map_info, write_map
 
+_log = logging.getLogger(__name__)
 Progress = Callable[[int, int], None]  # (frames done, frames in all or 0 when unknown)
 
 # default extrinsic when the log has no /tf_static and --extrinsic is not given: the left
@@ -64,6 +66,7 @@ class TeachResult:
     vo_failures: int = 0
     unpaired_frames: int = 0
     frames_per_s: float = 0.0  # teach from a log: stereo pairs processed per second of the loop
+    skipped_messages: int = 0  # corrupt messages and image pairs left out (not --strict)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -185,7 +188,7 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
     from vtr_cli.vision.vo import StereoVO, inv_T
 
     t0 = time.perf_counter()
-    log = Log(cfg.log)
+    log = Log(cfg.log, strict=cfg.stereo.strict)
     topics, cal = choose_stereo(log, cfg.stereo)
     first = next(iter(log.messages([topics.left])))
     T_base_cam, extrinsic_source = camera_extrinsic(log, first.msg.header.frame_id, cfg.extrinsic)
@@ -249,5 +252,10 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
     wall = time.perf_counter() - t0
     duration = (stamps[-1] - stamps[0]) / 1e9
     unpaired = stream.stats.unpaired_left + stream.stats.unpaired_right
+    skipped = log.skipped + stream.stats.corrupt
+    if skipped:
+        _log.warning("%s: skipped %d corrupt messages or image pairs (--strict stops at the "
+                     "first)", log.path, skipped)
     return TeachResult(str(cfg.map_dir), info.map_id, len(vertices), float(dists[-1]), duration,
-                       wall, frames, vo.failures, unpaired, frames / loop_s if loop_s > 0 else 0.0)
+                       wall, frames, vo.failures, unpaired, frames / loop_s if loop_s > 0 else 0.0,
+                       skipped)

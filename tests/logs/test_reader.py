@@ -3,6 +3,7 @@ stereo detection and pairing, and every kind of bad input."""
 
 import numpy as np
 import pytest
+from mcap.writer import CompressionType
 from mcap_ros2.writer import Writer
 
 from vtr_cli.errors import CalibrationError, LogError
@@ -14,11 +15,11 @@ from vtr_cli.logs.writer import camera_info_fields
 
 def write_log(path, *, n=5, left="/stereo/left/image_raw", right="/stereo/right/image_raw",
               baseline=0.12, right_offset_ns=0, drop_right=(), right_size=(40, 30),
-              info=True):
+              info=True, compression=CompressionType.ZSTD):
     """A stereo log written with mcap_ros2.writer directly (not vtr's LogWriter)."""
     rng = np.random.default_rng(1)
     with open(path, "wb") as f:
-        w = Writer(f, chunk_size=4096)  # many chunks, as in a real log
+        w = Writer(f, chunk_size=4096, compression=compression)  # many chunks, as in real logs
         img_s = w.register_msgdef(IMAGE, MSGDEFS[IMAGE])
         info_s = w.register_msgdef(CAMERA_INFO, MSGDEFS[CAMERA_INFO])
         for k in range(n):

@@ -86,10 +86,14 @@ def decode_compressed(fmt: str, data: bytes, where: str) -> np.ndarray:
 
 def decode_image_message(msg, schema_name: str, where: str) -> np.ndarray:
     """A decoded Image or CompressedImage message as 8-bit grayscale."""
-    if schema_name.endswith("CompressedImage"):
-        return decode_compressed(msg.format, bytes(msg.data), where)
-    return decode_raw(int(msg.width), int(msg.height), msg.encoding, int(msg.step),
-                      bytes(msg.data), bool(msg.is_bigendian), where)
+    try:
+        if schema_name.endswith("CompressedImage"):
+            return decode_compressed(msg.format, bytes(msg.data), where)
+        return decode_raw(int(msg.width), int(msg.height), msg.encoding, int(msg.step),
+                          bytes(msg.data), bool(msg.is_bigendian), where)
+    except (AttributeError, TypeError) as exc:  # a damaged or foreign message definition
+        raise LogError(f"{where}: not a standard sensor_msgs/{schema_name.rsplit('/', 1)[-1]} "
+                       f"({exc}); re-record the log") from None
 
 
 def encode_mono8(img: np.ndarray) -> dict:

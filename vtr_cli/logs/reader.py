@@ -6,7 +6,8 @@ raises :class:`~vtr_cli.errors.LogError` saying how many messages were readable 
 
 from __future__ import annotations
 
-import struct
+import contextlib
+import io
 from collections import Counter
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
@@ -14,7 +15,6 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, SeekingReader
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
@@ -23,7 +23,10 @@ from mcap_ros2.decoder import DecoderFactory
 from vtr_cli.errors import LogError
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
-_READ_ERRORS = (McapError, struct.error, EOFError, ValueError, KeyError, IndexError, OSError)
+# A damaged file makes the mcap library (and the decompressors and schema parser under it) raise
+# almost anything: McapError, struct.error, ZstdError, KeyError, NameError, MemoryError, ... The
+# input is untrusted bytes, so the reading layer treats any Exception from it as damage.
+_READ_ERRORS = (Exception,)
 
 
 @dataclass(frozen=True, order=True)
@@ -77,8 +80,10 @@ def resolve_mcap(path: Path) -> Path:
 class Log:
     """An MCAP log opened for reading: topics, and decoded messages of chosen topics."""
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, strict: bool = False):
         self.path = resolve_mcap(path)
+        self.strict = strict
+        self.skipped = 0  # messages that could not be decoded and were left out (not strict)
         try:
             with open(self.path, "rb") as f:
                 head = f.read(len(MCAP_MAGIC))
@@ -106,7 +111,8 @@ class Log:
                 s = self._summary
                 counts = s.statistics.channel_message_counts
                 self._topics = sorted(
-                    TopicInfo(c.topic, s.schemas[c.schema_id].name if c.schema_id else "",
+                    TopicInfo(c.topic, s.schemas[c.schema_id].name
+                              if c.schema_id in s.schemas else "",
                               counts.get(cid, 0))
                     for cid, c in s.channels.items())
             else:
@@ -151,16 +157,21 @@ class Log:
         return 0
 
     def messages(self, topics: Iterable[str]) -> Iterator[LogMessage]:
-        """Decoded messages of ``topics`` in log-time order, streamed."""
+        """Decoded messages of ``topics`` in log-time order, streamed.
+
+        A message whose payload does not decode is skipped and counted in :attr:`skipped`, or,
+        with ``strict``, stops the read. A damaged schema, or damage to the file's framing
+        (truncation, a broken chunk), is always an error saying how far reading got.
+        """
         wanted = list(topics)
         n = 0
+        decoders: dict[int, Any] = {}
         with open(self.path, "rb") as f:
-            reader = (SeekingReader(f, decoder_factories=[DecoderFactory()]) if self.indexed
-                      else NonSeekingReader(f, decoder_factories=[DecoderFactory()]))
-            it = reader.iter_decoded_messages(topics=wanted, log_time_order=True)
+            reader = SeekingReader(f) if self.indexed else NonSeekingReader(f)
+            it = reader.iter_messages(topics=wanted, log_time_order=True)
             while True:
                 try:
-                    schema, channel, message, decoded = next(it)
+                    schema, channel, message = next(it)
                 except StopIteration:
                     return
                 except _READ_ERRORS as exc:
@@ -168,6 +179,36 @@ class Log:
                         f"{self.path}: truncated or damaged after {n} readable messages of "
                         f"{', '.join(wanted)} ({exc.__class__.__name__}); re-record it or "
                         "recover it with `mcap recover`") from None
+                decoded = self._decode(decoders, schema, channel, message)
+                if decoded is None:
+                    continue
                 n += 1
                 yield LogMessage(channel.topic, schema.name if schema else "",
                                  int(message.log_time), decoded)
+
+    def _decode(self, decoders: dict[int, Any], schema: Schema | None, channel: Channel,
+                message: Message) -> Any:
+        """The decoded ROS 2 message, or None when it is corrupt and may be skipped."""
+        key = schema.id if schema is not None else -1
+        if key not in decoders:
+            try:
+                # the schema parser prints its complaints to stdout, which carries our results
+                with contextlib.redirect_stdout(io.StringIO()):
+                    decoders[key] = DecoderFactory().decoder_for(channel.message_encoding,
+                                                                 schema)
+            except _READ_ERRORS:
+                decoders[key] = None
+            if decoders[key] is None:
+                raise LogError(f"{self.path}: {channel.topic}: the message definition "
+                               f"({schema.name if schema else 'none'}, "
+                               f"{channel.message_encoding}) is damaged or not ROS 2 CDR; "
+                               "re-record the log")
+        try:
+            return decoders[key](message.data)
+        except _READ_ERRORS as exc:
+            where = f"{self.path}: {channel.topic} message at log time {message.log_time} ns"
+            if self.strict:
+                raise LogError(f"{where} is corrupt ({exc.__class__.__name__}); run without "
+                               "--strict to skip corrupt messages") from None
+            self.skipped += 1
+            return None

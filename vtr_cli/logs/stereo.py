@@ -39,6 +39,7 @@ class StereoOptions:
     right_info: str | None = None
     calib: tuple[Path, ...] = ()
     baseline_m: float | None = None
+    strict: bool = False  # stop at the first corrupt message instead of skipping it
 
 
 @dataclass(frozen=True)
@@ -117,7 +118,7 @@ def detect_stereo(log_: Log, left: str | None = None, right: str | None = None,
 def _first_image_size(log_: Log, topics: StereoTopics) -> tuple[int, int, str]:
     for m in log_.messages([topics.left]):
         img = decode_image_message(m.msg, m.type, f"{log_.path}: {topics.left}")
-        enc = m.msg.format if m.type == COMPRESSED_IMAGE else m.msg.encoding
+        enc = getattr(m.msg, "format" if m.type == COMPRESSED_IMAGE else "encoding", "?")
         return img.shape[1], img.shape[0], enc
     raise LogError(f"{log_.path}: {topics.left} has no messages")
 
@@ -143,9 +144,13 @@ def resolve_calibration(log_: Log, topics: StereoTopics, calib: list[Path] | Non
         if len(first) < 2:
             raise CalibrationError(f"{log_.path}: CameraInfo topics hold no messages; "
                                    "give the calibration with --calib FILE")
-        cal = from_camera_infos(first[topics.left_info], first[topics.right_info],
-                                topics.left_info, topics.right_info, topics.rectified,
-                                baseline_m)
+        try:
+            cal = from_camera_infos(first[topics.left_info], first[topics.right_info],
+                                    topics.left_info, topics.right_info, topics.rectified,
+                                    baseline_m)
+        except (AttributeError, TypeError, ValueError) as exc:  # damaged message definition
+            raise CalibrationError(f"{log_.path}: {topics.left_info}: not a standard "
+                                   f"sensor_msgs/CameraInfo ({exc}); give --calib FILE") from None
     if (cal.width, cal.height) not in ((width, height), (0, 0)):
         raise CalibrationError(f"{cal.source}: calibration is for {cal.width}x{cal.height}, the "
                                f"images of {topics.left} are {width}x{height}")
@@ -161,11 +166,12 @@ def choose_stereo(log_: Log, options: StereoOptions) -> tuple[StereoTopics, Ster
 
 @dataclass
 class PairStats:
-    """How pairing went: pairs made and frames left without a partner."""
+    """How pairing went: pairs made, frames left without a partner, pairs with a corrupt image."""
 
     pairs: int = 0
     unpaired_left: int = 0
     unpaired_right: int = 0
+    corrupt: int = 0
 
 
 def pair_messages(log_: Log, topics: StereoTopics, tolerance_ns: int, stats: PairStats
@@ -231,18 +237,28 @@ class StereoStream:
 
     def __iter__(self) -> Iterator[StereoFrame]:
         for t, lm, rm in self.pairs():
-            yield self.decode(t, lm, rm)
+            frame = self.decode(t, lm, rm)
+            if frame is not None:
+                yield frame
 
     def pairs(self) -> Iterator[tuple[int, object, object]]:
         """The paired, still encoded messages (decode them with :meth:`decode`, in any thread)."""
         return pair_messages(self.log, self.topics, self.tolerance_ns, self.stats)
 
-    def decode(self, t: int, lm, rm) -> StereoFrame:
-        """Decode and rectify one pair of messages."""
+    def decode(self, t: int, lm, rm) -> StereoFrame | None:
+        """Decode and rectify one pair of messages. A pair with a corrupt image is counted in
+        ``stats.corrupt`` and gives None (the caller goes on without it), or, with a strict
+        log, is an error; images that decode but do not fit the calibration are an error."""
         where = f"{self.log.path}: {self.topics.left} @ {t} ns"
-        left = decode_image_message(lm, self.topics.image_type, where)
-        right = decode_image_message(rm, self.topics.image_type, where.replace(
-            self.topics.left, self.topics.right))
+        try:
+            left = decode_image_message(lm, self.topics.image_type, where)
+            right = decode_image_message(rm, self.topics.image_type, where.replace(
+                self.topics.left, self.topics.right))
+        except LogError:
+            if self.log.strict:
+                raise
+            self.stats.corrupt += 1
+            return None
         if left.shape != right.shape:
             (lh, lw), (rh, rw) = left.shape, right.shape
             raise LogError(f"{where}: left and right images differ in size "

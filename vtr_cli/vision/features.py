@@ -81,21 +81,26 @@ def points_ahead(pairs: Iterable[tuple], decode: Callable, cal: StereoCalibratio
                  workers: int = 2, depth: int = 4) -> Iterator[tuple[object, StereoPoints]]:
     """(frame, its StereoPoints) in order. Each encoded pair is decoded (``decode(*pair)``) and
     its points computed up to ``depth`` pairs ahead by ``workers`` threads, one pair each
-    (OpenCV releases the GIL), so both cores work while the caller tracks the current frame."""
+    (OpenCV releases the GIL), so both cores work while the caller tracks the current frame.
+    Pairs that ``decode`` gives as None (corrupt) are left out."""
     extractors = [StereoFeatures(cal, parallel=False) for _ in range(workers)]
 
     def work(i: int, pair: tuple):
-        frame = decode(*pair)
-        return frame, extractors[i % workers](frame.left, frame.right)
+        frame = decode(*pair)  # None: a corrupt pair the decoder skips
+        return frame, None if frame is None else extractors[i % workers](frame.left, frame.right)
+
+    def done(item: tuple) -> bool:
+        return item[0] is not None
 
     queue: deque = deque()
     with ThreadPoolExecutor(max_workers=workers) as pool:
         for i, pair in enumerate(pairs):
             queue.append(pool.submit(work, i, pair))
-            if len(queue) >= depth:
-                yield queue.popleft().result()
+            if len(queue) >= depth and done(item := queue.popleft().result()):
+                yield item
         while queue:
-            yield queue.popleft().result()
+            if done(item := queue.popleft().result()):
+                yield item
 
 
 class StereoFeatures:

@@ -1,0 +1,53 @@
+"""Corrupt messages: skipped and counted (the run finishes degraded), or with --strict an error."""
+
+import json
+
+import pytest
+from mcap.writer import CompressionType
+
+from tests.logs.test_reader import write_log
+from tests.test_cli import one_line_error, vtr
+from vtr_cli.errors import LogError
+from vtr_cli.logs.reader import Log
+from vtr_cli.logs.stereo import StereoOptions, StereoStream, choose_stereo
+
+MONO8 = b"\x06\x00\x00\x00mono8\x00"  # the CDR string field "encoding" of an Image
+
+
+def corrupt_log(path, which=(2, 6)):
+    """A 6-pair log whose images number ``which`` (in file order) have a garbage string length."""
+    data = bytearray(write_log(path, n=6, compression=CompressionType.NONE).read_bytes())
+    starts, i = [], data.find(MONO8)
+    while i >= 0:
+        starts.append(i)
+        i = data.find(MONO8, i + 1)
+    assert len(starts) == 12
+    for k in which:
+        data[starts[k]:starts[k] + 4] = b"\xff\xff\xff\x7f"
+    path.write_bytes(bytes(data))
+    return path
+
+
+def pairs(path, strict):
+    log = Log(path, strict=strict)
+    topics, cal = choose_stereo(log, StereoOptions(strict=strict))
+    stream = StereoStream(log, topics, cal)
+    return sum(1 for _ in stream), log.skipped
+
+
+def test_corrupt_messages_are_skipped_and_counted(tmp_path):
+    n, skipped = pairs(corrupt_log(tmp_path / "c.mcap"), strict=False)
+    assert skipped == 2 and n == 4  # two pairs lost their left or right image
+
+
+def test_strict_stops_at_the_first(tmp_path):
+    with pytest.raises(LogError, match=r"c\.mcap: .* corrupt .* without --strict"):
+        pairs(corrupt_log(tmp_path / "c.mcap"), strict=True)
+
+
+def test_through_the_command(tmp_path):
+    log = corrupt_log(tmp_path / "c.mcap")
+    p = vtr("info", log, "--json")
+    assert p.returncode == 3, p.stderr  # read around them: degraded
+    assert json.loads(p.stdout)["stereo"]["skipped_messages"] == 2
+    one_line_error(vtr("info", log, "--strict"), 1, "c.mcap", "--strict")
