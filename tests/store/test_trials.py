@@ -2,7 +2,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from vtr_cli.errors import IlcMemoryError, TrialError
+from vtr_cli.errors import IlcMemoryError, MapFormatError, TrialError
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.trials import (
     Memory,
@@ -65,6 +65,8 @@ def test_trial_round_trip_and_memory_identity(small_map):
 
 def test_half_written_trial_folders_are_not_trials(small_map):
     vmap = load_map(small_map)
-    (vmap.trials_dir / ".tmp-0001-abc").mkdir()
-    (vmap.trials_dir / "0002").mkdir()  # no summary: not complete
+    (vmap.trials_dir / ".tmp-0001-abc").mkdir()  # staged, never renamed into place
     assert list_trials(vmap) == []
+    (vmap.trials_dir / "0002").mkdir()  # no summary: damaged after it was written
+    with pytest.raises(MapFormatError, match="0002/summary.json: missing"):
+        list_trials(vmap)

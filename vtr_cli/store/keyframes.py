@@ -7,7 +7,6 @@ length. Landmarks are in the vertex frame (base_link at the vertex, REP 103).
 
 from __future__ import annotations
 
-import zipfile
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
@@ -93,7 +92,7 @@ class KeyframeStore:
                                           "offsets", "uv", "desc", "xyz")}
         except FileNotFoundError:
             raise MapFormatError(f"{f}: missing; the map is incomplete (teach again)") from None
-        except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+        except Exception as exc:  # noqa: BLE001 - a damaged zip raises many kinds of error
             raise MapFormatError(f"{f}: damaged ({exc.__class__.__name__}); teach again") from None
         if str(data["format"]) != KEYFRAMES_FORMAT or int(data["version"]) > KEYFRAMES_VERSION:
             raise MapFormatError(f"{f}: not a {KEYFRAMES_FORMAT} v{KEYFRAMES_VERSION} block")

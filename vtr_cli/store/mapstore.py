@@ -7,7 +7,6 @@ place; trials are added later under ``trials/`` (``vtr_cli.store.trials``).
 from __future__ import annotations
 
 import functools
-import json
 import math
 import uuid
 from dataclasses import asdict, dataclass, replace
@@ -27,7 +26,7 @@ from vtr_cli.geometry import (
 )
 from vtr_cli.store.atomic import atomic_write_text, staged_dir
 from vtr_cli.store.keyframes import KEYFRAMES_DIR, Keyframe, KeyframeStore, write_keyframes
-from vtr_cli.store.table import read_json, read_table, write_table
+from vtr_cli.store.table import dump_json, read_json, read_table, write_table
 
 MAP_FORMAT = "vtr-map"
 MAP_VERSION = 1
@@ -196,7 +195,7 @@ def write_map(path: Path, info: MapInfo, vertices: Vertices, force: bool = False
             write_table(tmp / VERTICES_FILE, VERTICES_FORMAT, VERTICES_VERSION,
                         {"map_id": info.map_id, "rows": len(vertices)}, vertices.frame())
             (tmp / TRIALS_DIR).mkdir()
-            atomic_write_text(tmp / MAP_FILE, json.dumps(doc, indent=2, sort_keys=True) + "\n")
+            atomic_write_text(tmp / MAP_FILE, dump_json(doc))
     except OSError as exc:
         raise MapFormatError(f"{path}: cannot write the map ({exc.strerror}); "
                              "check free space and permissions") from None

@@ -1,6 +1,8 @@
 """Versioned documents: JSON files and CSV tables that name their format and version.
 
-A table is one JSON header line naming the format, then plain CSV.
+A table is one JSON header line naming the format, then plain CSV. Writers add a ``sha256``
+of the content (a table's CSV body; a JSON document's canonical text without that key), and
+readers check it when present, so a garbled byte is an error, never a silently different value.
 
 The first line is ``# {"format": NAME, "version": N, ...}``; the rest is a CSV with a header row
 that pandas (``comment`` off, ``skiprows=1``) or any spreadsheet reads. Floats are written with
@@ -10,6 +12,7 @@ minor additions) but refuse a newer version or another format.
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 from pathlib import Path
@@ -26,8 +29,24 @@ _EXACT_FLOATS = {"float_precision": "round_trip"} if int(pd.__version__.split(".
 
 def dump_table(format_name: str, version: int, meta: dict[str, Any], frame: pd.DataFrame) -> str:
     """The text of a versioned table."""
-    header = json.dumps({"format": format_name, "version": version, **meta}, sort_keys=True)
-    return "# " + header + "\n" + frame.to_csv(index=False, lineterminator="\n")
+    body = frame.to_csv(index=False, lineterminator="\n")
+    header = json.dumps({"format": format_name, "version": version, **meta,
+                         "sha256": _sha256(body)}, sort_keys=True)
+    return "# " + header + "\n" + body
+
+
+def _sha256(text: str) -> str:
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def _canonical(doc: dict) -> str:
+    return json.dumps({k: v for k, v in doc.items() if k != "sha256"}, sort_keys=True,
+                      allow_nan=True)
+
+
+def dump_json(doc: dict) -> str:
+    """The text of a versioned JSON document, with the checksum of its content."""
+    return json.dumps({**doc, "sha256": _sha256(_canonical(doc))}, indent=2, sort_keys=True) + "\n"
 
 
 def write_table(
@@ -83,7 +102,10 @@ def read_json(path: Path, format_name: str, max_version: int, error: type[VtrErr
         doc = json.loads(text)
     except ValueError as exc:
         raise error(f"{path}: damaged ({exc}); {fix}") from None
-    return check_format(path, doc, format_name, max_version, error)
+    doc = check_format(path, doc, format_name, max_version, error)
+    if "sha256" in doc and doc["sha256"] != _sha256(_canonical(doc)):
+        raise error(f"{path}: damaged (checksum mismatch); {fix}")
+    return doc
 
 
 def read_table(
@@ -97,6 +119,8 @@ def read_table(
     text = read_text(path, error, "missing; the folder is incomplete (re-create it)")
     first, _, body = text.partition("\n")
     meta = _check_header(Path(path), first, format_name, max_version, error)
+    if "sha256" in meta and meta["sha256"] != _sha256(body):
+        raise error(f"{path}: damaged or truncated (checksum mismatch); re-create it")
     try:
         frame = pd.read_csv(io.StringIO(body), **_EXACT_FLOATS)
     except (ValueError, pd.errors.ParserError) as exc:

@@ -8,7 +8,6 @@ memory trial N runs with is the one of trial N-1 (all zero for trial 1); nothing
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 from dataclasses import dataclass, field
@@ -21,7 +20,7 @@ import pandas as pd
 from vtr_cli.errors import IlcMemoryError, MapFormatError, TrialError
 from vtr_cli.store.atomic import TMP_PREFIX, atomic_write_text, staged_dir
 from vtr_cli.store.mapstore import VtrMap
-from vtr_cli.store.table import read_json, read_table, write_table
+from vtr_cli.store.table import dump_json, read_json, read_table, write_table
 
 SUMMARY_FORMAT = "vtr-trial"
 SUMMARY_VERSION = 1
@@ -74,7 +73,12 @@ def list_trials(vmap: VtrMap) -> list[int]:
         return []
     found = []
     for p in vmap.trials_dir.iterdir():
-        if p.is_dir() and p.name.isdigit() and (p / SUMMARY_FILE).is_file():
+        if p.is_dir() and p.name.isdigit():
+            # trials are renamed into place whole: a numbered folder without its summary has
+            # been damaged since (staged ones carry the temporary prefix and are not listed)
+            if not (p / SUMMARY_FILE).is_file():
+                raise MapFormatError(f"{p / SUMMARY_FILE}: missing; the trial is damaged: move "
+                                     f"{p} and the trials after it away, then re-run them")
             found.append(int(p.name))
     return sorted(found)
 
@@ -131,7 +135,7 @@ def write_trial(
         write_table(tmp / STEPS_FILE, STEPS_FORMAT, STEPS_VERSION, {**meta, "rows": len(steps)},
                     steps)
         write_table(tmp / MEMORY_FILE, MEMORY_FORMAT, MEMORY_VERSION, mem_meta, mem_frame)
-        atomic_write_text(tmp / SUMMARY_FILE, json.dumps(doc, indent=2, sort_keys=True) + "\n")
+        atomic_write_text(tmp / SUMMARY_FILE, dump_json(doc))
     return final
 
 
