@@ -154,13 +154,17 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
               show_default=True, help="Images of the --record log.")
 @click.option("--no-curvature-ff", is_flag=True,
               help="Leave out the path-curvature feedforward (the paper's bare law).")
+@click.option("--safe", is_flag=True,
+              help="Refuse a memory update the convergence check says would not converge "
+                   "(the trial is stored, the memory kept, exit 3).")
 @click.option("--force", is_flag=True,
               help="Re-run an existing trial, discarding it and later ones; overwrite --record.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
 def repeat(log: Path | None, scenario: Path | None, map_dir: Path, trial: int, left, right,
            left_info, right_info, calib, baseline, strict, params_path: Path | None,
            speed: float | None, ilc: str, localization: str | None, record: Path | None,
-           record_format: str, no_curvature_ff: bool, force: bool, as_json: bool) -> None:
+           record_format: str, no_curvature_ff: bool, safe: bool, force: bool,
+           as_json: bool) -> None:
     """Repeat the taught route once (trial N) on a recorded stereo LOG or in the simulator
     (--sim), and learn from it."""
     from vtr_cli.repeat import RepeatConfig
@@ -178,6 +182,7 @@ def repeat(log: Path | None, scenario: Path | None, map_dir: Path, trial: int, l
                        curvature_ff=False if no_curvature_ff else None, force=force,
                        localization=localization, record=record,
                        record_compressed=None if record_format == "raw" else record_format,
+                       safe=safe,
                        progress=_TtyProgress("repeat"))
     result = _call(run, cfg)
     _finish(result, as_json, degraded=result.degraded)
@@ -294,6 +299,26 @@ def sim_record(scenario: Path, out: Path, pass_: str, trial: int, compressed: st
 
     _finish(_call(run, RecordConfig(scenario, out, pass_, trial, compressed, force, rate,
                                     jpeg_quality)), as_json)
+
+
+@main.group()
+def ilc() -> None:
+    """The learned memory: convergence of its updates."""
+
+
+@ilc.command(name="check")
+@click.option("--map", "map_dir", type=_dir, required=True, help="Map folder with trials.")
+@click.option("--trial", type=click.IntRange(min=1), default=None,
+              help="The trial whose update to check (default: the last).")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
+def ilc_check(map_dir: Path, trial: int | None, as_json: bool) -> None:
+    """Spectral radius and largest singular value of the linearized trial-to-trial map
+    (paper section IV-B) of the update learned from a trial; exit 3 if it would not converge."""
+    from vtr_cli.ilccheck import IlcCheckConfig
+    from vtr_cli.ilccheck import ilc_check as run
+
+    result = _call(run, IlcCheckConfig(map_dir, trial))
+    _finish(result, as_json, degraded=not result.converges and result.verdict.startswith("does"))
 
 
 @main.group()

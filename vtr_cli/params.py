@@ -25,6 +25,9 @@ class IlcParams:
     k_ic: int = 30
     max_ff_dps: float = 45.0
     ic_learning_ramp: bool = True
+    # a vertex whose error magnitude grew by more than this two trials in a row stops learning
+    # for that update (its feedforward is kept); 0 turns the freeze off
+    freeze_growth_m: float = 0.01
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from vtr_cli.control.ilc import learn, passed_while_lost, vertex_errors
+from vtr_cli.control.convergence import PlantModel, check_update
+from vtr_cli.control.ilc import growing_vertices, learn, passed_while_lost, vertex_errors
 from vtr_cli.errors import VtrError
 from vtr_cli.logs.stereo import StereoOptions
 from vtr_cli.logs.writer import LogWriter
@@ -63,6 +64,7 @@ class RepeatConfig:
     localization: str | None = None  # "truth" or "vision"
     record: Path | None = None
     record_compressed: str | None = "jpeg"  # images of the recorded log: None (raw), png, jpeg
+    safe: bool = False  # refuse (keep the old memory) an update the convergence check rejects
     progress: Callable[[int, int], None] | None = None
 
 
@@ -98,6 +100,10 @@ class RepeatResult:
     localization_heading_error_p50_deg: float = math.nan
     localization_heading_error_p99_deg: float = math.nan
     # on a recorded log
+    convergence_spectral_radius: float = math.nan
+    convergence_max_singular_value: float = math.nan
+    update_refused: bool = False
+    vertices_frozen: int = 0
     frames_lost: int = 0
     skipped_messages: int = 0
     frames_per_s: float = 0.0
@@ -115,6 +121,7 @@ class _Run:
     summary: dict
     controller: ControllerParams
     ilc: IlcParams
+    plant: PlantModel
 
 
 def repeat(cfg: RepeatConfig) -> RepeatResult:
@@ -137,8 +144,20 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
         e_l = vertex_errors(steps["vertex"], steps["ilc_lateral_error_m"], n)
         e_h = vertex_errors(steps["vertex"], steps["ilc_heading_error_rad"], n)
         lost = passed_while_lost(steps["vertex"], steps["ilc_lateral_error_m"], n)
-        learned = (learn(previous.omega_ff_radps, e_l, e_h, run.ilc, keep=lost) if cfg.ilc
-                   else previous.omega_ff_radps)
+        history = [read_memory(vmap, t).lateral_error_m for t in (cfg.trial - 2, cfg.trial - 1)
+                   if t >= 1] + [e_l]
+        frozen = growing_vertices(history, run.ilc.freeze_growth_m) & ~lost
+        check = check_update(vmap.vertices.distance_m,
+                             vertex_errors(steps["vertex"], steps["speed_mps"], n), e_h,
+                             run.controller, run.ilc, run.plant)
+        refused = cfg.ilc and check.diverges and cfg.safe
+        if cfg.ilc and check.diverges:
+            log.warning("the update would not converge (spectral radius %.3f of the linearized "
+                        "trial-to-trial map)%s", check.spectral_radius,
+                        "; refused (--safe): the memory stays as it was" if cfg.safe else
+                        "; lower gamma_l / gamma_h or gamma_u, or run with --safe")
+        learned = (learn(previous.omega_ff_radps, e_l, e_h, run.ilc, keep=lost | frozen)
+                   if cfg.ilc and not refused else previous.omega_ff_radps)
         memory = Memory(vmap.info.map_id, cfg.trial, learned, e_l, e_h, "p",
                         dataclasses.asdict(run.ilc))
         summary = {
@@ -152,9 +171,14 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
             "steps": len(steps),
             "duration_s": float(steps["time_s"].iloc[-1]) if len(steps) else 0.0,
             "vertices_kept_while_lost": int(lost.sum()),
+            "vertices_frozen": int(frozen.sum()),
+            **check.to_dict(),
+            "update_refused": bool(refused),
+            "plant_model": dataclasses.asdict(run.plant),
             "controller": dataclasses.asdict(run.controller),
             "ilc_params": dataclasses.asdict(run.ilc),
         }
+        summary["degraded"] = summary["degraded"] or refused
         if discard:
             log.warning("discarding trials %d-%d (--force)", discard[0], discard[-1])
             discard_trials(vmap, discard)
@@ -203,15 +227,18 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied_ff: np
         "seed": scenario.seed,
         **({"record": str(cfg.record)} if cfg.record else {}),
     }
-    return _Run(run.steps, summary, controller, scenario.ilc)
+    r = scenario.robot
+    plant = PlantModel(r.control_rate_hz, r.delay_s, r.lag_s,
+                       r.yaw_gain / (1.0 + r.understeer * speed ** 2))
+    return _Run(run.steps, summary, controller, scenario.ilc, plant)
 
 
 def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied_ff: np.ndarray) -> _Run:
     """Relocalize every frame of a recorded repeat log and compute the commands."""
     from vtr_cli.logrepeat import drive_log
 
-    controller, ilc = (load_tuning(cfg.params_path) if cfg.params_path is not None
-                       else (ControllerParams(), IlcParams()))
+    controller, ilc, plant = (load_tuning(cfg.params_path) if cfg.params_path is not None
+                              else (ControllerParams(), IlcParams(), {}))
     if cfg.curvature_ff is not None:
         controller = dataclasses.replace(controller, curvature_ff=cfg.curvature_ff)
     run = drive_log(vmap, cfg.log, cfg.stereo, applied_ff, controller, ilc,
@@ -238,7 +265,10 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied_ff: np.ndarray) -> _Run:
         "speed_source": run.speed_source,
         "frames_per_s": run.frames / run.loop_s if run.loop_s > 0 else 0.0,
     }
-    return _Run(run.steps, summary, controller, ilc)
+    stamps = run.steps["stamp_ns"].to_numpy()
+    rate = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / 1e9) if len(stamps) > 1 and \
+        stamps[-1] > stamps[0] else 10.0
+    return _Run(run.steps, summary, controller, ilc, PlantModel(rate, **plant))
 
 
 def _first_finite(values: pd.Series) -> float:

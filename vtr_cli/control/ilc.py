@@ -102,6 +102,17 @@ def p_update(
     return np.clip(updated, -bound, bound)
 
 
+def growing_vertices(history_m: list[np.ndarray], tolerance_m: float) -> np.ndarray:
+    """Mask of the vertices whose error magnitude grew by more than ``tolerance_m`` in each of
+    the last two trials (``history_m``: per-vertex errors, oldest first, at least three)."""
+    n = history_m[-1].size
+    if len(history_m) < 3 or tolerance_m <= 0:
+        return np.zeros(n, dtype=bool)
+    a, b, c = (np.abs(np.asarray(h, dtype=float)) for h in history_m[-3:])
+    with np.errstate(invalid="ignore"):
+        return (b > a + tolerance_m) & (c > b + tolerance_m)
+
+
 def initial_condition_weight(vertex: int, k_ic: int) -> float:
     """Eq. (3): weight (k_ic - i) / k_ic of the start error in the desired state at vertex i.
 

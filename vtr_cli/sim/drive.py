@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pandas as pd
@@ -18,13 +18,14 @@ from vtr_cli.geometry import NearestVertexTracker, PathErrors, planar_errors, wr
 from vtr_cli.params import ControllerParams, IlcParams
 from vtr_cli.sim.robot import Robot, RobotState
 from vtr_cli.sim.route import Route, build_route
-from vtr_cli.sim.scenario import Scenario
+from vtr_cli.sim.scenario import Scenario, Zone
 from vtr_cli.sim.terrain import Terrain
 from vtr_cli.sim.vision_math import dead_reckon
 from vtr_cli.store.mapstore import Vertices
 
 # random streams of a trial: start offset, localization noise, camera exposure and noise, odometry
 STREAM_START, STREAM_LOCALIZATION, STREAM_EXPOSURE, STREAM_NOISE, STREAM_ODOM = 1, 2, 3, 4, 5
+STREAM_ZONES = 6
 
 # called after every control step with (time_s, true state, speed command, yaw-rate command)
 Observer = Callable[[float, RobotState, float, float], None]
@@ -60,7 +61,7 @@ def drive_teach(scenario: Scenario, observer: Observer | None = None) -> TeachPa
     and one more at the end of the pass.
     """
     route = build_route(scenario.segments)
-    terrain = Terrain(route, scenario.zones)
+    terrain = Terrain(route, trial_zones(scenario, 0))
     robot = Robot(scenario.robot, terrain)
     v = scenario.teach_speed_mps
     dt = robot.dt_s
@@ -121,6 +122,22 @@ class RepeatRun:
     start_lateral_offset_m: float
 
 
+def trial_zones(scenario: Scenario, trial: int) -> tuple[Zone, ...]:
+    """The zones as pass ``trial`` meets them: a ``random`` zone's effect is scaled by a factor
+    drawn uniformly in [-1, 1] for that pass (slope and its side; sand's loss of grip by its
+    magnitude), a disturbance that does not repeat from trial to trial."""
+    rng = run_rng(scenario, trial, STREAM_ZONES)
+    out = []
+    for z in scenario.zones:
+        if z.random:
+            u = float(rng.uniform(-1.0, 1.0))
+            z = replace(z, slope_deg=z.slope_deg * u,
+                        yaw_gain=1.0 + (z.yaw_gain - 1.0) * abs(u),
+                        speed_gain=1.0 + (z.speed_gain - 1.0) * abs(u))
+        out.append(z)
+    return tuple(out)
+
+
 def start_offset(scenario: Scenario, trial: int) -> float:
     """This trial's start lateral offset (m): random sign, size 50-100 % of the scenario's."""
     rng = run_rng(scenario, trial, STREAM_START)
@@ -154,7 +171,7 @@ def drive_repeat(
     nominal duration).
     """
     route = build_route(scenario.segments)
-    terrain = Terrain(route, scenario.zones)
+    terrain = Terrain(route, trial_zones(scenario, trial))
     offset = start_offset(scenario, trial)
     start = true_vertices if true_vertices is not None else vertices
     vx, vy, vyaw = float(start.x_m[0]), float(start.y_m[0]), float(start.yaw_rad[0])

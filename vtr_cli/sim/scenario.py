@@ -59,6 +59,7 @@ class Zone:
     speed_gain: float = 1.0
     width_m: float = 3.0
     ramp_m: float = 0.5
+    random: bool = False  # a non-repeating disturbance: its size and sign are drawn each pass
 
 
 # base_link (x forward, y left, z up) -> camera optical (z forward, x right, y down)
@@ -264,6 +265,7 @@ def _zone(source: str, index: int, raw: Any, length_m: float) -> Zone:
         kind=kind, from_m=from_m, to_m=to_m,
         width_m=z.number("width_m", 3.0, positive=True),
         ramp_m=z.number("ramp_m", 0.5, minimum=0.0),
+        random=z.boolean("random", False),
     )
     if kind == "side-slope":
         return Zone(slope_deg=z.number("slope_deg", minimum=-45.0, maximum=45.0), **common)
@@ -293,18 +295,25 @@ def _tuning(top: _Reader) -> tuple[ControllerParams, IlcParams]:
         k_ic=i.integer("k_ic", IlcParams.k_ic, minimum=0),
         max_ff_dps=i.number("max_ff_dps", IlcParams.max_ff_dps, positive=True),
         ic_learning_ramp=i.boolean("ic_learning_ramp", IlcParams.ic_learning_ramp),
+        freeze_growth_m=i.number("freeze_growth_m", IlcParams.freeze_growth_m, minimum=0.0),
     )
     return controller, ilc
 
 
-def load_tuning(path: Path) -> tuple[ControllerParams, IlcParams]:
-    """[controller] and [ilc] of a TOML file (a scenario file, or one with only those)."""
+def load_tuning(path: Path) -> tuple[ControllerParams, IlcParams, dict[str, float]]:
+    """[controller], [ilc] and [plant] (``delay_s``, ``lag_s``, ``yaw_gain``: the robot as the
+    convergence check models it) of a TOML file; a scenario file will do."""
     text = read_text(path, ScenarioError, "no such parameter file; check the path")
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: not valid TOML ({exc}); fix the syntax") from None
-    return _tuning(_Reader(str(path), doc, ""))
+    top = _Reader(str(path), doc, "")
+    pl = top.sub("plant", required=False)
+    plant = {"delay_s": pl.number("delay_s", 0.0, minimum=0.0, maximum=5.0),
+             "lag_s": pl.number("lag_s", 0.0, minimum=0.0, maximum=10.0),
+             "yaw_gain": pl.number("yaw_gain", 1.0, positive=True, maximum=5.0)}
+    return (*_tuning(top), plant)
 
 
 def parse_scenario(text: str, source: str = "<memory>") -> Scenario:

@@ -1,0 +1,168 @@
+"""Convergence of the trial-to-trial learning (paper section IV-B), checked before an update.
+
+The paper lifts the closed loop over the route: ``z = z0 + B omega`` with ``z = (eL, v sin eH)``
+at every vertex and ``B`` block lower-triangular, and the update of eq. (2),
+``omega' = gamma_u omega + Gamma e`` with ``e = -z`` (``Gamma``: the lookahead average of
+``gamma_L eL + gamma_H sin eH`` over vertices i+2 .. i+m, divided by cos eH_i, weighted by the
+eq. 3 ramp). Its error map ``gamma_u I - B Gamma`` (2K x 2K) has K eigenvalues fixed at
+``gamma_u`` (the part of the error no feedforward moves); the others are those of the
+feedforward map ``M = gamma_u I - Gamma B`` (K x K), whose spectral radius (below 1: learning
+converges) and largest singular value (below 1: the change shrinks every trial, monotonically)
+are reported.
+
+``B`` is linearized about the last trial (its speed and heading at each vertex). The paper's
+vertex-step model has no actuator dynamics, and with it the lookahead law looks unstable (the
+lookahead exists to reach past the robot's lag); the model here adds a ``PlantModel`` (delay,
+first-order lag, gain; the scenario's robot in the simulator) and is stepped at the control
+rate, so the check predicts what the robot does.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from vtr_cli.params import ControllerParams, IlcParams
+
+WINDOW = 400  # vertices per dense block; longer routes are checked in overlapping windows
+MAX_WINDOWS = 16  # spread evenly over very long routes
+MIN_SPEED_MPS = 0.05
+# a spectral radius within this of 1 is "marginal": the model's own error is of that order, and
+# the paper's default gains with gamma_u = 1 sit there (slow growth of some modes is possible)
+MARGIN = 0.05
+
+
+@dataclass(frozen=True)
+class ConvergenceCheck:
+    """The figures of the linearized trial-to-trial map of an update."""
+
+    spectral_radius: float
+    max_singular_value: float
+    vertices: int
+    windows: int
+
+    @property
+    def converges(self) -> bool:
+        return self.spectral_radius < 1.0
+
+    @property
+    def diverges(self) -> bool:
+        """Clearly above 1: the update would not converge (warned; refused with --safe)."""
+        return self.spectral_radius >= 1.0 + MARGIN
+
+    @property
+    def monotonic(self) -> bool:
+        return self.max_singular_value < 1.0
+
+    def to_dict(self) -> dict:
+        return {"convergence_spectral_radius": self.spectral_radius,
+                "convergence_max_singular_value": self.max_singular_value,
+                "convergence_converges": self.converges,
+                "convergence_monotonic": self.monotonic,
+                "convergence_diverges": self.diverges,
+                "convergence_windows": self.windows}
+
+
+@dataclass(frozen=True)
+class PlantModel:
+    """What the check assumes of the robot's yaw-rate response to a command: a pure delay, a
+    first-order lag and a gain (the paper's model is 0, 0, 1), at the control rate."""
+
+    control_rate_hz: float = 10.0
+    delay_s: float = 0.0
+    lag_s: float = 0.0
+    yaw_gain: float = 1.0
+
+
+def lifted_model(spacing_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np.ndarray,
+                 controller: ControllerParams, plant: PlantModel | None = None) -> np.ndarray:
+    """The lifted ``B`` (2K x K): column c is the response of z, averaged over the control
+    steps at each vertex (as the ILC measures it), to a unit feedforward held at vertex c.
+
+    The closed loop is simulated in control steps, linearized about the trial (its speed and
+    heading at each vertex): ``eL' = v eH``, ``eH' = r``, the yaw rate ``r`` following
+    ``yaw_gain`` times the delayed command through the lag, the command being eq. (1)'s
+    feedback plus the feedforward. A response is followed until it has died out.
+    """
+    plant = plant or PlantModel()
+    k = spacing_m.size
+    dt = 1.0 / plant.control_rate_hz
+    steps = np.maximum(np.rint(spacing_m / (speed_mps * dt)), 1).astype(int)
+    cos_h = np.cos(heading_rad)
+    nd = int(round(plant.delay_s / dt))
+    a = math.exp(-dt / plant.lag_s) if plant.lag_s > 0 else 0.0
+    g1, g2 = controller.gamma1, controller.gamma2
+    B = np.zeros((2 * k, k))
+    for c in range(k):
+        e_l = e_h = r = 0.0
+        queue = [0.0] * nd
+        peak = 0.0
+        for i in range(c, k):
+            v = speed_mps[i]
+            sum_l = sum_h = 0.0
+            for _ in range(steps[i]):
+                u = (-g1 * e_l - g2 * v * e_h) / (v * cos_h[i]) + (1.0 if i == c else 0.0)
+                queue.append(u)
+                r = a * r + (1.0 - a) * plant.yaw_gain * queue.pop(0)
+                e_l += dt * v * e_h
+                e_h += dt * r
+                sum_l += e_l
+                sum_h += e_h
+            z1, z2 = sum_l / steps[i], v * sum_h / steps[i]
+            B[2 * i, c], B[2 * i + 1, c] = z1, z2
+            peak = max(peak, abs(z1) + abs(z2))
+            if i > c + 3 and abs(z1) + abs(z2) < 1e-6 * peak:  # died out
+                break
+    return B
+
+
+def learning_gain(speed_mps: np.ndarray, heading_rad: np.ndarray, params: IlcParams,
+                  first_vertex: int = 0) -> np.ndarray:
+    """``Gamma`` (K x 2K) of eq. (2) acting on ``e = -z``, with the end-clipped lookahead
+    window and the eq. (3) learning ramp of the first ``k_ic`` vertices."""
+    k = speed_mps.size
+    G = np.zeros((k, 2 * k))
+    for i in range(k):
+        lo, hi = min(i + 2, k - 1), min(i + params.lookahead, k - 1)
+        window = np.arange(lo, hi + 1)
+        scale = 1.0 / (window.size * max(math.cos(heading_rad[i]), 0.2))
+        if params.ic_learning_ramp and params.k_ic > 0:
+            scale *= min(max((first_vertex + i) / params.k_ic, 0.0), 1.0)
+        G[i, 2 * window] = params.gamma_l * scale
+        G[i, 2 * window + 1] = params.gamma_h * scale / speed_mps[window]
+    return G
+
+
+def check_update(distance_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np.ndarray,
+                 controller: ControllerParams, params: IlcParams,
+                 plant: PlantModel | None = None) -> ConvergenceCheck:
+    """Spectral radius and largest singular value of ``gamma_u I - Gamma B`` about a trial.
+
+    ``speed_mps`` and ``heading_rad`` are the trial's per-vertex speed and heading error (NaN:
+    not reached; those vertices take their neighbours' values, or the median speed). Routes
+    longer than ``WINDOW`` vertices are checked in windows overlapping by half, and the worst
+    window is reported: the lifted matrices' entries decay with distance, so the windows see
+    what the whole would (at most ``MAX_WINDOWS``, spread over the route).
+    """
+    n = distance_m.size
+    v = np.asarray(speed_mps, dtype=float)
+    h = np.asarray(heading_rad, dtype=float)
+    fill = np.nanmedian(v) if np.any(np.isfinite(v)) else 0.35
+    v = np.maximum(np.where(np.isfinite(v), v, fill), MIN_SPEED_MPS)
+    h = np.where(np.isfinite(h), h, 0.0)
+    ds = np.maximum(np.diff(distance_m, append=distance_m[-1] + (distance_m[-1] - distance_m[-2])
+                            if n > 1 else 0.2), 1e-3)
+    starts = [0] if n <= WINDOW else list(range(0, n - WINDOW, WINDOW // 2)) + [n - WINDOW]
+    if len(starts) > MAX_WINDOWS:
+        starts = [starts[i] for i in np.linspace(0, len(starts) - 1, MAX_WINDOWS).astype(int)]
+    rho = sigma = 0.0
+    for s in starts:
+        e = min(s + WINDOW, n)
+        B = lifted_model(ds[s:e], v[s:e], h[s:e], controller, plant)
+        G = learning_gain(v[s:e], h[s:e], params, s)
+        M = params.gamma_u * np.eye(e - s) - G @ B
+        rho = max(rho, float(np.max(np.abs(np.linalg.eigvals(M)))))
+        sigma = max(sigma, float(np.linalg.norm(M, 2)))
+    return ConvergenceCheck(rho, sigma, n, len(starts))
