@@ -32,8 +32,10 @@ from vtr_cli.store.mapstore import VtrMap, load_map
 from vtr_cli.store.trials import (
     Memory,
     discard_trials,
+    drop_trials,
     list_trials,
     read_memory,
+    restore_trials,
     trials_to_discard,
     write_trial,
 )
@@ -65,6 +67,7 @@ class RepeatConfig:
     record: Path | None = None
     record_compressed: str | None = "jpeg"  # images of the recorded log: None (raw), png, jpeg
     safe: bool = False  # refuse (keep the old memory) an update the convergence check rejects
+    wait_s: float = 0.0  # wait this long for a map another vtr process is using
     progress: Callable[[int, int], None] | None = None
 
 
@@ -130,7 +133,7 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
     if (cfg.log is None) == (cfg.scenario_path is None):
         raise VtrError("repeat needs a LOG or --sim SCENARIO (one of them)")
     scenario = load_scenario(cfg.scenario_path) if cfg.scenario_path is not None else None
-    with map_lock(cfg.map_dir):
+    with map_lock(cfg.map_dir, cfg.wait_s):
         vmap = load_map(cfg.map_dir)
         remove_stale_temps(vmap.trials_dir)
         discard = trials_to_discard(list_trials(vmap), cfg.trial, cfg.force, Path(cfg.map_dir))
@@ -181,8 +184,13 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
         summary["degraded"] = summary["degraded"] or refused
         if discard:
             log.warning("discarding trials %d-%d (--force)", discard[0], discard[-1])
-            discard_trials(vmap, discard)
-        folder = write_trial(vmap, cfg.trial, summary, steps, memory)
+        moved = discard_trials(vmap, discard)
+        try:
+            folder = write_trial(vmap, cfg.trial, summary, steps, memory)
+        except BaseException:
+            restore_trials(moved)  # a failed write (disk full, ...) loses nothing
+            raise
+        drop_trials(moved)
     fields = {f.name for f in dataclasses.fields(RepeatResult)}
     return RepeatResult(
         trial=cfg.trial, trial_dir=str(folder), wall_time_s=time.perf_counter() - t0,

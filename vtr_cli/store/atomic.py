@@ -7,6 +7,8 @@ sees either the old file or folder or the complete new one, never a half-written
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import errno
 import os
 import shutil
 import tempfile
@@ -62,18 +64,42 @@ def fsync_tree(root: Path) -> None:
         _fsync_dir(Path(dirpath))
 
 
+RENAME_EXCHANGE = 2
+AT_FDCWD = -100
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths in one atomic step (Linux ``renameat2(RENAME_EXCHANGE)``); False where
+    the system or the file system cannot."""
+    try:
+        fn = ctypes.CDLL(None, use_errno=True).renameat2
+    except (OSError, AttributeError):
+        return False
+    if fn(AT_FDCWD, os.fsencode(str(a)), AT_FDCWD, os.fsencode(str(b)), RENAME_EXCHANGE) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.EINVAL, errno.ENOSYS, errno.ENOTSUP):
+        return False
+    raise OSError(err, os.strerror(err), str(b))
+
+
 @contextlib.contextmanager
 def staged_dir(final: Path) -> Iterator[Path]:
     """Yield a temporary folder beside ``final``; on success it replaces ``final`` atomically.
 
-    An existing ``final`` is first renamed aside and removed only after the new one is in
-    place. On an exception the temporary folder is removed and ``final`` is left untouched.
+    An existing ``final`` is swapped with the new one in one atomic exchange where the system
+    can (Linux), else renamed aside first; it is removed only after the new one is in place. On
+    an exception the temporary folder is removed and ``final`` is left untouched.
     """
     final = Path(final)
     tmp = Path(tempfile.mkdtemp(prefix=TMP_PREFIX + final.name + "-", dir=final.parent))
     try:
         yield tmp
         fsync_tree(tmp)
+        if final.exists() and _exchange(tmp, final):  # tmp now holds the old folder
+            _fsync_dir(final.parent)
+            shutil.rmtree(tmp, ignore_errors=True)
+            return
         old = None
         if final.exists():
             old = final.parent / f"{TMP_PREFIX}old-{final.name}-{os.getpid()}"

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import os
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -14,8 +15,9 @@ LOCK_FILE = ".lock"
 
 
 @contextlib.contextmanager
-def map_lock(map_dir: Path) -> Iterator[None]:
-    """Hold the exclusive lock of ``map_dir``; refuse at once if another process holds it.
+def map_lock(map_dir: Path, wait_s: float = 0.0) -> Iterator[None]:
+    """Hold the exclusive lock of ``map_dir``; if another process holds it, wait up to
+    ``wait_s`` seconds for it (polling), then refuse.
 
     The lock is an ``flock`` on ``MAP/.lock``: the kernel drops it when the holder exits, even on
     SIGKILL, so a crashed run never leaves a map locked.
@@ -26,13 +28,18 @@ def map_lock(map_dir: Path) -> Iterator[None]:
     except OSError as exc:
         raise LockError(f"{map_dir}: cannot open the map's lock file ({exc.strerror})") from None
     try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "another process"
-            raise LockError(
-                f"{map_dir}: in use by vtr process {holder}; wait for it to finish, then run again"
-            ) from None
+        deadline = time.monotonic() + wait_s
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.monotonic() >= deadline:
+                    holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "another"
+                    raise LockError(
+                        f"{map_dir}: in use by vtr process {holder}; wait for it to finish "
+                        f"(or pass --wait SECONDS), then run again") from None
+                time.sleep(0.05)
         os.ftruncate(fd, 0)
         os.pwrite(fd, str(os.getpid()).encode(), 0)
         yield

@@ -106,12 +106,27 @@ def trials_to_discard(existing: list[int], trial: int, force: bool, map_dir: Pat
     return later
 
 
-def discard_trials(vmap: VtrMap, trials: list[int]) -> None:
-    """Remove trials, newest first, so that what remains is always a gap-free sequence."""
+def discard_trials(vmap: VtrMap, trials: list[int]) -> list[tuple[Path, Path]]:
+    """Move trials aside, newest first, so that what remains is always a gap-free sequence;
+    return (aside, original) pairs for :func:`restore_trials` or :func:`drop_trials`."""
+    moved = []
     for t in sorted(trials, reverse=True):
         d = trial_dir(vmap, t)
         aside = vmap.trials_dir / f"{TMP_PREFIX}discard-{t:04d}-{os.getpid()}"
         os.replace(d, aside)
+        moved.append((aside, d))
+    return moved
+
+
+def restore_trials(moved: list[tuple[Path, Path]]) -> None:
+    """Put discarded trials back (the run that discarded them failed), oldest first."""
+    for aside, d in reversed(moved):
+        os.replace(aside, d)
+
+
+def drop_trials(moved: list[tuple[Path, Path]]) -> None:
+    """Delete discarded trials for good (their replacement is in place)."""
+    for aside, _ in moved:
         shutil.rmtree(aside, ignore_errors=True)
 
 
@@ -131,11 +146,16 @@ def write_trial(
         "lateral_error_m": memory.lateral_error_m,
         "heading_error_rad": memory.heading_error_rad,
     })
-    with staged_dir(final) as tmp:
-        write_table(tmp / STEPS_FILE, STEPS_FORMAT, STEPS_VERSION, {**meta, "rows": len(steps)},
-                    steps)
-        write_table(tmp / MEMORY_FILE, MEMORY_FORMAT, MEMORY_VERSION, mem_meta, mem_frame)
-        atomic_write_text(tmp / SUMMARY_FILE, dump_json(doc))
+    try:
+        with staged_dir(final) as tmp:
+            write_table(tmp / STEPS_FILE, STEPS_FORMAT, STEPS_VERSION,
+                        {**meta, "rows": len(steps)}, steps)
+            write_table(tmp / MEMORY_FILE, MEMORY_FORMAT, MEMORY_VERSION, mem_meta, mem_frame)
+            atomic_write_text(tmp / SUMMARY_FILE, dump_json(doc))
+    except OSError as exc:
+        raise TrialError(f"{final}: cannot write the trial ({exc.strerror or exc}); check free "
+                         "space and permissions: the map and its earlier trials are unchanged"
+                         ) from None
     return final
 
 

@@ -1,0 +1,154 @@
+"""Nothing lost: vtr teach / repeat killed (SIGKILL) at seeded random moments, concurrent
+repeats on one map, a full disk and a read-only map folder. After each, the map and its memory
+are in the old state or the new one, never half; every trial is complete or absent."""
+
+import errno
+import hashlib
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from tests.conftest import SMALL_SCENARIO
+from tests.test_cli import VTR
+from vtr_cli.errors import VtrError
+from vtr_cli.repeat import RepeatConfig, repeat
+from vtr_cli.store.mapstore import load_map
+from vtr_cli.store.trials import list_trials, read_memory, read_steps, read_summary
+from vtr_cli.teach import TeachConfig, teach
+
+FULL = os.environ.get("VTR_TEST_ALL") == "1"
+KILLS = 60 if FULL else 12
+
+
+def _cmd(*args):
+    base = [str(VTR)] if VTR.exists() else [sys.executable, "-m", "vtr_cli"]
+    return base + [str(a) for a in args]
+
+
+def state(m):
+    """What must survive whole: the map's identity and every trial's files, by content."""
+    vmap = load_map(m)
+    trials = list_trials(vmap)
+    out = {"map_id": vmap.info.map_id, "trials": trials}
+    for t in trials:  # each one complete and readable
+        read_summary(vmap, t)
+        read_steps(vmap, t)
+        read_memory(vmap, t)
+        out[t] = hashlib.sha256((m / "trials" / f"{t:04d}" / "memory.csv").read_bytes()).digest()
+    return out
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory):
+    d = tmp_path_factory.mktemp("crash")
+    (d / "s.toml").write_text(SMALL_SCENARIO)
+    teach(TeachConfig(map_dir=d / "map", scenario_path=d / "s.toml"))
+    repeat(RepeatConfig(map_dir=d / "map", scenario_path=d / "s.toml", trial=1))
+    t0 = time.perf_counter()
+    subprocess.run(_cmd("repeat", "--sim", d / "s.toml", "--map", d / "map", "--trial", 2,
+                        "--force"), check=True, capture_output=True)
+    d.joinpath("repeat_s").write_text(str(time.perf_counter() - t0))
+    shutil.rmtree(d / "map" / "trials" / "0002")
+    return d
+
+
+def _kill_at(args, delay_s):
+    p = subprocess.Popen(_cmd(*args), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    time.sleep(delay_s)
+    p.send_signal(signal.SIGKILL)
+    return p.wait()
+
+
+def test_repeat_killed_at_random_moments(base, tmp_path):
+    rng = np.random.default_rng(21)
+    run_s = float((base / "repeat_s").read_text())
+    old = state(base / "map")
+    outcomes = {"old": 0, "new": 0}
+    for k in range(KILLS):
+        m = tmp_path / f"m{k}"
+        shutil.copytree(base / "map", m)
+        rc = _kill_at(("repeat", "--sim", base / "s.toml", "--map", m, "--trial", 2),
+                      rng.uniform(0.3, 1.1) * run_s)
+        now = state(m)
+        if now["trials"] == [1]:
+            assert now == old
+            outcomes["old"] += 1
+        else:
+            assert now["trials"] == [1, 2] and now[1] == old[1] and now["map_id"] == old["map_id"]
+            outcomes["new"] += 1
+        # and the map works on: the next run cleans up what the killed one left
+        p = subprocess.run(_cmd("repeat", "--sim", base / "s.toml", "--map", m, "--trial",
+                                now["trials"][-1] + 1), capture_output=True, text=True)
+        assert p.returncode == 0, (rc, p.stderr)
+        assert not [q for q in (m / "trials").iterdir() if q.name.startswith(".tmp-")]
+    assert outcomes["old"] > 0 and outcomes["new"] > 0  # the kills spanned the write
+
+
+def test_teach_force_killed_at_random_moments(base, tmp_path):
+    rng = np.random.default_rng(22)
+    old = state(base / "map")
+    for k in range(KILLS // 2):
+        m = tmp_path / f"m{k}"
+        shutil.copytree(base / "map", m)
+        _kill_at(("teach", "--sim", base / "s.toml", "--map", m, "--force"),
+                 rng.uniform(0.2, 1.2))
+        now = state(m)  # the old map with its trials, or the new one without: never neither
+        assert now == old or (now["map_id"] != old["map_id"] and now["trials"] == [])
+
+
+def test_concurrent_repeats_one_runs_the_others_refuse_or_wait(base, tmp_path):
+    m = tmp_path / "m"
+    shutil.copytree(base / "map", m)
+    old = state(m)
+    procs = [subprocess.Popen(_cmd("repeat", "--sim", base / "s.toml", "--map", m, "--trial", 2),
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for _ in range(4)]
+    results = [(p.wait(), p.stderr.read()) for p in procs]
+    assert sorted(rc for rc, _ in results) == [0, 1, 1, 1], results
+    for rc, err in results:
+        if rc == 1:  # one clear line: the lock's holder, or (if it came after) the trial exists
+            assert ("in use by vtr process" in err or "trial 2 exists" in err), err
+            assert "Traceback" not in err
+    now = state(m)
+    assert now["trials"] == [1, 2] and now[1] == old[1]
+
+    # with --wait they queue: trials 3, 4, 5 all land, each learned from the one before
+    procs = []
+    for t in (3, 4, 5):
+        procs.append(subprocess.Popen(_cmd("repeat", "--sim", base / "s.toml", "--map", m,
+                                           "--trial", t, "--wait", 60),
+                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+        time.sleep(0.15)  # started in this order; the lock decides who runs when
+    results = [(p.wait(), p.stderr.read()) for p in procs]
+    now = state(m)
+    assert now["trials"] == list(range(1, 3 + sum(rc == 0 for rc, _ in results)))
+    for rc, err in results:
+        assert rc == 0 or "needs trial" in err, err  # a later number may win the race
+
+
+@pytest.mark.parametrize("code,where", [(errno.ENOSPC, "disk full"),
+                                        (errno.EROFS, "read-only map folder")])
+def test_write_failures_leave_the_old_data(base, tmp_path, monkeypatch, code, where):
+    m = tmp_path / "m"
+    shutil.copytree(base / "map", m)
+    old = state(m)
+    import vtr_cli.store.atomic as atomic
+
+    def fail(*_a, **_k):
+        raise OSError(code, os.strerror(code))
+
+    monkeypatch.setattr(atomic.tempfile, "mkdtemp", fail)  # a trial is staged first
+    with pytest.raises(VtrError, match="cannot write the trial .* unchanged"):
+        repeat(RepeatConfig(map_dir=m, scenario_path=base / "s.toml", trial=2))
+    with pytest.raises(VtrError, match="cannot write"):  # --force re-run: trial 1 set aside
+        repeat(RepeatConfig(map_dir=m, scenario_path=base / "s.toml", trial=1, force=True))
+    monkeypatch.setattr(atomic, "atomic_write_text", fail)
+    with pytest.raises(VtrError, match="cannot write the map"):
+        teach(TeachConfig(map_dir=m, scenario_path=base / "s.toml", force=True))
+    assert state(m) == old, where
