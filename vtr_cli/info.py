@@ -11,6 +11,7 @@ from vtr_cli.logs.stereo import (
     DEFAULT_PAIR_TOLERANCE_NS,
     PairStats,
     StereoOptions,
+    check_paired,
     choose_stereo,
     pair_messages,
 )
@@ -45,6 +46,7 @@ def info(cfg: InfoConfig) -> InfoResult:
     stats = PairStats()
     for _ in pair_messages(log, topics, DEFAULT_PAIR_TOLERANCE_NS, stats):
         pass
+    check_paired(log, topics, stats)
     stereo = {"left": topics.left, "right": topics.right, "left_info": topics.left_info,
               "right_info": topics.right_info, "type": topics.image_type, "encoding": encoding,
               **cal.to_dict(), "pairs": stats.pairs, "unpaired_left": stats.unpaired_left,

@@ -23,7 +23,7 @@ import pandas as pd
 from vtr_cli.control.tracker import PathController
 from vtr_cli.errors import LocalizationError, LogError
 from vtr_cli.logs.reader import Log
-from vtr_cli.logs.stereo import StereoOptions, StereoStream, choose_stereo
+from vtr_cli.logs.stereo import StereoOptions, StereoStream, check_paired, choose_stereo
 from vtr_cli.params import ControllerParams, IlcParams
 from vtr_cli.store.keyframes import Keyframe
 from vtr_cli.store.mapstore import VtrMap
@@ -201,6 +201,7 @@ def drive_log(
         if progress:
             progress(k + 1, total)
     loop_s = time.perf_counter() - t_loop
+    check_paired(log, topics, stream.stats)
     if not rows:
         raise LogError(f"{log.path}: no stereo pairs on {topics.left} + {topics.right}")
     steps = pd.DataFrame(rows, columns=[

@@ -183,7 +183,7 @@ def _interpolate(stamps: np.ndarray, poses: list[np.ndarray], t: int) -> np.ndar
 
 def _teach_log(cfg: TeachConfig) -> TeachResult:
     from vtr_cli.logs.reader import Log
-    from vtr_cli.logs.stereo import StereoStream, choose_stereo
+    from vtr_cli.logs.stereo import StereoStream, check_paired, choose_stereo
     from vtr_cli.vision.features import points_ahead
     from vtr_cli.vision.vo import StereoVO, inv_T
 
@@ -237,6 +237,7 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
         if cfg.progress:
             cfg.progress(frames, total)
     loop_s = time.perf_counter() - t_loop
+    check_paired(log, topics, stream.stats)
     if len(poses) < 2:
         raise LogError(f"{log.path}: the teach pass gave {len(poses)} vertex; the robot must "
                        f"move at least {spacing} m (frames: {frames})")

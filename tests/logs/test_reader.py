@@ -15,7 +15,7 @@ from vtr_cli.logs.writer import camera_info_fields
 
 def write_log(path, *, n=5, left="/stereo/left/image_raw", right="/stereo/right/image_raw",
               baseline=0.12, right_offset_ns=0, drop_right=(), right_size=(40, 30),
-              info=True, compression=CompressionType.ZSTD):
+              info=True, compression=CompressionType.ZSTD, encoding="mono8", size=(40, 30)):
     """A stereo log written with mcap_ros2.writer directly (not vtr's LogWriter)."""
     rng = np.random.default_rng(1)
     with open(path, "wb") as f:
@@ -24,14 +24,13 @@ def write_log(path, *, n=5, left="/stereo/left/image_raw", right="/stereo/right/
         info_s = w.register_msgdef(CAMERA_INFO, MSGDEFS[CAMERA_INFO])
         for k in range(n):
             t = 1_000_000_000 + k * 100_000_000
-            for topic, size, dt in ((left, (40, 30), 0), (right, right_size, right_offset_ns)):
+            for topic, (wd, ht), dt in ((left, size, 0), (right, right_size, right_offset_ns)):
                 if topic == right and k in drop_right:
                     continue
-                wd, ht = size
                 img = rng.integers(0, 255, (ht, wd), dtype=np.uint8)
                 w.write_message(topic, img_s, {
                     "header": header(t + dt, "cam"), "height": ht, "width": wd,
-                    "encoding": "mono8", "is_bigendian": 0, "step": wd, "data": img.tobytes()},
+                    "encoding": encoding, "is_bigendian": 0, "step": wd, "data": img.tobytes()},
                     log_time=t + dt)
                 if info:
                     ns = topic.rsplit("/", 1)[0]

@@ -148,6 +148,8 @@ def resolve_calibration(log_: Log, topics: StereoTopics, calib: list[Path] | Non
             cal = from_camera_infos(first[topics.left_info], first[topics.right_info],
                                     topics.left_info, topics.right_info, topics.rectified,
                                     baseline_m)
+        except CalibrationError as exc:  # it names the topic: add the log
+            raise CalibrationError(f"{log_.path}: {exc}") from None
         except (AttributeError, TypeError, ValueError) as exc:  # damaged message definition
             raise CalibrationError(f"{log_.path}: {topics.left_info}: not a standard "
                                    f"sensor_msgs/CameraInfo ({exc}); give --calib FILE") from None
@@ -207,6 +209,16 @@ def pair_messages(log_: Log, topics: StereoTopics, tolerance_ns: int, stats: Pai
     for topic, q in queues.items():
         for _ in q:
             unpaired(topic)
+
+
+def check_paired(log_: Log, topics: StereoTopics, stats: PairStats) -> None:
+    """An error when no left and right frame ever paired (the stamps never agree)."""
+    if stats.pairs == 0 and (stats.unpaired_left or stats.unpaired_right):
+        raise LogError(
+            f"{log_.path}: {topics.left} and {topics.right} never pair: no two header stamps "
+            f"within {DEFAULT_PAIR_TOLERANCE_NS / 1e6:g} ms ({stats.unpaired_left} left, "
+            f"{stats.unpaired_right} right frames); the cameras must be triggered together "
+            "(or give the right topics with --left/--right)")
 
 
 @dataclass(frozen=True)
