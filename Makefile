@@ -7,7 +7,7 @@ OUT    := demo_out
 EXP1   := sample_data/exp1-side-slope.toml
 EXP2   := sample_data/exp2-valley-speed.toml
 
-.PHONY: demo demo-truth demo-exp2 samples test bench lint clean
+.PHONY: demo demo-truth demo-exp2 samples test test-all bench lint clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -58,6 +58,10 @@ samples: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
+
+# The fault-injection suite at its full counts (2,000 fuzzed logs, 90 kill points, ...).
+test-all: $(STAMP)
+	VTR_TEST_ALL=1 $(BIN)/python -m pytest
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench.py
