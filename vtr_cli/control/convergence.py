@@ -84,7 +84,7 @@ def lifted_model(spacing_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np.n
     The closed loop is simulated in control steps, linearized about the trial (its speed and
     heading at each vertex): ``eL' = v eH``, ``eH' = r``, the yaw rate ``r`` following
     ``yaw_gain`` times the delayed command through the lag, the command being eq. (1)'s
-    feedback plus the feedforward. A response is followed until it has died out.
+    feedback plus the feedforward.
     """
     plant = plant or PlantModel()
     k = spacing_m.size
@@ -94,27 +94,25 @@ def lifted_model(spacing_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np.n
     nd = int(round(plant.delay_s / dt))
     a = math.exp(-dt / plant.lag_s) if plant.lag_s > 0 else 0.0
     g1, g2 = controller.gamma1, controller.gamma2
+    # all K impulse responses at once: column c of every state vector is the response to a
+    # unit feedforward held at vertex c (linear and time-varying, so they superpose exactly)
+    e_l, e_h, r = np.zeros(k), np.zeros(k), np.zeros(k)
+    queue = [np.zeros(k) for _ in range(nd)]
     B = np.zeros((2 * k, k))
-    for c in range(k):
-        e_l = e_h = r = 0.0
-        queue = [0.0] * nd
-        peak = 0.0
-        for i in range(c, k):
-            v = speed_mps[i]
-            sum_l = sum_h = 0.0
-            for _ in range(steps[i]):
-                u = (-g1 * e_l - g2 * v * e_h) / (v * cos_h[i]) + (1.0 if i == c else 0.0)
-                queue.append(u)
-                r = a * r + (1.0 - a) * plant.yaw_gain * queue.pop(0)
-                e_l += dt * v * e_h
-                e_h += dt * r
-                sum_l += e_l
-                sum_h += e_h
-            z1, z2 = sum_l / steps[i], v * sum_h / steps[i]
-            B[2 * i, c], B[2 * i + 1, c] = z1, z2
-            peak = max(peak, abs(z1) + abs(z2))
-            if i > c + 3 and abs(z1) + abs(z2) < 1e-6 * peak:  # died out
-                break
+    for i in range(k):
+        v = speed_mps[i]
+        unit = np.zeros(k)
+        unit[i] = 1.0
+        sum_l, sum_h = np.zeros(k), np.zeros(k)
+        for _ in range(steps[i]):
+            queue.append((-g1 * e_l - g2 * v * e_h) / (v * cos_h[i]) + unit)
+            r = a * r + (1.0 - a) * plant.yaw_gain * queue.pop(0)
+            e_l = e_l + dt * v * e_h
+            e_h = e_h + dt * r
+            sum_l += e_l
+            sum_h += e_h
+        B[2 * i] = sum_l / steps[i]
+        B[2 * i + 1] = v * sum_h / steps[i]
     return B
 
 
