@@ -157,6 +157,8 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
 @click.option("--wait", "wait_s", type=click.FloatRange(min=0.0), default=0.0,
               show_default=True,
               help="Seconds to wait for a map another vtr process is using (then refuse).")
+@click.option("--law", type=click.Choice(["p", "q-filtered", "norm-optimal"]), default=None,
+              help="Learning law (default: the scenario's [ilc] law, else p, the paper's).")
 @click.option("--safe", is_flag=True,
               help="Refuse a memory update the convergence check says would not converge "
                    "(the trial is stored, the memory kept, exit 3).")
@@ -166,8 +168,8 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
 def repeat(log: Path | None, scenario: Path | None, map_dir: Path, trial: int, left, right,
            left_info, right_info, calib, baseline, strict, params_path: Path | None,
            speed: float | None, ilc: str, localization: str | None, record: Path | None,
-           record_format: str, no_curvature_ff: bool, wait_s: float, safe: bool, force: bool,
-           as_json: bool) -> None:
+           record_format: str, no_curvature_ff: bool, law: str | None, wait_s: float,
+           safe: bool, force: bool, as_json: bool) -> None:
     """Repeat the taught route once (trial N) on a recorded stereo LOG or in the simulator
     (--sim), and learn from it."""
     from vtr_cli.repeat import RepeatConfig
@@ -185,7 +187,7 @@ def repeat(log: Path | None, scenario: Path | None, map_dir: Path, trial: int, l
                        curvature_ff=False if no_curvature_ff else None, force=force,
                        localization=localization, record=record,
                        record_compressed=None if record_format == "raw" else record_format,
-                       safe=safe, wait_s=wait_s,
+                       safe=safe, wait_s=wait_s, law=law,
                        progress=_TtyProgress("repeat"))
     result = _call(run, cfg)
     _finish(result, as_json, degraded=result.degraded)

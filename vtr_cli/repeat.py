@@ -15,8 +15,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from vtr_cli.control.convergence import PlantModel, check_update
-from vtr_cli.control.ilc import growing_vertices, learn, passed_while_lost, vertex_errors
+from vtr_cli.control.convergence import PlantModel, check_update, lifted_band, linearization
+from vtr_cli.control.ilc import growing_vertices, passed_while_lost, vertex_errors
+from vtr_cli.control.laws import apply_law
 from vtr_cli.errors import VtrError
 from vtr_cli.logs.stereo import StereoOptions
 from vtr_cli.logs.writer import LogWriter
@@ -35,6 +36,7 @@ from vtr_cli.store.trials import (
     drop_trials,
     list_trials,
     read_memory,
+    read_summary,
     restore_trials,
     trials_to_discard,
     write_trial,
@@ -68,6 +70,7 @@ class RepeatConfig:
     record_compressed: str | None = "jpeg"  # images of the recorded log: None (raw), png, jpeg
     safe: bool = False  # refuse (keep the old memory) an update the convergence check rejects
     wait_s: float = 0.0  # wait this long for a map another vtr process is using
+    law: str | None = None  # the learning law; None: the scenario's / --params' [ilc] law
     progress: Callable[[int, int], None] | None = None
 
 
@@ -147,25 +150,34 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
         e_l = vertex_errors(steps["vertex"], steps["ilc_lateral_error_m"], n)
         e_h = vertex_errors(steps["vertex"], steps["ilc_heading_error_rad"], n)
         lost = passed_while_lost(steps["vertex"], steps["ilc_lateral_error_m"], n)
-        history = [read_memory(vmap, t).lateral_error_m for t in (cfg.trial - 2, cfg.trial - 1)
-                   if t >= 1] + [e_l]
-        frozen = growing_vertices(history, run.ilc.freeze_growth_m) & ~lost
-        check = check_update(vmap.vertices.distance_m,
-                             vertex_errors(steps["vertex"], steps["speed_mps"], n), e_h,
-                             run.controller, run.ilc, run.plant)
+        # freeze vertices whose error grew two trials in a row at a steady speed (errors that
+        # grow because the speed was raised are not learning going wrong)
+        earlier = [t for t in (cfg.trial - 2, cfg.trial - 1) if t >= 1]
+        speeds = [read_summary(vmap, t)["speed_mps"] for t in earlier] + [run.summary["speed_mps"]]
+        steady = max(speeds) <= 1.05 * min(speeds)
+        history = [read_memory(vmap, t).lateral_error_m for t in earlier] + [e_l]
+        frozen = (growing_vertices(history, run.ilc.freeze_growth_m) if steady
+                  else np.zeros(n, dtype=bool)) & ~lost
+        distance = vmap.vertices.distance_m
+        ds, speed_v, heading_v = linearization(
+            distance, vertex_errors(steps["vertex"], steps["speed_mps"], n), e_h)
+        band = lifted_band(ds, speed_v, heading_v, run.controller, run.plant)
+        check = check_update(distance, speed_v, heading_v, run.controller, run.ilc, run.plant,
+                             band)
         refused = cfg.ilc and check.diverges and cfg.safe
         if cfg.ilc and check.diverges:
             log.warning("the update would not converge (spectral radius %.3f of the linearized "
                         "trial-to-trial map)%s", check.spectral_radius,
                         "; refused (--safe): the memory stays as it was" if cfg.safe else
                         "; lower gamma_l / gamma_h or gamma_u, or run with --safe")
-        learned = (learn(previous.omega_ff_radps, e_l, e_h, run.ilc, keep=lost | frozen)
+        learned = (apply_law(previous.omega_ff_radps, e_l, e_h, run.ilc, lost | frozen,
+                             distance, speed_v, band)
                    if cfg.ilc and not refused else previous.omega_ff_radps)
-        memory = Memory(vmap.info.map_id, cfg.trial, learned, e_l, e_h, "p",
+        memory = Memory(vmap.info.map_id, cfg.trial, learned, e_l, e_h, run.ilc.law,
                         dataclasses.asdict(run.ilc))
         summary = {
             "ilc": cfg.ilc,
-            "law": "p",
+            "law": run.ilc.law,
             **run.summary,
             # interventions are localized steps too (the operator moved a localized robot)
             "localized_fraction": float(np.mean(~steps["status"].isin(["lost", "dead-reckoned"])))
@@ -238,7 +250,8 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied_ff: np
     r = scenario.robot
     plant = PlantModel(r.control_rate_hz, r.delay_s, r.lag_s,
                        r.yaw_gain / (1.0 + r.understeer * speed ** 2))
-    return _Run(run.steps, summary, controller, scenario.ilc, plant)
+    ilc = dataclasses.replace(scenario.ilc, law=cfg.law) if cfg.law else scenario.ilc
+    return _Run(run.steps, summary, controller, ilc, plant)
 
 
 def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied_ff: np.ndarray) -> _Run:
@@ -249,6 +262,8 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied_ff: np.ndarray) -> _Run:
                               else (ControllerParams(), IlcParams(), {}))
     if cfg.curvature_ff is not None:
         controller = dataclasses.replace(controller, curvature_ff=cfg.curvature_ff)
+    if cfg.law:
+        ilc = dataclasses.replace(ilc, law=cfg.law)
     run = drive_log(vmap, cfg.log, cfg.stereo, applied_ff, controller, ilc,
                     progress=cfg.progress)
     if run.skipped_messages:

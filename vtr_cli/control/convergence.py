@@ -76,43 +76,73 @@ class PlantModel:
     yaw_gain: float = 1.0
 
 
-def lifted_model(spacing_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np.ndarray,
-                 controller: ControllerParams, plant: PlantModel | None = None) -> np.ndarray:
-    """The lifted ``B`` (2K x K): column c is the response of z, averaged over the control
-    steps at each vertex (as the ILC measures it), to a unit feedforward held at vertex c.
+BAND_VERTICES = 40  # impulse responses are followed this many vertices (they die out well before)
+
+
+def lifted_band(spacing_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np.ndarray,
+                controller: ControllerParams, plant: PlantModel | None = None,
+                length: int = BAND_VERTICES) -> np.ndarray:
+    """The lifted ``B`` as a band (K x length x 2): ``band[c, j]`` is z at vertex c + j (0 past
+    the route's end), averaged over the control steps at that vertex (as the ILC measures it),
+    for a unit feedforward held at vertex c. Responses are cut off after ``length`` vertices
+    (they have died out long before), so the cost is linear in K.
 
     The closed loop is simulated in control steps, linearized about the trial (its speed and
     heading at each vertex): ``eL' = v eH``, ``eH' = r``, the yaw rate ``r`` following
     ``yaw_gain`` times the delayed command through the lag, the command being eq. (1)'s
-    feedback plus the feedforward.
+    feedback plus the feedforward. All K responses step in lockstep through time from their own
+    vertex's start, each with the speed and heading of the vertex it has reached.
     """
     plant = plant or PlantModel()
     k = spacing_m.size
     dt = 1.0 / plant.control_rate_hz
     steps = np.maximum(np.rint(spacing_m / (speed_mps * dt)), 1).astype(int)
-    cos_h = np.cos(heading_rad)
+    ends = np.cumsum(steps)  # global control step at which each vertex ends
+    starts = ends - steps
+    total = int(ends[-1])
+    horizon = int(np.max(ends[np.minimum(np.arange(k) + length, k) - 1] - starts))
     nd = int(round(plant.delay_s / dt))
     a = math.exp(-dt / plant.lag_s) if plant.lag_s > 0 else 0.0
     g1, g2 = controller.gamma1, controller.gamma2
-    # all K impulse responses at once: column c of every state vector is the response to a
-    # unit feedforward held at vertex c (linear and time-varying, so they superpose exactly)
+    cos_h = np.cos(heading_rad)
     e_l, e_h, r = np.zeros(k), np.zeros(k), np.zeros(k)
     queue = [np.zeros(k) for _ in range(nd)]
-    B = np.zeros((2 * k, k))
-    for i in range(k):
-        v = speed_mps[i]
-        unit = np.zeros(k)
-        unit[i] = 1.0
-        sum_l, sum_h = np.zeros(k), np.zeros(k)
-        for _ in range(steps[i]):
-            queue.append((-g1 * e_l - g2 * v * e_h) / (v * cos_h[i]) + unit)
-            r = a * r + (1.0 - a) * plant.yaw_gain * queue.pop(0)
-            e_l = e_l + dt * v * e_h
-            e_h = e_h + dt * r
-            sum_l += e_l
-            sum_h += e_h
-        B[2 * i] = sum_l / steps[i]
-        B[2 * i + 1] = v * sum_h / steps[i]
+    hist_l = np.zeros((horizon, k))
+    hist_h = np.zeros((horizon, k))
+    vertex_at = np.zeros((horizon, k), dtype=int)
+    for t in range(horizon):
+        g = np.minimum(starts + t, total - 1)  # each response's global step
+        vi = np.searchsorted(ends, g, side="right")  # the vertex it is at
+        vi = np.minimum(vi, k - 1)
+        v = speed_mps[vi]
+        unit = (vi == np.arange(k)).astype(float)
+        queue.append((-g1 * e_l - g2 * v * e_h) / (v * cos_h[vi]) + unit)
+        r = a * r + (1.0 - a) * plant.yaw_gain * queue.pop(0)
+        e_l = e_l + dt * v * e_h
+        e_h = e_h + dt * r
+        hist_l[t], hist_h[t], vertex_at[t] = e_l, v * e_h, vi
+    cols = np.broadcast_to(np.arange(k), (horizon, k))
+    rel = vertex_at - cols
+    ok = (rel >= 0) & (rel < length) & (starts + np.arange(horizon)[:, None] < total)
+    flat = (cols[ok] * length + rel[ok]) * 2
+    size = k * length * 2
+    band = (np.bincount(flat, hist_l[ok], size) + np.bincount(flat + 1, hist_h[ok], size))
+    band = band.reshape(k, length, 2)
+    idx = np.arange(k)[:, None] + np.arange(length)[None, :]
+    counts = np.where(idx < k, steps[np.minimum(idx, k - 1)], 1)
+    return band / counts[:, :, None]
+
+
+def band_to_dense(band: np.ndarray, lo: int = 0, hi: int | None = None) -> np.ndarray:
+    """The dense lifted ``B`` (2n x n) of vertices lo .. hi-1 from a band."""
+    k, length, _ = band.shape
+    hi = k if hi is None else hi
+    n = hi - lo
+    B = np.zeros((2 * n, n))
+    for c in range(n):
+        j = np.arange(min(length, n - c))
+        B[2 * (c + j), c] = band[lo + c, j, 0]
+        B[2 * (c + j) + 1, c] = band[lo + c, j, 1]
     return B
 
 
@@ -133,34 +163,71 @@ def learning_gain(speed_mps: np.ndarray, heading_rad: np.ndarray, params: IlcPar
     return G
 
 
-def check_update(distance_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np.ndarray,
-                 controller: ControllerParams, params: IlcParams,
-                 plant: PlantModel | None = None) -> ConvergenceCheck:
-    """Spectral radius and largest singular value of ``gamma_u I - Gamma B`` about a trial.
-
-    ``speed_mps`` and ``heading_rad`` are the trial's per-vertex speed and heading error (NaN:
-    not reached; those vertices take their neighbours' values, or the median speed). Routes
-    longer than ``WINDOW`` vertices are checked in windows overlapping by half, and the worst
-    window is reported: the lifted matrices' entries decay with distance, so the windows see
-    what the whole would (at most ``MAX_WINDOWS``, spread over the route).
-    """
+def linearization(distance_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-vertex spacing, speed and heading to linearize about; NaN (not reached) vertices take
+    the median speed and zero heading."""
     n = distance_m.size
     v = np.asarray(speed_mps, dtype=float)
     h = np.asarray(heading_rad, dtype=float)
     fill = np.nanmedian(v) if np.any(np.isfinite(v)) else 0.35
     v = np.maximum(np.where(np.isfinite(v), v, fill), MIN_SPEED_MPS)
     h = np.where(np.isfinite(h), h, 0.0)
-    ds = np.maximum(np.diff(distance_m, append=distance_m[-1] + (distance_m[-1] - distance_m[-2])
-                            if n > 1 else 0.2), 1e-3)
+    last = distance_m[-1] - distance_m[-2] if n > 1 else 0.2
+    ds = np.maximum(np.diff(distance_m, append=distance_m[-1] + last), 1e-3)
+    return ds, v, h
+
+
+def check_update(distance_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np.ndarray,
+                 controller: ControllerParams, params: IlcParams,
+                 plant: PlantModel | None = None, band: np.ndarray | None = None
+                 ) -> ConvergenceCheck:
+    """Spectral radius and largest singular value of the law's trial-to-trial map about a trial.
+
+    ``speed_mps`` and ``heading_rad`` are the trial's per-vertex speed and heading error (NaN:
+    not reached). The map of the feedforward is, for the law ``params.law``:
+    p: ``gamma_u I - Gamma B``; q-filtered: ``F (gamma_u I - Gamma B)`` with ``F`` the filter;
+    norm-optimal: ``I - W K (B' Q B + R)`` with ``K = (B' Q B + R + S)^-1`` and ``W`` the
+    eq. (3) ramp. Routes longer than ``WINDOW`` vertices are checked in windows overlapping by
+    half, and the worst window is reported: the lifted matrices' entries decay with distance,
+    so the windows see what the whole would (at most ``MAX_WINDOWS``, spread over the route).
+    """
+    from vtr_cli.control.laws import gaussian_filter_matrix
+
+    n = distance_m.size
+    ds, v, h = linearization(distance_m, speed_mps, heading_rad)
+    if band is None:
+        band = lifted_band(ds, v, h, controller, plant)
     starts = [0] if n <= WINDOW else list(range(0, n - WINDOW, WINDOW // 2)) + [n - WINDOW]
     if len(starts) > MAX_WINDOWS:
         starts = [starts[i] for i in np.linspace(0, len(starts) - 1, MAX_WINDOWS).astype(int)]
     rho = sigma = 0.0
     for s in starts:
         e = min(s + WINDOW, n)
-        B = lifted_model(ds[s:e], v[s:e], h[s:e], controller, plant)
-        G = learning_gain(v[s:e], h[s:e], params, s)
-        M = params.gamma_u * np.eye(e - s) - G @ B
+        B = band_to_dense(band, s, e)
+        if params.law == "norm-optimal":
+            q = np.tile([params.no_q_lateral, params.no_q_heading], e - s)
+            BQB = B.T @ (q[:, None] * B)
+            R = params.no_r * np.eye(e - s)
+            K = np.linalg.inv(BQB + R + params.no_s * np.eye(e - s))
+            ramp = learning_ramp(e - s, s, params)
+            M = np.eye(e - s) - ramp[:, None] * (K @ (BQB + R))
+        else:
+            G = learning_gain(v[s:e], h[s:e], params, s)
+            M = params.gamma_u * np.eye(e - s) - G @ B
+            if params.law == "q-filtered":
+                M = gaussian_filter_matrix(distance_m[s:e], params.q_cutoff_cpm) @ M
+        # vertices that never learn (the start of the eq. 3 ramp) keep their feedforward: an
+        # eigenvalue of exactly 1 that says nothing about convergence
+        active = learning_ramp(e - s, s, params) > 0
+        M = M[np.ix_(active, active)]
         rho = max(rho, float(np.max(np.abs(np.linalg.eigvals(M)))))
         sigma = max(sigma, float(np.linalg.norm(M, 2)))
     return ConvergenceCheck(rho, sigma, n, len(starts))
+
+
+def learning_ramp(n: int, first_vertex: int, params: IlcParams) -> np.ndarray:
+    """The eq. (3) learning weight 1 - w_i of vertices first_vertex .. first_vertex + n - 1."""
+    if not params.ic_learning_ramp or params.k_ic <= 0:
+        return np.ones(n)
+    return np.clip((first_vertex + np.arange(n)) / params.k_ic, 0.0, 1.0)

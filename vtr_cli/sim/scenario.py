@@ -296,7 +296,17 @@ def _tuning(top: _Reader) -> tuple[ControllerParams, IlcParams]:
         max_ff_dps=i.number("max_ff_dps", IlcParams.max_ff_dps, positive=True),
         ic_learning_ramp=i.boolean("ic_learning_ramp", IlcParams.ic_learning_ramp),
         freeze_growth_m=i.number("freeze_growth_m", IlcParams.freeze_growth_m, minimum=0.0),
+        law=i.string("law", IlcParams.law),
+        q_cutoff_cpm=i.number("q_cutoff_cpm", IlcParams.q_cutoff_cpm, positive=True),
+        no_q_lateral=i.number("no_q_lateral", IlcParams.no_q_lateral, minimum=0.0),
+        no_q_heading=i.number("no_q_heading", IlcParams.no_q_heading, minimum=0.0),
+        no_r=i.number("no_r", IlcParams.no_r, minimum=0.0),
+        no_s=i.number("no_s", IlcParams.no_s, minimum=0.0),
     )
+    if ilc.law not in ("p", "q-filtered", "norm-optimal"):
+        raise i.fail("law", f"is unknown: {ilc.law!r}; use p, q-filtered or norm-optimal")
+    if ilc.law == "norm-optimal" and ilc.no_r + ilc.no_s <= 0:
+        raise i.fail("no_s", "no_r + no_s must be > 0 for the norm-optimal law")
     return controller, ilc
 
 
