@@ -141,8 +141,18 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
 @_stereo_options
 @click.option("--params", "params_path", type=_existing_file, default=None,
               help="LOG: [controller] and [ilc] gains from this TOML (default: built-in).")
-@click.option("--speed", type=click.FloatRange(min=0.0, min_open=True, max=10.0), default=None,
-              help="--sim: repeat speed [m/s]; default: the scenario's speed for this trial.")
+@click.option("--speed", default=None, metavar="M/S|auto",
+              help="--sim: repeat speed [m/s], or auto: raise it trial by trial while the "
+                   "last trial stayed within --max-lateral-error; default: the scenario's.")
+@click.option("--start-speed", type=click.FloatRange(min=0.0, min_open=True, max=10.0),
+              default=None, help="--speed auto: trial 1's speed (default: the teach speed).")
+@click.option("--speed-step", type=click.FloatRange(min=0.0, min_open=True), default=0.1,
+              show_default=True, help="--speed auto: change per trial [m/s].")
+@click.option("--max-speed", type=click.FloatRange(min=0.0, min_open=True, max=10.0),
+              default=1.0, show_default=True, help="--speed auto: never above [m/s].")
+@click.option("--max-lateral-error", type=click.FloatRange(min=0.0, min_open=True),
+              default=0.25, show_default=True,
+              help="--speed auto: raise the speed only after trials within this [m].")
 @click.option("--ilc", type=click.Choice(["on", "off"]), default="on", show_default=True,
               help="Apply and update the learned feedforward.")
 @click.option("--localization", type=click.Choice(["vision", "truth"]), default=None,
@@ -167,23 +177,38 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
 def repeat(log: Path | None, scenario: Path | None, map_dir: Path, trial: int, left, right,
            left_info, right_info, calib, baseline, strict, params_path: Path | None,
-           speed: float | None, ilc: str, localization: str | None, record: Path | None,
+           speed: str | None, start_speed: float | None, speed_step: float,
+           max_speed: float, max_lateral_error: float, ilc: str, localization: str | None,
+           record: Path | None,
            record_format: str, no_curvature_ff: bool, law: str | None, wait_s: float,
            safe: bool, force: bool, as_json: bool) -> None:
     """Repeat the taught route once (trial N) on a recorded stereo LOG or in the simulator
     (--sim), and learn from it."""
-    from vtr_cli.repeat import RepeatConfig
+    from vtr_cli.repeat import RepeatConfig, SpeedAuto
     from vtr_cli.repeat import repeat as run
 
+    auto = None
+    if speed == "auto":
+        auto = SpeedAuto(start_speed, speed_step, max_lateral_error, max_speed)
+        speed = None
+    elif speed is not None:
+        try:
+            speed = float(speed)
+        except ValueError:
+            raise click.BadParameter(f"{speed!r} is not a speed in m/s nor 'auto'",
+                                     param_hint="--speed") from None
+        if not 0.0 < speed <= 10.0:
+            raise click.BadParameter("must be in (0, 10] m/s", param_hint="--speed")
     if (log is None) == (scenario is None):
         raise click.UsageError("give a LOG or --sim SCENARIO (one of them)")
-    if log is not None and (record or speed or localization):
+    if log is not None and (record or speed or auto or localization):
         raise click.UsageError("--record, --speed and --localization are for --sim")
     if scenario is not None and params_path is not None:
         raise click.UsageError("--params is for a LOG; the scenario holds the gains")
     cfg = RepeatConfig(map_dir=map_dir, trial=trial, scenario_path=scenario, log=log,
                        stereo=_stereo(left, right, left_info, right_info, calib, baseline, strict),
-                       params_path=params_path, speed_mps=speed, ilc=ilc == "on",
+                       params_path=params_path, speed_mps=speed, speed_auto=auto,
+                       ilc=ilc == "on",
                        curvature_ff=False if no_curvature_ff else None, force=force,
                        localization=localization, record=record,
                        record_compressed=None if record_format == "raw" else record_format,
@@ -194,18 +219,26 @@ def repeat(log: Path | None, scenario: Path | None, map_dir: Path, trial: int, l
 
 
 @main.command()
-@click.option("--map", "map_dir", type=_dir, required=True, help="Map folder with trials.")
+@click.argument("maps", nargs=-1, type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.option("--map", "map_dir", type=_dir, default=None, help="Map folder with trials.")
+@click.option("--compare", is_flag=True,
+              help="Compare the learning curves of the MAPS given (laws, gains) in one figure.")
 @click.option("--out", "out_dir", type=_dir, required=True, help="Folder for figures and table.")
 @click.option("--format", "fmt", type=click.Choice(["png", "pdf", "svg"]), default="png",
               show_default=True, help="Figure file format.")
 @click.option("--force", is_flag=True, help="Overwrite an existing report.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary table as JSON.")
-def report(map_dir: Path, out_dir: Path, fmt: str, force: bool, as_json: bool) -> None:
-    """Draw error-vs-trial, error-vs-distance, path and speed figures and summary.csv."""
+def report(maps: tuple[Path, ...], map_dir: Path | None, compare: bool, out_dir: Path, fmt: str,
+           force: bool, as_json: bool) -> None:
+    """Draw error-vs-trial, error-vs-distance, path and speed figures and summary.csv of --map;
+    or, with --compare MAP [MAP ...], the learning curves of several maps in one figure."""
     from vtr_cli.report import ReportConfig
     from vtr_cli.report import report as run
 
-    result = _call(run, ReportConfig(map_dir=map_dir, out_dir=out_dir, fmt=fmt, force=force))
+    if compare != bool(maps) or (compare and map_dir) or not (compare or map_dir):
+        raise click.UsageError("give --map MAP, or --compare MAP [MAP ...]")
+    result = _call(run, ReportConfig(map_dir=map_dir, out_dir=out_dir, fmt=fmt, force=force,
+                                     compare=maps))
     if as_json:
         _finish(result, True)
     import pandas as pd

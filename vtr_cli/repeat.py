@@ -46,6 +46,31 @@ log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
+class SpeedAuto:
+    """``--speed auto``: the paper's experiment 2 done by vtr. Trial 1 runs at ``start_mps``
+    (None: the teach pass's speed); each later trial raises the last one's speed by
+    ``step_mps`` if that trial stayed within ``max_lateral_error_m`` without interventions,
+    lowers it by a step if it intervened or exceeded the bound by half again, and holds it
+    otherwise; never above ``max_mps``."""
+
+    start_mps: float | None = None
+    step_mps: float = 0.1
+    max_lateral_error_m: float = 0.25
+    max_mps: float = 1.0
+
+    def next_speed(self, last: dict | None, start_mps: float) -> float:
+        """This trial's speed from the last trial's summary (None for trial 1)."""
+        if last is None:
+            return min(start_mps, self.max_mps)
+        v, err = float(last["speed_mps"]), float(last["max_lateral_error_m"])
+        if last.get("interventions", 0) > 0 or err > 1.5 * self.max_lateral_error_m:
+            return max(v - self.step_mps, min(start_mps, self.max_mps))
+        if err <= self.max_lateral_error_m:
+            return min(round(v + self.step_mps, 6), self.max_mps)
+        return v
+
+
+@dataclass(frozen=True)
 class RepeatConfig:
     """One repeat trial, in the simulator (``scenario_path``) or on a recorded stereo ``log``.
 
@@ -62,6 +87,7 @@ class RepeatConfig:
     stereo: StereoOptions = field(default_factory=StereoOptions)
     params_path: Path | None = None
     speed_mps: float | None = None
+    speed_auto: SpeedAuto | None = None  # --speed auto (the simulator)
     ilc: bool = True
     curvature_ff: bool | None = None
     force: bool = False
@@ -215,7 +241,14 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied_ff: np
     if vmap.info.source.get("scenario_sha256") not in (None, scenario.sha256):
         log.warning("%s differs from the scenario the map was taught with (%s)",
                     cfg.scenario_path, vmap.info.source.get("scenario_file"))
-    speed = cfg.speed_mps if cfg.speed_mps is not None else scenario.speed_for_trial(cfg.trial)
+    if cfg.speed_auto is not None:
+        start = cfg.speed_auto.start_mps or vmap.info.source.get("teach_speed_mps") \
+            or scenario.teach_speed_mps
+        last = read_summary(vmap, cfg.trial - 1) if cfg.trial > 1 else None
+        speed = cfg.speed_auto.next_speed(last, float(start))
+    else:
+        speed = cfg.speed_mps if cfg.speed_mps is not None else \
+            scenario.speed_for_trial(cfg.trial)
     controller = scenario.controller
     if cfg.curvature_ff is not None:
         controller = dataclasses.replace(controller, curvature_ff=cfg.curvature_ff)
@@ -242,6 +275,7 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied_ff: np
         "degraded": run.interventions > 0 or not run.completed,
         "start_lateral_offset_m": run.start_lateral_offset_m,
         "localization": mode,
+        **({"speed_auto": dataclasses.asdict(cfg.speed_auto)} if cfg.speed_auto else {}),
         "scenario": scenario.name,
         "scenario_sha256": scenario.sha256,
         "seed": scenario.seed,

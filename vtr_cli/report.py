@@ -5,6 +5,10 @@
 - ``path``: top-down taught path and every trial's driven path,
 - ``speed_vs_trial``: speed and max errors per trial, when speeds differ (Fig. 11),
 - ``summary.csv``: one row per trial.
+
+``--compare MAP ...`` instead draws the learning curves of several maps (laws, gains) in one
+figure (``compare``) with a table (``compare.csv``: the law, its gains and each map's
+reductions), so a user sees which law wins on their route.
 """
 
 from __future__ import annotations
@@ -38,10 +42,11 @@ SUMMARY_COLUMNS = (
 class ReportConfig:
     """Which map to report on, where the figures go and in which format."""
 
-    map_dir: Path
+    map_dir: Path | None
     out_dir: Path
     fmt: str = "png"
     force: bool = False
+    compare: tuple[Path, ...] = ()  # maps whose learning curves go into one figure
 
 
 @dataclass(frozen=True)
@@ -167,10 +172,77 @@ def _speed_vs_trial(table: pd.DataFrame) -> plt.Figure:
     return fig
 
 
+def _prepare(cfg: ReportConfig, targets: list[Path]) -> None:
+    existing = [p for p in targets if p.exists()]
+    if existing and not cfg.force:
+        raise OutputExistsError(f"{existing[0]}: exists; pass --force to overwrite the report")
+    try:
+        Path(cfg.out_dir).mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise VtrError(f"{cfg.out_dir}: cannot create the report folder ({exc.strerror})") from None
+
+
+def _label(m: Path, summary: dict) -> str:
+    ilc = summary.get("ilc_params", {})
+    law = summary.get("law", "p") if summary.get("ilc", True) else "no ILC"
+    gains = {"p": ("gamma_u", "gamma_l", "gamma_h"), "q-filtered": ("gamma_l", "gamma_h",
+             "q_cutoff_cpm"), "norm-optimal": ("no_q_lateral", "no_r", "no_s")}.get(law, ())
+    return f"{Path(m).name}: {law} " + " ".join(f"{k}={ilc[k]:g}" for k in gains if k in ilc)
+
+
+def compare(cfg: ReportConfig) -> ReportResult:
+    """The learning curves of several maps in one figure, and a table of their reductions."""
+    out = Path(cfg.out_dir)
+    targets = [out / f"compare.{cfg.fmt}", out / "compare.csv"]
+    tables, rows = {}, []
+    for m in cfg.compare:
+        vmap = load_map(m)
+        table = summary_table(vmap)
+        if table.empty:
+            raise VtrError(f"{m}: no trials to compare; run `vtr repeat ... --trial 1` first")
+        first = read_summary(vmap, int(table["trial"].iloc[0]))
+        label = _label(m, first)
+        tables[label] = table
+        rms = table["rms_lateral_error_m"].to_numpy()
+        a, b = table.iloc[0], table.iloc[-1]
+        rows.append({
+            "map": str(m), "law": first.get("law", "p"), "label": label, "trials": len(table),
+            "max_lateral_first_m": a["max_lateral_error_m"],
+            "max_lateral_last_m": b["max_lateral_error_m"],
+            "lateral_reduction": a["max_lateral_error_m"] / b["max_lateral_error_m"],
+            "max_lateral_after_ic_last_m": b["max_lateral_error_after_ic_m"],
+            "lateral_after_ic_reduction":
+                a["max_lateral_error_after_ic_m"] / b["max_lateral_error_after_ic_m"],
+            "max_heading_last_deg": b["max_heading_error_deg"],
+            "heading_reduction": a["max_heading_error_deg"] / b["max_heading_error_deg"],
+            "rms_rises": int(np.sum(np.diff(rms) > 0.005)),  # over 5 mm: more than the noise
+            "interventions": int(table["interventions"].sum()),
+        })
+    _prepare(cfg, targets)
+    fig, axes = plt.subplots(3, 1, figsize=(7.5, 8.0), sharex=True)
+    keys = (("max_lateral_error_m", "max lateral [m]"),
+            ("max_lateral_error_after_ic_m", "max lateral after start blend [m]"),
+            ("max_heading_error_deg", "max heading [deg]"))
+    for ax, (key, name) in zip(axes, keys, strict=True):
+        for label, table in tables.items():
+            ax.plot(table["trial"], table[key], "o-", label=label)
+        ax.set_ylabel(name)
+        ax.set_ylim(bottom=0.0)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize="small")
+    axes[0].set_title("Learning curves")
+    axes[-1].set_xlabel("trial")
+    _save(fig, targets[0], cfg.fmt)
+    atomic_write_text(targets[1], pd.DataFrame(rows).to_csv(index=False, lineterminator="\n"))
+    return ReportResult(rows, [str(p) for p in targets])
+
+
 def report(cfg: ReportConfig) -> ReportResult:
     """Draw the figures and write ``summary.csv`` into ``cfg.out_dir``."""
     if cfg.fmt not in FORMATS:
         raise VtrError(f"unknown figure format {cfg.fmt!r}; use one of {', '.join(FORMATS)}")
+    if cfg.compare:
+        return compare(cfg)
     vmap = load_map(cfg.map_dir)
     table = summary_table(vmap)
     if table.empty:
@@ -180,13 +252,7 @@ def report(cfg: ReportConfig) -> ReportResult:
     if table["speed_mps"].nunique() > 1:
         names.append("speed_vs_trial")
     targets = [out / f"{n}.{cfg.fmt}" for n in names] + [out / "summary.csv"]
-    existing = [p for p in targets if p.exists()]
-    if existing and not cfg.force:
-        raise OutputExistsError(f"{existing[0]}: exists; pass --force to overwrite the report")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise VtrError(f"{out}: cannot create the report folder ({exc.strerror})") from None
+    _prepare(cfg, targets)
     steps = {t: read_steps(vmap, t) for t in table["trial"]}
     figures = {
         "error_vs_trial": lambda: _error_vs_trial(table),
