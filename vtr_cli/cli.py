@@ -359,6 +359,35 @@ def ilc_check(map_dir: Path, trial: int | None, as_json: bool) -> None:
     _finish(result, as_json, degraded=not result.converges and result.verdict.startswith("does"))
 
 
+@ilc.command(name="tune")
+@click.option("--sim", "scenario", type=_existing_file, required=True,
+              help="Scenario to tune on (trials are localized from the simulator's truth).")
+@click.option("--law", type=click.Choice(["p", "q-filtered", "norm-optimal"]), default="p",
+              show_default=True, help="Which law's gains to sweep.")
+@click.option("--trials", type=click.IntRange(min=2, max=50), default=6, show_default=True)
+@click.option("--jobs", type=click.IntRange(min=0), default=0,
+              help="Processes in parallel (default: one per core).")
+@click.option("--map", "map_dir", type=_dir, default=None,
+              help="Write the best settings to this map (tuning.json); vtr repeat uses them.")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
+def ilc_tune(scenario: Path, law: str, trials: int, jobs: int, map_dir: Path | None,
+             as_json: bool) -> None:
+    """Sweep a law's gains on the simulator and rank them by the reduction of the maximum
+    lateral and heading errors, monotonically converging ones first."""
+    from vtr_cli.tune import TuneConfig
+    from vtr_cli.tune import tune as run
+
+    result = _call(run, TuneConfig(scenario, law, trials, jobs, map_dir=map_dir))
+    if as_json:
+        _finish(result, True)
+    import pandas as pd
+
+    click.echo(pd.DataFrame(result.rows).to_string(index=False, float_format=lambda v: f"{v:.3g}"))
+    click.echo(f"best: {result.best}" + (f" (written to {result.written})" if result.written
+                                          else ""))
+    sys.exit(EXIT_OK)
+
+
 @main.group()
 def export() -> None:
     """Export a map's data for other tools."""

@@ -36,6 +36,7 @@ def error_figures(steps: pd.DataFrame, k_ic: int) -> dict[str, float]:
         "max_heading_error_deg": _max_abs(head),
         "rms_heading_error_deg": _rms(head),
         "max_lateral_error_after_ic_m": _max_abs(lat[past]),
+        "rms_lateral_error_after_ic_m": _rms(lat[past]),
         "max_heading_error_after_ic_deg": _max_abs(head[past]),
     }
     if "true_lateral_error_m" in steps:

@@ -41,6 +41,7 @@ from vtr_cli.store.trials import (
     trials_to_discard,
     write_trial,
 )
+from vtr_cli.tune import apply_tuning
 
 log = logging.getLogger(__name__)
 
@@ -132,6 +133,7 @@ class RepeatResult:
     localization_heading_error_p50_deg: float = math.nan
     localization_heading_error_p99_deg: float = math.nan
     # on a recorded log
+    rms_lateral_error_after_ic_m: float = math.nan
     convergence_spectral_radius: float = math.nan
     convergence_max_singular_value: float = math.nan
     update_refused: bool = False
@@ -252,6 +254,7 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied_ff: np
     controller = scenario.controller
     if cfg.curvature_ff is not None:
         controller = dataclasses.replace(controller, curvature_ff=cfg.curvature_ff)
+    ilc = _ilc_for(cfg, scenario.ilc)
     mode = cfg.localization or ("vision" if vmap.info.keyframes else "truth")
     camera = PassCamera(scenario, cfg.trial) if mode == "vision" or cfg.record else None
     extra: dict = {}
@@ -267,7 +270,7 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied_ff: np
             extra["observer"] = Recorder(scenario, writer, cfg.trial, cfg.record_compressed,
                                          scenario.camera.rate_hz, camera)
         run = drive_repeat(scenario, vmap.vertices, cfg.trial, speed, applied_ff, controller,
-                           scenario.ilc, **extra)
+                           ilc, **extra)
     summary = {
         "speed_mps": speed,
         "interventions": run.interventions,
@@ -284,7 +287,6 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied_ff: np
     r = scenario.robot
     plant = PlantModel(r.control_rate_hz, r.delay_s, r.lag_s,
                        r.yaw_gain / (1.0 + r.understeer * speed ** 2))
-    ilc = dataclasses.replace(scenario.ilc, law=cfg.law) if cfg.law else scenario.ilc
     return _Run(run.steps, summary, controller, ilc, plant)
 
 
@@ -296,8 +298,7 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied_ff: np.ndarray) -> _Run:
                               else (ControllerParams(), IlcParams(), {}))
     if cfg.curvature_ff is not None:
         controller = dataclasses.replace(controller, curvature_ff=cfg.curvature_ff)
-    if cfg.law:
-        ilc = dataclasses.replace(ilc, law=cfg.law)
+    ilc = _ilc_for(cfg, ilc)
     run = drive_log(vmap, cfg.log, cfg.stereo, applied_ff, controller, ilc,
                     progress=cfg.progress)
     if run.skipped_messages:
@@ -326,6 +327,13 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied_ff: np.ndarray) -> _Run:
     rate = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / 1e9) if len(stamps) > 1 and \
         stamps[-1] > stamps[0] else 10.0
     return _Run(run.steps, summary, controller, ilc, PlantModel(rate, **plant))
+
+
+def _ilc_for(cfg: RepeatConfig, ilc: IlcParams) -> IlcParams:
+    """The ILC settings of this trial: the scenario's (or --params'), then what `vtr ilc tune`
+    stored in the map, then --law."""
+    ilc = apply_tuning(ilc, cfg.map_dir)
+    return dataclasses.replace(ilc, law=cfg.law) if cfg.law else ilc
 
 
 def _first_finite(values: pd.Series) -> float:

@@ -1,0 +1,53 @@
+"""vtr ilc tune: the ranking on a toy plant with a known best gain, and a real sweep whose best
+settings vtr repeat then uses."""
+
+import json
+
+import numpy as np
+
+from tests.conftest import SMALL_SCENARIO
+from tests.test_cli import vtr
+from vtr_cli.repeat import RepeatConfig, repeat
+from vtr_cli.teach import TeachConfig, teach
+from vtr_cli.tune import TuneConfig, read_tuning, summarize, tune
+
+
+def toy(job):
+    """A scalar ILC e' = (1 - g b) e with b = 0.5 and a little noise: g = 2 is deadbeat,
+    g > 4 diverges."""
+    _, law, gains, trials = job
+    g, b = gains["gamma_l"], 0.5
+    rng = np.random.default_rng(int(g * 100))
+    e, out = 0.4, []
+    for _ in range(trials):
+        noisy = abs(e) + 0.002 * rng.random()
+        out.append({"max_lateral_error_m": noisy, "max_heading_error_deg": 10 * noisy,
+                    "rms_lateral_error_after_ic_m": noisy / 3, "interventions": 0})
+        e *= 1.0 - g * b
+    return summarize({"law": law, **gains}, out)
+
+
+def test_toy_plant_ranking(tmp_path):
+    s = tmp_path / "s.toml"
+    s.write_text(SMALL_SCENARIO)
+    res = tune(TuneConfig(s, "p", trials=6, grid={"gamma_l": (0.5, 1.0, 2.0, 3.0, 5.0)}),
+               evaluate=toy)
+    order = [r["gamma_l"] for r in res.rows]
+    assert res.best["gamma_l"] == 2.0  # deadbeat
+    assert order[-1] == 5.0 and not res.rows[-1]["monotonic"]  # |1 - 2.5| > 1: diverges
+    assert order.index(1.0) < order.index(0.5)  # faster convergence ranks higher
+
+
+def test_sweep_writes_settings_that_repeat_uses(tmp_path):
+    s = tmp_path / "s.toml"
+    s.write_text(SMALL_SCENARIO)
+    teach(TeachConfig(map_dir=tmp_path / "m", scenario_path=s))
+    res = tune(TuneConfig(s, "p", trials=2, jobs=2, map_dir=tmp_path / "m",
+                          grid={"gamma_l": (0.3, 0.9), "gamma_h": (1.0,)}))
+    assert len(res.rows) == 2 and res.written
+    assert read_tuning(tmp_path / "m") == res.best
+    r = repeat(RepeatConfig(map_dir=tmp_path / "m", scenario_path=s, trial=1))
+    summary = json.loads((tmp_path / "m" / "trials" / "0001" / "summary.json").read_text())
+    assert summary["ilc_params"]["gamma_l"] == res.best["gamma_l"] and r.completed
+    p = vtr("ilc", "tune", "--sim", tmp_path / "nope.toml")
+    assert p.returncode == 2  # click: no such file

@@ -1,0 +1,170 @@
+"""``vtr ilc tune``: sweep a learning law's gains on the simulator and keep the best.
+
+Each candidate runs in its own process (``--jobs``, both cores by default): a fresh map taught
+in the simulator, then ``trials`` repeat trials localized from the truth. Candidates are ranked
+by the reductions of the maximum lateral and heading errors from the first trial to the last
+(their geometric mean), those that converge monotonically first (no trial's RMS lateral error
+past the start blend above the one before by more than ``NOISE_M``; the start offset is random
+from trial to trial, so the whole-trial RMS is not a fair test). The best settings can be
+written to a map (``tuning.json``), where ``vtr repeat`` takes them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import logging
+import math
+import os
+import tempfile
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from vtr_cli.errors import ScenarioError, VtrError
+from vtr_cli.params import IlcParams
+from vtr_cli.store.atomic import atomic_write_text
+from vtr_cli.store.table import dump_json, read_json
+
+TUNING_FILE = "tuning.json"
+TUNING_FORMAT = "vtr-tuning"
+TUNING_VERSION = 1
+NOISE_M = 0.005
+
+GRIDS: dict[str, dict[str, tuple[float, ...]]] = {
+    "p": {"gamma_l": (0.3, 0.6, 1.0), "gamma_h": (0.5, 1.0, 1.5), "lookahead": (3, 5, 8)},
+    "q-filtered": {"gamma_l": (0.3, 0.6, 1.0), "gamma_h": (0.5, 1.0, 1.5),
+                   "q_cutoff_cpm": (0.25, 0.5, 1.0)},
+    "norm-optimal": {"no_q_heading": (0.1, 1.0, 10.0), "no_r": (1e-5, 1e-4, 1e-3),
+                     "no_s": (1e-4, 1e-3, 1e-2)},
+}
+
+
+@dataclass(frozen=True)
+class TuneConfig:
+    scenario_path: Path
+    law: str = "p"
+    trials: int = 6
+    jobs: int = 0  # 0: one per core
+    grid: dict[str, tuple[float, ...]] | None = None  # None: GRIDS[law]
+    map_dir: Path | None = None  # write the best settings to this map's tuning.json
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """Every candidate, best first, and the settings kept."""
+
+    law: str
+    trials: int
+    rows: list[dict] = field(default_factory=list)
+    best: dict = field(default_factory=dict)
+    written: str | None = None
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def score(row: dict) -> tuple:
+    """Sort key, best first: monotonic ones first, then by the mean reduction."""
+    return (not row["monotonic"], -row["reduction"])
+
+
+def rank(rows: list[dict]) -> list[dict]:
+    """Candidates ordered best first (see :func:`score`)."""
+    return sorted(rows, key=score)
+
+
+def summarize(gains: dict, trials: list[dict]) -> dict:
+    """A candidate's row from its trials' summaries (first and last trial, monotonicity)."""
+    a, b = trials[0], trials[-1]
+    rms = [t["rms_lateral_error_after_ic_m"] for t in trials]
+    monotonic = all(y <= x + NOISE_M for x, y in zip(rms[:-1], rms[1:], strict=True)) and \
+        all(t["interventions"] == 0 for t in trials)
+    lat = a["max_lateral_error_m"] / max(b["max_lateral_error_m"], 1e-9)
+    head = a["max_heading_error_deg"] / max(b["max_heading_error_deg"], 1e-9)
+    return {**gains, "lateral_reduction": lat, "heading_reduction": head,
+            "reduction": math.sqrt(lat * head), "monotonic": monotonic,
+            "last_max_lateral_error_m": b["max_lateral_error_m"],
+            "last_max_heading_error_deg": b["max_heading_error_deg"],
+            "spectral_radius": b.get("convergence_spectral_radius", math.nan)}
+
+
+def _simulate(args: tuple[str, str, dict, int]) -> dict:
+    """One candidate in its own process: teach, then the trials, in a temporary folder."""
+    from vtr_cli.repeat import RepeatConfig, repeat
+    from vtr_cli.teach import TeachConfig, teach
+
+    scenario_path, law, gains, trials = args
+    logging.getLogger("vtr_cli").setLevel(logging.ERROR)  # the table says what matters
+    with tempfile.TemporaryDirectory(prefix="vtr-tune-") as tmp:
+        m = Path(tmp) / "map"
+        teach(TeachConfig(map_dir=m, scenario_path=Path(scenario_path)))
+        write_tuning(m, {"law": law, **gains})
+        out = [repeat(RepeatConfig(map_dir=m, scenario_path=Path(scenario_path), trial=t,
+                                   localization="truth")).to_dict()
+               for t in range(1, trials + 1)]
+    return summarize({"law": law, **gains}, out)
+
+
+def tune(cfg: TuneConfig, evaluate: Callable[[tuple], dict] | None = None) -> TuneResult:
+    """Sweep the grid (``evaluate`` replaces the simulator, for tests) and rank the results."""
+    if cfg.law not in GRIDS:
+        raise VtrError(f"unknown law {cfg.law!r}; use one of {', '.join(GRIDS)}")
+    if cfg.trials < 2:
+        raise VtrError("--trials must be at least 2 to measure a reduction")
+    from vtr_cli.sim.scenario import load_scenario
+
+    load_scenario(cfg.scenario_path)  # a bad scenario fails here, once, not in every job
+    grid = cfg.grid or GRIDS[cfg.law]
+    names = list(grid)
+    candidates = [dict(zip(names, values, strict=True))
+                  for values in itertools.product(*(grid[n] for n in names))]
+    jobs = [(str(cfg.scenario_path), cfg.law, c, cfg.trials) for c in candidates]
+    if evaluate is not None:
+        rows = [evaluate(j) for j in jobs]
+    else:
+        workers = cfg.jobs or os.cpu_count() or 1
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            rows = list(pool.map(_simulate, jobs))
+    rows = rank(rows)
+    best = {k: rows[0][k] for k in ["law", *names]}
+    written = None
+    if cfg.map_dir is not None:
+        from vtr_cli.store.mapstore import load_map
+
+        load_map(cfg.map_dir)  # it must be a map
+        written = str(write_tuning(Path(cfg.map_dir), best))
+    return TuneResult(cfg.law, cfg.trials, rows, best, written)
+
+
+def write_tuning(map_dir: Path, settings: dict) -> Path:
+    """Store [ilc] settings in a map, for ``vtr repeat`` to use on it."""
+    fields = {f.name for f in dataclasses.fields(IlcParams)}
+    unknown = set(settings) - fields
+    if unknown:
+        raise ScenarioError(f"unknown [ilc] settings: {', '.join(sorted(unknown))}")
+    path = Path(map_dir) / TUNING_FILE
+    atomic_write_text(path, dump_json({"format": TUNING_FORMAT, "version": TUNING_VERSION,
+                                       "ilc": settings}))
+    return path
+
+
+def read_tuning(map_dir: Path) -> dict | None:
+    """The [ilc] settings stored in a map by ``vtr ilc tune``, or None."""
+    path = Path(map_dir) / TUNING_FILE
+    if not path.exists():
+        return None
+    doc = read_json(path, TUNING_FORMAT, TUNING_VERSION, ScenarioError,
+                    "run `vtr ilc tune --map` again or delete it")
+    return doc.get("ilc", {})
+
+
+def apply_tuning(ilc: IlcParams, map_dir: Path) -> IlcParams:
+    """The map's tuned settings over the scenario's."""
+    tuned = read_tuning(map_dir)
+    if not tuned:
+        return ilc
+    return dataclasses.replace(ilc, **{k: type(getattr(ilc, k))(v) for k, v in tuned.items()})
+
+
