@@ -52,3 +52,31 @@ def test_experiment_2_learning_to_go_fast(tmp_path, seed):
     last = runs[-1]
     assert baseline.max_lateral_error_m / last.max_lateral_error_m >= 3.0
     assert baseline.max_heading_error_deg / last.max_heading_error_deg >= 3.0
+
+
+@pytest.mark.parametrize("seed", [None, 21, 37])
+def test_norm_optimal_learns_faster_on_experiment_1(tmp_path, seed):
+    """Past the start blend (the random start offset bounds the whole-trial maximum from below,
+    for every law): norm-optimal cuts the maximum lateral error by >= 5x in 6 trials, most of it
+    in one trial, converging monotonically; the check finds its map convergent."""
+    scen = scenario(tmp_path, EXP1, seed)
+    runs = trials(scen, tmp_path / "no", 6, law="norm-optimal")
+    paper = trials(scen, tmp_path / "p", 2)
+    ic = [r.max_lateral_error_after_ic_m for r in runs]
+    rms = [r.rms_lateral_error_after_ic_m for r in runs]
+    assert all(r.interventions == 0 for r in runs)
+    assert ic[0] / ic[-1] >= 5.0  # measured 13x on the sample seed
+    assert ic[1] < 0.5 * paper[1].max_lateral_error_after_ic_m  # trial 2: 0.06 m vs 0.23 m
+    assert all(b <= a + 0.005 for a, b in zip(rms[:-1], rms[1:], strict=True))  # monotonic, noise
+    assert runs[-1].convergence_spectral_radius < 1.0
+
+
+def test_speed_auto_reaches_one_metre_per_second(tmp_path):
+    """The paper's experiment 2 done by vtr: --speed auto from the teach speed (0.35 m/s)."""
+    from vtr_cli.repeat import SpeedAuto
+
+    runs = trials(EXP2, tmp_path / "m", 10, speed_auto=SpeedAuto())
+    speeds = [r.speed_mps for r in runs]
+    assert speeds[0] == 0.35 and max(speeds) == 1.0 and speeds.index(1.0) <= 9
+    assert all(b >= a for a, b in zip(speeds[:-1], speeds[1:], strict=True))
+    assert all(r.interventions == 0 for r in runs)

@@ -35,7 +35,7 @@ class IlcParams:
     # feedforward and S on its change per trial (s^2/rad^2)
     no_q_lateral: float = 1.0
     no_q_heading: float = 1.0
-    no_r: float = 1e-4
+    no_r: float = 1e-2
     no_s: float = 1e-3
 
 

@@ -82,3 +82,20 @@ def test_forgetting_keeps_a_random_disturbance_from_drifting_in(tmp_path):
     assert np.mean(drift[-5:]) > 1.5 * np.mean(bounded[-5:])
     assert np.max(bounded) < 2.5 * np.mean(bounded[:3])
     assert max(rms[0.5]) < 0.35
+
+
+def test_norm_optimal_stays_bounded_on_a_random_disturbance(tmp_path):
+    """Its R weight is the forgetting: the feedforward stays at 4-9 deg/s RMS over 20 trials
+    (the P law with gamma_u = 1 drifts to 12, test above)."""
+    s = tmp_path / "s.toml"
+    s.write_text(RANDOM)
+    teach(TeachConfig(map_dir=tmp_path / "m", scenario_path=s))
+    ff, rms = [], []
+    for t in range(1, 21):
+        r = repeat(RepeatConfig(map_dir=tmp_path / "m", scenario_path=s, trial=t,
+                                law="norm-optimal"))
+        rms.append(r.rms_lateral_error_m)
+        ff.append(np.sqrt(np.mean(read_memory(load_map(tmp_path / "m"), t).omega_ff_radps ** 2)))
+    ff = np.degrees(ff)
+    assert np.mean(ff[-5:]) < 1.5 * np.mean(ff[:5]) and ff.max() < 12
+    assert max(rms) < 0.35
