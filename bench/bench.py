@@ -8,6 +8,8 @@
 - simulator stereo rendering (640x480 pair) and reading the sample teach log (pairs per second),
 - teach throughput, closed-loop steps per second with vision in the simulator,
 - repeat throughput on the sample repeat log (frames per second),
+- learning-law updates (p, q-filtered, norm-optimal) and the convergence check for 250 to
+  25,000 vertices (linear: the lifted model is a band, norm-optimal is solved in windows),
 - per-frame cost of finding the nearest vertex and its keyframe on maps of 250 to 25,000
   vertices (constant: keyframes are loaded in blocks, lazily).
 """
@@ -82,6 +84,37 @@ def bench_ilc() -> None:
         base = base or secs / n
         print(f"  {n:7d} vertices: {secs * 1e3:8.3f} ms  ({secs / n * 1e9:6.0f} ns/vertex, "
               f"{secs / n / base:4.1f}x the per-vertex cost at 250)")
+
+
+def bench_laws() -> None:
+    """The learning laws' update and the convergence check, for 250 to 25,000 vertices."""
+    from vtr_cli.control.convergence import PlantModel, check_update, lifted_band, linearization
+    from vtr_cli.control.laws import apply_law
+    from vtr_cli.params import ControllerParams
+
+    print("learning-law update (lifted band of the closed loop + the law) and convergence check")
+    rng = np.random.default_rng(1)
+    plant = PlantModel(10.0, 0.1, 0.3, 0.85)
+    for n in (250, 2_500, 25_000):
+        d = np.arange(n) * 0.2
+        e_l, e_h = rng.normal(0, 0.05, n), rng.normal(0, 0.03, n)
+        omega = rng.normal(0, 0.05, n)
+        ds, v, h = linearization(d, np.full(n, 0.35), e_h)
+        t0 = time.perf_counter()
+        band = lifted_band(ds, v, h, ControllerParams(), plant)
+        band_s = time.perf_counter() - t0
+        times = {}
+        for law in ("p", "q-filtered", "norm-optimal"):
+            p = IlcParams(law=law)
+            t0 = time.perf_counter()
+            apply_law(omega, e_l, e_h, p, np.zeros(n, dtype=bool), d, v, band)
+            times[law] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        check_update(d, v, h, ControllerParams(), IlcParams(), plant, band)
+        check_s = time.perf_counter() - t0
+        print(f"  {n:6d} vertices: band {band_s:6.3f} s; update p {times['p'] * 1e3:7.1f} ms, "
+              f"q-filtered {times['q-filtered'] * 1e3:7.1f} ms, norm-optimal "
+              f"{times['norm-optimal']:6.3f} s; check {check_s:5.2f} s")
 
 
 def bench_nearest() -> None:
@@ -258,6 +291,7 @@ def main() -> int:
     print(f"vtr benchmarks (python {sys.version.split()[0]}, numpy {np.__version__})")
     bench_sim()
     bench_ilc()
+    bench_laws()
     bench_nearest()
     bench_camera()
     bench_log_read()

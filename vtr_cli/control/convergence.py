@@ -99,7 +99,6 @@ def lifted_band(spacing_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np.nd
     steps = np.maximum(np.rint(spacing_m / (speed_mps * dt)), 1).astype(int)
     ends = np.cumsum(steps)  # global control step at which each vertex ends
     starts = ends - steps
-    total = int(ends[-1])
     horizon = int(np.max(ends[np.minimum(np.arange(k) + length, k) - 1] - starts))
     nd = int(round(plant.delay_s / dt))
     a = math.exp(-dt / plant.lag_s) if plant.lag_s > 0 else 0.0
@@ -109,28 +108,36 @@ def lifted_band(spacing_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np.nd
     queue = [np.zeros(k) for _ in range(nd)]
     hist_l = np.zeros((horizon, k))
     hist_h = np.zeros((horizon, k))
-    vertex_at = np.zeros((horizon, k), dtype=int)
+    own = np.arange(k)
+    vi = own.copy()  # the vertex each response has reached
+    into = np.zeros(k, dtype=int)  # control steps spent at it so far
     for t in range(horizon):
-        g = np.minimum(starts + t, total - 1)  # each response's global step
-        vi = np.searchsorted(ends, g, side="right")  # the vertex it is at
-        vi = np.minimum(vi, k - 1)
         v = speed_mps[vi]
-        unit = (vi == np.arange(k)).astype(float)
-        queue.append((-g1 * e_l - g2 * v * e_h) / (v * cos_h[vi]) + unit)
+        queue.append((-g1 * e_l - g2 * v * e_h) / (v * cos_h[vi]) + (vi == own))
         r = a * r + (1.0 - a) * plant.yaw_gain * queue.pop(0)
         e_l = e_l + dt * v * e_h
         e_h = e_h + dt * r
-        hist_l[t], hist_h[t], vertex_at[t] = e_l, v * e_h, vi
-    cols = np.broadcast_to(np.arange(k), (horizon, k))
-    rel = vertex_at - cols
-    ok = (rel >= 0) & (rel < length) & (starts + np.arange(horizon)[:, None] < total)
-    flat = (cols[ok] * length + rel[ok]) * 2
-    size = k * length * 2
-    band = (np.bincount(flat, hist_l[ok], size) + np.bincount(flat + 1, hist_h[ok], size))
-    band = band.reshape(k, length, 2)
-    idx = np.arange(k)[:, None] + np.arange(length)[None, :]
-    counts = np.where(idx < k, steps[np.minimum(idx, k - 1)], 1)
-    return band / counts[:, :, None]
+        hist_l[t], hist_h[t] = e_l, v * e_h
+        into += 1
+        done = into >= steps[vi]
+        into[done] = 0
+        vi = np.minimum(vi + done, k - 1)
+    # response c spends the steps starts[c + j] - starts[c] .. ends[c + j] - starts[c] at
+    # vertex c + j: its mean there from cumulative sums along time
+    c_l = np.vstack([np.zeros(k), np.cumsum(hist_l, axis=0)])
+    c_h = np.vstack([np.zeros(k), np.cumsum(hist_h, axis=0)])
+    idx = own[:, None] + np.arange(length)[None, :]
+    inside = idx < k
+    idx = np.minimum(idx, k - 1)
+    t_lo = np.minimum(starts[idx] - starts[:, None], horizon)
+    t_hi = np.minimum(ends[idx] - starts[:, None], horizon)
+    col = np.broadcast_to(own[:, None], idx.shape)
+    n = np.maximum(t_hi - t_lo, 1)
+    band = np.zeros((k, length, 2))
+    band[:, :, 0] = (c_l[t_hi, col] - c_l[t_lo, col]) / n
+    band[:, :, 1] = (c_h[t_hi, col] - c_h[t_lo, col]) / n
+    band[~inside] = 0.0
+    return band
 
 
 def band_to_dense(band: np.ndarray, lo: int = 0, hi: int | None = None) -> np.ndarray:
