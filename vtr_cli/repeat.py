@@ -132,12 +132,13 @@ class RepeatResult:
     localization_error_p99_m: float = math.nan
     localization_heading_error_p50_deg: float = math.nan
     localization_heading_error_p99_deg: float = math.nan
-    # on a recorded log
     rms_lateral_error_after_ic_m: float = math.nan
+    # the update's convergence check, and what was kept from learning
     convergence_spectral_radius: float = math.nan
     convergence_max_singular_value: float = math.nan
     update_refused: bool = False
     vertices_frozen: int = 0
+    # on a recorded log
     frames_lost: int = 0
     skipped_messages: int = 0
     frames_per_s: float = 0.0
