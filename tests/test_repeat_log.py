@@ -169,3 +169,32 @@ def test_kitti_even_frames_taught_odd_frames_repeated(tmp_path):
     # measured: 1.1 cm and 0.03 deg median (frames are 1.2 m from their nearest vertex)
     assert np.median(np.abs(d_lat)) < 0.05
     assert np.median(np.abs(d_head)) < 0.5
+
+
+def test_a_log_that_starts_mid_route_is_found(tmp_path):
+    """The sample repeat log from its 60th frame on (about 20 m in, far outside the first
+    search window): the search sweeps out until a frame relocalizes, then tracks."""
+    from tests.conftest import SAMPLE
+    from vtr_cli.logs.reader import Log
+    from vtr_cli.logs.stereo import StereoOptions, StereoStream, choose_stereo
+    from vtr_cli.logs.writer import LogWriter, camera_info_fields
+
+    log = Log(SAMPLE / "exp1-repeat.mcap")
+    topics, cal = choose_stereo(log, StereoOptions())
+    info_l = camera_info_fields(cal.width, cal.height, cal.fx_px, cal.fy_px, cal.cx_px, cal.cy_px)
+    info_r = camera_info_fields(cal.width, cal.height, cal.fx_px, cal.fy_px, cal.cx_px, cal.cy_px,
+                                -cal.fx_px * cal.baseline_m)
+    with LogWriter(tmp_path / "late.mcap") as out:
+        for k, frame in enumerate(StereoStream(log, topics, cal)):
+            if k < 60:
+                continue
+            for side, img, info in (("left", frame.left, info_l), ("right", frame.right, info_r)):
+                out.camera_info(f"/stereo/{side}/camera_info", frame.stamp_ns, side, info)
+                out.image(f"/stereo/{side}/image_raw", frame.stamp_ns, side, img, "jpeg")
+    teach(TeachConfig(map_dir=tmp_path / "m", log=SAMPLE / "exp1-teach.mcap"))
+    r = repeat(RepeatConfig(map_dir=tmp_path / "m", trial=1, log=tmp_path / "late.mcap"))
+    steps = read_steps(load_map(tmp_path / "m"), 1)
+    assert len(steps) == 57 and r.frames_lost <= 3  # found within a few frames
+    first = steps[steps["status"] == "localized"].iloc[0]
+    assert first["distance_m"] > 15.0  # where the log really starts, not the route's start
+    assert steps["status"].iloc[-1] == "localized"

@@ -32,7 +32,7 @@ from vtr_cli.vision.reloc import Relocalizer
 
 MAX_DEAD_RECKON_M = 1.0
 MAX_DEAD_RECKON_S = 2.0
-START_SEARCH = 30  # vertices searched (every 3rd) for the first fix, and when lost
+START_SEARCH = 30  # vertices either side searched (every 3rd) for the first fix, and when lost
 MAX_YAW_RATE_RADPS = math.radians(60.0)  # the command's saturation on a log (no robot model)
 MIN_SPEED_MPS = 0.05
 
@@ -135,7 +135,7 @@ def drive_log(
     fix: tuple[int, np.ndarray, Keyframe] | None = None  # stamp, T_map_base, frame as keyframe
     velocity = np.zeros(3)  # of the estimate in the map: vx, vy (m/s), yaw rate (rad/s)
     t_prev: int | None = None
-    vertex, searching = 0, True
+    vertex, searching, sweep = 0, True, 0
     vision_speed = 0.0
     counts = {"localized": 0, "dead-reckoned": 0, "lost": 0}
     stream = StereoStream(log, topics, cal)
@@ -149,7 +149,12 @@ def drive_log(
             x, y, _ = _planar(T_last)
             vertex = ctl.errors(x + velocity[0] * dt, y + velocity[1] * dt, 0.0)[0]
         if searching:
-            r = reloc.localize(pts, vertex, START_SEARCH, stride=3)
+            # around the last estimate first, then windows further out on alternate sides, one
+            # per frame, so that a log starting anywhere on the route is found in the end
+            step = (sweep + 1) // 2 * (1 if sweep % 2 else -1) * (2 * START_SEARCH + 1)
+            center = (vertex + step) % len(verts)
+            r = reloc.localize(pts, center, START_SEARCH, stride=3)
+            sweep = 0 if r is not None else sweep + 1
             if r is not None:  # refine against the found vertex and its neighbours
                 r = reloc.localize(pts, r.vertex) or r
         else:

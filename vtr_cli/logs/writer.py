@@ -125,12 +125,10 @@ class LogWriter:
         """Finish the file, move it into place (and write metadata.yaml); return the log path."""
         if self._result is not None:
             return self._result
-        self._writer.finish()  # closes the file
-        fd = os.open(self._tmp, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
+        self._writer.finish()  # writes the summary and footer, but leaves our file open
+        self._file.flush()  # everything on disk before the rename makes it visible
+        os.fsync(self._file.fileno())
+        self._file.close()
         os.chmod(self._tmp, FILE_MODE)
         if self.folder:
             self.folder.mkdir(parents=True, exist_ok=True)
