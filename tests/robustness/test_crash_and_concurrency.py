@@ -100,6 +100,10 @@ def test_teach_force_killed_at_random_moments(base, tmp_path):
                  rng.uniform(0.2, 1.2))
         now = state(m)  # the old map with its trials, or the new one without: never neither
         assert now == old or (now["map_id"] != old["map_id"] and now["trials"] == [])
+        # the killed process's staged folder beside the map goes with the next teach there
+        subprocess.run(_cmd("teach", "--sim", base / "s.toml", "--map", m, "--force"),
+                       check=True, capture_output=True)
+        assert not list(tmp_path.glob(f".tmp-m{k}-*"))
 
 
 def test_concurrent_repeats_one_runs_the_others_refuse_or_wait(base, tmp_path):

@@ -19,7 +19,7 @@ from mcap_ros2.writer import Writer
 from vtr_cli.errors import OutputExistsError
 from vtr_cli.logs import messages as m
 from vtr_cli.logs.images import encode_compressed, encode_mono8
-from vtr_cli.store.atomic import FILE_MODE, TMP_PREFIX, atomic_write_text
+from vtr_cli.store.atomic import FILE_MODE, TMP_PREFIX, atomic_write_text, remove_dead_temps
 
 
 def _quat_dict(q) -> dict:
@@ -57,7 +57,9 @@ class LogWriter:
         if target.exists() and not force:
             raise OutputExistsError(f"{target}: exists; pass --force to overwrite it")
         self.final.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=TMP_PREFIX, suffix=".mcap", dir=self.final.parent)
+        remove_dead_temps(self.final.parent, self.final.name)
+        fd, tmp = tempfile.mkstemp(prefix=f"{TMP_PREFIX}{self.final.name}-{os.getpid()}-",
+                                   suffix=".mcap", dir=self.final.parent)
         self._tmp = Path(tmp)
         self._file = os.fdopen(fd, "wb")
         self._writer = Writer(self._file)

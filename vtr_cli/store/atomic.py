@@ -92,7 +92,9 @@ def staged_dir(final: Path) -> Iterator[Path]:
     an exception the temporary folder is removed and ``final`` is left untouched.
     """
     final = Path(final)
-    tmp = Path(tempfile.mkdtemp(prefix=TMP_PREFIX + final.name + "-", dir=final.parent))
+    remove_dead_temps(final.parent, final.name)
+    tmp = Path(tempfile.mkdtemp(prefix=f"{TMP_PREFIX}{final.name}-{os.getpid()}-",
+                                dir=final.parent))
     try:
         yield tmp
         fsync_tree(tmp)
@@ -111,6 +113,30 @@ def staged_dir(final: Path) -> Iterator[Path]:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's, and alive
+        return True
+    return True
+
+
+def remove_dead_temps(folder: Path, name: str) -> None:
+    """Delete the staged leftovers of ``name`` (``.tmp-NAME-PID-*``) whose process is gone: a
+    killed write beside a map or log that no lock covers. A live writer's are left alone."""
+    prefix = f"{TMP_PREFIX}{name}-"
+    for p in Path(folder).glob(prefix + "*"):
+        pid = p.name[len(prefix):].split("-", 1)[0]
+        if pid.isdigit() and not _alive(int(pid)):
+            if p.is_dir():
+                shutil.rmtree(p, ignore_errors=True)
+            else:
+                with contextlib.suppress(FileNotFoundError):
+                    p.unlink()
 
 
 def remove_stale_temps(folder: Path) -> None:
