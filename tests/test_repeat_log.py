@@ -105,9 +105,16 @@ def test_short_glare_is_dead_reckoned_in_the_simulator(glare, tmp_path):
     assert "dead-reckoned" in set(steps["status"]) and "lost" not in set(steps["status"])
     assert 0.9 < r.localized_fraction < 1.0
 
-    # replayed, the glare frames have no features for VO either: lost, then found again
+    # replayed, the glare frames have no features for VO either: the wheel odometry bridges
+    # them; without it they are lost, then found again
+    m1 = _copy_map(glare / "map", tmp_path / "replay-odom")
+    p = vtr("repeat", tmp_path / "glare.mcap", "--map", m1, "--trial", 1, "--json")
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    assert out["frames_lost"] == 0 and out["localized_fraction"] < 1.0  # dead-reckoned
     m2 = _copy_map(glare / "map", tmp_path / "replay")
-    p = vtr("repeat", tmp_path / "glare.mcap", "--map", m2, "--trial", 1, "--json")
+    p = vtr("repeat", tmp_path / "glare.mcap", "--map", m2, "--trial", 1, "--json",
+            "--odometry", "none")
     assert p.returncode == 3, p.stderr  # finished degraded
     out = json.loads(p.stdout)
     assert out["frames_lost"] > 0 and out["degraded"]

@@ -139,6 +139,9 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
 @click.option("--trial", type=click.IntRange(min=1), required=True,
               help="Trial number: 1, or one more than the last stored trial.")
 @_stereo_options
+@click.option("--odometry", "odometry_topic", default="/odom", show_default=True,
+              help="LOG: wheel odometry (Odometry or Twist): the measured speed, and dead "
+                   "reckoning where even VO has nothing to track; 'none' for neither.")
 @click.option("--params", "params_path", type=_existing_file, default=None,
               help="LOG: [controller] and [ilc] gains from this TOML (default: built-in).")
 @click.option("--speed", default=None, metavar="M/S|auto",
@@ -176,7 +179,8 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
               help="Re-run an existing trial, discarding it and later ones; overwrite --record.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
 def repeat(log: Path | None, scenario: Path | None, map_dir: Path, trial: int, left, right,
-           left_info, right_info, calib, baseline, strict, params_path: Path | None,
+           left_info, right_info, calib, baseline, strict, odometry_topic: str,
+           params_path: Path | None,
            speed: str | None, start_speed: float | None, speed_step: float,
            max_speed: float, max_lateral_error: float, ilc: str, localization: str | None,
            record: Path | None,
@@ -213,6 +217,7 @@ def repeat(log: Path | None, scenario: Path | None, map_dir: Path, trial: int, l
                        localization=localization, record=record,
                        record_compressed=None if record_format == "raw" else record_format,
                        safe=safe, wait_s=wait_s, law=law,
+                       odometry_topic=None if odometry_topic == "none" else odometry_topic,
                        progress=_TtyProgress("repeat"))
     result = _call(run, cfg)
     _finish(result, as_json, degraded=result.degraded)

@@ -5,9 +5,10 @@ Per frame (paper section III): the nearest vertex is predicted from the last est
 by its velocity, the frame is relocalized against that vertex's keyframe and its neighbours
 (PnP + RANSAC), the pose is put in the map through the matched vertex and the errors are taken
 to the nearest vertex, exactly as in the simulator. A frame that does not relocalize is
-dead-reckoned by visual odometry against the last localized frame for at most
-``MAX_DEAD_RECKON_M`` / ``MAX_DEAD_RECKON_S``; beyond that, or when that fails too, it is lost
-(NaN errors, never learned from) and the search widens until a frame relocalizes again.
+dead-reckoned by visual odometry against the last localized frame, or where the view has
+nothing to track by the wheel odometry (``/odom``), for at most ``MAX_DEAD_RECKON_M`` /
+``MAX_DEAD_RECKON_S``; beyond that, or when both fail, it is lost (NaN errors, never learned
+from) and the search widens until a frame relocalizes again.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import pandas as pd
 
 from vtr_cli.control.tracker import PathController
 from vtr_cli.errors import LocalizationError, LogError
+from vtr_cli.logs.poses import interpolate_pose, read_poses
 from vtr_cli.logs.reader import Log
 from vtr_cli.logs.stereo import StereoOptions, StereoStream, check_paired, choose_stereo
 from vtr_cli.params import ControllerParams, IlcParams
@@ -29,6 +31,7 @@ from vtr_cli.store.keyframes import Keyframe
 from vtr_cli.store.mapstore import VtrMap
 from vtr_cli.vision.features import points_ahead
 from vtr_cli.vision.reloc import Relocalizer
+from vtr_cli.vision.vo import inv_T
 
 MAX_DEAD_RECKON_M = 1.0
 MAX_DEAD_RECKON_S = 2.0
@@ -126,6 +129,9 @@ def drive_log(
     verts = vmap.vertices
     ctl = PathController(verts, controller, ilc, omega_ff_radps, MAX_YAW_RATE_RADPS)
     odo = _twists(log, odometry_topic) if odometry_topic else None
+    odo_poses = (read_poses(log, odometry_topic)
+                 if odo is not None and log.topic_type(odometry_topic) == "nav_msgs/msg/Odometry"
+                 else None)
     cmd = _twists(log, cmd_topic) if cmd_topic else None
     total = next((t.count for t in log.topics() if t.name == topics.left), 0)
 
@@ -169,10 +175,19 @@ def drive_log(
             xyz = (T_base_cam[:3, :3] @ pts.xyz.T).T + T_base_cam[:3, 3]
             fix = (stamp, T, Keyframe(pts.uv, pts.desc, xyz.astype(np.float32)))
         elif fix is not None and not searching and (stamp - fix[0]) / 1e9 <= MAX_DEAD_RECKON_S:
+            # VO against the last fixed frame; where the view has nothing to track either
+            # (glare, a blank wall), the wheel odometry since the fix
             d = reloc.against(pts, fix[2])
-            if d is not None and np.linalg.norm(d.T_vertex_base[:3, 3]) <= MAX_DEAD_RECKON_M:
-                T = fix[1] @ d.T_vertex_base
-                status, inliers = "dead-reckoned", d.inliers
+            if d is not None:
+                T_fix_base, inliers = d.T_vertex_base, d.inliers
+            elif odo_poses is not None:
+                T_fix_base = inv_T(interpolate_pose(*odo_poses, fix[0])) @ \
+                    interpolate_pose(*odo_poses, stamp)
+            else:
+                T_fix_base = None
+            if T_fix_base is not None and np.linalg.norm(T_fix_base[:3, 3]) <= MAX_DEAD_RECKON_M:
+                T = fix[1] @ T_fix_base
+                status = "dead-reckoned"
         counts[status] += 1
         if T is None:
             searching = True  # lost: widen the search around the last estimate

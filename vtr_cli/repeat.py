@@ -98,6 +98,7 @@ class RepeatConfig:
     safe: bool = False  # refuse (keep the old memory) an update the convergence check rejects
     wait_s: float = 0.0  # wait this long for a map another vtr process is using
     law: str | None = None  # the learning law; None: the scenario's / --params' [ilc] law
+    odometry_topic: str | None = "/odom"  # log: measured speed, and dead reckoning past VO
     progress: Callable[[int, int], None] | None = None
 
 
@@ -301,7 +302,7 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied_ff: np.ndarray) -> _Run:
         controller = dataclasses.replace(controller, curvature_ff=cfg.curvature_ff)
     ilc = _ilc_for(cfg, ilc)
     run = drive_log(vmap, cfg.log, cfg.stereo, applied_ff, controller, ilc,
-                    progress=cfg.progress)
+                    odometry_topic=cfg.odometry_topic, progress=cfg.progress)
     if run.skipped_messages:
         log.warning("%s: skipped %d corrupt messages or image pairs (--strict stops at the "
                     "first)", cfg.log, run.skipped_messages)

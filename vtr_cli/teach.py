@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from vtr_cli.errors import LogError, VtrError
-from vtr_cli.geometry import quat_from_matrix, rotation_from_quat
+from vtr_cli.logs.poses import interpolate_pose, pose_from, pose_from_msg, read_poses
 from vtr_cli.logs.stereo import StereoOptions
 from vtr_cli.params import TeachParams
 from vtr_cli.store.keyframes import Keyframe
@@ -110,20 +110,6 @@ def _teach_sim(cfg: TeachConfig) -> TeachResult:
                        taught.duration_s, time.perf_counter() - t0)
 
 
-def _pose(xyz, q) -> np.ndarray:
-    """4x4 pose from a position (x, y, z) and a quaternion (qx, qy, qz, qw)."""
-    T = np.eye(4)
-    T[:3, :3] = rotation_from_quat(*q)
-    T[:3, 3] = xyz
-    return T
-
-
-def _pose_msg(position, orientation) -> np.ndarray:
-    """4x4 pose from decoded geometry_msgs Point/Vector3 and Quaternion."""
-    return _pose((position.x, position.y, position.z),
-                 (orientation.x, orientation.y, orientation.z, orientation.w))
-
-
 def camera_extrinsic(log, frame_id: str, given: tuple[float, ...] | None) -> tuple[np.ndarray,
                                                                                   str]:
     """T_base_camera of the left camera: ``--extrinsic``, else /tf_static (walking the chain
@@ -131,13 +117,13 @@ def camera_extrinsic(log, frame_id: str, given: tuple[float, ...] | None) -> tup
     if given is not None:
         if len(given) != 7:
             raise VtrError("--extrinsic: give x y z qx qy qz qw (m, unit quaternion)")
-        return _pose(given[:3], given[3:]), "--extrinsic"
+        return pose_from(given[:3], given[3:]), "--extrinsic"
     if any(t.name == "/tf_static" for t in log.topics()):
         parent: dict[str, tuple[str, np.ndarray]] = {}
         for m in log.messages(["/tf_static"]):
             for tr in m.msg.transforms:
                 parent[tr.child_frame_id] = (tr.header.frame_id,
-                                             _pose_msg(tr.transform.translation,
+                                             pose_from_msg(tr.transform.translation,
                                                        tr.transform.rotation))
         T, frame = np.eye(4), frame_id
         while frame in parent and frame != "base_link":
@@ -146,39 +132,6 @@ def camera_extrinsic(log, frame_id: str, given: tuple[float, ...] | None) -> tup
         if frame == "base_link":
             return T, "/tf_static"
     return DEFAULT_T_BASE_CAMERA.copy(), "default (camera at base_link, looking forward)"
-
-
-def _odometry(log, topic: str) -> tuple[np.ndarray, list[np.ndarray]]:
-    types = {t.name: t.type for t in log.topics()}
-    if topic not in types:
-        raise LogError(f"{log.path}: no odometry topic {topic}; topics there: "
-                       f"{', '.join(sorted(types))}")
-    if types[topic] not in ("nav_msgs/msg/Odometry", "geometry_msgs/msg/PoseStamped"):
-        raise LogError(f"{log.path}: {topic} is {types[topic]}, not Odometry or PoseStamped")
-    stamps, poses = [], []
-    for m in log.messages([topic]):
-        pose = m.msg.pose.pose if hasattr(m.msg.pose, "pose") else m.msg.pose
-        h = m.msg.header.stamp
-        stamps.append(int(h.sec) * 1_000_000_000 + int(h.nanosec))
-        poses.append(_pose_msg(pose.position, pose.orientation))
-    if len(stamps) < 2:
-        raise LogError(f"{log.path}: {topic} has fewer than two poses")
-    return np.array(stamps), poses
-
-
-def _interpolate(stamps: np.ndarray, poses: list[np.ndarray], t: int) -> np.ndarray:
-    """The pose at ``t`` (ns): linear in position, along the shorter arc in rotation."""
-    i = int(np.clip(np.searchsorted(stamps, t), 1, len(stamps) - 1))
-    a, b = poses[i - 1], poses[i]
-    w = float(np.clip((t - stamps[i - 1]) / max(stamps[i] - stamps[i - 1], 1), 0.0, 1.0))
-    qa, qb = np.array(quat_from_matrix(a[:3, :3])), np.array(quat_from_matrix(b[:3, :3]))
-    if qa @ qb < 0:
-        qb = -qb
-    q = (1 - w) * qa + w * qb
-    T = np.eye(4)
-    T[:3, :3] = rotation_from_quat(*q)
-    T[:3, 3] = (1 - w) * a[:3, 3] + w * b[:3, 3]
-    return T
 
 
 def _teach_log(cfg: TeachConfig) -> TeachResult:
@@ -196,7 +149,7 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
         T_raw_rect = np.eye(4)
         T_raw_rect[:3, :3] = cal.left.R.T
         T_base_cam = T_base_cam @ T_raw_rect
-    odo = _odometry(log, cfg.odometry_topic) if cfg.odometry_topic else None
+    odo = read_poses(log, cfg.odometry_topic) if cfg.odometry_topic else None
     total = next((t.count for t in log.topics() if t.name == topics.left), 0)
 
     vo = StereoVO(cal, T_base_cam)  # map frame = base_link at the first frame
@@ -212,7 +165,7 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
         r = vo.track(points)
         frames += 1
         if odo is not None:
-            T_odo = _interpolate(*odo, frame.stamp_ns)
+            T_odo = interpolate_pose(*odo, frame.stamp_ns)
             T_odo0 = T_odo if T_odo0 is None else T_odo0
             T_map_base = inv_T(T_odo0) @ T_odo
         else:

@@ -1,0 +1,56 @@
+"""Poses in logs: 4x4 transforms from ROS messages, pose topics read whole, interpolation."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vtr_cli.errors import LogError
+from vtr_cli.geometry import quat_from_matrix, rotation_from_quat
+
+
+def pose_from(xyz, q) -> np.ndarray:
+    """4x4 pose from a position (x, y, z) and a quaternion (qx, qy, qz, qw)."""
+    T = np.eye(4)
+    T[:3, :3] = rotation_from_quat(*q)
+    T[:3, 3] = xyz
+    return T
+
+
+def pose_from_msg(position, orientation) -> np.ndarray:
+    """4x4 pose from decoded geometry_msgs Point/Vector3 and Quaternion."""
+    return pose_from((position.x, position.y, position.z),
+                     (orientation.x, orientation.y, orientation.z, orientation.w))
+
+
+def read_poses(log, topic: str) -> tuple[np.ndarray, list[np.ndarray]]:
+    """(header stamps in ns, 4x4 poses) of an Odometry or PoseStamped topic of ``log``."""
+    types = {t.name: t.type for t in log.topics()}
+    if topic not in types:
+        raise LogError(f"{log.path}: no odometry topic {topic}; topics there: "
+                       f"{', '.join(sorted(types))}")
+    if types[topic] not in ("nav_msgs/msg/Odometry", "geometry_msgs/msg/PoseStamped"):
+        raise LogError(f"{log.path}: {topic} is {types[topic]}, not Odometry or PoseStamped")
+    stamps, poses = [], []
+    for m in log.messages([topic]):
+        pose = m.msg.pose.pose if hasattr(m.msg.pose, "pose") else m.msg.pose
+        h = m.msg.header.stamp
+        stamps.append(int(h.sec) * 1_000_000_000 + int(h.nanosec))
+        poses.append(pose_from_msg(pose.position, pose.orientation))
+    if len(stamps) < 2:
+        raise LogError(f"{log.path}: {topic} has fewer than two poses")
+    return np.array(stamps), poses
+
+
+def interpolate_pose(stamps: np.ndarray, poses: list[np.ndarray], t: int) -> np.ndarray:
+    """The pose at ``t`` (ns): linear in position, along the shorter arc in rotation."""
+    i = int(np.clip(np.searchsorted(stamps, t), 1, len(stamps) - 1))
+    a, b = poses[i - 1], poses[i]
+    w = float(np.clip((t - stamps[i - 1]) / max(stamps[i] - stamps[i - 1], 1), 0.0, 1.0))
+    qa, qb = np.array(quat_from_matrix(a[:3, :3])), np.array(quat_from_matrix(b[:3, :3]))
+    if qa @ qb < 0:
+        qb = -qb
+    q = (1 - w) * qa + w * qb
+    T = np.eye(4)
+    T[:3, :3] = rotation_from_quat(*q)
+    T[:3, 3] = (1 - w) * a[:3, 3] + w * b[:3, 3]
+    return T
