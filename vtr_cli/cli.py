@@ -346,7 +346,7 @@ def sim_record(scenario: Path, out: Path, pass_: str, trial: int, compressed: st
 
 @main.group()
 def ilc() -> None:
-    """The learned memory: convergence of its updates."""
+    """Iterative learning: check an update's convergence, tune a law's gains."""
 
 
 @ilc.command(name="check")
