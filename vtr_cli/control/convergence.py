@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vtr_cli.control.ilc import learning_ramp
 from vtr_cli.params import ControllerParams, IlcParams
 
 WINDOW = 400  # vertices per dense block; longer routes are checked in overlapping windows
@@ -158,13 +159,12 @@ def learning_gain(speed_mps: np.ndarray, heading_rad: np.ndarray, params: IlcPar
     """``Gamma`` (K x 2K) of eq. (2) acting on ``e = -z``, with the end-clipped lookahead
     window and the eq. (3) learning ramp of the first ``k_ic`` vertices."""
     k = speed_mps.size
+    ramp = learning_ramp(k, first_vertex, params)
     G = np.zeros((k, 2 * k))
     for i in range(k):
         lo, hi = min(i + 2, k - 1), min(i + params.lookahead, k - 1)
         window = np.arange(lo, hi + 1)
-        scale = 1.0 / (window.size * max(math.cos(heading_rad[i]), 0.2))
-        if params.ic_learning_ramp and params.k_ic > 0:
-            scale *= min(max((first_vertex + i) / params.k_ic, 0.0), 1.0)
+        scale = ramp[i] / (window.size * max(math.cos(heading_rad[i]), 0.2))
         G[i, 2 * window] = params.gamma_l * scale
         G[i, 2 * window + 1] = params.gamma_h * scale / speed_mps[window]
     return G
@@ -212,12 +212,12 @@ def check_update(distance_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np.
     for s in starts:
         e = min(s + WINDOW, n)
         B = band_to_dense(band, s, e)
+        ramp = learning_ramp(e - s, s, params)
         if params.law == "norm-optimal":
             q = np.tile([params.no_q_lateral, params.no_q_heading], e - s)
             BQB = B.T @ (q[:, None] * B)
             R = params.no_r * np.eye(e - s)
             K = np.linalg.inv(BQB + R + params.no_s * np.eye(e - s))
-            ramp = learning_ramp(e - s, s, params)
             M = np.eye(e - s) - ramp[:, None] * (K @ (BQB + R))
         else:
             G = learning_gain(v[s:e], h[s:e], params, s)
@@ -226,15 +226,8 @@ def check_update(distance_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np.
                 M = gaussian_filter_matrix(distance_m[s:e], params.q_cutoff_cpm) @ M
         # vertices that never learn (the start of the eq. 3 ramp) keep their feedforward: an
         # eigenvalue of exactly 1 that says nothing about convergence
-        active = learning_ramp(e - s, s, params) > 0
+        active = ramp > 0
         M = M[np.ix_(active, active)]
         rho = max(rho, float(np.max(np.abs(np.linalg.eigvals(M)))))
         sigma = max(sigma, float(np.linalg.norm(M, 2)))
     return ConvergenceCheck(rho, sigma, n, len(starts))
-
-
-def learning_ramp(n: int, first_vertex: int, params: IlcParams) -> np.ndarray:
-    """The eq. (3) learning weight 1 - w_i of vertices first_vertex .. first_vertex + n - 1."""
-    if not params.ic_learning_ramp or params.k_ic <= 0:
-        return np.ones(n)
-    return np.clip((first_vertex + np.arange(n)) / params.k_ic, 0.0, 1.0)

@@ -124,6 +124,14 @@ def initial_condition_weight(vertex: int, k_ic: int) -> float:
     return (k_ic - max(vertex, 0)) / k_ic
 
 
+def learning_ramp(n: int, first_vertex: int, params: IlcParams) -> np.ndarray:
+    """The learning weight ``1 - w_i`` of vertices first_vertex .. first_vertex + n - 1: the
+    complement of the eq. (3) weight with ``ic_learning_ramp``, else 1 everywhere."""
+    if not params.ic_learning_ramp or params.k_ic <= 0:
+        return np.ones(n)
+    return np.clip((first_vertex + np.arange(n)) / params.k_ic, 0.0, 1.0)
+
+
 def learn(
     omega_ff_radps: np.ndarray,
     lateral_error_m: np.ndarray,
@@ -143,9 +151,7 @@ def learn(
     """
     updated = p_update(omega_ff_radps, lateral_error_m, heading_error_rad, params)
     previous = np.asarray(omega_ff_radps, dtype=float)
-    if params.ic_learning_ramp and params.k_ic > 0:
-        w = np.clip((params.k_ic - np.arange(previous.size)) / params.k_ic, 0.0, 1.0)
-        updated = previous + (1.0 - w) * (updated - previous)
+    updated = previous + learning_ramp(previous.size, 0, params) * (updated - previous)
     if keep is not None:
         updated = np.where(keep, previous, updated)
     return updated

@@ -26,12 +26,17 @@ WINDOW = 240  # unknowns per norm-optimal window
 MARGIN = 60  # of each window, this many at either end are solved but not kept
 
 
+def _sigma_m(cutoff_cpm: float) -> float:
+    """The Gaussian's sigma (m) whose response exp(-2 pi^2 sigma^2 f^2) halves at the cut-off."""
+    return math.sqrt(math.log(2.0) / 2.0) / (math.pi * cutoff_cpm)
+
+
 def gaussian_filter_matrix(distance_m: np.ndarray, cutoff_cpm: float) -> np.ndarray:
     """The zero-phase Gaussian low-pass along arc length (rows normalised to sum 1).
 
     Its response is exp(-2 pi^2 sigma^2 f^2); sigma puts the half amplitude at ``cutoff_cpm``.
     """
-    sigma = math.sqrt(math.log(2.0) / 2.0) / (math.pi * cutoff_cpm)
+    sigma = _sigma_m(cutoff_cpm)
     d = np.asarray(distance_m, dtype=float)
     w = np.exp(-0.5 * ((d[:, None] - d[None, :]) / sigma) ** 2)
     return w / w.sum(axis=1, keepdims=True)
@@ -40,7 +45,7 @@ def gaussian_filter_matrix(distance_m: np.ndarray, cutoff_cpm: float) -> np.ndar
 def q_filter(values: np.ndarray, distance_m: np.ndarray, cutoff_cpm: float) -> np.ndarray:
     """``values`` smoothed by the zero-phase Gaussian along arc length, in windows (linear
     cost: the kernel is negligible beyond 4 sigma)."""
-    sigma = math.sqrt(math.log(2.0) / 2.0) / (math.pi * cutoff_cpm)
+    sigma = _sigma_m(cutoff_cpm)
     d = np.asarray(distance_m, dtype=float)
     v = np.asarray(values, dtype=float)
     lo = np.searchsorted(d, d - 4 * sigma)
@@ -77,11 +82,8 @@ def norm_optimal_change(omega: np.ndarray, e_l: np.ndarray, e_h: np.ndarray, spe
     while True:
         a = max(lo - margin, 0)
         b = min(a + window, n)
-        B = band_to_dense(band, a, b)
-        H = B.T @ (q[2 * a:2 * b, None] * B)
-        H[np.diag_indices_from(H)] += params.no_r + params.no_s
-        rhs = B.T @ (q[2 * a:2 * b] * e[2 * a:2 * b]) - params.no_r * omega[a:b]
-        sol = np.linalg.solve(H, rhs)
+        sol = _solve(band_to_dense(band, a, b), q[2 * a:2 * b], e[2 * a:2 * b], omega[a:b],
+                     params)
         top = n if b == n else lo + keep
         du[lo:top] = sol[lo - a:top - a]
         if top >= n:
@@ -92,8 +94,14 @@ def norm_optimal_change(omega: np.ndarray, e_l: np.ndarray, e_h: np.ndarray, spe
 def norm_optimal_dense(omega, e_l, e_h, speed, band, params) -> np.ndarray:
     """The same change from one dense solve of the whole route (for tests and small routes)."""
     e, q = _weights(e_l, e_h, speed, params)
-    B = band_to_dense(band)
-    H = B.T @ (q[:, None] * B) + (params.no_r + params.no_s) * np.eye(omega.size)
+    return _solve(band_to_dense(band), q, e, omega, params)
+
+
+def _solve(B: np.ndarray, q: np.ndarray, e: np.ndarray, omega: np.ndarray,
+           params: IlcParams) -> np.ndarray:
+    """``(B' Q B + R + S) du = B' Q e - R u`` for one block of the route."""
+    H = B.T @ (q[:, None] * B)
+    H[np.diag_indices_from(H)] += params.no_r + params.no_s
     return np.linalg.solve(H, B.T @ (q * e) - params.no_r * omega)
 
 
@@ -102,8 +110,7 @@ def apply_law(previous: np.ndarray, e_l: np.ndarray, e_h: np.ndarray, params: Il
               band: np.ndarray | None) -> np.ndarray:
     """The next trial's feedforward by ``params.law``; ``keep`` vertices (lost, frozen) keep
     theirs, and the result is bounded to +-``max_ff_dps``."""
-    from vtr_cli.control.convergence import learning_ramp
-    from vtr_cli.control.ilc import learn
+    from vtr_cli.control.ilc import learn, learning_ramp
 
     previous = np.asarray(previous, dtype=float)
     if params.law == "p":

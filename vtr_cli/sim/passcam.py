@@ -35,7 +35,6 @@ class PassCamera:
         self.offset = 0.0 if trial == 0 else 60.0 * j * exp.uniform(-1.0, 1.0)
         self.noise = run_rng(scenario, trial, STREAM_NOISE)
         self._last: tuple[int, tuple[np.ndarray, np.ndarray]] | None = None
-        self.renders = 0
 
     def __call__(self, t_s: float, st: RobotState) -> tuple[np.ndarray, np.ndarray]:
         """Left and right images (mono8) at time ``t_s`` of the pass, robot state ``st``; asked
@@ -47,5 +46,4 @@ class PassCamera:
             if self._glare is not None and self._glare.glare(st.x_m, st.y_m):
                 pair = tuple(np.maximum(p, GLARE_DN) for p in pair)
             self._last = (key, pair)
-            self.renders += 1
         return self._last[1]
