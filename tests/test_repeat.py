@@ -3,8 +3,10 @@ import logging
 import numpy as np
 import pytest
 
+from vtr_cli.control.feedforward import rescale_feedforward
 from vtr_cli.errors import LockError, TrialError
 from vtr_cli.repeat import RepeatConfig, repeat
+from vtr_cli.sim.scenario import load_scenario
 from vtr_cli.store.lock import map_lock
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.trials import list_trials, read_memory, read_steps
@@ -23,9 +25,17 @@ def test_trials_chain_through_the_memory(small_map, small_scenario):
     assert np.any(mem1.omega_ff_radps != 0.0)
     run(small_map, small_scenario, 2)
     steps2 = read_steps(vmap, 2)
-    # trial 2 applied trial 1's memory at each step's vertex
-    np.testing.assert_allclose(steps2["omega_ff_radps"],
-                               mem1.omega_ff_radps[steps2["vertex"].to_numpy()])
+    # trial 2 applied trial 1's memory at each step's vertex, at the speed driven there
+    v = steps2["vertex"].to_numpy()
+    speed = steps2["speed_mps"].to_numpy()
+    assert np.isfinite(mem1.speed_mps[v[speed > 0.2]]).all()
+    expected = rescale_feedforward(mem1.omega_ff_radps[v], mem1.speed_mps[v], speed,
+                                   vmap.vertices.curvature_per_m[v],
+                                   load_scenario(small_scenario).robot.understeer)
+    np.testing.assert_allclose(steps2["omega_ff_radps"], expected, atol=1e-12)
+    same = np.abs(speed - mem1.speed_mps[v]) < 1e-9  # at the learning speed: the memory itself
+    assert same.sum() > 50
+    np.testing.assert_allclose(steps2["omega_ff_radps"][same], mem1.omega_ff_radps[v][same])
     assert list_trials(vmap) == [1, 2]
 
 

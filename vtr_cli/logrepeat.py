@@ -107,12 +107,15 @@ def drive_log(
     odometry_topic: str = "/odom",
     cmd_topic: str = "/cmd_vel",
     progress: Progress | None = None,
+    ff_speed_mps: np.ndarray | None = None,
+    understeer_s2pm2: float = 0.0,
 ) -> LogRun:
     """Relocalize every stereo frame of a repeat log against ``vmap`` and compute the commands.
 
     The measured speed for the feedback law is the wheel odometry's (``odometry_topic``) when
-    the log has it, else the speed of the localized poses. The table keeps the log's
-    ``cmd_topic`` (what the robot was really told) beside the computed command.
+    the log has it, else the speed of the localized poses; the feedforward (learned at
+    ``ff_speed_mps``) is applied at that speed. The table keeps the log's ``cmd_topic`` (what
+    the robot was really told) beside the computed command.
     """
     if vmap.keyframes is None or not vmap.info.camera:
         raise LocalizationError(f"{vmap.path}: the map has no keyframes; teach it from a stereo "
@@ -127,7 +130,8 @@ def drive_log(
     T_base_cam = np.asarray(vmap.info.camera["T_base_camera"], dtype=float).reshape(4, 4)
     reloc = Relocalizer(vmap, cal, T_base_cam)
     verts = vmap.vertices
-    ctl = PathController(verts, controller, ilc, omega_ff_radps, MAX_YAW_RATE_RADPS)
+    ctl = PathController(verts, controller, ilc, omega_ff_radps, MAX_YAW_RATE_RADPS,
+                         ff_speed_mps, understeer_s2pm2)
     odo = _twists(log, odometry_topic) if odometry_topic else None
     odo_poses = (read_poses(log, odometry_topic)
                  if odo is not None and log.topic_type(odometry_topic) == "nav_msgs/msg/Odometry"

@@ -37,6 +37,9 @@ class IlcParams:
     no_q_heading: float = 1.0
     no_r: float = 1e-2
     no_s: float = 1e-3
+    # apply each vertex's feedforward at the speed driven, not only at the speed it was learned
+    # at (holding the curvature the robot achieves; vtr_cli/control/feedforward.py)
+    speed_schedule: bool = True
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from vtr_cli.control.convergence import PlantModel, check_update, lifted_band, linearization
+from vtr_cli.control.feedforward import rescale_feedforward, schedulable
 from vtr_cli.control.ilc import growing_vertices, passed_while_lost, vertex_errors
 from vtr_cli.control.laws import apply_law
 from vtr_cli.errors import VtrError
@@ -171,12 +172,13 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
         remove_stale_temps(vmap.trials_dir)
         discard = trials_to_discard(list_trials(vmap), cfg.trial, cfg.force, Path(cfg.map_dir))
         previous = read_memory(vmap, cfg.trial - 1)
-        applied_ff = previous.omega_ff_radps if cfg.ilc else np.zeros(len(vmap.vertices))
+        n = len(vmap.vertices)
+        applied = Memory.empty(vmap) if not cfg.ilc else previous
         if scenario is not None:
-            run = _run_sim(cfg, scenario, vmap, applied_ff)
+            run = _run_sim(cfg, scenario, vmap, applied)
         else:
-            run = _run_log(cfg, vmap, applied_ff)
-        steps, n = run.steps, len(vmap.vertices)
+            run = _run_log(cfg, vmap, applied)
+        steps = run.steps
         e_l = vertex_errors(steps["vertex"], steps["ilc_lateral_error_m"], n)
         e_h = vertex_errors(steps["vertex"], steps["ilc_heading_error_rad"], n)
         lost = passed_while_lost(steps["vertex"], steps["ilc_lateral_error_m"], n)
@@ -189,8 +191,8 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
         frozen = (growing_vertices(history, run.ilc.freeze_growth_m) if steady
                   else np.zeros(n, dtype=bool)) & ~lost
         distance = vmap.vertices.distance_m
-        ds, speed_v, heading_v = linearization(
-            distance, vertex_errors(steps["vertex"], steps["speed_mps"], n), e_h)
+        speed_now = vertex_errors(steps["vertex"], steps["speed_mps"], n)
+        ds, speed_v, heading_v = linearization(distance, speed_now, e_h)
         band = lifted_band(ds, speed_v, heading_v, run.controller, run.plant)
         check = check_update(distance, speed_v, heading_v, run.controller, run.ilc, run.plant,
                              band)
@@ -200,11 +202,19 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
                         "trial-to-trial map)%s", check.spectral_radius,
                         "; refused (--safe): the memory stays as it was" if cfg.safe else
                         "; lower gamma_l / gamma_h or gamma_u, or run with --safe")
-        learned = (apply_law(previous.omega_ff_radps, e_l, e_h, run.ilc, lost | frozen,
-                             distance, speed_v, band)
-                   if cfg.ilc and not refused else previous.omega_ff_radps)
-        memory = Memory(vmap.info.map_id, cfg.trial, learned, e_l, e_h, run.ilc.law,
-                        dataclasses.asdict(run.ilc))
+        if cfg.ilc and not refused:
+            # the update starts from the feedforward as this trial applied it (at its speed)
+            base, learned_at = previous.omega_ff_radps, previous.speed_mps
+            if run.ilc.speed_schedule:
+                base = rescale_feedforward(base, learned_at, speed_now,
+                                           _curvature(vmap, run.controller),
+                                           run.plant.understeer)
+                learned_at = np.where(schedulable(speed_now), speed_now, learned_at)
+            learned = apply_law(base, e_l, e_h, run.ilc, lost | frozen, distance, speed_v, band)
+        else:
+            learned, learned_at = previous.omega_ff_radps, previous.speed_mps
+        memory = Memory(vmap.info.map_id, cfg.trial, learned, e_l, e_h, learned_at,
+                        run.ilc.law, dataclasses.asdict(run.ilc))
         summary = {
             "ilc": cfg.ilc,
             "law": run.ilc.law,
@@ -240,7 +250,18 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
     )
 
 
-def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied_ff: np.ndarray) -> _Run:
+def _curvature(vmap: VtrMap, controller: ControllerParams) -> np.ndarray:
+    """The route curvature (1/m) the controller feeds forward (0 when it does not)."""
+    return (vmap.vertices.curvature_per_m if controller.curvature_ff
+            else np.zeros(len(vmap.vertices)))
+
+
+def _ff_schedule(ilc: IlcParams, memory: Memory) -> np.ndarray | None:
+    """The learning speeds the controller schedules the feedforward from (None: it does not)."""
+    return memory.speed_mps if ilc.speed_schedule else None
+
+
+def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied: Memory) -> _Run:
     """The closed loop in the simulator (truth + noise, or vision), optionally recorded."""
     if vmap.info.source.get("scenario_sha256") not in (None, scenario.sha256):
         log.warning("%s differs from the scenario the map was taught with (%s)",
@@ -271,8 +292,9 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied_ff: np
             writer.metadata("vtr_sim", sim_metadata(scenario, "repeat", cfg.trial))
             extra["observer"] = Recorder(scenario, writer, cfg.trial, cfg.record_compressed,
                                          scenario.camera.rate_hz, camera)
-        run = drive_repeat(scenario, vmap.vertices, cfg.trial, speed, applied_ff, controller,
-                           ilc, **extra)
+        run = drive_repeat(scenario, vmap.vertices, cfg.trial, speed, applied.omega_ff_radps,
+                           controller, ilc, ff_speed_mps=_ff_schedule(ilc, applied),
+                           understeer_s2pm2=scenario.robot.understeer, **extra)
     summary = {
         "speed_mps": speed,
         "interventions": run.interventions,
@@ -287,12 +309,11 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied_ff: np
         **({"record": str(cfg.record)} if cfg.record else {}),
     }
     r = scenario.robot
-    plant = PlantModel(r.control_rate_hz, r.delay_s, r.lag_s,
-                       r.yaw_gain / (1.0 + r.understeer * speed ** 2))
+    plant = PlantModel(r.control_rate_hz, r.delay_s, r.lag_s, r.yaw_gain, r.understeer)
     return _Run(run.steps, summary, controller, ilc, plant)
 
 
-def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied_ff: np.ndarray) -> _Run:
+def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
     """Relocalize every frame of a recorded repeat log and compute the commands."""
     from vtr_cli.logrepeat import drive_log
 
@@ -301,8 +322,10 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied_ff: np.ndarray) -> _Run:
     if cfg.curvature_ff is not None:
         controller = dataclasses.replace(controller, curvature_ff=cfg.curvature_ff)
     ilc = _ilc_for(cfg, ilc)
-    run = drive_log(vmap, cfg.log, cfg.stereo, applied_ff, controller, ilc,
-                    odometry_topic=cfg.odometry_topic, progress=cfg.progress)
+    run = drive_log(vmap, cfg.log, cfg.stereo, applied.omega_ff_radps, controller, ilc,
+                    odometry_topic=cfg.odometry_topic, progress=cfg.progress,
+                    ff_speed_mps=_ff_schedule(ilc, applied),
+                    understeer_s2pm2=plant.get("understeer", 0.0))
     if run.skipped_messages:
         log.warning("%s: skipped %d corrupt messages or image pairs (--strict stops at the "
                     "first)", cfg.log, run.skipped_messages)

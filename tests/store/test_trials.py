@@ -4,6 +4,7 @@ import pytest
 
 from vtr_cli.errors import IlcMemoryError, MapFormatError, TrialError
 from vtr_cli.store.mapstore import load_map
+from vtr_cli.store.table import dump_table
 from vtr_cli.store.trials import (
     Memory,
     list_trials,
@@ -45,13 +46,14 @@ def test_trial_round_trip_and_memory_identity(small_map):
     n = len(vmap.vertices)
     rng = np.random.default_rng(0)
     mem = Memory(vmap.info.map_id, 1, rng.normal(size=n), rng.normal(size=n),
-                 np.full(n, np.nan), "p", {"gamma_u": 1.0})
+                 np.full(n, np.nan), np.full(n, 0.35), "p", {"gamma_u": 1.0})
     write_trial(vmap, 1, {"speed_mps": 0.35}, steps_frame(), mem)
     assert list_trials(vmap) == [1]
     got = read_memory(vmap, 1)
     np.testing.assert_array_equal(got.omega_ff_radps, mem.omega_ff_radps)
     np.testing.assert_array_equal(got.lateral_error_m, mem.lateral_error_m)
     assert np.isnan(got.heading_error_rad).all()
+    np.testing.assert_array_equal(got.speed_mps, mem.speed_mps)
     assert read_summary(vmap, 1)["speed_mps"] == 0.35
     pd.testing.assert_frame_equal(read_steps(vmap, 1), steps_frame())
     assert read_memory(vmap, 0).omega_ff_radps.tolist() == [0.0] * n
@@ -61,6 +63,24 @@ def test_trial_round_trip_and_memory_identity(small_map):
     f.write_text(f.read_text().replace(vmap.info.map_id, "another-map"))
     with pytest.raises(IlcMemoryError, match="ILC memory of another map"):
         read_memory(vmap, 1)
+
+
+def test_version_1_memory_reads_with_unknown_learning_speeds(small_map):
+    """Memories written before the speed schedule (v1, no speed_mps) still read: their
+    feedforward applies as is."""
+    vmap = load_map(small_map)
+    n = len(vmap.vertices)
+    mem = Memory(vmap.info.map_id, 1, np.full(n, 0.1), np.zeros(n), np.zeros(n),
+                 np.full(n, 0.35))
+    write_trial(vmap, 1, {"speed_mps": 0.35}, steps_frame(), mem)
+    f = trial_dir(vmap, 1) / "memory.csv"
+    meta = {"map_id": vmap.info.map_id, "trial": 1, "law": "p", "params": {}, "rows": n}
+    frame = pd.DataFrame({"vertex_id": range(n), "omega_ff_radps": 0.1, "lateral_error_m": 0.0,
+                          "heading_error_rad": 0.0})
+    f.write_text(dump_table("vtr-ilc-memory", 1, meta, frame))
+    got = read_memory(vmap, 1)
+    assert np.isnan(got.speed_mps).all()
+    np.testing.assert_array_equal(got.omega_ff_radps, np.full(n, 0.1))
 
 
 def test_half_written_trial_folders_are_not_trials(small_map):

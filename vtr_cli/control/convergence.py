@@ -69,12 +69,18 @@ class ConvergenceCheck:
 @dataclass(frozen=True)
 class PlantModel:
     """What the check assumes of the robot's yaw-rate response to a command: a pure delay, a
-    first-order lag and a gain (the paper's model is 0, 0, 1), at the control rate."""
+    first-order lag and a gain ``yaw_gain / (1 + understeer v^2)`` at speed v (the paper's
+    model is 0, 0, 1, 0), at the control rate."""
 
     control_rate_hz: float = 10.0
     delay_s: float = 0.0
     lag_s: float = 0.0
     yaw_gain: float = 1.0
+    understeer: float = 0.0  # s^2/m^2
+
+    def gain(self, speed_mps):
+        """The turning efficiency at ``speed_mps`` (float or array)."""
+        return self.yaw_gain / (1.0 + self.understeer * speed_mps ** 2)
 
 
 BAND_VERTICES = 40  # impulse responses are followed this many vertices (they die out well before)
@@ -89,10 +95,10 @@ def lifted_band(spacing_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np.nd
     (they have died out long before), so the cost is linear in K.
 
     The closed loop is simulated in control steps, linearized about the trial (its speed and
-    heading at each vertex): ``eL' = v eH``, ``eH' = r``, the yaw rate ``r`` following
-    ``yaw_gain`` times the delayed command through the lag, the command being eq. (1)'s
-    feedback plus the feedforward. All K responses step in lockstep through time from their own
-    vertex's start, each with the speed and heading of the vertex it has reached.
+    heading at each vertex): ``eL' = v eH``, ``eH' = r``, the yaw rate ``r`` following the
+    plant's gain at that speed times the delayed command through the lag, the command being
+    eq. (1)'s feedback plus the feedforward. All K responses step in lockstep through time from
+    their own vertex's start, each with the speed and heading of the vertex it has reached.
     """
     plant = plant or PlantModel()
     k = spacing_m.size
@@ -105,6 +111,7 @@ def lifted_band(spacing_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np.nd
     a = math.exp(-dt / plant.lag_s) if plant.lag_s > 0 else 0.0
     g1, g2 = controller.gamma1, controller.gamma2
     cos_h = np.cos(heading_rad)
+    gain = plant.gain(speed_mps)
     e_l, e_h, r = np.zeros(k), np.zeros(k), np.zeros(k)
     queue = [np.zeros(k) for _ in range(nd)]
     hist_l = np.zeros((horizon, k))
@@ -115,7 +122,7 @@ def lifted_band(spacing_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np.nd
     for t in range(horizon):
         v = speed_mps[vi]
         queue.append((-g1 * e_l - g2 * v * e_h) / (v * cos_h[vi]) + (vi == own))
-        r = a * r + (1.0 - a) * plant.yaw_gain * queue.pop(0)
+        r = a * r + (1.0 - a) * gain[vi] * queue.pop(0)
         e_l = e_l + dt * v * e_h
         e_h = e_h + dt * r
         hist_l[t], hist_h[t] = e_l, v * e_h

@@ -2,7 +2,9 @@
 
 ``omega_cmd = omega_fb + omega_ff[vertex] + curvature[vertex] * v``, saturated, where the errors
 fed to omega_fb are taken relative to the desired state of eq. (3) (the start error fades out
-over the first ``k_ic`` vertices). The same class serves the simulator and recorded logs.
+over the first ``k_ic`` vertices). A feedforward given with the speeds it was learned at is
+applied at the speed driven now (``control.feedforward``). The same class serves the simulator
+and recorded logs.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vtr_cli.control.feedback import feedback_yaw_rate
+from vtr_cli.control.feedforward import achieved_curvature, feedforward_at, schedulable
 from vtr_cli.control.ilc import initial_condition_weight
 from vtr_cli.geometry import NearestVertexTracker, planar_errors
 from vtr_cli.params import ControllerParams, IlcParams
@@ -44,13 +47,26 @@ class PathController:
         ilc: IlcParams,
         omega_ff_radps: np.ndarray,
         max_yaw_rate_radps: float,
+        ff_speed_mps: np.ndarray | None = None,
+        understeer_s2pm2: float = 0.0,
     ):
+        """``ff_speed_mps``: the speed each vertex's feedforward was learned at (NaN or None:
+        apply it as is, whatever the speed)."""
         self._x = vertices.x_m.tolist()
         self._y = vertices.y_m.tolist()
         self._yaw = vertices.yaw_rad.tolist()
         self._curv = (vertices.curvature_per_m if controller.curvature_ff
                       else np.zeros(len(vertices))).tolist()
-        self._ff = np.asarray(omega_ff_radps, dtype=float).tolist()
+        ff = np.asarray(omega_ff_radps, dtype=float)
+        self._ff = ff.tolist()
+        known = (schedulable(ff_speed_mps) if ff_speed_mps is not None
+                 else np.zeros(ff.size, dtype=bool))
+        v = np.where(known, ff_speed_mps if ff_speed_mps is not None else 1.0, 1.0)
+        # per vertex the speed-free form of its feedforward, None where it applies as is
+        ach = achieved_curvature(ff, v, np.asarray(self._curv), understeer_s2pm2)
+        self._achieved = [a if k else None for a, k in zip(ach.tolist(), known.tolist(),
+                                                            strict=True)]
+        self._understeer = understeer_s2pm2
         self._gains = (controller.gamma1, controller.gamma2)
         self._k_ic = ilc.k_ic
         self._max_w = max_yaw_rate_radps
@@ -84,7 +100,9 @@ class PathController:
         e_l = lat_m - w * self._start[0]
         e_h = head_rad - w * self._start[1]
         fb = feedback_yaw_rate(e_l, e_h, speed_mps, *self._gains)
-        ff = self._ff[vertex]
+        ach = self._achieved[vertex]
+        ff = (self._ff[vertex] if ach is None else
+              feedforward_at(ach, speed_mps, self._curv[vertex], self._understeer))
         curv = self._curv[vertex] * speed_mps
         cmd = max(-self._max_w, min(self._max_w, fb + ff + curv))
         return StepCommand(vertex, lon_m, lat_m, head_rad, e_l, e_h, fb, ff, curv, cmd)

@@ -155,8 +155,11 @@ def drive_repeat(
     observer: Observer | None = None,
     localizer: Callable | None = None,
     true_vertices: Vertices | None = None,
+    ff_speed_mps: np.ndarray | None = None,
+    understeer_s2pm2: float = 0.0,
 ) -> RepeatRun:
-    """Run trial ``trial`` closed loop at ``speed_mps`` with the given feedforward.
+    """Run trial ``trial`` closed loop at ``speed_mps`` with the given feedforward (learned at
+    ``ff_speed_mps``, applied at the speed driven through the plant model's ``understeer``).
 
     Localization is the truth plus Gaussian noise (scenario ``[localization]``), or, with a
     ``localizer`` (``vtr_cli.sim.vision.VisionLocalizer``), vision: each step relocalizes
@@ -178,7 +181,8 @@ def drive_repeat(
     robot = Robot(scenario.robot, terrain, RobotState(
         vx - offset * math.sin(vyaw), vy + offset * math.cos(vyaw), vyaw))
     max_yaw = math.radians(scenario.robot.max_yaw_rate_dps)
-    ctl = PathController(vertices, controller, ilc, omega_ff_radps, max_yaw)
+    ctl = PathController(vertices, controller, ilc, omega_ff_radps, max_yaw, ff_speed_mps,
+                         understeer_s2pm2)
     noise = run_rng(scenario, trial, STREAM_LOCALIZATION)
     sig_l = scenario.lateral_noise_m
     sig_h = math.radians(scenario.heading_noise_deg)

@@ -302,6 +302,7 @@ def _tuning(top: _Reader) -> tuple[ControllerParams, IlcParams]:
         no_q_heading=i.number("no_q_heading", IlcParams.no_q_heading, minimum=0.0),
         no_r=i.number("no_r", IlcParams.no_r, minimum=0.0),
         no_s=i.number("no_s", IlcParams.no_s, minimum=0.0),
+        speed_schedule=i.boolean("speed_schedule", IlcParams.speed_schedule),
     )
     if ilc.law not in ("p", "q-filtered", "norm-optimal"):
         raise i.fail("law", f"is unknown: {ilc.law!r}; use p, q-filtered or norm-optimal")
@@ -311,8 +312,9 @@ def _tuning(top: _Reader) -> tuple[ControllerParams, IlcParams]:
 
 
 def load_tuning(path: Path) -> tuple[ControllerParams, IlcParams, dict[str, float]]:
-    """[controller], [ilc] and [plant] (``delay_s``, ``lag_s``, ``yaw_gain``: the robot as the
-    convergence check models it) of a TOML file; a scenario file will do."""
+    """[controller], [ilc] and [plant] (``delay_s``, ``lag_s``, ``yaw_gain``, ``understeer``:
+    the robot as the convergence check and the speed schedule of the feedforward model it) of
+    a TOML file; a scenario file will do."""
     text = read_text(path, ScenarioError, "no such parameter file; check the path")
     try:
         doc = tomllib.loads(text)
@@ -322,7 +324,8 @@ def load_tuning(path: Path) -> tuple[ControllerParams, IlcParams, dict[str, floa
     pl = top.sub("plant", required=False)
     plant = {"delay_s": pl.number("delay_s", 0.0, minimum=0.0, maximum=5.0),
              "lag_s": pl.number("lag_s", 0.0, minimum=0.0, maximum=10.0),
-             "yaw_gain": pl.number("yaw_gain", 1.0, positive=True, maximum=5.0)}
+             "yaw_gain": pl.number("yaw_gain", 1.0, positive=True, maximum=5.0),
+             "understeer": pl.number("understeer", 0.0, minimum=0.0, maximum=100.0)}
     return (*_tuning(top), plant)
 
 

@@ -27,7 +27,7 @@ SUMMARY_VERSION = 1
 STEPS_FORMAT = "vtr-steps"
 STEPS_VERSION = 1
 MEMORY_FORMAT = "vtr-ilc-memory"
-MEMORY_VERSION = 1
+MEMORY_VERSION = 2  # 2 added speed_mps; version 1 memories read with it unknown (NaN)
 SUMMARY_FILE = "summary.json"
 STEPS_FILE = "steps.csv"
 MEMORY_FILE = "memory.csv"
@@ -46,7 +46,8 @@ class Memory:
 
     ``trial`` is the trial it was learned from (0: the empty memory of a new map);
     ``lateral_error_m`` / ``heading_error_rad`` are that trial's per-vertex errors (NaN where
-    not measured) that the update used.
+    not measured) that the update used; ``speed_mps`` the speed each vertex's feedforward was
+    learned at (NaN: unknown, applied as is at any speed; ``control.feedforward``).
     """
 
     map_id: str
@@ -54,13 +55,15 @@ class Memory:
     omega_ff_radps: np.ndarray
     lateral_error_m: np.ndarray
     heading_error_rad: np.ndarray
+    speed_mps: np.ndarray
     law: str = "p"
     params: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
     def empty(cls, vmap: VtrMap) -> Memory:
         n = len(vmap.vertices)
-        return cls(vmap.info.map_id, 0, np.zeros(n), np.full(n, np.nan), np.full(n, np.nan))
+        nan = np.full(n, np.nan)
+        return cls(vmap.info.map_id, 0, np.zeros(n), nan, nan.copy(), nan.copy())
 
 
 def trial_dir(vmap: VtrMap, trial: int) -> Path:
@@ -145,6 +148,7 @@ def write_trial(
         "omega_ff_radps": memory.omega_ff_radps,
         "lateral_error_m": memory.lateral_error_m,
         "heading_error_rad": memory.heading_error_rad,
+        "speed_mps": memory.speed_mps,
     })
     try:
         with staged_dir(final) as tmp:
@@ -196,9 +200,11 @@ def read_memory(vmap: VtrMap, trial: int) -> Memory:
         omega = frame["omega_ff_radps"].to_numpy(dtype=float)
         e_l = frame["lateral_error_m"].to_numpy(dtype=float)
         e_h = frame["heading_error_rad"].to_numpy(dtype=float)
+        speed = (frame["speed_mps"].to_numpy(dtype=float) if "speed_mps" in frame.columns
+                 else np.full(n, np.nan))
     except (ValueError, TypeError):
         raise IlcMemoryError(f"{f}: damaged (non-numeric values); re-run trial {trial}") from None
     if not np.all(np.isfinite(omega)):
         raise IlcMemoryError(f"{f}: damaged (feedforward not finite); re-run trial {trial}")
-    return Memory(vmap.info.map_id, trial, omega, e_l, e_h, str(meta.get("law", "p")),
+    return Memory(vmap.info.map_id, trial, omega, e_l, e_h, speed, str(meta.get("law", "p")),
                   dict(meta.get("params", {})))
