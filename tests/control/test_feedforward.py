@@ -5,13 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from vtr_cli.control.feedforward import rescale_feedforward
 from tests.conftest import EXP2
+from vtr_cli.control.feedforward import rescale_feedforward
 from vtr_cli.sim.robot import Robot
 from vtr_cli.sim.route import build_route
 from vtr_cli.sim.scenario import load_scenario
 from vtr_cli.sim.terrain import Terrain
-
 
 
 def steady_curvature(robot_params, speed_mps: float, omega_cmd_radps: float) -> float:
