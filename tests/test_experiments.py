@@ -80,3 +80,26 @@ def test_speed_auto_reaches_one_metre_per_second(tmp_path):
     assert speeds[0] == 0.35 and max(speeds) == 1.0 and speeds.index(1.0) <= 9
     assert all(b >= a for a, b in zip(speeds[:-1], speeds[1:], strict=True))
     assert all(r.interventions == 0 for r in runs)
+
+
+@pytest.mark.parametrize("seed", [None, 21, 37])
+def test_norm_optimal_learns_to_go_fast_on_experiment_2(tmp_path, seed):
+    """Speed raised every trial 0.35 -> 1.0 m/s. A law that corrects fully for the last trial
+    needs the memory applied at the new speed (the speed schedule): with it, norm-optimal is
+    >= 5x below the run without ILC at the same speed by trial 6 (0.71 m/s) and at 1.0 m/s,
+    and beats the paper's law there; without it, it trails every speed step (0.17 m at 1.0 m/s
+    on the sample seed, measured)."""
+    scen = scenario(tmp_path, EXP2, seed)
+    runs = trials(scen, tmp_path / "no", 10, law="norm-optimal")
+    paper = trials(scen, tmp_path / "p", 10)
+    ic = [r.max_lateral_error_after_ic_m for r in runs]
+    assert all(r.interventions == 0 for r in runs + paper)
+    for t in (6, 10):
+        alone = trials(scen, tmp_path / f"no-ilc-{t}", 1, ilc=False,
+                       speed_mps=runs[t - 1].speed_mps)[0]
+        assert alone.max_lateral_error_after_ic_m / ic[t - 1] >= 5.0  # 11x and 7.6x (sample)
+    assert ic[-1] < 0.08 and ic[-1] < paper[-1].max_lateral_error_after_ic_m
+    scen_off = tmp_path / "unscheduled.toml"
+    scen_off.write_text(scen.read_text() + "\n[ilc]\nspeed_schedule = false\n")
+    unscheduled = trials(scen_off, tmp_path / "no-off", 10, law="norm-optimal")
+    assert ic[-1] < 0.6 * unscheduled[-1].max_lateral_error_after_ic_m
