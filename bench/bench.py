@@ -114,7 +114,8 @@ def bench_laws() -> None:
         check_s = time.perf_counter() - t0
         print(f"  {n:6d} vertices: band {band_s:6.3f} s; update p {times['p'] * 1e3:7.1f} ms, "
               f"q-filtered {times['q-filtered'] * 1e3:7.1f} ms, norm-optimal "
-              f"{times['norm-optimal']:6.3f} s; check {check_s:5.2f} s")
+              f"{times['norm-optimal']:6.3f} s (with the band "
+              f"{band_s + times['norm-optimal']:6.3f} s); check {check_s:5.2f} s")
 
 
 def bench_nearest() -> None:

@@ -105,8 +105,7 @@ def lifted_band(spacing_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np.nd
     dt = 1.0 / plant.control_rate_hz
     steps = np.maximum(np.rint(spacing_m / (speed_mps * dt)), 1).astype(int)
     ends = np.cumsum(steps)  # global control step at which each vertex ends
-    starts = ends - steps
-    horizon = int(np.max(ends[np.minimum(np.arange(k) + length, k) - 1] - starts))
+    horizon = int(np.max(ends[np.minimum(np.arange(k) + length, k) - 1] - (ends - steps)))
     nd = int(round(plant.delay_s / dt))
     a = math.exp(-dt / plant.lag_s) if plant.lag_s > 0 else 0.0
     g1, g2 = controller.gamma1, controller.gamma2
@@ -114,37 +113,37 @@ def lifted_band(spacing_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np.nd
     gain = plant.gain(speed_mps)
     e_l, e_h, r = np.zeros(k), np.zeros(k), np.zeros(k)
     queue = [np.zeros(k) for _ in range(nd)]
-    hist_l = np.zeros((horizon, k))
-    hist_h = np.zeros((horizon, k))
     own = np.arange(k)
     vi = own.copy()  # the vertex each response has reached
     into = np.zeros(k, dtype=int)  # control steps spent at it so far
-    for t in range(horizon):
+    live = np.ones(k, dtype=bool)  # not yet past vertex c + length - 1 or the route's end
+    # per response, the sums of z at vertices c .. c + length - 1, and a last slot that takes
+    # what a response adds once it is no longer live (each response is at one vertex per step,
+    # so plain fancy-index accumulation is exact)
+    width = length + 1
+    sum_l, sum_h = np.zeros(k * width), np.zeros(k * width)
+    base = own * width
+    for _ in range(horizon):
         v = speed_mps[vi]
         queue.append((-g1 * e_l - g2 * v * e_h) / (v * cos_h[vi]) + (vi == own))
         r = a * r + (1.0 - a) * gain[vi] * queue.pop(0)
         e_l = e_l + dt * v * e_h
         e_h = e_h + dt * r
-        hist_l[t], hist_h[t] = e_l, v * e_h
+        slot = base + np.where(live, vi - own, length)
+        sum_l[slot] += e_l
+        sum_h[slot] += v * e_h
         into += 1
         done = into >= steps[vi]
         into[done] = 0
+        live &= ~(done & ((vi == k - 1) | (vi - own == length - 1)))
         vi = np.minimum(vi + done, k - 1)
-    # response c spends the steps starts[c + j] - starts[c] .. ends[c + j] - starts[c] at
-    # vertex c + j: its mean there from cumulative sums along time
-    c_l = np.vstack([np.zeros(k), np.cumsum(hist_l, axis=0)])
-    c_h = np.vstack([np.zeros(k), np.cumsum(hist_h, axis=0)])
+    # the mean over the control steps at vertex c + j (0 past the route's end)
     idx = own[:, None] + np.arange(length)[None, :]
-    inside = idx < k
-    idx = np.minimum(idx, k - 1)
-    t_lo = np.minimum(starts[idx] - starts[:, None], horizon)
-    t_hi = np.minimum(ends[idx] - starts[:, None], horizon)
-    col = np.broadcast_to(own[:, None], idx.shape)
-    n = np.maximum(t_hi - t_lo, 1)
-    band = np.zeros((k, length, 2))
-    band[:, :, 0] = (c_l[t_hi, col] - c_l[t_lo, col]) / n
-    band[:, :, 1] = (c_h[t_hi, col] - c_h[t_lo, col]) / n
-    band[~inside] = 0.0
+    n = steps[np.minimum(idx, k - 1)]
+    sums = np.stack([sum_l.reshape(k, width)[:, :length], sum_h.reshape(k, width)[:, :length]],
+                    axis=2)
+    band = sums / n[:, :, None]
+    band[idx >= k] = 0.0
     return band
 
 
@@ -153,11 +152,15 @@ def band_to_dense(band: np.ndarray, lo: int = 0, hi: int | None = None) -> np.nd
     k, length, _ = band.shape
     hi = k if hi is None else hi
     n = hi - lo
+    c = np.arange(n)[:, None]
+    j = np.arange(length)[None, :]
+    ok = c + j < n
+    rows = 2 * (c + j)[ok]
+    cols = np.broadcast_to(c, ok.shape)[ok]
+    part = band[lo:hi][ok]
     B = np.zeros((2 * n, n))
-    for c in range(n):
-        j = np.arange(min(length, n - c))
-        B[2 * (c + j), c] = band[lo + c, j, 0]
-        B[2 * (c + j) + 1, c] = band[lo + c, j, 1]
+    B[rows, cols] = part[:, 0]
+    B[rows + 1, cols] = part[:, 1]
     return B
 
 
