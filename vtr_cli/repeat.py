@@ -19,6 +19,7 @@ from vtr_cli.control.convergence import PlantModel, check_update, lifted_band, l
 from vtr_cli.control.feedforward import rescale_feedforward, schedulable
 from vtr_cli.control.ilc import growing_vertices, passed_while_lost, vertex_errors
 from vtr_cli.control.laws import apply_law
+from vtr_cli.control.tracker import fed_curvature
 from vtr_cli.errors import VtrError
 from vtr_cli.logs.stereo import StereoOptions
 from vtr_cli.logs.writer import LogWriter
@@ -207,7 +208,7 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
             base, learned_at = previous.omega_ff_radps, previous.speed_mps
             if run.ilc.speed_schedule:
                 base = rescale_feedforward(base, learned_at, speed_now,
-                                           _curvature(vmap, run.controller),
+                                           fed_curvature(vmap.vertices, run.controller),
                                            run.plant.understeer)
                 learned_at = np.where(schedulable(speed_now), speed_now, learned_at)
             learned = apply_law(base, e_l, e_h, run.ilc, lost | frozen, distance, speed_v, band)
@@ -248,12 +249,6 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
         trial=cfg.trial, trial_dir=str(folder), wall_time_s=time.perf_counter() - t0,
         discarded_trials=discard, **{k: v for k, v in summary.items() if k in fields},
     )
-
-
-def _curvature(vmap: VtrMap, controller: ControllerParams) -> np.ndarray:
-    """The route curvature (1/m) the controller feeds forward (0 when it does not)."""
-    return (vmap.vertices.curvature_per_m if controller.curvature_ff
-            else np.zeros(len(vmap.vertices)))
 
 
 def _ff_schedule(ilc: IlcParams, memory: Memory) -> np.ndarray | None:

@@ -37,6 +37,12 @@ class StepCommand:
     omega_cmd_radps: float
 
 
+def fed_curvature(vertices: Vertices, controller: ControllerParams) -> np.ndarray:
+    """The route curvature (1/m) per vertex that the controller feeds forward (0 when not)."""
+    return (vertices.curvature_per_m if controller.curvature_ff
+            else np.zeros(len(vertices)))
+
+
 class PathController:
     """Tracks a taught path with feedback linearization plus a per-vertex feedforward."""
 
@@ -55,15 +61,15 @@ class PathController:
         self._x = vertices.x_m.tolist()
         self._y = vertices.y_m.tolist()
         self._yaw = vertices.yaw_rad.tolist()
-        self._curv = (vertices.curvature_per_m if controller.curvature_ff
-                      else np.zeros(len(vertices))).tolist()
+        curv = fed_curvature(vertices, controller)
+        self._curv = curv.tolist()
         ff = np.asarray(omega_ff_radps, dtype=float)
         self._ff = ff.tolist()
-        known = (schedulable(ff_speed_mps) if ff_speed_mps is not None
-                 else np.zeros(ff.size, dtype=bool))
-        v = np.where(known, ff_speed_mps if ff_speed_mps is not None else 1.0, 1.0)
+        speeds = (np.full(ff.size, np.nan) if ff_speed_mps is None
+                  else np.asarray(ff_speed_mps, dtype=float))
+        known = schedulable(speeds)
         # per vertex the speed-free form of its feedforward, None where it applies as is
-        ach = achieved_curvature(ff, v, np.asarray(self._curv), understeer_s2pm2)
+        ach = achieved_curvature(ff, np.where(known, speeds, 1.0), curv, understeer_s2pm2)
         self._achieved = [a if k else None for a, k in zip(ach.tolist(), known.tolist(),
                                                             strict=True)]
         self._understeer = understeer_s2pm2
