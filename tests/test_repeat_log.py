@@ -73,6 +73,29 @@ def test_replayed_trial_reproduces_the_simulators_errors(recorded_trial, sim_tea
     assert np.abs(ff_sim - ff_log).max() < 0.2 * np.abs(ff_sim).max()
 
 
+def test_scenario_as_params_gives_the_simulators_convergence_check(recorded_trial, sim_teach,
+                                                                  tmp_path):
+    """A scenario file as --params: its [robot] is the plant the check models; the check of the
+    replayed trial then reads what the simulator's did. Without it the plant is the paper's
+    (no delay or lag) at the log's command rate (/cmd_vel), not the frame rate."""
+    from vtr_cli.store.trials import read_summary
+
+    d, sim_map = recorded_trial
+    sim = read_summary(load_map(sim_map), 1)
+    m = _copy_map(sim_teach / "map", tmp_path / "map")
+    p = vtr("repeat", d / "trial1.mcap", "--map", m, "--trial", 1, "--params",
+            sim_teach / "s.toml")
+    assert p.returncode == 0, p.stderr
+    got = read_summary(load_map(m), 1)
+    assert got["plant_model"] == pytest.approx(sim["plant_model"], rel=0.01)
+    assert got["convergence_spectral_radius"] == pytest.approx(
+        sim["convergence_spectral_radius"], abs=0.02)
+    p = vtr("repeat", d / "trial1.mcap", "--map", m, "--trial", 1, "--force")
+    plant = read_summary(load_map(m), 1)["plant_model"]
+    assert plant["delay_s"] == plant["lag_s"] == 0.0
+    assert plant["control_rate_hz"] == pytest.approx(10.0, rel=0.01)
+
+
 def test_log_trial_numbering_and_report(recorded_trial, sim_teach, tmp_path):
     d, _ = recorded_trial
     m = _copy_map(sim_teach / "map", tmp_path / "map")
@@ -205,3 +228,16 @@ def test_a_log_that_starts_mid_route_is_found(tmp_path):
     first = steps[steps["status"] == "localized"].iloc[0]
     assert first["distance_m"] > 15.0  # where the log really starts, not the route's start
     assert steps["status"].iloc[-1] == "localized"
+
+
+def test_the_check_models_the_robots_control_rate_not_the_cameras(tmp_path):
+    """The sample repeat log has frames at 1 Hz and /cmd_vel at 10 Hz: the robot was
+    controlled at 10 Hz, and that is the rate the convergence check steps its model at."""
+    from tests.conftest import SAMPLE
+    from vtr_cli.store.trials import read_summary
+
+    teach(TeachConfig(map_dir=tmp_path / "m", log=SAMPLE / "exp1-teach.mcap"))
+    r = repeat(RepeatConfig(map_dir=tmp_path / "m", trial=1, log=SAMPLE / "exp1-repeat.mcap"))
+    assert r.frames_lost == 0
+    plant = read_summary(load_map(tmp_path / "m"), 1)["plant_model"]
+    assert plant["control_rate_hz"] == pytest.approx(10.0, rel=0.02)

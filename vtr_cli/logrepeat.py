@@ -55,6 +55,7 @@ class LogRun:
     skipped_messages: int
     loop_s: float
     speed_source: str
+    control_rate_hz: float  # the robot's: its command topic's rate, else the frame rate
 
 
 def _twists(log: Log, topic: str) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
@@ -236,5 +237,13 @@ def drive_log(
     unpaired = stream.stats.unpaired_left + stream.stats.unpaired_right
     return LogRun(steps, len(rows), counts["localized"], counts["dead-reckoned"], counts["lost"],
                   unpaired, log.skipped + stream.stats.corrupt, loop_s,
-                  odometry_topic if odo is not None else "vision")
+                  odometry_topic if odo is not None else "vision",
+                  _rate_hz(cmd[0] if cmd is not None and cmd[0].size > 1
+                           else steps["stamp_ns"].to_numpy()))
+
+
+def _rate_hz(stamps_ns: np.ndarray) -> float:
+    """Messages per second over a topic's stamps (10 Hz when they do not tell)."""
+    span_s = (stamps_ns[-1] - stamps_ns[0]) / 1e9 if stamps_ns.size > 1 else 0.0
+    return (stamps_ns.size - 1) / span_s if span_s > 0 else 10.0
 

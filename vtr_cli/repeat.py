@@ -199,10 +199,14 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
                              band)
         refused = cfg.ilc and check.diverges and cfg.safe
         if cfg.ilc and check.diverges:
+            unmodelled = run.plant.delay_s == 0.0 and run.plant.lag_s == 0.0
             log.warning("the update would not converge (spectral radius %.3f of the linearized "
-                        "trial-to-trial map)%s", check.spectral_radius,
+                        "trial-to-trial map)%s%s", check.spectral_radius,
                         "; refused (--safe): the memory stays as it was" if cfg.safe else
-                        "; lower gamma_l / gamma_h or gamma_u, or run with --safe")
+                        "; lower gamma_l / gamma_h or gamma_u, or run with --safe",
+                        " (the check assumed a robot without actuator delay or lag, against "
+                        "which the lookahead overreaches: give the robot's in --params [plant])"
+                        if unmodelled else "")
         if cfg.ilc and not refused:
             # the update starts from the feedforward as this trial applied it (at its speed)
             base, learned_at = previous.omega_ff_radps, previous.speed_mps
@@ -314,6 +318,7 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
 
     controller, ilc, plant = (load_tuning(cfg.params_path) if cfg.params_path is not None
                               else (ControllerParams(), IlcParams(), {}))
+    plant = dict(plant)
     if cfg.curvature_ff is not None:
         controller = dataclasses.replace(controller, curvature_ff=cfg.curvature_ff)
     ilc = _ilc_for(cfg, ilc)
@@ -343,9 +348,8 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
         "speed_source": run.speed_source,
         "frames_per_s": run.frames / run.loop_s if run.loop_s > 0 else 0.0,
     }
-    stamps = run.steps["stamp_ns"].to_numpy()
-    rate = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / 1e9) if len(stamps) > 1 and \
-        stamps[-1] > stamps[0] else 10.0
+    # the robot's control rate: --params' when given, else what the log shows (its commands)
+    rate = plant.pop("control_rate_hz", 0.0) or run.control_rate_hz
     return _Run(run.steps, summary, controller, ilc, PlantModel(rate, **plant))
 
 

@@ -312,20 +312,23 @@ def _tuning(top: _Reader) -> tuple[ControllerParams, IlcParams]:
 
 
 def load_tuning(path: Path) -> tuple[ControllerParams, IlcParams, dict[str, float]]:
-    """[controller], [ilc] and [plant] (``delay_s``, ``lag_s``, ``yaw_gain``, ``understeer``:
-    the robot as the convergence check and the speed schedule of the feedforward model it) of
-    a TOML file; a scenario file will do."""
+    """[controller], [ilc] and [plant] (``delay_s``, ``lag_s``, ``yaw_gain``, ``understeer``,
+    ``control_rate_hz``: the robot as the convergence check and the feedforward's speed
+    schedule model it) of a TOML file; a scenario file will do (its [robot] is the plant)."""
     text = read_text(path, ScenarioError, "no such parameter file; check the path")
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: not valid TOML ({exc}); fix the syntax") from None
     top = _Reader(str(path), doc, "")
-    pl = top.sub("plant", required=False)
+    # a scenario file describes its robot in [robot]: that is the plant then
+    pl = top.sub("plant" if "plant" in doc or "robot" not in doc else "robot", required=False)
     plant = {"delay_s": pl.number("delay_s", 0.0, minimum=0.0, maximum=5.0),
              "lag_s": pl.number("lag_s", 0.0, minimum=0.0, maximum=10.0),
              "yaw_gain": pl.number("yaw_gain", 1.0, positive=True, maximum=5.0),
-             "understeer": pl.number("understeer", 0.0, minimum=0.0, maximum=100.0)}
+             "understeer": pl.number("understeer", 0.0, minimum=0.0, maximum=100.0),
+             # 0: the log's (the rate of its command topic, else of its frames)
+             "control_rate_hz": pl.number("control_rate_hz", 0.0, minimum=0.0, maximum=1000.0)}
     return (*_tuning(top), plant)
 
 
