@@ -277,6 +277,8 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied: Memor
     if cfg.curvature_ff is not None:
         controller = dataclasses.replace(controller, curvature_ff=cfg.curvature_ff)
     ilc = _ilc_for(cfg, scenario.ilc)
+    r = scenario.robot  # the tool's model of the robot is the simulated one
+    plant = PlantModel(r.control_rate_hz, r.delay_s, r.lag_s, r.yaw_gain, r.understeer)
     mode = cfg.localization or ("vision" if vmap.info.keyframes else "truth")
     camera = PassCamera(scenario, cfg.trial) if mode == "vision" or cfg.record else None
     extra: dict = {}
@@ -293,7 +295,7 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied: Memor
                                          scenario.camera.rate_hz, camera)
         run = drive_repeat(scenario, vmap.vertices, cfg.trial, speed, applied.omega_ff_radps,
                            controller, ilc, ff_speed_mps=_ff_schedule(ilc, applied),
-                           understeer_s2pm2=scenario.robot.understeer, **extra)
+                           understeer_s2pm2=plant.understeer, **extra)
     summary = {
         "speed_mps": speed,
         "interventions": run.interventions,
@@ -307,8 +309,6 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied: Memor
         "seed": scenario.seed,
         **({"record": str(cfg.record)} if cfg.record else {}),
     }
-    r = scenario.robot
-    plant = PlantModel(r.control_rate_hz, r.delay_s, r.lag_s, r.yaw_gain, r.understeer)
     return _Run(run.steps, summary, controller, ilc, plant)
 
 
