@@ -2,6 +2,7 @@
 settings vtr repeat then uses."""
 
 import json
+import math
 
 import numpy as np
 
@@ -9,7 +10,7 @@ from tests.conftest import SMALL_SCENARIO
 from tests.test_cli import vtr
 from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.teach import TeachConfig, teach
-from vtr_cli.tune import TuneConfig, read_tuning, summarize, tune
+from vtr_cli.tune import TuneConfig, rank, read_tuning, summarize, tune
 
 
 def toy(job):
@@ -22,6 +23,8 @@ def toy(job):
     for _ in range(trials):
         noisy = abs(e) + 0.002 * rng.random()
         out.append({"max_lateral_error_m": noisy, "max_heading_error_deg": 10 * noisy,
+                    "max_lateral_error_after_ic_m": noisy,
+                    "max_heading_error_after_ic_deg": 10 * noisy,
                     "rms_lateral_error_after_ic_m": noisy / 3, "interventions": 0})
         e *= 1.0 - g * b
     return summarize({"law": law, **gains}, out)
@@ -36,6 +39,14 @@ def test_toy_plant_ranking(tmp_path):
     assert res.best["gamma_l"] == 2.0  # deadbeat
     assert order[-1] == 5.0 and not res.rows[-1]["monotonic"]  # |1 - 2.5| > 1: diverges
     assert order.index(1.0) < order.index(0.5)  # faster convergence ranks higher
+
+
+def test_candidates_the_check_calls_divergent_rank_after_the_others():
+    rows = [{"monotonic": True, "reduction": 9.0, "spectral_radius": 1.09},
+            {"monotonic": True, "reduction": 5.0, "spectral_radius": 1.01},
+            {"monotonic": False, "reduction": 12.0, "spectral_radius": 0.9},
+            {"monotonic": True, "reduction": 4.0, "spectral_radius": math.nan}]
+    assert [r["reduction"] for r in rank(rows)] == [5.0, 4.0, 9.0, 12.0]
 
 
 def test_sweep_writes_settings_that_repeat_uses(tmp_path):

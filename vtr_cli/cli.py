@@ -378,7 +378,7 @@ def ilc_check(map_dir: Path, trial: int | None, as_json: bool) -> None:
 def ilc_tune(scenario: Path, law: str, trials: int, jobs: int, map_dir: Path | None,
              as_json: bool) -> None:
     """Sweep a law's gains on the simulator and rank them by the reduction of the maximum
-    lateral and heading errors, monotonically converging ones first."""
+    lateral and heading errors past the start blend, monotonically converging ones first."""
     from vtr_cli.tune import TuneConfig
     from vtr_cli.tune import tune as run
 

@@ -2,26 +2,30 @@
 
 Each candidate runs in its own process (``--jobs``, both cores by default): a fresh map taught
 in the simulator, then ``trials`` repeat trials localized from the truth. Candidates are ranked
-by the reductions of the maximum lateral and heading errors from the first trial to the last
-(their geometric mean), those that converge monotonically first (no trial's RMS lateral error
-past the start blend above the one before by more than ``NOISE_M``; the start offset is random
-from trial to trial, so the whole-trial RMS is not a fair test). The best settings can be
-written to a map (``tuning.json``), where ``vtr repeat`` takes them.
+by the reductions of the maximum lateral and heading errors past the start blend from the first
+trial to the last (their geometric mean), those that converge monotonically first (no trial's
+RMS lateral error past the start blend above the one before by more than ``NOISE_M``). Past the
+blend, because the start offset is random from trial to trial and no law can learn it: it
+floors every candidate's whole-trial maximum alike and would flatten the ranking. The best
+settings can be written to a map (``tuning.json``), where ``vtr repeat`` takes them.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import itertools
 import logging
 import math
+import multiprocessing
 import os
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from vtr_cli.control.convergence import MARGIN
 from vtr_cli.errors import ScenarioError, VtrError
 from vtr_cli.params import IlcParams
 from vtr_cli.store.atomic import atomic_write_text
@@ -66,8 +70,11 @@ class TuneResult:
 
 
 def score(row: dict) -> tuple:
-    """Sort key, best first: monotonic ones first, then by the mean reduction."""
-    return (not row["monotonic"], -row["reduction"])
+    """Sort key, best first: monotonic ones first, of those the ones whose last update the
+    convergence check does not call divergent (a radius of 1.05 or more can look fine for a
+    dozen trials and then grow: README, Safe learning), then by the mean reduction."""
+    radius = row.get("spectral_radius", math.nan)
+    return (not row["monotonic"], bool(radius >= 1.0 + MARGIN), -row["reduction"])
 
 
 def rank(rows: list[dict]) -> list[dict]:
@@ -81,11 +88,12 @@ def summarize(gains: dict, trials: list[dict]) -> dict:
     rms = [t["rms_lateral_error_after_ic_m"] for t in trials]
     monotonic = all(y <= x + NOISE_M for x, y in zip(rms[:-1], rms[1:], strict=True)) and \
         all(t["interventions"] == 0 for t in trials)
-    lat = a["max_lateral_error_m"] / max(b["max_lateral_error_m"], 1e-9)
-    head = a["max_heading_error_deg"] / max(b["max_heading_error_deg"], 1e-9)
+    lat = a["max_lateral_error_after_ic_m"] / max(b["max_lateral_error_after_ic_m"], 1e-9)
+    head = a["max_heading_error_after_ic_deg"] / max(b["max_heading_error_after_ic_deg"], 1e-9)
     return {**gains, "lateral_reduction": lat, "heading_reduction": head,
             "reduction": math.sqrt(lat * head), "monotonic": monotonic,
             "last_max_lateral_error_m": b["max_lateral_error_m"],
+            "last_max_lateral_error_after_ic_m": b["max_lateral_error_after_ic_m"],
             "last_max_heading_error_deg": b["max_heading_error_deg"],
             "spectral_radius": b.get("convergence_spectral_radius", math.nan)}
 
@@ -107,6 +115,24 @@ def _simulate(args: tuple[str, str, dict, int]) -> dict:
     return summarize({"law": law, **gains}, out)
 
 
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def _single_threaded_children() -> Iterator[None]:
+    """Processes started inside inherit one BLAS thread (the variables are read at import)."""
+    saved = {k: os.environ.get(k) for k in BLAS_THREAD_VARIABLES}
+    os.environ.update({k: "1" for k in BLAS_THREAD_VARIABLES})
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
 def tune(cfg: TuneConfig, evaluate: Callable[[tuple], dict] | None = None) -> TuneResult:
     """Sweep the grid (``evaluate`` replaces the simulator, for tests) and rank the results."""
     if cfg.law not in GRIDS:
@@ -125,7 +151,11 @@ def tune(cfg: TuneConfig, evaluate: Callable[[tuple], dict] | None = None) -> Tu
         rows = [evaluate(j) for j in jobs]
     else:
         workers = cfg.jobs or os.cpu_count() or 1
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        # fresh (spawned) workers with one BLAS thread each: forked ones would share the
+        # parent's thread pool, and N workers x N BLAS threads spin against each other (27
+        # candidates x 6 trials took 92 s on 2 cores that way, 11 s like this)
+        with _single_threaded_children(), ProcessPoolExecutor(
+                max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
             rows = list(pool.map(_simulate, jobs))
     rows = rank(rows)
     best = {k: rows[0][k] for k in ["law", *names]}
