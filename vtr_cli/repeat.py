@@ -203,7 +203,8 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
             log.warning("the update would not converge (spectral radius %.3f of the linearized "
                         "trial-to-trial map)%s%s", check.spectral_radius,
                         "; refused (--safe): the memory stays as it was" if cfg.safe else
-                        "; lower gamma_l / gamma_h or gamma_u, or run with --safe",
+                        "; lower gamma_l / gamma_h or gamma_u, try --law q-filtered or "
+                        "norm-optimal, or run with --safe",
                         " (the check assumed a robot without actuator delay or lag, against "
                         "which the lookahead overreaches: give the robot's in --params [plant])"
                         if unmodelled else "")
