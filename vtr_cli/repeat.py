@@ -29,9 +29,8 @@ from vtr_cli.record import Recorder, sim_metadata
 from vtr_cli.sim.drive import drive_repeat
 from vtr_cli.sim.passcam import PassCamera
 from vtr_cli.sim.scenario import Scenario, load_scenario, load_tuning
-from vtr_cli.store.atomic import remove_stale_temps
 from vtr_cli.store.lock import map_lock
-from vtr_cli.store.mapstore import VtrMap, load_map
+from vtr_cli.store.mapstore import VtrMap, load_map, read_map_info
 from vtr_cli.store.trials import (
     Memory,
     discard_trials,
@@ -39,6 +38,7 @@ from vtr_cli.store.trials import (
     list_trials,
     read_memory,
     read_summary,
+    recover_trials,
     restore_trials,
     trials_to_discard,
     write_trial,
@@ -168,9 +168,10 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
     if (cfg.log is None) == (cfg.scenario_path is None):
         raise VtrError("repeat needs a LOG or --sim SCENARIO (one of them)")
     scenario = load_scenario(cfg.scenario_path) if cfg.scenario_path is not None else None
+    read_map_info(cfg.map_dir)  # a folder that is not a map is refused before its lock is made
     with map_lock(cfg.map_dir, cfg.wait_s):
         vmap = load_map(cfg.map_dir)
-        remove_stale_temps(vmap.trials_dir)
+        recover_trials(vmap)  # what a killed run left: restored or completed, and said so
         discard = trials_to_discard(list_trials(vmap), cfg.trial, cfg.force, Path(cfg.map_dir))
         previous = read_memory(vmap, cfg.trial - 1)
         n = len(vmap.vertices)

@@ -10,7 +10,6 @@ tracking failed are marked ``tracked = 0`` in the map (a gap).
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import math
 import time
@@ -25,8 +24,7 @@ from vtr_cli.logs.poses import interpolate_pose, pose_from, pose_from_msg, read_
 from vtr_cli.logs.stereo import StereoOptions
 from vtr_cli.params import TeachParams
 from vtr_cli.store.keyframes import Keyframe
-from vtr_cli.store.lock import map_lock
-from vtr_cli.store.mapstore import Vertices, is_map_dir, new_map_info, write_map
+from vtr_cli.store.mapstore import Vertices, new_map_info, write_map
 
 _log = logging.getLogger(__name__)
 Progress = Callable[[int, int], None]  # (frames done, frames in all or 0 when unknown)
@@ -75,10 +73,8 @@ class TeachResult:
 def _write(cfg: TeachConfig, vertices: Vertices, source: dict, spacing: float, rotation: float,
            keyframes=None, camera=None):
     info = replace(new_map_info(source, vertices, spacing, rotation), camera=camera)
-    # a map being replaced may be in use by a repeat: refuse while it is locked
-    replacing = cfg.force and is_map_dir(cfg.map_dir)
-    with map_lock(cfg.map_dir) if replacing else contextlib.nullcontext():
-        return write_map(cfg.map_dir, info, vertices, force=cfg.force, keyframes=keyframes)
+    # write_map holds the map's lock from its check to the swap (a repeat using it: refused)
+    return write_map(cfg.map_dir, info, vertices, force=cfg.force, keyframes=keyframes)
 
 
 def teach(cfg: TeachConfig) -> TeachResult:

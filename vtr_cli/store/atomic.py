@@ -10,7 +10,9 @@ import contextlib
 import ctypes
 import errno
 import os
+import re
 import shutil
+import stat
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -19,9 +21,18 @@ TMP_PREFIX = ".tmp-"
 _UMASK = os.umask(0)
 os.umask(_UMASK)
 FILE_MODE = 0o666 & ~_UMASK  # what open() would give; mkstemp alone gives 0600
+DIR_MODE = 0o777 & ~_UMASK  # what mkdir() would give; mkdtemp alone gives 0700
+# what mkstemp / mkdtemp put after the prefix: 8 of these characters
+_RANDOM = r"[a-z0-9_]{8}"
 
 
-def _fsync_dir(path: Path) -> None:
+def temp_prefix(name: str) -> str:
+    """The prefix of this process's staged temporaries of ``name``: ``.tmp-NAME-PID-``."""
+    return f"{TMP_PREFIX}{name}-{os.getpid()}-"
+
+
+def fsync_dir(path: Path) -> None:
+    """fsync a folder, so that renames into it survive a power cut."""
     fd = os.open(path, os.O_RDONLY)
     try:
         os.fsync(fd)
@@ -32,7 +43,7 @@ def _fsync_dir(path: Path) -> None:
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` atomically (temp file in the same folder, fsync, rename)."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=TMP_PREFIX, dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=temp_prefix(path.name), dir=path.parent)
     try:
         os.fchmod(fd, FILE_MODE)
         with os.fdopen(fd, "wb") as f:
@@ -44,7 +55,7 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
-    _fsync_dir(path.parent)
+    fsync_dir(path.parent)
 
 
 def atomic_write_text(path: Path, text: str) -> None:
@@ -61,7 +72,7 @@ def fsync_tree(root: Path) -> None:
                 os.fsync(fd)
             finally:
                 os.close(fd)
-        _fsync_dir(Path(dirpath))
+        fsync_dir(Path(dirpath))
 
 
 RENAME_EXCHANGE = 2
@@ -93,13 +104,13 @@ def staged_dir(final: Path) -> Iterator[Path]:
     """
     final = Path(final)
     remove_dead_temps(final.parent, final.name)
-    tmp = Path(tempfile.mkdtemp(prefix=f"{TMP_PREFIX}{final.name}-{os.getpid()}-",
-                                dir=final.parent))
+    tmp = Path(tempfile.mkdtemp(prefix=temp_prefix(final.name), dir=final.parent))
     try:
+        os.chmod(tmp, DIR_MODE)  # the folder it becomes follows the umask, like its files
         yield tmp
         fsync_tree(tmp)
         if final.exists() and _exchange(tmp, final):  # tmp now holds the old folder
-            _fsync_dir(final.parent)
+            fsync_dir(final.parent)
             shutil.rmtree(tmp, ignore_errors=True)
             return
         old = None
@@ -107,7 +118,7 @@ def staged_dir(final: Path) -> Iterator[Path]:
             old = final.parent / f"{TMP_PREFIX}old-{final.name}-{os.getpid()}"
             os.replace(final, old)
         os.replace(tmp, final)
-        _fsync_dir(final.parent)
+        fsync_dir(final.parent)
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
     except BaseException:
@@ -125,25 +136,46 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def remove_dead_temps(folder: Path, name: str) -> None:
-    """Delete the staged leftovers of ``name`` (``.tmp-NAME-PID-*``) whose process is gone: a
-    killed write beside a map or log that no lock covers. A live writer's are left alone."""
-    prefix = f"{TMP_PREFIX}{name}-"
-    for p in Path(folder).glob(prefix + "*"):
-        pid = p.name[len(prefix):].split("-", 1)[0]
-        if pid.isdigit() and not _alive(int(pid)):
-            if p.is_dir():
-                shutil.rmtree(p, ignore_errors=True)
-            else:
-                with contextlib.suppress(FileNotFoundError):
-                    p.unlink()
+def _ours(p: Path) -> bool:
+    """``p`` is a file or folder (not a link) owned by this user: something vtr may delete."""
+    try:
+        st = p.lstat()
+    except FileNotFoundError:
+        return False
+    return not stat.S_ISLNK(st.st_mode) and st.st_uid == os.geteuid()
 
 
-def remove_stale_temps(folder: Path) -> None:
-    """Delete leftovers of interrupted writes (``.tmp-*``) in ``folder``; call under the lock."""
-    for p in Path(folder).glob(TMP_PREFIX + "*"):
-        if p.is_dir():
-            shutil.rmtree(p, ignore_errors=True)
-        else:
-            with contextlib.suppress(FileNotFoundError):
-                p.unlink()
+def _remove(p: Path) -> None:
+    if p.is_dir() and not p.is_symlink():
+        shutil.rmtree(p, ignore_errors=True)
+    else:
+        with contextlib.suppress(FileNotFoundError):
+            p.unlink()
+
+
+def remove_dead_temps(folder: Path, name: str | None = None, suffix: str = "") -> list[Path]:
+    """Delete the staged leftovers (``.tmp-NAME-PID-XXXXXXXX[suffix]``, exactly as
+    :func:`staged_dir` and the log writer name them) whose process is gone: a killed write.
+
+    ``name`` None matches any name. Only what matches the pattern exactly, is not a link and
+    belongs to this user is deleted; a live writer's leftovers are left alone (the name
+    ``run-2024`` is never read as ``run`` of process 2024). A killed fallback swap's
+    ``.tmp-old-NAME-PID`` is put back when ``NAME`` is missing. Returns what was removed.
+    """
+    folder = Path(folder)
+    staged = re.compile(re.escape(TMP_PREFIX) + r"(?P<name>.+)-(?P<pid>\d+)-" + _RANDOM
+                        + re.escape(suffix))
+    old = re.compile(re.escape(TMP_PREFIX) + r"old-(?P<name>.+)-(?P<pid>\d+)")
+    removed = []
+    for p in sorted(folder.glob(TMP_PREFIX + "*")):
+        m = staged.fullmatch(p.name) or old.fullmatch(p.name)
+        if (m is None or (name is not None and m["name"] != name) or not _ours(p)
+                or _alive(int(m["pid"]))):
+            continue
+        if m.re is old and not (folder / m["name"]).exists():
+            os.replace(p, folder / m["name"])  # killed between the two renames: the old one
+            fsync_dir(folder)
+            continue
+        _remove(p)
+        removed.append(p)
+    return removed

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 import uuid
 from dataclasses import asdict, dataclass, replace
 from datetime import datetime, timezone
@@ -24,8 +25,10 @@ from vtr_cli.geometry import (
     rotation_from_quat,
     yaw_from_quat,
 )
+from vtr_cli.store import schema as sc
 from vtr_cli.store.atomic import atomic_write_text, staged_dir
 from vtr_cli.store.keyframes import KEYFRAMES_DIR, Keyframe, KeyframeStore, write_keyframes
+from vtr_cli.store.lock import map_lock
 from vtr_cli.store.table import dump_json, read_json, read_table, write_table
 
 MAP_FORMAT = "vtr-map"
@@ -124,6 +127,18 @@ class MapInfo:
     camera: dict[str, Any] | None = None  # teach from a log: calibration and T_base_camera
 
 
+MAP_FIELDS = {
+    "map_id": sc.text, "created_utc": sc.text, "source": sc.mapping,
+    "vertex_spacing_m": sc.positive, "vertex_rotation_deg": sc.number,
+    "num_vertices": sc.count, "length_m": sc.number,
+}
+MAP_OPTIONAL = {"keyframes": sc.optional(sc.mapping), "camera": sc.optional(sc.mapping)}
+CAMERA_FIELDS = {"calibration": sc.mapping, "T_base_camera": sc.numbers(16)}
+CALIBRATION_FIELDS = {"width": sc.count, "height": sc.count, "fx_px": sc.positive,
+                      "fy_px": sc.positive, "cx_px": sc.number, "cy_px": sc.number,
+                      "baseline_m": sc.positive}
+
+
 @dataclass(frozen=True, eq=False)
 class VtrMap:
     """A loaded map."""
@@ -169,37 +184,59 @@ def write_map(path: Path, info: MapInfo, vertices: Vertices, force: bool = False
 
     An existing map is replaced only with ``force`` (its trials go with it: they belong to the old
     map's identity). A folder that exists and is not a map is never touched unless it is empty.
+    The map's lock is held from the check to the swap, so two teaches to one path never both
+    succeed and a repeat never writes into a map being replaced.
     """
     path = Path(path)
-    if path.exists():
-        if not path.is_dir():
-            raise OutputExistsError(f"{path}: exists and is not a folder; choose another --map")
-        if is_map_dir(path):
-            if not force:
-                raise OutputExistsError(
-                    f"{path}: a vtr map is already there; pass --force to replace it and its trials"
-                )
-        elif any(path.iterdir()):
-            raise OutputExistsError(
-                f"{path}: folder is not empty and not a vtr map; choose another --map"
-            )
+    if path.is_symlink():
+        raise OutputExistsError(f"{path}: is a symbolic link; give the folder itself as --map "
+                                "(vtr never replaces a link)")
     path.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        with staged_dir(path) as tmp:
-            if keyframes is not None:
-                if len(keyframes) != len(vertices):
-                    raise ValueError("one keyframe per vertex")
-                info = replace(info, keyframes=write_keyframes(tmp / KEYFRAMES_DIR, keyframes,
-                                                               info.map_id))
-            doc = {"format": MAP_FORMAT, "version": MAP_VERSION, **asdict(info)}
-            write_table(tmp / VERTICES_FILE, VERTICES_FORMAT, VERTICES_VERSION,
-                        {"map_id": info.map_id, "rows": len(vertices)}, vertices.frame())
-            (tmp / TRIALS_DIR).mkdir()
-            atomic_write_text(tmp / MAP_FILE, dump_json(doc))
-    except OSError as exc:
-        raise MapFormatError(f"{path}: cannot write the map ({exc.strerror}); "
-                             "check free space and permissions") from None
+    with map_lock(path):
+        _check_target(path, force)
+        try:
+            with staged_dir(path) as tmp:
+                if keyframes is not None:
+                    if len(keyframes) != len(vertices):
+                        raise ValueError("one keyframe per vertex")
+                    info = replace(info, keyframes=write_keyframes(tmp / KEYFRAMES_DIR,
+                                                                   keyframes, info.map_id))
+                doc = {"format": MAP_FORMAT, "version": MAP_VERSION, **asdict(info)}
+                write_table(tmp / VERTICES_FILE, VERTICES_FORMAT, VERTICES_VERSION,
+                            {"map_id": info.map_id, "rows": len(vertices)}, vertices.frame())
+                (tmp / TRIALS_DIR).mkdir()
+                atomic_write_text(tmp / MAP_FILE, dump_json(doc))
+        except OSError as exc:
+            raise MapFormatError(f"{path}: cannot write the map ({exc.strerror}); "
+                                 "check free space and permissions") from None
     return info
+
+
+def _check_target(path: Path, force: bool) -> None:
+    """Refuse to write a map over what is at ``path`` (unless ``force`` and it is a map)."""
+    if not path.exists():
+        return
+    if not path.is_dir():
+        raise OutputExistsError(f"{path}: exists and is not a folder; choose another --map")
+    if is_map_dir(path):
+        if not force:
+            raise OutputExistsError(
+                f"{path}: a vtr map is already there; pass --force to replace it and its trials"
+            )
+    elif any(path.iterdir()):
+        raise OutputExistsError(
+            f"{path}: folder is not empty and not a vtr map; choose another --map"
+        )
+
+
+def refuse_links(path: Path) -> None:
+    """A map holds no symbolic links: vtr never reads or writes through one out of a map."""
+    for dirpath, dirs, files in os.walk(path):
+        for name in (*dirs, *files):
+            p = Path(dirpath) / name
+            if p.is_symlink():
+                raise MapFormatError(f"{p}: a symbolic link inside the map; vtr follows no "
+                                     "links in a map: replace it with the real file or folder")
 
 
 def read_map_info(path: Path) -> MapInfo:
@@ -214,23 +251,22 @@ def read_map_info(path: Path) -> MapInfo:
         raise MapFormatError(
             f"{path}: not a vtr map (no {MAP_FILE}); create one with `vtr teach ... --map {path}`"
         )
-    doc = read_json(f, MAP_FORMAT, MAP_VERSION, MapFormatError,
-                    "re-create the map with `vtr teach`")
+    fix = "re-create the map with `vtr teach`"
+    doc = read_json(f, MAP_FORMAT, MAP_VERSION, MapFormatError, fix)
+    sc.check_document(doc, MAP_FIELDS, MAP_OPTIONAL, str(f), MapFormatError, fix)
+    if doc.get("camera") is not None:
+        sc.check_document(doc["camera"], CAMERA_FIELDS, {}, f"{f}: camera", MapFormatError, fix)
+        sc.check_document(doc["camera"]["calibration"], CALIBRATION_FIELDS, {},
+                          f"{f}: camera.calibration", MapFormatError, fix)
     # keys this version does not know are ignored: later minor additions stay readable
-    known = {k: doc[k] for k in MapInfo.__dataclass_fields__ if k in doc}
-    try:
-        info = MapInfo(**known)
-    except TypeError as exc:
-        raise MapFormatError(f"{f}: damaged, {exc}; re-create the map with `vtr teach`") from None
-    if not isinstance(info.map_id, str) or not isinstance(info.num_vertices, int):
-        raise MapFormatError(f"{f}: damaged (map_id / num_vertices); re-create the map")
-    return info
+    return MapInfo(**{k: doc[k] for k in MapInfo.__dataclass_fields__ if k in doc})
 
 
 def load_map(path: Path) -> VtrMap:
     """Load and check a whole map (its identity and its vertices)."""
     path = Path(path)
     info = read_map_info(path)
+    refuse_links(path)
     f = path / VERTICES_FILE
     meta, frame = read_table(f, VERTICES_FORMAT, VERTICES_VERSION, VERTEX_COLUMNS, MapFormatError)
     if meta.get("map_id") != info.map_id:

@@ -8,7 +8,9 @@ memory trial N runs with is the one of trial N-1 (all zero for trial 1); nothing
 
 from __future__ import annotations
 
+import logging
 import os
+import re
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,7 +20,13 @@ import numpy as np
 import pandas as pd
 
 from vtr_cli.errors import IlcMemoryError, MapFormatError, TrialError
-from vtr_cli.store.atomic import TMP_PREFIX, atomic_write_text, staged_dir
+from vtr_cli.store import schema as sc
+from vtr_cli.store.atomic import (
+    atomic_write_text,
+    fsync_dir,
+    remove_dead_temps,
+    staged_dir,
+)
 from vtr_cli.store.mapstore import VtrMap
 from vtr_cli.store.table import dump_json, read_json, read_table, write_table
 
@@ -37,6 +45,20 @@ STEP_COLUMNS = (
     "heading_error_rad", "speed_mps", "omega_fb_radps", "omega_ff_radps", "omega_cmd_radps",
     "status",
 )
+log = logging.getLogger(__name__)
+SUMMARY_FIELDS = {"map_id": sc.text, "trial": sc.count, "speed_mps": sc.number}
+SUMMARY_OPTIONAL = {"ilc": sc.flag, "law": sc.text, "degraded": sc.flag, "steps": sc.count,
+                    "completed": sc.flag, "interventions": sc.count, "controller": sc.mapping,
+                    "plant_model": sc.mapping, "ilc_params": sc.mapping,
+                    "update_refused": sc.flag, "localization": sc.text}
+# every figure with a unit (or a fraction) is a number, or null where it was not measured
+_FIGURE_SUFFIXES = ("_m", "_deg", "_s", "_mps", "_fraction", "_radius", "_value", "_hz")
+MEMORY_META = {"map_id": sc.text, "trial": sc.count, "law": sc.text, "params": sc.mapping,
+               "rows": sc.count}
+# a trial set aside by `repeat --force` until its replacement is in place (.tmp-discard-: vtr
+# before 16)
+DISCARD_PREFIX = ".discard-"
+_DISCARDED = re.compile(r"\.(?:tmp-)?discard-(?P<trial>\d{4,})-(?P<pid>\d+)")
 MEMORY_COLUMNS = ("vertex_id", "omega_ff_radps", "lateral_error_m", "heading_error_rad")
 
 
@@ -111,13 +133,18 @@ def trials_to_discard(existing: list[int], trial: int, force: bool, map_dir: Pat
 
 def discard_trials(vmap: VtrMap, trials: list[int]) -> list[tuple[Path, Path]]:
     """Move trials aside, newest first, so that what remains is always a gap-free sequence;
-    return (aside, original) pairs for :func:`restore_trials` or :func:`drop_trials`."""
+    return (aside, original) pairs for :func:`restore_trials` or :func:`drop_trials`.
+
+    Until they are dropped the set-aside trials stay recoverable: a run killed meanwhile has its
+    discard completed or undone by the next one (:func:`recover_trials`)."""
     moved = []
     for t in sorted(trials, reverse=True):
         d = trial_dir(vmap, t)
-        aside = vmap.trials_dir / f"{TMP_PREFIX}discard-{t:04d}-{os.getpid()}"
+        aside = vmap.trials_dir / f"{DISCARD_PREFIX}{t:04d}-{os.getpid()}"
         os.replace(d, aside)
         moved.append((aside, d))
+    if moved:
+        fsync_dir(vmap.trials_dir)
     return moved
 
 
@@ -125,12 +152,50 @@ def restore_trials(moved: list[tuple[Path, Path]]) -> None:
     """Put discarded trials back (the run that discarded them failed), oldest first."""
     for aside, d in reversed(moved):
         os.replace(aside, d)
+    if moved:
+        fsync_dir(moved[0][1].parent)
 
 
 def drop_trials(moved: list[tuple[Path, Path]]) -> None:
-    """Delete discarded trials for good (their replacement is in place)."""
+    """Delete discarded trials for good (their replacement is in place), newest first: the
+    lowest one goes last, so an interrupted drop is still recognized as one."""
     for aside, _ in moved:
         shutil.rmtree(aside, ignore_errors=True)
+
+
+def recover_trials(vmap: VtrMap) -> list[str]:
+    """Finish what a killed run left in ``trials/`` (call under the map's lock); return what was
+    done, one sentence each (also logged as warnings).
+
+    A killed ``repeat --trial N --force`` leaves its discarded trials N.. aside: if its new
+    trial N is in place the discard is completed (the map is in the new state), else they are
+    put back (the old state). Staged trial folders of dead processes are deleted.
+    """
+    done = []
+    if not vmap.trials_dir.is_dir():
+        return done
+    batches: dict[int, list[tuple[int, Path]]] = {}
+    for p in vmap.trials_dir.iterdir():
+        m = _DISCARDED.fullmatch(p.name)
+        if m and p.is_dir() and not p.is_symlink():
+            batches.setdefault(int(m["pid"]), []).append((int(m["trial"]), p))
+    for pid, batch in sorted(batches.items()):
+        batch.sort()
+        first, last = batch[0][0], batch[-1][0]
+        span = f"{first}-{last}" if last != first else f"{first}"
+        if trial_dir(vmap, first).exists():  # the new trial made it: finish the discard
+            drop_trials([(p, trial_dir(vmap, t)) for t, p in reversed(batch)])
+            done.append(f"completed the discard of trials {span} that an interrupted "
+                        f"`repeat --force` (process {pid}) had begun")
+        else:
+            restore_trials([(p, trial_dir(vmap, t)) for t, p in reversed(batch)])
+            done.append(f"restored trials {span} that an interrupted `repeat --force` "
+                        f"(process {pid}) had set aside")
+    for p in remove_dead_temps(vmap.trials_dir):
+        done.append(f"removed {p.name}, a trial an interrupted run had not finished writing")
+    for line in done:
+        log.warning("%s: %s", vmap.trials_dir, line)
+    return done
 
 
 def write_trial(
@@ -138,6 +203,9 @@ def write_trial(
 ) -> Path:
     """Write a complete trial folder atomically and return its path."""
     final = trial_dir(vmap, trial)
+    if vmap.trials_dir.is_symlink():
+        raise MapFormatError(f"{vmap.trials_dir}: is a symbolic link; vtr writes trials only "
+                             "inside the map: make it a real folder")
     vmap.trials_dir.mkdir(exist_ok=True)
     meta = {"map_id": vmap.info.map_id, "trial": trial}
     doc = {"format": SUMMARY_FORMAT, "version": SUMMARY_VERSION, **meta, **summary}
@@ -166,8 +234,12 @@ def write_trial(
 def read_summary(vmap: VtrMap, trial: int) -> dict[str, Any]:
     """The summary of a stored trial, checked against the map's identity."""
     f = trial_dir(vmap, trial) / SUMMARY_FILE
-    doc = read_json(f, SUMMARY_FORMAT, SUMMARY_VERSION, MapFormatError,
-                    f"re-run trial {trial} with --force")
+    fix = f"re-run trial {trial} with --force"
+    doc = read_json(f, SUMMARY_FORMAT, SUMMARY_VERSION, MapFormatError, fix)
+    figures = {k: sc.number_or_null for k in doc
+               if k.endswith(_FIGURE_SUFFIXES) and k not in SUMMARY_FIELDS}
+    sc.check_document(doc, SUMMARY_FIELDS, {**SUMMARY_OPTIONAL, **figures}, str(f),
+                      MapFormatError, fix)
     if doc.get("map_id") != vmap.info.map_id:
         raise MapFormatError(f"{f}: belongs to another map (map_id differs)")
     return doc
@@ -188,6 +260,7 @@ def read_memory(vmap: VtrMap, trial: int) -> Memory:
         return Memory.empty(vmap)
     f = trial_dir(vmap, trial) / MEMORY_FILE
     meta, frame = read_table(f, MEMORY_FORMAT, MEMORY_VERSION, MEMORY_COLUMNS, IlcMemoryError)
+    sc.check_document(meta, MEMORY_META, {}, str(f), IlcMemoryError, f"re-run trial {trial}")
     if meta.get("map_id") != vmap.info.map_id:
         raise IlcMemoryError(
             f"{f}: ILC memory of another map (map_id {meta.get('map_id')!r}, this map is "
@@ -206,5 +279,5 @@ def read_memory(vmap: VtrMap, trial: int) -> Memory:
         raise IlcMemoryError(f"{f}: damaged (non-numeric values); re-run trial {trial}") from None
     if not np.all(np.isfinite(omega)):
         raise IlcMemoryError(f"{f}: damaged (feedforward not finite); re-run trial {trial}")
-    return Memory(vmap.info.map_id, trial, omega, e_l, e_h, speed, str(meta.get("law", "p")),
-                  dict(meta.get("params", {})))
+    return Memory(vmap.info.map_id, trial, omega, e_l, e_h, speed, meta["law"],
+                  dict(meta["params"]))
