@@ -1,3 +1,6 @@
+import json
+import os
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -7,10 +10,12 @@ from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.table import dump_table
 from vtr_cli.store.trials import (
     Memory,
+    discard_trials,
     list_trials,
     read_memory,
     read_steps,
     read_summary,
+    recover_trials,
     trial_dir,
     trials_to_discard,
     write_trial,
@@ -90,3 +95,81 @@ def test_half_written_trial_folders_are_not_trials(small_map):
     (vmap.trials_dir / "0002").mkdir()  # no summary: damaged after it was written
     with pytest.raises(MapFormatError, match="0002/summary.json: missing"):
         list_trials(vmap)
+
+
+def _mem(vmap, trial, value):
+    n = len(vmap.vertices)
+    return Memory(vmap.info.map_id, trial, np.full(n, value), np.zeros(n), np.zeros(n),
+                  np.full(n, 0.35))
+
+
+def _three_trials(small_map):
+    vmap = load_map(small_map)
+    for t in (1, 2, 3):
+        write_trial(vmap, t, {"speed_mps": 0.35}, steps_frame(), _mem(vmap, t, 0.1 * t))
+    return vmap
+
+
+def test_a_discard_killed_before_its_replacement_is_undone(small_map):
+    # issue 16 item 11: `repeat --trial 2 --force` killed after setting trials 2-3 aside
+    vmap = _three_trials(small_map)
+    discard_trials(vmap, [2, 3])
+    assert list_trials(vmap) == [1]
+    done = recover_trials(vmap)
+    assert done == [f"restored trials 2-3 that an interrupted `repeat --force` (process "
+                    f"{os.getpid()}) had set aside"]
+    assert list_trials(vmap) == [1, 2, 3]
+    assert read_memory(vmap, 3).omega_ff_radps[0] == pytest.approx(0.3)
+    assert sorted(p.name for p in vmap.trials_dir.iterdir()) == ["0001", "0002", "0003"]
+
+
+def test_a_discard_killed_after_its_replacement_is_completed(small_map):
+    vmap = _three_trials(small_map)
+    discard_trials(vmap, [2, 3])
+    write_trial(vmap, 2, {"speed_mps": 0.35}, steps_frame(), _mem(vmap, 2, 0.7))
+    assert "completed the discard of trials 2-3" in recover_trials(vmap)[0]
+    assert list_trials(vmap) == [1, 2]
+    assert read_memory(vmap, 2).omega_ff_radps[0] == pytest.approx(0.7)  # the new trial 2
+    assert sorted(p.name for p in vmap.trials_dir.iterdir()) == ["0001", "0002"]
+
+
+def test_trials_through_a_link_are_refused(small_map, tmp_path):
+    # issue 16 item 6: trials/ a link to a folder outside the map: nothing written there
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    vmap = load_map(small_map)
+    vmap.trials_dir.rmdir()
+    vmap.trials_dir.symlink_to(outside)
+    with pytest.raises(MapFormatError, match="trials: a symbolic link inside the map"):
+        load_map(small_map)
+    with pytest.raises(MapFormatError, match="symbolic link"):
+        write_trial(vmap, 1, {"speed_mps": 0.35}, steps_frame(), _mem(vmap, 1, 0.1))
+    assert os.listdir(outside) == []
+
+
+@pytest.mark.parametrize("field,value", [("speed_mps", "fast"), ("trial", "1"),
+                                         ("max_lateral_error_m", [1]), ("ilc", "yes")])
+def test_summary_of_wrong_types_is_refused(small_map, field, value):
+    # issue 16 item 3: well-formed JSON, right format and version, no checksum, wrong type
+    vmap = _three_trials(small_map)
+    f = trial_dir(vmap, 1) / "summary.json"
+    doc = json.loads(f.read_text())
+    doc.pop("sha256", None)
+    doc[field] = value
+    f.write_text(json.dumps(doc))
+    with pytest.raises(MapFormatError, match=f"summary.json: damaged \\('{field}' is"):
+        read_summary(vmap, 1)
+
+
+@pytest.mark.parametrize("field,value", [("params", [1]), ("law", 3), ("trial", 1.5)])
+def test_memory_header_of_wrong_types_is_refused(small_map, field, value):
+    vmap = _three_trials(small_map)
+    f = trial_dir(vmap, 1) / "memory.csv"
+    n = len(vmap.vertices)
+    meta = {"map_id": vmap.info.map_id, "trial": 1, "law": "p", "params": {}, "rows": n,
+            field: value}
+    frame = pd.DataFrame({"vertex_id": range(n), "omega_ff_radps": 0.1, "lateral_error_m": 0.0,
+                          "heading_error_rad": 0.0, "speed_mps": 0.35})
+    f.write_text(dump_table("vtr-ilc-memory", 2, meta, frame))
+    with pytest.raises(IlcMemoryError, match=f"memory.csv: damaged \\('{field}' is"):
+        read_memory(vmap, 1)
