@@ -14,9 +14,11 @@ the left camera with x along its optical axis; for EuRoC it is the body frame.
 from __future__ import annotations
 
 import csv
+import math
+import os
 import time
 from dataclasses import asdict, dataclass
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 
 import cv2
 import numpy as np
@@ -30,6 +32,8 @@ from vtr_cli.logs.writer import LogWriter, camera_info_fields
 R_BASE_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 KITTI_RATE_HZ = 10.0
 STAMP_ORIGIN_NS = 1_000_000_000
+# a ROS 2 time stamp's seconds are an int32 (builtin_interfaces/Time): the latest stamp a log holds
+MAX_STAMP_NS = (2**31 - 1) * 1_000_000_000
 
 
 @dataclass(frozen=True)
@@ -80,6 +84,48 @@ def _pose_fields(T: np.ndarray) -> tuple[tuple, tuple]:
     return tuple(T[:3, 3]), quat_from_matrix(T[:3, :3])
 
 
+def _kitti_times(f: Path, n: int) -> list[int]:
+    """Stamps (ns) of KITTI ``times.txt`` (seconds since the start, one per frame)."""
+    try:
+        times = [float(x) for x in f.read_text().split()]
+    except (OSError, ValueError, UnicodeDecodeError):
+        raise LogError(f"{f}: not a KITTI times.txt (one time in seconds per line)") from None
+    if len(times) < n:
+        raise LogError(f"{f}: {len(times)} times for {n} frames; give one time per image")
+    for i, t in enumerate(times[:n]):
+        if not (math.isfinite(t) and 0.0 <= t and STAMP_ORIGIN_NS + t * 1e9 <= MAX_STAMP_NS):
+            raise LogError(f"{f}: line {i + 1}: time {t!r} s is not a time from the start of "
+                           f"the recording (finite, 0 to {MAX_STAMP_NS / 1e9:.0f} s)")
+        if i and t < times[i - 1]:
+            raise LogError(f"{f}: line {i + 1}: time {t:g} s goes back in time")
+    return [STAMP_ORIGIN_NS + round(t * 1e9) for t in times[:n]]
+
+
+def _kitti_poses(f: Path) -> list[np.ndarray]:
+    """KITTI ``poses.txt``: 3x4 poses of the left camera in the first one's frame."""
+    try:
+        rows = np.loadtxt(f, ndmin=2)
+    except (OSError, ValueError, UnicodeDecodeError):
+        raise LogError(f"{f}: not a KITTI poses.txt (12 numbers per line)") from None
+    if rows.shape[1] != 12 or not np.all(np.isfinite(rows)):
+        raise LogError(f"{f}: {rows.shape[1]} columns, or values not finite; a KITTI poses.txt "
+                       "holds 12 finite numbers per line (a 3x4 pose)")
+    poses = []
+    C = np.eye(4)
+    C[:3, :3] = R_BASE_OPTICAL
+    for i, r in enumerate(rows):
+        T_cam0_cam = np.vstack([r.reshape(3, 4), [0, 0, 0, 1]])
+        _check_rotation(T_cam0_cam[:3, :3], f"{f}: line {i + 1}")
+        poses.append(C @ T_cam0_cam @ np.linalg.inv(C))
+    return poses
+
+
+def _check_rotation(R: np.ndarray, where: str) -> None:
+    """A proper rotation (orthonormal, det +1, to 1e-3: what 6-digit text files keep)."""
+    if not (np.allclose(R.T @ R, np.eye(3), atol=1e-3) and np.linalg.det(R) > 0):
+        raise LogError(f"{where}: the rotation is not a rotation matrix (orthonormal, det +1)")
+
+
 def convert_kitti(cfg: ConvertConfig) -> ConvertResult:
     t0 = time.perf_counter()
     src = Path(cfg.source)
@@ -95,18 +141,10 @@ def convert_kitti(cfg: ConvertConfig) -> ConvertResult:
     cal = load_calibration([src / "calib.txt"], w, h)
     times_file = src / "times.txt"
     if times_file.is_file():
-        stamps = [STAMP_ORIGIN_NS + round(float(x) * 1e9)
-                  for x in times_file.read_text().split()]
+        stamps = _kitti_times(times_file, len(lefts))
     else:
         stamps = [STAMP_ORIGIN_NS + round(i * 1e9 / KITTI_RATE_HZ) for i in range(len(lefts))]
-    poses = []
-    if (src / "poses.txt").is_file():
-        rows = np.loadtxt(src / "poses.txt", ndmin=2)
-        for r in rows:
-            T_cam0_cam = np.vstack([r.reshape(3, 4), [0, 0, 0, 1]])
-            C = np.eye(4)
-            C[:3, :3] = R_BASE_OPTICAL
-            poses.append(C @ T_cam0_cam @ np.linalg.inv(C))
+    poses = _kitti_poses(src / "poses.txt") if (src / "poses.txt").is_file() else []
     info_l = camera_info_fields(w, h, cal.fx_px, cal.fy_px, cal.cx_px, cal.cy_px)
     info_r = camera_info_fields(w, h, cal.fx_px, cal.fy_px, cal.cx_px, cal.cy_px,
                                 -cal.fx_px * cal.baseline_m)
@@ -131,12 +169,27 @@ def convert_kitti(cfg: ConvertConfig) -> ConvertResult:
 
 
 def _euroc_list(cam_dir: Path) -> dict[int, Path]:
+    """EuRoC ``camN/data.csv``: image stamp (ns) -> image file, which must lie in ``data/``."""
     f = cam_dir / "data.csv"
+    data = cam_dir / "data"
+    inside = os.path.realpath(data) + os.sep
     try:
         with open(f, newline="") as fh:
-            rows = [r for r in csv.reader(fh) if r and not r[0].startswith("#")]
-        return {int(r[0]): cam_dir / "data" / r[1].strip() for r in rows}
-    except (OSError, ValueError, IndexError):
+            rows = [(i, r) for i, r in enumerate(csv.reader(fh), 1)
+                    if r and not r[0].startswith("#")]
+        out = {}
+        for i, r in rows:
+            t, name = int(r[0]), r[1].strip()
+            if not 0 <= t <= MAX_STAMP_NS:
+                raise LogError(f"{f}: row {i}: timestamp {t} ns is outside 0 to {MAX_STAMP_NS}")
+            rel = PurePosixPath(name)
+            if (not name or rel.is_absolute() or ".." in rel.parts
+                    or not os.path.realpath(data / rel).startswith(inside)):
+                raise LogError(f"{f}: row {i}: image {name!r} is not a file inside {data}; "
+                               "vtr reads only the dataset's own images")
+            out[t] = data / rel
+        return out
+    except (OSError, ValueError, IndexError, UnicodeDecodeError):
         raise LogError(f"{f}: not an EuRoC data.csv (timestamp [ns], filename)") from None
 
 
@@ -153,6 +206,8 @@ def convert_euroc(cfg: ConvertConfig) -> ConvertResult:
     if not stamps:
         raise LogError(f"{src}: cam0 and cam1 share no timestamps")
     T_BS = [euroc_camera(c / "sensor.yaml")[1] for c in cams]
+    for c, T in zip(cams, T_BS, strict=True):
+        _check_rotation(T[:3, :3], f"{c / 'sensor.yaml'}: T_BS")
     infos = []
     for cam in (cal.left, cal.right):
         info = camera_info_fields(cal.width, cal.height, 0, 0, 0, 0)
@@ -183,9 +238,21 @@ def _euroc_ground_truth(f: Path) -> list[tuple[int, tuple, tuple]]:
         return []
     try:
         rows = np.loadtxt(f, delimiter=",", comments="#", ndmin=2)
-    except ValueError:
+    except (ValueError, UnicodeDecodeError):
         raise LogError(f"{f}: not an EuRoC ground-truth file") from None
-    return [(int(r[0]), (r[1], r[2], r[3]), (r[5], r[6], r[7], r[4])) for r in rows]
+    if rows.size == 0:
+        return []
+    if rows.shape[1] < 8 or not np.all(np.isfinite(rows[:, :8])):
+        raise LogError(f"{f}: {rows.shape[1]} columns, or values not finite; EuRoC ground truth "
+                       "holds timestamp [ns], p_RS_R x y z [m], q_RS w x y z, ... per row")
+    out = []
+    for i, r in enumerate(rows):
+        q = np.array([r[5], r[6], r[7], r[4]])
+        if not (0 <= r[0] <= MAX_STAMP_NS) or abs(np.linalg.norm(q) - 1.0) > 1e-3:
+            raise LogError(f"{f}: data row {i + 1}: timestamp out of range or quaternion not of "
+                           "unit length")
+        out.append((int(r[0]), (r[1], r[2], r[3]), tuple(q)))
+    return out
 
 
 def convert(cfg: ConvertConfig) -> ConvertResult:

@@ -1,13 +1,18 @@
 """Reading logs: an MCAP built by mcap_ros2's own writer (independent of vtr's), rosbag2 folders,
 stereo detection and pairing, and every kind of bad input."""
 
+import struct
+import tracemalloc
+
 import numpy as np
 import pytest
+from mcap.exceptions import EndOfFile
+from mcap.reader import NonSeekingReader
 from mcap.writer import CompressionType
 from mcap_ros2.writer import Writer
 
 from vtr_cli.errors import CalibrationError, LogError
-from vtr_cli.logs.messages import CAMERA_INFO, IMAGE, MSGDEFS, header
+from vtr_cli.logs.messages import CAMERA_INFO, IMAGE, MSGDEFS, POSE_STAMPED, header
 from vtr_cli.logs.reader import Log
 from vtr_cli.logs.stereo import StereoStream, detect_stereo, resolve_calibration
 from vtr_cli.logs.writer import camera_info_fields
@@ -103,15 +108,76 @@ def test_not_mcap_empty_and_missing(tmp_path):
         Log(tmp_path / "none.mcap")
 
 
+def _reference_count(path, suffix):
+    """Messages on topics ending in ``suffix`` that mcap's own reader streams before the damage."""
+    n = 0
+    with open(path, "rb") as f:
+        try:
+            for _s, ch, _m in NonSeekingReader(f).iter_messages(log_time_order=False):
+                n += ch.topic.endswith(suffix)
+        except EndOfFile:
+            pass
+    return n
+
+
 def test_truncated_mcap_says_how_much_was_readable(tmp_path):
+    # issue 16 item 4: the error said "after 0 readable messages" whatever had been readable
     data = write_log(tmp_path / "a.mcap", n=40).read_bytes()
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[: len(data) * 2 // 3])
     log = Log(cut)
     assert not log.indexed
     topics = detect_stereo(log)  # channels are listed from what is readable
-    with pytest.raises(LogError, match=r"truncated or damaged after \d+ readable messages"):
+    readable = _reference_count(cut, "image_raw")
+    assert 0 < readable < 80  # the cut is inside the 40 frames x 2 images
+    frames = 0
+    with pytest.raises(LogError, match=rf"truncated or damaged after {readable} readable "
+                                       "messages of /stereo/left/image_raw"):
         for _ in StereoStream(log, topics, resolve_calibration(log, topics)):
+            frames += 1
+    assert frames >= readable // 2 - 1  # the pairs before the cut were all delivered
+
+
+def test_unindexed_log_is_streamed_not_sorted_whole(tmp_path):
+    # issue 16 item 4: the library sorts an unindexed log whole in memory before the first
+    # message (168 MB for a 190 MB log); a 40 MB log must be read within the reorder window
+    size = (500, 400)  # 200 KB images, 200 of them
+    data = write_log(tmp_path / "a.mcap", n=100, size=size, right_size=size, info=False,
+                     compression=CompressionType.NONE).read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) - 1000])  # no footer, no index
+    log = Log(cut)
+    assert not log.indexed
+    tracemalloc.start()
+    try:
+        with pytest.raises(LogError, match="truncated"):
+            for _ in log.messages(["/stereo/left/image_raw", "/stereo/right/image_raw"]):
+                pass
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    # the window holds 64 messages of 200 KB (12.8 MB); sorting the 40 MB whole needs > 40 MB
+    assert peak < 25e6, peak / 1e6
+
+
+def test_a_flipped_bit_in_a_chunk_is_an_error_not_a_new_pose(tmp_path):
+    # issue 16 item 5: one bit turned x = 2.5 into 5.0 and nothing was skipped
+    path = tmp_path / "p.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f, compression=CompressionType.NONE)
+        s = w.register_msgdef(POSE_STAMPED, MSGDEFS[POSE_STAMPED])
+        for k in range(5):
+            w.write_message("/pose", s, {"header": header(10**9 + k, "map"), "pose": {
+                "position": {"x": 2.5, "y": 0.0, "z": 0.0},
+                "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}}, log_time=10**9 + k)
+        w.finish()
+    data = bytearray(path.read_bytes())
+    at = data.index(struct.pack("<d", 2.5))
+    data[at + 6] ^= 0x10  # 2.5 -> 5.0
+    path.write_bytes(bytes(data))
+    assert struct.unpack("<d", data[at:at + 8])[0] == 5.0
+    with pytest.raises(LogError, match="CRC does not match"):
+        for _ in Log(path).messages(["/pose"]):
             pass
 
 

@@ -7,6 +7,7 @@ raises :class:`~vtr_cli.errors.LogError` saying how many messages were readable 
 from __future__ import annotations
 
 import contextlib
+import heapq
 import io
 from collections import Counter
 from collections.abc import Iterable, Iterator
@@ -17,7 +18,7 @@ from typing import Any
 import yaml
 from mcap.reader import NonSeekingReader, SeekingReader
 from mcap.records import Channel, Message, Schema
-from mcap.stream_reader import StreamReader
+from mcap.stream_reader import CRCValidationError, StreamReader
 from mcap_ros2.decoder import DecoderFactory
 
 from vtr_cli.errors import LogError
@@ -27,6 +28,11 @@ MCAP_MAGIC = b"\x89MCAP0\r\n"
 # almost anything: McapError, struct.error, ZstdError, KeyError, NameError, MemoryError, ... The
 # input is untrusted bytes, so the reading layer treats any Exception from it as damage.
 _READ_ERRORS = (Exception,)
+# A log without an index (truncated, or never finished) is read in file order and put in log-time
+# order within a window of this many messages / payload bytes: recorders write messages as they
+# arrive, so file order is log-time order up to a few messages; the window bounds the memory.
+REORDER_MESSAGES = 64
+REORDER_BYTES = 64 * 2**20
 
 
 @dataclass(frozen=True, order=True)
@@ -98,7 +104,7 @@ class Log:
         self.indexed = False
         try:
             with open(self.path, "rb") as f:
-                self._summary = SeekingReader(f).get_summary()
+                self._summary = SeekingReader(f, validate_crcs=True).get_summary()
             self.indexed = self._summary is not None
         except _READ_ERRORS:
             self._summary = None  # truncated: no footer; fall back to a linear scan
@@ -125,7 +131,7 @@ class Log:
         counts: Counter[int] = Counter()
         with open(self.path, "rb") as f:
             try:
-                for rec in StreamReader(f, skip_magic=False).records:
+                for rec in StreamReader(f, skip_magic=False, validate_crcs=True).records:
                     if isinstance(rec, Schema):
                         schemas[rec.id] = rec.name
                     elif isinstance(rec, Channel):
@@ -167,18 +173,25 @@ class Log:
         n = 0
         decoders: dict[int, Any] = {}
         with open(self.path, "rb") as f:
-            reader = SeekingReader(f) if self.indexed else NonSeekingReader(f)
-            it = reader.iter_messages(topics=wanted, log_time_order=True)
+            if self.indexed:  # the index gives log-time order chunk by chunk
+                it = SeekingReader(f, validate_crcs=True).iter_messages(
+                    topics=wanted, log_time_order=True)
+            else:  # the library would sort the whole file in memory first: stream it
+                it = _reordered(NonSeekingReader(f, validate_crcs=True).iter_messages(
+                    topics=wanted, log_time_order=False))
             while True:
                 try:
                     schema, channel, message = next(it)
                 except StopIteration:
                     return
                 except _READ_ERRORS as exc:
+                    what = ("a chunk's CRC does not match its data (damaged on disk or in "
+                            "transfer)" if isinstance(exc, CRCValidationError) else
+                            exc.__class__.__name__)
                     raise LogError(
                         f"{self.path}: truncated or damaged after {n} readable messages of "
-                        f"{', '.join(wanted)} ({exc.__class__.__name__}); re-record it or "
-                        "recover it with `mcap recover`") from None
+                        f"{', '.join(wanted)} ({what}); re-record it or recover it with "
+                        "`mcap recover`") from None
                 decoded = self._decode(decoders, schema, channel, message)
                 if decoded is None:
                     continue
@@ -212,3 +225,29 @@ class Log:
                                "--strict to skip corrupt messages") from None
             self.skipped += 1
             return None
+
+
+def _reordered(records: Iterator[tuple[Schema | None, Channel, Message]]
+               ) -> Iterator[tuple[Schema | None, Channel, Message]]:
+    """``records`` in log-time order within a window of :data:`REORDER_MESSAGES` messages and
+    :data:`REORDER_BYTES` payload bytes (file order beyond it); an error in ``records`` comes
+    after every message read before it."""
+    heap: list[tuple[int, int, tuple]] = []
+    held = 0
+    seq = 0
+    failure = None
+    try:
+        for rec in records:
+            heapq.heappush(heap, (rec[2].log_time, seq, rec))
+            seq += 1
+            held += len(rec[2].data)
+            while heap and (len(heap) > REORDER_MESSAGES or held > REORDER_BYTES):
+                out = heapq.heappop(heap)[2]
+                held -= len(out[2].data)
+                yield out
+    except _READ_ERRORS as exc:
+        failure = exc
+    while heap:
+        yield heapq.heappop(heap)[2]
+    if failure is not None:
+        raise failure

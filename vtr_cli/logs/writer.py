@@ -19,7 +19,13 @@ from mcap_ros2.writer import Writer
 from vtr_cli.errors import OutputExistsError
 from vtr_cli.logs import messages as m
 from vtr_cli.logs.images import encode_compressed, encode_mono8
-from vtr_cli.store.atomic import FILE_MODE, TMP_PREFIX, atomic_write_text, remove_dead_temps
+from vtr_cli.store.atomic import (
+    FILE_MODE,
+    atomic_write_text,
+    fsync_dir,
+    remove_dead_temps,
+    temp_prefix,
+)
 
 
 def _quat_dict(q) -> dict:
@@ -56,10 +62,13 @@ class LogWriter:
         target = self.folder or self.final
         if target.exists() and not force:
             raise OutputExistsError(f"{target}: exists; pass --force to overwrite it")
+        # the folders made for the log, removed again if it is never finished
+        self._made = [p for p in (self.final.parent, *self.final.parent.parents)
+                      if not p.exists()][::-1]
         self.final.parent.mkdir(parents=True, exist_ok=True)
-        remove_dead_temps(self.final.parent, self.final.name)
-        fd, tmp = tempfile.mkstemp(prefix=f"{TMP_PREFIX}{self.final.name}-{os.getpid()}-",
-                                   suffix=".mcap", dir=self.final.parent)
+        remove_dead_temps(self.final.parent, self.final.name, ".mcap")
+        fd, tmp = tempfile.mkstemp(prefix=temp_prefix(self.final.name), suffix=".mcap",
+                                   dir=self.final.parent)
         self._tmp = Path(tmp)
         self._file = os.fdopen(fd, "wb")
         self._writer = Writer(self._file)
@@ -135,6 +144,7 @@ class LogWriter:
         if self.folder:
             self.folder.mkdir(parents=True, exist_ok=True)
         os.replace(self._tmp, self.final)
+        fsync_dir(self.final.parent)  # the rename itself survives a power cut
         if self.folder:
             atomic_write_text(self.folder / "metadata.yaml", self._metadata())
         self._result = self.folder or self.final
@@ -145,6 +155,9 @@ class LogWriter:
             self._file.close()
         with contextlib.suppress(FileNotFoundError):
             self._tmp.unlink()
+        for folder in reversed(self._made):  # a failed `--out DIR/` leaves no DIR behind
+            with contextlib.suppress(OSError):
+                folder.rmdir()
 
     def _metadata(self) -> str:
         t0 = self._t0 or 0
