@@ -48,6 +48,18 @@ def _call(fn: Callable, cfg: Any) -> Any:
         sys.exit(EXIT_ERROR)
 
 
+class FiniteFloat(click.FloatRange):
+    """The type of every number option: a finite float (nan and inf are usage errors, exit 2,
+    before any work), optionally within a range like click.FloatRange."""
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None
+                ) -> float:
+        rv = super().convert(value, param, ctx)
+        if not math.isfinite(rv):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        return rv
+
+
 _existing_file = click.Path(exists=True, dir_okay=False, path_type=Path)
 _dir = click.Path(file_okay=False, path_type=Path)
 
@@ -71,7 +83,7 @@ def _stereo_options(f: Callable) -> Callable:
         click.option("--calib", multiple=True, type=_existing_file,
                      help="Calibration instead of CameraInfo: a KITTI calib.txt, or twice (left, "
                           "right) a ROS camera_info YAML or EuRoC sensor.yaml."),
-        click.option("--baseline", type=float, default=None,
+        click.option("--baseline", type=FiniteFloat(), default=None,
                      help="Stereo baseline [m], overriding the calibration's."),
         click.option("--strict", is_flag=True,
                      help="Stop at the first corrupt message (default: skip it, count it, and "
@@ -109,7 +121,7 @@ class _TtyProgress:
 @_stereo_options
 @click.option("--odometry", "odometry_topic", default=None,
               help="Take the route's poses from this Odometry/PoseStamped topic, not from VO.")
-@click.option("--extrinsic", nargs=7, type=float, default=None,
+@click.option("--extrinsic", nargs=7, type=FiniteFloat(), default=None,
               help="base_link to left camera: x y z qx qy qz qw (default: /tf_static).")
 @click.option("--force", is_flag=True, help="Replace an existing map (and its trials).")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
@@ -147,13 +159,13 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
 @click.option("--speed", default=None, metavar="M/S|auto",
               help="--sim: repeat speed [m/s], or auto: raise it trial by trial while the "
                    "last trial stayed within --max-lateral-error; default: the scenario's.")
-@click.option("--start-speed", type=click.FloatRange(min=0.0, min_open=True, max=10.0),
+@click.option("--start-speed", type=FiniteFloat(min=0.0, min_open=True, max=10.0),
               default=None, help="--speed auto: trial 1's speed (default: the teach speed).")
-@click.option("--speed-step", type=click.FloatRange(min=0.0, min_open=True), default=0.1,
+@click.option("--speed-step", type=FiniteFloat(min=0.0, min_open=True), default=0.1,
               show_default=True, help="--speed auto: change per trial [m/s].")
-@click.option("--max-speed", type=click.FloatRange(min=0.0, min_open=True, max=10.0),
+@click.option("--max-speed", type=FiniteFloat(min=0.0, min_open=True, max=10.0),
               default=1.0, show_default=True, help="--speed auto: never above [m/s].")
-@click.option("--max-lateral-error", type=click.FloatRange(min=0.0, min_open=True),
+@click.option("--max-lateral-error", type=FiniteFloat(min=0.0, min_open=True),
               default=0.25, show_default=True,
               help="--speed auto: raise the speed only after trials within this [m].")
 @click.option("--ilc", type=click.Choice(["on", "off"]), default="on", show_default=True,
@@ -167,7 +179,7 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
               show_default=True, help="Images of the --record log.")
 @click.option("--no-curvature-ff", is_flag=True,
               help="Leave out the path-curvature feedforward (the paper's bare law).")
-@click.option("--wait", "wait_s", type=click.FloatRange(min=0.0), default=0.0,
+@click.option("--wait", "wait_s", type=FiniteFloat(min=0.0), default=0.0,
               show_default=True,
               help="Seconds to wait for a map another vtr process is using (then refuse).")
 @click.option("--law", type=click.Choice(["p", "q-filtered", "norm-optimal"]), default=None,
@@ -329,7 +341,7 @@ def sim() -> None:
               help="Repeat pass: whose start offset, exposure and noise.")
 @click.option("--compressed", type=click.Choice(["png", "jpeg"]), default=None,
               help="Store CompressedImage instead of raw mono8 Image.")
-@click.option("--rate", type=click.FloatRange(min=0.1, max=100.0), default=None,
+@click.option("--rate", type=FiniteFloat(min=0.1, max=100.0), default=None,
               help="Camera frame rate [Hz]; default: the scenario's [camera] rate_hz.")
 @click.option("--jpeg-quality", type=click.IntRange(10, 100), default=90, show_default=True)
 @click.option("--force", is_flag=True, help="Overwrite an existing log.")

@@ -53,3 +53,8 @@ class CalibrationError(VtrError):
 
 class LocalizationError(VtrError):
     """Localization against the map failed beyond what the run can tolerate."""
+
+
+class LimitError(LogError):
+    """An input exceeds a size limit no real sensor reaches (a crafted or damaged file); never
+    skipped as a corrupt message, since reading on would only meet the next one."""

@@ -1,8 +1,10 @@
+import struct
+
 import cv2
 import numpy as np
 import pytest
 
-from vtr_cli.errors import LogError
+from vtr_cli.errors import LimitError, LogError
 from vtr_cli.logs.images import decode_compressed, decode_raw, encode_compressed, encode_mono8
 
 
@@ -44,11 +46,29 @@ def test_color_encodings(enc, code, ch):
     np.testing.assert_allclose(got.astype(int), img.astype(int), atol=1)
 
 
+def bayer_mosaic(pattern: str, rgb=(200, 100, 30), size=16) -> np.ndarray:
+    """What a sensor with colour filter ``pattern`` (its 2x2 cell, row by row) records of a
+    uniform colour: each pixel keeps only its filter's channel."""
+    value = dict(zip("rgb", rgb, strict=True))
+    m = np.zeros((size, size), np.uint8)
+    for k, c in enumerate(pattern):
+        m[k // 2::2, k % 2::2] = value[c]
+    return m
+
+
 @pytest.mark.parametrize("pattern", ["rggb", "bggr", "gbrg", "grbg"])
-def test_bayer_of_a_flat_image(pattern):
-    flat = np.full((8, 8), 120, np.uint8)
-    got = decode_raw(8, 8, f"bayer_{pattern}8", 8, flat.tobytes(), False, "t")
-    assert got.shape == (8, 8) and abs(int(got[4, 4]) - 120) <= 2
+def test_bayer_patterns_are_told_apart(pattern):
+    # a flat grey scene gives the same image under every pattern (the old test could not fail);
+    # a coloured one only decodes to its grey (BT.601 weights, as OpenCV) under its own pattern
+    r, g, b = 200, 100, 30
+    grey = 0.299 * r + 0.587 * g + 0.114 * b
+    m = bayer_mosaic(pattern, (r, g, b))
+    for other in ("rggb", "bggr", "gbrg", "grbg"):
+        got = int(decode_raw(16, 16, f"bayer_{other}8", 16, m.tobytes(), False, "t")[8, 8])
+        if other == pattern:
+            assert abs(got - grey) <= 1, other  # rounding to 8 bits
+        else:
+            assert abs(got - grey) > 1, other
 
 
 def test_compressed_round_trip():
@@ -67,5 +87,33 @@ def test_compressed_round_trip():
 def test_bad_images(args, match):
     with pytest.raises(LogError, match=match):
         decode_raw(*args, False, "/cam/image_raw")
-    with pytest.raises(LogError, match="cannot decode"):
+    with pytest.raises(LogError, match="neither PNG nor JPEG"):
         decode_compressed("jpeg", b"not a jpeg", "/cam/image_raw/compressed")
+
+
+def test_size_limits_are_checked_before_decoding():
+    # issue 16 item 1: a 5 KB PNG of 20000 x 20000 16-bit RGBA pixels took 6 GB to decode
+    import zlib
+    w = h = 20000
+    ihdr = struct.pack(">IIBBBBB", w, h, 16, 6, 0, 0, 0)
+    chunk = b"IHDR" + ihdr
+    png = (b"\x89PNG\r\n\x1a\n" + struct.pack(">I", len(ihdr)) + chunk
+           + struct.pack(">I", zlib.crc32(chunk)) + b"\0" * 5000)
+    with pytest.raises(LimitError, match="20000x20000 image exceeds vtr's limit of 50 "
+                                         "megapixels"):
+        decode_compressed("png", png, "t")
+    big = cv2.imencode(".jpg", np.zeros((8, 16), np.uint8))[1].tobytes()
+    at = big.index(b"\xff\xc0")  # the JPEG frame header: height, width at +5, +7
+    big = big[:at + 5] + struct.pack(">HH", 60000, 60000) + big[at + 9:]
+    with pytest.raises(LimitError, match="60000x60000"):
+        decode_compressed("jpeg", big, "t")
+    with pytest.raises(LimitError, match="16384 px a side"):
+        decode_raw(20000, 2, "mono8", 20000, b"\0" * 40000, False, "t")
+
+
+def test_a_float_tiff_is_corrupt_not_a_crash():
+    # issue 16 item 2: OverflowError from a 32-bit float TIFF in a CompressedImage
+    ok, tif = cv2.imencode(".tiff", np.full((4, 4), 1e30, np.float32))
+    assert ok
+    with pytest.raises(LogError, match="neither PNG nor JPEG"):
+        decode_compressed("tiff", tif.tobytes(), "t")

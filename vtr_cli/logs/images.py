@@ -7,10 +7,24 @@ frame's values fit in 12 bits, else 8), so brightness stays comparable across fr
 
 from __future__ import annotations
 
+import struct
+
 import cv2
 import numpy as np
 
-from vtr_cli.errors import LogError
+from vtr_cli.errors import LimitError, LogError
+
+# Limits no real camera reaches, checked before anything is decoded: 8K video is 33 MP, the
+# largest machine-vision sensors about 45 MP; OpenCV's distortion models have at most 14
+# coefficients. A raw message holds at most 8 bytes per pixel (16-bit RGBA).
+MAX_IMAGE_PIXELS = 50_000_000
+MAX_IMAGE_SIDE = 16384
+MAX_IMAGE_BYTES = 8 * MAX_IMAGE_PIXELS
+MAX_DISTORTION_COEFFS = 14
+_PNG = b"\x89PNG\r\n\x1a\n"
+_JPEG = b"\xff\xd8"
+# JPEG start-of-frame markers (they carry the size): C0-CF but DHT C4, JPG C8, DAC CC
+_SOF = set(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}
 
 # cv_bridge's mapping: OpenCV names a Bayer pattern by its second row's first two pixels
 _BAYER = {
@@ -41,6 +55,7 @@ def decode_raw(width: int, height: int, encoding: str, step: int, data: bytes,
     """A sensor_msgs/Image payload as an 8-bit grayscale array (height x width)."""
     if width <= 0 or height <= 0:
         raise LogError(f"{where}: image of zero size ({width}x{height}); the driver sent no pixels")
+    check_image_size(width, height, where)
     enc = encoding.lower()
     if enc in ("mono8", "8uc1"):
         channels, depth = 1, 1
@@ -72,14 +87,54 @@ def decode_raw(width: int, height: int, encoding: str, step: int, data: bytes,
     return np.ascontiguousarray(_to8(img))
 
 
+def check_image_size(width: int, height: int, where: str) -> None:
+    """Refuse an image larger than a real camera makes (before its pixels are allocated)."""
+    if width > MAX_IMAGE_SIDE or height > MAX_IMAGE_SIDE or width * height > MAX_IMAGE_PIXELS:
+        raise LimitError(f"{where}: a {width}x{height} image exceeds vtr's limit of "
+                         f"{MAX_IMAGE_PIXELS / 1e6:g} megapixels and {MAX_IMAGE_SIDE} px a side "
+                         "(no real camera's); the file is damaged or crafted")
+
+
+def compressed_size(data: bytes, where: str) -> tuple[int, int]:
+    """(width, height) from a PNG or JPEG header, without decoding; a LogError (corrupt) for
+    anything else: a CompressedImage holds jpeg or png (compressed_image_transport)."""
+    if data.startswith(_PNG) and len(data) >= 24 and data[12:16] == b"IHDR":
+        return struct.unpack(">II", data[16:24])
+    if data.startswith(_JPEG):
+        i = 2
+        while i + 4 <= len(data):
+            if data[i] != 0xFF:
+                break
+            marker = data[i + 1]
+            if marker == 0xFF:  # fill byte
+                i += 1
+                continue
+            if marker == 0x01 or 0xD0 <= marker <= 0xD8:  # markers without a length
+                i += 2
+                continue
+            length = struct.unpack(">H", data[i + 2:i + 4])[0]
+            if marker in _SOF:
+                if i + 9 > len(data):
+                    break
+                height, width = struct.unpack(">HH", data[i + 5:i + 9])
+                return width, height
+            i += 2 + length
+        raise LogError(f"{where}: JPEG without a readable frame header (corrupt)")
+    raise LogError(f"{where}: compressed image is neither PNG nor JPEG (corrupt)")
+
+
 def decode_compressed(fmt: str, data: bytes, where: str) -> np.ndarray:
-    """A sensor_msgs/CompressedImage payload (jpeg or png) as 8-bit grayscale."""
+    """A sensor_msgs/CompressedImage payload (jpeg or png) as 8-bit grayscale; its size is
+    checked from the header before it is decoded."""
     if not data:
         raise LogError(f"{where}: compressed image is empty")
+    check_image_size(*compressed_size(data, where), where)
     img = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
-    if img is None:
+    if img is None or img.dtype not in (np.uint8, np.uint16) or img.ndim not in (2, 3):
         raise LogError(f"{where}: cannot decode compressed image (format {fmt!r})")
     if img.ndim == 3:
+        if img.shape[2] not in (3, 4):
+            raise LogError(f"{where}: compressed image with {img.shape[2]} channels")
         img = cv2.cvtColor(img, cv2.COLOR_BGRA2GRAY if img.shape[2] == 4 else cv2.COLOR_BGR2GRAY)
     return _to8(img)
 
@@ -91,7 +146,7 @@ def decode_image_message(msg, schema_name: str, where: str) -> np.ndarray:
             return decode_compressed(msg.format, bytes(msg.data), where)
         return decode_raw(int(msg.width), int(msg.height), msg.encoding, int(msg.step),
                           bytes(msg.data), bool(msg.is_bigendian), where)
-    except (AttributeError, TypeError) as exc:  # a damaged or foreign message definition
+    except (AttributeError, TypeError, ValueError, OverflowError) as exc:  # a foreign definition
         raise LogError(f"{where}: not a standard sensor_msgs/{schema_name.rsplit('/', 1)[-1]} "
                        f"({exc}); re-record the log") from None
 

@@ -21,7 +21,9 @@ from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import CRCValidationError, StreamReader
 from mcap_ros2.decoder import DecoderFactory
 
-from vtr_cli.errors import LogError
+from vtr_cli.errors import LimitError, LogError
+from vtr_cli.logs.images import MAX_IMAGE_BYTES
+from vtr_cli.logs.messages import CAMERA_INFO, COMPRESSED_IMAGE, IMAGE
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 # A damaged file makes the mcap library (and the decompressors and schema parser under it) raise
@@ -33,6 +35,12 @@ _READ_ERRORS = (Exception,)
 # arrive, so file order is log-time order up to a few messages; the window bounds the memory.
 REORDER_MESSAGES = 64
 REORDER_BYTES = 64 * 2**20
+# The largest payload a message of each type may have, checked before it is decoded (a decoded
+# array of floats takes ~30 bytes an element): the largest image vtr accepts, a CameraInfo with
+# OpenCV's largest distortion model (~ 700 bytes) with room for long frame names; other types.
+MAX_MESSAGE_BYTES = {IMAGE: MAX_IMAGE_BYTES + 65536, COMPRESSED_IMAGE: MAX_IMAGE_BYTES + 65536,
+                     CAMERA_INFO: 65536}
+MAX_OTHER_MESSAGE_BYTES = 16 * 2**20
 
 
 @dataclass(frozen=True, order=True)
@@ -216,6 +224,13 @@ class Log:
                                f"({schema.name if schema else 'none'}, "
                                f"{channel.message_encoding}) is damaged or not ROS 2 CDR; "
                                "re-record the log")
+        type_name = schema.name if schema is not None else ""
+        limit = MAX_MESSAGE_BYTES.get(type_name, MAX_OTHER_MESSAGE_BYTES)
+        if len(message.data) > limit:
+            raise LimitError(f"{self.path}: {channel.topic} message at log time "
+                             f"{message.log_time} ns: {len(message.data)} bytes exceed vtr's "
+                             f"limit of {limit} bytes for a {type_name or 'message'}; the log is "
+                             "damaged or crafted")
         try:
             return decoders[key](message.data)
         except _READ_ERRORS as exc:

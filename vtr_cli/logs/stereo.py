@@ -16,9 +16,13 @@ from pathlib import Path
 
 import numpy as np
 
-from vtr_cli.errors import CalibrationError, LogError
+from vtr_cli.errors import CalibrationError, LimitError, LogError
 from vtr_cli.logs.calib import Rectifier, StereoCalibration, from_camera_infos, load_calibration
-from vtr_cli.logs.images import decode_image_message
+from vtr_cli.logs.images import (
+    MAX_DISTORTION_COEFFS,
+    check_image_size,
+    decode_image_message,
+)
 from vtr_cli.logs.messages import CAMERA_INFO, COMPRESSED_IMAGE, IMAGE, stamp_ns
 from vtr_cli.logs.reader import Log
 
@@ -27,6 +31,12 @@ log = logging.getLogger(__name__)
 IMAGE_TYPES = (IMAGE, COMPRESSED_IMAGE)
 _SWAPS = (("left", "right"), ("infra1", "infra2"), ("fisheye1", "fisheye2"), ("cam0", "cam1"))
 DEFAULT_PAIR_TOLERANCE_NS = 10_000_000
+# frames of one camera waiting for their partner: more means the other camera's clock is that
+# many frames away (2 s at 30 Hz), and they would never pair; the oldest is given up
+MAX_PENDING_FRAMES = 60
+# the distortion models OpenCV knows: none, fisheye / equidistant (4), plumb_bob (5),
+# rational_polynomial (8), thin prism (12), tilted (14)
+DISTORTION_LENGTHS = (0, 4, 5, 8, 12, MAX_DISTORTION_COEFFS)
 
 
 @dataclass(frozen=True)
@@ -144,6 +154,8 @@ def resolve_calibration(log_: Log, topics: StereoTopics, calib: list[Path] | Non
         if len(first) < 2:
             raise CalibrationError(f"{log_.path}: CameraInfo topics hold no messages; "
                                    "give the calibration with --calib FILE")
+        for topic in (topics.left_info, topics.right_info):
+            check_camera_info(first[topic], f"{log_.path}: {topic}")
         try:
             cal = from_camera_infos(first[topics.left_info], first[topics.right_info],
                                     topics.left_info, topics.right_info, topics.rectified,
@@ -157,6 +169,32 @@ def resolve_calibration(log_: Log, topics: StereoTopics, calib: list[Path] | Non
         raise CalibrationError(f"{cal.source}: calibration is for {cal.width}x{cal.height}, the "
                                f"images of {topics.left} are {width}x{height}")
     return cal
+
+
+def check_camera_info(msg, where: str) -> None:
+    """A CameraInfo vtr can use: a real size, a known number of distortion coefficients,
+    finite matrices (else a one-line error, not an OpenCV failure later)."""
+    try:
+        width, height = int(msg.width), int(msg.height)
+        d = np.asarray(msg.d, dtype=float)
+        mats = [np.asarray(v, dtype=float) for v in (msg.k, msg.r, msg.p)]
+    except (AttributeError, TypeError, ValueError, OverflowError) as exc:
+        raise CalibrationError(f"{where}: not a standard sensor_msgs/CameraInfo ({exc}); "
+                               "give --calib FILE") from None
+    if width <= 0 or height <= 0:
+        raise CalibrationError(f"{where}: CameraInfo of size {width}x{height} (uncalibrated); "
+                               "give the calibration with --calib FILE")
+    check_image_size(width, height, where)
+    if d.size > MAX_DISTORTION_COEFFS:
+        raise LimitError(f"{where}: {d.size} distortion coefficients exceed vtr's limit of "
+                         f"{MAX_DISTORTION_COEFFS} (OpenCV's largest model)")
+    if d.size not in DISTORTION_LENGTHS:
+        raise CalibrationError(f"{where}: {d.size} distortion coefficients fit no model (0, 4, "
+                               "5, 8, 12 or 14); give the calibration with --calib FILE")
+    shapes_ok = [a.size for a in mats] == [9, 9, 12]
+    if not shapes_ok or not all(np.all(np.isfinite(a)) for a in (d, *mats)):
+        raise CalibrationError(f"{where}: CameraInfo K, R, P not finite 3x3, 3x3, 3x4 matrices; "
+                               "give the calibration with --calib FILE")
 
 
 def choose_stereo(log_: Log, options: StereoOptions) -> tuple[StereoTopics, StereoCalibration]:
@@ -191,7 +229,7 @@ def pair_messages(log_: Log, topics: StereoTopics, tolerance_ns: int, stats: Pai
             stats.unpaired_right += 1
 
     for m in log_.messages([topics.left, topics.right]):
-        t = stamp_ns(m.msg.header)
+        t = image_stamp_ns(m, log_.path)
         mine, theirs = queues[m.topic], queues[other[m.topic]]
         # drop partner frames too old to ever pair with this or a later frame
         while theirs and theirs[0][0] < t - tolerance_ns:
@@ -206,9 +244,22 @@ def pair_messages(log_: Log, topics: StereoTopics, tolerance_ns: int, stats: Pai
                 yield t2, msg2, m.msg
         else:
             mine.append((t, m.msg))
+            if len(mine) > MAX_PENDING_FRAMES:  # the memory stays bounded: give one up
+                mine.popleft()
+                unpaired(m.topic)
     for topic, q in queues.items():
         for _ in q:
             unpaired(topic)
+
+
+def image_stamp_ns(m, path: Path) -> int:
+    """The header stamp (ns) of an image message; a LogError if it has no std_msgs header."""
+    try:
+        return stamp_ns(m.msg.header)
+    except (AttributeError, TypeError, ValueError) as exc:
+        raise LogError(f"{path}: {m.topic}: not a standard sensor_msgs/"
+                       f"{m.type.rsplit('/', 1)[-1]} (no header stamp: {exc}); re-record the "
+                       "log with standard messages") from None
 
 
 def check_paired(log_: Log, topics: StereoTopics, stats: PairStats) -> None:
@@ -266,6 +317,8 @@ class StereoStream:
             left = decode_image_message(lm, self.topics.image_type, where)
             right = decode_image_message(rm, self.topics.image_type, where.replace(
                 self.topics.left, self.topics.right))
+        except LimitError:
+            raise  # not a corrupt frame to skip: the log is crafted or broken
         except LogError:
             if self.log.strict:
                 raise
