@@ -134,6 +134,10 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
 
     if (log is None) == (scenario is None):
         raise click.UsageError("give a LOG or --sim SCENARIO (one of them)")
+    if extrinsic is not None and abs(math.hypot(*extrinsic[3:]) - 1.0) > 1e-3:
+        raise click.BadParameter(f"the quaternion qx qy qz qw = {' '.join(map(str, extrinsic[3:]))}"
+                                 f" has norm {math.hypot(*extrinsic[3:]):g}, not 1",
+                                 param_hint="--extrinsic")
     cfg = TeachConfig(map_dir=map_dir, scenario_path=scenario, log=log,
                       stereo=_stereo(left, right, left_info, right_info, calib, baseline, strict),
                       odometry_topic=odometry_topic, extrinsic=extrinsic, force=force,

@@ -25,7 +25,8 @@ import numpy as np
 
 from vtr_cli.errors import LogError
 from vtr_cli.geometry import quat_from_matrix
-from vtr_cli.logs.calib import euroc_camera, load_calibration
+from vtr_cli.logs.calib import euroc_camera
+from vtr_cli.logs.stereo import read_calibration
 from vtr_cli.logs.writer import LogWriter, camera_info_fields
 
 # base_link (x forward, y left, z up) from camera optical (z forward, x right, y down)
@@ -138,7 +139,7 @@ def convert_kitti(cfg: ConvertConfig) -> ConvertResult:
     if [p.name for p in lefts] != [p.name for p in rights] or not lefts:
         raise LogError(f"{src}: {left_dir.name}/ and {right_dir.name}/ hold different frames")
     h, w = _read_gray(lefts[0]).shape
-    cal = load_calibration([src / "calib.txt"], w, h)
+    cal = read_calibration([src / "calib.txt"], w, h)
     times_file = src / "times.txt"
     if times_file.is_file():
         stamps = _kitti_times(times_file, len(lefts))
@@ -200,7 +201,7 @@ def convert_euroc(cfg: ConvertConfig) -> ConvertResult:
     cams = [root / "cam0", root / "cam1"]
     if not all(c.is_dir() for c in cams):
         raise LogError(f"{src}: no EuRoC cam0/ and cam1/ folders")
-    cal = load_calibration([c / "sensor.yaml" for c in cams])
+    cal = read_calibration([c / "sensor.yaml" for c in cams])
     lists = [_euroc_list(c) for c in cams]
     stamps = sorted(set(lists[0]) & set(lists[1]))
     if not stamps:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from vtr_cli.errors import LogError
@@ -32,10 +34,21 @@ def read_poses(log, topic: str) -> tuple[np.ndarray, list[np.ndarray]]:
         raise LogError(f"{log.path}: {topic} is {types[topic]}, not Odometry or PoseStamped")
     stamps, poses = [], []
     for m in log.messages([topic]):
-        pose = m.msg.pose.pose if hasattr(m.msg.pose, "pose") else m.msg.pose
-        h = m.msg.header.stamp
-        stamps.append(int(h.sec) * 1_000_000_000 + int(h.nanosec))
-        poses.append(pose_from_msg(pose.position, pose.orientation))
+        where = f"{log.path}: {topic} message at log time {m.log_time_ns} ns"
+        try:
+            pose = m.msg.pose.pose if hasattr(m.msg.pose, "pose") else m.msg.pose
+            h = m.msg.header.stamp
+            stamp = int(h.sec) * 1_000_000_000 + int(h.nanosec)
+            p, o = pose.position, pose.orientation
+            xyz, q = np.array([p.x, p.y, p.z], float), np.array([o.x, o.y, o.z, o.w], float)
+        except (AttributeError, TypeError, ValueError) as exc:
+            raise LogError(f"{where}: not a standard {types[topic]} ({exc})") from None
+        norm = float(np.linalg.norm(q))
+        if not (np.all(np.isfinite(xyz)) and math.isfinite(norm) and abs(norm - 1.0) < 0.01):
+            raise LogError(f"{where}: pose not finite or its quaternion not of unit length "
+                           f"(norm {norm:g}); fix the odometry source or teach with VO")
+        stamps.append(stamp)
+        poses.append(pose_from(xyz, q / norm))
     if len(stamps) < 2:
         raise LogError(f"{log.path}: {topic} has fewer than two poses")
     return np.array(stamps), poses

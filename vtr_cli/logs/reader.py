@@ -213,8 +213,10 @@ class Log:
         key = schema.id if schema is not None else -1
         if key not in decoders:
             try:
-                # the schema parser prints its complaints to stdout, which carries our results
-                with contextlib.redirect_stdout(io.StringIO()):
+                # the schema parser prints its complaints to stdout, which carries our results,
+                # and to stderr, where our one error line follows
+                with contextlib.redirect_stdout(io.StringIO()), \
+                        contextlib.redirect_stderr(io.StringIO()):
                     decoders[key] = DecoderFactory().decoder_for(channel.message_encoding,
                                                                  schema)
             except _READ_ERRORS:

@@ -14,6 +14,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from vtr_cli.errors import CalibrationError, LimitError, LogError
@@ -138,7 +139,7 @@ def resolve_calibration(log_: Log, topics: StereoTopics, calib: list[Path] | Non
     """The pair's calibration: ``--calib`` files, else the log's CameraInfo; ``--baseline`` wins."""
     width, height, _ = _first_image_size(log_, topics)
     if calib:
-        cal = load_calibration(list(calib), width, height, baseline_m)
+        cal = read_calibration(list(calib), width, height, baseline_m)
     else:
         if topics.left_info is None or topics.right_info is None:
             missing = camera_info_topic(topics.left) if topics.left_info is None \
@@ -168,6 +169,26 @@ def resolve_calibration(log_: Log, topics: StereoTopics, calib: list[Path] | Non
     if (cal.width, cal.height) not in ((width, height), (0, 0)):
         raise CalibrationError(f"{cal.source}: calibration is for {cal.width}x{cal.height}, the "
                                f"images of {topics.left} are {width}x{height}")
+    return cal
+
+
+def read_calibration(files: list[Path], width: int = 0, height: int = 0,
+                     baseline_m: float | None = None) -> StereoCalibration:
+    """``load_calibration`` with every failure of a bad file a CalibrationError naming it (a
+    value like ``image_width: 640px``, a singular pose, a distortion model of no known size)."""
+    names = ", ".join(str(f) for f in files)
+    try:
+        cal = load_calibration(files, width, height, baseline_m)
+    except (ValueError, TypeError, OverflowError, cv2.error, np.linalg.LinAlgError) as exc:
+        why = str(exc).strip().splitlines()[-1][:120] if str(exc).strip() else ""
+        raise CalibrationError(f"{names}: not a calibration vtr can use "
+                               f"({exc.__class__.__name__}{': ' + why if why else ''})") from None
+    for cam in (cal.left, cal.right):
+        if cam is not None and np.asarray(cam.D).size not in DISTORTION_LENGTHS:
+            raise CalibrationError(f"{names}: {np.asarray(cam.D).size} distortion coefficients "
+                                   "fit no model (0, 4, 5, 8, 12 or 14)")
+    if (cal.width or width) <= 0 or (cal.height or height) <= 0:
+        raise CalibrationError(f"{names}: calibration without an image size")
     return cal
 
 

@@ -1,0 +1,587 @@
+"""The hostile corpus (issue 16): crafted and damaged logs, calibration files, dataset folders,
+maps, trials and option values, each built here in tmp_path (logs by the reference writers
+``mcap`` / ``mcap-ros2-support``, images by OpenCV, YAML by PyYAML; maps by vtr's teach, then
+edited by hand as a user or an attacker would).
+
+Every case must end with exit 1 (or 2 for an option value), exactly one error line that names
+the file (or option) and what is wrong, no traceback, a peak memory under 300 MB measured in the
+case's own process, and nothing created, changed or deleted anywhere under the corpus folder,
+which holds every input and the "outside" files that links point to.
+
+The fast run forks each case from one process that imported vtr (the peak then includes the
+inherited modules); VTR_TEST_ALL=1 starts every case as a fresh ``vtr`` process.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import struct
+import subprocess
+import sys
+import zlib
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+from mcap.writer import CompressionType
+from mcap.writer import Writer as McapWriter
+from mcap_ros2.writer import Writer
+
+from tests.conftest import SMALL_SCENARIO
+from vtr_cli.logs.messages import CAMERA_INFO, COMPRESSED_IMAGE, IMAGE, MSGDEFS, ODOMETRY, header
+from vtr_cli.logs.writer import camera_info_fields
+from vtr_cli.repeat import RepeatConfig, repeat
+from vtr_cli.teach import TeachConfig, teach
+
+FULL = os.environ.get("VTR_TEST_ALL") == "1"
+PEAK_LIMIT_MB = 300.0  # issue 16: a refusal never needs more than this
+W, H = 40, 30
+
+
+def _image(rng, side: str, t: int) -> dict:
+    img = rng.integers(0, 255, (H, W), dtype=np.uint8)
+    return {"header": header(t, f"{side}_cam"), "height": H, "width": W, "encoding": "mono8",
+            "is_bigendian": 0, "step": W, "data": img.tobytes()}
+
+
+def stereo_log(path: Path, *, n: int = 4, image=None, info=None, image_type: str = IMAGE,
+               image_msgdef: str | None = None, right_offset_ns: int = 0,
+               compression: CompressionType = CompressionType.ZSTD, extra=None) -> Path:
+    """A small stereo log written by mcap_ros2's writer; ``image(rng, side, t)`` and
+    ``info(side)`` replace the image fields or update the CameraInfo fields."""
+    rng = np.random.default_rng(3)
+    suffix = "/compressed" if image_type == COMPRESSED_IMAGE else ""
+    with open(path, "wb") as f:
+        w = Writer(f, chunk_size=4096, compression=compression)
+        img_s = w.register_msgdef(image_type, image_msgdef or MSGDEFS[image_type])
+        info_s = w.register_msgdef(CAMERA_INFO, MSGDEFS[CAMERA_INFO])
+        for k in range(n):
+            t = 1_000_000_000 + k * 100_000_000
+            for side, dt in (("left", 0), ("right", right_offset_ns)):
+                fields = (image or _image)(rng, side, t + dt)
+                w.write_message(f"/stereo/{side}/image_raw{suffix}", img_s, fields,
+                                log_time=t + dt)
+                ci = camera_info_fields(W, H, 50.0, 50.0, 20.0, 15.0,
+                                        -6.0 if side == "right" else 0.0)
+                ci.update(info(side) if info else {})
+                w.write_message(f"/stereo/{side}/camera_info", info_s,
+                                {"header": header(t + dt, f"{side}_cam"), **ci}, log_time=t + dt)
+        if extra:
+            extra(w)
+        w.finish()
+    return path
+
+
+def png_bomb(rng, side, t) -> dict:
+    """A 5 KB CompressedImage claiming 20000 x 20000 16-bit RGBA pixels (issue 16 item 1)."""
+    ihdr = struct.pack(">IIBBBBB", 20000, 20000, 16, 6, 0, 0, 0)
+    idat = zlib.compress(b"\0" * 200_000, 9)
+    data = (b"\x89PNG\r\n\x1a\n" + struct.pack(">I", 13) + b"IHDR" + ihdr
+            + struct.pack(">I", zlib.crc32(b"IHDR" + ihdr))
+            + struct.pack(">I", len(idat)) + b"IDAT" + idat
+            + struct.pack(">I", zlib.crc32(b"IDAT" + idat)))
+    return {"header": header(t, side), "format": "png", "data": data}
+
+
+def jpeg_claiming(width: int, height: int):
+    base = cv2.imencode(".jpg", np.zeros((8, 8), np.uint8))[1].tobytes()
+    at = base.index(b"\xff\xc0")
+    data = base[:at + 5] + struct.pack(">HH", height, width) + base[at + 9:]
+    return lambda rng, side, t: {"header": header(t, side), "format": "jpeg", "data": data}
+
+
+def float_tiff(rng, side, t) -> dict:
+    tif = cv2.imencode(".tiff", np.full((H, W), 1e30, np.float32))[1].tobytes()
+    return {"header": header(t, side), "format": "tiff", "data": tif}
+
+
+def raw_claiming(width: int, height: int, encoding: str = "rgba16"):
+    return lambda rng, side, t: {"header": header(t, side), "height": height, "width": width,
+                                 "encoding": encoding, "is_bigendian": 0, "step": width * 8,
+                                 "data": b"\0" * 64}
+
+
+def image_without_header(rng, side, t) -> dict:
+    return {"height": H, "width": W, "encoding": "mono8", "is_bigendian": 0, "step": W,
+            "data": bytes(W * H)}
+
+
+NO_HEADER_IMAGE = ("uint32 height\nuint32 width\nstring encoding\nuint8 is_bigendian\n"
+                   "uint32 step\nuint8[] data\n")
+
+
+def odometry(q, topic="/odom"):
+    def extra(w):
+        s = w.register_msgdef(ODOMETRY, MSGDEFS[ODOMETRY])
+        cov = [0.0] * 36
+        for k in range(4):
+            t = 1_000_000_000 + k * 100_000_000
+            w.write_message(topic, s, {
+                "header": header(t, "odom"), "child_frame_id": "base_link",
+                "pose": {"pose": {"position": {"x": 0.1 * k, "y": 0.0, "z": 0.0},
+                                  "orientation": dict(zip("xyzw", q, strict=True))},
+                         "covariance": cov},
+                "twist": {"twist": {"linear": {"x": 0.0, "y": 0.0, "z": 0.0},
+                                    "angular": {"x": 0.0, "y": 0.0, "z": 0.0}},
+                          "covariance": cov}}, log_time=t)
+    return extra
+
+
+def raw_mcap(path: Path, build) -> Path:
+    """A file from the plain mcap writer (schemas, channels, chunks as given)."""
+    with open(path, "wb") as f:
+        w = McapWriter(f, compression=CompressionType.NONE)
+        w.start("ros2", "hostile")
+        build(w)
+        w.finish()
+    return path
+
+
+def flip_in_chunk(src: Path, dst: Path) -> Path:
+    """One bit flipped in a message payload of an uncompressed log (its chunk CRC then
+    disagrees)."""
+    data = bytearray(src.read_bytes())
+    at = data.index(struct.pack("<d", 50.0))  # fx of the first CameraInfo
+    data[at + 6] ^= 0x10
+    dst.write_bytes(bytes(data))
+    return dst
+
+
+# --- datasets ---------------------------------------------------------------------------------
+
+def kitti(root: Path, *, times=None, poses=None, calib=None, n: int = 4) -> Path:
+    rng = np.random.default_rng(4)
+    for cam in ("image_0", "image_1"):
+        (root / cam).mkdir(parents=True)
+        for i in range(n):
+            cv2.imwrite(str(root / cam / f"{i:06d}.png"),
+                        rng.integers(0, 255, (H, W), dtype=np.uint8))
+    P0 = "50 0 20 0 0 50 15 0 0 0 1 0"
+    P1 = "50 0 20 -6 0 50 15 0 0 0 1 0"
+    (root / "calib.txt").write_text(calib if calib is not None else f"P0: {P0}\nP1: {P1}\n")
+    if times is not None:
+        (root / "times.txt").write_text(times)
+    if poses is not None:
+        (root / "poses.txt").write_text(poses)
+    return root
+
+
+def _sensor_yaml(T_BS=None, **over) -> str:
+    doc = {"sensor_type": "camera", "rate_hz": 20, "resolution": [W, H],
+           "camera_model": "pinhole", "intrinsics": [50.0, 50.0, 20.0, 15.0],
+           "distortion_model": "radial-tangential",
+           "distortion_coefficients": [0.0, 0.0, 0.0, 0.0],
+           "T_BS": {"cols": 4, "rows": 4, "data": T_BS or np.eye(4).ravel().tolist()}}
+    doc.update(over)
+    return "%YAML:1.0\n" + yaml.safe_dump(doc)
+
+
+def euroc(root: Path, *, rows=None, T_BS1=None, truth=None, sensor1=None) -> Path:
+    rng = np.random.default_rng(5)
+    for c in (0, 1):
+        cam = root / "mav0" / f"cam{c}"
+        (cam / "data").mkdir(parents=True)
+        names = []
+        for i in range(4):
+            t = 1_403_636_579_763_555_584 + i * 50_000_000
+            cv2.imwrite(str(cam / "data" / f"{t}.png"),
+                        rng.integers(0, 255, (H, W), dtype=np.uint8))
+            names.append(f"{t},{t}.png")
+        if c == 1 and rows is not None:
+            names = rows
+        (cam / "data.csv").write_text("#timestamp [ns],filename\n" + "\n".join(names) + "\n")
+        T = np.eye(4)
+        T[0, 3] = 0.11 * c
+        if c == 1 and T_BS1 is not None:
+            T = np.asarray(T_BS1, dtype=float)
+        text = sensor1 if (c == 1 and sensor1 is not None) else _sensor_yaml(T.ravel().tolist())
+        (cam / "sensor.yaml").write_text(text)
+    if truth is not None:
+        gt = root / "mav0" / "state_groundtruth_estimate0"
+        gt.mkdir()
+        (gt / "data.csv").write_text("#timestamp,x,y,z,qw,qx,qy,qz\n" + truth)
+    return root
+
+
+def ros_camera_yaml(path: Path, width="40", d="[0, 0, 0, 0, 0]",
+                    p="[50, 0, 20, 0, 0, 50, 15, 0, 0, 0, 1, 0]") -> Path:
+    text = (f"image_width: {width}\nimage_height: {H}\ncamera_name: cam\n"
+            "camera_matrix: {rows: 3, cols: 3, data: [50, 0, 20, 0, 50, 15, 0, 0, 1]}\n"
+            "distortion_model: plumb_bob\n"
+            f"distortion_coefficients: {{rows: 1, cols: 5, data: {d}}}\n"
+            "rectification_matrix: {rows: 3, cols: 3, data: [1, 0, 0, 0, 1, 0, 0, 0, 1]}\n"
+            f"projection_matrix: {{rows: 3, cols: 4, data: {p}}}\n")
+    path.write_text(text)
+    return path
+
+
+# --- maps -------------------------------------------------------------------------------------
+
+def edit_json(path: Path, **changes) -> None:
+    """Change fields of a vtr JSON document; drop its checksum (the format allows none)."""
+    doc = json.loads(path.read_text())
+    doc.pop("sha256", None)
+    for k, v in changes.items():
+        if "." in k:
+            outer, inner = k.split(".", 1)
+            doc[outer][inner] = v
+        else:
+            doc[k] = v
+    path.write_text(json.dumps(doc))
+
+
+def edit_table_header(path: Path, **changes) -> None:
+    first, rest = path.read_text().split("\n", 1)
+    meta = json.loads(first[2:])
+    meta.pop("sha256", None)
+    meta.update(changes)
+    path.write_text("# " + json.dumps(meta) + "\n" + rest)
+
+
+@pytest.fixture(scope="module")
+def corpus(tmp_path_factory):
+    """Build every case; return (root, cases): a case is (id, args, what its error must name)."""
+    root = tmp_path_factory.mktemp("hostile")
+    outside = root / "outside"
+    outside.mkdir()
+    (outside / "victim.txt").write_text("precious")
+    (outside / "folder").mkdir()
+    scen = root / "s.toml"
+    scen.write_text(SMALL_SCENARIO)
+    base = root / "basemap"
+    teach(TeachConfig(map_dir=base, scenario_path=scen))
+    for t in (1, 2):
+        repeat(RepeatConfig(map_dir=base, scenario_path=scen, trial=t))
+    cases: list[tuple[str, list, str]] = []
+
+    def case(cid: str, args: list, names: str) -> None:
+        cases.append((cid, [str(a) for a in args], names))
+
+    def log(name: str, **kw) -> Path:
+        return stereo_log(root / f"{name}.mcap", **kw)
+
+    def a_map(name: str) -> Path:
+        m = root / name
+        shutil.copytree(base, m, symlinks=True)
+        return m
+
+    m_out = root / "never-written"  # no case may create it
+    ok = log("ok")
+
+    # logs: memory, limits, tracebacks
+    p = log("png-bomb", image=png_bomb, image_type=COMPRESSED_IMAGE)
+    case("png-bomb-info", ["info", p], "png-bomb.mcap")
+    case("png-bomb-teach", ["teach", p, "--map", m_out], "png-bomb.mcap")
+    p = log("jpeg-60000", image=jpeg_claiming(60000, 60000), image_type=COMPRESSED_IMAGE)
+    case("jpeg-huge-header", ["info", p], "jpeg-60000.mcap")
+    p = log("raw-huge", image=raw_claiming(20000, 20000))
+    case("raw-image-20000x20000", ["info", p], "raw-huge.mcap")
+    p = log("raw-wide", image=raw_claiming(100000, 1, "mono8"))
+    case("raw-image-100000-wide", ["teach", p, "--map", m_out], "raw-wide.mcap")
+    p = log("coeffs-3m", info=lambda side: {"d": [0.0] * 3_000_000}, n=1)
+    case("camera-info-3m-coefficients", ["info", p], "coeffs-3m.mcap")
+    p = log("coeffs-3", info=lambda side: {"d": [0.0] * 3})
+    case("camera-info-3-coefficients-info", ["info", p], "coeffs-3.mcap")
+    case("camera-info-3-coefficients-teach", ["teach", p, "--map", m_out], "coeffs-3.mcap")
+    p = log("info-0x0", info=lambda side: {"width": 0, "height": 0})
+    case("camera-info-0x0", ["teach", p, "--map", m_out], "info-0x0.mcap")
+    p = log("info-nan", info=lambda side: {"k": [float("nan")] * 9})
+    case("camera-info-nan-K", ["info", p], "info-nan.mcap")
+    p = log("no-header", image=image_without_header, image_msgdef=NO_HEADER_IMAGE)
+    case("image-without-header", ["info", p], "no-header.mcap")
+    p = log("tiff", image=float_tiff, image_type=COMPRESSED_IMAGE)
+    case("float-tiff", ["info", p], "tiff.mcap")
+    p = log("far-clock", right_offset_ns=3_600 * 10**9, n=80)
+    case("right-clock-an-hour-ahead", ["info", p], "far-clock.mcap")
+    p = log("odom-zero-q", extra=odometry((0.0, 0.0, 0.0, 0.0)))
+    case("odometry-zero-quaternion", ["teach", p, "--map", m_out, "--odometry", "/odom"],
+         "odom-zero-q.mcap")
+    p = log("odom-nan", extra=odometry((0.0, 0.0, float("nan"), 1.0)))
+    case("odometry-nan-quaternion", ["teach", p, "--map", m_out, "--odometry", "/odom"],
+         "odom-nan.mcap")
+    data = ok.read_bytes()
+    (root / "cut.mcap").write_bytes(data[: len(data) // 2])
+    case("truncated", ["teach", root / "cut.mcap", "--map", m_out], "cut.mcap")
+    (root / "empty.mcap").write_bytes(b"")
+    case("empty-file", ["info", root / "empty.mcap"], "empty.mcap")
+    (root / "text.mcap").write_text("not a bag at all")
+    case("not-mcap", ["info", root / "text.mcap"], "text.mcap")
+    (root / "magic-only.mcap").write_bytes(b"\x89MCAP0\r\n" + os.urandom(3000))
+    case("magic-then-noise", ["info", root / "magic-only.mcap"], "magic-only.mcap")
+    unc = log("uncompressed", compression=CompressionType.NONE)
+    p = flip_in_chunk(unc, root / "flipped.mcap")
+    case("flipped-bit-in-chunk", ["info", p], "flipped.mcap")
+    case("flipped-bit-in-chunk-teach", ["teach", p, "--map", m_out], "flipped.mcap")
+    b = bytearray(unc.read_bytes())
+    at = 8  # after the magic: walk the records (opcode, u64 length) to the first chunk
+    while b[at] != 0x06:
+        at += 9 + struct.unpack("<Q", b[at + 1:at + 9])[0]
+    b[at + 1:at + 9] = struct.pack("<Q", 2**62)  # its length: 4 EiB
+    (root / "huge-record.mcap").write_bytes(bytes(b[:-2000]))  # and no index to go around it
+    case("record-length-4-eib", ["info", root / "huge-record.mcap"], "huge-record.mcap")
+
+    def garbage_schema(w):
+        s = w.register_schema(IMAGE, "ros2msg", b"uint32 height\nnotatype[ width\n")
+        for side in ("left", "right"):
+            c = w.register_channel(f"/stereo/{side}/image_raw", "cdr", s)
+            w.add_message(c, 1, b"\0" * 16, 1)
+    p = raw_mcap(root / "bad-schema.mcap", garbage_schema)
+    case("damaged-message-definition", ["info", p], "bad-schema.mcap")
+
+    def json_images(w):
+        s = w.register_schema(IMAGE, "jsonschema", b"{}")
+        for side in ("left", "right"):
+            c = w.register_channel(f"/stereo/{side}/image_raw", "json", s)
+            w.add_message(c, 1, b'{"height": 1}', 1)
+    p = raw_mcap(root / "json-images.mcap", json_images)
+    case("json-encoded-images", ["info", p], "json-images.mcap")
+    case("left-topic-missing", ["info", ok, "--left", "/nope", "--right",
+                                "/stereo/right/image_raw"], "/nope")
+    case("left-is-camera-info", ["info", ok, "--left", "/stereo/left/camera_info", "--right",
+                                 "/stereo/right/image_raw"], "not an image topic")
+    mono = root / "mono.mcap"
+
+    def mono_only(w):
+        s = w.register_schema(IMAGE, "ros2msg", MSGDEFS[IMAGE].encode())
+        c = w.register_channel("/cam/image_raw", "cdr", s)
+        w.add_message(c, 1, b"\0" * 8, 1)
+    raw_mcap(mono, mono_only)
+    case("no-stereo-pair", ["info", mono], "mono.mcap")
+
+    # calibration files
+    cl = ros_camera_yaml(root / "left-640px.yaml", width="640px")
+    right_p = "[50, 0, 20, -6, 0, 50, 15, 0, 0, 0, 1, 0]"
+    cr = ros_camera_yaml(root / "right.yaml", p=right_p)
+    case("camera-yaml-640px", ["info", ok, "--calib", cl, "--calib", cr], "left-640px.yaml")
+    c3 = ros_camera_yaml(root / "left-d3.yaml", d="[0.1, 0.0, 0.0]")
+    case("camera-yaml-3-coefficients", ["teach", ok, "--map", m_out, "--calib", c3, "--calib",
+                                        ros_camera_yaml(root / "right-d3.yaml", p=right_p,
+                                                        d="[0.1, 0.0, 0.0]")], "left-d3.yaml")
+    cp = ros_camera_yaml(root / "left-p-short.yaml", p="[50, 0, 20]")
+    case("camera-yaml-short-P", ["info", ok, "--calib", cp, "--calib", cr], "left-p-short.yaml")
+    (root / "notyaml.yaml").write_text("image_width: [unclosed\n")
+    case("camera-yaml-not-yaml", ["info", ok, "--calib", root / "notyaml.yaml", "--calib", cr],
+         "notyaml.yaml")
+    (root / "calib11.txt").write_text("P0: 1 2 3 4 5 6 7 8 9 10 11\nP1: 1 2 3\n")
+    case("kitti-calib-11-numbers", ["info", ok, "--calib", root / "calib11.txt"], "calib11.txt")
+    (root / "calib-nan.txt").write_text("P0: nan 0 20 0 0 50 15 0 0 0 1 0\n"
+                                        "P1: nan 0 20 -6 0 50 15 0 0 0 1 0\n")
+    case("kitti-calib-nan", ["info", ok, "--calib", root / "calib-nan.txt"], "calib-nan.txt")
+    e0 = root / "sensor-left.yaml"
+    e0.write_text(_sensor_yaml())
+    e1 = root / "sensor-singular.yaml"
+    e1.write_text(_sensor_yaml([0.0] * 16))
+    case("euroc-calib-singular-T_BS", ["info", ok, "--calib", e0, "--calib", e1],
+         "sensor-singular.yaml")
+
+    # dataset folders
+    def convert(cid, kind, src, names):
+        case(cid, ["convert", kind, src, "--out", root / f"out-{cid}/"], names)
+
+    convert("kitti-times-short", "kitti", kitti(root / "k-times-short", times="0.0\n0.1\n"),
+            "times.txt")
+    convert("kitti-times-nan", "kitti", kitti(root / "k-times-nan", times="0\n0.1\nnan\n0.3\n"),
+            "times.txt")
+    convert("kitti-times-1e10", "kitti", kitti(root / "k-times-big",
+                                              times="0\n0.1\n1e10\n1e10\n"), "times.txt")
+    convert("kitti-times-backwards", "kitti", kitti(root / "k-times-back",
+                                                   times="0\n0.3\n0.2\n0.4\n"), "times.txt")
+    convert("kitti-times-text", "kitti", kitti(root / "k-times-text", times="a b c d\n"),
+            "times.txt")
+    convert("kitti-poses-11-columns", "kitti",
+            kitti(root / "k-poses-11", poses="1 0 0 0 0 1 0 0 0 0 1\n" * 4), "poses.txt")
+    convert("kitti-poses-not-rotations", "kitti",
+            kitti(root / "k-poses-rot", poses="2 0 0 0 0 2 0 0 0 0 2 0\n" * 4), "poses.txt")
+    convert("kitti-no-calib", "kitti", kitti(root / "k-no-calib", calib="nothing here\n"),
+            "calib.txt")
+    k = kitti(root / "k-broken-png")
+    (k / "image_0" / "000000.png").write_bytes(b"\x89PNG broken")
+    convert("kitti-broken-first-png", "kitti", k, "000000.png")
+    k = kitti(root / "k-frames-differ")
+    (k / "image_1" / "000003.png").unlink()
+    convert("kitti-frames-differ", "kitti", k, "k-frames-differ")
+    convert("euroc-path-escape", "euroc", euroc(root / "e-escape", rows=[
+        "1403636579763555584,../../../../outside/victim.txt"]), "row 2")
+    convert("euroc-absolute-path", "euroc", euroc(root / "e-absolute", rows=[
+        f"1403636579763555584,{outside / 'victim.txt'}"]), "row 2")
+    e = euroc(root / "e-link")
+    lnk = e / "mav0" / "cam1" / "data" / "1403636579763555584.png"
+    lnk.unlink()
+    lnk.symlink_to(outside / "victim.txt")
+    convert("euroc-image-link-outside", "euroc", e, "row 2")
+    convert("euroc-timestamp-negative", "euroc", euroc(root / "e-neg", rows=[
+        "-5,1403636579763555584.png"]), "row 2")
+    convert("euroc-data-csv-garbage", "euroc", euroc(root / "e-garbage", rows=["abc"]),
+            "data.csv")
+    convert("euroc-singular-T_BS", "euroc", euroc(root / "e-singular", T_BS1=np.zeros((4, 4))),
+            "sensor.yaml")
+    convert("euroc-T_BS-not-a-rotation", "euroc",
+            euroc(root / "e-scaled", T_BS1=np.diag([2.0, 2.0, 2.0, 1.0])), "sensor.yaml")
+    convert("euroc-no-intrinsics", "euroc",
+            euroc(root / "e-no-intr", sensor1=_sensor_yaml(intrinsics="none")), "sensor.yaml")
+    convert("euroc-truth-5-columns", "euroc",
+            euroc(root / "e-truth5", truth="1403636579763555584,0,0,0,1\n" * 3), "data.csv")
+    convert("euroc-truth-zero-quaternion", "euroc",
+            euroc(root / "e-truth-q0", truth="1403636579763555584,0,0,0,0,0,0,0\n"), "data.csv")
+    case("convert-out-exists", ["convert", "kitti", kitti(root / "k-ok"), "--out", ok], "ok.mcap")
+
+    # maps and trials, well-formed JSON of wrong types, links, and the folders around them
+    def map_case(cid, edit, args, names):
+        m = a_map(f"map-{cid}")
+        edit(m)
+        case(cid, [a if a != "MAP" else m for a in args], names)
+
+    rep2 = ["repeat", "--sim", scen, "--map", "MAP", "--trial", 3]
+    rep_force = ["repeat", "--sim", scen, "--map", "MAP", "--trial", 1, "--force"]
+    export = ["export", "path", "--map", "MAP", "--format", "tum", "--out", root / "x.tum"]
+    report = ["report", "--map", "MAP", "--out", root / "never-report"]
+    map_case("map-length-string", lambda m: edit_json(m / "map.json", length_m="x"), rep2,
+             "map.json")
+    map_case("map-source-list", lambda m: edit_json(m / "map.json", source=[1]), export,
+             "map.json")
+    map_case("map-num-vertices-string", lambda m: edit_json(m / "map.json", num_vertices="43"),
+             report, "map.json")
+    map_case("map-spacing-negative", lambda m: edit_json(m / "map.json", vertex_spacing_m=-1),
+             rep2, "map.json")
+    map_case("map-camera-3-element-extrinsic", lambda m: edit_json(
+        m / "map.json", camera={"calibration": {"width": 40, "height": 30, "fx_px": 50.0,
+                                                "fy_px": 50.0, "cx_px": 20.0, "cy_px": 15.0,
+                                                "baseline_m": 0.12},
+                                "T_base_camera": [1, 2, 3]}), export, "T_base_camera")
+    map_case("map-version-99", lambda m: edit_json(m / "map.json", version=99), rep2,
+             "map.json")
+    map_case("map-json-a-list", lambda m: (m / "map.json").write_text("[1, 2]"), rep2,
+             "map.json")
+    map_case("summary-speed-string",
+             lambda m: edit_json(m / "trials" / "0002" / "summary.json", speed_mps="fast"),
+             rep2, "summary.json")
+    map_case("summary-trial-float",
+             lambda m: edit_json(m / "trials" / "0001" / "summary.json", trial=1.5), report,
+             "summary.json")
+    map_case("memory-params-list",
+             lambda m: edit_table_header(m / "trials" / "0002" / "memory.csv", params=[1]),
+             rep2, "memory.csv")
+    map_case("memory-law-number",
+             lambda m: edit_table_header(m / "trials" / "0002" / "memory.csv", law=7), rep2,
+             "memory.csv")
+
+    def vertices_nan(m):
+        f = m / "vertices.csv"
+        lines = f.read_text().splitlines()
+        head = json.loads(lines[0][2:])
+        head.pop("sha256", None)
+        cols = lines[2].split(",")
+        cols[3] = "nan"
+        lines[0], lines[2] = "# " + json.dumps(head), ",".join(cols)
+        f.write_text("\n".join(lines) + "\n")
+    map_case("vertices-nan", vertices_nan, rep2, "vertices.csv")
+
+    def lock_link(m):
+        (m / ".lock").unlink(missing_ok=True)  # what vtr before issue 16 left in every map
+        (m / ".lock").symlink_to(outside / "victim.txt")
+    map_case("lock-file-link-inside", lock_link, rep2, ".lock")
+
+    def beside_lock_link(m):
+        (m.parent / f".{m.name}.lock").symlink_to(outside / "victim.txt")
+    map_case("lock-file-link-beside", beside_lock_link, rep2, ".lock")
+
+    def trials_link(m):
+        shutil.rmtree(m / "trials")
+        (m / "trials").symlink_to(outside / "folder")
+    map_case("trials-link-outside", trials_link, rep_force, "trials")
+
+    def map_json_link(m):
+        (outside / "map.json").write_bytes((m / "map.json").read_bytes())
+        (m / "map.json").unlink()
+        (m / "map.json").symlink_to(outside / "map.json")
+    map_case("map-json-link-outside", map_json_link, rep2, "map.json")
+
+    def trial_dir_link(m):
+        shutil.copytree(m / "trials" / "0002", outside / "0002")
+        shutil.rmtree(m / "trials" / "0002")
+        (m / "trials" / "0002").symlink_to(outside / "0002")
+    map_case("trial-folder-link-outside", trial_dir_link, rep_force, "0002")
+    map_case("trial-gap", lambda m: None, ["repeat", "--sim", scen, "--map", "MAP", "--trial",
+                                            5], "needs trial 4")
+    map_case("trial-exists", lambda m: None, ["repeat", "--sim", scen, "--map", "MAP",
+                                               "--trial", 2], "exists")
+    notmap = root / "not-a-map"
+    notmap.mkdir()
+    (notmap / "notes.txt").write_text("mine")
+    case("repeat-on-a-folder-not-a-map", ["repeat", "--sim", scen, "--map", notmap, "--trial",
+                                          1], "not-a-map")
+    case("teach-into-a-folder-not-a-map", ["teach", "--sim", scen, "--map", notmap],
+         "not-a-map")
+    case("teach-over-a-map-without-force", ["teach", "--sim", scen, "--map", base], "basemap")
+    (root / "map-link").symlink_to(base)
+    case("teach-force-onto-a-link", ["teach", "--sim", scen, "--map", root / "map-link",
+                                     "--force"], "map-link")
+
+    # option values: usage errors (exit 2) before any work
+    rep = ["repeat", "--sim", scen, "--map", base, "--trial", 3]
+    for opt, value in (("--wait", "nan"), ("--wait", "inf"), ("--start-speed", "nan"),
+                       ("--speed-step", "inf"), ("--max-lateral-error", "nan"),
+                       ("--max-speed", "-inf"), ("--speed", "nan"), ("--baseline", "nan")):
+        extra = ["--speed", "auto"] if opt in ("--start-speed", "--speed-step",
+                                               "--max-lateral-error", "--max-speed") else []
+        case(f"option{opt}-{value}", [*rep, *extra, opt, value], opt)
+    case("option--baseline-inf-info", ["info", ok, "--baseline", "inf"], "--baseline")
+    case("option--rate-nan", ["sim", "record", scen, "--out", root / "never.mcap", "--rate",
+                              "nan"], "--rate")
+    case("option--extrinsic-zero-quaternion", ["teach", ok, "--map", m_out, "--extrinsic",
+                                               *"0 0 0 0 0 0 0".split()], "--extrinsic")
+    case("option--extrinsic-nan", ["teach", ok, "--map", m_out, "--extrinsic",
+                                   *"0 0 nan 0 0 0 1".split()], "--extrinsic")
+    return root, cases
+
+
+def run_corpus(root: Path, cases, tmp_path: Path) -> list[dict]:
+    spec = tmp_path / "cases.json"
+    spec.write_text(json.dumps([{"id": c, "args": a} for c, a, _ in cases]))
+    out = tmp_path / "out"
+    out.mkdir()
+    cmd = [sys.executable, "-m", "tests.robustness.hostile_runner", str(spec), str(out),
+           str(root)] + (["--exec"] if FULL else [])
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=900,
+                       cwd=Path(__file__).parents[2], env=os.environ | {"MPLBACKEND": "Agg"})
+    assert p.returncode == 0, p.stderr
+    return json.loads(p.stdout)
+
+
+def test_the_hostile_corpus_is_refused_cleanly(corpus, tmp_path):
+    root, cases = corpus
+    assert len(cases) >= 60  # issue 16
+    results = {r["id"]: r for r in run_corpus(root, cases, tmp_path)}
+    failures = []
+    for cid, _args, names in cases:
+        r = results[cid]
+        lines = [ln for ln in r["stderr"].splitlines() if ln.strip()]
+        if r["rc"] == 1:
+            errors = [ln for ln in lines if ln.startswith("vtr: error: ")]
+            others = [ln for ln in lines if not ln.startswith("vtr: ")]
+        elif r["rc"] == 2:
+            errors = [ln for ln in lines if ln.startswith("Error: ")]
+            others = [ln for ln in lines if not (ln.startswith(("Error: ", "Usage: ", "Try ")))]
+        else:
+            errors, others = [], lines
+        problems = []
+        if r["rc"] not in (1, 2):
+            problems.append(f"exit {r['rc']}")
+        if len(errors) != 1 or others or "Traceback" in r["stderr"]:
+            problems.append("not one error line")
+        elif names not in errors[0]:
+            problems.append(f"does not name {names!r}")
+        if r["peak_mb"] >= PEAK_LIMIT_MB:
+            problems.append(f"peak {r['peak_mb']:.0f} MB")
+        if r["changed"]:
+            problems.append(f"changed {r['changed']}")
+        if problems:
+            failures.append(f"{cid}: {'; '.join(problems)}: {r['stderr'][-600:]!r}")
+    assert not failures, "\n".join(failures)
+    assert (root / "outside" / "victim.txt").read_text() == "precious"
+    peak = max(r["peak_mb"] for r in results.values())
+    print(f"hostile corpus: {len(cases)} cases, peak {peak:.0f} MB")
