@@ -9,6 +9,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -18,8 +19,15 @@ from tests.conftest import SMALL_SCENARIO
 from tests.test_cli import VTR
 from vtr_cli.errors import VtrError
 from vtr_cli.repeat import RepeatConfig, repeat
+from vtr_cli.store.lock import map_lock
 from vtr_cli.store.mapstore import load_map
-from vtr_cli.store.trials import list_trials, read_memory, read_steps, read_summary
+from vtr_cli.store.trials import (
+    list_trials,
+    read_memory,
+    read_steps,
+    read_summary,
+    recover_trials,
+)
 from vtr_cli.teach import TeachConfig, teach
 
 FULL = os.environ.get("VTR_TEST_ALL") == "1"
@@ -143,16 +151,172 @@ def test_write_failures_leave_the_old_data(base, tmp_path, monkeypatch, code, wh
     shutil.copytree(base / "map", m)
     old = state(m)
     import vtr_cli.store.atomic as atomic
+    import vtr_cli.store.mapstore as mapstore
+
+    calls = []
 
     def fail(*_a, **_k):
+        calls.append(1)
         raise OSError(code, os.strerror(code))
 
-    monkeypatch.setattr(atomic.tempfile, "mkdtemp", fail)  # a trial is staged first
-    with pytest.raises(VtrError, match="cannot write the trial .* unchanged"):
-        repeat(RepeatConfig(map_dir=m, scenario_path=base / "s.toml", trial=2))
-    with pytest.raises(VtrError, match="cannot write"):  # --force re-run: trial 1 set aside
-        repeat(RepeatConfig(map_dir=m, scenario_path=base / "s.toml", trial=1, force=True))
-    monkeypatch.setattr(atomic, "atomic_write_text", fail)
+    with monkeypatch.context() as mp:
+        mp.setattr(atomic.tempfile, "mkdtemp", fail)  # a trial is staged first
+        with pytest.raises(VtrError, match="cannot write the trial .* unchanged"):
+            repeat(RepeatConfig(map_dir=m, scenario_path=base / "s.toml", trial=2))
+        with pytest.raises(VtrError, match="cannot write"):  # --force re-run: trial 1 set aside
+            repeat(RepeatConfig(map_dir=m, scenario_path=base / "s.toml", trial=1, force=True))
+    assert len(calls) == 2
+    # the map document itself fails (patched where the map store looks it up: the name it
+    # imported, which the former patch of atomic.atomic_write_text never reached)
+    monkeypatch.setattr(mapstore, "atomic_write_text", fail)
     with pytest.raises(VtrError, match="cannot write the map"):
         teach(TeachConfig(map_dir=m, scenario_path=base / "s.toml", force=True))
+    assert len(calls) == 3
     assert state(m) == old, where
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m"]  # no staged folder left
+
+
+# The calls through which vtr changes the disk: a fault point before each one.
+_FAULT_CALLS = ("replace", "rename", "unlink", "rmdir", "mkdir", "fsync", "ftruncate", "write")
+KILLED = 137
+
+
+def killed_at(point: int, fn) -> int:
+    """Run ``fn`` in a forked child that dies (os._exit, no cleanup, as SIGKILL) at its
+    ``point``-th call that writes; its exit code: KILLED, or 0 when it finished before it."""
+    pid = os.fork()
+    if pid == 0:  # pragma: no cover - the child
+        code = 1
+        try:
+            seen = [0]
+
+            def fault(name, real):
+                def call(*a, **k):
+                    seen[0] += 1
+                    if seen[0] == point:
+                        os._exit(KILLED)
+                    return real(*a, **k)
+                return call
+
+            for name in _FAULT_CALLS:
+                setattr(os, name, fault(name, getattr(os, name)))
+            fn()
+            code = 0
+        finally:
+            os._exit(code)
+    return os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1])
+
+
+def test_repeat_force_killed_at_every_write(base, tmp_path):
+    # issue 16 item 11: a `repeat --trial 1 --force` (discarding trials 1-2) killed at each of
+    # its writes in turn; the next run finds the map in the old state or the new, never neither,
+    # and says what it restored or completed
+    src = tmp_path / "src"
+    shutil.copytree(base / "map", src)
+    repeat(RepeatConfig(map_dir=src, scenario_path=base / "s.toml", trial=2))
+    old = state(src)
+    assert old["trials"] == [1, 2]
+    outcomes = {"old": 0, "new": 0}
+    point = 0
+    while True:
+        point += 1
+        m = tmp_path / f"m{point}"
+        shutil.copytree(src, m)
+        rc = killed_at(point, lambda m=m: repeat(RepeatConfig(
+            map_dir=m, scenario_path=base / "s.toml", trial=1, force=True)))
+        if rc == 0:
+            break  # past its last write: every point has been tried
+        assert rc == KILLED
+        with map_lock(m):  # what the next run does first (a killed holder's lock is free)
+            recover_trials(load_map(m))
+        now = state(m)
+        if now == old:
+            outcomes["old"] += 1
+        else:  # the new trial 1, and trial 2 discarded with the old trial 1
+            assert now["trials"] == [1] and now["map_id"] == old["map_id"], (point, now)
+            outcomes["new"] += 1
+        assert not [q.name for q in (m / "trials").iterdir() if q.name.startswith(".")], point
+        shutil.rmtree(m)
+    assert point > 10 and outcomes["old"] > 0 and outcomes["new"] > 0, (point, outcomes)
+
+
+def test_teach_force_killed_at_every_write(base, tmp_path):
+    old = state(base / "map")
+    point = 0
+    while True:
+        point += 1
+        d = tmp_path / f"d{point}"
+        d.mkdir()
+        m = d / "map"
+        shutil.copytree(base / "map", m)
+        rc = killed_at(point, lambda m=m: teach(TeachConfig(
+            map_dir=m, scenario_path=base / "s.toml", force=True)))
+        if rc == 0:
+            break
+        assert rc == KILLED
+        now = state(m)  # the old map with its trials, or the new one without: never neither
+        assert now == old or (now["map_id"] != old["map_id"] and now["trials"] == []), point
+        teach(TeachConfig(map_dir=m, scenario_path=base / "s.toml", force=True))
+        assert sorted(p.name for p in d.iterdir()) == ["map"], point  # staged leftovers gone
+        shutil.rmtree(d)
+    assert point > 5
+
+
+def test_two_teaches_to_one_new_path(base, tmp_path, monkeypatch):
+    # issue 16 item 10: both passed the check before either wrote; both printed a map_id
+    import vtr_cli.store.mapstore as mapstore
+
+    real = mapstore._check_target
+    monkeypatch.setattr(mapstore, "_check_target",
+                        lambda *a: (real(*a), time.sleep(0.5)))  # widen check-to-swap
+    m = tmp_path / "new"
+    results = []
+
+    def one():
+        try:
+            results.append(teach(TeachConfig(map_dir=m, scenario_path=base / "s.toml")).map_id)
+        except VtrError as exc:
+            results.append(exc)
+
+    threads = [threading.Thread(target=one) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    won = [r for r in results if isinstance(r, str)]
+    lost = [r for r in results if not isinstance(r, str)]
+    assert len(won) == 1 and len(lost) == 1, results
+    assert "in use by vtr process" in str(lost[0]) or "already there" in str(lost[0])
+    assert load_map(m).info.map_id == won[0]
+
+
+def test_teach_force_against_a_waiting_repeat(base, tmp_path):
+    # issue 16 item 10: a repeat waiting (--wait) on the lock of the map that teach --force
+    # swapped ran on the new map beside a new repeat: both trials 1, one silently replaced
+    m = tmp_path / "m"
+    shutil.copytree(base / "map", m)
+    s = base / "s.toml"
+    with map_lock(m):  # a running repeat (this process) holds the map
+        waiting = subprocess.Popen(_cmd("repeat", "--sim", s, "--map", m, "--trial", 1,
+                                        "--force", "--wait", 60), stdout=subprocess.PIPE,
+                                   stderr=subprocess.PIPE, text=True)
+        time.sleep(2.0)  # it has started and polls the lock
+    for _ in range(100):  # the map replaced as soon as the lock is free (before the waiter)
+        try:
+            new_id = teach(TeachConfig(map_dir=m, scenario_path=s, force=True)).map_id
+            break
+        except VtrError as exc:
+            assert "in use by vtr process" in str(exc)
+            time.sleep(0.01)
+    try:  # and at once a new repeat of trial 1 on the new map, waiting its turn
+        mine = repeat(RepeatConfig(map_dir=m, scenario_path=s, trial=1, wait_s=60))
+    except VtrError as exc:
+        mine = exc
+    rc, err = waiting.wait(), waiting.stderr.read()
+    ok = [rc == 0, not isinstance(mine, VtrError)]
+    now = state(m)
+    assert now["map_id"] == new_id and now["trials"] == [1]
+    if all(ok):  # one after the other, and the later one said it discarded the other's trial
+        assert "discarding trials 1-1 (--force)" in err, err
+    else:
+        assert any(ok), (rc, err, mine)
