@@ -1,0 +1,96 @@
+"""The README's table of limits states the values the code enforces, and each refusal it quotes
+is what vtr really prints (issue 16)."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+from mcap_ros2.writer import Writer
+
+from vtr_cli.cli import main
+from vtr_cli.convert import MAX_STAMP_NS, _kitti_times
+from vtr_cli.errors import LogError
+from vtr_cli.logs import images, reader, stereo
+from vtr_cli.logs.messages import CAMERA_INFO, COMPRESSED_IMAGE, IMAGE, MSGDEFS, header
+from vtr_cli.logs.writer import camera_info_fields
+
+README = Path(__file__).parents[2] / "README.md"
+
+
+def limits_table() -> dict[str, tuple[str, str]]:
+    """limit -> (value, what the refusal says) from the README's table."""
+    text = README.read_text()
+    section = text[text.index("### Limits and what each refusal says"):]
+    rows = {}
+    for line in section.splitlines()[1:]:
+        if line.startswith("#"):
+            break
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 3 and cells[0] not in ("limit", "---"):
+            rows[cells[0]] = (cells[1], cells[2].strip("`"))
+    return rows
+
+
+def test_the_values_are_the_code_s():
+    t = limits_table()
+    assert t["image pixels"][0] == f"{images.MAX_IMAGE_PIXELS / 1e6:g} megapixels"
+    assert t["image side"][0] == f"{images.MAX_IMAGE_SIDE} px"
+    assert t["Image / CompressedImage message"][0] == \
+        f"{reader.MAX_MESSAGE_BYTES[IMAGE]} bytes" == \
+        f"{reader.MAX_MESSAGE_BYTES[COMPRESSED_IMAGE]} bytes"
+    assert t["CameraInfo message"][0] == f"{reader.MAX_MESSAGE_BYTES[CAMERA_INFO]} bytes"
+    assert t["any other message"][0] == f"{reader.MAX_OTHER_MESSAGE_BYTES} bytes"
+    assert t["distortion coefficients"][0] == str(images.MAX_DISTORTION_COEFFS)
+    assert t["frames waiting for their stereo partner"][0] == \
+        f"{stereo.MAX_PENDING_FRAMES} per camera"
+    assert t["reorder window of a log without index"][0] == \
+        f"{reader.REORDER_MESSAGES} messages, {reader.REORDER_BYTES} bytes"
+    assert t["time stamps"][0] == f"0 to {MAX_STAMP_NS // 10**9} s"
+    assert len(t) == 10  # every row is checked here
+
+
+def _matches(says: str, message: str) -> bool:
+    """The README's words, with ``N`` and ``...`` for what varies, occur in ``message``."""
+    pattern = re.escape(says).replace(r"\.\.\.", ".*").replace("N", r"\d+")
+    return re.search(pattern, message) is not None
+
+
+def test_the_refusals_are_what_vtr_says(tmp_path):
+    t = limits_table()
+    with pytest.raises(LogError) as e:
+        images.check_image_size(20000, 20000, "f")
+    assert _matches(t["image pixels"][1], str(e.value)), e.value
+
+    class Info:
+        width, height, k, r, p = 40, 30, [1.0] * 9, [1.0] * 9, [1.0] * 12
+        d = [0.0] * 15
+
+    with pytest.raises(LogError) as e:
+        stereo.check_camera_info(Info, "f")
+    assert _matches(t["distortion coefficients"][1], str(e.value)), e.value
+
+    path = tmp_path / "big-info.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f)
+        s = w.register_msgdef(CAMERA_INFO, MSGDEFS[CAMERA_INFO])
+        fields = camera_info_fields(40, 30, 50.0, 50.0, 20.0, 15.0) | {"d": [0.0] * 9000}
+        w.write_message("/cam/camera_info", s, {"header": header(1, "cam"), **fields},
+                        log_time=1)
+        w.finish()
+    with pytest.raises(LogError) as e:
+        list(reader.Log(path).messages(["/cam/camera_info"]))
+    assert _matches(t["CameraInfo message"][1], str(e.value)), e.value
+
+    (tmp_path / "times.txt").write_text("0\nnan\n")
+    with pytest.raises(LogError) as e:
+        _kitti_times(tmp_path / "times.txt", 2)
+    assert _matches(t["time stamps"][1], str(e.value)), e.value
+
+    (tmp_path / "s.toml").write_text("")
+    out = CliRunner().invoke(main, ["repeat", "--sim", str(tmp_path / "s.toml"), "--map",
+                                    str(tmp_path / "m"), "--trial", "1", "--wait", "nan"])
+    assert out.exit_code == 2
+    assert t["option values"][1].split(" (exit")[0].strip("`") in out.output, out.output
