@@ -72,6 +72,27 @@ def test_pairing_by_stamp_counts_unpaired(tmp_path):
     assert list(s) == [] and s.stats.unpaired_left == 4 and s.stats.unpaired_right == 4
 
 
+def test_pairing_queue_is_bounded_when_a_clock_is_far_ahead(tmp_path):
+    # issue 16 item 4: with the right camera an hour ahead every left frame waited (307 MB
+    # before "never pair"); at most MAX_PENDING_FRAMES wait, the older ones count as unpaired
+    from vtr_cli.logs.stereo import MAX_PENDING_FRAMES, PairStats, pair_messages
+
+    size = (250, 200)  # 50 KB frames, 300 of them a camera: 15 MB if every left frame waited
+    log = Log(write_log(tmp_path / "a.mcap", n=300, size=size, right_size=size, info=False,
+                        right_offset_ns=3600 * 10**9))
+    topics = detect_stereo(log)
+    stats = PairStats()
+    tracemalloc.start()
+    try:
+        assert list(pair_messages(log, topics, 10_000_000, stats)) == []
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert stats.unpaired_left == stats.unpaired_right == 300
+    # the waiting frames (60 x 50 KB = 3 MB) and the messages being read, not the 15 MB
+    assert MAX_PENDING_FRAMES * 50_000 < 8e6 and peak < 8e6, peak / 1e6
+
+
 @pytest.mark.parametrize("left,right", [
     ("/zed/zed_node/left/image_rect_color", "/zed/zed_node/right/image_rect_color"),
     ("/camera/camera/infra1/image_rect_raw", "/camera/camera/infra2/image_rect_raw"),

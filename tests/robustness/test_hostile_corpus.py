@@ -401,6 +401,9 @@ def corpus(tmp_path_factory):
     k = kitti(root / "k-broken-png")
     (k / "image_0" / "000000.png").write_bytes(b"\x89PNG broken")
     convert("kitti-broken-first-png", "kitti", k, "000000.png")
+    k = kitti(root / "k-broken-later-png")  # found while writing: the --out DIR/ goes again
+    (k / "image_1" / "000002.png").write_bytes(b"\x89PNG broken")
+    convert("kitti-broken-third-png", "kitti", k, "000002.png")
     k = kitti(root / "k-frames-differ")
     (k / "image_1" / "000003.png").unlink()
     convert("kitti-frames-differ", "kitti", k, "k-frames-differ")
