@@ -1,4 +1,5 @@
 import json
+import re
 
 import numpy as np
 import pytest
@@ -98,3 +99,39 @@ def test_damaged_map_json(tmp_path):
     (path / MAP_FILE).write_text('{"format": "vtr-map", "version": 1, "map_id": ')
     with pytest.raises(MapFormatError, match="damaged"):
         load_map(path)
+
+
+CAMERA = {"calibration": {"width": 40, "height": 30, "fx_px": 50.0, "fy_px": 50.0,
+                          "cx_px": 20.0, "cy_px": 15.0, "baseline_m": 0.12},
+          "T_base_camera": np.eye(4).ravel().tolist()}
+
+
+@pytest.mark.parametrize("field,value,names", [
+    ("length_m", "x", "'length_m' is 'x'"),
+    ("source", [1], "'source' is [1]"),
+    ("num_vertices", "25", "'num_vertices' is '25'"),
+    ("num_vertices", True, "'num_vertices' is True"),
+    ("vertex_spacing_m", -0.2, "'vertex_spacing_m' is -0.2"),
+    ("map_id", None, "'map_id' is None"),
+    ("camera", {**CAMERA, "T_base_camera": [1, 2, 3]}, "camera: damaged ('T_base_camera'"),
+    ("camera", {**CAMERA, "calibration": {**CAMERA["calibration"], "fx_px": "50"}},
+     "camera.calibration: damaged ('fx_px'"),
+])
+def test_map_json_of_wrong_types_is_refused(tmp_path, field, value, names):
+    # issue 16 item 3: well-formed JSON, the right format and version, no checksum (allowed)
+    m, _, _ = write(tmp_path)
+    doc = json.loads((m / MAP_FILE).read_text())
+    doc.pop("sha256")
+    doc[field] = value
+    (m / MAP_FILE).write_text(json.dumps(doc))
+    with pytest.raises(MapFormatError, match=re.escape(names)):
+        load_map(m)
+
+
+def test_a_well_typed_camera_reads(tmp_path):
+    m, _, _ = write(tmp_path)
+    doc = json.loads((m / MAP_FILE).read_text())
+    doc.pop("sha256")
+    doc["camera"] = CAMERA
+    (m / MAP_FILE).write_text(json.dumps(doc))
+    assert load_map(m).info.camera == CAMERA

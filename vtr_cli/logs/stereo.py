@@ -38,6 +38,7 @@ MAX_PENDING_FRAMES = 60
 # the distortion models OpenCV knows: none, fisheye / equidistant (4), plumb_bob (5),
 # rational_polynomial (8), thin prism (12), tilted (14)
 DISTORTION_LENGTHS = (0, 4, 5, 8, 12, MAX_DISTORTION_COEFFS)
+_MODELS = ", ".join(map(str, DISTORTION_LENGTHS))
 
 
 @dataclass(frozen=True)
@@ -186,7 +187,7 @@ def read_calibration(files: list[Path], width: int = 0, height: int = 0,
     for cam in (cal.left, cal.right):
         if cam is not None and np.asarray(cam.D).size not in DISTORTION_LENGTHS:
             raise CalibrationError(f"{names}: {np.asarray(cam.D).size} distortion coefficients "
-                                   "fit no model (0, 4, 5, 8, 12 or 14)")
+                                   f"fit no model ({_MODELS})")
     if (cal.width or width) <= 0 or (cal.height or height) <= 0:
         raise CalibrationError(f"{names}: calibration without an image size")
     return cal
@@ -210,8 +211,8 @@ def check_camera_info(msg, where: str) -> None:
         raise LimitError(f"{where}: {d.size} distortion coefficients exceed vtr's limit of "
                          f"{MAX_DISTORTION_COEFFS} (OpenCV's largest model)")
     if d.size not in DISTORTION_LENGTHS:
-        raise CalibrationError(f"{where}: {d.size} distortion coefficients fit no model (0, 4, "
-                               "5, 8, 12 or 14); give the calibration with --calib FILE")
+        raise CalibrationError(f"{where}: {d.size} distortion coefficients fit no model "
+                               f"({_MODELS}); give the calibration with --calib FILE")
     shapes_ok = [a.size for a in mats] == [9, 9, 12]
     if not shapes_ok or not all(np.all(np.isfinite(a)) for a in (d, *mats)):
         raise CalibrationError(f"{where}: CameraInfo K, R, P not finite 3x3, 3x3, 3x4 matrices; "
