@@ -260,26 +260,57 @@ def report(maps: tuple[Path, ...], map_dir: Path | None, compare: bool, out_dir:
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
 def info(log: Path, left, right, left_info, right_info, calib, baseline, strict,
          as_json: bool) -> None:
-    """Show a log's topics and the stereo pair and calibration vtr would use."""
+    """Show what a LOG holds (storage, files, size, time range, topics with types, counts and
+    rates), then the stereo pair and calibration vtr would use; exit 1, after the listing, when
+    teach could not run on it (the line says what is missing)."""
     from vtr_cli.info import InfoConfig
     from vtr_cli.info import info as run
 
     result = _call(run, InfoConfig(log, _stereo(left, right, left_info, right_info, calib,
                                                 baseline, strict)))
-    skipped = result.stereo["skipped_messages"]
-    if as_json:
-        _finish(result, True, degraded=skipped > 0)
-    click.echo(f"log: {result.log}  ({result.duration_s:.2f} s"
-               f"{'' if result.indexed else ', no index: truncated?'})")
-    for t in result.topics:
-        click.echo(f"  {t['topic']:45s} {t['type']:32s} {t['count']:7d}")
     s = result.stereo
+    skipped = s["skipped_messages"] if s else 0
+    if as_json:
+        click.echo(json.dumps(result.to_dict(), default=str, allow_nan=True))
+    else:
+        _print_info(result)
+    if result.missing_for_teach:
+        click.echo(f"vtr: error: {result.missing_for_teach}", err=True)
+        sys.exit(EXIT_ERROR)
+    sys.exit(EXIT_DEGRADED if skipped else EXIT_OK)
+
+
+def _print_info(result) -> None:
+    """``vtr info`` for people, laid out like ``ros2 bag info``."""
+    from datetime import datetime, timezone
+
+    def when(ns: int | None) -> str:
+        if ns is None:
+            return "unknown (no index)"
+        t = datetime.fromtimestamp(ns / 1e9, tz=timezone.utc)
+        return f"{t:%Y-%m-%d %H:%M:%S}.{ns % 1_000_000_000 // 1_000_000:03d} UTC ({ns} ns)"
+
+    click.echo(f"log:       {result.log}")
+    click.echo(f"files:     {', '.join(Path(f).name for f in result.files)}")
+    click.echo(f"size:      {result.size_bytes / 2**20:.1f} MiB")
+    click.echo(f"storage:   {result.storage}{'' if result.indexed else ' (no index: truncated?)'}")
+    click.echo(f"duration:  {result.duration_s:.3f} s")
+    click.echo(f"start:     {when(result.start_ns)}")
+    click.echo(f"end:       {when(result.end_ns)}")
+    click.echo(f"messages:  {result.messages}")
+    click.echo("topics:")
+    for t in result.topics:
+        rate = f"{t['rate_hz']:8.2f} Hz" if t["rate_hz"] is not None else "       - Hz"
+        click.echo(f"  {t['topic']:45s} {t['type']:32s} {t['count']:7d} {rate}")
+    s = result.stereo
+    if s is None:
+        click.echo("stereo: none usable for teach (see the error below)")
+        return
     click.echo(f"stereo: {s['left']} + {s['right']} ({s['encoding']}, {s['width']}x{s['height']})")
     click.echo(f"  fx {s['fx_px']:.2f} px, baseline {s['baseline_m']:.4f} m, from {s['source']}"
                f"{', rectified by vtr' if s['rectify'] else ''}")
     click.echo(f"  {s['pairs']} pairs; unpaired: {s['unpaired_left']} left, "
-               f"{s['unpaired_right']} right; corrupt messages skipped: {skipped}")
-    sys.exit(EXIT_DEGRADED if skipped else EXIT_OK)
+               f"{s['unpaired_right']} right; corrupt messages skipped: {s['skipped_messages']}")
 
 
 @main.group()

@@ -1,12 +1,14 @@
-"""``vtr info LOG``: what a log holds and which stereo pair and calibration vtr would use."""
+"""``vtr info LOG``: what a log holds (like ``ros2 bag info``), then the stereo pair and
+calibration vtr would use, or what is missing for ``vtr teach``."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from vtr_cli.errors import VtrError
 from vtr_cli.logs.messages import COMPRESSED_IMAGE
-from vtr_cli.logs.reader import Log
+from vtr_cli.logs.reader import open_log
 from vtr_cli.logs.stereo import (
     DEFAULT_PAIR_TOLERANCE_NS,
     PairStats,
@@ -25,21 +27,32 @@ class InfoConfig:
 
 @dataclass(frozen=True)
 class InfoResult:
+    """``stereo`` is None, and ``missing_for_teach`` the reason, when teach could not run."""
+
     log: str
+    storage: str
+    files: list[str]
+    size_bytes: int
     indexed: bool
+    start_ns: int | None
+    end_ns: int | None
     duration_s: float
+    messages: int
     topics: list[dict]
-    stereo: dict
+    stereo: dict | None
+    missing_for_teach: str | None = None
 
     def to_dict(self) -> dict:
-        return {"log": self.log, "indexed": self.indexed, "duration_s": self.duration_s,
-                "topics": self.topics, "stereo": self.stereo}
+        return {"log": self.log, "storage": self.storage, "files": self.files,
+                "size_bytes": self.size_bytes, "indexed": self.indexed, "start_ns": self.start_ns,
+                "end_ns": self.end_ns, "duration_s": self.duration_s, "messages": self.messages,
+                "topics": self.topics, "stereo": self.stereo,
+                "missing_for_teach": self.missing_for_teach}
 
 
-def info(cfg: InfoConfig) -> InfoResult:
-    """Topics, types, counts, duration, the detected stereo pair and its calibration."""
-    log = Log(cfg.log, strict=cfg.stereo.strict)
-    topics, cal = choose_stereo(log, cfg.stereo)
+def _stereo(log, options: StereoOptions) -> dict:
+    """The stereo pair, its calibration and how its frames pair (errors as teach gives them)."""
+    topics, cal = choose_stereo(log, options)
     first = next(iter(log.messages([topics.left])))
     encoding = getattr(first.msg, "format" if topics.image_type == COMPRESSED_IMAGE
                        else "encoding", "?")
@@ -47,10 +60,26 @@ def info(cfg: InfoConfig) -> InfoResult:
     for _ in pair_messages(log, topics, DEFAULT_PAIR_TOLERANCE_NS, stats):
         pass
     check_paired(log, topics, stats)
-    stereo = {"left": topics.left, "right": topics.right, "left_info": topics.left_info,
-              "right_info": topics.right_info, "type": topics.image_type, "encoding": encoding,
-              **cal.to_dict(), "pairs": stats.pairs, "unpaired_left": stats.unpaired_left,
-              "unpaired_right": stats.unpaired_right, "skipped_messages": log.skipped}
-    return InfoResult(str(log.path), log.indexed, log.duration_ns() / 1e9,
-                      [{"topic": t.name, "type": t.type, "count": t.count} for t in log.topics()],
-                      stereo)
+    return {"left": topics.left, "right": topics.right, "left_info": topics.left_info,
+            "right_info": topics.right_info, "type": topics.image_type, "encoding": encoding,
+            **cal.to_dict(), "pairs": stats.pairs, "unpaired_left": stats.unpaired_left,
+            "unpaired_right": stats.unpaired_right, "skipped_messages": log.skipped}
+
+
+def info(cfg: InfoConfig) -> InfoResult:
+    """Storage, files, size, time range, topics with types, counts and mean rates; then the
+    detected stereo pair and its calibration, or (``missing_for_teach``) why teach would stop."""
+    log = open_log(cfg.log, strict=cfg.stereo.strict)
+    span = log.time_range_ns()
+    duration_s = log.duration_ns() / 1e9
+    topics = [{"topic": t.name, "type": t.type, "count": t.count,
+               "rate_hz": t.count / duration_s if duration_s > 0 else None}
+              for t in log.topics()]
+    try:
+        stereo, missing = _stereo(log, cfg.stereo), None
+    except VtrError as exc:  # the log is listed all the same; the CLI says it as teach would
+        stereo, missing = None, str(exc)
+    return InfoResult(str(log.path), log.storage, [str(f) for f in log.files],
+                      sum(f.stat().st_size for f in log.files), log.indexed,
+                      span[0] if span else None, span[1] if span else None, duration_s,
+                      sum(t.count for t in log.topics()), topics, stereo, missing)

@@ -24,7 +24,7 @@ import pandas as pd
 from vtr_cli.control.tracker import PathController
 from vtr_cli.errors import LocalizationError, LogError
 from vtr_cli.logs.poses import interpolate_pose, read_poses
-from vtr_cli.logs.reader import Log
+from vtr_cli.logs.reader import Log, open_log
 from vtr_cli.logs.stereo import StereoOptions, StereoStream, check_paired, choose_stereo
 from vtr_cli.params import ControllerParams, IlcParams
 from vtr_cli.store.keyframes import Keyframe
@@ -121,7 +121,7 @@ def drive_log(
     if vmap.keyframes is None or not vmap.info.camera:
         raise LocalizationError(f"{vmap.path}: the map has no keyframes; teach it from a stereo "
                                 "log (vtr teach LOG) to repeat on a log")
-    log = Log(log_path, strict=stereo.strict)
+    log = open_log(log_path, strict=stereo.strict)
     topics, cal = choose_stereo(log, stereo)
     mc = vmap.info.camera["calibration"]
     if abs(mc["fx_px"] - cal.fx_px) > 0.05 * mc["fx_px"] or mc["width"] != cal.width:

@@ -135,13 +135,13 @@ def camera_extrinsic(log, frame_id: str, given: tuple[float, ...] | None) -> tup
 
 
 def _teach_log(cfg: TeachConfig) -> TeachResult:
-    from vtr_cli.logs.reader import Log
+    from vtr_cli.logs.reader import open_log
     from vtr_cli.logs.stereo import StereoStream, check_paired, choose_stereo
     from vtr_cli.vision.features import points_ahead
     from vtr_cli.vision.vo import StereoVO, inv_T
 
     t0 = time.perf_counter()
-    log = Log(cfg.log, strict=cfg.stereo.strict)
+    log = open_log(cfg.log, strict=cfg.stereo.strict)
     topics, cal = choose_stereo(log, cfg.stereo)
     first = next(iter(log.messages([topics.left])))
     T_base_cam, extrinsic_source = camera_extrinsic(log, first.msg.header.frame_id, cfg.extrinsic)

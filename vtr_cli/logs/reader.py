@@ -48,33 +48,144 @@ class LogMessage:
     msg: Any
 
 
-def resolve_mcap(path: Path) -> Path:
-    """The ``.mcap`` file of a log path: the file itself, or the one a rosbag2 folder lists."""
+ROS1_MAGIC = b"#ROSBAG V2.0\n"
+SQLITE_MAGIC = b"SQLite format 3\x00"
+_MAGICS = {"mcap": MCAP_MAGIC, "ros1": ROS1_MAGIC, "sqlite3": SQLITE_MAGIC}
+_SUFFIXES = {".mcap": "mcap", ".bag": "ros1", ".db3": "sqlite3"}
+_STORAGE_IDS = {"mcap": "mcap", "sqlite3": "sqlite3"}  # rosbag2 storage_identifier -> storage
+MAX_METADATA_BYTES = 4 * 1024 * 1024  # real ones are a few KB (~300 bytes a topic or file)
+
+
+@dataclass(frozen=True)
+class LogSource:
+    """Where a log's messages are: its storage (``mcap``, ``sqlite3`` or ``ros1``) and its files
+    in reading order (several for a split rosbag2 bag); ``path`` is what the user named."""
+
+    path: Path
+    storage: str
+    files: tuple[Path, ...]
+
+
+def _storage_of(file: Path) -> str | None:
+    """The storage a file's first bytes announce (None: none vtr reads)."""
+    try:
+        with open(file, "rb") as f:
+            head = f.read(16)
+    except OSError as exc:
+        raise LogError(f"{file}: cannot read ({exc.strerror})") from None
+    if not head:
+        raise LogError(f"{file}: empty file; it is not an MCAP log, ROS 1 bag or sqlite3 bag")
+    return next((k for k, magic in _MAGICS.items() if head.startswith(magic)), None)
+
+
+def _metadata_files(folder: Path) -> tuple[str, list[Path]]:
+    """(storage, files in order) of a rosbag2 folder's ``metadata.yaml``, checked: every listed
+    file a plain name inside the folder (never an absolute path or one that leaves it)."""
+    meta = folder / "metadata.yaml"
+    try:
+        if meta.is_symlink() or meta.stat().st_size > MAX_METADATA_BYTES:
+            raise LogError(f"{meta}: a link or larger than {MAX_METADATA_BYTES >> 20} MB; not a "
+                           "rosbag2 metadata.yaml")
+        info = yaml.safe_load(meta.read_text(encoding="utf-8"))
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        raise LogError(f"{meta}: not a rosbag2 metadata.yaml ({exc.__class__.__name__})") from None
+    except OSError as exc:
+        raise LogError(f"{meta}: cannot read ({exc.strerror})") from None
+    bag = info.get("rosbag2_bagfile_information") if isinstance(info, dict) else None
+    if not isinstance(bag, dict):
+        raise LogError(f"{meta}: not a rosbag2 metadata.yaml (no rosbag2_bagfile_information)")
+    ident = bag.get("storage_identifier", "mcap")
+    if ident not in _STORAGE_IDS:
+        raise LogError(f"{meta}: storage_identifier is {ident!r}; vtr reads "
+                       f"{' and '.join(_STORAGE_IDS)} (convert the bag with `ros2 bag convert`)")
+    if (bag.get("compression_mode") or "none").lower() != "none" or bag.get("compression_format"):
+        raise LogError(f"{meta}: the bag is compressed ({bag.get('compression_format')!r}, "
+                       f"{bag.get('compression_mode')!r}); decompress it with "
+                       "`ros2 bag decompress` first")
+    names = bag.get("relative_file_paths")
+    if not isinstance(names, list) or not names \
+            or not all(isinstance(n, str) and n for n in names):
+        raise LogError(f"{meta}: relative_file_paths must be a list of file names, not {names!r}")
+    root = folder.resolve()
+    files = []
+    for i, name in enumerate(names):
+        rel = Path(name)
+        if rel.is_absolute() or ".." in rel.parts:
+            raise LogError(f"{meta}: relative_file_paths[{i}] {name!r} leaves the bag folder; "
+                           "list the bag's files by name")
+        # rosbag2 before version 4 wrote "<bag>/<file>": the file is in the folder all the same
+        file = folder / rel if (folder / rel).exists() or len(rel.parts) == 1 \
+            else folder / rel.name
+        if not file.is_file():
+            what = (f"split bag part {name} ({i + 1} of {len(names)})" if len(names) > 1
+                    else f"rosbag2 folder without its .{'db3' if ident == 'sqlite3' else ident} "
+                    f"file ({name})")
+            raise LogError(f"{folder}: {what} listed in metadata.yaml is missing; copy it into "
+                           "the folder")
+        if not file.resolve().is_relative_to(root):
+            raise LogError(f"{meta}: relative_file_paths[{i}] {name!r} is a link out of the bag "
+                           "folder; copy the file into it")
+        files.append(file)
+    return _STORAGE_IDS[ident], files
+
+
+def resolve_log(path: Path) -> LogSource:
+    """The storage and files of a log path: an ``.mcap``, ROS 1 ``.bag`` or ``.db3`` file, or a
+    rosbag2 folder (its ``metadata.yaml`` lists the files, several for a split bag)."""
     path = Path(path)
     if path.is_dir():
-        meta = path / "metadata.yaml"
-        names: list[str] = []
-        if meta.is_file():
-            try:
-                info = yaml.safe_load(meta.read_text(encoding="utf-8"))
-                bag = info["rosbag2_bagfile_information"]
-                if bag.get("storage_identifier", "mcap") != "mcap":
-                    raise LogError(f"{meta}: storage is {bag['storage_identifier']!r}, not mcap; "
-                                   "convert the bag to MCAP (ros2 bag convert)")
-                names = list(bag.get("relative_file_paths") or [])
-            except (yaml.YAMLError, KeyError, TypeError, AttributeError):
-                raise LogError(f"{meta}: not a rosbag2 metadata.yaml") from None
-        files = [path / n for n in names if (path / n).is_file()] or sorted(path.glob("*.mcap"))
-        if not files:
-            raise LogError(f"{path}: rosbag2 folder without its .mcap file "
-                           f"({', '.join(names) or 'none listed'}); copy the .mcap into it")
-        if len(files) > 1:
-            raise LogError(f"{path}: split bags ({len(files)} files) are not supported yet; "
-                           "merge them with `mcap merge`")
-        return files[0]
+        if (path / "metadata.yaml").exists():
+            storage, files = _metadata_files(path)
+        else:
+            files = sorted(p for p in path.iterdir() if p.suffix in _SUFFIXES and p.is_file())
+            if not files:
+                raise LogError(f"{path}: rosbag2 folder without metadata.yaml or a log file "
+                               "(.mcap, .db3, .bag); give the log's file or folder")
+            if len(files) > 1:
+                raise LogError(f"{path}: {len(files)} log files and no metadata.yaml to say "
+                               "whether and in which order they form one split bag; give one "
+                               "file, or the rosbag2 folder with its metadata.yaml")
+            storage = _SUFFIXES[files[0].suffix]
+        for f in files:
+            found = _storage_of(f)
+            if found != storage:
+                raise LogError(f"{f}: not {'an MCAP file' if storage == 'mcap' else 'a ' + storage}"
+                               f" file as its bag's metadata says"
+                               f"{f' (it is {found})' if found else ''}")
+        return LogSource(path, storage, tuple(files))
     if not path.exists():
         raise LogError(f"{path}: no such log file or folder")
-    return path
+    storage = _storage_of(path)
+    if storage is None:
+        raise LogError(f"{path}: not an MCAP file, ROS 1 bag or rosbag2 sqlite3 file (its first "
+                       "bytes are none of theirs); is it a log?")
+    return LogSource(path, storage, (path,))
+
+
+def resolve_mcap(path: Path) -> Path:
+    """The ``.mcap`` file of a log path: the file itself, or the one a rosbag2 folder lists."""
+    src = resolve_log(path)
+    if src.storage != "mcap" or len(src.files) != 1:
+        raise LogError(f"{src.path}: a {src.storage} log of {len(src.files)} file(s), not one MCAP "
+                       "file; open it with open_log")
+    return src.files[0]
+
+
+def open_log(path: Path, strict: bool = False):
+    """The reader for any log vtr reads: one MCAP file with the mcap library (:class:`Log`),
+    ROS 1 bags and sqlite3 bags with rosbags (:class:`~vtr_cli.logs.bags.BagLog`), a split bag's
+    files read as one (:class:`~vtr_cli.logs.bags.SplitLog`). All have one interface: topics(),
+    messages(topics) in log-time order, metadata(), duration_ns(), time_range_ns(), skipped."""
+    from vtr_cli.logs.bags import BagLog, SplitLog
+
+    src = resolve_log(path)
+
+    def one(file: Path):
+        return Log(file, strict) if src.storage == "mcap" else BagLog(file, src.storage, strict)
+
+    if len(src.files) == 1:
+        return one(src.files[0])
+    return SplitLog(src.path, src.storage, [one(f) for f in src.files], strict)
 
 
 class Log:
@@ -82,6 +193,8 @@ class Log:
 
     def __init__(self, path: Path, strict: bool = False):
         self.path = resolve_mcap(path)
+        self.storage = "mcap"
+        self.files = (self.path,)
         self.strict = strict
         self.skipped = 0  # messages that could not be decoded and were left out (not strict)
         try:
@@ -155,6 +268,13 @@ class Log:
         if s is not None and s.statistics is not None and s.statistics.message_count:
             return int(s.statistics.message_end_time - s.statistics.message_start_time)
         return 0
+
+    def time_range_ns(self) -> tuple[int, int] | None:
+        """Log times (ns) of the first and last message, from the index (None: no index)."""
+        s = self._summary
+        if s is not None and s.statistics is not None and s.statistics.message_count:
+            return int(s.statistics.message_start_time), int(s.statistics.message_end_time)
+        return None
 
     def messages(self, topics: Iterable[str]) -> Iterator[LogMessage]:
         """Decoded messages of ``topics`` in log-time order, streamed.

@@ -1,0 +1,203 @@
+"""Reading ROS 1 bags and rosbag2 sqlite3 files with rosbags, and split bags as one log.
+
+`rosbags <https://gitlab.com/ternaris/rosbags>`_ (pure Python) reads ROS 1 bags (also with bz2 or
+lz4 chunks) and sqlite3 storage, and decodes their messages into dataclasses that read like the
+mcap-ros2 decoder's objects: ``header.stamp.sec`` / ``nanosec`` (ROS 1 ``time`` comes normalized
+so), ``data`` as a byte array, ``encoding``, ... ROS 1 types whose fields ROS 2 renamed
+(CameraInfo's ``D K R P`` became ``d k r p``) are migrated to their ROS 2 Humble definition
+with rosbags' own converter, so the rest of vtr reads one shape. Both readers here have the
+interface of :class:`vtr_cli.logs.reader.Log`; :func:`vtr_cli.logs.reader.open_log` picks one.
+"""
+
+from __future__ import annotations
+
+import heapq
+from collections import Counter
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager, suppress
+from pathlib import Path
+from typing import Any
+
+from rosbags.convert.converter import migrate_message
+from rosbags.highlevel import AnyReader
+from rosbags.interfaces import Nodetype
+from rosbags.typesys import Stores, get_typestore
+
+from vtr_cli.errors import LogError
+from vtr_cli.logs.reader import LogMessage, TopicInfo
+
+# the types of sqlite3 bags that carry no definitions (ROS 2 Humble writes none), and the shape
+# ROS 1 messages are migrated to
+_ROS2 = get_typestore(Stores.ROS2_HUMBLE)
+# untrusted bytes: rosbags and the sqlite and decompression layers under it raise almost anything
+_READ_ERRORS = (Exception,)
+_KIND = {"ros1": "ROS 1 bag", "sqlite3": "rosbag2 sqlite3 file"}
+_SUFFIX = {"ros1": ".bag", "sqlite3": ".db3"}
+_FIX = {"ros1": "re-record it, or repair it with `rosbag reindex`",
+        "sqlite3": "re-record it, or recover the database with `sqlite3 .recover`"}
+
+
+def _reason(exc: BaseException) -> str:
+    """An exception as a short phrase for a one-line error (its class and first line)."""
+    text = str(exc).strip().splitlines()[0][:160] if str(exc).strip() else ""
+    return f"{exc.__class__.__name__}: {text}" if text else exc.__class__.__name__
+
+
+def _renamed(store, typename: str) -> bool:
+    """Whether a ROS 1 type lacks a field of its ROS 2 definition, here or in a nested type."""
+    if typename not in _ROS2.fielddefs or typename not in store.fielddefs:
+        return False
+    ros1 = dict(store.fielddefs[typename][1])
+    for name, (node, spec) in _ROS2.fielddefs[typename][1]:
+        if name not in ros1:
+            return True
+        if node in (Nodetype.ARRAY, Nodetype.SEQUENCE):
+            node, spec = spec[0]
+        if node == Nodetype.NAME and _renamed(store, spec):
+            return True
+    return False
+
+
+class _Topics:
+    """What every reader derives from its topics and time range."""
+
+    def topic_type(self, topic: str) -> str | None:
+        return next((t.type for t in self.topics() if t.name == topic), None)
+
+    def duration_ns(self) -> int:
+        r = self.time_range_ns()
+        return r[1] - r[0] if r else 0
+
+
+class BagLog(_Topics):
+    """A ROS 1 bag or a rosbag2 sqlite3 file opened for reading with rosbags."""
+
+    def __init__(self, path: Path, storage: str, strict: bool = False):
+        self.path = Path(path)
+        self.storage = storage
+        self.files = (self.path,)
+        self.strict = strict
+        self.skipped = 0  # messages that could not be decoded and were left out (not strict)
+        self.indexed = True  # rosbags reads only indexed bags: an unindexed one does not open
+        if self.path.suffix != _SUFFIX[storage]:  # rosbags picks its reader by the suffix
+            named = f"named {self.path.suffix}" if self.path.suffix else "without a suffix"
+            raise LogError(f"{self.path}: a {_KIND[storage]} {named}; rename it to "
+                           f"{self.path.stem}{_SUFFIX[storage]}")
+        with self._reader() as r:
+            self._topics = sorted(TopicInfo(name, t.msgtype or "", int(t.msgcount))
+                                  for name, t in r.topics.items())
+            # rosbags' end time is one past the last message
+            self._range = (int(r.start_time), int(r.end_time) - 1) if r.message_count else None
+
+    @contextmanager
+    def _reader(self) -> Iterator[AnyReader]:
+        try:
+            reader = AnyReader([self.path], default_typestore=_ROS2)
+            reader.open()
+        except _READ_ERRORS as exc:
+            raise LogError(f"{self.path}: not a readable {_KIND[self.storage]}, or truncated "
+                           f"({_reason(exc)}); {_FIX[self.storage]}") from None
+        try:
+            yield reader
+        finally:
+            with suppress(*_READ_ERRORS):
+                reader.close()
+
+    def topics(self) -> list[TopicInfo]:
+        """Topics with their types and message counts (from the bag's index)."""
+        return self._topics
+
+    def metadata(self) -> dict[str, dict[str, str]]:
+        """MCAP-style metadata records: bags have none."""
+        return {}
+
+    def time_range_ns(self) -> tuple[int, int] | None:
+        """Log times (ns) of the first and last message (None: the bag holds none)."""
+        return self._range
+
+    def messages(self, topics: Iterable[str]) -> Iterator[LogMessage]:
+        """Decoded messages of ``topics`` in log-time order, streamed (a chunk or a database
+        page at a time). Corrupt messages are skipped and counted, or with ``strict`` stop the
+        read; damage to the file's framing is always an error saying how far reading got."""
+        wanted = list(topics)
+        n = 0
+        with self._reader() as r:
+            conns = [c for c in r.connections if c.topic in wanted]
+            if not conns:  # rosbags reads every topic when given none
+                return
+            migrate: dict[str, bool] = {}
+            cache: dict[str, object] = {}
+            it = r.messages(connections=conns)
+            while True:
+                try:
+                    conn, t, raw = next(it)
+                except StopIteration:
+                    return
+                except _READ_ERRORS as exc:
+                    raise LogError(
+                        f"{self.path}: truncated or damaged after {n} readable messages of "
+                        f"{', '.join(wanted)} ({_reason(exc)}); {_FIX[self.storage]}") from None
+                try:
+                    msg: Any = r.deserialize(raw, conn.msgtype)
+                    if not r.is2:
+                        if conn.msgtype not in migrate:
+                            migrate[conn.msgtype] = _renamed(r.typestore, conn.msgtype)
+                        if migrate[conn.msgtype]:
+                            msg = migrate_message(r.typestore, _ROS2, conn.msgtype, conn.msgtype,
+                                                  cache, msg)
+                except _READ_ERRORS as exc:
+                    where = f"{self.path}: {conn.topic} message at log time {t} ns"
+                    if self.strict:
+                        raise LogError(f"{where} is corrupt ({exc.__class__.__name__}); run "
+                                       "without --strict to skip corrupt messages") from None
+                    self.skipped += 1
+                    continue
+                n += 1
+                yield LogMessage(conn.topic, conn.msgtype, int(t), msg)
+
+
+class SplitLog(_Topics):
+    """A split bag: its files (each read by :class:`~vtr_cli.logs.reader.Log` or
+    :class:`BagLog`) read as one log, messages merged in log-time order (ties in the order
+    metadata.yaml lists the files). An error names the file it is in."""
+
+    def __init__(self, path: Path, storage: str, parts: list, strict: bool = False):
+        self.path = Path(path)
+        self.storage = storage
+        self.parts = parts
+        self.files = tuple(f for p in parts for f in p.files)
+        self.strict = strict
+        self.indexed = all(p.indexed for p in parts)
+        types: dict[str, str] = {}
+        counts: Counter[str] = Counter()
+        for part in parts:
+            for t in part.topics():
+                if types.setdefault(t.name, t.type) != t.type:
+                    raise LogError(f"{part.path}: {t.name} is {t.type}, in the bag's other files "
+                                   f"{types[t.name]}; these files are not one split bag")
+                counts[t.name] += t.count
+        self._topics = sorted(TopicInfo(n, ty, counts[n]) for n, ty in types.items())
+
+    @property
+    def skipped(self) -> int:
+        return sum(p.skipped for p in self.parts)
+
+    def topics(self) -> list[TopicInfo]:
+        return self._topics
+
+    def metadata(self) -> dict[str, dict[str, str]]:
+        """The files' metadata records; a name in several files: the first file's."""
+        merged: dict[str, dict[str, str]] = {}
+        for part in reversed(self.parts):
+            merged.update(part.metadata())
+        return merged
+
+    def time_range_ns(self) -> tuple[int, int] | None:
+        ranges = [r for p in self.parts if (r := p.time_range_ns()) is not None]
+        return (min(r[0] for r in ranges), max(r[1] for r in ranges)) if ranges else None
+
+    def messages(self, topics: Iterable[str]) -> Iterator[LogMessage]:
+        """Decoded messages of ``topics`` of all files in log-time order, streamed."""
+        wanted = list(topics)
+        yield from heapq.merge(*(p.messages(wanted) for p in self.parts),
+                               key=lambda m: m.log_time_ns)
