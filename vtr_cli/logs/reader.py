@@ -52,6 +52,7 @@ ROS1_MAGIC = b"#ROSBAG V2.0\n"
 SQLITE_MAGIC = b"SQLite format 3\x00"
 _MAGICS = {"mcap": MCAP_MAGIC, "ros1": ROS1_MAGIC, "sqlite3": SQLITE_MAGIC}
 _SUFFIXES = {".mcap": "mcap", ".bag": "ros1", ".db3": "sqlite3"}
+_KINDS = {"mcap": "an MCAP file", "ros1": "a ROS 1 bag", "sqlite3": "a rosbag2 sqlite3 file"}
 _STORAGE_IDS = {"mcap": "mcap", "sqlite3": "sqlite3"}  # rosbag2 storage_identifier -> storage
 MAX_METADATA_BYTES = 4 * 1024 * 1024  # real ones are a few KB (~300 bytes a topic or file)
 
@@ -149,9 +150,9 @@ def resolve_log(path: Path) -> LogSource:
         for f in files:
             found = _storage_of(f)
             if found != storage:
-                raise LogError(f"{f}: not {'an MCAP file' if storage == 'mcap' else 'a ' + storage}"
-                               f" file as its bag's metadata says"
-                               f"{f' (it is {found})' if found else ''}")
+                raise LogError(f"{f}: not {_KINDS[storage]}, as its folder says"
+                               f"{f' (it is {_KINDS[found]})' if found else ''}; give the file "
+                               "itself, or fix the folder's metadata.yaml")
         return LogSource(path, storage, tuple(files))
     if not path.exists():
         raise LogError(f"{path}: no such log file or folder")

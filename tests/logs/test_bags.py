@@ -1,0 +1,246 @@
+"""ROS 1 bags, rosbag2 sqlite3 and split bags, written by rosbags from the real KITTI and EuRoC
+images: the same pairs, calibration and taught map as the MCAP log (issue 13), and a one-line
+error naming the file for each kind of bad bag (issues 13 and 16)."""
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.conftest import shared
+from tests.logs.bag_writers import FORMATS, write_format, write_rosbag2
+from tests.test_cli import one_line_error, vtr
+from vtr_cli.convert import ConvertConfig, convert
+from vtr_cli.info import InfoConfig, info
+from vtr_cli.logs.reader import open_log
+from vtr_cli.logs.stereo import StereoOptions, StereoStream, choose_stereo
+from vtr_cli.store.mapstore import load_map
+from vtr_cli.teach import TeachConfig, teach
+
+KITTI_FRAMES = 12  # consecutive: 13 m of driving, one vertex a frame (1.2 m apart)
+
+
+@pytest.fixture(scope="module")
+def logs(tmp_path_factory):
+    """The first KITTI frames and the EuRoC static pairs as MCAP (vtr convert), and the same
+    logs in every other format, by rosbags' writers: {dataset: {format: path}}."""
+    d = tmp_path_factory.mktemp("bags")
+    kitti = d / "kitti-src"
+    src = shared("kitti-straight")
+    for sub in ("image_l", "image_r"):
+        (kitti / sub).mkdir(parents=True)
+        for f in sorted((src / sub).iterdir())[:KITTI_FRAMES]:
+            shutil.copy(f, kitti / sub / f.name)
+    shutil.copy(src / "calib.txt", kitti / "calib.txt")
+    out = {}
+    for name, kind, folder in (("kitti", "kitti", kitti), ("euroc", "euroc",
+                                                            shared("euroc-static"))):
+        mcap = Path(convert(ConvertConfig(kind, folder, d / f"{name}.mcap")).log)
+        (d / name).mkdir()
+        out[name] = {fmt: write_format(mcap, fmt, d / name) for fmt in FORMATS}
+    return out
+
+
+def _info(path):
+    """What ``vtr info --json`` prints (the command itself is run on the T265 bag below)."""
+    res = info(InfoConfig(path))
+    assert res.missing_for_teach is None
+    return json.loads(json.dumps(res.to_dict()))
+
+
+@pytest.mark.parametrize("dataset", ["kitti", "euroc"])
+def test_every_format_gives_the_same_info(logs, dataset):
+    ref = _info(logs[dataset]["mcap"])
+    assert ref["stereo"]["pairs"] == (KITTI_FRAMES if dataset == "kitti" else 30)
+    for fmt, path in logs[dataset].items():
+        got = _info(path)
+        assert got["stereo"] == ref["stereo"], fmt
+        assert got["topics"] == ref["topics"], fmt
+        assert (got["start_ns"], got["end_ns"], got["messages"]) == \
+            (ref["start_ns"], ref["end_ns"], ref["messages"]), fmt
+        assert got["storage"] == {"m": "mcap", "r": "ros1", "d": "sqlite3"}[
+            fmt.removeprefix("split-")[0]], fmt
+        assert len(got["files"]) == (3 if fmt.startswith("split") else 1), fmt
+
+
+def test_euroc_rectified_frames_identical_in_every_format(logs):
+    """Raw EuRoC pairs rectified from CameraInfo's K, D, R, P: a ROS 1 CameraInfo (D K R P) must
+    give the very same calibration and pixels as the ROS 2 one."""
+    ref = None
+    for fmt, path in logs["euroc"].items():
+        log = open_log(path)
+        topics, cal = choose_stereo(log, StereoOptions())
+        assert cal.needs_rectification, fmt
+        frames = list(StereoStream(log, topics, cal))
+        if ref is None:
+            ref = frames
+            continue
+        assert [f.stamp_ns for f in frames] == [f.stamp_ns for f in ref], fmt
+        for a, b in zip(frames, ref, strict=True):
+            np.testing.assert_array_equal(a.left, b.left, err_msg=fmt)
+            np.testing.assert_array_equal(a.right, b.right, err_msg=fmt)
+
+
+def test_every_format_teaches_the_same_map(logs, tmp_path):
+    poses = {}
+    for fmt in ("mcap", "ros1-lz4", "db3", "split-db3", "split-mcap"):
+        res = teach(TeachConfig(map_dir=tmp_path / fmt, log=logs["kitti"][fmt]))
+        assert res.vertices == KITTI_FRAMES, fmt
+        v = load_map(tmp_path / fmt).vertices
+        poses[fmt] = np.array([v.T_map_vertex(i) for i in range(len(v))])
+    for fmt, p in poses.items():
+        np.testing.assert_allclose(p, poses["mcap"], rtol=0, atol=1e-9, err_msg=fmt)
+
+
+def test_split_bag_reads_every_file_in_log_time_order(logs):
+    """The three files cut the log wherever the message count says: every message of every file
+    comes out once, in log-time order, each counted in the topic list."""
+    log = open_log(logs["kitti"]["split-db3"])
+    per_file = [len(list(p.messages([t.name for t in p.topics()]))) for p in log.parts]
+    assert min(per_file) > 0
+    stamps = [m.log_time_ns for m in log.messages([t.name for t in log.topics()])]
+    assert stamps == sorted(stamps)
+    # two images and two CameraInfo a frame, one /tf_static
+    assert len(stamps) == sum(per_file) == sum(t.count for t in log.topics())
+    assert len(stamps) == 4 * KITTI_FRAMES + 1
+
+
+def test_t265_is_listed_and_teach_asks_for_a_calibration(tmp_path):
+    """A real recording without CameraInfo (issue 17 item 5): info lists its topics like
+    ``ros2 bag info``, then says what teach misses."""
+    p = vtr("info", shared("t265-ros2"), "--json")
+    one_line_error(p, 1, "no CameraInfo", "--calib")
+    res = json.loads(p.stdout)
+    counts = {t["topic"]: (t["type"], t["count"]) for t in res["topics"]}
+    assert counts["/camera/fisheye1/image_raw"] == ("sensor_msgs/msg/Image", 3)
+    assert counts["/camera/odom/sample"] == ("nav_msgs/msg/Odometry", 19)
+    assert res["stereo"] is None and "--calib" in res["missing_for_teach"]
+    assert res["storage"] == "mcap" and res["size_bytes"] > 0
+    assert res["end_ns"] - res["start_ns"] == round(res["duration_s"] * 1e9)
+    p = vtr("info", shared("t265-ros2"))
+    assert "/camera/gyro/sample" in p.stdout and "sensor_msgs/msg/Imu" in p.stdout
+    one_line_error(vtr("teach", shared("t265-ros2"), "--map", tmp_path / "m"), 1,
+                   "no CameraInfo", "--calib")
+    assert not (tmp_path / "m").exists()
+
+
+# --- bad bags: one line naming the file, exit 1, nothing written ------------------------------
+
+def _cut(path, d):
+    data = path.read_bytes()
+    cut = d / f"cut{path.suffix}"
+    cut.write_bytes(data[: len(data) // 2])
+    return cut
+
+
+def _bad_ros1_cut(logs, d):
+    return _cut(logs["kitti"]["ros1"], d), ["cut.bag", "ROS 1 bag", "rosbag reindex"]
+
+
+def _bad_db3_cut(logs, d):
+    return _cut(next(logs["kitti"]["db3"].glob("*.db3")), d), ["cut.db3"]
+
+
+def _bad_ros1_not_a_bag(logs, d):
+    (d / "x.bag").write_text("#ROSBAG V1.2\nnot really")
+    return d / "x.bag", ["x.bag", "not an MCAP file, ROS 1 bag or rosbag2 sqlite3"]
+
+
+def _bad_db3_wrong_type(logs, d):
+    bag = d / "b"
+    shutil.copytree(logs["kitti"]["db3"], bag)
+    meta = bag / "metadata.yaml"
+    meta.write_text(meta.read_text().replace("storage_identifier: sqlite3",
+                                             "storage_identifier: mcap"))
+    return bag, ["b/db3_0.db3", "not an MCAP file", "(it is a rosbag2 sqlite3 file)"]
+
+
+def _bad_split_without_metadata(logs, d):
+    bag = d / "s"
+    shutil.copytree(logs["kitti"]["split-db3"], bag)
+    (bag / "metadata.yaml").unlink()
+    return bag, ["s: 3 log files and no metadata.yaml"]
+
+
+def _bad_split_missing_part(logs, d):
+    bag = d / "s"
+    shutil.copytree(logs["kitti"]["split-db3"], bag)
+    (bag / "split-db3_1.db3").unlink()
+    return bag, ["s: split bag part split-db3_1.db3 (2 of 3)", "missing"]
+
+
+def _meta(d, text, files=()):
+    bag = d / "m"
+    bag.mkdir()
+    for f in files:
+        shutil.copy(f, bag / f.name)
+    (bag / "metadata.yaml").write_text(text)
+    return bag
+
+
+def _bad_metadata_number_path(logs, d):  # issue 16 item 2
+    return _meta(d, "rosbag2_bagfile_information:\n  storage_identifier: mcap\n"
+                    "  relative_file_paths: [5]\n"), ["metadata.yaml", "list of file names"]
+
+
+def _bad_metadata_absolute_path(logs, d):  # issue 16 item 7: a real log, outside the folder
+    target = logs["kitti"]["mcap"]
+    return _meta(d, "rosbag2_bagfile_information:\n  storage_identifier: mcap\n"
+                    f"  relative_file_paths: [{target}]\n"), ["metadata.yaml", "leaves the bag"]
+
+
+def _bad_metadata_parent_path(logs, d):
+    return _meta(d, "rosbag2_bagfile_information:\n  storage_identifier: mcap\n"
+                    "  relative_file_paths: [../kitti.mcap]\n"), ["metadata.yaml", "leaves the bag"]
+
+
+def _bad_metadata_link_out(logs, d):
+    bag = _meta(d, "rosbag2_bagfile_information:\n  storage_identifier: mcap\n"
+                   "  relative_file_paths: [x.mcap]\n")
+    (bag / "x.mcap").symlink_to(logs["kitti"]["mcap"])
+    return bag, ["metadata.yaml", "link out of the bag folder"]
+
+
+def _bad_metadata_not_yaml(logs, d):
+    return _meta(d, "rosbag2_bagfile_information: [unclosed\n"), ["metadata.yaml", "not a rosbag2"]
+
+
+def _bad_metadata_storage(logs, d):
+    return _meta(d, "rosbag2_bagfile_information:\n  storage_identifier: rosbag_v2\n"
+                    "  relative_file_paths: [a.bag]\n"), ["metadata.yaml", "'rosbag_v2'"]
+
+
+BAD = [_bad_ros1_cut, _bad_db3_cut, _bad_ros1_not_a_bag, _bad_db3_wrong_type,
+       _bad_split_without_metadata, _bad_split_missing_part, _bad_metadata_number_path,
+       _bad_metadata_absolute_path, _bad_metadata_parent_path, _bad_metadata_link_out,
+       _bad_metadata_not_yaml, _bad_metadata_storage]
+
+
+@pytest.mark.parametrize("make", BAD, ids=[c.__name__.removeprefix("_bad_") for c in BAD])
+def test_bad_bag_one_line_naming_the_file(logs, tmp_path, make):
+    log, fragments = make(logs, tmp_path)
+    before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
+    one_line_error(vtr("info", log), 1, *fragments)
+    one_line_error(vtr("teach", log, "--map", tmp_path / "map"), 1, *fragments)
+    assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")) == before
+
+
+def test_corrupt_message_in_a_bag_is_skipped_or_stops_a_strict_read(logs, tmp_path):
+    """One image whose payload is cut short: counted and left out, or with --strict an error."""
+    bag = write_rosbag2(logs["kitti"]["mcap"], tmp_path / "c")
+    import sqlite3
+
+    db = next(bag.glob("*.db3"))
+    with sqlite3.connect(db) as con:
+        (topic_id,) = con.execute("SELECT id FROM topics WHERE name = ?",
+                                  ("/stereo/right/image_rect",)).fetchone()
+        con.execute("UPDATE messages SET data = substr(data, 1, 40) WHERE id = (SELECT min(id) "
+                    "FROM messages WHERE topic_id = ?)", (topic_id,))
+    p = vtr("info", bag, "--json")
+    assert p.returncode == 3, p.stderr  # finished, degraded
+    res = json.loads(p.stdout)["stereo"]
+    assert (res["skipped_messages"], res["pairs"], res["unpaired_left"]) == (1, 11, 1)
+    one_line_error(vtr("info", bag, "--strict"), 1, "c_0.db3", "/stereo/right/image_rect",
+                   "is corrupt")
