@@ -6,6 +6,8 @@
   vertices, to show it grows linearly,
 - nearest-vertex search cost per call for maps of 250 to 250,000 vertices (constant),
 - simulator stereo rendering (640x480 pair) and reading the sample teach log (pairs per second),
+- reading the same KITTI log as MCAP, ROS 1 bag (plain, lz4, bz2), rosbag2 sqlite3 and a 3-way
+  split bag (messages and decoded stereo pairs per second, and the ratio to MCAP),
 - teach throughput, closed-loop steps per second with vision in the simulator,
 - repeat throughput on the sample repeat log (frames per second),
 - learning-law updates (p, q-filtered, norm-optimal) and the convergence check for 250 to
@@ -24,7 +26,7 @@ import numpy as np
 
 from vtr_cli.control.ilc import learn, vertex_errors
 from vtr_cli.geometry import NearestVertexTracker
-from vtr_cli.logs.reader import Log
+from vtr_cli.logs.reader import Log, open_log
 from vtr_cli.logs.stereo import StereoStream, detect_stereo, resolve_calibration
 from vtr_cli.params import IlcParams
 from vtr_cli.sim.camera import StereoCamera, World
@@ -166,6 +168,41 @@ def bench_log_read() -> None:
     print(f"log reading (sample teach log, JPEG, decode + pair): {n / secs:.0f} pairs/s")
 
 
+def bench_bag_read() -> None:
+    """Reading speed of each log format vtr reads, on one log written in each (issue 13: a db3
+    or ROS 1 bag within 20 % of MCAP)."""
+    import tempfile
+
+    from vtr_cli.convert import ConvertConfig, convert
+
+    sys.path.insert(0, str(ROOT))  # the bags are written by rosbags, as the tests write them
+    from tests.logs.bag_writers import FORMATS, write_format
+
+    kitti = ROOT.parent / "shared" / "data" / "kitti-straight"
+    if not kitti.is_dir():
+        print("log formats: KITTI data missing (see the README for where to download it)")
+        return
+    print("reading one log in each format (KITTI, 51 raw 1226x370 pairs; best of 3)")
+    with tempfile.TemporaryDirectory() as tmp:
+        src = Path(convert(ConvertConfig("kitti", kitti, Path(tmp) / "kitti.mcap")).log)
+        ref = None
+        for fmt in FORMATS:
+            path = write_format(src, fmt, Path(tmp))
+            log = open_log(path)
+            topics = detect_stereo(log)
+            cal = resolve_calibration(log, topics)
+            read_s = best_of(lambda log=log, t=topics: sum(
+                1 for _ in log.messages([t.left, t.right])), 3)
+            pair_s = best_of(lambda log=log, t=topics, c=cal: sum(
+                1 for _ in StereoStream(log, t, c)), 3)
+            n = sum(t.count for t in log.topics() if t.name in (topics.left, topics.right))
+            mb = sum(f.stat().st_size for f in log.files) / 2**20
+            ref = ref or (read_s, pair_s)
+            print(f"  {fmt:10s} {log.storage:7s} {mb:5.1f} MB: {n / read_s:6.0f} images/s read, "
+                  f"{n / 2 / pair_s:5.0f} pairs/s decoded + paired ({ref[1] / pair_s:4.2f}x "
+                  "MCAP's speed)")
+
+
 def bench_teach() -> None:
     """Teach throughput, and where a frame's time goes (read + decode, features, tracking)."""
     import tempfile
@@ -296,6 +333,7 @@ def main() -> int:
     bench_nearest()
     bench_camera()
     bench_log_read()
+    bench_bag_read()
     bench_teach()
     bench_vision_loop()
     bench_log_repeat()

@@ -12,9 +12,10 @@ interface of :class:`vtr_cli.logs.reader.Log`; :func:`vtr_cli.logs.reader.open_l
 from __future__ import annotations
 
 import heapq
+import weakref
 from collections import Counter
 from collections.abc import Iterable, Iterator
-from contextlib import contextmanager, suppress
+from contextlib import suppress
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +42,11 @@ def _reason(exc: BaseException) -> str:
     """An exception as a short phrase for a one-line error (its class and first line)."""
     text = str(exc).strip().splitlines()[0][:160] if str(exc).strip() else ""
     return f"{exc.__class__.__name__}: {text}" if text else exc.__class__.__name__
+
+
+def _close_quietly(reader: AnyReader) -> None:
+    with suppress(*_READ_ERRORS):
+        reader.close()
 
 
 def _renamed(store, typename: str) -> bool:
@@ -83,25 +89,24 @@ class BagLog(_Topics):
             named = f"named {self.path.suffix}" if self.path.suffix else "without a suffix"
             raise LogError(f"{self.path}: a {_KIND[storage]} {named}; rename it to "
                            f"{self.path.stem}{_SUFFIX[storage]}")
-        with self._reader() as r:
-            self._topics = sorted(TopicInfo(name, t.msgtype or "", int(t.msgcount))
-                                  for name, t in r.topics.items())
-            # rosbags' end time is one past the last message
-            self._range = (int(r.start_time), int(r.end_time) - 1) if r.message_count else None
-
-    @contextmanager
-    def _reader(self) -> Iterator[AnyReader]:
+        # opened once (reading a ROS 1 bag's index, or parsing a bag's message definitions,
+        # is most of the cost of a short read) and closed with this object
         try:
-            reader = AnyReader([self.path], default_typestore=_ROS2)
-            reader.open()
+            self._reader = AnyReader([self.path], default_typestore=_ROS2)
+            self._reader.open()
         except _READ_ERRORS as exc:
             raise LogError(f"{self.path}: not a readable {_KIND[self.storage]}, or truncated "
                            f"({_reason(exc)}); {_FIX[self.storage]}") from None
-        try:
-            yield reader
-        finally:
-            with suppress(*_READ_ERRORS):
-                reader.close()
+        self._close = weakref.finalize(self, _close_quietly, self._reader)
+        r = self._reader
+        self._topics = sorted(TopicInfo(name, t.msgtype or "", int(t.msgcount))
+                              for name, t in r.topics.items())
+        # rosbags' end time is one past the last message
+        self._range = (int(r.start_time), int(r.end_time) - 1) if r.message_count else None
+
+    def close(self) -> None:
+        """Close the bag's file (also done when this object is collected)."""
+        self._close()
 
     def topics(self) -> list[TopicInfo]:
         """Topics with their types and message counts (from the bag's index)."""
@@ -121,39 +126,39 @@ class BagLog(_Topics):
         read; damage to the file's framing is always an error saying how far reading got."""
         wanted = list(topics)
         n = 0
-        with self._reader() as r:
-            conns = [c for c in r.connections if c.topic in wanted]
-            if not conns:  # rosbags reads every topic when given none
+        r = self._reader
+        conns = [c for c in r.connections if c.topic in wanted]
+        if not conns:  # rosbags reads every topic when given none
+            return
+        migrate: dict[str, bool] = {}
+        cache: dict[str, object] = {}
+        it = r.messages(connections=conns)
+        while True:
+            try:
+                conn, t, raw = next(it)
+            except StopIteration:
                 return
-            migrate: dict[str, bool] = {}
-            cache: dict[str, object] = {}
-            it = r.messages(connections=conns)
-            while True:
-                try:
-                    conn, t, raw = next(it)
-                except StopIteration:
-                    return
-                except _READ_ERRORS as exc:
-                    raise LogError(
-                        f"{self.path}: truncated or damaged after {n} readable messages of "
-                        f"{', '.join(wanted)} ({_reason(exc)}); {_FIX[self.storage]}") from None
-                try:
-                    msg: Any = r.deserialize(raw, conn.msgtype)
-                    if not r.is2:
-                        if conn.msgtype not in migrate:
-                            migrate[conn.msgtype] = _renamed(r.typestore, conn.msgtype)
-                        if migrate[conn.msgtype]:
-                            msg = migrate_message(r.typestore, _ROS2, conn.msgtype, conn.msgtype,
-                                                  cache, msg)
-                except _READ_ERRORS as exc:
-                    where = f"{self.path}: {conn.topic} message at log time {t} ns"
-                    if self.strict:
-                        raise LogError(f"{where} is corrupt ({exc.__class__.__name__}); run "
-                                       "without --strict to skip corrupt messages") from None
-                    self.skipped += 1
-                    continue
-                n += 1
-                yield LogMessage(conn.topic, conn.msgtype, int(t), msg)
+            except _READ_ERRORS as exc:
+                raise LogError(
+                    f"{self.path}: truncated or damaged after {n} readable messages of "
+                    f"{', '.join(wanted)} ({_reason(exc)}); {_FIX[self.storage]}") from None
+            try:
+                msg: Any = r.deserialize(raw, conn.msgtype)
+                if not r.is2:
+                    if conn.msgtype not in migrate:
+                        migrate[conn.msgtype] = _renamed(r.typestore, conn.msgtype)
+                    if migrate[conn.msgtype]:
+                        msg = migrate_message(r.typestore, _ROS2, conn.msgtype, conn.msgtype,
+                                              cache, msg)
+            except _READ_ERRORS as exc:
+                where = f"{self.path}: {conn.topic} message at log time {t} ns"
+                if self.strict:
+                    raise LogError(f"{where} is corrupt ({exc.__class__.__name__}); run "
+                                   "without --strict to skip corrupt messages") from None
+                self.skipped += 1
+                continue
+            n += 1
+            yield LogMessage(conn.topic, conn.msgtype, int(t), msg)
 
 
 class SplitLog(_Topics):
