@@ -62,3 +62,19 @@ def test_sweep_writes_settings_that_repeat_uses(tmp_path):
     assert summary["ilc_params"]["gamma_l"] == res.best["gamma_l"] and r.completed
     p = vtr("ilc", "tune", "--sim", tmp_path / "nope.toml")
     assert p.returncode == 2  # click: no such file
+
+
+def test_a_missing_map_is_refused_before_the_sweep(tmp_path):
+    """Issue 13: `--map` was checked only after the whole sweep (16 s)."""
+    import pytest
+
+    from vtr_cli.errors import MapFormatError
+
+    s = tmp_path / "s.toml"
+    s.write_text(SMALL_SCENARIO)
+
+    def never(job):
+        raise AssertionError("the sweep ran before the map was checked")
+
+    with pytest.raises(MapFormatError, match="no such map folder"):
+        tune(TuneConfig(s, "p", trials=2, map_dir=tmp_path / "absent"), evaluate=never)

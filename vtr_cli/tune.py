@@ -142,6 +142,10 @@ def tune(cfg: TuneConfig, evaluate: Callable[[tuple], dict] | None = None) -> Tu
     from vtr_cli.sim.scenario import load_scenario
 
     load_scenario(cfg.scenario_path)  # a bad scenario fails here, once, not in every job
+    if cfg.map_dir is not None:
+        from vtr_cli.store.mapstore import load_map
+
+        load_map(cfg.map_dir)  # it must be a map: said before the sweep, not after it
     grid = cfg.grid or GRIDS[cfg.law]
     names = list(grid)
     candidates = [dict(zip(names, values, strict=True))
@@ -161,9 +165,6 @@ def tune(cfg: TuneConfig, evaluate: Callable[[tuple], dict] | None = None) -> Tu
     best = {k: rows[0][k] for k in ["law", *names]}
     written = None
     if cfg.map_dir is not None:
-        from vtr_cli.store.mapstore import load_map
-
-        load_map(cfg.map_dir)  # it must be a map
         written = str(write_tuning(Path(cfg.map_dir), best))
     return TuneResult(cfg.law, cfg.trials, rows, best, written)
 
