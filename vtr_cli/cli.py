@@ -345,6 +345,21 @@ _convert_command("kitti", "KITTI odometry (image_l/ image_r/ calib.txt [poses.tx
 _convert_command("euroc", "EuRoC (cam0/ cam1/ with data.csv and sensor.yaml)")
 
 
+@convert.command(name="log")
+@click.argument("source", type=click.Path(exists=True, path_type=Path))
+@click.option("--out", type=click.Path(path_type=Path), required=True,
+              help="LOG.mcap, or a folder (DIR/) for a rosbag2 folder with metadata.yaml.")
+@click.option("--force", is_flag=True, help="Overwrite an existing log.")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
+def convert_log(source: Path, out: Path, force: bool, as_json: bool) -> None:
+    """Convert any LOG vtr reads (ROS 1 bag, rosbag2 sqlite3 or split bag) to one ROS 2 MCAP
+    file, every topic kept."""
+    from vtr_cli.convert_log import ConvertLogConfig
+    from vtr_cli.convert_log import convert_log as run
+
+    _finish(_call(run, ConvertLogConfig(source, out, force)), as_json)
+
+
 @main.group()
 def sim() -> None:
     """The built-in simulator: record sensor logs of a scenario."""

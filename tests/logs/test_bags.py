@@ -244,3 +244,38 @@ def test_corrupt_message_in_a_bag_is_skipped_or_stops_a_strict_read(logs, tmp_pa
     assert (res["skipped_messages"], res["pairs"], res["unpaired_left"]) == (1, 11, 1)
     one_line_error(vtr("info", bag, "--strict"), 1, "c_0.db3", "/stereo/right/image_rect",
                    "is corrupt")
+
+
+def test_convert_log_to_mcap_keeps_every_message(logs, tmp_path):
+    """`vtr convert log`: a ROS 1 bag and a split db3 bag as one MCAP, read back with the
+    mcap-ros2-support decoder (not vtr's reader): every message, with the original's fields."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    def fields(path):
+        out = []
+        with open(path, "rb") as f:
+            decoded = list(make_reader(f, decoder_factories=[DecoderFactory()])
+                           .iter_decoded_messages())
+        for _, channel, message, r in decoded:
+            key = (channel.topic, message.log_time)
+            if hasattr(r, "k"):
+                out.append((*key, tuple(r.k), tuple(r.d), tuple(r.p), r.distortion_model))
+            elif hasattr(r, "data"):
+                out.append((*key, r.header.stamp.sec, r.header.stamp.nanosec, r.encoding,
+                            bytes(r.data)))
+            else:
+                out.append((*key, str(r)))
+        return sorted(out)
+
+    ref = fields(logs["euroc"]["mcap"])
+    for fmt in ("ros1", "split-db3"):
+        out = tmp_path / f"{fmt}.mcap"
+        p = vtr("convert", "log", logs["euroc"][fmt], "--out", out, "--json")
+        assert p.returncode == 0, p.stderr
+        res = json.loads(p.stdout)
+        assert res["messages"] == len(ref) and res["left_out_topics"] == []
+        assert fields(out) == ref, fmt
+    cut = _cut(logs["kitti"]["ros1"], tmp_path)
+    one_line_error(vtr("convert", "log", cut, "--out", tmp_path / "x.mcap"), 1, "cut.bag")
+    assert not (tmp_path / "x.mcap").exists()

@@ -29,7 +29,7 @@ from vtr_cli.logs.reader import LogMessage, TopicInfo
 
 # the types of sqlite3 bags that carry no definitions (ROS 2 Humble writes none), and the shape
 # ROS 1 messages are migrated to
-_ROS2 = get_typestore(Stores.ROS2_HUMBLE)
+ROS2_TYPES = _ROS2 = get_typestore(Stores.ROS2_HUMBLE)
 # untrusted bytes: rosbags and the sqlite and decompression layers under it raise almost anything
 _READ_ERRORS = (Exception,)
 _KIND = {"ros1": "ROS 1 bag", "sqlite3": "rosbag2 sqlite3 file"}
@@ -107,6 +107,11 @@ class BagLog(_Topics):
     def close(self) -> None:
         """Close the bag's file (also done when this object is collected)."""
         self._close()
+
+    @property
+    def typestore(self):
+        """The bag's message types (rosbags), from its own definitions or ROS 2 Humble's."""
+        return self._reader.typestore
 
     def topics(self) -> list[TopicInfo]:
         """Topics with their types and message counts (from the bag's index)."""

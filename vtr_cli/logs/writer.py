@@ -71,6 +71,12 @@ class LogWriter:
         self._result: Path | None = None
         self.jpeg_quality = jpeg_quality
 
+    def add_type(self, type_name: str, msgdef: str) -> None:
+        """Register a message type beyond vtr's own (``ros2msg`` text with its dependencies
+        appended), for copying another log's topics."""
+        if type_name not in self._schemas:
+            self._schemas[type_name] = self._writer.register_msgdef(type_name, msgdef)
+
     def write(self, topic: str, type_name: str, stamp_ns: int, fields: dict) -> None:
         """Write one message (fields as a dict) with log time ``stamp_ns``."""
         self._writer.write_message(topic, self._schemas[type_name], fields, log_time=stamp_ns,
