@@ -13,10 +13,11 @@ from rosbags.convert.converter import migrate_message
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import Writer as Writer2
-from rosbags.rosbag2.enums import StoragePlugin
+from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-FORMATS = ("mcap", "ros1", "ros1-bz2", "ros1-lz4", "db3", "split-db3", "split-mcap")
+FORMATS = ("mcap", "ros1", "ros1-bz2", "ros1-lz4", "db3", "split-db3", "split-mcap",
+           "db3-zstd-file", "mcap-zstd-message")
 
 
 def _ros1_store():
@@ -44,11 +45,12 @@ def write_ros1(src: Path, out: Path, compression: str | None = None) -> Path:
     return out
 
 
-def write_rosbag2(src: Path, out: Path, storage: str = "sqlite3", parts: int = 1) -> Path:
+def write_rosbag2(src: Path, out: Path, storage: str = "sqlite3", parts: int = 1,
+                  compression: str | None = None) -> Path:
     """``src`` (MCAP) as a rosbag2 folder ``out`` of ``parts`` files (``<name>_<i>.db3`` or
     ``.mcap``, consecutive slices of the log, every file with every topic), written part by part
     with rosbags' writer and listed in one metadata.yaml, as ``ros2 bag record --max-bag-size``
-    leaves them."""
+    leaves them; ``compression`` ``file`` or ``message``: zstd, as ``--compression-mode``."""
     plugin = StoragePlugin.SQLITE3 if storage == "sqlite3" else StoragePlugin.MCAP
     with AnyReader([src]) as reader:
         msgs = list(reader.messages())
@@ -58,7 +60,11 @@ def write_rosbag2(src: Path, out: Path, storage: str = "sqlite3", parts: int = 1
         for i in range(parts):
             part = out.parent / f".{out.name}-part" / f"{out.name}_{i}"
             part.parent.mkdir(exist_ok=True)
-            with Writer2(part, version=8, storage_plugin=plugin) as writer:
+            writer = Writer2(part, version=8, storage_plugin=plugin)
+            if compression:
+                writer.set_compression(CompressionMode[compression.upper()],
+                                       CompressionFormat.ZSTD)
+            with writer:
                 conns = {c.id: writer.add_connection(c.topic, c.msgtype,
                                                      typestore=reader.typestore)
                          for c in reader.connections}
@@ -96,6 +102,7 @@ def write_format(src: Path, fmt: str, out_dir: Path) -> Path:
         return src
     if fmt.startswith("ros1"):
         return write_ros1(src, out_dir / f"{fmt}.bag", fmt[5:] or None)
-    split = fmt.startswith("split")
-    return write_rosbag2(src, out_dir / fmt, "mcap" if fmt.endswith("mcap") else "sqlite3",
-                         3 if split else 1)
+    storage = "mcap" if "mcap" in fmt else "sqlite3"
+    compression = fmt.rsplit("-", 1)[1] if "zstd" in fmt else None
+    return write_rosbag2(src, out_dir / fmt, storage, 3 if fmt.startswith("split") else 1,
+                         compression)

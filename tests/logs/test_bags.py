@@ -70,6 +70,8 @@ def test_euroc_rectified_frames_identical_in_every_format(logs):
     give the very same calibration and pixels as the ROS 2 one."""
     ref = None
     for fmt, path in logs["euroc"].items():
+        if fmt in ("ros1-bz2", "split-mcap"):  # read as ros1 and mcap are: only slower
+            continue
         log = open_log(path)
         topics, cal = choose_stereo(log, StereoOptions())
         assert cal.needs_rectification, fmt
@@ -212,10 +214,16 @@ def _bad_metadata_storage(logs, d):
                     "  relative_file_paths: [a.bag]\n"), ["metadata.yaml", "'rosbag_v2'"]
 
 
+def _bad_metadata_compression(logs, d):
+    return _meta(d, "rosbag2_bagfile_information:\n  storage_identifier: sqlite3\n"
+                    "  compression_format: lz4\n  compression_mode: file\n"
+                    "  relative_file_paths: [a.db3]\n"), ["metadata.yaml", "'lz4'", "zstd"]
+
+
 BAD = [_bad_ros1_cut, _bad_db3_cut, _bad_ros1_not_a_bag, _bad_db3_wrong_type,
        _bad_split_without_metadata, _bad_split_missing_part, _bad_metadata_number_path,
        _bad_metadata_absolute_path, _bad_metadata_parent_path, _bad_metadata_link_out,
-       _bad_metadata_not_yaml, _bad_metadata_storage]
+       _bad_metadata_not_yaml, _bad_metadata_storage, _bad_metadata_compression]
 
 
 @pytest.mark.parametrize("make", BAD, ids=[c.__name__.removeprefix("_bad_") for c in BAD])

@@ -32,10 +32,11 @@ from vtr_cli.logs.reader import LogMessage, TopicInfo
 ROS2_TYPES = _ROS2 = get_typestore(Stores.ROS2_HUMBLE)
 # untrusted bytes: rosbags and the sqlite and decompression layers under it raise almost anything
 _READ_ERRORS = (Exception,)
-_KIND = {"ros1": "ROS 1 bag", "sqlite3": "rosbag2 sqlite3 file"}
-_SUFFIX = {"ros1": ".bag", "sqlite3": ".db3"}
+_KIND = {"ros1": "ROS 1 bag", "sqlite3": "rosbag2 sqlite3 file", "mcap": "rosbag2 MCAP file"}
+_SUFFIX = {"ros1": ".bag", "sqlite3": ".db3", "mcap": ".mcap"}
 _FIX = {"ros1": "re-record it, or repair it with `rosbag reindex`",
-        "sqlite3": "re-record it, or recover the database with `sqlite3 .recover`"}
+        "sqlite3": "re-record it, or recover the database with `sqlite3 .recover`",
+        "mcap": "re-record it, or recover it with `mcap recover`"}
 
 
 def _reason(exc: BaseException) -> str:
@@ -76,16 +77,19 @@ class _Topics:
 
 
 class BagLog(_Topics):
-    """A ROS 1 bag or a rosbag2 sqlite3 file opened for reading with rosbags."""
+    """A ROS 1 bag or a rosbag2 sqlite3 file opened for reading with rosbags; or a zstd-compressed
+    rosbag2 folder (``files``: the ones its metadata.yaml lists, already checked), whose files
+    rosbags reads in order, decompressing each message, or each file to a temporary one."""
 
-    def __init__(self, path: Path, storage: str, strict: bool = False):
+    def __init__(self, path: Path, storage: str, strict: bool = False,
+                 files: tuple[Path, ...] | None = None):
         self.path = Path(path)
         self.storage = storage
-        self.files = (self.path,)
+        self.files = tuple(files) if files else (self.path,)
         self.strict = strict
         self.skipped = 0  # messages that could not be decoded and were left out (not strict)
         self.indexed = True  # rosbags reads only indexed bags: an unindexed one does not open
-        if self.path.suffix != _SUFFIX[storage]:  # rosbags picks its reader by the suffix
+        if not files and self.path.suffix != _SUFFIX[storage]:  # rosbags reads by the suffix
             named = f"named {self.path.suffix}" if self.path.suffix else "without a suffix"
             raise LogError(f"{self.path}: a {_KIND[storage]} {named}; rename it to "
                            f"{self.path.stem}{_SUFFIX[storage]}")
@@ -95,7 +99,8 @@ class BagLog(_Topics):
             self._reader = AnyReader([self.path], default_typestore=_ROS2)
             self._reader.open()
         except _READ_ERRORS as exc:
-            raise LogError(f"{self.path}: not a readable {_KIND[self.storage]}, or truncated "
+            what = f"zstd-compressed rosbag2 {storage} bag" if files else _KIND[storage]
+            raise LogError(f"{self.path}: not a readable {what}, or truncated "
                            f"({_reason(exc)}); {_FIX[self.storage]}") from None
         self._close = weakref.finalize(self, _close_quietly, self._reader)
         r = self._reader

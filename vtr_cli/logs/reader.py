@@ -50,9 +50,11 @@ class LogMessage:
 
 ROS1_MAGIC = b"#ROSBAG V2.0\n"
 SQLITE_MAGIC = b"SQLite format 3\x00"
-_MAGICS = {"mcap": MCAP_MAGIC, "ros1": ROS1_MAGIC, "sqlite3": SQLITE_MAGIC}
+ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"
+_MAGICS = {"mcap": MCAP_MAGIC, "ros1": ROS1_MAGIC, "sqlite3": SQLITE_MAGIC, "zstd": ZSTD_MAGIC}
 _SUFFIXES = {".mcap": "mcap", ".bag": "ros1", ".db3": "sqlite3"}
-_KINDS = {"mcap": "an MCAP file", "ros1": "a ROS 1 bag", "sqlite3": "a rosbag2 sqlite3 file"}
+_KINDS = {"mcap": "an MCAP file", "ros1": "a ROS 1 bag", "sqlite3": "a rosbag2 sqlite3 file",
+          "zstd": "a zstd-compressed file"}
 _STORAGE_IDS = {"mcap": "mcap", "sqlite3": "sqlite3"}  # rosbag2 storage_identifier -> storage
 MAX_METADATA_BYTES = 4 * 1024 * 1024  # real ones are a few KB (~300 bytes a topic or file)
 
@@ -65,6 +67,7 @@ class LogSource:
     path: Path
     storage: str
     files: tuple[Path, ...]
+    compression: str = "none"  # rosbag2's zstd compression_mode: none, file or message
 
 
 def _storage_of(file: Path) -> str | None:
@@ -79,9 +82,10 @@ def _storage_of(file: Path) -> str | None:
     return next((k for k, magic in _MAGICS.items() if head.startswith(magic)), None)
 
 
-def _metadata_files(folder: Path) -> tuple[str, list[Path]]:
-    """(storage, files in order) of a rosbag2 folder's ``metadata.yaml``, checked: every listed
-    file a plain name inside the folder (never an absolute path or one that leaves it)."""
+def _metadata_files(folder: Path) -> tuple[str, list[Path], str]:
+    """(storage, files in order, compression mode) of a rosbag2 folder's ``metadata.yaml``,
+    checked: every listed file a plain name inside the folder (never an absolute path or one
+    that leaves it)."""
     meta = folder / "metadata.yaml"
     try:
         if meta.is_symlink() or meta.stat().st_size > MAX_METADATA_BYTES:
@@ -99,10 +103,10 @@ def _metadata_files(folder: Path) -> tuple[str, list[Path]]:
     if ident not in _STORAGE_IDS:
         raise LogError(f"{meta}: storage_identifier is {ident!r}; vtr reads "
                        f"{' and '.join(_STORAGE_IDS)} (convert the bag with `ros2 bag convert`)")
-    if (bag.get("compression_mode") or "none").lower() != "none" or bag.get("compression_format"):
-        raise LogError(f"{meta}: the bag is compressed ({bag.get('compression_format')!r}, "
-                       f"{bag.get('compression_mode')!r}); decompress it with "
-                       "`ros2 bag decompress` first")
+    mode, fmt = str(bag.get("compression_mode") or "none").lower(), bag.get("compression_format")
+    if mode not in ("none", "file", "message") or (mode != "none" and fmt != "zstd"):
+        raise LogError(f"{meta}: compression {fmt!r} in mode {mode!r}; rosbag2 compresses with "
+                       "zstd, by file or by message (decompress it with `ros2 bag decompress`)")
     names = bag.get("relative_file_paths")
     if not isinstance(names, list) or not names \
             or not all(isinstance(n, str) and n for n in names):
@@ -127,7 +131,7 @@ def _metadata_files(folder: Path) -> tuple[str, list[Path]]:
             raise LogError(f"{meta}: relative_file_paths[{i}] {name!r} is a link out of the bag "
                            "folder; copy the file into it")
         files.append(file)
-    return _STORAGE_IDS[ident], files
+    return _STORAGE_IDS[ident], files, mode
 
 
 def resolve_log(path: Path) -> LogSource:
@@ -135,8 +139,9 @@ def resolve_log(path: Path) -> LogSource:
     rosbag2 folder (its ``metadata.yaml`` lists the files, several for a split bag)."""
     path = Path(path)
     if path.is_dir():
+        compression = "none"
         if (path / "metadata.yaml").exists():
-            storage, files = _metadata_files(path)
+            storage, files, compression = _metadata_files(path)
         else:
             files = sorted(p for p in path.iterdir() if p.suffix in _SUFFIXES and p.is_file())
             if not files:
@@ -147,17 +152,18 @@ def resolve_log(path: Path) -> LogSource:
                                "whether and in which order they form one split bag; give one "
                                "file, or the rosbag2 folder with its metadata.yaml")
             storage = _SUFFIXES[files[0].suffix]
+        expected = "zstd" if compression == "file" else storage
         for f in files:
             found = _storage_of(f)
-            if found != storage:
-                raise LogError(f"{f}: not {_KINDS[storage]}, as its folder says"
+            if found != expected:
+                raise LogError(f"{f}: not {_KINDS[expected]}, as its folder says"
                                f"{f' (it is {_KINDS[found]})' if found else ''}; give the file "
                                "itself, or fix the folder's metadata.yaml")
-        return LogSource(path, storage, tuple(files))
+        return LogSource(path, storage, tuple(files), compression)
     if not path.exists():
         raise LogError(f"{path}: no such log file or folder")
     storage = _storage_of(path)
-    if storage is None:
+    if storage in (None, "zstd"):
         raise LogError(f"{path}: not an MCAP file, ROS 1 bag or rosbag2 sqlite3 file (its first "
                        "bytes are none of theirs); is it a log?")
     return LogSource(path, storage, (path,))
@@ -180,6 +186,8 @@ def open_log(path: Path, strict: bool = False):
     from vtr_cli.logs.bags import BagLog, SplitLog
 
     src = resolve_log(path)
+    if src.compression != "none":  # rosbags decompresses the folder's files as it reads them
+        return BagLog(src.path, src.storage, strict, src.files)
 
     def one(file: Path):
         return Log(file, strict) if src.storage == "mcap" else BagLog(file, src.storage, strict)
