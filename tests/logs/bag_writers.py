@@ -16,8 +16,8 @@ from rosbags.rosbag2 import Writer as Writer2
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-FORMATS = ("mcap", "ros1", "ros1-bz2", "ros1-lz4", "db3", "split-db3", "split-mcap",
-           "db3-zstd-file", "mcap-zstd-message")
+FORMATS = ("mcap", "ros1", "ros1-bz2", "ros1-lz4", "split-ros1", "db3", "split-db3",
+           "split-mcap", "db3-zstd-file", "mcap-zstd-message")
 
 
 def _ros1_store():
@@ -27,21 +27,28 @@ def _ros1_store():
     return store
 
 
-def write_ros1(src: Path, out: Path, compression: str | None = None) -> Path:
+def write_ros1(src: Path, out: Path, compression: str | None = None, parts: int = 1) -> Path:
     """``src`` (MCAP) as a ROS 1 bag: each message migrated to its ROS 1 definition (Header
-    gains ``seq``, CameraInfo's ``d k r p`` become ``D K R P``) by rosbags' converter."""
+    gains ``seq``, CameraInfo's ``d k r p`` become ``D K R P``) by rosbags' converter. With
+    ``parts`` > 1: the folder ``out`` of ``<name>_0.bag`` ... as ``rosbag record --split``."""
     store = _ros1_store()
-    writer = Writer1(out)
-    if compression:
-        writer.set_compression(Writer1.CompressionFormat[compression.upper()])
     cache: dict = {}
-    with AnyReader([src]) as reader, writer:
-        conns = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=store)
-                 for c in reader.connections}
-        for c, t, raw in reader.messages():
-            msg = migrate_message(reader.typestore, store, c.msgtype, c.msgtype, cache,
-                                  reader.deserialize(raw, c.msgtype))
-            writer.write(conns[c.id], t, store.serialize_ros1(msg, c.msgtype))
+    if parts > 1:
+        out.mkdir(parents=True)
+    with AnyReader([src]) as reader:
+        msgs = list(reader.messages())
+        size = -(-len(msgs) // parts)
+        for i in range(parts):
+            writer = Writer1(out / f"{out.name}_{i}.bag" if parts > 1 else out)
+            if compression:
+                writer.set_compression(Writer1.CompressionFormat[compression.upper()])
+            with writer:
+                conns = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=store)
+                         for c in reader.connections}
+                for c, t, raw in msgs[i * size:(i + 1) * size]:
+                    msg = migrate_message(reader.typestore, store, c.msgtype, c.msgtype, cache,
+                                          reader.deserialize(raw, c.msgtype))
+                    writer.write(conns[c.id], t, store.serialize_ros1(msg, c.msgtype))
     return out
 
 
@@ -102,6 +109,8 @@ def write_format(src: Path, fmt: str, out_dir: Path) -> Path:
         return src
     if fmt.startswith("ros1"):
         return write_ros1(src, out_dir / f"{fmt}.bag", fmt[5:] or None)
+    if fmt == "split-ros1":
+        return write_ros1(src, out_dir / fmt, parts=3)
     storage = "mcap" if "mcap" in fmt else "sqlite3"
     compression = fmt.rsplit("-", 1)[1] if "zstd" in fmt else None
     return write_rosbag2(src, out_dir / fmt, storage, 3 if fmt.startswith("split") else 1,

@@ -87,7 +87,7 @@ def test_euroc_rectified_frames_identical_in_every_format(logs):
 
 def test_every_format_teaches_the_same_map(logs, tmp_path):
     poses = {}
-    for fmt in ("mcap", "ros1-lz4", "db3", "split-db3", "split-mcap"):
+    for fmt in ("mcap", "ros1-lz4", "split-ros1", "db3", "split-db3", "split-mcap"):
         res = teach(TeachConfig(map_dir=tmp_path / fmt, log=logs["kitti"][fmt]))
         assert res.vertices == KITTI_FRAMES, fmt
         v = load_map(tmp_path / fmt).vertices
@@ -173,6 +173,21 @@ def _bad_split_missing_part(logs, d):
     return bag, ["s: split bag part split-db3_1.db3 (2 of 3)", "missing"]
 
 
+def _bad_ros1_split_missing_part(logs, d):
+    bag = d / "r"
+    shutil.copytree(logs["kitti"]["split-ros1"], bag)
+    (bag / "split-ros1_1.bag").unlink()
+    return bag, ["r: ROS 1 split bag part split-ros1_1.bag is missing"]
+
+
+def _bad_unrelated_logs(logs, d):  # issue 17 item 8: not called a split bag
+    bag = d / "u"
+    bag.mkdir()
+    shutil.copy(logs["kitti"]["mcap"], bag / "a.mcap")
+    shutil.copy(logs["euroc"]["ros1"], bag / "b.bag")
+    return bag, ["u: 2 log files and no metadata.yaml", "give one file"]
+
+
 def _meta(d, text, files=()):
     bag = d / "m"
     bag.mkdir()
@@ -221,7 +236,8 @@ def _bad_metadata_compression(logs, d):
 
 
 BAD = [_bad_ros1_cut, _bad_db3_cut, _bad_ros1_not_a_bag, _bad_db3_wrong_type,
-       _bad_split_without_metadata, _bad_split_missing_part, _bad_metadata_number_path,
+       _bad_split_without_metadata, _bad_split_missing_part, _bad_ros1_split_missing_part,
+       _bad_unrelated_logs, _bad_metadata_number_path,
        _bad_metadata_absolute_path, _bad_metadata_parent_path, _bad_metadata_link_out,
        _bad_metadata_not_yaml, _bad_metadata_storage, _bad_metadata_compression]
 

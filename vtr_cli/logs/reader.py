@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import re
 from collections import Counter
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
@@ -134,9 +135,30 @@ def _metadata_files(folder: Path) -> tuple[str, list[Path], str]:
     return _STORAGE_IDS[ident], files, mode
 
 
+def _ros1_split(folder: Path, files: list[Path]) -> list[Path]:
+    """The files of a ROS 1 split bag in order: ``rosbag record --split`` names them
+    ``<name>_0.bag``, ``<name>_1.bag``, ... (ROS 1 has no metadata.yaml); any other set of files
+    is refused rather than guessed at."""
+    named = [re.fullmatch(r"(.+)_(\d+)\.bag", f.name) for f in files]
+    prefixes = {m.group(1) for m in named if m}
+    if not all(named) or len(prefixes) != 1:
+        raise LogError(f"{folder}: {len(files)} log files and no metadata.yaml to say whether "
+                       "and in which order they form one split bag; give one file, or the "
+                       "rosbag2 folder with its metadata.yaml")
+    index = {int(m.group(2)): f for m, f in zip(named, files, strict=True)}
+    prefix = prefixes.pop()
+    missing = [i for i in range(max(index) + 1) if i not in index]
+    if missing:
+        raise LogError(f"{folder}: ROS 1 split bag part {prefix}_{missing[0]}.bag is missing "
+                       f"(the folder has {len(index)} of {max(index) + 1}); copy it into the "
+                       "folder")
+    return [index[i] for i in range(len(index))]
+
+
 def resolve_log(path: Path) -> LogSource:
-    """The storage and files of a log path: an ``.mcap``, ROS 1 ``.bag`` or ``.db3`` file, or a
-    rosbag2 folder (its ``metadata.yaml`` lists the files, several for a split bag)."""
+    """The storage and files of a log path: an ``.mcap``, ROS 1 ``.bag`` or ``.db3`` file, a
+    rosbag2 folder (its ``metadata.yaml`` lists the files, several for a split bag), or a folder
+    of one log file or of a ROS 1 split bag's files."""
     path = Path(path)
     if path.is_dir():
         compression = "none"
@@ -148,9 +170,7 @@ def resolve_log(path: Path) -> LogSource:
                 raise LogError(f"{path}: rosbag2 folder without metadata.yaml or a log file "
                                "(.mcap, .db3, .bag); give the log's file or folder")
             if len(files) > 1:
-                raise LogError(f"{path}: {len(files)} log files and no metadata.yaml to say "
-                               "whether and in which order they form one split bag; give one "
-                               "file, or the rosbag2 folder with its metadata.yaml")
+                files = _ros1_split(path, files)
             storage = _SUFFIXES[files[0].suffix]
         expected = "zstd" if compression == "file" else storage
         for f in files:
