@@ -303,3 +303,20 @@ def test_convert_log_to_mcap_keeps_every_message(logs, tmp_path):
     cut = _cut(logs["kitti"]["ros1"], tmp_path)
     one_line_error(vtr("convert", "log", cut, "--out", tmp_path / "x.mcap"), 1, "cut.bag")
     assert not (tmp_path / "x.mcap").exists()
+
+
+def test_readme_says_what_these_tests_and_info_hold(logs):
+    """The README's count of bad-bag kinds and its list of `vtr info --json` fields are these."""
+    import re
+
+    from tests.conftest import REPO
+
+    readme = REPO.joinpath("README.md").read_text()
+    assert f"- {len(BAD)} kinds of bad bag through" in readme
+    block = re.search(r"`--json` fields: (.*?)\.\n", readme[readme.index("`vtr info LOG`"):],
+                      re.S).group(1)
+    top = re.sub(r"\([^)]*\)", "", block)
+    res = _info(logs["kitti"]["mcap"])
+    assert re.findall(r"`(\w+)`", top) == list(res)
+    topic_fields = re.search(r"`topics` \(([^)]*)\)", block).group(1)
+    assert re.findall(r"`(\w+)`", topic_fields) == list(res["topics"][0])
