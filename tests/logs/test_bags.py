@@ -16,6 +16,7 @@ from vtr_cli.convert import ConvertConfig, convert
 from vtr_cli.info import InfoConfig, info
 from vtr_cli.logs.reader import open_log
 from vtr_cli.logs.stereo import StereoOptions, StereoStream, choose_stereo
+from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.teach import TeachConfig, teach
 
@@ -85,7 +86,7 @@ def test_euroc_rectified_frames_identical_in_every_format(logs):
             np.testing.assert_array_equal(a.right, b.right, err_msg=fmt)
 
 
-def test_every_format_teaches_the_same_map(logs, tmp_path):
+def test_every_format_teaches_the_same_map_and_repeats_the_same_trial(logs, tmp_path):
     poses = {}
     for fmt in ("mcap", "ros1-lz4", "split-ros1", "db3", "split-db3", "split-mcap"):
         res = teach(TeachConfig(map_dir=tmp_path / fmt, log=logs["kitti"][fmt]))
@@ -94,6 +95,16 @@ def test_every_format_teaches_the_same_map(logs, tmp_path):
         poses[fmt] = np.array([v.T_map_vertex(i) for i in range(len(v))])
     for fmt, p in poses.items():
         np.testing.assert_allclose(p, poses["mcap"], rtol=0, atol=1e-9, err_msg=fmt)
+    # and a repeat on the same pairs, read from another format, gives the same trial
+    trials = {}
+    for fmt in ("mcap", "split-db3"):
+        shutil.copytree(tmp_path / "mcap", tmp_path / f"r-{fmt}", ignore=shutil.ignore_patterns(
+            "trials", ".lock"))
+        res = repeat(RepeatConfig(map_dir=tmp_path / f"r-{fmt}", trial=1, log=logs["kitti"][fmt]))
+        trials[fmt] = {k: v for k, v in res.to_dict().items()
+                       if k not in ("trial_dir", "wall_time_s", "frames_per_s")}
+    assert trials["split-db3"]["steps"] == KITTI_FRAMES
+    assert json.dumps(trials["split-db3"]) == json.dumps(trials["mcap"])  # NaN-safe equality
 
 
 def test_split_bag_reads_every_file_in_log_time_order(logs):
