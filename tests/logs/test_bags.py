@@ -331,3 +331,19 @@ def test_readme_says_what_these_tests_and_info_hold(logs):
     assert re.findall(r"`(\w+)`", top) == list(res)
     topic_fields = re.search(r"`topics` \(([^)]*)\)", block).group(1)
     assert re.findall(r"`(\w+)`", topic_fields) == list(res["topics"][0])
+
+
+@pytest.mark.parametrize("fmt", ["ros1-bz2", "ros1-lz4"])
+def test_a_chunk_is_decompressed_only_up_to_the_limit(logs, monkeypatch, fmt):
+    """Issue 16's memory bound for ROS 1 bags: a chunk that would decompress past the limit
+    (here lowered below one KITTI image, 453 KB) stops the read with the limit in the error."""
+    from vtr_cli.errors import LogError
+    from vtr_cli.logs import bags
+
+    monkeypatch.setattr(bags, "MAX_CHUNK_BYTES", 200_000)
+    log = open_log(logs["kitti"][fmt])
+    with pytest.raises(LogError, match=r"ros1-\w+\.bag: .*more than 0.191 MB"):
+        list(log.messages(["/stereo/left/image_rect"]))
+    monkeypatch.setattr(bags, "MAX_CHUNK_BYTES", 512 * 2**20)
+    assert len(list(open_log(logs["kitti"][fmt]).messages(["/stereo/left/image_rect"]))) == \
+        KITTI_FRAMES

@@ -11,6 +11,7 @@ interface of :class:`vtr_cli.logs.reader.Log`; :func:`vtr_cli.logs.reader.open_l
 
 from __future__ import annotations
 
+import bz2
 import heapq
 import weakref
 from collections import Counter
@@ -19,9 +20,11 @@ from contextlib import suppress
 from pathlib import Path
 from typing import Any
 
+import lz4.frame
 from rosbags.convert.converter import migrate_message
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Nodetype
+from rosbags.rosbag1 import reader as ros1_reader
 from rosbags.typesys import Stores, get_typestore
 
 from vtr_cli.errors import LogError
@@ -30,6 +33,9 @@ from vtr_cli.logs.reader import LogMessage, TopicInfo
 # the types of sqlite3 bags that carry no definitions (ROS 2 Humble writes none), and the shape
 # ROS 1 messages are migrated to
 ROS2_TYPES = _ROS2 = get_typestore(Stores.ROS2_HUMBLE)
+# a ROS 1 chunk decompressed: rosbag record's hold 768 KB, and one message (a 4K image, a dense
+# point cloud) tens of MB; a crafted few-KB bz2 chunk may expand to gigabytes
+MAX_CHUNK_BYTES = 512 * 2**20
 # untrusted bytes: rosbags and the sqlite and decompression layers under it raise almost anything
 _READ_ERRORS = (Exception,)
 _KIND = {"ros1": "ROS 1 bag", "sqlite3": "rosbag2 sqlite3 file", "mcap": "rosbag2 MCAP file"}
@@ -43,6 +49,25 @@ def _reason(exc: BaseException) -> str:
     """An exception as a short phrase for a one-line error (its class and first line)."""
     text = str(exc).strip().splitlines()[0][:160] if str(exc).strip() else ""
     return f"{exc.__class__.__name__}: {text}" if text else exc.__class__.__name__
+
+
+def _bounded(decompressor):
+    """A ROS 1 chunk decompressor that stops at :data:`MAX_CHUNK_BYTES` (rosbags' own
+    decompresses a chunk whole, however large)."""
+    make = {ros1_reader.decompressors["bz2"]: bz2.BZ2Decompressor,
+            ros1_reader.decompressors["lz4"]: lz4.frame.LZ4FrameDecompressor}.get(decompressor)
+    if make is None:  # not compressed: the chunk is what the file holds
+        return decompressor
+
+    def decompress(data: bytes) -> bytes:
+        d = make()
+        out = d.decompress(data, max_length=MAX_CHUNK_BYTES)
+        if not d.eof:
+            raise ValueError(f"a chunk decompresses to more than {MAX_CHUNK_BYTES / 2**20:.3g} MB"
+                             if len(out) >= MAX_CHUNK_BYTES else "a chunk ends early")
+        return out
+
+    return decompress
 
 
 def _close_quietly(reader: AnyReader) -> None:
@@ -104,6 +129,9 @@ class BagLog(_Topics):
                            f"({_reason(exc)}); {_FIX[self.storage]}") from None
         self._close = weakref.finalize(self, _close_quietly, self._reader)
         r = self._reader
+        for sub in r.readers:
+            for pos, chunk in getattr(sub, "chunks", {}).items():  # ROS 1 only
+                sub.chunks[pos] = chunk._replace(decompressor=_bounded(chunk.decompressor))
         self._topics = sorted(TopicInfo(name, t.msgtype or "", int(t.msgcount))
                               for name, t in r.topics.items())
         # rosbags' end time is one past the last message
