@@ -20,11 +20,14 @@ from vtr_cli.logs.writer import camera_info_fields
 
 def write_log(path, *, n=5, left="/stereo/left/image_raw", right="/stereo/right/image_raw",
               baseline=0.12, right_offset_ns=0, drop_right=(), right_size=(40, 30),
-              info=True, compression=CompressionType.ZSTD, encoding="mono8", size=(40, 30)):
-    """A stereo log written with mcap_ros2.writer directly (not vtr's LogWriter)."""
+              info=True, compression=CompressionType.ZSTD, encoding="mono8", size=(40, 30),
+              crcs=True):
+    """A stereo log written with mcap_ros2.writer directly (not vtr's LogWriter); ``crcs``
+    False: without chunk CRCs (MCAP allows it), as a writer that wrote damaged data would."""
     rng = np.random.default_rng(1)
     with open(path, "wb") as f:
-        w = Writer(f, chunk_size=4096, compression=compression)  # many chunks, as in real logs
+        w = Writer(f, chunk_size=4096, compression=compression,  # many chunks, as in real logs
+                   enable_crcs=crcs)
         img_s = w.register_msgdef(IMAGE, MSGDEFS[IMAGE])
         info_s = w.register_msgdef(CAMERA_INFO, MSGDEFS[CAMERA_INFO])
         for k in range(n):

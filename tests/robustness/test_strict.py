@@ -15,8 +15,11 @@ MONO8 = b"\x06\x00\x00\x00mono8\x00"  # the CDR string field "encoding" of an Im
 
 
 def corrupt_log(path, which=(2, 6)):
-    """A 6-pair log whose images number ``which`` (in file order) have a garbage string length."""
-    data = bytearray(write_log(path, n=6, compression=CompressionType.NONE).read_bytes())
+    """A 6-pair log whose images number ``which`` (in file order) have a garbage string length,
+    as its writer stored them (no chunk CRC: with one, damage after writing is an error of the
+    whole chunk, tests/logs/test_reader.py)."""
+    data = bytearray(write_log(path, n=6, compression=CompressionType.NONE, crcs=False)
+                     .read_bytes())
     starts, i = [], data.find(MONO8)
     while i >= 0:
         starts.append(i)
