@@ -1,4 +1,6 @@
-"""Reading ROS 2 logs in MCAP: a ``.mcap`` file or a rosbag2 folder (``metadata.yaml`` + ``.mcap``).
+"""Reading logs: :func:`open_log` resolves a LOG path (an ``.mcap``, ROS 1 ``.bag`` or ``.db3``
+file, a rosbag2 folder whose ``metadata.yaml`` lists its files, a split bag) and picks the reader;
+:class:`Log` reads one MCAP file with the mcap library (the others: :mod:`vtr_cli.logs.bags`).
 
 Messages are streamed (memory does not grow with the log's length). A damaged or truncated file
 raises :class:`~vtr_cli.errors.LogError` saying how many messages were readable before the damage.
@@ -13,7 +15,7 @@ from collections import Counter
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
 from mcap.reader import NonSeekingReader, SeekingReader
@@ -22,6 +24,9 @@ from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 
 from vtr_cli.errors import LogError
+
+if TYPE_CHECKING:
+    from vtr_cli.logs.bags import BagLog, SplitLog
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 # A damaged file makes the mcap library (and the decompressors and schema parser under it) raise
@@ -89,9 +94,11 @@ def _metadata_files(folder: Path) -> tuple[str, list[Path], str]:
     that leaves it)."""
     meta = folder / "metadata.yaml"
     try:
-        if meta.is_symlink() or meta.stat().st_size > MAX_METADATA_BYTES:
-            raise LogError(f"{meta}: a link or larger than {MAX_METADATA_BYTES >> 20} MB; not a "
-                           "rosbag2 metadata.yaml")
+        if meta.is_symlink():
+            raise LogError(f"{meta}: a link; copy the bag's own metadata.yaml into the folder")
+        if meta.stat().st_size > MAX_METADATA_BYTES:
+            raise LogError(f"{meta}: larger than {MAX_METADATA_BYTES >> 20} MB; not a rosbag2 "
+                           "metadata.yaml")
         info = yaml.safe_load(meta.read_text(encoding="utf-8"))
     except (yaml.YAMLError, UnicodeDecodeError) as exc:
         raise LogError(f"{meta}: not a rosbag2 metadata.yaml ({exc.__class__.__name__})") from None
@@ -166,6 +173,9 @@ def resolve_log(path: Path) -> LogSource:
             storage, files, compression = _metadata_files(path)
         else:
             files = sorted(p for p in path.iterdir() if p.suffix in _SUFFIXES and p.is_file())
+            for f in files:
+                if not f.resolve().is_relative_to(path.resolve()):
+                    raise LogError(f"{f}: a link out of the folder; give the file it points to")
             if not files:
                 raise LogError(f"{path}: rosbag2 folder without metadata.yaml or a log file "
                                "(.mcap, .db3, .bag); give the log's file or folder")
@@ -182,6 +192,8 @@ def resolve_log(path: Path) -> LogSource:
         return LogSource(path, storage, tuple(files), compression)
     if not path.exists():
         raise LogError(f"{path}: no such log file or folder")
+    if not path.is_file():
+        raise LogError(f"{path}: not a regular file or a folder; give a log file or folder")
     storage = _storage_of(path)
     if storage in (None, "zstd"):
         raise LogError(f"{path}: not an MCAP file, ROS 1 bag or rosbag2 sqlite3 file (its first "
@@ -198,7 +210,7 @@ def resolve_mcap(path: Path) -> Path:
     return src.files[0]
 
 
-def open_log(path: Path, strict: bool = False):
+def open_log(path: Path, strict: bool = False) -> Log | BagLog | SplitLog:
     """The reader for any log vtr reads: one MCAP file with the mcap library (:class:`Log`),
     ROS 1 bags and sqlite3 bags with rosbags (:class:`~vtr_cli.logs.bags.BagLog`), a split bag's
     files read as one (:class:`~vtr_cli.logs.bags.SplitLog`). All have one interface: topics(),
