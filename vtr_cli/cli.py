@@ -270,8 +270,10 @@ def info(log: Path, left, right, left_info, right_info, calib, baseline, strict,
                                                 baseline, strict)))
     s = result.stereo
     skipped = s["skipped_messages"] if s else 0
-    if as_json:
-        click.echo(json.dumps(result.to_dict(), default=str, allow_nan=True))
+    if as_json and not result.missing_for_teach:
+        _finish(result, True, degraded=skipped > 0)
+    if as_json:  # without a stereo pair no field can be NaN: strict JSON as it is
+        click.echo(json.dumps(result.to_dict(), default=str, allow_nan=False))
     else:
         _print_info(result)
     if result.missing_for_teach:
