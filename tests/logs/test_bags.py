@@ -13,6 +13,7 @@ from tests.conftest import shared
 from tests.logs.bag_writers import FORMATS, write_format, write_rosbag2
 from tests.test_cli import one_line_error, vtr
 from vtr_cli.convert import ConvertConfig, convert
+from vtr_cli.errors import VtrError
 from vtr_cli.info import InfoConfig, info
 from vtr_cli.logs.reader import open_log
 from vtr_cli.logs.stereo import StereoOptions, StereoStream, choose_stereo
@@ -199,6 +200,15 @@ def _bad_unrelated_logs(logs, d):  # issue 17 item 8: not called a split bag
     return bag, ["u: 2 log files and no metadata.yaml", "give one file"]
 
 
+def _bad_compressed_counts(logs, d):  # counts come from metadata.yaml: validated on read
+    bag = d / "z"
+    shutil.copytree(logs["kitti"]["db3-zstd-file"], bag)
+    meta = bag / "metadata.yaml"
+    meta.write_text(meta.read_text().replace(f"message_count: {KITTI_FRAMES}\n",
+                                             "message_count: lots\n"))
+    return bag, ["z: not a readable zstd-compressed rosbag2 sqlite3 bag"]
+
+
 def _meta(d, text, files=()):
     bag = d / "m"
     bag.mkdir()
@@ -248,7 +258,7 @@ def _bad_metadata_compression(logs, d):
 
 BAD = [_bad_ros1_cut, _bad_db3_cut, _bad_ros1_not_a_bag, _bad_db3_wrong_type,
        _bad_split_without_metadata, _bad_split_missing_part, _bad_ros1_split_missing_part,
-       _bad_unrelated_logs, _bad_metadata_number_path,
+       _bad_unrelated_logs, _bad_compressed_counts, _bad_metadata_number_path,
        _bad_metadata_absolute_path, _bad_metadata_parent_path, _bad_metadata_link_out,
        _bad_metadata_not_yaml, _bad_metadata_storage, _bad_metadata_compression]
 
@@ -258,7 +268,9 @@ def test_bad_bag_one_line_naming_the_file(logs, tmp_path, make):
     log, fragments = make(logs, tmp_path)
     before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
     one_line_error(vtr("info", log), 1, *fragments)
-    one_line_error(vtr("teach", log, "--map", tmp_path / "map"), 1, *fragments)
+    with pytest.raises(VtrError) as err:  # teach through its function (the CLI: the same line)
+        teach(TeachConfig(map_dir=tmp_path / "map", log=log))
+    assert "\n" not in str(err.value) and all(f in str(err.value) for f in fragments)
     assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")) == before
 
 

@@ -32,7 +32,7 @@ from vtr_cli.logs.reader import LogMessage, TopicInfo
 
 # the types of sqlite3 bags that carry no definitions (ROS 2 Humble writes none), and the shape
 # ROS 1 messages are migrated to
-ROS2_TYPES = _ROS2 = get_typestore(Stores.ROS2_HUMBLE)
+ROS2_TYPES = get_typestore(Stores.ROS2_HUMBLE)
 # a ROS 1 chunk decompressed: rosbag record's hold 768 KB, and one message (a 4K image, a dense
 # point cloud) tens of MB; a crafted few-KB bz2 chunk may expand to gigabytes
 MAX_CHUNK_BYTES = 512 * 2**20
@@ -77,10 +77,10 @@ def _close_quietly(reader: AnyReader) -> None:
 
 def _renamed(store, typename: str) -> bool:
     """Whether a ROS 1 type lacks a field of its ROS 2 definition, here or in a nested type."""
-    if typename not in _ROS2.fielddefs or typename not in store.fielddefs:
+    if typename not in ROS2_TYPES.fielddefs or typename not in store.fielddefs:
         return False
     ros1 = dict(store.fielddefs[typename][1])
-    for name, (node, spec) in _ROS2.fielddefs[typename][1]:
+    for name, (node, spec) in ROS2_TYPES.fielddefs[typename][1]:
         if name not in ros1:
             return True
         if node in (Nodetype.ARRAY, Nodetype.SEQUENCE):
@@ -120,22 +120,25 @@ class BagLog(_Topics):
                            f"{self.path.stem}{_SUFFIX[storage]}")
         # opened once (reading a ROS 1 bag's index, or parsing a bag's message definitions,
         # is most of the cost of a short read) and closed with this object
+        r = None
         try:
-            self._reader = AnyReader([self.path], default_typestore=_ROS2)
-            self._reader.open()
+            self._reader = r = AnyReader([self.path], default_typestore=ROS2_TYPES)
+            r.open()
+            self._close = weakref.finalize(self, _close_quietly, r)
+            # counts and times: from the bag's index, or a compressed bag's metadata.yaml
+            self._topics = sorted(TopicInfo(name, str(t.msgtype or ""), int(t.msgcount))
+                                  for name, t in r.topics.items())
+            # rosbags' end time is one past the last message
+            self._range = (int(r.start_time), int(r.end_time) - 1) if r.message_count else None
         except _READ_ERRORS as exc:
+            if r is not None:
+                _close_quietly(r)
             what = f"zstd-compressed rosbag2 {storage} bag" if files else _KIND[storage]
             raise LogError(f"{self.path}: not a readable {what}, or truncated "
                            f"({_reason(exc)}); {_FIX[self.storage]}") from None
-        self._close = weakref.finalize(self, _close_quietly, self._reader)
-        r = self._reader
         for sub in r.readers:
             for pos, chunk in getattr(sub, "chunks", {}).items():  # ROS 1 only
                 sub.chunks[pos] = chunk._replace(decompressor=_bounded(chunk.decompressor))
-        self._topics = sorted(TopicInfo(name, t.msgtype or "", int(t.msgcount))
-                              for name, t in r.topics.items())
-        # rosbags' end time is one past the last message
-        self._range = (int(r.start_time), int(r.end_time) - 1) if r.message_count else None
 
     def close(self) -> None:
         """Close the bag's file (also done when this object is collected)."""
@@ -186,7 +189,7 @@ class BagLog(_Topics):
                     if conn.msgtype not in migrate:
                         migrate[conn.msgtype] = _renamed(r.typestore, conn.msgtype)
                     if migrate[conn.msgtype]:
-                        msg = migrate_message(r.typestore, _ROS2, conn.msgtype, conn.msgtype,
+                        msg = migrate_message(r.typestore, ROS2_TYPES, conn.msgtype, conn.msgtype,
                                               cache, msg)
             except _READ_ERRORS as exc:
                 where = f"{self.path}: {conn.topic} message at log time {t} ns"
