@@ -69,10 +69,16 @@ def _stereo_options(f: Callable) -> Callable:
         click.option("--left-info", help="Left CameraInfo topic (default: beside the image)."),
         click.option("--right-info", help="Right CameraInfo topic (default: beside the image)."),
         click.option("--calib", multiple=True, type=_existing_file,
-                     help="Calibration instead of CameraInfo: a KITTI calib.txt, or twice (left, "
-                          "right) a ROS camera_info YAML or EuRoC sensor.yaml."),
+                     help="Calibration instead of CameraInfo: a KITTI calib.txt or Kalibr "
+                          "camchain.yaml, or twice (left, right) a ROS camera_info YAML or "
+                          "EuRoC sensor.yaml."),
         click.option("--baseline", type=float, default=None,
                      help="Stereo baseline [m], overriding the calibration's."),
+        click.option("--rectified-fov", "rectified_fov", type=click.FloatRange(10.0, 160.0),
+                     default=None,
+                     help="Fisheye cameras: horizontal field of view [deg] of the rectified "
+                          "pinhole pair (default 90, or 90 % of the fisheye's if narrower; "
+                          "repeat: the map's)."),
         click.option("--strict", is_flag=True,
                      help="Stop at the first corrupt message (default: skip it, count it, and "
                           "finish degraded, exit 3)."),
@@ -82,10 +88,12 @@ def _stereo_options(f: Callable) -> Callable:
     return f
 
 
-def _stereo(left, right, left_info, right_info, calib, baseline, strict=False):
+def _stereo(left, right, left_info, right_info, calib, baseline, strict=False,
+            rectified_fov=None):
     from vtr_cli.logs.stereo import StereoOptions
 
-    return StereoOptions(left, right, left_info, right_info, tuple(calib), baseline, strict)
+    return StereoOptions(left, right, left_info, right_info, tuple(calib), baseline, strict,
+                         rectified_fov)
 
 
 class _TtyProgress:
@@ -114,8 +122,8 @@ class _TtyProgress:
 @click.option("--force", is_flag=True, help="Replace an existing map (and its trials).")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
 def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, left_info,
-          right_info, calib, baseline, strict, odometry_topic, extrinsic, force: bool,
-          as_json: bool) -> None:
+          right_info, calib, baseline, rectified_fov, strict, odometry_topic, extrinsic,
+          force: bool, as_json: bool) -> None:
     """Teach a route from a stereo LOG (or --sim SCENARIO) into a map of vertices and keyframes."""
     from vtr_cli.teach import TeachConfig
     from vtr_cli.teach import teach as run
@@ -123,7 +131,8 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
     if (log is None) == (scenario is None):
         raise click.UsageError("give a LOG or --sim SCENARIO (one of them)")
     cfg = TeachConfig(map_dir=map_dir, scenario_path=scenario, log=log,
-                      stereo=_stereo(left, right, left_info, right_info, calib, baseline, strict),
+                      stereo=_stereo(left, right, left_info, right_info, calib, baseline, strict,
+                                     rectified_fov),
                       odometry_topic=odometry_topic, extrinsic=extrinsic, force=force,
                       progress=_TtyProgress("teach"))
     result = _call(run, cfg)
@@ -179,7 +188,7 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
               help="Re-run an existing trial, discarding it and later ones; overwrite --record.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
 def repeat(log: Path | None, scenario: Path | None, map_dir: Path, trial: int, left, right,
-           left_info, right_info, calib, baseline, strict, odometry_topic: str,
+           left_info, right_info, calib, baseline, rectified_fov, strict, odometry_topic: str,
            params_path: Path | None,
            speed: str | None, start_speed: float | None, speed_step: float,
            max_speed: float, max_lateral_error: float, ilc: str, localization: str | None,
@@ -210,7 +219,8 @@ def repeat(log: Path | None, scenario: Path | None, map_dir: Path, trial: int, l
     if scenario is not None and params_path is not None:
         raise click.UsageError("--params is for a LOG; the scenario holds the gains")
     cfg = RepeatConfig(map_dir=map_dir, trial=trial, scenario_path=scenario, log=log,
-                       stereo=_stereo(left, right, left_info, right_info, calib, baseline, strict),
+                       stereo=_stereo(left, right, left_info, right_info, calib, baseline, strict,
+                                      rectified_fov),
                        params_path=params_path, speed_mps=speed, speed_auto=auto,
                        ilc=ilc == "on",
                        curvature_ff=False if no_curvature_ff else None, force=force,
@@ -258,14 +268,14 @@ def report(maps: tuple[Path, ...], map_dir: Path | None, compare: bool, out_dir:
 @click.argument("log", type=click.Path(exists=True, path_type=Path))
 @_stereo_options
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
-def info(log: Path, left, right, left_info, right_info, calib, baseline, strict,
+def info(log: Path, left, right, left_info, right_info, calib, baseline, rectified_fov, strict,
          as_json: bool) -> None:
     """Show a log's topics and the stereo pair and calibration vtr would use."""
     from vtr_cli.info import InfoConfig
     from vtr_cli.info import info as run
 
     result = _call(run, InfoConfig(log, _stereo(left, right, left_info, right_info, calib,
-                                                baseline, strict)))
+                                                baseline, strict, rectified_fov)))
     skipped = result.stereo["skipped_messages"]
     if as_json:
         _finish(result, True, degraded=skipped > 0)

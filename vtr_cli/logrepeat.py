@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pandas as pd
@@ -122,8 +122,10 @@ def drive_log(
         raise LocalizationError(f"{vmap.path}: the map has no keyframes; teach it from a stereo "
                                 "log (vtr teach LOG) to repeat on a log")
     log = Log(log_path, strict=stereo.strict)
-    topics, cal = choose_stereo(log, stereo)
     mc = vmap.info.camera["calibration"]
+    if stereo.rectified_fov_deg is None and mc.get("rectified_fov_deg"):  # a fisheye map:
+        stereo = replace(stereo, rectified_fov_deg=mc["rectified_fov_deg"])  # its rectification
+    topics, cal = choose_stereo(log, stereo)
     if abs(mc["fx_px"] - cal.fx_px) > 0.05 * mc["fx_px"] or mc["width"] != cal.width:
         raise LocalizationError(
             f"{log.path}: the camera ({cal.width} px wide, fx {cal.fx_px:.1f} px) is not the "

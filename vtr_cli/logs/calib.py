@@ -1,13 +1,20 @@
-"""Stereo calibration: from CameraInfo pairs, ROS camera_info YAML pairs, KITTI ``calib.txt`` and
-EuRoC ``sensor.yaml`` pairs; rectification of raw images.
+"""Stereo calibration: from CameraInfo pairs, ROS camera_info YAML pairs, KITTI ``calib.txt``,
+EuRoC ``sensor.yaml`` pairs and Kalibr ``camchain.yaml``; rectification of raw images.
 
 The result is always a rectified pinhole pair: left intrinsics (fx, fy, cx, cy in pixels) and the
 baseline in metres; for raw images also the maps that rectify them. A baseline that is zero,
 negative or implausible is refused with a message naming where it came from and ``--baseline``.
+
+Pinhole cameras (``plumb_bob``, ``rational_polynomial``; Kalibr ``radtan``) are rectified with
+OpenCV's pinhole model; fisheye cameras (ROS ``equidistant``, ``kannala_brandt``; Kalibr
+``equidistant``) with its fisheye (Kannala-Brandt) model, to a pinhole pair whose horizontal field
+of view is ``--rectified-fov`` (default 90 deg, or 90 % of the fisheye's own if that is narrower).
 """
 
 from __future__ import annotations
 
+import difflib
+import logging
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -18,8 +25,44 @@ import yaml
 
 from vtr_cli.errors import CalibrationError
 
+_log = logging.getLogger(__name__)
+
 MIN_BASELINE_M = 0.01
 MAX_BASELINE_M = 2.0
+PINHOLE_MODELS = ("plumb_bob", "rational_polynomial")
+FISHEYE_MODELS = ("equidistant", "kannala_brandt", "fisheye")
+DEFAULT_RECTIFIED_FOV_DEG = 90.0
+MIN_RECTIFIED_FOV_DEG, MAX_RECTIFIED_FOV_DEG = 10.0, 160.0
+
+
+def nearest_key(key: str, known) -> str:
+    """The known key most like ``key`` (for "unknown key ...; did you mean ...?")."""
+    return (difflib.get_close_matches(str(key), list(known), n=1, cutoff=0.0) or [""])[0]
+
+
+def check_keys(doc: dict, known, where: str) -> None:
+    """A CalibrationError for the first key of ``doc`` that is not ``known``."""
+    for key in doc:
+        if key not in known:
+            raise CalibrationError(f"{where}: unknown key {key!r}; did you mean "
+                                   f"{nearest_key(key, known)!r}?")
+
+
+def distortion_model(name: str | None, n_coeffs: int, where: str) -> str:
+    """The canonical model name (a fisheye one: ``equidistant``), or an error naming the nearest
+    supported one; an empty name is ``plumb_bob`` (drivers of undistorted cameras leave it so)."""
+    name = (name or "plumb_bob").strip().lower()
+    if name in FISHEYE_MODELS:
+        if n_coeffs not in (0, 4):
+            raise CalibrationError(f"{where}: the {name} (fisheye) model takes 4 coefficients "
+                                   f"k1..k4, got {n_coeffs}")
+        return "equidistant"
+    if name not in PINHOLE_MODELS:
+        known = PINHOLE_MODELS + FISHEYE_MODELS
+        raise CalibrationError(f"{where}: distortion model {name!r} is not supported (did you "
+                               f"mean {nearest_key(name, known)!r}?); supported: "
+                               f"{', '.join(known)}")
+    return name
 
 
 @dataclass(frozen=True)
@@ -32,12 +75,27 @@ class CameraModel:
     D: np.ndarray
     R: np.ndarray
     P: np.ndarray
-    distortion_model: str = "plumb_bob"
+    distortion_model: str = "plumb_bob"  # canonical: plumb_bob, rational_polynomial, equidistant
+
+    @property
+    def fisheye(self) -> bool:
+        return self.distortion_model == "equidistant"
 
     @property
     def is_rectified(self) -> bool:
-        """True when the images need no remapping (no distortion, identity R)."""
-        return not np.any(self.D) and np.allclose(self.R, np.eye(3))
+        """True when the images need no remapping (pinhole, no distortion, identity R)."""
+        return not self.fisheye and not np.any(self.D) and np.allclose(self.R, np.eye(3))
+
+    def horizontal_fov_deg(self) -> float:
+        """The field of view (deg) across the image's middle row (fisheye: up to 180 deg)."""
+        pts = np.array([[[0.0, self.K[1, 2]], [self.width - 1.0, self.K[1, 2]]]])
+        if self.fisheye:
+            und = cv2.fisheye.undistortPoints(pts, self.K, self.D)
+        else:
+            und = cv2.undistortPoints(pts, self.K, self.D)
+        x = np.abs(und.reshape(-1, 2)[:, 0])
+        half = np.where(np.isfinite(x), np.arctan(x), math.pi / 2)
+        return float(np.degrees(half.sum()))
 
 
 @dataclass(frozen=True)
@@ -54,16 +112,23 @@ class StereoCalibration:
     source: str
     left: CameraModel | None = None
     right: CameraModel | None = None
+    rectified_fov_deg: float | None = None  # fisheye pairs: the rectified horizontal view
 
     @property
     def needs_rectification(self) -> bool:
         return self.left is not None and not (self.left.is_rectified and self.right.is_rectified)
 
+    @property
+    def distortion_model(self) -> str:
+        """The raw cameras' model (``plumb_bob`` when the images come rectified)."""
+        return self.left.distortion_model if self.needs_rectification else "plumb_bob"
+
     def to_dict(self) -> dict:
         return {"width": self.width, "height": self.height, "fx_px": self.fx_px,
                 "fy_px": self.fy_px, "cx_px": self.cx_px, "cy_px": self.cy_px,
                 "baseline_m": self.baseline_m, "source": self.source,
-                "rectify": self.needs_rectification}
+                "rectify": self.needs_rectification, "distortion_model": self.distortion_model,
+                "rectified_fov_deg": self.rectified_fov_deg}
 
 
 def check_baseline_value(baseline_m: float, where: str) -> float:
@@ -100,12 +165,13 @@ def from_projections(P_left: np.ndarray, P_right: np.ndarray, width: int, height
 
 
 def from_camera_infos(left_msg, right_msg, left_topic: str, right_topic: str,
-                      rectified_topics: bool, baseline_m: float | None = None
-                      ) -> StereoCalibration:
+                      rectified_topics: bool, baseline_m: float | None = None,
+                      fov_deg: float | None = None) -> StereoCalibration:
     """From decoded sensor_msgs/CameraInfo messages of the two cameras.
 
     ``rectified_topics``: the images are already rectified (``image_rect*`` topics), so only P is
-    used; otherwise the images are rectified with K, D, R, P when D or R ask for it.
+    used; otherwise the images are rectified with K, D, R, P when D or R ask for it (fisheye
+    cameras always, at ``fov_deg``).
     """
     cams = []
     for msg, topic in ((left_msg, left_topic), (right_msg, right_topic)):
@@ -113,19 +179,46 @@ def from_camera_infos(left_msg, right_msg, left_topic: str, right_topic: str,
         if not np.any(P):
             raise CalibrationError(f"{topic}: CameraInfo has no projection matrix P; "
                                    "give a calibration with --calib FILE")
+        D = np.asarray(msg.d, dtype=float)
         cams.append(CameraModel(int(msg.width), int(msg.height),
-                                np.asarray(msg.k, dtype=float).reshape(3, 3),
-                                np.asarray(msg.d, dtype=float),
+                                np.asarray(msg.k, dtype=float).reshape(3, 3), D,
                                 np.asarray(msg.r, dtype=float).reshape(3, 3)
                                 if np.any(msg.r) else np.eye(3), P,
-                                msg.distortion_model or "plumb_bob"))
-    left, right = cams
+                                distortion_model(msg.distortion_model, D.size,
+                                                 f"{topic}: CameraInfo")))
+    return stereo_from_models(cams[0], cams[1], f"{left_topic}, {right_topic}", right_topic,
+                              rectified_topics, baseline_m, fov_deg)
+
+
+def stereo_from_models(left: CameraModel, right: CameraModel, pair: str, source: str,
+                       rectified_images: bool, baseline_m: float | None,
+                       fov_deg: float | None) -> StereoCalibration:
+    """A pair whose K, D, R, P come from CameraInfo or camera_info YAML (``pair`` names both)."""
     if (left.width, left.height) != (right.width, right.height):
-        raise CalibrationError(f"{left_topic}, {right_topic}: left and right CameraInfo differ in "
+        raise CalibrationError(f"{pair}: left and right CameraInfo differ in "
                                f"size ({left.width}x{left.height} vs {right.width}x{right.height})")
-    raw = None if rectified_topics else (left, right)
-    return from_projections(left.P, right.P, left.width, left.height, right_topic,
-                            *(raw or (None, None)), baseline_m=baseline_m)
+    if rectified_images or not (left.fisheye or right.fisheye):
+        _pinhole_fov(fov_deg, source, "rectified" if rectified_images else left.distortion_model)
+        raw = (None, None) if rectified_images else (left, right)
+        return from_projections(left.P, right.P, left.width, left.height, source, *raw,
+                                baseline_m=baseline_m)
+    # a fisheye pair: its relative pose from the rectifying rotations R and the baseline in P
+    # (right P[0,3] = -fx * baseline), then rectified again at the field of view asked for
+    t_rect = np.array([(right.P[0, 3] - left.P[0, 3]) / right.P[0, 0],
+                       (right.P[1, 3] - left.P[1, 3]) / right.P[1, 1], 0.0])  # X_r - X_l
+    if not np.any(t_rect):
+        raise CalibrationError(f"{source}: fisheye CameraInfo without the stereo extrinsic (the "
+                               "right P has no baseline); give --calib camchain.yaml (Kalibr)")
+    T_right_left = np.eye(4)
+    T_right_left[:3, :3] = right.R.T @ left.R
+    T_right_left[:3, 3] = right.R.T @ t_rect
+    return rectify_pair(left, right, T_right_left, source, baseline_m, fov_deg)
+
+
+def _pinhole_fov(fov_deg: float | None, source: str, kind: str) -> None:
+    if fov_deg is not None:
+        raise CalibrationError(f"--rectified-fov is for fisheye cameras; {source} describes a "
+                               f"{kind} pair (leave the option out)")
 
 
 def _yaml(path: Path) -> dict:
@@ -133,6 +226,8 @@ def _yaml(path: Path) -> dict:
         text = Path(path).read_text(encoding="utf-8")
     except OSError as exc:
         raise CalibrationError(f"{path}: cannot read calibration ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise CalibrationError(f"{path}: not a calibration file (not UTF-8 text)") from None
     if text.startswith("%YAML:"):  # OpenCV-style header (EuRoC), not valid YAML 1.1
         text = text.split("\n", 1)[1]
     try:
@@ -144,25 +239,40 @@ def _yaml(path: Path) -> dict:
     return doc
 
 
-def _matrix(doc: dict, key: str, shape: tuple[int, ...], path: Path) -> np.ndarray:
+def _matrix(doc: dict, key: str, shape: tuple[int, ...], path: Path | str) -> np.ndarray:
     node = doc.get(key)
     data = node.get("data") if isinstance(node, dict) else node
     try:
-        return np.asarray(data, dtype=float).reshape(shape)
+        out = np.asarray(data, dtype=float).reshape(shape)
     except (TypeError, ValueError):
         raise CalibrationError(f"{path}: {key} missing or not {shape}") from None
+    if not np.all(np.isfinite(out)):
+        raise CalibrationError(f"{path}: {key} has values that are not finite")
+    return out
+
+
+ROS_YAML_KEYS = ("image_width", "image_height", "camera_name", "camera_matrix",
+                 "distortion_model", "distortion_coefficients", "rectification_matrix",
+                 "projection_matrix")
 
 
 def _ros_yaml_camera(path: Path) -> CameraModel:
     doc = _yaml(path)
-    d = doc.get("distortion_coefficients", {})
-    D = np.asarray(d.get("data", []) if isinstance(d, dict) else d, dtype=float)
-    return CameraModel(int(doc.get("image_width", 0)), int(doc.get("image_height", 0)),
-                       _matrix(doc, "camera_matrix", (3, 3), path), D,
+    check_keys(doc, ROS_YAML_KEYS, f"{path} (ROS camera_info YAML)")
+    D = _matrix(doc, "distortion_coefficients", (-1,), path) \
+        if "distortion_coefficients" in doc else np.zeros(0)
+    try:
+        w, h = int(doc.get("image_width", 0)), int(doc.get("image_height", 0))
+    except (TypeError, ValueError):
+        raise CalibrationError(f"{path}: image_width and image_height must be integers") from None
+    return CameraModel(w, h, _matrix(doc, "camera_matrix", (3, 3), path), D,
                        _matrix(doc, "rectification_matrix", (3, 3), path)
                        if "rectification_matrix" in doc else np.eye(3),
                        _matrix(doc, "projection_matrix", (3, 4), path),
-                       str(doc.get("distortion_model", "plumb_bob")))
+                       distortion_model(doc.get("distortion_model"), D.size, str(path)))
+
+
+EUROC_MODELS = {"radial-tangential": "plumb_bob", "equidistant": "equidistant"}
 
 
 def euroc_camera(path: Path) -> tuple[CameraModel, np.ndarray]:
@@ -175,13 +285,118 @@ def euroc_camera(path: Path) -> tuple[CameraModel, np.ndarray]:
     except (KeyError, TypeError, ValueError):
         raise CalibrationError(f"{path}: not an EuRoC sensor.yaml (intrinsics, resolution, "
                                "distortion_coefficients)") from None
-    if doc.get("distortion_model", "radial-tangential") != "radial-tangential":
-        raise CalibrationError(f"{path}: distortion model {doc.get('distortion_model')!r} is not "
-                               "supported (radial-tangential only)")
+    name = doc.get("distortion_model", "radial-tangential")
+    if name not in EUROC_MODELS:
+        raise CalibrationError(f"{path}: distortion model {name!r} is not supported (did you "
+                               f"mean {nearest_key(name, EUROC_MODELS)!r}?)")
     K = np.array([[fu, 0, cu], [0, fv, cv], [0, 0, 1.0]])
     T_BS = _matrix(doc, "T_BS", (4, 4), path)
     return CameraModel(w, h, K, D, np.eye(3), np.hstack([K, np.zeros((3, 1))]),
-                       "plumb_bob"), T_BS
+                       distortion_model(EUROC_MODELS[name], D.size, str(path))), T_BS
+
+
+KALIBR_CAMERA_KEYS = ("camera_model", "intrinsics", "distortion_model", "distortion_coeffs",
+                      "resolution", "rostopic", "T_cn_cnm1", "T_cam_imu", "cam_overlaps",
+                      "timeshift_cam_imu")
+KALIBR_CAMERA_MODELS = ("pinhole", "omni", "eucm", "ds")
+KALIBR_DISTORTION = {"radtan": ("plumb_bob", 4), "equidistant": ("equidistant", 4),
+                     "none": ("plumb_bob", 0)}
+MAX_IMAGE_SIDE_PX = 20_000
+
+
+@dataclass(frozen=True)
+class Camchain:
+    """The first two cameras of a Kalibr ``camchain.yaml`` and the pose of cam1 from cam0."""
+
+    left: CameraModel
+    right: CameraModel
+    T_right_left: np.ndarray
+    topics: tuple[str | None, str | None]
+
+
+def _kalibr_numbers(cam: dict, key: str, n: int | None, where: str) -> np.ndarray:
+    value = cam.get(key)
+    ok = isinstance(value, list) and all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+    out = np.asarray(value, dtype=float) if ok else np.zeros(0)
+    if not ok or (n is not None and out.size != n) or not np.all(np.isfinite(out)):
+        size = f"{n} numbers" if n is not None else "a list of numbers"
+        raise CalibrationError(f"{where}: {key} must be {size}, got {value!r}")
+    return out
+
+
+def _kalibr_camera(cam, name: str, path: Path) -> tuple[CameraModel, str | None]:
+    where = f"{path}: {name}"
+    if not isinstance(cam, dict):
+        raise CalibrationError(f"{where}: must be a mapping of camera_model, intrinsics, ...")
+    check_keys(cam, KALIBR_CAMERA_KEYS, where)
+    for key in ("camera_model", "intrinsics", "distortion_model", "distortion_coeffs",
+                "resolution"):
+        if key not in cam:
+            raise CalibrationError(f"{where}: {key} is missing (Kalibr camchain.yaml)")
+    model = cam["camera_model"]
+    if model != "pinhole":
+        hint = "is not supported" if model in KALIBR_CAMERA_MODELS else \
+            f"is unknown (did you mean {nearest_key(model, KALIBR_CAMERA_MODELS)!r}?)"
+        raise CalibrationError(f"{where}: camera_model {model!r} {hint}; vtr reads pinhole "
+                               "cameras with radtan or equidistant distortion")
+    dist = cam["distortion_model"]
+    if dist not in KALIBR_DISTORTION:
+        raise CalibrationError(f"{where}: distortion_model {dist!r} is not supported (did you "
+                               f"mean {nearest_key(dist, KALIBR_DISTORTION)!r}?); use radtan "
+                               "or equidistant")
+    canonical, n_coeffs = KALIBR_DISTORTION[dist]
+    fu, fv, cu, cv = _kalibr_numbers(cam, "intrinsics", 4, where)
+    if fu <= 0 or fv <= 0:
+        raise CalibrationError(f"{where}: intrinsics [fu, fv, cu, cv] need fu, fv > 0")
+    D = _kalibr_numbers(cam, "distortion_coeffs", n_coeffs, where)
+    res = _kalibr_numbers(cam, "resolution", 2, where)
+    if np.any(res < 1) or np.any(res > MAX_IMAGE_SIDE_PX) or np.any(res != np.round(res)):
+        raise CalibrationError(f"{where}: resolution must be [width, height] in pixels, got "
+                               f"{cam['resolution']!r}")
+    topic = cam.get("rostopic")
+    if topic is not None and not (isinstance(topic, str) and topic):
+        raise CalibrationError(f"{where}: rostopic must be a topic name, got {topic!r}")
+    K = np.array([[fu, 0.0, cu], [0.0, fv, cv], [0.0, 0.0, 1.0]])
+    return CameraModel(int(res[0]), int(res[1]), K, D, np.eye(3),
+                       np.hstack([K, np.zeros((3, 1))]), canonical), topic
+
+
+def kalibr_camchain(path: Path, doc: dict | None = None) -> Camchain:
+    """cam0 (left) and cam1 (right) of a Kalibr ``camchain.yaml``, every key checked."""
+    doc = _yaml(path) if doc is None else doc
+    cams = sorted(k for k in doc if isinstance(k, str) and k[:3] == "cam" and k[3:].isdigit())
+    for key in doc:
+        if key not in cams:
+            raise CalibrationError(f"{path}: unknown key {key!r}; did you mean "
+                                   f"{nearest_key(key, ('cam0', 'cam1'))!r}? (a Kalibr "
+                                   "camchain.yaml holds cam0, cam1, ...)")
+    if "cam0" not in doc or "cam1" not in doc:
+        raise CalibrationError(f"{path}: a stereo camchain needs cam0 and cam1")
+    if len(cams) > 2:
+        _log.info("%s: using cam0 and cam1 of %d cameras", path, len(cams))
+    (left, lt), (right, rt) = (_kalibr_camera(doc[c], c, path) for c in ("cam0", "cam1"))
+    if (left.width, left.height) != (right.width, right.height):
+        raise CalibrationError(f"{path}: cam0 and cam1 differ in resolution "
+                               f"({left.width}x{left.height} vs {right.width}x{right.height})")
+    if "T_cn_cnm1" not in doc["cam1"]:
+        raise CalibrationError(f"{path}: cam1: T_cn_cnm1 is missing (the pose of cam1 from "
+                               "cam0)")
+    T = _matrix(doc["cam1"], "T_cn_cnm1", (4, 4), f"{path}: cam1")
+    R = T[:3, :3]
+    if not (np.allclose(T[3], [0, 0, 0, 1]) and np.allclose(R @ R.T, np.eye(3), atol=1e-4)
+            and np.linalg.det(R) > 0):
+        raise CalibrationError(f"{path}: cam1: T_cn_cnm1 is not a rigid transform (rotation "
+                               "and translation, last row 0 0 0 1)")
+    return Camchain(left, right, T, (lt, rt))
+
+
+def camchain_topics(files) -> tuple[str | None, str | None] | None:
+    """The image topics a single Kalibr camchain ``--calib`` names (None: not a camchain)."""
+    if len(files) != 1 or Path(files[0]).suffix == ".txt":
+        return None
+    doc = _yaml(Path(files[0]))
+    return kalibr_camchain(Path(files[0]), doc).topics if "cam0" in doc else None
 
 
 def _kitti(path: Path, baseline_m: float | None) -> StereoCalibration:
@@ -189,7 +404,7 @@ def _kitti(path: Path, baseline_m: float | None) -> StereoCalibration:
         lines = [ln.split(":", 1)[-1].split() for ln in Path(path).read_text().splitlines()
                  if ln.strip()]
         Ps = [np.asarray(v, dtype=float).reshape(3, 4) for v in lines if len(v) == 12]
-    except (OSError, ValueError):
+    except (OSError, ValueError, UnicodeDecodeError):
         raise CalibrationError(f"{path}: not a KITTI calib.txt (3x4 projection matrices)") from None
     if len(Ps) < 2:
         raise CalibrationError(f"{path}: needs two 3x4 projection matrices (left, right)")
@@ -197,35 +412,89 @@ def _kitti(path: Path, baseline_m: float | None) -> StereoCalibration:
 
 
 def load_calibration(files: list[Path], width: int = 0, height: int = 0,
-                     baseline_m: float | None = None) -> StereoCalibration:
-    """``--calib``: one KITTI ``calib.txt``, or a left/right pair of ROS camera_info or EuRoC
-    ``sensor.yaml`` files. ``width``/``height`` fill in what KITTI files do not say."""
+                     baseline_m: float | None = None,
+                     fov_deg: float | None = None) -> StereoCalibration:
+    """``--calib``: one KITTI ``calib.txt`` or Kalibr ``camchain.yaml``, or a left/right pair of
+    ROS camera_info or EuRoC ``sensor.yaml`` files. ``width``/``height`` fill in what KITTI files
+    do not say; ``fov_deg``: a fisheye pair's rectified field of view."""
     files = [Path(f) for f in files]
     if len(files) == 1 and files[0].suffix == ".txt":
+        _pinhole_fov(fov_deg, str(files[0]), "rectified (KITTI)")
         cal = _kitti(files[0], baseline_m)
         return replace(cal, width=width or cal.width, height=height or cal.height)
+    if len(files) == 1:
+        doc = _yaml(files[0])
+        if "cam0" not in doc:
+            raise CalibrationError(f"{files[0]}: not a Kalibr camchain.yaml (no cam0); one "
+                                   "--calib file is a KITTI calib.txt or a camchain.yaml, else "
+                                   "give two files (left, right)")
+        chain = kalibr_camchain(files[0], doc)
+        return rectify_pair(chain.left, chain.right, chain.T_right_left, str(files[0]),
+                            baseline_m, fov_deg)
     if len(files) != 2:
-        raise CalibrationError("--calib: give one KITTI calib.txt or two files (left, right)")
+        raise CalibrationError("--calib: give one KITTI calib.txt or Kalibr camchain.yaml, or "
+                               "two files (left, right)")
     first = _yaml(files[0])
     if "T_BS" in first:
         (left, T_BS_l), (right, T_BS_r) = euroc_camera(files[0]), euroc_camera(files[1])
         return rectify_pair(left, right, np.linalg.inv(T_BS_r) @ T_BS_l, f"{files[1]}",
-                            baseline_m)
+                            baseline_m, fov_deg)
     left, right = _ros_yaml_camera(files[0]), _ros_yaml_camera(files[1])
-    return from_projections(left.P, right.P, left.width, left.height, str(files[1]),
-                            left, right, baseline_m)
+    return stereo_from_models(left, right, f"{files[0]}, {files[1]}", str(files[1]), False,
+                              baseline_m, fov_deg)
 
 
 def rectify_pair(left: CameraModel, right: CameraModel, T_right_left: np.ndarray,
-                 source: str, baseline_m: float | None = None) -> StereoCalibration:
-    """Rectification of two raw pinhole cameras from their relative pose (``X_r = T X_l``)."""
+                 source: str, baseline_m: float | None = None,
+                 fov_deg: float | None = None) -> StereoCalibration:
+    """Rectification of two raw cameras from their relative pose (``X_r = T X_l``): OpenCV's
+    pinhole model, or for a fisheye pair its fisheye model at ``fov_deg``."""
+    if left.fisheye != right.fisheye:
+        raise CalibrationError(f"{source}: one camera is fisheye ({left.distortion_model} / "
+                               f"{right.distortion_model}); both must use the same model")
     size = (left.width, left.height)
-    R1, R2, P1, P2, *_ = cv2.stereoRectify(
-        left.K, left.D, right.K, right.D, size, T_right_left[:3, :3].copy(),
-        T_right_left[:3, 3].reshape(3, 1).copy(),
-        flags=cv2.CALIB_ZERO_DISPARITY, alpha=0)
-    return from_projections(P1, P2, left.width, left.height, source,
-                            replace(left, R=R1, P=P1), replace(right, R=R2, P=P2), baseline_m)
+    R = T_right_left[:3, :3].copy()
+    t = T_right_left[:3, 3].reshape(3, 1).copy()
+    if not left.fisheye:
+        _pinhole_fov(fov_deg, source, left.distortion_model)
+        R1, R2, P1, P2, *_ = cv2.stereoRectify(left.K, left.D, right.K, right.D, size, R, t,
+                                               flags=cv2.CALIB_ZERO_DISPARITY, alpha=0)
+        return from_projections(P1, P2, left.width, left.height, source,
+                                replace(left, R=R1, P=P1), replace(right, R=R2, P=P2),
+                                baseline_m)
+    left, right = (replace(c, D=_fisheye_d(c)) for c in (left, right))
+    fov_deg = _fisheye_fov(left, right, fov_deg, source)
+    R1, R2, _, P2, _ = cv2.fisheye.stereoRectify(left.K, left.D, right.K, right.D, size, R, t,
+                                                 flags=cv2.CALIB_ZERO_DISPARITY)
+    # the rotations are the fisheye rectification's; the focal length is the one asked for
+    f = (left.width / 2.0) / math.tan(math.radians(fov_deg) / 2.0)
+    P1 = np.array([[f, 0.0, (left.width - 1) / 2.0, 0.0], [0.0, f, (left.height - 1) / 2.0, 0.0],
+                   [0.0, 0.0, 1.0, 0.0]])
+    P2n = P1.copy()
+    P2n[:2, 3] = P2[:2, 3] / P2[0, 0] * f  # -f * baseline along the rectified x axis
+    cal = from_projections(P1, P2n, left.width, left.height, source, replace(left, R=R1, P=P1),
+                           replace(right, R=R2, P=P2n), baseline_m)
+    return replace(cal, rectified_fov_deg=fov_deg)
+
+
+def _fisheye_d(cam: CameraModel) -> np.ndarray:
+    return cam.D.reshape(4, 1).astype(float) if cam.D.size else np.zeros((4, 1))
+
+
+def _fisheye_fov(left: CameraModel, right: CameraModel, fov_deg: float | None,
+                 source: str) -> float:
+    """The rectified field of view: asked for (checked), else the default."""
+    seen = min(left.horizontal_fov_deg(), right.horizontal_fov_deg())
+    if fov_deg is None:
+        return round(min(DEFAULT_RECTIFIED_FOV_DEG, 0.9 * seen), 1)
+    if not MIN_RECTIFIED_FOV_DEG <= fov_deg <= MAX_RECTIFIED_FOV_DEG:
+        raise CalibrationError(f"--rectified-fov {fov_deg:g}: give {MIN_RECTIFIED_FOV_DEG:g}-"
+                               f"{MAX_RECTIFIED_FOV_DEG:g} deg")
+    if fov_deg > seen:
+        raise CalibrationError(f"--rectified-fov {fov_deg:g}: wider than the fisheye cameras of "
+                               f"{source} see across their middle row ({seen:.0f} deg); choose "
+                               "less")
+    return float(fov_deg)
 
 
 class Rectifier:
@@ -234,9 +503,10 @@ class Rectifier:
     def __init__(self, cal: StereoCalibration):
         self._maps = None
         if cal.needs_rectification:
+            size = (cal.width, cal.height)
             self._maps = [
-                cv2.initUndistortRectifyMap(c.K, c.D, c.R, c.P[:3, :3], (cal.width, cal.height),
-                                            cv2.CV_16SC2)
+                (cv2.fisheye.initUndistortRectifyMap if c.fisheye else
+                 cv2.initUndistortRectifyMap)(c.K, c.D, c.R, c.P[:3, :3], size, cv2.CV_16SC2)
                 for c in (cal.left, cal.right)
             ]
 

@@ -17,7 +17,13 @@ from pathlib import Path
 import numpy as np
 
 from vtr_cli.errors import CalibrationError, LogError
-from vtr_cli.logs.calib import Rectifier, StereoCalibration, from_camera_infos, load_calibration
+from vtr_cli.logs.calib import (
+    Rectifier,
+    StereoCalibration,
+    camchain_topics,
+    from_camera_infos,
+    load_calibration,
+)
 from vtr_cli.logs.images import decode_image_message
 from vtr_cli.logs.messages import CAMERA_INFO, COMPRESSED_IMAGE, IMAGE, stamp_ns
 from vtr_cli.logs.reader import Log
@@ -40,6 +46,7 @@ class StereoOptions:
     calib: tuple[Path, ...] = ()
     baseline_m: float | None = None
     strict: bool = False  # stop at the first corrupt message instead of skipping it
+    rectified_fov_deg: float | None = None  # fisheye pairs: the rectified field of view
 
 
 @dataclass(frozen=True)
@@ -124,11 +131,13 @@ def _first_image_size(log_: Log, topics: StereoTopics) -> tuple[int, int, str]:
 
 
 def resolve_calibration(log_: Log, topics: StereoTopics, calib: list[Path] | None = None,
-                        baseline_m: float | None = None) -> StereoCalibration:
-    """The pair's calibration: ``--calib`` files, else the log's CameraInfo; ``--baseline`` wins."""
+                        baseline_m: float | None = None,
+                        fov_deg: float | None = None) -> StereoCalibration:
+    """The pair's calibration: ``--calib`` files, else the log's CameraInfo; ``--baseline`` wins;
+    ``fov_deg`` (``--rectified-fov``): a fisheye pair's rectified field of view."""
     width, height, _ = _first_image_size(log_, topics)
     if calib:
-        cal = load_calibration(list(calib), width, height, baseline_m)
+        cal = load_calibration(list(calib), width, height, baseline_m, fov_deg)
     else:
         if topics.left_info is None or topics.right_info is None:
             missing = camera_info_topic(topics.left) if topics.left_info is None \
@@ -147,7 +156,7 @@ def resolve_calibration(log_: Log, topics: StereoTopics, calib: list[Path] | Non
         try:
             cal = from_camera_infos(first[topics.left_info], first[topics.right_info],
                                     topics.left_info, topics.right_info, topics.rectified,
-                                    baseline_m)
+                                    baseline_m, fov_deg)
         except CalibrationError as exc:  # it names the topic: add the log
             raise CalibrationError(f"{log_.path}: {exc}") from None
         except (AttributeError, TypeError, ValueError) as exc:  # damaged message definition
@@ -162,8 +171,17 @@ def resolve_calibration(log_: Log, topics: StereoTopics, calib: list[Path] | Non
 def choose_stereo(log_: Log, options: StereoOptions) -> tuple[StereoTopics, StereoCalibration]:
     """The stereo pair of a log and its calibration, as the user's options ask."""
     o = options
-    topics = detect_stereo(log_, o.left, o.right, o.left_info, o.right_info)
-    return topics, resolve_calibration(log_, topics, list(o.calib) or None, o.baseline_m)
+    left, right = o.left, o.right
+    named = camchain_topics(o.calib) if o.calib and not (left or right) else None
+    if named and all(named):  # a Kalibr camchain names its images; take them when logged
+        there = {t.name for t in log_.topics()}
+        if all(n in there for n in named):
+            left, right = named
+        else:
+            log.info("%s names %s + %s, not in the log: detecting the pair", o.calib[0], *named)
+    topics = detect_stereo(log_, left, right, o.left_info, o.right_info)
+    return topics, resolve_calibration(log_, topics, list(o.calib) or None, o.baseline_m,
+                                       o.rectified_fov_deg)
 
 
 @dataclass
