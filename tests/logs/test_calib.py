@@ -2,6 +2,7 @@
 projected through OpenCV's fisheye model (the cameras' truth), every route in (CameraInfo, ROS
 YAML, Kalibr camchain) and every kind of bad calibration."""
 
+import json
 import math
 import types
 
@@ -324,3 +325,64 @@ def test_kalibr_missing_extrinsic(tmp_path):
         "- [0.0, 0.0, 0.0, 1.0]\n")[1])
     with pytest.raises(CalibrationError, match="T_cn_cnm1 is missing"):
         load_calibration([f])
+
+
+def _fisheye_log(path, pairs=(("/camera/fisheye1", "/camera/fisheye2"),), info=True):
+    """A short log of a fisheye pair written with vtr's LogWriter, CameraInfo as ROS fisheye
+    calibration writes it (equidistant, K, D, R, P)."""
+    from vtr_cli.logs.writer import LogWriter
+
+    left, right, (R1, P1), (R2, P2) = _ros_stereo_calibration()
+    rng = np.random.default_rng(0)
+    with LogWriter(path) as out:
+        for k in range(3):
+            t = 1_000_000_000 + k * 100_000_000
+            for ns, cam, R, P in [(a, left, R1, P1) for a, _ in pairs] + [
+                    (b, right, R2, P2) for _, b in pairs]:
+                out.image(f"{ns}/image_raw", t, "cam", rng.integers(0, 255, (H, W), np.uint8))
+                if info:
+                    out.camera_info(f"{ns}/camera_info", t, "cam", {
+                        "height": H, "width": W, "distortion_model": "equidistant",
+                        "d": list(cam.D), "k": list(cam.K.ravel()), "r": list(R.ravel()),
+                        "p": list(P.ravel()), "binning_x": 0, "binning_y": 0,
+                        "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0,
+                                "do_rectify": False}})
+    return path
+
+
+def test_vtr_info_on_a_fisheye_log_with_rectified_fov(tmp_path):
+    from tests.test_cli import vtr
+
+    log = _fisheye_log(tmp_path / "fish.mcap")
+    p = vtr("info", log, "--json", "--rectified-fov", 80)
+    assert p.returncode == 0, p.stderr
+    s = json.loads(p.stdout)["stereo"]
+    assert s["distortion_model"] == "equidistant" and s["rectify"] and s["pairs"] == 3
+    assert s["rectified_fov_deg"] == 80.0
+    assert s["fx_px"] == pytest.approx((W / 2) / math.tan(math.radians(40)))
+    assert s["baseline_m"] == pytest.approx(np.linalg.norm(T_RL[:3, 3]), rel=1e-6)
+    p = vtr("info", log, "--rectified-fov", 179)
+    assert p.returncode == 2 and "--rectified-fov" in p.stderr
+
+
+def test_camchain_rostopics_choose_the_pair(tmp_path):
+    from vtr_cli.logs.reader import Log
+    from vtr_cli.logs.stereo import StereoOptions, choose_stereo, detect_stereo
+
+    # two pairs: detection alone takes /camera/fisheye1+2 (first by name); the camchain names
+    # the other one
+    log = _fisheye_log(tmp_path / "two.mcap", info=False, pairs=(
+        ("/camera/fisheye1", "/camera/fisheye2"), ("/rig/left", "/rig/right")))
+    assert (detect_stereo(Log(log)).left) == "/camera/fisheye1/image_raw"
+    rows = "\n".join(f"  - [{', '.join(f'{v:.12g}' for v in r)}]" for r in T_RL)
+    cam = lambda K, D, topic, extra="": (  # noqa: E731
+        f"  camera_model: pinhole\n  distortion_model: equidistant\n"
+        f"  distortion_coeffs: [{', '.join(map(str, D))}]\n"
+        f"  intrinsics: [{K[0, 0]}, {K[1, 1]}, {K[0, 2]}, {K[1, 2]}]\n"
+        f"  resolution: [{W}, {H}]\n  rostopic: {topic}\n{extra}")
+    chain = tmp_path / "camchain.yaml"
+    chain.write_text("cam0:\n" + cam(K_L, D_L, "/rig/left/image_raw") + "cam1:\n"
+                     + cam(K_R, D_R, "/rig/right/image_raw", f"  T_cn_cnm1:\n{rows}\n"))
+    topics, cal = choose_stereo(Log(log), StereoOptions(calib=(chain,)))
+    assert (topics.left, topics.right) == ("/rig/left/image_raw", "/rig/right/image_raw")
+    assert cal.left.fisheye and cal.rectified_fov_deg == 90.0
