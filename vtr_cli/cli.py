@@ -423,3 +423,37 @@ def export_path(map_dir: Path, fmt: str, frame: str, out: Path, force: bool,
     from vtr_cli.export import export_path as run
 
     _finish(_call(run, ExportConfig(map_dir, fmt, frame, out, force)), as_json)
+
+
+_mcap_out = click.option("--out", type=click.Path(path_type=Path), required=True,
+                         help="OUT.mcap, or a folder (DIR/) for a rosbag2 folder.")
+
+
+@export.command(name="trial")
+@click.option("--map", "map_dir", type=_dir, required=True, help="Map folder with trials.")
+@click.option("--trial", type=click.IntRange(min=1), required=True, help="The trial to export.")
+@_mcap_out
+@click.option("--no-images", is_flag=True,
+              help="Leave out the stereo images of the trial's log (--record or LOG).")
+@click.option("--force", is_flag=True, help="Overwrite an existing file.")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
+def export_trial(map_dir: Path, trial: int, out: Path, no_images: bool, force: bool,
+                 as_json: bool) -> None:
+    """Write a trial as a ROS 2 MCAP for Foxglove (docs/foxglove-layout.json) or ros2 bag play:
+    taught path, estimated and true poses, /tf, errors and commands, status, landmarks, images."""
+    from vtr_cli.export_mcap import ExportMcapConfig, export_mcap
+
+    _finish(_call(export_mcap, ExportMcapConfig(map_dir, out, trial, not no_images, force)),
+            as_json)
+
+
+@export.command(name="map")
+@click.option("--map", "map_dir", type=_dir, required=True, help="Map folder.")
+@_mcap_out
+@click.option("--force", is_flag=True, help="Overwrite an existing file.")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
+def export_map(map_dir: Path, out: Path, force: bool, as_json: bool) -> None:
+    """Write a map as a ROS 2 MCAP: the taught path, its vertices and the keyframe landmarks."""
+    from vtr_cli.export_mcap import ExportMcapConfig, export_mcap
+
+    _finish(_call(export_mcap, ExportMcapConfig(map_dir, out, None, False, force)), as_json)

@@ -71,6 +71,12 @@ class LogWriter:
         self._result: Path | None = None
         self.jpeg_quality = jpeg_quality
 
+    def register(self, msgdefs: dict[str, str]) -> None:
+        """Message definitions (ros2msg text) beyond vtr's own, for :meth:`write` (an export)."""
+        for name, text in msgdefs.items():
+            if name not in self._schemas:
+                self._schemas[name] = self._writer.register_msgdef(name, text)
+
     def write(self, topic: str, type_name: str, stamp_ns: int, fields: dict) -> None:
         """Write one message (fields as a dict) with log time ``stamp_ns``."""
         self._writer.write_message(topic, self._schemas[type_name], fields, log_time=stamp_ns,

@@ -1,0 +1,187 @@
+"""``vtr export trial`` / ``export map``: the MCAP decodes with mcap-ros2-support (not vtr's
+reader), carries every step of the trial with the values of its step table, poses that give back the
+table's errors, the landmarks, the recorded images; the message definitions are ROS 2's."""
+
+import json
+import shutil
+from collections import defaultdict
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+from tests.test_cli import one_line_error, vtr
+from vtr_cli.export_mcap import EXPORT_MSGDEFS, ExportMcapConfig, export_mcap
+from vtr_cli.geometry import planar_errors, yaw_from_quat
+from vtr_cli.logs import messages
+from vtr_cli.logs.reader import Log
+from vtr_cli.repeat import RepeatConfig, repeat
+from vtr_cli.store.mapstore import load_map
+from vtr_cli.store.trials import read_steps
+
+
+@pytest.fixture(scope="module")
+def trial(sim_teach, tmp_path_factory):
+    """Trial 1 on a copy of the shared VO-taught map, localized from the simulator's truth (its
+    estimate differs from the truth by the scenario's noise) and recorded with --record."""
+    d = tmp_path_factory.mktemp("export")
+    shutil.copytree(sim_teach / "map", d / "map")
+    r = repeat(RepeatConfig(map_dir=d / "map", scenario_path=sim_teach / "s.toml", trial=1,
+                            localization="truth", record=d / "trial1.mcap"))
+    assert r.completed
+    return d
+
+
+def _decode(path):
+    """Every message by topic: (log time, decoded message), with mcap-ros2-support alone."""
+    out, schemas = defaultdict(list), {}
+    with open(path, "rb") as f:
+        for schema, channel, message, msg in make_reader(
+                f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            out[channel.topic].append((message.log_time, msg))
+            schemas[channel.topic] = schema.name
+    return out, schemas
+
+
+def test_exported_trial_carries_every_step(trial, tmp_path):
+    d = trial
+    res = export_mcap(ExportMcapConfig(d / "map", tmp_path / "t.mcap", 1))
+    vmap = load_map(d / "map")
+    steps = read_steps(vmap, 1)
+    got, schemas = _decode(tmp_path / "t.mcap")
+    n = len(steps)
+    assert res.steps == n and res.messages == sum(len(v) for v in got.values())
+
+    # status and every numeric column, one message per step, in order, the table's values
+    assert [s.data for _, s in got["/vtr/localization/status"]] == list(steps["status"])
+    for col in ("lateral_error_m", "heading_error_rad", "omega_ff_radps", "omega_cmd_radps",
+                "speed_mps", "true_lateral_error_m"):
+        values = np.array([x.data for _, x in got[f"/vtr/step/{col}"]])
+        np.testing.assert_array_equal(values, steps[col].to_numpy(dtype=float))
+        assert schemas[f"/vtr/step/{col}"] == "std_msgs/msg/Float64"
+    times = np.array([t for t, _ in got["/vtr/localization/status"]])
+    assert np.all(np.diff(times) > 0)
+    np.testing.assert_allclose((times - times[0]) / 1e9, steps["time_s"] - steps["time_s"][0],
+                               atol=1e-9)
+
+    # the estimated pose gives back the table's errors against the step's vertex (geometry's
+    # own definition), so a sign or frame slip in the export shows; the truth is the table's
+    est = got["/vtr/pose/estimated"]
+    finite = steps["lateral_error_m"].notna().to_numpy()
+    assert len(est) == finite.sum() > 0.9 * n
+    v = vmap.vertices
+    yaw_v = v.yaw_rad
+    for (_, p), (_, row) in zip(est, steps[finite].iterrows(), strict=True):
+        q = p.pose.orientation
+        i = int(row["vertex"])
+        e = planar_errors(p.pose.position.x, p.pose.position.y,
+                          float(yaw_from_quat(q.x, q.y, q.z, q.w)), v.x_m[i], v.y_m[i], yaw_v[i])
+        assert e.lateral_error_m == pytest.approx(row["lateral_error_m"], abs=1e-9)
+        assert e.longitudinal_error_m == pytest.approx(row["longitudinal_error_m"], abs=1e-9)
+        assert e.heading_error_rad == pytest.approx(row["heading_error_rad"], abs=1e-9)
+    true_xy = np.array([(p.pose.position.x, p.pose.position.y) for _, p in got["/vtr/pose/true"]])
+    np.testing.assert_array_equal(true_xy, steps[["true_x_m", "true_y_m"]].to_numpy())
+    # /tf carries both robots each step, in the map frame
+    frames = {(tr.header.frame_id, tr.child_frame_id) for _, t in got["/tf"] for tr in t.transforms}
+    assert frames == {("map", "base_link"), ("map", "base_link_true")}
+    assert len(got["/tf"]) == n
+
+    # the map: path and vertices, all landmarks, a keyframe cloud per vertex reached
+    (_, path), = got["/vtr/map/path"]
+    assert schemas["/vtr/map/path"] == "nav_msgs/msg/Path"
+    np.testing.assert_array_equal([p.pose.position.x for p in path.poses], v.x_m)
+    (_, cloud), = got["/vtr/map/landmarks"]
+    total = sum(len(vmap.keyframes[i]) for i in range(len(v)))
+    assert cloud.width == total == res.landmarks and len(cloud.data) == 12 * total
+    kf = got["/vtr/keyframe/landmarks"]
+    assert len(kf) == 1 + np.count_nonzero(np.diff(steps["vertex"].to_numpy()))
+    first = int(steps["vertex"].iloc[0])
+    xyz = np.frombuffer(bytes(kf[0][1].data), "<f4").reshape(-1, 3)
+    T = v.T_map_vertex(first)
+    np.testing.assert_allclose(xyz, vmap.keyframes[first].xyz @ T[:3, :3].T + T[:3, 3],
+                               atol=1e-5)
+
+    # the images of the --record log, each on its step's time (the last: the pose the last
+    # step's command led to)
+    log = Log(d / "trial1.mcap")
+    grid = set(times.tolist()) | {int(2 * times[-1] - times[-2])}
+    image_topics = [t.name for t in log.topics() if t.type == messages.COMPRESSED_IMAGE]
+    assert len(image_topics) == 2
+    for topic in image_topics:
+        assert len(got[topic]) == next(t.count for t in log.topics() if t.name == topic)
+        assert {t for t, _ in got[topic]} <= grid
+    assert res.images == sum(len(got[t]) for t in image_topics)
+
+
+def test_export_map_alone_and_bad_arguments(trial, tmp_path):
+    p = vtr("export", "map", "--map", trial / "map", "--out", tmp_path / "m.mcap", "--json")
+    assert p.returncode == 0, p.stderr
+    got, _ = _decode(tmp_path / "m.mcap")
+    assert set(got) == {"/vtr/map/path", "/vtr/map/vertices", "/vtr/map/landmarks", "/tf_static"}
+    assert json.loads(p.stdout)["landmarks"] > 0
+    one_line_error(vtr("export", "map", "--map", trial / "map", "--out", tmp_path / "m.mcap"),
+                   1, "exists; pass --force")
+    one_line_error(vtr("export", "trial", "--map", trial / "map", "--trial", 7, "--out",
+                       tmp_path / "t.mcap"), 1, "no trial 7 (trials 1-1)")
+    assert not (tmp_path / "t.mcap").exists()
+
+
+def test_export_without_the_trial_log_says_so(trial, tmp_path):
+    """The trial's --record log moved away: exported without images, with a warning."""
+    d = tmp_path / "moved"
+    shutil.copytree(trial / "map", d)
+    summary = d / "trials" / "0001" / "summary.json"
+    assert json.loads(summary.read_text())["record"] == str(trial / "trial1.mcap")
+    shutil.move(trial / "trial1.mcap", tmp_path / "elsewhere.mcap")
+    try:
+        p = vtr("export", "trial", "--map", d, "--trial", 1, "--out", tmp_path / "t.mcap",
+                "--json")
+    finally:
+        shutil.move(tmp_path / "elsewhere.mcap", trial / "trial1.mcap")
+    assert p.returncode == 0 and "exported without images" in p.stderr
+    assert json.loads(p.stdout)["images"] == 0
+
+
+def test_message_definitions_are_ros2_humbles():
+    """Every definition the export writes parses (rosbags) to the fields of ROS 2 Humble's own
+    interface of that name, and of each type it depends on."""
+    typesys = pytest.importorskip("rosbags.typesys")
+    store = typesys.get_typestore(typesys.Stores.ROS2_HUMBLE)
+    for name, text in {**EXPORT_MSGDEFS, **messages.MSGDEFS}.items():
+        parsed = typesys.get_types_from_msg(text.split("=" * 80)[0], name)
+        deps = [part.split("\n", 1) for part in text.split("=" * 80 + "\n")[1:]]
+        for dep, body in deps:
+            dep_name = dep.removeprefix("MSG: ").replace("/", "/msg/", 1)
+            parsed |= typesys.get_types_from_msg(body, dep_name)
+        for t, (consts, fields) in parsed.items():
+            assert fields == list(store.fielddefs[t][1]), t
+            assert sorted(consts) == sorted(store.fielddefs[t][0]), t
+
+
+def test_foxglove_layout_shows_what_the_export_writes(trial, tmp_path):
+    """docs/foxglove-layout.json: every panel of the mosaic configured, every topic and plotted
+    field one the export writes."""
+    from tests.conftest import REPO
+
+    layout = json.loads((REPO / "docs" / "foxglove-layout.json").read_text())
+    panels = layout["configById"]
+
+    def leaves(node):
+        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(
+            node["second"])
+
+    assert sorted(leaves(layout["layout"])) == sorted(panels)
+    assert {p.split("!")[0] for p in panels} >= {"3D", "Plot", "Image"}
+    export_mcap(ExportMcapConfig(trial / "map", tmp_path / "t.mcap", 1))
+    got, _ = _decode(tmp_path / "t.mcap")
+    for pid, cfg in panels.items():
+        for path in cfg.get("paths", []):
+            topic, field = path["value"].split(".", 1)
+            assert topic in got, (pid, topic)
+            assert hasattr(got[topic][0][1], field.split(".")[0]), (pid, path["value"])
+        for topic in cfg.get("topics", {}):
+            assert topic in got, (pid, topic)
+        image = cfg.get("imageMode", {}).get("imageTopic")
+        if image:
+            assert image in got, (pid, image)
