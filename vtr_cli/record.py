@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from vtr_cli.geometry import quat_from_matrix, quat_from_yaw
-from vtr_cli.logs.writer import LogWriter, camera_info_fields
+from vtr_cli.logs.writer import LogWriter
+from vtr_cli.sim.camera import camera_info_pair
 from vtr_cli.sim.drive import STREAM_ODOM, drive_repeat, drive_teach, run_rng
 from vtr_cli.sim.passcam import PassCamera
 from vtr_cli.sim.robot import RobotState
@@ -74,10 +75,7 @@ class Recorder:
         self.odo_scale = 1.0 + ODOM_SCALE_ERROR * odo.uniform(-1.0, 1.0)
         self.odo_yaw_scale = 1.0 + ODOM_YAW_SCALE_ERROR * odo.uniform(-1.0, 1.0)
         self.odo_bias = math.radians(ODOM_GYRO_BIAS_DPS) * odo.uniform(-1.0, 1.0)
-        fx, w, h = cam.fx_px, cam.width, cam.height
-        K = cam.K
-        self.info_l = camera_info_fields(w, h, fx, fx, K[0, 2], K[1, 2])
-        self.info_r = camera_info_fields(w, h, fx, fx, K[0, 2], K[1, 2], -fx * cam.baseline_m)
+        self.info_l, self.info_r = camera_info_pair(cam)
         self.next_frame_s = 0.0
         self.frames = 0
         self.render_s = 0.0

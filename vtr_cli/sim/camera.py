@@ -11,21 +11,29 @@ feature seen on the teach pass looks the same from an offset repeat pose:
 - a far background panorama (hills and sky) at infinity, indexed by azimuth and elevation.
 
 Per pass the image can get an exposure gain and offset and sensor noise (``[camera]``), so a
-repeat is never pixel-identical to the teach pass. The pair is rectified by construction: two
-pinhole cameras with identical intrinsics and orientation, ``baseline_m`` apart along the
-robot's y axis.
+repeat is never pixel-identical to the teach pass. The pinhole pair is rectified by construction:
+two cameras with identical intrinsics and orientation, ``baseline_m`` apart along the robot's y
+axis. A fisheye pair (``model = "equidistant"``) has the same poses; each of its images is
+resampled from a wider pinhole rendering through OpenCV's fisheye (Kannala-Brandt) model, so
+its CameraInfo (``equidistant``, K, D) describes it exactly; rays more than
+``FISHEYE_MAX_ANGLE_DEG`` off the axis fall outside the lens's image circle (black).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from types import SimpleNamespace
 
 import cv2
 import numpy as np
 
+from vtr_cli.logs.calib import StereoCalibration, from_camera_infos
+from vtr_cli.logs.writer import camera_info_fields
 from vtr_cli.sim.route import Route
 from vtr_cli.sim.scenario import CameraParams, WorldParams
+
+FISHEYE_MAX_ANGLE_DEG = 60.0
 
 
 @dataclass(frozen=True)
@@ -314,3 +322,58 @@ class StereoCamera:
             self._bank = np.round(rng.standard_normal(shape) * self.params.noise_dn).astype(
                 np.int16)
         return self._bank
+
+
+class FisheyeStereoCamera(StereoCamera):
+    """A fisheye pair: each image remapped from a pinhole rendering (same centre and focal
+    length, wide enough for every ray within the image circle) through the fisheye model."""
+
+    def __init__(self, world: World, params: CameraParams):
+        self.world, self.params, self._bank = world, params, None
+        w, h = params.width, params.height
+        u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+        pix = np.stack([u.ravel(), v.ravel()], -1).reshape(-1, 1, 2)
+        ray = cv2.fisheye.undistortPoints(pix, params.K, np.asarray(params.distortion)
+                                          ).reshape(h, w, 2)  # tan(theta) along the azimuth
+        inside = np.degrees(np.arctan(np.hypot(ray[..., 0], ray[..., 1]))) \
+            <= FISHEYE_MAX_ANGLE_DEG
+        inside &= np.all(np.isfinite(ray), axis=-1)
+        f = params.fx_px
+        half = np.ceil(f * np.abs(ray[inside]).max(axis=0)) + 2  # px, x and y
+        wide = replace(params, width=int(2 * half[0]), height=int(2 * half[1]), model="pinhole")
+        self._pinhole = StereoCamera(world, wide)
+        cx, cy = (wide.width - 1) / 2.0, (wide.height - 1) / 2.0
+        self._map_x = np.where(inside, f * ray[..., 0] + cx, -1.0).astype(np.float32)
+        self._map_y = np.where(inside, f * ray[..., 1] + cy, -1.0).astype(np.float32)
+
+    def render(self, x_m: float, y_m: float, yaw_rad: float, side: str) -> np.ndarray:
+        wide = self._pinhole.render(x_m, y_m, yaw_rad, side)
+        return cv2.remap(wide, self._map_x, self._map_y, cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+
+
+def stereo_camera(world: World, params: CameraParams) -> StereoCamera:
+    """The scenario's stereo camera: pinhole, or fisheye for ``model = "equidistant"``."""
+    return FisheyeStereoCamera(world, params) if params.model == "equidistant" \
+        else StereoCamera(world, params)
+
+
+def camera_info_pair(params: CameraParams) -> tuple[dict, dict]:
+    """The CameraInfo fields (no header) of the left and right camera, as a stereo calibration
+    describes them: K, D, R = I (the cameras are parallel), P with the right's -fx * baseline."""
+    K = params.K
+    fx, cx, cy = params.fx_px, K[0, 2], K[1, 2]
+    pair = (camera_info_fields(params.width, params.height, fx, fx, cx, cy),
+            camera_info_fields(params.width, params.height, fx, fx, cx, cy,
+                               -fx * params.baseline_m))
+    if params.model == "equidistant":
+        for info in pair:
+            info.update(distortion_model="equidistant", d=[float(k) for k in params.distortion])
+    return pair
+
+
+def sim_calibration(params: CameraParams, fov_deg: float | None = None) -> StereoCalibration:
+    """The calibration vtr resolves from the recorded CameraInfo of this camera."""
+    left, right = (SimpleNamespace(**info) for info in camera_info_pair(params))
+    return from_camera_infos(left, right, "simulator left", "simulator right", False,
+                             fov_deg=fov_deg if params.model == "equidistant" else None)

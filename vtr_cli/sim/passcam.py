@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vtr_cli.sim.camera import StereoCamera, World
+from vtr_cli.sim.camera import World, stereo_camera
 from vtr_cli.sim.drive import STREAM_EXPOSURE, STREAM_NOISE, run_rng
 from vtr_cli.sim.robot import RobotState
 from vtr_cli.sim.route import build_route
@@ -26,7 +26,7 @@ class PassCamera:
 
     def __init__(self, scenario: Scenario, trial: int):
         route = build_route(scenario.segments)
-        self.camera = StereoCamera(World(route, scenario.world), scenario.camera)
+        self.camera = stereo_camera(World(route, scenario.world), scenario.camera)
         # glare zones are what the teach pass did not see: they blind repeat passes only
         self._glare = Terrain(route, scenario.zones) if trial > 0 else None
         exp = run_rng(scenario, trial, STREAM_EXPOSURE)

@@ -80,6 +80,8 @@ class CameraParams:
     rate_hz: float = 10.0
     exposure_jitter: float = 0.1
     noise_dn: float = 2.0
+    model: str = "pinhole"  # or "equidistant": a fisheye pair (fx_px its focal, r = f theta_d)
+    distortion: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)  # fisheye k1..k4
 
     @property
     def K(self) -> np.ndarray:
@@ -220,6 +222,18 @@ class _Reader:
         if not isinstance(value, dict):
             raise ScenarioError(f"{self.source}: {key} must be a table [{key}], got {value!r}")
         return _Reader(self.source, value, f"[{key}] ")
+
+
+CAMERA_MODELS = ("pinhole", "equidistant")
+
+
+def _fisheye_distortion(cam: _Reader) -> tuple[float, float, float, float]:
+    """``[camera] distortion = [k1, k2, k3, k4]`` of an equidistant (Kannala-Brandt) pair."""
+    raw = cam.table.get("distortion", list(CameraParams.distortion))
+    if not isinstance(raw, list) or len(raw) != 4:
+        raise cam.fail("distortion", f"must be [k1, k2, k3, k4], got {raw!r}")
+    return tuple(_Reader(cam.source, {f"distortion[{i}]": v}, cam.prefix).number(
+        f"distortion[{i}]", minimum=-1.0, maximum=1.0) for i, v in enumerate(raw))
 
 
 def _segments(path: _Reader) -> tuple[tuple[float, float], ...]:
@@ -402,7 +416,13 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
         exposure_jitter=cam.number("exposure_jitter", CameraParams.exposure_jitter, minimum=0.0,
                                    maximum=0.5),
         noise_dn=cam.number("noise_dn", CameraParams.noise_dn, minimum=0.0, maximum=50.0),
+        model=cam.string("model", CameraParams.model),
+        distortion=_fisheye_distortion(cam),
     )
+    if camera.model not in CAMERA_MODELS:
+        raise cam.fail("model", f"is unknown: {camera.model!r}; use {' or '.join(CAMERA_MODELS)}")
+    if cam.has("distortion") and camera.model != "equidistant":
+        raise cam.fail("distortion", 'is for model = "equidistant" (k1..k4)')
     wo = top.sub("world", required=False)
     band = (wo.number("rock_min_offset_m", WorldParams.rock_band_m[0], minimum=0.0),
             wo.number("rock_max_offset_m", WorldParams.rock_band_m[1], positive=True))

@@ -11,8 +11,9 @@ from __future__ import annotations
 import numpy as np
 
 from vtr_cli.errors import LocalizationError
-from vtr_cli.logs.calib import StereoCalibration
+from vtr_cli.logs.calib import Rectifier, StereoCalibration
 from vtr_cli.record import STAMP_ORIGIN_NS
+from vtr_cli.sim.camera import sim_calibration
 from vtr_cli.sim.drive import drive_teach
 from vtr_cli.sim.passcam import PassCamera
 from vtr_cli.sim.robot import RobotState
@@ -55,6 +56,14 @@ class VisionLocalizer:
                                     "stereo log for --localization vision")
         self.cal = StereoCalibration(c["width"], c["height"], c["fx_px"], c["fy_px"], c["cx_px"],
                                      c["cy_px"], c["baseline_m"], "map")
+        params = camera.camera.params
+        self.rectify = None
+        if params.model == "equidistant":  # a fisheye pair: rectified as teach rectified it
+            cal = sim_calibration(params, c.get("rectified_fov_deg"))
+            if abs(cal.fx_px - self.cal.fx_px) > 1e-6 * self.cal.fx_px:
+                raise LocalizationError(f"{vmap.path}: taught at rectified fx {self.cal.fx_px:.2f}"
+                                        f" px, the scenario's fisheye gives {cal.fx_px:.2f} px")
+            self.rectify = Rectifier(cal)
         T_base_cam = np.asarray(cam["T_base_camera"], dtype=float).reshape(4, 4)
         self.camera = camera
         self.features = StereoFeatures(self.cal)
@@ -62,4 +71,6 @@ class VisionLocalizer:
 
     def __call__(self, t_s: float, st: RobotState, vertex: int) -> Relocalization | None:
         left, right = self.camera(t_s, st)
+        if self.rectify is not None:
+            left, right = self.rectify(left, right)
         return self.reloc.localize(self.features(left, right), vertex)
