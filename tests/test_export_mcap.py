@@ -86,6 +86,8 @@ def test_exported_trial_carries_every_step(trial, tmp_path):
     frames = {(tr.header.frame_id, tr.child_frame_id) for _, t in got["/tf"] for tr in t.transforms}
     assert frames == {("map", "base_link"), ("map", "base_link_true")}
     assert len(got["/tf"]) == n
+    vertex_x = [p.pose.position.x for _, p in got["/vtr/pose/vertex"]]
+    np.testing.assert_array_equal(vertex_x, v.x_m[steps["vertex"].to_numpy()])
 
     # the map: path and vertices, all landmarks, a keyframe cloud per vertex reached
     (_, path), = got["/vtr/map/path"]

@@ -286,7 +286,9 @@ def info(log: Path, left, right, left_info, right_info, calib, baseline, rectifi
     s = result.stereo
     click.echo(f"stereo: {s['left']} + {s['right']} ({s['encoding']}, {s['width']}x{s['height']})")
     click.echo(f"  fx {s['fx_px']:.2f} px, baseline {s['baseline_m']:.4f} m, from {s['source']}"
-               f"{', rectified by vtr' if s['rectify'] else ''}")
+               f"{', rectified by vtr' if s['rectify'] else ''}"
+               + (f" (fisheye {s['distortion_model']}, {s['rectified_fov_deg']:g} deg wide)"
+                  if s["rectified_fov_deg"] else ""))
     click.echo(f"  {s['pairs']} pairs; unpaired: {s['unpaired_left']} left, "
                f"{s['unpaired_right']} right; corrupt messages skipped: {skipped}")
     sys.exit(EXIT_DEGRADED if skipped else EXIT_OK)
