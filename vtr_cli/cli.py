@@ -81,10 +81,16 @@ def _stereo_options(f: Callable) -> Callable:
         click.option("--left-info", help="Left CameraInfo topic (default: beside the image)."),
         click.option("--right-info", help="Right CameraInfo topic (default: beside the image)."),
         click.option("--calib", multiple=True, type=_existing_file,
-                     help="Calibration instead of CameraInfo: a KITTI calib.txt, or twice (left, "
-                          "right) a ROS camera_info YAML or EuRoC sensor.yaml."),
+                     help="Calibration instead of CameraInfo: a KITTI calib.txt or Kalibr "
+                          "camchain.yaml, or twice (left, right) a ROS camera_info YAML or "
+                          "EuRoC sensor.yaml."),
         click.option("--baseline", type=FiniteFloat(), default=None,
                      help="Stereo baseline [m], overriding the calibration's."),
+        click.option("--rectified-fov", "rectified_fov", type=FiniteFloat(min=10.0, max=160.0),
+                     default=None,
+                     help="Fisheye cameras: horizontal field of view [deg] of the rectified "
+                          "pinhole pair (default 90, or 90 % of the fisheye's if narrower; "
+                          "repeat: the map's)."),
         click.option("--strict", is_flag=True,
                      help="Stop at the first corrupt message (default: skip it, count it, and "
                           "finish degraded, exit 3)."),
@@ -94,10 +100,12 @@ def _stereo_options(f: Callable) -> Callable:
     return f
 
 
-def _stereo(left, right, left_info, right_info, calib, baseline, strict=False):
+def _stereo(left, right, left_info, right_info, calib, baseline, strict=False,
+            rectified_fov=None):
     from vtr_cli.logs.stereo import StereoOptions
 
-    return StereoOptions(left, right, left_info, right_info, tuple(calib), baseline, strict)
+    return StereoOptions(left, right, left_info, right_info, tuple(calib), baseline, strict,
+                         rectified_fov)
 
 
 class _TtyProgress:
@@ -126,8 +134,8 @@ class _TtyProgress:
 @click.option("--force", is_flag=True, help="Replace an existing map (and its trials).")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
 def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, left_info,
-          right_info, calib, baseline, strict, odometry_topic, extrinsic, force: bool,
-          as_json: bool) -> None:
+          right_info, calib, baseline, rectified_fov, strict, odometry_topic, extrinsic,
+          force: bool, as_json: bool) -> None:
     """Teach a route from a stereo LOG (or --sim SCENARIO) into a map of vertices and keyframes."""
     from vtr_cli.teach import TeachConfig
     from vtr_cli.teach import teach as run
@@ -139,7 +147,8 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
                                  f" has norm {math.hypot(*extrinsic[3:]):g}, not 1",
                                  param_hint="--extrinsic")
     cfg = TeachConfig(map_dir=map_dir, scenario_path=scenario, log=log,
-                      stereo=_stereo(left, right, left_info, right_info, calib, baseline, strict),
+                      stereo=_stereo(left, right, left_info, right_info, calib, baseline, strict,
+                                     rectified_fov),
                       odometry_topic=odometry_topic, extrinsic=extrinsic, force=force,
                       progress=_TtyProgress("teach"))
     result = _call(run, cfg)
@@ -195,7 +204,7 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
               help="Re-run an existing trial, discarding it and later ones; overwrite --record.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
 def repeat(log: Path | None, scenario: Path | None, map_dir: Path, trial: int, left, right,
-           left_info, right_info, calib, baseline, strict, odometry_topic: str,
+           left_info, right_info, calib, baseline, rectified_fov, strict, odometry_topic: str,
            params_path: Path | None,
            speed: str | None, start_speed: float | None, speed_step: float,
            max_speed: float, max_lateral_error: float, ilc: str, localization: str | None,
@@ -226,7 +235,8 @@ def repeat(log: Path | None, scenario: Path | None, map_dir: Path, trial: int, l
     if scenario is not None and params_path is not None:
         raise click.UsageError("--params is for a LOG; the scenario holds the gains")
     cfg = RepeatConfig(map_dir=map_dir, trial=trial, scenario_path=scenario, log=log,
-                       stereo=_stereo(left, right, left_info, right_info, calib, baseline, strict),
+                       stereo=_stereo(left, right, left_info, right_info, calib, baseline, strict,
+                                      rectified_fov),
                        params_path=params_path, speed_mps=speed, speed_auto=auto,
                        ilc=ilc == "on",
                        curvature_ff=False if no_curvature_ff else None, force=force,
@@ -274,7 +284,7 @@ def report(maps: tuple[Path, ...], map_dir: Path | None, compare: bool, out_dir:
 @click.argument("log", type=click.Path(exists=True, path_type=Path))
 @_stereo_options
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
-def info(log: Path, left, right, left_info, right_info, calib, baseline, strict,
+def info(log: Path, left, right, left_info, right_info, calib, baseline, rectified_fov, strict,
          as_json: bool) -> None:
     """Show what a LOG holds (storage, files, size, time range, topics with types, counts and
     rates), then the stereo pair and calibration vtr would use; exit 1, after the listing, when
@@ -283,7 +293,7 @@ def info(log: Path, left, right, left_info, right_info, calib, baseline, strict,
     from vtr_cli.info import info as run
 
     result = _call(run, InfoConfig(log, _stereo(left, right, left_info, right_info, calib,
-                                                baseline, strict)))
+                                                baseline, strict, rectified_fov)))
     s = result.stereo
     skipped = s["skipped_messages"] if s else 0
     if as_json and not result.missing_for_teach:
@@ -326,7 +336,9 @@ def _print_info(result) -> None:
         return
     click.echo(f"stereo: {s['left']} + {s['right']} ({s['encoding']}, {s['width']}x{s['height']})")
     click.echo(f"  fx {s['fx_px']:.2f} px, baseline {s['baseline_m']:.4f} m, from {s['source']}"
-               f"{', rectified by vtr' if s['rectify'] else ''}")
+               f"{', rectified by vtr' if s['rectify'] else ''}"
+               + (f" (fisheye {s['distortion_model']}, {s['rectified_fov_deg']:g} deg wide)"
+                  if s["rectified_fov_deg"] else ""))
     click.echo(f"  {s['pairs']} pairs; unpaired: {s['unpaired_left']} left, "
                f"{s['unpaired_right']} right; corrupt messages skipped: {s['skipped_messages']}")
 
@@ -477,3 +489,37 @@ def export_path(map_dir: Path, fmt: str, frame: str, out: Path, force: bool,
     from vtr_cli.export import export_path as run
 
     _finish(_call(run, ExportConfig(map_dir, fmt, frame, out, force)), as_json)
+
+
+_mcap_out = click.option("--out", type=click.Path(path_type=Path), required=True,
+                         help="OUT.mcap, or a folder (DIR/) for a rosbag2 folder.")
+
+
+@export.command(name="trial")
+@click.option("--map", "map_dir", type=_dir, required=True, help="Map folder with trials.")
+@click.option("--trial", type=click.IntRange(min=1), required=True, help="The trial to export.")
+@_mcap_out
+@click.option("--no-images", is_flag=True,
+              help="Leave out the stereo images of the trial's log (--record or LOG).")
+@click.option("--force", is_flag=True, help="Overwrite an existing file.")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
+def export_trial(map_dir: Path, trial: int, out: Path, no_images: bool, force: bool,
+                 as_json: bool) -> None:
+    """Write a trial as a ROS 2 MCAP for Foxglove (docs/foxglove-layout.json) or ros2 bag play:
+    taught path, estimated and true poses, /tf, errors and commands, status, landmarks, images."""
+    from vtr_cli.export_mcap import ExportMcapConfig, export_mcap
+
+    _finish(_call(export_mcap, ExportMcapConfig(map_dir, out, trial, not no_images, force)),
+            as_json)
+
+
+@export.command(name="map")
+@click.option("--map", "map_dir", type=_dir, required=True, help="Map folder.")
+@_mcap_out
+@click.option("--force", is_flag=True, help="Overwrite an existing file.")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
+def export_map(map_dir: Path, out: Path, force: bool, as_json: bool) -> None:
+    """Write a map as a ROS 2 MCAP: the taught path, its vertices and the keyframe landmarks."""
+    from vtr_cli.export_mcap import ExportMcapConfig, export_mcap
+
+    _finish(_call(export_mcap, ExportMcapConfig(map_dir, out, None, False, force)), as_json)

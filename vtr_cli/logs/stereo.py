@@ -18,7 +18,13 @@ import cv2
 import numpy as np
 
 from vtr_cli.errors import CalibrationError, LimitError, LogError
-from vtr_cli.logs.calib import Rectifier, StereoCalibration, from_camera_infos, load_calibration
+from vtr_cli.logs.calib import (
+    Rectifier,
+    StereoCalibration,
+    camchain_topics,
+    from_camera_infos,
+    load_calibration,
+)
 from vtr_cli.logs.images import (
     MAX_DISTORTION_COEFFS,
     check_image_size,
@@ -52,6 +58,7 @@ class StereoOptions:
     calib: tuple[Path, ...] = ()
     baseline_m: float | None = None
     strict: bool = False  # stop at the first corrupt message instead of skipping it
+    rectified_fov_deg: float | None = None  # fisheye pairs: the rectified field of view
 
 
 @dataclass(frozen=True)
@@ -136,11 +143,13 @@ def _first_image_size(log_: Log, topics: StereoTopics) -> tuple[int, int, str]:
 
 
 def resolve_calibration(log_: Log, topics: StereoTopics, calib: list[Path] | None = None,
-                        baseline_m: float | None = None) -> StereoCalibration:
-    """The pair's calibration: ``--calib`` files, else the log's CameraInfo; ``--baseline`` wins."""
+                        baseline_m: float | None = None,
+                        fov_deg: float | None = None) -> StereoCalibration:
+    """The pair's calibration: ``--calib`` files, else the log's CameraInfo; ``--baseline`` wins;
+    ``fov_deg`` (``--rectified-fov``): a fisheye pair's rectified field of view."""
     width, height, _ = _first_image_size(log_, topics)
     if calib:
-        cal = read_calibration(list(calib), width, height, baseline_m)
+        cal = read_calibration(list(calib), width, height, baseline_m, fov_deg)
     else:
         if topics.left_info is None or topics.right_info is None:
             missing = camera_info_topic(topics.left) if topics.left_info is None \
@@ -161,7 +170,7 @@ def resolve_calibration(log_: Log, topics: StereoTopics, calib: list[Path] | Non
         try:
             cal = from_camera_infos(first[topics.left_info], first[topics.right_info],
                                     topics.left_info, topics.right_info, topics.rectified,
-                                    baseline_m)
+                                    baseline_m, fov_deg)
         except CalibrationError as exc:  # it names the topic: add the log
             raise CalibrationError(f"{log_.path}: {exc}") from None
         except (AttributeError, TypeError, ValueError) as exc:  # damaged message definition
@@ -174,12 +183,13 @@ def resolve_calibration(log_: Log, topics: StereoTopics, calib: list[Path] | Non
 
 
 def read_calibration(files: list[Path], width: int = 0, height: int = 0,
-                     baseline_m: float | None = None) -> StereoCalibration:
+                     baseline_m: float | None = None,
+                     fov_deg: float | None = None) -> StereoCalibration:
     """``load_calibration`` with every failure of a bad file a CalibrationError naming it (a
     value like ``image_width: 640px``, a singular pose, a distortion model of no known size)."""
     names = ", ".join(str(f) for f in files)
     try:
-        cal = load_calibration(files, width, height, baseline_m)
+        cal = load_calibration(files, width, height, baseline_m, fov_deg)
     except (ValueError, TypeError, OverflowError, cv2.error, np.linalg.LinAlgError) as exc:
         why = str(exc).strip().splitlines()[-1][:120] if str(exc).strip() else ""
         raise CalibrationError(f"{names}: not a calibration vtr can use "
@@ -222,8 +232,17 @@ def check_camera_info(msg, where: str) -> None:
 def choose_stereo(log_: Log, options: StereoOptions) -> tuple[StereoTopics, StereoCalibration]:
     """The stereo pair of a log and its calibration, as the user's options ask."""
     o = options
-    topics = detect_stereo(log_, o.left, o.right, o.left_info, o.right_info)
-    return topics, resolve_calibration(log_, topics, list(o.calib) or None, o.baseline_m)
+    left, right = o.left, o.right
+    named = camchain_topics(o.calib) if o.calib and not (left or right) else None
+    if named and all(named):  # a Kalibr camchain names its images; take them when logged
+        there = {t.name for t in log_.topics()}
+        if all(n in there for n in named):
+            left, right = named
+        else:
+            log.info("%s names %s + %s, not in the log: detecting the pair", o.calib[0], *named)
+    topics = detect_stereo(log_, left, right, o.left_info, o.right_info)
+    return topics, resolve_calibration(log_, topics, list(o.calib) or None, o.baseline_m,
+                                       o.rectified_fov_deg)
 
 
 @dataclass
