@@ -4,8 +4,8 @@ From a log (paper section III): stereo visual odometry (or the poses of ``--odom
 gives the route; a path vertex is cut every ``vertex_spacing_m`` of travel or
 ``vertex_rotation_deg`` of rotation, each with a keyframe of the frame's ORB features,
 descriptors and 3D landmarks in the vertex frame. The VO tracks against the last vertex's
-keyframe. Frames VO cannot track take its motion prior and are counted; vertices cut while
-tracking failed are marked ``tracked = 0`` in the map (a gap).
+keyframe. Frames VO cannot track take its motion prior and are counted; a vertex is marked
+``tracked = 0`` in the map when any frame since the vertex before it failed (a gap).
 """
 
 from __future__ import annotations
@@ -138,7 +138,7 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
     from vtr_cli.logs.reader import Log
     from vtr_cli.logs.stereo import StereoStream, check_paired, choose_stereo
     from vtr_cli.vision.features import points_ahead
-    from vtr_cli.vision.vo import StereoVO, inv_T
+    from vtr_cli.vision.vo import StereoVO, inv_T, rotation_angle
 
     t0 = time.perf_counter()
     log = Log(cfg.log, strict=cfg.stereo.strict)
@@ -156,37 +156,40 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
     spacing = cfg.teach.vertex_spacing_m
     rotation = math.radians(cfg.teach.vertex_rotation_deg)
     stamps, dists, poses, tracked_v, keyframes = [], [], [], [], []
-    travelled, prev, T_odo0 = 0.0, None, None
+    T_odo0 = None
     frames = 0
+    all_tracked = True  # every frame since the last vertex was tracked
     stream = StereoStream(log, topics, cal)
     T_cam_base = inv_T(T_base_cam)
     t_loop = time.perf_counter()
     for frame, points in points_ahead(stream.pairs(), stream.decode, cal):
-        r = vo.track(points)
+        r = vo.track(points, frame.left)
         frames += 1
+        all_tracked &= r.tracked
         if odo is not None:
             T_odo = interpolate_pose(*odo, frame.stamp_ns)
             T_odo0 = T_odo if T_odo0 is None else T_odo0
             T_map_base = inv_T(T_odo0) @ T_odo
         else:
             T_map_base = r.T_world_cam @ T_cam_base
-        if prev is not None:
-            travelled += float(np.linalg.norm(T_map_base[:3, 3] - prev[:3, 3]))
-        prev = T_map_base
-        cut = not poses
+        cut, step = not poses, 0.0
         if poses:
+            # the distance from the last vertex, not the sum of every frame's step: a parked
+            # camera's jitter (mm a frame) must not add up to a vertex spacing
             last = poses[-1]
-            d_rot = inv_T(last)[:3, :3] @ T_map_base[:3, :3]
-            turn = math.acos(float(np.clip((np.trace(d_rot) - 1) / 2, -1.0, 1.0)))
-            cut = travelled - dists[-1] >= spacing or turn >= rotation
+            step = float(np.linalg.norm(T_map_base[:3, 3] - last[:3, 3]))
+            turn = rotation_angle(inv_T(last)[:3, :3] @ T_map_base[:3, :3])
+            cut = step >= spacing or turn >= rotation
         if cut:
             xyz_base = (T_base_cam[:3, :3] @ r.points.xyz.T).T + T_base_cam[:3, 3]
             stamps.append(frame.stamp_ns)
-            dists.append(travelled if poses else 0.0)
+            dists.append(dists[-1] + step if dists else 0.0)
             poses.append(T_map_base)
-            tracked_v.append(r.tracked)
-            keyframes.append(Keyframe(r.points.uv, r.points.desc, xyz_base.astype(np.float32)))
-            vo.set_reference(r.points, r.T_world_cam)
+            tracked_v.append(all_tracked)
+            all_tracked = True
+            keyframes.append(Keyframe.from_points(r.points, xyz_base))
+            if r.tracked:  # a frame posed only by the prior is no reference
+                vo.set_reference(r.points, r.T_world_cam, frame.left)
         if cfg.progress:
             cfg.progress(frames, total)
     loop_s = time.perf_counter() - t_loop

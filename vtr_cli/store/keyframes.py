@@ -1,14 +1,17 @@
-"""Keyframes of a map: per vertex, feature positions, ORB descriptors and 3D landmarks.
+"""Keyframes of a map: per vertex, feature positions, ORB descriptors, pyramid levels, sizes,
+responses and 3D landmarks.
 
 Stored in blocks of ``BLOCK_SIZE`` consecutive vertices (``keyframes/block_NNNNNN.npz``) so that
 repeat loads only the blocks near the robot: the memory a map needs does not grow with its
-length. Landmarks are in the vertex frame (base_link at the vertex, REP 103).
+length. Landmarks are in the vertex frame (base_link at the vertex, REP 103). Version 2 adds
+each feature's level, size and response (what scale-aware gating and weights need); version 1
+blocks still read, as level 0, size 31 px (ORB's patch) and response 0.
 """
 
 from __future__ import annotations
 
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -16,26 +19,47 @@ import numpy as np
 from vtr_cli.errors import MapFormatError
 
 KEYFRAMES_FORMAT = "vtr-keyframes"
-KEYFRAMES_VERSION = 1
+KEYFRAMES_VERSION = 2
 KEYFRAMES_DIR = "keyframes"
 BLOCK_SIZE = 64
+MAX_BLOCK_SIZE = 1 << 20  # a block of more vertices than this is not one vtr wrote
 CACHE_BLOCKS = 8
+V1_SIZE_PX = 31.0  # ORB's patch size: what a version-1 keyframe's features were described at
+_ARRAYS = {"uv": (np.float32, 2), "desc": (np.uint8, 32), "xyz": (np.float32, 3),
+           "level": (np.uint8, 0), "size": (np.float32, 0), "response": (np.float32, 0)}
 
 
 @dataclass(frozen=True)
 class Keyframe:
-    """One vertex's features: pixel positions in the left image (px), descriptors, landmarks (m)."""
+    """One vertex's features: pixel positions in the left image (px), descriptors, landmarks (m),
+    ORB pyramid levels, keypoint sizes (px) and corner responses (the last three optional:
+    level 0, size 31 px, response 0 when not given)."""
 
     uv: np.ndarray  # N x 2 float32
     desc: np.ndarray  # N x 32 uint8
     xyz: np.ndarray  # N x 3 float32, in the vertex (base_link) frame
+    level: np.ndarray = field(default=None)  # N uint8
+    size: np.ndarray = field(default=None)  # N float32, px
+    response: np.ndarray = field(default=None)  # N float32
+
+    def __post_init__(self) -> None:
+        n = len(self)
+        for name, default in (("level", 0), ("size", V1_SIZE_PX), ("response", 0.0)):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, np.full(n, default, _ARRAYS[name][0]))
+
+    @staticmethod
+    def from_points(points, xyz_vertex: np.ndarray) -> Keyframe:
+        """A keyframe from a frame's StereoPoints and their landmarks in the vertex frame."""
+        return Keyframe(points.uv, points.desc, xyz_vertex.astype(np.float32), points.level,
+                        points.size, points.response)
 
     def __len__(self) -> int:
         return int(self.uv.shape[0])
 
     def __eq__(self, other: object) -> bool:
-        return (isinstance(other, Keyframe) and np.array_equal(self.uv, other.uv)
-                and np.array_equal(self.desc, other.desc) and np.array_equal(self.xyz, other.xyz))
+        return isinstance(other, Keyframe) and all(
+            np.array_equal(getattr(self, k), getattr(other, k)) for k in _ARRAYS)
 
     __hash__ = None  # type: ignore[assignment]
 
@@ -51,14 +75,13 @@ def write_keyframes(folder: Path, keyframes: list[Keyframe], map_id: str) -> dic
     for b in range(0, len(keyframes), BLOCK_SIZE):
         kfs = keyframes[b:b + BLOCK_SIZE]
         counts = np.array([len(k) for k in kfs], dtype=np.int64)
+        arrays = {k: np.concatenate([getattr(kf, k) for kf in kfs]).astype(dtype)
+                  for k, (dtype, _) in _ARRAYS.items()}
         with open(folder / block_name(b // BLOCK_SIZE), "wb") as f:
             np.savez(
                 f, format=np.array(KEYFRAMES_FORMAT), version=np.array(KEYFRAMES_VERSION),
                 map_id=np.array(map_id), first_vertex=np.array(b),
-                offsets=np.concatenate([[0], np.cumsum(counts)]),
-                uv=np.concatenate([k.uv for k in kfs]).astype(np.float32),
-                desc=np.concatenate([k.desc for k in kfs]).astype(np.uint8),
-                xyz=np.concatenate([k.xyz for k in kfs]).astype(np.float32))
+                offsets=np.concatenate([[0], np.cumsum(counts)]), **arrays)
     return {"format": KEYFRAMES_FORMAT, "version": KEYFRAMES_VERSION, "block_size": BLOCK_SIZE,
             "detector": "ORB", "descriptor_bytes": 32, "frame": "vertex (base_link)",
             "count": len(keyframes)}
@@ -68,15 +91,23 @@ class KeyframeStore:
     """Loads a map's keyframes on demand, a few blocks at a time (least recently used out)."""
 
     def __init__(self, map_path: Path, description: dict, map_id: str, num_vertices: int):
-        if description.get("format") != KEYFRAMES_FORMAT:
-            raise MapFormatError(f"{map_path}: keyframes are {description.get('format')!r}, "
-                                 f"expected {KEYFRAMES_FORMAT!r}")
-        if int(description.get("version", 0)) > KEYFRAMES_VERSION:
-            raise MapFormatError(f"{map_path}: keyframe format version "
-                                 f"{description.get('version')} is newer than this vtr reads; "
-                                 "upgrade vtr")
+        where = f"{Path(map_path) / 'map.json'}: keyframes"
+        if not isinstance(description, dict) or description.get("format") != KEYFRAMES_FORMAT:
+            fmt = description.get("format") if isinstance(description, dict) else description
+            raise MapFormatError(f"{where} are {fmt!r}, expected {KEYFRAMES_FORMAT!r}")
+        version = description.get("version", 0)
+        if type(version) is not int or version < 1:
+            raise MapFormatError(f"{where}: version must be a positive integer, not "
+                                 f"{version!r}; teach the map again")
+        if version > KEYFRAMES_VERSION:
+            raise MapFormatError(f"{where}: format version {version} is newer than this vtr "
+                                 "reads; upgrade vtr")
+        block_size = description.get("block_size", BLOCK_SIZE)
+        if type(block_size) is not int or not 1 <= block_size <= MAX_BLOCK_SIZE:
+            raise MapFormatError(f"{where}: block_size must be an integer 1-{MAX_BLOCK_SIZE}, "
+                                 f"not {block_size!r}; teach the map again")
         self.folder = Path(map_path) / KEYFRAMES_DIR
-        self.block_size = int(description.get("block_size", BLOCK_SIZE))
+        self.block_size = block_size
         self.map_id = map_id
         self.num_vertices = num_vertices
         self._cache: OrderedDict[int, dict] = OrderedDict()
@@ -88,19 +119,58 @@ class KeyframeStore:
         f = self.folder / block_name(b)
         try:
             with np.load(f, allow_pickle=False) as z:
-                data = {k: z[k] for k in ("format", "version", "map_id", "first_vertex",
-                                          "offsets", "uv", "desc", "xyz")}
+                data = {k: z[k] for k in z.files
+                        if k in ("format", "version", "map_id", "first_vertex", "offsets",
+                                 *_ARRAYS)}
         except FileNotFoundError:
             raise MapFormatError(f"{f}: missing; the map is incomplete (teach again)") from None
         except Exception as exc:  # noqa: BLE001 - a damaged zip raises many kinds of error
             raise MapFormatError(f"{f}: damaged ({exc.__class__.__name__}); teach again") from None
-        if str(data["format"]) != KEYFRAMES_FORMAT or int(data["version"]) > KEYFRAMES_VERSION:
-            raise MapFormatError(f"{f}: not a {KEYFRAMES_FORMAT} v{KEYFRAMES_VERSION} block")
-        if str(data["map_id"]) != self.map_id:
-            raise MapFormatError(f"{f}: belongs to another map (map_id differs)")
-        self._cache[b] = data
+        self._cache[b] = self._validate(f, b, data)
         if len(self._cache) > CACHE_BLOCKS:
             self._cache.popitem(last=False)
+        return data
+
+    def _validate(self, f: Path, b: int, data: dict) -> dict:
+        """The block's arrays checked against the format (a crafted block is an error naming
+        the file, never a traceback or an index past the arrays); v1 blocks get the defaults
+        of the fields they lack."""
+        def bad(what: str) -> MapFormatError:
+            return MapFormatError(f"{f}: {what}; teach the map again")
+
+        for k in ("format", "version", "map_id", "first_vertex", "offsets", "uv", "desc", "xyz"):
+            if k not in data:
+                raise bad(f"no {k!r} array")
+        scalars = {k: data[k] for k in ("format", "version", "map_id", "first_vertex")}
+        if any(v.shape != () for v in scalars.values()):
+            raise bad("format, version, map_id and first_vertex must be scalars")
+        if str(data["format"]) != KEYFRAMES_FORMAT or data["version"].dtype.kind not in "iu" \
+                or not 1 <= int(data["version"]) <= KEYFRAMES_VERSION:
+            raise bad(f"not a {KEYFRAMES_FORMAT} v1-v{KEYFRAMES_VERSION} block")
+        if str(data["map_id"]) != self.map_id:
+            raise MapFormatError(f"{f}: belongs to another map (map_id differs)")
+        first = int(data["first_vertex"]) if data["first_vertex"].dtype.kind in "iu" else -1
+        if first != b * self.block_size:
+            raise bad(f"first_vertex is {data['first_vertex']}, expected {b * self.block_size}")
+        offsets = data["offsets"]
+        k = min(self.block_size, self.num_vertices - first)
+        if offsets.dtype.kind not in "iu" or offsets.shape != (k + 1,):
+            raise bad(f"offsets must be {k + 1} integers (one more than the block's vertices)")
+        n = int(offsets[-1])
+        if int(offsets[0]) != 0 or np.any(np.diff(offsets) < 0):
+            raise bad("offsets must start at 0 and never decrease")
+        n_lacking = 0
+        for name, (dtype, width) in _ARRAYS.items():
+            if name not in data:  # version 1: no level, size or response
+                n_lacking += 1
+                data[name] = np.full(n, {"level": 0, "size": V1_SIZE_PX}.get(name, 0.0), dtype)
+                continue
+            shape = (n, width) if width else (n,)
+            if data[name].dtype != dtype or data[name].shape != shape:
+                raise bad(f"{name} must be {np.dtype(dtype).name} of shape {shape}, not "
+                          f"{data[name].dtype.name} {data[name].shape}")
+        if n_lacking and int(data["version"]) >= 2:
+            raise bad("a version-2 block needs level, size and response")
         return data
 
     def __getitem__(self, vertex: int) -> Keyframe:
@@ -109,7 +179,7 @@ class KeyframeStore:
         data = self._block(vertex // self.block_size)
         i = vertex - int(data["first_vertex"])
         a, b = int(data["offsets"][i]), int(data["offsets"][i + 1])
-        return Keyframe(data["uv"][a:b], data["desc"][a:b], data["xyz"][a:b])
+        return Keyframe(*(data[k][a:b] for k in _ARRAYS))
 
     @property
     def cached_blocks(self) -> int:

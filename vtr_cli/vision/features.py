@@ -1,7 +1,9 @@
-"""ORB features of a rectified stereo pair, matched along rows and triangulated.
+"""ORB features of a rectified stereo pair, spread over the image, matched along rows and
+triangulated.
 
-Each stereo point has its left-image position (px), ORB descriptor (32 bytes) and 3D position
-in the left camera's optical frame (z forward, x right, y down; m).
+Each stereo point has its left-image position (px), ORB descriptor (32 bytes), pyramid level,
+keypoint size (px) and corner response, and its 3D position in the left camera's optical frame
+(z forward, x right, y down; m).
 """
 
 from __future__ import annotations
@@ -16,14 +18,44 @@ import numpy as np
 
 from vtr_cli.logs.calib import StereoCalibration
 
-MAX_ROW_ERROR_PX = 1.5
+MAX_ROW_ERROR_PX = 1.0  # at pyramid level 0; a level-l keypoint sits on a grid 1.2^l px coarser
 MIN_DISPARITY_PX = 1.0
-MAX_DEPTH_M = 40.0
 MAX_HAMMING = 50  # of 256 bits: a stereo match must look alike, not only be the best
-BAND_PX = 16  # stereo matching compares only keypoints in the same band of rows
+STEREO_RATIO = 0.9  # the best right candidate on the row must beat the second by this much
+ORB_SCALE = 1.2
 ORB_LEVELS = 4  # scale pyramid: 1.2^3 = 1.7x, for a repeat seen from nearer or farther
 ORB_FAST_THRESHOLD = 20  # strong corners only: weak ones on smooth ground drift
 FEATURES_PER_PIXEL = 1200 / (640 * 480)
+BUCKET_PX = 64  # features are kept per cell of this size, so that they spread over the image
+DETECT_OVERSAMPLE = 2  # detect this many times the features kept, then choose per cell
+POPCOUNT = np.array([bin(i).count("1") for i in range(256)], dtype=np.uint8)
+
+
+def hamming(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Bit distances between the rows of two equally long arrays of packed descriptors."""
+    return POPCOUNT[np.bitwise_xor(a, b)].sum(axis=1, dtype=np.int32)
+
+
+def unique_matches(qi: np.ndarray, ti: np.ndarray, dist: np.ndarray, max_dist: float,
+                   ratio: float) -> tuple[np.ndarray, np.ndarray]:
+    """From candidate pairs (query qi, target ti, distance), each query's best target when it
+    is within ``max_dist`` and beats the query's second-best target by ``ratio``; then each
+    target keeps only its closest query (no two features on one point)."""
+    if qi.size == 0:
+        return qi, ti
+    order = np.lexsort((dist, qi))
+    qi, ti, dist = qi[order], ti[order], dist[order]
+    first = np.flatnonzero(np.r_[True, qi[1:] != qi[:-1]])
+    second = first + 1
+    has2 = np.r_[first[1:], qi.size] > second
+    d2 = np.full(first.size, np.inf)
+    d2[has2] = dist[second[has2]]
+    keep = (dist[first] <= max_dist) & (dist[first] < ratio * d2)
+    q, t, d = qi[first][keep], ti[first][keep], dist[first][keep]
+    order = np.lexsort((d, t))
+    q, t = q[order], t[order]
+    lead = np.r_[True, t[1:] != t[:-1]]
+    return q[lead], t[lead]
 
 
 @dataclass(frozen=True)
@@ -33,9 +65,22 @@ class StereoPoints:
     uv: np.ndarray  # N x 2 float32, left image
     desc: np.ndarray  # N x 32 uint8
     xyz: np.ndarray  # N x 3 float64, left camera optical frame
+    level: np.ndarray  # N uint8: ORB pyramid level (position uncertainty ~ 1.2^level px)
+    size: np.ndarray  # N float32: keypoint diameter (px)
+    response: np.ndarray  # N float32: corner (Harris) response
 
     def __len__(self) -> int:
         return int(self.uv.shape[0])
+
+    def subset(self, idx: np.ndarray) -> StereoPoints:
+        return StereoPoints(self.uv[idx], self.desc[idx], self.xyz[idx], self.level[idx],
+                            self.size[idx], self.response[idx])
+
+    @staticmethod
+    def empty() -> StereoPoints:
+        return StereoPoints(np.zeros((0, 2), np.float32), np.zeros((0, 32), np.uint8),
+                            np.zeros((0, 3)), np.zeros(0, np.uint8), np.zeros(0, np.float32),
+                            np.zeros(0, np.float32))
 
 
 PATCH = 5  # half size of the 11x11 patch that refines disparity
@@ -43,11 +88,12 @@ _OFFSETS = np.arange(-2, 3, dtype=np.float32)
 
 
 def refine_disparity(left: np.ndarray, right: np.ndarray, pl: np.ndarray, pr: np.ndarray
-                     ) -> np.ndarray:
-    """Sub-pixel correction (px) of each right x: the minimum, by a parabola through five
-    one-pixel steps, of the zero-mean SSD between 11x11 patches sampled (bilinearly) around the
-    left point and along the same row of the right image. Where the minimum is at the end of
-    the search, the correction is 0 (the corner positions stand)."""
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Sub-pixel correction (px) of each right x, and whether it was found: the minimum, by a
+    parabola through five one-pixel steps, of the zero-mean SSD between 11x11 patches sampled
+    (bilinearly) around the left point and along the same row of the right image. A minimum
+    at the end of the search is not a minimum (the match lies outside it, or the patch has no
+    texture along the row): such points are not found, and the caller drops them."""
     n = pl.shape[0]
     g = np.arange(-PATCH, PATCH + 1, dtype=np.float32)
     size = g.size
@@ -72,30 +118,38 @@ def refine_disparity(left: np.ndarray, right: np.ndarray, pl: np.ndarray, pr: np
     rows = np.arange(n)
     a, b, c = ssd[rows, kc - 1], ssd[rows, kc], ssd[rows, kc + 1]
     denom = a - 2 * b + c
+    found = inner & (denom > 0)
     with np.errstate(divide="ignore", invalid="ignore"):
-        frac = np.where(denom > 0, 0.5 * (a - c) / denom, 0.0)
-    return np.where(inner, _OFFSETS[kc] + np.clip(frac, -0.5, 0.5), 0.0).astype(np.float32)
+        frac = np.where(found, 0.5 * (a - c) / denom, 0.0)
+    return np.where(found, _OFFSETS[kc] + np.clip(frac, -0.5, 0.5), 0.0).astype(np.float32), found
 
 
 def points_ahead(pairs: Iterable[tuple], decode: Callable, cal: StereoCalibration,
                  workers: int = 2, depth: int = 4) -> Iterator[tuple[object, StereoPoints]]:
     """(frame, its StereoPoints) in order. Each encoded pair is decoded (``decode(*pair)``) and
-    its points computed up to ``depth`` pairs ahead by ``workers`` threads, one pair each
-    (OpenCV releases the GIL), so both cores work while the caller tracks the current frame.
-    Pairs that ``decode`` gives as None (corrupt) are left out."""
-    extractors = [StereoFeatures(cal, parallel=False) for _ in range(workers)]
+    its points computed up to ``depth`` pairs ahead by ``workers`` threads (OpenCV releases
+    the GIL), so both cores work while the caller tracks the current frame. Each thread has
+    its own extractor (an ORB detector is not safe to share between threads). Pairs that
+    ``decode`` gives as None (corrupt) are left out."""
+    import threading
 
-    def work(i: int, pair: tuple):
+    local = threading.local()
+
+    def work(pair: tuple):
         frame = decode(*pair)  # None: a corrupt pair the decoder skips
-        return frame, None if frame is None else extractors[i % workers](frame.left, frame.right)
+        if frame is None:
+            return frame, None
+        if not hasattr(local, "extractor"):
+            local.extractor = StereoFeatures(cal, parallel=False)
+        return frame, local.extractor(frame.left, frame.right)
 
     def done(item: tuple) -> bool:
         return item[0] is not None
 
     queue: deque = deque()
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        for i, pair in enumerate(pairs):
-            queue.append(pool.submit(work, i, pair))
+        for pair in pairs:
+            queue.append(pool.submit(work, pair))
             if len(queue) >= depth and done(item := queue.popleft().result()):
                 yield item
         while queue:
@@ -109,16 +163,39 @@ class StereoFeatures:
     def __init__(self, cal: StereoCalibration, n_features: int | None = None,
                  parallel: bool = True):
         self.cal = cal
-        if n_features is None:  # scale with the image: 1500 at 640x480
+        if n_features is None:  # scale with the image: 1200 at 640x480
             n_features = int(np.clip(FEATURES_PER_PIXEL * cal.width * cal.height, 1000, 4000))
+        self.n_features = n_features
         # one detector per image: left and right are detected in parallel (OpenCV drops the GIL)
-        self.orbs = [cv2.ORB_create(nfeatures=n_features, scaleFactor=1.2, nlevels=ORB_LEVELS,
+        self.orbs = [cv2.ORB_create(nfeatures=DETECT_OVERSAMPLE * n_features,
+                                    scaleFactor=ORB_SCALE, nlevels=ORB_LEVELS,
                                     fastThreshold=ORB_FAST_THRESHOLD) for _ in range(2)]
-        self.matcher = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True)
         self.pool = ThreadPoolExecutor(max_workers=1) if parallel else None
+        self.cells_x = max(1, round(cal.width / BUCKET_PX))
+        self.cells_y = max(1, round(cal.height / BUCKET_PX))
 
     def detect(self, img: np.ndarray, which: int = 0) -> tuple[list, np.ndarray | None]:
-        return self.orbs[which].detectAndCompute(img, None)
+        """ORB keypoints and descriptors of one image, at most ``n_features``, spread over a
+        grid of cells: each cell keeps its strongest corners up to an equal share, and what
+        cells with few corners leave over goes to the strongest of the rest."""
+        kps, desc = self.orbs[which].detectAndCompute(img, None)
+        if desc is None or len(kps) <= self.n_features:
+            return kps, desc
+        pt = cv2.KeyPoint_convert(kps)
+        resp = np.array([k.response for k in kps], np.float32)
+        cx = np.minimum((pt[:, 0] * self.cells_x / img.shape[1]).astype(int), self.cells_x - 1)
+        cy = np.minimum((pt[:, 1] * self.cells_y / img.shape[0]).astype(int), self.cells_y - 1)
+        cell = cy * self.cells_x + cx
+        order = np.lexsort((-resp, cell))
+        sorted_cell = cell[order]
+        start = np.searchsorted(sorted_cell, sorted_cell)
+        rank = np.empty(len(kps), int)
+        rank[order] = np.arange(len(kps)) - start
+        share = self.n_features // (self.cells_x * self.cells_y)
+        # in each cell's order, then by response among the rest: the first n_features
+        key = np.where(rank < share, -np.inf, -resp)
+        chosen = np.sort(np.argsort(key, kind="stable")[:self.n_features])
+        return [kps[i] for i in chosen], desc[chosen]
 
     def __call__(self, left: np.ndarray, right: np.ndarray) -> StereoPoints:
         if self.pool is not None:  # right in a second thread while this one does the left
@@ -128,48 +205,51 @@ class StereoFeatures:
         else:
             kl, dl = self.detect(left, 0)
             kr, dr = self.detect(right, 1)
-        empty = StereoPoints(np.zeros((0, 2), np.float32), np.zeros((0, 32), np.uint8),
-                             np.zeros((0, 3)))
         if dl is None or dr is None or len(kl) < 8 or len(kr) < 8:
-            return empty
-        ptl = cv2.KeyPoint_convert(kl)
-        ptr = cv2.KeyPoint_convert(kr)
-        qi, ti = self._match_rows(ptl, dl, ptr, dr)
+            return StereoPoints.empty()
+        ptl, ptr = cv2.KeyPoint_convert(kl), cv2.KeyPoint_convert(kr)
+        lvl = np.array([k.octave for k in kl], np.uint8)
+        lvr = np.array([k.octave for k in kr], np.uint8)
+        qi, ti = match_rows(ptl, dl, lvl, ptr, dr, lvr)
         if qi.size < 8:
-            return empty
+            return StereoPoints.empty()
         pl, pr = ptl[qi], ptr[ti]
-        ok = (np.abs(pl[:, 1] - pr[:, 1]) <= MAX_ROW_ERROR_PX) & (pl[:, 0] - pr[:, 0] >=
-                                                                  MIN_DISPARITY_PX)
-        if ok.sum() < 8:
-            return empty
-        qi, pl, pr = qi[ok], pl[ok], pr[ok]
         # no cornerSubPix: on the blob-like texture it pulled corners radially as the view
         # came nearer, which made the VO climb (0.3-0.45 m over 40 m); the disparity, what
         # depth is made of, is refined below by a search along the row instead
-        d = pl[:, 0] - pr[:, 0] - refine_disparity(left, right, pl, pr)
+        corr, found = refine_disparity(left, right, pl, pr)
+        d = pl[:, 0] - pr[:, 0] - corr
         c = self.cal
-        z = c.fx_px * c.baseline_m / np.maximum(d, 1e-6)
-        good = (d >= MIN_DISPARITY_PX) & (z < MAX_DEPTH_M) & (np.abs(pl[:, 1] - pr[:, 1]) <= 1.0)
-        pl, z, qi = pl[good], z[good], qi[good]
+        good = found & (d >= MIN_DISPARITY_PX)
+        pl, d, qi = pl[good], d[good], qi[good]
+        z = c.fx_px * c.baseline_m / d
         xyz = np.column_stack([(pl[:, 0] - c.cx_px) * z / c.fx_px,
                                (pl[:, 1] - c.cy_px) * z / c.fy_px, z])
-        return StereoPoints(pl.astype(np.float32), dl[qi], xyz)
+        size = np.array([kl[i].size for i in qi], np.float32)
+        response = np.array([kl[i].response for i in qi], np.float32)
+        return StereoPoints(pl.astype(np.float32), dl[qi], xyz, lvl[qi], size, response)
 
-    def _match_rows(self, ptl: np.ndarray, dl: np.ndarray, ptr: np.ndarray, dr: np.ndarray
-                    ) -> tuple[np.ndarray, np.ndarray]:
-        """Mutual best Hamming matches between left and right keypoints in the same row band
-        (+- MAX_ROW_ERROR_PX around it): rectified pairs put a point on the same row."""
-        band_l = (ptl[:, 1] // BAND_PX).astype(int)
-        qs, ts = [], []
-        for b in np.unique(band_l):
-            li = np.flatnonzero(band_l == b)
-            lo, hi = b * BAND_PX - MAX_ROW_ERROR_PX, (b + 1) * BAND_PX + MAX_ROW_ERROR_PX
-            ri = np.flatnonzero((ptr[:, 1] >= lo) & (ptr[:, 1] < hi))
-            if ri.size == 0:
-                continue
-            for m in self.matcher.match(dl[li], dr[ri]):
-                if m.distance > MAX_HAMMING:
-                    continue
-                qs.append(li[m.queryIdx])
-                ts.append(ri[m.trainIdx])
-        return np.asarray(qs, dtype=int), np.asarray(ts, dtype=int)
+
+def match_rows(ptl: np.ndarray, dl: np.ndarray, lvl: np.ndarray, ptr: np.ndarray,
+               dr: np.ndarray, lvr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Stereo matches (left index, right index) on a rectified pair: a right candidate lies on
+    the left keypoint's row (within MAX_ROW_ERROR_PX scaled by the coarser keypoint's pyramid
+    grid), left of it (disparity >= MIN_DISPARITY_PX) and at most one pyramid level away; the
+    best candidate by Hamming distance is taken when it is within MAX_HAMMING and clearly
+    better than the second (STEREO_RATIO), and each right keypoint serves one left one."""
+    scale_r = ORB_SCALE ** lvr.astype(np.float32)
+    tol_max = MAX_ROW_ERROR_PX * ORB_SCALE ** (ORB_LEVELS - 1)
+    order = np.argsort(ptr[:, 1], kind="stable")
+    yr = ptr[order, 1]
+    lo = np.searchsorted(yr, ptl[:, 1] - tol_max, side="left")
+    hi = np.searchsorted(yr, ptl[:, 1] + tol_max, side="right")
+    counts = hi - lo
+    qi = np.repeat(np.arange(ptl.shape[0]), counts)
+    starts = np.repeat(lo - np.r_[0, np.cumsum(counts)[:-1]], counts)
+    ti = order[np.arange(qi.size) + starts]
+    tol = MAX_ROW_ERROR_PX * np.maximum(ORB_SCALE ** lvl[qi].astype(np.float32), scale_r[ti])
+    ok = ((np.abs(ptl[qi, 1] - ptr[ti, 1]) <= tol)
+          & (ptl[qi, 0] - ptr[ti, 0] >= MIN_DISPARITY_PX)
+          & (np.abs(lvl[qi].astype(int) - lvr[ti].astype(int)) <= 1))
+    qi, ti = qi[ok], ti[ok]
+    return unique_matches(qi, ti, hamming(dl[qi], dr[ti]), MAX_HAMMING, STEREO_RATIO)

@@ -1,9 +1,14 @@
 """Relocalization of a stereo frame against the keyframes of a taught map (paper section III).
 
-The frame's features are matched (ORB, ratio test) against the landmarks of a vertex's keyframe
-and of its neighbours; PnP + RANSAC, refined by Levenberg-Marquardt, gives the camera's pose in
-the vertex frame, and from it, through the extrinsic, the robot's: the path-tracking errors are
-that pose projected into the vertex plane, exactly as the truth-localized loop computes them.
+The frame's features are matched (ORB, ratio test, one feature per landmark) against the
+landmarks of a vertex's keyframe and of its neighbours; PnP + RANSAC gives a first pose, the
+landmarks projected with it are matched again in a small window (guided), and
+Levenberg-Marquardt refines the pose on the inliers, each within a threshold scaled to its
+pyramid level. That is the camera's pose in the vertex frame, and from it, through the
+extrinsic, the robot's: the path-tracking errors are that pose projected into the vertex plane,
+exactly as the truth-localized loop computes them. A pose is accepted only when it is plausible
+(gated like the VO): near the vertex it was matched to, facing its way, and, when the caller
+gives a predicted pose, near that.
 """
 
 from __future__ import annotations
@@ -18,13 +23,25 @@ from vtr_cli.geometry import PathErrors
 from vtr_cli.logs.calib import StereoCalibration
 from vtr_cli.store.keyframes import Keyframe
 from vtr_cli.store.mapstore import VtrMap
-from vtr_cli.vision.features import StereoPoints
-from vtr_cli.vision.vo import inv_T, to_T
+from vtr_cli.vision.features import ORB_SCALE, StereoPoints, unique_matches
+from vtr_cli.vision.vo import guided_matches, inv_T, rotation_angle, to_T
 
 RATIO = 0.8
-REPROJECTION_PX = 2.0
+REPROJECTION_PX = 2.0  # at pyramid level 0; level l: 1.2^l times this
+# RANSAC: 1,000 draws find an all-inlier minimal sample with 99.9 % confidence down to an inlier
+# ratio of 0.3 (ln(0.001) / ln(1 - 0.3^4) = 850); OpenCV stops sooner on easy frames.
+RANSAC_ITERATIONS = 1000
+# counts of unique matches (one feature per landmark): a wrong pose collects a few chance
+# agreements within 2 px; 20 distinct landmarks is far above them.
 MIN_INLIERS = 20
 ACCEPT_INLIERS = 100  # a pose this well supported by the first keyframe tried is taken at once
+GUIDED_RADIUS_PX = 10.0  # re-matching window around landmarks projected with the RANSAC pose
+# gates: a robot repeating a route is near the vertex it matched and faces its way; one farther
+# or turned more than this left the corridor the controller corrects within
+MAX_OFFSET_M = 3.0
+MAX_HEADING_RAD = math.radians(45.0)
+MAX_PRIOR_JUMP_M = 1.0  # a pose this far from the caller's predicted pose is rejected
+MAX_PRIOR_TURN_RAD = math.radians(15.0)
 
 
 @dataclass(frozen=True)
@@ -46,15 +63,18 @@ class Relocalizer:
             raise ValueError("the map has no keyframes (teach it from a stereo log)")
         self.vmap = vmap
         self.K = np.array([[cal.fx_px, 0, cal.cx_px], [0, cal.fy_px, cal.cy_px], [0, 0, 1.0]])
+        self.size = (cal.width, cal.height)
         self.T_base_cam = T_base_cam
         self.T_cam_base = inv_T(T_base_cam)
         self.neighbours = neighbours
         self.matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
 
     def localize(self, pts: StereoPoints, vertex: int, neighbours: int | None = None,
-                 stride: int = 1) -> Relocalization | None:
-        """The best-supported pose against ``vertex`` and its ``neighbours`` (every ``stride``-th
-        vertex of the window); None when none of them gives one.
+                 stride: int = 1, prior: np.ndarray | None = None) -> Relocalization | None:
+        """The best-supported plausible pose against ``vertex`` and its ``neighbours`` (every
+        ``stride``-th vertex of the window); None when none of them gives one. ``prior``
+        (T_vertex_base predicted relative to ``vertex``, e.g. from the robot's motion) rejects
+        poses farther than MAX_PRIOR_JUMP_M or MAX_PRIOR_TURN_RAD from it.
 
         ``vertex`` itself is tried first: when it gives ``ACCEPT_INLIERS`` inliers the
         neighbours are not needed (the usual case, and a third of the cost).
@@ -65,11 +85,27 @@ class Relocalizer:
         best: Relocalization | None = None
         for v in sorted(window, key=lambda v: abs(v - vertex)):
             r = self.against(pts, self.vmap.keyframes[v], v)
-            if r is not None and (best is None or r.inliers > best.inliers):
+            if r is None or not self.plausible(r, vertex, prior):
+                continue
+            if best is None or r.inliers > best.inliers:
                 best = r
                 if v == vertex and r.inliers >= ACCEPT_INLIERS:
                     break
         return best
+
+    def plausible(self, r: Relocalization, vertex: int, prior: np.ndarray | None) -> bool:
+        """Whether a pose found against vertex ``r.vertex`` is near that vertex, faces its way
+        and, with a ``prior`` relative to ``vertex``, agrees with it."""
+        T = r.T_vertex_base
+        if np.linalg.norm(T[:3, 3]) > MAX_OFFSET_M or rotation_angle(T[:3, :3]) > MAX_HEADING_RAD:
+            return False
+        if prior is None:
+            return True
+        verts = self.vmap.vertices
+        T_vertex = inv_T(verts.T_map_vertex(vertex)) @ verts.T_map_vertex(r.vertex) @ T
+        off = inv_T(prior) @ T_vertex
+        return bool(np.linalg.norm(off[:3, 3]) <= MAX_PRIOR_JUMP_M
+                    and rotation_angle(off[:3, :3]) <= MAX_PRIOR_TURN_RAD)
 
     def against(self, pts: StereoPoints, kf: Keyframe, v: int = -1) -> Relocalization | None:
         """The pose of the frame relative to keyframe ``kf`` (landmarks in its base frame)."""
@@ -79,16 +115,34 @@ class Relocalizer:
         good = [m[0] for m in knn if len(m) == 2 and m[0].distance < RATIO * m[1].distance]
         if len(good) < MIN_INLIERS:
             return None
+        ki, ci = unique_matches(np.array([m.trainIdx for m in good]),
+                                np.array([m.queryIdx for m in good]),
+                                np.array([m.distance for m in good]), np.inf, np.inf)
+        if ki.size < MIN_INLIERS:
+            return None
         # landmarks are in the vertex (base_link) frame: into the keyframe camera's frame first
-        xyz_v = np.float64([kf.xyz[m.trainIdx] for m in good])
-        obj = (self.T_cam_base[:3, :3] @ xyz_v.T).T + self.T_cam_base[:3, 3]
-        img = np.float64([pts.uv[m.queryIdx] for m in good])
-        ok, rvec, tvec, inl = cv2.solvePnPRansac(obj, img, self.K, None, iterationsCount=200,
+        obj_all = kf.xyz.astype(np.float64) @ self.T_cam_base[:3, :3].T + self.T_cam_base[:3, 3]
+        obj, img = obj_all[ki], pts.uv[ci].astype(np.float64)
+        ok, rvec, tvec, inl = cv2.solvePnPRansac(obj, img, self.K, None,
+                                                 iterationsCount=RANSAC_ITERATIONS,
                                                  reprojectionError=REPROJECTION_PX,
                                                  confidence=0.999, flags=cv2.SOLVEPNP_ITERATIVE)
         if not ok or inl is None or len(inl) < MIN_INLIERS:
             return None
         inl = inl.ravel()
+        rvec, tvec = cv2.solvePnPRefineLM(obj[inl], img[inl], self.K, None, rvec, tvec)
+        # guided: every landmark projected with this pose, matched again near its projection
+        gk, gc = guided_matches(self.K, self.size, obj_all, kf.desc, pts, to_T(rvec, tvec),
+                                GUIDED_RADIUS_PX)
+        if gk.size >= ki.size:
+            obj, img = obj_all[gk], pts.uv[gc].astype(np.float64)
+            tol = REPROJECTION_PX * ORB_SCALE ** pts.level[gc].astype(np.float64)
+        else:
+            tol = REPROJECTION_PX * ORB_SCALE ** pts.level[ci].astype(np.float64)
+        proj = cv2.projectPoints(obj, rvec, tvec, self.K, None)[0].reshape(-1, 2)
+        inl = np.flatnonzero(np.linalg.norm(proj - img, axis=1) < tol)
+        if inl.size < MIN_INLIERS:
+            return None
         rvec, tvec = cv2.solvePnPRefineLM(obj[inl], img[inl], self.K, None, rvec, tvec)
         T_cur_kfcam = to_T(rvec, tvec)  # keyframe-camera points -> current camera
         T_vertex_base = self.T_base_cam @ inv_T(T_cur_kfcam) @ self.T_cam_base
@@ -96,4 +150,4 @@ class Relocalizer:
             return None
         heading = math.atan2(T_vertex_base[1, 0], T_vertex_base[0, 0])
         errors = PathErrors(float(T_vertex_base[0, 3]), float(T_vertex_base[1, 3]), heading)
-        return Relocalization(v, T_vertex_base, len(inl), errors)
+        return Relocalization(v, T_vertex_base, int(inl.size), errors)

@@ -1,11 +1,19 @@
-"""Stereo visual odometry: frame to keyframe, PnP + RANSAC, refined, with a motion prior.
+"""Stereo visual odometry: frame to keyframe, guided by a motion prior, PnP, refined.
 
-Each frame's stereo points are matched (ORB, ratio test) against the 3D points of the reference
-keyframe; ``solvePnPRansac`` estimates the pose and Levenberg-Marquardt refines it on the
-inliers. The reference is the last keyframe the caller sets (a path vertex in teach), or the
-previous frame when tracking against it weakens. A frame that cannot be tracked (too few inliers,
-or an implausible jump against the constant-velocity prior) takes the prior's pose, is marked
-failed, and becomes the new reference, so tracking re-initialises from there.
+Each frame's stereo points are matched against the 3D points of the reference keyframe: when
+the constant-velocity prior is trusted, by projecting the keyframe's landmarks with it and
+searching a small window around each projection (guided matching); else, or when that finds
+too little, by a global ratio test and PnP + RANSAC. Each match is then refined by KLT from the
+keyframe's image into the current one and kept only when the backward track returns to where it
+started (circular check): the observation is where the landmark's own patch went, not where the
+corner detector put the corner again. Levenberg-Marquardt refines the pose on the inliers, each
+within a threshold scaled to its pyramid level.
+
+The reference is the last keyframe the caller sets (a path vertex in teach), or the previous
+tracked frame when tracking against it weakens; when the keyframe gives no pose, the previous
+tracked frame is tried. A frame that cannot be tracked (too few inliers, or an implausible jump
+against the prior) takes the prior's pose and is marked failed; the reference stays the last
+good one, and the next frame is checked against a prior widened by the frames lost.
 """
 
 from __future__ import annotations
@@ -16,16 +24,28 @@ import cv2
 import numpy as np
 
 from vtr_cli.logs.calib import StereoCalibration
-from vtr_cli.vision.features import StereoFeatures, StereoPoints
+from vtr_cli.vision.features import (
+    ORB_SCALE,
+    StereoFeatures,
+    StereoPoints,
+    hamming,
+    unique_matches,
+)
 
 RATIO = 0.8
-REPROJECTION_PX = 1.5
+GUIDED_RATIO = 0.9  # in a small window the second-best candidate is rarely the same point
+GUIDED_HAMMING = 64  # of 256 bits
+GUIDED_RADIUS_PX = 15.0  # search window around a landmark projected with the prior, per frame
+REPROJECTION_PX = 1.5  # inlier threshold at pyramid level 0; level l: 1.2^l times this
 MIN_INLIERS = 25
 GUIDED_GATE_PX = 6.0  # the prior must put a match this close to be tried without RANSAC
 GUIDED_MIN_INLIERS = 60
 WEAK_INLIERS = 80  # below this, the current frame becomes the tracking reference
 MAX_JUMP_M = 1.0  # a pose farther than this plus the last step's length from the prior is rejected
 MAX_TURN_RAD = np.radians(20.0)
+KLT_WINDOW = (11, 11)
+KLT_MAX_MOVE_PX = 3.0  # KLT may move a descriptor match this far (per 1.2^level)
+KLT_ROUND_TRIP_PX = 0.5  # the backward track must return this close to the keyframe point
 
 
 def to_T(rvec: np.ndarray, tvec: np.ndarray) -> np.ndarray:
@@ -42,14 +62,61 @@ def inv_T(T: np.ndarray) -> np.ndarray:
     return out
 
 
+def rotation_angle(R: np.ndarray) -> float:
+    """The angle (rad) of a rotation matrix."""
+    return float(np.arccos(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0)))
+
+
+def guided_matches(K: np.ndarray, size: tuple[int, int], xyz: np.ndarray, desc: np.ndarray,
+                   pts: StereoPoints, T_cur_ref: np.ndarray, radius_px: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """(landmark index, current index) pairs: each landmark (``xyz`` in the reference camera's
+    frame, descriptors ``desc``) projected into the current image (``K``, ``size`` = width,
+    height) with ``T_cur_ref`` is matched to the most similar current feature within
+    ``radius_px`` of its projection (Hamming <= GUIDED_HAMMING, ratio GUIDED_RATIO), one
+    landmark per feature."""
+    none = np.zeros(0, int), np.zeros(0, int)
+    cam = xyz @ T_cur_ref[:3, :3].T + T_cur_ref[:3, 3]
+    front = np.flatnonzero(cam[:, 2] > 0.1)
+    if front.size == 0 or len(pts) == 0:
+        return none
+    uvw = cam[front] @ K.T
+    proj = uvw[:, :2] / uvw[:, 2:]
+    inside = ((proj[:, 0] > -radius_px) & (proj[:, 0] < size[0] + radius_px)
+              & (proj[:, 1] > -radius_px) & (proj[:, 1] < size[1] + radius_px))
+    front, proj = front[inside], proj[inside]
+    # candidates by image rows first (sorted), then the exact window
+    order = np.argsort(pts.uv[:, 1], kind="stable")
+    v = pts.uv[order, 1]
+    lo = np.searchsorted(v, proj[:, 1] - radius_px, side="left")
+    hi = np.searchsorted(v, proj[:, 1] + radius_px, side="right")
+    counts = hi - lo
+    qi = np.repeat(np.arange(front.size), counts)
+    ti = order[np.arange(qi.size) + np.repeat(lo - np.r_[0, np.cumsum(counts)[:-1]], counts)]
+    near = np.sum((pts.uv[ti] - proj[qi]) ** 2, axis=1) <= radius_px ** 2
+    qi, ti = qi[near], ti[near]
+    q, t = unique_matches(qi, ti, hamming(desc[front[qi]], pts.desc[ti]), GUIDED_HAMMING,
+                          GUIDED_RATIO)
+    return front[q], t
+
+
 @dataclass(frozen=True)
 class VoResult:
-    """One frame: the camera pose in the world, whether it was tracked, with how many inliers."""
+    """One frame: the camera pose in the world, whether it was tracked, and its support: the
+    matches within the level-scaled reprojection threshold after the final refinement (0 when
+    no pose was found), whichever path (guided, RANSAC, previous frame) gave the pose."""
 
     T_world_cam: np.ndarray
     tracked: bool
     inliers: int
     points: StereoPoints
+
+
+@dataclass(frozen=True)
+class _Reference:
+    points: StereoPoints
+    T_world_cam: np.ndarray
+    image: np.ndarray | None  # left image, for KLT refinement (None: descriptor positions)
 
 
 class StereoVO:
@@ -59,88 +126,157 @@ class StereoVO:
                  n_features: int | None = None):
         self.features = StereoFeatures(cal, n_features)
         self.K = np.array([[cal.fx_px, 0, cal.cx_px], [0, cal.fy_px, cal.cy_px], [0, 0, 1.0]])
+        self.size = (cal.width, cal.height)
         self.matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
         self.T0 = np.eye(4) if T_world_cam0 is None else T_world_cam0
-        self._ref: tuple[StereoPoints, np.ndarray] | None = None
+        self._ref: _Reference | None = None  # the keyframe tracked against
+        self._prev: _Reference | None = None  # the last tracked frame
         self._last_T: np.ndarray | None = None
         self._velocity = np.eye(4)  # T_prev_cur of the last step
-        self._steps = 0  # tracked steps in a row: the motion prior is trusted after one
+        self._moving = False  # a tracked step gave the velocity: the motion prior is trusted
+        self._lost = 0  # frames since the last tracked one
         self.failures = 0
 
-    def set_reference(self, points: StereoPoints, T_world_cam: np.ndarray) -> None:
-        """Track the next frames against these points (a keyframe)."""
-        self._ref = (points, T_world_cam)
+    def set_reference(self, points: StereoPoints, T_world_cam: np.ndarray,
+                      image: np.ndarray | None = None) -> None:
+        """Track the next frames against these points (a keyframe) seen in ``image``."""
+        self._ref = _Reference(points, T_world_cam, image)
 
     def process(self, left: np.ndarray, right: np.ndarray) -> VoResult:
         """Track one stereo pair."""
-        return self.track(self.features(left, right))
+        return self.track(self.features(left, right), left)
 
-    def track(self, pts: StereoPoints) -> VoResult:
-        """Track one frame from its stereo points (computed elsewhere, e.g. ahead in threads)."""
+    def track(self, pts: StereoPoints, image: np.ndarray | None = None) -> VoResult:
+        """Track one frame from its stereo points (computed elsewhere, e.g. ahead in threads)
+        and its left image (for KLT refinement; without it the feature positions are used)."""
         if self._ref is None:
-            self._ref = (pts, self.T0)
+            self._ref = self._prev = _Reference(pts, self.T0, image)
             self._last_T = self.T0
             return VoResult(self.T0, True, len(pts), pts)
         prior = self._last_T @ self._velocity
-        T, inliers = self._track(pts, prior)
-        tracked = T is not None
-        if not tracked:
+        T, inliers = self._track(self._ref, pts, image, prior)
+        if T is None and self._prev is not self._ref:
+            T, inliers = self._track(self._prev, pts, image, prior)
+        if T is None:  # the last good keyframe stays the reference
             self.failures += 1
-            T = prior
+            self._lost += 1
+            self._last_T = prior
+            return VoResult(prior, False, inliers, pts)
         self._velocity = inv_T(self._last_T) @ T
         self._last_T = T
-        self._steps = self._steps + 1 if tracked else 0
-        if not tracked or inliers < WEAK_INLIERS:
-            self._ref = (pts, T)
-        return VoResult(T, tracked, inliers, pts)
+        self._moving, self._lost = True, 0
+        self._prev = _Reference(pts, T, image)
+        if inliers < WEAK_INLIERS:
+            self._ref = self._prev
+        return VoResult(T, True, inliers, pts)
 
-    def _guided(self, obj: np.ndarray, img: np.ndarray, rvec: np.ndarray, tvec: np.ndarray):
+    def _thresholds(self, level: np.ndarray) -> np.ndarray:
+        return REPROJECTION_PX * ORB_SCALE ** level.astype(np.float64)
+
+    def _guided(self, obj: np.ndarray, img: np.ndarray, tol: np.ndarray, rvec: np.ndarray,
+                tvec: np.ndarray):
         """Pose from the motion prior without RANSAC: matches that reproject near their
         observation under the prior are refined (LM), then the inliers are chosen again at
-        REPROJECTION_PX and refined once more. None when too few agree with the prior (the
-        caller then runs RANSAC)."""
+        their level's threshold and refined once more. None when too few agree with the prior
+        (the caller then runs RANSAC)."""
         rvec, tvec = rvec.copy(), tvec.copy()
-        for gate in (GUIDED_GATE_PX, REPROJECTION_PX):
+        for gate in (np.full(len(tol), GUIDED_GATE_PX), tol):
             proj = cv2.projectPoints(obj, rvec, tvec, self.K, None)[0].reshape(-1, 2)
             inl = np.flatnonzero(np.linalg.norm(proj - img, axis=1) < gate)
             if inl.size < GUIDED_MIN_INLIERS:
                 return None
             rvec, tvec = cv2.solvePnPRefineLM(obj[inl], img[inl], self.K, None, rvec, tvec)
-        proj = cv2.projectPoints(obj, rvec, tvec, self.K, None)[0].reshape(-1, 2)
-        inl = np.flatnonzero(np.linalg.norm(proj - img, axis=1) < REPROJECTION_PX)
-        return (rvec, tvec, inl) if inl.size >= GUIDED_MIN_INLIERS else None
+        return rvec, tvec
 
-    def _track(self, pts: StereoPoints, prior: np.ndarray) -> tuple[np.ndarray | None, int]:
-        ref_pts, T_world_ref = self._ref
-        if len(pts) < MIN_INLIERS or len(ref_pts) < MIN_INLIERS:
-            return None, 0
-        knn = self.matcher.knnMatch(pts.desc, ref_pts.desc, k=2)
+    def _global_matches(self, ref: StereoPoints, pts: StereoPoints
+                        ) -> tuple[np.ndarray, np.ndarray]:
+        knn = self.matcher.knnMatch(pts.desc, ref.desc, k=2)
         good = [m[0] for m in knn if len(m) == 2 and m[0].distance < RATIO * m[1].distance]
-        if len(good) < MIN_INLIERS:
-            return None, len(good)
-        obj = np.float64([ref_pts.xyz[m.trainIdx] for m in good])
-        img = np.float64([pts.uv[m.queryIdx] for m in good])
-        T_cur_ref_prior = inv_T(prior) @ T_world_ref
+        if not good:
+            return np.zeros(0, int), np.zeros(0, int)
+        ci = np.array([m.queryIdx for m in good])
+        ri = np.array([m.trainIdx for m in good])
+        dist = np.array([m.distance for m in good])
+        r, c = unique_matches(ri, ci, dist, np.inf, np.inf)  # one feature per landmark
+        return r, c
+
+    def refine(self, ref: _Reference, ri: np.ndarray, img: np.ndarray, level: np.ndarray,
+               image: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """The current observations of matched landmarks refined by KLT from the reference
+        image, and which to keep: the track must stay near the descriptor match and return to
+        the reference point when run backwards. Without both images, the matches as they are."""
+        if ref.image is None or image is None or ri.size == 0:
+            return img, np.ones(ri.size, bool)
+        p0 = ref.points.uv[ri].reshape(-1, 1, 2).astype(np.float32)
+        p1 = img.reshape(-1, 1, 2).astype(np.float32).copy()
+        flags = cv2.OPTFLOW_USE_INITIAL_FLOW
+        fwd, st1, _ = cv2.calcOpticalFlowPyrLK(ref.image, image, p0, p1, winSize=KLT_WINDOW,
+                                               maxLevel=1, flags=flags)
+        back, st2, _ = cv2.calcOpticalFlowPyrLK(image, ref.image, fwd, p0.copy(),
+                                                winSize=KLT_WINDOW, maxLevel=1, flags=flags)
+        fwd, back = fwd.reshape(-1, 2), back.reshape(-1, 2)
+        scale = ORB_SCALE ** level.astype(np.float64)
+        keep = ((st1.ravel() == 1) & (st2.ravel() == 1)
+                & (np.linalg.norm(fwd - img, axis=1) <= KLT_MAX_MOVE_PX * scale)
+                & (np.linalg.norm(back - p0.reshape(-1, 2), axis=1) <= KLT_ROUND_TRIP_PX))
+        return fwd.astype(np.float64), keep
+
+    def _track(self, ref: _Reference, pts: StereoPoints, image: np.ndarray | None,
+               prior: np.ndarray) -> tuple[np.ndarray | None, int]:
+        if len(pts) < MIN_INLIERS or len(ref.points) < MIN_INLIERS:
+            return None, 0
+        T_cur_ref_prior = inv_T(prior) @ ref.T_world_cam
         rvec = cv2.Rodrigues(T_cur_ref_prior[:3, :3])[0]
         tvec = T_cur_ref_prior[:3, 3].reshape(3, 1).copy()
-        guided = self._guided(obj, img, rvec, tvec) if self._steps > 0 else None
-        if guided is not None:
-            rvec, tvec, inl = guided
-        else:
+        pose = None
+        if self._moving:
+            ri, ci = guided_matches(self.K, self.size, ref.points.xyz, ref.points.desc, pts,
+                                    T_cur_ref_prior, GUIDED_RADIUS_PX * (1 + self._lost))
+            obj, img, tol = self._observations(ref, pts, ri, ci, image)
+            if len(obj) >= GUIDED_MIN_INLIERS:
+                pose = self._guided(obj, img, tol, rvec, tvec)
+        if pose is None:
+            ri, ci = self._global_matches(ref.points, pts)
+            obj, img, tol = self._observations(ref, pts, ri, ci, image)
+            if len(obj) < MIN_INLIERS:
+                return None, 0
             ok, rvec, tvec, inl = cv2.solvePnPRansac(
                 obj, img, self.K, None, rvec, tvec, useExtrinsicGuess=True,
                 iterationsCount=100, reprojectionError=REPROJECTION_PX, confidence=0.999,
                 flags=cv2.SOLVEPNP_ITERATIVE)
             if not ok or inl is None or len(inl) < MIN_INLIERS:
-                return None, 0 if inl is None else len(inl)
+                return None, 0
             inl = inl.ravel()
-            rvec, tvec = cv2.solvePnPRefineLM(obj[inl], img[inl], self.K, None, rvec, tvec)
-        T = T_world_ref @ inv_T(to_T(rvec, tvec))
-        off = inv_T(prior) @ T  # how far the estimate is from the constant-velocity prior
-        turn = np.arccos(np.clip((np.trace(off[:3, :3]) - 1) / 2, -1.0, 1.0))
-        # the gate needs a motion history: the first tracked step only has to be finite
-        allowed = MAX_JUMP_M + np.linalg.norm(self._velocity[:3, 3])
-        if not np.all(np.isfinite(T)) or (self._steps > 0 and (
-                np.linalg.norm(off[:3, 3]) > allowed or turn > MAX_TURN_RAD)):
-            return None, len(inl)
-        return T, len(inl)
+            pose = cv2.solvePnPRefineLM(obj[inl], img[inl], self.K, None, rvec, tvec)
+        rvec, tvec = pose
+        # the inliers at their level's threshold, and a last refinement on them
+        proj = cv2.projectPoints(obj, rvec, tvec, self.K, None)[0].reshape(-1, 2)
+        inl = np.flatnonzero(np.linalg.norm(proj - img, axis=1) < tol)
+        if inl.size < MIN_INLIERS:
+            return None, 0
+        rvec, tvec = cv2.solvePnPRefineLM(obj[inl], img[inl], self.K, None, rvec, tvec)
+        T = ref.T_world_cam @ inv_T(to_T(rvec, tvec))
+        if not self.plausible(T, prior):
+            return None, 0
+        return T, int(inl.size)
+
+    def _observations(self, ref: _Reference, pts: StereoPoints, ri: np.ndarray,
+                      ci: np.ndarray, image: np.ndarray | None):
+        """Landmarks (reference camera frame), their refined observations, inlier thresholds."""
+        img, keep = self.refine(ref, ri, pts.uv[ci].astype(np.float64), pts.level[ci], image)
+        ri, ci, img = ri[keep], ci[keep], img[keep]
+        return (ref.points.xyz[ri].astype(np.float64), img, self._thresholds(pts.level[ci]))
+
+    def plausible(self, T: np.ndarray, prior: np.ndarray) -> bool:
+        """Whether a pose is finite and, once the motion is known, close enough to the
+        constant-velocity prior: within MAX_JUMP_M plus the last step's length, and
+        MAX_TURN_RAD, each widened by the frames lost since the last tracked one."""
+        if not np.all(np.isfinite(T)):
+            return False
+        if not self._moving:
+            return True
+        off = inv_T(prior) @ T
+        frames = 1 + self._lost
+        allowed = frames * (MAX_JUMP_M + np.linalg.norm(self._velocity[:3, 3]))
+        return bool(np.linalg.norm(off[:3, 3]) <= allowed
+                    and rotation_angle(off[:3, :3]) <= frames * MAX_TURN_RAD)
