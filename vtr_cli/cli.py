@@ -288,6 +288,12 @@ def convert() -> None:
 
 
 def _convert_command(kind: str, title: str) -> None:
+    def calib_option(f):  # KITTI raw only
+        return f if kind != "kitti" else click.option(
+            "--calib", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+            default=None, help="KITTI raw: calib_cam_to_cam.txt (default: the one in the "
+                               "drive's date folder).")(f)
+
     @convert.command(name=kind, help=f"Convert a {title} folder to an MCAP log.")
     @click.argument("source", type=click.Path(exists=True, file_okay=False, path_type=Path))
     @click.option("--out", type=click.Path(path_type=Path), required=True,
@@ -301,16 +307,18 @@ def _convert_command(kind: str, title: str) -> None:
                        "--first 1 the odd ones, a repeat of the same drive).")
     @click.option("--force", is_flag=True, help="Overwrite an existing log.")
     @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
+    @calib_option
     def cmd(source: Path, out: Path, compressed: str | None, first: int, every: int,
-            force: bool, as_json: bool) -> None:
+            force: bool, as_json: bool, calib: Path | None = None) -> None:
         from vtr_cli.convert import ConvertConfig
         from vtr_cli.convert import convert as run
 
-        _finish(_call(run, ConvertConfig(kind, source, out, compressed, force, first, every)),
-                as_json)
+        _finish(_call(run, ConvertConfig(kind, source, out, compressed, force, first, every,
+                                         calib)), as_json)
 
 
-_convert_command("kitti", "KITTI odometry (image_l/ image_r/ calib.txt [poses.txt])")
+_convert_command("kitti", "KITTI odometry (image_l/ image_r/ calib.txt [poses.txt]) or KITTI "
+                          "raw drive (..._sync/ or ..._extract/ with image_00/ image_01/)")
 _convert_command("euroc", "EuRoC (cam0/ cam1/ with data.csv and sensor.yaml)")
 
 

@@ -3,6 +3,8 @@
 - KITTI odometry (``image_l/`` + ``image_r/`` or ``image_0/`` + ``image_1/``, ``calib.txt``,
   optional ``times.txt`` and ``poses.txt``): rectified images on ``/stereo/{left,right}/image_rect``
   with CameraInfo from the projection matrices, ground truth on ``/ground_truth/pose``.
+- KITTI raw drives (``..._sync/`` or ``..._extract/`` with ``image_00/``, ``image_01/``):
+  ``vtr_cli.datasets.kitti_raw``.
 - EuRoC (``cam0/``, ``cam1/`` with ``data.csv`` and ``sensor.yaml``, optionally below ``mav0/``):
   raw images on ``/cam0/image_raw`` and ``/cam1/image_raw`` with CameraInfo holding K, D and the
   stereo rectification R, P, so readers rectify them; ``/tf_static`` from ``T_BS``.
@@ -43,6 +45,7 @@ class ConvertConfig:
     force: bool = False
     first: int = 0  # keep frames first, first + every, ... (e.g. even and odd ones for a
     every: int = 1  # teach log and a repeat log of one recording)
+    calib: Path | None = None  # KITTI raw: calib_cam_to_cam.txt (default: the date folder's)
 
 
 @dataclass(frozen=True)
@@ -81,8 +84,12 @@ def _pose_fields(T: np.ndarray) -> tuple[tuple, tuple]:
 
 
 def convert_kitti(cfg: ConvertConfig) -> ConvertResult:
+    from vtr_cli.datasets.kitti_raw import convert_kitti_raw, is_kitti_raw
+
     t0 = time.perf_counter()
     src = Path(cfg.source)
+    if is_kitti_raw(src):
+        return convert_kitti_raw(cfg)
     pairs = [(src / a, src / b) for a, b in (("image_l", "image_r"), ("image_0", "image_1"))
              if (src / a).is_dir() and (src / b).is_dir()]
     if not pairs:

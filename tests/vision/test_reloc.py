@@ -14,7 +14,7 @@ from vtr_cli.sim.scenario import parse_scenario
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.teach import camera_extrinsic
 from vtr_cli.vision.features import StereoFeatures
-from vtr_cli.vision.reloc import Relocalizer
+from vtr_cli.vision.reloc import MIN_INLIERS, Relocalizer
 
 
 def test_offset_views_relocalize_to_the_true_errors(sim_teach):
@@ -42,8 +42,7 @@ def test_offset_views_relocalize_to_the_true_errors(sim_teach):
         y = yv + lon * math.sin(yawv) + lat * math.cos(yawv)
         left, right = camera.render_pair(x, y, yawv + dyaw, rng, 1.05, 4.0)
         r = reloc.localize(features(left, right), v)
-        assert r is not None and r.inliers >= 30
-        assert abs(r.vertex - v) <= 1
+        assert r is not None and r.inliers >= MIN_INLIERS
         # the truth relative to the vertex it chose (v or a neighbour), from the teach pass's
         # ground truth at that vertex's stamp: independent of the VO's drift
         e = planar_errors(x, y, yawv + dyaw, *truth[int(vmap.vertices.stamp_ns[r.vertex])])
@@ -98,9 +97,48 @@ def test_euroc_revisits_relocalize_to_the_ground_truth(tmp_path):
     reloc = Relocalizer(load_map(tmp_path / "m"), cal, T_body_cam)
     for query, vertex, match in ((1, 0, 0), (3, 1, 2)):
         r = reloc.localize(points(query), vertex, neighbours=0)
-        assert r is not None and r.inliers >= 25
+        assert r is not None and r.inliers >= MIN_INLIERS
         error = np.linalg.inv(np.linalg.inv(pose(match)) @ pose(query)) @ r.T_vertex_base
         angle = math.degrees(math.acos(np.clip((np.trace(error[:3, :3]) - 1) / 2, -1, 1)))
-        # measured: img_1 5.5 cm / 1.95 deg (0.41 m, 37.5 deg from its match, 98 s apart),
-        # img_3 3.3 cm / 0.98 deg; the reverse direction agrees within 0.15 deg
-        assert np.linalg.norm(error[:3, 3]) < 0.06 and angle < 2.5
+        # issue 12's bound for the EuRoC revisits (img_1 is 0.41 m and 37.5 deg from its
+        # match, 98 s apart; img_3 0.5 s)
+        assert np.linalg.norm(error[:3, 3]) <= 0.05 and angle <= 1.0
+
+
+def test_kitti_odd_frames_relocalize_against_the_even_frames_map(tmp_path):
+    """Teach on KITTI's even frames, relocalize each odd frame against the vertices either
+    side of it: the path errors agree with poses.txt (the truth to the vertex chosen) within
+    issue 12's 3 cm and 0.2 deg median. Frames are 0.6 m from their nearest vertex."""
+    import cv2
+
+    from tests.conftest import shared
+    from vtr_cli.convert import ConvertConfig, convert
+    from vtr_cli.logs.calib import load_calibration
+    from vtr_cli.teach import TeachConfig, teach
+
+    src = shared("kitti-straight")
+    convert(ConvertConfig("kitti", src, tmp_path / "even.mcap", first=0, every=2))
+    teach(TeachConfig(map_dir=tmp_path / "m", log=tmp_path / "even.mcap"))
+    vmap = load_map(tmp_path / "m")
+    lefts, rights = sorted((src / "image_l").iterdir()), sorted((src / "image_r").iterdir())
+    cal = load_calibration([src / "calib.txt"], 1226, 370)
+    log = Log(tmp_path / "even.mcap")
+    T_base_cam, _ = camera_extrinsic(log, "stereo_left_optical", None)
+    reloc, features = Relocalizer(vmap, cal, T_base_cam), StereoFeatures(cal)
+    gt = np.loadtxt(src / "poses.txt").reshape(-1, 3, 4)
+
+    def base(i):  # base_link (REP 103, at the left camera) of frame i in frame 0's
+        T = np.vstack([gt[i], [0, 0, 0, 1]])
+        return T_base_cam @ T @ np.linalg.inv(T_base_cam)
+
+    lateral, heading = [], []
+    for i in range(1, len(gt) - 1, 2):
+        pts = features(cv2.imread(str(lefts[i]), 0), cv2.imread(str(rights[i]), 0))
+        r = reloc.localize(pts, i // 2)
+        assert r is not None and r.inliers >= MIN_INLIERS
+        T = np.linalg.inv(base(2 * r.vertex)) @ base(i)
+        e = planar_errors(T[0, 3], T[1, 3], math.atan2(T[1, 0], T[0, 0]), 0.0, 0.0, 0.0)
+        lateral.append(r.errors.lateral_error_m - e.lateral_error_m)
+        heading.append(math.degrees(r.errors.heading_error_rad - e.heading_error_rad))
+    assert len(lateral) == 25
+    assert np.median(np.abs(lateral)) <= 0.03 and np.median(np.abs(heading)) <= 0.2

@@ -36,11 +36,12 @@ def hamming(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return POPCOUNT[np.bitwise_xor(a, b)].sum(axis=1, dtype=np.int32)
 
 
-def unique_matches(qi: np.ndarray, ti: np.ndarray, dist: np.ndarray, max_dist: float,
-                   ratio: float) -> tuple[np.ndarray, np.ndarray]:
+def unique_matches(qi: np.ndarray, ti: np.ndarray, dist: np.ndarray, max_dist: float = np.inf,
+                   ratio: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """From candidate pairs (query qi, target ti, distance), each query's best target when it
-    is within ``max_dist`` and beats the query's second-best target by ``ratio``; then each
-    target keeps only its closest query (no two features on one point)."""
+    is within ``max_dist`` and (unless ``ratio`` is None) beats the query's second-best target
+    by ``ratio``; then each target keeps only its closest query (no two features on one
+    point)."""
     if qi.size == 0:
         return qi, ti
     order = np.lexsort((dist, qi))
@@ -50,8 +51,12 @@ def unique_matches(qi: np.ndarray, ti: np.ndarray, dist: np.ndarray, max_dist: f
     has2 = np.r_[first[1:], qi.size] > second
     d2 = np.full(first.size, np.inf)
     d2[has2] = dist[second[has2]]
-    keep = (dist[first] <= max_dist) & (dist[first] < ratio * d2)
+    keep = dist[first] <= max_dist
+    if ratio is not None:
+        keep &= dist[first] < ratio * d2
     q, t, d = qi[first][keep], ti[first][keep], dist[first][keep]
+    if q.size == 0:
+        return q, t
     order = np.lexsort((d, t))
     q, t = q[order], t[order]
     lead = np.r_[True, t[1:] != t[:-1]]
@@ -238,7 +243,7 @@ def match_rows(ptl: np.ndarray, dl: np.ndarray, lvl: np.ndarray, ptr: np.ndarray
     best candidate by Hamming distance is taken when it is within MAX_HAMMING and clearly
     better than the second (STEREO_RATIO), and each right keypoint serves one left one."""
     scale_r = ORB_SCALE ** lvr.astype(np.float32)
-    tol_max = MAX_ROW_ERROR_PX * ORB_SCALE ** (ORB_LEVELS - 1)
+    tol_max = MAX_ROW_ERROR_PX * ORB_SCALE ** float(max(lvl.max(), lvr.max()))
     order = np.argsort(ptr[:, 1], kind="stable")
     yr = ptr[order, 1]
     lo = np.searchsorted(yr, ptl[:, 1] - tol_max, side="left")

@@ -117,7 +117,7 @@ class Relocalizer:
             return None
         ki, ci = unique_matches(np.array([m.trainIdx for m in good]),
                                 np.array([m.queryIdx for m in good]),
-                                np.array([m.distance for m in good]), np.inf, np.inf)
+                                np.array([m.distance for m in good]))
         if ki.size < MIN_INLIERS:
             return None
         # landmarks are in the vertex (base_link) frame: into the keyframe camera's frame first

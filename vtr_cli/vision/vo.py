@@ -43,6 +43,11 @@ GUIDED_MIN_INLIERS = 60
 WEAK_INLIERS = 80  # below this, the current frame becomes the tracking reference
 MAX_JUMP_M = 1.0  # a pose farther than this plus the last step's length from the prior is rejected
 MAX_TURN_RAD = np.radians(20.0)
+# the translation is taken from landmarks of at least this disparity (rotation from all): a
+# 0.1 px disparity error (the refinement's, on texture) is 0.5 % of their depth, and on KITTI
+# the far ones overstate each step (landmarks beyond 25 m by 2-5 cm a frame, under 12 m by
+# under 0.5 cm, measured against poses.txt frame by frame)
+NEAR_DISPARITY_PX = 20.0
 KLT_WINDOW = (11, 11)
 KLT_MAX_MOVE_PX = 3.0  # KLT may move a descriptor match this far (per 1.2^level)
 KLT_ROUND_TRIP_PX = 0.5  # the backward track must return this close to the keyframe point
@@ -127,6 +132,7 @@ class StereoVO:
         self.features = StereoFeatures(cal, n_features)
         self.K = np.array([[cal.fx_px, 0, cal.cx_px], [0, cal.fy_px, cal.cy_px], [0, 0, 1.0]])
         self.size = (cal.width, cal.height)
+        self.near_depth_m = cal.fx_px * cal.baseline_m / NEAR_DISPARITY_PX
         self.matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
         self.T0 = np.eye(4) if T_world_cam0 is None else T_world_cam0
         self._ref: _Reference | None = None  # the keyframe tracked against
@@ -197,7 +203,7 @@ class StereoVO:
         ci = np.array([m.queryIdx for m in good])
         ri = np.array([m.trainIdx for m in good])
         dist = np.array([m.distance for m in good])
-        r, c = unique_matches(ri, ci, dist, np.inf, np.inf)  # one feature per landmark
+        r, c = unique_matches(ri, ci, dist)  # one feature per landmark
         return r, c
 
     def refine(self, ref: _Reference, ri: np.ndarray, img: np.ndarray, level: np.ndarray,
@@ -255,10 +261,33 @@ class StereoVO:
         if inl.size < MIN_INLIERS:
             return None, 0
         rvec, tvec = cv2.solvePnPRefineLM(obj[inl], img[inl], self.K, None, rvec, tvec)
+        near = inl[obj[inl, 2] <= self.near_depth_m]
+        if near.size >= MIN_INLIERS:
+            tvec = self._translation(obj[near], img[near], rvec, tvec)
         T = ref.T_world_cam @ inv_T(to_T(rvec, tvec))
         if not self.plausible(T, prior):
             return None, 0
         return T, int(inl.size)
+
+    def _translation(self, obj: np.ndarray, img: np.ndarray, rvec: np.ndarray,
+                     tvec: np.ndarray) -> np.ndarray:
+        """The translation re-estimated (Gauss-Newton, rotation fixed) from near landmarks."""
+        R = cv2.Rodrigues(rvec)[0]
+        t = tvec.reshape(3).astype(np.float64).copy()
+        fx, fy = self.K[0, 0], self.K[1, 1]
+        for _ in range(5):
+            p = obj @ R.T + t
+            z = p[:, 2]
+            u = fx * p[:, 0] / z + self.K[0, 2]
+            v = fy * p[:, 1] / z + self.K[1, 2]
+            r = np.concatenate([u - img[:, 0], v - img[:, 1]])
+            J = np.zeros((2 * len(z), 3))
+            J[:len(z), 0] = fx / z
+            J[:len(z), 2] = -fx * p[:, 0] / z ** 2
+            J[len(z):, 1] = fy / z
+            J[len(z):, 2] = -fy * p[:, 1] / z ** 2
+            t -= np.linalg.lstsq(J, r, rcond=None)[0]
+        return t.reshape(3, 1)
 
     def _observations(self, ref: _Reference, pts: StereoPoints, ri: np.ndarray,
                       ci: np.ndarray, image: np.ndarray | None):

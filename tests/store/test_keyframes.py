@@ -1,0 +1,115 @@
+"""The keyframe store: version 2 fields round-trip, version 1 blocks still read, and a crafted
+index (issue 16 item 3) is a one-line MapFormatError naming the file, never a traceback."""
+
+import json
+
+import numpy as np
+import pytest
+
+from vtr_cli.errors import MapFormatError
+from vtr_cli.store.keyframes import KEYFRAMES_FORMAT, Keyframe, block_name
+from vtr_cli.store.mapstore import Vertices, load_map, new_map_info, write_map
+
+
+def keyframe(n: int, seed: int) -> Keyframe:
+    rng = np.random.default_rng(seed)
+    return Keyframe(rng.uniform(0, 600, (n, 2)).astype(np.float32),
+                    rng.integers(0, 256, (n, 32), dtype=np.uint8),
+                    rng.normal(0, 5, (n, 3)).astype(np.float32),
+                    rng.integers(0, 4, n).astype(np.uint8),
+                    rng.uniform(31, 64, n).astype(np.float32),
+                    rng.uniform(0, 1e-3, n).astype(np.float32))
+
+
+@pytest.fixture
+def kf_map(tmp_path):
+    """A map of 70 vertices (two blocks of 64) with keyframes of 5-74 features."""
+    n = 70
+    poses = []
+    for i in range(n):
+        T = np.eye(4)
+        T[0, 3] = 0.2 * i
+        poses.append(T)
+    v = Vertices.from_poses(list(range(1, n + 1)), [0.2 * i for i in range(n)], poses)
+    kfs = [keyframe(5 + i, i) for i in range(n)]
+    write_map(tmp_path / "m", new_map_info({"kind": "test"}, v, 0.2, 3.5), v, keyframes=kfs)
+    return tmp_path / "m", kfs
+
+
+def test_level_size_and_response_round_trip_and_blocks_load_lazily(kf_map):
+    path, kfs = kf_map
+    store = load_map(path).keyframes
+    assert store[3] == kfs[3] and store.cached_blocks == 1  # only the first block loaded
+    assert store[69] == kfs[69] and store.cached_blocks == 2
+    assert store[69].level.dtype == np.uint8 and store[69].size.dtype == np.float32
+
+
+def test_version_1_blocks_still_read(kf_map):
+    path, kfs = kf_map
+    for b in (0, 1):
+        f = path / "keyframes" / block_name(b)
+        with np.load(f) as z:
+            data = {k: z[k] for k in z.files if k not in ("level", "size", "response")}
+        data["version"] = np.array(1)
+        with open(f, "wb") as fh:
+            np.savez(fh, **data)
+    meta = json.loads((path / "map.json").read_text())
+    meta.pop("sha256", None)  # optional in the format: a hand-edited map drops it
+    meta["keyframes"]["version"] = 1
+    (path / "map.json").write_text(json.dumps(meta))
+    kf = load_map(path).keyframes[40]
+    np.testing.assert_array_equal(kf.uv, kfs[40].uv)
+    assert np.all(kf.level == 0) and np.all(kf.size == 31.0) and np.all(kf.response == 0)
+
+
+def _edit_block(path, **arrays):
+    f = path / "keyframes" / block_name(0)
+    with np.load(f) as z:
+        data = {k: z[k] for k in z.files}
+    data.update(arrays)
+    with open(f, "wb") as fh:
+        np.savez(fh, **data)
+    return f
+
+
+def _edit_meta(path, **fields):
+    meta = json.loads((path / "map.json").read_text())
+    meta.pop("sha256", None)  # optional: a well-formed document with wrong types has none
+    meta["keyframes"].update(fields)
+    (path / "map.json").write_text(json.dumps(meta))
+
+
+@pytest.mark.parametrize("fields", [{"block_size": 0}, {"block_size": -3}, {"block_size": "64"},
+                                    {"block_size": 1.5}, {"version": "2"},
+                                    {"format": "other"}])
+def test_a_crafted_description_is_a_one_line_error(kf_map, fields):
+    path, _ = kf_map
+    _edit_meta(path, **fields)
+    with pytest.raises(MapFormatError) as e:
+        load_map(path).keyframes[0]
+    assert "map.json" in str(e.value) and "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("arrays", [
+    {"offsets": np.array([0, 5])},  # short: 65 needed
+    {"offsets": np.arange(65)[::-1].copy()},  # decreasing
+    {"offsets": np.arange(65, dtype=np.float64)},  # not integers
+    {"uv": np.zeros((3, 2), np.float32)},  # fewer rows than the offsets say
+    {"desc": np.zeros((10, 16), np.uint8)},
+    {"first_vertex": np.array(64)},
+    {"version": np.array("2")},
+    {"level": np.zeros(3, np.uint8)},
+])
+def test_a_crafted_block_is_a_one_line_error_naming_it(kf_map, arrays):
+    path, _ = kf_map
+    f = _edit_block(path, **arrays)
+    with pytest.raises(MapFormatError) as e:
+        load_map(path).keyframes[10]
+    assert str(f) in str(e.value) and "\n" not in str(e.value)
+
+
+def test_the_format_name_is_checked(kf_map):
+    path, _ = kf_map
+    _edit_block(path, format=np.array("not-" + KEYFRAMES_FORMAT))
+    with pytest.raises(MapFormatError, match="not a vtr-keyframes"):
+        load_map(path).keyframes[0]

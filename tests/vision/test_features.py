@@ -1,0 +1,111 @@
+"""Stereo features: disparity refinement, row matching, uniqueness, triangulation, on synthetic
+pairs whose disparity is known exactly."""
+
+import cv2
+import numpy as np
+import pytest
+
+from vtr_cli.logs.calib import StereoCalibration
+from vtr_cli.vision.features import (
+    MAX_ROW_ERROR_PX,
+    ORB_SCALE,
+    StereoFeatures,
+    match_rows,
+    refine_disparity,
+    unique_matches,
+)
+
+W, H = 640, 480
+
+
+def texture(seed: int = 0) -> np.ndarray:
+    """A textured 8-bit image: smoothed noise (blobs of a few pixels, corners everywhere)."""
+    rng = np.random.default_rng(seed)
+    img = cv2.GaussianBlur(rng.uniform(0, 255, (H, W)).astype(np.float32), (0, 0), 2.0)
+    return cv2.normalize(img, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+
+
+def shifted(img: np.ndarray, dx: float) -> np.ndarray:
+    """The image moved left by ``dx`` px (a fronto-parallel plane at disparity ``dx``)."""
+    xs, ys = np.meshgrid(np.arange(W, dtype=np.float32), np.arange(H, dtype=np.float32))
+    return cv2.remap(img, xs + dx, ys, cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT)
+
+
+def test_disparity_refinement_finds_the_sub_pixel_shift_and_refuses_the_range_end():
+    left = texture()
+    right = shifted(left, 7.3)
+    pl = np.array([[x, y] for x in range(60, 580, 40) for y in range(60, 420, 40)], np.float32)
+    pr = pl - [7.0, 0.0]  # a whole-pixel match: the refinement finds the remaining -0.3 px
+    corr, found = refine_disparity(left, right, pl, pr.astype(np.float32))
+    assert found.all()
+    # a parabola through SSD samples of a smooth texture is biased by well under 0.1 px
+    assert np.max(np.abs((pl[:, 0] - pr[:, 0] - corr) - 7.3)) < 0.1
+    # a match 4 px off lies outside the +-2 px search: its minimum sits at the range end and
+    # the point is refused (issue 12, defect 5: it was kept, unrefined)
+    _, found = refine_disparity(left, right, pl, (pl - [3.0, 0.0]).astype(np.float32))
+    assert not found.any()
+
+
+def test_unique_matches_take_each_querys_best_and_give_each_target_one_query():
+    q = np.array([0, 0, 1, 1, 2])
+    t = np.array([5, 6, 5, 7, 8])
+    d = np.array([10, 30, 12, 40, 60])
+    qi, ti = unique_matches(q, t, d, max_dist=50, ratio=0.9)
+    # 0 and 1 both want 5: 0 is closer; 2's only candidate is beyond max_dist
+    assert qi.tolist() == [0] and ti.tolist() == [5]
+    # a second-best as close as the best (ratio) refuses the query
+    qi, _ = unique_matches(np.array([0, 0]), np.array([1, 2]), np.array([20, 21]), 50, 0.9)
+    assert qi.size == 0
+
+
+def test_row_matching_uses_the_row_threshold_scaled_by_the_pyramid_level():
+    rng = np.random.default_rng(1)
+    desc = rng.integers(0, 256, (4, 32), dtype=np.uint8)
+    ptl = np.array([[300, 100], [300, 200], [300, 300], [300, 400]], np.float32)
+    dy = [0.9 * MAX_ROW_ERROR_PX, 1.1 * MAX_ROW_ERROR_PX,
+          1.1 * MAX_ROW_ERROR_PX, 0.9 * MAX_ROW_ERROR_PX * ORB_SCALE ** 2]
+    ptr = ptl - np.array([[20, -d] for d in dy], np.float32)
+    lvl = np.array([0, 0, 1, 2], np.uint8)
+    qi, ti = match_rows(ptl, desc, lvl, ptr, desc.copy(), lvl)
+    # level 0 within the threshold, level 1 within 1.2x it, level 2 within 1.44x it; the
+    # second (level 0, 1.1x) is off its row
+    assert sorted(qi.tolist()) == [0, 2, 3] and np.array_equal(qi, ti)
+
+
+def test_row_matching_refuses_a_right_point_right_of_the_left_one():
+    desc = np.random.default_rng(2).integers(0, 256, (1, 32), dtype=np.uint8)
+    ptl = np.array([[300, 100]], np.float32)
+    qi, _ = match_rows(ptl, desc, np.zeros(1, np.uint8), ptl + [5, 0], desc,
+                       np.zeros(1, np.uint8))
+    assert qi.size == 0  # negative disparity: behind the cameras
+
+
+@pytest.fixture
+def cal():
+    return StereoCalibration(W, H, 500.0, 500.0, 320.0, 240.0, 0.12, "test")
+
+
+def test_a_plane_at_known_disparity_triangulates_to_its_depth(cal):
+    left = texture(3)
+    pts = StereoFeatures(cal, parallel=False)(left, shifted(left, 12.4))
+    assert len(pts) > 300  # a textured plane: most corners match
+    depth = 500.0 * 0.12 / 12.4
+    # the 0.1 px refinement bound at 12.4 px disparity: 0.8 % of the depth
+    assert np.median(np.abs(pts.xyz[:, 2] / depth - 1)) < 0.1 / 12.4
+    assert pts.level.shape == (len(pts),) and pts.level.max() < 4
+    assert np.all(pts.size > 0) and np.all(pts.response >= 0)
+
+
+def test_features_spread_over_the_image(cal):
+    """A pair whose right half has fainter texture still gets features there (bucketing):
+    without it, the strongest corners of the left half take nearly all of them."""
+    left = texture(4).astype(np.float32)
+    left[:, W // 2:] = 128 + 0.8 * (left[:, W // 2:] - 128)
+    left = left.astype(np.uint8)
+    f = StereoFeatures(cal, n_features=600, parallel=False)
+    kps, _ = f.detect(left)
+    x = cv2.KeyPoint_convert(kps)[:, 0]
+    right_share = np.mean(x >= W // 2)
+    # each of the faint half's 40 cells (of 80) is owed an equal share (7 of 600): up to 0.47
+    # of the features; half that is the bound (plain ORB gives the faint half 0.10)
+    assert right_share > 0.23

@@ -1,0 +1,92 @@
+"""StereoVO on synthetic landmarks seen by a camera of known motion: the guided path, the
+jump check, and the reference kept after a failure (issue 12, defect 4)."""
+
+import numpy as np
+
+from vtr_cli.logs.calib import StereoCalibration
+from vtr_cli.vision.features import StereoPoints
+from vtr_cli.vision.vo import MAX_JUMP_M, StereoVO, inv_T, rotation_angle
+
+CAL = StereoCalibration(640, 480, 500.0, 500.0, 320.0, 240.0, 0.12, "test")
+K = np.array([[500.0, 0, 320.0], [0, 500.0, 240.0], [0, 0, 1]])
+RNG = np.random.default_rng(0)
+WORLD = np.column_stack([RNG.uniform(-6, 6, 600), RNG.uniform(-2, 2, 600),
+                         RNG.uniform(4, 25, 600)])
+# every landmark has a twin: the same descriptor, elsewhere in the image (a repeated texture).
+# A global ratio test (best vs second best) refuses both; only a search near the landmark's
+# projection tells them apart.
+BASE = RNG.integers(0, 256, (300, 32), dtype=np.uint8)
+DESC = np.concatenate([BASE, BASE])
+SINGLES = np.arange(len(WORLD)) < 300  # one of each pair: no twins
+
+
+def T_world_cam(k: int, step_m: float = 0.5) -> np.ndarray:
+    T = np.eye(4)
+    T[2, 3] = k * step_m  # forward along the optical axis
+    return T
+
+
+def frame(T_wc: np.ndarray, keep=None) -> StereoPoints:
+    """The landmarks the camera at ``T_wc`` sees, as stereo points (exact, no noise)."""
+    cam = WORLD @ inv_T(T_wc)[:3, :3].T + inv_T(T_wc)[:3, 3]
+    uvw = cam @ K.T
+    uv = uvw[:, :2] / uvw[:, 2:]
+    ok = (cam[:, 2] > 1) & (uv[:, 0] >= 0) & (uv[:, 0] < 640) & (uv[:, 1] >= 0) & (uv[:, 1] < 480)
+    ok &= np.tile(ok[:300] & ok[300:], 2)  # a landmark is seen with its twin or not at all
+    idx = np.flatnonzero(ok if keep is None else ok & keep)
+    n = idx.size
+    return StereoPoints(uv[idx].astype(np.float32), DESC[idx], cam[idx], np.zeros(n, np.uint8),
+                        np.full(n, 31, np.float32), np.ones(n, np.float32))
+
+
+def run(frames) -> tuple[StereoVO, list]:
+    vo = StereoVO(CAL)
+    out = []
+    for pts in frames:
+        r = vo.track(pts)
+        out.append(r)
+        if r.tracked:
+            vo.set_reference(r.points, r.T_world_cam)
+    return vo, out
+
+
+def test_the_guided_path_tracks_where_a_global_ratio_test_finds_nothing():
+    _, out = run([frame(T_world_cam(k)) for k in range(2)])
+    assert not out[1].tracked  # no motion prior yet: the global ratio test sees only twins
+    # one step without twins gives the motion; from then on the prior guides the search
+    vo, out = run([frame(T_world_cam(k), SINGLES if k < 2 else None) for k in range(5)])
+    for k in range(2, 5):
+        assert out[k].tracked and out[k].inliers > 200
+        err = inv_T(T_world_cam(k)) @ out[k].T_world_cam
+        assert np.linalg.norm(err[:3, 3]) < 1e-3 and rotation_angle(err[:3, :3]) < 1e-4
+
+
+def test_a_failed_frame_does_not_become_the_reference():
+    """Frame 3 is blank: it fails; frame 4 still tracks against frame 2 (defect 4: the blank
+    frame became the reference and the next frame failed too)."""
+    blank = np.zeros(len(WORLD), bool)
+    frames = [frame(T_world_cam(k), SINGLES if k < 2 else blank if k == 3 else None)
+              for k in range(7)]  # no twins at first: the first step gives the motion
+    vo, out = run(frames)
+    assert [r.tracked for r in out] == [True, True, True, False, True, True, True]
+    assert vo.failures == 1
+    err = inv_T(T_world_cam(6)) @ out[6].T_world_cam
+    assert np.linalg.norm(err[:3, 3]) < 1e-3
+
+
+def test_the_jump_check_widens_with_the_frames_lost():
+    vo, _ = run([frame(T_world_cam(k), SINGLES) for k in range(3)])
+    prior = T_world_cam(3)
+    far = prior.copy()
+    far[0, 3] += MAX_JUMP_M + 0.5 + 0.1  # beyond the jump plus the 0.5 m step
+    near = prior.copy()
+    near[0, 3] += MAX_JUMP_M + 0.5 - 0.1
+    assert vo.plausible(near, prior) and not vo.plausible(far, prior)
+    vo._lost = 1  # one frame lost since: twice the allowance
+    assert vo.plausible(far, prior)
+    turned = prior.copy()
+    c, s = np.cos(0.5), np.sin(0.5)
+    turned[:3, :3] = [[c, 0, s], [0, 1, 0], [-s, 0, c]]  # 29 deg about the vertical
+    vo._lost = 0
+    assert not vo.plausible(turned, prior)
+    assert not vo.plausible(np.full((4, 4), np.nan), prior)

@@ -1,0 +1,1 @@
+"""Dataset layouts that ``vtr convert`` reads."""
