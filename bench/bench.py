@@ -212,6 +212,39 @@ def bench_teach() -> None:
                   "stereo points")
 
 
+def bench_real_sequences() -> None:
+    """Teach on each real KITTI sequence of ../shared/data: the taught path against poses.txt."""
+    import math
+    import tempfile
+
+    from vtr_cli.convert import ConvertConfig, convert
+    from vtr_cli.export import ExportConfig, export_path
+    from vtr_cli.teach import TeachConfig, teach
+
+    data = ROOT.parent / "shared" / "data"
+    names = [n for n in ("kitti-straight", "kitti-05-turn") if (data / n).is_dir()]
+    if not names:
+        print("real sequences: ../shared/data absent")
+        return
+    print("teach on real sequences (end drift and heading against poses.txt)")
+    print("  | sequence | frames | distance | end drift | heading error | VO failures | pairs/s |")
+    print("  |---|---|---|---|---|---|---|")
+    for name in names:
+        with tempfile.TemporaryDirectory() as tmp:
+            tmp = Path(tmp)
+            convert(ConvertConfig("kitti", data / name, tmp / "k.mcap"))
+            res = teach(TeachConfig(map_dir=tmp / "m", log=tmp / "k.mcap"))
+            export_path(ExportConfig(tmp / "m", "kitti", "camera", tmp / "est.txt"))
+            est = np.loadtxt(tmp / "est.txt").reshape(-1, 3, 4)
+        gt = np.loadtxt(data / name / "poses.txt").reshape(-1, 3, 4)
+        dist = float(np.sum(np.linalg.norm(np.diff(gt[:, :, 3], axis=0), axis=1)))
+        drift = np.linalg.norm(est[-1, :, 3] - gt[-1, :, 3]) / dist
+        yaw = math.degrees(math.atan2(est[-1, 0, 2], est[-1, 2, 2])
+                           - math.atan2(gt[-1, 0, 2], gt[-1, 2, 2]))
+        print(f"  | {name} | {res.frames} | {dist:.1f} m | {100 * drift:.2f} % | "
+              f"{abs(yaw):.2f} deg | {res.vo_failures} | {res.frames_per_s:.0f} |")
+
+
 def bench_vision_loop() -> None:
     """Closed-loop steps per second with vision: render, features, relocalize, control."""
     import tempfile
@@ -297,6 +330,7 @@ def main() -> int:
     bench_camera()
     bench_log_read()
     bench_teach()
+    bench_real_sequences()
     bench_vision_loop()
     bench_log_repeat()
     bench_map_scale()

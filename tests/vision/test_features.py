@@ -97,15 +97,26 @@ def test_a_plane_at_known_disparity_triangulates_to_its_depth(cal):
 
 
 def test_features_spread_over_the_image(cal):
-    """A pair whose right half has fainter texture still gets features there (bucketing):
-    without it, the strongest corners of the left half take nearly all of them."""
+    """A pair whose right half has fainter texture: every cell of the bucketing grid keeps its
+    share of the features (or all the corners it has), where plain ORB lets the strong half's
+    corners take nearly all of them."""
     left = texture(4).astype(np.float32)
     left[:, W // 2:] = 128 + 0.8 * (left[:, W // 2:] - 128)
     left = left.astype(np.uint8)
     f = StereoFeatures(cal, n_features=600, parallel=False)
-    kps, _ = f.detect(left)
+
+    def per_cell(kps):
+        pt = cv2.KeyPoint_convert(kps)
+        cx = np.minimum((pt[:, 0] * f.cells_x / W).astype(int), f.cells_x - 1)
+        cy = np.minimum((pt[:, 1] * f.cells_y / H).astype(int), f.cells_y - 1)
+        return np.bincount(cy * f.cells_x + cx, minlength=f.cells_x * f.cells_y)
+
+    candidates = per_cell(f.orbs[0].detectAndCompute(left, None)[0])
+    kps, desc = f.detect(left)
+    assert len(kps) == 600 and desc.shape == (600, 32)
+    share = 600 // (f.cells_x * f.cells_y)
+    assert np.all(per_cell(kps) >= np.minimum(candidates, share))
+    plain = cv2.ORB_create(nfeatures=600, scaleFactor=1.2, nlevels=4, fastThreshold=20)
+    x_plain = cv2.KeyPoint_convert(plain.detect(left, None))[:, 0]
     x = cv2.KeyPoint_convert(kps)[:, 0]
-    right_share = np.mean(x >= W // 2)
-    # each of the faint half's 40 cells (of 80) is owed an equal share (7 of 600): up to 0.47
-    # of the features; half that is the bound (plain ORB gives the faint half 0.10)
-    assert right_share > 0.23
+    assert np.mean(x >= W // 2) > np.mean(x_plain >= W // 2)

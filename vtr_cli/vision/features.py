@@ -28,12 +28,22 @@ ORB_FAST_THRESHOLD = 20  # strong corners only: weak ones on smooth ground drift
 FEATURES_PER_PIXEL = 1200 / (640 * 480)
 BUCKET_PX = 64  # features are kept per cell of this size, so that they spread over the image
 DETECT_OVERSAMPLE = 2  # detect this many times the features kept, then choose per cell
-POPCOUNT = np.array([bin(i).count("1") for i in range(256)], dtype=np.uint8)
 
 
 def hamming(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Bit distances between the rows of two equally long arrays of packed descriptors."""
-    return POPCOUNT[np.bitwise_xor(a, b)].sum(axis=1, dtype=np.int32)
+    """Bit distances between the rows of two equally long N x 32 arrays of packed descriptors
+    (as four 64-bit words a row: a quarter of the work of byte-wise counting)."""
+    x = np.bitwise_xor(np.ascontiguousarray(a).view(np.uint64),
+                       np.ascontiguousarray(b).view(np.uint64))
+    return np.bitwise_count(x).sum(axis=1, dtype=np.int32)
+
+
+def _order(major: np.ndarray, minor: np.ndarray) -> np.ndarray:
+    """Indices sorting by ``major`` (non-negative integers), then ``minor`` (non-negative
+    integers below 2^20, e.g. Hamming distances; other values by a slower lexsort)."""
+    if minor.dtype.kind in "iu" and (minor.size == 0 or int(minor.max()) < 1 << 20):
+        return np.argsort((major.astype(np.int64) << 20) | minor.astype(np.int64))
+    return np.lexsort((minor, major))
 
 
 def unique_matches(qi: np.ndarray, ti: np.ndarray, dist: np.ndarray, max_dist: float = np.inf,
@@ -44,7 +54,7 @@ def unique_matches(qi: np.ndarray, ti: np.ndarray, dist: np.ndarray, max_dist: f
     point)."""
     if qi.size == 0:
         return qi, ti
-    order = np.lexsort((dist, qi))
+    order = _order(qi, dist)
     qi, ti, dist = qi[order], ti[order], dist[order]
     first = np.flatnonzero(np.r_[True, qi[1:] != qi[:-1]])
     second = first + 1
@@ -57,7 +67,7 @@ def unique_matches(qi: np.ndarray, ti: np.ndarray, dist: np.ndarray, max_dist: f
     q, t, d = qi[first][keep], ti[first][keep], dist[first][keep]
     if q.size == 0:
         return q, t
-    order = np.lexsort((d, t))
+    order = _order(t, d)
     q, t = q[order], t[order]
     lead = np.r_[True, t[1:] != t[:-1]]
     return q[lead], t[lead]

@@ -49,6 +49,7 @@ MAX_TURN_RAD = np.radians(20.0)
 # under 0.5 cm, measured against poses.txt frame by frame)
 NEAR_DISPARITY_PX = 20.0
 KLT_WINDOW = (11, 11)
+KLT_LEVELS = 0  # no pyramid: the descriptor match starts KLT within 1-2 px of the point
 KLT_MAX_MOVE_PX = 3.0  # KLT may move a descriptor match this far (per 1.2^level)
 KLT_ROUND_TRIP_PX = 0.5  # the backward track must return this close to the keyframe point
 
@@ -90,14 +91,27 @@ def guided_matches(K: np.ndarray, size: tuple[int, int], xyz: np.ndarray, desc: 
     inside = ((proj[:, 0] > -radius_px) & (proj[:, 0] < size[0] + radius_px)
               & (proj[:, 1] > -radius_px) & (proj[:, 1] < size[1] + radius_px))
     front, proj = front[inside], proj[inside]
-    # candidates by image rows first (sorted), then the exact window
-    order = np.argsort(pts.uv[:, 1], kind="stable")
-    v = pts.uv[order, 1]
-    lo = np.searchsorted(v, proj[:, 1] - radius_px, side="left")
-    hi = np.searchsorted(v, proj[:, 1] + radius_px, side="right")
-    counts = hi - lo
-    qi = np.repeat(np.arange(front.size), counts)
-    ti = order[np.arange(qi.size) + np.repeat(lo - np.r_[0, np.cumsum(counts)[:-1]], counts)]
+    # candidates from the 3 x 3 cells (of the window's size) around each projection, then the
+    # exact window
+    cols = int(size[0] // radius_px) + 3
+    cell_of = ((pts.uv[:, 1] // radius_px + 1).astype(np.int64) * cols
+               + (pts.uv[:, 0] // radius_px + 1).astype(np.int64))
+    order = np.argsort(cell_of, kind="stable")
+    sorted_cells = cell_of[order]
+    home = ((proj[:, 1] // radius_px + 1).astype(np.int64) * cols
+            + (proj[:, 0] // radius_px + 1).astype(np.int64))
+    qs, ts = [], []
+    for dy in (-cols, 0, cols):
+        for dx in (-1, 0, 1):
+            c = home + dy + dx
+            lo = np.searchsorted(sorted_cells, c, side="left")
+            hi = np.searchsorted(sorted_cells, c, side="right")
+            counts = hi - lo
+            q = np.repeat(np.arange(front.size), counts)
+            qs.append(q)
+            ts.append(order[np.arange(q.size) + np.repeat(lo - np.r_[0, np.cumsum(counts)[:-1]],
+                                                          counts)])
+    qi, ti = np.concatenate(qs), np.concatenate(ts)
     near = np.sum((pts.uv[ti] - proj[qi]) ** 2, axis=1) <= radius_px ** 2
     qi, ti = qi[near], ti[near]
     q, t = unique_matches(qi, ti, hamming(desc[front[qi]], pts.desc[ti]), GUIDED_HAMMING,
@@ -217,9 +231,10 @@ class StereoVO:
         p1 = img.reshape(-1, 1, 2).astype(np.float32).copy()
         flags = cv2.OPTFLOW_USE_INITIAL_FLOW
         fwd, st1, _ = cv2.calcOpticalFlowPyrLK(ref.image, image, p0, p1, winSize=KLT_WINDOW,
-                                               maxLevel=1, flags=flags)
+                                               maxLevel=KLT_LEVELS, flags=flags)
         back, st2, _ = cv2.calcOpticalFlowPyrLK(image, ref.image, fwd, p0.copy(),
-                                                winSize=KLT_WINDOW, maxLevel=1, flags=flags)
+                                                winSize=KLT_WINDOW, maxLevel=KLT_LEVELS,
+                                                flags=flags)
         fwd, back = fwd.reshape(-1, 2), back.reshape(-1, 2)
         scale = ORB_SCALE ** level.astype(np.float64)
         keep = ((st1.ravel() == 1) & (st2.ravel() == 1)
