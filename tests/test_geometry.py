@@ -75,3 +75,36 @@ def test_curvature_of_an_arc_is_exact():
     kappa = heading_rate_per_m(s, 0.25 * s + 0.1)
     np.testing.assert_allclose(kappa, 0.25, atol=1e-9)
     assert heading_rate_per_m(np.array([0.0]), np.array([0.3])).tolist() == [0.0]
+
+
+def _window_fit(s, yaw, i, half_window_m=0.5):
+    """The least-squares slope of yaw over vertex i's window, fitted about vertex i itself."""
+    n = s.size
+    lo = min(int(np.searchsorted(s, s[i] - half_window_m, side="left")), max(i - 1, 0))
+    hi = max(int(np.searchsorted(s, s[i] + half_window_m, side="right")) - 1, min(i + 1, n - 1))
+    return np.polyfit(s[lo:hi + 1] - s[i], yaw[lo:hi + 1] - yaw[i], 1)[0]
+
+
+@pytest.mark.parametrize("length_m", [10e3, 100e3])
+def test_curvature_is_local_on_long_routes(length_m):
+    """Issue 14 defect 9: window sums taken as differences of route-long cumulative sums lose
+    the curvature on long routes (35 % of a typical curvature at 30 km, 44 1/m at 100 km).
+    Against a per-window fit about the vertex itself, on a hand-driven-like path (uneven
+    spacing, a wiggly yaw), the curvature must agree to 1e-9 1/m: float64 on local sums."""
+    rng = np.random.default_rng(5)
+    n = int(length_m / 0.2)
+    s = np.cumsum(rng.uniform(0.15, 0.25, n))
+    yaw = 0.2 * np.sin(s / 7.0) + 0.01 * rng.standard_normal(n)
+    kappa = heading_rate_per_m(s, yaw)
+    assert np.isfinite(kappa).all()
+    for i in np.r_[0, 1, n - 1, rng.integers(0, n, 200)]:
+        assert kappa[i] == pytest.approx(_window_fit(s, yaw, i), abs=1e-9)
+
+
+def test_curvature_of_a_curving_path_matches_its_design():
+    """A path whose curvature changes (a clothoid-like ramp, kappa = 0.02 s) is not an exactly
+    linear yaw: the window fit of a quadratic yaw is exact at the window's centre."""
+    s = np.arange(0.0, 50.0, 0.2)
+    yaw = 0.01 * s ** 2
+    kappa = heading_rate_per_m(s, yaw)
+    np.testing.assert_allclose(kappa[5:-5], 0.02 * s[5:-5], atol=1e-9)

@@ -62,3 +62,20 @@ def test_sweep_writes_settings_that_repeat_uses(tmp_path):
     assert summary["ilc_params"]["gamma_l"] == res.best["gamma_l"] and r.completed
     p = vtr("ilc", "tune", "--sim", tmp_path / "nope.toml")
     assert p.returncode == 2  # click: no such file
+
+
+def test_tuning_json_is_validated_like_a_scenario(tmp_path):
+    """Issue 14 defect 6: a tuning.json with ``lookahead = 1`` (eq. 2 then learns nothing) or
+    an unknown key was applied without the scenario parser's validation."""
+    import pytest
+
+    from vtr_cli.errors import ScenarioError
+    from vtr_cli.params import IlcParams
+    from vtr_cli.tune import apply_tuning, write_tuning
+
+    write_tuning(tmp_path, {"lookahead": 1})
+    with pytest.raises(ScenarioError, match=r"tuning.json: \[ilc\] lookahead must be >= 2"):
+        apply_tuning(IlcParams(), tmp_path)
+    write_tuning(tmp_path, {"law": "norm-optimal", "no_r": 1e-4})
+    tuned = apply_tuning(IlcParams(gamma_l=0.3), tmp_path)
+    assert (tuned.law, tuned.no_r, tuned.gamma_l) == ("norm-optimal", 1e-4, 0.3)

@@ -165,13 +165,21 @@ def heading_rate_per_m(
     lo = np.minimum(np.searchsorted(s, s - half_window_m, side="left"), np.maximum(idx - 1, 0))
     hi = np.maximum(np.searchsorted(s, s + half_window_m, side="right") - 1,
                     np.minimum(idx + 1, n - 1))
-    s0 = s - s[0]  # centred sums keep the normal equations well conditioned on long paths
-
-    def window_sum(v: np.ndarray) -> np.ndarray:
-        c = np.concatenate(([0.0], np.cumsum(v)))
-        return c[hi + 1] - c[lo]
-
-    count = (hi - lo + 1).astype(float)
-    sum_s, sum_y = window_sum(s0), window_sum(yaw)
-    sum_ss, sum_sy = window_sum(s0 * s0), window_sum(s0 * yaw)
-    return (count * sum_sy - sum_s * sum_y) / (count * sum_ss - sum_s * sum_s)
+    # each window's sums are taken about its own vertex (distances and yaws relative to it):
+    # differences of route-long cumulative sums would lose the curvature on long routes. In
+    # chunks of rows, so that dense vertices (wide windows) stay bounded in memory.
+    width = int(np.max(hi - lo)) + 1
+    out = np.empty(n)
+    chunk = max(1, 1_000_000 // width)
+    for a in range(0, n, chunk):
+        b = min(a + chunk, n)
+        j = lo[a:b, None] + np.arange(width)[None, :]
+        inside = j <= hi[a:b, None]
+        j = np.minimum(j, n - 1)
+        ds = np.where(inside, s[j] - s[a:b, None], 0.0)
+        dy = np.where(inside, yaw[j] - yaw[a:b, None], 0.0)
+        count = inside.sum(axis=1)
+        cs = np.where(inside, ds - (ds.sum(axis=1) / count)[:, None], 0.0)
+        cy = dy - (dy.sum(axis=1) / count)[:, None]
+        out[a:b] = (cs * cy).sum(axis=1) / (cs * cs).sum(axis=1)
+    return out

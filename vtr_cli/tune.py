@@ -28,6 +28,7 @@ from pathlib import Path
 from vtr_cli.control.convergence import MARGIN
 from vtr_cli.errors import ScenarioError, VtrError
 from vtr_cli.params import IlcParams
+from vtr_cli.sim.scenario import validated_ilc
 from vtr_cli.store.atomic import atomic_write_text
 from vtr_cli.store.table import dump_json, read_json
 
@@ -195,6 +196,6 @@ def apply_tuning(ilc: IlcParams, map_dir: Path) -> IlcParams:
     tuned = read_tuning(map_dir)
     if not tuned:
         return ilc
-    return dataclasses.replace(ilc, **{k: type(getattr(ilc, k))(v) for k, v in tuned.items()})
+    return validated_ilc(ilc, tuned, str(Path(map_dir) / TUNING_FILE))
 
 

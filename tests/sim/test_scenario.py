@@ -56,3 +56,42 @@ def test_unknown_zone_kind_and_bad_toml():
 def test_missing_file(tmp_path):
     with pytest.raises(ScenarioError, match="no such scenario file"):
         load_scenario(tmp_path / "nope.toml")
+
+
+def test_unknown_keys_and_sections_are_refused_with_the_nearest_known_one():
+    """Issue 14 defect 7: a typo must not run the experiment as if the key were absent."""
+    bad(SMALL_SCENARIO.replace("start_lateral_offset_m = 0.1",
+                               "start_lateral_offset_m = 0.1\ncorridor = 0.3"),
+        "[repeat] corridor is not a known key", "corridor_m")
+    bad(SMALL_SCENARIO + "[robot2]\nlag_s = 0.1\n", "section [robot2]", "robot")
+    bad(SMALL_SCENARIO.replace("slope_deg = 12.0", "slope_deg = 12.0\nslope_dg = 3.0"),
+        "zones[0].slope_dg", "slope_deg")
+    bad(SMALL_SCENARIO + "[ilc]\nlookahed = 4\n", "[ilc] lookahed", "lookahead")
+
+
+def test_unbounded_sizes_are_refused_at_parse_time():
+    """A route of 1e9 m was accepted and ran without end (issue 14 defect 7)."""
+    bad(SMALL_SCENARIO.replace("[3.0, 0.0]]", "[1e9, 0.0]]"), "segments", "20000 m",
+        "in parts")
+    bad(SMALL_SCENARIO.replace("start_lateral_offset_m = 0.1",
+                               "start_lateral_offset_m = 0.1\ncorridor_m = 1e6"), "corridor_m",
+        "<= 5")
+    bad(SMALL_SCENARIO + "[ilc]\nlookahead = 100000\n", "lookahead", "<= 100")
+
+
+def test_params_files_are_validated_like_scenarios(tmp_path):
+    from vtr_cli.sim.scenario import load_tuning
+
+    p = tmp_path / "p.toml"
+    p.write_text("[plant]\ndelay_s = 0.1\nlag = 0.3\n")
+    with pytest.raises(ScenarioError, match=r"\[plant\] lag is not a known key.*lag_s"):
+        load_tuning(p)
+    p.write_text("[plant]\nmax_yaw_rate_dps = 90\n[ilc]\nlaw = 'norm-optimal'\n")
+    _, ilc, plant = load_tuning(p)
+    assert plant["max_yaw_rate_dps"] == 90.0 and ilc.law == "norm-optimal"
+    # a scenario file is validated whole, and its [robot] is the plant
+    p.write_text(SMALL_SCENARIO.replace("seed = 7", "seed = 7\nsede = 3"))
+    with pytest.raises(ScenarioError, match="sede"):
+        load_tuning(p)
+    p.write_text(SMALL_SCENARIO)
+    assert load_tuning(p)[2]["max_yaw_rate_dps"] == 60.0

@@ -7,6 +7,8 @@ the README ("Scenario file").
 
 from __future__ import annotations
 
+import dataclasses
+import difflib
 import hashlib
 import math
 import sys
@@ -26,6 +28,13 @@ else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
 ZONE_KINDS = ("side-slope", "sand", "glare")  # glare: the camera is blinded (repeats only)
+# the simulator samples the route every 5 cm and steps every trial through it at the control
+# rate: 20 km is 400,000 route samples and, at 0.35 m/s and 10 Hz, 570,000 control steps (a
+# step-table row each). A longer route is simulated in parts.
+MAX_ROUTE_M = 20_000.0
+MAX_SEGMENTS = 10_000
+MAX_ZONES = 1_000
+MAX_TRIAL_SPEEDS = 1_000
 
 
 @dataclass(frozen=True)
@@ -154,17 +163,41 @@ class _Reader:
         self.source = source
         self.table = table
         self.prefix = prefix
+        self.known: set[str] = set()  # every key the parser asked for, present or not
+        self.children: list[_Reader] = []
 
     def fail(self, key: str, problem: str) -> ScenarioError:
         return ScenarioError(f"{self.source}: {self.prefix}{key} {problem}")
 
     def has(self, key: str) -> bool:
+        self.known.add(key)
         return key in self.table
+
+    def raw(self, key: str, default: Any = None) -> Any:
+        """The value as written (the caller validates it)."""
+        self.known.add(key)
+        return self.table.get(key, default)
+
+    def refuse_unknown(self) -> None:
+        """Raise on the first key (or section) no reader asked for, naming the nearest known
+        key: a typo (``corridor`` for ``corridor_m``, ``[robot2]``) would otherwise run the
+        experiment as if the key were absent."""
+        for key in self.table:
+            if key not in self.known:
+                near = difflib.get_close_matches(key, sorted(self.known), n=1, cutoff=0.5)
+                what = f"section [{key}]" if isinstance(self.table[key], dict) else key
+                hint = (f"did you mean {near[0]}?" if near else
+                        f"known here: {', '.join(sorted(self.known))}")
+                raise ScenarioError(f"{self.source}: {self.prefix}{what} is not a known key "
+                                    f"({hint}); fix or remove it")
+        for child in self.children:
+            child.refuse_unknown()
 
     def number(
         self, key: str, default: float | None = None, *, minimum: float | None = None,
         positive: bool = False, maximum: float | None = None,
     ) -> float:
+        self.known.add(key)
         if key not in self.table:
             if default is None:
                 raise self.fail(key, "is missing: add it (a number)")
@@ -183,7 +216,9 @@ class _Reader:
             raise self.fail(key, f"must be <= {maximum:g}, got {value!r}")
         return value
 
-    def integer(self, key: str, default: int | None = None, *, minimum: int | None = None) -> int:
+    def integer(self, key: str, default: int | None = None, *, minimum: int | None = None,
+                maximum: int | None = None) -> int:
+        self.known.add(key)
         if key not in self.table:
             if default is None:
                 raise self.fail(key, "is missing: add it (an integer)")
@@ -193,9 +228,12 @@ class _Reader:
             raise self.fail(key, f"must be an integer, got {value!r}")
         if minimum is not None and value < minimum:
             raise self.fail(key, f"must be >= {minimum}, got {value!r}")
+        if maximum is not None and value > maximum:
+            raise self.fail(key, f"must be <= {maximum}, got {value!r}")
         return value
 
     def string(self, key: str, default: str | None = None) -> str:
+        self.known.add(key)
         if key not in self.table:
             if default is None:
                 raise self.fail(key, "is missing: add it (a string)")
@@ -206,12 +244,14 @@ class _Reader:
         return value
 
     def boolean(self, key: str, default: bool) -> bool:
+        self.known.add(key)
         value = self.table.get(key, default)
         if not isinstance(value, bool):
             raise self.fail(key, f"must be true or false, got {value!r}")
         return value
 
     def sub(self, key: str, required: bool = True) -> _Reader:
+        self.known.add(key)
         if key not in self.table:
             if required:
                 raise ScenarioError(f"{self.source}: table [{key}] is missing: add it")
@@ -219,15 +259,19 @@ class _Reader:
         value = self.table[key]
         if not isinstance(value, dict):
             raise ScenarioError(f"{self.source}: {key} must be a table [{key}], got {value!r}")
-        return _Reader(self.source, value, f"[{key}] ")
+        child = _Reader(self.source, value, f"[{key}] ")
+        self.children.append(child)
+        return child
 
 
 def _segments(path: _Reader) -> tuple[tuple[float, float], ...]:
-    raw = path.table.get("segments")
+    raw = path.raw("segments")
     if raw is None:
         raise path.fail("segments", "is missing: add [[length_m, curvature_per_m], ...]")
     if not isinstance(raw, list) or not raw:
         raise path.fail("segments", "must be a non-empty list of [length_m, curvature_per_m]")
+    if len(raw) > MAX_SEGMENTS:
+        raise path.fail("segments", f"has {len(raw)} entries, more than {MAX_SEGMENTS}")
     segments = []
     for i, seg in enumerate(raw):
         ok = (
@@ -245,6 +289,11 @@ def _segments(path: _Reader) -> tuple[tuple[float, float], ...]:
             raise path.fail(f"segments[{i}]",
                             f"curvature must be within +-5 1/m, got {curvature!r}")
         segments.append((length, curvature))
+    total = sum(length for length, _ in segments)
+    if total > MAX_ROUTE_M:
+        raise path.fail("segments", f"make a route of {total:g} m, longer than the simulator's "
+                        f"{MAX_ROUTE_M:g} m (every trial steps through the whole route at the "
+                        "control rate); simulate it in parts")
     return tuple(segments)
 
 
@@ -268,32 +317,35 @@ def _zone(source: str, index: int, raw: Any, length_m: float) -> Zone:
         random=z.boolean("random", False),
     )
     if kind == "side-slope":
-        return Zone(slope_deg=z.number("slope_deg", minimum=-45.0, maximum=45.0), **common)
-    if kind == "glare":
-        return Zone(**common)
-    return Zone(
-        yaw_gain=z.number("yaw_gain", 0.6, positive=True, maximum=2.0),
-        speed_gain=z.number("speed_gain", 0.9, positive=True, maximum=2.0),
-        **common,
-    )
+        zone = Zone(slope_deg=z.number("slope_deg", minimum=-45.0, maximum=45.0), **common)
+    elif kind == "glare":
+        zone = Zone(**common)
+    else:
+        zone = Zone(
+            yaw_gain=z.number("yaw_gain", 0.6, positive=True, maximum=2.0),
+            speed_gain=z.number("speed_gain", 0.9, positive=True, maximum=2.0),
+            **common,
+        )
+    z.refuse_unknown()  # e.g. a sand zone's slope_deg would be ignored
+    return zone
 
 
 def _tuning(top: _Reader) -> tuple[ControllerParams, IlcParams]:
     """The optional [controller] and [ilc] sections (defaults where absent)."""
     c = top.sub("controller", required=False)
     controller = ControllerParams(
-        gamma1=c.number("gamma1", ControllerParams.gamma1, positive=True),
-        gamma2=c.number("gamma2", ControllerParams.gamma2, positive=True),
+        gamma1=c.number("gamma1", ControllerParams.gamma1, positive=True, maximum=100.0),
+        gamma2=c.number("gamma2", ControllerParams.gamma2, positive=True, maximum=100.0),
         curvature_ff=c.boolean("curvature_ff", ControllerParams.curvature_ff),
     )
     i = top.sub("ilc", required=False)
     ilc = IlcParams(
         gamma_u=i.number("gamma_u", IlcParams.gamma_u, minimum=0.0, maximum=1.0),
-        gamma_l=i.number("gamma_l", IlcParams.gamma_l, minimum=0.0),
-        gamma_h=i.number("gamma_h", IlcParams.gamma_h, minimum=0.0),
-        lookahead=i.integer("lookahead", IlcParams.lookahead, minimum=2),
-        k_ic=i.integer("k_ic", IlcParams.k_ic, minimum=0),
-        max_ff_dps=i.number("max_ff_dps", IlcParams.max_ff_dps, positive=True),
+        gamma_l=i.number("gamma_l", IlcParams.gamma_l, minimum=0.0, maximum=100.0),
+        gamma_h=i.number("gamma_h", IlcParams.gamma_h, minimum=0.0, maximum=100.0),
+        lookahead=i.integer("lookahead", IlcParams.lookahead, minimum=2, maximum=100),
+        k_ic=i.integer("k_ic", IlcParams.k_ic, minimum=0, maximum=100_000),
+        max_ff_dps=i.number("max_ff_dps", IlcParams.max_ff_dps, positive=True, maximum=360.0),
         ic_learning_ramp=i.boolean("ic_learning_ramp", IlcParams.ic_learning_ramp),
         freeze_growth_m=i.number("freeze_growth_m", IlcParams.freeze_growth_m, minimum=0.0),
         law=i.string("law", IlcParams.law),
@@ -311,25 +363,54 @@ def _tuning(top: _Reader) -> tuple[ControllerParams, IlcParams]:
     return controller, ilc
 
 
+DEFAULT_PLANT_MAX_YAW_RATE_DPS = 60.0  # a log's command saturation when [plant] does not say
+
+
 def load_tuning(path: Path) -> tuple[ControllerParams, IlcParams, dict[str, float]]:
     """[controller], [ilc] and [plant] (``delay_s``, ``lag_s``, ``yaw_gain``, ``understeer``,
-    ``control_rate_hz``: the robot as the convergence check and the feedforward's speed
-    schedule model it) of a TOML file; a scenario file will do (its [robot] is the plant)."""
+    ``control_rate_hz``, ``max_yaw_rate_dps``: the robot as the convergence check, the
+    feedforward's speed schedule and the command's saturation model it) of a TOML file. A
+    scenario file will do: it is validated whole, and its [robot] is the plant."""
     text = read_text(path, ScenarioError, "no such parameter file; check the path")
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: not valid TOML ({exc}); fix the syntax") from None
+    if "robot" in doc and "plant" not in doc:
+        sc = parse_scenario(text, str(path))
+        return sc.controller, sc.ilc, plant_of(sc.robot)
     top = _Reader(str(path), doc, "")
-    # a scenario file describes its robot in [robot]: that is the plant then
-    pl = top.sub("plant" if "plant" in doc or "robot" not in doc else "robot", required=False)
+    pl = top.sub("plant", required=False)
     plant = {"delay_s": pl.number("delay_s", 0.0, minimum=0.0, maximum=5.0),
              "lag_s": pl.number("lag_s", 0.0, minimum=0.0, maximum=10.0),
              "yaw_gain": pl.number("yaw_gain", 1.0, positive=True, maximum=5.0),
              "understeer": pl.number("understeer", 0.0, minimum=0.0, maximum=100.0),
              # 0: the log's (the rate of its command topic, else of its frames)
-             "control_rate_hz": pl.number("control_rate_hz", 0.0, minimum=0.0, maximum=1000.0)}
-    return (*_tuning(top), plant)
+             "control_rate_hz": pl.number("control_rate_hz", 0.0, minimum=0.0, maximum=1000.0),
+             "max_yaw_rate_dps": pl.number("max_yaw_rate_dps", DEFAULT_PLANT_MAX_YAW_RATE_DPS,
+                                           positive=True, maximum=720.0)}
+    controller, ilc = _tuning(top)
+    top.refuse_unknown()
+    return controller, ilc, plant
+
+
+def plant_of(robot: RobotParams) -> dict[str, float]:
+    """A scenario's robot as ``load_tuning``'s [plant]."""
+    return {"delay_s": robot.delay_s, "lag_s": robot.lag_s, "yaw_gain": robot.yaw_gain,
+            "understeer": robot.understeer, "control_rate_hz": robot.control_rate_hz,
+            "max_yaw_rate_dps": robot.max_yaw_rate_dps}
+
+
+def validated_ilc(base: IlcParams, settings: dict, source: str) -> IlcParams:
+    """``base`` with ``settings`` (e.g. a map's ``tuning.json``) over it, validated as a
+    scenario's [ilc] is: ``lookahead = 1`` (which learns nothing) or an unknown law is refused
+    here, not applied."""
+    if not isinstance(settings, dict):
+        raise ScenarioError(f"{source}: ilc must be a table of [ilc] settings, got {settings!r}")
+    top = _Reader(source, {"ilc": {**dataclasses.asdict(base), **settings}}, "")
+    _, ilc = _tuning(top)
+    top.refuse_unknown()
+    return ilc
 
 
 def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
@@ -349,9 +430,9 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
         lag_s=r.number("lag_s", minimum=0.0, maximum=10.0),
         delay_s=r.number("delay_s", minimum=0.0, maximum=5.0),
         yaw_gain=r.number("yaw_gain", positive=True, maximum=5.0),
-        understeer=r.number("understeer", minimum=0.0),
-        max_yaw_rate_dps=r.number("max_yaw_rate_dps", positive=True),
-        accel_mps2=r.number("accel_mps2", RobotParams.accel_mps2, positive=True),
+        understeer=r.number("understeer", minimum=0.0, maximum=100.0),
+        max_yaw_rate_dps=r.number("max_yaw_rate_dps", positive=True, maximum=720.0),
+        accel_mps2=r.number("accel_mps2", RobotParams.accel_mps2, positive=True, maximum=20.0),
         slope_yaw_per_m=r.number("slope_yaw_per_m", RobotParams.slope_yaw_per_m, minimum=0.0),
         slope_yaw_speed_s_per_m=r.number(
             "slope_yaw_speed_s_per_m", RobotParams.slope_yaw_speed_s_per_m, minimum=0.0
@@ -359,17 +440,21 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
         slope_slip=r.number("slope_slip", RobotParams.slope_slip, minimum=0.0, maximum=1.0),
     )
 
-    raw_zones = doc.get("zones", [])
+    raw_zones = top.raw("zones", [])
     if not isinstance(raw_zones, list):
         raise ScenarioError(f"{source}: zones must be an array of tables [[zones]]")
+    if len(raw_zones) > MAX_ZONES:
+        raise ScenarioError(f"{source}: {len(raw_zones)} zones, more than {MAX_ZONES}")
     zones = tuple(_zone(source, i, z, length_m) for i, z in enumerate(raw_zones))
 
     loc = top.sub("localization")
     rep = top.sub("repeat")
     if rep.has("speeds"):
-        raw = rep.table["speeds"]
+        raw = rep.raw("speeds")
         if not isinstance(raw, list) or not raw:
             raise rep.fail("speeds", "must be a non-empty list of speeds in m/s")
+        if len(raw) > MAX_TRIAL_SPEEDS:
+            raise rep.fail("speeds", f"has {len(raw)} entries, more than {MAX_TRIAL_SPEEDS}")
         speeds = tuple(
             _Reader(source, {"speeds": v}, f"[repeat] speeds[{i}] ").number("speeds", positive=True)
             for i, v in enumerate(raw)
@@ -391,8 +476,8 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
     )
     cam = top.sub("camera", required=False)
     camera = CameraParams(
-        width=cam.integer("width", CameraParams.width, minimum=16),
-        height=cam.integer("height", CameraParams.height, minimum=16),
+        width=cam.integer("width", CameraParams.width, minimum=16, maximum=4096),
+        height=cam.integer("height", CameraParams.height, minimum=16, maximum=4096),
         fx_px=cam.number("fx_px", CameraParams.fx_px, positive=True),
         baseline_m=cam.number("baseline_m", CameraParams.baseline_m, positive=True, maximum=2.0),
         height_m=cam.number("height_m", CameraParams.height_m, positive=True, maximum=5.0),
@@ -422,7 +507,7 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
                                maximum=0.2),
         ground_range_m=wo.number("ground_range_m", WorldParams.ground_range_m, positive=True),
     )
-    return Scenario(
+    scenario = Scenario(
         name=top.string("name"),
         seed=top.integer("seed", minimum=0),
         segments=segments,
@@ -433,7 +518,7 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
         heading_noise_deg=loc.number("heading_noise_deg", minimum=0.0, maximum=45.0),
         speeds_mps=speeds,
         start_lateral_offset_m=rep.number("start_lateral_offset_m", minimum=0.0, maximum=5.0),
-        corridor_m=rep.number("corridor_m", 0.5, positive=True),
+        corridor_m=rep.number("corridor_m", 0.5, positive=True, maximum=5.0),
         controller=controller,
         ilc=ilc,
         teach=teach,
@@ -442,6 +527,8 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
         source=source,
         sha256=hashlib.sha256(text.encode()).hexdigest(),
     )
+    top.refuse_unknown()
+    return scenario
 
 
 def load_scenario(path: Path) -> Scenario:
