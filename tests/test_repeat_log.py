@@ -90,10 +90,13 @@ def test_scenario_as_params_gives_the_simulators_convergence_check(recorded_tria
     assert got["plant_model"] == pytest.approx(sim["plant_model"], rel=0.01)
     assert got["convergence_spectral_radius"] == pytest.approx(
         sim["convergence_spectral_radius"], abs=0.02)
+    # without --params, a log recorded by vtr carries its robot (vtr_sim metadata): the same
+    # plant and check (issue 14 defect 8)
     p = vtr("repeat", d / "trial1.mcap", "--map", m, "--trial", 1, "--force")
-    plant = read_summary(load_map(m), 1)["plant_model"]
-    assert plant["delay_s"] == plant["lag_s"] == 0.0
-    assert plant["control_rate_hz"] == pytest.approx(10.0, rel=0.01)
+    assert p.returncode == 0, p.stderr
+    got = read_summary(load_map(m), 1)
+    assert got["plant_model"] == pytest.approx(sim["plant_model"], rel=0.01)
+    assert got["plant_source"].endswith("(vtr_sim robot)")
 
 
 def test_log_trial_numbering_and_report(recorded_trial, sim_teach, tmp_path):
@@ -234,10 +237,17 @@ def test_the_check_models_the_robots_control_rate_not_the_cameras(tmp_path):
     """The sample repeat log has frames at 1 Hz and /cmd_vel at 10 Hz: the robot was
     controlled at 10 Hz, and that is the rate the convergence check steps its model at."""
     from tests.conftest import SAMPLE
+    from vtr_cli.sim.scenario import load_scenario
     from vtr_cli.store.trials import read_summary
 
     teach(TeachConfig(map_dir=tmp_path / "m", log=SAMPLE / "exp1-teach.mcap"))
     r = repeat(RepeatConfig(map_dir=tmp_path / "m", trial=1, log=SAMPLE / "exp1-repeat.mcap"))
     assert r.frames_lost == 0
-    plant = read_summary(load_map(tmp_path / "m"), 1)["plant_model"]
+    summary = read_summary(load_map(tmp_path / "m"), 1)
+    plant = summary["plant_model"]
     assert plant["control_rate_hz"] == pytest.approx(10.0, rel=0.02)
+    # the README's walk-through (issue 14 defect 8): the log was recorded before logs carried
+    # their robot; the scenario beside it with the recorded SHA-256 gives the plant
+    robot = load_scenario(SAMPLE / "exp1-side-slope.toml").robot
+    assert (plant["delay_s"], plant["lag_s"]) == (robot.delay_s, robot.lag_s)
+    assert summary["plant_source"] == str(SAMPLE / "exp1-side-slope.toml")

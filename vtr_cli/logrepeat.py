@@ -27,6 +27,7 @@ from vtr_cli.logs.poses import interpolate_pose, read_poses
 from vtr_cli.logs.reader import Log
 from vtr_cli.logs.stereo import StereoOptions, StereoStream, check_paired, choose_stereo
 from vtr_cli.params import ControllerParams, IlcParams
+from vtr_cli.sim.scenario import DEFAULT_PLANT_MAX_YAW_RATE_DPS
 from vtr_cli.store.keyframes import Keyframe
 from vtr_cli.store.mapstore import VtrMap
 from vtr_cli.vision.features import points_ahead
@@ -36,7 +37,6 @@ from vtr_cli.vision.vo import inv_T
 MAX_DEAD_RECKON_M = 1.0
 MAX_DEAD_RECKON_S = 2.0
 START_SEARCH = 30  # vertices either side searched (every 3rd) for the first fix, and when lost
-MAX_YAW_RATE_RADPS = math.radians(60.0)  # the command's saturation on a log (no robot model)
 MIN_SPEED_MPS = 0.05
 
 Progress = Callable[[int, int], None]
@@ -110,13 +110,15 @@ def drive_log(
     progress: Progress | None = None,
     ff_speed_mps: np.ndarray | None = None,
     understeer_s2pm2: float = 0.0,
+    max_yaw_rate_radps: float = math.radians(DEFAULT_PLANT_MAX_YAW_RATE_DPS),
 ) -> LogRun:
     """Relocalize every stereo frame of a repeat log against ``vmap`` and compute the commands.
 
     The measured speed for the feedback law is the wheel odometry's (``odometry_topic``) when
     the log has it, else the speed of the localized poses; the feedforward (learned at
     ``ff_speed_mps``) is applied at that speed. The table keeps the log's ``cmd_topic`` (what
-    the robot was really told) beside the computed command.
+    the robot was really told) beside the computed command, saturated at
+    ``max_yaw_rate_radps`` (the robot's, from ``--params [plant]`` or the log's scenario).
     """
     if vmap.keyframes is None or not vmap.info.camera:
         raise LocalizationError(f"{vmap.path}: the map has no keyframes; teach it from a stereo "
@@ -131,7 +133,7 @@ def drive_log(
     T_base_cam = np.asarray(vmap.info.camera["T_base_camera"], dtype=float).reshape(4, 4)
     reloc = Relocalizer(vmap, cal, T_base_cam)
     verts = vmap.vertices
-    ctl = PathController(verts, controller, ilc, omega_ff_radps, MAX_YAW_RATE_RADPS,
+    ctl = PathController(verts, controller, ilc, omega_ff_radps, max_yaw_rate_radps,
                          ff_speed_mps, understeer_s2pm2)
     odo = _twists(log, odometry_topic) if odometry_topic else None
     odo_poses = (read_poses(log, odometry_topic)

@@ -12,6 +12,7 @@ The log is a ROS 2 bag in MCAP with the topics a real stereo robot records:
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from dataclasses import asdict, dataclass
@@ -127,7 +128,9 @@ class Recorder:
 def sim_metadata(sc: Scenario, pass_: str, trial: int) -> dict:
     """The ``vtr_sim`` metadata record of a simulated log: what made it."""
     return {"scenario": sc.name, "scenario_sha256": sc.sha256, "pass": pass_, "trial": trial,
-            "stamp_origin_ns": STAMP_ORIGIN_NS}
+            "stamp_origin_ns": STAMP_ORIGIN_NS,
+            # the plant, so that `vtr repeat LOG` models the robot that drove it
+            "robot": json.dumps(asdict(sc.robot))}
 
 
 def record(cfg: RecordConfig) -> RecordResult:

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import hashlib
+import json
 import logging
 import math
 import time
@@ -28,7 +30,14 @@ from vtr_cli.params import ControllerParams, IlcParams
 from vtr_cli.record import Recorder, sim_metadata
 from vtr_cli.sim.drive import drive_repeat
 from vtr_cli.sim.passcam import PassCamera
-from vtr_cli.sim.scenario import Scenario, load_scenario, load_tuning
+from vtr_cli.sim.scenario import (
+    DEFAULT_PLANT_MAX_YAW_RATE_DPS,
+    Scenario,
+    load_scenario,
+    load_tuning,
+    plant_of,
+    robot_from_table,
+)
 from vtr_cli.store.atomic import remove_stale_temps
 from vtr_cli.store.lock import map_lock
 from vtr_cli.store.mapstore import VtrMap, load_map
@@ -187,7 +196,8 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
         # grow because the speed was raised are not learning going wrong)
         earlier = [t for t in (cfg.trial - 2, cfg.trial - 1) if t >= 1]
         speeds = [read_summary(vmap, t)["speed_mps"] for t in earlier] + [run.summary["speed_mps"]]
-        steady = max(speeds) <= 1.05 * min(speeds)
+        # an unknown (NaN) speed cannot show a steady one (max/min with NaN are order-dependent)
+        steady = bool(np.all(np.isfinite(speeds))) and max(speeds) <= 1.05 * min(speeds)
         history = [read_memory(vmap, t).lateral_error_m for t in earlier] + [e_l]
         frozen = (growing_vertices(history, run.ilc.freeze_growth_m) if steady
                   else np.zeros(n, dtype=bool)) & ~lost
@@ -317,16 +327,22 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
     """Relocalize every frame of a recorded repeat log and compute the commands."""
     from vtr_cli.logrepeat import drive_log
 
-    controller, ilc, plant = (load_tuning(cfg.params_path) if cfg.params_path is not None
-                              else (ControllerParams(), IlcParams(), {}))
+    if cfg.params_path is not None:
+        controller, ilc, plant = load_tuning(cfg.params_path)
+        plant_source = str(cfg.params_path)
+    else:
+        controller, ilc = ControllerParams(), IlcParams()
+        plant, plant_source = _recorded_plant(cfg.log)
     plant = dict(plant)
+    max_yaw_dps = plant.pop("max_yaw_rate_dps", DEFAULT_PLANT_MAX_YAW_RATE_DPS)
     if cfg.curvature_ff is not None:
         controller = dataclasses.replace(controller, curvature_ff=cfg.curvature_ff)
     ilc = _ilc_for(cfg, ilc)
     run = drive_log(vmap, cfg.log, cfg.stereo, applied.omega_ff_radps, controller, ilc,
                     odometry_topic=cfg.odometry_topic, progress=cfg.progress,
                     ff_speed_mps=_ff_schedule(ilc, applied),
-                    understeer_s2pm2=plant.get("understeer", 0.0))
+                    understeer_s2pm2=plant.get("understeer", 0.0),
+                    max_yaw_rate_radps=math.radians(max_yaw_dps))
     if run.skipped_messages:
         log.warning("%s: skipped %d corrupt messages or image pairs (--strict stops at the "
                     "first)", cfg.log, run.skipped_messages)
@@ -347,11 +363,42 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
         "unpaired_frames": run.unpaired_frames,
         "skipped_messages": run.skipped_messages,
         "speed_source": run.speed_source,
+        "plant_source": plant_source,
         "frames_per_s": run.frames / run.loop_s if run.loop_s > 0 else 0.0,
     }
     # the robot's control rate: --params' when given, else what the log shows (its commands)
     rate = plant.pop("control_rate_hz", 0.0) or run.control_rate_hz
     return _Run(run.steps, summary, controller, ilc, PlantModel(rate, **plant))
+
+
+def _recorded_plant(log_path: Path) -> tuple[dict, str]:
+    """The robot a log recorded by ``vtr sim record`` was driven by: its ``vtr_sim`` record's
+    ``robot`` (JSON), or, for logs recorded before it carried one, the scenario file beside the
+    log whose SHA-256 is the record's ``scenario_sha256``. Else no plant (``{}``: no delay, no
+    lag, the built-in saturation), and the divergence warning says so."""
+    from vtr_cli.logs.reader import Log
+
+    sim = Log(log_path).metadata().get("vtr_sim", {})
+    if "robot" in sim:
+        try:
+            table = json.loads(sim["robot"])
+        except ValueError as exc:
+            raise VtrError(f"{log_path}: its vtr_sim metadata's robot is not JSON ({exc}); "
+                           "give the robot with --params") from None
+        sc_robot = robot_from_table(table, f"{log_path} (vtr_sim robot)")
+        log.info("%s: the robot model is the one the log was recorded with", log_path)
+        return plant_of(sc_robot), f"{log_path} (vtr_sim robot)"
+    sha = sim.get("scenario_sha256")
+    folder = Path(log_path).parent
+    if sha:
+        for path in sorted(folder.glob("*.toml")):
+            if path.is_symlink() or not path.is_file() or path.stat().st_size > 1_000_000:
+                continue
+            if hashlib.sha256(path.read_bytes()).hexdigest() == sha:
+                log.info("%s: the robot model is %s's [robot], the scenario the log was "
+                         "recorded from (same SHA-256)", log_path, path)
+                return plant_of(load_scenario(path).robot), str(path)
+    return {}, "none"
 
 
 def _ilc_for(cfg: RepeatConfig, ilc: IlcParams) -> IlcParams:

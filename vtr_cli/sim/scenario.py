@@ -363,6 +363,34 @@ def _tuning(top: _Reader) -> tuple[ControllerParams, IlcParams]:
     return controller, ilc
 
 
+def _robot(r: _Reader) -> RobotParams:
+    """The [robot] section."""
+    return RobotParams(
+        control_rate_hz=r.number("control_rate_hz", positive=True, maximum=1000.0),
+        lag_s=r.number("lag_s", minimum=0.0, maximum=10.0),
+        delay_s=r.number("delay_s", minimum=0.0, maximum=5.0),
+        yaw_gain=r.number("yaw_gain", positive=True, maximum=5.0),
+        understeer=r.number("understeer", minimum=0.0, maximum=100.0),
+        max_yaw_rate_dps=r.number("max_yaw_rate_dps", positive=True, maximum=720.0),
+        accel_mps2=r.number("accel_mps2", RobotParams.accel_mps2, positive=True, maximum=20.0),
+        slope_yaw_per_m=r.number("slope_yaw_per_m", RobotParams.slope_yaw_per_m, minimum=0.0),
+        slope_yaw_speed_s_per_m=r.number(
+            "slope_yaw_speed_s_per_m", RobotParams.slope_yaw_speed_s_per_m, minimum=0.0
+        ),
+        slope_slip=r.number("slope_slip", RobotParams.slope_slip, minimum=0.0, maximum=1.0),
+    )
+
+
+def robot_from_table(table: Any, source: str) -> RobotParams:
+    """A [robot] table from elsewhere (a log's ``vtr_sim`` record), validated as a scenario's."""
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{source}: robot must be a table, got {table!r}")
+    top = _Reader(source, {"robot": table}, "")
+    robot = _robot(top.sub("robot"))
+    top.refuse_unknown()
+    return robot
+
+
 DEFAULT_PLANT_MAX_YAW_RATE_DPS = 60.0  # a log's command saturation when [plant] does not say
 
 
@@ -424,21 +452,7 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
     segments = _segments(path)
     length_m = sum(s[0] for s in segments)
 
-    r = top.sub("robot")
-    robot = RobotParams(
-        control_rate_hz=r.number("control_rate_hz", positive=True, maximum=1000.0),
-        lag_s=r.number("lag_s", minimum=0.0, maximum=10.0),
-        delay_s=r.number("delay_s", minimum=0.0, maximum=5.0),
-        yaw_gain=r.number("yaw_gain", positive=True, maximum=5.0),
-        understeer=r.number("understeer", minimum=0.0, maximum=100.0),
-        max_yaw_rate_dps=r.number("max_yaw_rate_dps", positive=True, maximum=720.0),
-        accel_mps2=r.number("accel_mps2", RobotParams.accel_mps2, positive=True, maximum=20.0),
-        slope_yaw_per_m=r.number("slope_yaw_per_m", RobotParams.slope_yaw_per_m, minimum=0.0),
-        slope_yaw_speed_s_per_m=r.number(
-            "slope_yaw_speed_s_per_m", RobotParams.slope_yaw_speed_s_per_m, minimum=0.0
-        ),
-        slope_slip=r.number("slope_slip", RobotParams.slope_slip, minimum=0.0, maximum=1.0),
-    )
+    robot = _robot(top.sub("robot"))
 
     raw_zones = top.raw("zones", [])
     if not isinstance(raw_zones, list):
