@@ -9,7 +9,7 @@
 - teach throughput, closed-loop steps per second with vision in the simulator,
 - repeat throughput on the sample repeat log (frames per second),
 - learning-law updates (p, q-filtered, norm-optimal) and the convergence check for 250 to
-  25,000 vertices (linear: the lifted model is a band, norm-optimal is solved in windows),
+  25,000 vertices (linear: the lifted model is a band, norm-optimal a block-tridiagonal solve),
 - per-frame cost of finding the nearest vertex and its keyframe on maps of 250 to 25,000
   vertices (constant: keyframes are loaded in blocks, lazily).
 """
@@ -88,18 +88,20 @@ def bench_ilc() -> None:
 
 def bench_laws() -> None:
     """The learning laws' update and the convergence check, for 250 to 25,000 vertices."""
-    from vtr_cli.control.convergence import PlantModel, check_update, lifted_band, linearization
+    from vtr_cli.control.convergence import check_update
     from vtr_cli.control.laws import apply_law
+    from vtr_cli.control.lifted import PlantModel, lifted_band, linearization
     from vtr_cli.params import ControllerParams
 
-    print("learning-law update (lifted band of the closed loop + the law) and convergence check")
+    print("learning-law update (lifted band of the closed loop, its horizon a time + the law) "
+          "and convergence check")
     rng = np.random.default_rng(1)
     plant = PlantModel(10.0, 0.1, 0.3, 0.85)
-    for n in (250, 2_500, 25_000):
+    for n, speed in ((250, 0.35), (2_500, 0.35), (25_000, 0.35), (25_000, 1.0)):
         d = np.arange(n) * 0.2
         e_l, e_h = rng.normal(0, 0.05, n), rng.normal(0, 0.03, n)
         omega = rng.normal(0, 0.05, n)
-        ds, v, h = linearization(d, np.full(n, 0.35), e_h)
+        ds, v, h = linearization(d, np.full(n, speed), e_h)
         t0 = time.perf_counter()
         band = lifted_band(ds, v, h, ControllerParams(), plant)
         band_s = time.perf_counter() - t0
@@ -112,7 +114,8 @@ def bench_laws() -> None:
         t0 = time.perf_counter()
         check_update(d, v, h, ControllerParams(), IlcParams(), plant, band)
         check_s = time.perf_counter() - t0
-        print(f"  {n:6d} vertices: band {band_s:6.3f} s; update p {times['p'] * 1e3:7.1f} ms, "
+        print(f"  {n:6d} vertices at {speed:4.2f} m/s (band of {band.shape[1]:3d}): "
+              f"band {band_s:6.3f} s; update p {times['p'] * 1e3:7.1f} ms, "
               f"q-filtered {times['q-filtered'] * 1e3:7.1f} ms, norm-optimal "
               f"{times['norm-optimal']:6.3f} s (with the band "
               f"{band_s + times['norm-optimal']:6.3f} s); check {check_s:5.2f} s")

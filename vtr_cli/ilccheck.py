@@ -6,8 +6,9 @@ import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
-from vtr_cli.control.convergence import PlantModel, check_update
-from vtr_cli.control.ilc import vertex_errors
+from vtr_cli.control.convergence import check_update
+from vtr_cli.control.ilc import start_vertex, vertex_errors
+from vtr_cli.control.lifted import PlantModel
 from vtr_cli.errors import TrialError
 from vtr_cli.params import ControllerParams, IlcParams
 from vtr_cli.store.mapstore import load_map
@@ -57,7 +58,8 @@ def ilc_check(cfg: IlcCheckConfig) -> IlcCheckResult:
     check = check_update(vmap.vertices.distance_m,
                          vertex_errors(steps["vertex"], steps["speed_mps"], n),
                          vertex_errors(steps["vertex"], steps["heading_error_rad"], n),
-                         controller, ilc, plant)
+                         controller, ilc, plant,
+                         start_vertex=start_vertex(steps["vertex"], steps["ilc_lateral_error_m"]))
     verdict = ("converges monotonically" if check.monotonic else
                "converges" if check.converges else
                "does not converge" if check.diverges else

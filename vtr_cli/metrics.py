@@ -21,7 +21,8 @@ def _rms(values: np.ndarray) -> float:
 
 
 def error_figures(steps: pd.DataFrame, k_ic: int) -> dict[str, float]:
-    """Max / RMS lateral (m) and heading (deg) errors, also past the first ``k_ic`` vertices.
+    """Max / RMS lateral (m) and heading (deg) errors, also past the trial's first ``k_ic``
+    vertices.
 
     Steps marked ``intervention`` count: the error that made the operator intervene is the
     largest of the trial. With simulator truth in the table (``true_*`` columns) the true
@@ -29,7 +30,10 @@ def error_figures(steps: pd.DataFrame, k_ic: int) -> dict[str, float]:
     """
     lat = steps["lateral_error_m"].to_numpy(dtype=float)
     head = np.degrees(steps["heading_error_rad"].to_numpy(dtype=float))
-    past = steps["vertex"].to_numpy() >= k_ic
+    vertex = steps["vertex"].to_numpy()
+    # the blend is counted from the trial's first measured vertex (a log may start mid-route)
+    measured = np.flatnonzero(np.isfinite(lat))
+    past = vertex >= (vertex[measured[0]] if measured.size else 0) + k_ic
     out = {
         "max_lateral_error_m": _max_abs(lat),
         "rms_lateral_error_m": _rms(lat),

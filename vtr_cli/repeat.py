@@ -17,10 +17,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from vtr_cli.control.convergence import PlantModel, check_update, lifted_band, linearization
+from vtr_cli.control.convergence import check_update
 from vtr_cli.control.feedforward import rescale_feedforward, schedulable
-from vtr_cli.control.ilc import growing_vertices, passed_while_lost, vertex_errors
+from vtr_cli.control.ilc import growing_vertices, passed_while_lost, start_vertex, vertex_errors
 from vtr_cli.control.laws import apply_law
+from vtr_cli.control.lifted import PlantModel, lifted_band, linearization
 from vtr_cli.control.tracker import fed_curvature
 from vtr_cli.errors import VtrError
 from vtr_cli.logs.stereo import StereoOptions
@@ -192,6 +193,7 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
         e_l = vertex_errors(steps["vertex"], steps["ilc_lateral_error_m"], n)
         e_h = vertex_errors(steps["vertex"], steps["ilc_heading_error_rad"], n)
         lost = passed_while_lost(steps["vertex"], steps["ilc_lateral_error_m"], n)
+        first = start_vertex(steps["vertex"], steps["ilc_lateral_error_m"])
         # freeze vertices whose error grew two trials in a row at a steady speed (errors that
         # grow because the speed was raised are not learning going wrong)
         earlier = [t for t in (cfg.trial - 2, cfg.trial - 1) if t >= 1]
@@ -206,7 +208,7 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
         ds, speed_v, heading_v = linearization(distance, speed_now, e_h)
         band = lifted_band(ds, speed_v, heading_v, run.controller, run.plant)
         check = check_update(distance, speed_v, heading_v, run.controller, run.ilc, run.plant,
-                             band)
+                             band, first)
         refused = cfg.ilc and check.diverges and cfg.safe
         if cfg.ilc and check.diverges:
             unmodelled = run.plant.delay_s == 0.0 and run.plant.lag_s == 0.0
@@ -226,7 +228,8 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
                                            fed_curvature(vmap.vertices, run.controller),
                                            run.plant.understeer)
                 learned_at = np.where(schedulable(speed_now), speed_now, learned_at)
-            learned = apply_law(base, e_l, e_h, run.ilc, lost | frozen, distance, speed_v, band)
+            learned = apply_law(base, e_l, e_h, run.ilc, lost | frozen, distance, speed_v, band,
+                                first)
         else:
             learned, learned_at = previous.omega_ff_radps, previous.speed_mps
         memory = Memory(vmap.info.map_id, cfg.trial, learned, e_l, e_h, learned_at,

@@ -73,3 +73,40 @@ def test_learning_ramp_over_the_blend():
     off = IlcParams(gamma_u=1.0, gamma_l=1.0, gamma_h=0.0, lookahead=2, k_ic=4,
                     ic_learning_ramp=False)
     np.testing.assert_allclose(learn(np.zeros(8), e, np.zeros(8), off), full)
+
+
+BOUND = IlcParams(max_ff_dps=45.0, k_ic=4, lookahead=2)
+
+
+@pytest.mark.parametrize("law", ["p", "q-filtered", "norm-optimal"])
+def test_the_feedforward_bound_holds_at_ramp_and_kept_vertices(law):
+    """Issue 14 defect 1: a memory held 111 deg/s with max_ff_dps = 45: the ramp and the kept
+    vertices mixed in the previous value unclipped (a memory rescaled to a higher speed, or
+    written before the bound was lowered, holds more than the bound)."""
+    import dataclasses
+
+    from vtr_cli.control.laws import apply_law
+    from vtr_cli.control.lifted import lifted_band
+    from vtr_cli.params import ControllerParams
+
+    n = 40
+    p = dataclasses.replace(BOUND, law=law)
+    previous = np.full(n, math.radians(111.0))
+    e = np.full(n, 0.05)
+    keep = np.zeros(n, dtype=bool)
+    keep[20:25] = True
+    v = np.full(n, 0.5)
+    band = lifted_band(np.full(n, 0.2), v, np.zeros(n), ControllerParams())
+    got = apply_law(previous, e, np.zeros(n), p, keep, np.arange(n) * 0.2, v, band)
+    assert np.abs(got).max() <= math.radians(45.0) + 1e-12
+    assert np.abs(learn(previous, e, np.zeros(n), p, keep=keep)).max() <= math.radians(45.0)
+
+
+def test_the_learning_ramp_starts_at_the_trials_first_vertex():
+    """Issue 14 defect 4: a log that starts mid-route (at vertex 10) had no ramp at all."""
+    base = IlcParams(gamma_u=1.0, gamma_l=1.0, gamma_h=0.0, lookahead=2, k_ic=4)
+    e = np.full(20, 0.1)
+    e[:10] = np.nan  # never reached
+    full = p_update(np.zeros(20), e, np.zeros(20), base)
+    got = learn(np.zeros(20), e, np.zeros(20), base, start_vertex=10)
+    np.testing.assert_allclose(got[10:16], full[10:16] * np.array([0, 0.25, 0.5, 0.75, 1, 1]))

@@ -85,8 +85,8 @@ def test_forgetting_keeps_a_random_disturbance_from_drifting_in(tmp_path):
 
 
 def test_norm_optimal_stays_bounded_on_a_random_disturbance(tmp_path):
-    """Its R weight is the forgetting: the feedforward stays at 4-9 deg/s RMS over 20 trials
-    (the P law with gamma_u = 1 drifts to 12, test above)."""
+    """Its R weight is the forgetting: the feedforward stays bounded over 20 trials (the P law
+    with gamma_u = 1 drifts, test above)."""
     s = tmp_path / "s.toml"
     s.write_text(RANDOM)
     teach(TeachConfig(map_dir=tmp_path / "m", scenario_path=s))
@@ -97,5 +97,6 @@ def test_norm_optimal_stays_bounded_on_a_random_disturbance(tmp_path):
         rms.append(r.rms_lateral_error_m)
         ff.append(np.sqrt(np.mean(read_memory(load_map(tmp_path / "m"), t).omega_ff_radps ** 2)))
     ff = np.degrees(ff)
-    assert np.mean(ff[-5:]) < 1.5 * np.mean(ff[:5]) and ff.max() < 12
+    # bounded as the P law with forgetting is (above), not drifting as it does without
+    assert np.mean(ff[-5:]) < 1.5 * np.mean(ff[:5]) and ff.max() < 2.5 * np.mean(ff[:3])
     assert max(rms) < 0.35

@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from vtr_cli.control.feedback import MIN_COS_HEADING
 from vtr_cli.params import IlcParams
 
 
@@ -57,6 +58,19 @@ def passed_while_lost(
     return mask
 
 
+def lookahead_windows(n: int, lookahead: int) -> tuple[np.ndarray, np.ndarray]:
+    """First and last vertex (inclusive) of each vertex's eq. (2) window i+2 .. i+m, clipped
+    to the last vertex (the last vertex alone when i+2 is past it)."""
+    i = np.arange(n)
+    return np.minimum(i + 2, n - 1), np.minimum(i + lookahead, n - 1)
+
+
+def eq2_cos(heading_mean_rad: np.ndarray) -> np.ndarray:
+    """The ``cos eH_i`` eq. (2) divides by: of the lookahead mean heading error, clipped at
+    the feedback law's ``MIN_COS_HEADING`` (the law is singular at 90 deg)."""
+    return np.maximum(np.cos(heading_mean_rad), MIN_COS_HEADING)
+
+
 def lookahead_average(errors: np.ndarray, lookahead: int) -> np.ndarray:
     """For each vertex i, the mean of ``errors`` over vertices i+2 .. i+m that exist (eq. 2).
 
@@ -64,10 +78,7 @@ def lookahead_average(errors: np.ndarray, lookahead: int) -> np.ndarray:
     alone. NaN entries (unvisited vertices) are left out; a window with none gives NaN.
     """
     e = np.asarray(errors, dtype=float)
-    n = e.size
-    i = np.arange(n)
-    lo = np.minimum(i + 2, n - 1)
-    hi = np.minimum(i + lookahead, n - 1)
+    lo, hi = lookahead_windows(e.size, lookahead)
     ok = np.isfinite(e)
     csum = np.concatenate(([0.0], np.cumsum(np.where(ok, e, 0.0))))
     ccount = np.concatenate(([0], np.cumsum(ok)))
@@ -93,13 +104,11 @@ def p_update(
     e_l = lookahead_average(lateral_error_m, params.lookahead)
     e_h = lookahead_average(heading_error_rad, params.lookahead)
     known = np.isfinite(e_l) & np.isfinite(e_h)
-    cos_h = np.maximum(np.cos(np.where(known, e_h, 0.0)), 0.2)
+    cos_h = eq2_cos(np.where(known, e_h, 0.0))
     correction = (-params.gamma_l * np.where(known, e_l, 0.0)
                   - params.gamma_h * np.sin(np.where(known, e_h, 0.0))) / cos_h
     omega = np.asarray(omega_ff_radps, dtype=float)
-    updated = np.where(known, params.gamma_u * omega + correction, omega)
-    bound = math.radians(params.max_ff_dps)
-    return np.clip(updated, -bound, bound)
+    return bound_feedforward(np.where(known, params.gamma_u * omega + correction, omega), params)
 
 
 def growing_vertices(history_m: list[np.ndarray], tolerance_m: float) -> np.ndarray:
@@ -124,12 +133,27 @@ def initial_condition_weight(vertex: int, k_ic: int) -> float:
     return (k_ic - max(vertex, 0)) / k_ic
 
 
-def learning_ramp(n: int, first_vertex: int, params: IlcParams) -> np.ndarray:
-    """The learning weight ``1 - w_i`` of vertices first_vertex .. first_vertex + n - 1: the
-    complement of the eq. (3) weight with ``ic_learning_ramp``, else 1 everywhere."""
+def learning_ramp(vertices: np.ndarray, start_vertex: int, params: IlcParams) -> np.ndarray:
+    """The learning weight ``1 - w_i`` of ``vertices`` in a trial that started at
+    ``start_vertex``: the complement of the eq. (3) weight with ``ic_learning_ramp``, else 1
+    everywhere."""
+    i = np.asarray(vertices)
     if not params.ic_learning_ramp or params.k_ic <= 0:
-        return np.ones(n)
-    return np.clip((first_vertex + np.arange(n)) / params.k_ic, 0.0, 1.0)
+        return np.ones(i.size)
+    return np.clip((i - start_vertex) / params.k_ic, 0.0, 1.0)
+
+
+def start_vertex(step_vertex: np.ndarray, step_values: np.ndarray) -> int:
+    """The vertex a trial started at: that of its first measured step (a log may start
+    anywhere on the route, and its first frames may be lost). 0 when none is measured."""
+    ok = np.flatnonzero(np.isfinite(np.asarray(step_values, dtype=float)))
+    return int(np.asarray(step_vertex)[ok[0]]) if ok.size else 0
+
+
+def bound_feedforward(omega_ff_radps, params: IlcParams):
+    """The feedforward clipped to +-``max_ff_dps`` (float or array)."""
+    bound = math.radians(params.max_ff_dps)
+    return np.clip(omega_ff_radps, -bound, bound)
 
 
 def learn(
@@ -138,6 +162,7 @@ def learn(
     heading_error_rad: np.ndarray,
     params: IlcParams,
     keep: np.ndarray | None = None,
+    start_vertex: int = 0,
 ) -> np.ndarray:
     """One trial-to-trial update: eq. (2), faded in over the initial-condition blend of eq. (3).
 
@@ -146,12 +171,14 @@ def learn(
     the blended desired state exactly, and what it leaves over would be learned as if it were a
     repeating disturbance. With ``ic_learning_ramp`` on (the default) the eq. (2) change at vertex
     i is therefore weighted by ``1 - w_i``, the complement of the eq. (3) weight: no learning at
-    the start vertex, full learning from vertex ``k_ic`` on. Off, eq. (2) applies unweighted.
-    Vertices in the mask ``keep`` (passed while lost) keep their feedforward.
+    the trial's ``start_vertex``, full learning ``k_ic`` vertices on. Off, eq. (2) applies
+    unweighted. Vertices in the mask ``keep`` (passed while lost) keep their feedforward. The
+    result is bounded to +-``max_ff_dps`` everywhere, kept vertices too.
     """
     updated = p_update(omega_ff_radps, lateral_error_m, heading_error_rad, params)
     previous = np.asarray(omega_ff_radps, dtype=float)
-    updated = previous + learning_ramp(previous.size, 0, params) * (updated - previous)
+    ramp = learning_ramp(np.arange(previous.size), start_vertex, params)
+    updated = previous + ramp * (updated - previous)
     if keep is not None:
         updated = np.where(keep, previous, updated)
-    return updated
+    return bound_feedforward(updated, params)

@@ -8,8 +8,8 @@
   last trial (``e`` the predicted next errors, ``u`` the feedforward, ``du`` its change):
   ``(B' Q B + R + S) du = B' Q e - R u``. ``Q`` weighs lateral error and ``v sin eH``, ``R``
   does the forgetting (a feedforward costs), ``S`` limits the change per trial. ``B`` is banded
-  (its responses die out within ``BAND_VERTICES``), so the system is solved in overlapping
-  windows: the cost grows linearly with the route.
+  (its responses die out within the closed loop's settling time), so the system is block
+  tridiagonal and solved exactly by block elimination: the cost grows linearly with the route.
 """
 
 from __future__ import annotations
@@ -18,12 +18,11 @@ import math
 
 import numpy as np
 
-from vtr_cli.control.convergence import band_to_dense
+from vtr_cli.control.ilc import bound_feedforward, learn, learning_ramp
+from vtr_cli.control.lifted import band_to_dense
 from vtr_cli.params import IlcParams
 
 LAWS = ("p", "q-filtered", "norm-optimal")
-WINDOW = 240  # unknowns per norm-optimal window
-MARGIN = 60  # of each window, this many at either end are solved but not kept
 
 
 def _sigma_m(cutoff_cpm: float) -> float:
@@ -70,25 +69,54 @@ def _weights(e_l: np.ndarray, e_h: np.ndarray, speed: np.ndarray, params: IlcPar
 
 
 def norm_optimal_change(omega: np.ndarray, e_l: np.ndarray, e_h: np.ndarray, speed: np.ndarray,
-                        band: np.ndarray, params: IlcParams, window: int = WINDOW,
-                        margin: int = MARGIN) -> np.ndarray:
-    """The norm-optimal change of the feedforward, solved in overlapping windows of ``window``
-    unknowns whose ``margin`` at either end is dropped (except at the route's ends)."""
+                        band: np.ndarray, params: IlcParams) -> np.ndarray:
+    """The norm-optimal change of the feedforward over the whole route, solved exactly.
+
+    ``B`` is banded (L vertices), so ``H = B' Q B + R + S`` is block tridiagonal in blocks of
+    ``b >= L`` vertices: column block J of ``B`` reaches row blocks J and J+1 only. Block by
+    block, H's blocks are built from those two-block columns and eliminated (one solve per
+    block, whose result serves the back-substitution too): O(K L^2), linear in the route's
+    length, with no windows, and each block's arrays stay small.
+    """
     n = omega.size
     e, q = _weights(e_l, e_h, speed, params)
-    du = np.zeros(n)
-    keep = window - 2 * margin
-    lo = 0
-    while True:
-        a = max(lo - margin, 0)
-        b = min(a + window, n)
-        sol = _solve(band_to_dense(band, a, b), q[2 * a:2 * b], e[2 * a:2 * b], omega[a:b],
-                     params)
-        top = n if b == n else lo + keep
-        du[lo:top] = sol[lo - a:top - a]
-        if top >= n:
-            return du
-        lo = top
+    length = band.shape[1]
+    b = max(length, BLOCK)
+    nb = -(-n // b)
+    size = (nb + 1) * b  # padded with vertices that weigh nothing (q = 0)
+    qe, qq, u = np.zeros(2 * size), np.zeros(2 * size), np.zeros(size)
+    qe[:2 * n], qq[:2 * n], u[:n] = q * e, q, omega
+    padded = np.zeros((b, 2 * b + 1, 2))
+    ridge = params.no_r + params.no_s
+    solved = []  # per block J but the last: D'_J^-1 [H[J, J+1], y'_J]
+    D = y = below = None
+    for J in range(nb):
+        lo = J * b
+        # column block J of B, rows of the 2b vertices from lo: row c of a (b x 2b+1) array
+        # holding band[lo + c] at its start, read in rows of 2b, lands shifted right by c
+        rows = band[lo:lo + b]
+        padded[:] = 0.0
+        padded[:rows.shape[0], :length] = rows
+        skew = padded.reshape(b * (2 * b + 1), 2)[:b * 2 * b].reshape(b, 2 * b, 2)
+        col = skew.transpose(1, 2, 0).reshape(4 * b, b)  # (2 x + component, c)
+        weighted = qq[2 * lo:2 * lo + 4 * b, None] * col
+        H = col.T @ weighted
+        H[np.diag_indices(b)] += ridge
+        r = col.T @ qe[2 * lo:2 * lo + 4 * b] - params.no_r * u[lo:lo + b]
+        if below is not None:  # eliminate block J-1 (C = H[J-1, J])
+            C = below.T @ col[:2 * b]
+            X = np.linalg.solve(D, np.column_stack([C, y]))
+            solved.append(X)
+            H -= C.T @ X[:, :-1]
+            r -= C.T @ X[:, -1]
+        D, y, below = H, r, weighted[2 * b:]
+    x = [np.linalg.solve(D, y)]
+    for X in reversed(solved):
+        x.append(X[:, -1] - X[:, :-1] @ x[-1])
+    return np.concatenate(x[::-1])[:n]
+
+
+BLOCK = 64  # vertices per block of the norm-optimal solve (at least the band's length)
 
 
 def norm_optimal_dense(omega, e_l, e_h, speed, band, params) -> np.ndarray:
@@ -99,7 +127,7 @@ def norm_optimal_dense(omega, e_l, e_h, speed, band, params) -> np.ndarray:
 
 def _solve(B: np.ndarray, q: np.ndarray, e: np.ndarray, omega: np.ndarray,
            params: IlcParams) -> np.ndarray:
-    """``(B' Q B + R + S) du = B' Q e - R u`` for one block of the route."""
+    """``(B' Q B + R + S) du = B' Q e - R u`` densely."""
     H = B.T @ (q[:, None] * B)
     H[np.diag_indices_from(H)] += params.no_r + params.no_s
     return np.linalg.solve(H, B.T @ (q * e) - params.no_r * omega)
@@ -107,20 +135,19 @@ def _solve(B: np.ndarray, q: np.ndarray, e: np.ndarray, omega: np.ndarray,
 
 def apply_law(previous: np.ndarray, e_l: np.ndarray, e_h: np.ndarray, params: IlcParams,
               keep: np.ndarray, distance_m: np.ndarray, speed_mps: np.ndarray,
-              band: np.ndarray | None) -> np.ndarray:
-    """The next trial's feedforward by ``params.law``; ``keep`` vertices (lost, frozen) keep
-    theirs, and the result is bounded to +-``max_ff_dps``."""
-    from vtr_cli.control.ilc import learn, learning_ramp
-
+              band: np.ndarray | None, start_vertex: int = 0) -> np.ndarray:
+    """The next trial's feedforward by ``params.law``, learning faded in from the trial's
+    ``start_vertex`` (eq. 3); ``keep`` vertices (lost, frozen) keep theirs, and the result is
+    bounded to +-``max_ff_dps``."""
     previous = np.asarray(previous, dtype=float)
     if params.law == "p":
-        return learn(previous, e_l, e_h, params, keep=keep)
-    if params.law == "q-filtered":
-        new = q_filter(learn(previous, e_l, e_h, params), distance_m, params.q_cutoff_cpm)
+        new = learn(previous, e_l, e_h, params, start_vertex=start_vertex)
+    elif params.law == "q-filtered":
+        new = q_filter(learn(previous, e_l, e_h, params, start_vertex=start_vertex), distance_m,
+                       params.q_cutoff_cpm)
     elif params.law == "norm-optimal":
         du = norm_optimal_change(previous, e_l, e_h, speed_mps, band, params)
-        new = previous + learning_ramp(previous.size, 0, params) * du
+        new = previous + learning_ramp(np.arange(previous.size), start_vertex, params) * du
     else:
         raise ValueError(f"unknown learning law {params.law!r}")
-    bound = math.radians(params.max_ff_dps)
-    return np.clip(np.where(keep, previous, new), -bound, bound)
+    return bound_feedforward(np.where(keep, previous, new), params)

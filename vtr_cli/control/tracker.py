@@ -9,6 +9,7 @@ and recorded logs.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -74,10 +75,11 @@ class PathController:
                                                             strict=True)]
         self._understeer = understeer_s2pm2
         self._gains = (controller.gamma1, controller.gamma2)
-        self._k_ic = ilc.k_ic
+        self._ilc = ilc
+        self._ff_bound = math.radians(ilc.max_ff_dps)
         self._max_w = max_yaw_rate_radps
         self._nearest = NearestVertexTracker(vertices.x_m, vertices.y_m)
-        self._start: tuple[float, float] | None = None
+        self._start: tuple[int, float, float] | None = None  # first vertex, its errors
         self.last_vertex = len(self._x) - 1
 
     def errors(self, x_m: float, y_m: float, yaw_rad: float) -> tuple[int, float, float, float]:
@@ -98,17 +100,20 @@ class PathController:
     ) -> StepCommand:
         """The yaw-rate command for errors measured at ``vertex`` while driving at ``speed_mps``.
 
-        The first call fixes the trial's start errors for the initial-condition blend of eq. (3).
+        The first call fixes the trial's first vertex and start errors for the initial-condition
+        blend of eq. (3), counted from that vertex (a log may start anywhere on the route). The
+        feedforward, applied at this speed, is bounded to +-``max_ff_dps`` like the learned one.
         """
         if self._start is None:
-            self._start = (lat_m, head_rad)
-        w = initial_condition_weight(vertex, self._k_ic)
-        e_l = lat_m - w * self._start[0]
-        e_h = head_rad - w * self._start[1]
+            self._start = (vertex, lat_m, head_rad)
+        w = initial_condition_weight(vertex - self._start[0], self._ilc.k_ic)
+        e_l = lat_m - w * self._start[1]
+        e_h = head_rad - w * self._start[2]
         fb = feedback_yaw_rate(e_l, e_h, speed_mps, *self._gains)
         ach = self._achieved[vertex]
         ff = (self._ff[vertex] if ach is None else
               feedforward_at(ach, speed_mps, self._curv[vertex], self._understeer))
+        ff = max(-self._ff_bound, min(self._ff_bound, ff))
         curv = self._curv[vertex] * speed_mps
         cmd = max(-self._max_w, min(self._max_w, fb + ff + curv))
         return StepCommand(vertex, lon_m, lat_m, head_rad, e_l, e_h, fb, ff, curv, cmd)

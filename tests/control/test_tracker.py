@@ -1,0 +1,66 @@
+"""The repeat controller: the eq. (3) blend, the feedforward bound and the command saturation."""
+
+import math
+
+import numpy as np
+import pytest
+
+from vtr_cli.control.tracker import PathController
+from vtr_cli.params import ControllerParams, IlcParams
+from vtr_cli.store.mapstore import Vertices
+
+N = 100
+
+
+def _straight():
+    s = np.arange(N) * 0.2
+    return Vertices.planar(np.arange(N) * 10**8, s, s, np.zeros(N), np.zeros(N))
+
+
+MAX_W = math.radians(60.0)
+
+
+def _controller(ff=None, k_ic=10, max_w=MAX_W, **kw):
+    ff = np.zeros(N) if ff is None else ff
+    return PathController(_straight(), ControllerParams(curvature_ff=False),
+                          IlcParams(k_ic=k_ic, **kw), ff, max_w)
+
+
+@pytest.mark.parametrize("start", [0, 37])
+def test_the_eq3_blend_fades_the_start_error_over_k_ic_from_the_first_vertex(start):
+    """Paper eq. (3): the desired state over the first k_ic vertices of the trial is
+    ``w z_start``, w = (k_ic - i) / k_ic counted from the trial's first vertex (issue 14
+    defect 4: a log that starts mid-route got no blend at all)."""
+    ctl = _controller()
+    lat, head = 0.2, 0.05
+    first = ctl.command(start, 0.0, lat, head, 0.5)
+    assert first.ilc_lateral_error_m == pytest.approx(0.0, abs=1e-12)  # zero at the start
+    assert first.ilc_heading_error_rad == pytest.approx(0.0, abs=1e-12)
+    assert first.omega_fb_radps == pytest.approx(0.0, abs=1e-12)
+    for i in (2, 5, 9):
+        c = ctl.command(start + i, 0.0, lat, head, 0.5)
+        assert c.ilc_lateral_error_m == pytest.approx(lat * i / 10)  # linear decay
+    past = ctl.command(start + 10, 0.0, lat, head, 0.5)
+    assert past.ilc_lateral_error_m == pytest.approx(lat)  # the blend is over
+
+
+def test_the_command_is_saturated_at_the_robots_limit():
+    ctl = _controller(max_w=math.radians(30.0), k_ic=0)
+    c = ctl.command(50, 0.0, -2.0, 0.0, 0.5)  # far right of the path: steer left hard
+    assert c.omega_fb_radps > math.radians(30.0)
+    assert c.omega_cmd_radps == pytest.approx(math.radians(30.0))
+    c = ctl.command(50, 0.0, 2.0, 0.0, 0.5)
+    assert c.omega_cmd_radps == pytest.approx(-math.radians(30.0))
+
+
+def test_the_applied_feedforward_is_bounded_at_any_speed():
+    """Issue 14 defect 1: the feedforward learned at 0.5 m/s at the bound, applied at 1.0 m/s
+    (speed schedule: it scales with speed) stays within +-max_ff_dps."""
+    bound = math.radians(45.0)
+    ff = np.full(N, bound)
+    ctl = PathController(_straight(), ControllerParams(curvature_ff=False),
+                         IlcParams(k_ic=0), ff, math.radians(200.0), np.full(N, 0.5), 0.5)
+    c = ctl.command(50, 0.0, 0.0, 0.0, 1.0)
+    assert c.omega_ff_radps == pytest.approx(bound)
+    slow = ctl.command(51, 0.0, 0.0, 0.0, 0.25)  # below the bound it scales freely
+    assert 0.0 < slow.omega_ff_radps < bound
