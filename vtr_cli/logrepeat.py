@@ -6,9 +6,10 @@ by its velocity, the frame is relocalized against that vertex's keyframe and its
 (PnP + RANSAC), the pose is put in the map through the matched vertex and the errors are taken
 to the nearest vertex, exactly as in the simulator. A frame that does not relocalize is
 dead-reckoned by visual odometry against the last localized frame, or where the view has
-nothing to track by the wheel odometry (``/odom``), for at most ``MAX_DEAD_RECKON_M`` /
-``MAX_DEAD_RECKON_S``; beyond that, or when both fail, it is lost (NaN errors, never learned
-from) and the search widens until a frame relocalizes again.
+nothing to track by the wheel odometry (``/odom``), by the simulator's rule
+(``control.deadreckon``: the errors to the vertex nearest the carried pose, for at most 1 m and
+2 s); beyond that, or when both fail, it is lost (NaN errors, never learned from) and the
+search widens until a frame relocalizes again.
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from vtr_cli.control.deadreckon import DeadReckoner, MotionEstimate
+from vtr_cli.control.feedback import MIN_SPEED_MPS
 from vtr_cli.control.tracker import PathController
 from vtr_cli.errors import LocalizationError, LogError
 from vtr_cli.logs.poses import interpolate_pose, read_poses
@@ -34,10 +37,7 @@ from vtr_cli.vision.features import points_ahead
 from vtr_cli.vision.reloc import Relocalizer
 from vtr_cli.vision.vo import inv_T
 
-MAX_DEAD_RECKON_M = 1.0
-MAX_DEAD_RECKON_S = 2.0
 START_SEARCH = 30  # vertices either side searched (every 3rd) for the first fix, and when lost
-MIN_SPEED_MPS = 0.05
 
 Progress = Callable[[int, int], None]
 
@@ -144,10 +144,9 @@ def drive_log(
 
     rows: list[tuple] = []
     t_first: int | None = None
-    T_last: np.ndarray | None = None  # T_map_base of the last estimate
-    fix: tuple[int, np.ndarray, Keyframe] | None = None  # stamp, T_map_base, frame as keyframe
-    velocity = np.zeros(3)  # of the estimate in the map: vx, vy (m/s), yaw rate (rad/s)
-    t_prev: int | None = None
+    motion = MotionEstimate()  # the last estimate, its time, the velocity between estimates
+    reckoner = DeadReckoner()  # the last fix
+    fix: tuple[int, Keyframe] | None = None  # its stamp, and the frame as a keyframe (for VO)
     vertex, searching, sweep = 0, True, 0
     vision_speed = 0.0
     counts = {"localized": 0, "dead-reckoned": 0, "lost": 0}
@@ -156,11 +155,10 @@ def drive_log(
     for k, (frame, pts) in enumerate(points_ahead(stream.pairs(), stream.decode, cal)):
         stamp = frame.stamp_ns
         t_first = stamp if t_first is None else t_first
-        dt = (stamp - t_prev) / 1e9 if t_prev is not None else 0.0
-        t_prev = stamp
-        if T_last is not None and not searching:  # predict the nearest vertex
-            x, y, _ = _planar(T_last)
-            vertex = ctl.errors(x + velocity[0] * dt, y + velocity[1] * dt, 0.0)[0]
+        t_s = (stamp - t_first) / 1e9
+        predicted = motion.predict(t_s)
+        if predicted is not None and not searching:  # predict the nearest vertex
+            vertex = ctl.errors(predicted[0], predicted[1], 0.0)[0]
         if searching:
             # around the last estimate first, then windows further out on alternate sides, one
             # per frame, so that a log starting anywhere on the route is found in the end
@@ -172,32 +170,35 @@ def drive_log(
                 r = reloc.localize(pts, r.vertex) or r
         else:
             r = reloc.localize(pts, vertex)
-        status, inliers, T = "lost", 0, None
+        status, inliers, pose = "lost", 0, None
         if r is not None:
-            T = verts.T_map_vertex(r.vertex) @ r.T_vertex_base
+            pose = _planar(verts.T_map_vertex(r.vertex) @ r.T_vertex_base)
             status, inliers = "localized", r.inliers
             if searching:
                 ctl.relocate(r.vertex)
             searching = False
             xyz = (T_base_cam[:3, :3] @ pts.xyz.T).T + T_base_cam[:3, 3]
-            fix = (stamp, T, Keyframe(pts.uv, pts.desc, xyz.astype(np.float32)))
-        elif fix is not None and not searching and (stamp - fix[0]) / 1e9 <= MAX_DEAD_RECKON_S:
+            reckoner.fixed(t_s, pose)
+            fix = (stamp, Keyframe(pts.uv, pts.desc, xyz.astype(np.float32)))
+        elif fix is not None and not searching and not reckoner.expired(t_s):
             # VO against the last fixed frame; where the view has nothing to track either
-            # (glare, a blank wall), the wheel odometry since the fix
-            d = reloc.against(pts, fix[2])
+            # (glare, a blank wall), the wheel odometry since the fix; then the rule the
+            # simulator follows too (control.deadreckon)
+            d = reloc.against(pts, fix[1])
             if d is not None:
-                T_fix_base, inliers = d.T_vertex_base, d.inliers
+                since, inliers = _planar(d.T_vertex_base), d.inliers
             elif odo_poses is not None:
-                T_fix_base = inv_T(interpolate_pose(*odo_poses, fix[0])) @ \
-                    interpolate_pose(*odo_poses, stamp)
+                since = _planar(inv_T(interpolate_pose(*odo_poses, fix[0])) @
+                                interpolate_pose(*odo_poses, stamp))
             else:
-                T_fix_base = None
-            if T_fix_base is not None and np.linalg.norm(T_fix_base[:3, 3]) <= MAX_DEAD_RECKON_M:
-                T = fix[1] @ T_fix_base
+                since = None
+            pose = reckoner.carry(t_s, since)
+            if pose is not None:
                 status = "dead-reckoned"
         counts[status] += 1
-        if T is None:
+        if pose is None:
             searching = True  # lost: widen the search around the last estimate
+            reckoner.lose()
             fix = None
             v_log, w_log = _at_or_before(cmd, stamp)
             rows.append((k, (stamp - t_first) / 1e9, stamp, vertex,
@@ -207,16 +208,16 @@ def drive_log(
             if progress:
                 progress(k + 1, total)
             continue
-        if T_last is not None and dt > 0:
-            (x0, y0, a0), (x1, y1, a1) = _planar(T_last), _planar(T)
-            velocity = np.array([(x1 - x0) / dt, (y1 - y0) / dt,
-                                 math.remainder(a1 - a0, math.tau) / dt])
+        if motion.t_s is not None and t_s > motion.t_s:
+            # since the last estimate, over *its* time (frames lost in between: not one dt)
+            dt = t_s - motion.t_s
+            vx, vy, _ = motion.update(t_s, pose)
             # along the robot's heading, low-passed: the vision speed when there is no odometry
-            forward = velocity[0] * math.cos(a1) + velocity[1] * math.sin(a1)
+            forward = vx * math.cos(pose[2]) + vy * math.sin(pose[2])
             vision_speed += min(1.0, dt / 0.5) * (forward - vision_speed)
-        T_last = T
-        x, y, yaw = _planar(T)
-        vertex, lon, lat, head = ctl.errors(x, y, yaw)
+        else:
+            motion.update(t_s, pose)
+        vertex, lon, lat, head = ctl.errors(*pose)
         v_odo = _at_or_before(odo, stamp)[0]
         speed = v_odo if math.isfinite(v_odo) else vision_speed
         c = ctl.command(vertex, lon, lat, head, max(speed, MIN_SPEED_MPS))

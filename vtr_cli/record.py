@@ -22,15 +22,12 @@ import numpy as np
 
 from vtr_cli.geometry import quat_from_matrix, quat_from_yaw
 from vtr_cli.logs.writer import LogWriter, camera_info_fields
-from vtr_cli.sim.drive import STREAM_ODOM, drive_repeat, drive_teach, run_rng
+from vtr_cli.sim.drive import WheelOdometry, drive_repeat, drive_teach
 from vtr_cli.sim.passcam import PassCamera
 from vtr_cli.sim.robot import RobotState
 from vtr_cli.sim.scenario import Scenario, load_scenario
 
 STAMP_ORIGIN_NS = 1_700_000_000_000_000_000  # logs start at a fixed, realistic epoch
-ODOM_SCALE_ERROR = 0.015  # 1.5 % distance error (tyre radius, slip)
-ODOM_YAW_SCALE_ERROR = 0.03
-ODOM_GYRO_BIAS_DPS = 0.2
 
 
 @dataclass(frozen=True)
@@ -71,10 +68,7 @@ class Recorder:
         self.period_s = 1.0 / rate_hz
         cam = sc.camera
         self.camera = camera or PassCamera(sc, trial)
-        odo = run_rng(sc, trial, STREAM_ODOM)
-        self.odo_scale = 1.0 + ODOM_SCALE_ERROR * odo.uniform(-1.0, 1.0)
-        self.odo_yaw_scale = 1.0 + ODOM_YAW_SCALE_ERROR * odo.uniform(-1.0, 1.0)
-        self.odo_bias = math.radians(ODOM_GYRO_BIAS_DPS) * odo.uniform(-1.0, 1.0)
+        self.odometry = WheelOdometry(sc, trial)
         fx, w, h = cam.fx_px, cam.width, cam.height
         K = cam.K
         self.info_l = camera_info_fields(w, h, fx, fx, K[0, 2], K[1, 2])
@@ -84,7 +78,6 @@ class Recorder:
         self.render_s = 0.0
         self.last: RobotState | None = None
         self.last_t = 0.0
-        self.odo = [0.0, 0.0, 0.0]
         self.distance = 0.0
         q = quat_from_matrix(cam.R_optical_base().T)
         self.out.tf_static(STAMP_ORIGIN_NS, [
@@ -98,20 +91,11 @@ class Recorder:
                  quat_from_yaw(st.yaw_rad))
         out.twist("/cmd_vel", stamp, (v_cmd, 0.0, 0.0), (0.0, 0.0, w_cmd))
         if self.last is not None:
-            dt = t - self.last_t
-            ds = math.hypot(st.x_m - self.last.x_m, st.y_m - self.last.y_m)
-            dyaw = math.remainder(st.yaw_rad - self.last.yaw_rad, math.tau)
-            self.distance += ds
-            ds_o = ds * self.odo_scale
-            dyaw_o = dyaw * self.odo_yaw_scale + self.odo_bias * dt
-            mid = self.odo[2] + dyaw_o / 2.0
-            self.odo = [self.odo[0] + ds_o * math.cos(mid), self.odo[1] + ds_o * math.sin(mid),
-                        self.odo[2] + dyaw_o]
-            v, w = (ds_o / dt, dyaw_o / dt) if dt > 0 else (0.0, 0.0)
-        else:
-            v = w = 0.0
-        out.odometry("/odom", stamp, "odom", "base_link", (self.odo[0], self.odo[1], 0.0),
-                     quat_from_yaw(self.odo[2]), (v, 0.0, 0.0), (0.0, 0.0, w))
+            self.distance += math.hypot(st.x_m - self.last.x_m, st.y_m - self.last.y_m)
+        v, w = self.odometry.update(t, st.x_m, st.y_m, st.yaw_rad)
+        ox, oy, oyaw = self.odometry.pose
+        out.odometry("/odom", stamp, "odom", "base_link", (ox, oy, 0.0), quat_from_yaw(oyaw),
+                     (v, 0.0, 0.0), (0.0, 0.0, w))
         self.last, self.last_t = RobotState(st.x_m, st.y_m, st.yaw_rad), t
         if t + 1e-9 >= self.next_frame_s:
             self.next_frame_s += self.period_s

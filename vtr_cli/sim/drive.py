@@ -13,14 +13,14 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pandas as pd
 
+from vtr_cli.control.deadreckon import DeadReckoner, relative
 from vtr_cli.control.tracker import PathController
-from vtr_cli.geometry import NearestVertexTracker, PathErrors, planar_errors, wrap_angle
+from vtr_cli.geometry import NearestVertexTracker, planar_errors, wrap_angle
 from vtr_cli.params import ControllerParams, IlcParams
 from vtr_cli.sim.robot import Robot, RobotState
 from vtr_cli.sim.route import Route, build_route
 from vtr_cli.sim.scenario import Scenario, Zone
 from vtr_cli.sim.terrain import Terrain
-from vtr_cli.sim.vision_math import dead_reckon
 from vtr_cli.store.mapstore import Vertices
 
 # random streams of a trial: start offset, localization noise, camera exposure and noise, odometry
@@ -31,14 +31,45 @@ STREAM_ZONES = 6
 Observer = Callable[[float, RobotState, float, float], None]
 OPERATOR_LOOKAHEAD_S = 2.0  # the operator aims at the route point this many seconds ahead
 TIME_LIMIT_FACTOR = 3.0  # a trial taking 3x its nominal time (+30 s) is stopped as not finished
-# vision: dead-reckoned this far or this long without a fix, the robot is lost and stopped
-MAX_DEAD_RECKON_M = 1.0
-MAX_DEAD_RECKON_S = 2.0
+# the wheel odometry's errors, drawn per pass: distance scale (tyre radius, slip), yaw-rate
+# scale, gyro bias
+ODOM_SCALE_ERROR = 0.015
+ODOM_YAW_SCALE_ERROR = 0.03
+ODOM_GYRO_BIAS_DPS = 0.2
 
 
 def run_rng(scenario: Scenario, trial: int, stream: int) -> np.random.Generator:
     """The random stream ``stream`` of ``trial`` (0: the teach pass) of a scenario."""
     return np.random.default_rng([scenario.seed, trial, stream])
+
+
+class WheelOdometry:
+    """The simulated robot's wheel odometry over a pass: the true motion of each control step
+    with a distance scale error, a yaw-rate scale error and a gyro bias, drawn once per pass
+    (stream ``STREAM_ODOM``), integrated at the step's mid heading into ``pose`` (odom frame).
+    The recorded ``/odom`` and the simulator's dead reckoning are this same model."""
+
+    def __init__(self, scenario: Scenario, trial: int):
+        rng = run_rng(scenario, trial, STREAM_ODOM)
+        self.scale = 1.0 + ODOM_SCALE_ERROR * rng.uniform(-1.0, 1.0)
+        self.yaw_scale = 1.0 + ODOM_YAW_SCALE_ERROR * rng.uniform(-1.0, 1.0)
+        self.bias_radps = math.radians(ODOM_GYRO_BIAS_DPS) * rng.uniform(-1.0, 1.0)
+        self.pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self._last: tuple[float, float, float, float] | None = None  # t, true x, y, yaw
+
+    def update(self, t_s: float, x_m: float, y_m: float, yaw_rad: float) -> tuple[float, float]:
+        """Take the true pose at ``t_s``; return the measured speed (m/s) and yaw rate (rad/s)
+        since the last one (0, 0 at the first)."""
+        last, self._last = self._last, (t_s, x_m, y_m, yaw_rad)
+        if last is None:
+            return 0.0, 0.0
+        dt = t_s - last[0]
+        ds = math.hypot(x_m - last[1], y_m - last[2]) * self.scale
+        dyaw = math.remainder(yaw_rad - last[3], math.tau) * self.yaw_scale + self.bias_radps * dt
+        ox, oy, oyaw = self.pose
+        mid = oyaw + dyaw / 2.0
+        self.pose = (ox + ds * math.cos(mid), oy + ds * math.sin(mid), oyaw + dyaw)
+        return (ds / dt, dyaw / dt) if dt > 0 else (0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -164,8 +195,10 @@ def drive_repeat(
     Localization is the truth plus Gaussian noise (scenario ``[localization]``), or, with a
     ``localizer`` (``vtr_cli.sim.vision.VisionLocalizer``), vision: each step relocalizes
     against the keyframes; a step that does not is dead-reckoned from the last fix with the
-    wheel odometry for at most ``MAX_DEAD_RECKON_M`` and ``MAX_DEAD_RECKON_S``, after which the
-    robot is lost and stopped (an intervention; the trial ends unfinished).
+    wheel odometry (``WheelOdometry``, the recorded ``/odom``'s model) by the rule logs
+    follow too (``control.deadreckon``: the errors to the vertex nearest the carried pose, for
+    at most 1 m and 2 s), after which the robot is lost and stopped (an intervention; the
+    trial ends unfinished).
     ``true_vertices`` are then the teach pass's true vertex poses, for the true errors. When
     the true lateral error leaves the corridor (``[repeat] corridor_m``) an operator
     intervenes: the robot is put back at rest on the nearest vertex and the run goes on
@@ -196,7 +229,11 @@ def drive_repeat(
     # vision: true errors against the true teach poses; the estimate comes from the localizer
     truth = ctl if localizer is None else PathController(
         true_vertices, controller, ilc, omega_ff_radps, max_yaw)
-    est_vertex, fix, fix_state, fix_k, dead_m = 0, None, None, 0, 0.0
+    est_vertex = 0
+    reckoner = DeadReckoner()
+    odometry = WheelOdometry(scenario, trial)
+    odometry.update(0.0, st.x_m, st.y_m, st.yaw_rad)
+    odo_at_fix = odometry.pose
     lost = False
     if observer:
         observer(0.0, st, 0.0, 0.0)
@@ -212,7 +249,8 @@ def drive_repeat(
             robot.place(*truth.vertex_pose(ti))
             st = robot.state
             truth.relocate(ti)
-            est_vertex, fix = ti, None
+            est_vertex = ti
+            reckoner.lose()
             ti, t_lon, t_lat, t_head = truth.errors(st.x_m, st.y_m, st.yaw_rad)
         if localizer is None:
             i, (lon, lat, head) = ti, (t_lon, t_lat, t_head)
@@ -225,27 +263,21 @@ def drive_repeat(
                 # the pose in the map through the keyframe's vertex, then the errors to the
                 # nearest vertex (the keyframe that matched best may lie a vertex or two away)
                 T = vertices.T_map_vertex(r.vertex) @ r.T_vertex_base
-                est_vertex, *e3 = ctl.errors(T[0, 3], T[1, 3], math.atan2(T[1, 0], T[0, 0]))
-                e = PathErrors(*e3)
-                fix, fix_state, fix_k, dead_m = e, (st.x_m, st.y_m, st.yaw_rad), k, 0.0
-            elif (fix is not None and dead_m <= MAX_DEAD_RECKON_M
-                  and (k - fix_k) * dt <= MAX_DEAD_RECKON_S):
-                fx, fy, fyaw = fix_state
-                c0, s0 = math.cos(fyaw), math.sin(fyaw)
-                dx, dy = st.x_m - fx, st.y_m - fy
-                e = dead_reckon(fix, c0 * dx + s0 * dy, -s0 * dx + c0 * dy,
-                                wrap_angle(st.yaw_rad - fyaw))
-                dead_m = math.hypot(dx, dy)
+                pose = (T[0, 3], T[1, 3], math.atan2(T[1, 0], T[0, 0]))
+                reckoner.fixed(k * dt, pose)
+                odo_at_fix = odometry.pose
+            else:  # the wheel odometry since the fix
+                pose = reckoner.carry(k * dt, relative(odo_at_fix, odometry.pose))
                 status = "dead-reckoned" if status == "localized" else status
-            else:
+            if pose is None:
                 lost = True
                 rows.append((k, k * dt, est_vertex, float(vertices.distance_m[est_vertex]),
                              math.nan, math.nan, math.nan, st.speed_mps, 0.0, 0.0, 0.0, "lost",
                              math.nan, math.nan, speed_mps, st.x_m, st.y_m, st.yaw_rad, t_lat,
                              t_head, 0))
                 break
-            i, lon, lat, head = est_vertex, e.longitudinal_error_m, e.lateral_error_m, \
-                e.heading_error_rad
+            est_vertex, lon, lat, head = ctl.errors(*pose)
+            i = est_vertex
         c = ctl.command(i, lon, lat, head, st.speed_mps)
         # the true errors for the table, to the vertex the estimate used (at a turn the
         # heading to the next vertex differs by up to the 3.5 deg vertex rule)
@@ -261,6 +293,7 @@ def drive_repeat(
             st.x_m, st.y_m, st.yaw_rad, lat, head, inliers,
         ))
         st = robot.step(speed_mps, c.omega_cmd_radps)
+        odometry.update((k + 1) * dt, st.x_m, st.y_m, st.yaw_rad)
         if observer:
             observer((k + 1) * dt, st, speed_mps, c.omega_cmd_radps)
     steps = pd.DataFrame(rows, columns=[

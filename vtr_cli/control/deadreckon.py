@@ -1,0 +1,92 @@
+"""Carrying a pose estimate over steps without a fix: one rule for the simulator and for logs.
+
+Between two relocalizations the estimate is the last fix's map pose moved on by the motion
+measured since (wheel odometry, or visual odometry against the fixed frame), for at most
+``MAX_DEAD_RECKON_M`` of motion and ``MAX_DEAD_RECKON_S`` of time; the errors are then taken
+to the vertex nearest that pose (so the vertex advances and a curve does not show as a
+lateral error). Beyond the limits the robot is lost. Poses are planar ``(x_m, y_m, yaw_rad)``.
+
+``MotionEstimate`` keeps the last estimate with its own time, so that a velocity between two
+estimates separated by frames without one is their motion over *their* time, not over one
+frame's (a log that lost 4 frames then showed 5 frames of motion over one frame's dt).
+"""
+
+from __future__ import annotations
+
+import math
+
+MAX_DEAD_RECKON_M = 1.0
+MAX_DEAD_RECKON_S = 2.0
+
+Pose = tuple[float, float, float]
+
+
+def compose(pose: Pose, motion: Pose) -> Pose:
+    """``pose`` moved on by ``motion`` (dx, dy in the frame of ``pose``, dyaw)."""
+    x, y, yaw = pose
+    dx, dy, dyaw = motion
+    c, s = math.cos(yaw), math.sin(yaw)
+    return x + c * dx - s * dy, y + s * dx + c * dy, math.remainder(yaw + dyaw, math.tau)
+
+
+def relative(a: Pose, b: Pose) -> Pose:
+    """The motion from pose ``a`` to pose ``b``, in the frame of ``a``."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    return c * dx + s * dy, -s * dx + c * dy, math.remainder(b[2] - a[2], math.tau)
+
+
+class DeadReckoner:
+    """The last fix (its time and map pose) and the limits of carrying it on."""
+
+    def __init__(self) -> None:
+        self.t_s: float | None = None
+        self.pose: Pose | None = None
+
+    def fixed(self, t_s: float, pose: Pose) -> None:
+        """A relocalization at ``t_s`` put the robot at ``pose``."""
+        self.t_s, self.pose = t_s, pose
+
+    def lose(self) -> None:
+        """No fix to carry on (lost, or the robot was moved by hand)."""
+        self.t_s = self.pose = None
+
+    def expired(self, t_s: float) -> bool:
+        """No fix, or too long ago to carry on at ``t_s``."""
+        return self.t_s is None or t_s - self.t_s > MAX_DEAD_RECKON_S
+
+    def carry(self, t_s: float, motion: Pose | None) -> Pose | None:
+        """The map pose at ``t_s`` from the fix and the ``motion`` measured since (None: no
+        measurement), or None when there is no fix or a limit is passed."""
+        if motion is None or self.expired(t_s) or \
+                math.hypot(motion[0], motion[1]) > MAX_DEAD_RECKON_M:
+            return None
+        return compose(self.pose, motion)
+
+
+class MotionEstimate:
+    """The velocity of the estimate in the map (vx, vy in m/s, yaw rate in rad/s) between
+    estimates, each over the time between them."""
+
+    def __init__(self) -> None:
+        self.t_s: float | None = None
+        self.pose: Pose | None = None
+        self.velocity: Pose = (0.0, 0.0, 0.0)
+
+    def update(self, t_s: float, pose: Pose) -> Pose:
+        """Take a new estimate; return the velocity since the last one (unchanged when the
+        time has not moved on)."""
+        if self.pose is not None and t_s > self.t_s:
+            dt = t_s - self.t_s
+            self.velocity = ((pose[0] - self.pose[0]) / dt, (pose[1] - self.pose[1]) / dt,
+                             math.remainder(pose[2] - self.pose[2], math.tau) / dt)
+        self.t_s, self.pose = t_s, pose
+        return self.velocity
+
+    def predict(self, t_s: float) -> Pose | None:
+        """Where the estimate is expected at ``t_s`` (None before the first)."""
+        if self.pose is None:
+            return None
+        dt = t_s - self.t_s
+        vx, vy, w = self.velocity
+        return self.pose[0] + vx * dt, self.pose[1] + vy * dt, self.pose[2] + w * dt
