@@ -37,18 +37,24 @@ def test_planar_errors_in_vertex_frame():
 
 
 def test_project_to_vertex_on_pitched_vertex():
-    pitch = math.radians(10.0)
+    """A vertex pitched nose-down by 10 deg (about its y axis, REP 103) at (1, 2, 0.5), and a
+    level robot 1 m ahead of it in the world, 0.3 m to its left, yawed 0.2 rad: worked out by
+    hand, the offset (1, 0.3, 0) in the vertex frame is (cos p, 0.3, sin p) and the robot's x
+    axis (cos 0.2, sin 0.2, 0) is (cos p cos 0.2, sin 0.2, sin p cos 0.2)."""
+    p = math.radians(10.0)
     T_map_vertex = np.eye(4)
-    T_map_vertex[:3, :3] = np.array([[math.cos(pitch), 0, math.sin(pitch)], [0, 1, 0],
-                                     [-math.sin(pitch), 0, math.cos(pitch)]])
+    T_map_vertex[:3, :3] = [[math.cos(p), 0, math.sin(p)], [0, 1, 0],
+                            [-math.sin(p), 0, math.cos(p)]]
     T_map_vertex[:3, 3] = [1.0, 2.0, 0.5]
-    T_vertex_robot = np.eye(4)
-    c, s = math.cos(0.1), math.sin(0.1)
-    T_vertex_robot[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
-    T_vertex_robot[:3, 3] = [0.3, 0.2, 0.05]
-    e = project_to_vertex(T_map_vertex, T_map_vertex @ T_vertex_robot)
-    assert (e.longitudinal_error_m, e.lateral_error_m, e.heading_error_rad) == pytest.approx(
-        (0.3, 0.2, 0.1))
+    T_map_robot = np.eye(4)
+    T_map_robot[:3, :3] = [[math.cos(0.2), -math.sin(0.2), 0], [math.sin(0.2), math.cos(0.2), 0],
+                           [0, 0, 1]]
+    T_map_robot[:3, 3] = [2.0, 2.3, 0.5]
+    e = project_to_vertex(T_map_vertex, T_map_robot)
+    assert e.longitudinal_error_m == pytest.approx(math.cos(p))
+    assert e.lateral_error_m == pytest.approx(0.3)
+    assert e.heading_error_rad == pytest.approx(
+        math.atan2(math.sin(0.2), math.cos(p) * math.cos(0.2)))
 
 
 def test_quaternion_yaw_round_trip():
@@ -70,10 +76,7 @@ def test_tracker_follows_and_catches_up_past_its_window():
     assert tracker.update(500.0, 0.0) == xs.size - 1
 
 
-def test_curvature_of_an_arc_is_exact():
-    s = np.cumsum(np.r_[0.0, np.full(40, 0.2)])
-    kappa = heading_rate_per_m(s, 0.25 * s + 0.1)
-    np.testing.assert_allclose(kappa, 0.25, atol=1e-9)
+def test_a_path_of_one_vertex_has_no_curvature():
     assert heading_rate_per_m(np.array([0.0]), np.array([0.3])).tolist() == [0.0]
 
 

@@ -3,7 +3,6 @@ import logging
 import numpy as np
 import pytest
 
-from vtr_cli.control.feedforward import rescale_feedforward
 from vtr_cli.errors import LockError, TrialError
 from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.sim.scenario import load_scenario
@@ -29,10 +28,15 @@ def test_trials_chain_through_the_memory(small_map, small_scenario):
     v = steps2["vertex"].to_numpy()
     speed = steps2["speed_mps"].to_numpy()
     assert np.isfinite(mem1.speed_mps[v[speed > 0.2]]).all()
-    expected = rescale_feedforward(mem1.omega_ff_radps[v], mem1.speed_mps[v], speed,
-                                   vmap.vertices.curvature_per_m[v],
-                                   load_scenario(small_scenario).robot.understeer)
-    np.testing.assert_allclose(steps2["omega_ff_radps"], expected, atol=1e-12)
+    # applied at another speed, the feedforward keeps the curvature the robot achieves
+    # (command curvature kappa + omega / v over 1 + understeer v^2) that it was learned for
+    u = load_scenario(small_scenario).robot.understeer
+    kappa = vmap.vertices.curvature_per_m[v]
+    m = speed > 0.2
+    v0, w0, v1 = mem1.speed_mps[v][m], mem1.omega_ff_radps[v][m], speed[m]
+    learned_for = (kappa[m] + w0 / v0) / (1 + u * v0 ** 2)
+    applied = (kappa[m] + steps2["omega_ff_radps"].to_numpy()[m] / v1) / (1 + u * v1 ** 2)
+    np.testing.assert_allclose(applied, learned_for, rtol=1e-9, atol=1e-12)
     same = np.abs(speed - mem1.speed_mps[v]) < 1e-9  # at the learning speed: the memory itself
     assert same.sum() > 50
     np.testing.assert_allclose(steps2["omega_ff_radps"][same], mem1.omega_ff_radps[v][same])
@@ -74,3 +78,37 @@ def test_repeat_is_deterministic(small_map, small_scenario):
     b = run(small_map, small_scenario, 1, force=True)
     assert a.max_lateral_error_m == b.max_lateral_error_m
     assert a.rms_heading_error_deg == b.rms_heading_error_deg
+
+
+def test_speed_auto_steps_up_holds_and_steps_down():
+    """--speed auto (the paper's experiment 2): up a step after a trial within the bound, held
+    between the bound and half again, down a step after an intervention or beyond half again,
+    never under the start speed nor over the maximum."""
+    from vtr_cli.repeat import SpeedAuto
+
+    auto = SpeedAuto(step_mps=0.1, max_lateral_error_m=0.2, max_mps=1.0)
+    ok = {"speed_mps": 0.6, "max_lateral_error_m": 0.15, "interventions": 0}
+    assert auto.next_speed(None, 0.35) == 0.35
+    assert auto.next_speed(ok, 0.35) == pytest.approx(0.7)
+    assert auto.next_speed({**ok, "max_lateral_error_m": 0.25}, 0.35) == 0.6  # held
+    assert auto.next_speed({**ok, "max_lateral_error_m": 0.31}, 0.35) == pytest.approx(0.5)
+    assert auto.next_speed({**ok, "interventions": 1}, 0.35) == pytest.approx(0.5)
+    assert auto.next_speed({**ok, "speed_mps": 0.4, "interventions": 2}, 0.35) == 0.35
+    assert auto.next_speed({**ok, "speed_mps": 0.95}, 0.35) == 1.0
+
+
+def test_speed_auto_slows_down_after_an_intervention(small_map, small_scenario):
+    """The speed-down branch end to end: trial 1 at 0.4 m/s within the bound, trial 2 a step
+    faster in a corridor of 2 cm (under the 0.05-0.1 m start offset: it intervenes), trial 3
+    a step slower again."""
+    from vtr_cli.repeat import SpeedAuto
+
+    auto = SpeedAuto(start_mps=0.4, step_mps=0.1)
+    r1 = run(small_map, small_scenario, 1, speed_auto=auto)
+    assert r1.speed_mps == 0.4 and r1.interventions == 0
+    small_scenario.write_text(small_scenario.read_text().replace(
+        "start_lateral_offset_m = 0.1", "start_lateral_offset_m = 0.1\ncorridor_m = 0.02"))
+    r2 = run(small_map, small_scenario, 2, speed_auto=auto)
+    assert r2.speed_mps == pytest.approx(0.5) and r2.interventions > 0
+    r3 = run(small_map, small_scenario, 3, speed_auto=auto)
+    assert r3.speed_mps == pytest.approx(0.4)

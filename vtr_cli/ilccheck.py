@@ -6,10 +6,9 @@ import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
-from vtr_cli.control.convergence import check_update
-from vtr_cli.control.ilc import start_vertex, vertex_errors
 from vtr_cli.control.lifted import PlantModel
 from vtr_cli.errors import TrialError
+from vtr_cli.learning import check_trial, trial_errors
 from vtr_cli.params import ControllerParams, IlcParams
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.trials import list_trials, read_steps, read_summary
@@ -55,11 +54,9 @@ def ilc_check(cfg: IlcCheckConfig) -> IlcCheckResult:
     controller = ControllerParams(**summary.get("controller", {}))
     plant = PlantModel(**summary.get("plant_model", {}))
     n = len(vmap.vertices)
-    check = check_update(vmap.vertices.distance_m,
-                         vertex_errors(steps["vertex"], steps["speed_mps"], n),
-                         vertex_errors(steps["vertex"], steps["heading_error_rad"], n),
-                         controller, ilc, plant,
-                         start_vertex=start_vertex(steps["vertex"], steps["ilc_lateral_error_m"]))
+    # the check the update made: the same errors (without the steps that did not teach)
+    check, _, _ = check_trial(vmap.vertices.distance_m, trial_errors(steps, n), controller, ilc,
+                              plant)
     verdict = ("converges monotonically" if check.monotonic else
                "converges" if check.converges else
                "does not converge" if check.diverges else

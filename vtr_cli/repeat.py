@@ -17,13 +17,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from vtr_cli.control.convergence import check_update
-from vtr_cli.control.feedforward import rescale_feedforward, schedulable
-from vtr_cli.control.ilc import growing_vertices, passed_while_lost, start_vertex, vertex_errors
-from vtr_cli.control.laws import apply_law
-from vtr_cli.control.lifted import PlantModel, lifted_band, linearization
-from vtr_cli.control.tracker import fed_curvature
+from vtr_cli.control.lifted import PlantModel
 from vtr_cli.errors import VtrError
+from vtr_cli.learning import update
 from vtr_cli.logs.stereo import StereoOptions
 from vtr_cli.logs.writer import LogWriter
 from vtr_cli.metrics import error_figures
@@ -151,6 +147,7 @@ class RepeatResult:
     convergence_max_singular_value: float = math.nan
     update_refused: bool = False
     vertices_frozen: int = 0
+    vertices_kept_after_interventions: int = 0
     # on a recorded log
     frames_lost: int = 0
     skipped_messages: int = 0
@@ -183,57 +180,20 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
         remove_stale_temps(vmap.trials_dir)
         discard = trials_to_discard(list_trials(vmap), cfg.trial, cfg.force, Path(cfg.map_dir))
         previous = read_memory(vmap, cfg.trial - 1)
-        n = len(vmap.vertices)
         applied = Memory.empty(vmap) if not cfg.ilc else previous
         if scenario is not None:
             run = _run_sim(cfg, scenario, vmap, applied)
         else:
             run = _run_log(cfg, vmap, applied)
         steps = run.steps
-        e_l = vertex_errors(steps["vertex"], steps["ilc_lateral_error_m"], n)
-        e_h = vertex_errors(steps["vertex"], steps["ilc_heading_error_rad"], n)
-        lost = passed_while_lost(steps["vertex"], steps["ilc_lateral_error_m"], n)
-        first = start_vertex(steps["vertex"], steps["ilc_lateral_error_m"])
-        # freeze vertices whose error grew two trials in a row at a steady speed (errors that
-        # grow because the speed was raised are not learning going wrong)
         earlier = [t for t in (cfg.trial - 2, cfg.trial - 1) if t >= 1]
-        speeds = [read_summary(vmap, t)["speed_mps"] for t in earlier] + [run.summary["speed_mps"]]
-        # an unknown (NaN) speed cannot show a steady one (max/min with NaN are order-dependent)
-        steady = bool(np.all(np.isfinite(speeds))) and max(speeds) <= 1.05 * min(speeds)
-        history = [read_memory(vmap, t).lateral_error_m for t in earlier] + [e_l]
-        frozen = (growing_vertices(history, run.ilc.freeze_growth_m) if steady
-                  else np.zeros(n, dtype=bool)) & ~lost
-        distance = vmap.vertices.distance_m
-        speed_now = vertex_errors(steps["vertex"], steps["speed_mps"], n)
-        ds, speed_v, heading_v = linearization(distance, speed_now, e_h)
-        band = lifted_band(ds, speed_v, heading_v, run.controller, run.plant)
-        check = check_update(distance, speed_v, heading_v, run.controller, run.ilc, run.plant,
-                             band, first)
-        refused = cfg.ilc and check.diverges and cfg.safe
-        if cfg.ilc and check.diverges:
-            unmodelled = run.plant.delay_s == 0.0 and run.plant.lag_s == 0.0
-            log.warning("the update would not converge (spectral radius %.3f of the linearized "
-                        "trial-to-trial map)%s%s", check.spectral_radius,
-                        "; refused (--safe): the memory stays as it was" if cfg.safe else
-                        "; lower gamma_l / gamma_h or gamma_u, try --law q-filtered or "
-                        "norm-optimal, or run with --safe",
-                        " (the check assumed a robot without actuator delay or lag, against "
-                        "which the lookahead overreaches: give the robot's in --params [plant])"
-                        if unmodelled else "")
-        if cfg.ilc and not refused:
-            # the update starts from the feedforward as this trial applied it (at its speed)
-            base, learned_at = previous.omega_ff_radps, previous.speed_mps
-            if run.ilc.speed_schedule:
-                base = rescale_feedforward(base, learned_at, speed_now,
-                                           fed_curvature(vmap.vertices, run.controller),
-                                           run.plant.understeer)
-                learned_at = np.where(schedulable(speed_now), speed_now, learned_at)
-            learned = apply_law(base, e_l, e_h, run.ilc, lost | frozen, distance, speed_v, band,
-                                first)
-        else:
-            learned, learned_at = previous.omega_ff_radps, previous.speed_mps
-        memory = Memory(vmap.info.map_id, cfg.trial, learned, e_l, e_h, learned_at,
-                        run.ilc.law, dataclasses.asdict(run.ilc))
+        result = update(previous, cfg.trial, steps, vmap.vertices, run.controller, run.ilc,
+                        run.plant, learn=cfg.ilc, safe=cfg.safe,
+                        history_m=[read_memory(vmap, t).lateral_error_m for t in earlier],
+                        speeds_mps=[read_summary(vmap, t)["speed_mps"] for t in earlier]
+                        + [run.summary["speed_mps"]])
+        if cfg.ilc and result.check.diverges:
+            _warn_divergent(result.check, run.plant, cfg.safe)
         summary = {
             "ilc": cfg.ilc,
             "law": run.ilc.law,
@@ -244,20 +204,17 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
             **error_figures(steps, run.ilc.k_ic),
             "steps": len(steps),
             "duration_s": float(steps["time_s"].iloc[-1]) if len(steps) else 0.0,
-            "vertices_kept_while_lost": int(lost.sum()),
-            "vertices_frozen": int(frozen.sum()),
-            **check.to_dict(),
-            "update_refused": bool(refused),
+            **result.figures(),
             "plant_model": dataclasses.asdict(run.plant),
             "controller": dataclasses.asdict(run.controller),
             "ilc_params": dataclasses.asdict(run.ilc),
         }
-        summary["degraded"] = summary["degraded"] or refused
+        summary["degraded"] = summary["degraded"] or result.refused
         if discard:
             log.warning("discarding trials %d-%d (--force)", discard[0], discard[-1])
         moved = discard_trials(vmap, discard)
         try:
-            folder = write_trial(vmap, cfg.trial, summary, steps, memory)
+            folder = write_trial(vmap, cfg.trial, summary, steps, result.memory)
         except BaseException:
             restore_trials(moved)  # a failed write (disk full, ...) loses nothing
             raise
@@ -267,6 +224,19 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
         trial=cfg.trial, trial_dir=str(folder), wall_time_s=time.perf_counter() - t0,
         discarded_trials=discard, **{k: v for k, v in summary.items() if k in fields},
     )
+
+
+def _warn_divergent(check, plant: PlantModel, safe: bool) -> None:
+    """Say that the update would not converge, what was done, and what to try."""
+    unmodelled = plant.delay_s == 0.0 and plant.lag_s == 0.0
+    log.warning("the update would not converge (spectral radius %.3f of the linearized "
+                "trial-to-trial map)%s%s", check.spectral_radius,
+                "; refused (--safe): the memory stays as it was" if safe else
+                "; lower gamma_l / gamma_h or gamma_u, try --law q-filtered or "
+                "norm-optimal, or run with --safe",
+                " (the check assumed a robot without actuator delay or lag, against "
+                "which the lookahead overreaches: give the robot's in --params [plant])"
+                if unmodelled else "")
 
 
 def _ff_schedule(ilc: IlcParams, memory: Memory) -> np.ndarray | None:
