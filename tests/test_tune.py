@@ -10,7 +10,8 @@ from tests.conftest import SMALL_SCENARIO
 from tests.test_cli import vtr
 from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.teach import TeachConfig, teach
-from vtr_cli.tune import TuneConfig, rank, read_tuning, summarize, tune
+from vtr_cli.tune import TuneConfig, rank, summarize, tune
+from vtr_cli.tuning import read_tuning
 
 
 def toy(job):
@@ -71,7 +72,7 @@ def test_tuning_json_is_validated_like_a_scenario(tmp_path):
 
     from vtr_cli.errors import ScenarioError
     from vtr_cli.params import IlcParams
-    from vtr_cli.tune import apply_tuning, write_tuning
+    from vtr_cli.tuning import apply_tuning, write_tuning
 
     write_tuning(tmp_path, {"lookahead": 1})
     with pytest.raises(ScenarioError, match=r"tuning.json: \[ilc\] lookahead must be >= 2"):

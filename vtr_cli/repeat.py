@@ -49,7 +49,7 @@ from vtr_cli.store.trials import (
     trials_to_discard,
     write_trial,
 )
-from vtr_cli.tune import apply_tuning
+from vtr_cli.tuning import apply_tuning
 
 log = logging.getLogger(__name__)
 

@@ -26,15 +26,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from vtr_cli.control.convergence import MARGIN
-from vtr_cli.errors import ScenarioError, VtrError
-from vtr_cli.params import IlcParams
-from vtr_cli.sim.scenario import validated_ilc
-from vtr_cli.store.atomic import atomic_write_text
-from vtr_cli.store.table import dump_json, read_json
+from vtr_cli.errors import VtrError
+from vtr_cli.repeat import RepeatConfig, repeat
+from vtr_cli.sim.scenario import load_scenario
+from vtr_cli.store.mapstore import load_map
+from vtr_cli.teach import TeachConfig, teach
+from vtr_cli.tuning import write_tuning
 
-TUNING_FILE = "tuning.json"
-TUNING_FORMAT = "vtr-tuning"
-TUNING_VERSION = 1
 NOISE_M = 0.005
 
 GRIDS: dict[str, dict[str, tuple[float, ...]]] = {
@@ -101,9 +99,6 @@ def summarize(gains: dict, trials: list[dict]) -> dict:
 
 def _simulate(args: tuple[str, str, dict, int]) -> dict:
     """One candidate in its own process: teach, then the trials, in a temporary folder."""
-    from vtr_cli.repeat import RepeatConfig, repeat
-    from vtr_cli.teach import TeachConfig, teach
-
     scenario_path, law, gains, trials = args
     logging.getLogger("vtr_cli").setLevel(logging.ERROR)  # the table says what matters
     with tempfile.TemporaryDirectory(prefix="vtr-tune-") as tmp:
@@ -140,8 +135,6 @@ def tune(cfg: TuneConfig, evaluate: Callable[[tuple], dict] | None = None) -> Tu
         raise VtrError(f"unknown law {cfg.law!r}; use one of {', '.join(GRIDS)}")
     if cfg.trials < 2:
         raise VtrError("--trials must be at least 2 to measure a reduction")
-    from vtr_cli.sim.scenario import load_scenario
-
     load_scenario(cfg.scenario_path)  # a bad scenario fails here, once, not in every job
     grid = cfg.grid or GRIDS[cfg.law]
     names = list(grid)
@@ -162,40 +155,6 @@ def tune(cfg: TuneConfig, evaluate: Callable[[tuple], dict] | None = None) -> Tu
     best = {k: rows[0][k] for k in ["law", *names]}
     written = None
     if cfg.map_dir is not None:
-        from vtr_cli.store.mapstore import load_map
-
         load_map(cfg.map_dir)  # it must be a map
         written = str(write_tuning(Path(cfg.map_dir), best))
     return TuneResult(cfg.law, cfg.trials, rows, best, written)
-
-
-def write_tuning(map_dir: Path, settings: dict) -> Path:
-    """Store [ilc] settings in a map, for ``vtr repeat`` to use on it."""
-    fields = {f.name for f in dataclasses.fields(IlcParams)}
-    unknown = set(settings) - fields
-    if unknown:
-        raise ScenarioError(f"unknown [ilc] settings: {', '.join(sorted(unknown))}")
-    path = Path(map_dir) / TUNING_FILE
-    atomic_write_text(path, dump_json({"format": TUNING_FORMAT, "version": TUNING_VERSION,
-                                       "ilc": settings}))
-    return path
-
-
-def read_tuning(map_dir: Path) -> dict | None:
-    """The [ilc] settings stored in a map by ``vtr ilc tune``, or None."""
-    path = Path(map_dir) / TUNING_FILE
-    if not path.exists():
-        return None
-    doc = read_json(path, TUNING_FORMAT, TUNING_VERSION, ScenarioError,
-                    "run `vtr ilc tune --map` again or delete it")
-    return doc.get("ilc", {})
-
-
-def apply_tuning(ilc: IlcParams, map_dir: Path) -> IlcParams:
-    """The map's tuned settings over the scenario's."""
-    tuned = read_tuning(map_dir)
-    if not tuned:
-        return ilc
-    return validated_ilc(ilc, tuned, str(Path(map_dir) / TUNING_FILE))
-
-

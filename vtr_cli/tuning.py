@@ -1,0 +1,49 @@
+"""A map's tuned [ilc] settings (``tuning.json``, written by ``vtr ilc tune --map``), which
+``vtr repeat`` applies over the scenario's or ``--params``' (validated like them)."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+from vtr_cli.errors import ScenarioError
+from vtr_cli.params import IlcParams
+from vtr_cli.sim.scenario import validated_ilc
+from vtr_cli.store.atomic import atomic_write_text
+from vtr_cli.store.table import dump_json, read_json
+
+TUNING_FILE = "tuning.json"
+TUNING_FORMAT = "vtr-tuning"
+TUNING_VERSION = 1
+
+
+def write_tuning(map_dir: Path, settings: dict) -> Path:
+    """Store [ilc] settings in a map, for ``vtr repeat`` to use on it."""
+    fields = {f.name for f in dataclasses.fields(IlcParams)}
+    unknown = set(settings) - fields
+    if unknown:
+        raise ScenarioError(f"unknown [ilc] settings: {', '.join(sorted(unknown))}")
+    path = Path(map_dir) / TUNING_FILE
+    atomic_write_text(path, dump_json({"format": TUNING_FORMAT, "version": TUNING_VERSION,
+                                       "ilc": settings}))
+    return path
+
+
+def read_tuning(map_dir: Path) -> dict | None:
+    """The [ilc] settings stored in a map by ``vtr ilc tune``, or None."""
+    path = Path(map_dir) / TUNING_FILE
+    if not path.exists():
+        return None
+    doc = read_json(path, TUNING_FORMAT, TUNING_VERSION, ScenarioError,
+                    "run `vtr ilc tune --map` again or delete it")
+    return doc.get("ilc", {})
+
+
+def apply_tuning(ilc: IlcParams, map_dir: Path) -> IlcParams:
+    """The map's tuned settings over the scenario's."""
+    tuned = read_tuning(map_dir)
+    if not tuned:
+        return ilc
+    return validated_ilc(ilc, tuned, str(Path(map_dir) / TUNING_FILE))
+
+
