@@ -31,6 +31,7 @@ from vtr_cli.logs.reader import Log
 from vtr_cli.logs.stereo import StereoOptions, StereoStream, check_paired, choose_stereo
 from vtr_cli.params import ControllerParams, IlcParams
 from vtr_cli.sim.scenario import DEFAULT_PLANT_MAX_YAW_RATE_DPS
+from vtr_cli.steps import LOG_COLUMNS, StepRow, step_table
 from vtr_cli.store.keyframes import Keyframe
 from vtr_cli.store.mapstore import VtrMap
 from vtr_cli.vision.features import points_ahead
@@ -142,7 +143,7 @@ def drive_log(
     cmd = _twists(log, cmd_topic) if cmd_topic else None
     total = next((t.count for t in log.topics() if t.name == topics.left), 0)
 
-    rows: list[tuple] = []
+    rows: list[StepRow] = []
     t_first: int | None = None
     motion = MotionEstimate()  # the last estimate, its time, the velocity between estimates
     reckoner = DeadReckoner()  # the last fix
@@ -201,10 +202,9 @@ def drive_log(
             reckoner.lose()
             fix = None
             v_log, w_log = _at_or_before(cmd, stamp)
-            rows.append((k, (stamp - t_first) / 1e9, stamp, vertex,
-                         float(verts.distance_m[vertex]), math.nan, math.nan, math.nan,
-                         math.nan, math.nan, math.nan, math.nan, "lost", math.nan, math.nan,
-                         0, v_log, w_log))
+            rows.append(StepRow(k, t_s, vertex, float(verts.distance_m[vertex]), "lost",
+                                stamp_ns=stamp, logged_speed_cmd_mps=v_log,
+                                logged_omega_cmd_radps=w_log))
             if progress:
                 progress(k + 1, total)
             continue
@@ -222,21 +222,18 @@ def drive_log(
         speed = v_odo if math.isfinite(v_odo) else vision_speed
         c = ctl.command(vertex, lon, lat, head, max(speed, MIN_SPEED_MPS))
         v_log, w_log = _at_or_before(cmd, stamp)
-        rows.append((k, (stamp - t_first) / 1e9, stamp, vertex,
-                     float(verts.distance_m[vertex]) + lon, lon, lat, head, speed,
-                     c.omega_fb_radps, c.omega_ff_radps, c.omega_cmd_radps, status,
-                     c.ilc_lateral_error_m, c.ilc_heading_error_rad, inliers, v_log, w_log))
+        rows.append(StepRow(k, t_s, vertex, float(verts.distance_m[vertex]) + lon, status, lon,
+                            lat, head, speed, c.omega_fb_radps, c.omega_ff_radps,
+                            c.omega_cmd_radps, c.ilc_lateral_error_m, c.ilc_heading_error_rad,
+                            inliers, stamp_ns=stamp, logged_speed_cmd_mps=v_log,
+                            logged_omega_cmd_radps=w_log))
         if progress:
             progress(k + 1, total)
     loop_s = time.perf_counter() - t_loop
     check_paired(log, topics, stream.stats)
     if not rows:
         raise LogError(f"{log.path}: no stereo pairs on {topics.left} + {topics.right}")
-    steps = pd.DataFrame(rows, columns=[
-        "step", "time_s", "stamp_ns", "vertex", "distance_m", "longitudinal_error_m",
-        "lateral_error_m", "heading_error_rad", "speed_mps", "omega_fb_radps", "omega_ff_radps",
-        "omega_cmd_radps", "status", "ilc_lateral_error_m", "ilc_heading_error_rad", "inliers",
-        "logged_speed_cmd_mps", "logged_omega_cmd_radps"])
+    steps = step_table(rows, LOG_COLUMNS)
     unpaired = stream.stats.unpaired_left + stream.stats.unpaired_right
     return LogRun(steps, len(rows), counts["localized"], counts["dead-reckoned"], counts["lost"],
                   unpaired, log.skipped + stream.stats.corrupt, loop_s,

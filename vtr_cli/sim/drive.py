@@ -21,6 +21,7 @@ from vtr_cli.sim.robot import Robot, RobotState
 from vtr_cli.sim.route import Route, build_route
 from vtr_cli.sim.scenario import Scenario, Zone
 from vtr_cli.sim.terrain import Terrain
+from vtr_cli.steps import SIM_COLUMNS, StepRow, step_table
 from vtr_cli.store.mapstore import Vertices
 
 # random streams of a trial: start offset, localization noise, camera exposure and noise, odometry
@@ -222,7 +223,7 @@ def drive_repeat(
     dt = robot.dt_s
     length = float(vertices.distance_m[-1])
     max_steps = int(TIME_LIMIT_FACTOR * length / speed_mps / dt) + 300
-    rows: list[tuple] = []
+    rows: list[StepRow] = []
     interventions = 0
     completed = False
     st = robot.state
@@ -271,10 +272,12 @@ def drive_repeat(
                 status = "dead-reckoned" if status == "localized" else status
             if pose is None:
                 lost = True
-                rows.append((k, k * dt, est_vertex, float(vertices.distance_m[est_vertex]),
-                             math.nan, math.nan, math.nan, st.speed_mps, 0.0, 0.0, 0.0, "lost",
-                             math.nan, math.nan, speed_mps, st.x_m, st.y_m, st.yaw_rad, t_lat,
-                             t_head, 0))
+                rows.append(StepRow(
+                    k, k * dt, est_vertex, float(vertices.distance_m[est_vertex]), "lost",
+                    speed_mps=st.speed_mps, omega_fb_radps=0.0, omega_ff_radps=0.0,
+                    omega_cmd_radps=0.0, speed_cmd_mps=speed_mps, true_x_m=st.x_m,
+                    true_y_m=st.y_m, true_yaw_rad=st.yaw_rad, true_lateral_error_m=t_lat,
+                    true_heading_error_rad=t_head))
                 break
             est_vertex, lon, lat, head = ctl.errors(*pose)
             i = est_vertex
@@ -285,22 +288,16 @@ def drive_repeat(
         if localizer is not None and i != ti:
             e_t = planar_errors(st.x_m, st.y_m, st.yaw_rad, *truth.vertex_pose(i))
             lat, head = e_t.lateral_error_m, e_t.heading_error_rad
-        rows.append((
-            k, k * dt, i, float(vertices.distance_m[i]) + c.longitudinal_error_m,
+        rows.append(StepRow(
+            k, k * dt, i, float(vertices.distance_m[i]) + c.longitudinal_error_m, status,
             c.longitudinal_error_m, c.lateral_error_m, c.heading_error_rad, st.speed_mps,
-            c.omega_fb_radps, c.omega_ff_radps, c.omega_cmd_radps, status,
-            c.ilc_lateral_error_m, c.ilc_heading_error_rad, speed_mps,
-            st.x_m, st.y_m, st.yaw_rad, lat, head, inliers,
-        ))
+            c.omega_fb_radps, c.omega_ff_radps, c.omega_cmd_radps, c.ilc_lateral_error_m,
+            c.ilc_heading_error_rad, inliers, speed_cmd_mps=speed_mps, true_x_m=st.x_m,
+            true_y_m=st.y_m, true_yaw_rad=st.yaw_rad, true_lateral_error_m=lat,
+            true_heading_error_rad=head))
         st = robot.step(speed_mps, c.omega_cmd_radps)
         odometry.update((k + 1) * dt, st.x_m, st.y_m, st.yaw_rad)
         if observer:
             observer((k + 1) * dt, st, speed_mps, c.omega_cmd_radps)
-    steps = pd.DataFrame(rows, columns=[
-        "step", "time_s", "vertex", "distance_m", "longitudinal_error_m", "lateral_error_m",
-        "heading_error_rad", "speed_mps", "omega_fb_radps", "omega_ff_radps", "omega_cmd_radps",
-        "status", "ilc_lateral_error_m", "ilc_heading_error_rad", "speed_cmd_mps",
-        "true_x_m", "true_y_m", "true_yaw_rad", "true_lateral_error_m", "true_heading_error_rad",
-        "inliers",
-    ])
-    return RepeatRun(steps, interventions + int(lost), completed and not lost, offset)
+    return RepeatRun(step_table(rows, SIM_COLUMNS), interventions + int(lost),
+                     completed and not lost, offset)
