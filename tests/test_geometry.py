@@ -37,18 +37,24 @@ def test_planar_errors_in_vertex_frame():
 
 
 def test_project_to_vertex_on_pitched_vertex():
-    pitch = math.radians(10.0)
+    """A vertex pitched nose-down by 10 deg (about its y axis, REP 103) at (1, 2, 0.5), and a
+    level robot 1 m ahead of it in the world, 0.3 m to its left, yawed 0.2 rad: worked out by
+    hand, the offset (1, 0.3, 0) in the vertex frame is (cos p, 0.3, sin p) and the robot's x
+    axis (cos 0.2, sin 0.2, 0) is (cos p cos 0.2, sin 0.2, sin p cos 0.2)."""
+    p = math.radians(10.0)
     T_map_vertex = np.eye(4)
-    T_map_vertex[:3, :3] = np.array([[math.cos(pitch), 0, math.sin(pitch)], [0, 1, 0],
-                                     [-math.sin(pitch), 0, math.cos(pitch)]])
+    T_map_vertex[:3, :3] = [[math.cos(p), 0, math.sin(p)], [0, 1, 0],
+                            [-math.sin(p), 0, math.cos(p)]]
     T_map_vertex[:3, 3] = [1.0, 2.0, 0.5]
-    T_vertex_robot = np.eye(4)
-    c, s = math.cos(0.1), math.sin(0.1)
-    T_vertex_robot[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
-    T_vertex_robot[:3, 3] = [0.3, 0.2, 0.05]
-    e = project_to_vertex(T_map_vertex, T_map_vertex @ T_vertex_robot)
-    assert (e.longitudinal_error_m, e.lateral_error_m, e.heading_error_rad) == pytest.approx(
-        (0.3, 0.2, 0.1))
+    T_map_robot = np.eye(4)
+    T_map_robot[:3, :3] = [[math.cos(0.2), -math.sin(0.2), 0], [math.sin(0.2), math.cos(0.2), 0],
+                           [0, 0, 1]]
+    T_map_robot[:3, 3] = [2.0, 2.3, 0.5]
+    e = project_to_vertex(T_map_vertex, T_map_robot)
+    assert e.longitudinal_error_m == pytest.approx(math.cos(p))
+    assert e.lateral_error_m == pytest.approx(0.3)
+    assert e.heading_error_rad == pytest.approx(
+        math.atan2(math.sin(0.2), math.cos(p) * math.cos(0.2)))
 
 
 def test_quaternion_yaw_round_trip():
@@ -70,8 +76,38 @@ def test_tracker_follows_and_catches_up_past_its_window():
     assert tracker.update(500.0, 0.0) == xs.size - 1
 
 
-def test_curvature_of_an_arc_is_exact():
-    s = np.cumsum(np.r_[0.0, np.full(40, 0.2)])
-    kappa = heading_rate_per_m(s, 0.25 * s + 0.1)
-    np.testing.assert_allclose(kappa, 0.25, atol=1e-9)
+def test_a_path_of_one_vertex_has_no_curvature():
     assert heading_rate_per_m(np.array([0.0]), np.array([0.3])).tolist() == [0.0]
+
+
+def _window_fit(s, yaw, i, half_window_m=0.5):
+    """The least-squares slope of yaw over vertex i's window, fitted about vertex i itself."""
+    n = s.size
+    lo = min(int(np.searchsorted(s, s[i] - half_window_m, side="left")), max(i - 1, 0))
+    hi = max(int(np.searchsorted(s, s[i] + half_window_m, side="right")) - 1, min(i + 1, n - 1))
+    return np.polyfit(s[lo:hi + 1] - s[i], yaw[lo:hi + 1] - yaw[i], 1)[0]
+
+
+@pytest.mark.parametrize("length_m", [10e3, 100e3])
+def test_curvature_is_local_on_long_routes(length_m):
+    """Issue 14 defect 9: window sums taken as differences of route-long cumulative sums lose
+    the curvature on long routes (35 % of a typical curvature at 30 km, 44 1/m at 100 km).
+    Against a per-window fit about the vertex itself, on a hand-driven-like path (uneven
+    spacing, a wiggly yaw), the curvature must agree to 1e-9 1/m: float64 on local sums."""
+    rng = np.random.default_rng(5)
+    n = int(length_m / 0.2)
+    s = np.cumsum(rng.uniform(0.15, 0.25, n))
+    yaw = 0.2 * np.sin(s / 7.0) + 0.01 * rng.standard_normal(n)
+    kappa = heading_rate_per_m(s, yaw)
+    assert np.isfinite(kappa).all()
+    for i in np.r_[0, 1, n - 1, rng.integers(0, n, 200)]:
+        assert kappa[i] == pytest.approx(_window_fit(s, yaw, i), abs=1e-9)
+
+
+def test_curvature_of_a_curving_path_matches_its_design():
+    """A path whose curvature changes (a clothoid-like ramp, kappa = 0.02 s) is not an exactly
+    linear yaw: the window fit of a quadratic yaw is exact at the window's centre."""
+    s = np.arange(0.0, 50.0, 0.2)
+    yaw = 0.01 * s ** 2
+    kappa = heading_rate_per_m(s, yaw)
+    np.testing.assert_allclose(kappa[5:-5], 0.02 * s[5:-5], atol=1e-9)

@@ -10,7 +10,8 @@ from tests.conftest import SMALL_SCENARIO
 from tests.test_cli import vtr
 from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.teach import TeachConfig, teach
-from vtr_cli.tune import TuneConfig, rank, read_tuning, summarize, tune
+from vtr_cli.tune import TuneConfig, rank, summarize, tune
+from vtr_cli.tuning import read_tuning
 
 
 def toy(job):
@@ -78,3 +79,20 @@ def test_a_missing_map_is_refused_before_the_sweep(tmp_path):
 
     with pytest.raises(MapFormatError, match="no such map folder"):
         tune(TuneConfig(s, "p", trials=2, map_dir=tmp_path / "absent"), evaluate=never)
+
+
+def test_tuning_json_is_validated_like_a_scenario(tmp_path):
+    """Issue 14 defect 6: a tuning.json with ``lookahead = 1`` (eq. 2 then learns nothing) or
+    an unknown key was applied without the scenario parser's validation."""
+    import pytest
+
+    from vtr_cli.errors import ScenarioError
+    from vtr_cli.params import IlcParams
+    from vtr_cli.tuning import apply_tuning, write_tuning
+
+    write_tuning(tmp_path, {"lookahead": 1})
+    with pytest.raises(ScenarioError, match=r"tuning.json: \[ilc\] lookahead must be >= 2"):
+        apply_tuning(IlcParams(), tmp_path)
+    write_tuning(tmp_path, {"law": "norm-optimal", "no_r": 1e-4})
+    tuned = apply_tuning(IlcParams(gamma_l=0.3), tmp_path)
+    assert (tuned.law, tuned.no_r, tuned.gamma_l) == ("norm-optimal", 1e-4, 0.3)

@@ -12,6 +12,7 @@ The log is a ROS 2 bag in MCAP with the topics a real stereo robot records:
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from dataclasses import asdict, dataclass
@@ -22,15 +23,12 @@ import numpy as np
 from vtr_cli.geometry import quat_from_matrix, quat_from_yaw
 from vtr_cli.logs.writer import LogWriter
 from vtr_cli.sim.camera import camera_info_pair
-from vtr_cli.sim.drive import STREAM_ODOM, drive_repeat, drive_teach, run_rng
+from vtr_cli.sim.drive import WheelOdometry, drive_repeat, drive_teach
 from vtr_cli.sim.passcam import PassCamera
 from vtr_cli.sim.robot import RobotState
 from vtr_cli.sim.scenario import Scenario, load_scenario
 
 STAMP_ORIGIN_NS = 1_700_000_000_000_000_000  # logs start at a fixed, realistic epoch
-ODOM_SCALE_ERROR = 0.015  # 1.5 % distance error (tyre radius, slip)
-ODOM_YAW_SCALE_ERROR = 0.03
-ODOM_GYRO_BIAS_DPS = 0.2
 
 
 @dataclass(frozen=True)
@@ -71,17 +69,13 @@ class Recorder:
         self.period_s = 1.0 / rate_hz
         cam = sc.camera
         self.camera = camera or PassCamera(sc, trial)
-        odo = run_rng(sc, trial, STREAM_ODOM)
-        self.odo_scale = 1.0 + ODOM_SCALE_ERROR * odo.uniform(-1.0, 1.0)
-        self.odo_yaw_scale = 1.0 + ODOM_YAW_SCALE_ERROR * odo.uniform(-1.0, 1.0)
-        self.odo_bias = math.radians(ODOM_GYRO_BIAS_DPS) * odo.uniform(-1.0, 1.0)
+        self.odometry = WheelOdometry(sc, trial)
         self.info_l, self.info_r = camera_info_pair(cam)
         self.next_frame_s = 0.0
         self.frames = 0
         self.render_s = 0.0
         self.last: RobotState | None = None
         self.last_t = 0.0
-        self.odo = [0.0, 0.0, 0.0]
         self.distance = 0.0
         q = quat_from_matrix(cam.R_optical_base().T)
         self.out.tf_static(STAMP_ORIGIN_NS, [
@@ -95,20 +89,11 @@ class Recorder:
                  quat_from_yaw(st.yaw_rad))
         out.twist("/cmd_vel", stamp, (v_cmd, 0.0, 0.0), (0.0, 0.0, w_cmd))
         if self.last is not None:
-            dt = t - self.last_t
-            ds = math.hypot(st.x_m - self.last.x_m, st.y_m - self.last.y_m)
-            dyaw = math.remainder(st.yaw_rad - self.last.yaw_rad, math.tau)
-            self.distance += ds
-            ds_o = ds * self.odo_scale
-            dyaw_o = dyaw * self.odo_yaw_scale + self.odo_bias * dt
-            mid = self.odo[2] + dyaw_o / 2.0
-            self.odo = [self.odo[0] + ds_o * math.cos(mid), self.odo[1] + ds_o * math.sin(mid),
-                        self.odo[2] + dyaw_o]
-            v, w = (ds_o / dt, dyaw_o / dt) if dt > 0 else (0.0, 0.0)
-        else:
-            v = w = 0.0
-        out.odometry("/odom", stamp, "odom", "base_link", (self.odo[0], self.odo[1], 0.0),
-                     quat_from_yaw(self.odo[2]), (v, 0.0, 0.0), (0.0, 0.0, w))
+            self.distance += math.hypot(st.x_m - self.last.x_m, st.y_m - self.last.y_m)
+        v, w = self.odometry.update(t, st.x_m, st.y_m, st.yaw_rad)
+        ox, oy, oyaw = self.odometry.pose
+        out.odometry("/odom", stamp, "odom", "base_link", (ox, oy, 0.0), quat_from_yaw(oyaw),
+                     (v, 0.0, 0.0), (0.0, 0.0, w))
         self.last, self.last_t = RobotState(st.x_m, st.y_m, st.yaw_rad), t
         if t + 1e-9 >= self.next_frame_s:
             self.next_frame_s += self.period_s
@@ -125,7 +110,9 @@ class Recorder:
 def sim_metadata(sc: Scenario, pass_: str, trial: int) -> dict:
     """The ``vtr_sim`` metadata record of a simulated log: what made it."""
     return {"scenario": sc.name, "scenario_sha256": sc.sha256, "pass": pass_, "trial": trial,
-            "stamp_origin_ns": STAMP_ORIGIN_NS}
+            "stamp_origin_ns": STAMP_ORIGIN_NS,
+            # the plant, so that `vtr repeat LOG` models the robot that drove it
+            "robot": json.dumps(asdict(sc.robot))}
 
 
 def record(cfg: RecordConfig) -> RecordResult:

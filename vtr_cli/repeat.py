@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import hashlib
+import json
 import logging
 import math
 import time
@@ -15,12 +17,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from vtr_cli.control.convergence import PlantModel, check_update, lifted_band, linearization
-from vtr_cli.control.feedforward import rescale_feedforward, schedulable
-from vtr_cli.control.ilc import growing_vertices, passed_while_lost, vertex_errors
-from vtr_cli.control.laws import apply_law
-from vtr_cli.control.tracker import fed_curvature
+from vtr_cli.control.lifted import PlantModel
 from vtr_cli.errors import VtrError
+from vtr_cli.learning import update
 from vtr_cli.logs.stereo import StereoOptions
 from vtr_cli.logs.writer import LogWriter
 from vtr_cli.metrics import error_figures
@@ -28,7 +27,14 @@ from vtr_cli.params import ControllerParams, IlcParams
 from vtr_cli.record import Recorder, sim_metadata
 from vtr_cli.sim.drive import drive_repeat
 from vtr_cli.sim.passcam import PassCamera
-from vtr_cli.sim.scenario import Scenario, load_scenario, load_tuning
+from vtr_cli.sim.scenario import (
+    DEFAULT_PLANT_MAX_YAW_RATE_DPS,
+    Scenario,
+    load_scenario,
+    load_tuning,
+    plant_of,
+    robot_from_table,
+)
 from vtr_cli.store.lock import map_lock
 from vtr_cli.store.mapstore import VtrMap, load_map, read_map_info
 from vtr_cli.store.trials import (
@@ -43,7 +49,7 @@ from vtr_cli.store.trials import (
     trials_to_discard,
     write_trial,
 )
-from vtr_cli.tune import apply_tuning
+from vtr_cli.tuning import apply_tuning
 
 log = logging.getLogger(__name__)
 
@@ -141,6 +147,7 @@ class RepeatResult:
     convergence_max_singular_value: float = math.nan
     update_refused: bool = False
     vertices_frozen: int = 0
+    vertices_kept_after_interventions: int = 0
     # on a recorded log
     frames_lost: int = 0
     skipped_messages: int = 0
@@ -174,54 +181,20 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
         recover_trials(vmap)  # what a killed run left: restored or completed, and said so
         discard = trials_to_discard(list_trials(vmap), cfg.trial, cfg.force, Path(cfg.map_dir))
         previous = read_memory(vmap, cfg.trial - 1)
-        n = len(vmap.vertices)
         applied = Memory.empty(vmap) if not cfg.ilc else previous
         if scenario is not None:
             run = _run_sim(cfg, scenario, vmap, applied)
         else:
             run = _run_log(cfg, vmap, applied)
         steps = run.steps
-        e_l = vertex_errors(steps["vertex"], steps["ilc_lateral_error_m"], n)
-        e_h = vertex_errors(steps["vertex"], steps["ilc_heading_error_rad"], n)
-        lost = passed_while_lost(steps["vertex"], steps["ilc_lateral_error_m"], n)
-        # freeze vertices whose error grew two trials in a row at a steady speed (errors that
-        # grow because the speed was raised are not learning going wrong)
         earlier = [t for t in (cfg.trial - 2, cfg.trial - 1) if t >= 1]
-        speeds = [read_summary(vmap, t)["speed_mps"] for t in earlier] + [run.summary["speed_mps"]]
-        steady = max(speeds) <= 1.05 * min(speeds)
-        history = [read_memory(vmap, t).lateral_error_m for t in earlier] + [e_l]
-        frozen = (growing_vertices(history, run.ilc.freeze_growth_m) if steady
-                  else np.zeros(n, dtype=bool)) & ~lost
-        distance = vmap.vertices.distance_m
-        speed_now = vertex_errors(steps["vertex"], steps["speed_mps"], n)
-        ds, speed_v, heading_v = linearization(distance, speed_now, e_h)
-        band = lifted_band(ds, speed_v, heading_v, run.controller, run.plant)
-        check = check_update(distance, speed_v, heading_v, run.controller, run.ilc, run.plant,
-                             band)
-        refused = cfg.ilc and check.diverges and cfg.safe
-        if cfg.ilc and check.diverges:
-            unmodelled = run.plant.delay_s == 0.0 and run.plant.lag_s == 0.0
-            log.warning("the update would not converge (spectral radius %.3f of the linearized "
-                        "trial-to-trial map)%s%s", check.spectral_radius,
-                        "; refused (--safe): the memory stays as it was" if cfg.safe else
-                        "; lower gamma_l / gamma_h or gamma_u, try --law q-filtered or "
-                        "norm-optimal, or run with --safe",
-                        " (the check assumed a robot without actuator delay or lag, against "
-                        "which the lookahead overreaches: give the robot's in --params [plant])"
-                        if unmodelled else "")
-        if cfg.ilc and not refused:
-            # the update starts from the feedforward as this trial applied it (at its speed)
-            base, learned_at = previous.omega_ff_radps, previous.speed_mps
-            if run.ilc.speed_schedule:
-                base = rescale_feedforward(base, learned_at, speed_now,
-                                           fed_curvature(vmap.vertices, run.controller),
-                                           run.plant.understeer)
-                learned_at = np.where(schedulable(speed_now), speed_now, learned_at)
-            learned = apply_law(base, e_l, e_h, run.ilc, lost | frozen, distance, speed_v, band)
-        else:
-            learned, learned_at = previous.omega_ff_radps, previous.speed_mps
-        memory = Memory(vmap.info.map_id, cfg.trial, learned, e_l, e_h, learned_at,
-                        run.ilc.law, dataclasses.asdict(run.ilc))
+        result = update(previous, cfg.trial, steps, vmap.vertices, run.controller, run.ilc,
+                        run.plant, learn=cfg.ilc, safe=cfg.safe,
+                        history_m=[read_memory(vmap, t).lateral_error_m for t in earlier],
+                        speeds_mps=[read_summary(vmap, t)["speed_mps"] for t in earlier]
+                        + [run.summary["speed_mps"]])
+        if cfg.ilc and result.check.diverges:
+            _warn_divergent(result.check, run.plant, cfg.safe)
         summary = {
             "ilc": cfg.ilc,
             "law": run.ilc.law,
@@ -232,20 +205,17 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
             **error_figures(steps, run.ilc.k_ic),
             "steps": len(steps),
             "duration_s": float(steps["time_s"].iloc[-1]) if len(steps) else 0.0,
-            "vertices_kept_while_lost": int(lost.sum()),
-            "vertices_frozen": int(frozen.sum()),
-            **check.to_dict(),
-            "update_refused": bool(refused),
+            **result.figures(),
             "plant_model": dataclasses.asdict(run.plant),
             "controller": dataclasses.asdict(run.controller),
             "ilc_params": dataclasses.asdict(run.ilc),
         }
-        summary["degraded"] = summary["degraded"] or refused
+        summary["degraded"] = summary["degraded"] or result.refused
         if discard:
             log.warning("discarding trials %d-%d (--force)", discard[0], discard[-1])
         moved = discard_trials(vmap, discard)
         try:
-            folder = write_trial(vmap, cfg.trial, summary, steps, memory)
+            folder = write_trial(vmap, cfg.trial, summary, steps, result.memory)
         except BaseException:
             restore_trials(moved)  # a failed write (disk full, ...) loses nothing
             raise
@@ -255,6 +225,19 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
         trial=cfg.trial, trial_dir=str(folder), wall_time_s=time.perf_counter() - t0,
         discarded_trials=discard, **{k: v for k, v in summary.items() if k in fields},
     )
+
+
+def _warn_divergent(check, plant: PlantModel, safe: bool) -> None:
+    """Say that the update would not converge, what was done, and what to try."""
+    unmodelled = plant.delay_s == 0.0 and plant.lag_s == 0.0
+    log.warning("the update would not converge (spectral radius %.3f of the linearized "
+                "trial-to-trial map)%s%s", check.spectral_radius,
+                "; refused (--safe): the memory stays as it was" if safe else
+                "; lower gamma_l / gamma_h or gamma_u, try --law q-filtered or "
+                "norm-optimal, or run with --safe",
+                " (the check assumed a robot without actuator delay or lag, against "
+                "which the lookahead overreaches: give the robot's in --params [plant])"
+                if unmodelled else "")
 
 
 def _ff_schedule(ilc: IlcParams, memory: Memory) -> np.ndarray | None:
@@ -318,16 +301,22 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
     """Relocalize every frame of a recorded repeat log and compute the commands."""
     from vtr_cli.logrepeat import drive_log
 
-    controller, ilc, plant = (load_tuning(cfg.params_path) if cfg.params_path is not None
-                              else (ControllerParams(), IlcParams(), {}))
+    if cfg.params_path is not None:
+        controller, ilc, plant = load_tuning(cfg.params_path)
+        plant_source = str(cfg.params_path)
+    else:
+        controller, ilc = ControllerParams(), IlcParams()
+        plant, plant_source = _recorded_plant(cfg.log)
     plant = dict(plant)
+    max_yaw_dps = plant.pop("max_yaw_rate_dps", DEFAULT_PLANT_MAX_YAW_RATE_DPS)
     if cfg.curvature_ff is not None:
         controller = dataclasses.replace(controller, curvature_ff=cfg.curvature_ff)
     ilc = _ilc_for(cfg, ilc)
     run = drive_log(vmap, cfg.log, cfg.stereo, applied.omega_ff_radps, controller, ilc,
                     odometry_topic=cfg.odometry_topic, progress=cfg.progress,
                     ff_speed_mps=_ff_schedule(ilc, applied),
-                    understeer_s2pm2=plant.get("understeer", 0.0))
+                    understeer_s2pm2=plant.get("understeer", 0.0),
+                    max_yaw_rate_radps=math.radians(max_yaw_dps))
     if run.skipped_messages:
         log.warning("%s: skipped %d corrupt messages or image pairs (--strict stops at the "
                     "first)", cfg.log, run.skipped_messages)
@@ -348,11 +337,42 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
         "unpaired_frames": run.unpaired_frames,
         "skipped_messages": run.skipped_messages,
         "speed_source": run.speed_source,
+        "plant_source": plant_source,
         "frames_per_s": run.frames / run.loop_s if run.loop_s > 0 else 0.0,
     }
     # the robot's control rate: --params' when given, else what the log shows (its commands)
     rate = plant.pop("control_rate_hz", 0.0) or run.control_rate_hz
     return _Run(run.steps, summary, controller, ilc, PlantModel(rate, **plant))
+
+
+def _recorded_plant(log_path: Path) -> tuple[dict, str]:
+    """The robot a log recorded by ``vtr sim record`` was driven by: its ``vtr_sim`` record's
+    ``robot`` (JSON), or, for logs recorded before it carried one, the scenario file beside the
+    log whose SHA-256 is the record's ``scenario_sha256``. Else no plant (``{}``: no delay, no
+    lag, the built-in saturation), and the divergence warning says so."""
+    from vtr_cli.logs.reader import Log
+
+    sim = Log(log_path).metadata().get("vtr_sim", {})
+    if "robot" in sim:
+        try:
+            table = json.loads(sim["robot"])
+        except ValueError as exc:
+            raise VtrError(f"{log_path}: its vtr_sim metadata's robot is not JSON ({exc}); "
+                           "give the robot with --params") from None
+        sc_robot = robot_from_table(table, f"{log_path} (vtr_sim robot)")
+        log.info("%s: the robot model is the one the log was recorded with", log_path)
+        return plant_of(sc_robot), f"{log_path} (vtr_sim robot)"
+    sha = sim.get("scenario_sha256")
+    folder = Path(log_path).parent
+    if sha:
+        for path in sorted(folder.glob("*.toml")):
+            if path.is_symlink() or not path.is_file() or path.stat().st_size > 1_000_000:
+                continue
+            if hashlib.sha256(path.read_bytes()).hexdigest() == sha:
+                log.info("%s: the robot model is %s's [robot], the scenario the log was "
+                         "recorded from (same SHA-256)", log_path, path)
+                return plant_of(load_scenario(path).robot), str(path)
+    return {}, "none"
 
 
 def _ilc_for(cfg: RepeatConfig, ilc: IlcParams) -> IlcParams:
