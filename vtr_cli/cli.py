@@ -7,7 +7,6 @@ pipelines), logs and warnings to stderr.
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import sys
@@ -20,19 +19,58 @@ import click
 from vtr_cli import __version__
 from vtr_cli.errors import EXIT_DEGRADED, EXIT_ERROR, EXIT_OK, VtrError
 
+# decimals of a float by its unit suffix: mm for metres, a hundredth of a degree or second
+_DECIMALS = (("_m", 3), ("_deg", 2), ("_rad", 4), ("_radps", 4), ("_mps", 3), ("_s", 2),
+             ("_fraction", 3), ("_hz", 1), ("_per_s", 1))
 
-def _finish(result: Any, as_json: bool, degraded: bool = False) -> None:
+
+def _number(key: str, value: float) -> str:
+    for suffix, places in _DECIMALS:
+        if key.endswith(suffix):
+            return f"{value:.{places}f}"
+    return f"{value:.4g}"
+
+
+def _human(key: str, value: Any) -> str | None:
+    """One value as a person reads it; None for a value that is not there (null, NaN, empty)."""
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return None
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return _number(key, value)
+    if isinstance(value, dict):
+        parts = [(k, _human(k, v)) for k, v in value.items()]
+        return ", ".join(f"{k} {v}" for k, v in parts if v is not None) or None
+    if isinstance(value, (list, tuple)):
+        if not value or isinstance(value[0], dict):
+            return None
+        return ", ".join(str(_human(key, v)) for v in value)
+    return str(value)
+
+
+def _finish(result: Any, as_json: bool, degraded: bool = False,
+            causes: list[str] | None = None) -> None:
+    """Print a result (``--json``: strict JSON, unknown numbers as null) and exit; a degraded
+    finish (exit 3) first says why in one WARNING line on stderr."""
+    from vtr_cli.store.table import dumps_strict
+
     data = result.to_dict()
     if as_json:
-        click.echo(json.dumps(data, default=str, allow_nan=True))
+        click.echo(dumps_strict(data, default=str))
     else:
         for key, value in data.items():
-            if isinstance(value, float):
-                value = f"{value:.4g}" if math.isfinite(value) else "nan"
-            elif isinstance(value, list) and value and isinstance(value[0], dict):
-                continue
-            click.echo(f"{key}: {value}")
+            text = _human(key, value)
+            if text is not None:
+                click.echo(f"{key}: {text}")
+    if degraded:
+        _warn_degraded(causes or getattr(result, "degraded_causes", None) or ["see the output"])
     sys.exit(EXIT_DEGRADED if degraded else EXIT_OK)
+
+
+def _warn_degraded(causes: list[str]) -> None:
+    """The one WARNING line of an exit 3: what went wrong, and where."""
+    click.echo(f"vtr: WARNING: finished degraded (exit 3): {'; '.join(causes)}", err=True)
 
 
 def _call(fn: Callable, cfg: Any) -> Any:
@@ -57,8 +95,10 @@ _dir = click.Path(file_okay=False, path_type=Path)
 @click.option("-v", "--verbose", is_flag=True, help="More log output on stderr.")
 def main(verbose: bool) -> None:
     """Visual teach and repeat with iterative learning control."""
-    logging.basicConfig(level=logging.DEBUG if verbose else logging.INFO,
-                        format="vtr: %(levelname)s: %(message)s", stream=sys.stderr)
+    # vtr's own log lines at INFO; other libraries' only when they warn
+    logging.basicConfig(level=logging.WARNING, format="vtr: %(levelname)s: %(message)s",
+                        stream=sys.stderr)
+    logging.getLogger("vtr_cli").setLevel(logging.DEBUG if verbose else logging.INFO)
 
 
 def _stereo_options(f: Callable) -> Callable:
@@ -127,8 +167,10 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
                       odometry_topic=odometry_topic, extrinsic=extrinsic, force=force,
                       progress=_TtyProgress("teach"))
     result = _call(run, cfg)
-    _finish(result, as_json, degraded=result.vo_failures > 0 or result.unpaired_frames > 0
-            or result.skipped_messages > 0)
+    from vtr_cli.degraded import teach_causes
+
+    causes = teach_causes(result)
+    _finish(result, as_json, degraded=bool(causes), causes=causes)
 
 
 @main.command()
@@ -139,9 +181,10 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
 @click.option("--trial", type=click.IntRange(min=1), required=True,
               help="Trial number: 1, or one more than the last stored trial.")
 @_stereo_options
-@click.option("--odometry", "odometry_topic", default="/odom", show_default=True,
+@click.option("--odometry", "odometry_topic", default=None,
               help="LOG: wheel odometry (Odometry or Twist): the measured speed, and dead "
-                   "reckoning where even VO has nothing to track; 'none' for neither.")
+                   "reckoning where even VO has nothing to track (default: /odom if the log "
+                   "has it; a topic given must be there); 'none' for neither.")
 @click.option("--params", "params_path", type=_existing_file, default=None,
               help="LOG: [controller] and [ilc] gains from this TOML (default: built-in).")
 @click.option("--speed", default=None, metavar="M/S|auto",
@@ -217,7 +260,9 @@ def repeat(log: Path | None, scenario: Path | None, map_dir: Path, trial: int, l
                        localization=localization, record=record,
                        record_compressed=None if record_format == "raw" else record_format,
                        safe=safe, wait_s=wait_s, law=law,
-                       odometry_topic=None if odometry_topic == "none" else odometry_topic,
+                       odometry_topic=None if odometry_topic == "none" else
+                       odometry_topic or "/odom",
+                       odometry_required=odometry_topic not in (None, "none"),
                        progress=_TtyProgress("repeat"))
     result = _call(run, cfg)
     _finish(result, as_json, degraded=result.degraded)
@@ -267,8 +312,9 @@ def info(log: Path, left, right, left_info, right_info, calib, baseline, strict,
     result = _call(run, InfoConfig(log, _stereo(left, right, left_info, right_info, calib,
                                                 baseline, strict)))
     skipped = result.stereo["skipped_messages"]
+    causes = [f"{skipped} corrupt messages skipped"] if skipped else []
     if as_json:
-        _finish(result, True, degraded=skipped > 0)
+        _finish(result, True, degraded=skipped > 0, causes=causes)
     click.echo(f"log: {result.log}  ({result.duration_s:.2f} s"
                f"{'' if result.indexed else ', no index: truncated?'})")
     for t in result.topics:
@@ -279,6 +325,8 @@ def info(log: Path, left, right, left_info, right_info, calib, baseline, strict,
                f"{', rectified by vtr' if s['rectify'] else ''}")
     click.echo(f"  {s['pairs']} pairs; unpaired: {s['unpaired_left']} left, "
                f"{s['unpaired_right']} right; corrupt messages skipped: {skipped}")
+    if causes:
+        _warn_degraded(causes)
     sys.exit(EXIT_DEGRADED if skipped else EXIT_OK)
 
 
@@ -356,12 +404,16 @@ def ilc() -> None:
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
 def ilc_check(map_dir: Path, trial: int | None, as_json: bool) -> None:
     """Spectral radius and largest singular value of the linearized trial-to-trial map
-    (paper section IV-B) of the update learned from a trial; exit 3 if it would not converge."""
+    (paper section IV-B) of the update learned from a trial; exit 3 unless it converges
+    (spectral radius below 1: a marginal radius of 1-1.05 exits 3 too)."""
     from vtr_cli.ilccheck import IlcCheckConfig
     from vtr_cli.ilccheck import ilc_check as run
 
     result = _call(run, IlcCheckConfig(map_dir, trial))
-    _finish(result, as_json, degraded=not result.converges and result.verdict.startswith("does"))
+    causes = [] if result.converges else [
+        f"the update learned from trial {result.trial} {result.verdict} (spectral radius "
+        f"{result.spectral_radius:.3f}, not below 1)"]
+    _finish(result, as_json, degraded=bool(causes), causes=causes)
 
 
 @ilc.command(name="tune")
@@ -400,16 +452,42 @@ def export() -> None:
 
 @export.command(name="path")
 @click.option("--map", "map_dir", type=_dir, required=True, help="Map folder.")
-@click.option("--format", "fmt", type=click.Choice(["tum", "kitti"]), required=True)
-@click.option("--frame", type=click.Choice(["base_link", "camera"]), default="base_link",
-              show_default=True, help="camera: the left camera's poses relative to its first.")
+@click.option("--trial", type=click.IntRange(min=1), default=None,
+              help="Trial N's driven trajectory, as estimated (and beside it, as OUT's stem "
+                   "+ '.true', the true one where the trial has it); default: the taught path.")
+@click.option("--format", "fmt", type=click.Choice(["tum", "kitti", "csv"]), required=True,
+              help="tum: stamp x y z qx qy qz qw; kitti: 3x4 matrices (+ .times.txt); csv: "
+                   "EuRoC's ASL layout (ns stamps, w first), with a header row.")
+@click.option("--frame", type=click.Choice(["base_link", "camera"]), default=None,
+              help="base_link (default) in the map frame; camera: the left camera's poses "
+                   "relative to the taught first one, as KITTI's poses.txt holds them.")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True)
 @click.option("--force", is_flag=True, help="Overwrite an existing file.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
-def export_path(map_dir: Path, fmt: str, frame: str, out: Path, force: bool,
-                as_json: bool) -> None:
-    """Write the vertex poses with their stamps in TUM or KITTI format (evo reads both)."""
+def export_path(map_dir: Path, trial: int | None, fmt: str, frame: str | None, out: Path,
+                force: bool, as_json: bool) -> None:
+    """Write the taught path's vertex poses, or a trial's trajectory, with their stamps in TUM,
+    KITTI or CSV format (evo reads all three)."""
     from vtr_cli.export import ExportConfig
     from vtr_cli.export import export_path as run
 
-    _finish(_call(run, ExportConfig(map_dir, fmt, frame, out, force)), as_json)
+    _finish(_call(run, ExportConfig(map_dir, fmt, frame, out, force, trial)), as_json)
+
+
+def _set_verbose(ctx: click.Context, param: click.Parameter, value: bool) -> None:
+    if value:
+        logging.getLogger("vtr_cli").setLevel(logging.DEBUG)
+
+
+def _verbose_everywhere(group: click.Group) -> None:
+    """``-v`` after the subcommand too (``vtr repeat ... -v``), not only before it."""
+    for cmd in group.commands.values():
+        if isinstance(cmd, click.Group):
+            _verbose_everywhere(cmd)
+        elif not any(p.name == "verbose" for p in cmd.params):
+            cmd.params.append(click.Option(["-v", "--verbose"], is_flag=True,
+                                           expose_value=False, callback=_set_verbose,
+                                           help="More log output on stderr."))
+
+
+_verbose_everywhere(main)  # last: after every command is defined

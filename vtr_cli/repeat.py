@@ -20,9 +20,11 @@ from vtr_cli.control.feedforward import rescale_feedforward, schedulable
 from vtr_cli.control.ilc import growing_vertices, passed_while_lost, vertex_errors
 from vtr_cli.control.laws import apply_law
 from vtr_cli.control.tracker import fed_curvature
-from vtr_cli.errors import VtrError
+from vtr_cli.degraded import mark_untracked, repeat_causes, untracked_figures
+from vtr_cli.errors import LogError, VtrError
 from vtr_cli.logs.stereo import StereoOptions
 from vtr_cli.logs.writer import LogWriter
+from vtr_cli.logtruth import add_log_truth
 from vtr_cli.metrics import error_figures
 from vtr_cli.params import ControllerParams, IlcParams
 from vtr_cli.record import Recorder, sim_metadata
@@ -31,7 +33,7 @@ from vtr_cli.sim.passcam import PassCamera
 from vtr_cli.sim.scenario import Scenario, load_scenario, load_tuning
 from vtr_cli.store.atomic import remove_stale_temps
 from vtr_cli.store.lock import map_lock
-from vtr_cli.store.mapstore import VtrMap, load_map
+from vtr_cli.store.mapstore import VtrMap, load_map, read_map_info
 from vtr_cli.store.trials import (
     Memory,
     discard_trials,
@@ -43,7 +45,7 @@ from vtr_cli.store.trials import (
     trials_to_discard,
     write_trial,
 )
-from vtr_cli.tune import apply_tuning
+from vtr_cli.tune import TUNING_FILE, apply_tuning, read_tuning
 
 log = logging.getLogger(__name__)
 
@@ -101,6 +103,7 @@ class RepeatConfig:
     wait_s: float = 0.0  # wait this long for a map another vtr process is using
     law: str | None = None  # the learning law; None: the scenario's / --params' [ilc] law
     odometry_topic: str | None = "/odom"  # log: measured speed, and dead reckoning past VO
+    odometry_required: bool = False  # the topic was asked for: a log without it is an error
     progress: Callable[[int, int], None] | None = None
 
 
@@ -144,8 +147,14 @@ class RepeatResult:
     # on a recorded log
     frames_lost: int = 0
     skipped_messages: int = 0
-    frames_per_s: float = 0.0
+    frames_per_s: float = math.nan  # on a recorded log only
     discarded_trials: list[int] = field(default_factory=list)
+    degraded_causes: list[str] = field(default_factory=list)  # why it exits 3, and where
+    ilc_params: dict = field(default_factory=dict)  # the [ilc] settings applied
+    tuning_file: str | None = None  # the map's tuning.json, when it set them
+    # maps taught from a log: steps at vertices VO did not track at teach, the max elsewhere
+    steps_at_untracked_vertices: int = 0
+    max_lateral_error_tracked_m: float = math.nan
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -168,6 +177,7 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
     if (cfg.log is None) == (cfg.scenario_path is None):
         raise VtrError("repeat needs a LOG or --sim SCENARIO (one of them)")
     scenario = load_scenario(cfg.scenario_path) if cfg.scenario_path is not None else None
+    read_map_info(cfg.map_dir)  # a missing or foreign folder is named before its lock is made
     with map_lock(cfg.map_dir, cfg.wait_s):
         vmap = load_map(cfg.map_dir)
         remove_stale_temps(vmap.trials_dir)
@@ -179,7 +189,7 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
             run = _run_sim(cfg, scenario, vmap, applied)
         else:
             run = _run_log(cfg, vmap, applied)
-        steps = run.steps
+        steps = mark_untracked(run.steps, vmap.vertices)
         e_l = vertex_errors(steps["vertex"], steps["ilc_lateral_error_m"], n)
         e_h = vertex_errors(steps["vertex"], steps["ilc_heading_error_rad"], n)
         lost = passed_while_lost(steps["vertex"], steps["ilc_lateral_error_m"], n)
@@ -229,6 +239,7 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
             "localized_fraction": float(np.mean(~steps["status"].isin(["lost", "dead-reckoned"])))
             if len(steps) else 0.0,
             **error_figures(steps, run.ilc.k_ic),
+            **untracked_figures(steps),
             "steps": len(steps),
             "duration_s": float(steps["time_s"].iloc[-1]) if len(steps) else 0.0,
             "vertices_kept_while_lost": int(lost.sum()),
@@ -238,8 +249,18 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
             "plant_model": dataclasses.asdict(run.plant),
             "controller": dataclasses.asdict(run.controller),
             "ilc_params": dataclasses.asdict(run.ilc),
+            **({"tuning_file": str(Path(cfg.map_dir) / TUNING_FILE)}
+               if read_tuning(cfg.map_dir) else {}),
         }
         summary["degraded"] = summary["degraded"] or refused
+        if "max_lateral_error_at_untracked_vertex" in summary:
+            log.warning("the largest lateral error, %.3f m, is at vertex %d, which visual "
+                        "odometry did not track at teach (a gap, tracked = 0): at tracked "
+                        "vertices it is %.3f m", summary["max_lateral_error_m"],
+                        summary["max_lateral_error_at_untracked_vertex"],
+                        summary["max_lateral_error_tracked_m"])
+        summary["degraded_causes"] = (repeat_causes(summary, steps, vmap.vertices)
+                                      if summary["degraded"] else [])
         if discard:
             log.warning("discarding trials %d-%d (--force)", discard[0], discard[-1])
         moved = discard_trials(vmap, discard)
@@ -323,6 +344,8 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
     if cfg.curvature_ff is not None:
         controller = dataclasses.replace(controller, curvature_ff=cfg.curvature_ff)
     ilc = _ilc_for(cfg, ilc)
+    if cfg.odometry_required and cfg.odometry_topic:
+        _require_topic(cfg.log, cfg.odometry_topic)
     run = drive_log(vmap, cfg.log, cfg.stereo, applied.omega_ff_radps, controller, ilc,
                     odometry_topic=cfg.odometry_topic, progress=cfg.progress,
                     ff_speed_mps=_ff_schedule(ilc, applied),
@@ -330,6 +353,7 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
     if run.skipped_messages:
         log.warning("%s: skipped %d corrupt messages or image pairs (--strict stops at the "
                     "first)", cfg.log, run.skipped_messages)
+    _same_log_notice(cfg, vmap)
     speed = run.steps["speed_mps"].to_numpy(dtype=float)
     speed = speed[np.isfinite(speed)]
     summary = {
@@ -351,7 +375,27 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
     }
     # the robot's control rate: --params' when given, else what the log shows (its commands)
     rate = plant.pop("control_rate_hz", 0.0) or run.control_rate_hz
-    return _Run(run.steps, summary, controller, ilc, PlantModel(rate, **plant))
+    return _Run(add_log_truth(vmap, cfg.log, run.steps), summary, controller, ilc,
+                PlantModel(rate, **plant))
+
+
+def _require_topic(path: Path, topic: str) -> None:
+    from vtr_cli.logs.reader import Log
+
+    lg = Log(path)
+    if lg.topic_type(topic) is None:
+        raise LogError(f"{path}: no topic {topic} (--odometry); topics there: "
+                       f"{', '.join(sorted(t.name for t in lg.topics()))}; or --odometry none")
+
+
+def _same_log_notice(cfg: RepeatConfig, vmap: VtrMap) -> None:
+    """Say once (at the first repetition) that repeating one recorded pass learns nothing new."""
+    logs = [read_summary(vmap, t).get("log") for t in (cfg.trial - 1, cfg.trial - 2) if t >= 1]
+    if logs and logs[0] == str(cfg.log) and (len(logs) == 1 or logs[1] != logs[0]):
+        log.warning("%s is the log trial %d was repeated on: a recorded pass does not respond "
+                    "to the feedforward, so its errors repeat unchanged while the memory is "
+                    "updated as if the robot had driven it again; record a new pass per trial "
+                    "to see learning", cfg.log, cfg.trial - 1)
 
 
 def _ilc_for(cfg: RepeatConfig, ilc: IlcParams) -> IlcParams:

@@ -65,7 +65,7 @@ class TeachResult:
     frames: int = 0
     vo_failures: int = 0
     unpaired_frames: int = 0
-    frames_per_s: float = 0.0  # teach from a log: stereo pairs processed per second of the loop
+    frames_per_s: float = math.nan  # teach from a log: stereo pairs per second of the loop
     skipped_messages: int = 0  # corrupt messages and image pairs left out (not --strict)
 
     def to_dict(self) -> dict:

@@ -31,6 +31,8 @@ from vtr_cli.params import IlcParams
 from vtr_cli.store.atomic import atomic_write_text
 from vtr_cli.store.table import dump_json, read_json
 
+log = logging.getLogger(__name__)
+
 TUNING_FILE = "tuning.json"
 TUNING_FORMAT = "vtr-tuning"
 TUNING_VERSION = 1
@@ -165,6 +167,10 @@ def tune(cfg: TuneConfig, evaluate: Callable[[tuple], dict] | None = None) -> Tu
 
         load_map(cfg.map_dir)  # it must be a map
         written = str(write_tuning(Path(cfg.map_dir), best))
+        log.info("wrote %s (%s): every later vtr repeat on this map runs with these [ilc] "
+                 "settings over the scenario's or --params' (delete the file to stop)", written,
+                 " ".join(f"{k} {v:g}" if isinstance(v, float) else f"{k} {v}"
+                          for k, v in best.items()))
     return TuneResult(cfg.law, cfg.trials, rows, best, written)
 
 
@@ -195,6 +201,11 @@ def apply_tuning(ilc: IlcParams, map_dir: Path) -> IlcParams:
     tuned = read_tuning(map_dir)
     if not tuned:
         return ilc
-    return dataclasses.replace(ilc, **{k: type(getattr(ilc, k))(v) for k, v in tuned.items()})
+    applied = dataclasses.replace(ilc, **{k: type(getattr(ilc, k))(v) for k, v in tuned.items()})
+    changed = [f"{k} {getattr(ilc, k)} -> {getattr(applied, k)}" for k in tuned
+               if getattr(ilc, k) != getattr(applied, k)]
+    log.info("applying %s (vtr ilc tune): %s", Path(map_dir) / TUNING_FILE,
+             ", ".join(changed) or "the same settings as given")
+    return applied
 
 

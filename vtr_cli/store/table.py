@@ -15,9 +15,11 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import math
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from vtr_cli.errors import VtrError
@@ -39,14 +41,39 @@ def _sha256(text: str) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
+def jsonable(value: Any) -> Any:
+    """``value`` as strict JSON (RFC 8259) holds it: NaN and infinities (unknown, not measured)
+    become null, NumPy scalars and arrays plain numbers and lists, tuples lists."""
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [jsonable(v) for v in value]
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    return value
+
+
+def dumps_strict(value: Any, **kwargs: Any) -> str:
+    """JSON text any strict parser reads: non-finite numbers written as null."""
+    return json.dumps(jsonable(value), allow_nan=False, **kwargs)
+
+
 def _canonical(doc: dict) -> str:
+    # documents written before null replaced NaN hold NaN: their checksums were of that text
     return json.dumps({k: v for k, v in doc.items() if k != "sha256"}, sort_keys=True,
                       allow_nan=True)
 
 
 def dump_json(doc: dict) -> str:
-    """The text of a versioned JSON document, with the checksum of its content."""
-    return json.dumps({**doc, "sha256": _sha256(_canonical(doc))}, indent=2, sort_keys=True) + "\n"
+    """The text of a versioned JSON document, with the checksum of its content (strict JSON:
+    an unknown number is null)."""
+    doc = jsonable(doc)
+    return dumps_strict({**doc, "sha256": _sha256(_canonical(doc))}, indent=2,
+                        sort_keys=True) + "\n"
 
 
 def write_table(

@@ -8,6 +8,7 @@ memory trial N runs with is the one of trial N-1 (all zero for trial 1); nothing
 
 from __future__ import annotations
 
+import math
 import os
 import shutil
 from dataclasses import dataclass, field
@@ -170,7 +171,8 @@ def read_summary(vmap: VtrMap, trial: int) -> dict[str, Any]:
                     f"re-run trial {trial} with --force")
     if doc.get("map_id") != vmap.info.map_id:
         raise MapFormatError(f"{f}: belongs to another map (map_id differs)")
-    return doc
+    # JSON has no NaN: a figure that could not be measured is written as null
+    return {k: math.nan if v is None else v for k, v in doc.items()}
 
 
 def read_steps(vmap: VtrMap, trial: int) -> pd.DataFrame:

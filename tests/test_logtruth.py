@@ -1,0 +1,77 @@
+"""A repeat on a log with /ground_truth/pose: the true errors computed (issue 17 item 3), strict
+JSON (item 4), and the notice when one recorded pass is repeated as several trials."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from tests.test_cli import vtr
+from vtr_cli.record import STAMP_ORIGIN_NS
+from vtr_cli.repeat import RepeatConfig, repeat
+from vtr_cli.store.mapstore import load_map
+from vtr_cli.store.trials import read_steps
+
+
+def strict_json(text: str):
+    """Parse as RFC 8259 does: NaN, Infinity are not JSON."""
+    def refuse(name):
+        raise ValueError(f"not JSON: {name}")
+    return json.loads(text, parse_constant=refuse)
+
+
+@pytest.fixture(scope="module")
+def replay(sim_teach, tmp_path_factory):
+    """Trial 1 of the small scenario with vision in the loop, recorded, and the same pass
+    repeated from its log on a copy of the map (as trial 1, then 2)."""
+    d = tmp_path_factory.mktemp("truth")
+    sim_map = shutil.copytree(sim_teach / "map", d / "sim-map")
+    repeat(RepeatConfig(map_dir=sim_map, scenario_path=sim_teach / "s.toml", trial=1,
+                        record=d / "trial1.mcap"))
+    log_map = shutil.copytree(sim_teach / "map", d / "log-map")
+    runs = [vtr("repeat", d / "trial1.mcap", "--map", log_map, "--trial", t, "--json")
+            for t in (1, 2)]
+    return d, sim_map, log_map, runs
+
+
+def test_true_errors_on_a_log_with_ground_truth(replay):
+    d, sim_map, log_map, runs = replay
+    assert runs[0].returncode == 0, runs[0].stderr
+    out = strict_json(runs[0].stdout)
+    for key in ("true_max_lateral_error_m", "true_max_heading_error_deg",
+                "localization_error_p50_m", "localization_error_p99_m"):
+        assert isinstance(out[key], float), key
+    sim = read_steps(load_map(sim_map), 1)
+    rep = read_steps(load_map(log_map), 1)
+    sim["stamp_ns"] = STAMP_ORIGIN_NS + np.round(sim["time_s"] * 1e9).astype(np.int64)
+    both = sim.merge(rep, on="stamp_ns", suffixes=("_sim", "_log"))
+    same = both["vertex_sim"] == both["vertex_log"]
+    assert same.mean() > 0.9
+    # the simulator's true errors come from its state and the teach pass driven again; the
+    # log's from the two logs' /ground_truth/pose (float64 poses at these stamps): the same
+    # numbers to well under the 5 mm lateral noise of the scenario's localization
+    d_lat = np.abs(both["true_lateral_error_m_sim"] - both["true_lateral_error_m_log"])[same]
+    d_head = np.abs(both["true_heading_error_rad_sim"] - both["true_heading_error_rad_log"])[same]
+    assert np.nanmax(d_lat) < 1e-3 and np.degrees(np.nanmax(d_head)) < 0.05
+    assert out["true_max_lateral_error_m"] == pytest.approx(
+        np.nanmax(np.abs(rep["true_lateral_error_m"])))
+
+
+def test_the_same_log_twice_says_so_once(replay):
+    _, _, _, runs = replay
+    assert "is the log trial" not in runs[0].stderr
+    assert runs[1].returncode == 0, runs[1].stderr
+    assert runs[1].stderr.count("is the log trial 1 was repeated on") == 1
+    a, b = strict_json(runs[0].stdout), strict_json(runs[1].stdout)
+    assert a["max_lateral_error_m"] == b["max_lateral_error_m"]
+
+
+def test_report_json_is_strict_json(replay, tmp_path):
+    _, _, log_map, _ = replay
+    p = vtr("report", "--map", log_map, "--out", tmp_path / "r", "--json")
+    assert p.returncode == 0, p.stderr
+    rows = strict_json(p.stdout)["trials"]
+    assert [r["trial"] for r in rows] == [1, 2]
+    summary = strict_json((log_map / "trials" / "0001" / "summary.json").read_text())
+    assert summary["frames_lost"] == 0

@@ -1,0 +1,80 @@
+"""The true errors of a repeat on a recorded log, where both passes carry ground truth.
+
+A log from ``vtr sim record`` or ``vtr convert kitti|euroc`` has ``/ground_truth/pose``
+(base_link in a world frame). With it in the repeat log and in the teach log the map was taught
+from (``map.json`` ``source.log``), each frame's true errors are its true base_link pose expressed
+in the true pose of the vertex the estimate used (the teach log's ground truth at that vertex's
+``stamp_ns``), projected as the estimated errors are: the same figures as the simulator's
+``true_*`` columns, and the localization error is then estimated minus true.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from vtr_cli.errors import LogError
+from vtr_cli.geometry import project_to_vertex
+from vtr_cli.logs.poses import interpolate_pose, read_poses
+from vtr_cli.logs.reader import Log
+from vtr_cli.store.mapstore import VtrMap
+
+log = logging.getLogger(__name__)
+
+TRUTH_TOPIC = "/ground_truth/pose"
+TRUTH_COLUMNS = ("true_x_m", "true_y_m", "true_yaw_rad", "true_lateral_error_m",
+                 "true_heading_error_rad")
+
+
+def _truth(path: Path) -> tuple[np.ndarray, list[np.ndarray]] | None:
+    """(stamps ns, T_world_base) of a log's ground truth, or None when it has none."""
+    lg = Log(path)
+    if lg.topic_type(TRUTH_TOPIC) is None:
+        return None
+    return read_poses(lg, TRUTH_TOPIC)
+
+
+def _inside(series: tuple[np.ndarray, list], t_ns: int) -> bool:
+    return bool(series[0][0] <= t_ns <= series[0][-1])
+
+
+def add_log_truth(vmap: VtrMap, repeat_log: Path, steps: pd.DataFrame) -> pd.DataFrame:
+    """``steps`` with the ``true_*`` columns when both logs have ground truth (else unchanged,
+    saying why on stderr when the repeat log has it and the teach log cannot give it)."""
+    try:
+        rep = _truth(repeat_log)
+        if rep is None:
+            return steps
+        teach_log = vmap.info.source.get("log")
+        if not teach_log or not Path(teach_log).exists():
+            log.warning("%s has %s, but the teach log %s is not there: no true errors (run "
+                        "from the folder teach ran in)", repeat_log, TRUTH_TOPIC, teach_log)
+            return steps
+        taught = _truth(Path(teach_log))
+    except LogError as exc:
+        log.warning("no true errors: %s", exc)
+        return steps
+    if taught is None:
+        log.warning("%s has no %s: no true errors for %s", teach_log, TRUTH_TOPIC, repeat_log)
+        return steps
+    stamps = vmap.vertices.stamp_ns
+    vertex_truth: dict[int, np.ndarray | None] = {}
+    rows = []
+    for stamp, vertex in zip(steps["stamp_ns"].to_numpy(dtype=np.int64),
+                             steps["vertex"].to_numpy(dtype=int), strict=True):
+        if vertex not in vertex_truth:
+            t_v = int(stamps[vertex])
+            vertex_truth[vertex] = interpolate_pose(*taught, t_v) if _inside(taught, t_v) else None
+        T_v = vertex_truth[vertex]
+        if T_v is None or not _inside(rep, int(stamp)):
+            rows.append((math.nan,) * len(TRUTH_COLUMNS))
+            continue
+        T = interpolate_pose(*rep, int(stamp))
+        e = project_to_vertex(T_v, T)
+        rows.append((T[0, 3], T[1, 3], math.atan2(T[1, 0], T[0, 0]), e.lateral_error_m,
+                     e.heading_error_rad))
+    return steps.assign(**dict(zip(TRUTH_COLUMNS, np.array(rows, dtype=float).T, strict=True)))
