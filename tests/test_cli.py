@@ -122,3 +122,98 @@ def test_sample_experiment_one_through_the_command(tmp_path):
         first = first or last
     assert first["max_lateral_error_m"] / last["max_lateral_error_m"] >= 3.0
     assert first["max_heading_error_deg"] / last["max_heading_error_deg"] >= 3.0
+
+
+def strict_json(text: str):
+    """Parse as RFC 8259 does: NaN and Infinity are not JSON (issue 16 item 14)."""
+    def refuse(name):
+        raise ValueError(f"not JSON: {name}")
+    return json.loads(text, parse_constant=refuse)
+
+
+def degraded_warning(p: subprocess.CompletedProcess) -> str:
+    """The one WARNING line an exit 3 must print (issue 17 item 1)."""
+    assert p.returncode == 3, (p.returncode, p.stderr)
+    lines = [ln for ln in p.stderr.splitlines() if ln.startswith("vtr: WARNING: finished degraded")]
+    assert len(lines) == 1, p.stderr
+    return lines[0]
+
+
+def test_every_exit_3_names_its_cause_and_where(tmp_path):
+    s = tmp_path / "tight.toml"
+    s.write_text(SMALL_SCENARIO.replace("start_lateral_offset_m = 0.1",
+                                        "start_lateral_offset_m = 0.1\ncorridor_m = 0.06"))
+    m = tmp_path / "m"
+    assert vtr("teach", "--sim", s, "--map", m).returncode == 0
+    for extra in ((), ("--ilc", "off")):
+        p = vtr("repeat", "--sim", s, "--map", m, "--trial", 1, "--speed", 2.0, "--force", *extra)
+        line = degraded_warning(p)
+        summary = strict_json((m / "trials" / "0001" / "summary.json").read_text())
+        assert f"{summary['interventions']} interventions at steps" in line, line
+        assert "vertices" in line and summary["degraded_causes"]
+
+
+def test_ilc_check_exits_3_exactly_when_it_does_not_converge(tmp_path):
+    """One rule: exit 3 iff `converges` is false (spectral radius not below 1)."""
+    for name, ilc, converges in (("forgets", "gamma_u = 0.9", True),
+                                 ("aggressive", "gamma_l = 2.5\ngamma_h = 5.0", False)):
+        s = tmp_path / f"{name}.toml"
+        s.write_text(SMALL_SCENARIO + f"[ilc]\n{ilc}\n")
+        m = tmp_path / name
+        assert vtr("teach", "--sim", s, "--map", m).returncode == 0
+        assert vtr("repeat", "--sim", s, "--map", m, "--trial", 1).returncode in (0, 3)
+        p = vtr("ilc", "check", "--map", m, "--json")
+        assert strict_json(p.stdout)["converges"] is converges
+        if converges:
+            assert p.returncode == 0, p.stderr
+        else:
+            assert "spectral radius" in degraded_warning(p)
+
+
+def test_json_is_strict_and_human_output_plain(tmp_path, scen):
+    m = tmp_path / "m"
+    p = vtr("teach", "--sim", scen, "--map", m, "--json")
+    assert strict_json(p.stdout)["frames_per_s"] is None  # no frames in the simulator
+    p = vtr("repeat", "--sim", scen, "--map", m, "--trial", 1, "--json")
+    res = strict_json(p.stdout)
+    assert res["frames_per_s"] is None and res["ilc_params"]["lookahead"] == 5
+    p = vtr("repeat", "--sim", scen, "--map", m, "--trial", 2)
+    assert p.returncode == 0, p.stderr
+    for repr_ in ("nan", "True", "False", "{", "}"):
+        assert repr_ not in p.stdout, p.stdout
+    assert "ilc: yes" in p.stdout and "frames_per_s" not in p.stdout
+    assert "max_lateral_error_m: 0." in p.stdout  # metres to the millimetre
+    strict_json((m / "trials" / "0002" / "summary.json").read_text())
+    p = vtr("report", "--map", m, "--out", tmp_path / "r", "--json")
+    assert [r["trial"] for r in strict_json(p.stdout)["trials"]] == [1, 2]
+
+
+def test_verbose_after_the_subcommand(tmp_path, scen):
+    p = vtr("teach", "--sim", scen, "--map", tmp_path / "m", "-v")
+    assert p.returncode == 0, p.stderr
+
+
+def test_repeat_on_a_missing_map_names_the_folder(tmp_path, scen):
+    one_line_error(vtr("repeat", "--sim", scen, "--map", tmp_path / "absent", "--trial", 1), 1,
+                   "no such map folder", "vtr teach")
+    assert not (tmp_path / "absent").exists()
+    (tmp_path / "plain").mkdir()
+    one_line_error(vtr("repeat", "--sim", scen, "--map", tmp_path / "plain", "--trial", 1), 1,
+                   "not a vtr map")
+    assert list((tmp_path / "plain").iterdir()) == []  # no lock file left in a foreign folder
+
+
+def test_tuning_is_said_when_written_and_applied(tmp_path, scen):
+    from vtr_cli.tune import write_tuning
+
+    m = tmp_path / "m"
+    assert vtr("teach", "--sim", scen, "--map", m).returncode == 0
+    write_tuning(m, {"law": "p", "lookahead": 3})
+    p = vtr("repeat", "--sim", scen, "--map", m, "--trial", 1, "--json")
+    assert p.returncode == 0, p.stderr
+    assert "tuning.json" in p.stderr and "lookahead 5 -> 3" in p.stderr
+    res = strict_json(p.stdout)
+    assert res["ilc_params"]["lookahead"] == 3 and res["tuning_file"].endswith("tuning.json")
+    p = vtr("report", "--map", m, "--out", tmp_path / "r", "--json")
+    row = strict_json(p.stdout)["trials"][0]
+    assert row["lookahead"] == 3 and row["tuned"] is True

@@ -40,7 +40,7 @@ def _human(key: str, value: Any) -> str | None:
     if isinstance(value, float):
         return _number(key, value)
     if isinstance(value, dict):
-        parts = [(k, _human(k, v)) for k, v in value.items()]
+        parts = [(k, _human("", v)) for k, v in value.items()]  # settings: 4 digits
         return ", ".join(f"{k} {v}" for k, v in parts if v is not None) or None
     if isinstance(value, (list, tuple)):
         if not value or isinstance(value[0], dict):
@@ -293,7 +293,8 @@ def report(maps: tuple[Path, ...], map_dir: Path | None, compare: bool, out_dir:
         _finish(result, True)
     import pandas as pd
 
-    click.echo(pd.DataFrame(result.rows).to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    table = pd.DataFrame(result.rows).dropna(axis=1, how="all")  # gains of other laws
+    click.echo(table.to_string(index=False, na_rep="-", float_format=lambda v: f"{v:.3f}"))
     for f in result.files:
         click.echo(f"wrote {f}", err=True)
     sys.exit(EXIT_OK)

@@ -14,6 +14,7 @@ reductions), so a user sees which law wins on their route.
 from __future__ import annotations
 
 import io
+import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,6 +37,12 @@ SUMMARY_COLUMNS = (
     "max_heading_error_deg", "rms_heading_error_deg", "max_lateral_error_after_ic_m",
     "max_heading_error_after_ic_deg", "interventions", "completed", "localized_fraction",
 )
+# the gains of each law (summary ``ilc_params``); the table shows the ones applied per trial
+LAW_GAINS = {"p": ("gamma_u", "gamma_l", "gamma_h", "lookahead"),
+             "q-filtered": ("gamma_u", "gamma_l", "gamma_h", "lookahead", "q_cutoff_cpm"),
+             "norm-optimal": ("no_q_lateral", "no_q_heading", "no_r", "no_s")}
+GAIN_COLUMNS = tuple(dict.fromkeys(g for gains in LAW_GAINS.values() for g in gains))
+IC_LABEL = "after the IC blend"  # the summary's ``_after_ic_``: vertices >= k_ic (eq. 3)
 
 
 @dataclass(frozen=True)
@@ -65,8 +72,12 @@ def summary_table(vmap: VtrMap) -> pd.DataFrame:
     rows = []
     for t in list_trials(vmap):
         s = read_summary(vmap, t)
-        rows.append({c: s.get(c, math.nan) for c in SUMMARY_COLUMNS} | {"trial": t})
-    return pd.DataFrame(rows, columns=list(SUMMARY_COLUMNS))
+        gains, law = s.get("ilc_params", {}), s.get("law", "p")
+        rows.append({c: s.get(c, math.nan) for c in SUMMARY_COLUMNS} | {"trial": t}
+                    | {"law": law, "tuned": "tuning_file" in s}
+                    | {g: gains.get(g, math.nan) if g in LAW_GAINS.get(law, ()) else math.nan
+                       for g in GAIN_COLUMNS})
+    return pd.DataFrame(rows, columns=[*SUMMARY_COLUMNS, "law", "tuned", *GAIN_COLUMNS])
 
 
 def _save(fig: plt.Figure, path: Path, fmt: str) -> None:
@@ -77,19 +88,29 @@ def _save(fig: plt.Figure, path: Path, fmt: str) -> None:
 
 
 def _trial_colors(n: int) -> list:
+    """Early trials dark, late ones light, up to viridis' green (its yellow vanishes on white)."""
     cmap = plt.get_cmap("viridis")
-    return [cmap(x) for x in np.linspace(0.0, 0.9, max(n, 1))]
+    return [cmap(x) for x in np.linspace(0.0, 0.75, max(n, 1))]
+
+
+SAWTOOTH_NOTE = ("heading is to the nearest vertex: on turns vertices every 3.5 deg leave a "
+                 "+-1.75 deg sawtooth, not an oscillation")
 
 
 def _error_vs_trial(table: pd.DataFrame) -> plt.Figure:
     fig, (ax_l, ax_h) = plt.subplots(2, 1, figsize=(6.4, 5.6), sharex=True)
     t = table["trial"]
-    ax_l.plot(t, table["max_lateral_error_m"], "o-", label="max")
-    ax_l.plot(t, table["max_lateral_error_after_ic_m"], "s--", label="max after start blend")
+    # the whole-trial max often equals the max after the blend: a large open marker under a
+    # small filled one keeps both visible
+    big = {"ms": 10, "mfc": "none", "mew": 1.5, "lw": 2.0, "alpha": 0.8}
+    ax_l.plot(t, table["max_lateral_error_m"], "o-", label="max", **big)
+    ax_l.plot(t, table["max_lateral_error_after_ic_m"], "s--", ms=4,
+              label=f"max {IC_LABEL}")
     ax_l.plot(t, table["rms_lateral_error_m"], "^-", label="RMS")
     ax_l.set_ylabel("lateral error [m]")
-    ax_h.plot(t, table["max_heading_error_deg"], "o-", label="max")
-    ax_h.plot(t, table["max_heading_error_after_ic_deg"], "s--", label="max after start blend")
+    ax_h.plot(t, table["max_heading_error_deg"], "o-", label="max", **big)
+    ax_h.plot(t, table["max_heading_error_after_ic_deg"], "s--", ms=4,
+              label=f"max {IC_LABEL}")
     ax_h.plot(t, table["rms_heading_error_deg"], "^-", label="RMS")
     ax_h.set_ylabel("heading error [deg]")
     ax_h.set_xlabel("trial")
@@ -102,18 +123,73 @@ def _error_vs_trial(table: pd.DataFrame) -> plt.Figure:
     return fig
 
 
-def _error_vs_distance(steps: dict[int, pd.DataFrame]) -> plt.Figure:
-    fig, (ax_l, ax_h) = plt.subplots(2, 1, figsize=(8.0, 5.6), sharex=True)
+@dataclass(frozen=True)
+class _Route:
+    """What the figures mark along the route: the scenario's terrain zones and corridor (maps
+    taught in the simulator, whose scenario file is still there), and the teach gaps."""
+
+    zones: tuple = ()  # (kind, from_m, to_m)
+    corridor_m: float | None = None
+    untracked: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+
+
+def _route(vmap: VtrMap) -> _Route:
+    from vtr_cli.degraded import untracked_vertices
+    from vtr_cli.sim.scenario import load_scenario
+
+    src = vmap.info.source
+    path = src.get("scenario_file") or (src.get("recorded_by") or {}).get("scenario_file")
+    zones, corridor = (), None
+    if path and Path(path).is_file():
+        try:
+            sc = load_scenario(Path(path))
+            zones = tuple((z.kind, z.from_m, z.to_m) for z in sc.zones)
+            corridor = sc.corridor_m
+        except VtrError:
+            pass  # a scenario edited since: the figures go without its marks
+    return _Route(zones, corridor, untracked_vertices(vmap.vertices))
+
+
+ZONE_COLORS = {"side-slope": "tab:brown", "sand": "gold", "glare": "tab:gray"}
+
+
+def _mark_route(ax: plt.Axes, vmap: VtrMap, route: _Route, legend: bool) -> None:
+    """Shade terrain zones and teach gaps along the distance axis."""
+    seen: set[str] = set()
+    for kind, a, b in route.zones:
+        ax.axvspan(a, b, color=ZONE_COLORS.get(kind, "tab:purple"), alpha=0.15, lw=0,
+                   label=f"{kind} zone" if legend and kind not in seen else None)
+        seen.add(kind)
+    d = vmap.vertices.distance_m
+    for j, i in enumerate(route.untracked):
+        ax.axvline(d[i], color="tab:red", lw=0.8, ls=":", alpha=0.8,
+                   label="teach gap (tracked = 0)" if legend and j == 0 else None)
+
+
+def _error_vs_distance(vmap: VtrMap, steps: dict[int, pd.DataFrame], route: _Route) -> plt.Figure:
+    fig, (ax_l, ax_h) = plt.subplots(2, 1, figsize=(9.0, 5.6), sharex=True)
     for (t, s), c in zip(steps.items(), _trial_colors(len(steps)), strict=False):
         ax_l.plot(s["distance_m"], s["lateral_error_m"], color=c, lw=1.0, label=f"trial {t}")
         ax_h.plot(s["distance_m"], np.degrees(s["heading_error_rad"]), color=c, lw=1.0)
+    hits = pd.concat([s[s["status"] == "intervention"] for s in steps.values()])
+    if len(hits):
+        ax_l.plot(hits["distance_m"], hits["lateral_error_m"], "x", color="red", ms=7,
+                  label="intervention")
+    if route.corridor_m is not None:
+        for sign in (1, -1):
+            ax_l.axhline(sign * route.corridor_m, color="red", lw=0.8, ls="--",
+                         label="corridor" if sign > 0 else None)
+    for ax in (ax_l, ax_h):
+        _mark_route(ax, vmap, route, legend=ax is ax_l)
+        ax.axhline(0.0, color="k", lw=0.5)
+        ax.grid(alpha=0.3)
     ax_l.set_ylabel("lateral error [m]")
     ax_h.set_ylabel("heading error [deg]")
     ax_h.set_xlabel("distance along path [m]")
-    for ax in (ax_l, ax_h):
-        ax.axhline(0.0, color="k", lw=0.5)
-        ax.grid(alpha=0.3)
-    ax_l.legend(ncol=min(len(steps), 5), fontsize="small", loc="best")
+    ax_h.text(0.01, 0.03, SAWTOOTH_NOTE, transform=ax_h.transAxes, fontsize="x-small",
+              color="0.35")
+    # outside the axes: a legend over the data hides what it explains
+    ax_l.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax_l.set_title("Path-tracking error along the route")
     return fig
 
@@ -129,39 +205,58 @@ def driven_path(vmap: VtrMap, s: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
             v.y_m[i] + lon * np.sin(yaw) + lat * np.cos(yaw))
 
 
-def _path(vmap: VtrMap, steps: dict[int, pd.DataFrame]) -> plt.Figure:
-    fig, ax = plt.subplots(figsize=(7.0, 6.0))
-    ax.plot(vmap.vertices.x_m, vmap.vertices.y_m, "k-", lw=2.0, label="taught path")
+MAX_ASPECT = 4.0  # a route longer than this many times its width is drawn not to scale
+
+
+def _path(vmap: VtrMap, steps: dict[int, pd.DataFrame], route: _Route) -> plt.Figure:
+    fig, ax = plt.subplots(figsize=(8.0, 6.0))
+    v = vmap.vertices
+    hit_x, hit_y = [], []
     for (t, s), c in zip(steps.items(), _trial_colors(len(steps)), strict=False):
         x, y = driven_path(vmap, s)
-        ax.plot(x, y, color=c, lw=1.0, label=f"trial {t}")
+        ax.plot(x, y, color=c, lw=1.2, label=f"trial {t}")
         hit = (s["status"] == "intervention").to_numpy()
-        if hit.any():
-            ax.plot(x[hit], y[hit], "x", color="red", ms=8)
-    ax.plot([], [], "x", color="red", label="intervention")
-    ax.set_aspect("equal", adjustable="datalim")
+        hit_x += list(x[hit])
+        hit_y += list(y[hit])
+    # the taught path on top, thin and dashed, so that trials on it do not hide it
+    ax.plot(v.x_m, v.y_m, "k--", lw=1.0, zorder=5, label="taught path")
+    ax.plot(v.x_m[0], v.y_m[0], "o", color="k", ms=8, zorder=6, label="start")
+    ax.plot(v.x_m[-1], v.y_m[-1], "s", color="k", ms=8, mfc="none", zorder=6, label="end")
+    if hit_x:
+        ax.plot(hit_x, hit_y, "x", color="red", ms=8, zorder=6, label="intervention")
+    if route.untracked.size:
+        ax.plot(v.x_m[route.untracked], v.y_m[route.untracked], "d", color="tab:red", ms=6,
+                mfc="none", zorder=6, label="teach gap (tracked = 0)")
+    span = np.ptp(v.x_m), np.ptp(v.y_m)
+    if max(span) <= MAX_ASPECT * max(min(span), 1e-9):
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_title("Taught path and repeats (top view)")
+    else:  # a long straight route at equal scale is a line: show the deviations instead
+        ax.set_title("Taught path and repeats (top view; axes not to scale)")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize="small")
-    ax.set_title("Taught path and repeats (top view)")
+    ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return fig
 
 
 def _speed_vs_trial(table: pd.DataFrame) -> plt.Figure:
+    """Speed and the maxima past the IC blend: the whole-trial maximum is mostly the random
+    start offset, which would read as learning that oscillates."""
     fig, (ax_v, ax_e) = plt.subplots(2, 1, figsize=(6.4, 5.6), sharex=True)
     t = table["trial"]
     ax_v.plot(t, table["speed_mps"], "o-", color="tab:green")
     ax_v.set_ylabel("repeat speed [m/s]")
     ax_v.set_ylim(bottom=0.0)
-    ax_e.plot(t, table["max_lateral_error_m"], "o-", color="tab:blue", label="max lateral [m]")
-    ax_e.set_ylabel("max lateral error [m]")
+    ax_e.plot(t, table["max_lateral_error_after_ic_m"], "o-", color="tab:blue",
+              label="max lateral [m]")
+    ax_e.set_ylabel(f"max lateral error {IC_LABEL} [m]", fontsize="small")
     ax_e.set_xlabel("trial")
     ax_e.set_xticks(list(t))
     ax_h = ax_e.twinx()
-    ax_h.plot(t, table["max_heading_error_deg"], "s--", color="tab:orange",
+    ax_h.plot(t, table["max_heading_error_after_ic_deg"], "s--", color="tab:orange",
               label="max heading [deg]")
-    ax_h.set_ylabel("max heading error [deg]")
+    ax_h.set_ylabel(f"max heading error {IC_LABEL} [deg]", fontsize="small")
     ax_e.set_ylim(bottom=0.0)
     ax_h.set_ylim(bottom=0.0)
     lines = ax_e.get_lines() + ax_h.get_lines()
@@ -182,31 +277,52 @@ def _prepare(cfg: ReportConfig, targets: list[Path]) -> None:
         raise VtrError(f"{cfg.out_dir}: cannot create the report folder ({exc.strerror})") from None
 
 
-def _label(m: Path, summary: dict) -> str:
-    ilc = summary.get("ilc_params", {})
-    law = summary.get("law", "p") if summary.get("ilc", True) else "no ILC"
-    gains = {"p": ("gamma_u", "gamma_l", "gamma_h"), "q-filtered": ("gamma_l", "gamma_h",
-             "q_cutoff_cpm"), "norm-optimal": ("no_q_lateral", "no_r", "no_s")}.get(law, ())
-    return f"{Path(m).name}: {law} " + " ".join(f"{k}={ilc[k]:g}" for k in gains if k in ilc)
+def _gains(table: pd.DataFrame) -> dict[str, list]:
+    """Each gain of a map's trials, in trial order (NaN where a law does not have it)."""
+    return {g: table[g].tolist() for g in GAIN_COLUMNS if table[g].notna().any()}
+
+
+def _labels(names: list[str], tables: list[pd.DataFrame]) -> list[str]:
+    """Legend labels: the law and every gain that differs between the maps or between a map's
+    trials (``lookahead 5->3 @3``: tuned from trial 3 on)."""
+    gains = [_gains(t) for t in tables]
+    keys = [g for g in GAIN_COLUMNS
+            if len({json.dumps(gs.get(g)) for gs in gains}) > 1
+            or any(len(set(gs.get(g, []))) > 1 for gs in gains)]
+    labels = []
+    for name, table, gs in zip(names, tables, gains, strict=True):
+        laws = table["law"].where(table["ilc"].astype(bool), "no ILC")
+        parts = [" -> ".join(dict.fromkeys(laws))]
+        for g in keys:
+            vals = gs.get(g)
+            if not vals:
+                continue
+            if len(set(vals)) == 1:
+                parts.append(f"{g}={vals[0]:g}")
+            else:
+                k = next(i for i, v in enumerate(vals) if v != vals[0])
+                parts.append(f"{g}={vals[0]:g}->{vals[k]:g} @{int(table['trial'].iloc[k])}")
+        labels.append(f"{name}: " + " ".join(parts))
+    return labels
 
 
 def compare(cfg: ReportConfig) -> ReportResult:
     """The learning curves of several maps in one figure, and a table of their reductions."""
     out = Path(cfg.out_dir)
     targets = [out / f"compare.{cfg.fmt}", out / "compare.csv"]
-    tables, rows = {}, []
+    loaded = []
     for m in cfg.compare:
-        vmap = load_map(m)
-        table = summary_table(vmap)
+        table = summary_table(load_map(m))
         if table.empty:
             raise VtrError(f"{m}: no trials to compare; run `vtr repeat ... --trial 1` first")
-        first = read_summary(vmap, int(table["trial"].iloc[0]))
-        label = _label(m, first)
-        tables[label] = table
+        loaded.append(table)
+    labels = _labels([Path(m).name for m in cfg.compare], loaded)
+    tables, rows = dict(zip(labels, loaded, strict=True)), []
+    for m, label, table in zip(cfg.compare, labels, loaded, strict=True):
         rms = table["rms_lateral_error_m"].to_numpy()
         a, b = table.iloc[0], table.iloc[-1]
         rows.append({
-            "map": str(m), "law": first.get("law", "p"), "label": label, "trials": len(table),
+            "map": str(m), "law": table["law"].iloc[-1], "label": label, "trials": len(table),
             "max_lateral_first_m": a["max_lateral_error_m"],
             "max_lateral_last_m": b["max_lateral_error_m"],
             "lateral_reduction": a["max_lateral_error_m"] / b["max_lateral_error_m"],
@@ -221,7 +337,7 @@ def compare(cfg: ReportConfig) -> ReportResult:
     _prepare(cfg, targets)
     fig, axes = plt.subplots(3, 1, figsize=(7.5, 8.0), sharex=True)
     keys = (("max_lateral_error_m", "max lateral [m]"),
-            ("max_lateral_error_after_ic_m", "max lateral after start blend [m]"),
+            ("max_lateral_error_after_ic_m", f"max lateral {IC_LABEL} [m]"),
             ("max_heading_error_deg", "max heading [deg]"))
     for ax, (key, name) in zip(axes, keys, strict=True):
         for label, table in tables.items():
@@ -254,10 +370,11 @@ def report(cfg: ReportConfig) -> ReportResult:
     targets = [out / f"{n}.{cfg.fmt}" for n in names] + [out / "summary.csv"]
     _prepare(cfg, targets)
     steps = {t: read_steps(vmap, t) for t in table["trial"]}
+    route = _route(vmap)
     figures = {
         "error_vs_trial": lambda: _error_vs_trial(table),
-        "error_vs_distance": lambda: _error_vs_distance(steps),
-        "path": lambda: _path(vmap, steps),
+        "error_vs_distance": lambda: _error_vs_distance(vmap, steps, route),
+        "path": lambda: _path(vmap, steps, route),
         "speed_vs_trial": lambda: _speed_vs_trial(table),
     }
     for name, path in zip(names, targets, strict=False):
