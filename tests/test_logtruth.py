@@ -75,3 +75,62 @@ def test_report_json_is_strict_json(replay, tmp_path):
     assert [r["trial"] for r in rows] == [1, 2]
     summary = strict_json((log_map / "trials" / "0001" / "summary.json").read_text())
     assert summary["frames_lost"] == 0
+
+
+@pytest.mark.parametrize("fmt", ["tum", "kitti", "csv"])
+def test_trial_export_reads_back_in_evo(replay, tmp_path, fmt):
+    """`vtr export path --trial`: the trial's estimate and its truth, in files evo reads."""
+    evo_io = pytest.importorskip("evo.tools.file_interface")
+    from evo.core import sync
+    from evo.core.metrics import APE, PoseRelation
+
+    from vtr_cli.report import driven_path
+
+    _, _, log_map, _ = replay
+    out = tmp_path / f"t1.{fmt}"
+    p = vtr("export", "path", "--map", log_map, "--trial", 1, "--format", fmt, "--out", out,
+            "--json")
+    assert p.returncode == 0, p.stderr
+    res = strict_json(p.stdout)
+    assert res["true_out"] == str(tmp_path / f"t1.true.{fmt}")
+    read = {"tum": evo_io.read_tum_trajectory_file, "kitti": evo_io.read_kitti_poses_file,
+            "csv": evo_io.read_euroc_csv_trajectory}[fmt]
+    est, true = read(out), read(res["true_out"])
+    vmap = load_map(log_map)
+    steps = read_steps(vmap, 1)
+    x, y = driven_path(vmap, steps)
+    assert est.num_poses == res["poses"] == len(steps)  # every frame localized
+    np.testing.assert_allclose(est.positions_xyz[:, 0], x, atol=1e-6)
+    np.testing.assert_allclose(true.positions_xyz[:, 1], steps["true_y_m"], atol=1e-6)
+    if fmt != "kitti":
+        np.testing.assert_allclose(est.timestamps, steps["stamp_ns"] / 1e9, atol=1e-6)
+        est, true = sync.associate_trajectories(est, true)
+    est.align(true)  # the map frame is VO's (the first teach pose), the truth's the world
+    ape = APE(PoseRelation.translation_part)
+    ape.process_data((true, est))
+    # VO drifts 0.4 % over the 9 m test route (README) and relocalization adds millimetres
+    assert ape.get_all_statistics()["rmse"] < 0.05
+
+
+def test_untracked_teach_vertices_are_carried_into_the_repeat(replay, tmp_path):
+    """Issue 17 item 2: steps at teach gaps are marked, and counted apart in the summary."""
+    from vtr_cli.store.mapstore import Vertices, write_map
+
+    d, _, log_map, _ = replay
+    vmap = load_map(log_map)
+    v = vmap.vertices
+    tracked = np.ones(len(v), dtype=bool)
+    tracked[10:13] = False
+    gapped = tmp_path / "gapped"
+    write_map(gapped, vmap.info, Vertices(*(getattr(v, f) for f in (
+        "stamp_ns", "distance_m", "x_m", "y_m", "z_m", "qx", "qy", "qz", "qw")), tracked),
+        keyframes=[vmap.keyframes[i] for i in range(len(v))])
+    p = vtr("repeat", d / "trial1.mcap", "--map", gapped, "--trial", 1, "--json")
+    assert p.returncode == 0, p.stderr
+    res = strict_json(p.stdout)
+    steps = read_steps(load_map(gapped), 1)
+    at_gap = steps["vertex"].between(10, 12)
+    assert (steps["vertex_tracked"] == (~at_gap).astype(int)).all()
+    assert res["steps_at_untracked_vertices"] == int(at_gap.sum()) > 0
+    assert res["max_lateral_error_tracked_m"] == pytest.approx(
+        steps.loc[~at_gap, "lateral_error_m"].abs().max())
