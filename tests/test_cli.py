@@ -50,7 +50,7 @@ def test_teach_repeat_report_through_the_command(tmp_path, scen):
         res = json.loads(p.stdout)
         assert all(k in res for k in REQUIRED) and res["trial"] == t
         assert sorted(os.listdir(m / "trials" / f"{t:04d}")) == [
-            "memory.csv", "steps.csv", "summary.json"]
+            "memory.csv", "steps.csv", "steps.meta.json", "summary.json"]
     p = vtr("repeat", "--sim", scen, "--map", m, "--trial", 2)
     one_line_error(p, 1, "trial 2 exists", "--force")
     p = vtr("repeat", "--sim", scen, "--map", m, "--trial", 1, "--force")

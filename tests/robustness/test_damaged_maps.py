@@ -51,7 +51,8 @@ def _files(root):
 def test_every_file_of_a_map_damaged_in_turn(pristine, tmp_path):
     rng = np.random.default_rng(5)
     files = _files(pristine / "map")
-    assert len(files) == 8  # map.json, vertices.csv, 2 x (summary, steps, memory)
+    # map.json, vertices.csv, 2 x (summary, steps + steps.meta.json, memory)
+    assert len(files) == 10
     cases = 0
     for rel in files:
         for how in DAMAGES:
@@ -62,7 +63,7 @@ def test_every_file_of_a_map_damaged_in_turn(pristine, tmp_path):
                 with pytest.raises(VtrError) as err:
                     # a trial reads map.json, vertices.csv and the memory before it; the
                     # report every summary and step table
-                    if rel.name in ("summary.json", "steps.csv"):
+                    if rel.name in ("summary.json", "steps.csv", "steps.meta.json"):
                         report(ReportConfig(map_dir=m, out_dir=tmp_path / f"r{cases}"))
                     else:
                         trial = 2 if "0001" in str(rel) else 3
@@ -71,7 +72,7 @@ def test_every_file_of_a_map_damaged_in_turn(pristine, tmp_path):
                 msg = str(err.value)
                 assert "\n" not in msg and str(m) in msg, msg
                 cases += 1
-    assert cases == 8 * 9
+    assert cases == 10 * 9
 
 
 def test_damaged_keyframe_blocks(sim_teach, tmp_path):

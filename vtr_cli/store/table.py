@@ -1,13 +1,18 @@
 """Versioned documents: JSON files and CSV tables that name their format and version.
 
-A table is one JSON header line naming the format, then plain CSV. Writers add a ``sha256``
-of the content (a table's CSV body; a JSON document's canonical text without that key), and
-readers check it when present, so a garbled byte is an error, never a silently different value.
+Two layouts of table, both plain CSV with a header row, floats written with ``repr`` precision
+(a table round-trips exactly):
 
-The first line is ``# {"format": NAME, "version": N, ...}``; the rest is a CSV with a header row
-that pandas (``comment`` off, ``skiprows=1``) or any spreadsheet reads. Floats are written with
-``repr`` precision, so a table round-trips exactly. Readers accept unknown extra columns (later
-minor additions) but refuse a newer version or another format.
+- **header line** (vertices, memories, steps before vtr-steps v2): the first line is
+  ``# {"format": NAME, "version": N, ...}``, the rest the CSV (pandas: ``skiprows=1``);
+- **sidecar** (steps from vtr-steps v2 on): the CSV alone, so that pandas, spreadsheets and
+  PlotJuggler read it as it is, and beside it ``<stem>.meta.json``, a versioned JSON document
+  with the format, version, metadata and the ``csv_sha256`` of the CSV.
+
+Writers add a ``sha256`` of the content (a table's CSV body; a JSON document's canonical text
+without that key), and readers check it when present, so a garbled byte, or a table edited since
+it was written, is an error, never a silently different value. Readers accept unknown extra
+columns (later minor additions) but refuse a newer version or another format.
 """
 
 from __future__ import annotations
@@ -76,11 +81,26 @@ def dump_json(doc: dict) -> str:
                         sort_keys=True) + "\n"
 
 
+def sidecar_path(path: Path) -> Path:
+    """The metadata document beside a sidecar table: ``steps.csv`` -> ``steps.meta.json``."""
+    path = Path(path)
+    return path.with_name(path.stem + ".meta.json")
+
+
 def write_table(
-    path: Path, format_name: str, version: int, meta: dict[str, Any], frame: pd.DataFrame
+    path: Path, format_name: str, version: int, meta: dict[str, Any], frame: pd.DataFrame,
+    sidecar: bool = False,
 ) -> None:
-    """Write a versioned table atomically."""
-    atomic_write_text(path, dump_table(format_name, version, meta, frame))
+    """Write a versioned table atomically: with its header line, or (``sidecar``) as plain CSV
+    with its metadata and checksum in ``<stem>.meta.json`` beside it."""
+    if not sidecar:
+        atomic_write_text(path, dump_table(format_name, version, meta, frame))
+        return
+    body = frame.to_csv(index=False, lineterminator="\n")
+    atomic_write_text(path, body)
+    atomic_write_text(sidecar_path(path), dump_json({
+        "format": format_name, "version": version, **meta, "table": Path(path).name,
+        "columns": list(map(str, frame.columns)), "csv_sha256": _sha256(body)}))
 
 
 def _check_header(path: Path, first: str, format_name: str, max_version: int,
@@ -145,9 +165,22 @@ def read_table(
     """Read a versioned table; check its header and that the ``required`` columns are there."""
     text = read_text(path, error, "missing; the folder is incomplete (re-create it)")
     first, _, body = text.partition("\n")
-    meta = _check_header(Path(path), first, format_name, max_version, error)
-    if "sha256" in meta and meta["sha256"] != _sha256(body):
-        raise error(f"{path}: damaged or truncated (checksum mismatch); re-create it")
+    if first.startswith("# "):
+        meta = _check_header(Path(path), first, format_name, max_version, error)
+        if "sha256" in meta and meta["sha256"] != _sha256(body):
+            raise error(f"{path}: damaged or truncated (checksum mismatch); re-create it")
+    else:  # plain CSV: the format, version and checksum are in the sidecar
+        side = sidecar_path(path)
+        if not side.exists():
+            _check_header(Path(path), first, format_name, max_version, error)
+        meta = read_json(side, format_name, max_version, error,
+                         "the folder is incomplete (re-create it)")
+        body = text
+        if "sha256" not in meta:  # written with both checksums always: one gone is damage
+            raise error(f"{side}: damaged (no checksum); re-create it")
+        if meta.get("csv_sha256") != _sha256(body):
+            raise error(f"{path}: damaged, truncated or edited since it was written (checksum "
+                        f"in {side.name} differs); re-create it")
     try:
         frame = pd.read_csv(io.StringIO(body), **_EXACT_FLOATS)
     except (ValueError, pd.errors.ParserError) as exc:

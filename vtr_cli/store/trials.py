@@ -26,7 +26,7 @@ from vtr_cli.store.table import dump_json, read_json, read_table, write_table
 SUMMARY_FORMAT = "vtr-trial"
 SUMMARY_VERSION = 1
 STEPS_FORMAT = "vtr-steps"
-STEPS_VERSION = 1
+STEPS_VERSION = 2  # 2: plain CSV, metadata and checksum in steps.meta.json; 1 still reads
 MEMORY_FORMAT = "vtr-ilc-memory"
 MEMORY_VERSION = 2  # 2 added speed_mps; version 1 memories read with it unknown (NaN)
 SUMMARY_FILE = "summary.json"
@@ -154,7 +154,7 @@ def write_trial(
     try:
         with staged_dir(final) as tmp:
             write_table(tmp / STEPS_FILE, STEPS_FORMAT, STEPS_VERSION,
-                        {**meta, "rows": len(steps)}, steps)
+                        {**meta, "rows": len(steps)}, steps, sidecar=True)
             write_table(tmp / MEMORY_FILE, MEMORY_FORMAT, MEMORY_VERSION, mem_meta, mem_frame)
             atomic_write_text(tmp / SUMMARY_FILE, dump_json(doc))
     except OSError as exc:
