@@ -33,6 +33,8 @@ from vtr_cli.store.mapstore import load_map
 from vtr_cli.teach import TeachConfig, teach
 from vtr_cli.tuning import write_tuning
 
+log = logging.getLogger(__name__)
+
 NOISE_M = 0.005
 
 GRIDS: dict[str, dict[str, tuple[float, ...]]] = {
@@ -158,4 +160,8 @@ def tune(cfg: TuneConfig, evaluate: Callable[[tuple], dict] | None = None) -> Tu
     written = None
     if cfg.map_dir is not None:
         written = str(write_tuning(Path(cfg.map_dir), best))
+        log.info("wrote %s (%s): every later vtr repeat on this map runs with these [ilc] "
+                 "settings over the scenario's or --params' (delete the file to stop)", written,
+                 " ".join(f"{k} {v:g}" if isinstance(v, float) else f"{k} {v}"
+                          for k, v in best.items()))
     return TuneResult(cfg.law, cfg.trials, rows, best, written)

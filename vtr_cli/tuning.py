@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import dataclasses
+import logging
 from pathlib import Path
 
 from vtr_cli.errors import ScenarioError
@@ -11,6 +12,8 @@ from vtr_cli.params import IlcParams
 from vtr_cli.sim.scenario import validated_ilc
 from vtr_cli.store.atomic import atomic_write_text
 from vtr_cli.store.table import dump_json, read_json
+
+log = logging.getLogger(__name__)
 
 TUNING_FILE = "tuning.json"
 TUNING_FORMAT = "vtr-tuning"
@@ -40,10 +43,15 @@ def read_tuning(map_dir: Path) -> dict | None:
 
 
 def apply_tuning(ilc: IlcParams, map_dir: Path) -> IlcParams:
-    """The map's tuned settings over the scenario's."""
+    """The map's tuned settings over the scenario's (said on stderr, with what they change)."""
     tuned = read_tuning(map_dir)
     if not tuned:
         return ilc
-    return validated_ilc(ilc, tuned, str(Path(map_dir) / TUNING_FILE))
+    applied = validated_ilc(ilc, tuned, str(Path(map_dir) / TUNING_FILE))
+    changed = [f"{k} {getattr(ilc, k)} -> {getattr(applied, k)}" for k in tuned
+               if getattr(ilc, k) != getattr(applied, k)]
+    log.info("applying %s (vtr ilc tune): %s", Path(map_dir) / TUNING_FILE,
+             ", ".join(changed) or "the same settings as given")
+    return applied
 
 

@@ -9,6 +9,7 @@ memory trial N runs with is the one of trial N-1 (all zero for trial 1); nothing
 from __future__ import annotations
 
 import logging
+import math
 import os
 import re
 import shutil
@@ -33,7 +34,7 @@ from vtr_cli.store.table import dump_json, read_json, read_table, write_table
 SUMMARY_FORMAT = "vtr-trial"
 SUMMARY_VERSION = 1
 STEPS_FORMAT = "vtr-steps"
-STEPS_VERSION = 1
+STEPS_VERSION = 2  # 2: plain CSV, metadata and checksum in steps.meta.json; 1 still reads
 MEMORY_FORMAT = "vtr-ilc-memory"
 MEMORY_VERSION = 2  # 2 added speed_mps; version 1 memories read with it unknown (NaN)
 SUMMARY_FILE = "summary.json"
@@ -221,7 +222,7 @@ def write_trial(
     try:
         with staged_dir(final) as tmp:
             write_table(tmp / STEPS_FILE, STEPS_FORMAT, STEPS_VERSION,
-                        {**meta, "rows": len(steps)}, steps)
+                        {**meta, "rows": len(steps)}, steps, sidecar=True)
             write_table(tmp / MEMORY_FILE, MEMORY_FORMAT, MEMORY_VERSION, mem_meta, mem_frame)
             atomic_write_text(tmp / SUMMARY_FILE, dump_json(doc))
     except OSError as exc:
@@ -242,7 +243,8 @@ def read_summary(vmap: VtrMap, trial: int) -> dict[str, Any]:
                       MapFormatError, fix)
     if doc.get("map_id") != vmap.info.map_id:
         raise MapFormatError(f"{f}: belongs to another map (map_id differs)")
-    return doc
+    # JSON has no NaN: a figure that could not be measured is written as null
+    return {k: math.nan if v is None else v for k, v in doc.items()}
 
 
 def read_steps(vmap: VtrMap, trial: int) -> pd.DataFrame:
