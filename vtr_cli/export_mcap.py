@@ -215,10 +215,10 @@ class _Export:
 
     def images(self, log_path: Path) -> int:
         """Copy the stereo images of a trial's log, as they were recorded."""
-        from vtr_cli.logs.reader import Log
+        from vtr_cli.logs.reader import open_log
         from vtr_cli.logs.stereo import detect_stereo
 
-        log = Log(log_path)
+        log = open_log(log_path)
         topics = detect_stereo(log)
         n = 0
         for msg in log.messages([topics.left, topics.right]):

@@ -20,7 +20,7 @@ import pandas as pd
 from vtr_cli.errors import LogError
 from vtr_cli.geometry import project_to_vertex
 from vtr_cli.logs.poses import interpolate_pose, read_poses
-from vtr_cli.logs.reader import Log
+from vtr_cli.logs.reader import open_log
 from vtr_cli.store.mapstore import VtrMap
 
 log = logging.getLogger(__name__)
@@ -32,7 +32,7 @@ TRUTH_COLUMNS = ("true_x_m", "true_y_m", "true_yaw_rad", "true_lateral_error_m",
 
 def _truth(path: Path) -> tuple[np.ndarray, list[np.ndarray]] | None:
     """(stamps ns, T_world_base) of a log's ground truth, or None when it has none."""
-    lg = Log(path)
+    lg = open_log(path)
     if lg.topic_type(TRUTH_TOPIC) is None:
         return None
     return read_poses(lg, TRUTH_TOPIC)

@@ -393,9 +393,9 @@ def _recorded_plant(log_path: Path) -> tuple[dict, str]:
     ``robot`` (JSON), or, for logs recorded before it carried one, the scenario file beside the
     log whose SHA-256 is the record's ``scenario_sha256``. Else no plant (``{}``: no delay, no
     lag, the built-in saturation), and the divergence warning says so."""
-    from vtr_cli.logs.reader import Log
+    from vtr_cli.logs.reader import open_log
 
-    sim = Log(log_path).metadata().get("vtr_sim", {})
+    sim = open_log(log_path).metadata().get("vtr_sim", {})
     if "robot" in sim:
         try:
             table = json.loads(sim["robot"])
