@@ -87,6 +87,30 @@ def test_euroc_rectified_frames_identical_in_every_format(logs):
             np.testing.assert_array_equal(a.right, b.right, err_msg=fmt)
 
 
+def test_db3_without_message_definitions_reads_with_humble_types(logs, tmp_path):
+    """ROS 2 Humble's sqlite3 bags carry no message definitions (schema 3): read with the ROS 2
+    Humble types, the same calibration and pixels as the MCAP log."""
+    import sqlite3
+
+    bag = tmp_path / "humble"
+    shutil.copytree(logs["euroc"]["db3"], bag)
+    with sqlite3.connect(next(bag.glob("*.db3"))) as con:
+        con.execute("DELETE FROM message_definitions")
+        con.execute("UPDATE schema SET schema_version = 3")
+    # the bag carries no definitions: its types are ROS 2 Humble's
+    humble = open_log(bag)
+    assert {c.msgdef.format.name for c in humble._reader.connections} == {"NONE"}
+    frames = {}
+    for name, path in (("humble", bag), ("mcap", logs["euroc"]["mcap"])):
+        log = open_log(path)
+        topics, cal = choose_stereo(log, StereoOptions())
+        frames[name] = (cal.to_dict(), list(StereoStream(log, topics, cal)))
+    assert frames["humble"][0] == frames["mcap"][0]
+    assert len(frames["humble"][1]) == 30
+    for a, b in zip(frames["humble"][1], frames["mcap"][1], strict=True):
+        np.testing.assert_array_equal(a.left, b.left)
+
+
 def test_every_format_teaches_the_same_map_and_repeats_the_same_trial(logs, tmp_path):
     poses = {}
     for fmt in ("mcap", "ros1-lz4", "split-ros1", "db3", "split-db3", "split-mcap"):
