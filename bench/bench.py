@@ -198,7 +198,7 @@ def bench_bag_read() -> None:
             n = sum(t.count for t in log.topics() if t.name in (topics.left, topics.right))
             mb = sum(f.stat().st_size for f in log.files) / 2**20
             ref = ref or (read_s, pair_s)
-            print(f"  {fmt:10s} {log.storage:7s} {mb:5.1f} MB: {n / read_s:6.0f} images/s read, "
+            print(f"  {fmt:17s} {log.storage:7s} {mb:5.1f} MB: {n / read_s:5.0f} images/s read, "
                   f"{n / 2 / pair_s:5.0f} pairs/s decoded + paired ({ref[1] / pair_s:4.2f}x "
                   "MCAP's speed)")
 
