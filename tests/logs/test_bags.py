@@ -209,6 +209,16 @@ def _bad_split_missing_part(logs, d):
     return bag, ["s: split bag part split-db3_1.db3 (2 of 3)", "missing"]
 
 
+def _bad_split_part_of_another_bag(logs, d):  # a topic of another type in one file
+    import sqlite3
+
+    bag = d / "t"
+    shutil.copytree(logs["kitti"]["split-db3"], bag)
+    with sqlite3.connect(bag / "split-db3_1.db3") as con:
+        con.execute("UPDATE topics SET type = 'std_msgs/msg/String' WHERE name = '/tf_static'")
+    return bag, ["t/split-db3_1.db3: /tf_static is std_msgs/msg/String", "not one split bag"]
+
+
 def _bad_ros1_split_missing_part(logs, d):
     bag = d / "r"
     shutil.copytree(logs["kitti"]["split-ros1"], bag)
@@ -281,7 +291,8 @@ def _bad_metadata_compression(logs, d):
 
 
 BAD = [_bad_ros1_cut, _bad_db3_cut, _bad_ros1_not_a_bag, _bad_db3_wrong_type,
-       _bad_split_without_metadata, _bad_split_missing_part, _bad_ros1_split_missing_part,
+       _bad_split_without_metadata, _bad_split_missing_part, _bad_split_part_of_another_bag,
+       _bad_ros1_split_missing_part,
        _bad_unrelated_logs, _bad_compressed_counts, _bad_metadata_number_path,
        _bad_metadata_absolute_path, _bad_metadata_parent_path, _bad_metadata_link_out,
        _bad_metadata_not_yaml, _bad_metadata_storage, _bad_metadata_compression]
