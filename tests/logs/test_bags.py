@@ -87,6 +87,30 @@ def test_euroc_rectified_frames_identical_in_every_format(logs):
             np.testing.assert_array_equal(a.right, b.right, err_msg=fmt)
 
 
+def test_db3_without_message_definitions_reads_with_humble_types(logs, tmp_path):
+    """ROS 2 Humble's sqlite3 bags carry no message definitions (schema 3): read with the ROS 2
+    Humble types, the same calibration and pixels as the MCAP log."""
+    import sqlite3
+
+    bag = tmp_path / "humble"
+    shutil.copytree(logs["euroc"]["db3"], bag)
+    with sqlite3.connect(next(bag.glob("*.db3"))) as con:
+        con.execute("DELETE FROM message_definitions")
+        con.execute("UPDATE schema SET schema_version = 3")
+    # the bag carries no definitions: its types are ROS 2 Humble's
+    humble = open_log(bag)
+    assert {c.msgdef.format.name for c in humble._reader.connections} == {"NONE"}
+    frames = {}
+    for name, path in (("humble", bag), ("mcap", logs["euroc"]["mcap"])):
+        log = open_log(path)
+        topics, cal = choose_stereo(log, StereoOptions())
+        frames[name] = (cal.to_dict(), list(StereoStream(log, topics, cal)))
+    assert frames["humble"][0] == frames["mcap"][0]
+    assert len(frames["humble"][1]) == 30
+    for a, b in zip(frames["humble"][1], frames["mcap"][1], strict=True):
+        np.testing.assert_array_equal(a.left, b.left)
+
+
 def test_every_format_teaches_the_same_map_and_repeats_the_same_trial(logs, tmp_path):
     poses = {}
     for fmt in ("mcap", "ros1-lz4", "split-ros1", "db3", "split-db3", "split-mcap"):
@@ -185,6 +209,16 @@ def _bad_split_missing_part(logs, d):
     return bag, ["s: split bag part split-db3_1.db3 (2 of 3)", "missing"]
 
 
+def _bad_split_part_of_another_bag(logs, d):  # a topic of another type in one file
+    import sqlite3
+
+    bag = d / "t"
+    shutil.copytree(logs["kitti"]["split-db3"], bag)
+    with sqlite3.connect(bag / "split-db3_1.db3") as con:
+        con.execute("UPDATE topics SET type = 'std_msgs/msg/String' WHERE name = '/tf_static'")
+    return bag, ["t/split-db3_1.db3: /tf_static is std_msgs/msg/String", "not one split bag"]
+
+
 def _bad_ros1_split_missing_part(logs, d):
     bag = d / "r"
     shutil.copytree(logs["kitti"]["split-ros1"], bag)
@@ -257,7 +291,8 @@ def _bad_metadata_compression(logs, d):
 
 
 BAD = [_bad_ros1_cut, _bad_db3_cut, _bad_ros1_not_a_bag, _bad_db3_wrong_type,
-       _bad_split_without_metadata, _bad_split_missing_part, _bad_ros1_split_missing_part,
+       _bad_split_without_metadata, _bad_split_missing_part, _bad_split_part_of_another_bag,
+       _bad_ros1_split_missing_part,
        _bad_unrelated_logs, _bad_compressed_counts, _bad_metadata_number_path,
        _bad_metadata_absolute_path, _bad_metadata_parent_path, _bad_metadata_link_out,
        _bad_metadata_not_yaml, _bad_metadata_storage, _bad_metadata_compression]
