@@ -394,3 +394,20 @@ def test_a_chunk_is_decompressed_only_up_to_the_limit(logs, monkeypatch, fmt):
     monkeypatch.setattr(bags, "MAX_CHUNK_BYTES", 512 * 2**20)
     assert len(list(open_log(logs["kitti"][fmt]).messages(["/stereo/left/image_rect"]))) == \
         KITTI_FRAMES
+
+
+def test_oversized_message_in_a_bag_is_refused_before_decoding(logs, tmp_path):
+    """Issue 16 item 1 holds for every format: a CameraInfo padded past the 64 KiB that the
+    largest distortion model needs is refused by its size, as in an MCAP log, not decoded."""
+    bag = write_rosbag2(logs["kitti"]["mcap"], tmp_path / "c")
+    import sqlite3
+
+    db = next(bag.glob("*.db3"))
+    with sqlite3.connect(db) as con:
+        (topic_id,) = con.execute("SELECT id FROM topics WHERE name LIKE '%camera_info'"
+                                  ).fetchone()
+        (mid, data) = con.execute("SELECT id, data FROM messages WHERE topic_id = ? ORDER BY "
+                                  "id LIMIT 1", (topic_id,)).fetchone()
+        con.execute("UPDATE messages SET data = ? WHERE id = ?",
+                    (bytes(data) + bytes(200_000), mid))
+    one_line_error(vtr("info", bag), 1, "c_0.db3", "camera_info", "exceed vtr's limit")

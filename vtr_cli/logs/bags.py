@@ -28,7 +28,7 @@ from rosbags.rosbag1 import reader as ros1_reader
 from rosbags.typesys import Stores, get_typestore
 
 from vtr_cli.errors import LogError
-from vtr_cli.logs.reader import LogMessage, TopicInfo
+from vtr_cli.logs.reader import LogMessage, TopicInfo, check_message_size
 
 # the types of sqlite3 bags that carry no definitions (ROS 2 Humble writes none), and the shape
 # ROS 1 messages are migrated to
@@ -183,6 +183,7 @@ class BagLog(_Topics):
                 raise LogError(
                     f"{self.path}: truncated or damaged after {n} readable messages of "
                     f"{', '.join(wanted)} ({_reason(exc)}); {_FIX[self.storage]}") from None
+            check_message_size(self.path, conn.topic, t, conn.msgtype, len(raw))
             try:
                 msg: Any = r.deserialize(raw, conn.msgtype)
                 if not r.is2:

@@ -49,6 +49,16 @@ MAX_MESSAGE_BYTES = {IMAGE: MAX_IMAGE_BYTES + 65536, COMPRESSED_IMAGE: MAX_IMAGE
 MAX_OTHER_MESSAGE_BYTES = 16 * 2**20
 
 
+def check_message_size(path: Path, topic: str, log_time_ns: int, type_name: str,
+                       n_bytes: int) -> None:
+    """Refuse a payload larger than any valid message of its type (before it is decoded)."""
+    limit = MAX_MESSAGE_BYTES.get(type_name, MAX_OTHER_MESSAGE_BYTES)
+    if n_bytes > limit:
+        raise LimitError(f"{path}: {topic} message at log time {log_time_ns} ns: {n_bytes} bytes "
+                         f"exceed vtr's limit of {limit} bytes for a {type_name or 'message'}; "
+                         "the log is damaged or crafted")
+
+
 @dataclass(frozen=True, order=True)
 class TopicInfo:
     """A topic of a log: its name, message type and message count."""
@@ -387,13 +397,8 @@ class Log:
                                f"({schema.name if schema else 'none'}, "
                                f"{channel.message_encoding}) is damaged or not ROS 2 CDR; "
                                "re-record the log")
-        type_name = schema.name if schema is not None else ""
-        limit = MAX_MESSAGE_BYTES.get(type_name, MAX_OTHER_MESSAGE_BYTES)
-        if len(message.data) > limit:
-            raise LimitError(f"{self.path}: {channel.topic} message at log time "
-                             f"{message.log_time} ns: {len(message.data)} bytes exceed vtr's "
-                             f"limit of {limit} bytes for a {type_name or 'message'}; the log is "
-                             "damaged or crafted")
+        check_message_size(self.path, channel.topic, message.log_time,
+                           schema.name if schema is not None else "", len(message.data))
         try:
             return decoders[key](message.data)
         except _READ_ERRORS as exc:
