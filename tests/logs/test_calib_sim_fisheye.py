@@ -3,18 +3,20 @@ CameraInfo it records, and teach and relocalization on a rendered fisheye log me
 pair's bars against the simulator's truth."""
 
 import math
+import os
+import shutil
 from dataclasses import replace
 
 import cv2
 import numpy as np
 import pytest
 
-from tests.conftest import SMALL_SCENARIO
+from tests.conftest import EXP1, SMALL_SCENARIO
 from tests.test_teach_log import truth_at
 from vtr_cli.errors import ScenarioError
 from vtr_cli.logs.calib import Rectifier
 from vtr_cli.logs.reader import Log
-from vtr_cli.logs.stereo import detect_stereo, resolve_calibration
+from vtr_cli.logs.stereo import StereoOptions, detect_stereo, resolve_calibration
 from vtr_cli.record import RecordConfig, record
 from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.sim.camera import StereoCamera, World, sim_calibration
@@ -24,10 +26,14 @@ from vtr_cli.sim.scenario import load_scenario
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.teach import TeachConfig, teach
 
-# a wide pair: 640x480 at 300 px/rad sees 2 x 61 deg across (the image circle cuts the sides at
-# 60 deg); a T265-like lens distortion
-FISHEYE = ('[camera]\nmodel = "equidistant"\nfx_px = 300\n'
+# a wide pair: 640x480 at 350 px/rad sees 2 x 52 deg across, its corners outside the lens's
+# 60 deg image circle; a T265-like lens distortion
+FULL = os.environ.get("VTR_TEST_ALL") == "1"
+FISHEYE = ('[camera]\nmodel = "equidistant"\nfx_px = 350\n'
            'distortion = [-0.0063, 0.0412, -0.0388, 0.0068]\n')
+# rectified at 80 deg (fx 381 px), about the pinhole pair's 400 px: VO's accuracy follows the
+# rectified resolution (experiment 1 at 10 Hz: pinhole fx 400: 0.33 %, fx 320: 0.45 %)
+STEREO = StereoOptions(rectified_fov_deg=80.0)
 
 
 def _drift(log, map_dir):
@@ -84,7 +90,7 @@ def fisheye_map(tmp_path_factory):
     d = tmp_path_factory.mktemp("fisheye")
     (d / "s.toml").write_text(SMALL_SCENARIO + FISHEYE)
     record(RecordConfig(d / "s.toml", d / "teach.mcap", rate_hz=5.0))
-    res = teach(TeachConfig(map_dir=d / "map", log=d / "teach.mcap"))
+    res = teach(TeachConfig(map_dir=d / "map", log=d / "teach.mcap", stereo=STEREO))
     assert res.vo_failures == 0
     return d
 
@@ -92,20 +98,40 @@ def fisheye_map(tmp_path_factory):
 def test_fisheye_log_is_read_as_fisheye(fisheye_map):
     log = Log(fisheye_map / "teach.mcap")
     cal = resolve_calibration(log, detect_stereo(log))
+    # by default 90 deg (the lens sees 105 deg across); the map keeps the 80 deg it was taught at
     assert cal.needs_rectification and cal.left.fisheye and cal.rectified_fov_deg == 90.0
     assert cal.baseline_m == pytest.approx(0.24)
     c = load_map(fisheye_map / "map").info.camera["calibration"]
-    assert c["distortion_model"] == "equidistant" and c["rectified_fov_deg"] == 90.0
+    assert c["distortion_model"] == "equidistant" and c["rectified_fov_deg"] == 80.0
+    assert c["fx_px"] == pytest.approx(320 / math.tan(math.radians(40)))
 
 
 def test_fisheye_teach_drift_and_relocalization_against_truth(fisheye_map):
     d = fisheye_map
     err, dist, yaw = _drift(d / "teach.mcap", d / "map")
+    print(f"fisheye teach, 9 m at 5 Hz: drift {100 * err / dist:.2f} %, yaw {yaw:.2f} deg")
     assert dist == pytest.approx(9.0, abs=0.5)
     assert err < 0.01 * dist  # the pinhole pair's bar on this 9 m route (test_teach_log)
     assert abs(yaw) < 0.5
     r = repeat(RepeatConfig(map_dir=d / "map", scenario_path=d / "s.toml", trial=1))
+    print(f"fisheye relocalization: median {1e3 * r.localization_error_p50_m:.2f} mm, "
+          f"p99 {1e3 * r.localization_error_p99_m:.2f} mm")
     assert r.completed and r.interventions == 0 and r.localized_fraction >= 0.99
     # issue 13: <= 2 cm median lateral error of the vision estimate against the truth
     assert r.localization_error_p50_m <= 0.02
     assert r.localization_error_p99_m < 0.05  # the pinhole pair's bar (test_repeat_vision)
+
+
+@pytest.mark.skipif(not FULL, reason="minutes of rendering: VTR_TEST_ALL=1 (make test-all)")
+def test_fisheye_drift_on_experiment_one_at_ten_hertz(tmp_path):
+    """Issue 13's bar, as the pinhole pair's: <= 0.5 % of distance over experiment 1's 40 m."""
+    shutil.copy(EXP1, tmp_path / "exp1.toml")
+    with open(tmp_path / "exp1.toml", "a") as f:
+        f.write(FISHEYE)
+    log = tmp_path / "exp1.mcap"
+    record(RecordConfig(tmp_path / "exp1.toml", log))
+    assert teach(TeachConfig(map_dir=tmp_path / "m", log=log, stereo=STEREO)).vo_failures == 0
+    err, dist, yaw = _drift(log, tmp_path / "m")
+    assert dist == pytest.approx(40.0, abs=1.0)
+    assert err <= 0.005 * dist  # measured 0.30 % (at the default 90 deg, fx 320: 0.61 %)
+    assert abs(yaw) <= 0.5
