@@ -52,6 +52,10 @@ def test_exported_trial_carries_every_step(trial, tmp_path):
     got, schemas = _decode(tmp_path / "t.mcap")
     n = len(steps)
     assert res.steps == n and res.messages == sum(len(v) for v in got.values())
+    with open(tmp_path / "t.mcap", "rb") as f:
+        meta = {r.name: r.metadata for r in make_reader(f).iter_metadata()}
+    assert meta["vtr_export"] == {"format": "vtr-export-mcap", "version": "1",
+                                  "map_id": vmap.info.map_id, "trial": "1"}
 
     # status and every numeric column, one message per step, in order, the table's values
     assert [s.data for _, s in got["/vtr/localization/status"]] == list(steps["status"])

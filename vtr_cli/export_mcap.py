@@ -68,6 +68,7 @@ EXPORT_MSGDEFS: dict[str, str] = {
     STRING: "string data\n",
 }
 
+EXPORT_FORMAT, EXPORT_VERSION = "vtr-export-mcap", 1  # the MCAP metadata record "vtr_export"
 MAX_MAP_POINTS = 2_000_000  # the map's landmark cloud is thinned (evenly) beyond this many
 # step-table columns shown as poses, or that only count or time the rows
 _NOT_PLOTTED = ("step", "time_s", "stamp_ns", "true_x_m", "true_y_m", "true_yaw_rad")
@@ -276,7 +277,8 @@ def export_mcap(cfg: ExportMcapConfig) -> ExportMcapResult:
     n_images = 0
     with LogWriter(cfg.out, force=cfg.force) as out:
         out.register(EXPORT_MSGDEFS)
-        out.metadata("vtr_export", {"map_id": vmap.info.map_id,
+        out.metadata("vtr_export", {"format": EXPORT_FORMAT, "version": EXPORT_VERSION,
+                                    "map_id": vmap.info.map_id,
                                     "trial": "" if cfg.trial is None else cfg.trial})
         ex = _Export(out, vmap)
         points = ex.map_messages(t0)
