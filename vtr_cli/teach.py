@@ -163,7 +163,7 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
     T_cam_base = inv_T(T_base_cam)
     t_loop = time.perf_counter()
     for frame, points in points_ahead(stream.pairs(), stream.decode, cal):
-        r = vo.track(points, frame.left)
+        r = vo.track(points)
         frames += 1
         all_tracked &= r.tracked
         if odo is not None:
@@ -189,7 +189,7 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
             all_tracked = True
             keyframes.append(Keyframe.from_points(r.points, xyz_base))
             if r.tracked:  # a frame posed only by the prior is no reference
-                vo.set_reference(r.points, r.T_world_cam, frame.left)
+                vo.set_reference(r.points, r.T_world_cam)
         if cfg.progress:
             cfg.progress(frames, total)
     loop_s = time.perf_counter() - t_loop

@@ -147,3 +147,60 @@ def test_kitti_odd_frames_relocalize_against_the_even_frames_map(tmp_path):
         heading.append(math.degrees(r.errors.heading_error_rad - e.heading_error_rad))
     assert len(lateral) == 25
     assert np.median(np.abs(lateral)) <= 0.03 and np.median(np.abs(heading)) <= 0.2
+
+
+def synthetic_map(tmp_path):
+    """A two-vertex map whose first keyframe holds test_vo's synthetic landmarks (no twins),
+    seen from the camera at the origin; the camera looks along base_link x (teach's default)."""
+    from tests.vision.test_vo import SINGLES, T_world_cam, frame
+    from vtr_cli.store.keyframes import Keyframe
+    from vtr_cli.store.mapstore import Vertices, new_map_info, write_map
+    from vtr_cli.teach import DEFAULT_T_BASE_CAMERA
+
+    p = frame(T_world_cam(0), SINGLES)
+    xyz = p.xyz @ DEFAULT_T_BASE_CAMERA[:3, :3].T + DEFAULT_T_BASE_CAMERA[:3, 3]
+    T1 = np.eye(4)
+    T1[0, 3] = 0.2
+    v = Vertices.from_poses([1, 2], [0.0, 0.2], [np.eye(4), T1])
+    write_map(tmp_path / "m", new_map_info({"kind": "test"}, v, 0.2, 3.5), v,
+              keyframes=[Keyframe.from_points(p, xyz), Keyframe.from_points(p, xyz)])
+    return load_map(tmp_path / "m"), DEFAULT_T_BASE_CAMERA
+
+
+def test_relocalization_is_gated_by_the_distance_to_the_vertex_and_the_prior(tmp_path):
+    """Issue 12 defect 2: any pose with enough inliers was accepted, however far from the
+    vertex it was matched to or from where the robot was predicted to be."""
+    from tests.vision.test_vo import CAL, SINGLES, T_world_cam, frame
+    from vtr_cli.vision.reloc import MAX_OFFSET_M, MAX_PRIOR_JUMP_M
+
+    vmap, T_base_cam = synthetic_map(tmp_path)
+    reloc = Relocalizer(vmap, CAL, T_base_cam, neighbours=0)
+    near = reloc.localize(frame(T_world_cam(1, 1.0), SINGLES), 0)  # 1 m ahead of vertex 0
+    assert near is not None and near.T_vertex_base[0, 3] == pytest.approx(1.0, abs=1e-3)
+    # a view MAX_OFFSET_M + 1 m ahead matches as well, but is no pose near vertex 0
+    far = frame(T_world_cam(1, MAX_OFFSET_M + 1.0), SINGLES)
+    assert reloc.against(far, vmap.keyframes[0], 0) is not None
+    assert reloc.localize(far, 0) is None
+    # with a prediction: within MAX_PRIOR_JUMP_M of it accepted, beyond refused
+    prior = np.eye(4)
+    prior[0, 3] = 1.0 - 0.5 * MAX_PRIOR_JUMP_M
+    assert reloc.localize(frame(T_world_cam(1, 1.0), SINGLES), 0, prior=prior) is not None
+    prior[0, 3] = 1.0 + 1.5 * MAX_PRIOR_JUMP_M
+    assert reloc.localize(frame(T_world_cam(1, 1.0), SINGLES), 0, prior=prior) is None
+
+
+def test_relocalization_counts_each_landmark_once(tmp_path):
+    """Issue 12 defect 3: several features matching one landmark inflated the inlier count.
+    The query holds every feature twice (duplicated rows): the count stays the landmarks'."""
+    from tests.vision.test_vo import CAL, SINGLES, T_world_cam, frame
+    from vtr_cli.vision.features import StereoPoints
+
+    vmap, T_base_cam = synthetic_map(tmp_path)
+    reloc = Relocalizer(vmap, CAL, T_base_cam, neighbours=0)
+    q = frame(T_world_cam(1, 1.0), SINGLES)
+    once = reloc.localize(q, 0)
+    twice = StereoPoints(*(np.concatenate([a, a]) for a in (q.uv, q.desc, q.xyz, q.level,
+                                                              q.size, q.response)))
+    doubled = reloc.localize(twice, 0)
+    assert once is not None and doubled is not None
+    assert doubled.inliers == once.inliers <= len(q)

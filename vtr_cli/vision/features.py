@@ -38,6 +38,14 @@ def hamming(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.bitwise_count(x).sum(axis=1, dtype=np.int32)
 
 
+def expand_ranges(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """All (i, j) with lo[i] <= j < hi[i], as two arrays: the candidate pairs between queries
+    and the slices of a sorted array that searchsorted found for them."""
+    counts = np.maximum(hi - lo, 0)
+    qi = np.repeat(np.arange(lo.size), counts)
+    return qi, np.arange(qi.size) + np.repeat(lo - np.r_[0, np.cumsum(counts)[:-1]], counts)
+
+
 def _order(major: np.ndarray, minor: np.ndarray) -> np.ndarray:
     """Indices sorting by ``major`` (non-negative integers), then ``minor`` (non-negative
     integers below 2^20, e.g. Hamming distances; other values by a slower lexsort)."""
@@ -258,10 +266,8 @@ def match_rows(ptl: np.ndarray, dl: np.ndarray, lvl: np.ndarray, ptr: np.ndarray
     yr = ptr[order, 1]
     lo = np.searchsorted(yr, ptl[:, 1] - tol_max, side="left")
     hi = np.searchsorted(yr, ptl[:, 1] + tol_max, side="right")
-    counts = hi - lo
-    qi = np.repeat(np.arange(ptl.shape[0]), counts)
-    starts = np.repeat(lo - np.r_[0, np.cumsum(counts)[:-1]], counts)
-    ti = order[np.arange(qi.size) + starts]
+    qi, j = expand_ranges(lo, hi)
+    ti = order[j]
     tol = MAX_ROW_ERROR_PX * np.maximum(ORB_SCALE ** lvl[qi].astype(np.float32), scale_r[ti])
     ok = ((np.abs(ptl[qi, 1] - ptr[ti, 1]) <= tol)
           & (ptl[qi, 0] - ptr[ti, 0] >= MIN_DISPARITY_PX)

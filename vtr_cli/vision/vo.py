@@ -3,11 +3,12 @@
 Each frame's stereo points are matched against the 3D points of the reference keyframe: when
 the constant-velocity prior is trusted, by projecting the keyframe's landmarks with it and
 searching a small window around each projection (guided matching); else, or when that finds
-too little, by a global ratio test and PnP + RANSAC. Each match is then refined by KLT from the
-keyframe's image into the current one and kept only when the backward track returns to where it
-started (circular check): the observation is where the landmark's own patch went, not where the
-corner detector put the corner again. Levenberg-Marquardt refines the pose on the inliers, each
-within a threshold scaled to its pyramid level.
+too little, by a global ratio test and PnP + RANSAC; one feature per landmark either way.
+Levenberg-Marquardt refines the pose on the inliers, each within a threshold scaled to its
+pyramid level, and the translation is taken again from the near landmarks alone (those whose
+disparity gives their depth well). KLT refinement of the matches with a forward-backward check
+was measured and left out: on the two KITTI sequences it changed the end drift by +0.3 and
+-0.1 % and cost 2-3x the tracking time.
 
 The reference is the last keyframe the caller sets (a path vertex in teach), or the previous
 tracked frame when tracking against it weakens; when the keyframe gives no pose, the previous
@@ -28,6 +29,7 @@ from vtr_cli.vision.features import (
     ORB_SCALE,
     StereoFeatures,
     StereoPoints,
+    expand_ranges,
     hamming,
     unique_matches,
 )
@@ -48,10 +50,6 @@ MAX_TURN_RAD = np.radians(20.0)
 # the far ones overstate each step (landmarks beyond 25 m by 2-5 cm a frame, under 12 m by
 # under 0.5 cm, measured against poses.txt frame by frame)
 NEAR_DISPARITY_PX = 20.0
-KLT_WINDOW = (11, 11)
-KLT_LEVELS = 0  # no pyramid: the descriptor match starts KLT within 1-2 px of the point
-KLT_MAX_MOVE_PX = 3.0  # KLT may move a descriptor match this far (per 1.2^level)
-KLT_ROUND_TRIP_PX = 0.5  # the backward track must return this close to the keyframe point
 
 
 def to_T(rvec: np.ndarray, tvec: np.ndarray) -> np.ndarray:
@@ -104,13 +102,10 @@ def guided_matches(K: np.ndarray, size: tuple[int, int], xyz: np.ndarray, desc: 
     for dy in (-cols, 0, cols):
         for dx in (-1, 0, 1):
             c = home + dy + dx
-            lo = np.searchsorted(sorted_cells, c, side="left")
-            hi = np.searchsorted(sorted_cells, c, side="right")
-            counts = hi - lo
-            q = np.repeat(np.arange(front.size), counts)
+            q, j = expand_ranges(np.searchsorted(sorted_cells, c, side="left"),
+                                 np.searchsorted(sorted_cells, c, side="right"))
             qs.append(q)
-            ts.append(order[np.arange(q.size) + np.repeat(lo - np.r_[0, np.cumsum(counts)[:-1]],
-                                                          counts)])
+            ts.append(order[j])
     qi, ti = np.concatenate(qs), np.concatenate(ts)
     near = np.sum((pts.uv[ti] - proj[qi]) ** 2, axis=1) <= radius_px ** 2
     qi, ti = qi[near], ti[near]
@@ -135,7 +130,6 @@ class VoResult:
 class _Reference:
     points: StereoPoints
     T_world_cam: np.ndarray
-    image: np.ndarray | None  # left image, for KLT refinement (None: descriptor positions)
 
 
 class StereoVO:
@@ -157,26 +151,24 @@ class StereoVO:
         self._lost = 0  # frames since the last tracked one
         self.failures = 0
 
-    def set_reference(self, points: StereoPoints, T_world_cam: np.ndarray,
-                      image: np.ndarray | None = None) -> None:
-        """Track the next frames against these points (a keyframe) seen in ``image``."""
-        self._ref = _Reference(points, T_world_cam, image)
+    def set_reference(self, points: StereoPoints, T_world_cam: np.ndarray) -> None:
+        """Track the next frames against these points (a keyframe)."""
+        self._ref = _Reference(points, T_world_cam)
 
     def process(self, left: np.ndarray, right: np.ndarray) -> VoResult:
         """Track one stereo pair."""
-        return self.track(self.features(left, right), left)
+        return self.track(self.features(left, right))
 
-    def track(self, pts: StereoPoints, image: np.ndarray | None = None) -> VoResult:
-        """Track one frame from its stereo points (computed elsewhere, e.g. ahead in threads)
-        and its left image (for KLT refinement; without it the feature positions are used)."""
+    def track(self, pts: StereoPoints) -> VoResult:
+        """Track one frame from its stereo points (computed elsewhere, e.g. ahead in threads)."""
         if self._ref is None:
-            self._ref = self._prev = _Reference(pts, self.T0, image)
+            self._ref = self._prev = _Reference(pts, self.T0)
             self._last_T = self.T0
             return VoResult(self.T0, True, len(pts), pts)
         prior = self._last_T @ self._velocity
-        T, inliers = self._track(self._ref, pts, image, prior)
+        T, inliers = self._track(self._ref, pts, prior)
         if T is None and self._prev is not self._ref:
-            T, inliers = self._track(self._prev, pts, image, prior)
+            T, inliers = self._track(self._prev, pts, prior)
         if T is None:  # the last good keyframe stays the reference
             self.failures += 1
             self._lost += 1
@@ -185,7 +177,7 @@ class StereoVO:
         self._velocity = inv_T(self._last_T) @ T
         self._last_T = T
         self._moving, self._lost = True, 0
-        self._prev = _Reference(pts, T, image)
+        self._prev = _Reference(pts, T)
         if inliers < WEAK_INLIERS:
             self._ref = self._prev
         return VoResult(T, True, inliers, pts)
@@ -220,30 +212,8 @@ class StereoVO:
         r, c = unique_matches(ri, ci, dist)  # one feature per landmark
         return r, c
 
-    def refine(self, ref: _Reference, ri: np.ndarray, img: np.ndarray, level: np.ndarray,
-               image: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-        """The current observations of matched landmarks refined by KLT from the reference
-        image, and which to keep: the track must stay near the descriptor match and return to
-        the reference point when run backwards. Without both images, the matches as they are."""
-        if ref.image is None or image is None or ri.size == 0:
-            return img, np.ones(ri.size, bool)
-        p0 = ref.points.uv[ri].reshape(-1, 1, 2).astype(np.float32)
-        p1 = img.reshape(-1, 1, 2).astype(np.float32).copy()
-        flags = cv2.OPTFLOW_USE_INITIAL_FLOW
-        fwd, st1, _ = cv2.calcOpticalFlowPyrLK(ref.image, image, p0, p1, winSize=KLT_WINDOW,
-                                               maxLevel=KLT_LEVELS, flags=flags)
-        back, st2, _ = cv2.calcOpticalFlowPyrLK(image, ref.image, fwd, p0.copy(),
-                                                winSize=KLT_WINDOW, maxLevel=KLT_LEVELS,
-                                                flags=flags)
-        fwd, back = fwd.reshape(-1, 2), back.reshape(-1, 2)
-        scale = ORB_SCALE ** level.astype(np.float64)
-        keep = ((st1.ravel() == 1) & (st2.ravel() == 1)
-                & (np.linalg.norm(fwd - img, axis=1) <= KLT_MAX_MOVE_PX * scale)
-                & (np.linalg.norm(back - p0.reshape(-1, 2), axis=1) <= KLT_ROUND_TRIP_PX))
-        return fwd.astype(np.float64), keep
-
-    def _track(self, ref: _Reference, pts: StereoPoints, image: np.ndarray | None,
-               prior: np.ndarray) -> tuple[np.ndarray | None, int]:
+    def _track(self, ref: _Reference, pts: StereoPoints, prior: np.ndarray
+               ) -> tuple[np.ndarray | None, int]:
         if len(pts) < MIN_INLIERS or len(ref.points) < MIN_INLIERS:
             return None, 0
         T_cur_ref_prior = inv_T(prior) @ ref.T_world_cam
@@ -253,12 +223,12 @@ class StereoVO:
         if self._moving:
             ri, ci = guided_matches(self.K, self.size, ref.points.xyz, ref.points.desc, pts,
                                     T_cur_ref_prior, GUIDED_RADIUS_PX * (1 + self._lost))
-            obj, img, tol = self._observations(ref, pts, ri, ci, image)
+            obj, img, tol = self._observations(ref, pts, ri, ci)
             if len(obj) >= GUIDED_MIN_INLIERS:
                 pose = self._guided(obj, img, tol, rvec, tvec)
         if pose is None:
             ri, ci = self._global_matches(ref.points, pts)
-            obj, img, tol = self._observations(ref, pts, ri, ci, image)
+            obj, img, tol = self._observations(ref, pts, ri, ci)
             if len(obj) < MIN_INLIERS:
                 return None, 0
             ok, rvec, tvec, inl = cv2.solvePnPRansac(
@@ -305,11 +275,10 @@ class StereoVO:
         return t.reshape(3, 1)
 
     def _observations(self, ref: _Reference, pts: StereoPoints, ri: np.ndarray,
-                      ci: np.ndarray, image: np.ndarray | None):
-        """Landmarks (reference camera frame), their refined observations, inlier thresholds."""
-        img, keep = self.refine(ref, ri, pts.uv[ci].astype(np.float64), pts.level[ci], image)
-        ri, ci, img = ri[keep], ci[keep], img[keep]
-        return (ref.points.xyz[ri].astype(np.float64), img, self._thresholds(pts.level[ci]))
+                      ci: np.ndarray):
+        """Landmarks (reference camera frame), their observations, inlier thresholds."""
+        return (ref.points.xyz[ri].astype(np.float64), pts.uv[ci].astype(np.float64),
+                self._thresholds(pts.level[ci]))
 
     def plausible(self, T: np.ndarray, prior: np.ndarray) -> bool:
         """Whether a pose is finite and, once the motion is known, close enough to the
