@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from vtr_cli.errors import LogError, VtrError
-from vtr_cli.logs.poses import interpolate_pose, pose_from, pose_from_msg, read_poses
+from vtr_cli.logs.poses import checked_pose, interpolate_pose, pose_from, read_poses
 from vtr_cli.logs.stereo import StereoOptions
 from vtr_cli.params import TeachParams
 from vtr_cli.store.keyframes import Keyframe
@@ -118,9 +118,12 @@ def camera_extrinsic(log, frame_id: str, given: tuple[float, ...] | None) -> tup
         parent: dict[str, tuple[str, np.ndarray]] = {}
         for m in log.messages(["/tf_static"]):
             for tr in m.msg.transforms:
-                parent[tr.child_frame_id] = (tr.header.frame_id,
-                                             pose_from_msg(tr.transform.translation,
-                                                       tr.transform.rotation))
+                p, o = tr.transform.translation, tr.transform.rotation
+                where = (f"{log.path}: /tf_static {tr.header.frame_id} -> {tr.child_frame_id} "
+                         f"at log time {m.log_time_ns} ns")
+                parent[tr.child_frame_id] = (tr.header.frame_id, checked_pose(
+                    (p.x, p.y, p.z), (o.x, o.y, o.z, o.w), where,
+                    "fix the transform's publisher, or give --extrinsic"))
         T, frame = np.eye(4), frame_id
         while frame in parent and frame != "base_link":
             up, T_up = parent[frame]

@@ -32,7 +32,15 @@ from mcap.writer import Writer as McapWriter
 from mcap_ros2.writer import Writer
 
 from tests.conftest import SMALL_SCENARIO
-from vtr_cli.logs.messages import CAMERA_INFO, COMPRESSED_IMAGE, IMAGE, MSGDEFS, ODOMETRY, header
+from vtr_cli.logs.messages import (
+    CAMERA_INFO,
+    COMPRESSED_IMAGE,
+    IMAGE,
+    MSGDEFS,
+    ODOMETRY,
+    TF_MESSAGE,
+    header,
+)
 from vtr_cli.logs.writer import camera_info_fields
 from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.teach import TeachConfig, teach
@@ -128,6 +136,18 @@ def odometry(q, topic="/odom"):
                 "twist": {"twist": {"linear": {"x": 0.0, "y": 0.0, "z": 0.0},
                                     "angular": {"x": 0.0, "y": 0.0, "z": 0.0}},
                           "covariance": cov}}, log_time=t)
+    return extra
+
+
+def tf_static(q):
+    """/tf_static from base_link to the left camera's frame with rotation ``q`` (xyzw)."""
+    def extra(w):
+        s = w.register_msgdef(TF_MESSAGE, MSGDEFS[TF_MESSAGE])
+        w.write_message("/tf_static", s, {"transforms": [{
+            "header": header(1_000_000_000, "base_link"), "child_frame_id": "left_cam",
+            "transform": {"translation": {"x": 0.1, "y": 0.0, "z": 0.5},
+                          "rotation": dict(zip("xyzw", q, strict=True))}}]},
+            log_time=1_000_000_000)
     return extra
 
 
@@ -300,6 +320,8 @@ def corpus(tmp_path_factory):
     p = log("odom-zero-q", extra=odometry((0.0, 0.0, 0.0, 0.0)))
     case("odometry-zero-quaternion", ["teach", p, "--map", m_out, "--odometry", "/odom"],
          "odom-zero-q.mcap")
+    p = log("tf-zero-q", extra=tf_static((0.0, 0.0, 0.0, 0.0)))
+    case("tf-static-zero-quaternion", ["teach", p, "--map", m_out], "tf-zero-q.mcap")
     p = log("odom-nan", extra=odometry((0.0, 0.0, float("nan"), 1.0)))
     case("odometry-nan-quaternion", ["teach", p, "--map", m_out, "--odometry", "/odom"],
          "odom-nan.mcap")

@@ -18,10 +18,16 @@ def pose_from(xyz, q) -> np.ndarray:
     return T
 
 
-def pose_from_msg(position, orientation) -> np.ndarray:
-    """4x4 pose from decoded geometry_msgs Point/Vector3 and Quaternion."""
-    return pose_from((position.x, position.y, position.z),
-                     (orientation.x, orientation.y, orientation.z, orientation.w))
+def checked_pose(xyz, q, where: str, fix: str) -> np.ndarray:
+    """4x4 pose from a message's position and quaternion (xyzw), refusing non-finite values and
+    a quaternion off unit length by more than 1 % (a zero one has no rotation) with a
+    LogError naming ``where`` and saying ``fix``."""
+    xyz, q = np.asarray(xyz, float), np.asarray(q, float)
+    norm = float(np.linalg.norm(q))
+    if not (np.all(np.isfinite(xyz)) and math.isfinite(norm) and abs(norm - 1.0) < 0.01):
+        raise LogError(f"{where}: pose not finite or its quaternion not of unit length "
+                       f"(norm {norm:g}); {fix}")
+    return pose_from(xyz, q / norm)
 
 
 def read_poses(log, topic: str) -> tuple[np.ndarray, list[np.ndarray]]:
@@ -43,12 +49,8 @@ def read_poses(log, topic: str) -> tuple[np.ndarray, list[np.ndarray]]:
             xyz, q = np.array([p.x, p.y, p.z], float), np.array([o.x, o.y, o.z, o.w], float)
         except (AttributeError, TypeError, ValueError) as exc:
             raise LogError(f"{where}: not a standard {types[topic]} ({exc})") from None
-        norm = float(np.linalg.norm(q))
-        if not (np.all(np.isfinite(xyz)) and math.isfinite(norm) and abs(norm - 1.0) < 0.01):
-            raise LogError(f"{where}: pose not finite or its quaternion not of unit length "
-                           f"(norm {norm:g}); fix the odometry source or teach with VO")
         stamps.append(stamp)
-        poses.append(pose_from(xyz, q / norm))
+        poses.append(checked_pose(xyz, q, where, "fix the odometry source or teach with VO"))
     if len(stamps) < 2:
         raise LogError(f"{log.path}: {topic} has fewer than two poses")
     return np.array(stamps), poses
