@@ -63,8 +63,9 @@ test: $(STAMP)
 test-all: $(STAMP)
 	VTR_TEST_ALL=1 $(BIN)/python -m pytest
 
+# prints the figures and rewrites README.md's benchmark block with them (run it on a quiet machine)
 bench: $(STAMP)
-	$(BIN)/python bench/bench.py
+	$(BIN)/python bench/bench.py --readme README.md
 
 lint: $(STAMP)
 	$(BIN)/ruff check vtr_cli tests bench

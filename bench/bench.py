@@ -288,7 +288,70 @@ def bench_map_scale() -> None:
                   f"{worst * 1e3:5.2f} ms worst (a block load); opening the map {open_s:.2f} s")
 
 
+README_START = "<!-- bench: start"
+README_END = "<!-- bench: end -->"
+
+
+def readme_block(lines: list[str], stamp: str) -> str:
+    """The README's benchmark block: the figures as this script printed them, in a text fence,
+    between markers that name the run (date, cores, load) so that a loaded machine shows."""
+    return (f"{README_START} ({stamp}; written by `make bench`, do not edit by hand) -->\n"
+            "```text\n" + "\n".join(lines) + "\n```\n" + README_END)
+
+
+def parse_readme_block(text: str) -> tuple[list[str], str]:
+    """(lines, stamp) of the block in a README's ``text``; ValueError when it has none."""
+    a, b = text.index(README_START), text.index(README_END)
+    head, _, body = text[a:b].partition("\n")
+    stamp = head[len(README_START) + 2:].rsplit("; written by", 1)[0]
+    return body.removeprefix("```text\n").removesuffix("```\n").splitlines(), stamp
+
+
+def write_readme(path: Path, lines: list[str], stamp: str) -> None:
+    """Replace the benchmark block of the README at ``path`` (atomically)."""
+    from vtr_cli.store.atomic import atomic_write_text
+
+    text = path.read_text(encoding="utf-8")
+    a, b = text.index(README_START), text.index(README_END) + len(README_END)
+    atomic_write_text(path, text[:a] + readme_block(lines, stamp) + text[b:])
+
+
+class _Tee:
+    """stdout that also keeps every line printed."""
+
+    def __init__(self, out):
+        self.out, self.lines, self._part = out, [], ""
+
+    def write(self, text: str) -> int:
+        self.out.write(text)
+        self._part += text
+        *done, self._part = self._part.split("\n")
+        self.lines += done
+        return len(text)
+
+    def flush(self) -> None:
+        self.out.flush()
+
+
 def main() -> int:
+    """Run every benchmark; ``--readme README.md`` also rewrites that file's benchmark block."""
+    import contextlib
+    import datetime
+    import os
+
+    readme = Path(sys.argv[sys.argv.index("--readme") + 1]) if "--readme" in sys.argv else None
+    stamp = (f"{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d}, {os.cpu_count()} cores, "
+             f"load average {os.getloadavg()[0]:.1f} at the start")
+    tee = _Tee(sys.stdout)
+    with contextlib.redirect_stdout(tee):
+        _run_all()
+    if readme is not None:
+        write_readme(readme, tee.lines, stamp)
+        print(f"rewrote the benchmark block of {readme}", file=sys.stderr)
+    return 0
+
+
+def _run_all() -> None:
     print(f"vtr benchmarks (python {sys.version.split()[0]}, numpy {np.__version__})")
     bench_sim()
     bench_ilc()
@@ -300,7 +363,6 @@ def main() -> int:
     bench_vision_loop()
     bench_log_repeat()
     bench_map_scale()
-    return 0
 
 
 if __name__ == "__main__":

@@ -81,3 +81,23 @@ def shared(name: str) -> Path:
     if not path.exists():
         pytest.skip(f"{path} is absent: the real recordings live in ../shared/data")
     return path
+
+
+@pytest.fixture(scope="session")
+def replay(sim_teach, tmp_path_factory):
+    """Trial 1 of the small scenario with vision in the loop, recorded (``trial1.mcap``), and
+    that log repeated on a copy of the map as trials 1 and 2 through the command: (folder, the
+    simulator's map, the log's map, the two CompletedProcess)."""
+    import shutil
+
+    from tests.test_cli import vtr
+    from vtr_cli.repeat import RepeatConfig, repeat
+
+    d = tmp_path_factory.mktemp("replay")
+    sim_map = shutil.copytree(sim_teach / "map", d / "sim-map")
+    repeat(RepeatConfig(map_dir=sim_map, scenario_path=sim_teach / "s.toml", trial=1,
+                        record=d / "trial1.mcap"))
+    log_map = shutil.copytree(sim_teach / "map", d / "log-map")
+    runs = [vtr("repeat", d / "trial1.mcap", "--map", log_map, "--trial", t, "--json")
+            for t in (1, 2)]
+    return d, sim_map, log_map, runs

@@ -2,14 +2,12 @@
 JSON (item 4), and the notice when one recorded pass is repeated as several trials."""
 
 import json
-import shutil
 
 import numpy as np
 import pytest
 
 from tests.test_cli import vtr
 from vtr_cli.record import STAMP_ORIGIN_NS
-from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.trials import read_steps
 
@@ -19,20 +17,6 @@ def strict_json(text: str):
     def refuse(name):
         raise ValueError(f"not JSON: {name}")
     return json.loads(text, parse_constant=refuse)
-
-
-@pytest.fixture(scope="module")
-def replay(sim_teach, tmp_path_factory):
-    """Trial 1 of the small scenario with vision in the loop, recorded, and the same pass
-    repeated from its log on a copy of the map (as trial 1, then 2)."""
-    d = tmp_path_factory.mktemp("truth")
-    sim_map = shutil.copytree(sim_teach / "map", d / "sim-map")
-    repeat(RepeatConfig(map_dir=sim_map, scenario_path=sim_teach / "s.toml", trial=1,
-                        record=d / "trial1.mcap"))
-    log_map = shutil.copytree(sim_teach / "map", d / "log-map")
-    runs = [vtr("repeat", d / "trial1.mcap", "--map", log_map, "--trial", t, "--json")
-            for t in (1, 2)]
-    return d, sim_map, log_map, runs
 
 
 def test_true_errors_on_a_log_with_ground_truth(replay):

@@ -186,7 +186,9 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
                    "reckoning where even VO has nothing to track (default: /odom if the log "
                    "has it; a topic given must be there); 'none' for neither.")
 @click.option("--params", "params_path", type=_existing_file, default=None,
-              help="LOG: [controller] and [ilc] gains from this TOML (default: built-in).")
+              help="LOG: [controller] and [ilc] gains and the robot's [plant] (delay_s, lag_s, "
+                   "yaw_gain, understeer, control_rate_hz) from this TOML; a scenario file will "
+                   "do, its [robot] as the plant (default: built-in gains, no plant model).")
 @click.option("--speed", default=None, metavar="M/S|auto",
               help="--sim: repeat speed [m/s], or auto: raise it trial by trial while the "
                    "last trial stayed within --max-lateral-error; default: the scenario's.")

@@ -49,12 +49,14 @@ def passed_while_lost(
     the vertices of the measured steps before and after the run. They must not learn."""
     step_vertex = np.asarray(step_vertex, dtype=int)
     measured = np.flatnonzero(np.isfinite(np.asarray(step_values, dtype=float)))
-    mask = np.zeros(n_vertices, dtype=bool)
-    for a, b in zip(measured[:-1], measured[1:], strict=True):
-        if b - a > 1:
-            lo, hi = sorted((step_vertex[a], step_vertex[b]))
-            mask[lo + 1:hi] = True
-    return mask
+    run = np.flatnonzero(np.diff(measured) > 1)  # measured[run] and [run + 1] bracket a run
+    va, vb = step_vertex[measured[run]], step_vertex[measured[run + 1]]
+    lo, hi = np.minimum(va, vb) + 1, np.maximum(va, vb)
+    keep = lo < hi
+    edges = np.zeros(n_vertices + 1, dtype=int)  # +1 where a range opens, -1 where it closes
+    np.add.at(edges, lo[keep], 1)
+    np.add.at(edges, hi[keep], -1)
+    return np.cumsum(edges[:-1]) > 0
 
 
 def lookahead_average(errors: np.ndarray, lookahead: int) -> np.ndarray:
