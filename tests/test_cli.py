@@ -154,20 +154,23 @@ def test_every_exit_3_names_its_cause_and_where(tmp_path):
 
 
 def test_ilc_check_exits_3_exactly_when_it_does_not_converge(tmp_path):
-    """One rule: exit 3 iff `converges` is false (spectral radius not below 1)."""
-    for name, ilc, converges in (("forgets", "gamma_u = 0.9", True),
-                                 ("aggressive", "gamma_l = 2.5\ngamma_h = 5.0", False)):
+    """One rule, vtr repeat's: a radius of 1.05 or more does not converge (warned, refused by
+    --safe, exit 3 here); below 1 converges, 1-1.05 is marginal (exit 0, says so)."""
+    for name, ilc, verdict in (("forgets", "gamma_u = 0.9", "converges"),
+                               ("paper", "gamma_u = 1.0", "marginal"),
+                               ("aggressive", "gamma_l = 2.5\ngamma_h = 5.0", "does not converge")):
         s = tmp_path / f"{name}.toml"
         s.write_text(SMALL_SCENARIO + f"[ilc]\n{ilc}\n")
         m = tmp_path / name
         assert vtr("teach", "--sim", s, "--map", m).returncode == 0
         assert vtr("repeat", "--sim", s, "--map", m, "--trial", 1).returncode in (0, 3)
         p = vtr("ilc", "check", "--map", m, "--json")
-        assert strict_json(p.stdout)["converges"] is converges
-        if converges:
-            assert p.returncode == 0, p.stderr
+        out = strict_json(p.stdout)
+        assert out["verdict"].startswith(verdict), out
+        if verdict == "does not converge":
+            assert out["spectral_radius"] >= 1.05 and "spectral radius" in degraded_warning(p)
         else:
-            assert "spectral radius" in degraded_warning(p)
+            assert p.returncode == 0 and out["spectral_radius"] < 1.05, p.stderr
 
 
 def test_json_is_strict_and_human_output_plain(tmp_path, scen):

@@ -118,3 +118,24 @@ def test_untracked_teach_vertices_are_carried_into_the_repeat(replay, tmp_path):
     assert res["steps_at_untracked_vertices"] == int(at_gap.sum()) > 0
     assert res["max_lateral_error_tracked_m"] == pytest.approx(
         steps.loc[~at_gap, "lateral_error_m"].abs().max())
+
+
+def test_an_odometry_topic_asked_for_must_be_in_the_log(replay, sim_teach, tmp_path):
+    import shutil
+
+    from tests.test_cli import one_line_error
+
+    d = replay[0]
+    m = shutil.copytree(sim_teach / "map", tmp_path / "m")
+    one_line_error(vtr("repeat", d / "trial1.mcap", "--map", m, "--trial", 1, "--odometry",
+                       "/absent"), 1, "no topic /absent", "/odom", "--odometry none")
+    assert not (m / "trials" / "0001").exists()  # refused before any work
+
+
+def test_export_hints_at_the_camera_frame(replay, tmp_path):
+    _, _, log_map, _ = replay
+    p = vtr("export", "path", "--map", log_map, "--format", "kitti", "--out", tmp_path / "p.txt")
+    assert p.returncode == 0 and "--frame camera" in p.stderr
+    p = vtr("export", "path", "--map", log_map, "--format", "kitti", "--frame", "camera",
+            "--out", tmp_path / "c.txt")
+    assert p.returncode == 0 and "--frame camera" not in p.stderr

@@ -60,7 +60,7 @@ def test_replayed_trial_reproduces_the_simulators_errors(recorded_trial, sim_tea
     assert np.median(d_lat) < 0.005 and np.percentile(d_lat, 99) < 0.03
     assert np.median(d_head) < 0.1 and np.percentile(d_head, 99) < 0.5
     # and against the simulator's truth, as accurate as the loop itself
-    d_true = np.abs(both["true_lateral_error_m"] - both["lateral_error_m_log"])
+    d_true = np.abs(both["true_lateral_error_m_sim"] - both["lateral_error_m_log"])
     assert np.median(d_true) < 0.02 and np.percentile(d_true, 99) < 0.05
     # /cmd_vel (what the simulated robot was told) sits beside the command computed from the
     # log; they differ through the wheel odometry's speed (1.5 % scale error) and JPEG only

@@ -407,15 +407,16 @@ def ilc() -> None:
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
 def ilc_check(map_dir: Path, trial: int | None, as_json: bool) -> None:
     """Spectral radius and largest singular value of the linearized trial-to-trial map
-    (paper section IV-B) of the update learned from a trial; exit 3 unless it converges
-    (spectral radius below 1: a marginal radius of 1-1.05 exits 3 too)."""
+    (paper section IV-B) of the update learned from a trial; exit 3 if it does not converge:
+    a radius of 1.05 or more, where vtr repeat warns and --safe refuses (1-1.05 is marginal:
+    exit 0, verdict 'marginal')."""
     from vtr_cli.ilccheck import IlcCheckConfig
     from vtr_cli.ilccheck import ilc_check as run
 
     result = _call(run, IlcCheckConfig(map_dir, trial))
-    causes = [] if result.converges else [
-        f"the update learned from trial {result.trial} {result.verdict} (spectral radius "
-        f"{result.spectral_radius:.3f}, not below 1)"]
+    causes = [] if result.verdict != "does not converge" else [
+        f"the update learned from trial {result.trial} does not converge (spectral radius "
+        f"{result.spectral_radius:.3f} >= 1.05)"]
     _finish(result, as_json, degraded=bool(causes), causes=causes)
 
 
