@@ -220,3 +220,22 @@ def test_tuning_is_said_when_written_and_applied(tmp_path, scen):
     p = vtr("report", "--map", m, "--out", tmp_path / "r", "--json")
     row = strict_json(p.stdout)["trials"][0]
     assert row["lookahead"] == 3 and row["tuned"] is True
+
+
+def test_progress_is_a_line_per_ten_percent_on_stderr_when_not_a_terminal(monkeypatch, caplog,
+                                                                           capsys):
+    import logging
+
+    from vtr_cli import cli
+
+    monkeypatch.setattr(cli._Progress, "QUIET_S", 0.0)  # as if the run had lasted long
+    progress = cli._Progress("repeat", "steps")
+    progress.tty = False
+    with caplog.at_level(logging.INFO, logger="vtr_cli"):
+        for k in range(1, 301):
+            progress(k, 300)
+    lines = [r.getMessage() for r in caplog.records]
+    assert [ln.split(":")[1].split("%")[0].strip() for ln in lines] == [
+        str(p) for p in range(10, 101, 10)]
+    assert "(300/300 steps" in lines[-1]
+    assert capsys.readouterr().out == ""  # never on stdout

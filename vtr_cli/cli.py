@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 import math
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -128,17 +129,38 @@ def _stereo(left, right, left_info, right_info, calib, baseline, strict=False):
     return StereoOptions(left, right, left_info, right_info, tuple(calib), baseline, strict)
 
 
-class _TtyProgress:
-    """A one-line progress counter on stderr, only when stderr is a terminal."""
+class _Progress:
+    """Progress of a long run on stderr, never stdout: on a terminal a bar redrawn in place,
+    otherwise (a pipe, a log file, CI) one line per 10 %; nothing for runs under 2 s."""
 
-    def __init__(self, label: str):
-        self.label = label
-        self.enabled = sys.stderr.isatty()
+    QUIET_S = 2.0
+
+    def __init__(self, label: str, unit: str = "frames"):
+        self.label, self.unit = label, unit
+        self.tty = sys.stderr.isatty()
+        self.t0 = time.monotonic()
+        self.next_pct = 10
+        self.drawn = False
 
     def __call__(self, done: int, total: int) -> None:
-        if self.enabled and (done % 20 == 0 or done == total):
-            of = f"/{total}" if total else ""
-            click.echo(f"\r{self.label}: {done}{of} frames", err=True, nl=done == total)
+        elapsed = time.monotonic() - self.t0
+        if elapsed < self.QUIET_S and done < total:
+            return
+        pct = min(100, 100 * done // total) if total > 0 else None
+        of = f"/{total}" if total > 0 else ""
+        if self.tty:
+            if done % 5 and done != total:
+                return
+            bar = "" if pct is None else f"[{'#' * (pct // 5):20s}] {pct:3d}% "
+            click.echo(f"\r{self.label}: {bar}{done}{of} {self.unit} ({elapsed:.0f} s)",
+                       err=True, nl=False)
+            self.drawn = True
+            if done >= total > 0:
+                click.echo("", err=True)
+        elif pct is not None and pct >= self.next_pct:
+            logging.getLogger("vtr_cli").info("%s: %d%% (%d%s %s, %.0f s)", self.label, pct,
+                                              done, of, self.unit, elapsed)
+            self.next_pct = pct // 10 * 10 + 10
 
 
 @main.command()
@@ -165,7 +187,7 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
     cfg = TeachConfig(map_dir=map_dir, scenario_path=scenario, log=log,
                       stereo=_stereo(left, right, left_info, right_info, calib, baseline, strict),
                       odometry_topic=odometry_topic, extrinsic=extrinsic, force=force,
-                      progress=_TtyProgress("teach"))
+                      progress=_Progress("teach"))
     result = _call(run, cfg)
     from vtr_cli.degraded import teach_causes
 
@@ -265,7 +287,7 @@ def repeat(log: Path | None, scenario: Path | None, map_dir: Path, trial: int, l
                        odometry_topic=None if odometry_topic == "none" else
                        odometry_topic or "/odom",
                        odometry_required=odometry_topic not in (None, "none"),
-                       progress=_TtyProgress("repeat"))
+                       progress=_Progress("repeat", "steps"))
     result = _call(run, cfg)
     _finish(result, as_json, degraded=result.degraded)
 

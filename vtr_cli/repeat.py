@@ -315,6 +315,10 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied: Memor
             writer.metadata("vtr_sim", sim_metadata(scenario, "repeat", cfg.trial))
             extra["observer"] = Recorder(scenario, writer, cfg.trial, cfg.record_compressed,
                                          scenario.camera.rate_hz, camera)
+        if cfg.progress is not None and mode == "vision":  # about 30 steps/s: minutes long
+            extra["observer"] = _ProgressObserver(
+                cfg.progress, r.control_rate_hz, float(vmap.vertices.distance_m[-1]) / speed,
+                extra.get("observer"))
         run = drive_repeat(scenario, vmap.vertices, cfg.trial, speed, applied.omega_ff_radps,
                            controller, ilc, ff_speed_mps=_ff_schedule(ilc, applied),
                            understeer_s2pm2=plant.understeer, **extra)
@@ -332,6 +336,21 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied: Memor
         **({"record": str(cfg.record)} if cfg.record else {}),
     }
     return _Run(run.steps, summary, controller, ilc, plant)
+
+
+class _ProgressObserver:
+    """A drive observer that reports control steps done of the nominal count, then passes the
+    step on (to the --record recorder, if any)."""
+
+    def __init__(self, progress: Callable[[int, int], None], rate_hz: float, nominal_s: float,
+                 inner: Callable | None = None):
+        self.progress, self.rate_hz, self.inner = progress, rate_hz, inner
+        self.total = max(1, round(nominal_s * rate_hz))
+
+    def __call__(self, t_s: float, *state) -> None:
+        if self.inner is not None:
+            self.inner(t_s, *state)
+        self.progress(min(round(t_s * self.rate_hz), self.total), self.total)
 
 
 def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
