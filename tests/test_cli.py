@@ -103,6 +103,13 @@ def test_interventions_finish_degraded_exit_3(tmp_path):
     res = json.loads(p.stdout)
     assert res["interventions"] > 0 and res["degraded"]
     assert (m / "trials" / "0001" / "summary.json").is_file()  # its data kept
+    # every exit 3 says why and where, with ILC and without (issue 17 item 1)
+    for extra in ((), ("--ilc", "off")):
+        p = vtr("repeat", "--sim", s, "--map", m, "--trial", 1, "--speed", 2.0, "--force", *extra)
+        line = degraded_warning(p)
+        summary = strict_json((m / "trials" / "0001" / "summary.json").read_text())
+        assert f"{summary['interventions']} interventions at steps" in line, line
+        assert "vertices" in line and summary["degraded_causes"]
 
 
 def test_module_entry_point_and_version():
@@ -137,20 +144,6 @@ def degraded_warning(p: subprocess.CompletedProcess) -> str:
     lines = [ln for ln in p.stderr.splitlines() if ln.startswith("vtr: WARNING: finished degraded")]
     assert len(lines) == 1, p.stderr
     return lines[0]
-
-
-def test_every_exit_3_names_its_cause_and_where(tmp_path):
-    s = tmp_path / "tight.toml"
-    s.write_text(SMALL_SCENARIO.replace("start_lateral_offset_m = 0.1",
-                                        "start_lateral_offset_m = 0.1\ncorridor_m = 0.06"))
-    m = tmp_path / "m"
-    assert vtr("teach", "--sim", s, "--map", m).returncode == 0
-    for extra in ((), ("--ilc", "off")):
-        p = vtr("repeat", "--sim", s, "--map", m, "--trial", 1, "--speed", 2.0, "--force", *extra)
-        line = degraded_warning(p)
-        summary = strict_json((m / "trials" / "0001" / "summary.json").read_text())
-        assert f"{summary['interventions']} interventions at steps" in line, line
-        assert "vertices" in line and summary["degraded_causes"]
 
 
 def test_ilc_check_exits_3_exactly_when_it_does_not_converge(tmp_path):

@@ -1,0 +1,193 @@
+"""The docs stay true (issue 17): docs/FORMAT.md names every field the writers produce and none
+they do not, README's benchmark figures sit in the block `make bench` rewrites, and what the
+README says about exit codes and links holds.
+
+Run after merging other branches too: a new field in a writer fails here until FORMAT.md
+documents it, a documented field no writer produces fails until it is removed."""
+
+import json
+import re
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from tests.conftest import REPO, SMALL_SCENARIO
+from tests.test_cli import vtr
+from vtr_cli.repeat import RepeatConfig, SpeedAuto, repeat
+from vtr_cli.store.mapstore import Vertices, load_map, write_map
+from vtr_cli.teach import TeachConfig, teach
+from vtr_cli.tune import write_tuning
+
+FORMAT = (REPO / "docs" / "FORMAT.md").read_text()
+README = (REPO / "README.md").read_text()
+NAME = re.compile(r"`([a-zA-Z_][a-zA-Z0-9_]*)`")
+
+
+def section(title: str) -> str:
+    """The text of FORMAT.md's ``## `title` ...`` section, up to the next ``## ``."""
+    m = re.search(rf"^## `{re.escape(title)}`.*?$(.*?)(?=^## |\Z)", FORMAT, re.M | re.S)
+    assert m, f"FORMAT.md has no section for {title}"
+    return m.group(1)
+
+
+def table_rows(text: str) -> dict[str, str]:
+    """First-column names of a section's tables -> the rest of their row."""
+    rows = {}
+    for line in text.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) < 2 or not line.lstrip().startswith("|") or set(cells[0]) <= set("-: "):
+            continue
+        for name in NAME.findall(cells[0]):
+            rows[name] = " | ".join(cells[1:])
+    return rows
+
+
+def documented(title: str) -> dict[str, str]:
+    rows = table_rows(section(title))
+    assert rows, f"FORMAT.md's {title} section has no table"
+    return rows
+
+
+def check(title: str, produced: set[str], rows: dict[str, str] | None = None) -> None:
+    rows = documented(title) if rows is None else rows
+    assert not (produced - set(rows)), f"{title}: written but not in FORMAT.md: " \
+                                       f"{sorted(produced - set(rows))}"
+    assert not (set(rows) - produced), f"{title}: in FORMAT.md but never written: " \
+                                       f"{sorted(set(rows) - produced)}"
+
+
+def check_nested(title: str, key: str, produced: set[str]) -> None:
+    """Every key of a nested object (``ilc_params``, ...) is named in its row."""
+    row = documented(title)[key]
+    missing = produced - set(NAME.findall(row))
+    assert not missing, f"{title} {key}: keys not named in FORMAT.md: {sorted(missing)}"
+
+
+@pytest.fixture(scope="module")
+def written(replay, tmp_path_factory):
+    """Maps and trials that exercise every writer's optional fields: a simulator map (trials
+    with --speed auto and a tuning.json), a log map (a recorded pass repeated, the sim trial
+    recorded with --record), a log map with teach gaps."""
+    d, sim_rec_map, log_map, _ = replay
+    t = tmp_path_factory.mktemp("docs")
+    (t / "s.toml").write_text(SMALL_SCENARIO)
+    sim_map = t / "sim-map"
+    teach(TeachConfig(map_dir=sim_map, scenario_path=t / "s.toml"))
+    repeat(RepeatConfig(map_dir=sim_map, scenario_path=t / "s.toml", trial=1,
+                        speed_auto=SpeedAuto()))
+    write_tuning(sim_map, {"law": "p", "lookahead": 3})
+    repeat(RepeatConfig(map_dir=sim_map, scenario_path=t / "s.toml", trial=2))
+    # a map whose vertices past the fifth are teach gaps: the trial's maximum lies in them
+    vmap = load_map(log_map)
+    v = vmap.vertices
+    tracked = np.arange(len(v)) < 5
+    gapped = t / "gapped"
+    write_map(gapped, vmap.info, Vertices(*(getattr(v, f) for f in (
+        "stamp_ns", "distance_m", "x_m", "y_m", "z_m", "qx", "qy", "qz", "qw")), tracked),
+        keyframes=[vmap.keyframes[i] for i in range(len(v))])
+    assert vtr("repeat", d / "trial1.mcap", "--map", gapped, "--trial", 1).returncode == 0
+    return [sim_map, sim_rec_map, log_map, gapped]
+
+
+def _trials(maps):
+    return [t for m in maps for t in sorted((m / "trials").iterdir())]
+
+
+def test_map_json_fields(written):
+    docs = [json.loads((m / "map.json").read_text()) for m in written]
+    check("map.json", set().union(*docs))
+    for key in ("source", "camera", "keyframes"):
+        produced = set().union(*(d[key] for d in docs if isinstance(d.get(key), dict)))
+        if key == "source":  # a log map taught from a simulator log names its recording
+            produced |= set().union(*(d["source"].get("recorded_by", {}) for d in docs))
+        check_nested("map.json", key, produced)
+
+
+def test_vertices_columns(written):
+    cols = set()
+    for m in written:
+        cols |= set(pd.read_csv(m / "vertices.csv", skiprows=1).columns)
+    check("vertices.csv", cols)
+
+
+def test_summary_fields(written):
+    docs = [json.loads((t / "summary.json").read_text()) for t in _trials(written)]
+    check("trials/NNNN/summary.json", set().union(*docs))
+    for key in ("controller", "ilc_params", "plant_model", "speed_auto"):
+        check_nested("trials/NNNN/summary.json", key,
+                     set().union(*(d[key] for d in docs if key in d)))
+
+
+def test_steps_columns_and_meta(written):
+    cols, meta = set(), set()
+    for t in _trials(written):
+        cols |= set(pd.read_csv(t / "steps.csv").columns)
+        meta |= set(json.loads((t / "steps.meta.json").read_text()))
+    check("trials/NNNN/steps.csv", cols)
+    check("trials/NNNN/steps.meta.json", meta)
+
+
+def test_memory_columns(written):
+    cols = set()
+    for t in _trials(written):
+        cols |= set(pd.read_csv(t / "memory.csv", skiprows=1).columns)
+    check("trials/NNNN/memory.csv", cols)
+
+
+def test_tuning_fields(written):
+    check("tuning.json", set(json.loads((written[0] / "tuning.json").read_text())))
+
+
+def test_keyframe_arrays(written):
+    with np.load(sorted((written[2] / "keyframes").iterdir())[0]) as block:
+        check("keyframes/block_NNNNNN.npz", set(block.files))
+
+
+def test_readme_names_no_missing_file_and_no_local_data_path():
+    """README's file names are in the repository; data paths are placeholders, not this
+    machine's ../shared folder."""
+    assert "../shared" not in README and "shared/data" not in README
+    for ref in re.findall(r"`([\w./-]+\.(?:md|toml|py|json))`", README):
+        if ref.endswith(".md") or ref.split("/")[0] in ("docs", "sample_data", "vtr_cli",
+                                                        "bench", "tests"):
+            assert (REPO / ref).exists() or list(REPO.rglob(ref)), \
+                f"README names {ref}, which is not in the repository"
+
+
+def test_exit_codes_section_names_every_cause_of_3():
+    """Each cause of exit 3 the code has is in README's exit-code list."""
+    m = re.search(r"^Exit codes:(.*?)(?:\n\n)", README, re.M | re.S)
+    assert m, "README has no 'Exit codes:' paragraph"
+    text = m.group(1)
+    for cause in ("intervention", "not finished", "lost", "stereo partner", "corrupt",
+                  "visual odometry", "refused", "ilc check"):
+        assert cause in text, f"exit 3 cause {cause!r} missing from README's exit codes"
+
+
+def test_readme_benchmarks_are_the_block_make_bench_writes():
+    from bench.bench import README_END, README_START, parse_readme_block, readme_block
+
+    lines, stamp = parse_readme_block(README)
+    assert re.match(r"\d{4}-\d\d-\d\d, \d+ cores, load average [\d.]+ at the start$", stamp)
+    assert lines[0].startswith("vtr benchmarks (python") and len(lines) > 20
+    a, b = README.index(README_START), README.index(README_END) + len(README_END)
+    assert README[a:b] == readme_block(lines, stamp)  # not edited since make bench wrote it
+    # no benchmark figure outside the block: speeds, rates and timings live only there
+    rest = README[:a] + README[b:]
+    for unit in ("frames/s", "pairs/s", "steps/s", "steps per second", "ms for", "us per call"):
+        assert unit not in rest, f"a benchmark figure ({unit}) outside the bench block"
+
+
+def test_layout_names_every_module():
+    """README's layout section lists every module of the package, each in its folder."""
+    layout = README[README.index("## Layout"):README.index("## Status")]
+    for f in sorted((REPO / "vtr_cli").rglob("*.py")):
+        if f.name in ("__init__.py", "__main__.py"):
+            continue
+        rel = f.relative_to(REPO / "vtr_cli")
+        named = f"vtr_cli/{rel}" in layout or (
+            len(rel.parts) == 2 and re.search(
+                rf"^vtr_cli/{rel.parts[0]}/ (?:.*\n {{20,}})*.*\b{re.escape(f.name)}", layout,
+                re.M))
+        assert named, f"README's layout does not name vtr_cli/{rel}"
