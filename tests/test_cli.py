@@ -103,6 +103,13 @@ def test_interventions_finish_degraded_exit_3(tmp_path):
     res = json.loads(p.stdout)
     assert res["interventions"] > 0 and res["degraded"]
     assert (m / "trials" / "0001" / "summary.json").is_file()  # its data kept
+    # every exit 3 says why and where, with ILC and without (issue 17 item 1)
+    for extra in ((), ("--ilc", "off")):
+        p = vtr("repeat", "--sim", s, "--map", m, "--trial", 1, "--speed", 2.0, "--force", *extra)
+        line = degraded_warning(p)
+        summary = strict_json((m / "trials" / "0001" / "summary.json").read_text())
+        assert f"{summary['interventions']} interventions at steps" in line, line
+        assert "vertices" in line and summary["degraded_causes"]
 
 
 def test_module_entry_point_and_version():
@@ -139,35 +146,24 @@ def degraded_warning(p: subprocess.CompletedProcess) -> str:
     return lines[0]
 
 
-def test_every_exit_3_names_its_cause_and_where(tmp_path):
-    s = tmp_path / "tight.toml"
-    s.write_text(SMALL_SCENARIO.replace("start_lateral_offset_m = 0.1",
-                                        "start_lateral_offset_m = 0.1\ncorridor_m = 0.06"))
-    m = tmp_path / "m"
-    assert vtr("teach", "--sim", s, "--map", m).returncode == 0
-    for extra in ((), ("--ilc", "off")):
-        p = vtr("repeat", "--sim", s, "--map", m, "--trial", 1, "--speed", 2.0, "--force", *extra)
-        line = degraded_warning(p)
-        summary = strict_json((m / "trials" / "0001" / "summary.json").read_text())
-        assert f"{summary['interventions']} interventions at steps" in line, line
-        assert "vertices" in line and summary["degraded_causes"]
-
-
 def test_ilc_check_exits_3_exactly_when_it_does_not_converge(tmp_path):
-    """One rule: exit 3 iff `converges` is false (spectral radius not below 1)."""
-    for name, ilc, converges in (("forgets", "gamma_u = 0.9", True),
-                                 ("aggressive", "gamma_l = 2.5\ngamma_h = 5.0", False)):
+    """One rule, vtr repeat's: a radius of 1.05 or more does not converge (warned, refused by
+    --safe, exit 3 here); below 1 converges, 1-1.05 is marginal (exit 0, says so)."""
+    for name, ilc, verdict in (("forgets", "gamma_u = 0.9", "converges"),
+                               ("paper", "gamma_u = 1.0", "marginal"),
+                               ("aggressive", "gamma_l = 2.5\ngamma_h = 5.0", "does not converge")):
         s = tmp_path / f"{name}.toml"
         s.write_text(SMALL_SCENARIO + f"[ilc]\n{ilc}\n")
         m = tmp_path / name
         assert vtr("teach", "--sim", s, "--map", m).returncode == 0
         assert vtr("repeat", "--sim", s, "--map", m, "--trial", 1).returncode in (0, 3)
         p = vtr("ilc", "check", "--map", m, "--json")
-        assert strict_json(p.stdout)["converges"] is converges
-        if converges:
-            assert p.returncode == 0, p.stderr
+        out = strict_json(p.stdout)
+        assert out["verdict"].startswith(verdict), out
+        if verdict == "does not converge":
+            assert out["spectral_radius"] >= 1.05 and "spectral radius" in degraded_warning(p)
         else:
-            assert "spectral radius" in degraded_warning(p)
+            assert p.returncode == 0 and out["spectral_radius"] < 1.05, p.stderr
 
 
 def test_json_is_strict_and_human_output_plain(tmp_path, scen):
@@ -217,3 +213,22 @@ def test_tuning_is_said_when_written_and_applied(tmp_path, scen):
     p = vtr("report", "--map", m, "--out", tmp_path / "r", "--json")
     row = strict_json(p.stdout)["trials"][0]
     assert row["lookahead"] == 3 and row["tuned"] is True
+
+
+def test_progress_is_a_line_per_ten_percent_on_stderr_when_not_a_terminal(monkeypatch, caplog,
+                                                                           capsys):
+    import logging
+
+    from vtr_cli import cli
+
+    monkeypatch.setattr(cli._Progress, "QUIET_S", 0.0)  # as if the run had lasted long
+    progress = cli._Progress("repeat", "steps")
+    progress.tty = False
+    with caplog.at_level(logging.INFO, logger="vtr_cli"):
+        for k in range(1, 301):
+            progress(k, 300)
+    lines = [r.getMessage() for r in caplog.records]
+    assert [ln.split(":")[1].split("%")[0].strip() for ln in lines] == [
+        str(p) for p in range(10, 101, 10)]
+    assert "(300/300 steps" in lines[-1]
+    assert capsys.readouterr().out == ""  # never on stdout

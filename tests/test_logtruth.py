@@ -2,14 +2,12 @@
 JSON (item 4), and the notice when one recorded pass is repeated as several trials."""
 
 import json
-import shutil
 
 import numpy as np
 import pytest
 
 from tests.test_cli import vtr
 from vtr_cli.record import STAMP_ORIGIN_NS
-from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.trials import read_steps
 
@@ -19,20 +17,6 @@ def strict_json(text: str):
     def refuse(name):
         raise ValueError(f"not JSON: {name}")
     return json.loads(text, parse_constant=refuse)
-
-
-@pytest.fixture(scope="module")
-def replay(sim_teach, tmp_path_factory):
-    """Trial 1 of the small scenario with vision in the loop, recorded, and the same pass
-    repeated from its log on a copy of the map (as trial 1, then 2)."""
-    d = tmp_path_factory.mktemp("truth")
-    sim_map = shutil.copytree(sim_teach / "map", d / "sim-map")
-    repeat(RepeatConfig(map_dir=sim_map, scenario_path=sim_teach / "s.toml", trial=1,
-                        record=d / "trial1.mcap"))
-    log_map = shutil.copytree(sim_teach / "map", d / "log-map")
-    runs = [vtr("repeat", d / "trial1.mcap", "--map", log_map, "--trial", t, "--json")
-            for t in (1, 2)]
-    return d, sim_map, log_map, runs
 
 
 def test_true_errors_on_a_log_with_ground_truth(replay):
@@ -134,3 +118,24 @@ def test_untracked_teach_vertices_are_carried_into_the_repeat(replay, tmp_path):
     assert res["steps_at_untracked_vertices"] == int(at_gap.sum()) > 0
     assert res["max_lateral_error_tracked_m"] == pytest.approx(
         steps.loc[~at_gap, "lateral_error_m"].abs().max())
+
+
+def test_an_odometry_topic_asked_for_must_be_in_the_log(replay, sim_teach, tmp_path):
+    import shutil
+
+    from tests.test_cli import one_line_error
+
+    d = replay[0]
+    m = shutil.copytree(sim_teach / "map", tmp_path / "m")
+    one_line_error(vtr("repeat", d / "trial1.mcap", "--map", m, "--trial", 1, "--odometry",
+                       "/absent"), 1, "no topic /absent", "/odom", "--odometry none")
+    assert not (m / "trials" / "0001").exists()  # refused before any work
+
+
+def test_export_hints_at_the_camera_frame(replay, tmp_path):
+    _, _, log_map, _ = replay
+    p = vtr("export", "path", "--map", log_map, "--format", "kitti", "--out", tmp_path / "p.txt")
+    assert p.returncode == 0 and "--frame camera" in p.stderr
+    p = vtr("export", "path", "--map", log_map, "--format", "kitti", "--frame", "camera",
+            "--out", tmp_path / "c.txt")
+    assert p.returncode == 0 and "--frame camera" not in p.stderr

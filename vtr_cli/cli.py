@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 import math
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -148,17 +149,38 @@ def _stereo(left, right, left_info, right_info, calib, baseline, strict=False,
                          rectified_fov)
 
 
-class _TtyProgress:
-    """A one-line progress counter on stderr, only when stderr is a terminal."""
+class _Progress:
+    """Progress of a long run on stderr, never stdout: on a terminal a bar redrawn in place,
+    otherwise (a pipe, a log file, CI) one line per 10 %; nothing for runs under 2 s."""
 
-    def __init__(self, label: str):
-        self.label = label
-        self.enabled = sys.stderr.isatty()
+    QUIET_S = 2.0
+
+    def __init__(self, label: str, unit: str = "frames"):
+        self.label, self.unit = label, unit
+        self.tty = sys.stderr.isatty()
+        self.t0 = time.monotonic()
+        self.next_pct = 10
+        self.drawn = False
 
     def __call__(self, done: int, total: int) -> None:
-        if self.enabled and (done % 20 == 0 or done == total):
-            of = f"/{total}" if total else ""
-            click.echo(f"\r{self.label}: {done}{of} frames", err=True, nl=done == total)
+        elapsed = time.monotonic() - self.t0
+        if elapsed < self.QUIET_S and done < total:
+            return
+        pct = min(100, 100 * done // total) if total > 0 else None
+        of = f"/{total}" if total > 0 else ""
+        if self.tty:
+            if done % 5 and done != total:
+                return
+            bar = "" if pct is None else f"[{'#' * (pct // 5):20s}] {pct:3d}% "
+            click.echo(f"\r{self.label}: {bar}{done}{of} {self.unit} ({elapsed:.0f} s)",
+                       err=True, nl=False)
+            self.drawn = True
+            if done >= total > 0:
+                click.echo("", err=True)
+        elif pct is not None and pct >= self.next_pct:
+            logging.getLogger("vtr_cli").info("%s: %d%% (%d%s %s, %.0f s)", self.label, pct,
+                                              done, of, self.unit, elapsed)
+            self.next_pct = pct // 10 * 10 + 10
 
 
 @main.command()
@@ -190,7 +212,7 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
                       stereo=_stereo(left, right, left_info, right_info, calib, baseline, strict,
                                      rectified_fov),
                       odometry_topic=odometry_topic, extrinsic=extrinsic, force=force,
-                      progress=_TtyProgress("teach"))
+                      progress=_Progress("teach"))
     result = _call(run, cfg)
     from vtr_cli.degraded import teach_causes
 
@@ -211,7 +233,9 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
                    "reckoning where even VO has nothing to track (default: /odom if the log "
                    "has it; a topic given must be there); 'none' for neither.")
 @click.option("--params", "params_path", type=_existing_file, default=None,
-              help="LOG: [controller] and [ilc] gains from this TOML (default: built-in).")
+              help="LOG: [controller] and [ilc] gains and the robot's [plant] (delay_s, lag_s, "
+                   "yaw_gain, understeer, control_rate_hz) from this TOML; a scenario file will "
+                   "do, its [robot] as the plant (default: built-in gains, no plant model).")
 @click.option("--speed", default=None, metavar="M/S|auto",
               help="--sim: repeat speed [m/s], or auto: raise it trial by trial while the "
                    "last trial stayed within --max-lateral-error; default: the scenario's.")
@@ -289,7 +313,7 @@ def repeat(log: Path | None, scenario: Path | None, map_dir: Path, trial: int, l
                        odometry_topic=None if odometry_topic == "none" else
                        odometry_topic or "/odom",
                        odometry_required=odometry_topic not in (None, "none"),
-                       progress=_TtyProgress("repeat"))
+                       progress=_Progress("repeat", "steps"))
     result = _call(run, cfg)
     _finish(result, as_json, degraded=result.degraded)
 
@@ -491,15 +515,16 @@ def ilc() -> None:
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
 def ilc_check(map_dir: Path, trial: int | None, as_json: bool) -> None:
     """Spectral radius and largest singular value of the linearized trial-to-trial map
-    (paper section IV-B) of the update learned from a trial; exit 3 unless it converges
-    (spectral radius below 1: a marginal radius of 1-1.05 exits 3 too)."""
+    (paper section IV-B) of the update learned from a trial; exit 3 if it does not converge:
+    a radius of 1.05 or more, where vtr repeat warns and --safe refuses (1-1.05 is marginal:
+    exit 0, verdict 'marginal')."""
     from vtr_cli.ilccheck import IlcCheckConfig
     from vtr_cli.ilccheck import ilc_check as run
 
     result = _call(run, IlcCheckConfig(map_dir, trial))
-    causes = [] if result.converges else [
-        f"the update learned from trial {result.trial} {result.verdict} (spectral radius "
-        f"{result.spectral_radius:.3f}, not below 1)"]
+    causes = [] if result.verdict != "does not converge" else [
+        f"the update learned from trial {result.trial} does not converge (spectral radius "
+        f"{result.spectral_radius:.3f} >= 1.05)"]
     _finish(result, as_json, degraded=bool(causes), causes=causes)
 
 
