@@ -96,3 +96,13 @@ def test_tuning_json_is_validated_like_a_scenario(tmp_path):
     write_tuning(tmp_path, {"law": "norm-optimal", "no_r": 1e-4})
     tuned = apply_tuning(IlcParams(gamma_l=0.3), tmp_path)
     assert (tuned.law, tuned.no_r, tuned.gamma_l) == ("norm-optimal", 1e-4, 0.3)
+
+
+def test_the_sweep_reports_progress_per_candidate(tmp_path):
+    """Issue 17 item 6: a sweep (16 s and more) says how far it got, once per candidate."""
+    s = tmp_path / "s.toml"
+    s.write_text(SMALL_SCENARIO)
+    calls = []
+    tune(TuneConfig(s, "p", trials=3, grid={"gamma_l": (0.5, 1.0, 2.0, 3.0)},
+                    progress=lambda done, total: calls.append((done, total))), evaluate=toy)
+    assert calls == [(1, 4), (2, 4), (3, 4), (4, 4)]

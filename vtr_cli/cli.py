@@ -546,7 +546,8 @@ def ilc_tune(scenario: Path, law: str, trials: int, jobs: int, map_dir: Path | N
     from vtr_cli.tune import TuneConfig
     from vtr_cli.tune import tune as run
 
-    result = _call(run, TuneConfig(scenario, law, trials, jobs, map_dir=map_dir))
+    result = _call(run, TuneConfig(scenario, law, trials, jobs, map_dir=map_dir,
+                                   progress=_Progress("ilc tune", "candidates")))
     if as_json:
         _finish(result, True)
     import pandas as pd

@@ -54,6 +54,7 @@ class TuneConfig:
     jobs: int = 0  # 0: one per core
     grid: dict[str, tuple[float, ...]] | None = None  # None: GRIDS[law]
     map_dir: Path | None = None  # write the best settings to this map's tuning.json
+    progress: Callable[[int, int], None] | None = None  # (candidates done, candidates)
 
 
 @dataclass(frozen=True)
@@ -145,8 +146,16 @@ def tune(cfg: TuneConfig, evaluate: Callable[[tuple], dict] | None = None) -> Tu
     candidates = [dict(zip(names, values, strict=True))
                   for values in itertools.product(*(grid[n] for n in names))]
     jobs = [(str(cfg.scenario_path), cfg.law, c, cfg.trials) for c in candidates]
+    def done(results) -> list[dict]:
+        rows = []
+        for row in results:
+            rows.append(row)
+            if cfg.progress:
+                cfg.progress(len(rows), len(jobs))
+        return rows
+
     if evaluate is not None:
-        rows = [evaluate(j) for j in jobs]
+        rows = done(evaluate(j) for j in jobs)
     else:
         workers = cfg.jobs or os.cpu_count() or 1
         # fresh (spawned) workers with one BLAS thread each: forked ones would share the
@@ -154,7 +163,7 @@ def tune(cfg: TuneConfig, evaluate: Callable[[tuple], dict] | None = None) -> Tu
         # candidates x 6 trials took 92 s on 2 cores that way, 11 s like this)
         with _single_threaded_children(), ProcessPoolExecutor(
                 max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-            rows = list(pool.map(_simulate, jobs))
+            rows = done(pool.map(_simulate, jobs))
     rows = rank(rows)
     best = {k: rows[0][k] for k in ["law", *names]}
     written = None
