@@ -11,6 +11,14 @@ EXIT_OK = 0
 EXIT_ERROR = 1
 EXIT_USAGE = 2
 EXIT_DEGRADED = 3
+MAX_QUOTED_CHARS = 80  # a value from a file quoted in an error: enough to recognise it
+
+
+def quoted(value: object) -> str:
+    """``repr(value)`` cut to :data:`MAX_QUOTED_CHARS` for a one-line error (a crafted file's
+    value may be megabytes long)."""
+    text = repr(value)
+    return text if len(text) <= MAX_QUOTED_CHARS else text[:MAX_QUOTED_CHARS - 3] + "..."
 
 
 class VtrError(Exception):

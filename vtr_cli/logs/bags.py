@@ -28,7 +28,7 @@ from rosbags.rosbag1 import reader as ros1_reader
 from rosbags.typesys import Stores, get_typestore
 
 from vtr_cli.errors import LogError
-from vtr_cli.logs.reader import LogMessage, TopicInfo, check_message_size
+from vtr_cli.logs.reader import LogMessage, TopicInfo, check_message_size, checked_topics
 
 # the types of sqlite3 bags that carry no definitions (ROS 2 Humble writes none), and the shape
 # ROS 1 messages are migrated to
@@ -126,8 +126,8 @@ class BagLog(_Topics):
             r.open()
             self._close = weakref.finalize(self, _close_quietly, r)
             # counts and times: from the bag's index, or a compressed bag's metadata.yaml
-            self._topics = sorted(TopicInfo(name, str(t.msgtype or ""), int(t.msgcount))
-                                  for name, t in r.topics.items())
+            topics = [TopicInfo(name, str(t.msgtype or ""), int(t.msgcount))
+                      for name, t in r.topics.items()]
             # rosbags' end time is one past the last message
             self._range = (int(r.start_time), int(r.end_time) - 1) if r.message_count else None
         except _READ_ERRORS as exc:
@@ -136,6 +136,7 @@ class BagLog(_Topics):
             what = f"zstd-compressed rosbag2 {storage} bag" if files else _KIND[storage]
             raise LogError(f"{self.path}: not a readable {what}, or truncated "
                            f"({_reason(exc)}); {_FIX[self.storage]}") from None
+        self._topics = checked_topics(self.path, topics)
         for sub in r.readers:
             for pos, chunk in getattr(sub, "chunks", {}).items():  # ROS 1 only
                 sub.chunks[pos] = chunk._replace(decompressor=_bounded(chunk.decompressor))

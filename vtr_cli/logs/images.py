@@ -12,7 +12,7 @@ import struct
 import cv2
 import numpy as np
 
-from vtr_cli.errors import LimitError, LogError
+from vtr_cli.errors import LimitError, LogError, quoted
 
 # Limits no real camera reaches, checked before anything is decoded: 8K video is 33 MP, the
 # largest machine-vision sensors about 45 MP; OpenCV's distortion models have at most 14
@@ -66,7 +66,7 @@ def decode_raw(width: int, height: int, encoding: str, step: int, data: bytes,
     elif enc.startswith("bayer_") and enc[6:10] in _BAYER and enc[10:] in ("8", "16"):
         channels, depth = 1, 2 if enc.endswith("16") else 1
     else:
-        raise LogError(f"{where}: unknown image encoding {encoding!r}; supported: "
+        raise LogError(f"{where}: unknown image encoding {quoted(encoding)}; supported: "
                        f"{', '.join(ENCODINGS)}")
     row = width * channels * depth
     if step < row or len(data) < step * (height - 1) + row:
@@ -131,7 +131,7 @@ def decode_compressed(fmt: str, data: bytes, where: str) -> np.ndarray:
     check_image_size(*compressed_size(data, where), where)
     img = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
     if img is None or img.dtype not in (np.uint8, np.uint16) or img.ndim not in (2, 3):
-        raise LogError(f"{where}: cannot decode compressed image (format {fmt!r})")
+        raise LogError(f"{where}: cannot decode compressed image (format {quoted(fmt)})")
     if img.ndim == 3:
         if img.shape[2] not in (3, 4):
             raise LogError(f"{where}: compressed image with {img.shape[2]} channels")

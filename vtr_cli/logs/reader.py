@@ -24,7 +24,7 @@ from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import CRCValidationError, StreamReader
 from mcap_ros2.decoder import DecoderFactory
 
-from vtr_cli.errors import LimitError, LogError
+from vtr_cli.errors import LimitError, LogError, quoted
 from vtr_cli.logs.images import MAX_IMAGE_BYTES
 from vtr_cli.logs.messages import CAMERA_INFO, COMPRESSED_IMAGE, IMAGE
 
@@ -59,6 +59,24 @@ def check_message_size(path: Path, topic: str, log_time_ns: int, type_name: str,
                          "the log is damaged or crafted")
 
 
+# ROS 2 names (topics, and the package/msg/Type names of types) are at most 255 characters
+# (rmw's RMW_TOPIC_MAX_NAME_LENGTH); a longer one is crafted, and would fill every error line
+# that lists the log's topics
+MAX_NAME_CHARS = 255
+
+
+def checked_topics(path: Path, topics: Iterable[TopicInfo]) -> list[TopicInfo]:
+    """``topics`` sorted, each name and type checked against :data:`MAX_NAME_CHARS`."""
+    out = sorted(topics)
+    for t in out:
+        for what, value in (("topic name", t.name), ("type of " + quoted(t.name), t.type)):
+            if len(value) > MAX_NAME_CHARS:
+                raise LogError(f"{path}: {what} {quoted(value)} is {len(value)} characters; a "
+                               f"ROS name has at most {MAX_NAME_CHARS}: the log is damaged or "
+                               "crafted")
+    return out
+
+
 @dataclass(frozen=True, order=True)
 class TopicInfo:
     """A topic of a log: its name, message type and message count."""
@@ -87,6 +105,18 @@ _KINDS = {"mcap": "an MCAP file", "ros1": "a ROS 1 bag", "sqlite3": "a rosbag2 s
           "zstd": "a zstd-compressed file"}
 _STORAGE_IDS = {"mcap": "mcap", "sqlite3": "sqlite3"}  # rosbag2 storage_identifier -> storage
 MAX_METADATA_BYTES = 4 * 1024 * 1024  # real ones are a few KB (~300 bytes a topic or file)
+
+
+class _NoAliasLoader(yaml.SafeLoader):
+    """PyYAML's safe loader refusing anchors and aliases: rosbag2 never writes them, and a few
+    hundred bytes of nested aliases expand to gigabytes ("billion laughs")."""
+
+    def compose_node(self, parent, index):
+        event = self.peek_event()
+        if isinstance(event, yaml.AliasEvent) or getattr(event, "anchor", None) is not None:
+            raise yaml.composer.ComposerError(None, None, "YAML anchors and aliases",
+                                              event.start_mark)
+        return super().compose_node(parent, index)
 
 
 @dataclass(frozen=True)
@@ -123,7 +153,12 @@ def _metadata_files(folder: Path) -> tuple[str, list[Path], str]:
         if meta.stat().st_size > MAX_METADATA_BYTES:
             raise LogError(f"{meta}: larger than {MAX_METADATA_BYTES >> 20} MB; not a rosbag2 "
                            "metadata.yaml")
-        info = yaml.safe_load(meta.read_text(encoding="utf-8"))
+        info = yaml.load(meta.read_text(encoding="utf-8"), Loader=_NoAliasLoader)  # noqa: S506
+    except yaml.composer.ComposerError as exc:
+        if exc.problem != "YAML anchors and aliases":
+            raise LogError(f"{meta}: not a rosbag2 metadata.yaml (ComposerError)") from None
+        raise LogError(f"{meta}: YAML anchors or aliases (line {exc.problem_mark.line + 1}); "
+                       "rosbag2 never writes them: write the metadata out in full") from None
     except (yaml.YAMLError, UnicodeDecodeError) as exc:
         raise LogError(f"{meta}: not a rosbag2 metadata.yaml ({exc.__class__.__name__})") from None
     except OSError as exc:
@@ -133,23 +168,25 @@ def _metadata_files(folder: Path) -> tuple[str, list[Path], str]:
         raise LogError(f"{meta}: not a rosbag2 metadata.yaml (no rosbag2_bagfile_information)")
     ident = bag.get("storage_identifier", "mcap")
     if ident not in _STORAGE_IDS:
-        raise LogError(f"{meta}: storage_identifier is {ident!r}; vtr reads "
+        raise LogError(f"{meta}: storage_identifier is {quoted(ident)}; vtr reads "
                        f"{' and '.join(_STORAGE_IDS)} (convert the bag with `ros2 bag convert`)")
     mode, fmt = str(bag.get("compression_mode") or "none").lower(), bag.get("compression_format")
     if mode not in ("none", "file", "message") or (mode != "none" and fmt != "zstd"):
-        raise LogError(f"{meta}: compression {fmt!r} in mode {mode!r}; rosbag2 compresses with "
-                       "zstd, by file or by message (decompress it with `ros2 bag decompress`)")
+        raise LogError(f"{meta}: compression {quoted(fmt)} in mode {quoted(mode)}; rosbag2 "
+                       "compresses with zstd, by file or by message (decompress it with `ros2 bag "
+                       "decompress`)")
     names = bag.get("relative_file_paths")
     if not isinstance(names, list) or not names \
             or not all(isinstance(n, str) and n for n in names):
-        raise LogError(f"{meta}: relative_file_paths must be a list of file names, not {names!r}")
+        raise LogError(f"{meta}: relative_file_paths must be a list of file names, not "
+                       f"{quoted(names)}")
     root = folder.resolve()
     files = []
     for i, name in enumerate(names):
         rel = Path(name)
         if rel.is_absolute() or ".." in rel.parts:
-            raise LogError(f"{meta}: relative_file_paths[{i}] {name!r} leaves the bag folder; "
-                           "list the bag's files by name")
+            raise LogError(f"{meta}: relative_file_paths[{i}] {quoted(name)} leaves the bag "
+                           "folder; list the bag's files by name")
         # rosbag2 before version 4 wrote "<bag>/<file>": the file is in the folder all the same
         file = folder / rel if (folder / rel).exists() or len(rel.parts) == 1 \
             else folder / rel.name
@@ -160,8 +197,8 @@ def _metadata_files(folder: Path) -> tuple[str, list[Path], str]:
             raise LogError(f"{folder}: {what} listed in metadata.yaml is missing; copy it into "
                            "the folder")
         if not file.resolve().is_relative_to(root):
-            raise LogError(f"{meta}: relative_file_paths[{i}] {name!r} is a link out of the bag "
-                           "folder; copy the file into it")
+            raise LogError(f"{meta}: relative_file_paths[{i}] {quoted(name)} is a link out of "
+                           "the bag folder; copy the file into it")
         files.append(file)
     return _STORAGE_IDS[ident], files, mode
 
@@ -288,11 +325,11 @@ class Log:
             if self.indexed and self._summary.statistics is not None:
                 s = self._summary
                 counts = s.statistics.channel_message_counts
-                self._topics = sorted(
+                self._topics = checked_topics(self.path, (
                     TopicInfo(c.topic, s.schemas[c.schema_id].name
                               if c.schema_id in s.schemas else "",
                               counts.get(cid, 0))
-                    for cid, c in s.channels.items())
+                    for cid, c in s.channels.items()))
             else:
                 self._topics = self._scan_topics()
         return self._topics
@@ -312,8 +349,8 @@ class Log:
                         counts[rec.channel_id] += 1
             except _READ_ERRORS:
                 pass  # what was readable is listed; reading messages will say where it broke
-        return sorted(TopicInfo(c.topic, schemas.get(c.schema_id, ""), counts[cid])
-                      for cid, c in channels.items())
+        return checked_topics(self.path, (TopicInfo(c.topic, schemas.get(c.schema_id, ""),
+                                                    counts[cid]) for cid, c in channels.items()))
 
     def metadata(self) -> dict[str, dict[str, str]]:
         """The log's MCAP metadata records, by name (empty when it has none, or no index)."""

@@ -1,0 +1,71 @@
+"""Crafted logs that once cost gigabytes or megabyte-long error lines (issue 16): each is refused
+with a short LogError naming the file, before the memory is spent."""
+
+from __future__ import annotations
+
+import sqlite3
+
+import pytest
+import yaml
+
+from tests.robustness.test_hostile_corpus import stereo_log
+from tests.test_cli import one_line_error, vtr
+from vtr_cli.errors import LogError
+from vtr_cli.logs.reader import open_log
+
+# an error line: the path, a sentence and a quoted value of at most MAX_QUOTED_CHARS
+MAX_ERROR_CHARS = 600
+
+
+def _bag_folder(tmp_path, meta: str):
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    stereo_log(bag / "a.mcap", n=1)
+    (bag / "metadata.yaml").write_text(meta)
+    return bag
+
+
+def test_yaml_aliases_in_metadata_are_refused(tmp_path):
+    """A 'billion laughs' metadata.yaml (9 levels of 10 aliases: 10**9 strings) is refused as
+    soon as the first alias is read, never expanded."""
+    lines = ["x:", "  a0: &a0 [" + ",".join(['"lol"'] * 10) + "]"]
+    lines += [f"  a{i}: &a{i} [" + ",".join([f"*a{i - 1}"] * 10) + "]" for i in range(1, 9)]
+    lines += ["rosbag2_bagfile_information:", "  storage_identifier: mcap",
+              "  relative_file_paths: *a8"]
+    bag = _bag_folder(tmp_path, "\n".join(lines) + "\n")
+    with pytest.raises(LogError, match="metadata.yaml: YAML anchors or aliases") as e:
+        open_log(bag)
+    assert len(str(e.value)) < MAX_ERROR_CHARS
+
+
+def test_a_long_value_in_metadata_is_cut_in_the_error(tmp_path):
+    doc = {"rosbag2_bagfile_information": {"storage_identifier": "x" * 1_000_000,
+                                           "relative_file_paths": ["a.mcap"]}}
+    bag = _bag_folder(tmp_path, yaml.safe_dump(doc))
+    with pytest.raises(LogError, match="storage_identifier is 'xxx") as e:
+        open_log(bag)
+    assert len(str(e.value)) < MAX_ERROR_CHARS
+    doc["rosbag2_bagfile_information"] = {"relative_file_paths": [[1] * 200_000]}
+    (bag / "metadata.yaml").write_text(yaml.safe_dump(doc))
+    with pytest.raises(LogError, match="relative_file_paths must be a list") as e:
+        open_log(bag)
+    assert len(str(e.value)) < MAX_ERROR_CHARS
+
+
+def test_a_5_mb_topic_type_in_a_db3_gives_a_short_error(tmp_path):
+    """A sqlite3 bag (rosbag2's schema, written with sqlite3) whose topic type is 5 MB long."""
+    db = tmp_path / "t.db3"
+    with sqlite3.connect(db) as con:
+        con.execute("CREATE TABLE schema(schema_version INTEGER PRIMARY KEY, ros_distro TEXT)")
+        con.execute("INSERT INTO schema VALUES (3, 'humble')")
+        con.execute("CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT NOT NULL, type TEXT "
+                    "NOT NULL, serialization_format TEXT NOT NULL, offered_qos_profiles TEXT "
+                    "NOT NULL)")
+        con.execute("CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER NOT NULL, "
+                    "timestamp INTEGER NOT NULL, data BLOB NOT NULL)")
+        con.execute("INSERT INTO topics VALUES (1, '/x', ?, 'cdr', '')",
+                    ("pkg/msg/" + "T" * 5_000_000,))
+        con.execute("INSERT INTO messages VALUES (1, 1, 1000, x'00010000')")
+    p = vtr("info", db)
+    assert len(p.stderr) < MAX_ERROR_CHARS, p.stderr[:MAX_ERROR_CHARS]
+    one_line_error(p, 1, "t.db3")
