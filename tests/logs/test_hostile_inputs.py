@@ -4,13 +4,17 @@ with a short LogError naming the file, before the memory is spent."""
 from __future__ import annotations
 
 import sqlite3
+import struct
+import zlib
 
+import cv2
+import numpy as np
 import pytest
 import yaml
 
 from tests.robustness.test_hostile_corpus import stereo_log
 from tests.test_cli import one_line_error, vtr
-from vtr_cli.errors import LogError
+from vtr_cli.errors import LimitError, LogError
 from vtr_cli.logs.reader import open_log
 
 # an error line: the path, a sentence and a quoted value of at most MAX_QUOTED_CHARS
@@ -69,3 +73,18 @@ def test_a_5_mb_topic_type_in_a_db3_gives_a_short_error(tmp_path):
     p = vtr("info", db)
     assert len(p.stderr) < MAX_ERROR_CHARS, p.stderr[:MAX_ERROR_CHARS]
     one_line_error(p, 1, "t.db3")
+
+
+def test_the_image_cap_counts_decoded_bytes(tmp_path):
+    """A 8 KB log of 7000x7000 16-bit RGBA PNGs (49 MP: under the pixel cap, 392 MB decoded)
+    is refused before decoding; a 4K mono8 PNG (8.3 MB decoded) is read."""
+    from vtr_cli.logs.images import decode_compressed
+
+    ihdr = b"IHDR" + struct.pack(">IIBBBBB", 7000, 7000, 16, 6, 0, 0, 0)
+    idat = b"IDAT" + zlib.compress(b"\0" * 100_000, 9)
+    png = (b"\x89PNG\r\n\x1a\n" + struct.pack(">I", 13) + ihdr + struct.pack(">I", zlib.crc32(ihdr))
+           + struct.pack(">I", len(idat) - 4) + idat + struct.pack(">I", zlib.crc32(idat)))
+    with pytest.raises(LimitError, match="392000000 bytes, over vtr's limit of 67108864"):
+        decode_compressed("png", png, "x.mcap")
+    ok = cv2.imencode(".png", np.zeros((2160, 3840), np.uint8))[1].tobytes()
+    assert decode_compressed("png", ok, "x.mcap").shape == (2160, 3840)

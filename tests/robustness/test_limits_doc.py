@@ -4,6 +4,8 @@ is what vtr really prints (issue 16)."""
 from __future__ import annotations
 
 import re
+import struct
+import zlib
 from pathlib import Path
 
 import pytest
@@ -38,6 +40,7 @@ def test_the_values_are_the_code_s():
     t = limits_table()
     assert t["image pixels"][0] == f"{images.MAX_IMAGE_PIXELS / 1e6:g} megapixels"
     assert t["image side"][0] == f"{images.MAX_IMAGE_SIDE} px"
+    assert t["image decoded"][0] == f"{images.MAX_IMAGE_BYTES} bytes"
     assert t["Image / CompressedImage message"][0] == \
         f"{reader.MAX_MESSAGE_BYTES[IMAGE]} bytes" == \
         f"{reader.MAX_MESSAGE_BYTES[COMPRESSED_IMAGE]} bytes"
@@ -49,7 +52,7 @@ def test_the_values_are_the_code_s():
     assert t["reorder window of a log without index"][0] == \
         f"{reader.REORDER_MESSAGES} messages, {reader.REORDER_BYTES} bytes"
     assert t["time stamps"][0] == f"0 to {MAX_STAMP_NS // 10**9} s"
-    assert len(t) == 10  # every row is checked here
+    assert len(t) == 11  # every row is checked here
 
 
 def _matches(says: str, message: str) -> bool:
@@ -63,6 +66,11 @@ def test_the_refusals_are_what_vtr_says(tmp_path):
     with pytest.raises(LogError) as e:
         images.check_image_size(20000, 20000, "f")
     assert _matches(t["image pixels"][1], str(e.value)), e.value
+    ihdr = b"IHDR" + struct.pack(">IIBBBBB", 7000, 7000, 16, 6, 0, 0, 0)  # 16-bit RGBA
+    png = b"\x89PNG\r\n\x1a\n" + struct.pack(">I", 13) + ihdr + struct.pack(">I", zlib.crc32(ihdr))
+    with pytest.raises(LogError) as e:  # 49 MP, under the pixel limit, but 392 MB decoded
+        images.decode_compressed("png", png, "f")
+    assert _matches(t["image decoded"][1], str(e.value)), e.value
 
     class Info:
         width, height, k, r, p = 40, 30, [1.0] * 9, [1.0] * 9, [1.0] * 12

@@ -16,10 +16,13 @@ from vtr_cli.errors import LimitError, LogError, quoted
 
 # Limits no real camera reaches, checked before anything is decoded: 8K video is 33 MP, the
 # largest machine-vision sensors about 45 MP; OpenCV's distortion models have at most 14
-# coefficients. A raw message holds at most 8 bytes per pixel (16-bit RGBA).
+# coefficients. The pixel cap is not a memory cap (a 50 MP 16-bit RGBA image is 400 MB): an image
+# decoded (width x height x channels x bytes a channel) is at most 64 MiB, which a 4K (3840x2160)
+# 16-bit RGBA frame (66.4 MB) or a 45 MP mono8 sensor fits, and keeps a stereo pair with its
+# copies under the 300 MB a run may take (issue 16).
 MAX_IMAGE_PIXELS = 50_000_000
 MAX_IMAGE_SIDE = 16384
-MAX_IMAGE_BYTES = 8 * MAX_IMAGE_PIXELS
+MAX_IMAGE_BYTES = 64 * 2**20
 MAX_DISTORTION_COEFFS = 14
 _PNG = b"\x89PNG\r\n\x1a\n"
 _JPEG = b"\xff\xd8"
@@ -55,7 +58,7 @@ def decode_raw(width: int, height: int, encoding: str, step: int, data: bytes,
     """A sensor_msgs/Image payload as an 8-bit grayscale array (height x width)."""
     if width <= 0 or height <= 0:
         raise LogError(f"{where}: image of zero size ({width}x{height}); the driver sent no pixels")
-    check_image_size(width, height, where)
+    check_image_size(width, height, where)  # before the encoding: a crafted one fills the line
     enc = encoding.lower()
     if enc in ("mono8", "8uc1"):
         channels, depth = 1, 1
@@ -68,6 +71,7 @@ def decode_raw(width: int, height: int, encoding: str, step: int, data: bytes,
     else:
         raise LogError(f"{where}: unknown image encoding {quoted(encoding)}; supported: "
                        f"{', '.join(ENCODINGS)}")
+    check_image_size(width, height, where, channels * depth)
     row = width * channels * depth
     if step < row or len(data) < step * (height - 1) + row:
         raise LogError(f"{where}: image data too short for {width}x{height} {encoding} "
@@ -87,19 +91,32 @@ def decode_raw(width: int, height: int, encoding: str, step: int, data: bytes,
     return np.ascontiguousarray(_to8(img))
 
 
-def check_image_size(width: int, height: int, where: str) -> None:
-    """Refuse an image larger than a real camera makes (before its pixels are allocated)."""
+def check_image_size(width: int, height: int, where: str, pixel_bytes: int = 1) -> None:
+    """Refuse an image larger than a real camera makes, in pixels or in bytes decoded
+    (``pixel_bytes``: channels x bytes a channel), before its pixels are allocated."""
     if width > MAX_IMAGE_SIDE or height > MAX_IMAGE_SIDE or width * height > MAX_IMAGE_PIXELS:
         raise LimitError(f"{where}: a {width}x{height} image exceeds vtr's limit of "
                          f"{MAX_IMAGE_PIXELS / 1e6:g} megapixels and {MAX_IMAGE_SIDE} px a side "
                          "(no real camera's); the file is damaged or crafted")
+    if width * height * pixel_bytes > MAX_IMAGE_BYTES:
+        raise LimitError(f"{where}: a {width}x{height} image of {pixel_bytes} bytes a pixel "
+                         f"decodes to {width * height * pixel_bytes} bytes, over vtr's limit of "
+                         f"{MAX_IMAGE_BYTES} bytes decoded (no real camera's); the file is "
+                         "damaged or crafted")
 
 
-def compressed_size(data: bytes, where: str) -> tuple[int, int]:
-    """(width, height) from a PNG or JPEG header, without decoding; a LogError (corrupt) for
-    anything else: a CompressedImage holds jpeg or png (compressed_image_transport)."""
-    if data.startswith(_PNG) and len(data) >= 24 and data[12:16] == b"IHDR":
-        return struct.unpack(">II", data[16:24])
+# PNG colour type -> channels OpenCV decodes it to (IMREAD_UNCHANGED): gray, -, RGB, palette
+# (to BGR), gray + alpha (to BGRA), -, RGBA
+_PNG_CHANNELS = {0: 1, 2: 3, 3: 3, 4: 4, 6: 4}
+
+
+def compressed_size(data: bytes, where: str) -> tuple[int, int, int]:
+    """(width, height, bytes a decoded pixel takes) from a PNG or JPEG header, without
+    decoding; a LogError (corrupt) for anything else: a CompressedImage holds jpeg or png
+    (compressed_image_transport)."""
+    if data.startswith(_PNG) and len(data) >= 26 and data[12:16] == b"IHDR":
+        width, height, depth, color = struct.unpack(">IIBB", data[16:26])
+        return width, height, _PNG_CHANNELS.get(color, 4) * (2 if depth == 16 else 1)
     if data.startswith(_JPEG):
         i = 2
         while i + 4 <= len(data):
@@ -114,10 +131,10 @@ def compressed_size(data: bytes, where: str) -> tuple[int, int]:
                 continue
             length = struct.unpack(">H", data[i + 2:i + 4])[0]
             if marker in _SOF:
-                if i + 9 > len(data):
+                if i + 10 > len(data):
                     break
-                height, width = struct.unpack(">HH", data[i + 5:i + 9])
-                return width, height
+                precision, height, width, comps = struct.unpack(">BHHB", data[i + 4:i + 10])
+                return width, height, max(comps, 1) * (2 if precision > 8 else 1)
             i += 2 + length
         raise LogError(f"{where}: JPEG without a readable frame header (corrupt)")
     raise LogError(f"{where}: compressed image is neither PNG nor JPEG (corrupt)")
@@ -128,7 +145,8 @@ def decode_compressed(fmt: str, data: bytes, where: str) -> np.ndarray:
     checked from the header before it is decoded."""
     if not data:
         raise LogError(f"{where}: compressed image is empty")
-    check_image_size(*compressed_size(data, where), where)
+    width, height, pixel_bytes = compressed_size(data, where)
+    check_image_size(width, height, where, pixel_bytes)
     img = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
     if img is None or img.dtype not in (np.uint8, np.uint16) or img.ndim not in (2, 3):
         raise LogError(f"{where}: cannot decode compressed image (format {quoted(fmt)})")
