@@ -88,3 +88,61 @@ def test_the_image_cap_counts_decoded_bytes(tmp_path):
         decode_compressed("png", png, "x.mcap")
     ok = cv2.imencode(".png", np.zeros((2160, 3840), np.uint8))[1].tobytes()
     assert decode_compressed("png", ok, "x.mcap").shape == (2160, 3840)
+
+
+def _bz2_bag(path, n_images: int, t0_s: int = 1):
+    """A ROS 1 bag (rosbags' writer) of ``n_images`` 4096x4096 zero mono8 images in one bz2
+    chunk: a few KB on disk, 16.8 MB an image decompressed."""
+    from rosbags.rosbag1 import Writer as Ros1Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    image, hdr, time = (ts.types[n] for n in ("sensor_msgs/msg/Image", "std_msgs/msg/Header",
+                                              "builtin_interfaces/msg/Time"))
+    w = Ros1Writer(path)
+    w.set_compression(Ros1Writer.CompressionFormat.BZ2)
+    w.chunk_threshold = 2**31  # one chunk
+    w.open()
+    c = w.add_connection("/cam/image_raw", "sensor_msgs/msg/Image", typestore=ts)
+    data = np.zeros(4096 * 4096, np.uint8)
+    for i in range(n_images):
+        h = hdr(seq=i, stamp=time(sec=t0_s + i, nanosec=0), frame_id="cam")
+        w.write(c, (t0_s + i) * 10**9, ts.serialize_ros1(image(
+            header=h, height=4096, width=4096, encoding="mono8", is_bigendian=0, step=4096,
+            data=data), "sensor_msgs/msg/Image"))
+    w.close()
+    return path
+
+
+def test_a_bz2_chunk_is_bounded_below_the_run_s_memory(tmp_path):
+    """15 images in one chunk (252 MB decompressed from ~10 KB) took 1 GB in info: refused."""
+    from vtr_cli.logs.bags import MAX_CHUNK_BYTES
+
+    log = open_log(_bz2_bag(tmp_path / "big.bag", 15))
+    with pytest.raises(LogError, match=f"more than {MAX_CHUNK_BYTES / 2**20:.3g} MB"):
+        list(log.messages(["/cam/image_raw"]))
+
+
+def _peak_bytes(log) -> tuple[int, int]:
+    """(messages read, peak bytes traced) reading a log's images."""
+    import tracemalloc
+
+    tracemalloc.start()
+    try:
+        n = sum(1 for _ in log.messages(["/cam/image_raw"]))
+        return n, tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+def test_split_parts_are_read_one_after_another(tmp_path):
+    """The parts of a split bag, one after the other in time, are read one at a time: the
+    peak is one part's, never with another part's chunk (3 images, 50 MB) held beside it."""
+    bag = tmp_path / "s"
+    bag.mkdir()
+    for k in range(3):
+        _bz2_bag(bag / f"s_{k}.bag", 3, t0_s=1 + 10 * k)
+    _, one = _peak_bytes(open_log(bag / "s_0.bag"))
+    n, split = _peak_bytes(open_log(bag))
+    assert n == 9
+    assert split < one + 3 * 4096 * 4096, (split, one)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import bz2
 import heapq
+import io
 import weakref
 from collections import Counter
 from collections.abc import Iterable, Iterator
@@ -33,9 +34,10 @@ from vtr_cli.logs.reader import LogMessage, TopicInfo, check_message_size, check
 # the types of sqlite3 bags that carry no definitions (ROS 2 Humble writes none), and the shape
 # ROS 1 messages are migrated to
 ROS2_TYPES = get_typestore(Stores.ROS2_HUMBLE)
-# a ROS 1 chunk decompressed: rosbag record's hold 768 KB, and one message (a 4K image, a dense
-# point cloud) tens of MB; a crafted few-KB bz2 chunk may expand to gigabytes
-MAX_CHUNK_BYTES = 512 * 2**20
+# a ROS 1 chunk decompressed: rosbag record's hold 768 KB, and a chunk holds at least one
+# message: the largest image vtr reads (images.MAX_IMAGE_BYTES, 64 MiB) with room for a few
+# smaller ones; a crafted few-KB bz2 chunk may expand to gigabytes, and the run may take 300 MB
+MAX_CHUNK_BYTES = 96 * 2**20
 # untrusted bytes: rosbags and the sqlite and decompression layers under it raise almost anything
 _READ_ERRORS = (Exception,)
 _KIND = {"ros1": "ROS 1 bag", "sqlite3": "rosbag2 sqlite3 file", "mcap": "rosbag2 MCAP file"}
@@ -141,6 +143,14 @@ class BagLog(_Topics):
             for pos, chunk in getattr(sub, "chunks", {}).items():  # ROS 1 only
                 sub.chunks[pos] = chunk._replace(decompressor=_bounded(chunk.decompressor))
 
+    def _free_chunks(self) -> None:
+        """Drop the decompressed chunk rosbags keeps after a read (ROS 1: up to
+        :data:`MAX_CHUNK_BYTES`), so that a split bag's parts read one after another do not
+        each hold one."""
+        for sub in self._reader.readers:
+            if hasattr(sub, "current_chunk"):
+                sub.current_chunk = (-1, io.BytesIO())
+
     def close(self) -> None:
         """Close the bag's file (also done when this object is collected)."""
         self._close()
@@ -179,6 +189,7 @@ class BagLog(_Topics):
             try:
                 conn, t, raw = next(it)
             except StopIteration:
+                self._free_chunks()
                 return
             except _READ_ERRORS as exc:
                 raise LogError(
@@ -245,7 +256,24 @@ class SplitLog(_Topics):
         return (min(r[0] for r in ranges), max(r[1] for r in ranges)) if ranges else None
 
     def messages(self, topics: Iterable[str]) -> Iterator[LogMessage]:
-        """Decoded messages of ``topics`` of all files in log-time order, streamed."""
+        """Decoded messages of ``topics`` of all files in log-time order, streamed. Parts whose
+        time ranges do not overlap (a split bag's, recorded one after another) are read one at
+        a time, so that only one part's chunk is in memory; overlapping ones are merged."""
         wanted = list(topics)
-        yield from heapq.merge(*(p.messages(wanted) for p in self.parts),
-                               key=lambda m: m.log_time_ns)
+        for group in self._overlapping():
+            yield from heapq.merge(*(p.messages(wanted) for p in group),
+                                   key=lambda m: m.log_time_ns)
+
+    def _overlapping(self) -> list[list]:
+        """The parts with messages in groups by start time, a group's time ranges overlapping
+        (in metadata.yaml's order within a group, for ties)."""
+        timed = [(r, i, p) for i, p in enumerate(self.parts) if (r := p.time_range_ns())]
+        groups: list[list] = []
+        end = None
+        for r, i, p in sorted(timed, key=lambda x: (x[0][0], x[1])):
+            if end is None or r[0] > end:
+                groups.append([])
+                end = r[1]
+            groups[-1].append((i, p))
+            end = max(end, r[1])
+        return [[p for _, p in sorted(g, key=lambda x: x[0])] for g in groups]
