@@ -146,3 +146,23 @@ def test_split_parts_are_read_one_after_another(tmp_path):
     n, split = _peak_bytes(open_log(bag))
     assert n == 9
     assert split < one + 3 * 4096 * 4096, (split, one)
+
+
+def test_a_file_compressed_part_is_bounded_before_it_is_decompressed(tmp_path):
+    """A rosbag2 folder compressed by file whose .mcap.zstd is a small MCAP and 80 MiB of zeros
+    (a few KB compressed): refused before rosbags writes it out to a temporary file."""
+    import zstandard
+
+    from vtr_cli.logs.bags import MIN_FILE_LIMIT_BYTES
+
+    bag = tmp_path / "zb"
+    bag.mkdir()
+    mcap = stereo_log(tmp_path / "zb_0.mcap", n=1).read_bytes()
+    (bag / "zb_0.mcap.zstd").write_bytes(
+        zstandard.ZstdCompressor().compress(mcap + bytes(80 * 2**20)))
+    (bag / "metadata.yaml").write_text(yaml.safe_dump({"rosbag2_bagfile_information": {
+        "version": 5, "storage_identifier": "mcap", "relative_file_paths": ["zb_0.mcap.zstd"],
+        "compression_mode": "FILE", "compression_format": "zstd"}}))
+    with pytest.raises(LimitError, match=f"zb_0.mcap.zstd: decompresses to more than "
+                                         f"{MIN_FILE_LIMIT_BYTES} bytes"):
+        open_log(bag)

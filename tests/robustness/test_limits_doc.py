@@ -9,13 +9,14 @@ import zlib
 from pathlib import Path
 
 import pytest
+import zstandard
 from click.testing import CliRunner
 from mcap_ros2.writer import Writer
 
 from vtr_cli.cli import main
 from vtr_cli.convert import MAX_STAMP_NS, _kitti_times
 from vtr_cli.errors import LogError
-from vtr_cli.logs import images, reader, stereo
+from vtr_cli.logs import bags, images, reader, stereo
 from vtr_cli.logs.messages import CAMERA_INFO, COMPRESSED_IMAGE, IMAGE, MSGDEFS, header
 from vtr_cli.logs.writer import camera_info_fields
 
@@ -44,6 +45,8 @@ def test_the_values_are_the_code_s():
     assert t["Image / CompressedImage message"][0] == \
         f"{reader.MAX_MESSAGE_BYTES[IMAGE]} bytes" == \
         f"{reader.MAX_MESSAGE_BYTES[COMPRESSED_IMAGE]} bytes"
+    assert t["file of a bag compressed by file"][0] == \
+        f"{bags.MAX_FILE_RATIO} times its size, at least {bags.MIN_FILE_LIMIT_BYTES} bytes"
     assert t["CameraInfo message"][0] == f"{reader.MAX_MESSAGE_BYTES[CAMERA_INFO]} bytes"
     assert t["any other message"][0] == f"{reader.MAX_OTHER_MESSAGE_BYTES} bytes"
     assert t["distortion coefficients"][0] == str(images.MAX_DISTORTION_COEFFS)
@@ -52,7 +55,7 @@ def test_the_values_are_the_code_s():
     assert t["reorder window of a log without index"][0] == \
         f"{reader.REORDER_MESSAGES} messages, {reader.REORDER_BYTES} bytes"
     assert t["time stamps"][0] == f"0 to {MAX_STAMP_NS // 10**9} s"
-    assert len(t) == 11  # every row is checked here
+    assert len(t) == 12  # every row is checked here
 
 
 def _matches(says: str, message: str) -> bool:
@@ -91,6 +94,12 @@ def test_the_refusals_are_what_vtr_says(tmp_path):
     with pytest.raises(LogError) as e:
         list(reader.Log(path).messages(["/cam/camera_info"]))
     assert _matches(t["CameraInfo message"][1], str(e.value)), e.value
+
+    zst = tmp_path / "b.mcap.zstd"  # zeros: zstd shrinks them ~ 30000 times
+    zst.write_bytes(zstandard.ZstdCompressor().compress(bytes(bags.MIN_FILE_LIMIT_BYTES + 1)))
+    with pytest.raises(LogError) as e:
+        bags.check_file_compressed(zst)
+    assert _matches(t["file of a bag compressed by file"][1], str(e.value)), e.value
 
     (tmp_path / "times.txt").write_text("0\nnan\n")
     with pytest.raises(LogError) as e:

@@ -22,13 +22,14 @@ from pathlib import Path
 from typing import Any
 
 import lz4.frame
+import zstandard
 from rosbags.convert.converter import migrate_message
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Nodetype
 from rosbags.rosbag1 import reader as ros1_reader
 from rosbags.typesys import Stores, get_typestore
 
-from vtr_cli.errors import LogError
+from vtr_cli.errors import LimitError, LogError
 from vtr_cli.logs.reader import LogMessage, TopicInfo, check_message_size, checked_topics
 
 # the types of sqlite3 bags that carry no definitions (ROS 2 Humble writes none), and the shape
@@ -38,6 +39,12 @@ ROS2_TYPES = get_typestore(Stores.ROS2_HUMBLE)
 # message: the largest image vtr reads (images.MAX_IMAGE_BYTES, 64 MiB) with room for a few
 # smaller ones; a crafted few-KB bz2 chunk may expand to gigabytes, and the run may take 300 MB
 MAX_CHUNK_BYTES = 96 * 2**20
+# a file of a rosbag2 bag compressed by file (zstd) decompressed, which rosbags writes whole to a
+# temporary file: zstd shrinks sensor logs (images, point clouds, IMU) 1.5 to 5 times, and only
+# long runs of one byte 100 times or more; at most 100 times the compressed size (at least
+# 64 MiB, for small files), so a crafted 100 KB file can no longer fill the disk with gigabytes
+MAX_FILE_RATIO = 100
+MIN_FILE_LIMIT_BYTES = 64 * 2**20
 # untrusted bytes: rosbags and the sqlite and decompression layers under it raise almost anything
 _READ_ERRORS = (Exception,)
 _KIND = {"ros1": "ROS 1 bag", "sqlite3": "rosbag2 sqlite3 file", "mcap": "rosbag2 MCAP file"}
@@ -70,6 +77,28 @@ def _bounded(decompressor):
         return out
 
     return decompress
+
+
+def check_file_compressed(file: Path) -> None:
+    """Refuse a zstd-compressed bag file whose decompressed size passes
+    :data:`MAX_FILE_RATIO` times its own (or :data:`MIN_FILE_LIMIT_BYTES`), before rosbags
+    writes it to a temporary file; decompressed in pieces, nothing kept or written."""
+    limit = max(MIN_FILE_LIMIT_BYTES, MAX_FILE_RATIO * file.stat().st_size)
+    n = 0
+    try:
+        with open(file, "rb") as f, \
+                zstandard.ZstdDecompressor().stream_reader(f, read_across_frames=True) as z:
+            while piece := z.read(2**20):
+                n += len(piece)
+                if n > limit:
+                    raise LimitError(
+                        f"{file}: decompresses to more than {limit} bytes, vtr's limit ("
+                        f"{MAX_FILE_RATIO} times the compressed size, at least "
+                        f"{MIN_FILE_LIMIT_BYTES} bytes: zstd shrinks sensor logs 1.5 to 5 "
+                        "times); the file is damaged or crafted")
+    except zstandard.ZstdError as exc:
+        raise LogError(f"{file}: not a readable zstd-compressed bag file "
+                       f"({_reason(exc)}); {_FIX['mcap']}") from None
 
 
 def _close_quietly(reader: AnyReader) -> None:

@@ -276,9 +276,12 @@ def open_log(path: Path, strict: bool = False) -> Log | BagLog | SplitLog:
     ROS 1 bags and sqlite3 bags with rosbags (:class:`~vtr_cli.logs.bags.BagLog`), a split bag's
     files read as one (:class:`~vtr_cli.logs.bags.SplitLog`). All have one interface: topics(),
     messages(topics) in log-time order, metadata(), duration_ns(), time_range_ns(), skipped."""
-    from vtr_cli.logs.bags import BagLog, SplitLog
+    from vtr_cli.logs.bags import BagLog, SplitLog, check_file_compressed
 
     src = resolve_log(path)
+    if src.compression == "file":
+        for f in src.files:
+            check_file_compressed(f)
     if src.compression != "none":  # rosbags decompresses the folder's files as it reads them
         return BagLog(src.path, src.storage, strict, src.files)
 
