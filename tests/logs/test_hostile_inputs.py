@@ -166,3 +166,21 @@ def test_a_file_compressed_part_is_bounded_before_it_is_decompressed(tmp_path):
     with pytest.raises(LimitError, match=f"zb_0.mcap.zstd: decompresses to more than "
                                          f"{MIN_FILE_LIMIT_BYTES} bytes"):
         open_log(bag)
+
+
+def test_a_split_bag_part_listed_twice_or_copied_is_refused(tmp_path):
+    """metadata.yaml listing one file twice (also as ./a.mcap), or parts that are copies of one
+    another, would read as a log three times as long."""
+    import shutil
+
+    bag = _bag_folder(tmp_path, yaml.safe_dump({"rosbag2_bagfile_information": {
+        "storage_identifier": "mcap", "relative_file_paths": ["a.mcap", "./a.mcap", "a.mcap"]}}))
+    with pytest.raises(LogError, match=r"relative_file_paths\[1\] './a.mcap' is the file of "
+                                       r"relative_file_paths\[0\] 'a.mcap' again"):
+        open_log(bag)
+    for name in ("b.mcap", "c.mcap"):
+        shutil.copy(bag / "a.mcap", bag / name)
+    (bag / "metadata.yaml").write_text(yaml.safe_dump({"rosbag2_bagfile_information": {
+        "storage_identifier": "mcap", "relative_file_paths": ["a.mcap", "b.mcap", "c.mcap"]}}))
+    with pytest.raises(LogError, match="b.mcap: the same messages as .*a.mcap"):
+        open_log(bag)

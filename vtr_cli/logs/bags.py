@@ -258,7 +258,14 @@ class SplitLog(_Topics):
         self.indexed = all(p.indexed for p in parts)
         types: dict[str, str] = {}
         counts: Counter[str] = Counter()
+        spans: dict[tuple, object] = {}
         for part in parts:
+            # a part again (a copy of a file): the same time range and message count
+            span = (part.time_range_ns(), sum(t.count for t in part.topics()))
+            if span[0] is not None and (twin := spans.setdefault(span, part)) is not part:
+                raise LogError(f"{part.path}: the same messages as {twin.path} (log times "
+                               f"{span[0][0]} to {span[0][1]} ns, {span[1]} messages); a copy "
+                               "is not a part of a split bag: remove it")
             for t in part.topics():
                 if types.setdefault(t.name, t.type) != t.type:
                     raise LogError(f"{part.path}: {t.name} is {t.type}, in the bag's other files "

@@ -182,6 +182,7 @@ def _metadata_files(folder: Path) -> tuple[str, list[Path], str]:
                        f"{quoted(names)}")
     root = folder.resolve()
     files = []
+    seen: dict[Path, int] = {}
     for i, name in enumerate(names):
         rel = Path(name)
         if rel.is_absolute() or ".." in rel.parts:
@@ -199,6 +200,11 @@ def _metadata_files(folder: Path) -> tuple[str, list[Path], str]:
         if not file.resolve().is_relative_to(root):
             raise LogError(f"{meta}: relative_file_paths[{i}] {quoted(name)} is a link out of "
                            "the bag folder; copy the file into it")
+        first = seen.setdefault(file.resolve(), i)
+        if first != i:
+            raise LogError(f"{meta}: relative_file_paths[{i}] {quoted(name)} is the file of "
+                           f"relative_file_paths[{first}] {quoted(names[first])} again; list "
+                           "each of the bag's files once")
         files.append(file)
     return _STORAGE_IDS[ident], files, mode
 
