@@ -58,7 +58,6 @@ def decode_raw(width: int, height: int, encoding: str, step: int, data: bytes,
     """A sensor_msgs/Image payload as an 8-bit grayscale array (height x width)."""
     if width <= 0 or height <= 0:
         raise LogError(f"{where}: image of zero size ({width}x{height}); the driver sent no pixels")
-    check_image_size(width, height, where)  # before the encoding: a crafted one fills the line
     enc = encoding.lower()
     if enc in ("mono8", "8uc1"):
         channels, depth = 1, 1
