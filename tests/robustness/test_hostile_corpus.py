@@ -27,6 +27,7 @@ import cv2
 import numpy as np
 import pytest
 import yaml
+import zstandard
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 from mcap_ros2.writer import Writer
@@ -325,6 +326,31 @@ def corpus(tmp_path_factory):
     p = log("odom-nan", extra=odometry((0.0, 0.0, float("nan"), 1.0)))
     case("odometry-nan-quaternion", ["teach", p, "--map", m_out, "--odometry", "/odom"],
          "odom-nan.mcap")
+    def bag_folder(name: str, meta: dict | str, files: dict) -> Path:
+        d = root / name
+        d.mkdir()
+        for fname, content in files.items():
+            (d / fname).write_bytes(content)
+        (d / "metadata.yaml").write_text(meta if isinstance(meta, str) else yaml.safe_dump(
+            {"rosbag2_bagfile_information": {"storage_identifier": "mcap", **meta}}))
+        return d
+
+    laughs = ["x:", "  a0: &a0 [" + ",".join(['"lol"'] * 10) + "]"]
+    laughs += [f"  a{i}: &a{i} [" + ",".join([f"*a{i - 1}"] * 10) + "]" for i in range(1, 9)]
+    laughs += ["rosbag2_bagfile_information:", "  relative_file_paths: *a8", ""]
+    p = bag_folder("yaml-bomb", "\n".join(laughs), {"a.mcap": ok.read_bytes()})
+    case("metadata-yaml-billion-laughs", ["info", p], "yaml-bomb/metadata.yaml")
+    p = bag_folder("listed-twice", {"relative_file_paths": ["a.mcap", "./a.mcap", "a.mcap"]},
+                   {"a.mcap": ok.read_bytes()})
+    case("split-bag-file-listed-twice", ["info", p], "listed-twice/metadata.yaml")
+    p = bag_folder("copied-parts", {"relative_file_paths": ["a.mcap", "b.mcap"]},
+                   {"a.mcap": ok.read_bytes(), "b.mcap": ok.read_bytes()})
+    case("split-bag-parts-copies", ["info", p], "copied-parts/b.mcap")
+    zeros = zstandard.ZstdCompressor().compress(ok.read_bytes() + bytes(200 * 2**20))
+    p = bag_folder("zstd-bomb", {"relative_file_paths": ["z.mcap.zstd"],
+                                 "compression_mode": "FILE", "compression_format": "zstd"},
+                   {"z.mcap.zstd": zeros})
+    case("file-compressed-part-of-200-mb", ["info", p], "z.mcap.zstd")
     data = ok.read_bytes()
     (root / "cut.mcap").write_bytes(data[: len(data) // 2])
     case("truncated", ["teach", root / "cut.mcap", "--map", m_out], "cut.mcap")
