@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import bz2
 import heapq
+import io
 import weakref
 from collections import Counter
 from collections.abc import Iterable, Iterator
@@ -21,21 +22,29 @@ from pathlib import Path
 from typing import Any
 
 import lz4.frame
+import zstandard
 from rosbags.convert.converter import migrate_message
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Nodetype
 from rosbags.rosbag1 import reader as ros1_reader
 from rosbags.typesys import Stores, get_typestore
 
-from vtr_cli.errors import LogError
-from vtr_cli.logs.reader import LogMessage, TopicInfo, check_message_size
+from vtr_cli.errors import LimitError, LogError
+from vtr_cli.logs.reader import LogMessage, TopicInfo, check_message_size, checked_topics
 
 # the types of sqlite3 bags that carry no definitions (ROS 2 Humble writes none), and the shape
 # ROS 1 messages are migrated to
 ROS2_TYPES = get_typestore(Stores.ROS2_HUMBLE)
-# a ROS 1 chunk decompressed: rosbag record's hold 768 KB, and one message (a 4K image, a dense
-# point cloud) tens of MB; a crafted few-KB bz2 chunk may expand to gigabytes
-MAX_CHUNK_BYTES = 512 * 2**20
+# a ROS 1 chunk decompressed: rosbag record's hold 768 KB, and a chunk holds at least one
+# message: the largest image vtr reads (images.MAX_IMAGE_BYTES, 64 MiB) with room for a few
+# smaller ones; a crafted few-KB bz2 chunk may expand to gigabytes, and the run may take 300 MB
+MAX_CHUNK_BYTES = 96 * 2**20
+# a file of a rosbag2 bag compressed by file (zstd) decompressed, which rosbags writes whole to a
+# temporary file: zstd shrinks sensor logs (images, point clouds, IMU) 1.5 to 5 times, and only
+# long runs of one byte 100 times or more; at most 100 times the compressed size (at least
+# 64 MiB, for small files), so a crafted 100 KB file can no longer fill the disk with gigabytes
+MAX_FILE_RATIO = 100
+MIN_FILE_LIMIT_BYTES = 64 * 2**20
 # untrusted bytes: rosbags and the sqlite and decompression layers under it raise almost anything
 _READ_ERRORS = (Exception,)
 _KIND = {"ros1": "ROS 1 bag", "sqlite3": "rosbag2 sqlite3 file", "mcap": "rosbag2 MCAP file"}
@@ -68,6 +77,28 @@ def _bounded(decompressor):
         return out
 
     return decompress
+
+
+def check_file_compressed(file: Path) -> None:
+    """Refuse a zstd-compressed bag file whose decompressed size passes
+    :data:`MAX_FILE_RATIO` times its own (or :data:`MIN_FILE_LIMIT_BYTES`), before rosbags
+    writes it to a temporary file; decompressed in pieces, nothing kept or written."""
+    limit = max(MIN_FILE_LIMIT_BYTES, MAX_FILE_RATIO * file.stat().st_size)
+    n = 0
+    try:
+        with open(file, "rb") as f, \
+                zstandard.ZstdDecompressor().stream_reader(f, read_across_frames=True) as z:
+            while piece := z.read(2**20):
+                n += len(piece)
+                if n > limit:
+                    raise LimitError(
+                        f"{file}: decompresses to more than {limit} bytes, vtr's limit ("
+                        f"{MAX_FILE_RATIO} times the compressed size, at least "
+                        f"{MIN_FILE_LIMIT_BYTES} bytes: zstd shrinks sensor logs 1.5 to 5 "
+                        "times); the file is damaged or crafted")
+    except zstandard.ZstdError as exc:
+        raise LogError(f"{file}: not a readable zstd-compressed bag file "
+                       f"({_reason(exc)}); {_FIX['mcap']}") from None
 
 
 def _close_quietly(reader: AnyReader) -> None:
@@ -126,8 +157,8 @@ class BagLog(_Topics):
             r.open()
             self._close = weakref.finalize(self, _close_quietly, r)
             # counts and times: from the bag's index, or a compressed bag's metadata.yaml
-            self._topics = sorted(TopicInfo(name, str(t.msgtype or ""), int(t.msgcount))
-                                  for name, t in r.topics.items())
+            topics = [TopicInfo(name, str(t.msgtype or ""), int(t.msgcount))
+                      for name, t in r.topics.items()]
             # rosbags' end time is one past the last message
             self._range = (int(r.start_time), int(r.end_time) - 1) if r.message_count else None
         except _READ_ERRORS as exc:
@@ -136,9 +167,18 @@ class BagLog(_Topics):
             what = f"zstd-compressed rosbag2 {storage} bag" if files else _KIND[storage]
             raise LogError(f"{self.path}: not a readable {what}, or truncated "
                            f"({_reason(exc)}); {_FIX[self.storage]}") from None
+        self._topics = checked_topics(self.path, topics)
         for sub in r.readers:
             for pos, chunk in getattr(sub, "chunks", {}).items():  # ROS 1 only
                 sub.chunks[pos] = chunk._replace(decompressor=_bounded(chunk.decompressor))
+
+    def _free_chunks(self) -> None:
+        """Drop the decompressed chunk rosbags keeps after a read (ROS 1: up to
+        :data:`MAX_CHUNK_BYTES`), so that a split bag's parts read one after another do not
+        each hold one."""
+        for sub in self._reader.readers:
+            if hasattr(sub, "current_chunk"):
+                sub.current_chunk = (-1, io.BytesIO())
 
     def close(self) -> None:
         """Close the bag's file (also done when this object is collected)."""
@@ -178,6 +218,7 @@ class BagLog(_Topics):
             try:
                 conn, t, raw = next(it)
             except StopIteration:
+                self._free_chunks()
                 return
             except _READ_ERRORS as exc:
                 raise LogError(
@@ -217,7 +258,14 @@ class SplitLog(_Topics):
         self.indexed = all(p.indexed for p in parts)
         types: dict[str, str] = {}
         counts: Counter[str] = Counter()
+        spans: dict[tuple, object] = {}
         for part in parts:
+            # a part again (a copy of a file): the same time range and message count
+            span = (part.time_range_ns(), sum(t.count for t in part.topics()))
+            if span[0] is not None and (twin := spans.setdefault(span, part)) is not part:
+                raise LogError(f"{part.path}: the same messages as {twin.path} (log times "
+                               f"{span[0][0]} to {span[0][1]} ns, {span[1]} messages); a copy "
+                               "is not a part of a split bag: remove it")
             for t in part.topics():
                 if types.setdefault(t.name, t.type) != t.type:
                     raise LogError(f"{part.path}: {t.name} is {t.type}, in the bag's other files "
@@ -244,7 +292,24 @@ class SplitLog(_Topics):
         return (min(r[0] for r in ranges), max(r[1] for r in ranges)) if ranges else None
 
     def messages(self, topics: Iterable[str]) -> Iterator[LogMessage]:
-        """Decoded messages of ``topics`` of all files in log-time order, streamed."""
+        """Decoded messages of ``topics`` of all files in log-time order, streamed. Parts whose
+        time ranges do not overlap (a split bag's, recorded one after another) are read one at
+        a time, so that only one part's chunk is in memory; overlapping ones are merged."""
         wanted = list(topics)
-        yield from heapq.merge(*(p.messages(wanted) for p in self.parts),
-                               key=lambda m: m.log_time_ns)
+        for group in self._overlapping():
+            yield from heapq.merge(*(p.messages(wanted) for p in group),
+                                   key=lambda m: m.log_time_ns)
+
+    def _overlapping(self) -> list[list]:
+        """The parts with messages in groups by start time, a group's time ranges overlapping
+        (in metadata.yaml's order within a group, for ties)."""
+        timed = [(r, i, p) for i, p in enumerate(self.parts) if (r := p.time_range_ns())]
+        groups: list[list] = []
+        end = None
+        for r, i, p in sorted(timed, key=lambda x: (x[0][0], x[1])):
+            if end is None or r[0] > end:
+                groups.append([])
+                end = r[1]
+            groups[-1].append((i, p))
+            end = max(end, r[1])
+        return [[p for _, p in sorted(g, key=lambda x: x[0])] for g in groups]
