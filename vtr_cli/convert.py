@@ -18,6 +18,8 @@ from __future__ import annotations
 import csv
 import math
 import os
+import re
+import stat
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path, PurePosixPath
@@ -25,9 +27,10 @@ from pathlib import Path, PurePosixPath
 import cv2
 import numpy as np
 
-from vtr_cli.errors import LogError
+from vtr_cli.errors import LimitError, LogError
 from vtr_cli.geometry import quat_from_matrix
 from vtr_cli.logs.calib import euroc_camera
+from vtr_cli.logs.images import MAX_IMAGE_BYTES, check_image_size, compressed_size
 from vtr_cli.logs.stereo import read_calibration
 from vtr_cli.logs.writer import LogWriter, camera_info_fields
 
@@ -77,8 +80,38 @@ def _images(folder: Path) -> list[Path]:
     return sorted(p for p in folder.iterdir() if p.suffix.lower() in (".png", ".jpg", ".pgm"))
 
 
-def _read_gray(path: Path) -> np.ndarray:
-    img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+def _pgm_size(data: bytes, where: str) -> tuple[int, int]:
+    """(width, height) from a binary PGM (P5) header."""
+    m = re.match(rb"P5\s+(\d{1,9})\s+(\d{1,9})\s", data)
+    if m is None:
+        raise LogError(f"{where}: not a PNG, JPEG or binary PGM image (corrupt)")
+    return int(m[1]), int(m[2])
+
+
+def _read_gray(path: Path, root: Path | None = None) -> np.ndarray:
+    """A dataset image as 8-bit grayscale: a regular file (never a FIFO or device, which would
+    block or never end; never a link out of ``root``, the dataset folder) whose header size is
+    within vtr's image limits, checked before anything is decoded."""
+    if root is not None and not os.path.realpath(path).startswith(os.path.realpath(root) + os.sep):
+        raise LogError(f"{path}: a link out of the dataset folder {root}; vtr reads only the "
+                       "dataset's own images")
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    except OSError as exc:
+        raise LogError(f"{path}: cannot read image ({exc.strerror})") from None
+    with os.fdopen(fd, "rb") as f:
+        st = os.fstat(f.fileno())
+        if not stat.S_ISREG(st.st_mode):
+            raise LogError(f"{path}: not a regular file (a FIFO, device or folder); a dataset "
+                           "image is a PNG, JPEG or PGM file")
+        if st.st_size > MAX_IMAGE_BYTES:
+            raise LimitError(f"{path}: {st.st_size} bytes exceeds vtr's image limit of "
+                             f"{MAX_IMAGE_BYTES} bytes; the file is damaged or crafted")
+        data = f.read()
+    size = (_pgm_size(data, str(path)) if data.startswith(b"P5")
+            else compressed_size(data, str(path)))
+    check_image_size(*size, str(path))
+    img = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_GRAYSCALE)
     if img is None:
         raise LogError(f"{path}: cannot read image")
     return img
@@ -145,7 +178,7 @@ def convert_kitti(cfg: ConvertConfig) -> ConvertResult:
     lefts, rights = _images(left_dir), _images(right_dir)
     if [p.name for p in lefts] != [p.name for p in rights] or not lefts:
         raise LogError(f"{src}: {left_dir.name}/ and {right_dir.name}/ hold different frames")
-    h, w = _read_gray(lefts[0]).shape
+    h, w = _read_gray(lefts[0], src).shape
     cal = read_calibration([src / "calib.txt"], w, h)
     times_file = src / "times.txt"
     if times_file.is_file():
@@ -166,7 +199,7 @@ def convert_kitti(cfg: ConvertConfig) -> ConvertResult:
             for side, path, info in (("left", lp, info_l), ("right", rp, info_r)):
                 frame = f"stereo_{side}_optical"
                 out.camera_info(f"/stereo/{side}/camera_info", t, frame, info)
-                out.image(f"/stereo/{side}/image_rect", t, frame, _read_gray(path),
+                out.image(f"/stereo/{side}/image_rect", t, frame, _read_gray(path, src),
                           cfg.compressed)
             if i < len(poses):
                 out.pose("/ground_truth/pose", t, "world", *_pose_fields(poses[i]))

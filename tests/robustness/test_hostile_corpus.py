@@ -429,6 +429,21 @@ def corpus(tmp_path_factory):
     k = kitti(root / "k-frames-differ")
     (k / "image_1" / "000003.png").unlink()
     convert("kitti-frames-differ", "kitti", k, "k-frames-differ")
+    k = kitti(root / "k-png-too-wide")  # issue 16: a header over the limit, before decoding
+    cv2.imwrite(str(k / "image_1" / "000002.png"), np.zeros((1, 17000), np.uint8))
+    convert("kitti-png-wider-than-limit", "kitti", k, "000002.png")
+    k = kitti(root / "k-png-bomb")
+    (k / "image_0" / "000001.png").write_bytes(png_bomb(None, "left", 0)["data"])
+    convert("kitti-png-bomb", "kitti", k, "000001.png")
+    k = kitti(root / "k-fifo")  # a FIFO would block the conversion forever
+    (k / "image_0" / "000002.png").unlink()
+    os.mkfifo(k / "image_0" / "000002.png")
+    convert("kitti-image-fifo", "kitti", k, "000002.png")
+    k = kitti(root / "k-link-outside")
+    cv2.imwrite(str(outside / "photo.png"), np.zeros((H, W), np.uint8))
+    (k / "image_1" / "000001.png").unlink()
+    (k / "image_1" / "000001.png").symlink_to(outside / "photo.png")
+    convert("kitti-image-link-outside", "kitti", k, "000001.png")
     convert("euroc-path-escape", "euroc", euroc(root / "e-escape", rows=[
         "1403636579763555584,../../../../outside/victim.txt"]), "row 2")
     convert("euroc-absolute-path", "euroc", euroc(root / "e-absolute", rows=[

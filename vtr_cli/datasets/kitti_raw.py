@@ -172,7 +172,7 @@ def drive(src: Path, calib: Path | None) -> dict:
     """Everything a conversion needs from a raw drive folder, checked before any writing:
     image lists, stamps, camera infos, ground truth (T_world_cam0 of each image, optical
     frame, relative to the first image; empty without oxts/)."""
-    import cv2
+    from vtr_cli.convert import _read_gray
 
     lefts = sorted((src / "image_00" / "data").glob("*.png"))
     rights = sorted((src / "image_01" / "data").glob("*.png"))
@@ -182,10 +182,7 @@ def drive(src: Path, calib: Path | None) -> dict:
     if not cam_to_cam.is_file():
         raise CalibrationError(f"{cam_to_cam}: missing; pass --calib calib_cam_to_cam.txt "
                                "(from the drive's date folder)")
-    first = cv2.imread(str(lefts[0]), cv2.IMREAD_GRAYSCALE)
-    if first is None:
-        raise LogError(f"{lefts[0]}: not a readable PNG")
-    h, w = first.shape
+    h, w = _read_gray(lefts[0], src).shape
     rectified = not src.name.endswith("_extract")
     infos = camera_models(cam_to_cam, w, h, rectified)
     stamps = read_timestamps(src / "image_00" / "timestamps.txt", len(lefts))
@@ -232,7 +229,8 @@ def convert_kitti_raw(cfg):
                                      ("right", d["rights"][i], d["infos"][1])):
                 frame = f"stereo_{side}_optical"
                 out.camera_info(f"/stereo/{side}/camera_info", t, frame, info)
-                out.image(f"/stereo/{side}/{kind}", t, frame, _read_gray(path), cfg.compressed)
+                out.image(f"/stereo/{side}/{kind}", t, frame,
+                          _read_gray(path, Path(cfg.source)), cfg.compressed)
             if d["truth"]:
                 out.pose("/ground_truth/pose", t, "world", *_pose_fields(C @ d["truth"][i] @ C.T))
         path = out.close()
