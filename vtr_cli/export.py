@@ -29,7 +29,7 @@ import numpy as np
 from vtr_cli.errors import OutputExistsError, TrialError, VtrError
 from vtr_cli.geometry import quat_from_matrix, quat_from_yaw, rotation_from_quat
 from vtr_cli.store.atomic import atomic_write_text
-from vtr_cli.store.mapstore import VtrMap, load_map
+from vtr_cli.store.mapstore import VtrMap, load_map, refuse_inside_map
 from vtr_cli.store.trials import list_trials, read_steps
 
 log = logging.getLogger(__name__)
@@ -127,6 +127,7 @@ def export_path(cfg: ExportConfig) -> ExportResult:
         raise VtrError(f"unknown format {cfg.fmt!r}; use one of {', '.join(FORMATS)}")
     vmap = load_map(cfg.map_dir)
     out = Path(cfg.out)
+    refuse_inside_map(out)
     frame = cfg.frame or "base_link"
     if cfg.trial is None:
         v = vmap.vertices

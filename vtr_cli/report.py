@@ -28,7 +28,7 @@ import pandas as pd  # noqa: E402
 
 from vtr_cli.errors import OutputExistsError, VtrError  # noqa: E402
 from vtr_cli.store.atomic import atomic_write_bytes, atomic_write_text  # noqa: E402
-from vtr_cli.store.mapstore import VtrMap, load_map  # noqa: E402
+from vtr_cli.store.mapstore import VtrMap, load_map, refuse_inside_map  # noqa: E402
 from vtr_cli.store.trials import list_trials, read_steps, read_summary  # noqa: E402
 
 FORMATS = ("png", "pdf", "svg")
@@ -268,6 +268,7 @@ def _speed_vs_trial(table: pd.DataFrame) -> plt.Figure:
 
 
 def _prepare(cfg: ReportConfig, targets: list[Path]) -> None:
+    refuse_inside_map(Path(cfg.out_dir))
     existing = [p for p in targets if p.exists()]
     if existing and not cfg.force:
         raise OutputExistsError(f"{existing[0]}: exists; pass --force to overwrite the report")

@@ -545,6 +545,23 @@ def corpus(tmp_path_factory):
         shutil.rmtree(m / "trials" / "0002")
         (m / "trials" / "0002").symlink_to(outside / "0002")
     map_case("trial-folder-link-outside", trial_dir_link, rep_force, "0002")
+    # issue 16: no output lands inside a map (it would be read as part of it, or merged in)
+    for cid, args, names in (
+            ("export-trial-into-the-map", ["export", "trial", "--map", "MAP", "--trial", 1,
+                                           "--out", "MAP/x.mcap"], "x.mcap"),
+            ("export-trial-onto-the-map-folder", ["export", "trial", "--map", "MAP", "--trial",
+                                                  1, "--out", "MAP/", "--force"], "--out"),
+            ("export-trial-into-a-trial-folder", ["export", "trial", "--map", "MAP", "--trial",
+                                                  1, "--out", "MAP/trials/0001/", "--force"],
+             "0001"),
+            ("export-path-into-the-map", ["export", "path", "--map", "MAP", "--format", "tum",
+                                          "--out", "MAP/path.tum"], "path.tum"),
+            ("report-into-the-map", ["report", "--map", "MAP", "--out", "MAP", "--force"],
+             "--out"),
+            ("convert-into-a-map", ["convert", "kitti", kitti(root / "k-into-map"), "--out",
+                                    "MAP/", "--force"], "--out")):
+        m = a_map(f"map-{cid}")
+        case(cid, [str(a).replace("MAP", str(m)) for a in args], names)
     map_case("trial-gap", lambda m: None, ["repeat", "--sim", scen, "--map", "MAP", "--trial",
                                             5], "needs trial 4")
     map_case("trial-exists", lambda m: None, ["repeat", "--sim", scen, "--map", "MAP",

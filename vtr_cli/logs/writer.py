@@ -56,7 +56,10 @@ class LogWriter:
     """Writes typed ROS 2 messages to a new log; use as a context manager."""
 
     def __init__(self, out: Path, force: bool = False, jpeg_quality: int = 90):
+        from vtr_cli.store.mapstore import refuse_inside_map
+
         out = Path(out)
+        refuse_inside_map(out)
         self.folder = out if (str(out).endswith(os.sep) or out.suffix != ".mcap") else None
         self.final = (out / f"{out.name}.mcap") if self.folder else out
         target = self.folder or self.final

@@ -178,6 +178,24 @@ def is_map_dir(path: Path) -> bool:
     return (Path(path) / MAP_FILE).is_file()
 
 
+def refuse_inside_map(out: Path, option: str = "--out") -> None:
+    """Refuse an output path inside a vtr map folder (the path or a folder above it holds a
+    ``map.json`` of the vtr map format): a map is written only by teach and repeat, and a file
+    added inside it would be read as part of it, or go with it when it is replaced."""
+    p = Path(os.path.abspath(out))
+    for folder in (p, *p.parents):
+        f = folder / MAP_FILE
+        try:
+            if not f.is_file() or f.stat().st_size > 1_000_000:
+                continue
+            is_vtr_map = f'"{MAP_FORMAT}"' in f.read_text(errors="replace")
+        except OSError:
+            continue
+        if is_vtr_map:
+            raise OutputExistsError(f"{out}: {option} is inside the vtr map {folder}; write "
+                                    "outputs outside the map folder")
+
+
 def write_map(path: Path, info: MapInfo, vertices: Vertices, force: bool = False,
               keyframes: list[Keyframe] | None = None) -> MapInfo:
     """Write a new map folder at ``path`` atomically (a staged folder renamed into place).
