@@ -21,9 +21,9 @@ from vtr_cli.logs import messages as m
 from vtr_cli.logs.images import encode_compressed, encode_mono8
 from vtr_cli.store.atomic import (
     FILE_MODE,
-    atomic_write_text,
     fsync_dir,
     remove_dead_temps,
+    staged_dir,
     temp_prefix,
 )
 
@@ -52,6 +52,20 @@ def camera_info_fields(width: int, height: int, fx: float, fy: float, cx: float,
     }
 
 
+def _check_replaceable(folder: Path) -> None:
+    """An existing ``--out DIR/`` is replaced whole only when it is empty or a rosbag2 log
+    folder (metadata.yaml and .mcap files): vtr never deletes a folder of other files."""
+    if folder.is_symlink() or not folder.is_dir():
+        raise OutputExistsError(f"{folder}: exists and is not a folder; give a new folder or "
+                                "OUT.mcap as --out")
+    other = [p.name for p in folder.iterdir()
+             if not (p.is_file() and not p.is_symlink()
+                     and (p.name == "metadata.yaml" or p.suffix == ".mcap"))]
+    if other:
+        raise OutputExistsError(f"{folder}: holds {other[0]!r}, not a rosbag2 log folder; "
+                                "--force replaces only a log folder, give a new folder as --out")
+
+
 class LogWriter:
     """Writes typed ROS 2 messages to a new log; use as a context manager."""
 
@@ -65,13 +79,17 @@ class LogWriter:
         target = self.folder or self.final
         if target.exists() and not force:
             raise OutputExistsError(f"{target}: exists; pass --force to overwrite it")
+        if self.folder and os.path.lexists(self.folder):
+            _check_replaceable(self.folder)
+        # the temp file lies beside the file, or beside the folder (which is staged whole at
+        # close, so --force replaces an old log folder rather than adding to it)
+        where = self.final.parent if self.folder is None else self.folder.parent
         # the folders made for the log, removed again if it is never finished
-        self._made = [p for p in (self.final.parent, *self.final.parent.parents)
-                      if not p.exists()][::-1]
-        self.final.parent.mkdir(parents=True, exist_ok=True)
-        remove_dead_temps(self.final.parent, self.final.name, ".mcap")
+        self._made = [p for p in (where, *where.parents) if not p.exists()][::-1]
+        where.mkdir(parents=True, exist_ok=True)
+        remove_dead_temps(where, self.final.name, ".mcap")
         fd, tmp = tempfile.mkstemp(prefix=temp_prefix(self.final.name), suffix=".mcap",
-                                   dir=self.final.parent)
+                                   dir=where)
         self._tmp = Path(tmp)
         self._file = os.fdopen(fd, "wb")
         self._writer = Writer(self._file)
@@ -157,11 +175,12 @@ class LogWriter:
         self._file.close()
         os.chmod(self._tmp, FILE_MODE)
         if self.folder:
-            self.folder.mkdir(parents=True, exist_ok=True)
-        os.replace(self._tmp, self.final)
-        fsync_dir(self.final.parent)  # the rename itself survives a power cut
-        if self.folder:
-            atomic_write_text(self.folder / "metadata.yaml", self._metadata())
+            with staged_dir(self.folder) as staged:
+                os.replace(self._tmp, staged / self.final.name)
+                (staged / "metadata.yaml").write_text(self._metadata())
+        else:
+            os.replace(self._tmp, self.final)
+            fsync_dir(self.final.parent)  # the rename itself survives a power cut
         self._result = self.folder or self.final
         return self._result
 
