@@ -86,6 +86,11 @@ def _call(fn: Callable, cfg: Any) -> Any:
         sys.exit(EXIT_ERROR)
 
 
+# a camera further than this from base_link is not on a robot (the largest field robots are
+# tens of metres long): an --extrinsic beyond it is a typo or crafted, refused before any work
+MAX_EXTRINSIC_M = 100.0
+
+
 class FiniteFloat(click.FloatRange):
     """The type of every number option: a finite float (nan and inf are usage errors, exit 2,
     before any work), optionally within a range like click.FloatRange."""
@@ -186,6 +191,10 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
         raise click.BadParameter(f"the quaternion qx qy qz qw = {' '.join(map(str, extrinsic[3:]))}"
                                  f" has norm {math.hypot(*extrinsic[3:]):g}, not 1",
                                  param_hint="--extrinsic")
+    if extrinsic is not None and math.hypot(*extrinsic[:3]) > MAX_EXTRINSIC_M:
+        raise click.BadParameter(f"the camera is {math.hypot(*extrinsic[:3]):g} m from base_link;"
+                                 f" a camera on a robot is within {MAX_EXTRINSIC_M:g} m of it "
+                                 "(x y z are in metres)", param_hint="--extrinsic")
     cfg = TeachConfig(map_dir=map_dir, scenario_path=scenario, log=log,
                       stereo=_stereo(left, right, left_info, right_info, calib, baseline, strict,
                                      rectified_fov),

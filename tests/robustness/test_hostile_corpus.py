@@ -591,6 +591,10 @@ def corpus(tmp_path_factory):
                               "nan"], "--rate")
     case("option--extrinsic-zero-quaternion", ["teach", ok, "--map", m_out, "--extrinsic",
                                                *"0 0 0 0 0 0 0".split()], "--extrinsic")
+    case("option--extrinsic-1e308", ["teach", ok, "--map", m_out, "--extrinsic",
+                                     *"1e308 0 0 0 0 0 1".split()], "--extrinsic")
+    case("option--extrinsic-101-m", ["teach", ok, "--map", m_out, "--extrinsic",
+                                     *"0 -101 0 0 0 0 1".split()], "--extrinsic")
     case("option--extrinsic-nan", ["teach", ok, "--map", m_out, "--extrinsic",
                                    *"0 0 nan 0 0 0 1".split()], "--extrinsic")
     return root, cases
