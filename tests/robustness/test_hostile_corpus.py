@@ -228,11 +228,12 @@ def euroc(root: Path, *, rows=None, T_BS1=None, truth=None, sensor1=None) -> Pat
 
 
 def ros_camera_yaml(path: Path, width="40", d="[0, 0, 0, 0, 0]",
-                    p="[50, 0, 20, 0, 0, 50, 15, 0, 0, 0, 1, 0]") -> Path:
+                    p="[50, 0, 20, 0, 0, 50, 15, 0, 0, 0, 1, 0]",
+                    k="[50, 0, 20, 0, 50, 15, 0, 0, 1]", model="plumb_bob") -> Path:
     text = (f"image_width: {width}\nimage_height: {H}\ncamera_name: cam\n"
-            "camera_matrix: {rows: 3, cols: 3, data: [50, 0, 20, 0, 50, 15, 0, 0, 1]}\n"
-            "distortion_model: plumb_bob\n"
-            f"distortion_coefficients: {{rows: 1, cols: 5, data: {d}}}\n"
+            f"camera_matrix: {{rows: 3, cols: 3, data: {k}}}\n"
+            f"distortion_model: {model}\n"
+            f"distortion_coefficients: {{rows: 1, cols: {d.count(',') + 1}, data: {d}}}\n"
             "rectification_matrix: {rows: 3, cols: 3, data: [1, 0, 0, 0, 1, 0, 0, 0, 1]}\n"
             f"projection_matrix: {{rows: 3, cols: 4, data: {p}}}\n")
     path.write_text(text)
@@ -385,6 +386,20 @@ def corpus(tmp_path_factory):
                                                         d="[0.1, 0.0, 0.0]")], "left-d3.yaml")
     cp = ros_camera_yaml(root / "left-p-short.yaml", p="[50, 0, 20]")
     case("camera-yaml-short-P", ["info", ok, "--calib", cp, "--calib", cr], "left-p-short.yaml")
+    # issue 16: intrinsics no camera has (fx 1e300 ended in a ZeroDivisionError)
+    fe = {"d": "[0, 0, 0, 0]", "model": "kannala_brandt"}
+    fe_r = ros_camera_yaml(root / "fisheye-right.yaml", p=right_p, **fe)
+    for cid, k, p in (("fisheye-fx-1e300", "[1.0e+300, 0, 20, 0, 50, 15, 0, 0, 1]", None),
+                      ("fisheye-fx-zero", "[0, 0, 20, 0, 50, 15, 0, 0, 1]", None),
+                      ("fisheye-principal-point-outside", "[50, 0, 900, 0, 50, 15, 0, 0, 1]",
+                       None),
+                      ("fisheye-P-fy-1e300", None, "[50, 0, 20, 0, 0, 1e300, 15, 0, 0, 0, 1, 0]")):
+        f = ros_camera_yaml(root / f"{cid}.yaml", **fe, **({"k": k} if k else {}),
+                            **({"p": p} if p else {}))
+        case(f"camera-yaml-{cid}", ["info", ok, "--calib", f, "--calib", fe_r], f"{cid}.yaml")
+    f = ros_camera_yaml(root / "pinhole-fx-tiny.yaml", k="[1e-3, 0, 20, 0, 1e-3, 15, 0, 0, 1]")
+    case("camera-yaml-pinhole-fx-tiny", ["info", ok, "--calib", f, "--calib", cr],
+         "pinhole-fx-tiny.yaml")
     (root / "notyaml.yaml").write_text("image_width: [unclosed\n")
     case("camera-yaml-not-yaml", ["info", ok, "--calib", root / "notyaml.yaml", "--calib", cr],
          "notyaml.yaml")

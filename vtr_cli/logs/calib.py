@@ -98,6 +98,40 @@ class CameraModel:
         return float(np.degrees(half.sum()))
 
 
+# Plausible focal lengths as a multiple of the image's longer side: below 0.05 a pinhole sees
+# more than 170 deg and an equidistant fisheye more than 2 x 10 rad (impossible, r = f theta); above
+# 1000 the view is under 0.06 deg, narrower than any telescope a robot carries.
+MIN_FOCAL_PER_SIDE, MAX_FOCAL_PER_SIDE = 0.05, 1000.0
+
+
+def checked_camera(cam: CameraModel, where: str) -> CameraModel:
+    """``cam`` if its intrinsics can describe a real camera: finite K, D, R, P; fx, fy (K and a
+    given P) positive and within MIN/MAX_FOCAL_PER_SIDE of the image size; the principal point
+    inside the image. Else a CalibrationError naming ``where`` (a damaged or crafted file would
+    otherwise end in an overflow or a division by zero deep in the rectification)."""
+    for name, a in (("camera matrix K", cam.K), ("distortion D", cam.D),
+                    ("rectification R", cam.R), ("projection P", cam.P)):
+        if not np.all(np.isfinite(a)):
+            raise CalibrationError(f"{where}: the {name} has values that are not finite")
+    side = max(cam.width, cam.height)
+    for name, M in (("K", cam.K), ("P", cam.P)):
+        if name == "P" and not np.any(M):
+            continue
+        fx, fy, cx, cy = float(M[0, 0]), float(M[1, 1]), float(M[0, 2]), float(M[1, 2])
+        if fx <= 0 or fy <= 0 or (side > 0 and not all(
+                MIN_FOCAL_PER_SIDE * side <= f <= MAX_FOCAL_PER_SIDE * side for f in (fx, fy))):
+            raise CalibrationError(
+                f"{where}: {name} focal lengths fx {fx:g}, fy {fy:g} px are not a real camera's"
+                + (f" for a {cam.width}x{cam.height} image (plausible: "
+                   f"{MIN_FOCAL_PER_SIDE * side:g} to {MAX_FOCAL_PER_SIDE * side:g} px)"
+                   if side > 0 else " (they must be > 0)"))
+        if cam.width > 0 and cam.height > 0 and not (0 <= cx <= cam.width
+                                                     and 0 <= cy <= cam.height):
+            raise CalibrationError(f"{where}: {name} principal point ({cx:g}, {cy:g}) px lies "
+                                   f"outside the {cam.width}x{cam.height} image")
+    return cam
+
+
 @dataclass(frozen=True)
 class StereoCalibration:
     """A rectified stereo pair (left camera intrinsics and baseline), and how to get there."""
@@ -180,12 +214,11 @@ def from_camera_infos(left_msg, right_msg, left_topic: str, right_topic: str,
             raise CalibrationError(f"{topic}: CameraInfo has no projection matrix P; "
                                    "give a calibration with --calib FILE")
         D = np.asarray(msg.d, dtype=float)
-        cams.append(CameraModel(int(msg.width), int(msg.height),
-                                np.asarray(msg.k, dtype=float).reshape(3, 3), D,
-                                np.asarray(msg.r, dtype=float).reshape(3, 3)
-                                if np.any(msg.r) else np.eye(3), P,
-                                distortion_model(msg.distortion_model, D.size,
-                                                 f"{topic}: CameraInfo")))
+        cams.append(checked_camera(CameraModel(
+            int(msg.width), int(msg.height), np.asarray(msg.k, dtype=float).reshape(3, 3), D,
+            np.asarray(msg.r, dtype=float).reshape(3, 3) if np.any(msg.r) else np.eye(3), P,
+            distortion_model(msg.distortion_model, D.size, f"{topic}: CameraInfo")),
+            f"{topic}: CameraInfo"))
     return stereo_from_models(cams[0], cams[1], f"{left_topic}, {right_topic}", right_topic,
                               rectified_topics, baseline_m, fov_deg)
 
@@ -265,11 +298,12 @@ def _ros_yaml_camera(path: Path) -> CameraModel:
         w, h = int(doc.get("image_width", 0)), int(doc.get("image_height", 0))
     except (TypeError, ValueError):
         raise CalibrationError(f"{path}: image_width and image_height must be integers") from None
-    return CameraModel(w, h, _matrix(doc, "camera_matrix", (3, 3), path), D,
-                       _matrix(doc, "rectification_matrix", (3, 3), path)
-                       if "rectification_matrix" in doc else np.eye(3),
-                       _matrix(doc, "projection_matrix", (3, 4), path),
-                       distortion_model(doc.get("distortion_model"), D.size, str(path)))
+    return checked_camera(CameraModel(
+        w, h, _matrix(doc, "camera_matrix", (3, 3), path), D,
+        _matrix(doc, "rectification_matrix", (3, 3), path)
+        if "rectification_matrix" in doc else np.eye(3),
+        _matrix(doc, "projection_matrix", (3, 4), path),
+        distortion_model(doc.get("distortion_model"), D.size, str(path))), str(path))
 
 
 EUROC_MODELS = {"radial-tangential": "plumb_bob", "equidistant": "equidistant"}
@@ -291,8 +325,9 @@ def euroc_camera(path: Path) -> tuple[CameraModel, np.ndarray]:
                                f"mean {nearest_key(name, EUROC_MODELS)!r}?)")
     K = np.array([[fu, 0, cu], [0, fv, cv], [0, 0, 1.0]])
     T_BS = _matrix(doc, "T_BS", (4, 4), path)
-    return CameraModel(w, h, K, D, np.eye(3), np.hstack([K, np.zeros((3, 1))]),
-                       distortion_model(EUROC_MODELS[name], D.size, str(path))), T_BS
+    return checked_camera(CameraModel(w, h, K, D, np.eye(3), np.hstack([K, np.zeros((3, 1))]),
+                                      distortion_model(EUROC_MODELS[name], D.size, str(path))),
+                          str(path)), T_BS
 
 
 KALIBR_CAMERA_KEYS = ("camera_model", "intrinsics", "distortion_model", "distortion_coeffs",
@@ -358,8 +393,8 @@ def _kalibr_camera(cam, name: str, path: Path) -> tuple[CameraModel, str | None]
     if topic is not None and not (isinstance(topic, str) and topic):
         raise CalibrationError(f"{where}: rostopic must be a topic name, got {topic!r}")
     K = np.array([[fu, 0.0, cu], [0.0, fv, cv], [0.0, 0.0, 1.0]])
-    return CameraModel(int(res[0]), int(res[1]), K, D, np.eye(3),
-                       np.hstack([K, np.zeros((3, 1))]), canonical), topic
+    return checked_camera(CameraModel(int(res[0]), int(res[1]), K, D, np.eye(3),
+                                      np.hstack([K, np.zeros((3, 1))]), canonical), where), topic
 
 
 def kalibr_camchain(path: Path, doc: dict | None = None) -> Camchain:
