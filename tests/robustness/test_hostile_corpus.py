@@ -535,6 +535,18 @@ def corpus(tmp_path_factory):
         f.write_text("\n".join(lines) + "\n")
     map_case("vertices-nan", vertices_nan, rep2, "vertices.csv")
 
+    def vertex_id_beyond_int64(m):  # issue 16: was an OverflowError in to_numpy(np.int64)
+        f = m / "vertices.csv"
+        lines = f.read_text().splitlines()
+        head = json.loads(lines[0][2:])
+        head.pop("sha256", None)
+        cols = lines[2].split(",")
+        cols[0] = "99999999999999999999"
+        lines[0], lines[2] = "# " + json.dumps(head), ",".join(cols)
+        f.write_text("\n".join(lines) + "\n")
+    for cmd in (rep2, export, report):
+        map_case(f"vertex-id-beyond-int64-{cmd[0]}", vertex_id_beyond_int64, cmd, "vertex_id")
+
     def lock_link(m):
         (m / ".lock").unlink(missing_ok=True)  # what vtr before issue 16 left in every map
         (m / ".lock").symlink_to(outside / "victim.txt")

@@ -31,6 +31,18 @@ from vtr_cli.errors import VtrError
 from vtr_cli.store.atomic import atomic_write_text
 
 # pandas < 3 parses floats with a fast, not always exact, parser unless asked; 3 is exact
+INT64_MIN, INT64_MAX = -(2**63), 2**63 - 1
+
+
+def _beyond_int64(value: Any) -> bool:
+    """A table cell that is an integer no int64 column can hold."""
+    if isinstance(value, int):  # pandas keeps such a cell as a Python int
+        return not INT64_MIN <= value <= INT64_MAX
+    text = value.strip() if isinstance(value, str) else ""
+    digits = text.lstrip("+-")
+    return digits.isdigit() and (len(digits) > 19 or not INT64_MIN <= int(text) <= INT64_MAX)
+
+
 _EXACT_FLOATS = {"float_precision": "round_trip"} if int(pd.__version__.split(".")[0]) < 3 else {}
 
 
@@ -188,6 +200,12 @@ def read_table(
     missing = [c for c in required if c not in frame.columns]
     if missing:
         raise error(f"{path}: damaged table, columns missing: {', '.join(missing)}")
+    for col in frame.columns:  # integers beyond int64 (read as uint64 or text) overflow later
+        values = frame[col]
+        if values.dtype == np.uint64 and int(values.max()) > INT64_MAX or (
+                values.dtype == object and values.map(_beyond_int64).any()):
+            raise error(f"{path}: column {col}: an integer outside the 64-bit range "
+                        f"({INT64_MIN} to {INT64_MAX}); the table is damaged or edited")
     if "rows" in meta and meta["rows"] != len(frame):
         raise error(f"{path}: truncated: {len(frame)} of {meta['rows']} rows; re-create it")
     return meta, frame
