@@ -524,28 +524,22 @@ def corpus(tmp_path_factory):
              lambda m: edit_table_header(m / "trials" / "0002" / "memory.csv", law=7), rep2,
              "memory.csv")
 
-    def vertices_nan(m):
-        f = m / "vertices.csv"
-        lines = f.read_text().splitlines()
-        head = json.loads(lines[0][2:])
-        head.pop("sha256", None)
-        cols = lines[2].split(",")
-        cols[3] = "nan"
-        lines[0], lines[2] = "# " + json.dumps(head), ",".join(cols)
-        f.write_text("\n".join(lines) + "\n")
-    map_case("vertices-nan", vertices_nan, rep2, "vertices.csv")
-
-    def vertex_id_beyond_int64(m):  # issue 16: was an OverflowError in to_numpy(np.int64)
-        f = m / "vertices.csv"
-        lines = f.read_text().splitlines()
-        head = json.loads(lines[0][2:])
-        head.pop("sha256", None)
-        cols = lines[2].split(",")
-        cols[0] = "99999999999999999999"
-        lines[0], lines[2] = "# " + json.dumps(head), ",".join(cols)
-        f.write_text("\n".join(lines) + "\n")
-    for cmd in (rep2, export, report):
-        map_case(f"vertex-id-beyond-int64-{cmd[0]}", vertex_id_beyond_int64, cmd, "vertex_id")
+    def vertex_cell(col: int, value: str):
+        """Set the first vertex's column ``col`` to ``value``; drop the checksum (allowed)."""
+        def edit(m):
+            f = m / "vertices.csv"
+            lines = f.read_text().splitlines()
+            head = json.loads(lines[0][2:])
+            head.pop("sha256", None)
+            cols = lines[2].split(",")
+            cols[col] = value
+            lines[0], lines[2] = "# " + json.dumps(head), ",".join(cols)
+            f.write_text("\n".join(lines) + "\n")
+        return edit
+    map_case("vertices-nan", vertex_cell(3, "nan"), rep2, "vertices.csv")
+    for cmd in (rep2, export, report):  # issue 16: was an OverflowError in to_numpy(np.int64)
+        map_case(f"vertex-id-beyond-int64-{cmd[0]}", vertex_cell(0, "99999999999999999999"), cmd,
+                 "vertex_id")
 
     def lock_link(m):
         (m / ".lock").unlink(missing_ok=True)  # what vtr before issue 16 left in every map
