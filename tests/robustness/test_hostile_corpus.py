@@ -229,11 +229,12 @@ def euroc(root: Path, *, rows=None, T_BS1=None, truth=None, sensor1=None) -> Pat
 
 
 def ros_camera_yaml(path: Path, width="40", d="[0, 0, 0, 0, 0]",
-                    p="[50, 0, 20, 0, 0, 50, 15, 0, 0, 0, 1, 0]") -> Path:
+                    p="[50, 0, 20, 0, 0, 50, 15, 0, 0, 0, 1, 0]",
+                    k="[50, 0, 20, 0, 50, 15, 0, 0, 1]", model="plumb_bob") -> Path:
     text = (f"image_width: {width}\nimage_height: {H}\ncamera_name: cam\n"
-            "camera_matrix: {rows: 3, cols: 3, data: [50, 0, 20, 0, 50, 15, 0, 0, 1]}\n"
-            "distortion_model: plumb_bob\n"
-            f"distortion_coefficients: {{rows: 1, cols: 5, data: {d}}}\n"
+            f"camera_matrix: {{rows: 3, cols: 3, data: {k}}}\n"
+            f"distortion_model: {model}\n"
+            f"distortion_coefficients: {{rows: 1, cols: {d.count(',') + 1}, data: {d}}}\n"
             "rectification_matrix: {rows: 3, cols: 3, data: [1, 0, 0, 0, 1, 0, 0, 0, 1]}\n"
             f"projection_matrix: {{rows: 3, cols: 4, data: {p}}}\n")
     path.write_text(text)
@@ -411,6 +412,20 @@ def corpus(tmp_path_factory):
                                                         d="[0.1, 0.0, 0.0]")], "left-d3.yaml")
     cp = ros_camera_yaml(root / "left-p-short.yaml", p="[50, 0, 20]")
     case("camera-yaml-short-P", ["info", ok, "--calib", cp, "--calib", cr], "left-p-short.yaml")
+    # issue 16: intrinsics no camera has (fx 1e300 ended in a ZeroDivisionError)
+    fe = {"d": "[0, 0, 0, 0]", "model": "kannala_brandt"}
+    fe_r = ros_camera_yaml(root / "fisheye-right.yaml", p=right_p, **fe)
+    for cid, k, p in (("fisheye-fx-1e300", "[1.0e+300, 0, 20, 0, 50, 15, 0, 0, 1]", None),
+                      ("fisheye-fx-zero", "[0, 0, 20, 0, 50, 15, 0, 0, 1]", None),
+                      ("fisheye-principal-point-outside", "[50, 0, 900, 0, 50, 15, 0, 0, 1]",
+                       None),
+                      ("fisheye-P-fy-1e300", None, "[50, 0, 20, 0, 0, 1e300, 15, 0, 0, 0, 1, 0]")):
+        f = ros_camera_yaml(root / f"{cid}.yaml", **fe, **({"k": k} if k else {}),
+                            **({"p": p} if p else {}))
+        case(f"camera-yaml-{cid}", ["info", ok, "--calib", f, "--calib", fe_r], f"{cid}.yaml")
+    f = ros_camera_yaml(root / "pinhole-fx-tiny.yaml", k="[1e-3, 0, 20, 0, 1e-3, 15, 0, 0, 1]")
+    case("camera-yaml-pinhole-fx-tiny", ["info", ok, "--calib", f, "--calib", cr],
+         "pinhole-fx-tiny.yaml")
     (root / "notyaml.yaml").write_text("image_width: [unclosed\n")
     case("camera-yaml-not-yaml", ["info", ok, "--calib", root / "notyaml.yaml", "--calib", cr],
          "notyaml.yaml")
@@ -455,6 +470,21 @@ def corpus(tmp_path_factory):
     k = kitti(root / "k-frames-differ")
     (k / "image_1" / "000003.png").unlink()
     convert("kitti-frames-differ", "kitti", k, "k-frames-differ")
+    k = kitti(root / "k-png-too-wide")  # issue 16: a header over the limit, before decoding
+    cv2.imwrite(str(k / "image_1" / "000002.png"), np.zeros((1, 17000), np.uint8))
+    convert("kitti-png-wider-than-limit", "kitti", k, "000002.png")
+    k = kitti(root / "k-png-bomb")
+    (k / "image_0" / "000001.png").write_bytes(png_bomb(None, "left", 0)["data"])
+    convert("kitti-png-bomb", "kitti", k, "000001.png")
+    k = kitti(root / "k-fifo")  # a FIFO would block the conversion forever
+    (k / "image_0" / "000002.png").unlink()
+    os.mkfifo(k / "image_0" / "000002.png")
+    convert("kitti-image-fifo", "kitti", k, "000002.png")
+    k = kitti(root / "k-link-outside")
+    cv2.imwrite(str(outside / "photo.png"), np.zeros((H, W), np.uint8))
+    (k / "image_1" / "000001.png").unlink()
+    (k / "image_1" / "000001.png").symlink_to(outside / "photo.png")
+    convert("kitti-image-link-outside", "kitti", k, "000001.png")
     convert("euroc-path-escape", "euroc", euroc(root / "e-escape", rows=[
         "1403636579763555584,../../../../outside/victim.txt"]), "row 2")
     convert("euroc-absolute-path", "euroc", euroc(root / "e-absolute", rows=[
@@ -520,16 +550,22 @@ def corpus(tmp_path_factory):
              lambda m: edit_table_header(m / "trials" / "0002" / "memory.csv", law=7), rep2,
              "memory.csv")
 
-    def vertices_nan(m):
-        f = m / "vertices.csv"
-        lines = f.read_text().splitlines()
-        head = json.loads(lines[0][2:])
-        head.pop("sha256", None)
-        cols = lines[2].split(",")
-        cols[3] = "nan"
-        lines[0], lines[2] = "# " + json.dumps(head), ",".join(cols)
-        f.write_text("\n".join(lines) + "\n")
-    map_case("vertices-nan", vertices_nan, rep2, "vertices.csv")
+    def vertex_cell(col: int, value: str):
+        """Set the first vertex's column ``col`` to ``value``; drop the checksum (allowed)."""
+        def edit(m):
+            f = m / "vertices.csv"
+            lines = f.read_text().splitlines()
+            head = json.loads(lines[0][2:])
+            head.pop("sha256", None)
+            cols = lines[2].split(",")
+            cols[col] = value
+            lines[0], lines[2] = "# " + json.dumps(head), ",".join(cols)
+            f.write_text("\n".join(lines) + "\n")
+        return edit
+    map_case("vertices-nan", vertex_cell(3, "nan"), rep2, "vertices.csv")
+    for cmd in (rep2, export, report):  # issue 16: was an OverflowError in to_numpy(np.int64)
+        map_case(f"vertex-id-beyond-int64-{cmd[0]}", vertex_cell(0, "99999999999999999999"), cmd,
+                 "vertex_id")
 
     def lock_link(m):
         (m / ".lock").unlink(missing_ok=True)  # what vtr before issue 16 left in every map
@@ -556,6 +592,23 @@ def corpus(tmp_path_factory):
         shutil.rmtree(m / "trials" / "0002")
         (m / "trials" / "0002").symlink_to(outside / "0002")
     map_case("trial-folder-link-outside", trial_dir_link, rep_force, "0002")
+    # issue 16: no output lands inside a map (it would be read as part of it, or merged in)
+    for cid, args, names in (
+            ("export-trial-into-the-map", ["export", "trial", "--map", "MAP", "--trial", 1,
+                                           "--out", "MAP/x.mcap"], "x.mcap"),
+            ("export-trial-onto-the-map-folder", ["export", "trial", "--map", "MAP", "--trial",
+                                                  1, "--out", "MAP/", "--force"], "--out"),
+            ("export-trial-into-a-trial-folder", ["export", "trial", "--map", "MAP", "--trial",
+                                                  1, "--out", "MAP/trials/0001/", "--force"],
+             "0001"),
+            ("export-path-into-the-map", ["export", "path", "--map", "MAP", "--format", "tum",
+                                          "--out", "MAP/path.tum"], "path.tum"),
+            ("report-into-the-map", ["report", "--map", "MAP", "--out", "MAP", "--force"],
+             "--out"),
+            ("convert-into-a-map", ["convert", "kitti", kitti(root / "k-into-map"), "--out",
+                                    "MAP/", "--force"], "--out")):
+        m = a_map(f"map-{cid}")
+        case(cid, [str(a).replace("MAP", str(m)) for a in args], names)
     map_case("trial-gap", lambda m: None, ["repeat", "--sim", scen, "--map", "MAP", "--trial",
                                             5], "needs trial 4")
     map_case("trial-exists", lambda m: None, ["repeat", "--sim", scen, "--map", "MAP",
@@ -585,6 +638,10 @@ def corpus(tmp_path_factory):
                               "nan"], "--rate")
     case("option--extrinsic-zero-quaternion", ["teach", ok, "--map", m_out, "--extrinsic",
                                                *"0 0 0 0 0 0 0".split()], "--extrinsic")
+    case("option--extrinsic-1e308", ["teach", ok, "--map", m_out, "--extrinsic",
+                                     *"1e308 0 0 0 0 0 1".split()], "--extrinsic")
+    case("option--extrinsic-101-m", ["teach", ok, "--map", m_out, "--extrinsic",
+                                     *"0 -101 0 0 0 0 1".split()], "--extrinsic")
     case("option--extrinsic-nan", ["teach", ok, "--map", m_out, "--extrinsic",
                                    *"0 0 nan 0 0 0 1".split()], "--extrinsic")
     return root, cases
