@@ -80,12 +80,12 @@ def _images(folder: Path) -> list[Path]:
     return sorted(p for p in folder.iterdir() if p.suffix.lower() in (".png", ".jpg", ".pgm"))
 
 
-def _pgm_size(data: bytes, where: str) -> tuple[int, int]:
-    """(width, height) from a binary PGM (P5) header."""
-    m = re.match(rb"P5\s+(\d{1,9})\s+(\d{1,9})\s", data)
+def _pgm_size(data: bytes, where: str) -> tuple[int, int, int]:
+    """(width, height, bytes a pixel) from a binary PGM (P5) header."""
+    m = re.match(rb"P5\s+(\d{1,9})\s+(\d{1,9})\s+(\d{1,5})\s", data)
     if m is None:
         raise LogError(f"{where}: not a PNG, JPEG or binary PGM image (corrupt)")
-    return int(m[1]), int(m[2])
+    return int(m[1]), int(m[2]), 2 if int(m[3]) > 255 else 1
 
 
 def _read_gray(path: Path, root: Path | None = None) -> np.ndarray:
@@ -110,7 +110,8 @@ def _read_gray(path: Path, root: Path | None = None) -> np.ndarray:
         data = f.read()
     size = (_pgm_size(data, str(path)) if data.startswith(b"P5")
             else compressed_size(data, str(path)))
-    check_image_size(*size, str(path))
+    width, height, pixel_bytes = size
+    check_image_size(width, height, str(path), pixel_bytes)
     img = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_GRAYSCALE)
     if img is None:
         raise LogError(f"{path}: cannot read image")

@@ -15,7 +15,7 @@ from vtr_cli.logs.reader import Log
 from vtr_cli.logs.stereo import detect_stereo, resolve_calibration
 
 FX, CX, CY, BASELINE = 721.5377, 609.5593, 172.854, 0.5372  # 2011_09_26's P_rect_00/01
-W, H, N = 320, 120, 6
+W, H, N = 1242, 375, 6  # the rectified size of 2011_09_26 (K's principal point lies inside)
 LAT0, LON0 = 49.011, 8.423  # Karlsruhe
 R_IMU_CAM = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])  # cam in imu
 T_IMU_CAM = np.array([1.1, -0.3, 0.7])  # m: the camera's position in the IMU frame
