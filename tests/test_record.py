@@ -100,3 +100,16 @@ def test_recorded_logs_say_what_made_them(tmp_path, scen):
     assert meta["scenario_sha256"] == load_scenario(scen).sha256 and meta["pass"] == "teach"
     teach(TeachConfig(map_dir=tmp_path / "m", log=tmp_path / "t.mcap"))
     assert load_map(tmp_path / "m").info.source["recorded_by"]["scenario"] == "small"
+
+
+def test_record_reports_progress_per_frame(tmp_path, scen):
+    """Issue 17 item 6: a recording (seconds to minutes) says how far it got: once per frame,
+    against the frames the route takes at the pass's speed, and 100 % when it is written."""
+    from vtr_cli.record import RecordConfig, record
+
+    calls = []
+    res = record(RecordConfig(scen, tmp_path / "t.mcap",
+                              progress=lambda done, total: calls.append((done, total))))
+    assert len(calls) == res.frames + 1 and len({total for _, total in calls}) == 1
+    done = [d for d, _ in calls]
+    assert done == sorted(done) and calls[-1][0] == calls[-1][1]

@@ -459,7 +459,7 @@ def _convert_command(kind: str, title: str) -> None:
         from vtr_cli.convert import convert as run
 
         _finish(_call(run, ConvertConfig(kind, source, out, compressed, force, first, every,
-                                         calib)), as_json)
+                                         calib, _Progress("convert", "pairs"))), as_json)
 
 
 _convert_command("kitti", "KITTI odometry (image_l/ image_r/ calib.txt [poses.txt]) or KITTI "
@@ -509,7 +509,7 @@ def sim_record(scenario: Path, out: Path, pass_: str, trial: int, compressed: st
     from vtr_cli.record import record as run
 
     _finish(_call(run, RecordConfig(scenario, out, pass_, trial, compressed, force, rate,
-                                    jpeg_quality)), as_json)
+                                    jpeg_quality, _Progress("sim record"))), as_json)
 
 
 @main.group()

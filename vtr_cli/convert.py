@@ -21,6 +21,7 @@ import os
 import re
 import stat
 import time
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path, PurePosixPath
 
@@ -54,6 +55,7 @@ class ConvertConfig:
     first: int = 0  # keep frames first, first + every, ... (e.g. even and odd ones for a
     every: int = 1  # teach log and a repeat log of one recording)
     calib: Path | None = None  # KITTI raw: calib_cam_to_cam.txt (default: the date folder's)
+    progress: Callable[[int, int], None] | None = None  # (pairs written, pairs to write)
 
 
 @dataclass(frozen=True)
@@ -66,6 +68,14 @@ class ConvertResult:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+def _progressing(cfg: ConvertConfig, frames: range) -> Iterator[int]:
+    """``frames``, each reported to ``cfg.progress`` once it has been written."""
+    for done, i in enumerate(frames, 1):
+        yield i
+        if cfg.progress:
+            cfg.progress(done, len(frames))
 
 
 def _kept(cfg: ConvertConfig, n: int) -> range:
@@ -195,7 +205,7 @@ def convert_kitti(cfg: ConvertConfig) -> ConvertResult:
         out.tf_static(stamps[0], [
             ("base_link", "stereo_left_optical", (0.0, 0.0, 0.0), q_opt),
             ("base_link", "stereo_right_optical", (0.0, -cal.baseline_m, 0.0), q_opt)])
-        for i in _kept(cfg, len(lefts)):
+        for i in _progressing(cfg, _kept(cfg, len(lefts))):
             lp, rp, t = lefts[i], rights[i], stamps[i]
             for side, path, info in (("left", lp, info_l), ("right", rp, info_r)):
                 frame = f"stereo_{side}_optical"
@@ -261,7 +271,8 @@ def convert_euroc(cfg: ConvertConfig) -> ConvertResult:
     with LogWriter(cfg.out, force=cfg.force) as out:
         out.tf_static(stamps[0], [("base_link", f"cam{i}", *_pose_fields(T)) for i, T in
                                   enumerate(T_BS)])
-        for t in [stamps[k] for k in _kept(cfg, len(stamps))]:
+        for k in _progressing(cfg, _kept(cfg, len(stamps))):
+            t = stamps[k]
             for i in (0, 1):
                 out.camera_info(f"/cam{i}/camera_info", t, f"cam{i}", infos[i])
                 out.image(f"/cam{i}/image_raw", t, f"cam{i}", _read_gray(lists[i][t]),

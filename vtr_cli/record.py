@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -41,6 +42,8 @@ class RecordConfig:
     force: bool = False
     rate_hz: float | None = None
     jpeg_quality: int = 90
+    # (frames written, frames expected: the route's length at the pass's speed)
+    progress: Callable[[int, int], None] | None = None
 
 
 @dataclass(frozen=True)
@@ -123,14 +126,25 @@ def record(cfg: RecordConfig) -> RecordResult:
     with LogWriter(cfg.out, force=cfg.force, jpeg_quality=cfg.jpeg_quality) as out:
         # what made this log: a repeat in the simulator can find the true teach poses again
         out.metadata("vtr_sim", sim_metadata(sc, cfg.pass_, cfg.trial))
-        rec = Recorder(sc, out, 0 if cfg.pass_ == "teach" else cfg.trial, cfg.compressed,
-                       cfg.rate_hz or sc.camera.rate_hz)
+        rate = cfg.rate_hz or sc.camera.rate_hz
+        rec = Recorder(sc, out, 0 if cfg.pass_ == "teach" else cfg.trial, cfg.compressed, rate)
+        speed = sc.teach_speed_mps if cfg.pass_ == "teach" else sc.speed_for_trial(cfg.trial)
+        expected = max(2, round(sc.length_m / speed * rate))
+
+        def observe(t: float, st: RobotState, v_cmd: float, w_cmd: float) -> None:
+            before = rec.frames
+            rec(t, st, v_cmd, w_cmd)
+            if cfg.progress and rec.frames > before:
+                cfg.progress(min(rec.frames, expected - 1), expected)
+
         if cfg.pass_ == "teach":
-            drive_teach(sc, rec)
+            drive_teach(sc, observe)
         else:
             taught = drive_teach(sc).vertices
             drive_repeat(sc, taught, cfg.trial, sc.speed_for_trial(cfg.trial),
-                         np.zeros(len(taught)), sc.controller, sc.ilc, rec)
+                         np.zeros(len(taught)), sc.controller, sc.ilc, observe)
         path = out.close()
+        if cfg.progress:
+            cfg.progress(expected, expected)
     return RecordResult(str(path), cfg.pass_, rec.frames, rec.last_t, rec.distance,
                         time.perf_counter() - t0, 1e3 * rec.render_s / max(rec.frames, 1))

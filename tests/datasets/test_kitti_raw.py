@@ -147,3 +147,12 @@ def test_stamps_that_disagree_with_the_images_are_refused(tmp_path):
     f.write_text("\n".join(f.read_text().split("\n")[:3]))
     with pytest.raises(LogError, match="3 stamps for 6 images"):
         convert(ConvertConfig("kitti", d, tmp_path / "k.mcap"))
+
+
+def test_convert_reports_progress_per_pair(tmp_path):
+    """Issue 17 item 6: a conversion (a KITTI sequence is thousands of pairs) says how far it
+    got, once per pair written."""
+    calls = []
+    convert(ConvertConfig("kitti", write_drive(tmp_path), tmp_path / "k.mcap",
+                          progress=lambda done, total: calls.append((done, total))))
+    assert calls == [(k, N) for k in range(1, N + 1)]

@@ -207,7 +207,14 @@ def drive(src: Path, calib: Path | None) -> dict:
 def convert_kitti_raw(cfg):
     """Write the log of a raw drive (``cfg``: a ConvertConfig) as ``vtr_cli.convert`` writes
     KITTI odometry folders; a ConvertResult."""
-    from vtr_cli.convert import R_BASE_OPTICAL, ConvertResult, _kept, _pose_fields, _read_gray
+    from vtr_cli.convert import (
+        R_BASE_OPTICAL,
+        ConvertResult,
+        _kept,
+        _pose_fields,
+        _progressing,
+        _read_gray,
+    )
     from vtr_cli.geometry import quat_from_matrix
     from vtr_cli.logs.writer import LogWriter
 
@@ -223,7 +230,7 @@ def convert_kitti_raw(cfg):
         out.tf_static(d["stamps"][0], [
             ("base_link", "stereo_left_optical", (0.0, 0.0, 0.0), q_opt),
             ("base_link", "stereo_right_optical", (0.0, -baseline, 0.0), q_opt)])
-        for i in frames:
+        for i in _progressing(cfg, frames):
             t = d["stamps"][i]
             for side, path, info in (("left", d["lefts"][i], d["infos"][0]),
                                      ("right", d["rights"][i], d["infos"][1])):

@@ -30,7 +30,13 @@ from rosbags.rosbag1 import reader as ros1_reader
 from rosbags.typesys import Stores, get_typestore
 
 from vtr_cli.errors import LimitError, LogError
-from vtr_cli.logs.reader import LogMessage, TopicInfo, check_message_size, checked_topics
+from vtr_cli.logs.reader import (
+    LogMessage,
+    TopicInfo,
+    check_message_size,
+    checked_topics,
+    skip_corrupt,
+)
 
 # the types of sqlite3 bags that carry no definitions (ROS 2 Humble writes none), and the shape
 # ROS 1 messages are migrated to
@@ -234,11 +240,7 @@ class BagLog(_Topics):
                         msg = migrate_message(r.typestore, ROS2_TYPES, conn.msgtype, conn.msgtype,
                                               cache, msg)
             except _READ_ERRORS as exc:
-                where = f"{self.path}: {conn.topic} message at log time {t} ns"
-                if self.strict:
-                    raise LogError(f"{where} is corrupt ({exc.__class__.__name__}); run "
-                                   "without --strict to skip corrupt messages") from None
-                self.skipped += 1
+                skip_corrupt(self, conn.topic, t, exc)
                 continue
             n += 1
             yield LogMessage(conn.topic, conn.msgtype, int(t), msg)

@@ -49,6 +49,16 @@ MAX_MESSAGE_BYTES = {IMAGE: MAX_IMAGE_BYTES + 65536, COMPRESSED_IMAGE: MAX_IMAGE
 MAX_OTHER_MESSAGE_BYTES = 16 * 2**20
 
 
+def skip_corrupt(log: Any, topic: str, log_time_ns: int, exc: BaseException) -> None:
+    """A message whose payload does not decode: counted in ``log.skipped`` and left out, or,
+    when ``log.strict``, the error that stops the read."""
+    if log.strict:
+        raise LogError(f"{log.path}: {topic} message at log time {log_time_ns} ns is corrupt "
+                       f"({exc.__class__.__name__}); run without --strict to skip corrupt "
+                       "messages") from None
+    log.skipped += 1
+
+
 def check_message_size(path: Path, topic: str, log_time_ns: int, type_name: str,
                        n_bytes: int) -> None:
     """Refuse a payload larger than any valid message of its type (before it is decoded)."""
@@ -448,11 +458,7 @@ class Log:
         try:
             return decoders[key](message.data)
         except _READ_ERRORS as exc:
-            where = f"{self.path}: {channel.topic} message at log time {message.log_time} ns"
-            if self.strict:
-                raise LogError(f"{where} is corrupt ({exc.__class__.__name__}); run without "
-                               "--strict to skip corrupt messages") from None
-            self.skipped += 1
+            skip_corrupt(self, channel.topic, message.log_time, exc)
             return None
 
 
