@@ -129,7 +129,7 @@ def test_export_map_alone_and_bad_arguments(trial, tmp_path):
     one_line_error(vtr("export", "map", "--map", trial / "map", "--out", tmp_path / "m.mcap"),
                    1, "exists; pass --force")
     one_line_error(vtr("export", "trial", "--map", trial / "map", "--trial", 7, "--out",
-                       tmp_path / "t.mcap"), 1, "no trial 7 (trials 1-1)")
+                       tmp_path / "t.mcap"), 1, "no trial 7 (trial 1)")
     assert not (tmp_path / "t.mcap").exists()
 
 

@@ -26,11 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
-from vtr_cli.errors import OutputExistsError, TrialError, VtrError
+from vtr_cli.errors import OutputExistsError, VtrError
 from vtr_cli.geometry import quat_from_matrix, quat_from_yaw, rotation_from_quat
 from vtr_cli.store.atomic import atomic_write_text
 from vtr_cli.store.mapstore import VtrMap, load_map, refuse_inside_map
-from vtr_cli.store.trials import list_trials, read_steps
+from vtr_cli.store.trials import read_steps, require_trial
 
 log = logging.getLogger(__name__)
 
@@ -72,10 +72,7 @@ def _planar_pose(x: float, y: float, yaw: float) -> np.ndarray:
 
 def _trial_poses(vmap: VtrMap, trial: int) -> tuple[np.ndarray, list, np.ndarray, list]:
     """(stamps ns, estimated T_map_base) and (stamps ns, true T_world_base) of a trial's steps."""
-    trials = list_trials(vmap)
-    if trial not in trials:
-        have = f"trials {trials[0]}-{trials[-1]}" if trials else "no trials yet"
-        raise TrialError(f"{vmap.path}: no trial {trial} ({have})")
+    require_trial(vmap, trial)
     s = read_steps(vmap, trial)
     stamps = (s["stamp_ns"].to_numpy(dtype=np.int64) if "stamp_ns" in s
               else np.round(s["time_s"].to_numpy(dtype=float) * 1e9).astype(np.int64))

@@ -34,14 +34,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from vtr_cli.errors import LogError, TrialError
+from vtr_cli.errors import LogError
 from vtr_cli.geometry import quat_from_matrix
 from vtr_cli.logs import messages as m
 from vtr_cli.logs.messages import _HEADER, _POINT, _POSE, _QUAT, _TIME, _join
 from vtr_cli.logs.writer import LogWriter
 from vtr_cli.record import STAMP_ORIGIN_NS
 from vtr_cli.store.mapstore import VtrMap, load_map
-from vtr_cli.store.trials import list_trials, read_steps, read_summary
+from vtr_cli.store.trials import read_steps, read_summary, require_trial
 
 _log = logging.getLogger(__name__)
 
@@ -259,10 +259,7 @@ def export_mcap(cfg: ExportMcapConfig) -> ExportMcapResult:
     steps = summary = None
     images_from = None
     if cfg.trial is not None:
-        trials = list_trials(vmap)
-        if cfg.trial not in trials:
-            have = f"trials {trials[0]}-{trials[-1]}" if trials else "no trials yet"
-            raise TrialError(f"{cfg.map_dir}: no trial {cfg.trial} ({have})")
+        require_trial(vmap, cfg.trial)
         summary = read_summary(vmap, cfg.trial)
         steps = read_steps(vmap, cfg.trial)
         if cfg.images and (path := _trial_log(summary)) is not None:

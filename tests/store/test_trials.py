@@ -1,5 +1,6 @@
 import json
 import os
+import shutil
 
 import numpy as np
 import pandas as pd
@@ -173,3 +174,36 @@ def test_memory_header_of_wrong_types_is_refused(small_map, field, value):
     f.write_text(dump_table("vtr-ilc-memory", 2, meta, frame))
     with pytest.raises(IlcMemoryError, match=f"memory.csv: damaged \\('{field}' is"):
         read_memory(vmap, 1)
+
+
+def test_a_trial_folder_under_another_number_is_refused(small_map):
+    """A trial folder copied (or renamed) under another number: its documents say trial 1 but it
+    sits at trials/0003; every reader names both numbers rather than taking it as trial 3."""
+    vmap = _three_trials(small_map)
+    shutil.rmtree(trial_dir(vmap, 3))
+    shutil.copytree(trial_dir(vmap, 1), trial_dir(vmap, 3))
+    assert list_trials(vmap) == [1, 2, 3]
+    for read, error, name in ((read_summary, MapFormatError, "summary.json"),
+                              (read_steps, MapFormatError, "steps.csv"),
+                              (read_memory, IlcMemoryError, "memory.csv")):
+        with pytest.raises(error, match=f"0003/{name}: says trial 1, but lies in trials/0003"):
+            read(vmap, 3)
+    assert read_summary(vmap, 1)["trial"] == 1
+
+
+def test_a_gap_in_trial_numbers_says_what_is_there_and_what_is_missing(tmp_path):
+    """Trials 1, 2 and 4 (3 deleted by hand): no "trial 3 exists", but which trials are there
+    and which is missing, for the trial asked and for the next one."""
+    with pytest.raises(TrialError) as exc:
+        trials_to_discard([1, 2, 4], 3, False, tmp_path)
+    msg = str(exc.value)
+    assert "exists" not in msg
+    assert "trials 1-2 and 4" in msg and "trial 3 is missing" in msg and "--force" in msg
+    assert trials_to_discard([1, 2, 4], 3, True, tmp_path) == [4]
+    with pytest.raises(TrialError, match=r"holds trials 1-2 and 4; trial 3 is missing"):
+        trials_to_discard([1, 2, 4], 5, False, tmp_path)
+    with pytest.raises(TrialError, match=r"holds trials 1, 3 and 5-6; trials 2 and 4 are missing"):
+        trials_to_discard([1, 3, 5, 6], 7, True, tmp_path)
+    # an existing trial still says so, with the trials that would go
+    with pytest.raises(TrialError, match="trial 2 exists; pass --force to discard trials 2-4"):
+        trials_to_discard([1, 2, 3, 4], 2, False, tmp_path)

@@ -109,26 +109,60 @@ def list_trials(vmap: VtrMap) -> list[int]:
     return sorted(found)
 
 
+def describe_trials(trials: list[int]) -> str:
+    """Trial numbers in words, runs joined: ``trials 1-2 and 4``, ``trial 3``, ``no trials``."""
+    runs: list[list[int]] = []
+    for t in sorted(trials):
+        if runs and t == runs[-1][1] + 1:
+            runs[-1][1] = t
+        else:
+            runs.append([t, t])
+    if not runs:
+        return "no trials"
+    parts = [f"{a}" if a == b else f"{a}-{b}" for a, b in runs]
+    words = parts[0] if len(parts) == 1 else f"{', '.join(parts[:-1])} and {parts[-1]}"
+    return f"trial{'s' if len(trials) > 1 else ''} {words}"
+
+
+def require_trial(vmap: VtrMap, trial: int) -> None:
+    """Refuse a trial the map does not hold, saying which it holds."""
+    trials = list_trials(vmap)
+    if trial not in trials:
+        raise TrialError(f"{vmap.path}: no trial {trial} ("
+                         f"{describe_trials(trials) if trials else 'no trials yet'})")
+
+
 def trials_to_discard(existing: list[int], trial: int, force: bool, map_dir: Path) -> list[int]:
     """Check the numbering rules for a new trial ``trial``; return the trials ``--force`` discards.
 
-    Trial 1 may always run; trial N > 1 needs trial N-1. An existing N is refused unless
+    Trial 1 may always run; trial N > 1 needs trials 1 to N-1 (a trial learns from the one
+    before it). An existing N, or a missing N with later trials there, is refused unless
     ``force``, which discards N and every later trial.
     """
     if trial < 1:
         raise TrialError(f"{map_dir}: trial numbers start at 1, got {trial}")
+    missing = [t for t in range(1, existing[-1]) if t not in existing] if existing else []
+    have = describe_trials(existing) if existing else "no trials yet"
+    gap = (f"{map_dir}: holds {have}; {describe_trials(missing)} "
+           f"{'is' if len(missing) == 1 else 'are'} missing (moved or deleted)")
+    if missing and missing[0] < trial:
+        raise TrialError(f"{gap}: trial {trial} needs every trial before it; put trial "
+                         f"{missing[0]} back, or run --trial {missing[0]} --force (it discards "
+                         f"the trials after it)")
     if trial > 1 and trial - 1 not in existing:
-        have = f"trials {existing[0]}-{existing[-1]}" if existing else "no trials yet"
         nxt = (existing[-1] + 1) if existing else 1
         raise TrialError(
             f"{map_dir}: trial {trial} needs trial {trial - 1} first ({have}); run --trial {nxt}"
         )
     later = [t for t in existing if t >= trial]
     if later and not force:
-        raise TrialError(
-            f"{map_dir}: trial {trial} exists; pass --force to discard trials "
-            f"{later[0]}-{later[-1]} and run it again, or run --trial {existing[-1] + 1}"
-        )
+        if trial in existing:
+            raise TrialError(
+                f"{map_dir}: trial {trial} exists; pass --force to discard trials "
+                f"{later[0]}-{later[-1]} and run it again, or run --trial {existing[-1] + 1}"
+            )
+        raise TrialError(f"{gap}: pass --force to discard {describe_trials(later)} and run "
+                         f"trial {trial}, or put trial {trial} back")
     return later
 
 
@@ -232,6 +266,19 @@ def write_trial(
     return final
 
 
+def _check_number(f: Path, inside: Any, trial: int, error: type[Exception]) -> None:
+    """A trial's documents name its number: a folder copied or renamed under another number
+    (its memory learned from another trial) is refused, naming both."""
+    if sc.count(inside) and inside == trial:
+        return
+    if not sc.count(inside):
+        raise error(f"{f}: damaged ('trial' is {inside!r:.40}, not {trial}); re-run trial "
+                    f"{trial} with --force")
+    raise error(f"{f}: says trial {inside}, but lies in trials/{trial:04d}: a trial folder "
+                f"copied or renamed; move it back to trials/{inside:04d} or re-run trial "
+                f"{trial} with --force")
+
+
 def read_summary(vmap: VtrMap, trial: int) -> dict[str, Any]:
     """The summary of a stored trial, checked against the map's identity."""
     f = trial_dir(vmap, trial) / SUMMARY_FILE
@@ -243,6 +290,7 @@ def read_summary(vmap: VtrMap, trial: int) -> dict[str, Any]:
                       MapFormatError, fix)
     if doc.get("map_id") != vmap.info.map_id:
         raise MapFormatError(f"{f}: belongs to another map (map_id differs)")
+    _check_number(f, doc["trial"], trial, MapFormatError)
     # JSON has no NaN: a figure that could not be measured is written as null
     return {k: math.nan if v is None else v for k, v in doc.items()}
 
@@ -253,6 +301,7 @@ def read_steps(vmap: VtrMap, trial: int) -> pd.DataFrame:
     meta, frame = read_table(f, STEPS_FORMAT, STEPS_VERSION, STEP_COLUMNS, MapFormatError)
     if meta.get("map_id") != vmap.info.map_id:
         raise MapFormatError(f"{f}: belongs to another map (map_id differs)")
+    _check_number(f, meta.get("trial"), trial, MapFormatError)
     return frame
 
 
@@ -268,6 +317,7 @@ def read_memory(vmap: VtrMap, trial: int) -> Memory:
             f"{f}: ILC memory of another map (map_id {meta.get('map_id')!r}, this map is "
             f"{vmap.info.map_id!r}); re-run the trial on this map"
         )
+    _check_number(f, meta["trial"], trial, IlcMemoryError)
     n = len(vmap.vertices)
     if len(frame) != n:
         raise IlcMemoryError(f"{f}: {len(frame)} vertices, the map has {n}; re-run trial {trial}")
