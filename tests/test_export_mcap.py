@@ -3,8 +3,10 @@ reader), carries every step of the trial with the values of its step table, pose
 table's errors, the landmarks, the recorded images; the message definitions are ROS 2's."""
 
 import json
+import os
 import shutil
 from collections import defaultdict
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,11 +26,17 @@ from vtr_cli.store.trials import read_steps
 @pytest.fixture(scope="module")
 def trial(sim_teach, tmp_path_factory):
     """Trial 1 on a copy of the shared VO-taught map, localized from the simulator's truth (its
-    estimate differs from the truth by the scenario's noise) and recorded with --record."""
+    estimate differs from the truth by the scenario's noise) and recorded with --record, named
+    relative to the working directory as a user types it."""
     d = tmp_path_factory.mktemp("export")
     shutil.copytree(sim_teach / "map", d / "map")
-    r = repeat(RepeatConfig(map_dir=d / "map", scenario_path=sim_teach / "s.toml", trial=1,
-                            localization="truth", record=d / "trial1.mcap"))
+    here = os.getcwd()
+    os.chdir(d)
+    try:
+        r = repeat(RepeatConfig(map_dir=d / "map", scenario_path=sim_teach / "s.toml", trial=1,
+                                localization="truth", record=Path("trial1.mcap")))
+    finally:
+        os.chdir(here)
     assert r.completed
     return d
 
@@ -147,6 +155,74 @@ def test_export_without_the_trial_log_says_so(trial, tmp_path):
         shutil.move(tmp_path / "elsewhere.mcap", trial / "trial1.mcap")
     assert p.returncode == 0 and "exported without images" in p.stderr
     assert json.loads(p.stdout)["images"] == 0
+
+
+def _summary_file(map_dir):
+    return map_dir / "trials" / "0001" / "summary.json"
+
+
+def test_export_from_elsewhere_takes_the_trial_log_not_a_namesake(trial, sim_teach, tmp_path):
+    """The review's finding: the summary named its --record log relative to where repeat ran,
+    so an export run from a folder holding another trial1.mcap took that log's images. The
+    summary holds the log's absolute path, size and modification time."""
+    doc = json.loads(_summary_file(trial / "map").read_text())
+    rec = trial / "trial1.mcap"
+    assert doc["record"] == str(rec.resolve())
+    assert doc["record_size_bytes"] == rec.stat().st_size
+    assert doc["record_mtime_ns"] == rec.stat().st_mtime_ns
+    (tmp_path / "trial1.mcap").write_bytes((sim_teach / "teach.mcap").read_bytes())
+    p = vtr("export", "trial", "--map", trial / "map", "--trial", 1, "--out", "t.mcap", "--json",
+            cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    res = json.loads(p.stdout)
+    assert res["images_from"] == str(rec.resolve())
+    assert res["images"] == sum(t.count for t in Log(rec).topics()
+                                if t.type == messages.COMPRESSED_IMAGE)
+
+
+def test_export_refuses_a_log_that_changed_since_the_trial(trial, sim_teach, tmp_path):
+    """Another log written over the trial's (size differs), or the same bytes written again
+    (modified since): export names the file and what changed, writes nothing, and exports
+    without images when asked to."""
+    d = tmp_path / "copy"
+    shutil.copytree(trial, d)
+    summary = _summary_file(d / "map")
+    doc = json.loads(summary.read_text())
+    doc.pop("sha256")
+    rec = d / "trial1.mcap"
+    doc["record"] = str(rec)
+    summary.write_text(json.dumps(doc))
+    shutil.copy(sim_teach / "teach.mcap", rec)
+    p = vtr("export", "trial", "--map", d / "map", "--trial", 1, "--out", tmp_path / "t.mcap")
+    one_line_error(p, 1, str(rec), "not the log trial 1 recorded",
+                   f"{rec.stat().st_size} bytes", f"{doc['record_size_bytes']} bytes",
+                   "--no-images")
+    assert not (tmp_path / "t.mcap").exists()
+    shutil.copy(trial / "trial1.mcap", rec)  # the very bytes, but written since
+    os.utime(rec, ns=(rec.stat().st_atime_ns, doc["record_mtime_ns"] + 10**9))
+    p = vtr("export", "trial", "--map", d / "map", "--trial", 1, "--out", tmp_path / "t.mcap")
+    one_line_error(p, 1, str(rec), "modified", "--no-images")
+    p = vtr("export", "trial", "--map", d / "map", "--trial", 1, "--out", tmp_path / "t.mcap",
+            "--no-images", "--json")
+    assert p.returncode == 0 and json.loads(p.stdout)["images"] == 0, p.stderr
+
+
+def test_summary_written_before_the_log_check_still_exports(trial, tmp_path):
+    """A summary of before (a relative path, no size or time): read as it was, the path taken
+    from the working directory, with a warning that it cannot be checked."""
+    d = tmp_path / "old"
+    shutil.copytree(trial, d)
+    summary = _summary_file(d / "map")
+    doc = json.loads(summary.read_text())
+    for key in ("sha256", "record_size_bytes", "record_mtime_ns"):
+        doc.pop(key)
+    doc["record"] = "trial1.mcap"
+    summary.write_text(json.dumps(doc))
+    p = vtr("export", "trial", "--map", d / "map", "--trial", 1, "--out", "t.mcap", "--json",
+            cwd=d)
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["images"] > 0
+    assert "cannot be checked" in p.stderr and "trial1.mcap" in p.stderr
 
 
 def test_message_definitions_are_ros2_humbles():

@@ -25,7 +25,6 @@ Log times: a log repeat's frame stamps; a simulated trial's steps from the fixed
 
 from __future__ import annotations
 
-import logging
 import math
 from collections import Counter
 from dataclasses import asdict, dataclass
@@ -41,9 +40,7 @@ from vtr_cli.logs.messages import _HEADER, _POINT, _POSE, _QUAT, _TIME, _join
 from vtr_cli.logs.writer import LogWriter
 from vtr_cli.record import STAMP_ORIGIN_NS
 from vtr_cli.store.mapstore import VtrMap, load_map
-from vtr_cli.store.trials import read_steps, read_summary, require_trial
-
-_log = logging.getLogger(__name__)
+from vtr_cli.store.trials import read_steps, read_summary, require_trial, trial_log
 
 PATH = "nav_msgs/msg/Path"
 POSE_ARRAY = "geometry_msgs/msg/PoseArray"
@@ -247,12 +244,6 @@ def step_stamps_ns(steps: pd.DataFrame) -> np.ndarray:
         np.int64)
 
 
-def _trial_log(summary: dict) -> Path | None:
-    """The stereo log a trial ran on or recorded, if it is still there."""
-    name = summary.get("record") or summary.get("log")
-    return Path(name) if name else None
-
-
 def export_mcap(cfg: ExportMcapConfig) -> ExportMcapResult:
     """Write the map (and trial ``cfg.trial``) to ``cfg.out``; everything is checked first."""
     vmap = load_map(cfg.map_dir)
@@ -262,12 +253,8 @@ def export_mcap(cfg: ExportMcapConfig) -> ExportMcapResult:
         require_trial(vmap, cfg.trial)
         summary = read_summary(vmap, cfg.trial)
         steps = read_steps(vmap, cfg.trial)
-        if cfg.images and (path := _trial_log(summary)) is not None:
-            if path.exists():
-                images_from = path
-            else:
-                _log.warning("%s: the log of trial %d is not there; exported without images",
-                             path, cfg.trial)
+        if cfg.images:
+            images_from = trial_log(summary, cfg.trial)
     stamps = step_stamps_ns(steps) if steps is not None else None
     v0 = int(vmap.vertices.stamp_ns[0])
     t0 = int(stamps[0]) if stamps is not None and len(stamps) else (v0 or STAMP_ORIGIN_NS)

@@ -44,6 +44,7 @@ from vtr_cli.store.trials import (
     discard_trials,
     drop_trials,
     list_trials,
+    log_identity,
     read_memory,
     read_summary,
     recover_trials,
@@ -316,7 +317,7 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied: Memor
         "scenario": scenario.name,
         "scenario_sha256": scenario.sha256,
         "seed": scenario.seed,
-        **({"record": str(cfg.record)} if cfg.record else {}),
+        **(log_identity("record", cfg.record) if cfg.record else {}),
     }
     return _Run(run.steps, summary, controller, ilc, plant)
 
@@ -371,7 +372,7 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
         "degraded": run.lost > 0 or run.unpaired_frames > 0 or run.skipped_messages > 0,
         "start_lateral_offset_m": _first_finite(run.steps["lateral_error_m"]),
         "localization": "vision",
-        "log": str(cfg.log),
+        **log_identity("log", cfg.log),
         "frames": run.frames,
         "frames_localized": run.localized,
         "frames_dead_reckoned": run.dead_reckoned,
@@ -399,8 +400,9 @@ def _require_topic(path: Path, topic: str) -> None:
 
 def _same_log_notice(cfg: RepeatConfig, vmap: VtrMap) -> None:
     """Say once (at the first repetition) that repeating one recorded pass learns nothing new."""
-    logs = [read_summary(vmap, t).get("log") for t in (cfg.trial - 1, cfg.trial - 2) if t >= 1]
-    if logs and logs[0] == str(cfg.log) and (len(logs) == 1 or logs[1] != logs[0]):
+    logs = [str(Path(s).resolve()) if (s := read_summary(vmap, t).get("log")) else None
+            for t in (cfg.trial - 1, cfg.trial - 2) if t >= 1]
+    if logs and logs[0] == str(Path(cfg.log).resolve()) and (len(logs) == 1 or logs[1] != logs[0]):
         log.warning("%s is the log trial %d was repeated on: a recorded pass does not respond "
                     "to the feedforward, so its errors repeat unchanged while the memory is "
                     "updated as if the robot had driven it again; record a new pass per trial "

@@ -207,3 +207,48 @@ def test_a_gap_in_trial_numbers_says_what_is_there_and_what_is_missing(tmp_path)
     # an existing trial still says so, with the trials that would go
     with pytest.raises(TrialError, match="trial 2 exists; pass --force to discard trials 2-4"):
         trials_to_discard([1, 2, 3, 4], 2, False, tmp_path)
+
+
+def _documented_summary_fields():
+    """Every key docs/FORMAT.md names for summary.json, and the keys of its nested objects
+    (tests/test_docs.py checks that these are all the writers produce)."""
+    from tests.test_docs import NAME, documented
+
+    rows = documented("trials/NNNN/summary.json")
+    top = [k for k in rows if k not in ("format", "version", "sha256")]
+    nested = [(k, sub) for k in ("controller", "ilc_params", "plant_model", "speed_auto")
+              for sub in NAME.findall(rows[k])]
+    return top, nested
+
+
+def test_every_summary_field_is_type_checked(small_map, small_scenario):
+    """The review's finding: fields no command reads (seed, degraded_causes, frames, ...) were
+    not type-checked. Each documented field, and each key of the nested objects, holding a list
+    of a number (the wrong type for every one of them) is refused naming it."""
+    from vtr_cli.repeat import RepeatConfig, repeat
+
+    repeat(RepeatConfig(map_dir=small_map, scenario_path=small_scenario, trial=1))
+    vmap = load_map(small_map)
+    f = trial_dir(vmap, 1) / "summary.json"
+    good = json.loads(f.read_text())
+    good.pop("sha256")
+    top, nested = _documented_summary_fields()
+    assert len(top) > 50 and len(nested) > 20  # the table was read, not an empty section
+    cases = [((k,), k) for k in top] + [((k, sub), f"{k}.{sub}") for k, sub in nested]
+    unchecked = []
+    for path, name in cases:
+        doc = json.loads(json.dumps(good))
+        inner = doc
+        for k in path[:-1]:
+            inner = inner.setdefault(k, {})
+        inner[path[-1]] = [1]
+        f.write_text(json.dumps(doc))
+        try:
+            read_summary(vmap, 1)
+        except MapFormatError as exc:
+            assert f"summary.json: damaged ('{name}' is [1]" in str(exc), str(exc)
+        else:
+            unchecked.append(name)
+    assert not unchecked, f"not type-checked on read: {unchecked}"
+    f.write_text(json.dumps(good))
+    assert read_summary(vmap, 1)["trial"] == 1

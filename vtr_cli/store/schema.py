@@ -56,6 +56,21 @@ def numbers(n: int) -> Check:
     return ok
 
 
+def texts(v: Any) -> bool:
+    """A list of strings."""
+    return isinstance(v, list) and all(isinstance(x, str) for x in v)
+
+
+def record(fields: Mapping[str, Check]) -> Check:
+    """An object whose listed ``fields``, where present, pass their checks (others are not
+    checked); :func:`check_document` names the inner field that fails."""
+    def ok(v: Any) -> bool:
+        return isinstance(v, dict) and _first_bad(v, fields) is None
+    ok.__name__ = "an object"
+    ok.fields = fields  # type: ignore[attr-defined]
+    return ok
+
+
 def positive(v: Any) -> bool:
     return number(v) and v > 0
 
@@ -66,7 +81,7 @@ def count(v: Any) -> bool:
 
 
 _NAMES = {number: "a number", number_or_null: "a number or null", integer: "an integer",
-          text: "a string", flag: "true or false", mapping: "an object",
+          text: "a string", flag: "true or false", mapping: "an object", texts: "a list of strings",
           positive: "a positive number", count: "an integer >= 0"}
 
 
@@ -83,7 +98,23 @@ def check_document(doc: Mapping[str, Any], required: Mapping[str, Check],
     for key in required:
         if key not in doc:
             raise error(f"{where}: damaged (no {key!r}); {fix}")
-    for key, check in (*required.items(), *optional_fields.items()):
-        if key in doc and not check(doc[key]):
-            raise error(f"{where}: damaged ({key!r} is {doc[key]!r:.40}, not {_name(check)}); "
-                        f"{fix}")
+    bad = _first_bad(doc, {**required, **optional_fields})
+    if bad is not None:
+        key, value, check = bad
+        raise error(f"{where}: damaged ({key!r} is {value!r:.40}, not {_name(check)}); {fix}")
+
+
+def _first_bad(doc: Mapping[str, Any], fields: Mapping[str, Check],
+               prefix: str = "") -> tuple[str, Any, Check] | None:
+    """The first present field of ``fields`` that fails its check (inside a :func:`record`, its
+    inner field, named ``outer.inner``): (name, value, check); None when all pass."""
+    for key, check in fields.items():
+        if key not in doc:
+            continue
+        inner = getattr(check, "fields", None)
+        if inner is not None and isinstance(doc[key], dict):
+            if (bad := _first_bad(doc[key], inner, f"{prefix}{key}.")) is not None:
+                return bad
+        elif not check(doc[key]):
+            return f"{prefix}{key}", doc[key], check
+    return None

@@ -14,13 +14,14 @@ import os
 import re
 import shutil
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from vtr_cli.errors import IlcMemoryError, MapFormatError, TrialError
+from vtr_cli.errors import IlcMemoryError, LogError, MapFormatError, TrialError
 from vtr_cli.store import schema as sc
 from vtr_cli.store.atomic import (
     atomic_write_text,
@@ -48,10 +49,36 @@ STEP_COLUMNS = (
 )
 log = logging.getLogger(__name__)
 SUMMARY_FIELDS = {"map_id": sc.text, "trial": sc.count, "speed_mps": sc.number}
+# every field a summary may hold (docs/FORMAT.md), read by a command or not: a crafted or damaged
+# summary is a one-line error naming the field, never a traceback in report or export
+_GAINS = {"gamma1": sc.number, "gamma2": sc.number, "curvature_ff": sc.flag}
+_ILC = {"law": sc.text, "gamma_u": sc.number, "gamma_l": sc.number, "gamma_h": sc.number,
+        "lookahead": sc.count, "k_ic": sc.count, "max_ff_dps": sc.number,
+        "ic_learning_ramp": sc.flag, "freeze_growth_m": sc.number, "speed_schedule": sc.flag,
+        "q_cutoff_cpm": sc.number, "no_q_lateral": sc.number, "no_q_heading": sc.number,
+        "no_r": sc.number, "no_s": sc.number}
+_PLANT = {k: sc.number for k in ("control_rate_hz", "delay_s", "lag_s", "yaw_gain", "understeer")}
+_SPEED_AUTO = {"start_mps": sc.number_or_null, "step_mps": sc.number,
+               "max_lateral_error_m": sc.number, "max_mps": sc.number}
 SUMMARY_OPTIONAL = {"ilc": sc.flag, "law": sc.text, "degraded": sc.flag, "steps": sc.count,
-                    "completed": sc.flag, "interventions": sc.count, "controller": sc.mapping,
-                    "plant_model": sc.mapping, "ilc_params": sc.mapping,
-                    "update_refused": sc.flag, "localization": sc.text}
+                    "completed": sc.flag, "interventions": sc.count,
+                    "controller": sc.record(_GAINS), "plant_model": sc.record(_PLANT),
+                    "ilc_params": sc.record(_ILC), "speed_auto": sc.record(_SPEED_AUTO),
+                    "update_refused": sc.flag, "localization": sc.text, "tuning_file": sc.text,
+                    "degraded_causes": sc.texts, "convergence_converges": sc.flag,
+                    "convergence_monotonic": sc.flag, "convergence_diverges": sc.flag,
+                    "convergence_windows": sc.count, "vertices_kept_while_lost": sc.count,
+                    "vertices_kept_after_interventions": sc.count, "vertices_frozen": sc.count,
+                    "steps_at_untracked_vertices": sc.count,
+                    "max_lateral_error_at_untracked_vertex": sc.count,
+                    "record": sc.text, "record_size_bytes": sc.count,
+                    "record_mtime_ns": sc.integer, "log": sc.text, "log_size_bytes": sc.count,
+                    "log_mtime_ns": sc.integer, "frames": sc.count,
+                    "frames_localized": sc.count, "frames_dead_reckoned": sc.count,
+                    "frames_lost": sc.count, "unpaired_frames": sc.count,
+                    "skipped_messages": sc.count, "speed_source": sc.text,
+                    "plant_source": sc.text, "scenario": sc.text, "scenario_sha256": sc.text,
+                    "seed": sc.count}
 # every figure with a unit (or a fraction) is a number, or null where it was not measured
 _FIGURE_SUFFIXES = ("_m", "_deg", "_s", "_mps", "_fraction", "_radius", "_value", "_hz")
 MEMORY_META = {"map_id": sc.text, "trial": sc.count, "law": sc.text, "params": sc.mapping,
@@ -293,6 +320,56 @@ def read_summary(vmap: VtrMap, trial: int) -> dict[str, Any]:
     _check_number(f, doc["trial"], trial, MapFormatError)
     # JSON has no NaN: a figure that could not be measured is written as null
     return {k: math.nan if v is None else v for k, v in doc.items()}
+
+
+def log_identity(key: str, path: Path) -> dict[str, Any]:
+    """What a summary records of the log a trial ran on (``key`` ``log``) or recorded
+    (``record``): its absolute path (a relative one would be taken from wherever a later command
+    runs), the total size of its files and their latest modification time, by which
+    :func:`trial_log` tells that it is still that log."""
+    from vtr_cli.logs.reader import resolve_log
+
+    stats = [f.stat() for f in resolve_log(Path(path)).files]
+    return {key: str(Path(path).resolve()), f"{key}_size_bytes": sum(s.st_size for s in stats),
+            f"{key}_mtime_ns": max(s.st_mtime_ns for s in stats)}
+
+
+def trial_log(summary: dict[str, Any], trial: int) -> Path | None:
+    """The log trial ``trial`` recorded (``record``) or ran on (``log``), checked against what
+    its summary recorded of it (:func:`log_identity`). None when the summary names none or the
+    log is gone (warned); a LogError naming the file and what changed when another log, or a
+    changed one, lies at its path. Summaries written before the check: the path as it is
+    (relative ones from the working directory), with a warning."""
+    key = "record" if summary.get("record") else "log" if summary.get("log") else None
+    if key is None:
+        return None
+    path = Path(summary[key])
+    if not path.exists():
+        log.warning("%s: the log of trial %d is not there; exported without images", path, trial)
+        return None
+    verb = "recorded" if key == "record" else "ran on"
+    if f"{key}_size_bytes" not in summary:
+        log.warning("%s: trial %d's summary was written before vtr recorded a log's absolute "
+                    "path and size: the log cannot be checked%s; pass --no-images if it is not "
+                    "the log trial %d %s", path, trial,
+                    "" if path.is_absolute() else " (the path is taken from the working folder)",
+                    trial, verb)
+        return path
+    now = log_identity(key, path)
+    size, then = now[f"{key}_size_bytes"], summary[f"{key}_size_bytes"]
+    if size != then:
+        changed = f"{size} bytes, the trial's was {then} bytes"
+    elif now[f"{key}_mtime_ns"] != summary[f"{key}_mtime_ns"]:
+        changed = (f"modified {_utc(now[f'{key}_mtime_ns'])}, the trial's was last modified "
+                   f"{_utc(summary[f'{key}_mtime_ns'])}")
+    else:
+        return path
+    raise LogError(f"{path}: not the log trial {trial} {verb} ({changed}); put that log back, "
+                   "or pass --no-images to export without its images")
+
+
+def _utc(ns: int) -> str:
+    return datetime.fromtimestamp(ns / 1e9, tz=UTC).isoformat(timespec="seconds")
 
 
 def read_steps(vmap: VtrMap, trial: int) -> pd.DataFrame:
