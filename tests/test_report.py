@@ -30,3 +30,30 @@ def test_speed_figure_when_speeds_differ(small_map, small_scenario, tmp_path):
     repeat(RepeatConfig(map_dir=small_map, scenario_path=small_scenario, trial=2, speed_mps=0.7))
     report(ReportConfig(map_dir=small_map, out_dir=tmp_path / "r", fmt="svg"))
     assert (tmp_path / "r" / "speed_vs_trial.svg").read_text().lstrip().startswith("<?xml")
+
+
+def test_force_replaces_the_report_folder_whole(small_map, small_scenario, tmp_path):
+    """The review's finding: `report --out DIR --force` wrote its files into DIR, so the plots
+    of an earlier report (another format, a figure no longer drawn) stayed beside the new ones.
+    The folder is replaced as a whole, and never when it holds files that are not a report's."""
+    repeat(RepeatConfig(map_dir=small_map, scenario_path=small_scenario, trial=1))
+    out = tmp_path / "r"
+    out.mkdir()  # an empty folder: nothing to overwrite, no --force needed
+    report(ReportConfig(map_dir=small_map, out_dir=out, fmt="svg"))
+    report(ReportConfig(map_dir=small_map, out_dir=out, fmt="png", force=True))
+    assert sorted(p.name for p in out.iterdir()) == [
+        "error_vs_distance.png", "error_vs_trial.png", "path.png", "summary.csv"]
+    assert not list(tmp_path.glob(".tmp-*"))  # no staged folder left
+    (out / "notes.txt").write_text("mine")
+    before = sorted(p.name for p in out.iterdir())
+    with pytest.raises(OutputExistsError, match="r: holds 'notes.txt', not a report"):
+        report(ReportConfig(map_dir=small_map, out_dir=out, force=True))
+    assert sorted(p.name for p in out.iterdir()) == before
+    (out / "notes.txt").unlink()
+    (out / "sub").mkdir()  # a folder inside is not a report's either
+    with pytest.raises(OutputExistsError, match="holds 'sub'"):
+        report(ReportConfig(map_dir=small_map, out_dir=out, force=True))
+    (out / "sub").rmdir()
+    (tmp_path / "f").write_text("x")
+    with pytest.raises(OutputExistsError, match="f: exists and is not a folder"):
+        report(ReportConfig(map_dir=small_map, out_dir=tmp_path / "f", force=True))

@@ -13,9 +13,12 @@ reductions), so a user sees which law wins on their route.
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import math
+import os
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -27,7 +30,12 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from vtr_cli.errors import OutputExistsError, VtrError  # noqa: E402
-from vtr_cli.store.atomic import atomic_write_bytes, atomic_write_text  # noqa: E402
+from vtr_cli.store.atomic import (  # noqa: E402
+    atomic_write_bytes,
+    atomic_write_text,
+    check_replaceable,
+    staged_dir,
+)
 from vtr_cli.store.mapstore import VtrMap, load_map, refuse_inside_map  # noqa: E402
 from vtr_cli.store.trials import list_trials, read_steps, read_summary  # noqa: E402
 
@@ -267,15 +275,36 @@ def _speed_vs_trial(table: pd.DataFrame) -> plt.Figure:
     return fig
 
 
-def _prepare(cfg: ReportConfig, targets: list[Path]) -> None:
-    refuse_inside_map(Path(cfg.out_dir))
-    existing = [p for p in targets if p.exists()]
-    if existing and not cfg.force:
-        raise OutputExistsError(f"{existing[0]}: exists; pass --force to overwrite the report")
+# every file a report (or --compare) writes: an existing --out holding only these is replaced
+FIGURES = ("error_vs_trial", "error_vs_distance", "path", "speed_vs_trial", "compare")
+REPORT_FILES = frozenset({f"{n}.{f}" for n in FIGURES for f in FORMATS}
+                         | {"summary.csv", "compare.csv"})
+
+
+def _prepare(cfg: ReportConfig) -> None:
+    """Check ``--out`` before any work: a new or empty folder, or (``--force``) a report's."""
+    out = Path(cfg.out_dir)
+    refuse_inside_map(out)
+    if not os.path.lexists(out) or (out.is_dir() and not out.is_symlink()
+                                    and not any(out.iterdir())):
+        return
+    check_replaceable(out, lambda p: p.name in REPORT_FILES, "a report folder",
+                      "give a new folder as --out")
+    if not cfg.force:
+        raise OutputExistsError(f"{out}: exists; pass --force to replace the report")
+
+
+@contextlib.contextmanager
+def _staged(out: Path) -> Iterator[Path]:
+    """A new folder the report is written into, replacing ``out`` whole when it is complete:
+    no file of an earlier report stays beside the new ones, and a failed run leaves the old."""
     try:
-        Path(cfg.out_dir).mkdir(parents=True, exist_ok=True)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with staged_dir(out) as tmp:
+            yield tmp
     except OSError as exc:
-        raise VtrError(f"{cfg.out_dir}: cannot create the report folder ({exc.strerror})") from None
+        raise VtrError(f"{out}: cannot write the report ({exc.strerror or exc}); check free "
+                       "space and permissions") from None
 
 
 def _gains(table: pd.DataFrame) -> dict[str, list]:
@@ -310,7 +339,8 @@ def _labels(names: list[str], tables: list[pd.DataFrame]) -> list[str]:
 def compare(cfg: ReportConfig) -> ReportResult:
     """The learning curves of several maps in one figure, and a table of their reductions."""
     out = Path(cfg.out_dir)
-    targets = [out / f"compare.{cfg.fmt}", out / "compare.csv"]
+    names = [f"compare.{cfg.fmt}", "compare.csv"]
+    _prepare(cfg)
     loaded = []
     for m in cfg.compare:
         table = summary_table(load_map(m))
@@ -335,7 +365,6 @@ def compare(cfg: ReportConfig) -> ReportResult:
             "rms_rises": int(np.sum(np.diff(rms) > 0.005)),  # over 5 mm: more than the noise
             "interventions": int(table["interventions"].sum()),
         })
-    _prepare(cfg, targets)
     fig, axes = plt.subplots(3, 1, figsize=(7.5, 8.0), sharex=True)
     keys = (("max_lateral_error_m", "max lateral [m]"),
             ("max_lateral_error_after_ic_m", f"max lateral {IC_LABEL} [m]"),
@@ -349,9 +378,11 @@ def compare(cfg: ReportConfig) -> ReportResult:
     axes[0].legend(fontsize="small")
     axes[0].set_title("Learning curves")
     axes[-1].set_xlabel("trial")
-    _save(fig, targets[0], cfg.fmt)
-    atomic_write_text(targets[1], pd.DataFrame(rows).to_csv(index=False, lineterminator="\n"))
-    return ReportResult(rows, [str(p) for p in targets])
+    with _staged(out) as tmp:
+        _save(fig, tmp / names[0], cfg.fmt)
+        atomic_write_text(tmp / names[1], pd.DataFrame(rows).to_csv(index=False,
+                                                                    lineterminator="\n"))
+    return ReportResult(rows, [str(out / n) for n in names])
 
 
 def report(cfg: ReportConfig) -> ReportResult:
@@ -368,8 +399,7 @@ def report(cfg: ReportConfig) -> ReportResult:
     names = ["error_vs_trial", "error_vs_distance", "path"]
     if table["speed_mps"].nunique() > 1:
         names.append("speed_vs_trial")
-    targets = [out / f"{n}.{cfg.fmt}" for n in names] + [out / "summary.csv"]
-    _prepare(cfg, targets)
+    _prepare(cfg)
     steps = {t: read_steps(vmap, t) for t in table["trial"]}
     route = _route(vmap)
     figures = {
@@ -378,7 +408,9 @@ def report(cfg: ReportConfig) -> ReportResult:
         "path": lambda: _path(vmap, steps, route),
         "speed_vs_trial": lambda: _speed_vs_trial(table),
     }
-    for name, path in zip(names, targets, strict=False):
-        _save(figures[name](), path, cfg.fmt)
-    atomic_write_text(targets[-1], table.to_csv(index=False, lineterminator="\n"))
-    return ReportResult(table.to_dict(orient="records"), [str(p) for p in targets])
+    files = [f"{n}.{cfg.fmt}" for n in names] + ["summary.csv"]
+    with _staged(out) as tmp:
+        for name, file in zip(names, files, strict=False):
+            _save(figures[name](), tmp / file, cfg.fmt)
+        atomic_write_text(tmp / files[-1], table.to_csv(index=False, lineterminator="\n"))
+    return ReportResult(table.to_dict(orient="records"), [str(out / f) for f in files])

@@ -21,6 +21,7 @@ from vtr_cli.logs import messages as m
 from vtr_cli.logs.images import encode_compressed, encode_mono8
 from vtr_cli.store.atomic import (
     FILE_MODE,
+    check_replaceable,
     fsync_dir,
     remove_dead_temps,
     staged_dir,
@@ -52,18 +53,10 @@ def camera_info_fields(width: int, height: int, fx: float, fy: float, cx: float,
     }
 
 
-def _check_replaceable(folder: Path) -> None:
-    """An existing ``--out DIR/`` is replaced whole only when it is empty or a rosbag2 log
-    folder (metadata.yaml and .mcap files): vtr never deletes a folder of other files."""
-    if folder.is_symlink() or not folder.is_dir():
-        raise OutputExistsError(f"{folder}: exists and is not a folder; give a new folder or "
-                                "OUT.mcap as --out")
-    other = [p.name for p in folder.iterdir()
-             if not (p.is_file() and not p.is_symlink()
-                     and (p.name == "metadata.yaml" or p.suffix == ".mcap"))]
-    if other:
-        raise OutputExistsError(f"{folder}: holds {other[0]!r}, not a rosbag2 log folder; "
-                                "--force replaces only a log folder, give a new folder as --out")
+def _log_file(p: Path) -> bool:
+    """A file of a rosbag2 log folder vtr writes (an existing ``--out DIR/`` that holds only
+    these is replaced whole)."""
+    return p.name == "metadata.yaml" or p.suffix == ".mcap"
 
 
 class LogWriter:
@@ -80,7 +73,8 @@ class LogWriter:
         if target.exists() and not force:
             raise OutputExistsError(f"{target}: exists; pass --force to overwrite it")
         if self.folder and os.path.lexists(self.folder):
-            _check_replaceable(self.folder)
+            check_replaceable(self.folder, _log_file, "a rosbag2 log folder",
+                              "give a new folder or OUT.mcap as --out")
         # the temp file lies beside the file, or beside the folder (which is staged whole at
         # close, so --force replaces an old log folder rather than adding to it)
         where = self.final.parent if self.folder is None else self.folder.parent

@@ -14,8 +14,10 @@ import re
 import shutil
 import stat
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
+
+from vtr_cli.errors import OutputExistsError
 
 TMP_PREFIX = ".tmp-"
 _UMASK = os.umask(0)
@@ -124,6 +126,21 @@ def staged_dir(final: Path) -> Iterator[Path]:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def check_replaceable(folder: Path, belongs: Callable[[Path], bool], what: str,
+                      not_folder_fix: str) -> None:
+    """Refuse to replace ``folder`` (``--out DIR --force``, by :func:`staged_dir`) unless it is
+    a real folder that is empty or holds only files ``belongs`` accepts (never a link or a
+    folder inside): vtr never deletes a folder of other files. ``what``: the kind of folder
+    it may replace (``a report folder``)."""
+    if folder.is_symlink() or not folder.is_dir():
+        raise OutputExistsError(f"{folder}: exists and is not a folder; {not_folder_fix}")
+    other = [p.name for p in sorted(folder.iterdir())
+             if not (p.is_file() and not p.is_symlink() and belongs(p))]
+    if other:
+        raise OutputExistsError(f"{folder}: holds {other[0]!r}, not {what}; --force replaces "
+                                f"only {what}, give a new folder as --out")
 
 
 def _alive(pid: int) -> bool:
