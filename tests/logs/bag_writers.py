@@ -8,6 +8,7 @@ import shutil
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
 import yaml
 from rosbags.convert.converter import migrate_message
 from rosbags.highlevel import AnyReader
@@ -115,3 +116,19 @@ def write_format(src: Path, fmt: str, out_dir: Path) -> Path:
     compression = fmt.rsplit("-", 1)[1] if "zstd" in fmt else None
     return write_rosbag2(src, out_dir / fmt, storage, 3 if fmt.startswith("split") else 1,
                          compression)
+
+
+def write_ros1_parts(folder: Path, spans_s: list[tuple[float, float]], per_part: int = 40) -> Path:
+    """A ROS 1 split bag written by rosbags' writer: ``<name>_<i>.bag`` per (start, end) span in
+    seconds, each ``per_part`` + i String messages spread over its span (no two parts alike),
+    the spans overlapping as a test needs them."""
+    store = get_typestore(Stores.ROS1_NOETIC)
+    string = store.types["std_msgs/msg/String"]
+    folder.mkdir()
+    for i, (a, b) in enumerate(spans_s):
+        with Writer1(folder / f"{folder.name}_{i}.bag") as w:
+            conn = w.add_connection("/chatter", "std_msgs/msg/String", typestore=store)
+            for t in np.linspace(a, b, per_part + i):
+                w.write(conn, int(t * 1e9),
+                        store.serialize_ros1(string(data=f"{i} {t:.3f}"), "std_msgs/msg/String"))
+    return folder

@@ -10,11 +10,12 @@ import numpy as np
 import pytest
 
 from tests.conftest import shared
-from tests.logs.bag_writers import FORMATS, write_format, write_rosbag2
+from tests.logs.bag_writers import FORMATS, write_format, write_ros1_parts, write_rosbag2
 from tests.test_cli import one_line_error, vtr
 from vtr_cli.convert import ConvertConfig, convert
 from vtr_cli.errors import VtrError
 from vtr_cli.info import InfoConfig, info
+from vtr_cli.logs.bags import SplitLog
 from vtr_cli.logs.reader import open_log
 from vtr_cli.logs.stereo import StereoOptions, StereoStream, choose_stereo
 from vtr_cli.repeat import RepeatConfig, repeat
@@ -411,3 +412,41 @@ def test_oversized_message_in_a_bag_is_refused_before_decoding(logs, tmp_path):
         con.execute("UPDATE messages SET data = ? WHERE id = ?",
                     (bytes(data) + bytes(200_000), mid))
     one_line_error(vtr("info", bag), 1, "c_0.db3", "camera_info", "exceed vtr's limit")
+
+
+def test_split_parts_overlapping_at_their_boundaries_hold_two_chunks_at_most(tmp_path):
+    """Issue 16's bound for split parts (review finding): overlapping parts were merged all at
+    once, each holding a decompressed chunk (up to 96 MB). Parts that overlap where one hands
+    over to the next are opened only when the merge reaches them and dropped when done: at most
+    two chunks are held, every message comes out once, in log-time order."""
+    from vtr_cli.logs.bags import MAX_OPEN_PARTS
+
+    bag = write_ros1_parts(tmp_path / "s", [(0, 10), (9, 20), (19, 30), (29, 40)])
+    log = open_log(bag)
+    held, stamps = [], []
+    for msg in log.messages(["/chatter"]):
+        stamps.append(msg.log_time_ns)
+        held.append(sum(sub.current_chunk[0] != -1 for p in log.parts
+                        for sub in p._reader.readers))
+    assert stamps == sorted(stamps) and len(stamps) == 4 * 40 + 6
+    assert max(held) == MAX_OPEN_PARTS == 2  # two at each hand-over, one in between
+    assert held.count(1) > held.count(2)
+
+
+def test_split_parts_overlapping_three_at_once_are_refused(tmp_path):
+    """Three parts over the same span are no split bag's (each part follows the last): refused
+    when opened, naming the parts, before any chunk is read."""
+    bag = write_ros1_parts(tmp_path / "o", [(0, 10), (1, 11), (2, 12)])
+    one_line_error(vtr("info", bag), 1, "o_0.bag, o_1.bag and o_2.bag overlap in log time",
+                   "at most 2")
+    # time ranges that lie (crafted indexes): the merge itself still holds two parts at most
+    from vtr_cli.errors import LimitError
+
+    parts = [open_log(f) for f in sorted(bag.glob("*.bag"))]
+    for k, p in enumerate(parts):
+        p.time_range_ns = lambda k=k: (k * 10**9, k * 10**9 + 1)
+    log = SplitLog(bag, "ros1", parts)
+    with pytest.raises(LimitError, match="o_0.bag, o_1.bag and o_2.bag overlap"):
+        list(log.messages(["/chatter"]))
+    # a topic no part holds: nothing, from a split bag as from one file
+    assert list(open_log(write_ros1_parts(tmp_path / "n", [(0, 1), (2, 3)])).messages(["/x"])) == []

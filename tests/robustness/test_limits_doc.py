@@ -55,7 +55,8 @@ def test_the_values_are_the_code_s():
     assert t["reorder window of a log without index"][0] == \
         f"{reader.REORDER_MESSAGES} messages, {reader.REORDER_BYTES} bytes"
     assert t["time stamps"][0] == f"0 to {MAX_STAMP_NS // 10**9} s"
-    assert len(t) == 12  # every row is checked here
+    assert t["split bag parts read at once"][0] == str(bags.MAX_OPEN_PARTS)
+    assert len(t) == 13  # every row is checked here
 
 
 def _matches(says: str, message: str) -> bool:

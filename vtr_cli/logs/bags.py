@@ -15,7 +15,7 @@ import bz2
 import heapq
 import io
 import weakref
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Iterable, Iterator
 from contextlib import suppress
 from pathlib import Path
@@ -51,6 +51,10 @@ MAX_CHUNK_BYTES = 96 * 2**20
 # 64 MiB, for small files), so a crafted 100 KB file can no longer fill the disk with gigabytes
 MAX_FILE_RATIO = 100
 MIN_FILE_LIMIT_BYTES = 64 * 2**20
+# split parts read at once: a split bag's parts follow one another, two overlapping where one
+# hands over to the next; each holds a decompressed chunk (MAX_CHUNK_BYTES), so more at once
+# would multiply the memory a read takes
+MAX_OPEN_PARTS = 2
 # untrusted bytes: rosbags and the sqlite and decompression layers under it raise almost anything
 _READ_ERRORS = (Exception,)
 _KIND = {"ros1": "ROS 1 bag", "sqlite3": "rosbag2 sqlite3 file", "mcap": "rosbag2 MCAP file"}
@@ -274,6 +278,7 @@ class SplitLog(_Topics):
                                    f"{types[t.name]}; these files are not one split bag")
                 counts[t.name] += t.count
         self._topics = sorted(TopicInfo(n, ty, counts[n]) for n, ty in types.items())
+        self._check_overlap()
 
     @property
     def skipped(self) -> int:
@@ -294,24 +299,49 @@ class SplitLog(_Topics):
         return (min(r[0] for r in ranges), max(r[1] for r in ranges)) if ranges else None
 
     def messages(self, topics: Iterable[str]) -> Iterator[LogMessage]:
-        """Decoded messages of ``topics`` of all files in log-time order, streamed. Parts whose
-        time ranges do not overlap (a split bag's, recorded one after another) are read one at
-        a time, so that only one part's chunk is in memory; overlapping ones are merged."""
+        """Decoded messages of ``topics`` of all files in log-time order, streamed (ties in
+        metadata.yaml's order). A part is opened when the merge reaches its first log time and
+        dropped when read, so only the parts overlapping at that time (at most
+        :data:`MAX_OPEN_PARTS`) hold a chunk in memory."""
         wanted = list(topics)
-        for group in self._overlapping():
-            yield from heapq.merge(*(p.messages(wanted) for p in group),
-                                   key=lambda m: m.log_time_ns)
+        pending = deque(self._by_start())
+        heap: list[tuple[int, int, LogMessage, Iterator[LogMessage]]] = []
+        while pending or heap:
+            while pending and (not heap or pending[0][0][0] <= heap[0][0]):
+                (start, _), i, part = pending.popleft()
+                if len(heap) >= MAX_OPEN_PARTS:  # a part's messages outside its time range
+                    self._refuse([self.parts[j] for j in sorted([e[1] for e in heap] + [i])],
+                                 start)
+                it = part.messages(wanted)
+                if (first := next(it, None)) is not None:
+                    heapq.heappush(heap, (first.log_time_ns, i, first, it))
+            if not heap:  # the last parts hold none of these topics
+                break
+            _, i, msg, it = heapq.heappop(heap)
+            yield msg
+            if (nxt := next(it, None)) is not None:
+                heapq.heappush(heap, (nxt.log_time_ns, i, nxt, it))
 
-    def _overlapping(self) -> list[list]:
-        """The parts with messages in groups by start time, a group's time ranges overlapping
-        (in metadata.yaml's order within a group, for ties)."""
+    def _by_start(self) -> list[tuple[tuple[int, int], int, Any]]:
+        """(time range, index, part) of the parts with messages, by start time then index."""
         timed = [(r, i, p) for i, p in enumerate(self.parts) if (r := p.time_range_ns())]
-        groups: list[list] = []
-        end = None
-        for r, i, p in sorted(timed, key=lambda x: (x[0][0], x[1])):
-            if end is None or r[0] > end:
-                groups.append([])
-                end = r[1]
-            groups[-1].append((i, p))
-            end = max(end, r[1])
-        return [[p for _, p in sorted(g, key=lambda x: x[0])] for g in groups]
+        return sorted(timed, key=lambda x: (x[0][0], x[1]))
+
+    def _check_overlap(self) -> None:
+        """Refuse more than :data:`MAX_OPEN_PARTS` parts whose time ranges overlap at one time
+        (a range touching the next one's start counts), before anything is read."""
+        open_ends: list[tuple[int, int, Any]] = []  # (end, index, part) of the parts open
+        for (start, end), i, part in self._by_start():
+            while open_ends and open_ends[0][0] < start:
+                heapq.heappop(open_ends)
+            heapq.heappush(open_ends, (end, i, part))
+            if len(open_ends) > MAX_OPEN_PARTS:
+                self._refuse([p for _, _, p in sorted(open_ends, key=lambda x: x[1])], start)
+
+    def _refuse(self, parts: list, at_ns: int) -> None:
+        names = [p.path.name for p in parts]
+        raise LimitError(
+            f"{self.path}: parts {', '.join(names[:-1])} and {names[-1]} overlap in log time "
+            f"(at {at_ns} ns); a split bag's parts follow one another and vtr reads at most "
+            f"{MAX_OPEN_PARTS} at once (each may hold a {MAX_CHUNK_BYTES >> 20} MB chunk): "
+            "these files are not one split bag, give them one at a time")
