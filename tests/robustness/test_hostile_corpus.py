@@ -33,6 +33,7 @@ from mcap.writer import Writer as McapWriter
 from mcap_ros2.writer import Writer
 
 from tests.conftest import SMALL_SCENARIO
+from tests.logs.bag_writers import write_ros1_parts
 from vtr_cli.logs.messages import (
     CAMERA_INFO,
     COMPRESSED_IMAGE,
@@ -613,9 +614,36 @@ def corpus(tmp_path_factory):
                                             5], "needs trial 4")
     map_case("trial-exists", lambda m: None, ["repeat", "--sim", scen, "--map", "MAP",
                                                "--trial", 2], "exists")
+    # the tidy round (the review's left-alone findings): trials, summaries, export, report
+    map_case("trial-folder-copied-under-another-number",
+             lambda m: shutil.copytree(m / "trials" / "0001", m / "trials" / "0003"),
+             ["repeat", "--sim", scen, "--map", "MAP", "--trial", 4], "0003")
+    map_case("trial-folder-missing-below",
+             lambda m: shutil.rmtree(m / "trials" / "0001"), rep2, "trial 1 is missing")
+    map_case("summary-seed-string",  # a field no command reads
+             lambda m: edit_json(m / "trials" / "0001" / "summary.json", seed="7"), report,
+             "'seed'")
+    map_case("summary-gain-string",
+             lambda m: edit_json(m / "trials" / "0002" / "summary.json",
+                                 **{"ilc_params.gamma_u": "x"}), report, "ilc_params.gamma_u")
+    map_case("summary-causes-number",
+             lambda m: edit_json(m / "trials" / "0002" / "summary.json", degraded_causes=5),
+             ["export", "trial", "--map", "MAP", "--trial", 2, "--out", root / "never.mcap"],
+             "degraded_causes")
+    map_case("summary-record-another-log",
+             lambda m: edit_json(m / "trials" / "0001" / "summary.json", record=str(ok),
+                                 record_size_bytes=1, record_mtime_ns=0),
+             ["export", "trial", "--map", "MAP", "--trial", 1, "--out", root / "never.mcap"],
+             "ok.mcap: not the log trial 1 recorded")
     notmap = root / "not-a-map"
     notmap.mkdir()
     (notmap / "notes.txt").write_text("mine")
+    case("report-force-over-a-folder-of-other-files",
+         ["report", "--map", base, "--out", notmap, "--force"], "notes.txt")
+    case("report-force-over-a-file",
+         ["report", "--map", base, "--out", outside / "victim.txt", "--force"], "victim.txt")
+    case("split-bag-three-parts-at-once",
+         ["info", write_ros1_parts(root / "overlap", [(0, 10), (1, 11), (2, 12)])], "overlap")
     case("repeat-on-a-folder-not-a-map", ["repeat", "--sim", scen, "--map", notmap, "--trial",
                                           1], "not-a-map")
     case("teach-into-a-folder-not-a-map", ["teach", "--sim", scen, "--map", notmap],
