@@ -207,6 +207,17 @@ def test_export_refuses_a_log_that_changed_since_the_trial(trial, sim_teach, tmp
     assert p.returncode == 0 and json.loads(p.stdout)["images"] == 0, p.stderr
 
 
+def test_export_never_writes_over_the_trial_log_it_reads(trial):
+    """--out the trial's own --record log with --force (crafted-input review): the export
+    replaced the log it took the images from. Refused, the log unchanged."""
+    rec = trial / "trial1.mcap"
+    before = rec.stat()
+    one_line_error(vtr("export", "trial", "--map", trial / "map", "--trial", 1, "--out", rec,
+                       "--force"), 1, str(rec), "is the log of trial 1", "another --out")
+    after = rec.stat()
+    assert (after.st_size, after.st_mtime_ns) == (before.st_size, before.st_mtime_ns)
+
+
 def test_summary_written_before_the_log_check_still_exports(trial, tmp_path):
     """A summary of before (a relative path, no size or time): read as it was, the path taken
     from the working directory, with a warning that it cannot be checked."""

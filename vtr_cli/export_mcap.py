@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from vtr_cli.errors import LogError
+from vtr_cli.errors import LogError, OutputExistsError
 from vtr_cli.geometry import quat_from_matrix
 from vtr_cli.logs import messages as m
 from vtr_cli.logs.messages import _HEADER, _POINT, _POSE, _QUAT, _TIME, _join
@@ -253,6 +253,11 @@ def export_mcap(cfg: ExportMcapConfig) -> ExportMcapResult:
         require_trial(vmap, cfg.trial)
         summary = read_summary(vmap, cfg.trial)
         steps = read_steps(vmap, cfg.trial)
+        own = summary.get("record") or summary.get("log")  # never written over, images or not
+        out, src = Path(cfg.out).resolve(), Path(own or ".").resolve()
+        if own and (out.is_relative_to(src) or src.is_relative_to(out)):  # or the same path
+            raise OutputExistsError(f"{cfg.out}: is the log of trial {cfg.trial} (its "
+                                    "images); give another --out")
         if cfg.images:
             images_from = trial_log(summary, cfg.trial)
     stamps = step_stamps_ns(steps) if steps is not None else None

@@ -635,6 +635,23 @@ def corpus(tmp_path_factory):
                                  record_size_bytes=1, record_mtime_ns=0),
              ["export", "trial", "--map", "MAP", "--trial", 1, "--out", root / "never.mcap"],
              "ok.mcap: not the log trial 1 recorded")
+    map_case("trial-folder-of-another-spelling",
+             lambda m: shutil.copytree(m / "trials" / "0001", m / "trials" / "1"), report,
+             "trials/1")
+
+    def steps_vertex_beyond_the_map(m):  # the checksums made anew, as a crafter would
+        from tests.store.test_trials import _edit_steps
+        from vtr_cli.store.mapstore import load_map
+
+        _edit_steps(load_map(m), 2, "vertex", "1000000")
+    for cmd in (report, ["export", "trial", "--map", "MAP", "--trial", 2, "--out",
+                         root / "never.mcap"]):
+        map_case(f"steps-vertex-beyond-the-map-{cmd[0]}", steps_vertex_beyond_the_map, cmd,
+                 "vertex 1000000")
+    map_case("export-trial-over-its-own-log",
+             lambda m: edit_json(m / "trials" / "0001" / "summary.json", record=str(ok)),
+             ["export", "trial", "--map", "MAP", "--trial", 1, "--out", ok, "--force"],
+             "is the log of trial 1")
     notmap = root / "not-a-map"
     notmap.mkdir()
     (notmap / "notes.txt").write_text("mine")

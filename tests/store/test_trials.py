@@ -252,3 +252,53 @@ def test_every_summary_field_is_type_checked(small_map, small_scenario):
     assert not unchecked, f"not type-checked on read: {unchecked}"
     f.write_text(json.dumps(good))
     assert read_summary(vmap, 1)["trial"] == 1
+
+
+def _edit_steps(vmap, trial, column, value):
+    """Set the first step's ``column`` to ``value`` with the checksums made anew (as a crafted
+    table would have them)."""
+    from vtr_cli.store.table import _canonical, _sha256
+
+    f = trial_dir(vmap, trial) / "steps.csv"
+    lines = f.read_text().splitlines()
+    cols = lines[1].split(",")
+    cols[lines[0].split(",").index(column)] = value
+    lines[1] = ",".join(cols)
+    body = "\n".join(lines) + "\n"
+    f.write_text(body)
+    side = f.with_name("steps.meta.json")
+    meta = json.loads(side.read_text())
+    meta["csv_sha256"] = _sha256(body)
+    meta["sha256"] = _sha256(_canonical(meta))
+    side.write_text(json.dumps(meta))
+
+
+@pytest.mark.parametrize("column,value,says", [
+    ("vertex", "1000000", "vertex 1000000 is not one of the map's"),
+    ("vertex", "-1", "vertex -1 is not one of the map's"),
+    ("vertex", "2.5", "'vertex' holds"),
+    ("lateral_error_m", "far", "'lateral_error_m' holds"),
+    ("time_s", "", None),  # an empty cell of a number column is NaN: allowed (not measured)
+])
+def test_a_step_table_with_checksums_made_anew_is_still_checked(small_map, column, value, says):
+    """A crafted steps.csv whose checksums were computed again (crafted-input review): a vertex
+    beyond the map was an IndexError in export, report and ilc check; words in a number column
+    a ValueError. Refused on read, naming the file, the row and the column."""
+    vmap = _three_trials(small_map)
+    _edit_steps(vmap, 2, column, value)
+    if says is None:
+        assert np.isnan(read_steps(vmap, 2)[column].iloc[0])
+        return
+    with pytest.raises(MapFormatError, match=f"0002/steps.csv: damaged \\(.*{says}"):
+        read_steps(vmap, 2)
+
+
+def test_a_trial_folder_of_another_spelling_is_refused(small_map):
+    """trials/1 beside trials/0001 (crafted-input review): listed as trial 1 a second time, so
+    report drew trial 1 twice. vtr names trial folders with four digits at least: any other
+    spelling of a number is refused, naming the folder."""
+    vmap = _three_trials(small_map)
+    shutil.copytree(trial_dir(vmap, 1), vmap.trials_dir / "1")
+    with pytest.raises(MapFormatError, match=r"trials/1: not a trial folder name \(trial 1 is "
+                                             r"trials/0001\)"):
+        list_trials(vmap)

@@ -127,6 +127,10 @@ def list_trials(vmap: VtrMap) -> list[int]:
     found = []
     for p in vmap.trials_dir.iterdir():
         if p.is_dir() and p.name.isdigit():
+            if p.name != trial_dir(vmap, int(p.name)).name:  # "1", "00001": not vtr's
+                raise MapFormatError(f"{p}: not a trial folder name (trial {int(p.name)} is "
+                                     f"{trial_dir(vmap, int(p.name)).relative_to(vmap.path)}); "
+                                     "move it out of trials/")
             # trials are renamed into place whole: a numbered folder without its summary has
             # been damaged since (staged ones carry the temporary prefix and are not listed)
             if not (p / SUMMARY_FILE).is_file():
@@ -379,7 +383,34 @@ def read_steps(vmap: VtrMap, trial: int) -> pd.DataFrame:
     if meta.get("map_id") != vmap.info.map_id:
         raise MapFormatError(f"{f}: belongs to another map (map_id differs)")
     _check_number(f, meta.get("trial"), trial, MapFormatError)
+    _check_steps(f, frame, len(vmap.vertices), f"re-run trial {trial} with --force")
     return frame
+
+
+def _check_steps(f: Path, frame: pd.DataFrame, n_vertices: int, fix: str) -> None:
+    """The columns every reader uses hold what they should: numbers (NaN where not measured),
+    whole numbers for ``vertex`` (one of the map's) and ``stamp_ns``; a table whose checksums
+    were made anew is checked all the same, never an IndexError in export or report."""
+    integers = ("vertex", "stamp_ns")
+    for c in (*STEP_COLUMNS, "stamp_ns"):
+        if c == "status" or c not in frame.columns:
+            continue
+        col = frame[c]
+        ok = (pd.api.types.is_integer_dtype(col) if c in integers
+              else pd.api.types.is_numeric_dtype(col) and not pd.api.types.is_bool_dtype(col))
+        if not ok:
+            num = pd.to_numeric(col, errors="coerce")
+            bad = col[num.isna() | (num != num.round()) if c in integers
+                      else num.isna() & col.notna()]
+            shown = bad.iloc[0] if len(bad) else col.iloc[0]
+            raise MapFormatError(f"{f}: damaged ({c!r} holds {shown!r:.40}, not "
+                                 f"{'whole numbers' if c in integers else 'numbers'}); {fix}")
+    v = frame["vertex"].to_numpy()
+    outside = np.flatnonzero((v < 0) | (v >= n_vertices))
+    if outside.size:
+        i = int(outside[0])
+        raise MapFormatError(f"{f}: damaged (row {i + 1}: vertex {v[i]} is not one of the "
+                             f"map's {n_vertices} vertices); {fix}")
 
 
 def read_memory(vmap: VtrMap, trial: int) -> Memory:
