@@ -244,6 +244,12 @@ def step_stamps_ns(steps: pd.DataFrame) -> np.ndarray:
         np.int64)
 
 
+def _overlap(a: Path, b: Path) -> bool:
+    """The same path (links resolved), or one inside the other."""
+    a, b = a.resolve(), b.resolve()
+    return a.is_relative_to(b) or b.is_relative_to(a)
+
+
 def export_mcap(cfg: ExportMcapConfig) -> ExportMcapResult:
     """Write the map (and trial ``cfg.trial``) to ``cfg.out``; everything is checked first."""
     vmap = load_map(cfg.map_dir)
@@ -254,8 +260,7 @@ def export_mcap(cfg: ExportMcapConfig) -> ExportMcapResult:
         summary = read_summary(vmap, cfg.trial)
         steps = read_steps(vmap, cfg.trial)
         own = summary.get("record") or summary.get("log")  # never written over, images or not
-        out, src = Path(cfg.out).resolve(), Path(own or ".").resolve()
-        if own and (out.is_relative_to(src) or src.is_relative_to(out)):  # or the same path
+        if own and _overlap(Path(cfg.out), Path(own)):
             raise OutputExistsError(f"{cfg.out}: is the log of trial {cfg.trial} (its "
                                     "images); give another --out")
         if cfg.images:
