@@ -25,7 +25,6 @@ Log times: a log repeat's frame stamps; a simulated trial's steps from the fixed
 
 from __future__ import annotations
 
-import logging
 import math
 from collections import Counter
 from dataclasses import asdict, dataclass
@@ -34,16 +33,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from vtr_cli.errors import LogError, TrialError
+from vtr_cli.errors import LogError, OutputExistsError
 from vtr_cli.geometry import quat_from_matrix
 from vtr_cli.logs import messages as m
 from vtr_cli.logs.messages import _HEADER, _POINT, _POSE, _QUAT, _TIME, _join
 from vtr_cli.logs.writer import LogWriter
 from vtr_cli.record import STAMP_ORIGIN_NS
 from vtr_cli.store.mapstore import VtrMap, load_map
-from vtr_cli.store.trials import list_trials, read_steps, read_summary
-
-_log = logging.getLogger(__name__)
+from vtr_cli.store.trials import read_steps, read_summary, require_trial, trial_log
 
 PATH = "nav_msgs/msg/Path"
 POSE_ARRAY = "geometry_msgs/msg/PoseArray"
@@ -247,10 +244,10 @@ def step_stamps_ns(steps: pd.DataFrame) -> np.ndarray:
         np.int64)
 
 
-def _trial_log(summary: dict) -> Path | None:
-    """The stereo log a trial ran on or recorded, if it is still there."""
-    name = summary.get("record") or summary.get("log")
-    return Path(name) if name else None
+def _overlap(a: Path, b: Path) -> bool:
+    """The same path (links resolved), or one inside the other."""
+    a, b = a.resolve(), b.resolve()
+    return a.is_relative_to(b) or b.is_relative_to(a)
 
 
 def export_mcap(cfg: ExportMcapConfig) -> ExportMcapResult:
@@ -259,18 +256,15 @@ def export_mcap(cfg: ExportMcapConfig) -> ExportMcapResult:
     steps = summary = None
     images_from = None
     if cfg.trial is not None:
-        trials = list_trials(vmap)
-        if cfg.trial not in trials:
-            have = f"trials {trials[0]}-{trials[-1]}" if trials else "no trials yet"
-            raise TrialError(f"{cfg.map_dir}: no trial {cfg.trial} ({have})")
+        require_trial(vmap, cfg.trial)
         summary = read_summary(vmap, cfg.trial)
         steps = read_steps(vmap, cfg.trial)
-        if cfg.images and (path := _trial_log(summary)) is not None:
-            if path.exists():
-                images_from = path
-            else:
-                _log.warning("%s: the log of trial %d is not there; exported without images",
-                             path, cfg.trial)
+        own = summary.get("record") or summary.get("log")  # never written over, images or not
+        if own and _overlap(Path(cfg.out), Path(own)):
+            raise OutputExistsError(f"{cfg.out}: is the log of trial {cfg.trial} (its "
+                                    "images); give another --out")
+        if cfg.images:
+            images_from = trial_log(summary, cfg.trial)
     stamps = step_stamps_ns(steps) if steps is not None else None
     v0 = int(vmap.vertices.stamp_ns[0])
     t0 = int(stamps[0]) if stamps is not None and len(stamps) else (v0 or STAMP_ORIGIN_NS)

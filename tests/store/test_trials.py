@@ -1,5 +1,6 @@
 import json
 import os
+import shutil
 
 import numpy as np
 import pandas as pd
@@ -173,3 +174,131 @@ def test_memory_header_of_wrong_types_is_refused(small_map, field, value):
     f.write_text(dump_table("vtr-ilc-memory", 2, meta, frame))
     with pytest.raises(IlcMemoryError, match=f"memory.csv: damaged \\('{field}' is"):
         read_memory(vmap, 1)
+
+
+def test_a_trial_folder_under_another_number_is_refused(small_map):
+    """A trial folder copied (or renamed) under another number: its documents say trial 1 but it
+    sits at trials/0003; every reader names both numbers rather than taking it as trial 3."""
+    vmap = _three_trials(small_map)
+    shutil.rmtree(trial_dir(vmap, 3))
+    shutil.copytree(trial_dir(vmap, 1), trial_dir(vmap, 3))
+    assert list_trials(vmap) == [1, 2, 3]
+    for read, error, name in ((read_summary, MapFormatError, "summary.json"),
+                              (read_steps, MapFormatError, "steps.csv"),
+                              (read_memory, IlcMemoryError, "memory.csv")):
+        with pytest.raises(error, match=f"0003/{name}: says trial 1, but lies in trials/0003"):
+            read(vmap, 3)
+    assert read_summary(vmap, 1)["trial"] == 1
+
+
+def test_a_gap_in_trial_numbers_says_what_is_there_and_what_is_missing(tmp_path):
+    """Trials 1, 2 and 4 (3 deleted by hand): no "trial 3 exists", but which trials are there
+    and which is missing, for the trial asked and for the next one."""
+    with pytest.raises(TrialError) as exc:
+        trials_to_discard([1, 2, 4], 3, False, tmp_path)
+    msg = str(exc.value)
+    assert "exists" not in msg
+    assert "trials 1-2 and 4" in msg and "trial 3 is missing" in msg and "--force" in msg
+    assert trials_to_discard([1, 2, 4], 3, True, tmp_path) == [4]
+    with pytest.raises(TrialError, match=r"holds trials 1-2 and 4; trial 3 is missing"):
+        trials_to_discard([1, 2, 4], 5, False, tmp_path)
+    with pytest.raises(TrialError, match=r"holds trials 1, 3 and 5-6; trials 2 and 4 are missing"):
+        trials_to_discard([1, 3, 5, 6], 7, True, tmp_path)
+    # an existing trial still says so, with the trials that would go
+    with pytest.raises(TrialError, match="trial 2 exists; pass --force to discard trials 2-4"):
+        trials_to_discard([1, 2, 3, 4], 2, False, tmp_path)
+
+
+def _documented_summary_fields():
+    """Every key docs/FORMAT.md names for summary.json, and the keys of its nested objects
+    (tests/test_docs.py checks that these are all the writers produce)."""
+    from tests.test_docs import NAME, documented
+
+    rows = documented("trials/NNNN/summary.json")
+    top = [k for k in rows if k not in ("format", "version", "sha256")]
+    nested = [(k, sub) for k in ("controller", "ilc_params", "plant_model", "speed_auto")
+              for sub in NAME.findall(rows[k])]
+    return top, nested
+
+
+def test_every_summary_field_is_type_checked(small_map, small_scenario):
+    """The review's finding: fields no command reads (seed, degraded_causes, frames, ...) were
+    not type-checked. Each documented field, and each key of the nested objects, holding a list
+    of a number (the wrong type for every one of them) is refused naming it."""
+    from vtr_cli.repeat import RepeatConfig, repeat
+
+    repeat(RepeatConfig(map_dir=small_map, scenario_path=small_scenario, trial=1))
+    vmap = load_map(small_map)
+    f = trial_dir(vmap, 1) / "summary.json"
+    good = json.loads(f.read_text())
+    good.pop("sha256")
+    top, nested = _documented_summary_fields()
+    assert len(top) > 50 and len(nested) > 20  # the table was read, not an empty section
+    cases = [((k,), k) for k in top] + [((k, sub), f"{k}.{sub}") for k, sub in nested]
+    unchecked = []
+    for path, name in cases:
+        doc = json.loads(json.dumps(good))
+        inner = doc
+        for k in path[:-1]:
+            inner = inner.setdefault(k, {})
+        inner[path[-1]] = [1]
+        f.write_text(json.dumps(doc))
+        try:
+            read_summary(vmap, 1)
+        except MapFormatError as exc:
+            assert f"summary.json: damaged ('{name}' is [1]" in str(exc), str(exc)
+        else:
+            unchecked.append(name)
+    assert not unchecked, f"not type-checked on read: {unchecked}"
+    f.write_text(json.dumps(good))
+    assert read_summary(vmap, 1)["trial"] == 1
+
+
+def _edit_steps(vmap, trial, column, value):
+    """Set the first step's ``column`` to ``value`` with the checksums made anew (as a crafted
+    table would have them)."""
+    from vtr_cli.store.table import _canonical, _sha256
+
+    f = trial_dir(vmap, trial) / "steps.csv"
+    lines = f.read_text().splitlines()
+    cols = lines[1].split(",")
+    cols[lines[0].split(",").index(column)] = value
+    lines[1] = ",".join(cols)
+    body = "\n".join(lines) + "\n"
+    f.write_text(body)
+    side = f.with_name("steps.meta.json")
+    meta = json.loads(side.read_text())
+    meta["csv_sha256"] = _sha256(body)
+    meta["sha256"] = _sha256(_canonical(meta))
+    side.write_text(json.dumps(meta))
+
+
+@pytest.mark.parametrize("column,value,says", [
+    ("vertex", "1000000", "vertex 1000000 is not one of the map's"),
+    ("vertex", "-1", "vertex -1 is not one of the map's"),
+    ("vertex", "2.5", "'vertex' holds"),
+    ("lateral_error_m", "far", "'lateral_error_m' holds"),
+    ("time_s", "", None),  # an empty cell of a number column is NaN: allowed (not measured)
+])
+def test_a_step_table_with_checksums_made_anew_is_still_checked(small_map, column, value, says):
+    """A crafted steps.csv whose checksums were computed again (crafted-input review): a vertex
+    beyond the map was an IndexError in export, report and ilc check; words in a number column
+    a ValueError. Refused on read, naming the file, the row and the column."""
+    vmap = _three_trials(small_map)
+    _edit_steps(vmap, 2, column, value)
+    if says is None:
+        assert np.isnan(read_steps(vmap, 2)[column].iloc[0])
+        return
+    with pytest.raises(MapFormatError, match=f"0002/steps.csv: damaged \\(.*{says}"):
+        read_steps(vmap, 2)
+
+
+def test_a_trial_folder_of_another_spelling_is_refused(small_map):
+    """trials/1 beside trials/0001 (crafted-input review): listed as trial 1 a second time, so
+    report drew trial 1 twice. vtr names trial folders with four digits at least: any other
+    spelling of a number is refused, naming the folder."""
+    vmap = _three_trials(small_map)
+    shutil.copytree(trial_dir(vmap, 1), vmap.trials_dir / "1")
+    with pytest.raises(MapFormatError, match=r"trials/1: not a trial folder name \(trial 1 is "
+                                             r"trials/0001\)"):
+        list_trials(vmap)

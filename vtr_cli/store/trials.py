@@ -14,13 +14,14 @@ import os
 import re
 import shutil
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from vtr_cli.errors import IlcMemoryError, MapFormatError, TrialError
+from vtr_cli.errors import IlcMemoryError, LogError, MapFormatError, TrialError
 from vtr_cli.store import schema as sc
 from vtr_cli.store.atomic import (
     atomic_write_text,
@@ -48,10 +49,36 @@ STEP_COLUMNS = (
 )
 log = logging.getLogger(__name__)
 SUMMARY_FIELDS = {"map_id": sc.text, "trial": sc.count, "speed_mps": sc.number}
+# every field a summary may hold (docs/FORMAT.md), read by a command or not: a crafted or damaged
+# summary is a one-line error naming the field, never a traceback in report or export
+_GAINS = {"gamma1": sc.number, "gamma2": sc.number, "curvature_ff": sc.flag}
+_ILC = {"law": sc.text, "gamma_u": sc.number, "gamma_l": sc.number, "gamma_h": sc.number,
+        "lookahead": sc.count, "k_ic": sc.count, "max_ff_dps": sc.number,
+        "ic_learning_ramp": sc.flag, "freeze_growth_m": sc.number, "speed_schedule": sc.flag,
+        "q_cutoff_cpm": sc.number, "no_q_lateral": sc.number, "no_q_heading": sc.number,
+        "no_r": sc.number, "no_s": sc.number}
+_PLANT = {k: sc.number for k in ("control_rate_hz", "delay_s", "lag_s", "yaw_gain", "understeer")}
+_SPEED_AUTO = {"start_mps": sc.number_or_null, "step_mps": sc.number,
+               "max_lateral_error_m": sc.number, "max_mps": sc.number}
 SUMMARY_OPTIONAL = {"ilc": sc.flag, "law": sc.text, "degraded": sc.flag, "steps": sc.count,
-                    "completed": sc.flag, "interventions": sc.count, "controller": sc.mapping,
-                    "plant_model": sc.mapping, "ilc_params": sc.mapping,
-                    "update_refused": sc.flag, "localization": sc.text}
+                    "completed": sc.flag, "interventions": sc.count,
+                    "controller": sc.record(_GAINS), "plant_model": sc.record(_PLANT),
+                    "ilc_params": sc.record(_ILC), "speed_auto": sc.record(_SPEED_AUTO),
+                    "update_refused": sc.flag, "localization": sc.text, "tuning_file": sc.text,
+                    "degraded_causes": sc.texts, "convergence_converges": sc.flag,
+                    "convergence_monotonic": sc.flag, "convergence_diverges": sc.flag,
+                    "convergence_windows": sc.count, "vertices_kept_while_lost": sc.count,
+                    "vertices_kept_after_interventions": sc.count, "vertices_frozen": sc.count,
+                    "steps_at_untracked_vertices": sc.count,
+                    "max_lateral_error_at_untracked_vertex": sc.count,
+                    "record": sc.text, "record_size_bytes": sc.count,
+                    "record_mtime_ns": sc.integer, "log": sc.text, "log_size_bytes": sc.count,
+                    "log_mtime_ns": sc.integer, "frames": sc.count,
+                    "frames_localized": sc.count, "frames_dead_reckoned": sc.count,
+                    "frames_lost": sc.count, "unpaired_frames": sc.count,
+                    "skipped_messages": sc.count, "speed_source": sc.text,
+                    "plant_source": sc.text, "scenario": sc.text, "scenario_sha256": sc.text,
+                    "seed": sc.count}
 # every figure with a unit (or a fraction) is a number, or null where it was not measured
 _FIGURE_SUFFIXES = ("_m", "_deg", "_s", "_mps", "_fraction", "_radius", "_value", "_hz")
 MEMORY_META = {"map_id": sc.text, "trial": sc.count, "law": sc.text, "params": sc.mapping,
@@ -100,6 +127,10 @@ def list_trials(vmap: VtrMap) -> list[int]:
     found = []
     for p in vmap.trials_dir.iterdir():
         if p.is_dir() and p.name.isdigit():
+            if p.name != trial_dir(vmap, int(p.name)).name:  # "1", "00001": not vtr's
+                raise MapFormatError(f"{p}: not a trial folder name (trial {int(p.name)} is "
+                                     f"{trial_dir(vmap, int(p.name)).relative_to(vmap.path)}); "
+                                     "move it out of trials/")
             # trials are renamed into place whole: a numbered folder without its summary has
             # been damaged since (staged ones carry the temporary prefix and are not listed)
             if not (p / SUMMARY_FILE).is_file():
@@ -109,26 +140,60 @@ def list_trials(vmap: VtrMap) -> list[int]:
     return sorted(found)
 
 
+def describe_trials(trials: list[int]) -> str:
+    """Trial numbers in words, runs joined: ``trials 1-2 and 4``, ``trial 3``, ``no trials``."""
+    runs: list[list[int]] = []
+    for t in sorted(trials):
+        if runs and t == runs[-1][1] + 1:
+            runs[-1][1] = t
+        else:
+            runs.append([t, t])
+    if not runs:
+        return "no trials"
+    parts = [f"{a}" if a == b else f"{a}-{b}" for a, b in runs]
+    words = parts[0] if len(parts) == 1 else f"{', '.join(parts[:-1])} and {parts[-1]}"
+    return f"trial{'s' if len(trials) > 1 else ''} {words}"
+
+
+def require_trial(vmap: VtrMap, trial: int) -> None:
+    """Refuse a trial the map does not hold, saying which it holds."""
+    trials = list_trials(vmap)
+    if trial not in trials:
+        raise TrialError(f"{vmap.path}: no trial {trial} ("
+                         f"{describe_trials(trials) if trials else 'no trials yet'})")
+
+
 def trials_to_discard(existing: list[int], trial: int, force: bool, map_dir: Path) -> list[int]:
     """Check the numbering rules for a new trial ``trial``; return the trials ``--force`` discards.
 
-    Trial 1 may always run; trial N > 1 needs trial N-1. An existing N is refused unless
+    Trial 1 may always run; trial N > 1 needs trials 1 to N-1 (a trial learns from the one
+    before it). An existing N, or a missing N with later trials there, is refused unless
     ``force``, which discards N and every later trial.
     """
     if trial < 1:
         raise TrialError(f"{map_dir}: trial numbers start at 1, got {trial}")
+    missing = [t for t in range(1, existing[-1]) if t not in existing] if existing else []
+    have = describe_trials(existing) if existing else "no trials yet"
+    gap = (f"{map_dir}: holds {have}; {describe_trials(missing)} "
+           f"{'is' if len(missing) == 1 else 'are'} missing (moved or deleted)")
+    if missing and missing[0] < trial:
+        raise TrialError(f"{gap}: trial {trial} needs every trial before it; put trial "
+                         f"{missing[0]} back, or run --trial {missing[0]} --force (it discards "
+                         f"the trials after it)")
     if trial > 1 and trial - 1 not in existing:
-        have = f"trials {existing[0]}-{existing[-1]}" if existing else "no trials yet"
         nxt = (existing[-1] + 1) if existing else 1
         raise TrialError(
             f"{map_dir}: trial {trial} needs trial {trial - 1} first ({have}); run --trial {nxt}"
         )
     later = [t for t in existing if t >= trial]
     if later and not force:
-        raise TrialError(
-            f"{map_dir}: trial {trial} exists; pass --force to discard trials "
-            f"{later[0]}-{later[-1]} and run it again, or run --trial {existing[-1] + 1}"
-        )
+        if trial in existing:
+            raise TrialError(
+                f"{map_dir}: trial {trial} exists; pass --force to discard trials "
+                f"{later[0]}-{later[-1]} and run it again, or run --trial {existing[-1] + 1}"
+            )
+        raise TrialError(f"{gap}: pass --force to discard {describe_trials(later)} and run "
+                         f"trial {trial}, or put trial {trial} back")
     return later
 
 
@@ -232,6 +297,19 @@ def write_trial(
     return final
 
 
+def _check_number(f: Path, inside: Any, trial: int, error: type[Exception]) -> None:
+    """A trial's documents name its number: a folder copied or renamed under another number
+    (its memory learned from another trial) is refused, naming both."""
+    if sc.count(inside) and inside == trial:
+        return
+    if not sc.count(inside):
+        raise error(f"{f}: damaged ('trial' is {inside!r:.40}, not {trial}); re-run trial "
+                    f"{trial} with --force")
+    raise error(f"{f}: says trial {inside}, but lies in trials/{trial:04d}: a trial folder "
+                f"copied or renamed; move it back to trials/{inside:04d} or re-run trial "
+                f"{trial} with --force")
+
+
 def read_summary(vmap: VtrMap, trial: int) -> dict[str, Any]:
     """The summary of a stored trial, checked against the map's identity."""
     f = trial_dir(vmap, trial) / SUMMARY_FILE
@@ -243,8 +321,59 @@ def read_summary(vmap: VtrMap, trial: int) -> dict[str, Any]:
                       MapFormatError, fix)
     if doc.get("map_id") != vmap.info.map_id:
         raise MapFormatError(f"{f}: belongs to another map (map_id differs)")
+    _check_number(f, doc["trial"], trial, MapFormatError)
     # JSON has no NaN: a figure that could not be measured is written as null
     return {k: math.nan if v is None else v for k, v in doc.items()}
+
+
+def log_identity(key: str, path: Path) -> dict[str, Any]:
+    """What a summary records of the log a trial ran on (``key`` ``log``) or recorded
+    (``record``): its absolute path (a relative one would be taken from wherever a later command
+    runs), the total size of its files and their latest modification time, by which
+    :func:`trial_log` tells that it is still that log."""
+    from vtr_cli.logs.reader import resolve_log
+
+    stats = [f.stat() for f in resolve_log(Path(path)).files]
+    return {key: str(Path(path).resolve()), f"{key}_size_bytes": sum(s.st_size for s in stats),
+            f"{key}_mtime_ns": max(s.st_mtime_ns for s in stats)}
+
+
+def trial_log(summary: dict[str, Any], trial: int) -> Path | None:
+    """The log trial ``trial`` recorded (``record``) or ran on (``log``), checked against what
+    its summary recorded of it (:func:`log_identity`). None when the summary names none or the
+    log is gone (warned); a LogError naming the file and what changed when another log, or a
+    changed one, lies at its path. Summaries written before the check: the path as it is
+    (relative ones from the working directory), with a warning."""
+    key = "record" if summary.get("record") else "log" if summary.get("log") else None
+    if key is None:
+        return None
+    path = Path(summary[key])
+    if not path.exists():
+        log.warning("%s: the log of trial %d is not there; exported without images", path, trial)
+        return None
+    verb = "recorded" if key == "record" else "ran on"
+    if f"{key}_size_bytes" not in summary:
+        log.warning("%s: trial %d's summary was written before vtr recorded a log's absolute "
+                    "path and size: the log cannot be checked%s; pass --no-images if it is not "
+                    "the log trial %d %s", path, trial,
+                    "" if path.is_absolute() else " (the path is taken from the working folder)",
+                    trial, verb)
+        return path
+    now = log_identity(key, path)
+    size, then = now[f"{key}_size_bytes"], summary[f"{key}_size_bytes"]
+    if size != then:
+        changed = f"{size} bytes, the trial's was {then} bytes"
+    elif now[f"{key}_mtime_ns"] != summary[f"{key}_mtime_ns"]:
+        changed = (f"modified {_utc(now[f'{key}_mtime_ns'])}, the trial's was last modified "
+                   f"{_utc(summary[f'{key}_mtime_ns'])}")
+    else:
+        return path
+    raise LogError(f"{path}: not the log trial {trial} {verb} ({changed}); put that log back, "
+                   "or pass --no-images to export without its images")
+
+
+def _utc(ns: int) -> str:
+    return datetime.fromtimestamp(ns / 1e9, tz=UTC).isoformat(timespec="seconds")
 
 
 def read_steps(vmap: VtrMap, trial: int) -> pd.DataFrame:
@@ -253,7 +382,35 @@ def read_steps(vmap: VtrMap, trial: int) -> pd.DataFrame:
     meta, frame = read_table(f, STEPS_FORMAT, STEPS_VERSION, STEP_COLUMNS, MapFormatError)
     if meta.get("map_id") != vmap.info.map_id:
         raise MapFormatError(f"{f}: belongs to another map (map_id differs)")
+    _check_number(f, meta.get("trial"), trial, MapFormatError)
+    _check_steps(f, frame, len(vmap.vertices), f"re-run trial {trial} with --force")
     return frame
+
+
+def _check_steps(f: Path, frame: pd.DataFrame, n_vertices: int, fix: str) -> None:
+    """The columns every reader uses hold what they should: numbers (NaN where not measured),
+    whole numbers for ``vertex`` (one of the map's) and ``stamp_ns``; a table whose checksums
+    were made anew is checked all the same, never an IndexError in export or report."""
+    integers = ("vertex", "stamp_ns")
+    for c in (*STEP_COLUMNS, "stamp_ns"):
+        if c == "status" or c not in frame.columns:
+            continue
+        col = frame[c]
+        ok = (pd.api.types.is_integer_dtype(col) if c in integers
+              else pd.api.types.is_numeric_dtype(col) and not pd.api.types.is_bool_dtype(col))
+        if not ok:
+            num = pd.to_numeric(col, errors="coerce")
+            bad = col[num.isna() | (num != num.round()) if c in integers
+                      else num.isna() & col.notna()]
+            shown = bad.iloc[0] if len(bad) else col.iloc[0]
+            raise MapFormatError(f"{f}: damaged ({c!r} holds {shown!r:.40}, not "
+                                 f"{'whole numbers' if c in integers else 'numbers'}); {fix}")
+    v = frame["vertex"].to_numpy()
+    outside = np.flatnonzero((v < 0) | (v >= n_vertices))
+    if outside.size:
+        i = int(outside[0])
+        raise MapFormatError(f"{f}: damaged (row {i + 1}: vertex {v[i]} is not one of the "
+                             f"map's {n_vertices} vertices); {fix}")
 
 
 def read_memory(vmap: VtrMap, trial: int) -> Memory:
@@ -268,6 +425,7 @@ def read_memory(vmap: VtrMap, trial: int) -> Memory:
             f"{f}: ILC memory of another map (map_id {meta.get('map_id')!r}, this map is "
             f"{vmap.info.map_id!r}); re-run the trial on this map"
         )
+    _check_number(f, meta["trial"], trial, IlcMemoryError)
     n = len(vmap.vertices)
     if len(frame) != n:
         raise IlcMemoryError(f"{f}: {len(frame)} vertices, the map has {n}; re-run trial {trial}")
