@@ -19,7 +19,7 @@ good one, and the next frame is checked against a prior widened by the frames lo
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -33,7 +33,6 @@ from vtr_cli.vision.features import (
     hamming,
     unique_matches,
 )
-from vtr_cli.vision.window import SlidingWindow, WindowFrame
 
 RATIO = 0.8
 GUIDED_RATIO = 0.9  # in a small window the second-best candidate is rarely the same point
@@ -51,7 +50,6 @@ MAX_TURN_RAD = np.radians(20.0)
 # the far ones overstate each step (landmarks beyond 25 m by 2-5 cm a frame, under 12 m by
 # under 0.5 cm, measured against poses.txt frame by frame)
 NEAR_DISPARITY_PX = 20.0
-REFINE_LANDMARKS = True
 
 
 def to_T(rvec: np.ndarray, tvec: np.ndarray) -> np.ndarray:
@@ -128,23 +126,17 @@ class VoResult:
     points: StereoPoints
 
 
-@dataclass(eq=False)
+@dataclass(frozen=True)
 class _Reference:
-    points: StereoPoints  # landmarks refined by the window once it has adjusted them
+    points: StereoPoints
     T_world_cam: np.ndarray
-    frame: WindowFrame | None = None  # in the bundle-adjusted window, while it is there
-    measured: StereoPoints | None = None  # the frame's points as triangulated
-
-    def __post_init__(self) -> None:
-        if self.measured is None:
-            self.measured = self.points
 
 
 class StereoVO:
     """Tracks the left camera's pose through a sequence of rectified stereo pairs."""
 
     def __init__(self, cal: StereoCalibration, T_world_cam0: np.ndarray | None = None,
-                 n_features: int | None = None, refine: bool = False):
+                 n_features: int | None = None):
         self.features = StereoFeatures(cal, n_features)
         self.K = np.array([[cal.fx_px, 0, cal.cx_px], [0, cal.fy_px, cal.cy_px], [0, 0, 1.0]])
         self.size = (cal.width, cal.height)
@@ -158,16 +150,10 @@ class StereoVO:
         self._moving = False  # a tracked step gave the velocity: the motion prior is trusted
         self._lost = 0  # frames since the last tracked one
         self.failures = 0
-        self.window = (SlidingWindow(cal.fx_px, cal.fy_px, cal.cx_px, cal.cy_px, cal.baseline_m)
-                       if refine else None)
 
     def set_reference(self, points: StereoPoints, T_world_cam: np.ndarray) -> None:
-        """Track the next frames against these points (a keyframe). The last tracked frame's
-        points keep their place in the refined window (and their refined pose)."""
-        if self._prev is not None and points is self._prev.measured:
-            self._ref = self._prev
-        else:
-            self._ref = _Reference(points, T_world_cam)
+        """Track the next frames against these points (a keyframe)."""
+        self._ref = _Reference(points, T_world_cam)
 
     def process(self, left: np.ndarray, right: np.ndarray) -> VoResult:
         """Track one stereo pair."""
@@ -178,62 +164,23 @@ class StereoVO:
         if self._ref is None:
             self._ref = self._prev = _Reference(pts, self.T0)
             self._last_T = self.T0
-            self._add_to_window(self._ref, None, np.zeros(0, int), np.zeros(0, int))
             return VoResult(self.T0, True, len(pts), pts)
         prior = self._last_T @ self._velocity
-        ref = self._ref
-        T, inliers, pairs = self._track(ref, pts, prior)
+        T, inliers = self._track(self._ref, pts, prior)
         if T is None and self._prev is not self._ref:
-            ref = self._prev
-            T, inliers, pairs = self._track(ref, pts, prior)
+            T, inliers = self._track(self._prev, pts, prior)
         if T is None:  # the last good keyframe stays the reference
             self.failures += 1
             self._lost += 1
             self._last_T = prior
             return VoResult(prior, False, inliers, pts)
-        was_lost = self._lost > 0
-        cur = _Reference(pts, T)
-        if self._add_to_window(cur, ref, *pairs):
-            T = cur.T_world_cam
-        if not was_lost:
-            self._velocity = inv_T(self._prev.T_world_cam) @ T
-        else:
-            self._velocity = inv_T(self._last_T) @ T
+        self._velocity = inv_T(self._last_T) @ T
         self._last_T = T
         self._moving, self._lost = True, 0
-        self._prev = cur
+        self._prev = _Reference(pts, T)
         if inliers < WEAK_INLIERS:
             self._ref = self._prev
         return VoResult(T, True, inliers, pts)
-
-    def _add_to_window(self, cur: _Reference, ref: _Reference | None, ri: np.ndarray,
-                       ci: np.ndarray) -> bool:
-        """Add a tracked frame to the refined window and adjust it (poses and landmarks); the
-        references still in the window take their refined poses and landmarks. False when
-        nothing was refined."""
-        if self.window is None:
-            return False
-        p = cur.points
-        fb = self.K[0, 0] * self.features.cal.baseline_m
-        cur.frame = WindowFrame(cur.T_world_cam.copy(), p.uv, fb / p.xyz[:, 2], p.level,
-                                np.full(len(p), -1, np.int64))
-        self.window.add(cur.frame, ref.frame if ref is not None else None, ri, ci)
-        landmarks = self.window.optimize()
-        if landmarks is None:
-            return False
-        for r in {id(x): x for x in (cur, self._ref, self._prev) if x is not None}.values():
-            if r.frame is None or r.frame not in self.window.frames:
-                continue
-            r.T_world_cam = r.frame.T_world_cam.copy()
-            if REFINE_LANDMARKS:
-                sel = np.flatnonzero([t in landmarks for t in r.frame.track])
-                if sel.size:
-                    X = np.array([landmarks[int(t)] for t in r.frame.track[sel]])
-                    T_cw = inv_T(r.T_world_cam)
-                    xyz = r.points.xyz.copy()
-                    xyz[sel] = X @ T_cw[:3, :3].T + T_cw[:3, 3]
-                    r.points = replace(r.points, xyz=xyz)
-        return True
 
     def _thresholds(self, level: np.ndarray) -> np.ndarray:
         return REPROJECTION_PX * ORB_SCALE ** level.astype(np.float64)
@@ -266,12 +213,9 @@ class StereoVO:
         return r, c
 
     def _track(self, ref: _Reference, pts: StereoPoints, prior: np.ndarray
-               ) -> tuple[np.ndarray | None, int, tuple[np.ndarray, np.ndarray]]:
-        """The pose, its inlier count and the inlier pairs (reference index, current index);
-        None, 0 and no pairs when the frame cannot be tracked."""
-        fail = None, 0, (np.zeros(0, int), np.zeros(0, int))
+               ) -> tuple[np.ndarray | None, int]:
         if len(pts) < MIN_INLIERS or len(ref.points) < MIN_INLIERS:
-            return fail
+            return None, 0
         T_cur_ref_prior = inv_T(prior) @ ref.T_world_cam
         rvec = cv2.Rodrigues(T_cur_ref_prior[:3, :3])[0]
         tvec = T_cur_ref_prior[:3, 3].reshape(3, 1).copy()
@@ -286,13 +230,13 @@ class StereoVO:
             ri, ci = self._global_matches(ref.points, pts)
             obj, img, tol = self._observations(ref, pts, ri, ci)
             if len(obj) < MIN_INLIERS:
-                return fail
+                return None, 0
             ok, rvec, tvec, inl = cv2.solvePnPRansac(
                 obj, img, self.K, None, rvec, tvec, useExtrinsicGuess=True,
                 iterationsCount=100, reprojectionError=REPROJECTION_PX, confidence=0.999,
                 flags=cv2.SOLVEPNP_ITERATIVE)
             if not ok or inl is None or len(inl) < MIN_INLIERS:
-                return fail
+                return None, 0
             inl = inl.ravel()
             pose = cv2.solvePnPRefineLM(obj[inl], img[inl], self.K, None, rvec, tvec)
         rvec, tvec = pose
@@ -300,15 +244,15 @@ class StereoVO:
         proj = cv2.projectPoints(obj, rvec, tvec, self.K, None)[0].reshape(-1, 2)
         inl = np.flatnonzero(np.linalg.norm(proj - img, axis=1) < tol)
         if inl.size < MIN_INLIERS:
-            return fail
+            return None, 0
         rvec, tvec = cv2.solvePnPRefineLM(obj[inl], img[inl], self.K, None, rvec, tvec)
         near = inl[obj[inl, 2] <= self.near_depth_m]
         if near.size >= MIN_INLIERS:
             tvec = self._translation(obj[near], img[near], rvec, tvec)
         T = ref.T_world_cam @ inv_T(to_T(rvec, tvec))
         if not self.plausible(T, prior):
-            return fail
-        return T, int(inl.size), (ri[inl], ci[inl])
+            return None, 0
+        return T, int(inl.size)
 
     def _translation(self, obj: np.ndarray, img: np.ndarray, rvec: np.ndarray,
                      tvec: np.ndarray) -> np.ndarray:
