@@ -99,6 +99,28 @@ def _planar(T: np.ndarray) -> tuple[float, float, float]:
     return float(T[0, 3]), float(T[1, 3]), math.atan2(T[1, 0], T[0, 0])
 
 
+def check_same_rectification(taught: dict, cal, log_path) -> None:
+    """A LogError naming ``log_path`` and what differs when the log's rectified pair (``cal``)
+    is not the map's (``taught``, the map's camera calibration): image size exactly; fx, fy,
+    cx, cy so that no landmark's projection moves by more than half the relocalization's
+    inlier threshold (at the image's edge for the focal lengths); the baseline within 1 %
+    (depth scales with it: the issue's 1 % drift goal)."""
+    from vtr_cli.vision.reloc import REPROJECTION_PX
+
+    px = REPROJECTION_PX / 2
+    limits = {"fx_px": px / (taught["width"] / 2) * taught["fx_px"],
+              "fy_px": px / (taught["height"] / 2) * taught["fy_px"],
+              "cx_px": px, "cy_px": px, "baseline_m": 0.01 * taught["baseline_m"]}
+    differs = [f"{k} {taught[k]} vs {getattr(cal, k)}" for k in ("width", "height")
+               if taught[k] != getattr(cal, k)]
+    differs += [f"{k} {taught[k]:.6g} vs {getattr(cal, k):.6g} (tolerance {tol:.3g})"
+                for k, tol in limits.items() if not abs(getattr(cal, k) - taught[k]) <= tol]
+    if differs:
+        raise LogError(f"{log_path}: its rectified stereo pair is not the map's ("
+                       f"map vs log: {'; '.join(differs)}); repeat with the camera and "
+                       "calibration the map was taught with, or teach again")
+
+
 def drive_log(
     vmap: VtrMap,
     log_path,
@@ -129,10 +151,7 @@ def drive_log(
     if stereo.rectified_fov_deg is None and mc.get("rectified_fov_deg"):  # a fisheye map:
         stereo = replace(stereo, rectified_fov_deg=mc["rectified_fov_deg"])  # its rectification
     topics, cal = choose_stereo(log, stereo)
-    if abs(mc["fx_px"] - cal.fx_px) > 0.05 * mc["fx_px"] or mc["width"] != cal.width:
-        raise LocalizationError(
-            f"{log.path}: the camera ({cal.width} px wide, fx {cal.fx_px:.1f} px) is not the "
-            f"map's ({mc['width']} px, fx {mc['fx_px']:.1f} px); repeat with the taught camera")
+    check_same_rectification(mc, cal, log.path)
     T_base_cam = np.asarray(vmap.info.camera["T_base_camera"], dtype=float).reshape(4, 4)
     reloc = Relocalizer(vmap, cal, T_base_cam)
     verts = vmap.vertices
