@@ -200,14 +200,24 @@ class StereoFeatures:
     def detect(self, img: np.ndarray, which: int = 0) -> tuple[list, np.ndarray | None]:
         """ORB keypoints and descriptors of one image, at most ``n_features``, spread over a
         grid of cells: each cell keeps its strongest corners up to an equal share, and what
-        cells with few corners leave over goes to the strongest of the rest."""
-        kps, desc = self.orbs[which].detectAndCompute(img, None)
-        if desc is None or len(kps) <= self.n_features:
-            return kps, desc
+        cells with few corners leave over goes to the strongest of the rest. Descriptors are
+        computed for the chosen keypoints only (ORB detects DETECT_OVERSAMPLE times as many:
+        describing them all was a third of the extraction's time)."""
+        orb = self.orbs[which]
+        kps = orb.detect(img, None)
+        if len(kps) > self.n_features:
+            kps = self._spread(kps, img.shape)
+        if not kps:
+            return [], None
+        kps, desc = orb.compute(img, kps)
+        return kps, desc
+
+    def _spread(self, kps, shape: tuple[int, ...]) -> list:
+        """The ``n_features`` keypoints chosen per grid cell (see ``detect``), in their order."""
         pt = cv2.KeyPoint_convert(kps)
         resp = np.array([k.response for k in kps], np.float32)
-        cx = np.minimum((pt[:, 0] * self.cells_x / img.shape[1]).astype(int), self.cells_x - 1)
-        cy = np.minimum((pt[:, 1] * self.cells_y / img.shape[0]).astype(int), self.cells_y - 1)
+        cx = np.minimum((pt[:, 0] * self.cells_x / shape[1]).astype(int), self.cells_x - 1)
+        cy = np.minimum((pt[:, 1] * self.cells_y / shape[0]).astype(int), self.cells_y - 1)
         cell = cy * self.cells_x + cx
         order = np.lexsort((-resp, cell))
         sorted_cell = cell[order]
@@ -218,7 +228,7 @@ class StereoFeatures:
         # in each cell's order, then by response among the rest: the first n_features
         key = np.where(rank < share, -np.inf, -resp)
         chosen = np.sort(np.argsort(key, kind="stable")[:self.n_features])
-        return [kps[i] for i in chosen], desc[chosen]
+        return [kps[i] for i in chosen]
 
     def __call__(self, left: np.ndarray, right: np.ndarray) -> StereoPoints:
         if self.pool is not None:  # right in a second thread while this one does the left
