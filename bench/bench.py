@@ -236,20 +236,26 @@ def bench_teach() -> None:
             t0 = time.perf_counter()
             frames = list(StereoStream(log, topics, cal))
             read_s = time.perf_counter() - t0
+            # each stage timed around its own call in one pass, one frame after another (not
+            # as a difference of two runs: teach's feature threads overlap its tracking)
             vo = StereoVO(cal)
-            t0 = time.perf_counter()
-            pts = [vo.features(f.left, f.right) for f in frames]
-            feat_s = time.perf_counter() - t0
-            t0 = time.perf_counter()
+            feat_s = track_s = 0.0
+            counts = []
             for f in frames:
-                vo.process(f.left, f.right)
-            all_s = time.perf_counter() - t0
+                t0 = time.perf_counter()
+                pts = vo.features(f.left, f.right)
+                t1 = time.perf_counter()
+                r = vo.track(pts)
+                t2 = time.perf_counter()
+                if r.tracked:  # as teach does at a vertex (every frame here: an upper bound)
+                    vo.set_reference(r.points, r.T_world_cam)
+                feat_s, track_s = feat_s + t1 - t0, track_s + t2 - t1
+                counts.append(len(pts))
             n = len(frames)
             print(f"  {name}: {res.frames_per_s:5.1f} pairs/s ({res.frames_per_s / rate:4.1f}x "
                   f"real time at {rate:g} Hz); per pair: read+decode {1e3 * read_s / n:.1f} ms, "
                   f"features+stereo {1e3 * feat_s / n:.1f} ms, tracking "
-                  f"{1e3 * (all_s - feat_s) / n:.1f} ms, {np.mean([len(p) for p in pts]):.0f} "
-                  "stereo points")
+                  f"{1e3 * track_s / n:.1f} ms, {np.mean(counts):.0f} stereo points")
 
 
 def bench_real_sequences() -> None:
