@@ -72,6 +72,29 @@ def test_keyframe_map_round_trips_exactly(sim_log, tmp_path):
     assert all(b.keyframes[i] == kfs[i] for i in range(len(kfs)))
 
 
+def test_keyframes_are_written_out_while_teach_runs(sim_log, tmp_path):
+    """Issue 12 defect 6: teach kept every keyframe in memory to the end. Now each full block
+    is on disk in the staged map while teach still runs (vertices every 3 cm: over two
+    blocks of 64 on the 9 m route), and the map reads back whole."""
+    from vtr_cli.params import TeachParams
+    from vtr_cli.store.atomic import temp_prefix
+    from vtr_cli.store.keyframes import BLOCK_SIZE, KEYFRAMES_DIR
+
+    seen = []
+
+    def progress(done, total):
+        staged = list(tmp_path.glob(f"{temp_prefix('m')}*/{KEYFRAMES_DIR}/block_*.npz"))
+        seen.append(len(staged))
+
+    res = teach(TeachConfig(map_dir=tmp_path / "m", log=sim_log, progress=progress,
+                            teach=TeachParams(vertex_spacing_m=0.03)))
+    assert res.vertices > 2 * BLOCK_SIZE
+    assert max(seen) == res.vertices // BLOCK_SIZE  # the full blocks, before the end
+    assert seen[0] == 0 and not list(tmp_path.glob(f"{temp_prefix('m')}*"))
+    vmap = load_map(tmp_path / "m")
+    assert all(len(vmap.keyframes[i]) > 0 for i in range(len(vmap.vertices)))
+
+
 def test_teach_from_wheel_odometry(sim_log, tmp_path):
     res = teach(TeachConfig(map_dir=tmp_path / "m", log=sim_log, odometry_topic="/odom"))
     v = load_map(tmp_path / "m").vertices

@@ -13,6 +13,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+import uuid
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -23,8 +24,8 @@ from vtr_cli.errors import LogError, VtrError
 from vtr_cli.logs.poses import checked_pose, interpolate_pose, pose_from, read_poses
 from vtr_cli.logs.stereo import StereoOptions
 from vtr_cli.params import TeachParams
-from vtr_cli.store.keyframes import Keyframe
-from vtr_cli.store.mapstore import Vertices, new_map_info, write_map
+from vtr_cli.store.keyframes import KEYFRAMES_DIR, Keyframe, KeyframeWriter
+from vtr_cli.store.mapstore import Vertices, finish_map, new_map_info, staged_map, write_map
 
 _log = logging.getLogger(__name__)
 Progress = Callable[[int, int], None]  # (frames done, frames in all or 0 when unknown)
@@ -70,11 +71,10 @@ class TeachResult:
         return asdict(self)
 
 
-def _write(cfg: TeachConfig, vertices: Vertices, source: dict, spacing: float, rotation: float,
-           keyframes=None, camera=None):
-    info = replace(new_map_info(source, vertices, spacing, rotation), camera=camera)
+def _write(cfg: TeachConfig, vertices: Vertices, source: dict, spacing: float, rotation: float):
+    info = new_map_info(source, vertices, spacing, rotation)
     # write_map holds the map's lock from its check to the swap (a repeat using it: refused)
-    return write_map(cfg.map_dir, info, vertices, force=cfg.force, keyframes=keyframes)
+    return write_map(cfg.map_dir, info, vertices, force=cfg.force)
 
 
 def teach(cfg: TeachConfig) -> TeachResult:
@@ -154,57 +154,65 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
     vo = StereoVO(cal, T_base_cam)  # map frame = base_link at the first frame
     spacing = cfg.teach.vertex_spacing_m
     rotation = math.radians(cfg.teach.vertex_rotation_deg)
-    stamps, dists, poses, tracked_v, keyframes = [], [], [], [], []
+    stamps, dists, poses, tracked_v = [], [], [], []
     T_odo0 = None
     frames = 0
     all_tracked = True  # every frame since the last vertex was tracked
     stream = StereoStream(log, topics, cal)
     T_cam_base = inv_T(T_base_cam)
-    t_loop = time.perf_counter()
-    for frame, points in points_ahead(stream.pairs(), stream.decode, cal):
-        r = vo.track(points)
-        frames += 1
-        all_tracked &= r.tracked
-        if odo is not None:
-            T_odo = interpolate_pose(*odo, frame.stamp_ns)
-            T_odo0 = T_odo if T_odo0 is None else T_odo0
-            T_map_base = inv_T(T_odo0) @ T_odo
-        else:
-            T_map_base = r.T_world_cam @ T_cam_base
-        cut, step = not poses, 0.0
-        if poses:
-            # the distance from the last vertex, not the sum of every frame's step: a parked
-            # camera's jitter (mm a frame) must not add up to a vertex spacing
-            last = poses[-1]
-            step = float(np.linalg.norm(T_map_base[:3, 3] - last[:3, 3]))
-            turn = rotation_angle(inv_T(last)[:3, :3] @ T_map_base[:3, :3])
-            cut = step >= spacing or turn >= rotation
-        if cut:
-            xyz_base = (T_base_cam[:3, :3] @ r.points.xyz.T).T + T_base_cam[:3, 3]
-            stamps.append(frame.stamp_ns)
-            dists.append(dists[-1] + step if dists else 0.0)
-            poses.append(T_map_base)
-            tracked_v.append(all_tracked)
-            all_tracked = True
-            keyframes.append(Keyframe.from_points(r.points, xyz_base))
-            if r.tracked:  # a frame posed only by the prior is no reference
-                vo.set_reference(r.points, r.T_world_cam)
-        if cfg.progress:
-            cfg.progress(frames, total)
-    loop_s = time.perf_counter() - t_loop
-    check_paired(log, topics, stream.stats)
-    if len(poses) < 2:
-        raise LogError(f"{log.path}: the teach pass gave {len(poses)} vertex; the robot must "
-                       f"move at least {spacing} m (frames: {frames})")
-    # distances must increase strictly: merge the rare zero-length step of a pure rotation
-    dists = np.maximum.accumulate(np.asarray(dists) + np.arange(len(dists)) * 1e-9)
-    vertices = Vertices.from_poses(stamps, dists, poses, tracked_v)
-    camera = {"calibration": cal.to_dict(), "T_base_camera": T_base_cam.ravel().tolist(),
-              "extrinsic_source": extrinsic_source, "left": topics.left, "right": topics.right}
-    source = {"kind": "log", "log": str(log.path), "odometry": cfg.odometry_topic or "stereo-vo",
-              **({"recorded_by": sim} if (sim := log.metadata().get("vtr_sim")) else {})}
-    info = _write(cfg, vertices, source, spacing, cfg.teach.vertex_rotation_deg, keyframes,
-                  camera)
+    map_id = str(uuid.uuid4())
+    # the map's folder is staged (and locked) from the start: keyframes go into it as they are
+    # cut, a block at a time, so teach's memory does not grow with the route
+    with staged_map(cfg.map_dir, cfg.force) as tmp:
+        keyframes = KeyframeWriter(tmp / KEYFRAMES_DIR, map_id)
+        t_loop = time.perf_counter()
+        for frame, points in points_ahead(stream.pairs(), stream.decode, cal):
+            r = vo.track(points)
+            frames += 1
+            all_tracked &= r.tracked
+            if odo is not None:
+                T_odo = interpolate_pose(*odo, frame.stamp_ns)
+                T_odo0 = T_odo if T_odo0 is None else T_odo0
+                T_map_base = inv_T(T_odo0) @ T_odo
+            else:
+                T_map_base = r.T_world_cam @ T_cam_base
+            cut, step = not poses, 0.0
+            if poses:
+                # the distance from the last vertex, not the sum of every frame's step: a
+                # parked camera's jitter (mm a frame) must not add up to a vertex spacing
+                last = poses[-1]
+                step = float(np.linalg.norm(T_map_base[:3, 3] - last[:3, 3]))
+                turn = rotation_angle(inv_T(last)[:3, :3] @ T_map_base[:3, :3])
+                cut = step >= spacing or turn >= rotation
+            if cut:
+                xyz_base = (T_base_cam[:3, :3] @ r.points.xyz.T).T + T_base_cam[:3, 3]
+                stamps.append(frame.stamp_ns)
+                dists.append(dists[-1] + step if dists else 0.0)
+                poses.append(T_map_base)
+                tracked_v.append(all_tracked)
+                all_tracked = True
+                keyframes.append(Keyframe.from_points(r.points, xyz_base))
+                if r.tracked:  # a frame posed only by the prior is no reference
+                    vo.set_reference(r.points, r.T_world_cam)
+            if cfg.progress:
+                cfg.progress(frames, total)
+        loop_s = time.perf_counter() - t_loop
+        check_paired(log, topics, stream.stats)
+        if len(poses) < 2:
+            raise LogError(f"{log.path}: the teach pass gave {len(poses)} vertex; the robot "
+                           f"must move at least {spacing} m (frames: {frames})")
+        # distances must increase strictly: merge the rare zero-length step of a pure rotation
+        dists = np.maximum.accumulate(np.asarray(dists) + np.arange(len(dists)) * 1e-9)
+        vertices = Vertices.from_poses(stamps, dists, poses, tracked_v)
+        camera = {"calibration": cal.to_dict(), "T_base_camera": T_base_cam.ravel().tolist(),
+                  "extrinsic_source": extrinsic_source, "left": topics.left,
+                  "right": topics.right}
+        source = {"kind": "log", "log": str(log.path),
+                  "odometry": cfg.odometry_topic or "stereo-vo",
+                  **({"recorded_by": sim} if (sim := log.metadata().get("vtr_sim")) else {})}
+        info = replace(new_map_info(source, vertices, spacing, cfg.teach.vertex_rotation_deg),
+                       map_id=map_id, camera=camera, keyframes=keyframes.close())
+        finish_map(tmp, info, vertices)
     wall = time.perf_counter() - t0
     duration = (stamps[-1] - stamps[0]) / 1e9
     unpaired = stream.stats.unpaired_left + stream.stats.unpaired_right

@@ -68,23 +68,51 @@ def block_name(block: int) -> str:
     return f"block_{block:06d}.npz"
 
 
-def write_keyframes(folder: Path, keyframes: list[Keyframe], map_id: str) -> dict:
-    """Write all keyframes as blocks into ``folder`` (inside a staged map); return the
-    ``map.json`` description of the store."""
-    folder.mkdir()
-    for b in range(0, len(keyframes), BLOCK_SIZE):
-        kfs = keyframes[b:b + BLOCK_SIZE]
+class KeyframeWriter:
+    """Writes keyframes into ``folder`` (inside a staged map) as they come: each block of
+    ``BLOCK_SIZE`` vertices goes to its file when full, so teach holds at most one block in
+    memory, not the route's."""
+
+    def __init__(self, folder: Path, map_id: str):
+        folder.mkdir()
+        self.folder, self.map_id = folder, map_id
+        self.count = 0
+        self._pending: list[Keyframe] = []
+
+    def append(self, kf: Keyframe) -> None:
+        self._pending.append(kf)
+        self.count += 1
+        if len(self._pending) == BLOCK_SIZE:
+            self._flush()
+
+    def _flush(self) -> None:
+        kfs, first = self._pending, self.count - len(self._pending)
         counts = np.array([len(k) for k in kfs], dtype=np.int64)
         arrays = {k: np.concatenate([getattr(kf, k) for kf in kfs]).astype(dtype)
                   for k, (dtype, _) in _ARRAYS.items()}
-        with open(folder / block_name(b // BLOCK_SIZE), "wb") as f:
+        with open(self.folder / block_name(first // BLOCK_SIZE), "wb") as f:
             np.savez(
                 f, format=np.array(KEYFRAMES_FORMAT), version=np.array(KEYFRAMES_VERSION),
-                map_id=np.array(map_id), first_vertex=np.array(b),
+                map_id=np.array(self.map_id), first_vertex=np.array(first),
                 offsets=np.concatenate([[0], np.cumsum(counts)]), **arrays)
-    return {"format": KEYFRAMES_FORMAT, "version": KEYFRAMES_VERSION, "block_size": BLOCK_SIZE,
-            "detector": "ORB", "descriptor_bytes": 32, "frame": "vertex (base_link)",
-            "count": len(keyframes)}
+        self._pending = []
+
+    def close(self) -> dict:
+        """Write the last (partial) block; the ``map.json`` description of the store."""
+        if self._pending:
+            self._flush()
+        return {"format": KEYFRAMES_FORMAT, "version": KEYFRAMES_VERSION,
+                "block_size": BLOCK_SIZE, "detector": "ORB", "descriptor_bytes": 32,
+                "frame": "vertex (base_link)", "count": self.count}
+
+
+def write_keyframes(folder: Path, keyframes: list[Keyframe], map_id: str) -> dict:
+    """Write all keyframes as blocks into ``folder`` (inside a staged map); return the
+    ``map.json`` description of the store."""
+    writer = KeyframeWriter(folder, map_id)
+    for kf in keyframes:
+        writer.append(kf)
+    return writer.close()
 
 
 class KeyframeStore:

@@ -6,10 +6,12 @@ place; trials are added later under ``trials/`` (``vtr_cli.store.trials``).
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
 import os
 import uuid
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass, replace
 from datetime import datetime, timezone
 from pathlib import Path
@@ -205,6 +207,21 @@ def write_map(path: Path, info: MapInfo, vertices: Vertices, force: bool = False
     The map's lock is held from the check to the swap, so two teaches to one path never both
     succeed and a repeat never writes into a map being replaced.
     """
+    with staged_map(path, force) as tmp:
+        if keyframes is not None:
+            if len(keyframes) != len(vertices):
+                raise ValueError("one keyframe per vertex")
+            info = replace(info, keyframes=write_keyframes(tmp / KEYFRAMES_DIR, keyframes,
+                                                           info.map_id))
+        finish_map(tmp, info, vertices)
+    return info
+
+
+@contextlib.contextmanager
+def staged_map(path: Path, force: bool = False) -> Iterator[Path]:
+    """The staged folder of a new map at ``path`` (see ``write_map``), for a writer that fills
+    it over time (teach streams its keyframes into it) and ends with ``finish_map``; the lock
+    is held and the target checked from the start."""
     path = Path(path)
     if path.is_symlink():
         raise OutputExistsError(f"{path}: is a symbolic link; give the folder itself as --map "
@@ -214,20 +231,19 @@ def write_map(path: Path, info: MapInfo, vertices: Vertices, force: bool = False
         _check_target(path, force)
         try:
             with staged_dir(path) as tmp:
-                if keyframes is not None:
-                    if len(keyframes) != len(vertices):
-                        raise ValueError("one keyframe per vertex")
-                    info = replace(info, keyframes=write_keyframes(tmp / KEYFRAMES_DIR,
-                                                                   keyframes, info.map_id))
-                doc = {"format": MAP_FORMAT, "version": MAP_VERSION, **asdict(info)}
-                write_table(tmp / VERTICES_FILE, VERTICES_FORMAT, VERTICES_VERSION,
-                            {"map_id": info.map_id, "rows": len(vertices)}, vertices.frame())
-                (tmp / TRIALS_DIR).mkdir()
-                atomic_write_text(tmp / MAP_FILE, dump_json(doc))
+                yield tmp
         except OSError as exc:
             raise MapFormatError(f"{path}: cannot write the map ({exc.strerror}); "
                                  "check free space and permissions") from None
-    return info
+
+
+def finish_map(tmp: Path, info: MapInfo, vertices: Vertices) -> None:
+    """Write the vertex table, the trials folder and ``map.json`` into a staged map folder."""
+    doc = {"format": MAP_FORMAT, "version": MAP_VERSION, **asdict(info)}
+    write_table(tmp / VERTICES_FILE, VERTICES_FORMAT, VERTICES_VERSION,
+                {"map_id": info.map_id, "rows": len(vertices)}, vertices.frame())
+    (tmp / TRIALS_DIR).mkdir()
+    atomic_write_text(tmp / MAP_FILE, dump_json(doc))
 
 
 def _check_target(path: Path, force: bool) -> None:
