@@ -137,8 +137,10 @@ def test_kitti_taught_path_against_poses(tmp_path, name):
     assert (tmp_path / "est.times.txt").is_file()
 
 
-@pytest.mark.xfail(strict=True, reason="issue 12's 1 % goal is not reached yet: far landmarks "
-                   "overstate each step against poses.txt (see the issue's note)")
+@pytest.mark.xfail(strict=True, reason="issue 12's 1 % goal is not reached: the "
+                   "images' stereo depths say each step is 0.7-0.8 % / 2.2-2.6 % longer "
+                   "than poses.txt does (near landmarks and bundle adjustment alike; see "
+                   "vision/vo.py)")
 @pytest.mark.parametrize("name", ["kitti-straight", "kitti-05-turn"])
 def test_kitti_drift_within_one_percent(tmp_path, name):
     drift, _ = end_drift(*kitti_teach(tmp_path, shared(name))[1:])

@@ -8,7 +8,13 @@ Levenberg-Marquardt refines the pose on the inliers, each within a threshold sca
 pyramid level, and the translation is taken again from the near landmarks alone (those whose
 disparity gives their depth well). KLT refinement of the matches with a forward-backward check
 was measured and left out: on the two KITTI sequences it changed the end drift by +0.3 and
--0.1 % and cost 2-3x the tracking time.
+-0.1 % and cost 2-3x the tracking time. So was a sliding-window bundle adjustment (the last
+3-8 frames' poses and shared landmarks, left u, v and right u over the pyramid grid, Huber,
+scipy's sparse least squares; commit 61854d2): it raised the KITTI end drift against poses.txt
+(1.06 -> 1.18-1.39 % and 1.65 -> 1.72-1.91 %) at 4x the frame time, because the error left is
+not noise a window averages: the images say each step is longer than poses.txt does (the VO's
+path 0.8 % on kitti-straight, 2.2 % on kitti-05-turn; with poses.txt's own rotations and
+landmarks of >= 10 px disparity, 0.7 % and 2.6 % a step, median), whatever the landmarks' depth.
 
 The reference is the last keyframe the caller sets (a path vertex in teach), or the previous
 tracked frame when tracking against it weakens; when the keyframe gives no pose, the previous
