@@ -72,6 +72,29 @@ def test_keyframe_map_round_trips_exactly(sim_log, tmp_path):
     assert all(b.keyframes[i] == kfs[i] for i in range(len(kfs)))
 
 
+def test_keyframes_are_written_out_while_teach_runs(sim_log, tmp_path):
+    """Issue 12 defect 6: teach kept every keyframe in memory to the end. Now each full block
+    is on disk in the staged map while teach still runs (vertices every 3 cm: over two
+    blocks of 64 on the 9 m route), and the map reads back whole."""
+    from vtr_cli.params import TeachParams
+    from vtr_cli.store.atomic import temp_prefix
+    from vtr_cli.store.keyframes import BLOCK_SIZE, KEYFRAMES_DIR
+
+    seen = []
+
+    def progress(done, total):
+        staged = list(tmp_path.glob(f"{temp_prefix('m')}*/{KEYFRAMES_DIR}/block_*.npz"))
+        seen.append(len(staged))
+
+    res = teach(TeachConfig(map_dir=tmp_path / "m", log=sim_log, progress=progress,
+                            teach=TeachParams(vertex_spacing_m=0.03)))
+    assert res.vertices > 2 * BLOCK_SIZE
+    assert max(seen) == res.vertices // BLOCK_SIZE  # the full blocks, before the end
+    assert seen[0] == 0 and not list(tmp_path.glob(f"{temp_prefix('m')}*"))
+    vmap = load_map(tmp_path / "m")
+    assert all(len(vmap.keyframes[i]) > 0 for i in range(len(vmap.vertices)))
+
+
 def test_teach_from_wheel_odometry(sim_log, tmp_path):
     res = teach(TeachConfig(map_dir=tmp_path / "m", log=sim_log, odometry_topic="/odom"))
     v = load_map(tmp_path / "m").vertices
@@ -114,8 +137,10 @@ def test_kitti_taught_path_against_poses(tmp_path, name):
     assert (tmp_path / "est.times.txt").is_file()
 
 
-@pytest.mark.xfail(strict=True, reason="issue 12's 1 % goal is not reached yet: far landmarks "
-                   "overstate each step against poses.txt (see the issue's note)")
+@pytest.mark.xfail(strict=True, reason="issue 12's 1 % goal is not reached: the "
+                   "images' stereo depths say each step is 0.7-0.8 % / 2.2-2.6 % longer "
+                   "than poses.txt does (near landmarks and bundle adjustment alike; see "
+                   "vision/vo.py)")
 @pytest.mark.parametrize("name", ["kitti-straight", "kitti-05-turn"])
 def test_kitti_drift_within_one_percent(tmp_path, name):
     drift, _ = end_drift(*kitti_teach(tmp_path, shared(name))[1:])
