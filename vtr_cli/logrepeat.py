@@ -32,10 +32,11 @@ from vtr_cli.logs.stereo import StereoOptions, StereoStream, check_paired, choos
 from vtr_cli.params import ControllerParams, IlcParams
 from vtr_cli.sim.scenario import DEFAULT_PLANT_MAX_YAW_RATE_DPS
 from vtr_cli.steps import LOG_COLUMNS, StepRow, step_table
+from vtr_cli.store.experiences import NOT_RELOCALIZED
 from vtr_cli.store.keyframes import Keyframe
 from vtr_cli.store.mapstore import VtrMap
 from vtr_cli.vision.features import points_ahead
-from vtr_cli.vision.reloc import Relocalizer
+from vtr_cli.vision.reloc import ExperienceCollector, Relocalizer
 from vtr_cli.vision.vo import inv_T
 
 START_SEARCH = 30  # vertices either side searched (every 3rd) for the first fix, and when lost
@@ -57,6 +58,7 @@ class LogRun:
     loop_s: float
     speed_source: str
     control_rate_hz: float  # the robot's: its command topic's rate, else the frame rate
+    collector: ExperienceCollector | None = None  # what it saw, for the map's experiences
 
 
 def _twists(log: Log, topic: str) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
@@ -112,6 +114,7 @@ def drive_log(
     ff_speed_mps: np.ndarray | None = None,
     understeer_s2pm2: float = 0.0,
     max_yaw_rate_radps: float = math.radians(DEFAULT_PLANT_MAX_YAW_RATE_DPS),
+    experiences: int = 0,
 ) -> LogRun:
     """Relocalize every stereo frame of a repeat log against ``vmap`` and compute the commands.
 
@@ -120,6 +123,8 @@ def drive_log(
     ``ff_speed_mps``) is applied at that speed. The table keeps the log's ``cmd_topic`` (what
     the robot was really told) beside the computed command, saturated at
     ``max_yaw_rate_radps`` (the robot's, from ``--params [plant]`` or the log's scenario).
+    With ``experiences`` > 0 the frames are relocalized against the map's experiences too, and
+    the run's ``collector`` holds what it saw for new ones.
     """
     if vmap.keyframes is None or not vmap.info.camera:
         raise LocalizationError(f"{vmap.path}: the map has no keyframes; teach it from a stereo "
@@ -134,7 +139,9 @@ def drive_log(
             f"{log.path}: the camera ({cal.width} px wide, fx {cal.fx_px:.1f} px) is not the "
             f"map's ({mc['width']} px, fx {mc['fx_px']:.1f} px); repeat with the taught camera")
     T_base_cam = np.asarray(vmap.info.camera["T_base_camera"], dtype=float).reshape(4, 4)
-    reloc = Relocalizer(vmap, cal, T_base_cam)
+    reloc = Relocalizer(vmap, cal, T_base_cam,
+                        experiences=vmap.experiences if experiences > 0 else None)
+    collector = ExperienceCollector(vmap, T_base_cam) if experiences > 0 else None
     verts = vmap.vertices
     ctl = PathController(verts, controller, ilc, omega_ff_radps, max_yaw_rate_radps,
                          ff_speed_mps, understeer_s2pm2)
@@ -173,10 +180,12 @@ def drive_log(
                 r = reloc.localize(pts, r.vertex) or r
         else:
             r = reloc.localize(pts, vertex)
-        status, inliers, pose = "lost", 0, None
+        status, inliers, pose, used = "lost", 0, None, NOT_RELOCALIZED
         if r is not None:
             pose = _planar(verts.T_map_vertex(r.vertex) @ r.T_vertex_base)
-            status, inliers = "localized", r.inliers
+            status, inliers, used = "localized", r.inliers, r.experience
+            if collector is not None:
+                collector.offer(pts, r)
             if searching:
                 ctl.relocate(r.vertex)
             searching = False
@@ -227,8 +236,8 @@ def drive_log(
         rows.append(StepRow(k, t_s, vertex, float(verts.distance_m[vertex]) + lon, status, lon,
                             lat, head, speed, c.omega_fb_radps, c.omega_ff_radps,
                             c.omega_cmd_radps, c.ilc_lateral_error_m, c.ilc_heading_error_rad,
-                            inliers, stamp_ns=stamp, logged_speed_cmd_mps=v_log,
-                            logged_omega_cmd_radps=w_log))
+                            inliers, experience_id=used, stamp_ns=stamp,
+                            logged_speed_cmd_mps=v_log, logged_omega_cmd_radps=w_log))
         if progress:
             progress(k + 1, total)
     loop_s = time.perf_counter() - t_loop
@@ -241,7 +250,7 @@ def drive_log(
                   unpaired, log.skipped + stream.stats.corrupt, loop_s,
                   odometry_topic if odo is not None else "vision",
                   _rate_hz(cmd[0] if cmd is not None and cmd[0].size > 1
-                           else steps["stamp_ns"].to_numpy()))
+                           else steps["stamp_ns"].to_numpy()), collector)
 
 
 def _rate_hz(stamps_ns: np.ndarray) -> float:

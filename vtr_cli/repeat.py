@@ -13,6 +13,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -37,6 +38,7 @@ from vtr_cli.sim.scenario import (
     plant_of,
     robot_from_table,
 )
+from vtr_cli.store.experiences import DEFAULT_PER_VERTEX, update_experiences
 from vtr_cli.store.lock import map_lock
 from vtr_cli.store.mapstore import VtrMap, load_map, read_map_info
 from vtr_cli.store.trials import (
@@ -52,6 +54,9 @@ from vtr_cli.store.trials import (
     write_trial,
 )
 from vtr_cli.tuning import TUNING_FILE, apply_tuning, read_tuning
+
+if TYPE_CHECKING:
+    from vtr_cli.vision.reloc import ExperienceCollector
 
 log = logging.getLogger(__name__)
 
@@ -110,6 +115,8 @@ class RepeatConfig:
     law: str | None = None  # the learning law; None: the scenario's / --params' [ilc] law
     odometry_topic: str | None = "/odom"  # log: measured speed, and dead reckoning past VO
     odometry_required: bool = False  # the topic was asked for: a log without it is an error
+    # vision: keep at most this many experiences a vertex (0: the teach keyframes only)
+    experiences: int = DEFAULT_PER_VERTEX
     progress: Callable[[int, int], None] | None = None
 
 
@@ -162,6 +169,11 @@ class RepeatResult:
     # maps taught from a log: steps at vertices VO did not track at teach, the max elsewhere
     steps_at_untracked_vertices: int = 0
     max_lateral_error_tracked_m: float = math.nan
+    # vision: experiences this trial added to the map and dropped, then all it holds (B)
+    experiences_added: int = 0
+    experiences_dropped: int = 0
+    experiences_total: int = 0
+    experiences_bytes: int = 0
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -176,6 +188,7 @@ class _Run:
     controller: ControllerParams
     ilc: IlcParams
     plant: PlantModel
+    collector: ExperienceCollector | None = None  # vision with experiences: what it saw
 
 
 def repeat(cfg: RepeatConfig) -> RepeatResult:
@@ -231,6 +244,8 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
                         summary["max_lateral_error_tracked_m"])
         summary["degraded_causes"] = (repeat_causes(summary, steps, vmap.vertices)
                                       if summary["degraded"] else [])
+        if run.collector is not None:
+            summary.update(_add_experiences(vmap, cfg, run.collector))
         if discard:
             log.warning("discarding trials %d-%d (--force)", discard[0], discard[-1])
         moved = discard_trials(vmap, discard)
@@ -245,6 +260,21 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
         trial=cfg.trial, trial_dir=str(folder), wall_time_s=time.perf_counter() - t0,
         discarded_trials=discard, **{k: v for k, v in summary.items() if k in fields},
     )
+
+
+def _add_experiences(vmap: VtrMap, cfg: RepeatConfig, collector: ExperienceCollector) -> dict:
+    """Store what the trial saw as experiences (crash-safe: the map keeps its old ones until
+    the new set is in place); the summary's experience figures."""
+    new = collector.new_experiences()
+    if new:
+        vmap.upgrade()
+    up = update_experiences(vmap.experiences, cfg.trial, new, dict(collector.matched),
+                            cfg.experiences)
+    if up.added or up.dropped:
+        log.info("experiences: %d added, %d dropped; the map holds %d (%.1f MiB)", up.added,
+                 up.dropped, up.total, up.bytes / 2**20)
+    return {"experiences_added": up.added, "experiences_dropped": up.dropped,
+            "experiences_total": up.total, "experiences_bytes": up.bytes}
 
 
 def _warn_divergent(check, plant: PlantModel, safe: bool) -> None:
@@ -290,7 +320,7 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied: Memor
     if mode == "vision":
         from vtr_cli.sim.vision import VisionLocalizer, true_vertices
 
-        extra = {"localizer": VisionLocalizer(vmap, camera),
+        extra = {"localizer": VisionLocalizer(vmap, camera, cfg.experiences),
                  "true_vertices": true_vertices(scenario, vmap)}
     with contextlib.ExitStack() as stack:
         if cfg.record is not None:
@@ -305,6 +335,10 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied: Memor
         run = drive_repeat(scenario, vmap.vertices, cfg.trial, speed, applied.omega_ff_radps,
                            controller, ilc, ff_speed_mps=_ff_schedule(ilc, applied),
                            understeer_s2pm2=plant.understeer, **extra)
+    steps, collector = run.steps, None
+    if mode == "vision":  # which keyframe localized each step (the drive loop keeps inliers)
+        steps = steps.assign(experience_id=extra["localizer"].experience_at(steps["time_s"]))
+        collector = extra["localizer"].collector
     summary = {
         "speed_mps": speed,
         "interventions": run.interventions,
@@ -318,7 +352,7 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied: Memor
         "seed": scenario.seed,
         **({"record": str(cfg.record)} if cfg.record else {}),
     }
-    return _Run(run.steps, summary, controller, ilc, plant)
+    return _Run(steps, summary, controller, ilc, plant, collector)
 
 
 class _ProgressObserver:
@@ -357,7 +391,7 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
                     odometry_topic=cfg.odometry_topic, progress=cfg.progress,
                     ff_speed_mps=_ff_schedule(ilc, applied),
                     understeer_s2pm2=plant.get("understeer", 0.0),
-                    max_yaw_rate_radps=math.radians(max_yaw_dps))
+                    max_yaw_rate_radps=math.radians(max_yaw_dps), experiences=cfg.experiences)
     if run.skipped_messages:
         log.warning("%s: skipped %d corrupt messages or image pairs (--strict stops at the "
                     "first)", cfg.log, run.skipped_messages)
@@ -385,7 +419,7 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
     # the robot's control rate: --params' when given, else what the log shows (its commands)
     rate = plant.pop("control_rate_hz", 0.0) or run.control_rate_hz
     return _Run(add_log_truth(vmap, cfg.log, run.steps), summary, controller, ilc,
-                PlantModel(rate, **plant))
+                PlantModel(rate, **plant), run.collector)
 
 
 def _require_topic(path: Path, topic: str) -> None:

@@ -9,6 +9,8 @@ from dataclasses import dataclass
 
 import pandas as pd
 
+from vtr_cli.store.experiences import NOT_RELOCALIZED
+
 NAN = math.nan
 
 
@@ -31,6 +33,7 @@ class StepRow:
     ilc_lateral_error_m: float = NAN
     ilc_heading_error_rad: float = NAN
     inliers: int = 0
+    experience_id: int = NOT_RELOCALIZED  # the keyframe that localized it (-1: the teach one)
     # the simulator: the commanded speed and the truth
     speed_cmd_mps: float = NAN
     true_x_m: float = NAN
@@ -49,8 +52,8 @@ _ERRORS = ("vertex", "distance_m", "longitudinal_error_m", "lateral_error_m",
            "heading_error_rad", "speed_mps", "omega_fb_radps", "omega_ff_radps",
            "omega_cmd_radps", "status", "ilc_lateral_error_m", "ilc_heading_error_rad")
 SIM_COLUMNS = (*_CORE, *_ERRORS, "speed_cmd_mps", "true_x_m", "true_y_m", "true_yaw_rad",
-               "true_lateral_error_m", "true_heading_error_rad", "inliers")
-LOG_COLUMNS = (*_CORE, "stamp_ns", *_ERRORS, "inliers", "logged_speed_cmd_mps",
+               "true_lateral_error_m", "true_heading_error_rad", "inliers", "experience_id")
+LOG_COLUMNS = (*_CORE, "stamp_ns", *_ERRORS, "inliers", "experience_id", "logged_speed_cmd_mps",
                "logged_omega_cmd_radps")
 
 

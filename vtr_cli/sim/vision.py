@@ -18,9 +18,10 @@ from vtr_cli.sim.drive import drive_teach
 from vtr_cli.sim.passcam import PassCamera
 from vtr_cli.sim.robot import RobotState
 from vtr_cli.sim.scenario import Scenario
+from vtr_cli.store.experiences import NOT_RELOCALIZED
 from vtr_cli.store.mapstore import Vertices, VtrMap
 from vtr_cli.vision.features import StereoFeatures
-from vtr_cli.vision.reloc import Relocalization, Relocalizer
+from vtr_cli.vision.reloc import ExperienceCollector, Relocalization, Relocalizer
 
 
 def true_vertices(scenario: Scenario, vmap: VtrMap) -> Vertices:
@@ -46,9 +47,11 @@ def true_vertices(scenario: Scenario, vmap: VtrMap) -> Vertices:
 
 
 class VisionLocalizer:
-    """Renders the pair at the true pose (this trial's exposure and noise) and relocalizes it."""
+    """Renders the pair at the true pose (this trial's exposure and noise) and relocalizes it;
+    with ``experiences`` (> 0) against the map's experiences too, collecting what the trial saw
+    (``collector``) and which keyframe localized each step (``experience_at``)."""
 
-    def __init__(self, vmap: VtrMap, camera: PassCamera):
+    def __init__(self, vmap: VtrMap, camera: PassCamera, experiences: int = 0):
         cam = vmap.info.camera or {}
         c = cam.get("calibration")
         if vmap.keyframes is None or c is None:
@@ -67,10 +70,24 @@ class VisionLocalizer:
         T_base_cam = np.asarray(cam["T_base_camera"], dtype=float).reshape(4, 4)
         self.camera = camera
         self.features = StereoFeatures(self.cal)
-        self.reloc = Relocalizer(vmap, self.cal, T_base_cam)
+        self.reloc = Relocalizer(vmap, self.cal, T_base_cam,
+                                 experiences=vmap.experiences if experiences > 0 else None)
+        self.collector = ExperienceCollector(vmap, T_base_cam) if experiences > 0 else None
+        self._used: dict[int, int] = {}  # step time (us) -> the keyframe that localized it
 
     def __call__(self, t_s: float, st: RobotState, vertex: int) -> Relocalization | None:
         left, right = self.camera(t_s, st)
         if self.rectify is not None:
             left, right = self.rectify(left, right)
-        return self.reloc.localize(self.features(left, right), vertex)
+        pts = self.features(left, right)
+        r = self.reloc.localize(pts, vertex)
+        if r is not None:
+            self._used[round(t_s * 1e6)] = r.experience
+            if self.collector is not None:
+                self.collector.offer(pts, r)
+        return r
+
+    def experience_at(self, time_s) -> np.ndarray:
+        """The step table's ``experience_id`` of steps at ``time_s``."""
+        return np.array([self._used.get(round(t * 1e6), NOT_RELOCALIZED) for t in time_s],
+                        dtype=np.int64)

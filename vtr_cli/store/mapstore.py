@@ -1,7 +1,9 @@
 """The map folder: ``map.json`` (identity and provenance) and ``vertices.csv`` (the taught path).
 
 See docs/FORMAT.md. A map is written once, by teach, into a staged folder that is renamed into
-place; trials are added later under ``trials/`` (``vtr_cli.store.trials``).
+place; trials are added later under ``trials/`` (``vtr_cli.store.trials``), and from map version
+2 on the experiences repeats saw under ``experiences/`` (``vtr_cli.store.experiences``; a
+version-1 map reads as one without experiences, and becomes version 2 when a repeat adds some).
 """
 
 from __future__ import annotations
@@ -27,12 +29,13 @@ from vtr_cli.geometry import (
 )
 from vtr_cli.store import schema as sc
 from vtr_cli.store.atomic import atomic_write_text, staged_dir
+from vtr_cli.store.experiences import ExperienceStore
 from vtr_cli.store.keyframes import KEYFRAMES_DIR, Keyframe, KeyframeStore, write_keyframes
 from vtr_cli.store.lock import map_lock
 from vtr_cli.store.table import dump_json, read_json, read_table, write_table
 
 MAP_FORMAT = "vtr-map"
-MAP_VERSION = 1
+MAP_VERSION = 2  # 2: experiences/ (version-1 maps still read, without experiences)
 VERTICES_FORMAT = "vtr-vertices"
 VERTICES_VERSION = 1
 MAP_FILE = "map.json"
@@ -146,10 +149,29 @@ class VtrMap:
     path: Path
     info: MapInfo
     vertices: Vertices
+    version: int = MAP_VERSION  # of map.json: 1 has no experiences
 
     @property
     def trials_dir(self) -> Path:
         return self.path / TRIALS_DIR
+
+    @functools.cached_property
+    def experiences(self) -> ExperienceStore:
+        """The experiences repeats added (none in a version-1 map, whatever its folder holds)."""
+        return ExperienceStore(self.path, self.info.map_id, self.info.num_vertices,
+                               read=self.version >= 2)
+
+    def upgrade(self) -> None:
+        """Make a version-1 map version 2 (map.json rewritten atomically, nothing else
+        changes), before experiences are added to it; the caller holds the map's lock."""
+        if self.version >= 2:
+            return
+        f = self.path / MAP_FILE
+        doc = read_json(f, MAP_FORMAT, MAP_VERSION, MapFormatError, "re-create the map")
+        doc.pop("sha256", None)
+        atomic_write_text(f, dump_json({**doc, "version": MAP_VERSION}))
+        object.__setattr__(self, "version", MAP_VERSION)
+        self.__dict__.pop("experiences", None)
 
     @functools.cached_property
     def keyframes(self) -> KeyframeStore | None:
@@ -259,6 +281,11 @@ def refuse_links(path: Path) -> None:
 
 def read_map_info(path: Path) -> MapInfo:
     """Read and check ``map.json`` of the map at ``path``."""
+    return _read_map_json(path)[1]
+
+
+def _read_map_json(path: Path) -> tuple[int, MapInfo]:
+    """``map.json`` of the map at ``path``, checked: its format version and contents."""
     path = Path(path)
     f = path / MAP_FILE
     if not path.is_dir():
@@ -277,13 +304,14 @@ def read_map_info(path: Path) -> MapInfo:
         sc.check_document(doc["camera"]["calibration"], CALIBRATION_FIELDS, {},
                           f"{f}: camera.calibration", MapFormatError, fix)
     # keys this version does not know are ignored: later minor additions stay readable
-    return MapInfo(**{k: doc[k] for k in MapInfo.__dataclass_fields__ if k in doc})
+    return doc["version"], MapInfo(**{k: doc[k] for k in MapInfo.__dataclass_fields__
+                                      if k in doc})
 
 
 def load_map(path: Path) -> VtrMap:
     """Load and check a whole map (its identity and its vertices)."""
     path = Path(path)
-    info = read_map_info(path)
+    version, info = _read_map_json(path)
     refuse_links(path)
     f = path / VERTICES_FILE
     meta, frame = read_table(f, VERTICES_FORMAT, VERTICES_VERSION, VERTEX_COLUMNS, MapFormatError)
@@ -311,4 +339,4 @@ def load_map(path: Path) -> VtrMap:
     vertices = Vertices(stamp_ns=stamps, **cols, tracked=tracked)
     if not math.isclose(float(vertices.distance_m[-1]), float(info.length_m), rel_tol=1e-9):
         raise MapFormatError(f"{f}: path length disagrees with {MAP_FILE}; re-create the map")
-    return VtrMap(path, info, vertices)
+    return VtrMap(path, info, vertices, version)

@@ -9,11 +9,19 @@ extrinsic, the robot's: the path-tracking errors are that pose projected into th
 exactly as the truth-localized loop computes them. A pose is accepted only when it is plausible
 (gated like the VO): near the vertex it was matched to, facing its way, and, when the caller
 gives a predicted pose, near that.
+
+With experiences (``vtr_cli.store.experiences``: keyframes earlier repeats took, landmarks in
+the vertex frame) a vertex has several keyframes. They are ranked by how well their pass (the
+trial that took them, 0 the teach pass) matched at the last localized frames, then by recency
+(MacTavish et al., "Selective memory", 2017: the pass that matched here a moment ago is the one
+most like the present light); each frame tries at most ``EXPERIENCE_BUDGET`` of the vertex's,
+always the teach keyframe among them, and its neighbours' best-ranked one.
 """
 
 from __future__ import annotations
 
 import math
+from collections import Counter, deque
 from dataclasses import dataclass
 
 import cv2
@@ -21,6 +29,7 @@ import numpy as np
 
 from vtr_cli.geometry import PathErrors
 from vtr_cli.logs.calib import StereoCalibration
+from vtr_cli.store.experiences import TEACH, ExperienceStore, NewExperience
 from vtr_cli.store.keyframes import Keyframe
 from vtr_cli.store.mapstore import VtrMap
 from vtr_cli.vision.features import ORB_SCALE, StereoPoints, unique_matches
@@ -42,6 +51,14 @@ MAX_OFFSET_M = 3.0
 MAX_HEADING_RAD = math.radians(45.0)
 MAX_PRIOR_JUMP_M = 1.0  # a pose this far from the caller's predicted pose is rejected
 MAX_PRIOR_TURN_RAD = math.radians(15.0)
+# keyframes of the vertex tried a frame: the best-ranked and the teach one (or the next): with
+# the neighbours' best-ranked that is at most 4 matches, against 3 teach-only (issue 15: the
+# cost per frame with experiences stays within 2x)
+EXPERIENCE_BUDGET = 2
+RECENT_FRAMES = 5  # the ranking's memory: half a second at 10 Hz, a few vertices' worth
+# a vertex's nearest localized frame with fewer inliers than a frame takes at once
+# (ACCEPT_INLIERS) is a view the map holds poorly: it becomes an experience
+ADD_BELOW_INLIERS = ACCEPT_INLIERS
 
 
 @dataclass(frozen=True)
@@ -52,16 +69,23 @@ class Relocalization:
     T_vertex_base: np.ndarray
     inliers: int
     errors: PathErrors
+    experience: int = TEACH  # the keyframe that gave it: TEACH or an experience id
 
 
 class Relocalizer:
-    """Relocalizes frames against a map's keyframes (loaded block by block as needed)."""
+    """Relocalizes frames against a map's keyframes (loaded block by block as needed) and, with
+    ``experiences``, against those too."""
 
     def __init__(self, vmap: VtrMap, cal: StereoCalibration, T_base_cam: np.ndarray,
-                 neighbours: int = 1):
+                 neighbours: int = 1, experiences: ExperienceStore | None = None,
+                 budget: int = EXPERIENCE_BUDGET):
         if vmap.keyframes is None:
             raise ValueError("the map has no keyframes (teach it from a stereo log)")
         self.vmap = vmap
+        self.experiences = experiences if experiences is not None and len(experiences) else None
+        self.budget = budget
+        self.recent: deque[tuple[int, int]] = deque(maxlen=RECENT_FRAMES)  # (pass, inliers)
+        self.misses = 0  # frames since the last one localized: rotates the untried experiences
         self.K = np.array([[cal.fx_px, 0, cal.cx_px], [0, cal.fy_px, cal.cy_px], [0, 0, 1.0]])
         self.size = (cal.width, cal.height)
         self.T_base_cam = T_base_cam
@@ -77,21 +101,56 @@ class Relocalizer:
         poses farther than MAX_PRIOR_JUMP_M or MAX_PRIOR_TURN_RAD from it.
 
         ``vertex`` itself is tried first: when it gives ``ACCEPT_INLIERS`` inliers the
-        neighbours are not needed (the usual case, and a third of the cost).
+        neighbours are not needed (the usual case, and a third of the cost). Of ``vertex``, up
+        to ``budget`` keyframes are tried (:meth:`ranked`), of each neighbour the best-ranked.
         """
         n = len(self.vmap.vertices)
         k = self.neighbours if neighbours is None else neighbours
         window = range(max(vertex - k, 0), min(vertex + k, n - 1) + 1, stride)
         best: Relocalization | None = None
         for v in sorted(window, key=lambda v: abs(v - vertex)):
-            r = self.against(pts, self.vmap.keyframes[v], v)
-            if r is None or not self.plausible(r, vertex, prior):
-                continue
-            if best is None or r.inliers > best.inliers:
-                best = r
-                if v == vertex and r.inliers >= ACCEPT_INLIERS:
-                    break
+            for e in self.ranked(v, self.budget if v == vertex else 1):
+                kf = self.vmap.keyframes[v] if e == TEACH else self.experiences.keyframe(e)
+                r = self.against(pts, kf, v, e)
+                if r is None or not self.plausible(r, vertex, prior):
+                    continue
+                if best is None or r.inliers > best.inliers:
+                    best = r
+                    if v == vertex and r.inliers >= ACCEPT_INLIERS:
+                        break
+            if best is not None and best.vertex == vertex and best.inliers >= ACCEPT_INLIERS:
+                break
+        if best is None:
+            self.misses += 1
+        else:
+            self.misses = 0
+            self.recent.append((self._pass(best.experience), best.inliers))
         return best
+
+    def _pass(self, e: int) -> int:
+        """The trial whose keyframe ``e`` is (0: the teach pass)."""
+        return 0 if e == TEACH else self.experiences.entries[e].trial
+
+    def ranked(self, v: int, budget: int) -> list[int]:
+        """Up to ``budget`` keyframes of vertex ``v`` to try, most likely to match first: by
+        the inliers their pass gave at the last ``RECENT_FRAMES`` localized frames, then the
+        most recent pass; the teach keyframe always among them (the route's own view). After
+        frames that localized nowhere the untried experiences take turns."""
+        if self.experiences is None or not self.experiences.at(v):
+            return [TEACH]
+        score = Counter()
+        for p, inl in self.recent:
+            score[p] += inl
+        exps = sorted(self.experiences.at(v), key=lambda e: (score[e.trial], e.trial),
+                      reverse=True)
+        if self.misses and len(exps) > 1:
+            turn = self.misses % len(exps)
+            exps = exps[turn:] + exps[:turn]
+        teach_first = score[0] > 0 and score[0] >= score[exps[0].trial]
+        order = [TEACH, *(e.id for e in exps)] if teach_first else [e.id for e in exps]
+        if not teach_first:  # the teach keyframe in the last place the budget leaves
+            order.insert(min(budget - 1, len(order)) if budget > 1 else len(order), TEACH)
+        return order[:budget]
 
     def plausible(self, r: Relocalization, vertex: int, prior: np.ndarray | None) -> bool:
         """Whether a pose found against vertex ``r.vertex`` is near that vertex, faces its way
@@ -107,8 +166,10 @@ class Relocalizer:
         return bool(np.linalg.norm(off[:3, 3]) <= MAX_PRIOR_JUMP_M
                     and rotation_angle(off[:3, :3]) <= MAX_PRIOR_TURN_RAD)
 
-    def against(self, pts: StereoPoints, kf: Keyframe, v: int = -1) -> Relocalization | None:
-        """The pose of the frame relative to keyframe ``kf`` (landmarks in its base frame)."""
+    def against(self, pts: StereoPoints, kf: Keyframe, v: int = -1,
+                experience: int = TEACH) -> Relocalization | None:
+        """The pose of the frame relative to keyframe ``kf`` (landmarks in the vertex's base
+        frame; ``experience``: which keyframe of vertex ``v`` it is)."""
         if len(kf) < MIN_INLIERS or len(pts) < MIN_INLIERS:
             return None
         knn = self.matcher.knnMatch(pts.desc, kf.desc, k=2)
@@ -150,4 +211,46 @@ class Relocalizer:
             return None
         heading = math.atan2(T_vertex_base[1, 0], T_vertex_base[0, 0])
         errors = PathErrors(float(T_vertex_base[0, 3]), float(T_vertex_base[1, 3]), heading)
-        return Relocalization(v, T_vertex_base, int(inl.size), errors)
+        return Relocalization(v, T_vertex_base, int(inl.size), errors, experience)
+
+
+class ExperienceCollector:
+    """What a repeat saw, for the map's experiences: per vertex the localized frame nearest it
+    (its keyframe, chained into the vertex frame through the frame's estimated pose, so that
+    errors stay errors to the taught route) and how many frames each experience localized."""
+
+    def __init__(self, vmap: VtrMap, T_base_cam: np.ndarray):
+        self.vertices = vmap.vertices
+        self.T_base_cam = T_base_cam
+        self.matched: Counter[int] = Counter()
+        self._nearest: dict[int, tuple[float, StereoPoints, np.ndarray, int]] = {}
+
+    def offer(self, pts: StereoPoints, r: Relocalization) -> None:
+        """A localized frame: counted for its experience, and kept if nearest its vertex."""
+        if r.experience != TEACH:
+            self.matched[r.experience] += 1
+        verts = self.vertices
+        T_map_base = verts.T_map_vertex(r.vertex) @ r.T_vertex_base
+        near = range(max(r.vertex - 2, 0), min(r.vertex + 2, len(verts) - 1) + 1)
+        u = min(near, key=lambda v: math.hypot(verts.x_m[v] - T_map_base[0, 3],
+                                               verts.y_m[v] - T_map_base[1, 3]))
+        T_u_base = inv_T(verts.T_map_vertex(u)) @ T_map_base
+        offset = float(np.linalg.norm(T_u_base[:2, 3]))
+        if u not in self._nearest or offset < self._nearest[u][0]:
+            self._nearest[u] = (offset, pts, T_u_base, r.inliers)
+
+    @property
+    def vertices_seen(self) -> int:
+        return len(self._nearest)
+
+    def new_experiences(self) -> list[NewExperience]:
+        """The keyframes of the vertices whose nearest frame matched poorly (fewer than
+        ``ADD_BELOW_INLIERS`` inliers, whichever keyframe gave them)."""
+        out = []
+        for u, (_, pts, T_u_base, inliers) in sorted(self._nearest.items()):
+            if inliers >= ADD_BELOW_INLIERS:
+                continue
+            T = T_u_base @ self.T_base_cam  # camera -> vertex frame
+            xyz = pts.xyz @ T[:3, :3].T + T[:3, 3]
+            out.append(NewExperience(u, Keyframe.from_points(pts, xyz), T_u_base))
+        return out

@@ -1,0 +1,313 @@
+"""Experiences of a map: what repeats saw of its vertices (multi-experience localization, as in
+VT&R3 after Paton et al., "Bridging the appearance gap", IROS 2016, and MacTavish et al.,
+"Selective memory", 2017).
+
+An experience is a keyframe a repeat took near a vertex where it localized, its landmarks
+already chained into that taught vertex's frame (through the frame's estimated pose), so that
+relocalizing against it gives the pose to the taught route as the teach keyframe does. Stored in
+``experiences/`` of a map of version 2 (docs/FORMAT.md):
+
+- ``index.json`` (``vtr-experiences``): every experience's id, vertex, the trial that added it,
+  its feature count, and how often and when it last localized a frame (what ranks and drops);
+- ``block_NNNNNN.npz``: the experiences of vertices ``[N * block_size, (N + 1) * block_size)``,
+  as keyframe blocks plus ids, vertices and ``T_vertex_keyframe`` (the frame's base_link pose in
+  the vertex frame), so that repeat loads only the blocks near the robot.
+
+The folder is replaced as a whole (staged, then swapped in, under the map's lock): a crash
+while adding experiences leaves the map's experiences as they were.
+"""
+
+from __future__ import annotations
+
+import shutil
+import zipfile
+from collections import OrderedDict
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from vtr_cli.errors import MapFormatError
+from vtr_cli.store import schema as sc
+from vtr_cli.store.atomic import atomic_write_text, staged_dir
+from vtr_cli.store.keyframes import _ARRAYS, BLOCK_SIZE, CACHE_BLOCKS, Keyframe, block_name
+from vtr_cli.store.table import dump_json, read_json
+
+EXPERIENCES_FORMAT = "vtr-experiences"
+EXPERIENCES_VERSION = 1
+EXPERIENCES_DIR = "experiences"
+INDEX_FILE = "index.json"
+TEACH = -1  # the experience id of a vertex's teach keyframe (the step table's experience_id)
+NOT_RELOCALIZED = -2  # a step no keyframe localized (dead-reckoned, lost, or truth)
+# a vertex keeps at most this many (besides its teach keyframe) unless --experiences says
+# otherwise: relocalization tries two keyframes a vertex a frame (the best-ranked and the teach
+# one, or the next), so more than a few stay untried; four cover a day's broad changes of light
+# (morning, noon, afternoon, dusk) with the one added last always among them
+DEFAULT_PER_VERTEX = 4
+MAX_PER_VERTEX = 64  # --experiences above this is refused: the map would grow with the trials
+MAX_FEATURES = 100_000  # an experience of more features than this is not one vtr wrote
+FEATURE_BYTES = sum(np.dtype(t).itemsize * max(w, 1) for t, w in _ARRAYS.values())
+POSE_BYTES = 16 * 8  # T_vertex_keyframe, float64
+MAX_INDEX_BYTES = 64 << 20
+_ENTRY_FIELDS = {"id": sc.count, "vertex": sc.count, "trial": sc.count, "features": sc.count,
+                 "matched_frames": sc.count, "last_matched_trial": sc.count}
+_FIX = "delete the map's experiences/ folder (the teach keyframes are untouched)"
+
+
+@dataclass(frozen=True)
+class Experience:
+    """One experience of ``vertex``: added by ``trial``; ``matched_frames`` frames of later
+    repeats localized against it, the last in ``last_matched_trial`` (``trial`` until then)."""
+
+    id: int
+    vertex: int
+    trial: int
+    features: int
+    matched_frames: int = 0
+    last_matched_trial: int = 0
+
+    @property
+    def bytes(self) -> int:
+        """What its arrays take in the block (B)."""
+        return self.features * FEATURE_BYTES + POSE_BYTES
+
+    def usefulness(self) -> tuple[int, int, int]:
+        """Sort key, larger is kept longer: the more recently, then the more often it matched,
+        then the newer (MacTavish et al.: recent use predicts future use)."""
+        return self.last_matched_trial, self.matched_frames, self.id
+
+
+@dataclass(frozen=True)
+class NewExperience:
+    """A keyframe a repeat offers as an experience of ``vertex`` (landmarks in its frame)."""
+
+    vertex: int
+    keyframe: Keyframe
+    T_vertex_keyframe: np.ndarray  # 4x4, the frame's base_link in the vertex frame
+
+
+@dataclass(frozen=True)
+class ExperienceUpdate:
+    """What one repeat changed: experiences added and dropped, then all there are and bytes."""
+
+    added: int
+    dropped: int
+    total: int
+    bytes: int
+
+
+class ExperienceStore:
+    """A map's experiences: the index at once, the blocks on demand (least recently used out).
+
+    A folder that is not there is a map without experiences; so is a version-1 map (``read``
+    False), whatever its folder holds."""
+
+    def __init__(self, map_path: Path, map_id: str, num_vertices: int, read: bool = True):
+        self.folder = Path(map_path) / EXPERIENCES_DIR
+        self.map_id = map_id
+        self.num_vertices = num_vertices
+        self.block_size = BLOCK_SIZE
+        self.next_id = 0
+        self.entries: dict[int, Experience] = {}
+        self._cache: OrderedDict[int, dict] = OrderedDict()
+        if read and (self.folder.exists() or self.folder.is_symlink()):
+            self._read_index()
+        self.by_vertex: dict[int, list[Experience]] = {}
+        for e in self.entries.values():
+            self.by_vertex.setdefault(e.vertex, []).append(e)
+
+    def __len__(self) -> int:
+        return len(self.entries)
+
+    @property
+    def bytes(self) -> int:
+        return sum(e.bytes for e in self.entries.values())
+
+    def at(self, vertex: int) -> list[Experience]:
+        """The experiences of ``vertex`` (oldest first)."""
+        return self.by_vertex.get(vertex, [])
+
+    def _read_index(self) -> None:
+        f = self.folder / INDEX_FILE
+        if f.is_symlink() or (f.exists() and not f.is_file()):
+            raise MapFormatError(f"{f}: not a regular file; {_FIX}")
+        if f.exists() and f.stat().st_size > MAX_INDEX_BYTES:
+            raise MapFormatError(f"{f}: larger than {MAX_INDEX_BYTES >> 20} MiB; {_FIX}")
+        doc = read_json(f, EXPERIENCES_FORMAT, EXPERIENCES_VERSION, MapFormatError, _FIX)
+        sc.check_document(doc, {"map_id": sc.text, "block_size": sc.count, "next_id": sc.count,
+                                "experiences": lambda v: isinstance(v, list)}, {}, str(f),
+                          MapFormatError, _FIX)
+        if doc["map_id"] != self.map_id:
+            raise MapFormatError(f"{f}: belongs to another map (map_id differs); {_FIX}")
+        if doc["block_size"] != BLOCK_SIZE:
+            raise MapFormatError(f"{f}: block_size {doc['block_size']}, this vtr writes and reads"
+                                 f" {BLOCK_SIZE}; {_FIX}")
+        if len(doc["experiences"]) > self.num_vertices * MAX_PER_VERTEX:
+            raise MapFormatError(f"{f}: more than {MAX_PER_VERTEX} experiences a vertex; {_FIX}")
+        self.next_id = doc["next_id"]
+        for i, e in enumerate(doc["experiences"]):
+            where = f"{f}: experiences[{i}]"
+            if not isinstance(e, dict):
+                raise MapFormatError(f"{where}: not an object; {_FIX}")
+            sc.check_document(e, _ENTRY_FIELDS, {}, where, MapFormatError, _FIX)
+            exp = Experience(**{k: e[k] for k in _ENTRY_FIELDS})
+            if exp.vertex >= self.num_vertices or exp.features > MAX_FEATURES \
+                    or exp.id >= self.next_id or exp.id in self.entries:
+                raise MapFormatError(f"{where}: vertex, features or id out of range (or an id "
+                                     f"twice); {_FIX}")
+            self.entries[exp.id] = exp
+
+    def _block(self, b: int) -> dict:
+        if b in self._cache:
+            self._cache.move_to_end(b)
+            return self._cache[b]
+        f = self.folder / block_name(b)
+        ids = sorted(e.id for e in self.entries.values() if e.vertex // self.block_size == b)
+        if f.is_symlink():
+            raise MapFormatError(f"{f}: a symbolic link; vtr follows no links in a map")
+        # bounded before reading: what the index's experiences take, plus the small arrays
+        limit = sum(self.entries[i].bytes + 64 for i in ids) + 4096
+        try:
+            with zipfile.ZipFile(f) as z:
+                if sum(i.file_size for i in z.infolist()) > limit + 4096 * len(z.infolist()):
+                    raise MapFormatError(f"{f}: larger than its experiences in {INDEX_FILE} "
+                                         f"take; {_FIX}")
+            with np.load(f, allow_pickle=False) as z:
+                data = {k: z[k] for k in z.files}
+        except FileNotFoundError:
+            raise MapFormatError(f"{f}: missing; {_FIX}") from None
+        except MapFormatError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - a damaged zip raises many kinds of error
+            raise MapFormatError(f"{f}: damaged ({exc.__class__.__name__}); {_FIX}") from None
+        self._cache[b] = self._validate(f, data, ids)
+        if len(self._cache) > CACHE_BLOCKS:
+            self._cache.popitem(last=False)
+        return self._cache[b]
+
+    def _validate(self, f: Path, data: dict, ids: list[int]) -> dict:
+        """The block checked against the format and the index (a crafted block is an error
+        naming the file, never a traceback or an index past the arrays)."""
+        def bad(what: str) -> MapFormatError:
+            return MapFormatError(f"{f}: {what}; {_FIX}")
+
+        need = ("format", "version", "map_id", "ids", "vertex", "offsets", "T_vertex_keyframe",
+                *_ARRAYS)
+        for k in need:
+            if k not in data:
+                raise bad(f"no {k!r} array")
+        if any(data[k].shape != () for k in ("format", "version", "map_id")):
+            raise bad("format, version and map_id must be scalars")
+        if str(data["format"]) != EXPERIENCES_FORMAT or data["version"].dtype.kind not in "iu" \
+                or int(data["version"]) != EXPERIENCES_VERSION:
+            raise bad(f"not a {EXPERIENCES_FORMAT} v{EXPERIENCES_VERSION} block")
+        if str(data["map_id"]) != self.map_id:
+            raise MapFormatError(f"{f}: belongs to another map (map_id differs)")
+        k = len(ids)
+        for name, shape in (("ids", (k,)), ("vertex", (k,)), ("offsets", (k + 1,))):
+            if data[name].dtype.kind not in "iu" or data[name].shape != shape:
+                raise bad(f"{name} must be {shape[0]} integers")
+        if not np.array_equal(data["ids"], ids):
+            raise bad(f"its experiences are not the ones {INDEX_FILE} lists")
+        if not np.array_equal(data["vertex"], [self.entries[i].vertex for i in ids]):
+            raise bad(f"vertices differ from {INDEX_FILE}")
+        T = data["T_vertex_keyframe"]
+        if T.dtype != np.float64 or T.shape != (k, 4, 4) or not np.all(np.isfinite(T)):
+            raise bad("T_vertex_keyframe must be finite float64 of shape (n, 4, 4)")
+        offsets = data["offsets"]
+        if int(offsets[0]) != 0 or not np.array_equal(np.diff(offsets),
+                                                      [self.entries[i].features for i in ids]):
+            raise bad(f"offsets disagree with the feature counts in {INDEX_FILE}")
+        n = int(offsets[-1])
+        for name, (dtype, width) in _ARRAYS.items():
+            shape = (n, width) if width else (n,)
+            if data[name].dtype != dtype or data[name].shape != shape:
+                raise bad(f"{name} must be {np.dtype(dtype).name} of shape {shape}")
+        data["row"] = {int(i): j for j, i in enumerate(ids)}
+        return data
+
+    def keyframe(self, exp_id: int) -> Keyframe:
+        """The keyframe of experience ``exp_id`` (landmarks in its vertex's frame)."""
+        data = self._block(self.entries[exp_id].vertex // self.block_size)
+        j = data["row"][exp_id]
+        a, b = int(data["offsets"][j]), int(data["offsets"][j + 1])
+        return Keyframe(*(data[k][a:b] for k in _ARRAYS))
+
+    def pose(self, exp_id: int) -> np.ndarray:
+        """``T_vertex_keyframe`` of experience ``exp_id``."""
+        data = self._block(self.entries[exp_id].vertex // self.block_size)
+        return data["T_vertex_keyframe"][data["row"][exp_id]].copy()
+
+
+def update_experiences(store: ExperienceStore, trial: int, new: list[NewExperience],
+                       matched: dict[int, int], max_per_vertex: int) -> ExperienceUpdate:
+    """Store what repeat trial ``trial`` saw (the caller holds the map's lock).
+
+    ``matched`` counts the frames each experience localized; ``new`` are added (each kept: the
+    newest view of its vertex), and a vertex with more than ``max_per_vertex`` drops the least
+    useful (:meth:`Experience.usefulness`). Only blocks whose vertices changed are rewritten;
+    the folder is staged and swapped in whole, the index alone rewritten (atomically) when only
+    the counts changed.
+    """
+    if max_per_vertex < 1:
+        raise ValueError("max_per_vertex must be >= 1 (0: the caller stores nothing)")
+    entries = dict(store.entries)
+    for i, n in matched.items():
+        if i in entries and n > 0:
+            e = entries[i]
+            entries[i] = replace(e, matched_frames=e.matched_frames + n, last_matched_trial=trial)
+    next_id = store.next_id
+    fresh: dict[int, NewExperience] = {}
+    for x in new:
+        entries[next_id] = Experience(next_id, x.vertex, trial, len(x.keyframe), 0, trial)
+        fresh[next_id] = x
+        next_id += 1
+    per_vertex: dict[int, list[Experience]] = {}
+    for e in entries.values():
+        per_vertex.setdefault(e.vertex, []).append(e)
+    dropped = set()
+    for es in per_vertex.values():
+        old = sorted((e for e in es if e.id not in fresh), key=Experience.usefulness,
+                     reverse=True)
+        room = max(max_per_vertex - sum(e.id in fresh for e in es), 0)
+        dropped.update(e.id for e in old[room:])
+    for i in dropped:
+        del entries[i]
+    touched = {entries[i].vertex // store.block_size for i in fresh} | \
+        {store.entries[i].vertex // store.block_size for i in dropped}
+    doc = {"format": EXPERIENCES_FORMAT, "version": EXPERIENCES_VERSION,
+           "map_id": store.map_id, "block_size": store.block_size, "next_id": next_id,
+           "experiences": [asdict(entries[i]) for i in sorted(entries)]}
+    if not touched:
+        if entries != store.entries:
+            atomic_write_text(store.folder / INDEX_FILE, dump_json(doc))
+    else:
+        with staged_dir(store.folder) as tmp:
+            blocks = {e.vertex // store.block_size for e in entries.values()}
+            for b in sorted(blocks):
+                if b not in touched:
+                    shutil.copyfile(store.folder / block_name(b), tmp / block_name(b))
+                    continue
+                ids = sorted(i for i, e in entries.items() if e.vertex // store.block_size == b)
+                kfs = [fresh[i].keyframe if i in fresh else store.keyframe(i) for i in ids]
+                poses = [fresh[i].T_vertex_keyframe if i in fresh else store.pose(i)
+                         for i in ids]
+                _write_block(tmp / block_name(b), store.map_id, ids,
+                             [entries[i].vertex for i in ids], kfs, poses)
+            atomic_write_text(tmp / INDEX_FILE, dump_json(doc))
+    return ExperienceUpdate(len(fresh), len(dropped), len(entries),
+                            sum(e.bytes for e in entries.values()))
+
+
+def _write_block(path: Path, map_id: str, ids: list[int], vertices: list[int],
+                 kfs: list[Keyframe], poses: list[np.ndarray]) -> None:
+    counts = np.array([len(k) for k in kfs], dtype=np.int64)
+    arrays = {k: np.concatenate([getattr(kf, k) for kf in kfs]).astype(dtype)
+              for k, (dtype, _) in _ARRAYS.items()}
+    with open(path, "wb") as f:
+        np.savez(f, format=np.array(EXPERIENCES_FORMAT), version=np.array(EXPERIENCES_VERSION),
+                 map_id=np.array(map_id), ids=np.array(ids, dtype=np.int64),
+                 vertex=np.array(vertices, dtype=np.int64),
+                 offsets=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
+                 T_vertex_keyframe=np.array(poses, dtype=np.float64).reshape(-1, 4, 4),
+                 **arrays)
