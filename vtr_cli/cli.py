@@ -262,6 +262,10 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
 @click.option("--localization", type=click.Choice(["vision", "truth"]), default=None,
               help="--sim: vision relocalizes rendered images against the keyframes (default "
                    "when the map has them); truth: the simulator's truth plus noise.")
+@click.option("--experiences", type=click.IntRange(0, 64), default=4, show_default=True,
+              help="Vision: relocalize against up to this many experiences a vertex (views "
+                   "earlier repeats added where the map matched poorly) besides the teach "
+                   "keyframe, and keep at most this many; 0: the teach keyframes only.")
 @click.option("--record", "record", type=click.Path(path_type=Path), default=None,
               help="--sim: write the trial's stereo log (LOG.mcap, or DIR/ for a rosbag2 folder).")
 @click.option("--record-format", type=click.Choice(["raw", "png", "jpeg"]), default="jpeg",
@@ -284,7 +288,7 @@ def repeat(log: Path | None, scenario: Path | None, map_dir: Path, trial: int, l
            params_path: Path | None,
            speed: str | None, start_speed: float | None, speed_step: float,
            max_speed: float, max_lateral_error: float, ilc: str, localization: str | None,
-           record: Path | None,
+           experiences: int, record: Path | None,
            record_format: str, no_curvature_ff: bool, law: str | None, wait_s: float,
            safe: bool, force: bool, as_json: bool) -> None:
     """Repeat the taught route once (trial N) on a recorded stereo LOG or in the simulator
@@ -322,7 +326,7 @@ def repeat(log: Path | None, scenario: Path | None, map_dir: Path, trial: int, l
                        odometry_topic=None if odometry_topic == "none" else
                        odometry_topic or "/odom",
                        odometry_required=odometry_topic not in (None, "none"),
-                       progress=_Progress("repeat", "steps"))
+                       experiences=experiences, progress=_Progress("repeat", "steps"))
     result = _call(run, cfg)
     _finish(result, as_json, degraded=result.degraded)
 
@@ -360,16 +364,24 @@ def report(maps: tuple[Path, ...], map_dir: Path | None, compare: bool, out_dir:
 
 
 @main.command()
-@click.argument("log", type=click.Path(exists=True, path_type=Path))
+@click.argument("log", required=False, type=click.Path(exists=True, path_type=Path))
+@click.option("--map", "map_dir", type=_dir, default=None,
+              help="Show what this map holds instead: vertices, keyframes, trials, and the "
+                   "experiences of each vertex with their bytes.")
 @_stereo_options
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
-def info(log: Path, left, right, left_info, right_info, calib, baseline, rectified_fov, strict,
-         as_json: bool) -> None:
+def info(log: Path | None, map_dir: Path | None, left, right, left_info, right_info, calib,
+         baseline, rectified_fov, strict, as_json: bool) -> None:
     """Show what a LOG holds (storage, files, size, time range, topics with types, counts and
     rates), then the stereo pair and calibration vtr would use; exit 1, after the listing, when
-    teach could not run on it (the line says what is missing)."""
+    teach could not run on it (the line says what is missing). With --map, what a map holds."""
     from vtr_cli.info import InfoConfig
     from vtr_cli.info import info as run
+
+    if (log is None) == (map_dir is None):
+        raise click.UsageError("give a LOG or --map DIR (one of them)")
+    if map_dir is not None:
+        _map_info(map_dir, as_json)
 
     result = _call(run, InfoConfig(log, _stereo(left, right, left_info, right_info, calib,
                                                 baseline, strict, rectified_fov)))
@@ -390,6 +402,27 @@ def info(log: Path, left, right, left_info, right_info, calib, baseline, rectifi
     if causes:
         _warn_degraded(causes)
     sys.exit(EXIT_DEGRADED if skipped else EXIT_OK)
+
+
+def _map_info(map_dir: Path, as_json: bool) -> None:
+    """``vtr info --map``: the map, then one line per vertex that has experiences."""
+    from vtr_cli.info import MapInfoConfig, map_info
+
+    r = _call(map_info, MapInfoConfig(map_dir))
+    if as_json:
+        _finish(r, True)
+    click.echo(f"map:         {r.map} (format version {r.format_version}, id {r.map_id})")
+    click.echo(f"vertices:    {r.vertices} over {r.length_m:.2f} m, {r.keyframes} keyframes")
+    click.echo(f"trials:      {len(r.trials)}" + (f" ({r.trials[0]}-{r.trials[-1]})"
+                                                  if r.trials else ""))
+    click.echo(f"experiences: {r.experiences_total} at {r.vertices_with_experiences} vertices, "
+               f"{r.experiences_bytes / 2**20:.2f} MiB")
+    if r.experiences:
+        click.echo("  vertex  count     bytes  trials (matched frames)")
+    for v in r.experiences:
+        trials = ", ".join(f"{e['trial']} ({e['matched_frames']})" for e in v["experiences"])
+        click.echo(f"  {v['vertex']:6d} {len(v['experiences']):6d} {v['bytes']:9d}  {trials}")
+    sys.exit(EXIT_OK)
 
 
 def _print_info(result) -> None:

@@ -1,9 +1,10 @@
 """``vtr info LOG``: what a log holds (like ``ros2 bag info``), then the stereo pair and
-calibration vtr would use, or what is missing for ``vtr teach``."""
+calibration vtr would use, or what is missing for ``vtr teach``; ``vtr info --map DIR``: what a
+map holds (vertices, keyframes, trials, and the experiences of each vertex with their bytes)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from vtr_cli.errors import VtrError
@@ -17,6 +18,8 @@ from vtr_cli.logs.stereo import (
     choose_stereo,
     pair_messages,
 )
+from vtr_cli.store.mapstore import load_map
+from vtr_cli.store.trials import list_trials
 
 
 @dataclass(frozen=True)
@@ -83,3 +86,43 @@ def info(cfg: InfoConfig) -> InfoResult:
                       sum(f.stat().st_size for f in log.files), log.indexed,
                       span[0] if span else None, span[1] if span else None, duration_s,
                       sum(t.count for t in log.topics()), topics, stereo, missing)
+
+
+@dataclass(frozen=True)
+class MapInfoConfig:
+    map_dir: Path
+
+
+@dataclass(frozen=True)
+class MapInfoResult:
+    """A map's identity and contents; ``experiences`` lists, per vertex that has any, its
+    experiences (id, the trial that added it, features, bytes, frames matched, last trial
+    matched) and their bytes."""
+
+    map: str
+    map_id: str
+    format_version: int
+    vertices: int
+    length_m: float
+    keyframes: int
+    trials: list[int]
+    experiences_total: int
+    experiences_bytes: int
+    vertices_with_experiences: int
+    experiences: list[dict]
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def map_info(cfg: MapInfoConfig) -> MapInfoResult:
+    """What the map at ``cfg.map_dir`` holds, its experiences per vertex."""
+    vmap = load_map(cfg.map_dir)
+    store = vmap.experiences
+    per_vertex = [{"vertex": v, "bytes": sum(e.bytes for e in es),
+                   "experiences": [{**asdict(e), "bytes": e.bytes} for e in es]}
+                  for v, es in sorted(store.by_vertex.items())]
+    kf = vmap.info.keyframes
+    return MapInfoResult(str(vmap.path), vmap.info.map_id, vmap.version, len(vmap.vertices),
+                         float(vmap.info.length_m), int(kf.get("count", 0)) if kf else 0,
+                         list_trials(vmap), len(store), store.bytes, len(per_vertex), per_vertex)

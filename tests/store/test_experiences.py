@@ -1,0 +1,160 @@
+"""The map's experiences (issue 15): stored, bounded, dropped by use, crash-safe, validated."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from vtr_cli.errors import MapFormatError
+from vtr_cli.store import experiences as ex
+from vtr_cli.store.experiences import (
+    EXPERIENCES_DIR,
+    INDEX_FILE,
+    NewExperience,
+    update_experiences,
+)
+from vtr_cli.store.keyframes import Keyframe, block_name
+from vtr_cli.store.mapstore import MAP_FILE, load_map
+from vtr_cli.store.table import dump_json
+
+
+@pytest.fixture
+def vmap_dir(sim_teach, tmp_path, monkeypatch):
+    """A copy of the shared VO-taught map (42 vertices, with keyframes), its experiences in
+    blocks of 16 vertices (so that it has several)."""
+    monkeypatch.setattr(ex, "BLOCK_SIZE", 16)
+    return shutil.copytree(sim_teach / "map", tmp_path / "map")
+
+
+def keyframe(seed: int, n: int = 50) -> Keyframe:
+    rng = np.random.default_rng(seed)
+    return Keyframe(rng.uniform(0, 300, (n, 2)).astype(np.float32),
+                    rng.integers(0, 256, (n, 32), dtype=np.uint8),
+                    rng.uniform(-5, 5, (n, 3)).astype(np.float32),
+                    rng.integers(0, 8, n).astype(np.uint8),
+                    rng.uniform(10, 60, n).astype(np.float32),
+                    rng.uniform(0, 1, n).astype(np.float32))
+
+
+def pose(dx: float) -> np.ndarray:
+    T = np.eye(4)
+    T[0, 3] = dx
+    return T
+
+
+def add(vmap_dir, trial, new, matched=None, n=4):
+    vmap = load_map(vmap_dir)
+    if new:
+        vmap.upgrade()
+    return update_experiences(vmap.experiences, trial, new, matched or {}, n)
+
+
+def test_experiences_round_trip_with_their_pose_and_bytes(vmap_dir):
+    kfs = {3: keyframe(1, 40), 30: keyframe(2, 60)}  # in two blocks
+    up = add(vmap_dir, 1, [NewExperience(v, k, pose(0.1 * v)) for v, k in kfs.items()])
+    assert (up.added, up.dropped, up.total) == (2, 0, 2)
+    # 61 B a feature (uv 8, descriptor 32, xyz 12, level 1, size 4, response 4) + the pose
+    assert up.bytes == (40 + 60) * 61 + 2 * 128
+    vmap = load_map(vmap_dir)
+    assert vmap.version == 2
+    store = vmap.experiences
+    for v, k in kfs.items():
+        (e,) = store.at(v)
+        assert e.trial == 1 and e.features == len(k)
+        assert store.keyframe(e.id) == k
+        np.testing.assert_array_equal(store.pose(e.id), pose(0.1 * v))
+    assert sorted(p.name for p in (vmap_dir / EXPERIENCES_DIR).iterdir()) == \
+        [block_name(0), block_name(1), INDEX_FILE]
+
+
+def test_a_vertex_keeps_the_newest_and_the_most_recently_matched(vmap_dir):
+    first = [NewExperience(5, keyframe(t), pose(0.0)) for t in range(2)]
+    add(vmap_dir, 1, first[:1], n=2)
+    add(vmap_dir, 2, first[1:], n=2)
+    ids = [e.id for e in load_map(vmap_dir).experiences.at(5)]
+    # trial 3: the older one localized frames, the newer did not; a new view comes: the one
+    # never matched since trial 2 goes, the one matched in trial 3 and the new one stay
+    up = add(vmap_dir, 3, [NewExperience(5, keyframe(9), pose(0.0))], {ids[0]: 7}, n=2)
+    assert (up.added, up.dropped, up.total) == (1, 1, 2)
+    kept = load_map(vmap_dir).experiences.at(5)
+    assert [e.id for e in kept] == [ids[0], ids[1] + 1]
+    assert kept[0].matched_frames == 7 and kept[0].last_matched_trial == 3
+    assert load_map(vmap_dir).experiences.keyframe(kept[1].id) == keyframe(9)
+
+
+def test_counts_alone_rewrite_only_the_index(vmap_dir):
+    add(vmap_dir, 1, [NewExperience(5, keyframe(0), pose(0.0))])
+    block = vmap_dir / EXPERIENCES_DIR / block_name(0)
+    before = block.stat().st_mtime_ns, block.stat().st_ino
+    (e,) = load_map(vmap_dir).experiences.at(5)
+    add(vmap_dir, 2, [], {e.id: 3})
+    assert (block.stat().st_mtime_ns, block.stat().st_ino) == before
+    assert load_map(vmap_dir).experiences.at(5)[0].matched_frames == 3
+
+
+def test_a_version_1_map_reads_without_experiences_and_is_upgraded_when_adding(vmap_dir):
+    add(vmap_dir, 1, [NewExperience(5, keyframe(0), pose(0.0))])
+    f = vmap_dir / MAP_FILE
+    doc = json.loads(f.read_text())
+    doc.pop("sha256")
+    f.write_text(dump_json({**doc, "version": 1}))  # a map of the previous version
+    vmap = load_map(vmap_dir)
+    assert vmap.version == 1 and len(vmap.experiences) == 0  # its folder is not read
+    shutil.rmtree(vmap_dir / EXPERIENCES_DIR)
+    add(vmap_dir, 2, [NewExperience(6, keyframe(1), pose(0.0))])
+    vmap = load_map(vmap_dir)
+    assert vmap.version == 2 and [e.vertex for e in vmap.experiences.entries.values()] == [6]
+    assert vmap.info == load_map(vmap_dir).info and len(vmap.vertices) > 0
+
+
+def test_a_crash_while_adding_leaves_the_experiences_as_they_were(vmap_dir, monkeypatch):
+    add(vmap_dir, 1, [NewExperience(5, keyframe(0), pose(0.0))])
+    folder = vmap_dir / EXPERIENCES_DIR
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+
+    def crash(*args, **kwargs):
+        raise KeyboardInterrupt  # killed after the first block was staged
+
+    monkeypatch.setattr(ex, "atomic_write_text", crash)
+    with pytest.raises(KeyboardInterrupt):
+        add(vmap_dir, 2, [NewExperience(5, keyframe(1), pose(0.0)),
+                          NewExperience(40, keyframe(2), pose(0.0))])
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
+    assert sorted(p.name for p in vmap_dir.iterdir()) == \
+        sorted(["experiences", "keyframes", "map.json", "trials", "vertices.csv"])
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda d: d["experiences"][0].update(vertex=10**6), "out of range"),
+    (lambda d: d["experiences"][0].update(features="many"), "'features'"),
+    (lambda d: d["experiences"].append(dict(d["experiences"][0])), "twice"),
+    (lambda d: d.update(map_id="another"), "another map"),
+    (lambda d: d["experiences"][0].update(features=51), "offsets"),
+])
+def test_a_crafted_index_is_one_error_naming_the_file(vmap_dir, edit, message):
+    add(vmap_dir, 1, [NewExperience(5, keyframe(0), pose(0.0))])
+    f = vmap_dir / EXPERIENCES_DIR / INDEX_FILE
+    doc = json.loads(f.read_text())
+    doc.pop("sha256")
+    edit(doc)
+    f.write_text(dump_json(doc))
+    with pytest.raises(MapFormatError, match=message) as err:
+        store = load_map(vmap_dir).experiences
+        store.keyframe(next(iter(store.entries)))
+    assert EXPERIENCES_DIR in str(err.value)
+
+
+def test_a_crafted_block_is_refused_before_it_is_read(vmap_dir):
+    add(vmap_dir, 1, [NewExperience(5, keyframe(0), pose(0.0))])
+    block = vmap_dir / EXPERIENCES_DIR / block_name(0)
+    big = {k: np.zeros(10**6, np.uint8) for k in ("format", "ids")}  # far beyond 50 features
+    with open(block, "wb") as fh:
+        np.savez(fh, **big)
+    store = load_map(vmap_dir).experiences
+    with pytest.raises(MapFormatError, match="larger than"):
+        store.keyframe(next(iter(store.entries)))
+    (vmap_dir / EXPERIENCES_DIR / INDEX_FILE).unlink()
+    (vmap_dir / EXPERIENCES_DIR / INDEX_FILE).symlink_to(block)
+    with pytest.raises(MapFormatError, match="symbolic link"):
+        load_map(vmap_dir)
