@@ -13,7 +13,11 @@
 - learning-law updates (p, q-filtered, norm-optimal) and the convergence check for 250 to
   25,000 vertices (linear: the lifted model is a band, norm-optimal a block-tridiagonal solve),
 - per-frame cost of finding the nearest vertex and its keyframe on maps of 250 to 25,000
-  vertices (constant: keyframes are loaded in blocks, lazily).
+  vertices (constant: keyframes are loaded in blocks, lazily),
+- experiences (issue 15): both sample experiments taught at 11:00 and repeated 8 trials an
+  hour apart with vision in the loop, with experiences and with the teach keyframes only: per
+  trial the share localized, the localization error, the true maximum lateral error, the
+  per-frame relocalization cost, and the map's experiences after the 8 trials.
 """
 
 from __future__ import annotations
@@ -325,6 +329,72 @@ def bench_log_repeat() -> None:
               f"relocalize, control), localized {100 * best.localized_fraction:.0f} %")
 
 
+LIGHT = "\n[light]\ntime_of_day_h = 11.0\nhours_per_trial = 1.0\n"
+EXPERIENCE_TRIALS = 8
+
+
+def bench_experiences() -> None:
+    """Teach at 11:00, trials 1-8 from 12:00 to 19:00, vision in the loop: experiences (the
+    default, 4 a vertex) against the teach keyframes only (``--experiences 0``)."""
+    import shutil
+    import tempfile
+
+    from vtr_cli.record import RecordConfig, record
+    from vtr_cli.repeat import RepeatConfig, repeat
+    from vtr_cli.store.mapstore import load_map
+    from vtr_cli.teach import TeachConfig, teach
+    from vtr_cli.vision import reloc
+
+    cost = [0.0, 0]  # seconds in Relocalizer.localize, calls
+    localize = reloc.Relocalizer.localize
+
+    def timed(self, *args, **kwargs):
+        t0 = time.perf_counter()
+        try:
+            return localize(self, *args, **kwargs)
+        finally:
+            cost[0] += time.perf_counter() - t0
+            cost[1] += 1
+
+    print(f"experiences (issue 15): teach at 11:00, trials 1-{EXPERIENCE_TRIALS} an hour apart "
+          "(to 19:00), vision in the loop; localized share, localization error p50, true max "
+          "lateral error (trial 1 -> last), per-frame relocalization cost")
+    print("  | experiment | keyframes | localized (worst trial) | loc. error p50 (worst) | "
+          "true max lateral error, trial 1 -> last | reloc per frame | experiences after |")
+    print("  |---|---|---|---|---|---|---|")
+    reloc.Relocalizer.localize = timed
+    try:
+        for name in ("exp1-side-slope.toml", "exp2-valley-speed.toml"):
+            with tempfile.TemporaryDirectory() as tmp:
+                scen = Path(tmp) / name
+                scen.write_text((ROOT / "sample_data" / name).read_text() + LIGHT)
+                record(RecordConfig(scen, Path(tmp) / "teach.mcap", rate_hz=5.0))
+                teach(TeachConfig(map_dir=Path(tmp) / "map", log=Path(tmp) / "teach.mcap"))
+                per_frame = {}
+                for n in (4, 0):
+                    m = shutil.copytree(Path(tmp) / "map", Path(tmp) / f"map-{n}")
+                    cost[:] = [0.0, 0]
+                    res = [repeat(RepeatConfig(map_dir=m, scenario_path=scen, trial=t,
+                                               experiences=n))
+                           for t in range(1, EXPERIENCE_TRIALS + 1)]
+                    per_frame[n] = cost[0] / max(cost[1], 1)
+                    vmap = load_map(m)
+                    kept = (f"{len(vmap.experiences)} at {len(vmap.experiences.by_vertex)} of "
+                            f"{len(vmap.vertices)} vertices, "
+                            f"{vmap.experiences.bytes / 2**20:.1f} MiB" if n else "-")
+                    first, last = res[0].true_max_lateral_error_m, res[-1].true_max_lateral_error_m
+                    print(f"  | {name.split('.')[0]} | "
+                          f"{'teach + experiences' if n else 'teach only'} | "
+                          f"{100 * min(r.localized_fraction for r in res):.1f} % | "
+                          f"{1000 * max(r.localization_error_p50_m for r in res):.1f} mm | "
+                          f"{first:.3f} -> {last:.3f} m ({first / last:.1f}x) | "
+                          f"{1000 * per_frame[n]:.1f} ms | {kept} |")
+                print(f"  {name.split('.')[0]}: relocalization with experiences costs "
+                      f"{per_frame[4] / per_frame[0]:.2f}x teach-only per frame")
+    finally:
+        reloc.Relocalizer.localize = localize
+
+
 def bench_map_scale() -> None:
     """Nearest vertex + its keyframe per frame on synthetic maps of 250 to 25,000 vertices."""
     import tempfile
@@ -438,6 +508,7 @@ def _run_all() -> None:
     bench_vision_loop()
     bench_log_repeat()
     bench_map_scale()
+    bench_experiences()
 
 
 if __name__ == "__main__":

@@ -158,3 +158,20 @@ def test_a_crafted_block_is_refused_before_it_is_read(vmap_dir):
     (vmap_dir / EXPERIENCES_DIR / INDEX_FILE).symlink_to(block)
     with pytest.raises(MapFormatError, match="symbolic link"):
         load_map(vmap_dir)
+
+
+def test_the_documented_bounds_are_the_codes():
+    from click.testing import CliRunner
+
+    from tests.conftest import REPO
+    from vtr_cli.cli import main
+    from vtr_cli.vision.reloc import ADD_BELOW_INLIERS, EXPERIENCE_BUDGET
+
+    fmt = (REPO / "docs" / "FORMAT.md").read_text()
+    assert f"fewer than\n{ADD_BELOW_INLIERS} PnP inliers" in fmt
+    assert f"(default {ex.DEFAULT_PER_VERTEX}; 0: the teach keyframes only" in fmt
+    assert f"at most {ex.MAX_PER_VERTEX} a vertex" in fmt
+    assert EXPERIENCE_BUDGET == 2 and "at most two keyframes of the predicted vertex" in fmt
+    assert f"{ex.FEATURE_BYTES} B a feature" in fmt and f"{ex.POSE_BYTES} B for its pose" in fmt
+    help_text = " ".join(CliRunner().invoke(main, ["repeat", "--help"]).output.split())
+    assert f"[default: {ex.DEFAULT_PER_VERTEX}; 0<=x<={ex.MAX_PER_VERTEX}]" in help_text

@@ -56,9 +56,11 @@ MAX_PRIOR_TURN_RAD = math.radians(15.0)
 # cost per frame with experiences stays within 2x)
 EXPERIENCE_BUDGET = 2
 RECENT_FRAMES = 5  # the ranking's memory: half a second at 10 Hz, a few vertices' worth
-# a vertex's nearest localized frame with fewer inliers than a frame takes at once
-# (ACCEPT_INLIERS) is a view the map holds poorly: it becomes an experience
-ADD_BELOW_INLIERS = ACCEPT_INLIERS
+# a vertex's nearest localized frame with fewer inliers than this is a view the map holds
+# poorly, and becomes an experience: twice the count a frame is taken at at once
+# (ACCEPT_INLIERS), so that the next trial's light, which may halve the inliers again, still
+# finds a keyframe it is taken at
+ADD_BELOW_INLIERS = 2 * ACCEPT_INLIERS
 
 
 @dataclass(frozen=True)
