@@ -361,6 +361,65 @@ def bench_map_scale() -> None:
                   f"{worst * 1e3:5.2f} ms worst (a block load); opening the map {open_s:.2f} s")
 
 
+LIGHT_HOURS = tuple(range(11, 20))  # issue 15: teach at 11:00, repeats to 19:00
+LIGHT_TEACH_H = 11.0
+
+
+def _light_run(job: tuple[str, str, float]) -> tuple[str, float, float, float]:
+    """One repeat (trial 1, vision in the loop) at ``hour`` on its own copy of a map taught
+    at LIGHT_TEACH_H: (experiment, hour, localized fraction, localization error p50 [m])."""
+    import shutil
+    import tempfile
+
+    from vtr_cli.repeat import RepeatConfig, repeat
+
+    name, taught, hour = job
+    with tempfile.TemporaryDirectory() as tmp:
+        shutil.copytree(taught, Path(tmp) / "map")
+        res = repeat(RepeatConfig(map_dir=Path(tmp) / "map", trial=1, localization="vision",
+                                  scenario_path=ROOT / "sample_data" / name,
+                                  time_of_day_h=float(hour)))
+    return name, float(hour), res.localized_fraction, res.localization_error_p50_m
+
+
+def bench_light() -> None:
+    """Teach-only relocalization by the hour of the repeat (issue 15): each sample experiment
+    taught at 11:00 from a 5 Hz recording, its trial 1 repeated with vision in the loop at
+    every hour to 19:00 against the teach keyframes alone (the hours run in parallel)."""
+    import tempfile
+    from concurrent.futures import ProcessPoolExecutor
+
+    from vtr_cli.record import RecordConfig, record
+    from vtr_cli.sim.scenario import load_scenario
+    from vtr_cli.sim.sun import sun_at
+    from vtr_cli.teach import TeachConfig, teach
+
+    names = ("exp1-side-slope.toml", "exp2-valley-speed.toml")
+    print(f"teach-only localization by the hour of the repeat (taught at {LIGHT_TEACH_H:g}:00 "
+          "from a 5 Hz recording; trial 1 with vision in the loop; solar time)")
+    with tempfile.TemporaryDirectory() as tmp:
+        jobs = []
+        for name in names:
+            log = Path(tmp) / f"{name}.mcap"
+            record(RecordConfig(ROOT / "sample_data" / name, log, rate_hz=5.0,
+                                time_of_day_h=LIGHT_TEACH_H))
+            teach(TeachConfig(map_dir=Path(tmp) / name, log=log))
+            jobs += [(name, str(Path(tmp) / name), h) for h in LIGHT_HOURS]
+        import os
+
+        with ProcessPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+            got = {(n, h): (f, e) for n, h, f, e in pool.map(_light_run, jobs)}
+    light = load_scenario(ROOT / "sample_data" / names[0]).light
+    print("  | hour | sun elevation | " + " | ".join(
+        f"{n.split('-')[0]} localized (error p50)" for n in names) + " |")
+    print("  |---|---|" + "---|" * len(names))
+    for h in LIGHT_HOURS:
+        el = sun_at(light.latitude_deg, light.day_of_year, h).elevation_deg
+        cells = " | ".join(f"{100 * got[n, float(h)][0]:5.1f} % ({1e3 * got[n, float(h)][1]:.1f}"
+                           " mm)" for n in names)
+        print(f"  | {h:02d}:00 | {el:4.1f} deg | {cells} |")
+
+
 README_START = "<!-- bench: start"
 README_END = "<!-- bench: end -->"
 

@@ -266,6 +266,9 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
               help="--sim: write the trial's stereo log (LOG.mcap, or DIR/ for a rosbag2 folder).")
 @click.option("--record-format", type=click.Choice(["raw", "png", "jpeg"]), default="jpeg",
               show_default=True, help="Images of the --record log.")
+@click.option("--time-of-day", "time_of_day", type=FiniteFloat(min=0.0, max=24.0), default=None,
+              metavar="H", help="Solar hour of the pass's light (default: the scenario's "
+              "[light]); refused outside daylight.")
 @click.option("--no-curvature-ff", is_flag=True,
               help="Leave out the path-curvature feedforward (the paper's bare law).")
 @click.option("--wait", "wait_s", type=FiniteFloat(min=0.0), default=0.0,
@@ -285,8 +288,8 @@ def repeat(log: Path | None, scenario: Path | None, map_dir: Path, trial: int, l
            speed: str | None, start_speed: float | None, speed_step: float,
            max_speed: float, max_lateral_error: float, ilc: str, localization: str | None,
            record: Path | None,
-           record_format: str, no_curvature_ff: bool, law: str | None, wait_s: float,
-           safe: bool, force: bool, as_json: bool) -> None:
+           record_format: str, time_of_day: float | None, no_curvature_ff: bool,
+           law: str | None, wait_s: float, safe: bool, force: bool, as_json: bool) -> None:
     """Repeat the taught route once (trial N) on a recorded stereo LOG or in the simulator
     (--sim), and learn from it."""
     from vtr_cli.repeat import RepeatConfig, SpeedAuto
@@ -306,8 +309,9 @@ def repeat(log: Path | None, scenario: Path | None, map_dir: Path, trial: int, l
             raise click.BadParameter("must be in (0, 10] m/s", param_hint="--speed")
     if (log is None) == (scenario is None):
         raise click.UsageError("give a LOG or --sim SCENARIO (one of them)")
-    if log is not None and (record or speed or auto or localization):
-        raise click.UsageError("--record, --speed and --localization are for --sim")
+    if log is not None and (record or speed or auto or localization or time_of_day is not None):
+        raise click.UsageError("--record, --speed, --localization and --time-of-day are for "
+                               "--sim")
     if scenario is not None and params_path is not None:
         raise click.UsageError("--params is for a LOG; the scenario holds the gains")
     cfg = RepeatConfig(map_dir=map_dir, trial=trial, scenario_path=scenario, log=log,
@@ -322,7 +326,7 @@ def repeat(log: Path | None, scenario: Path | None, map_dir: Path, trial: int, l
                        odometry_topic=None if odometry_topic == "none" else
                        odometry_topic or "/odom",
                        odometry_required=odometry_topic not in (None, "none"),
-                       progress=_Progress("repeat", "steps"))
+                       progress=_Progress("repeat", "steps"), time_of_day_h=time_of_day)
     result = _call(run, cfg)
     _finish(result, as_json, degraded=result.degraded)
 
@@ -500,16 +504,21 @@ def sim() -> None:
 @click.option("--rate", type=FiniteFloat(min=0.1, max=100.0), default=None,
               help="Camera frame rate [Hz]; default: the scenario's [camera] rate_hz.")
 @click.option("--jpeg-quality", type=click.IntRange(10, 100), default=90, show_default=True)
+@click.option("--time-of-day", "time_of_day", type=FiniteFloat(min=0.0, max=24.0), default=None,
+              metavar="H", help="Solar hour of the pass's light (default: the scenario's "
+              "[light]); refused outside daylight.")
 @click.option("--force", is_flag=True, help="Overwrite an existing log.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
 def sim_record(scenario: Path, out: Path, pass_: str, trial: int, compressed: str | None,
-               rate: float | None, jpeg_quality: int, force: bool, as_json: bool) -> None:
+               rate: float | None, jpeg_quality: int, time_of_day: float | None, force: bool,
+               as_json: bool) -> None:
     """Drive SCENARIO and record a ROS 2 stereo log (MCAP)."""
     from vtr_cli.record import RecordConfig
     from vtr_cli.record import record as run
 
     _finish(_call(run, RecordConfig(scenario, out, pass_, trial, compressed, force, rate,
-                                    jpeg_quality, _Progress("sim record"))), as_json)
+                                    jpeg_quality, _Progress("sim record"), time_of_day)),
+            as_json)
 
 
 @main.group()

@@ -44,6 +44,7 @@ class RecordConfig:
     jpeg_quality: int = 90
     # (frames written, frames expected: the route's length at the pass's speed)
     progress: Callable[[int, int], None] | None = None
+    time_of_day_h: float | None = None  # the pass's solar hour (None: the scenario's [light])
 
 
 @dataclass(frozen=True)
@@ -110,10 +111,10 @@ class Recorder:
             self.frames += 1
 
 
-def sim_metadata(sc: Scenario, pass_: str, trial: int) -> dict:
-    """The ``vtr_sim`` metadata record of a simulated log: what made it."""
+def sim_metadata(sc: Scenario, pass_: str, trial: int, time_of_day_h: float) -> dict:
+    """The ``vtr_sim`` metadata record of a simulated log: what made it (and in what light)."""
     return {"scenario": sc.name, "scenario_sha256": sc.sha256, "pass": pass_, "trial": trial,
-            "stamp_origin_ns": STAMP_ORIGIN_NS,
+            "stamp_origin_ns": STAMP_ORIGIN_NS, "time_of_day_h": time_of_day_h,
             # the plant, so that `vtr repeat LOG` models the robot that drove it
             "robot": json.dumps(asdict(sc.robot))}
 
@@ -123,11 +124,13 @@ def record(cfg: RecordConfig) -> RecordResult:
     path, start offset and exposure of ``trial``) and write the log."""
     t0 = time.perf_counter()
     sc = load_scenario(cfg.scenario_path)
+    trial = 0 if cfg.pass_ == "teach" else cfg.trial
+    camera = PassCamera(sc, trial, cfg.time_of_day_h)  # an hour out of daylight: refused here
     with LogWriter(cfg.out, force=cfg.force, jpeg_quality=cfg.jpeg_quality) as out:
         # what made this log: a repeat in the simulator can find the true teach poses again
-        out.metadata("vtr_sim", sim_metadata(sc, cfg.pass_, cfg.trial))
+        out.metadata("vtr_sim", sim_metadata(sc, cfg.pass_, cfg.trial, camera.time_of_day_h))
         rate = cfg.rate_hz or sc.camera.rate_hz
-        rec = Recorder(sc, out, 0 if cfg.pass_ == "teach" else cfg.trial, cfg.compressed, rate)
+        rec = Recorder(sc, out, trial, cfg.compressed, rate, camera)
         speed = sc.teach_speed_mps if cfg.pass_ == "teach" else sc.speed_for_trial(cfg.trial)
         expected = max(2, round(sc.length_m / speed * rate))
 

@@ -111,6 +111,7 @@ class RepeatConfig:
     odometry_topic: str | None = "/odom"  # log: measured speed, and dead reckoning past VO
     odometry_required: bool = False  # the topic was asked for: a log without it is an error
     progress: Callable[[int, int], None] | None = None
+    time_of_day_h: float | None = None  # simulator: the trial's solar hour (None: [light])
 
 
 @dataclass(frozen=True)
@@ -140,6 +141,7 @@ class RepeatResult:
     # simulator truth beside the estimate (NaN on a recorded log, or with truth localization)
     true_max_lateral_error_m: float = math.nan
     true_max_heading_error_deg: float = math.nan
+    time_of_day_h: float = math.nan  # simulator: the trial's solar hour (its light)
     localization_error_p50_m: float = math.nan
     localization_error_p99_m: float = math.nan
     localization_heading_error_p50_deg: float = math.nan
@@ -184,6 +186,10 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
     if (cfg.log is None) == (cfg.scenario_path is None):
         raise VtrError("repeat needs a LOG or --sim SCENARIO (one of them)")
     scenario = load_scenario(cfg.scenario_path) if cfg.scenario_path is not None else None
+    if scenario is not None:  # the trial's hour lies in daylight, or it is refused now
+        scenario.light.hour_for_trial(cfg.trial, cfg.time_of_day_h, scenario.source)
+    elif cfg.time_of_day_h is not None:
+        raise VtrError("--time-of-day sets the simulator's light: it needs --sim SCENARIO")
     read_map_info(cfg.map_dir)  # a missing or foreign folder is named before its lock is made
     with map_lock(cfg.map_dir, cfg.wait_s):
         vmap = load_map(cfg.map_dir)
@@ -285,7 +291,8 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied: Memor
     r = scenario.robot  # the tool's model of the robot is the simulated one
     plant = PlantModel(r.control_rate_hz, r.delay_s, r.lag_s, r.yaw_gain, r.understeer)
     mode = cfg.localization or ("vision" if vmap.info.keyframes else "truth")
-    camera = PassCamera(scenario, cfg.trial) if mode == "vision" or cfg.record else None
+    camera = PassCamera(scenario, cfg.trial, cfg.time_of_day_h) \
+        if mode == "vision" or cfg.record else None
     extra: dict = {}
     if mode == "vision":
         from vtr_cli.sim.vision import VisionLocalizer, true_vertices
@@ -295,7 +302,8 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied: Memor
     with contextlib.ExitStack() as stack:
         if cfg.record is not None:
             writer = stack.enter_context(LogWriter(cfg.record, force=cfg.force))
-            writer.metadata("vtr_sim", sim_metadata(scenario, "repeat", cfg.trial))
+            writer.metadata("vtr_sim", sim_metadata(scenario, "repeat", cfg.trial,
+                                                    camera.time_of_day_h))
             extra["observer"] = Recorder(scenario, writer, cfg.trial, cfg.record_compressed,
                                          scenario.camera.rate_hz, camera)
         if cfg.progress is not None and mode == "vision":  # about 30 steps/s: minutes long
@@ -312,6 +320,7 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied: Memor
         "degraded": run.interventions > 0 or not run.completed,
         "start_lateral_offset_m": run.start_lateral_offset_m,
         "localization": mode,
+        "time_of_day_h": scenario.light.hour_for_trial(cfg.trial, cfg.time_of_day_h),
         **({"speed_auto": dataclasses.asdict(cfg.speed_auto)} if cfg.speed_auto else {}),
         "scenario": scenario.name,
         "scenario_sha256": scenario.sha256,

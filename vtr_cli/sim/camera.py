@@ -31,7 +31,8 @@ import numpy as np
 from vtr_cli.logs.calib import StereoCalibration, from_camera_infos
 from vtr_cli.logs.writer import camera_info_fields
 from vtr_cli.sim.route import Route
-from vtr_cli.sim.scenario import CameraParams, WorldParams
+from vtr_cli.sim.scenario import CameraParams, LightParams, WorldParams
+from vtr_cli.sim.sun import Sun, sun_at
 
 FISHEYE_MAX_ANGLE_DEG = 60.0
 
@@ -115,7 +116,8 @@ class World:
             ridge += a * np.sin(np.linspace(0, 2 * np.pi * k, w, endpoint=False) + phase)
         horizon = h // 2 - 20 - ridge  # hills rise up to about 10 deg above the horizon
         hills = _noise_texture(rng, h, w, 1.0, octaves=(8, 48, 256)).astype(np.float32) * 0.6
-        pano = np.where(rows < horizon[None, :], sky, hills)
+        self.sky_mask = np.broadcast_to(rows < horizon[None, :], (h, w))
+        pano = np.where(self.sky_mask, sky, hills)
         return np.clip(pano, 0, 255).astype(np.uint8)
 
     def _faces(self, route: Route, rng: np.random.Generator) -> list[_Face]:
@@ -184,12 +186,114 @@ def _box(cx: float, cy: float, yaw: float, lx: float, ly: float, hz: float,
     return faces
 
 
-class StereoCamera:
-    """Renders rectified stereo pairs of a :class:`World` from robot poses."""
+# The light model (see vtr_cli.sim.sun for the sun and its irradiances)
+NOON = sun_at(LightParams.latitude_deg, LightParams.day_of_year, 12.0)  # today's light
+GROUND_ALBEDO = 0.3  # what the ground reflects onto vertical faces (dry soil and gravel)
+FACE_ALBEDO = 1.5  # rock faces reflect 1.5x what the ground texture's value does
+RELIEF_M_PER_DN = 1e-4  # the ground's relief: its texture value as height (2.5 cm over 255 DN)
+SHADE_SCALE = 64.0  # the per-pixel light factor of the ground, stored as uint8 times this
+EXPOSURE_BAND_DN = (90.0, 170.0)  # the auto-exposure keeps a frame's mean level within this
+GAIN_MIN, GAIN_MAX = 0.25, 8.0  # the camera's exposure range about the noon setting (18 dB up)
 
-    def __init__(self, world: World, params: CameraParams):
+
+def _irradiance(sun: Sun, normal: np.ndarray) -> float:
+    """Irradiance (W/m2) on an unshadowed plane of unit ``normal``: the direct sun (Lambert's
+    cosine), the isotropic sky over the plane's view of it, ``(1 + n_z) / 2``, and the light
+    the ground reflects, ``(1 - n_z) / 2`` (the Liu-Jordan isotropic model)."""
+    nz = float(normal[2])
+    ground = GROUND_ALBEDO * (sun.direct_w_m2 * max(sun.direction[2], 0.0) + sun.diffuse_w_m2)
+    return (sun.direct_w_m2 * max(float(normal @ sun.direction), 0.0)
+            + sun.diffuse_w_m2 * (1.0 + nz) / 2.0 + ground * (1.0 - nz) / 2.0)
+
+
+class Lighting:
+    """The light of one pass on a :class:`World`: the sun's shading and shadows baked into the
+    world's textures, and the camera's exposure for it.
+
+    A pixel's value is its texture value (the albedo) times its irradiance over the irradiance
+    of flat sunlit ground at noon (the default light, :data:`NOON`), times the exposure. The
+    ground is shaded by its relief (its texture read as a height field, ``RELIEF_M_PER_DN``)
+    and darkened to the sky's light inside the hard shadows of the boxes and walls (each
+    projected onto the ground along the sun's direction); faces are shaded as planes; the sky
+    of the panorama follows the diffuse light, its hills the sunlit ground's.
+
+    The camera's auto-exposure sets each frame's gain from its mean level
+    (:meth:`frame_gain`). So that a dim hour keeps its 8-bit precision, the textures are
+    rendered at ``pass_gain``, the gain sunlit flat ground would need at this hour (noon's
+    irradiance over this hour's), and the frame's gain is applied relative to it.
+    """
+
+    def __init__(self, world: World, sun: Sun | None = None):
+        sun = NOON if sun is None else sun
+        self.sun = sun
+        up = np.array([0.0, 0.0, 1.0])
+        noon = _irradiance(NOON, up)
+        lit = _irradiance(sun, up)
+        self.pass_gain = float(np.clip(noon / max(lit, 1e-9), GAIN_MIN, GAIN_MAX))
+        k = self.pass_gain / noon  # irradiance -> factor on the texture value
+        self.face_gain = np.array([FACE_ALBEDO * k * _irradiance(sun, f.normal)
+                                   for f in world.faces], np.float32)
+        shade = self._ground_shade(world, sun, k)
+        self.ground = np.clip(world.ground * shade, 0, 255).astype(np.uint8)
+        self.shade = np.clip(shade * SHADE_SCALE, 0, 255).astype(np.uint8)
+        sky = k * sun.diffuse_w_m2 / NOON.diffuse_w_m2 * noon
+        self.panorama = np.clip(world.panorama * np.where(world.sky_mask, sky, k * lit),
+                                0, 255).astype(np.uint8)
+
+    def _ground_shade(self, world: World, sun: Sun, k: float) -> np.ndarray:
+        """The ground's light factor per texture pixel: its relief's Lambertian shading in the
+        sun outside the cast shadows, the sky's light everywhere."""
+        res = world.params.ground_res_m
+        height = cv2.GaussianBlur(world.ground.astype(np.float32), (0, 0), 1.0)
+        scale = np.float32(RELIEF_M_PER_DN / (8.0 * res))  # Sobel's 3x3 sums 8x the slope
+        gx = cv2.Sobel(height, cv2.CV_32F, 1, 0, ksize=3, scale=float(scale))
+        gy = cv2.Sobel(height, cv2.CV_32F, 0, 1, ksize=3, scale=float(scale))
+        sx, sy, sz = (np.float32(c) for c in sun.direction)
+        # the normal is (-gx, -gy, 1) / |.|, texture columns along +x and rows along +y
+        cos_i = (sz - gx * sx - gy * sy) / np.sqrt(1.0 + gx * gx + gy * gy)
+        direct = np.float32(k * sun.direct_w_m2) * np.maximum(cos_i, 0.0)
+        del gx, gy, cos_i
+        if sun.elevation_deg > 0.0:
+            direct[self._shadow_mask(world, sun) > 0] = 0.0
+        return direct + np.float32(k * sun.diffuse_w_m2)
+
+    @staticmethod
+    def _shadow_mask(world: World, sun: Sun) -> np.ndarray:
+        """1 where a box or wall shades the ground: each face's corners projected onto z = 0
+        along the sun's rays, the convex hull of them and of the face's own footprint filled
+        (a box is the union of its faces' shadows)."""
+        res = world.params.ground_res_m
+        mask = np.zeros(world.ground.shape, np.uint8)
+        # ground displacement per metre of height (at most 100 m: a sun at the horizon)
+        run = -sun.direction[:2] / max(sun.direction[2], 0.01)
+        for f in world.faces:
+            c = f.corners
+            pts = c[:, :2] + c[:, 2:3] * run
+            pix = np.round((np.vstack([pts, c[:, :2]]) - [world.x0, world.y0]) / res)
+            hull = cv2.convexHull(pix.astype(np.int32))
+            cv2.fillConvexPoly(mask, hull, 1)
+        return mask
+
+    def frame_gain(self, mean_dn: float) -> float:
+        """The auto-exposure's gain for a frame whose mean level is ``mean_dn`` at
+        ``pass_gain``: 1 (noon's exposure) while the mean at gain 1 lies within
+        ``EXPOSURE_BAND_DN``, else the gain that brings it to the band's nearer edge, within
+        the camera's ``GAIN_MIN..GAIN_MAX``."""
+        mean = max(mean_dn, 1e-3) / self.pass_gain  # the frame's mean at gain 1
+        lo, hi = EXPOSURE_BAND_DN
+        return float(np.clip(max(lo / mean, min(1.0, hi / mean)), GAIN_MIN, GAIN_MAX))
+
+
+class StereoCamera:
+    """Renders rectified stereo pairs of a :class:`World` from robot poses, in the pass's
+    :class:`Lighting` (the default noon light without one)."""
+
+    def __init__(self, world: World, params: CameraParams, light: Lighting | None = None):
         self.world = world
         self.params = params
+        self.light = Lighting(world) if light is None else light
+        self.exposure_gain = 1.0  # the total gain of the last pair rendered
+        self._meter_mask: np.ndarray | None = None  # the pixels the auto-exposure meters
         self.K = params.K
         self.R_ob = params.R_optical_base()
         w, h = params.width, params.height
@@ -214,7 +318,7 @@ class StereoCamera:
                          0.0, 1.0)
         rows = np.flatnonzero(weight.max(axis=1) > 0)
         self._detail_top = int(rows[0]) if rows.size else params.height
-        self._detail_w = (0.7 * weight[self._detail_top:]).astype(np.float32)
+        self._detail_w = (0.7 / SHADE_SCALE * weight[self._detail_top:]).astype(np.float32)
         self._bank: np.ndarray | None = None
 
     def pose_matrices(self, x_m: float, y_m: float, yaw_rad: float, side: str
@@ -232,14 +336,15 @@ class StereoCamera:
         R_cw, C = self.pose_matrices(x_m, y_m, yaw_rad, side)
         # background at infinity: the panorama column shifts with the yaw (wrapping around)
         shift = (-yaw_rad * self._pano_per_rad) % world.panorama.shape[1]
-        img = cv2.remap(world.panorama, self._pano_x0 + np.float32(shift), self._pano_y,
+        light = self.light
+        img = cv2.remap(light.panorama, self._pano_x0 + np.float32(shift), self._pano_y,
                         cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
         # ground: homography from texture pixels to image, where the ray hits z=0 in range
         t = -R_cw @ C
         H_world = self.K @ np.column_stack([R_cw[:, 0], R_cw[:, 1], t])
         A = np.array([[world.params.ground_res_m, 0, world.x0],
                       [0, world.params.ground_res_m, world.y0], [0, 0, 1.0]])
-        ground = cv2.warpPerspective(world.ground, H_world @ A, (p.width, p.height),
+        ground = cv2.warpPerspective(light.ground, H_world @ A, (p.width, p.height),
                                      flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         top = self._detail_top
         if top < p.height:  # near-ground grain, warped only into the rows that show it
@@ -249,8 +354,12 @@ class StereoCamera:
             detail = cv2.warpPerspective(world.detail, shift @ H_world @ A_d,
                                          (p.width, p.height - top), flags=cv2.INTER_LINEAR,
                                          borderMode=cv2.BORDER_WRAP)
+            # the grain takes the light of the ground under it (relief shading, shadows)
+            shade = cv2.warpPerspective(light.shade, shift @ H_world @ A,
+                                        (p.width, p.height - top), flags=cv2.INTER_NEAREST,
+                                        borderMode=cv2.BORDER_REPLICATE)
             near = ground[top:].astype(np.float32)
-            near += (detail.astype(np.float32) - 128.0) * self._detail_w
+            near += (detail.astype(np.float32) - 128.0) * self._detail_w * shade
             ground[top:] = np.clip(near, 0, 255).astype(np.uint8)
         np.copyto(img, ground, where=self._ground_mask)
         self._draw_faces(img, R_cw, C)
@@ -260,7 +369,7 @@ class StereoCamera:
         p = self.params
         rng_max = self.world.params.ground_range_m + 6.0
         todo = []
-        for f in self.world.faces:
+        for k, f in enumerate(self.world.faces):
             centre = f.corners.mean(0)
             d = centre - C
             dist = float(np.linalg.norm(d))
@@ -274,10 +383,10 @@ class StereoCamera:
             x1, y1 = np.ceil(uv.max(0)).astype(int)
             if x1 < 0 or y1 < 0 or x0 >= p.width or y0 >= p.height:
                 continue
-            todo.append((dist, f, uv, (max(x0, 0), max(y0, 0), min(x1, p.width - 1),
+            todo.append((dist, (k, f), uv, (max(x0, 0), max(y0, 0), min(x1, p.width - 1),
                                        min(y1, p.height - 1))))
         todo.sort(key=lambda e: -e[0])
-        for _, f, uv, (x0, y0, x1, y1) in todo:
+        for _, (k, f), uv, (x0, y0, x1, y1) in todo:
             tex = self.world.textures[f.texture]
             th, tw = tex.shape
             side = np.linalg.norm(f.corners[1] - f.corners[0])
@@ -290,6 +399,7 @@ class StereoCamera:
             size = (x1 - x0 + 1, y1 - y0 + 1)
             patch = cv2.warpPerspective(tex, H, size, flags=cv2.INTER_LINEAR,
                                         borderMode=cv2.BORDER_WRAP)
+            patch = cv2.convertScaleAbs(patch, alpha=float(self.light.face_gain[k]))
             mask = np.zeros((size[1], size[0]), np.uint8)
             cv2.fillConvexPoly(mask, np.round(dst).astype(np.int32), 1)
             roi = img[y0:y1 + 1, x0:x1 + 1]
@@ -298,21 +408,35 @@ class StereoCamera:
     def render_pair(self, x_m: float, y_m: float, yaw_rad: float,
                     rng: np.random.Generator | None = None, gain: float = 1.0,
                     offset: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-        """Left and right images; with ``rng`` the pass's exposure and sensor noise are added."""
+        """Left and right images; with ``rng`` the pass's exposure and sensor noise are added.
+
+        The auto-exposure meters the pair's mean and sets the frame's gain
+        (:meth:`Lighting.frame_gain`, ``exposure_gain``); the sensor noise is amplified with
+        it, so low light brings more noise.
+        """
         pair = [self.render(x_m, y_m, yaw_rad, s) for s in ("left", "right")]
-        if rng is None and gain == 1.0 and offset == 0.0:
+        mean = float(np.mean([cv2.mean(img, self._meter_mask)[0] for img in pair]))
+        self.exposure_gain = self.light.frame_gain(mean)
+        boost = self.exposure_gain / self.light.pass_gain  # on the textures' exposure
+        if rng is None and gain == 1.0 and offset == 0.0 and boost == 1.0:
             return pair[0], pair[1]
         out = []
-        lut = np.clip(np.arange(256) * gain + offset, 0, 255).astype(np.uint8)
+        lut = np.clip(np.arange(256) * (gain * boost) + offset, 0, 255).astype(np.uint8)
+        if boost < 1.0:  # what saturated at the textures' exposure is brighter still
+            lut[255] = 255
+        amp = max(self.exposure_gain, 1.0)  # a shorter exposure does not lower read noise
         for img in pair:
-            f = cv2.LUT(img, lut)  # exposure of this pass
+            f = cv2.LUT(img, lut)  # exposure of this pass and frame
             if rng is not None and self.params.noise_dn > 0:
                 # sensor noise: one of a bank of Gaussian frames, at a random row shift
                 bank = self._noise_bank(rng)
                 k = int(rng.integers(0, bank.shape[0]))
                 shift = int(rng.integers(0, img.shape[0]))
                 noise = np.roll(bank[k], shift, axis=0)
-                f = np.clip(f.astype(np.int16) + noise, 0, 255).astype(np.uint8)
+                if amp == 1.0:
+                    f = np.clip(f.astype(np.int16) + noise, 0, 255).astype(np.uint8)
+                else:
+                    f = cv2.addWeighted(f, 1.0, noise, amp, 0.0, dtype=cv2.CV_8U)
             out.append(f)
         return out[0], out[1]
 
@@ -328,8 +452,10 @@ class FisheyeStereoCamera(StereoCamera):
     """A fisheye pair: each image remapped from a pinhole rendering (same centre and focal
     length, wide enough for every ray within the image circle) through the fisheye model."""
 
-    def __init__(self, world: World, params: CameraParams):
+    def __init__(self, world: World, params: CameraParams, light: Lighting | None = None):
         self.world, self.params, self._bank = world, params, None
+        self.light = Lighting(world) if light is None else light
+        self.exposure_gain = 1.0
         w, h = params.width, params.height
         u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
         pix = np.stack([u.ravel(), v.ravel()], -1).reshape(-1, 1, 2)
@@ -341,7 +467,8 @@ class FisheyeStereoCamera(StereoCamera):
         f = params.fx_px
         half = np.ceil(f * np.abs(ray[inside]).max(axis=0)) + 2  # px, x and y
         wide = replace(params, width=int(2 * half[0]), height=int(2 * half[1]), model="pinhole")
-        self._pinhole = StereoCamera(world, wide)
+        self._pinhole = StereoCamera(world, wide, self.light)
+        self._meter_mask = inside.astype(np.uint8)  # the image circle
         cx, cy = (wide.width - 1) / 2.0, (wide.height - 1) / 2.0
         self._map_x = np.where(inside, f * ray[..., 0] + cx, -1.0).astype(np.float32)
         self._map_y = np.where(inside, f * ray[..., 1] + cy, -1.0).astype(np.float32)
@@ -352,10 +479,11 @@ class FisheyeStereoCamera(StereoCamera):
                          borderMode=cv2.BORDER_CONSTANT, borderValue=0)
 
 
-def stereo_camera(world: World, params: CameraParams) -> StereoCamera:
+def stereo_camera(world: World, params: CameraParams, light: Lighting | None = None
+                  ) -> StereoCamera:
     """The scenario's stereo camera: pinhole, or fisheye for ``model = "equidistant"``."""
-    return FisheyeStereoCamera(world, params) if params.model == "equidistant" \
-        else StereoCamera(world, params)
+    return FisheyeStereoCamera(world, params, light) if params.model == "equidistant" \
+        else StereoCamera(world, params, light)
 
 
 def camera_info_pair(params: CameraParams) -> tuple[dict, dict]:

@@ -1,4 +1,4 @@
-"""The stereo camera of one simulated pass: that pass's exposure and sensor noise.
+"""The stereo camera of one simulated pass: that pass's light, exposure and sensor noise.
 
 Every consumer of a pass's images (the recorder of ``vtr sim record`` / ``repeat --record``,
 the vision localizer of ``repeat --sim``) takes them from one ``PassCamera``, so a recorded
@@ -11,22 +11,30 @@ from __future__ import annotations
 
 import numpy as np
 
-from vtr_cli.sim.camera import World, stereo_camera
+from vtr_cli.sim.camera import Lighting, World, stereo_camera
 from vtr_cli.sim.drive import STREAM_EXPOSURE, STREAM_NOISE, run_rng
 from vtr_cli.sim.robot import RobotState
 from vtr_cli.sim.route import build_route
 from vtr_cli.sim.scenario import Scenario
+from vtr_cli.sim.sun import sun_at
 from vtr_cli.sim.terrain import Terrain
 
 GLARE_DN = 250  # a blinded camera sees an almost uniform, saturated image
 
 
 class PassCamera:
-    """Renders the pair at a robot state for pass ``trial`` (0: the teach pass)."""
+    """Renders the pair at a robot state for pass ``trial`` (0: the teach pass), in the light
+    of the pass's hour: the scenario's ``[light]`` for the trial, or ``time_of_day_h`` (solar
+    hours, ``--time-of-day``); an hour outside daylight raises ScenarioError here, before any
+    work."""
 
-    def __init__(self, scenario: Scenario, trial: int):
+    def __init__(self, scenario: Scenario, trial: int, time_of_day_h: float | None = None):
+        light = scenario.light
+        self.time_of_day_h = light.hour_for_trial(trial, time_of_day_h, scenario.source)
+        self.sun = sun_at(light.latitude_deg, light.day_of_year, self.time_of_day_h)
         route = build_route(scenario.segments)
-        self.camera = stereo_camera(World(route, scenario.world), scenario.camera)
+        world = World(route, scenario.world)
+        self.camera = stereo_camera(world, scenario.camera, Lighting(world, self.sun))
         # glare zones are what the teach pass did not see: they blind repeat passes only
         self._glare = Terrain(route, scenario.zones) if trial > 0 else None
         exp = run_rng(scenario, trial, STREAM_EXPOSURE)

@@ -20,6 +20,7 @@ import numpy as np
 
 from vtr_cli.errors import ScenarioError
 from vtr_cli.params import ControllerParams, IlcParams, TeachParams
+from vtr_cli.sim.sun import daylight_hours
 from vtr_cli.store.table import read_text
 
 if sys.version_info >= (3, 11):
@@ -126,6 +127,40 @@ class WorldParams:
 
 
 @dataclass(frozen=True)
+class LightParams:
+    """``[light]``: the sun of the passes (``vtr_cli.sim.sun``), in solar hours.
+
+    The teach pass (trial 0) runs at ``time_of_day_h`` and repeat trial N at
+    ``time_of_day_h + N * hours_per_trial``; an hour outside the day's daylight is refused.
+    """
+
+    time_of_day_h: float = 12.0
+    hours_per_trial: float = 0.0
+    latitude_deg: float = 50.0
+    day_of_year: int = 172  # midsummer: at 50 N sunrise about 04:00, sunset about 20:00
+
+    def hour_for_trial(self, trial: int, override_h: float | None = None,
+                       source: str = "<memory>") -> float:
+        """The solar hour of pass ``trial`` (0: teach), or ``override_h`` (``--time-of-day``),
+        checked against sunrise and sunset: ScenarioError naming the trial and the hour."""
+        hour = override_h if override_h is not None else \
+            self.time_of_day_h + trial * self.hours_per_trial
+        rise, set_ = daylight_hours(self.latitude_deg, self.day_of_year)
+        if not rise < set_ or not rise <= hour <= set_:
+            what = "the teach pass" if trial == 0 else f"trial {trial}"
+            how = "--time-of-day" if override_h is not None else \
+                "[light] time_of_day_h + trial * hours_per_trial"
+            when = ("in polar night: the sun does not rise" if rise == set_ else
+                    f"{'before sunrise' if hour < rise else 'after sunset'} (daylight "
+                    f"{rise:.2f}-{set_:.2f} h)")
+            raise ScenarioError(
+                f"{source}: {what} would run at {hour:.2f} h solar time ({how}), {when} at "
+                f"latitude {self.latitude_deg:g} on day {self.day_of_year}; choose an hour in "
+                "daylight")
+        return hour
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A parsed, validated scenario file."""
 
@@ -145,6 +180,7 @@ class Scenario:
     teach: TeachParams = field(default_factory=TeachParams)
     camera: CameraParams = field(default_factory=CameraParams)
     world: WorldParams = field(default_factory=WorldParams)
+    light: LightParams = field(default_factory=LightParams)
     source: str = "<memory>"
     sha256: str = ""
 
@@ -455,6 +491,21 @@ def validated_ilc(base: IlcParams, settings: dict, source: str) -> IlcParams:
     return ilc
 
 
+def _light(li: _Reader) -> LightParams:
+    """The optional [light] section; the teach pass's hour must lie in daylight."""
+    light = LightParams(
+        time_of_day_h=li.number("time_of_day_h", LightParams.time_of_day_h, minimum=0.0,
+                                maximum=24.0),
+        hours_per_trial=li.number("hours_per_trial", LightParams.hours_per_trial,
+                                  minimum=-24.0, maximum=24.0),
+        latitude_deg=li.number("latitude_deg", LightParams.latitude_deg, minimum=-90.0,
+                               maximum=90.0),
+        day_of_year=li.integer("day_of_year", LightParams.day_of_year, minimum=1, maximum=366),
+    )
+    light.hour_for_trial(0, source=li.source)
+    return light
+
+
 def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
     """Parse and validate scenario TOML ``text``; ``source`` names the file in messages."""
     try:
@@ -541,6 +592,7 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
                                maximum=0.2),
         ground_range_m=wo.number("ground_range_m", WorldParams.ground_range_m, positive=True),
     )
+    light = _light(top.sub("light", required=False))
     scenario = Scenario(
         name=top.string("name"),
         seed=top.integer("seed", minimum=0),
@@ -558,6 +610,7 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
         teach=teach,
         camera=camera,
         world=world,
+        light=light,
         source=source,
         sha256=hashlib.sha256(text.encode()).hexdigest(),
     )

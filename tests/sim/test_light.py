@@ -1,0 +1,190 @@
+"""The simulator's light (issue 15): shading, cast shadows, auto-exposure, the [light] keys."""
+
+import math
+
+import numpy as np
+import pytest
+
+from tests.conftest import SMALL_SCENARIO
+from tests.test_cli import one_line_error, vtr
+from vtr_cli.errors import ScenarioError
+from vtr_cli.sim import camera as cam_mod
+from vtr_cli.sim.camera import Lighting, StereoCamera, World, _box
+from vtr_cli.sim.passcam import PassCamera
+from vtr_cli.sim.robot import RobotState
+from vtr_cli.sim.route import build_route
+from vtr_cli.sim.scenario import parse_scenario
+from vtr_cli.sim.sun import sun_at
+
+BARE = SMALL_SCENARIO + "[world]\nrocks_per_100m2 = 0.0\nwalls = false\n"
+BOX_XY, BOX_H = (4.0, -4.0), 1.0  # a 1 m cube 4 m right of the route's first leg
+
+
+@pytest.fixture(scope="module")
+def one_box():
+    """A world with one box and nothing else that casts a shadow."""
+    sc = parse_scenario(BARE)
+    world = World(build_route(sc.segments), sc.world)
+    world.faces = _box(*BOX_XY, 0.0, 1.0, 1.0, BOX_H, 0)
+    return sc, world
+
+
+def _ground_px(world: World, x: float, y: float) -> tuple[int, int]:
+    res = world.params.ground_res_m
+    return round((y - world.y0) / res), round((x - world.x0) / res)
+
+
+def _lit_ratio(light: Lighting, world: World, x: float, y: float) -> float:
+    """The light's factor on the ground texture around (x, y): lit over unlit, 5x5 pixels."""
+    r, c = _ground_px(world, x, y)
+    lit = light.ground[r - 2:r + 3, c - 2:c + 3].astype(float)
+    raw = world.ground[r - 2:r + 3, c - 2:c + 3].astype(float)
+    return float(lit.sum() / raw.sum())
+
+
+def test_the_shadow_of_a_box_moves_and_lengthens_with_the_sun(one_box):
+    """Ground half the box's shadow length (h / tan el) from the box, away from the sun, is in
+    shadow: lit only by the sky (its share of the light, diffuse over direct sin el plus
+    diffuse); the same spot on the sunward side is in the sun. In the morning the shadow falls
+    west, in the afternoon east, and at 18:00 it is longer than at noon."""
+    sc, world = one_box
+    tips = {}
+    for hour in (9.0, 12.0, 15.0, 18.0):
+        sun = sun_at(50.0, 172, hour)
+        light = Lighting(world, sun)
+        away = -sun.direction[:2] / np.linalg.norm(sun.direction[:2])
+        length = BOX_H / math.tan(math.radians(sun.elevation_deg))
+        sky_share = sun.diffuse_w_m2 / (sun.diffuse_w_m2 + sun.direct_w_m2 * sun.direction[2])
+        mid = np.add(BOX_XY, away * (0.5 + length / 2))  # beyond the box's half-width
+        sunward = np.add(BOX_XY, -away * (0.5 + length / 2))
+        shadow, lit = _lit_ratio(light, world, *mid), _lit_ratio(light, world, *sunward)
+        # the relief shades the sunlit ground by up to a few per cent (its slopes are small)
+        assert shadow / lit == pytest.approx(sky_share, rel=0.1), hour
+        assert lit == pytest.approx(1.0, rel=0.1), hour  # the exposure keeps sunlit ground
+        tips[hour] = (away, length)
+    assert tips[9.0][0][0] < 0 < tips[15.0][0][0]  # west in the morning, east after noon
+    assert tips[18.0][1] > 2 * tips[12.0][1]
+    # a spot in the box's shadow at 18:00 is in the sun at noon
+    away, length = tips[18.0]
+    spot = np.add(BOX_XY, away * (0.5 + 0.75 * length))
+    assert _lit_ratio(Lighting(world, sun_at(50.0, 172, 12.0)), world, *spot) > 0.9
+    assert _lit_ratio(Lighting(world, sun_at(50.0, 172, 18.0)), world, *spot) < 0.5
+
+
+def test_face_brightness_follows_the_cosine_of_incidence(one_box):
+    """Two vertical faces of the box differ in light only by the direct sun's share, which
+    is the sun's irradiance times the cosine of its incidence: cos(el) cos(az_sun - az_face)
+    (the face's outward azimuth), zero for a face turned away."""
+    _, world = one_box
+    for hour in (8.0, 12.0, 17.0):
+        sun = sun_at(50.0, 172, hour)
+        light = Lighting(world, sun)
+        noon = cam_mod._irradiance(cam_mod.NOON, np.array([0.0, 0.0, 1.0]))
+        k = cam_mod.FACE_ALBEDO * light.pass_gain / noon
+        sides = [(f, g) for f, g in zip(world.faces, light.face_gain, strict=True)
+                 if abs(f.normal[2]) < 1e-9]
+        assert len(sides) == 4
+        base = min(g for _, g in sides)  # a face the sun does not reach: sky and ground only
+        for f, g in sides:
+            az = math.atan2(f.normal[0], f.normal[1])  # from north, clockwise
+            cos_i = math.cos(math.radians(sun.elevation_deg)) * math.cos(
+                math.radians(sun.azimuth_deg) - az)
+            assert g - base == pytest.approx(k * sun.direct_w_m2 * max(cos_i, 0.0), rel=1e-4,
+                                             abs=1e-6), (hour, f.normal)
+
+
+def test_auto_exposure_gain_and_noise_rise_towards_dusk():
+    """The camera's gain rises as the light falls (noon's sunlit ground needs none: 1), within
+    its range; the sensor noise is amplified with it: the noise measured on a frame (the noisy
+    render less the noiseless one) has sigma noise_dn * gain, within 15 % (pixels clipped at 0
+    or 255 lose some)."""
+    sc = parse_scenario(SMALL_SCENARIO)
+    world = World(build_route(sc.segments), sc.world)
+    gains, sigmas = [], []
+    for hour in (12.0, 16.0, 18.0, 19.5):
+        cam = StereoCamera(world, sc.camera, Lighting(world, sun_at(50.0, 172, hour)))
+        clean = cam.render_pair(1.0, 0.0, 0.0)[0].astype(float)
+        noisy = cam.render_pair(1.0, 0.0, 0.0, np.random.default_rng(5))[0].astype(float)
+        inside = (clean > 30) & (clean < 225)
+        gains.append(cam.exposure_gain)
+        sigmas.append(float(np.std((noisy - clean)[inside])))
+    assert gains[0] == pytest.approx(1.0, abs=0.01)
+    assert gains == sorted(gains), gains
+    # at 19:30 sunlit ground has a twentieth of noon's light, shadowed ground under a thirtieth
+    assert 3.0 < gains[-1] <= cam_mod.GAIN_MAX
+    for g, s in zip(gains, sigmas, strict=True):
+        assert s == pytest.approx(sc.camera.noise_dn * g, rel=0.15), (gains, sigmas)
+
+
+def test_an_hour_out_of_daylight_is_refused():
+    """The teach hour, a trial's hour and --time-of-day are checked against sunrise and
+    sunset (04:00-20:00 at the default 50 N, midsummer), naming the trial and the hour."""
+    with pytest.raises(ScenarioError, match=r"teach pass would run at 21.00 h.*after sunset"):
+        parse_scenario(SMALL_SCENARIO + "[light]\ntime_of_day_h = 21.0\n")
+    sc = parse_scenario(SMALL_SCENARIO + "[light]\ntime_of_day_h = 11.0\nhours_per_trial = 1.0\n")
+    assert PassCamera(sc, 8).time_of_day_h == 19.0
+    with pytest.raises(ScenarioError, match=r"trial 10 would run at 21.00 h.*after sunset"):
+        PassCamera(sc, 10)
+    with pytest.raises(ScenarioError, match=r"trial 1 would run at 3.00 h solar time "
+                                            r"\(--time-of-day\), before sunrise"):
+        PassCamera(sc, 1, 3.0)
+    with pytest.raises(ScenarioError, match=r"polar night"):
+        parse_scenario(SMALL_SCENARIO + "[light]\nlatitude_deg = 75.0\nday_of_year = 355\n")
+
+
+def test_light_keys_are_validated_like_every_other():
+    with pytest.raises(ScenarioError, match=r"\[light\] time_of_day is not a known key.*"
+                                            r"time_of_day_h"):
+        parse_scenario(SMALL_SCENARIO + "[light]\ntime_of_day = 11.0\n")
+    with pytest.raises(ScenarioError, match=r"\[light\] latitude_deg must be <= 90"):
+        parse_scenario(SMALL_SCENARIO + "[light]\nlatitude_deg = 95.0\n")
+    with pytest.raises(ScenarioError, match=r"\[light\] day_of_year must be an integer"):
+        parse_scenario(SMALL_SCENARIO + "[light]\nday_of_year = 17.5\n")
+
+
+def test_cli_time_of_day_refused_before_any_work(tmp_path):
+    """--time-of-day out of daylight exits 1 with one line and writes no log; out of 0-24 or
+    not finite it is a usage error (2); on a recorded log it is refused (2)."""
+    (tmp_path / "s.toml").write_text(SMALL_SCENARIO)
+    out = tmp_path / "x.mcap"
+    one_line_error(vtr("sim", "record", tmp_path / "s.toml", "--out", out, "--time-of-day",
+                       "22"), 1, "the teach pass would run at 22.00 h", "after sunset")
+    assert not out.exists()
+    assert vtr("sim", "record", tmp_path / "s.toml", "--out", out, "--time-of-day",
+               "nan").returncode == 2
+    assert vtr("sim", "record", tmp_path / "s.toml", "--out", out, "--time-of-day",
+               "25").returncode == 2
+    one_line_error(vtr("repeat", "--sim", tmp_path / "s.toml", "--map", tmp_path / "m",
+                       "--trial", "2", "--time-of-day", "2.5"), 1,
+                   "trial 2 would run at 2.50 h", "before sunrise")
+    p = vtr("repeat", tmp_path / "s.toml", "--map", tmp_path / "m", "--trial", "1",
+            "--time-of-day", "12")  # a LOG (any file) with the simulator's option
+    assert p.returncode == 2 and "--time-of-day" in p.stderr
+
+
+def test_the_light_is_deterministic_and_noon_without_a_light_section():
+    """Two cameras of one pass render the same dusk pair; without [light] a pass is lit by
+    the default noon sun, the light of a camera made without one."""
+    sc = parse_scenario(SMALL_SCENARIO + "[light]\ntime_of_day_h = 18.5\n")
+    st = RobotState(2.0, 0.1, 0.05)
+    a, b = PassCamera(sc, 0)(0.0, st), PassCamera(sc, 0)(0.0, st)
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])
+    plain = parse_scenario(SMALL_SCENARIO)
+    pc = PassCamera(plain, 0)
+    assert pc.time_of_day_h == 12.0
+    world = World(build_route(plain.segments), plain.world)
+    ref = StereoCamera(world, plain.camera).render_pair(2.0, 0.1, 0.05)
+    np.testing.assert_array_equal(pc.camera.render_pair(2.0, 0.1, 0.05)[0], ref[0])
+    assert not np.array_equal(a[0], pc(0.0, st)[0])
+
+
+def test_noon_light_keeps_the_ground_as_it_was():
+    """At the default noon, sunlit ground is the texture itself (light factor 1 on flat
+    ground, by the definition of the exposure); the relief, whose slopes are a few per cent,
+    moves the median pixel by at most 2 DN."""
+    sc = parse_scenario(BARE)
+    world = World(build_route(sc.segments), sc.world)
+    light = Lighting(world)
+    diff = np.abs(light.ground.astype(int) - world.ground.astype(int))
+    assert np.median(diff) <= 2
