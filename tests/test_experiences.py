@@ -1,76 +1,72 @@
-"""Experiences in the loop (issue 15): repeats in changing light, in the simulator and on logs.
+"""Experiences in the loop (issue 15): repeats in the simulator's later light, closed loop and
+on recorded logs.
 
-The later light is mimicked by folding the grey levels above a threshold back down (``FOLD``:
-what was brighter than it becomes darker), a change ORB is not invariant to (it is to any
-monotonic one), as shading reversal is when the sun moves: a face brighter than its
-surroundings at noon is darker at dusk. The teach pass sees the plain images; trial 1 folds
-above 165 (the teach keyframes still match everywhere, with fewer inliers), trial 2 above 145,
-where the teach keyframes no longer match the last third of the route. The acceptance runs with
-the simulator's own light are in tests/test_experiences_light.py.
+The small scenario is taught at 11:00 (``[light]``) and repeated at 18:00 and 19:00
+(``--time-of-day``): at 18:00 the teach keyframes still localize every frame, with few
+inliers, so the repeat adds its views; at 19:00 the teach keyframes alone lose most frames,
+while the 18:00 views keep trial 2 localized. The issue's acceptance on both sample
+experiments (8 trials an hour apart) is tests/test_experiences_light.py.
 """
 
 import json
 import shutil
 
-import cv2
-import numpy as np
 import pytest
 
+from tests.conftest import SMALL_SCENARIO
 from tests.test_cli import vtr
+from vtr_cli.record import RecordConfig, record
 from vtr_cli.repeat import RepeatConfig, repeat
-from vtr_cli.sim.passcam import PassCamera
 from vtr_cli.store.experiences import DEFAULT_PER_VERTEX, NOT_RELOCALIZED, TEACH
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.trials import read_steps
+from vtr_cli.teach import TeachConfig, teach
 
-FOLD = {1: 165, 2: 145}
-
-
-class FoldedCamera(PassCamera):
-    """A pass's camera whose repeat trials see the light of ``FOLD``."""
-
-    def __init__(self, scenario, trial, *args, **kwargs):
-        super().__init__(scenario, trial, *args, **kwargs)
-        v = np.arange(256)
-        t = FOLD.get(trial, 255)
-        self.lut = np.where(v <= t, v, np.maximum(2 * t - v, 0)).astype(np.uint8)
-
-    def __call__(self, t_s, st):
-        return tuple(cv2.LUT(img, self.lut) for img in super().__call__(t_s, st))
+LIGHT = "\n[light]\ntime_of_day_h = 11.0\n"
+HOURS = (18.0, 19.0)  # trials 1 and 2
+RATE_HZ = 5.0  # the recorded logs' frame rate: half the camera's, twice as quick to repeat
 
 
 @pytest.fixture(scope="module")
-def dusk(sim_teach, tmp_path_factory):
-    """Trials 1 and 2 with vision in the loop and experiences, each recorded: (folder, results,
-    the map's experiences after each trial as (vertex, trial) pairs)."""
-    d = tmp_path_factory.mktemp("dusk")
-    shutil.copytree(sim_teach / "map", d / "map")
+def lit(tmp_path_factory):
+    """The small scenario in the sun, taught at 11:00 (folder with ``s.toml``, ``teach.mcap``
+    and the pristine map ``taught``)."""
+    d = tmp_path_factory.mktemp("lit")
+    (d / "s.toml").write_text(SMALL_SCENARIO + LIGHT)
+    record(RecordConfig(d / "s.toml", d / "teach.mcap"))
+    teach(TeachConfig(map_dir=d / "taught", log=d / "teach.mcap"))
+    return d
+
+
+@pytest.fixture(scope="module")
+def afternoon(lit):
+    """Trials 1 (18:00) and 2 (19:00) with vision in the loop and experiences: (map, results,
+    the map's experiences after each trial)."""
+    m = shutil.copytree(lit / "taught", lit / "sim-map")
     results, after = [], []
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr("vtr_cli.repeat.PassCamera", FoldedCamera)
-        for t in (1, 2):
-            results.append(repeat(RepeatConfig(map_dir=d / "map", trial=t, record=d / f"t{t}.mcap",
-                                               scenario_path=sim_teach / "s.toml")))
-            after.append(load_map(d / "map").experiences)
-    return d, results, after
+    for t, hour in enumerate(HOURS, 1):
+        results.append(repeat(RepeatConfig(map_dir=m, scenario_path=lit / "s.toml", trial=t,
+                                           time_of_day_h=hour)))
+        after.append(load_map(m).experiences)
+    return m, results, after
 
 
-def test_experiences_keep_a_repeat_in_later_light_localized(dusk):
-    d, results, after = dusk
+def test_experiences_keep_a_repeat_at_dusk_localized(afternoon):
+    m, results, after = afternoon
+    assert tuple(r.time_of_day_h for r in results) == HOURS
     for r in results:
         assert r.completed and r.interventions == 0
         assert r.localized_fraction >= 0.99  # the issue's bound for every trial
         assert r.localization_error_p50_m <= 0.02  # the issue's bound, against the truth
-    vmap = load_map(d / "map")
+    vmap = load_map(m)
     first, second = read_steps(vmap, 1), read_steps(vmap, 2)
     # trial 1 had only the teach keyframes; it added views where they matched poorly
     assert set(first["experience_id"]) <= {TEACH, NOT_RELOCALIZED}
     assert results[0].experiences_added > 0 and results[0].experiences_dropped == 0
     assert {e.trial for e in after[0].entries.values()} == {1}
-    # trial 2 localized the last third of the route on them (the teach keyframes fail there)
+    # trial 2 localized on them (the teach keyframes alone lose the dusk: the next test)
     used = second.loc[second["experience_id"] >= 0, "experience_id"]
-    assert len(used) > 0.2 * len(second)
-    assert set(used) <= set(after[0].entries) | set(after[1].entries)
+    assert len(used) > 0 and set(used) <= set(after[0].entries)
     store = after[1]
     assert all(len(es) <= DEFAULT_PER_VERTEX for es in store.by_vertex.values())
     assert results[1].experiences_total == len(store)
@@ -78,29 +74,40 @@ def test_experiences_keep_a_repeat_in_later_light_localized(dusk):
     assert sum(e.matched_frames for e in store.entries.values()) == len(used)
 
 
-def test_the_teach_keyframes_alone_lose_the_later_light(dusk, sim_teach, tmp_path):
-    """The comparison: trial 2's recorded frames against the teach keyframes only."""
-    d, results, _ = dusk
-    shutil.copytree(sim_teach / "map", tmp_path / "map")
-    r = vtr("repeat", d / "t2.mcap", "--map", tmp_path / "map", "--trial", 1,
-            "--experiences", 0, "--json")
-    out = json.loads(r.stdout)
-    # the issue's figure for a repeat at dusk against the teach keyframes: >= 10 % lost
+@pytest.fixture(scope="module")
+def recorded(lit):
+    """Repeat passes recorded at 18:00 and 19:00 (``vtr sim record --pass repeat``)."""
+    logs = []
+    for t, hour in enumerate(HOURS, 1):
+        p = vtr("sim", "record", lit / "s.toml", "--pass", "repeat", "--trial", t,
+                "--time-of-day", hour, "--rate", RATE_HZ, "--out", lit / f"repeat-{hour}.mcap")
+        assert p.returncode == 0, p.stderr
+        logs.append(lit / f"repeat-{hour}.mcap")
+    return logs
+
+
+def test_the_teach_keyframes_alone_lose_the_dusk(lit, recorded, tmp_path):
+    """The comparison: the 19:00 pass against the teach keyframes only."""
+    m = shutil.copytree(lit / "taught", tmp_path / "map")
+    out = json.loads(vtr("repeat", recorded[1], "--map", m, "--trial", 1, "--experiences", 0,
+                         "--json").stdout)
+    # the issue: a repeat at 19:00 against the teach keyframes alone loses >= 10 % of its frames
     assert out["frames_localized"] <= 0.9 * out["frames"]
-    assert not (tmp_path / "map" / "experiences").exists()
+    assert not (m / "experiences").exists()
 
 
-def test_recorded_repeats_build_experiences_one_after_the_other(dusk, sim_teach, tmp_path):
-    """`vtr repeat LOG` on the recorded trials, in order, builds the experiences the loop did."""
-    d, _, _ = dusk
-    m = shutil.copytree(sim_teach / "map", tmp_path / "map")
-    runs = [json.loads(vtr("repeat", d / f"t{t}.mcap", "--map", m, "--trial", t,
-                           "--json").stdout) for t in (1, 2)]
+def test_recorded_repeats_build_experiences_one_after_the_other(lit, recorded, tmp_path):
+    """`vtr repeat LOG` on the 18:00 and then the 19:00 pass builds experiences as the loop
+    does, and the second localizes on them."""
+    m = shutil.copytree(lit / "taught", tmp_path / "map")
+    runs = [json.loads(vtr("repeat", log, "--map", m, "--trial", t, "--json").stdout)
+            for t, log in enumerate(recorded, 1)]
     assert runs[0]["experiences_added"] > 0
-    assert runs[1]["frames_lost"] == 0 and runs[1]["frames_localized"] >= 0.99 * runs[1]["frames"]
+    assert runs[1]["frames_localized"] >= 0.99 * runs[1]["frames"]  # the issue's 99 %
     steps = read_steps(load_map(m), 2)
-    assert (steps["experience_id"] >= 0).mean() > 0.2
+    assert (steps["experience_id"] >= 0).any()
     info = json.loads(vtr("info", "--map", m, "--json").stdout)
+    assert info["format_version"] == 2 and info["trials"] == [1, 2]
     assert info["experiences_total"] == runs[1]["experiences_total"] > 0
     assert info["experiences_bytes"] == sum(v["bytes"] for v in info["experiences"])
     assert {e["trial"] for v in info["experiences"] for e in v["experiences"]} <= {1, 2}

@@ -3,9 +3,9 @@ and repeated 8 trials an hour apart (to 19:00) with vision in the loop and exper
 
 Every trial localizes >= 99 % of its frames with a median lateral estimate error <= 2 cm against
 the simulator's truth, and ILC still cuts the true maximum lateral error >= 3x (the issue's
-figures). The full 8 trials of both experiments take many minutes: VTR_TEST_ALL=1 (make
-test-all). The default suite runs a lighter version that can fail as well: the small scenario
-taught at 11:00 and repeated at 15:00 and 19:00.
+figures). The 8 trials of both experiments take many minutes: VTR_TEST_ALL=1 (make test-all).
+The default suite runs a lighter version that can fail as well (tests/test_experiences.py: the
+small scenario taught at 11:00 and repeated at 18:00 and 19:00).
 """
 
 import os
@@ -13,28 +13,13 @@ import shutil
 
 import pytest
 
-from tests.conftest import EXP1, EXP2, SMALL_SCENARIO
+from tests.conftest import EXP1, EXP2
 from vtr_cli.record import RecordConfig, record
 from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.teach import TeachConfig, teach
 
 FULL = os.environ.get("VTR_TEST_ALL") == "1"
-LIGHT = "\n[light]\ntime_of_day_h = 11.0\nhours_per_trial = {h}\n"
-
-
-def light_supported() -> bool:
-    from vtr_cli.errors import ScenarioError
-    from vtr_cli.sim.scenario import parse_scenario
-
-    try:
-        parse_scenario(SMALL_SCENARIO + LIGHT.format(h=1.0), "probe.toml")
-    except ScenarioError:  # the scenario does not know [light] yet
-        return False
-    return True
-
-
-pytestmark = pytest.mark.skipif(not light_supported(),
-                                reason="the simulator's [light] (issue 15, light part) is absent")
+LIGHT = "\n[light]\ntime_of_day_h = 11.0\nhours_per_trial = 1.0\n"
 
 
 def taught(tmp_path, text: str):
@@ -52,16 +37,10 @@ def check_trials(results) -> None:
         assert r.localization_error_p50_m <= 0.02, r.trial  # the issue's bound, vs the truth
 
 
-def test_repeats_at_15_and_19_localize_on_experiences(tmp_path):
-    """The lighter version: teach at 11:00, trials at 15:00 and 19:00 (4 hours a trial)."""
-    scen, m = taught(tmp_path, SMALL_SCENARIO + LIGHT.format(h=4.0))
-    check_trials([repeat(RepeatConfig(map_dir=m, scenario_path=scen, trial=t)) for t in (1, 2)])
-
-
 @pytest.mark.skipif(not FULL, reason="8 vision trials of both experiments: VTR_TEST_ALL=1")
 @pytest.mark.parametrize("sample", [EXP1, EXP2], ids=["exp1", "exp2"])
 def test_eight_trials_from_noon_to_dusk(tmp_path, sample):
-    scen, m = taught(tmp_path, sample.read_text() + LIGHT.format(h=1.0))
+    scen, m = taught(tmp_path, sample.read_text() + LIGHT)
     results = [repeat(RepeatConfig(map_dir=m, scenario_path=scen, trial=t)) for t in range(1, 9)]
     check_trials(results)
     if sample == EXP1:  # at one speed: trial 1 against trial 8
