@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from tests.conftest import EXP1, SMALL_SCENARIO
+from vtr_cli.store.mapstore import MAP_VERSION
 
 VTR = Path(sys.executable).with_name("vtr")
 REQUIRED = ("trial", "speed_mps", "max_lateral_error_m", "rms_lateral_error_m",
@@ -79,7 +80,7 @@ def test_bad_input_is_one_line_exit_1(tmp_path, scen):
     one_line_error(vtr("repeat", "--sim", scen, "--map", m, "--trial", 3), 1,
                    "needs trial 2", "--trial 1")
     doc = json.loads((m / "map.json").read_text())
-    doc["version"] = 2
+    doc["version"] = MAP_VERSION + 1
     (m / "map.json").write_text(json.dumps(doc))
     one_line_error(vtr("repeat", "--sim", scen, "--map", m, "--trial", 1), 1, "newer",
                    "upgrade vtr")

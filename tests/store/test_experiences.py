@@ -171,7 +171,7 @@ def test_the_documented_bounds_are_the_codes():
     assert f"fewer than\n{ADD_BELOW_INLIERS} PnP inliers" in fmt
     assert f"(default {ex.DEFAULT_PER_VERTEX}; 0: the teach keyframes only" in fmt
     assert f"at most {ex.MAX_PER_VERTEX} a vertex" in fmt
-    assert EXPERIENCE_BUDGET == 2 and "at most two keyframes of the predicted vertex" in fmt
+    assert EXPERIENCE_BUDGET == 3 and "at most three keyframes of the predicted vertex" in fmt
     assert f"{ex.FEATURE_BYTES} B a feature" in fmt and f"{ex.POSE_BYTES} B for its pose" in fmt
     help_text = " ".join(CliRunner().invoke(main, ["repeat", "--help"]).output.split())
     assert f"[default: {ex.DEFAULT_PER_VERTEX}; 0<=x<={ex.MAX_PER_VERTEX}]" in help_text

@@ -60,19 +60,22 @@ def test_experiences_are_ranked_by_recent_matches_then_recency_within_the_budget
         update_experiences(load_map(vmap.path).experiences, trial, [view], {}, 4)
     vmap = load_map(vmap.path)
     ids = {e.trial: e.id for e in vmap.experiences.at(0)}
-    reloc = Relocalizer(vmap, CAL, T_base_cam, experiences=vmap.experiences, budget=2)
-    # nothing matched yet: the most recent pass first, and the teach keyframe
-    assert reloc.ranked(0, 2) == [ids[4], TEACH]
+    reloc = Relocalizer(vmap, CAL, T_base_cam, experiences=vmap.experiences, budget=3)
+    # nothing matched yet: the most recent pass first, the next in turn, and the teach keyframe
+    assert reloc.ranked(0, 3) == [ids[4], ids[3], TEACH]
     assert reloc.ranked(0, 1) == [ids[4]]  # a neighbour: its best-ranked only
-    assert reloc.ranked(1, 2) == [TEACH]  # no experiences there
+    assert reloc.ranked(1, 3) == [TEACH]  # no experiences there
     # the pass of trial 2 matched the last frames: it comes first
     reloc.recent.extend([(2, 80), (2, 90)])
-    assert reloc.ranked(0, 2) == [ids[2], TEACH]
-    # the teach pass matched better still: it leads, the next-best pass after it
+    assert reloc.ranked(0, 3) == [ids[2], ids[4], TEACH]
+    # the teach pass matched better still: it leads, the others in order of rank after it
     reloc.recent.extend([(0, 150), (0, 150)])
-    assert reloc.ranked(0, 2) == [TEACH, ids[2]]
-    assert reloc.ranked(0, 4) == [TEACH, ids[2], ids[4], ids[3]]
-    # frames that localized nowhere: the untried experiences take turns
-    reloc.recent.clear()
-    reloc.misses = 1
-    assert reloc.ranked(0, 2) == [ids[3], TEACH]
+    assert reloc.ranked(0, 3) == [TEACH, ids[2], ids[4]]
+    assert reloc.ranked(0, 5) == [TEACH, ids[2], ids[4], ids[3]]
+    # a frame not taken at once: the next one gives the second place to the next in rank
+    pts = frame(T_world_cam(0))
+    reloc.localize(in_other_light(pts, 1.0), 0)  # matches nothing
+    assert reloc.turn == 1
+    assert reloc.ranked(0, 3) == [TEACH, ids[4], ids[3]]
+    reloc.turn = 2
+    assert reloc.ranked(0, 3) == [TEACH, ids[3], ids[2]]

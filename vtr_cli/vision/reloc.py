@@ -15,7 +15,7 @@ the vertex frame) a vertex has several keyframes. They are ranked by how well th
 trial that took them, 0 the teach pass) matched at the last localized frames, then by recency
 (MacTavish et al., "Selective memory", 2017: the pass that matched here a moment ago is the one
 most like the present light); each frame tries at most ``EXPERIENCE_BUDGET`` of the vertex's,
-always the teach keyframe among them, and its neighbours' best-ranked one.
+always the teach keyframe among them and one more in turn, and its neighbours' best-ranked.
 """
 
 from __future__ import annotations
@@ -51,10 +51,10 @@ MAX_OFFSET_M = 3.0
 MAX_HEADING_RAD = math.radians(45.0)
 MAX_PRIOR_JUMP_M = 1.0  # a pose this far from the caller's predicted pose is rejected
 MAX_PRIOR_TURN_RAD = math.radians(15.0)
-# keyframes of the vertex tried a frame: the best-ranked and the teach one (or the next): with
-# the neighbours' best-ranked that is at most 4 matches, against 3 teach-only (issue 15: the
-# cost per frame with experiences stays within 2x)
-EXPERIENCE_BUDGET = 2
+# keyframes of the vertex tried a frame: the best-ranked, the teach one and one more in turn;
+# with the neighbours' best-ranked that is at most 5 matches, against 3 teach-only (issue 15:
+# the cost per frame with experiences stays within 2x)
+EXPERIENCE_BUDGET = 3
 RECENT_FRAMES = 5  # the ranking's memory: half a second at 10 Hz, a few vertices' worth
 # a vertex's nearest localized frame with fewer inliers than this is a view the map holds
 # poorly, and becomes an experience: twice the count a frame is taken at at once
@@ -87,7 +87,7 @@ class Relocalizer:
         self.experiences = experiences if experiences is not None and len(experiences) else None
         self.budget = budget
         self.recent: deque[tuple[int, int]] = deque(maxlen=RECENT_FRAMES)  # (pass, inliers)
-        self.misses = 0  # frames since the last one localized: rotates the untried experiences
+        self.turn = 0  # frames not taken at once so far: which experiences take their turn
         self.K = np.array([[cal.fx_px, 0, cal.cx_px], [0, cal.fy_px, cal.cy_px], [0, 0, 1.0]])
         self.size = (cal.width, cal.height)
         self.T_base_cam = T_base_cam
@@ -104,7 +104,8 @@ class Relocalizer:
 
         ``vertex`` itself is tried first: when it gives ``ACCEPT_INLIERS`` inliers the
         neighbours are not needed (the usual case, and a third of the cost). Of ``vertex``, up
-        to ``budget`` keyframes are tried (:meth:`ranked`), of each neighbour the best-ranked.
+        to ``budget`` keyframes are tried (:meth:`ranked`; the first that gives
+        ``ACCEPT_INLIERS`` ends the search), of each neighbour the best-ranked.
         """
         n = len(self.vmap.vertices)
         k = self.neighbours if neighbours is None else neighbours
@@ -122,10 +123,9 @@ class Relocalizer:
                         break
             if best is not None and best.vertex == vertex and best.inliers >= ACCEPT_INLIERS:
                 break
-        if best is None:
-            self.misses += 1
-        else:
-            self.misses = 0
+        if best is None or best.inliers < ACCEPT_INLIERS:
+            self.turn += 1  # not taken at once: the next frame tries other experiences
+        if best is not None:
             self.recent.append((self._pass(best.experience), best.inliers))
         return best
 
@@ -136,23 +136,23 @@ class Relocalizer:
     def ranked(self, v: int, budget: int) -> list[int]:
         """Up to ``budget`` keyframes of vertex ``v`` to try, most likely to match first: by
         the inliers their pass gave at the last ``RECENT_FRAMES`` localized frames, then the
-        most recent pass; the teach keyframe always among them (the route's own view). After
-        frames that localized nowhere the untried experiences take turns."""
+        most recent pass; the teach keyframe always among them (the route's own view); the
+        others after the first take turns from frame to frame (``turn``), so that a pass
+        that would match better than the ones ranked first is found and rises."""
         if self.experiences is None or not self.experiences.at(v):
             return [TEACH]
         score = Counter()
         for p, inl in self.recent:
             score[p] += inl
-        exps = sorted(self.experiences.at(v), key=lambda e: (score[e.trial], e.trial),
-                      reverse=True)
-        if self.misses and len(exps) > 1:
-            turn = self.misses % len(exps)
-            exps = exps[turn:] + exps[:turn]
-        teach_first = score[0] > 0 and score[0] >= score[exps[0].trial]
-        order = [TEACH, *(e.id for e in exps)] if teach_first else [e.id for e in exps]
-        if not teach_first:  # the teach keyframe in the last place the budget leaves
-            order.insert(min(budget - 1, len(order)) if budget > 1 else len(order), TEACH)
-        return order[:budget]
+        order = sorted([(score[e.trial], e.trial, e.id) for e in self.experiences.at(v)]
+                       + [(score[0], 0, TEACH)], reverse=True)
+        ids = [i for *_, i in order]
+        rest = ids[1:]
+        k = self.turn % len(rest)
+        ids = [ids[0], *rest[k:], *rest[:k]][:budget]
+        if TEACH not in ids and budget > 1:
+            ids[-1] = TEACH
+        return ids
 
     def plausible(self, r: Relocalization, vertex: int, prior: np.ndarray | None) -> bool:
         """Whether a pose found against vertex ``r.vertex`` is near that vertex, faces its way
@@ -225,7 +225,7 @@ class ExperienceCollector:
         self.vertices = vmap.vertices
         self.T_base_cam = T_base_cam
         self.matched: Counter[int] = Counter()
-        self._nearest: dict[int, tuple[float, StereoPoints, np.ndarray, int]] = {}
+        self._nearest: dict[int, tuple[float, StereoPoints | None, np.ndarray]] = {}
 
     def offer(self, pts: StereoPoints, r: Relocalization) -> None:
         """A localized frame: counted for its experience, and kept if nearest its vertex."""
@@ -239,18 +239,17 @@ class ExperienceCollector:
         T_u_base = inv_T(verts.T_map_vertex(u)) @ T_map_base
         offset = float(np.linalg.norm(T_u_base[:2, 3]))
         if u not in self._nearest or offset < self._nearest[u][0]:
-            self._nearest[u] = (offset, pts, T_u_base, r.inliers)
-
-    @property
-    def vertices_seen(self) -> int:
-        return len(self._nearest)
+            # a view the map holds well is not kept (only that it was nearest): the memory a
+            # repeat needs grows with the vertices it saw poorly, ~35 kB each
+            keep = pts if r.inliers < ADD_BELOW_INLIERS else None
+            self._nearest[u] = (offset, keep, T_u_base)
 
     def new_experiences(self) -> list[NewExperience]:
         """The keyframes of the vertices whose nearest frame matched poorly (fewer than
         ``ADD_BELOW_INLIERS`` inliers, whichever keyframe gave them)."""
         out = []
-        for u, (_, pts, T_u_base, inliers) in sorted(self._nearest.items()):
-            if inliers >= ADD_BELOW_INLIERS:
+        for u, (_, pts, T_u_base) in sorted(self._nearest.items()):
+            if pts is None:
                 continue
             T = T_u_base @ self.T_base_cam  # camera -> vertex frame
             xyz = pts.xyz @ T[:3, :3].T + T[:3, 3]
