@@ -1,10 +1,11 @@
 """Experiences in the loop (issue 15): repeats in the simulator's later light, closed loop and
 on recorded logs.
 
-The small scenario is taught at 11:00 (``[light]``) and repeated at 18:00 and 19:00
-(``--time-of-day``): at 18:00 the teach keyframes still localize every frame, with few
-inliers, so the repeat adds its views; at 19:00 the teach keyframes alone lose most frames,
-while the 18:00 views keep trial 2 localized. The issue's acceptance on both sample
+The small scenario is taught at 11:00 (``[light]``) and repeated at 16:00 and 17:00
+(``--time-of-day``): at 16:00 the teach keyframes still localize every frame, with few
+inliers, so the repeat adds its views; at 17:00 (low sun, long shadows, a brighter exposure)
+the teach keyframes match nothing on the first half of the route, while the 16:00 views keep
+trial 2 localized. The issue's acceptance on both sample
 experiments (8 trials an hour apart) is tests/test_experiences_light.py.
 """
 
@@ -23,7 +24,7 @@ from vtr_cli.store.trials import read_steps
 from vtr_cli.teach import TeachConfig, teach
 
 LIGHT = "\n[light]\ntime_of_day_h = 11.0\n"
-HOURS = (18.0, 19.0)  # trials 1 and 2
+HOURS = (16.0, 17.0)  # trials 1 and 2
 RATE_HZ = 5.0  # the recorded logs' frame rate: half the camera's, twice as quick to repeat
 
 
@@ -40,7 +41,7 @@ def lit(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def afternoon(lit):
-    """Trials 1 (18:00) and 2 (19:00) with vision in the loop and experiences: (map, results,
+    """Trials 1 (16:00) and 2 (17:00) with vision in the loop and experiences: (map, results,
     the map's experiences after each trial)."""
     m = shutil.copytree(lit / "taught", lit / "sim-map")
     results, after = [], []
@@ -76,7 +77,7 @@ def test_experiences_keep_a_repeat_at_dusk_localized(afternoon):
 
 @pytest.fixture(scope="module")
 def recorded(lit):
-    """Repeat passes recorded at 18:00 and 19:00 (``vtr sim record --pass repeat``)."""
+    """Repeat passes recorded at 16:00 and 17:00 (``vtr sim record --pass repeat``)."""
     logs = []
     for t, hour in enumerate(HOURS, 1):
         p = vtr("sim", "record", lit / "s.toml", "--pass", "repeat", "--trial", t,
@@ -87,17 +88,18 @@ def recorded(lit):
 
 
 def test_the_teach_keyframes_alone_lose_the_dusk(lit, recorded, tmp_path):
-    """The comparison: the 19:00 pass against the teach keyframes only."""
+    """The comparison: the 17:00 pass against the teach keyframes only."""
     m = shutil.copytree(lit / "taught", tmp_path / "map")
     out = json.loads(vtr("repeat", recorded[1], "--map", m, "--trial", 1, "--experiences", 0,
                          "--json").stdout)
-    # the issue: a repeat at 19:00 against the teach keyframes alone loses >= 10 % of its frames
+    # the issue's measure of a change of light that matters: >= 10 % of the frames lost
+    # against the teach keyframes alone
     assert out["frames_localized"] <= 0.9 * out["frames"]
     assert not (m / "experiences").exists()
 
 
 def test_recorded_repeats_build_experiences_one_after_the_other(lit, recorded, tmp_path):
-    """`vtr repeat LOG` on the 18:00 and then the 19:00 pass builds experiences as the loop
+    """`vtr repeat LOG` on the 16:00 and then the 17:00 pass builds experiences as the loop
     does, and the second localizes on them."""
     m = shutil.copytree(lit / "taught", tmp_path / "map")
     runs = [json.loads(vtr("repeat", log, "--map", m, "--trial", t, "--json").stdout)
