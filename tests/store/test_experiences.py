@@ -175,3 +175,14 @@ def test_the_documented_bounds_are_the_codes():
     assert f"{ex.FEATURE_BYTES} B a feature" in fmt and f"{ex.POSE_BYTES} B for its pose" in fmt
     help_text = " ".join(CliRunner().invoke(main, ["repeat", "--help"]).output.split())
     assert f"[default: {ex.DEFAULT_PER_VERTEX}; 0<=x<={ex.MAX_PER_VERTEX}]" in help_text
+
+
+def test_info_map_lists_a_map_without_experiences(small_map, tmp_path):
+    from tests.test_cli import one_line_error, vtr
+
+    out = json.loads(vtr("info", "--map", small_map, "--json").stdout)
+    assert out["experiences_total"] == 0 and out["experiences"] == [] and out["trials"] == []
+    assert out["format_version"] == 2 and out["keyframes"] == 0 and out["vertices"] > 0
+    assert "experiences: 0 at 0 vertices" in vtr("info", "--map", small_map).stdout
+    assert vtr("info").returncode == 2  # neither a LOG nor --map
+    one_line_error(vtr("info", "--map", tmp_path / "nowhere"), 1, "no such map folder")
