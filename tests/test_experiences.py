@@ -94,7 +94,7 @@ def test_the_teach_keyframes_alone_lose_the_dusk(lit, recorded, tmp_path):
                          "--json").stdout)
     # the measure of a change of light that matters: >= 10 % of the frames lost
     # against the teach keyframes alone
-    assert out["frames_localized"] <= 0.9 * out["frames"]
+    assert out["localized_fraction"] <= 0.9
     assert not (m / "experiences").exists()
 
 
@@ -105,7 +105,7 @@ def test_recorded_repeats_build_experiences_one_after_the_other(lit, recorded, t
     runs = [json.loads(vtr("repeat", log, "--map", m, "--trial", t, "--json").stdout)
             for t, log in enumerate(recorded, 1)]
     assert runs[0]["experiences_added"] > 0
-    assert runs[1]["frames_localized"] >= 0.99 * runs[1]["frames"]  # the 99 %
+    assert runs[1]["localized_fraction"] >= 0.99  # the 99 %
     steps = read_steps(load_map(m), 2)
     assert (steps["experience_id"] >= 0).any()
     info = json.loads(vtr("info", "--map", m, "--json").stdout)
