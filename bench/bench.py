@@ -357,8 +357,8 @@ def bench_experiences() -> None:
             cost[1] += 1
 
     print(f"experiences (issue 15): teach at 11:00, trials 1-{EXPERIENCE_TRIALS} an hour apart "
-          "(to 19:00), vision in the loop; localized share, localization error p50, true max "
-          "lateral error (trial 1 -> last), per-frame relocalization cost")
+          f"(to {11 + EXPERIENCE_TRIALS}:00), vision in the loop; localized share, localization "
+          "error p50, true max lateral error (trial 1 -> last), per-frame relocalization cost")
     print("  | experiment | keyframes | localized (worst trial) | loc. error p50 (worst) | "
           "true max lateral error, trial 1 -> last | reloc per frame | experiences after |")
     print("  |---|---|---|---|---|---|---|")
