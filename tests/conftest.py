@@ -98,6 +98,9 @@ def replay(sim_teach, tmp_path_factory):
     repeat(RepeatConfig(map_dir=sim_map, scenario_path=sim_teach / "s.toml", trial=1,
                         record=d / "trial1.mcap"))
     log_map = shutil.copytree(sim_teach / "map", d / "log-map")
-    runs = [vtr("repeat", d / "trial1.mcap", "--map", log_map, "--trial", t, "--json")
+    # the teach keyframes only: a recorded pass repeated gives the same errors each time (with
+    # experiences the second run localizes against the views the first one added as well)
+    runs = [vtr("repeat", d / "trial1.mcap", "--map", log_map, "--trial", t, "--json",
+                "--experiences", 0)
             for t in (1, 2)]
     return d, sim_map, log_map, runs
