@@ -13,6 +13,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -37,6 +38,7 @@ from vtr_cli.sim.scenario import (
     plant_of,
     robot_from_table,
 )
+from vtr_cli.store.experiences import DEFAULT_PER_VERTEX, update_experiences
 from vtr_cli.store.lock import map_lock
 from vtr_cli.store.mapstore import VtrMap, load_map, read_map_info
 from vtr_cli.store.trials import (
@@ -53,6 +55,9 @@ from vtr_cli.store.trials import (
     write_trial,
 )
 from vtr_cli.tuning import TUNING_FILE, apply_tuning, read_tuning
+
+if TYPE_CHECKING:
+    from vtr_cli.vision.reloc import ExperienceCollector
 
 log = logging.getLogger(__name__)
 
@@ -111,7 +116,10 @@ class RepeatConfig:
     law: str | None = None  # the learning law; None: the scenario's / --params' [ilc] law
     odometry_topic: str | None = "/odom"  # log: measured speed, and dead reckoning past VO
     odometry_required: bool = False  # the topic was asked for: a log without it is an error
+    # vision: keep at most this many experiences a vertex (0: the teach keyframes only)
+    experiences: int = DEFAULT_PER_VERTEX
     progress: Callable[[int, int], None] | None = None
+    time_of_day_h: float | None = None  # simulator: the trial's solar hour (None: [light])
 
 
 @dataclass(frozen=True)
@@ -141,6 +149,7 @@ class RepeatResult:
     # simulator truth beside the estimate (NaN on a recorded log, or with truth localization)
     true_max_lateral_error_m: float = math.nan
     true_max_heading_error_deg: float = math.nan
+    time_of_day_h: float = math.nan  # simulator: the trial's solar hour (its light)
     localization_error_p50_m: float = math.nan
     localization_error_p99_m: float = math.nan
     localization_heading_error_p50_deg: float = math.nan
@@ -163,6 +172,11 @@ class RepeatResult:
     # maps taught from a log: steps at vertices VO did not track at teach, the max elsewhere
     steps_at_untracked_vertices: int = 0
     max_lateral_error_tracked_m: float = math.nan
+    # vision: experiences this trial added to the map and dropped, then all it holds (B)
+    experiences_added: int = 0
+    experiences_dropped: int = 0
+    experiences_total: int = 0
+    experiences_bytes: int = 0
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -177,6 +191,7 @@ class _Run:
     controller: ControllerParams
     ilc: IlcParams
     plant: PlantModel
+    collector: ExperienceCollector | None = None  # vision with experiences: what it saw
 
 
 def repeat(cfg: RepeatConfig) -> RepeatResult:
@@ -185,6 +200,10 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
     if (cfg.log is None) == (cfg.scenario_path is None):
         raise VtrError("repeat needs a LOG or --sim SCENARIO (one of them)")
     scenario = load_scenario(cfg.scenario_path) if cfg.scenario_path is not None else None
+    if scenario is not None:  # the trial's hour lies in daylight, or it is refused now
+        scenario.light.hour_for_trial(cfg.trial, cfg.time_of_day_h, scenario.source)
+    elif cfg.time_of_day_h is not None:
+        raise VtrError("--time-of-day sets the simulator's light: it needs --sim SCENARIO")
     read_map_info(cfg.map_dir)  # a missing or foreign folder is named before its lock is made
     with map_lock(cfg.map_dir, cfg.wait_s):
         vmap = load_map(cfg.map_dir)
@@ -232,6 +251,8 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
                         summary["max_lateral_error_tracked_m"])
         summary["degraded_causes"] = (repeat_causes(summary, steps, vmap.vertices)
                                       if summary["degraded"] else [])
+        if run.collector is not None:
+            summary.update(_add_experiences(vmap, cfg, run.collector))
         if discard:
             log.warning("discarding trials %d-%d (--force)", discard[0], discard[-1])
         moved = discard_trials(vmap, discard)
@@ -246,6 +267,21 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
         trial=cfg.trial, trial_dir=str(folder), wall_time_s=time.perf_counter() - t0,
         discarded_trials=discard, **{k: v for k, v in summary.items() if k in fields},
     )
+
+
+def _add_experiences(vmap: VtrMap, cfg: RepeatConfig, collector: ExperienceCollector) -> dict:
+    """Store what the trial saw as experiences (crash-safe: the map keeps its old ones until
+    the new set is in place); the summary's experience figures."""
+    new = collector.new_experiences()
+    if new:
+        vmap.upgrade()
+    up = update_experiences(vmap.experiences, cfg.trial, new, dict(collector.matched),
+                            cfg.experiences)
+    if up.added or up.dropped:
+        log.info("experiences: %d added, %d dropped; the map holds %d (%.1f MiB)", up.added,
+                 up.dropped, up.total, up.bytes / 2**20)
+    return {"experiences_added": up.added, "experiences_dropped": up.dropped,
+            "experiences_total": up.total, "experiences_bytes": up.bytes}
 
 
 def _warn_divergent(check, plant: PlantModel, safe: bool) -> None:
@@ -286,17 +322,19 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied: Memor
     r = scenario.robot  # the tool's model of the robot is the simulated one
     plant = PlantModel(r.control_rate_hz, r.delay_s, r.lag_s, r.yaw_gain, r.understeer)
     mode = cfg.localization or ("vision" if vmap.info.keyframes else "truth")
-    camera = PassCamera(scenario, cfg.trial) if mode == "vision" or cfg.record else None
+    camera = PassCamera(scenario, cfg.trial, cfg.time_of_day_h) \
+        if mode == "vision" or cfg.record else None
     extra: dict = {}
     if mode == "vision":
         from vtr_cli.sim.vision import VisionLocalizer, true_vertices
 
-        extra = {"localizer": VisionLocalizer(vmap, camera),
+        extra = {"localizer": VisionLocalizer(vmap, camera, cfg.experiences),
                  "true_vertices": true_vertices(scenario, vmap)}
     with contextlib.ExitStack() as stack:
         if cfg.record is not None:
             writer = stack.enter_context(LogWriter(cfg.record, force=cfg.force))
-            writer.metadata("vtr_sim", sim_metadata(scenario, "repeat", cfg.trial))
+            writer.metadata("vtr_sim", sim_metadata(scenario, "repeat", cfg.trial,
+                                                    camera.time_of_day_h))
             extra["observer"] = Recorder(scenario, writer, cfg.trial, cfg.record_compressed,
                                          scenario.camera.rate_hz, camera)
         if cfg.progress is not None and mode == "vision":  # about 30 steps/s: minutes long
@@ -306,6 +344,10 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied: Memor
         run = drive_repeat(scenario, vmap.vertices, cfg.trial, speed, applied.omega_ff_radps,
                            controller, ilc, ff_speed_mps=_ff_schedule(ilc, applied),
                            understeer_s2pm2=plant.understeer, **extra)
+    steps, collector = run.steps, None
+    if mode == "vision":  # which keyframe localized each step (the drive loop keeps inliers)
+        steps = steps.assign(experience_id=extra["localizer"].experience_at(steps["time_s"]))
+        collector = extra["localizer"].collector
     summary = {
         "speed_mps": speed,
         "interventions": run.interventions,
@@ -313,13 +355,14 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied: Memor
         "degraded": run.interventions > 0 or not run.completed,
         "start_lateral_offset_m": run.start_lateral_offset_m,
         "localization": mode,
+        "time_of_day_h": scenario.light.hour_for_trial(cfg.trial, cfg.time_of_day_h),
         **({"speed_auto": dataclasses.asdict(cfg.speed_auto)} if cfg.speed_auto else {}),
         "scenario": scenario.name,
         "scenario_sha256": scenario.sha256,
         "seed": scenario.seed,
         **(log_identity("record", cfg.record) if cfg.record else {}),
     }
-    return _Run(run.steps, summary, controller, ilc, plant)
+    return _Run(steps, summary, controller, ilc, plant, collector)
 
 
 class _ProgressObserver:
@@ -358,7 +401,7 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
                     odometry_topic=cfg.odometry_topic, progress=cfg.progress,
                     ff_speed_mps=_ff_schedule(ilc, applied),
                     understeer_s2pm2=plant.get("understeer", 0.0),
-                    max_yaw_rate_radps=math.radians(max_yaw_dps))
+                    max_yaw_rate_radps=math.radians(max_yaw_dps), experiences=cfg.experiences)
     if run.skipped_messages:
         log.warning("%s: skipped %d corrupt messages or image pairs (--strict stops at the "
                     "first)", cfg.log, run.skipped_messages)
@@ -386,7 +429,7 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
     # the robot's control rate: --params' when given, else what the log shows (its commands)
     rate = plant.pop("control_rate_hz", 0.0) or run.control_rate_hz
     return _Run(add_log_truth(vmap, cfg.log, run.steps), summary, controller, ilc,
-                PlantModel(rate, **plant))
+                PlantModel(rate, **plant), run.collector)
 
 
 def _require_topic(path: Path, topic: str) -> None:

@@ -1,0 +1,117 @@
+"""Experiences in the loop (issue 15): repeats in the simulator's later light, closed loop and
+on recorded logs.
+
+The small scenario is taught at 11:00 (``[light]``) and repeated at 16:00 and 17:00
+(``--time-of-day``): at 16:00 the teach keyframes still localize every frame, with few
+inliers, so the repeat adds its views; at 17:00 (low sun, long shadows, a brighter exposure)
+the teach keyframes match nothing on the first half of the route, while the 16:00 views keep
+trial 2 localized. The issue's acceptance on both sample
+experiments (8 trials an hour apart) is tests/test_experiences_light.py.
+"""
+
+import json
+import shutil
+
+import pytest
+
+from tests.conftest import SMALL_SCENARIO
+from tests.test_cli import vtr
+from vtr_cli.record import RecordConfig, record
+from vtr_cli.repeat import RepeatConfig, repeat
+from vtr_cli.store.experiences import DEFAULT_PER_VERTEX, NOT_RELOCALIZED, TEACH
+from vtr_cli.store.mapstore import load_map
+from vtr_cli.store.trials import read_steps
+from vtr_cli.teach import TeachConfig, teach
+
+LIGHT = "\n[light]\ntime_of_day_h = 11.0\n"
+HOURS = (16.0, 17.0)  # trials 1 and 2
+RATE_HZ = 5.0  # the recorded logs' frame rate: half the camera's, twice as quick to repeat
+
+
+@pytest.fixture(scope="module")
+def lit(tmp_path_factory):
+    """The small scenario in the sun, taught at 11:00 (folder with ``s.toml``, ``teach.mcap``
+    and the pristine map ``taught``)."""
+    d = tmp_path_factory.mktemp("lit")
+    (d / "s.toml").write_text(SMALL_SCENARIO + LIGHT)
+    record(RecordConfig(d / "s.toml", d / "teach.mcap"))
+    teach(TeachConfig(map_dir=d / "taught", log=d / "teach.mcap"))
+    return d
+
+
+@pytest.fixture(scope="module")
+def afternoon(lit):
+    """Trials 1 (16:00) and 2 (17:00) with vision in the loop and experiences: (map, results,
+    the map's experiences after each trial)."""
+    m = shutil.copytree(lit / "taught", lit / "sim-map")
+    results, after = [], []
+    for t, hour in enumerate(HOURS, 1):
+        results.append(repeat(RepeatConfig(map_dir=m, scenario_path=lit / "s.toml", trial=t,
+                                           time_of_day_h=hour)))
+        after.append(load_map(m).experiences)
+    return m, results, after
+
+
+def test_experiences_keep_a_repeat_at_dusk_localized(afternoon):
+    m, results, after = afternoon
+    assert tuple(r.time_of_day_h for r in results) == HOURS
+    for r in results:
+        assert r.completed and r.interventions == 0
+        assert r.localized_fraction >= 0.99  # the issue's bound for every trial
+        assert r.localization_error_p50_m <= 0.02  # the issue's bound, against the truth
+    vmap = load_map(m)
+    first, second = read_steps(vmap, 1), read_steps(vmap, 2)
+    # trial 1 had only the teach keyframes; it added views where they matched poorly
+    assert set(first["experience_id"]) <= {TEACH, NOT_RELOCALIZED}
+    assert results[0].experiences_added > 0 and results[0].experiences_dropped == 0
+    assert {e.trial for e in after[0].entries.values()} == {1}
+    # trial 2 localized on them (the teach keyframes alone lose the dusk: the next test)
+    used = second.loc[second["experience_id"] >= 0, "experience_id"]
+    assert len(used) > 0 and set(used) <= set(after[0].entries)
+    store = after[1]
+    assert all(len(es) <= DEFAULT_PER_VERTEX for es in store.by_vertex.values())
+    assert results[1].experiences_total == len(store)
+    assert results[1].experiences_bytes == store.bytes
+    assert sum(e.matched_frames for e in store.entries.values()) == len(used)
+
+
+@pytest.fixture(scope="module")
+def recorded(lit):
+    """Repeat passes recorded at 16:00 and 17:00 (``vtr sim record --pass repeat``)."""
+    logs = []
+    for t, hour in enumerate(HOURS, 1):
+        p = vtr("sim", "record", lit / "s.toml", "--pass", "repeat", "--trial", t,
+                "--time-of-day", hour, "--rate", RATE_HZ, "--out", lit / f"repeat-{hour}.mcap")
+        assert p.returncode == 0, p.stderr
+        logs.append(lit / f"repeat-{hour}.mcap")
+    return logs
+
+
+def test_the_teach_keyframes_alone_lose_the_dusk(lit, recorded, tmp_path):
+    """The comparison: the 17:00 pass against the teach keyframes only."""
+    m = shutil.copytree(lit / "taught", tmp_path / "map")
+    out = json.loads(vtr("repeat", recorded[1], "--map", m, "--trial", 1, "--experiences", 0,
+                         "--json").stdout)
+    # the issue's measure of a change of light that matters: >= 10 % of the frames lost
+    # against the teach keyframes alone
+    assert out["localized_fraction"] <= 0.9
+    assert not (m / "experiences").exists()
+
+
+def test_recorded_repeats_build_experiences_one_after_the_other(lit, recorded, tmp_path):
+    """`vtr repeat LOG` on the 16:00 and then the 17:00 pass builds experiences as the loop
+    does, and the second localizes on them."""
+    m = shutil.copytree(lit / "taught", tmp_path / "map")
+    runs = [json.loads(vtr("repeat", log, "--map", m, "--trial", t, "--json").stdout)
+            for t, log in enumerate(recorded, 1)]
+    assert runs[0]["experiences_added"] > 0
+    assert runs[1]["localized_fraction"] >= 0.99  # the issue's 99 %
+    steps = read_steps(load_map(m), 2)
+    assert (steps["experience_id"] >= 0).any()
+    info = json.loads(vtr("info", "--map", m, "--json").stdout)
+    assert info["format_version"] == 2 and info["trials"] == [1, 2]
+    assert info["experiences_total"] == runs[1]["experiences_total"] > 0
+    assert info["experiences_bytes"] == sum(v["bytes"] for v in info["experiences"])
+    assert {e["trial"] for v in info["experiences"] for e in v["experiences"]} <= {1, 2}
+    text = vtr("info", "--map", m).stdout
+    assert f"experiences: {info['experiences_total']} at" in text
