@@ -87,7 +87,8 @@ def test_norm_optimal_learns_to_go_fast_on_experiment_2(tmp_path, seed):
     """Speed raised every trial 0.35 -> 1.0 m/s. A law that corrects fully for the last trial
     needs the memory applied at the new speed (the speed schedule): with it, norm-optimal is
     >= 5x below the run without ILC at the same speed by trial 6 (0.71 m/s) and at 1.0 m/s,
-    and beats the paper's law there; without it, it trails every speed step (0.17 m at 1.0 m/s
+    and the paper's law, with its gains kept the same in time (``ilc.eq2_gains``), is within
+    issue 14's 0.10 m there too; without it, it trails every speed step (0.17 m at 1.0 m/s
     on the sample seed, measured)."""
     scen = scenario(tmp_path, EXP2, seed)
     runs = trials(scen, tmp_path / "no", 10, law="norm-optimal")
@@ -98,7 +99,7 @@ def test_norm_optimal_learns_to_go_fast_on_experiment_2(tmp_path, seed):
         alone = trials(scen, tmp_path / f"no-ilc-{t}", 1, ilc=False,
                        speed_mps=runs[t - 1].speed_mps)[0]
         assert alone.max_lateral_error_after_ic_m / ic[t - 1] >= 5.0  # 11x and 7.6x (sample)
-    assert ic[-1] < 0.08 and ic[-1] < paper[-1].max_lateral_error_after_ic_m
+    assert ic[-1] < 0.08 and paper[-1].max_lateral_error_after_ic_m <= 0.10
     scen_off = tmp_path / "unscheduled.toml"
     scen_off.write_text(scen.read_text() + "\n[ilc]\nspeed_schedule = false\n")
     unscheduled = trials(scen_off, tmp_path / "no-off", 10, law="norm-optimal")

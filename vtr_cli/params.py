@@ -22,6 +22,10 @@ class IlcParams:
     gamma_l: float = 0.6
     gamma_h: float = 1.0
     lookahead: int = 5
+    # the speed (m/s) gamma_l and lookahead are given at: faster, eq. (2) uses
+    # gamma_l * gain_speed_mps / v and lookahead * v / gain_speed_mps vertices, the same law in
+    # time (control.ilc.eq2_gains); 0: as given at any speed
+    gain_speed_mps: float = 0.35
     k_ic: int = 30
     max_ff_dps: float = 45.0
     ic_learning_ramp: bool = True

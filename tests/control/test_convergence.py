@@ -104,13 +104,25 @@ def test_the_band_is_not_truncated_at_speed(spacing):
 
 def test_learning_gain_is_the_lookahead_of_eq_2():
     v = np.full(20, 0.5)
-    G = learning_gain(v, np.zeros(20), dataclasses.replace(IlcParams(), ic_learning_ramp=False),
-                      np.ones(20))
+    as_given = dataclasses.replace(IlcParams(), ic_learning_ramp=False, gain_speed_mps=0.0)
+    G = learning_gain(v, np.zeros(20), as_given, np.ones(20))
     row = G[3]
     assert np.flatnonzero(row[0::2]).tolist() == [5, 6, 7, 8]  # vertices i+2 .. i+m, m = 5
     np.testing.assert_allclose(row[10], 0.6 / 4)
     np.testing.assert_allclose(row[11], 1.0 / 4 / 0.5)  # sin eH = z2 / v
     assert np.flatnonzero(G[19][0::2]).tolist() == [19]  # cut to the last vertex
+
+
+def test_learning_gain_follows_the_laws_speed_schedule():
+    """Twice the gain speed (0.35 m/s): the check's operator has the law's lookahead of 10
+    vertices and half its gamma_l, with gamma_h as given (``ilc.eq2_gains``)."""
+    v = np.full(30, 0.7)
+    G = learning_gain(v, np.zeros(30), dataclasses.replace(IlcParams(), ic_learning_ramp=False),
+                      np.ones(30))
+    row = G[3]
+    assert np.flatnonzero(row[0::2]).tolist() == list(range(5, 14))  # i+2 .. i+10
+    np.testing.assert_allclose(row[10], 0.3 / 9)
+    np.testing.assert_allclose(row[11], 1.0 / 9 / 0.7)
 
 
 def test_what_the_check_says_of_gains():
@@ -199,9 +211,9 @@ def test_the_checks_gain_is_the_laws_linearization():
     h = 0.5 * np.sin(np.arange(n) / 3.0)  # up to 29 deg: cos differs by 12 % along a window
     p = dataclasses.replace(IlcParams(), ic_learning_ramp=False)
     G = learning_gain(v, h, p, np.ones(n))
-    base = p_update(np.zeros(n), np.zeros(n), h, p)
+    base = p_update(np.zeros(n), np.zeros(n), h, p, v)  # the law at the trial's speeds
     for j in (5, 12, 20):
         d = np.zeros(n)
         d[j] = 1e-6
-        law = (p_update(np.zeros(n), d, h, p) - base) / 1e-6
+        law = (p_update(np.zeros(n), d, h, p, v) - base) / 1e-6
         np.testing.assert_allclose(G[:, 2 * j] * -1.0, law, rtol=1e-6, atol=1e-9)

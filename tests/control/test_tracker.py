@@ -30,18 +30,22 @@ def _controller(ff=None, k_ic=10, max_w=MAX_W, **kw):
 def test_the_eq3_blend_fades_the_start_error_over_k_ic_from_the_first_vertex(start):
     """Paper eq. (3): the desired state over the first k_ic vertices of the trial is
     ``w z_start``, w = (k_ic - i) / k_ic counted from the trial's first vertex (issue 14
-    defect 4: a log that starts mid-route got no blend at all)."""
+    defect 4: a log that starts mid-route got no blend at all). Its desired heading is that of
+    the blended path: towards the path by atan(start lateral error / blend length)."""
     ctl = _controller()
     lat, head = 0.2, 0.05
+    approach = math.atan2(lat, 10 * 0.2)  # k_ic = 10 vertices of 0.2 m
     first = ctl.command(start, 0.0, lat, head, 0.5)
     assert first.ilc_lateral_error_m == pytest.approx(0.0, abs=1e-12)  # zero at the start
-    assert first.ilc_heading_error_rad == pytest.approx(0.0, abs=1e-12)
-    assert first.omega_fb_radps == pytest.approx(0.0, abs=1e-12)
+    assert first.ilc_heading_error_rad == pytest.approx(approach)
+    assert first.omega_fb_radps < 0.0  # left of the path: already turning back, to the right
     for i in (2, 5, 9):
         c = ctl.command(start + i, 0.0, lat, head, 0.5)
         assert c.ilc_lateral_error_m == pytest.approx(lat * i / 10)  # linear decay
+        assert c.ilc_heading_error_rad == pytest.approx(head * i / 10 + approach)
     past = ctl.command(start + 10, 0.0, lat, head, 0.5)
     assert past.ilc_lateral_error_m == pytest.approx(lat)  # the blend is over
+    assert past.ilc_heading_error_rad == pytest.approx(head)
 
 
 def test_the_command_is_saturated_at_the_robots_limit():

@@ -84,11 +84,15 @@ def test_dead_reckoning_on_a_curve_follows_the_path():
     dr = steps[steps["status"] == "dead-reckoned"]
     assert run.completed and len(dr) >= 15  # 0.9 m at 0.5 m/s: 18 steps
     assert dr["vertex"].nunique() >= 4  # the vertex advanced
-    # the error the controller saw against the truth to the true nearest vertex
+    # the error the controller saw against the truth, to the same vertex; that vertex is the
+    # true nearest or, where the robot is about half-way between two, its neighbour (vertices
+    # on the curve differ by 3.5 deg of heading: the heading to the other would differ by that)
     for row in dr.itertuples():
         i = int(np.argmin((v.x_m - row.true_x_m) ** 2 + (v.y_m - row.true_y_m) ** 2))
-        truth = planar_errors(row.true_x_m, row.true_y_m, row.true_yaw_rad, v.x_m[i], v.y_m[i],
-                              v.yaw_rad[i])
+        assert abs(row.vertex - i) <= 1
+        j = row.vertex
+        truth = planar_errors(row.true_x_m, row.true_y_m, row.true_yaw_rad, v.x_m[j], v.y_m[j],
+                              v.yaw_rad[j])
         assert abs(row.lateral_error_m - truth.lateral_error_m) < 0.015
         assert abs(row.heading_error_rad - truth.heading_error_rad) < 0.015
 

@@ -23,7 +23,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vtr_cli.control.ilc import eq2_cos, learning_ramp, lookahead_average, lookahead_windows
+from vtr_cli.control.ilc import (
+    eq2_cos,
+    eq2_gains,
+    learning_ramp,
+    lookahead_average,
+    lookahead_windows,
+)
 from vtr_cli.control.laws import gaussian_filter_matrix
 from vtr_cli.control.lifted import (
     PlantModel,
@@ -74,16 +80,17 @@ class ConvergenceCheck:
 def learning_gain(speed_mps: np.ndarray, heading_rad: np.ndarray, params: IlcParams,
                   ramp: np.ndarray) -> np.ndarray:
     """``Gamma`` (K x 2K): eq. (2) linearized about the trial (its heading errors), acting on
-    ``e = -z``, with the law's own lookahead windows and cosine (``ilc``) and the eq. (3)
-    learning ``ramp`` of these vertices."""
+    ``e = -z``, with the law's own gains at these speeds, lookahead windows and cosine
+    (``ilc``) and the eq. (3) learning ``ramp`` of these vertices."""
     k = speed_mps.size
-    lo, hi = lookahead_windows(k, params.lookahead)
-    scale = ramp / ((hi - lo + 1) * eq2_cos(lookahead_average(heading_rad, params.lookahead)))
+    gains = eq2_gains(speed_mps, k, params)
+    lo, hi = lookahead_windows(k, gains.lookahead)
+    scale = ramp / ((hi - lo + 1) * eq2_cos(lookahead_average(heading_rad, gains.lookahead)))
     G = np.zeros((k, 2 * k))
     for i in range(k):
         window = np.arange(lo[i], hi[i] + 1)
-        G[i, 2 * window] = params.gamma_l * scale[i]
-        G[i, 2 * window + 1] = params.gamma_h * scale[i] / speed_mps[window]
+        G[i, 2 * window] = gains.gamma_l[i] * scale[i]
+        G[i, 2 * window + 1] = gains.gamma_h[i] * scale[i] / speed_mps[window]
     return G
 
 

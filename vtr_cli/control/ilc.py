@@ -10,6 +10,7 @@ the last vertices' feedforward settles too.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -60,11 +61,45 @@ def passed_while_lost(
     return np.cumsum(edges[:-1]) > 0
 
 
-def lookahead_windows(n: int, lookahead: int) -> tuple[np.ndarray, np.ndarray]:
-    """First and last vertex (inclusive) of each vertex's eq. (2) window i+2 .. i+m, clipped
-    to the last vertex (the last vertex alone when i+2 is past it)."""
+def lookahead_windows(n: int, lookahead: int | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """First and last vertex (inclusive) of each vertex's eq. (2) window i+2 .. i+m (``m``
+    one for all or per vertex), clipped to the last vertex (the last vertex alone when i+2 is
+    past it)."""
     i = np.arange(n)
     return np.minimum(i + 2, n - 1), np.minimum(i + lookahead, n - 1)
+
+
+@dataclass(frozen=True)
+class Eq2Gains:
+    """Eq. (2)'s gains per vertex: ``gamma_l`` (rad/s per m), ``gamma_h`` (rad/s) and the
+    lookahead ``m`` (vertices)."""
+
+    gamma_l: np.ndarray
+    gamma_h: np.ndarray
+    lookahead: np.ndarray
+
+
+def eq2_gains(speed_mps: np.ndarray | None, n: int, params: IlcParams) -> Eq2Gains:
+    """Eq. (2)'s gains at each vertex's speed: the paper's law kept the same in time.
+
+    In steady state the feedback holds a feedforward error ``d`` (rad/s) at a lateral error
+    ``v d / gamma1``, so eq. (2)'s lateral term changes the feedforward by
+    ``gamma_l v / gamma1`` of the error per trial: 0.7 with the defaults at 0.35 m/s, 2.0 at
+    1.0 m/s, where every trial overshoots by as much as it corrects and the P law never
+    settles. And the robot's delay and lag are times, which at 1.0 m/s span three times the
+    vertices they span at 0.35 m/s. So at a vertex driven at ``v`` faster than
+    ``gain_speed_mps`` (the speed the gains are given at) ``gamma_l`` is divided and the
+    lookahead (vertices, rounded) multiplied by ``v / gain_speed_mps``; ``gamma_h`` acts on
+    ``sin eH``, i.e. the lateral error's rate per second over the speed, and stays. Slower,
+    unknown (NaN) speeds or ``gain_speed_mps = 0``: the gains as given.
+    """
+    ratio = np.ones(n)
+    if speed_mps is not None and params.gain_speed_mps > 0:
+        v = np.asarray(speed_mps, dtype=float)
+        with np.errstate(invalid="ignore"):
+            ratio = np.where(np.isfinite(v), np.maximum(v / params.gain_speed_mps, 1.0), 1.0)
+    lookahead = np.maximum(np.rint(params.lookahead * ratio), params.lookahead).astype(int)
+    return Eq2Gains(params.gamma_l / ratio, np.full(n, params.gamma_h), lookahead)
 
 
 def eq2_cos(heading_mean_rad: np.ndarray) -> np.ndarray:
@@ -73,7 +108,7 @@ def eq2_cos(heading_mean_rad: np.ndarray) -> np.ndarray:
     return np.maximum(np.cos(heading_mean_rad), MIN_COS_HEADING)
 
 
-def lookahead_average(errors: np.ndarray, lookahead: int) -> np.ndarray:
+def lookahead_average(errors: np.ndarray, lookahead: int | np.ndarray) -> np.ndarray:
     """For each vertex i, the mean of ``errors`` over vertices i+2 .. i+m that exist (eq. 2).
 
     The window is clipped to the last vertex and, when i+2 is already past it, is the last vertex
@@ -95,21 +130,24 @@ def p_update(
     lateral_error_m: np.ndarray,
     heading_error_rad: np.ndarray,
     params: IlcParams,
+    speed_mps: np.ndarray | None = None,
 ) -> np.ndarray:
     """Eq. (2): next trial's feedforward from this trial's and its per-vertex errors.
 
     ``omega_next[i] = gamma_u omega[i] + (-gamma_L eL_i - gamma_H sin eH_i) / cos eH_i`` with the
-    lookahead errors eL_i, eH_i. Vertices whose lookahead window holds no measured error (never
+    lookahead errors eL_i, eH_i, and the gains at the vertices' ``speed_mps`` (``eq2_gains``;
+    None: as given). Vertices whose lookahead window holds no measured error (never
     reached, or localization lost there) keep their previous feedforward unchanged. The result is
     bounded to +-``max_ff_dps``.
     """
-    e_l = lookahead_average(lateral_error_m, params.lookahead)
-    e_h = lookahead_average(heading_error_rad, params.lookahead)
+    omega = np.asarray(omega_ff_radps, dtype=float)
+    gains = eq2_gains(speed_mps, omega.size, params)
+    e_l = lookahead_average(lateral_error_m, gains.lookahead)
+    e_h = lookahead_average(heading_error_rad, gains.lookahead)
     known = np.isfinite(e_l) & np.isfinite(e_h)
     cos_h = eq2_cos(np.where(known, e_h, 0.0))
-    correction = (-params.gamma_l * np.where(known, e_l, 0.0)
-                  - params.gamma_h * np.sin(np.where(known, e_h, 0.0))) / cos_h
-    omega = np.asarray(omega_ff_radps, dtype=float)
+    correction = (-gains.gamma_l * np.where(known, e_l, 0.0)
+                  - gains.gamma_h * np.sin(np.where(known, e_h, 0.0))) / cos_h
     return bound_feedforward(np.where(known, params.gamma_u * omega + correction, omega), params)
 
 
@@ -165,6 +203,7 @@ def learn(
     params: IlcParams,
     keep: np.ndarray | None = None,
     start_vertex: int = 0,
+    speed_mps: np.ndarray | None = None,
 ) -> np.ndarray:
     """One trial-to-trial update: eq. (2), faded in over the initial-condition blend of eq. (3).
 
@@ -175,9 +214,10 @@ def learn(
     i is therefore weighted by ``1 - w_i``, the complement of the eq. (3) weight: no learning at
     the trial's ``start_vertex``, full learning ``k_ic`` vertices on. Off, eq. (2) applies
     unweighted. Vertices in the mask ``keep`` (passed while lost) keep their feedforward. The
-    result is bounded to +-``max_ff_dps`` everywhere, kept vertices too.
+    result is bounded to +-``max_ff_dps`` everywhere, kept vertices too. ``speed_mps``: the
+    speed driven at each vertex, for eq. (2)'s gains (``eq2_gains``).
     """
-    updated = p_update(omega_ff_radps, lateral_error_m, heading_error_rad, params)
+    updated = p_update(omega_ff_radps, lateral_error_m, heading_error_rad, params, speed_mps)
     previous = np.asarray(omega_ff_radps, dtype=float)
     ramp = learning_ramp(np.arange(previous.size), start_vertex, params)
     updated = previous + ramp * (updated - previous)

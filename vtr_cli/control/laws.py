@@ -141,10 +141,10 @@ def apply_law(previous: np.ndarray, e_l: np.ndarray, e_h: np.ndarray, params: Il
     bounded to +-``max_ff_dps``."""
     previous = np.asarray(previous, dtype=float)
     if params.law == "p":
-        new = learn(previous, e_l, e_h, params, start_vertex=start_vertex)
+        new = learn(previous, e_l, e_h, params, start_vertex=start_vertex, speed_mps=speed_mps)
     elif params.law == "q-filtered":
-        new = q_filter(learn(previous, e_l, e_h, params, start_vertex=start_vertex), distance_m,
-                       params.q_cutoff_cpm)
+        new = q_filter(learn(previous, e_l, e_h, params, start_vertex=start_vertex,
+                             speed_mps=speed_mps), distance_m, params.q_cutoff_cpm)
     elif params.law == "norm-optimal":
         du = norm_optimal_change(previous, e_l, e_h, speed_mps, band, params)
         new = previous + learning_ramp(np.arange(previous.size), start_vertex, params) * du

@@ -2,9 +2,16 @@
 
 ``omega_cmd = omega_fb + omega_ff[vertex] + curvature[vertex] * v``, saturated, where the errors
 fed to omega_fb are taken relative to the desired state of eq. (3) (the start error fades out
-over the first ``k_ic`` vertices). A feedforward given with the speeds it was learned at is
-applied at the speed driven now (``control.feedforward``). The same class serves the simulator
-and recorded logs.
+over the first ``k_ic`` vertices). The blend's desired heading is the heading of the blended
+path itself: eq. (3) fades ``z1 = eL`` and ``z2 = v sin eH`` each on its own, so its desired
+state asks for a lateral error falling at ``eL_start / blend length`` per metre while asking
+for no heading towards the path, which eq. (1)'s ``z1' = z2`` forbids. The feedback then trails
+the fading lateral error by ``gamma2 / gamma1`` seconds of it: 3.3 s with the default gains,
+0.05 m of a 0.09 m start offset still there at the blend's end at 1.0 m/s (0.018 m at 0.35
+m/s), where the start offset, which does not repeat, is beyond what any law can learn. With
+the fading's own heading, 0.023 m at 1.0 m/s (0.006 m at 0.35). A feedforward given with the
+speeds it was learned at is applied at the speed driven now (``control.feedforward``). The same
+class serves the simulator and recorded logs.
 """
 
 from __future__ import annotations
@@ -76,10 +83,12 @@ class PathController:
         self._understeer = understeer_s2pm2
         self._gains = (controller.gamma1, controller.gamma2)
         self._ilc = ilc
+        self._dist = vertices.distance_m.tolist()
         self._ff_bound = math.radians(ilc.max_ff_dps)
         self._max_w = max_yaw_rate_radps
         self._nearest = NearestVertexTracker(vertices.x_m, vertices.y_m)
-        self._start: tuple[int, float, float] | None = None  # first vertex, its errors
+        # the trial's first vertex, its errors and the heading of the eq. (3) blend's path
+        self._start: tuple[int, float, float, float] | None = None
         self.last_vertex = len(self._x) - 1
 
     def errors(self, x_m: float, y_m: float, yaw_rad: float) -> tuple[int, float, float, float]:
@@ -101,14 +110,20 @@ class PathController:
         """The yaw-rate command for errors measured at ``vertex`` while driving at ``speed_mps``.
 
         The first call fixes the trial's first vertex and start errors for the initial-condition
-        blend of eq. (3), counted from that vertex (a log may start anywhere on the route). The
+        blend of eq. (3), counted from that vertex (a log may start anywhere on the route), and
+        the blend's approach angle: the start lateral error over the blend's length. The
         feedforward, applied at this speed, is bounded to +-``max_ff_dps`` like the learned one.
         """
         if self._start is None:
-            self._start = (vertex, lat_m, head_rad)
-        w = initial_condition_weight(vertex - self._start[0], self._ilc.k_ic)
-        e_l = lat_m - w * self._start[1]
-        e_h = head_rad - w * self._start[2]
+            end = min(vertex + self._ilc.k_ic, self.last_vertex)
+            length = self._dist[end] - self._dist[vertex]
+            approach = math.atan2(lat_m, length) if length > 0 else 0.0
+            self._start = (vertex, lat_m, head_rad, approach)
+        first, lat0, head0, approach = self._start
+        w = initial_condition_weight(vertex - first, self._ilc.k_ic)
+        e_l = lat_m - w * lat0
+        # relative to the blend's desired heading w * head0 - approach (towards the path)
+        e_h = head_rad - w * head0 + (approach if w > 0 else 0.0)
         fb = feedback_yaw_rate(e_l, e_h, speed_mps, *self._gains)
         ach = self._achieved[vertex]
         ff = (self._ff[vertex] if ach is None else

@@ -358,6 +358,8 @@ def _tuning(top: _Reader) -> tuple[ControllerParams, IlcParams]:
         gamma_l=i.number("gamma_l", IlcParams.gamma_l, minimum=0.0, maximum=100.0),
         gamma_h=i.number("gamma_h", IlcParams.gamma_h, minimum=0.0, maximum=100.0),
         lookahead=i.integer("lookahead", IlcParams.lookahead, minimum=2, maximum=100),
+        gain_speed_mps=i.number("gain_speed_mps", IlcParams.gain_speed_mps, minimum=0.0,
+                                maximum=10.0),
         k_ic=i.integer("k_ic", IlcParams.k_ic, minimum=0, maximum=100_000),
         max_ff_dps=i.number("max_ff_dps", IlcParams.max_ff_dps, positive=True, maximum=360.0),
         ic_learning_ramp=i.boolean("ic_learning_ramp", IlcParams.ic_learning_ramp),
