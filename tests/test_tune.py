@@ -96,6 +96,12 @@ def test_tuning_json_is_validated_like_a_scenario(tmp_path):
     write_tuning(tmp_path, {"law": "norm-optimal", "no_r": 1e-4})
     tuned = apply_tuning(IlcParams(gamma_l=0.3), tmp_path)
     assert (tuned.law, tuned.no_r, tuned.gamma_l) == ("norm-optimal", 1e-4, 0.3)
+    # the speed eq. (2)'s gains are given at (issue 14, the 1.0 m/s goal) is checked too
+    write_tuning(tmp_path, {"gain_speed_mps": -0.35})
+    with pytest.raises(ScenarioError, match=r"\[ilc\] gain_speed_mps must be >= 0"):
+        apply_tuning(IlcParams(), tmp_path)
+    write_tuning(tmp_path, {"gain_speed_mps": 0.0})
+    assert apply_tuning(IlcParams(), tmp_path).gain_speed_mps == 0.0
 
 
 def test_the_sweep_reports_progress_per_candidate(tmp_path):
