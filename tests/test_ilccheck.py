@@ -17,3 +17,25 @@ def test_ilc_check_reproduces_the_stored_radius(small_map, small_scenario, law):
         c = ilc_check(IlcCheckConfig(small_map, t))
         assert c.spectral_radius == pytest.approx(r.convergence_spectral_radius, rel=1e-9)
         assert c.max_singular_value == pytest.approx(r.convergence_max_singular_value, rel=1e-9)
+
+
+def test_a_trial_stored_before_the_gain_speed_is_checked_with_the_gains_as_given(
+        small_map, small_scenario):
+    """Summaries written before ``gain_speed_mps`` existed learned with eq. (2)'s gains as
+    given at any speed: the check reads them so (at the small scenario's 0.5 m/s the
+    scheduled lookahead would be 7 vertices, not 5)."""
+    from vtr_cli.store.mapstore import load_map
+    from vtr_cli.store.table import dump_json
+    from vtr_cli.store.trials import SUMMARY_FILE, read_summary, trial_dir
+
+    repeat(RepeatConfig(map_dir=small_map, scenario_path=small_scenario, trial=1))
+    now = ilc_check(IlcCheckConfig(small_map, 1))
+    vmap = load_map(small_map)
+    doc = read_summary(vmap, 1)
+    doc.pop("sha256", None)
+    doc["ilc_params"] = {k: v for k, v in doc["ilc_params"].items() if k != "gain_speed_mps"}
+    doc = {k: (None if isinstance(v, float) and v != v else v) for k, v in doc.items()}
+    (trial_dir(vmap, 1) / SUMMARY_FILE).write_text(dump_json(doc))
+    old = ilc_check(IlcCheckConfig(small_map, 1))
+    assert old.ilc_params["gain_speed_mps"] == 0.0 and now.ilc_params["gain_speed_mps"] == 0.35
+    assert old.spectral_radius != pytest.approx(now.spectral_radius, rel=1e-6)

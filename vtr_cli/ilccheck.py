@@ -50,7 +50,10 @@ def ilc_check(cfg: IlcCheckConfig) -> IlcCheckResult:
     summary = read_summary(vmap, trial)
     steps = read_steps(vmap, trial)
     fields = {f.name for f in dataclasses.fields(IlcParams)}
-    ilc = IlcParams(**{k: v for k, v in summary.get("ilc_params", {}).items() if k in fields})
+    stored = summary.get("ilc_params", {})
+    # a trial stored before eq. (2)'s gains had a speed learned with them as given
+    ilc = IlcParams(**{"gain_speed_mps": 0.0,
+                       **{k: v for k, v in stored.items() if k in fields}})
     controller = ControllerParams(**summary.get("controller", {}))
     plant = PlantModel(**summary.get("plant_model", {}))
     n = len(vmap.vertices)
