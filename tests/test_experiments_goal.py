@@ -120,9 +120,9 @@ def _trials(scen: Path, map_dir: Path, n: int, **kw) -> list:
 
 
 NOT_MET = pytest.mark.xfail(
-    reason="issue 14 not met: from a cold start's interventions norm-optimal recovers only by "
-           "trial 7-8 on the unseen routes (and seed 21 of experiment 2), and then within "
-           "0.03-0.11 m", strict=False)
+    reason="issue 14 not met for norm-optimal: 3 of 9 runs meet it; experiment 2 seed 21 "
+           "0.052 m, heavy seed 21 0.058 m, the winding route intervenes in trial 6 (6-8) "
+           "or reaches 0.12 m, heavy sample seed 0.36 m in trial 6", strict=False)
 
 
 def _cases(default: list[tuple], cold_start: bool = False) -> list:
