@@ -56,7 +56,7 @@ _ILC = {"law": sc.text, "gamma_u": sc.number, "gamma_l": sc.number, "gamma_h": s
         "lookahead": sc.count, "k_ic": sc.count, "max_ff_dps": sc.number,
         "ic_learning_ramp": sc.flag, "freeze_growth_m": sc.number, "speed_schedule": sc.flag,
         "q_cutoff_cpm": sc.number, "no_q_lateral": sc.number, "no_q_heading": sc.number,
-        "no_r": sc.number, "no_s": sc.number}
+        "no_r": sc.number, "no_s": sc.number, "gain_speed_mps": sc.number}
 _PLANT = {k: sc.number for k in ("control_rate_hz", "delay_s", "lag_s", "yaw_gain", "understeer")}
 _SPEED_AUTO = {"start_mps": sc.number_or_null, "step_mps": sc.number,
                "max_lateral_error_m": sc.number, "max_mps": sc.number}
