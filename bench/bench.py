@@ -13,7 +13,8 @@
 - learning-law updates (p, q-filtered, norm-optimal) and the convergence check for 250 to
   25,000 vertices (linear: the lifted model is a band, norm-optimal a block-tridiagonal solve),
 - per-frame cost of finding the nearest vertex and its keyframe on maps of 250 to 25,000
-  vertices (constant: keyframes are loaded in blocks, lazily).
+  vertices (constant: keyframes are loaded in blocks, lazily),
+- in a block of its own, teach-only relocalization by the hour of the repeat (the light).
 """
 
 from __future__ import annotations
@@ -138,23 +139,32 @@ def bench_nearest() -> None:
 
 
 def bench_camera() -> None:
-    print("simulator stereo camera, 640x480 pair (ground, detail, boxes, walls, background)")
+    from vtr_cli.sim.camera import Lighting
+    from vtr_cli.sim.sun import sun_at
+
+    print("simulator stereo camera, 640x480 pair (ground, detail, boxes, walls, background; "
+          "shading, shadows, auto-exposure)")
     sc = load_scenario(ROOT / "sample_data" / "exp1-side-slope.toml")
     route = build_route(sc.segments)
     t0 = time.perf_counter()
-    cam = StereoCamera(World(route, sc.world), sc.camera)
+    world = World(route, sc.world)
     world_s = time.perf_counter() - t0
-    rng = np.random.default_rng(0)
-    idx = range(0, route.x_m.size, 8)
-    times = []
-    for i in idx:
+    for hour in (12.0, 19.0):
         t0 = time.perf_counter()
-        cam.render_pair(route.x_m[i], route.y_m[i], route.yaw_rad[i], rng, 1.05, 2.0)
-        times.append(time.perf_counter() - t0)
-    times.sort()
-    print(f"  median {1e3 * times[len(times) // 2]:.1f} ms, 95th percentile "
-          f"{1e3 * times[int(0.95 * len(times))]:.1f} ms per pair over {len(times)} poses "
-          f"(world built once in {world_s:.2f} s)")
+        light = Lighting(world, sun_at(sc.light.latitude_deg, sc.light.day_of_year, hour))
+        light_s = time.perf_counter() - t0
+        cam = StereoCamera(world, sc.camera, light)
+        rng = np.random.default_rng(0)
+        idx = range(0, route.x_m.size, 8)
+        times = []
+        for i in idx:
+            t0 = time.perf_counter()
+            cam.render_pair(route.x_m[i], route.y_m[i], route.yaw_rad[i], rng, 1.05, 2.0)
+            times.append(time.perf_counter() - t0)
+        times.sort()
+        print(f"  {hour:02.0f}:00 median {1e3 * times[len(times) // 2]:.1f} ms, 95th percentile "
+              f"{1e3 * times[int(0.95 * len(times))]:.1f} ms per pair over {len(times)} poses "
+              f"(world built once in {world_s:.2f} s, the pass's light in {light_s:.2f} s)")
 
 
 def bench_log_read() -> None:
@@ -386,6 +396,7 @@ def bench_light() -> None:
     """Teach-only relocalization by the hour of the repeat (issue 15): each sample experiment
     taught at 11:00 from a 5 Hz recording, its trial 1 repeated with vision in the loop at
     every hour to 19:00 against the teach keyframes alone (the hours run in parallel)."""
+    import os
     import tempfile
     from concurrent.futures import ProcessPoolExecutor
 
@@ -405,8 +416,6 @@ def bench_light() -> None:
                                 time_of_day_h=LIGHT_TEACH_H))
             teach(TeachConfig(map_dir=Path(tmp) / name, log=log))
             jobs += [(name, str(Path(tmp) / name), h) for h in LIGHT_HOURS]
-        import os
-
         with ProcessPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
             got = {(n, h): (f, e) for n, h, f, e in pool.map(_light_run, jobs)}
     light = load_scenario(ROOT / "sample_data" / names[0]).light
@@ -422,30 +431,37 @@ def bench_light() -> None:
 
 README_START = "<!-- bench: start"
 README_END = "<!-- bench: end -->"
+# the light table (issue 15) has a block of its own: its runs take long, and it can be
+# rewritten alone (--only light) without re-running the other benchmarks
+LIGHT_START = "<!-- bench light: start"
+LIGHT_END = "<!-- bench light: end -->"
 
 
-def readme_block(lines: list[str], stamp: str) -> str:
+def readme_block(lines: list[str], stamp: str, start: str = README_START,
+                 end: str = README_END) -> str:
     """The README's benchmark block: the figures as this script printed them, in a text fence,
     between markers that name the run (date, cores, load) so that a loaded machine shows."""
-    return (f"{README_START} ({stamp}; written by `make bench`, do not edit by hand) -->\n"
-            "```text\n" + "\n".join(lines) + "\n```\n" + README_END)
+    return (f"{start} ({stamp}; written by `make bench`, do not edit by hand) -->\n"
+            "```text\n" + "\n".join(lines) + "\n```\n" + end)
 
 
-def parse_readme_block(text: str) -> tuple[list[str], str]:
+def parse_readme_block(text: str, start: str = README_START, end: str = README_END
+                       ) -> tuple[list[str], str]:
     """(lines, stamp) of the block in a README's ``text``; ValueError when it has none."""
-    a, b = text.index(README_START), text.index(README_END)
+    a, b = text.index(start), text.index(end)
     head, _, body = text[a:b].partition("\n")
-    stamp = head[len(README_START) + 2:].rsplit("; written by", 1)[0]
+    stamp = head[len(start) + 2:].rsplit("; written by", 1)[0]
     return body.removeprefix("```text\n").removesuffix("```\n").splitlines(), stamp
 
 
-def write_readme(path: Path, lines: list[str], stamp: str) -> None:
-    """Replace the benchmark block of the README at ``path`` (atomically)."""
+def write_readme(path: Path, lines: list[str], stamp: str, start: str = README_START,
+                 end: str = README_END) -> None:
+    """Replace a benchmark block of the README at ``path`` (atomically)."""
     from vtr_cli.store.atomic import atomic_write_text
 
     text = path.read_text(encoding="utf-8")
-    a, b = text.index(README_START), text.index(README_END) + len(README_END)
-    atomic_write_text(path, text[:a] + readme_block(lines, stamp) + text[b:])
+    a, b = text.index(start), text.index(end) + len(end)
+    atomic_write_text(path, text[:a] + readme_block(lines, stamp, start, end) + text[b:])
 
 
 class _Tee:
@@ -466,20 +482,26 @@ class _Tee:
 
 
 def main() -> int:
-    """Run every benchmark; ``--readme README.md`` also rewrites that file's benchmark block."""
+    """Run every benchmark; ``--readme README.md`` also rewrites that file's benchmark blocks;
+    ``--only light`` runs (and rewrites) only the light table."""
     import contextlib
     import datetime
     import os
 
     readme = Path(sys.argv[sys.argv.index("--readme") + 1]) if "--readme" in sys.argv else None
-    stamp = (f"{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d}, {os.cpu_count()} cores, "
-             f"load average {os.getloadavg()[0]:.1f} at the start")
-    tee = _Tee(sys.stdout)
-    with contextlib.redirect_stdout(tee):
-        _run_all()
-    if readme is not None:
-        write_readme(readme, tee.lines, stamp)
-        print(f"rewrote the benchmark block of {readme}", file=sys.stderr)
+    only = sys.argv[sys.argv.index("--only") + 1] if "--only" in sys.argv else None
+    blocks = [(_run_all, README_START, README_END), (bench_light, LIGHT_START, LIGHT_END)]
+    for run, start, end in blocks:
+        if only == "light" and run is not bench_light:
+            continue
+        stamp = (f"{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d}, {os.cpu_count()} "
+                 f"cores, load average {os.getloadavg()[0]:.1f} at the start")
+        tee = _Tee(sys.stdout)
+        with contextlib.redirect_stdout(tee):
+            run()
+        if readme is not None:
+            write_readme(readme, tee.lines, stamp, start, end)
+            print(f"rewrote a benchmark block of {readme}", file=sys.stderr)
     return 0
 
 

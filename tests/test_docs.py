@@ -179,6 +179,30 @@ def test_readme_benchmarks_are_the_block_make_bench_writes():
         assert unit not in rest, f"a benchmark figure ({unit}) outside the bench block"
 
 
+def test_readme_light_table_is_the_block_make_bench_writes():
+    """The teach-only localization by hour (issue 15) is the light block bench.py writes: one
+    row per hour from 11:00 to 19:00."""
+    from bench.bench import LIGHT_END, LIGHT_HOURS, LIGHT_START, parse_readme_block, readme_block
+
+    lines, stamp = parse_readme_block(README, LIGHT_START, LIGHT_END)
+    assert re.match(r"\d{4}-\d\d-\d\d, \d+ cores, load average [\d.]+ at the start$", stamp)
+    a, b = README.index(LIGHT_START), README.index(LIGHT_END) + len(LIGHT_END)
+    assert README[a:b] == readme_block(lines, stamp, LIGHT_START, LIGHT_END)
+    rows = [ln for ln in lines if re.match(r"  \| \d\d:00 \|", ln)]
+    assert [int(r.split("|")[1].split(":")[0]) for r in rows] == list(LIGHT_HOURS)
+
+
+def test_readme_documents_the_light():
+    """Every [light] key is in README's scenario tables, and --time-of-day is described."""
+    import dataclasses
+
+    from vtr_cli.sim.scenario import LightParams
+
+    for f in dataclasses.fields(LightParams):
+        assert f"`[light] {f.name}`" in README, f"README does not document [light] {f.name}"
+    assert README.count("--time-of-day") >= 2  # vtr repeat --sim and vtr sim record
+
+
 def test_layout_names_every_module():
     """README's layout section lists every module of the package, each in its folder."""
     layout = README[README.index("## Layout"):README.index("## Status")]

@@ -94,9 +94,10 @@ def test_face_brightness_follows_the_cosine_of_incidence(one_box):
 
 
 def test_auto_exposure_gain_and_noise_rise_towards_dusk():
-    """The camera's gain rises as the light falls (noon's sunlit ground needs none: 1), within
-    its range; the sensor noise is amplified with it: the noise measured on a frame (the noisy
-    render less the noiseless one) has sigma noise_dn * gain, within 15 % (pixels clipped at 0
+    """The camera's exposure rises as the light falls (noon's sunlit ground needs none: 1),
+    within its range; beyond the longest exposure time its analog gain amplifies the sensor
+    noise: the noise measured on a frame (the noisy render less the noiseless one) has sigma
+    noise_dn * gain / EXPOSURE_TIME_MAX (at least noise_dn), within 15 % (pixels clipped at 0
     or 255 lose some)."""
     sc = parse_scenario(SMALL_SCENARIO)
     world = World(build_route(sc.segments), sc.world)
@@ -108,12 +109,15 @@ def test_auto_exposure_gain_and_noise_rise_towards_dusk():
         inside = (clean > 30) & (clean < 225)
         gains.append(cam.exposure_gain)
         sigmas.append(float(np.std((noisy - clean)[inside])))
+        assert cam.noise_gain == max(1.0, cam.exposure_gain / cam_mod.EXPOSURE_TIME_MAX)
     assert gains[0] == pytest.approx(1.0, abs=0.01)
     assert gains == sorted(gains), gains
     # at 19:30 sunlit ground has a twentieth of noon's light, shadowed ground under a thirtieth
     assert 3.0 < gains[-1] <= cam_mod.GAIN_MAX
     for g, s in zip(gains, sigmas, strict=True):
-        assert s == pytest.approx(sc.camera.noise_dn * g, rel=0.15), (gains, sigmas)
+        expected = sc.camera.noise_dn * max(1.0, g / cam_mod.EXPOSURE_TIME_MAX)
+        assert s == pytest.approx(expected, rel=0.15), (gains, sigmas)
+    assert sigmas[-1] > 1.3 * sigmas[0]  # dusk is noisier than noon
 
 
 def test_an_hour_out_of_daylight_is_refused():

@@ -190,10 +190,15 @@ def _box(cx: float, cy: float, yaw: float, lx: float, ly: float, hz: float,
 NOON = sun_at(LightParams.latitude_deg, LightParams.day_of_year, 12.0)  # today's light
 GROUND_ALBEDO = 0.3  # what the ground reflects onto vertical faces (dry soil and gravel)
 FACE_ALBEDO = 1.5  # rock faces reflect 1.5x what the ground texture's value does
-RELIEF_M_PER_DN = 1e-4  # the ground's relief: its texture value as height (2.5 cm over 255 DN)
+RELIEF_M_PER_DN = 1.5e-4  # the ground's relief: its texture value as height (4 cm over 255 DN)
 SHADE_SCALE = 64.0  # the per-pixel light factor of the ground, stored as uint8 times this
-EXPOSURE_BAND_DN = (90.0, 170.0)  # the auto-exposure keeps a frame's mean level within this
-GAIN_MIN, GAIN_MAX = 0.25, 8.0  # the camera's exposure range about the noon setting (18 dB up)
+# the auto-exposure keeps the mean level of the image's lower half (the ground the robot drives
+# on, which it localizes against) within this band
+EXPOSURE_BAND_DN = (90.0, 170.0)
+GAIN_MIN, GAIN_MAX = 0.25, 16.0  # the camera's exposure range about the noon setting
+# it lengthens the exposure time first, up to 8x noon's (1/1000 -> 1/125 s: under 8 mm of
+# motion blur at 1 m/s), then raises the sensor's analog gain, which amplifies its noise
+EXPOSURE_TIME_MAX = 8.0
 
 
 def _irradiance(sun: Sun, normal: np.ndarray) -> float:
@@ -284,6 +289,13 @@ class Lighting:
         return float(np.clip(max(lo / mean, min(1.0, hi / mean)), GAIN_MIN, GAIN_MAX))
 
 
+def _lower_half(height: int, width: int) -> np.ndarray:
+    """The auto-exposure's metering mask: the image's lower half (uint8)."""
+    mask = np.zeros((height, width), np.uint8)
+    mask[height // 2:] = 1
+    return mask
+
+
 class StereoCamera:
     """Renders rectified stereo pairs of a :class:`World` from robot poses, in the pass's
     :class:`Lighting` (the default noon light without one)."""
@@ -293,7 +305,7 @@ class StereoCamera:
         self.params = params
         self.light = Lighting(world) if light is None else light
         self.exposure_gain = 1.0  # the total gain of the last pair rendered
-        self._meter_mask: np.ndarray | None = None  # the pixels the auto-exposure meters
+        self._meter_mask = _lower_half(params.height, params.width)  # what the exposure meters
         self.K = params.K
         self.R_ob = params.R_optical_base()
         w, h = params.width, params.height
@@ -410,9 +422,9 @@ class StereoCamera:
                     offset: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """Left and right images; with ``rng`` the pass's exposure and sensor noise are added.
 
-        The auto-exposure meters the pair's mean and sets the frame's gain
-        (:meth:`Lighting.frame_gain`, ``exposure_gain``); the sensor noise is amplified with
-        it, so low light brings more noise.
+        The auto-exposure meters the pair's mean and sets the frame's exposure
+        (:meth:`Lighting.frame_gain`, ``exposure_gain``); beyond a longer exposure time its
+        analog gain amplifies the sensor noise (``noise_gain``), so low light brings more noise.
         """
         pair = [self.render(x_m, y_m, yaw_rad, s) for s in ("left", "right")]
         mean = float(np.mean([cv2.mean(img, self._meter_mask)[0] for img in pair]))
@@ -424,7 +436,7 @@ class StereoCamera:
         lut = np.clip(np.arange(256) * (gain * boost) + offset, 0, 255).astype(np.uint8)
         if boost < 1.0:  # what saturated at the textures' exposure is brighter still
             lut[255] = 255
-        amp = max(self.exposure_gain, 1.0)  # a shorter exposure does not lower read noise
+        amp = self.noise_gain
         for img in pair:
             f = cv2.LUT(img, lut)  # exposure of this pass and frame
             if rng is not None and self.params.noise_dn > 0:
@@ -439,6 +451,12 @@ class StereoCamera:
                     f = cv2.addWeighted(f, 1.0, noise, amp, 0.0, dtype=cv2.CV_8U)
             out.append(f)
         return out[0], out[1]
+
+    @property
+    def noise_gain(self) -> float:
+        """The sensor's analog gain in the last pair's exposure: what its noise is amplified by
+        (the exposure beyond what a longer exposure time gives, ``EXPOSURE_TIME_MAX``)."""
+        return max(self.exposure_gain / EXPOSURE_TIME_MAX, 1.0)
 
     def _noise_bank(self, rng: np.random.Generator) -> np.ndarray:
         if self._bank is None:
@@ -468,7 +486,7 @@ class FisheyeStereoCamera(StereoCamera):
         half = np.ceil(f * np.abs(ray[inside]).max(axis=0)) + 2  # px, x and y
         wide = replace(params, width=int(2 * half[0]), height=int(2 * half[1]), model="pinhole")
         self._pinhole = StereoCamera(world, wide, self.light)
-        self._meter_mask = inside.astype(np.uint8)  # the image circle
+        self._meter_mask = _lower_half(h, w) & inside.astype(np.uint8)  # in the image circle
         cx, cy = (wide.width - 1) / 2.0, (wide.height - 1) / 2.0
         self._map_x = np.where(inside, f * ray[..., 0] + cx, -1.0).astype(np.float32)
         self._map_y = np.where(inside, f * ray[..., 1] + cy, -1.0).astype(np.float32)
