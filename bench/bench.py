@@ -375,6 +375,19 @@ LIGHT_HOURS = tuple(range(11, 20))  # issue 15: teach at 11:00, repeats to 19:00
 LIGHT_TEACH_H = 11.0
 
 
+def _light_teach(name: str, folder: str) -> str:
+    """Record sample experiment ``name`` at 5 Hz at LIGHT_TEACH_H and teach a map in
+    ``folder`` from it; the map's folder."""
+    from vtr_cli.record import RecordConfig, record
+    from vtr_cli.teach import TeachConfig, teach
+
+    log = Path(folder) / f"{name}.mcap"
+    record(RecordConfig(ROOT / "sample_data" / name, log, rate_hz=5.0,
+                        time_of_day_h=LIGHT_TEACH_H))
+    teach(TeachConfig(map_dir=Path(folder) / name, log=log))
+    return str(Path(folder) / name)
+
+
 def _light_run(job: tuple[str, str, float]) -> tuple[str, float, float, float]:
     """One repeat (trial 1, vision in the loop) at ``hour`` on its own copy of a map taught
     at LIGHT_TEACH_H: (experiment, hour, localized fraction, localization error p50 [m])."""
@@ -395,29 +408,22 @@ def _light_run(job: tuple[str, str, float]) -> tuple[str, float, float, float]:
 def bench_light() -> None:
     """Teach-only relocalization by the hour of the repeat (issue 15): each sample experiment
     taught at 11:00 from a 5 Hz recording, its trial 1 repeated with vision in the loop at
-    every hour to 19:00 against the teach keyframes alone (the hours run in parallel)."""
-    import os
+    every hour to 19:00 against the teach keyframes alone (the runs are independent: they
+    run in parallel, one process each, which also takes a fair share of a loaded machine)."""
     import tempfile
     from concurrent.futures import ProcessPoolExecutor
 
-    from vtr_cli.record import RecordConfig, record
     from vtr_cli.sim.scenario import load_scenario
     from vtr_cli.sim.sun import sun_at
-    from vtr_cli.teach import TeachConfig, teach
 
     names = ("exp1-side-slope.toml", "exp2-valley-speed.toml")
     print(f"teach-only localization by the hour of the repeat (taught at {LIGHT_TEACH_H:g}:00 "
           "from a 5 Hz recording; trial 1 with vision in the loop; solar time)")
-    with tempfile.TemporaryDirectory() as tmp:
-        jobs = []
-        for name in names:
-            log = Path(tmp) / f"{name}.mcap"
-            record(RecordConfig(ROOT / "sample_data" / name, log, rate_hz=5.0,
-                                time_of_day_h=LIGHT_TEACH_H))
-            teach(TeachConfig(map_dir=Path(tmp) / name, log=log))
-            jobs += [(name, str(Path(tmp) / name), h) for h in LIGHT_HOURS]
-        with ProcessPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
-            got = {(n, h): (f, e) for n, h, f, e in pool.map(_light_run, jobs)}
+    with tempfile.TemporaryDirectory() as tmp, \
+            ProcessPoolExecutor(max_workers=len(names) * len(LIGHT_HOURS)) as pool:
+        maps = list(pool.map(_light_teach, names, [tmp] * len(names)))
+        jobs = [(n, m, h) for n, m in zip(names, maps, strict=True) for h in LIGHT_HOURS]
+        got = {(n, h): (f, e) for n, h, f, e in pool.map(_light_run, jobs)}
     light = load_scenario(ROOT / "sample_data" / names[0]).light
     print("  | hour | sun elevation | " + " | ".join(
         f"{n.split('-')[0]} localized (error p50)" for n in names) + " |")
