@@ -186,3 +186,63 @@ def test_info_map_lists_a_map_without_experiences(small_map, tmp_path):
     assert "experiences: 0 at 0 vertices" in vtr("info", "--map", small_map).stdout
     assert vtr("info").returncode == 2  # neither a LOG nor --map
     one_line_error(vtr("info", "--map", tmp_path / "nowhere"), 1, "no such map folder")
+
+
+def test_a_version_1_maps_stale_folder_is_replaced_not_read_when_adding(vmap_dir):
+    """Review: a version-1 map "reads without experiences, whatever its folder holds"; adding
+    to it read the folder after the upgrade and failed (the trial's work lost, the map left
+    version 2 with a folder it refuses)."""
+    f = vmap_dir / MAP_FILE
+    doc = json.loads(f.read_text())
+    doc.pop("sha256")
+    f.write_text(dump_json({**doc, "version": 1}))
+    (vmap_dir / EXPERIENCES_DIR).mkdir()
+    (vmap_dir / EXPERIENCES_DIR / INDEX_FILE).write_text("not what vtr wrote")
+    up = add(vmap_dir, 1, [NewExperience(6, keyframe(1), pose(0.0))])
+    assert (up.added, up.total) == (1, 1)
+    vmap = load_map(vmap_dir)
+    assert vmap.version == 2 and [e.vertex for e in vmap.experiences.entries.values()] == [6]
+
+
+def _alarm_after(seconds: int):
+    import signal
+
+    def hang(*_):
+        raise TimeoutError("hung on a block that is not a regular file")
+    signal.signal(signal.SIGALRM, hang)
+    signal.alarm(seconds)
+
+
+@pytest.mark.parametrize("kind", ["fifo", "folder", "missing"])
+def test_a_block_that_is_not_a_regular_file_is_refused_without_waiting(vmap_dir, kind):
+    """Review: a FIFO as a block hung repeat forever (open() waits for a writer); as an
+    untouched block when adding it was a SpecialFileError / FileNotFoundError traceback at the
+    end of the trial."""
+    import os
+    import signal
+
+    add(vmap_dir, 1, [NewExperience(5, keyframe(0), pose(0.0))])
+    block = vmap_dir / EXPERIENCES_DIR / block_name(0)
+    block.unlink()
+    {"fifo": os.mkfifo, "folder": os.mkdir, "missing": lambda p: None}[kind](block)
+    try:
+        _alarm_after(10)  # a regular file of 50 features loads in milliseconds
+        store = load_map(vmap_dir).experiences
+        with pytest.raises(MapFormatError, match=block_name(0)):
+            store.keyframe(next(iter(store.entries)))
+        with pytest.raises(MapFormatError, match=block_name(0)):  # block 0 untouched: copied
+            add(vmap_dir, 2, [NewExperience(40, keyframe(2), pose(0.0))])
+    finally:
+        signal.alarm(0)
+
+
+def test_an_index_next_id_beyond_int64_is_refused_on_read(vmap_dir):
+    """Review: next_id 2**64 read fine, then adding an experience was an OverflowError
+    traceback (block ids are int64)."""
+    add(vmap_dir, 1, [NewExperience(5, keyframe(0), pose(0.0))])
+    f = vmap_dir / EXPERIENCES_DIR / INDEX_FILE
+    doc = json.loads(f.read_text())
+    doc.pop("sha256")
+    f.write_text(dump_json({**doc, "next_id": 2**64}))
+    with pytest.raises(MapFormatError, match="next_id"):
+        len(load_map(vmap_dir).experiences)

@@ -19,7 +19,9 @@ while adding experiences leaves the map's experiences as they were.
 
 from __future__ import annotations
 
+import os
 import shutil
+import stat
 import zipfile
 from collections import OrderedDict
 from dataclasses import asdict, dataclass, replace
@@ -49,6 +51,7 @@ MAX_FEATURES = 100_000  # an experience of more features than this is not one vt
 FEATURE_BYTES = sum(np.dtype(t).itemsize * max(w, 1) for t, w in _ARRAYS.values())
 POSE_BYTES = 16 * 8  # T_vertex_keyframe, float64
 MAX_INDEX_BYTES = 64 << 20
+MAX_NEXT_ID = 2**62  # ids are int64 in the blocks: room left for every id a repeat adds
 _ENTRY_FIELDS = {"id": sc.count, "vertex": sc.count, "trial": sc.count, "features": sc.count,
                  "matched_frames": sc.count, "last_matched_trial": sc.count}
 _FIX = "delete the map's experiences/ folder (the teach keyframes are untouched)"
@@ -144,6 +147,8 @@ class ExperienceStore:
                                  f" {BLOCK_SIZE}; {_FIX}")
         if len(doc["experiences"]) > self.num_vertices * MAX_PER_VERTEX:
             raise MapFormatError(f"{f}: more than {MAX_PER_VERTEX} experiences a vertex; {_FIX}")
+        if doc["next_id"] > MAX_NEXT_ID:
+            raise MapFormatError(f"{f}: next_id {doc['next_id']} beyond {MAX_NEXT_ID}; {_FIX}")
         self.next_id = doc["next_id"]
         for i, e in enumerate(doc["experiences"]):
             where = f"{f}: experiences[{i}]"
@@ -161,10 +166,8 @@ class ExperienceStore:
         if b in self._cache:
             self._cache.move_to_end(b)
             return self._cache[b]
-        f = self.folder / block_name(b)
+        f = self.regular_block(b)
         ids = sorted(e.id for e in self.entries.values() if e.vertex // self.block_size == b)
-        if f.is_symlink():
-            raise MapFormatError(f"{f}: a symbolic link; vtr follows no links in a map")
         # bounded before reading: what the index's experiences take, plus the small arrays
         limit = sum(self.entries[i].bytes + 64 for i in ids) + 4096
         try:
@@ -184,6 +187,20 @@ class ExperienceStore:
         if len(self._cache) > CACHE_BLOCKS:
             self._cache.popitem(last=False)
         return self._cache[b]
+
+    def regular_block(self, b: int) -> Path:
+        """The file of block ``b``, refused unless it is a regular file (a link leads out of
+        the map, a FIFO would block the reader forever)."""
+        f = self.folder / block_name(b)
+        try:
+            mode = os.lstat(f).st_mode
+        except FileNotFoundError:
+            raise MapFormatError(f"{f}: missing; {_FIX}") from None
+        if stat.S_ISLNK(mode):
+            raise MapFormatError(f"{f}: a symbolic link; vtr follows no links in a map")
+        if not stat.S_ISREG(mode):
+            raise MapFormatError(f"{f}: not a regular file; {_FIX}")
+        return f
 
     def _validate(self, f: Path, data: dict, ids: list[int]) -> dict:
         """The block checked against the format and the index (a crafted block is an error
@@ -286,7 +303,7 @@ def update_experiences(store: ExperienceStore, trial: int, new: list[NewExperien
             blocks = {e.vertex // store.block_size for e in entries.values()}
             for b in sorted(blocks):
                 if b not in touched:
-                    shutil.copyfile(store.folder / block_name(b), tmp / block_name(b))
+                    shutil.copyfile(store.regular_block(b), tmp / block_name(b))
                     continue
                 ids = sorted(i for i, e in entries.items() if e.vertex // store.block_size == b)
                 kfs = [fresh[i].keyframe if i in fresh else store.keyframe(i) for i in ids]

@@ -173,7 +173,10 @@ class VtrMap:
         doc.pop("sha256", None)
         atomic_write_text(f, dump_json({**doc, "version": MAP_VERSION}))
         object.__setattr__(self, "version", MAP_VERSION)
-        self.__dict__.pop("experiences", None)
+        # still none: whatever a version-1 map's folder holds is not read but replaced whole
+        # by the first experiences added (update_experiences stages the folder anew)
+        self.__dict__["experiences"] = ExperienceStore(self.path, self.info.map_id,
+                                                       self.info.num_vertices, read=False)
 
     @functools.cached_property
     def keyframes(self) -> KeyframeStore | None:
