@@ -652,6 +652,16 @@ def corpus(tmp_path_factory):
              lambda m: edit_json(m / "trials" / "0001" / "summary.json", record=str(ok)),
              ["export", "trial", "--map", "MAP", "--trial", 1, "--out", ok, "--force"],
              "is the log of trial 1")
+    # the review of issue 15: a map's experiences/ crafted (a JSON index is parsed whole)
+    def index_of_empty_objects(m):  # 21 MB of "{}," parsed whole was 7 million dicts, 1.5 GB
+        (m / "experiences").mkdir()
+        doc = json.loads((m / "map.json").read_text())
+        head = json.dumps({"format": "vtr-experiences", "version": 1, "map_id": doc["map_id"],
+                           "block_size": 64, "next_id": 0})[:-1]
+        (m / "experiences" / "index.json").write_text(
+            head + ', "experiences": [' + ",".join(["{}"] * (7 << 20)) + "]}")
+    map_case("experiences-index-of-7-million-objects", index_of_empty_objects,
+             ["info", "--map", "MAP"], "index.json: larger than")
     notmap = root / "not-a-map"
     notmap.mkdir()
     (notmap / "notes.txt").write_text("mine")

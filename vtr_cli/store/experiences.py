@@ -19,6 +19,7 @@ while adding experiences leaves the map's experiences as they were.
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import stat
@@ -55,6 +56,9 @@ MAX_NEXT_ID = 2**62  # ids are int64 in the blocks: room left for every id a rep
 _ENTRY_FIELDS = {"id": sc.count, "vertex": sc.count, "trial": sc.count, "features": sc.count,
                  "matched_frames": sc.count, "last_matched_trial": sc.count}
 _FIX = "delete the map's experiences/ folder (the teach keyframes are untouched)"
+# what one entry of index.json may take: twice what vtr writes for one whose every field is
+# MAX_NEXT_ID (a JSON index is parsed whole: 20 MB of "{}," would be 7 million dicts, 1.5 GB)
+ENTRY_BYTES = 2 * len(json.dumps(dict.fromkeys(_ENTRY_FIELDS, MAX_NEXT_ID), indent=4))
 
 
 @dataclass(frozen=True)
@@ -134,8 +138,10 @@ class ExperienceStore:
         f = self.folder / INDEX_FILE
         if f.is_symlink() or (f.exists() and not f.is_file()):
             raise MapFormatError(f"{f}: not a regular file; {_FIX}")
-        if f.exists() and f.stat().st_size > MAX_INDEX_BYTES:
-            raise MapFormatError(f"{f}: larger than {MAX_INDEX_BYTES >> 20} MiB; {_FIX}")
+        limit = min(MAX_INDEX_BYTES, 4096 + self.num_vertices * MAX_PER_VERTEX * ENTRY_BYTES)
+        if f.exists() and f.stat().st_size > limit:
+            raise MapFormatError(f"{f}: larger than {MAX_PER_VERTEX} experiences a vertex of "
+                                 f"this map take ({limit} B); {_FIX}")
         doc = read_json(f, EXPERIENCES_FORMAT, EXPERIENCES_VERSION, MapFormatError, _FIX)
         sc.check_document(doc, {"map_id": sc.text, "block_size": sc.count, "next_id": sc.count,
                                 "experiences": lambda v: isinstance(v, list)}, {}, str(f),
