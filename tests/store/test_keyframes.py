@@ -113,3 +113,24 @@ def test_the_format_name_is_checked(kf_map):
     _edit_block(path, format=np.array("not-" + KEYFRAMES_FORMAT))
     with pytest.raises(MapFormatError, match="not a vtr-keyframes"):
         load_map(path).keyframes[0]
+
+
+def test_a_block_that_is_a_fifo_is_refused_without_waiting(kf_map):
+    """Review: a FIFO as a keyframe block hung repeat forever (open() waits for a writer)."""
+    import os
+    import signal
+
+    path, _ = kf_map
+    block = path / "keyframes" / block_name(1)
+    block.unlink()
+    os.mkfifo(block)
+
+    def hang(*_):
+        raise TimeoutError("hung on a FIFO")
+    signal.signal(signal.SIGALRM, hang)
+    signal.alarm(10)  # a regular block of 64 keyframes loads in milliseconds
+    try:
+        with pytest.raises(MapFormatError, match="not a regular file"):
+            load_map(path).keyframes[69]
+    finally:
+        signal.alarm(0)

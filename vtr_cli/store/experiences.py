@@ -20,9 +20,7 @@ while adding experiences leaves the map's experiences as they were.
 from __future__ import annotations
 
 import json
-import os
 import shutil
-import stat
 import zipfile
 from collections import OrderedDict
 from dataclasses import asdict, dataclass, replace
@@ -33,7 +31,14 @@ import numpy as np
 from vtr_cli.errors import MapFormatError
 from vtr_cli.store import schema as sc
 from vtr_cli.store.atomic import atomic_write_text, staged_dir
-from vtr_cli.store.keyframes import _ARRAYS, BLOCK_SIZE, CACHE_BLOCKS, Keyframe, block_name
+from vtr_cli.store.keyframes import (
+    _ARRAYS,
+    BLOCK_SIZE,
+    CACHE_BLOCKS,
+    Keyframe,
+    block_name,
+    check_regular,
+)
 from vtr_cli.store.table import dump_json, read_json
 
 EXPERIENCES_FORMAT = "vtr-experiences"
@@ -197,16 +202,7 @@ class ExperienceStore:
     def regular_block(self, b: int) -> Path:
         """The file of block ``b``, refused unless it is a regular file (a link leads out of
         the map, a FIFO would block the reader forever)."""
-        f = self.folder / block_name(b)
-        try:
-            mode = os.lstat(f).st_mode
-        except FileNotFoundError:
-            raise MapFormatError(f"{f}: missing; {_FIX}") from None
-        if stat.S_ISLNK(mode):
-            raise MapFormatError(f"{f}: a symbolic link; vtr follows no links in a map")
-        if not stat.S_ISREG(mode):
-            raise MapFormatError(f"{f}: not a regular file; {_FIX}")
-        return f
+        return check_regular(self.folder / block_name(b), _FIX)
 
     def _validate(self, f: Path, data: dict, ids: list[int]) -> dict:
         """The block checked against the format and the index (a crafted block is an error

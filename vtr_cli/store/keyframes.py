@@ -10,6 +10,8 @@ blocks still read, as level 0, size 31 px (ORB's patch) and response 0.
 
 from __future__ import annotations
 
+import os
+import stat
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -66,6 +68,20 @@ class Keyframe:
 
 def block_name(block: int) -> str:
     return f"block_{block:06d}.npz"
+
+
+def check_regular(f: Path, fix: str) -> Path:
+    """``f``, refused (MapFormatError ending in ``fix``) unless it is a regular file: a link
+    leads out of the map, and a FIFO would block its reader forever."""
+    try:
+        mode = os.lstat(f).st_mode
+    except FileNotFoundError:
+        raise MapFormatError(f"{f}: missing; {fix}") from None
+    if stat.S_ISLNK(mode):
+        raise MapFormatError(f"{f}: a symbolic link; vtr follows no links in a map")
+    if not stat.S_ISREG(mode):
+        raise MapFormatError(f"{f}: not a regular file; {fix}")
+    return f
 
 
 class KeyframeWriter:
@@ -144,7 +160,7 @@ class KeyframeStore:
         if b in self._cache:
             self._cache.move_to_end(b)
             return self._cache[b]
-        f = self.folder / block_name(b)
+        f = check_regular(self.folder / block_name(b), "the map is incomplete (teach again)")
         try:
             with np.load(f, allow_pickle=False) as z:
                 data = {k: z[k] for k in z.files
