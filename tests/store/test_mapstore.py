@@ -116,6 +116,9 @@ CAMERA = {"calibration": {"width": 40, "height": 30, "fx_px": 50.0, "fy_px": 50.
     ("camera", {**CAMERA, "T_base_camera": [1, 2, 3]}, "camera: damaged ('T_base_camera'"),
     ("camera", {**CAMERA, "calibration": {**CAMERA["calibration"], "fx_px": "50"}},
      "camera.calibration: damaged ('fx_px'"),
+    # review: width 0 was read, then a log repeat's rectification check divided by it
+    ("camera", {**CAMERA, "calibration": {**CAMERA["calibration"], "width": 0}},
+     "camera.calibration: damaged ('width' is 0, not a positive integer"),
 ])
 def test_map_json_of_wrong_types_is_refused(tmp_path, field, value, names):
     # issue 16 item 3: well-formed JSON, the right format and version, no checksum (allowed)

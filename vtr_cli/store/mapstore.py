@@ -139,7 +139,8 @@ MAP_FIELDS = {
 }
 MAP_OPTIONAL = {"keyframes": sc.optional(sc.mapping), "camera": sc.optional(sc.mapping)}
 CAMERA_FIELDS = {"calibration": sc.mapping, "T_base_camera": sc.numbers(16)}
-CALIBRATION_FIELDS = {"width": sc.count, "height": sc.count, "fx_px": sc.positive,
+CALIBRATION_FIELDS = {"width": sc.positive_count, "height": sc.positive_count,
+                      "fx_px": sc.positive,
                       "fy_px": sc.positive, "cx_px": sc.number, "cy_px": sc.number,
                       "baseline_m": sc.positive}
 

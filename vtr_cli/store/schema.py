@@ -80,9 +80,15 @@ def count(v: Any) -> bool:
     return integer(v) and v >= 0
 
 
+def positive_count(v: Any) -> bool:
+    """An integer > 0 (a size in pixels)."""
+    return integer(v) and v > 0
+
+
 _NAMES = {number: "a number", number_or_null: "a number or null", integer: "an integer",
           text: "a string", flag: "true or false", mapping: "an object", texts: "a list of strings",
-          positive: "a positive number", count: "an integer >= 0"}
+          positive: "a positive number", count: "an integer >= 0",
+          positive_count: "a positive integer"}
 
 
 def _name(check: Check) -> str:
