@@ -635,6 +635,11 @@ def corpus(tmp_path_factory):
                                  record_size_bytes=1, record_mtime_ns=0),
              ["export", "trial", "--map", "MAP", "--trial", 1, "--out", root / "never.mcap"],
              "ok.mcap: not the log trial 1 recorded")
+    map_case("summary-record-mtime-beyond-any-date",  # review: was an OverflowError in _utc
+             lambda m: edit_json(m / "trials" / "0001" / "summary.json", record=str(ok),
+                                 record_size_bytes=ok.stat().st_size, record_mtime_ns=10**30),
+             ["export", "trial", "--map", "MAP", "--trial", 1, "--out", root / "never.mcap"],
+             "ok.mcap: not the log trial 1 recorded")
     map_case("trial-folder-of-another-spelling",
              lambda m: shutil.copytree(m / "trials" / "0001", m / "trials" / "1"), report,
              "trials/1")

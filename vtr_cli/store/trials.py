@@ -375,7 +375,11 @@ def trial_log(summary: dict[str, Any], trial: int) -> Path | None:
 
 
 def _utc(ns: int) -> str:
-    return datetime.fromtimestamp(ns / 1e9, tz=UTC).isoformat(timespec="seconds")
+    """``ns`` since 1970 as a UTC date, or as it is when no date is that far (a crafted one)."""
+    try:
+        return datetime.fromtimestamp(ns / 1e9, tz=UTC).isoformat(timespec="seconds")
+    except (OverflowError, ValueError, OSError):
+        return f"{ns} ns after 1970"
 
 
 def read_steps(vmap: VtrMap, trial: int) -> pd.DataFrame:
