@@ -246,3 +246,16 @@ def test_an_index_next_id_beyond_int64_is_refused_on_read(vmap_dir):
     f.write_text(dump_json({**doc, "next_id": 2**64}))
     with pytest.raises(MapFormatError, match="next_id"):
         len(load_map(vmap_dir).experiences)
+
+
+def test_a_block_of_many_members_is_refused_by_its_size_on_disk(vmap_dir):
+    """Review: the bound allowed 4 KiB more a zip member, so a block of a million tiny members
+    passed it (after ZipFile had parsed them all); an uncompressed block on disk takes what
+    its experiences take, plus its dozen members' headers."""
+    add(vmap_dir, 1, [NewExperience(5, keyframe(0), pose(0.0))])
+    block = vmap_dir / EXPERIENCES_DIR / block_name(0)
+    with open(block, "wb") as fh:
+        np.savez(fh, **{f"a{i}": np.zeros(1, np.uint8) for i in range(5000)})
+    store = load_map(vmap_dir).experiences
+    with pytest.raises(MapFormatError, match="larger than"):
+        store.keyframe(next(iter(store.entries)))

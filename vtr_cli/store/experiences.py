@@ -181,6 +181,10 @@ class ExperienceStore:
         ids = sorted(e.id for e in self.entries.values() if e.vertex // self.block_size == b)
         # bounded before reading: what the index's experiences take, plus the small arrays
         limit = sum(self.entries[i].bytes + 64 for i in ids) + 4096
+        # on disk (savez does not compress): that and its members' zip and .npy headers (<1 KiB
+        # each), before ZipFile parses a central directory of perhaps a million members
+        if f.stat().st_size > limit + 4096 * (7 + len(_ARRAYS)):
+            raise MapFormatError(f"{f}: larger than its experiences in {INDEX_FILE} take; {_FIX}")
         try:
             with zipfile.ZipFile(f) as z:
                 if sum(i.file_size for i in z.infolist()) > limit + 4096 * len(z.infolist()):
