@@ -19,6 +19,7 @@ while adding experiences leaves the map's experiences as they were.
 
 from __future__ import annotations
 
+import json
 import shutil
 import zipfile
 from collections import OrderedDict
@@ -30,7 +31,14 @@ import numpy as np
 from vtr_cli.errors import MapFormatError
 from vtr_cli.store import schema as sc
 from vtr_cli.store.atomic import atomic_write_text, staged_dir
-from vtr_cli.store.keyframes import _ARRAYS, BLOCK_SIZE, CACHE_BLOCKS, Keyframe, block_name
+from vtr_cli.store.keyframes import (
+    _ARRAYS,
+    BLOCK_SIZE,
+    CACHE_BLOCKS,
+    Keyframe,
+    block_name,
+    check_regular,
+)
 from vtr_cli.store.table import dump_json, read_json
 
 EXPERIENCES_FORMAT = "vtr-experiences"
@@ -49,9 +57,13 @@ MAX_FEATURES = 100_000  # an experience of more features than this is not one vt
 FEATURE_BYTES = sum(np.dtype(t).itemsize * max(w, 1) for t, w in _ARRAYS.values())
 POSE_BYTES = 16 * 8  # T_vertex_keyframe, float64
 MAX_INDEX_BYTES = 64 << 20
+MAX_NEXT_ID = 2**62  # ids are int64 in the blocks: room left for every id a repeat adds
 _ENTRY_FIELDS = {"id": sc.count, "vertex": sc.count, "trial": sc.count, "features": sc.count,
                  "matched_frames": sc.count, "last_matched_trial": sc.count}
 _FIX = "delete the map's experiences/ folder (the teach keyframes are untouched)"
+# what one entry of index.json may take: twice what vtr writes for one whose every field is
+# MAX_NEXT_ID (a JSON index is parsed whole: 20 MB of "{}," would be 7 million dicts, 1.5 GB)
+ENTRY_BYTES = 2 * len(json.dumps(dict.fromkeys(_ENTRY_FIELDS, MAX_NEXT_ID), indent=4))
 
 
 @dataclass(frozen=True)
@@ -131,8 +143,10 @@ class ExperienceStore:
         f = self.folder / INDEX_FILE
         if f.is_symlink() or (f.exists() and not f.is_file()):
             raise MapFormatError(f"{f}: not a regular file; {_FIX}")
-        if f.exists() and f.stat().st_size > MAX_INDEX_BYTES:
-            raise MapFormatError(f"{f}: larger than {MAX_INDEX_BYTES >> 20} MiB; {_FIX}")
+        limit = min(MAX_INDEX_BYTES, 4096 + self.num_vertices * MAX_PER_VERTEX * ENTRY_BYTES)
+        if f.exists() and f.stat().st_size > limit:
+            raise MapFormatError(f"{f}: larger than {MAX_PER_VERTEX} experiences a vertex of "
+                                 f"this map take ({limit} B); {_FIX}")
         doc = read_json(f, EXPERIENCES_FORMAT, EXPERIENCES_VERSION, MapFormatError, _FIX)
         sc.check_document(doc, {"map_id": sc.text, "block_size": sc.count, "next_id": sc.count,
                                 "experiences": lambda v: isinstance(v, list)}, {}, str(f),
@@ -144,6 +158,8 @@ class ExperienceStore:
                                  f" {BLOCK_SIZE}; {_FIX}")
         if len(doc["experiences"]) > self.num_vertices * MAX_PER_VERTEX:
             raise MapFormatError(f"{f}: more than {MAX_PER_VERTEX} experiences a vertex; {_FIX}")
+        if doc["next_id"] > MAX_NEXT_ID:
+            raise MapFormatError(f"{f}: next_id {doc['next_id']} beyond {MAX_NEXT_ID}; {_FIX}")
         self.next_id = doc["next_id"]
         for i, e in enumerate(doc["experiences"]):
             where = f"{f}: experiences[{i}]"
@@ -161,12 +177,14 @@ class ExperienceStore:
         if b in self._cache:
             self._cache.move_to_end(b)
             return self._cache[b]
-        f = self.folder / block_name(b)
+        f = self.regular_block(b)
         ids = sorted(e.id for e in self.entries.values() if e.vertex // self.block_size == b)
-        if f.is_symlink():
-            raise MapFormatError(f"{f}: a symbolic link; vtr follows no links in a map")
         # bounded before reading: what the index's experiences take, plus the small arrays
         limit = sum(self.entries[i].bytes + 64 for i in ids) + 4096
+        # on disk (savez does not compress): that and its members' zip and .npy headers (<1 KiB
+        # each), before ZipFile parses a central directory of perhaps a million members
+        if f.stat().st_size > limit + 4096 * (7 + len(_ARRAYS)):
+            raise MapFormatError(f"{f}: larger than its experiences in {INDEX_FILE} take; {_FIX}")
         try:
             with zipfile.ZipFile(f) as z:
                 if sum(i.file_size for i in z.infolist()) > limit + 4096 * len(z.infolist()):
@@ -184,6 +202,11 @@ class ExperienceStore:
         if len(self._cache) > CACHE_BLOCKS:
             self._cache.popitem(last=False)
         return self._cache[b]
+
+    def regular_block(self, b: int) -> Path:
+        """The file of block ``b``, refused unless it is a regular file (a link leads out of
+        the map, a FIFO would block the reader forever)."""
+        return check_regular(self.folder / block_name(b), _FIX)
 
     def _validate(self, f: Path, data: dict, ids: list[int]) -> dict:
         """The block checked against the format and the index (a crafted block is an error
@@ -286,7 +309,7 @@ def update_experiences(store: ExperienceStore, trial: int, new: list[NewExperien
             blocks = {e.vertex // store.block_size for e in entries.values()}
             for b in sorted(blocks):
                 if b not in touched:
-                    shutil.copyfile(store.folder / block_name(b), tmp / block_name(b))
+                    shutil.copyfile(store.regular_block(b), tmp / block_name(b))
                     continue
                 ids = sorted(i for i, e in entries.items() if e.vertex // store.block_size == b)
                 kfs = [fresh[i].keyframe if i in fresh else store.keyframe(i) for i in ids]

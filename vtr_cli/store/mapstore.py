@@ -139,7 +139,8 @@ MAP_FIELDS = {
 }
 MAP_OPTIONAL = {"keyframes": sc.optional(sc.mapping), "camera": sc.optional(sc.mapping)}
 CAMERA_FIELDS = {"calibration": sc.mapping, "T_base_camera": sc.numbers(16)}
-CALIBRATION_FIELDS = {"width": sc.count, "height": sc.count, "fx_px": sc.positive,
+CALIBRATION_FIELDS = {"width": sc.positive_count, "height": sc.positive_count,
+                      "fx_px": sc.positive,
                       "fy_px": sc.positive, "cx_px": sc.number, "cy_px": sc.number,
                       "baseline_m": sc.positive}
 
@@ -173,7 +174,10 @@ class VtrMap:
         doc.pop("sha256", None)
         atomic_write_text(f, dump_json({**doc, "version": MAP_VERSION}))
         object.__setattr__(self, "version", MAP_VERSION)
-        self.__dict__.pop("experiences", None)
+        # still none: whatever a version-1 map's folder holds is not read but replaced whole
+        # by the first experiences added (update_experiences stages the folder anew)
+        self.__dict__["experiences"] = ExperienceStore(self.path, self.info.map_id,
+                                                       self.info.num_vertices, read=False)
 
     @functools.cached_property
     def keyframes(self) -> KeyframeStore | None:
