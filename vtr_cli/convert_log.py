@@ -12,13 +12,14 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import os
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
-from vtr_cli.errors import LogError
+from vtr_cli.errors import LogError, OutputExistsError
 from vtr_cli.logs.bags import ROS2_TYPES
 from vtr_cli.logs.reader import open_log
 from vtr_cli.logs.writer import LogWriter
@@ -68,10 +69,26 @@ def _fields(msg):
     return msg
 
 
+def refuse_own_input(out: Path, log) -> None:
+    """Refuse an ``--out`` that is one of ``log``'s files or its folder, or a folder holding
+    them (``--force`` would replace that folder whole), links followed: the conversion would
+    write over what it reads."""
+    target = os.path.realpath(out)
+    for src in dict.fromkeys((log.path, *log.files)):
+        real = os.path.realpath(src)
+        if real == target:
+            raise OutputExistsError(f"{out}: is the input {src} (the same file or folder); "
+                                    "give another --out")
+        if real.startswith(target.rstrip(os.sep) + os.sep):
+            raise OutputExistsError(f"{out}: holds the input {src}, and --force replaces that "
+                                    "folder whole; give another --out")
+
+
 def convert_log(cfg: ConvertLogConfig) -> ConvertLogResult:
     """Copy every topic of ``cfg.source`` into one MCAP file (written atomically)."""
     t0 = time.perf_counter()
     log = open_log(cfg.source)
+    refuse_own_input(cfg.out, log)
     stores = [ROS2_TYPES] + [p.typestore for p in getattr(log, "parts", [log])
                              if hasattr(p, "typestore")]
     defs = {t.type: _msgdef(stores, t.type) for t in log.topics()}

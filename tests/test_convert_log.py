@@ -1,0 +1,53 @@
+"""`vtr convert log`: an output that is the input (the file itself, a link to it, or the folder
+of a split bag's parts) is refused before anything is written, naming both, even with --force."""
+
+import os
+
+import pytest
+
+from tests.logs.bag_writers import write_rosbag2
+from tests.test_cli import one_line_error, vtr
+from vtr_cli.logs.writer import LogWriter
+
+
+@pytest.fixture
+def small_mcap(tmp_path):
+    """A few poses written by vtr's own writer (what convert copies does not matter here)."""
+    path = tmp_path / "in.mcap"
+    with LogWriter(path) as out:
+        for i in range(5):
+            out.pose("/ground_truth/pose", 1_000_000_000 + i * 100_000_000, "world",
+                     (0.1 * i, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+    return path
+
+
+def _unchanged(paths):
+    return {p: (p.stat().st_ino, p.stat().st_size, p.stat().st_mtime_ns) for p in paths}
+
+
+def test_convert_log_refuses_to_write_over_its_input(small_mcap, tmp_path):
+    before = _unchanged([small_mcap])
+    one_line_error(vtr("convert", "log", small_mcap, "--out", small_mcap, "--force"), 1,
+                   str(small_mcap), "is the input")
+    link = tmp_path / "link.mcap"
+    os.symlink(small_mcap, link)  # another name of the same file
+    one_line_error(vtr("convert", "log", small_mcap, "--out", link, "--force"), 1, str(link),
+                   str(small_mcap))
+    one_line_error(vtr("convert", "log", link, "--out", small_mcap, "--force"), 1)
+    assert _unchanged([small_mcap]) == before and link.is_symlink()
+
+
+def test_convert_log_refuses_the_folder_or_a_part_of_a_split_input(small_mcap, tmp_path):
+    bag = write_rosbag2(small_mcap, tmp_path / "split", "mcap", parts=2)
+    parts = sorted(bag.glob("*.mcap"))
+    assert len(parts) == 2
+    before = _unchanged([bag / "metadata.yaml", *parts])
+    # --out DIR/ replaces the folder whole (its parts with it); --out PART writes over a part
+    one_line_error(vtr("convert", "log", bag, "--out", f"{bag}{os.sep}", "--force"), 1,
+                   str(bag), "input")
+    one_line_error(vtr("convert", "log", bag, "--out", parts[1], "--force"), 1, str(parts[1]),
+                   "input")
+    assert _unchanged([bag / "metadata.yaml", *parts]) == before
+    # a new file beside it is fine
+    p = vtr("convert", "log", bag, "--out", tmp_path / "one.mcap")
+    assert p.returncode == 0, p.stderr
