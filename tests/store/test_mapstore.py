@@ -1,16 +1,19 @@
+import errno
 import json
+import os
 import re
 
 import numpy as np
 import pytest
 
-from vtr_cli.errors import MapFormatError, OutputExistsError
+from vtr_cli.errors import MapFormatError, OutputExistsError, VtrError
 from vtr_cli.store.mapstore import (
     MAP_FILE,
     VERTICES_FILE,
     Vertices,
     load_map,
     new_map_info,
+    staged_map,
     write_map,
 )
 
@@ -138,3 +141,35 @@ def test_a_well_typed_camera_reads(tmp_path):
     doc["camera"] = CAMERA
     (m / MAP_FILE).write_text(json.dumps(doc))
     assert load_map(m).info.camera == CAMERA
+
+
+@pytest.mark.parametrize("code, fix", [(errno.ENOSPC, "free space"),
+                                       (errno.EACCES, "permission"),
+                                       (errno.EROFS, "read-only")])
+def test_a_failed_write_says_what_failed_and_where(tmp_path, code, fix):
+    """Review (stop 19): every OSError inside a staged map was 'cannot write the map', whatever
+    and wherever it was: the error names the errno, the file and what to do about it."""
+    with pytest.raises(MapFormatError) as e:
+        with staged_map(tmp_path / "m") as tmp:
+            raise OSError(code, os.strerror(code), str(tmp / VERTICES_FILE))
+    msg = str(e.value)
+    assert errno.errorcode[code] in msg and VERTICES_FILE in msg and fix in msg, msg
+    assert msg.startswith(f"{tmp_path / 'm'}: cannot write the map")
+    assert not (tmp_path / "m").exists() and not list(tmp_path.glob(".tmp-*"))
+
+
+def test_a_failed_write_without_a_file_names_the_staged_map(tmp_path):
+    """ENOSPC from write() names no file: the error names the folder being written."""
+    with pytest.raises(MapFormatError, match=r"ENOSPC .*\.tmp-m-"):
+        with staged_map(tmp_path / "m"):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+
+def test_a_failed_read_during_teach_is_not_called_a_write(tmp_path):
+    """An OSError reading the teach log (outside the map) names that file, not the map."""
+    log = tmp_path / "teach.mcap"
+    with pytest.raises(VtrError) as e:
+        with staged_map(tmp_path / "m"):
+            raise OSError(errno.EIO, os.strerror(errno.EIO), str(log))
+    msg = str(e.value)
+    assert "cannot write" not in msg and "EIO" in msg and str(log) in msg, msg

@@ -9,6 +9,7 @@ version-1 map reads as one without experiences, and becomes version 2 when a rep
 from __future__ import annotations
 
 import contextlib
+import errno
 import functools
 import math
 import os
@@ -22,7 +23,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from vtr_cli.errors import MapFormatError, OutputExistsError
+from vtr_cli.errors import MapFormatError, OutputExistsError, VtrError
 from vtr_cli.geometry import (
     heading_rate_per_m,
     quat_from_matrix,
@@ -30,7 +31,7 @@ from vtr_cli.geometry import (
     yaw_from_quat,
 )
 from vtr_cli.store import schema as sc
-from vtr_cli.store.atomic import atomic_write_text, staged_dir
+from vtr_cli.store.atomic import TMP_PREFIX, atomic_write_text, staged_dir
 from vtr_cli.store.experiences import ExperienceStore
 from vtr_cli.store.keyframes import KEYFRAMES_DIR, Keyframe, KeyframeStore, write_keyframes
 from vtr_cli.store.lock import map_lock
@@ -255,12 +256,44 @@ def staged_map(path: Path, force: bool = False) -> Iterator[Path]:
     path.parent.mkdir(parents=True, exist_ok=True)
     with map_lock(path):
         _check_target(path, force)
+        tmp = None
         try:
             with staged_dir(path) as tmp:
                 yield tmp
         except OSError as exc:
-            raise MapFormatError(f"{path}: cannot write the map ({exc.strerror}); "
-                                 "check free space and permissions") from None
+            raise os_failure(exc, path, tmp) from None
+
+
+# what to do about the errors a write of a map meets most
+_OS_FIX = {errno.ENOSPC: "free space on its disk", errno.EDQUOT: "free space within your quota",
+           errno.EACCES: "check the permissions of its folder",
+           errno.EPERM: "check the permissions of its folder",
+           errno.EROFS: "its file system is read-only: give a --map on a writable one",
+           errno.EIO: "the disk reported an I/O error: check it (dmesg)"}
+
+
+def os_failure(exc: OSError, path: Path, staged: Path | None) -> VtrError:
+    """An OSError met while the map at ``path`` was staged (in ``staged``, None before the
+    staged folder was made) as one line: its errno's name, the file it names and what to do.
+    A file outside the map and its staged folder (the teach log) was being read, not written."""
+    code = errno.errorcode.get(exc.errno, f"errno {exc.errno}") if exc.errno else \
+        exc.__class__.__name__
+    what = f"{code} ({exc.strerror or exc})"
+    files = [str(f) for f in (exc.filename, exc.filename2) if f is not None]
+    if files and not any(_in_map_area(Path(f), path) for f in files):
+        return VtrError(f"{files[0]}: {what} while teaching {path}; nothing was written")
+    on = " and ".join(files) if files else \
+        f"a file of the staged map {staged or path.parent} (the system named none)"
+    fix = _OS_FIX.get(exc.errno, "check free space and permissions")
+    return MapFormatError(f"{path}: cannot write the map: {what} on {on}; {fix}")
+
+
+def _in_map_area(f: Path, path: Path) -> bool:
+    """``f`` is the map folder, inside it, its parent or a staged temporary of it."""
+    f, path = Path(os.path.abspath(f)), Path(os.path.abspath(path))
+    return (f in (path, path.parent) or path in f.parents
+            or any(p.parent == path.parent and p.name.startswith(f"{TMP_PREFIX}{path.name}")
+                   for p in (f, *f.parents)))
 
 
 def finish_map(tmp: Path, info: MapInfo, vertices: Vertices) -> None:
