@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 from pathlib import Path
 
@@ -55,7 +56,14 @@ def sim_teach(tmp_path_factory) -> Path:
     d = tmp_path_factory.mktemp("sim-teach")
     (d / "s.toml").write_text(SMALL_SCENARIO)
     record(RecordConfig(d / "s.toml", d / "teach.mcap"))
-    teach(TeachConfig(map_dir=d / "map", log=d / "teach.mcap"))
+    # the log given relative to the folder teach runs in, as a user types it: map.json must
+    # still find it from elsewhere (the tests run from the repository)
+    cwd = os.getcwd()
+    os.chdir(d)
+    try:
+        teach(TeachConfig(map_dir=d / "map", log=Path("teach.mcap")))
+    finally:
+        os.chdir(cwd)
     return d
 
 

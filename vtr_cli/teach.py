@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import time
 import uuid
 from collections.abc import Callable
@@ -96,7 +97,7 @@ def _teach_sim(cfg: TeachConfig) -> TeachResult:
     source = {
         "kind": "sim",
         "scenario": scenario.name,
-        "scenario_file": str(cfg.scenario_path),
+        "scenario_file": os.path.abspath(cfg.scenario_path),
         "scenario_sha256": scenario.sha256,
         "teach_speed_mps": scenario.teach_speed_mps,
     }
@@ -207,7 +208,7 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
         camera = {"calibration": cal.to_dict(), "T_base_camera": T_base_cam.ravel().tolist(),
                   "extrinsic_source": extrinsic_source, "left": topics.left,
                   "right": topics.right}
-        source = {"kind": "log", "log": str(log.path),
+        source = {"kind": "log", "log": os.path.abspath(log.path),
                   "odometry": cfg.odometry_topic or "stereo-vo",
                   **({"recorded_by": sim} if (sim := log.metadata().get("vtr_sim")) else {})}
         info = replace(new_map_info(source, vertices, spacing, cfg.teach.vertex_rotation_deg),

@@ -2,6 +2,7 @@ import errno
 import json
 import os
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -173,3 +174,20 @@ def test_a_failed_read_during_teach_is_not_called_a_write(tmp_path):
             raise OSError(errno.EIO, os.strerror(errno.EIO), str(log))
     msg = str(e.value)
     assert "cannot write" not in msg and "EIO" in msg and str(log) in msg, msg
+
+
+def test_map_json_names_its_sources_by_absolute_paths(sim_teach, tmp_path, monkeypatch):
+    """Review (stop 19): ``source.log`` (and ``scenario_file``) were stored as given, relative
+    to the folder teach ran in, so a repeat run elsewhere lost the teach log's ground truth.
+    conftest's map is taught from ``teach.mcap`` inside its folder."""
+    from tests.conftest import SMALL_SCENARIO
+    from vtr_cli.store.mapstore import read_map_info
+    from vtr_cli.teach import TeachConfig, teach
+
+    log = read_map_info(sim_teach / "map").source["log"]
+    assert os.path.isabs(log) and os.path.samefile(log, sim_teach / "teach.mcap"), log
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "s.toml").write_text(SMALL_SCENARIO)
+    teach(TeachConfig(map_dir=Path("m"), scenario_path=Path("s.toml")))
+    scenario = read_map_info(tmp_path / "m").source["scenario_file"]
+    assert os.path.isabs(scenario) and os.path.samefile(scenario, tmp_path / "s.toml"), scenario
