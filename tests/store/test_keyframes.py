@@ -134,3 +134,75 @@ def test_a_block_that_is_a_fifo_is_refused_without_waiting(kf_map):
             load_map(path).keyframes[69]
     finally:
         signal.alarm(0)
+
+
+def test_a_block_larger_than_its_keyframes_can_be_is_refused_before_it_is_read(kf_map):
+    """Review (stop 19): keyframe blocks were np.load-ed unbounded. A block of 6 vertices holds at
+    most 6 keyframes of MAX_FEATURES features; a crafted one whose deflated member declares
+    64 MB (2 million descriptors, 64 KB on disk) is refused from its zip directory, before
+    anything of that size is allocated, as experience blocks are."""
+    import tracemalloc
+    import zipfile
+
+    from vtr_cli.store.keyframes import FEATURE_BYTES, MAX_FEATURES
+
+    path, _ = kf_map
+    f = path / "keyframes" / block_name(1)  # vertices 64-69
+    n = 2_000_000
+    assert n * 32 > 6 * MAX_FEATURES * FEATURE_BYTES  # more than 6 keyframes can take
+    with np.load(f) as z:
+        data = {k: z[k] for k in z.files if k != "desc"}
+    with zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED) as z:
+        for k, a in data.items():
+            with z.open(f"{k}.npy", "w") as m:
+                np.lib.format.write_array(m, a)
+        with z.open("desc.npy", "w", force_zip64=True) as m:
+            np.lib.format.write_array_header_1_0(m, {"descr": "|u1", "fortran_order": False,
+                                                     "shape": (n, 32)})
+            for _ in range(n * 32 >> 20):
+                m.write(bytes(1 << 20))
+    assert f.stat().st_size < 1 << 20
+    tracemalloc.start()
+    try:
+        with pytest.raises(MapFormatError, match="larger than") as e:
+            load_map(path).keyframes[69]
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert str(f) in str(e.value)
+    assert peak < 16 << 20, peak  # the 64 MB were never allocated
+
+
+def test_a_block_file_larger_than_its_keyframes_can_be_is_refused(kf_map):
+    """The size on disk is bounded first (before ZipFile parses a directory of perhaps a million
+    members): a sparse block file of 2 GB."""
+    path, _ = kf_map
+    f = path / "keyframes" / block_name(1)
+    with open(f, "r+b") as fh:
+        fh.truncate(2 << 30)
+    with pytest.raises(MapFormatError, match="larger than"):
+        load_map(path).keyframes[69]
+
+
+def test_a_keyframe_of_more_features_than_vtr_writes_is_refused(kf_map):
+    from vtr_cli.store.keyframes import MAX_FEATURES
+
+    path, _ = kf_map
+    n = MAX_FEATURES + 1
+    _edit_block(path, offsets=np.array([0, *range(n, n + 64)], dtype=np.int64),
+                uv=np.zeros((n + 63, 2), np.float32), desc=np.zeros((n + 63, 32), np.uint8),
+                xyz=np.zeros((n + 63, 3), np.float32), level=np.zeros(n + 63, np.uint8),
+                size=np.zeros(n + 63, np.float32), response=np.zeros(n + 63, np.float32))
+    with pytest.raises(MapFormatError, match="features"):
+        load_map(path).keyframes[0]
+
+
+def test_format_md_states_the_block_bounds():
+    from tests.conftest import REPO
+    from vtr_cli.store.keyframes import FEATURE_BYTES, MAX_FEATURES, MEMBER_BYTES
+
+    fmt = (REPO / "docs" / "FORMAT.md").read_text()
+    text = fmt[fmt.index("## `keyframes/block_NNNNNN.npz`"):fmt.index("## `experiences/`")]
+    text = " ".join(text.split())
+    assert f"at most {MAX_FEATURES:,} features a keyframe" in text
+    assert f"{FEATURE_BYTES} B a feature, {MEMBER_BYTES // 1024} KiB a member" in text

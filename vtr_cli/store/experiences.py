@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import zipfile
 from collections import OrderedDict
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -35,8 +34,11 @@ from vtr_cli.store.keyframes import (
     _ARRAYS,
     BLOCK_SIZE,
     CACHE_BLOCKS,
+    FEATURE_BYTES,
+    MAX_FEATURES,
     Keyframe,
     block_name,
+    check_block_bytes,
     check_regular,
 )
 from vtr_cli.store.table import dump_json, read_json
@@ -53,8 +55,6 @@ NOT_RELOCALIZED = -2  # a step no keyframe localized (dead-reckoned, lost, or tr
 # (morning, noon, afternoon, dusk) with the one added last always among them
 DEFAULT_PER_VERTEX = 4
 MAX_PER_VERTEX = 64  # --experiences above this is refused: the map would grow with the trials
-MAX_FEATURES = 100_000  # an experience of more features than this is not one vtr wrote
-FEATURE_BYTES = sum(np.dtype(t).itemsize * max(w, 1) for t, w in _ARRAYS.values())
 POSE_BYTES = 16 * 8  # T_vertex_keyframe, float64
 MAX_INDEX_BYTES = 64 << 20
 MAX_NEXT_ID = 2**62  # ids are int64 in the blocks: room left for every id a repeat adds
@@ -181,15 +181,9 @@ class ExperienceStore:
         ids = sorted(e.id for e in self.entries.values() if e.vertex // self.block_size == b)
         # bounded before reading: what the index's experiences take, plus the small arrays
         limit = sum(self.entries[i].bytes + 64 for i in ids) + 4096
-        # on disk (savez does not compress): that and its members' zip and .npy headers (<1 KiB
-        # each), before ZipFile parses a central directory of perhaps a million members
-        if f.stat().st_size > limit + 4096 * (7 + len(_ARRAYS)):
-            raise MapFormatError(f"{f}: larger than its experiences in {INDEX_FILE} take; {_FIX}")
         try:
-            with zipfile.ZipFile(f) as z:
-                if sum(i.file_size for i in z.infolist()) > limit + 4096 * len(z.infolist()):
-                    raise MapFormatError(f"{f}: larger than its experiences in {INDEX_FILE} "
-                                         f"take; {_FIX}")
+            check_block_bytes(f, limit, 7 + len(_ARRAYS),
+                              f"larger than its experiences in {INDEX_FILE} take; {_FIX}")
             with np.load(f, allow_pickle=False) as z:
                 data = {k: z[k] for k in z.files}
         except FileNotFoundError:

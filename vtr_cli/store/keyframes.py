@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import stat
+import zipfile
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +30,14 @@ CACHE_BLOCKS = 8
 V1_SIZE_PX = 31.0  # ORB's patch size: what a version-1 keyframe's features were described at
 _ARRAYS = {"uv": (np.float32, 2), "desc": (np.uint8, 32), "xyz": (np.float32, 3),
            "level": (np.uint8, 0), "size": (np.float32, 0), "response": (np.float32, 0)}
+# a keyframe (a teach vertex's or an experience's) of more features than this is not one vtr
+# wrote: teach and repeat keep at most 4,000 a frame (vision.features)
+MAX_FEATURES = 100_000
+FEATURE_BYTES = sum(np.dtype(t).itemsize * max(w, 1) for t, w in _ARRAYS.values())
+# what a member of a block takes beyond its array's data: its zip and .npy headers, a scalar
+MEMBER_BYTES = 4096
+# the members of a keyframe block besides the arrays of _ARRAYS
+_HEADER_MEMBERS = ("format", "version", "map_id", "first_vertex", "offsets")
 
 
 @dataclass(frozen=True)
@@ -82,6 +91,20 @@ def check_regular(f: Path, fix: str) -> Path:
     if not stat.S_ISREG(mode):
         raise MapFormatError(f"{f}: not a regular file; {fix}")
     return f
+
+
+def check_block_bytes(f: Path, data_bytes: int, members: int, too_big: str) -> None:
+    """Refuse the ``.npz`` block ``f`` (MapFormatError ``f: too_big``) when it holds more than
+    ``data_bytes`` of array data (what its content may take) in its ``members`` members, each
+    allowed :data:`MEMBER_BYTES` of headers: first its size on disk (before ZipFile parses a
+    central directory of perhaps a million members), then the sizes its members declare, which
+    is what reading them takes (a few KB of deflated zeros may declare gigabytes)."""
+    allowed = data_bytes + MEMBER_BYTES * members
+    if f.stat().st_size > allowed:
+        raise MapFormatError(f"{f}: {too_big}")
+    with zipfile.ZipFile(f) as z:
+        if sum(i.file_size for i in z.infolist()) > allowed:
+            raise MapFormatError(f"{f}: {too_big}")
 
 
 class KeyframeWriter:
@@ -161,13 +184,18 @@ class KeyframeStore:
             self._cache.move_to_end(b)
             return self._cache[b]
         f = check_regular(self.folder / block_name(b), "the map is incomplete (teach again)")
+        n_kf = max(0, min(self.block_size, self.num_vertices - b * self.block_size))
         try:
+            check_block_bytes(f, n_kf * (MAX_FEATURES * FEATURE_BYTES + 8) + 8,
+                              len(_HEADER_MEMBERS) + len(_ARRAYS),
+                              f"larger than {n_kf} keyframes of at most {MAX_FEATURES} features "
+                              "take; teach the map again")
             with np.load(f, allow_pickle=False) as z:
-                data = {k: z[k] for k in z.files
-                        if k in ("format", "version", "map_id", "first_vertex", "offsets",
-                                 *_ARRAYS)}
+                data = {k: z[k] for k in z.files if k in (*_HEADER_MEMBERS, *_ARRAYS)}
         except FileNotFoundError:
             raise MapFormatError(f"{f}: missing; the map is incomplete (teach again)") from None
+        except MapFormatError:
+            raise
         except Exception as exc:  # noqa: BLE001 - a damaged zip raises many kinds of error
             raise MapFormatError(f"{f}: damaged ({exc.__class__.__name__}); teach again") from None
         self._cache[b] = self._validate(f, b, data)
@@ -203,6 +231,8 @@ class KeyframeStore:
         n = int(offsets[-1])
         if int(offsets[0]) != 0 or np.any(np.diff(offsets) < 0):
             raise bad("offsets must start at 0 and never decrease")
+        if np.any(np.diff(offsets) > MAX_FEATURES):
+            raise bad(f"a keyframe of more than {MAX_FEATURES} features")
         n_lacking = 0
         for name, (dtype, width) in _ARRAYS.items():
             if name not in data:  # version 1: no level, size or response
