@@ -2,7 +2,9 @@
 images: the same pairs, calibration and taught map as the MCAP log (issue 13), and a one-line
 error naming the file for each kind of bad bag (issues 13 and 16)."""
 
+import contextlib
 import json
+import math
 import shutil
 from pathlib import Path
 
@@ -37,6 +39,9 @@ def logs(tmp_path_factory):
         for f in sorted((src / sub).iterdir())[:KITTI_FRAMES]:
             shutil.copy(f, kitti / sub / f.name)
     shutil.copy(src / "calib.txt", kitti / "calib.txt")
+    # ground truth too, so that a repeat on these logs reads /ground_truth/pose in a pass of its own
+    poses = (src / "poses.txt").read_text().splitlines()[:KITTI_FRAMES]
+    (kitti / "poses.txt").write_text("\n".join(poses) + "\n")
     out = {}
     for name, kind, folder in (("kitti", "kitti", kitti), ("euroc", "euroc",
                                                             shared("euroc-static"))):
@@ -123,14 +128,70 @@ def test_every_format_teaches_the_same_map_and_repeats_the_same_trial(logs, tmp_
         np.testing.assert_allclose(p, poses["mcap"], rtol=0, atol=1e-9, err_msg=fmt)
     # and a repeat on the same pairs, read from another format, gives the same trial
     trials = {}
-    for fmt in ("mcap", "split-db3"):
+    for fmt in ("mcap", "split-db3", "ros1-bz2", "db3-zstd-file"):
         shutil.copytree(tmp_path / "mcap", tmp_path / f"r-{fmt}", ignore=shutil.ignore_patterns(
             "trials", ".lock"))
-        res = repeat(RepeatConfig(map_dir=tmp_path / f"r-{fmt}", trial=1, log=logs["kitti"][fmt]))
+        # a copy: what this process read of the fixture's file before is kept for later passes
+        path = tmp_path / f"log-{fmt}" / logs["kitti"][fmt].name
+        path.parent.mkdir()
+        (shutil.copytree if logs["kitti"][fmt].is_dir() else shutil.copy)(logs["kitti"][fmt],
+                                                                           path)
+        with counting_decompressions() as count:
+            res = repeat(RepeatConfig(map_dir=tmp_path / f"r-{fmt}", trial=1, log=path))
         trials[fmt] = {k: v for k, v in res.to_dict().items()
                        if k not in ("trial_dir", "wall_time_s", "frames_per_s")}
+        # a repeat reads its log in several passes (pairs, ground truth, ...); a compressed
+        # log is decompressed once all the same (review, stop 19: ~3 times for bz2, twice
+        # for zstd by file): each ROS 1 chunk, each zstd file once
+        assert count == {"bz2": ros1_chunks(path) if fmt == "ros1-bz2" else 0,
+                         "zstd": len(list(path.glob("*.zstd"))) if "zstd" in fmt else 0}, fmt
     assert trials["split-db3"]["steps"] == KITTI_FRAMES
-    assert json.dumps(trials["split-db3"]) == json.dumps(trials["mcap"])  # NaN-safe equality
+    assert math.isfinite(trials["mcap"]["true_max_lateral_error_m"])  # the truth pass is read
+    for fmt in ("split-db3", "ros1-bz2", "db3-zstd-file"):
+        assert json.dumps(trials[fmt]) == json.dumps(trials["mcap"]), fmt  # NaN-safe equality
+
+
+def ros1_chunks(bag):
+    """The chunks of a ROS 1 bag (rosbags' own index of it)."""
+    from rosbags.rosbag1 import Reader
+
+    with Reader(bag) as r:
+        return len(r.chunks)
+
+
+@contextlib.contextmanager
+def counting_decompressions():
+    """Counts, while in the block, the bz2 chunks and zstd files decompressed (by vtr or by
+    rosbags): {"bz2": n, "zstd": n}."""
+    import bz2
+
+    import zstandard
+    from rosbags.rosbag2 import reader as ros2_reader
+
+    count = {"bz2": 0, "zstd": 0}
+    real_bz2, real_zstd, real_open = (bz2.BZ2Decompressor, zstandard.ZstdDecompressor,
+                                      ros2_reader.zstd.open)
+
+    def counted(kind, make):
+        def new(*args, **kwargs):
+            count[kind] += 1
+            return make(*args, **kwargs)
+        return new
+
+    class Zstd:  # a file is decompressed as a stream (MCAP's chunks: whole, not counted)
+        def __init__(self, *args, **kwargs):
+            self._real = real_zstd(*args, **kwargs)
+
+        def __getattr__(self, name):
+            if name in ("stream_reader", "copy_stream", "read_to_iter"):
+                count["zstd"] += 1
+            return getattr(self._real, name)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(bz2, "BZ2Decompressor", counted("bz2", real_bz2))
+        mp.setattr(zstandard, "ZstdDecompressor", Zstd)
+        mp.setattr(ros2_reader.zstd, "open", counted("zstd", real_open))
+        yield count
 
 
 def test_split_bag_reads_every_file_in_log_time_order(logs):
@@ -141,9 +202,9 @@ def test_split_bag_reads_every_file_in_log_time_order(logs):
     assert min(per_file) > 0
     stamps = [m.log_time_ns for m in log.messages([t.name for t in log.topics()])]
     assert stamps == sorted(stamps)
-    # two images and two CameraInfo a frame, one /tf_static
+    # two images, two CameraInfo and a ground-truth pose a frame, one /tf_static
     assert len(stamps) == sum(per_file) == sum(t.count for t in log.topics())
-    assert len(stamps) == 4 * KITTI_FRAMES + 1
+    assert len(stamps) == 5 * KITTI_FRAMES + 1
 
 
 def test_t265_is_listed_and_teach_asks_for_a_calibration(tmp_path):

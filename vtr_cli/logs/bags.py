@@ -11,9 +11,13 @@ interface of :class:`vtr_cli.logs.reader.Log`; :func:`vtr_cli.logs.reader.open_l
 
 from __future__ import annotations
 
+import atexit
 import bz2
 import heapq
 import io
+import os
+import shutil
+import tempfile
 import weakref
 from collections import Counter, deque
 from collections.abc import Iterable, Iterator
@@ -22,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import lz4.frame
+import yaml
 import zstandard
 from rosbags.convert.converter import migrate_message
 from rosbags.highlevel import AnyReader
@@ -51,6 +56,11 @@ MAX_CHUNK_BYTES = 96 * 2**20
 # 64 MiB, for small files), so a crafted 100 KB file can no longer fill the disk with gigabytes
 MAX_FILE_RATIO = 100
 MIN_FILE_LIMIT_BYTES = 64 * 2**20
+# what is decompressed is kept in the run's temp space for later passes (a repeat reads its
+# images, /odom, /cmd_vel and the ground truth in passes of their own), so a log is decompressed
+# once a run: kept while the temp file system has this much free beyond it, and, per file, up
+# to the file's own bound (MAX_FILE_RATIO times its size); beyond that a pass decompresses again
+SPILL_FREE_BYTES = 2**30
 # split parts read at once: a split bag's parts follow one another, two overlapping where one
 # hands over to the next; each holds a decompressed chunk (MAX_CHUNK_BYTES), so more at once
 # would multiply the memory a read takes
@@ -70,34 +80,147 @@ def _reason(exc: BaseException) -> str:
     return f"{exc.__class__.__name__}: {text}" if text else exc.__class__.__name__
 
 
-def _bounded(decompressor):
+def _file_id(path: Path) -> tuple[int, int, int, int]:
+    """What tells one file from another and from itself changed: device, inode, size, mtime."""
+    st = os.stat(path)
+    return st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns
+
+
+def _file_limit(size: int) -> int:
+    """The most a compressed file of ``size`` bytes may decompress to (and be kept of it)."""
+    return max(MIN_FILE_LIMIT_BYTES, MAX_FILE_RATIO * size)
+
+
+class _Scratch:
+    """The run's temp space for what a log decompresses to, so that a log read in several passes
+    (or opened again: the repeat's ground truth) is decompressed once a run.
+
+    ROS 1 chunks (bz2, lz4) go to one unlinked temporary file, which the system frees when the
+    process ends, killed or not; a rosbag2 folder compressed by file becomes a folder of its
+    decompressed files (rosbags needs them by name) under one ``.tmp-vtr-run-PID-*`` folder,
+    removed at exit, or by a later run once this process is gone. Keyed by each file's
+    :func:`_file_id`, so a log changed since is decompressed again."""
+
+    def __init__(self):
+        self._chunks = None  # the spill file of ROS 1 chunks, made when first needed
+        self._end = 0
+        self._where: dict[tuple, tuple[int, int]] = {}  # (file id, chunk pos) -> (offset, n)
+        self._kept: Counter[tuple] = Counter()  # bytes kept per file id
+        self._dir: Path | None = None
+        self._folders: dict[tuple, Path] = {}
+
+    def _room(self, fd: int, n: int) -> bool:
+        st = os.fstatvfs(fd)
+        return st.f_bavail * st.f_frsize - n >= SPILL_FREE_BYTES
+
+    def chunk(self, key: tuple) -> bytes | None:
+        """A ROS 1 chunk decompressed earlier in the run, or None."""
+        if (hit := self._where.get(key)) is None:
+            return None
+        offset, n = hit
+        parts = []
+        while n:
+            parts.append(os.pread(self._chunks.fileno(), n, offset))
+            if not parts[-1]:
+                return None  # the spill file is shorter than it was written: decompress again
+            offset, n = offset + len(parts[-1]), n - len(parts[-1])
+        return b"".join(parts)
+
+    def keep_chunk(self, key: tuple, data: bytes) -> None:
+        """Keep a decompressed chunk of the file ``key[0]`` for later passes, room allowing."""
+        if self._kept[key[0]] + len(data) > _file_limit(key[0][2]):
+            return
+        if self._chunks is None:
+            self._chunks = tempfile.TemporaryFile(prefix="vtr-chunks-")
+        fd = self._chunks.fileno()
+        try:
+            if not self._room(fd, len(data)):
+                return
+            view, at = memoryview(data), self._end
+            while view:
+                n = os.pwrite(fd, view, at)
+                view, at = view[n:], at + n
+        except OSError:  # no room after all: later passes decompress again
+            return
+        self._where[key] = (self._end, len(data))
+        self._end += len(data)
+        self._kept[key[0]] += len(data)
+
+    def folder(self, meta: Path, files: tuple[Path, ...]) -> Path:
+        """A rosbag2 folder compressed by file (its ``metadata.yaml`` and ``files``, checked),
+        decompressed once a run: a folder of the decompressed files and a metadata.yaml that
+        says they are not compressed, which rosbags then reads as it is. Each file is bounded
+        while it is written (:func:`check_file_compressed`)."""
+        key = tuple(_file_id(f) for f in (meta, *files))
+        if key in self._folders:
+            return self._folders[key]
+        if self._dir is None:
+            from vtr_cli.store.atomic import remove_dead_temps, temp_prefix
+
+            tmp = Path(tempfile.gettempdir())
+            remove_dead_temps(tmp, "vtr-run")  # a killed run's
+            self._dir = Path(tempfile.mkdtemp(prefix=temp_prefix("vtr-run"), dir=tmp))
+            atexit.register(shutil.rmtree, self._dir, True)
+        out = Path(tempfile.mkdtemp(dir=self._dir))
+        try:
+            names = []
+            for i, f in enumerate(files):
+                names.append(f"{i}_{f.stem if f.suffix == '.zstd' else f.name}")
+                check_file_compressed(f, out / names[-1])
+            info = yaml.safe_load(meta.read_text(encoding="utf-8"))
+            bag = info["rosbag2_bagfile_information"]
+            bag.update(compression_mode="", compression_format="", relative_file_paths=names)
+            for entry, name in zip(bag.get("files") or [], names, strict=False):
+                if isinstance(entry, dict):
+                    entry["path"] = name
+            (out / "metadata.yaml").write_text(yaml.safe_dump(info), encoding="utf-8")
+        except BaseException:
+            shutil.rmtree(out, ignore_errors=True)
+            raise
+        self._folders[key] = out
+        return out
+
+
+SCRATCH = _Scratch()
+
+
+def _bounded(decompressor, key: tuple | None = None):
     """A ROS 1 chunk decompressor that stops at :data:`MAX_CHUNK_BYTES` (rosbags' own
-    decompresses a chunk whole, however large)."""
+    decompresses a chunk whole, however large); with ``key`` (file id, chunk position) the
+    chunk is decompressed once a run (:data:`SCRATCH`)."""
     make = {ros1_reader.decompressors["bz2"]: bz2.BZ2Decompressor,
             ros1_reader.decompressors["lz4"]: lz4.frame.LZ4FrameDecompressor}.get(decompressor)
     if make is None:  # not compressed: the chunk is what the file holds
         return decompressor
 
     def decompress(data: bytes) -> bytes:
+        if key is not None and (out := SCRATCH.chunk(key)) is not None:
+            if len(out) > MAX_CHUNK_BYTES:
+                raise ValueError(f"a chunk decompresses to more than "
+                                 f"{MAX_CHUNK_BYTES / 2**20:.3g} MB")
+            return out
         d = make()
         out = d.decompress(data, max_length=MAX_CHUNK_BYTES)
         if not d.eof:
             raise ValueError(f"a chunk decompresses to more than {MAX_CHUNK_BYTES / 2**20:.3g} MB"
                              if len(out) >= MAX_CHUNK_BYTES else "a chunk ends early")
+        if key is not None:
+            SCRATCH.keep_chunk(key, out)
         return out
 
     return decompress
 
 
-def check_file_compressed(file: Path) -> None:
+def check_file_compressed(file: Path, out: Path | None = None) -> None:
     """Refuse a zstd-compressed bag file whose decompressed size passes
-    :data:`MAX_FILE_RATIO` times its own (or :data:`MIN_FILE_LIMIT_BYTES`), before rosbags
-    writes it to a temporary file; decompressed in pieces, nothing kept or written."""
-    limit = max(MIN_FILE_LIMIT_BYTES, MAX_FILE_RATIO * file.stat().st_size)
+    :data:`MAX_FILE_RATIO` times its own (or :data:`MIN_FILE_LIMIT_BYTES`); decompressed in
+    pieces, written to ``out`` (when given) as they come, nothing kept in memory."""
+    limit = _file_limit(file.stat().st_size)
     n = 0
     try:
         with open(file, "rb") as f, \
-                zstandard.ZstdDecompressor().stream_reader(f, read_across_frames=True) as z:
+                zstandard.ZstdDecompressor().stream_reader(f, read_across_frames=True) as z, \
+                (open(out, "wb") if out is not None else io.BytesIO()) as sink:
             while piece := z.read(2**20):
                 n += len(piece)
                 if n > limit:
@@ -106,6 +229,8 @@ def check_file_compressed(file: Path) -> None:
                         f"{MAX_FILE_RATIO} times the compressed size, at least "
                         f"{MIN_FILE_LIMIT_BYTES} bytes: zstd shrinks sensor logs 1.5 to 5 "
                         "times); the file is damaged or crafted")
+                if out is not None:
+                    sink.write(piece)
     except zstandard.ZstdError as exc:
         raise LogError(f"{file}: not a readable zstd-compressed bag file "
                        f"({_reason(exc)}); {_FIX['mcap']}") from None
@@ -145,10 +270,12 @@ class _Topics:
 class BagLog(_Topics):
     """A ROS 1 bag or a rosbag2 sqlite3 file opened for reading with rosbags; or a zstd-compressed
     rosbag2 folder (``files``: the ones its metadata.yaml lists, already checked), whose files
-    rosbags reads in order, decompressing each message, or each file to a temporary one."""
+    rosbags reads in order, decompressing each message; one compressed by file is read from
+    ``read_from``, its decompressed copy (:meth:`_Scratch.folder`). ROS 1 chunks are
+    decompressed once a run (:data:`SCRATCH`)."""
 
     def __init__(self, path: Path, storage: str, strict: bool = False,
-                 files: tuple[Path, ...] | None = None):
+                 files: tuple[Path, ...] | None = None, read_from: Path | None = None):
         self.path = Path(path)
         self.storage = storage
         self.files = tuple(files) if files else (self.path,)
@@ -163,7 +290,7 @@ class BagLog(_Topics):
         # is most of the cost of a short read) and closed with this object
         r = None
         try:
-            self._reader = r = AnyReader([self.path], default_typestore=ROS2_TYPES)
+            self._reader = r = AnyReader([read_from or self.path], default_typestore=ROS2_TYPES)
             r.open()
             self._close = weakref.finalize(self, _close_quietly, r)
             # counts and times: from the bag's index, or a compressed bag's metadata.yaml
@@ -179,8 +306,11 @@ class BagLog(_Topics):
                            f"({_reason(exc)}); {_FIX[self.storage]}") from None
         self._topics = checked_topics(self.path, topics)
         for sub in r.readers:
-            for pos, chunk in getattr(sub, "chunks", {}).items():  # ROS 1 only
-                sub.chunks[pos] = chunk._replace(decompressor=_bounded(chunk.decompressor))
+            if chunks := getattr(sub, "chunks", None):  # ROS 1 only
+                file = _file_id(sub.path)
+                for pos, chunk in chunks.items():
+                    chunks[pos] = chunk._replace(decompressor=_bounded(chunk.decompressor,
+                                                                       (file, pos)))
 
     def _free_chunks(self) -> None:
         """Drop the decompressed chunk rosbags keeps after a read (ROS 1: up to

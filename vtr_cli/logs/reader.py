@@ -292,13 +292,13 @@ def open_log(path: Path, strict: bool = False) -> Log | BagLog | SplitLog:
     ROS 1 bags and sqlite3 bags with rosbags (:class:`~vtr_cli.logs.bags.BagLog`), a split bag's
     files read as one (:class:`~vtr_cli.logs.bags.SplitLog`). All have one interface: topics(),
     messages(topics) in log-time order, metadata(), duration_ns(), time_range_ns(), skipped."""
-    from vtr_cli.logs.bags import BagLog, SplitLog, check_file_compressed
+    from vtr_cli.logs.bags import SCRATCH, BagLog, SplitLog
 
     src = resolve_log(path)
-    if src.compression == "file":
-        for f in src.files:
-            check_file_compressed(f)
-    if src.compression != "none":  # rosbags decompresses the folder's files as it reads them
+    if src.compression == "file":  # decompressed once a run, bounded, then read as it is
+        return BagLog(src.path, src.storage, strict, src.files,
+                      SCRATCH.folder(src.path / "metadata.yaml", src.files))
+    if src.compression != "none":  # rosbags decompresses each message as it reads it
         return BagLog(src.path, src.storage, strict, src.files)
 
     def one(file: Path):
