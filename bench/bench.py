@@ -187,10 +187,12 @@ def bench_log_read() -> None:
 
 def bench_bag_read() -> None:
     """Reading speed of each log format vtr reads, on one log written in each (issue 13: a db3
-    or ROS 1 bag within 20 % of MCAP)."""
+    or ROS 1 bag within 20 % of MCAP): a first read, and a later pass of the same run, which
+    reads what a ROS 1 bag's compressed chunks were decompressed to in the first."""
     import tempfile
 
     from vtr_cli.convert import ConvertConfig, convert
+    from vtr_cli.logs.bags import SCRATCH
 
     sys.path.insert(0, str(ROOT))  # the bags are written by rosbags, as the tests write them
     from tests.logs.bag_writers import FORMATS, write_format
@@ -208,16 +210,19 @@ def bench_bag_read() -> None:
             log = open_log(path)
             topics = detect_stereo(log)
             cal = resolve_calibration(log, topics)
-            read_s = best_of(lambda log=log, t=topics: sum(
-                1 for _ in log.messages([t.left, t.right])), 3)
-            pair_s = best_of(lambda log=log, t=topics, c=cal: sum(
-                1 for _ in StereoStream(log, t, c)), 3)
+            def read(log=log, t=topics):
+                return sum(1 for _ in log.messages([t.left, t.right]))
+
+            read_s = best_of(lambda f=read: (SCRATCH.clear(), f()), 3)  # nothing kept yet
+            again_s = best_of(read, 3)
+            pair_s = best_of(lambda log=log, t=topics, c=cal: (SCRATCH.clear(), sum(
+                1 for _ in StereoStream(log, t, c))), 3)
             n = sum(t.count for t in log.topics() if t.name in (topics.left, topics.right))
             mb = sum(f.stat().st_size for f in log.files) / 2**20
             ref = ref or (read_s, pair_s)
-            print(f"  {fmt:17s} {log.storage:7s} {mb:5.1f} MB: {n / read_s:5.0f} images/s read, "
-                  f"{n / 2 / pair_s:5.0f} pairs/s decoded + paired ({ref[1] / pair_s:4.2f}x "
-                  "MCAP's speed)")
+            print(f"  {fmt:17s} {log.storage:7s} {mb:5.1f} MB: {n / read_s:5.0f} images/s read "
+                  f"({n / again_s:5.0f} in a later pass), {n / 2 / pair_s:5.0f} pairs/s decoded "
+                  f"+ paired ({ref[1] / pair_s:4.2f}x MCAP's speed)")
 
 
 def bench_teach() -> None:
@@ -563,27 +568,30 @@ class _Tee:
         self.out.flush()
 
 
-def main() -> int:
-    """Run every benchmark; ``--readme README.md`` also rewrites that file's benchmark blocks;
-    ``--only light`` runs (and rewrites) only the light table."""
+def main(argv: list[str] | None = None) -> int:
+    """Run every benchmark block (:data:`BLOCKS`); ``--readme README.md`` also rewrites that
+    file's blocks with what they printed; ``--only NAME`` runs (and rewrites) one block alone."""
+    import argparse
     import contextlib
     import datetime
     import os
 
-    readme = Path(sys.argv[sys.argv.index("--readme") + 1]) if "--readme" in sys.argv else None
-    only = sys.argv[sys.argv.index("--only") + 1] if "--only" in sys.argv else None
-    blocks = [(_run_all, README_START, README_END), (bench_light, LIGHT_START, LIGHT_END)]
-    for run, start, end in blocks:
-        if only == "light" and run is not bench_light:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--readme", type=Path, help="rewrite this README's benchmark blocks")
+    parser.add_argument("--only", choices=list(BLOCKS), metavar="NAME",
+                        help=f"run one block alone: {', '.join(BLOCKS)}")
+    args = parser.parse_args(argv)
+    for name, (run, start, end) in BLOCKS.items():
+        if args.only not in (None, name):
             continue
         stamp = (f"{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d}, {os.cpu_count()} "
                  f"cores, load average {os.getloadavg()[0]:.1f} at the start")
         tee = _Tee(sys.stdout)
         with contextlib.redirect_stdout(tee):
             run()
-        if readme is not None:
-            write_readme(readme, tee.lines, stamp, start, end)
-            print(f"rewrote a benchmark block of {readme}", file=sys.stderr)
+        if args.readme is not None:
+            write_readme(args.readme, tee.lines, stamp, start, end)
+            print(f"rewrote the {name} benchmark block of {args.readme}", file=sys.stderr)
     return 0
 
 
@@ -602,6 +610,14 @@ def _run_all() -> None:
     bench_log_repeat()
     bench_map_scale()
     bench_experiences()
+
+
+# the README's benchmark blocks by the name --only takes: what prints each, between which markers
+# (a block of its own can be rewritten alone, without re-running the others' long runs)
+BLOCKS = {
+    "main": (_run_all, README_START, README_END),
+    "light": (bench_light, LIGHT_START, LIGHT_END),
+}
 
 
 if __name__ == "__main__":

@@ -109,6 +109,18 @@ class _Scratch:
         self._dir: Path | None = None
         self._folders: dict[tuple, Path] = {}
 
+    def clear(self) -> None:
+        """Forget and free what was kept: the next read decompresses again (what a benchmark
+        of a first read times)."""
+        if self._chunks is not None:
+            self._chunks.close()
+        for folder in self._folders.values():
+            shutil.rmtree(folder, ignore_errors=True)
+        self._chunks, self._end = None, 0
+        self._where.clear()
+        self._kept.clear()
+        self._folders.clear()
+
     def _room(self, fd: int, n: int) -> bool:
         st = os.fstatvfs(fd)
         return st.f_bavail * st.f_frsize - n >= SPILL_FREE_BYTES
