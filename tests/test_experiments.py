@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import EXP1, EXP2, with_seed
+from tests.conftest import EXP1, EXP2, full_only_seeds, with_seed
 from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.teach import TeachConfig, teach
 
@@ -54,7 +54,7 @@ def test_experiment_2_learning_to_go_fast(tmp_path, seed):
     assert baseline.max_heading_error_deg / last.max_heading_error_deg >= 3.0
 
 
-@pytest.mark.parametrize("seed", [None, 21, 37])
+@pytest.mark.parametrize("seed", [None, *full_only_seeds(21, 37)])
 def test_norm_optimal_learns_faster_on_experiment_1(tmp_path, seed):
     """Past the start blend (the random start offset bounds the whole-trial maximum from below,
     for every law): norm-optimal cuts the maximum lateral error by >= 5x in 6 trials, most of it
@@ -82,7 +82,7 @@ def test_speed_auto_reaches_one_metre_per_second(tmp_path):
     assert all(r.interventions == 0 for r in runs)
 
 
-@pytest.mark.parametrize("seed", [None, 21, 37])
+@pytest.mark.parametrize("seed", [None, *full_only_seeds(21, 37)])
 def test_norm_optimal_learns_to_go_fast_on_experiment_2(tmp_path, seed):
     """Speed raised every trial 0.35 -> 1.0 m/s. A law that corrects fully for the last trial
     needs the memory applied at the new speed (the speed schedule): with it, norm-optimal is

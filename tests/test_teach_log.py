@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from tests.conftest import shared
+from tests.conftest import full_only, shared
 from vtr_cli.convert import ConvertConfig, convert
 from vtr_cli.export import ExportConfig, export_path
 from vtr_cli.geometry import rotation_from_quat
@@ -224,6 +224,7 @@ def test_export_tum_and_refusals(sim_log, tmp_path):
         export_path(ExportConfig(tmp_path / "m", "tum", "base_link", tmp_path / "p.tum"))
 
 
+@full_only("test_vo_drift_on_simulator_truth (the small route, 1 % of distance)")
 def test_vo_drift_on_experiment_one_at_ten_hertz(tmp_path):
     """The issue's bar on simulator logs: <= 0.5 % of distance, <= 0.5 deg of heading per 40 m."""
     from tests.conftest import EXP1
