@@ -1,16 +1,20 @@
+import errno
 import json
+import os
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from vtr_cli.errors import MapFormatError, OutputExistsError
+from vtr_cli.errors import MapFormatError, OutputExistsError, VtrError
 from vtr_cli.store.mapstore import (
     MAP_FILE,
     VERTICES_FILE,
     Vertices,
     load_map,
     new_map_info,
+    staged_map,
     write_map,
 )
 
@@ -138,3 +142,52 @@ def test_a_well_typed_camera_reads(tmp_path):
     doc["camera"] = CAMERA
     (m / MAP_FILE).write_text(json.dumps(doc))
     assert load_map(m).info.camera == CAMERA
+
+
+@pytest.mark.parametrize("code, fix", [(errno.ENOSPC, "free space"),
+                                       (errno.EACCES, "permission"),
+                                       (errno.EROFS, "read-only")])
+def test_a_failed_write_says_what_failed_and_where(tmp_path, code, fix):
+    """Review (stop 19): every OSError inside a staged map was 'cannot write the map', whatever
+    and wherever it was: the error names the errno, the file and what to do about it."""
+    with pytest.raises(MapFormatError) as e:
+        with staged_map(tmp_path / "m") as tmp:
+            raise OSError(code, os.strerror(code), str(tmp / VERTICES_FILE))
+    msg = str(e.value)
+    assert errno.errorcode[code] in msg and VERTICES_FILE in msg and fix in msg, msg
+    assert msg.startswith(f"{tmp_path / 'm'}: cannot write the map")
+    assert not (tmp_path / "m").exists() and not list(tmp_path.glob(".tmp-*"))
+
+
+def test_a_failed_write_without_a_file_names_the_staged_map(tmp_path):
+    """ENOSPC from write() names no file: the error names the folder being written."""
+    with pytest.raises(MapFormatError, match=r"ENOSPC .*\.tmp-m-"):
+        with staged_map(tmp_path / "m"):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+
+def test_a_failed_read_during_teach_is_not_called_a_write(tmp_path):
+    """An OSError reading the teach log (outside the map) names that file, not the map."""
+    log = tmp_path / "teach.mcap"
+    with pytest.raises(VtrError) as e:
+        with staged_map(tmp_path / "m"):
+            raise OSError(errno.EIO, os.strerror(errno.EIO), str(log))
+    msg = str(e.value)
+    assert "cannot write" not in msg and "EIO" in msg and str(log) in msg, msg
+
+
+def test_map_json_names_its_sources_by_absolute_paths(sim_teach, tmp_path, monkeypatch):
+    """Review (stop 19): ``source.log`` (and ``scenario_file``) were stored as given, relative
+    to the folder teach ran in, so a repeat run elsewhere lost the teach log's ground truth.
+    conftest's map is taught from ``teach.mcap`` inside its folder."""
+    from tests.conftest import SMALL_SCENARIO
+    from vtr_cli.store.mapstore import read_map_info
+    from vtr_cli.teach import TeachConfig, teach
+
+    log = read_map_info(sim_teach / "map").source["log"]
+    assert os.path.isabs(log) and os.path.samefile(log, sim_teach / "teach.mcap"), log
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "s.toml").write_text(SMALL_SCENARIO)
+    teach(TeachConfig(map_dir=Path("m"), scenario_path=Path("s.toml")))
+    scenario = read_map_info(tmp_path / "m").source["scenario_file"]
+    assert os.path.isabs(scenario) and os.path.samefile(scenario, tmp_path / "s.toml"), scenario
