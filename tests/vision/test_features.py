@@ -120,3 +120,39 @@ def test_features_spread_over_the_image(cal):
     x_plain = cv2.KeyPoint_convert(plain.detect(left, None))[:, 0]
     x = cv2.KeyPoint_convert(kps)[:, 0]
     assert np.mean(x >= W // 2) > np.mean(x_plain >= W // 2)
+
+
+def test_keypoints_are_placed_on_the_full_images_pixel_grid_at_every_level(cal):
+    """ORB reports a level-l keypoint at x_l * 1.2^l, but its pyramid's pixel centres lie at
+    (x_l + 0.5) W / W_l - 0.5 (``cv2.resize``): 0.1-0.46 px off on a 640 x 480 image. A
+    position that does not depend on where the pixel grid starts is the same whether the
+    pair is seen as it is or turned by 180 deg (right and left swapped, so that the disparity
+    stays positive): rows must then agree exactly, at every level."""
+    left = texture(3)
+    right = shifted(left, 12.0)
+    f = StereoFeatures(cal, parallel=False)
+    a = f(left, right)
+    b = f(np.ascontiguousarray(right[::-1, ::-1]), np.ascontiguousarray(left[::-1, ::-1]))
+    # b's left image is the turned right one: its point at (u, v) is the right image's
+    # (W - 1 - u, H - 1 - v), which lies at + disparity in the left image
+    back = np.column_stack([W - 1 - b.uv[:, 0] + 500.0 * 0.12 / b.xyz[:, 2], H - 1 - b.uv[:, 1]])
+    for level in range(4):
+        pa, pb = a.uv[a.level == level], back[b.level == level]
+        d2 = ((pa[:, None] - pb[None]) ** 2).sum(-1)
+        j = d2.argmin(axis=1)
+        same = d2[np.arange(len(pa)), j] < 1.5 ** 2  # the same corner, found in both
+        assert same.sum() > 30
+        # the float32 rounding of positions; the old placement was 0.1-0.46 px off in rows
+        assert abs(np.median(pb[j[same], 1] - pa[same, 1])) < 0.01
+
+
+def test_disparity_is_unbiased_at_every_pyramid_level(cal):
+    """A plane at a known sub-pixel disparity: each level's median disparity within 0.05 px
+    (the agreement issue 12 asks of an independent estimate; a 0.05 px bias at 12.4 px is a
+    0.4 % depth scale)."""
+    left = texture(5)
+    pts = StereoFeatures(cal, parallel=False)(left, shifted(left, 12.4))
+    d = 500.0 * 0.12 / pts.xyz[:, 2]
+    for level in range(4):
+        assert (pts.level == level).sum() > 30
+        assert abs(np.median(d[pts.level == level]) - 12.4) < 0.05

@@ -30,6 +30,28 @@ BUCKET_PX = 64  # features are kept per cell of this size, so that they spread o
 DETECT_OVERSAMPLE = 2  # detect this many times the features kept, then choose per cell
 
 
+def level0_positions(kps, shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Keypoint positions (N x 2 float32, px) in the full image's pixel grid, and their pyramid
+    levels. OpenCV's ORB reports a level-l keypoint at ``x_l * 1.2^l``, but its pyramid is
+    made by ``cv2.resize``, whose pixel centres map as ``x_0 = (x_l + 0.5) * W / W_l - 0.5``
+    with ``W_l = round(W / 1.2^l)``: the reported point lies 0.5 (1.2^l - 1) px up and left of
+    the corner (0.36 px at level 3) and is scaled by ``1.2^l W_l / W`` about the image's corner
+    (on KITTI's 1226 x 370 images by up to 0.11 %, 0.8 px at the far edge). A landmark seen at
+    one level and observed at another then moved by a zoom that PnP takes for motion along the
+    optical axis."""
+    pt = cv2.KeyPoint_convert(kps)
+    level = np.array([k.octave for k in kps], np.uint8)
+    if pt.shape[0] == 0:
+        return pt.reshape(0, 2).astype(np.float32), level
+    scale = np.float32(ORB_SCALE) ** np.arange(ORB_LEVELS, dtype=np.float32)
+    out = np.empty_like(pt, dtype=np.float32)
+    for axis, n in ((0, shape[1]), (1, shape[0])):
+        n_l = np.rint(np.float32(n) * (np.float32(1) / scale))  # as ORB sizes its levels
+        s, ratio = scale[level], (n / n_l)[level]
+        out[:, axis] = (pt[:, axis] / s + 0.5) * ratio - 0.5
+    return out, level
+
+
 def hamming(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Bit distances between the rows of two equally long N x 32 arrays of packed descriptors
     (as four 64-bit words a row: a quarter of the work of byte-wise counting)."""
@@ -240,9 +262,8 @@ class StereoFeatures:
             kr, dr = self.detect(right, 1)
         if dl is None or dr is None or len(kl) < 8 or len(kr) < 8:
             return StereoPoints.empty()
-        ptl, ptr = cv2.KeyPoint_convert(kl), cv2.KeyPoint_convert(kr)
-        lvl = np.array([k.octave for k in kl], np.uint8)
-        lvr = np.array([k.octave for k in kr], np.uint8)
+        ptl, lvl = level0_positions(kl, left.shape)
+        ptr, lvr = level0_positions(kr, right.shape)
         qi, ti = match_rows(ptl, dl, lvl, ptr, dr, lvr)
         if qi.size < 8:
             return StereoPoints.empty()
