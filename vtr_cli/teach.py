@@ -6,6 +6,8 @@ gives the route; a path vertex is cut every ``vertex_spacing_m`` of travel or
 descriptors and 3D landmarks in the vertex frame. The VO tracks against the last vertex's
 keyframe. Frames VO cannot track take its motion prior and are counted; a vertex is marked
 ``tracked = 0`` in the map when any frame since the vertex before it failed (a gap).
+The map frame is base_link at the first frame, turned so that z is up when the log has an IMU
+at rest there (``map.json`` ``source.gravity`` says whether it is).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from vtr_cli.errors import LogError, VtrError
@@ -106,6 +109,35 @@ def _teach_sim(cfg: TeachConfig) -> TeachResult:
                        taught.duration_s, time.perf_counter() - t0)
 
 
+def _tf_parents(log) -> dict[str, tuple[str, np.ndarray]]:
+    """/tf_static as child frame -> (parent frame, T_parent_child)."""
+    parent: dict[str, tuple[str, np.ndarray]] = {}
+    if not any(t.name == "/tf_static" for t in log.topics()):
+        return parent
+    for m in log.messages(["/tf_static"]):
+        for tr in m.msg.transforms:
+            p, o = tr.transform.translation, tr.transform.rotation
+            where = (f"{log.path}: /tf_static {tr.header.frame_id} -> {tr.child_frame_id} "
+                     f"at log time {m.log_time_ns} ns")
+            parent[tr.child_frame_id] = (tr.header.frame_id, checked_pose(
+                (p.x, p.y, p.z), (o.x, o.y, o.z, o.w), where,
+                "fix the transform's publisher, or give --extrinsic"))
+    return parent
+
+
+def _in_base(parent: dict[str, tuple[str, np.ndarray]], frame: str) -> np.ndarray | None:
+    """T_base_frame by walking /tf_static up to base_link, or None when it does not get there."""
+    T = np.eye(4)
+    for _ in range(len(parent) + 1):  # a cycle in a crafted tree ends here
+        if frame == "base_link":
+            return T
+        if frame not in parent:
+            return None
+        up, T_up = parent[frame]
+        T, frame = T_up @ T, up
+    return None
+
+
 def camera_extrinsic(log, frame_id: str, given: tuple[float, ...] | None) -> tuple[np.ndarray,
                                                                                   str]:
     """T_base_camera of the left camera: ``--extrinsic``, else /tf_static (walking the chain
@@ -114,23 +146,67 @@ def camera_extrinsic(log, frame_id: str, given: tuple[float, ...] | None) -> tup
         if len(given) != 7:
             raise VtrError("--extrinsic: give x y z qx qy qz qw (m, unit quaternion)")
         return pose_from(given[:3], given[3:]), "--extrinsic"
-    if any(t.name == "/tf_static" for t in log.topics()):
-        parent: dict[str, tuple[str, np.ndarray]] = {}
-        for m in log.messages(["/tf_static"]):
-            for tr in m.msg.transforms:
-                p, o = tr.transform.translation, tr.transform.rotation
-                where = (f"{log.path}: /tf_static {tr.header.frame_id} -> {tr.child_frame_id} "
-                         f"at log time {m.log_time_ns} ns")
-                parent[tr.child_frame_id] = (tr.header.frame_id, checked_pose(
-                    (p.x, p.y, p.z), (o.x, o.y, o.z, o.w), where,
-                    "fix the transform's publisher, or give --extrinsic"))
-        T, frame = np.eye(4), frame_id
-        while frame in parent and frame != "base_link":
-            up, T_up = parent[frame]
-            T, frame = T_up @ T, up
-        if frame == "base_link":
-            return T, "/tf_static"
+    T = _in_base(_tf_parents(log), frame_id)
+    if T is not None:
+        return T, "/tf_static"
     return DEFAULT_T_BASE_CAMERA.copy(), "default (camera at base_link, looking forward)"
+
+
+IMU_TYPE = "sensor_msgs/msg/Imu"
+GRAVITY_MPS2 = 9.81
+GRAVITY_WINDOW_S = 1.0  # accelerometer readings averaged from the first image on
+# at rest (or driving steadily) the specific force is gravity alone: its size within 5 %, and
+# readings that scatter less than this (a vehicle pulling away or braking hard is refused)
+GRAVITY_TOLERANCE = 0.05
+GRAVITY_MAX_STD_MPS2 = 0.5
+NOT_ALIGNED = ("repeat takes lateral and heading errors in the x-y plane of base_link where "
+               "teach began: right for a robot that started level, tilted by its roll and "
+               "pitch otherwise (a 5 deg start shrinks lateral errors by 0.4 %)")
+
+
+def gravity_alignment(log, first_ns: int) -> tuple[np.ndarray, dict]:
+    """R_map_base0 (3x3): the rotation from base_link at the first frame to a map whose z is
+    up, from the log's IMU (``sensor_msgs/Imu``, placed by /tf_static): the mean specific
+    force over GRAVITY_WINDOW_S from the first image points up. Yaw is kept (the map's x is
+    base_link's heading). Identity, with the reason in the record, when the log has no IMU,
+    no transform to it, or readings that are not gravity alone."""
+    record: dict = {"aligned": False, "imu_topic": None, "samples": 0, "tilt_deg": None}
+    imus = sorted(t.name for t in log.topics() if t.type == IMU_TYPE)
+    if not imus:
+        return np.eye(3), {**record, "note": "no IMU in the log: " + NOT_ALIGNED}
+    record["imu_topic"] = imus[0]
+    acc, frame = [], None
+    for m in log.messages([imus[0]]):
+        h = m.msg.header
+        t = h.stamp.sec * 1_000_000_000 + h.stamp.nanosec
+        if t < first_ns:
+            continue
+        if t > first_ns + GRAVITY_WINDOW_S * 1e9:
+            break
+        a = m.msg.linear_acceleration
+        acc.append((a.x, a.y, a.z))
+        frame = h.frame_id
+    record["samples"] = len(acc)
+    acc = np.asarray(acc, float).reshape(-1, 3)
+    acc = acc[np.all(np.isfinite(acc), axis=1)]
+    T_base_imu = _in_base(_tf_parents(log), frame) if frame is not None else None
+    if len(acc) < 2 or T_base_imu is None:
+        why = ("no IMU reading in the first second" if len(acc) < 2 else
+               f"no /tf_static from {frame!r} to base_link")
+        return np.eye(3), {**record, "note": f"{why}: " + NOT_ALIGNED}
+    f = T_base_imu[:3, :3] @ acc.mean(axis=0)
+    g = float(np.linalg.norm(f))
+    if (abs(g / GRAVITY_MPS2 - 1) > GRAVITY_TOLERANCE
+            or float(acc.std(axis=0).max()) > GRAVITY_MAX_STD_MPS2):
+        return np.eye(3), {**record, "note": f"the IMU's first second is not gravity alone "
+                           f"(mean {g:.2f} m/s^2): " + NOT_ALIGNED}
+    up = f / g
+    axis = np.cross(up, [0.0, 0.0, 1.0])
+    tilt = math.atan2(float(np.linalg.norm(axis)), float(up[2]))
+    R = cv2.Rodrigues(axis / max(np.linalg.norm(axis), 1e-12) * tilt)[0]
+    return R, {**record, "aligned": True, "tilt_deg": math.degrees(tilt),
+               "note": "z is up (gravity from the IMU at the first frame); repeat takes "
+                       "lateral and heading errors in the level plane"}
 
 
 def _teach_log(cfg: TeachConfig) -> TeachResult:
@@ -151,7 +227,12 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
     odo = read_poses(log, cfg.odometry_topic) if cfg.odometry_topic else None
     total = next((t.count for t in log.topics() if t.name == topics.left), 0)
 
-    vo = StereoVO(cal, T_base_cam)  # map frame = base_link at the first frame
+    R_map_base0, gravity = gravity_alignment(log, first.msg.header.stamp.sec * 1_000_000_000
+                                             + first.msg.header.stamp.nanosec)
+    T_map_base0 = np.eye(4)
+    T_map_base0[:3, :3] = R_map_base0
+    # map frame: base_link at the first frame, turned so that z is up when gravity is known
+    vo = StereoVO(cal, T_map_base0 @ T_base_cam)
     spacing = cfg.teach.vertex_spacing_m
     rotation = math.radians(cfg.teach.vertex_rotation_deg)
     stamps, dists, poses, tracked_v = [], [], [], []
@@ -173,7 +254,7 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
             if odo is not None:
                 T_odo = interpolate_pose(*odo, frame.stamp_ns)
                 T_odo0 = T_odo if T_odo0 is None else T_odo0
-                T_map_base = inv_T(T_odo0) @ T_odo
+                T_map_base = T_map_base0 @ inv_T(T_odo0) @ T_odo
             else:
                 T_map_base = r.T_world_cam @ T_cam_base
             cut, step = not poses, 0.0
@@ -208,7 +289,7 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
                   "extrinsic_source": extrinsic_source, "left": topics.left,
                   "right": topics.right}
         source = {"kind": "log", "log": str(log.path),
-                  "odometry": cfg.odometry_topic or "stereo-vo",
+                  "odometry": cfg.odometry_topic or "stereo-vo", "gravity": gravity,
                   **({"recorded_by": sim} if (sim := log.metadata().get("vtr_sim")) else {})}
         info = replace(new_map_info(source, vertices, spacing, cfg.teach.vertex_rotation_deg),
                        map_id=map_id, camera=camera, keyframes=keyframes.close())
