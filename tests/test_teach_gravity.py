@@ -77,3 +77,36 @@ def test_a_sim_log_without_imu_says_so_in_map_json(sim_teach):
 
     g = load_map(sim_teach / "map").info.source["gravity"]
     assert g["aligned"] is False and g["imu_topic"] is None and "no IMU" in g["note"]
+
+
+def test_teach_turns_the_whole_taught_path_by_the_alignment(tmp_path, monkeypatch):
+    """Eight KITTI frames taught twice, the second time with gravity found 8 deg off: every
+    vertex pose is the first teach's turned by that rotation (the VO is unchanged by where the
+    map's axes point), and map.json says it is aligned."""
+    import shutil
+
+    import vtr_cli.teach as teach_mod
+    from tests.conftest import shared
+    from vtr_cli.convert import ConvertConfig, convert
+    from vtr_cli.store.mapstore import load_map
+    from vtr_cli.teach import TeachConfig, teach
+
+    src, dst = shared("kitti-straight"), tmp_path / "k"
+    for sub in ("image_l", "image_r"):
+        (dst / sub).mkdir(parents=True)
+        for f in sorted((src / sub).iterdir())[:8]:
+            shutil.copyfile(f, dst / sub / f.name)
+    shutil.copyfile(src / "calib.txt", dst / "calib.txt")
+    convert(ConvertConfig("kitti", dst, tmp_path / "k.mcap"))
+    teach(TeachConfig(map_dir=tmp_path / "plain", log=tmp_path / "k.mcap"))
+    R = rot_x(8.0)
+    monkeypatch.setattr(teach_mod, "gravity_alignment",
+                        lambda log, first_ns: (R, {"aligned": True, "note": "test"}))
+    teach(TeachConfig(map_dir=tmp_path / "up", log=tmp_path / "k.mcap"))
+    a, b = load_map(tmp_path / "plain"), load_map(tmp_path / "up")
+    assert len(a.vertices) == len(b.vertices) > 4
+    assert b.info.source["gravity"]["aligned"] and not a.info.source["gravity"]["aligned"]
+    for i in range(len(a.vertices)):
+        Ta, Tb = a.vertices.T_map_vertex(i), b.vertices.T_map_vertex(i)
+        np.testing.assert_allclose(Tb[:3, 3], R @ Ta[:3, 3], atol=1e-6)
+        np.testing.assert_allclose(Tb[:3, :3], R @ Ta[:3, :3], atol=1e-6)
