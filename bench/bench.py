@@ -305,6 +305,131 @@ def bench_real_sequences() -> None:
               f"{abs(yaw):.2f} deg | {res.vo_failures} | {res.frames_per_s:.0f} |")
 
 
+def _zncc_disparity(left, right, pl, d0, half=5, span=2.0, step=0.025):
+    """Disparity at each left point by ZNCC of an 11x11 patch over a 0.025 px grid (bicubic),
+    no parabola: an estimate free of the refinement's pixel locking."""
+    import cv2
+
+    g = np.arange(-half, half + 1, dtype=np.float32)
+    gx, gy = np.meshgrid(g, g)
+    lx = (pl[:, 0, None] + gx.ravel()[None]).astype(np.float32)
+    ly = (pl[:, 1, None] + gy.ravel()[None]).astype(np.float32)
+
+    def unit(img, x):
+        p = cv2.remap(img, x, ly, cv2.INTER_CUBIC, borderMode=cv2.BORDER_REPLICATE)
+        p = p.astype(np.float32) - p.mean(axis=1, keepdims=True)
+        return p / (np.linalg.norm(p, axis=1, keepdims=True) + 1e-9)
+
+    L = unit(left, lx)
+    best, disp = np.full(len(pl), -2.0), np.zeros(len(pl))
+    for o in np.arange(-span, span + 1e-9, step):
+        score = (L * unit(right, (lx - (d0 + o)[:, None]).astype(np.float32))).sum(axis=1)
+        up = score > best
+        best[up], disp[up] = score[up], (d0 + o)[up]
+    return disp, best
+
+
+def _plain_step_ratio(frames, cal, gt) -> float:
+    """Median per-step translation over poses.txt's by a frame-to-frame VO that shares no vtr
+    code: Shi-Tomasi corners, KLT left to right (disparity) and to the next frame (both with a
+    0.2 px forward-backward check), PnP + RANSAC and LM."""
+    import cv2
+
+    K = np.array([[cal.fx_px, 0, cal.cx_px], [0, cal.fy_px, cal.cy_px], [0, 0, 1.0]])
+    lk = dict(winSize=(15, 15), maxLevel=3,
+              criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 0.003))
+
+    def klt(a, b, p):
+        q, s1, _ = cv2.calcOpticalFlowPyrLK(a, b, p, None, **lk)
+        back, s2, _ = cv2.calcOpticalFlowPyrLK(b, a, q, None, **lk)
+        return q, (s1.ravel() > 0) & (s2.ravel() > 0) & (np.linalg.norm(back - p, axis=1) < 0.2)
+
+    ratios = []
+    for i in range(len(frames) - 1):
+        (l0, r0), l1 = frames[i], frames[i + 1][0]
+        p = cv2.goodFeaturesToTrack(l0, 3000, 0.005, 7, blockSize=5).reshape(-1, 2)
+        pr, ok = klt(l0, r0, p)
+        d = p[:, 0] - pr[:, 0]
+        ok &= (np.abs(pr[:, 1] - p[:, 1]) < 1.0) & (d > 3)
+        p, z = p[ok], cal.fx_px * cal.baseline_m / d[ok]
+        X = np.column_stack([(p[:, 0] - cal.cx_px) * z / cal.fx_px,
+                             (p[:, 1] - cal.cy_px) * z / cal.fy_px, z])
+        q, ok = klt(l0, l1, p)
+        _, rv, tv, inl = cv2.solvePnPRansac(X[ok], q[ok], K, None, iterationsCount=300,
+                                            reprojectionError=1.0, confidence=0.999)
+        inl = inl.ravel()
+        rv, tv = cv2.solvePnPRefineLM(X[ok][inl], q[ok][inl], K, None, rv, tv)
+        R = cv2.Rodrigues(rv)[0]
+        step = np.linalg.norm(R.T @ tv.ravel())
+        ratios.append(step / np.linalg.norm(gt[i + 1, :, 3] - gt[i, :, 3]))
+    return float(np.median(ratios))
+
+
+def bench_disparity_check() -> None:
+    """Is vtr's stereo disparity biased? At its own left keypoints (every 5th frame), against
+    OpenCV's SGBM, a ZNCC fine search and KLT; and the per-step translation ratio images /
+    poses.txt of a VO sharing no vtr code."""
+    import cv2
+
+    from vtr_cli.logs.stereo import read_calibration
+    from vtr_cli.vision.features import StereoFeatures
+
+    data = ROOT.parent / "shared" / "data"
+    names = [n for n in ("kitti-straight", "kitti-05-turn") if (data / n).is_dir()]
+    if not names:
+        print("disparity check: ../shared/data absent")
+        return
+    print("disparity check at vtr's stereo points (vtr minus each; median px over every 5th "
+          "frame)")
+    for name in names:
+        files = [sorted((data / name / s).glob("*.png")) for s in ("image_l", "image_r")]
+        frames = [(cv2.imread(str(a), 0), cv2.imread(str(b), 0))
+                  for a, b in zip(*files, strict=True)]
+        h, w = frames[0][0].shape
+        cal = read_calibration([data / name / "calib.txt"], w, h)
+        sf = StereoFeatures(cal, parallel=False)
+        sgbm = cv2.StereoSGBM_create(0, 128, 7, P1=8 * 49, P2=32 * 49, disp12MaxDiff=1,
+                                     uniquenessRatio=10, speckleWindowSize=100, speckleRange=2,
+                                     mode=cv2.STEREO_SGBM_MODE_HH)
+        rows = []
+        for left, right in frames[::5]:
+            pts = sf(left, right)
+            pl = pts.uv.astype(np.float32)
+            d = cal.fx_px * cal.baseline_m / pts.xyz[:, 2]
+            sg = sgbm.compute(left, right).astype(np.float32) / 16
+            x0, y0 = np.floor(pl[:, 0]).astype(int), np.floor(pl[:, 1]).astype(int)
+            q = np.stack([sg[y0, x0], sg[y0, x0 + 1], sg[y0 + 1, x0], sg[y0 + 1, x0 + 1]])
+            fx, fy = pl[:, 0] - x0, pl[:, 1] - y0
+            d_sg = ((q[0] * (1 - fx) + q[1] * fx) * (1 - fy) + (q[2] * (1 - fx) + q[3] * fx) * fy)
+            sg_ok = (q.min(axis=0) > 0) & (np.ptp(q, axis=0) < 0.5)  # no depth edge there
+            d_z, score = _zncc_disparity(left, right, pl, np.round(d).astype(np.float32))
+            guess = np.column_stack([pl[:, 0] - d, pl[:, 1]]).astype(np.float32)
+            pk, st, _ = cv2.calcOpticalFlowPyrLK(
+                left, right, pl, guess, winSize=(11, 11), maxLevel=0,
+                flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+                criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 0.001))
+            rows.append(np.column_stack([pts.level, d, np.where(sg_ok, d_sg, np.nan),
+                                         np.where(score > 0.9, d_z, np.nan),
+                                         np.where(st.ravel() > 0, pl[:, 0] - pk[:, 0], np.nan),
+                                         pk[:, 1] - pl[:, 1]]))
+        a = np.concatenate(rows)
+
+        def med(sel, col, a=a):
+            diff = a[sel, 1] - a[sel, col]
+            diff = diff[np.abs(diff) < 1]
+            return f"{np.median(diff):+.3f}"
+
+        gt = np.loadtxt(data / name / "poses.txt").reshape(-1, 3, 4)
+        print(f"  {name}: {len(a)} points; SGBM {med(slice(None), 2)}, ZNCC "
+              f"{med(slice(None), 3)}, KLT {med(slice(None), 4)} (KLT's row offset "
+              f"{np.nanmedian(a[:, 5]):+.2f} px); per level ZNCC "
+              + " ".join(med(a[:, 0] == lv, 3) for lv in range(4))
+              + "; per disparity (1-10, 10-40, 40+ px) SGBM "
+              + " ".join(med((a[:, 1] >= lo) & (a[:, 1] < hi), 2)
+                         for lo, hi in ((1, 10), (10, 40), (40, 1e9)))
+              + f"; independent VO step / poses.txt {_plain_step_ratio(frames, cal, gt):.4f}")
+
+
 def bench_vision_loop() -> None:
     """Closed-loop steps per second with vision: render, features, relocalize, control."""
     import tempfile
@@ -598,6 +723,7 @@ def _run_all() -> None:
     bench_bag_read()
     bench_teach()
     bench_real_sequences()
+    bench_disparity_check()
     bench_vision_loop()
     bench_log_repeat()
     bench_map_scale()
