@@ -137,10 +137,14 @@ def test_kitti_taught_path_against_poses(tmp_path, name):
     assert (tmp_path / "est.times.txt").is_file()
 
 
-@pytest.mark.xfail(strict=True, reason="issue 12's 1 % goal is not reached: the "
-                   "images' stereo depths say each step is 0.7-0.8 % / 2.2-2.6 % longer "
-                   "than poses.txt does (near landmarks and bundle adjustment alike; see "
-                   "vision/vo.py)")
+@pytest.mark.xfail(strict=True, reason="issue 12's 1 % goal is not reached against poses.txt, "
+                   "and on kitti-05-turn it cannot be: vtr's disparity agrees with independent "
+                   "estimates at its own points (ZNCC fine search within 0.01 px at every "
+                   "level, SGBM -0.02 / -0.04 px, KLT +0.01 / +0.05 px; a +0.6 px offset would "
+                   "be needed), and a VO sharing no vtr code (Shi-Tomasi, KLT, PnP) finds each "
+                   "step 2.4 % (turn) / 0.9 % (straight) longer than poses.txt says, as vtr's "
+                   "does (2.3 % / 1.2 %): the turn's 2.4 % is in poses.txt or in calib.txt for "
+                   "that excerpt, not in the stereo (make bench: disparity check)")
 @pytest.mark.parametrize("name", ["kitti-straight", "kitti-05-turn"])
 def test_kitti_drift_within_one_percent(tmp_path, name):
     drift, _ = end_drift(*kitti_teach(tmp_path, shared(name))[1:])

@@ -13,8 +13,10 @@ was measured and left out: on the two KITTI sequences it changed the end drift b
 scipy's sparse least squares; commit 61854d2): it raised the KITTI end drift against poses.txt
 (1.06 -> 1.18-1.39 % and 1.65 -> 1.72-1.91 %) at 4x the frame time, because the error left is
 not noise a window averages: the images say each step is longer than poses.txt does (the VO's
-path 0.8 % on kitti-straight, 2.2 % on kitti-05-turn; with poses.txt's own rotations and
-landmarks of >= 10 px disparity, 0.7 % and 2.6 % a step, median), whatever the landmarks' depth.
+path 1.2 % on kitti-straight, 2.3 % on kitti-05-turn), and so does a VO sharing no code with
+this one (0.9 % and 2.4 %, ``make bench``'s disparity check), while the disparity agrees with
+SGBM, a ZNCC fine search and KLT within 0.05 px at every pyramid level: the turn's 2.4 % is in
+its poses.txt (or in calib.txt for that excerpt), not in the stereo.
 
 The reference is the last keyframe the caller sets (a path vertex in teach), or the previous
 tracked frame when tracking against it weakens; when the keyframe gives no pose, the previous
