@@ -142,20 +142,19 @@ def refine_disparity(left: np.ndarray, right: np.ndarray, pl: np.ndarray, pr: np
     n = pl.shape[0]
     g = np.arange(-PATCH, PATCH + 1, dtype=np.float32)
     size = g.size
-    ly = (pl[:, 1, None, None] + g[None, :, None]) * np.ones((1, 1, size), np.float32)
-    lx = (pl[:, 0, None, None] + g[None, None, :]) * np.ones((1, size, 1), np.float32)
+    # the right image is sampled once per patch row over the whole search (size + 4 columns):
+    # the five windows are views of it
+    w = np.arange(-PATCH + _OFFSETS[0], PATCH + _OFFSETS[-1] + 1, dtype=np.float32)
     # maps laid out one patch per row: remap needs fewer than 32767 rows
-    L = cv2.remap(left, lx.reshape(n, -1), ly.reshape(n, -1), cv2.INTER_LINEAR,
+    L = cv2.remap(left, np.tile(pl[:, 0, None] + g[None, :], (1, size)),
+                  np.repeat(pl[:, 1, None] + g[None, :], size, axis=1), cv2.INTER_LINEAR,
                   borderMode=cv2.BORDER_REPLICATE).reshape(n, 1, size, size).astype(np.float32)
-    rx = (pr[:, 0, None, None, None] + _OFFSETS[None, :, None, None] + g[None, None, None, :]
-          ) * np.ones((1, 1, size, 1), np.float32)
-    ry = np.broadcast_to(ly[:, None], rx.shape)
-    R = cv2.remap(right, rx.reshape(n * _OFFSETS.size, -1),
-                  np.ascontiguousarray(ry).reshape(n * _OFFSETS.size, -1),
-                  cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).reshape(
-        n, _OFFSETS.size, size, size).astype(np.float32)
+    S = cv2.remap(right, np.tile(pr[:, 0, None] + w[None, :], (1, size)),
+                  np.repeat(pl[:, 1, None] + g[None, :], w.size, axis=1), cv2.INTER_LINEAR,
+                  borderMode=cv2.BORDER_REPLICATE).reshape(n, size, w.size).astype(np.float32)
+    R = np.lib.stride_tricks.sliding_window_view(S, size, axis=2).transpose(0, 2, 1, 3)
     L -= L.mean(axis=(2, 3), keepdims=True)
-    R -= R.mean(axis=(2, 3), keepdims=True)
+    R = R - R.mean(axis=(2, 3), keepdims=True)
     ssd = ((L - R) ** 2).sum(axis=(2, 3))
     k = np.argmin(ssd, axis=1)
     inner = (k > 0) & (k < _OFFSETS.size - 1)
@@ -291,17 +290,20 @@ def match_rows(ptl: np.ndarray, dl: np.ndarray, lvl: np.ndarray, ptr: np.ndarray
     grid), left of it (disparity >= MIN_DISPARITY_PX) and at most one pyramid level away; the
     best candidate by Hamming distance is taken when it is within MAX_HAMMING and clearly
     better than the second (STEREO_RATIO), and each right keypoint serves one left one."""
-    scale_r = ORB_SCALE ** lvr.astype(np.float32)
-    tol_max = MAX_ROW_ERROR_PX * ORB_SCALE ** float(max(lvl.max(), lvr.max()))
+    # a pair's tolerance is its coarser keypoint's and levels differ by one at most: each left
+    # keypoint searches the band of the level above its own
+    top = int(max(lvl.max(), lvr.max()))
+    tol_of = (MAX_ROW_ERROR_PX * ORB_SCALE ** np.arange(top + 2.0)).astype(np.float32)
+    band = tol_of[np.minimum(lvl.astype(np.intp) + 1, top)]
     order = np.argsort(ptr[:, 1], kind="stable")
     yr = ptr[order, 1]
-    lo = np.searchsorted(yr, ptl[:, 1] - tol_max, side="left")
-    hi = np.searchsorted(yr, ptl[:, 1] + tol_max, side="right")
+    lo = np.searchsorted(yr, ptl[:, 1] - band, side="left")
+    hi = np.searchsorted(yr, ptl[:, 1] + band, side="right")
     qi, j = expand_ranges(lo, hi)
     ti = order[j]
-    tol = MAX_ROW_ERROR_PX * np.maximum(ORB_SCALE ** lvl[qi].astype(np.float32), scale_r[ti])
-    ok = ((np.abs(ptl[qi, 1] - ptr[ti, 1]) <= tol)
+    lq, lt = lvl[qi].astype(np.int8), lvr[ti].astype(np.int8)
+    ok = ((np.abs(ptl[qi, 1] - ptr[ti, 1]) <= tol_of[np.maximum(lq, lt)])
           & (ptl[qi, 0] - ptr[ti, 0] >= MIN_DISPARITY_PX)
-          & (np.abs(lvl[qi].astype(int) - lvr[ti].astype(int)) <= 1))
+          & (np.abs(lq - lt) <= 1))
     qi, ti = qi[ok], ti[ok]
     return unique_matches(qi, ti, hamming(dl[qi], dr[ti]), MAX_HAMMING, STEREO_RATIO)
