@@ -203,7 +203,9 @@ def gravity_alignment(log, first_ns: int) -> tuple[np.ndarray, dict]:
     up = f / g
     axis = np.cross(up, [0.0, 0.0, 1.0])
     tilt = math.atan2(float(np.linalg.norm(axis)), float(up[2]))
-    R = cv2.Rodrigues(axis / max(np.linalg.norm(axis), 1e-12) * tilt)[0]
+    if np.linalg.norm(axis) < 1e-9:  # level, or upside down: any horizontal axis will do
+        axis = np.array([1.0, 0.0, 0.0])
+    R = cv2.Rodrigues(axis / np.linalg.norm(axis) * tilt)[0]
     return R, {**record, "aligned": True, "tilt_deg": math.degrees(tilt),
                "note": "z is up (gravity from the IMU at the first frame); repeat takes "
                        "lateral and heading errors in the level plane"}

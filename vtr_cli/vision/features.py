@@ -36,9 +36,8 @@ def level0_positions(kps, shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarra
     made by ``cv2.resize``, whose pixel centres map as ``x_0 = (x_l + 0.5) * W / W_l - 0.5``
     with ``W_l = round(W / 1.2^l)``: the reported point lies 0.5 (1.2^l - 1) px up and left of
     the corner (0.36 px at level 3) and is scaled by ``1.2^l W_l / W`` about the image's corner
-    (on KITTI's 1226 x 370 images by up to 0.11 %, 0.8 px at the far edge). A landmark seen at
-    one level and observed at another then moved by a zoom that PnP takes for motion along the
-    optical axis."""
+    (on KITTI's 1226 x 370 images by up to 0.11 %, 0.8 px at the far edge). Placed by the
+    pyramid's geometry, the simulator's teach drift (exact truth) halved."""
     pt = cv2.KeyPoint_convert(kps)
     level = np.array([k.octave for k in kps], np.uint8)
     if pt.shape[0] == 0:
@@ -293,7 +292,7 @@ def match_rows(ptl: np.ndarray, dl: np.ndarray, lvl: np.ndarray, ptr: np.ndarray
     # a pair's tolerance is its coarser keypoint's and levels differ by one at most: each left
     # keypoint searches the band of the level above its own
     top = int(max(lvl.max(), lvr.max()))
-    tol_of = (MAX_ROW_ERROR_PX * ORB_SCALE ** np.arange(top + 2.0)).astype(np.float32)
+    tol_of = (MAX_ROW_ERROR_PX * ORB_SCALE ** np.arange(top + 1.0)).astype(np.float32)
     band = tol_of[np.minimum(lvl.astype(np.intp) + 1, top)]
     order = np.argsort(ptr[:, 1], kind="stable")
     yr = ptr[order, 1]
