@@ -30,6 +30,27 @@ BUCKET_PX = 64  # features are kept per cell of this size, so that they spread o
 DETECT_OVERSAMPLE = 2  # detect this many times the features kept, then choose per cell
 
 
+def level0_positions(kps, shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Keypoint positions (N x 2 float32, px) in the full image's pixel grid, and their pyramid
+    levels. OpenCV's ORB reports a level-l keypoint at ``x_l * 1.2^l``, but its pyramid is
+    made by ``cv2.resize``, whose pixel centres map as ``x_0 = (x_l + 0.5) * W / W_l - 0.5``
+    with ``W_l = round(W / 1.2^l)``: the reported point lies 0.5 (1.2^l - 1) px up and left of
+    the corner (0.36 px at level 3) and is scaled by ``1.2^l W_l / W`` about the image's corner
+    (on KITTI's 1226 x 370 images by up to 0.11 %, 0.8 px at the far edge). Placed by the
+    pyramid's geometry, the simulator's teach drift (exact truth) halved."""
+    pt = cv2.KeyPoint_convert(kps)
+    level = np.array([k.octave for k in kps], np.uint8)
+    if pt.shape[0] == 0:
+        return pt.reshape(0, 2).astype(np.float32), level
+    scale = np.float32(ORB_SCALE) ** np.arange(ORB_LEVELS, dtype=np.float32)
+    out = np.empty_like(pt, dtype=np.float32)
+    for axis, n in ((0, shape[1]), (1, shape[0])):
+        n_l = np.rint(np.float32(n) * (np.float32(1) / scale))  # as ORB sizes its levels
+        s, ratio = scale[level], (n / n_l)[level]
+        out[:, axis] = (pt[:, axis] / s + 0.5) * ratio - 0.5
+    return out, level
+
+
 def hamming(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Bit distances between the rows of two equally long N x 32 arrays of packed descriptors
     (as four 64-bit words a row: a quarter of the work of byte-wise counting)."""
@@ -120,20 +141,19 @@ def refine_disparity(left: np.ndarray, right: np.ndarray, pl: np.ndarray, pr: np
     n = pl.shape[0]
     g = np.arange(-PATCH, PATCH + 1, dtype=np.float32)
     size = g.size
-    ly = (pl[:, 1, None, None] + g[None, :, None]) * np.ones((1, 1, size), np.float32)
-    lx = (pl[:, 0, None, None] + g[None, None, :]) * np.ones((1, size, 1), np.float32)
+    # the right image is sampled once per patch row over the whole search (size + 4 columns):
+    # the five windows are views of it
+    w = np.arange(-PATCH + _OFFSETS[0], PATCH + _OFFSETS[-1] + 1, dtype=np.float32)
     # maps laid out one patch per row: remap needs fewer than 32767 rows
-    L = cv2.remap(left, lx.reshape(n, -1), ly.reshape(n, -1), cv2.INTER_LINEAR,
+    L = cv2.remap(left, np.tile(pl[:, 0, None] + g[None, :], (1, size)),
+                  np.repeat(pl[:, 1, None] + g[None, :], size, axis=1), cv2.INTER_LINEAR,
                   borderMode=cv2.BORDER_REPLICATE).reshape(n, 1, size, size).astype(np.float32)
-    rx = (pr[:, 0, None, None, None] + _OFFSETS[None, :, None, None] + g[None, None, None, :]
-          ) * np.ones((1, 1, size, 1), np.float32)
-    ry = np.broadcast_to(ly[:, None], rx.shape)
-    R = cv2.remap(right, rx.reshape(n * _OFFSETS.size, -1),
-                  np.ascontiguousarray(ry).reshape(n * _OFFSETS.size, -1),
-                  cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).reshape(
-        n, _OFFSETS.size, size, size).astype(np.float32)
+    S = cv2.remap(right, np.tile(pr[:, 0, None] + w[None, :], (1, size)),
+                  np.repeat(pl[:, 1, None] + g[None, :], w.size, axis=1), cv2.INTER_LINEAR,
+                  borderMode=cv2.BORDER_REPLICATE).reshape(n, size, w.size).astype(np.float32)
+    R = np.lib.stride_tricks.sliding_window_view(S, size, axis=2).transpose(0, 2, 1, 3)
     L -= L.mean(axis=(2, 3), keepdims=True)
-    R -= R.mean(axis=(2, 3), keepdims=True)
+    R = R - R.mean(axis=(2, 3), keepdims=True)
     ssd = ((L - R) ** 2).sum(axis=(2, 3))
     k = np.argmin(ssd, axis=1)
     inner = (k > 0) & (k < _OFFSETS.size - 1)
@@ -240,9 +260,8 @@ class StereoFeatures:
             kr, dr = self.detect(right, 1)
         if dl is None or dr is None or len(kl) < 8 or len(kr) < 8:
             return StereoPoints.empty()
-        ptl, ptr = cv2.KeyPoint_convert(kl), cv2.KeyPoint_convert(kr)
-        lvl = np.array([k.octave for k in kl], np.uint8)
-        lvr = np.array([k.octave for k in kr], np.uint8)
+        ptl, lvl = level0_positions(kl, left.shape)
+        ptr, lvr = level0_positions(kr, right.shape)
         qi, ti = match_rows(ptl, dl, lvl, ptr, dr, lvr)
         if qi.size < 8:
             return StereoPoints.empty()
@@ -270,17 +289,20 @@ def match_rows(ptl: np.ndarray, dl: np.ndarray, lvl: np.ndarray, ptr: np.ndarray
     grid), left of it (disparity >= MIN_DISPARITY_PX) and at most one pyramid level away; the
     best candidate by Hamming distance is taken when it is within MAX_HAMMING and clearly
     better than the second (STEREO_RATIO), and each right keypoint serves one left one."""
-    scale_r = ORB_SCALE ** lvr.astype(np.float32)
-    tol_max = MAX_ROW_ERROR_PX * ORB_SCALE ** float(max(lvl.max(), lvr.max()))
+    # a pair's tolerance is its coarser keypoint's and levels differ by one at most: each left
+    # keypoint searches the band of the level above its own
+    top = int(max(lvl.max(), lvr.max()))
+    tol_of = (MAX_ROW_ERROR_PX * ORB_SCALE ** np.arange(top + 1.0)).astype(np.float32)
+    band = tol_of[np.minimum(lvl.astype(np.intp) + 1, top)]
     order = np.argsort(ptr[:, 1], kind="stable")
     yr = ptr[order, 1]
-    lo = np.searchsorted(yr, ptl[:, 1] - tol_max, side="left")
-    hi = np.searchsorted(yr, ptl[:, 1] + tol_max, side="right")
+    lo = np.searchsorted(yr, ptl[:, 1] - band, side="left")
+    hi = np.searchsorted(yr, ptl[:, 1] + band, side="right")
     qi, j = expand_ranges(lo, hi)
     ti = order[j]
-    tol = MAX_ROW_ERROR_PX * np.maximum(ORB_SCALE ** lvl[qi].astype(np.float32), scale_r[ti])
-    ok = ((np.abs(ptl[qi, 1] - ptr[ti, 1]) <= tol)
+    lq, lt = lvl[qi].astype(np.int8), lvr[ti].astype(np.int8)
+    ok = ((np.abs(ptl[qi, 1] - ptr[ti, 1]) <= tol_of[np.maximum(lq, lt)])
           & (ptl[qi, 0] - ptr[ti, 0] >= MIN_DISPARITY_PX)
-          & (np.abs(lvl[qi].astype(int) - lvr[ti].astype(int)) <= 1))
+          & (np.abs(lq - lt) <= 1))
     qi, ti = qi[ok], ti[ok]
     return unique_matches(qi, ti, hamming(dl[qi], dr[ti]), MAX_HAMMING, STEREO_RATIO)
