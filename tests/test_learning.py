@@ -4,12 +4,16 @@ import math
 
 import numpy as np
 import pandas as pd
+import pytest
 
 from tests.conftest import SMALL_SCENARIO
+from vtr_cli.control.feedforward import rescale_feedforward
 from vtr_cli.control.lifted import PlantModel
 from vtr_cli.learning import RECOVERED_SPEED_FRACTION, recovering_steps, trial_errors, update
+from vtr_cli.params import ControllerParams, IlcParams
 from vtr_cli.sim.drive import drive_repeat, drive_teach
 from vtr_cli.sim.scenario import parse_scenario
+from vtr_cli.store.mapstore import Vertices
 from vtr_cli.store.trials import Memory
 
 
@@ -73,3 +77,49 @@ def test_an_unknown_speed_is_not_a_steady_one():
     assert frozen([0.5, 0.5, 0.5]).any()
     for speeds in ([math.nan, 0.5, 0.5], [0.5, math.nan, 0.5], [0.5, 0.5, math.nan]):
         assert not frozen(speeds).any()
+
+
+def _intervention_table(n: int, at: int) -> pd.DataFrame:
+    """Two control steps a vertex at 1.0 m/s, drifting left up to 0.4 m at vertex ``at``,
+    where an operator puts the robot back at rest; it is back at speed ten steps on."""
+    vertex, speed, status, lat = [], [], [], []
+    for i in range(n):
+        speeds = [1.0, 1.0]
+        if i == at:
+            speeds += list(np.linspace(0.0, 0.9, 10))
+        for k, s in enumerate(speeds):
+            vertex.append(i)
+            speed.append(s)
+            status.append("intervention" if i == at and k == 2 else "localized")
+            lat.append(0.4 * min(i, at) / at if (i < at or k < 2) else 0.0)
+    return pd.DataFrame({"vertex": vertex, "status": status, "speed_mps": speed,
+                         "speed_cmd_mps": 1.0, "ilc_lateral_error_m": lat,
+                         "ilc_heading_error_rad": 0.0})
+
+
+def test_a_vertex_learns_at_the_speed_its_errors_were_measured_at():
+    """Issue 14: the feedforward spiked to the 45 deg/s bound at the vertex of an
+    intervention. Its errors come from the steps at 1.0 m/s before the operator stepped in,
+    but its speed was the mean of all its steps, the ten from rest after included (0.54
+    m/s here): the update was stored as learned at 0.2 m/s, and the next trial at 1.0 m/s
+    applied it scaled up by the speed ratio and more (a yaw rate is a curvature times a
+    speed; understeer). A vertex's speed is that of the steps it learns from."""
+    n, at = 60, 40
+    steps = _intervention_table(n, at)
+    errors = trial_errors(steps, n)
+    assert errors.lateral_error_m[at] == pytest.approx(0.4)
+    assert errors.speed_mps[at] == pytest.approx(1.0)
+    x = np.arange(n) * 0.2
+    v = Vertices.planar(np.arange(n) * 200_000_000, x, x, np.zeros(n), np.zeros(n))
+    nan = np.full(n, np.nan)
+    plant = PlantModel(10.0, 0.15, 0.3, 0.75, 0.5)
+    ilc = IlcParams(law="norm-optimal")
+    result = update(Memory("m", 0, np.zeros(n), nan, nan, nan), 1, steps, v,
+                    ControllerParams(), ilc, plant, learn=True, safe=False, history_m=[],
+                    speeds_mps=[1.0])
+    memory = result.memory
+    applied = rescale_feedforward(memory.omega_ff_radps, memory.speed_mps, np.full(n, 1.0),
+                                  np.zeros(n), plant.understeer)
+    # what the next trial applies at 1.0 m/s is what was learned for 1.0 m/s
+    np.testing.assert_allclose(applied, memory.omega_ff_radps, atol=1e-12)
+    assert np.abs(applied).max() < math.radians(ilc.max_ff_dps)

@@ -80,8 +80,12 @@ def trial_errors(steps: pd.DataFrame, n: int) -> TrialErrors:
     taught_l = np.where(recovering, np.nan, e_l_steps)
     taught_h = np.where(recovering, np.nan, e_h_steps)
     kept = passed_while_lost(vertex, taught_l, n)
+    # a vertex's speed is that of the steps it learns from: at an intervention's vertex the
+    # errors are those at speed before it, not those of the steps from rest after (their mean
+    # speed stored the update as learned slower, and the next trial scaled it up to the bound)
+    speed = np.where(recovering, np.nan, steps["speed_mps"].to_numpy(dtype=float))
     return TrialErrors(vertex_errors(vertex, taught_l, n), vertex_errors(vertex, taught_h, n),
-                       vertex_errors(vertex, steps["speed_mps"], n), lost, kept & ~lost,
+                       vertex_errors(vertex, speed, n), lost, kept & ~lost,
                        start_vertex(vertex, e_l_steps))
 
 
