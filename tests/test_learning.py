@@ -93,8 +93,8 @@ def _intervention_table(n: int, at: int) -> pd.DataFrame:
             status.append("intervention" if i == at and k == 2 else "localized")
             lat.append(0.4 * min(i, at) / at if (i < at or k < 2) else 0.0)
     return pd.DataFrame({"vertex": vertex, "status": status, "speed_mps": speed,
-                         "speed_cmd_mps": 1.0, "ilc_lateral_error_m": lat,
-                         "ilc_heading_error_rad": 0.0})
+                         "speed_cmd_mps": 1.0, "lateral_error_m": lat, "heading_error_rad": 0.0,
+                         "ilc_lateral_error_m": lat, "ilc_heading_error_rad": 0.0})
 
 
 def test_a_vertex_learns_at_the_speed_its_errors_were_measured_at():

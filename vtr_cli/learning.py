@@ -22,7 +22,7 @@ from vtr_cli.control.convergence import ConvergenceCheck, check_update
 from vtr_cli.control.feedforward import rescale_feedforward, schedulable
 from vtr_cli.control.ilc import growing_vertices, passed_while_lost, start_vertex, vertex_errors
 from vtr_cli.control.laws import apply_law
-from vtr_cli.control.lifted import PlantModel, lifted_band, linearization
+from vtr_cli.control.lifted import PlantModel, lifted_band, linearization, start_response
 from vtr_cli.control.tracker import fed_curvature
 from vtr_cli.params import ControllerParams, IlcParams
 from vtr_cli.store.mapstore import Vertices
@@ -68,6 +68,8 @@ class TrialErrors:
     lost: np.ndarray  # passed while lost
     recovering: np.ndarray  # passed while recovering from an intervention
     first_vertex: int  # where the trial started (its first measured step)
+    start_lateral_error_m: float  # the errors there, which eq. (3)'s blend fades out
+    start_heading_error_rad: float
 
 
 def trial_errors(steps: pd.DataFrame, n: int) -> TrialErrors:
@@ -76,29 +78,53 @@ def trial_errors(steps: pd.DataFrame, n: int) -> TrialErrors:
     recovering = recovering_steps(steps)
     e_l_steps = steps["ilc_lateral_error_m"].to_numpy(dtype=float)
     e_h_steps = steps["ilc_heading_error_rad"].to_numpy(dtype=float)
+    measured = np.flatnonzero(np.isfinite(e_l_steps))
+    first = measured[0] if measured.size else None
     lost = passed_while_lost(vertex, e_l_steps, n)
     taught_l = np.where(recovering, np.nan, e_l_steps)
     taught_h = np.where(recovering, np.nan, e_h_steps)
     kept = passed_while_lost(vertex, taught_l, n)
     # a vertex's speed is that of the steps it learns from: at an intervention's vertex the
     # errors are those at speed before it, not those of the steps from rest after (their mean
-    # speed stored the update as learned slower, and the next trial scaled it up to the bound)
-    speed = np.where(recovering, np.nan, steps["speed_mps"].to_numpy(dtype=float))
+    # speed stored the update as learned slower, and the next trial scaled it up to the bound).
+    # A vertex passed only while recovering keeps its feedforward as applied at the speed it
+    # was driven at (the speed of all its steps)
+    speed_steps = steps["speed_mps"].to_numpy(dtype=float)
+    taught_speed = vertex_errors(vertex, np.where(recovering, np.nan, speed_steps), n)
+    speed = np.where(np.isfinite(taught_speed), taught_speed,
+                     vertex_errors(vertex, speed_steps, n))
     return TrialErrors(vertex_errors(vertex, taught_l, n), vertex_errors(vertex, taught_h, n),
-                       vertex_errors(vertex, speed, n), lost, kept & ~lost,
-                       start_vertex(vertex, e_l_steps))
+                       speed, lost, kept & ~lost,
+                       start_vertex(vertex, e_l_steps),
+                       *((float(steps["lateral_error_m"].iloc[first]),
+                          float(steps["heading_error_rad"].iloc[first])) if first is not None
+                         else (0.0, 0.0)))
 
 
 def check_trial(distance_m: np.ndarray, errors: TrialErrors, controller: ControllerParams,
                 ilc: IlcParams, plant: PlantModel) -> tuple[ConvergenceCheck, np.ndarray,
-                                                            np.ndarray]:
+                                                            tuple[np.ndarray, ...]]:
     """The convergence check of the update about a trial, with the lifted band and the
-    linearization speed it used (the laws need both)."""
-    ds, speed, heading = linearization(distance_m, errors.speed_mps, errors.heading_error_rad)
-    band = lifted_band(ds, speed, heading, controller, plant)
-    check = check_update(distance_m, speed, heading, controller, ilc, plant, band,
+    linearization (spacing, speed, heading per vertex) it used (the laws need both)."""
+    lin = linearization(distance_m, errors.speed_mps, errors.heading_error_rad)
+    band = lifted_band(*lin, controller, plant)
+    check = check_update(distance_m, lin[1], lin[2], controller, ilc, plant, band,
                          errors.first_vertex)
-    return check, band, speed
+    return check, band, lin
+
+
+def repeating_errors(errors: TrialErrors, lin: tuple[np.ndarray, ...],
+                     controller: ControllerParams, ilc: IlcParams,
+                     plant: PlantModel) -> tuple[np.ndarray, np.ndarray]:
+    """What norm-optimal learns from: the trial's per-vertex errors less the lifted model's
+    free response to the trial's start (``lifted.start_response``, the paper's ``z0``). The
+    start offset is drawn anew each trial; at 1.0 m/s its transient outlasts eq. (3)'s blend
+    (0.014 m past it from a 0.06 m offset on a straight route), and a law that fits the last
+    trial exactly learned it, to meet the next trial's other offset with it. The P-type laws
+    correct a part of the error per trial and fade in with the blend (``ic_learning_ramp``)."""
+    z_l, z_h = start_response(*lin, errors.first_vertex, errors.start_lateral_error_m,
+                              errors.start_heading_error_rad, ilc.k_ic, controller, plant)
+    return errors.lateral_error_m - z_l, errors.heading_error_rad - z_h
 
 
 @dataclass(frozen=True)
@@ -139,7 +165,7 @@ def update(previous: Memory, trial: int, steps: pd.DataFrame, vertices: Vertices
     frozen = (growing_vertices([*history_m, errors.lateral_error_m], ilc.freeze_growth_m)
               if steady else np.zeros(n, dtype=bool)) & ~kept
     distance = vertices.distance_m
-    check, band, speed = check_trial(distance, errors, controller, ilc, plant)
+    check, band, lin = check_trial(distance, errors, controller, ilc, plant)
     refused = learn and check.diverges and safe
     learned, learned_at = previous.omega_ff_radps, previous.speed_mps
     if learn and not refused:
@@ -149,8 +175,11 @@ def update(previous: Memory, trial: int, steps: pd.DataFrame, vertices: Vertices
             base = rescale_feedforward(base, learned_at, now, fed_curvature(vertices, controller),
                                        plant.understeer)
             learned_at = np.where(schedulable(now), now, learned_at)
-        learned = apply_law(base, errors.lateral_error_m, errors.heading_error_rad, ilc,
-                            kept | frozen, distance, speed, band, errors.first_vertex)
+        e_l, e_h = (repeating_errors(errors, lin, controller, ilc, plant)
+                    if ilc.law == "norm-optimal" else
+                    (errors.lateral_error_m, errors.heading_error_rad))
+        learned = apply_law(base, e_l, e_h, ilc, kept | frozen, distance, lin[1], band,
+                            errors.first_vertex)
     memory = Memory(previous.map_id, trial, learned, errors.lateral_error_m,
                     errors.heading_error_rad, learned_at, ilc.law, dataclasses.asdict(ilc))
     return TrialUpdate(memory, check, errors, frozen, refused)

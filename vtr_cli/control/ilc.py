@@ -173,6 +173,22 @@ def initial_condition_weight(vertex: int, k_ic: int) -> float:
     return (k_ic - max(vertex, 0)) / k_ic
 
 
+def blend_approach_rad(start_lateral_m: float, blend_length_m: float) -> float:
+    """The angle (rad) of the eq. (3) blend's path back to the route: the start lateral error
+    over the blend's length (0 for a blend of no length)."""
+    return math.atan2(start_lateral_m, blend_length_m) if blend_length_m > 0 else 0.0
+
+
+def blend_reference(vertex_from_start: int, start_lateral_m: float, start_heading_rad: float,
+                    approach_rad: float, k_ic: int) -> tuple[float, float]:
+    """Eq. (3)'s desired lateral (m) and heading (rad) errors ``vertex_from_start`` vertices
+    into a trial that started at those errors: the start lateral error fades out over
+    ``k_ic`` vertices, and the desired heading is that of the fading path itself (the start
+    heading fading, minus the approach angle towards the route) while it lasts."""
+    w = initial_condition_weight(vertex_from_start, k_ic)
+    return w * start_lateral_m, w * start_heading_rad - (approach_rad if w > 0 else 0.0)
+
+
 def learning_ramp(vertices: np.ndarray, start_vertex: int, params: IlcParams) -> np.ndarray:
     """The learning weight ``1 - w_i`` of ``vertices`` in a trial that started at
     ``start_vertex``: the complement of the eq. (3) weight with ``ic_learning_ramp``, else 1

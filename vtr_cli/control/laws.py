@@ -68,9 +68,20 @@ def _weights(e_l: np.ndarray, e_h: np.ndarray, speed: np.ndarray, params: IlcPar
     return e, q
 
 
+def _pins(pinned: np.ndarray | None, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per vertex the diagonal weight and right-hand side that hold its change at
+    ``pinned`` (finite entries; NaN: free)."""
+    if pinned is None:
+        return np.zeros(n), np.zeros(n)
+    on = np.isfinite(pinned)
+    return np.where(on, PIN_WEIGHT, 0.0), np.where(on, PIN_WEIGHT * pinned, 0.0)
+
+
 def norm_optimal_change(omega: np.ndarray, e_l: np.ndarray, e_h: np.ndarray, speed: np.ndarray,
-                        band: np.ndarray, params: IlcParams) -> np.ndarray:
-    """The norm-optimal change of the feedforward over the whole route, solved exactly.
+                        band: np.ndarray, params: IlcParams,
+                        pinned: np.ndarray | None = None) -> np.ndarray:
+    """The norm-optimal change of the feedforward over the whole route, solved exactly;
+    vertices with a finite ``pinned`` change have that one, the others the best given it.
 
     ``B`` is banded (L vertices), so ``H = B' Q B + R + S`` is block tridiagonal in blocks of
     ``b >= L`` vertices: column block J of ``B`` reaches row blocks J and J+1 only. Block by
@@ -86,6 +97,8 @@ def norm_optimal_change(omega: np.ndarray, e_l: np.ndarray, e_h: np.ndarray, spe
     size = (nb + 1) * b  # padded with vertices that weigh nothing (q = 0)
     qe, qq, u = np.zeros(2 * size), np.zeros(2 * size), np.zeros(size)
     qe[:2 * n], qq[:2 * n], u[:n] = q * e, q, omega
+    pin_w, pin_r = np.zeros(size), np.zeros(size)
+    pin_w[:n], pin_r[:n] = _pins(pinned, n)
     padded = np.zeros((b, 2 * b + 1, 2))
     ridge = params.no_r + params.no_s
     solved = []  # per block J but the last: D'_J^-1 [H[J, J+1], y'_J]
@@ -101,8 +114,8 @@ def norm_optimal_change(omega: np.ndarray, e_l: np.ndarray, e_h: np.ndarray, spe
         col = skew.transpose(1, 2, 0).reshape(4 * b, b)  # (2 x + component, c)
         weighted = qq[2 * lo:2 * lo + 4 * b, None] * col
         H = col.T @ weighted
-        H[np.diag_indices(b)] += ridge
-        r = col.T @ qe[2 * lo:2 * lo + 4 * b] - params.no_r * u[lo:lo + b]
+        H[np.diag_indices(b)] += ridge + pin_w[lo:lo + b]
+        r = col.T @ qe[2 * lo:2 * lo + 4 * b] - params.no_r * u[lo:lo + b] + pin_r[lo:lo + b]
         if below is not None:  # eliminate block J-1 (C = H[J-1, J])
             C = below.T @ col[:2 * b]
             X = np.linalg.solve(D, np.column_stack([C, y]))
@@ -117,20 +130,47 @@ def norm_optimal_change(omega: np.ndarray, e_l: np.ndarray, e_h: np.ndarray, spe
 
 
 BLOCK = 64  # vertices per block of the norm-optimal solve (at least the band's length)
+# a pinned vertex's weight on the distance of its change from the pin: far above any of
+# B' Q B's entries (a unit feedforward moves z by well under 1 m per control step), so it
+# holds the pin to about 1e-6 of the change while the system stays well conditioned
+PIN_WEIGHT = 1e6
+PIN_ROUNDS = 4  # at most this many solves pin newly bounded vertices
 
 
-def norm_optimal_dense(omega, e_l, e_h, speed, band, params) -> np.ndarray:
+def norm_optimal_dense(omega, e_l, e_h, speed, band, params, pinned=None) -> np.ndarray:
     """The same change from one dense solve of the whole route (for tests and small routes)."""
     e, q = _weights(e_l, e_h, speed, params)
-    return _solve(band_to_dense(band), q, e, omega, params)
-
-
-def _solve(B: np.ndarray, q: np.ndarray, e: np.ndarray, omega: np.ndarray,
-           params: IlcParams) -> np.ndarray:
-    """``(B' Q B + R + S) du = B' Q e - R u`` densely."""
+    B = band_to_dense(band)
+    pin_w, pin_r = _pins(pinned, omega.size)
     H = B.T @ (q[:, None] * B)
-    H[np.diag_indices_from(H)] += params.no_r + params.no_s
-    return np.linalg.solve(H, B.T @ (q * e) - params.no_r * omega)
+    H[np.diag_indices_from(H)] += params.no_r + params.no_s + pin_w
+    return np.linalg.solve(H, B.T @ (q * e) - params.no_r * omega + pin_r)
+
+
+def norm_optimal_bounded(previous: np.ndarray, e_l: np.ndarray, e_h: np.ndarray,
+                         speed: np.ndarray, band: np.ndarray, params: IlcParams,
+                         ramp: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """The next feedforward by norm-optimal within the bound +-``max_ff_dps``.
+
+    The cost is minimised over the lifted model as if any feedforward could be applied; a
+    vertex whose optimum lies beyond the bound is clipped after the solve, so the change
+    the solve counted on there is not made, and what it was to correct stays: at a tight
+    bend at 1.0 m/s the same vertices were clipped trial after trial while the error past
+    them stayed (0.07-0.11 m on the unseen winding route). So a vertex the bound clips is
+    pinned at the bound and the others solved again given it (an active set, growing for
+    at most ``PIN_ROUNDS`` solves); ``ramp`` is eq. (3)'s learning ramp, ``keep`` vertices
+    keep theirs after all (lost, frozen)."""
+    bound = math.radians(params.max_ff_dps)
+    pinned = np.full(previous.size, np.nan)
+    du = norm_optimal_change(previous, e_l, e_h, speed, band, params)
+    for _ in range(PIN_ROUNDS):
+        new = previous + ramp * du
+        over = (np.abs(new) > bound) & (ramp > 0) & ~keep & np.isnan(pinned)
+        if not over.any():
+            break
+        pinned[over] = (np.sign(new[over]) * bound - previous[over]) / ramp[over]
+        du = norm_optimal_change(previous, e_l, e_h, speed, band, params, pinned)
+    return previous + ramp * du
 
 
 def apply_law(previous: np.ndarray, e_l: np.ndarray, e_h: np.ndarray, params: IlcParams,
@@ -146,8 +186,9 @@ def apply_law(previous: np.ndarray, e_l: np.ndarray, e_h: np.ndarray, params: Il
         new = q_filter(learn(previous, e_l, e_h, params, start_vertex=start_vertex,
                              speed_mps=speed_mps), distance_m, params.q_cutoff_cpm)
     elif params.law == "norm-optimal":
-        du = norm_optimal_change(previous, e_l, e_h, speed_mps, band, params)
-        new = previous + learning_ramp(np.arange(previous.size), start_vertex, params) * du
+        new = norm_optimal_bounded(previous, e_l, e_h, speed_mps, band, params,
+                                   learning_ramp(np.arange(previous.size), start_vertex,
+                                                 params), np.asarray(keep, dtype=bool))
     else:
         raise ValueError(f"unknown learning law {params.law!r}")
     return bound_feedforward(np.where(keep, previous, new), params)

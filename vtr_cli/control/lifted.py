@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vtr_cli.control.feedback import MIN_COS_HEADING, MIN_SPEED_MPS
+from vtr_cli.control.ilc import blend_approach_rad, blend_reference
 from vtr_cli.params import ControllerParams
 
 # a response is followed until it has fallen below this fraction of its peak for good: what
@@ -190,6 +191,61 @@ def _band_rows(lo: int, hi: int, starts: np.ndarray, steps: np.ndarray, horizon:
         sums = np.add.reduceat(data, bounds)[0::2].reshape(m, length)
         band[:, :, comp] = np.where(n > 0, sums / np.maximum(n, 1), 0.0)
     return band
+
+
+def start_response(spacing_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np.ndarray,
+                   first: int, start_lateral_m: float, start_heading_rad: float, k_ic: int,
+                   controller: ControllerParams, plant: PlantModel | None = None,
+                   horizon_s: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The lifted model's free response ``z0`` (paper section IV-B: ``z = z0 + B omega``): the
+    errors a trial's start alone makes, per vertex (lateral m, heading rad; 0 where none).
+
+    The trial starts at rest at vertex ``first`` with the start errors, the delay line empty
+    and no yaw rate; the feedback of eq. (1) steers relative to eq. (3)'s blend
+    (``ilc.blend_reference``), without feedforward. The errors are those relative to the
+    blend, as the ILC measures them, before each control step, averaged over each vertex's
+    steps; the loop is stepped as ``lifted_band`` steps it, linearized about the trial, over
+    the blend and then ``horizon_s`` (None: ``response_horizon_s``) while the rest dies out.
+    The start offset is drawn anew every trial, so this part of a trial's errors does not
+    repeat; a law that fits the last trial exactly must not learn it."""
+    plant = plant or PlantModel()
+    k = spacing_m.size
+    lateral, heading = np.zeros(k), np.zeros(k)
+    if not 0 <= first < k:
+        return lateral, heading
+    dt = 1.0 / plant.control_rate_hz
+    if horizon_s is None:
+        horizon_s = response_horizon_s(speed_mps, controller, plant)
+    distance = np.concatenate(([0.0], np.cumsum(spacing_m)[:-1]))
+    end = min(first + k_ic, k - 1)
+    approach = blend_approach_rad(start_lateral_m, float(distance[end] - distance[first]))
+    steps = np.maximum(np.rint(spacing_m / (speed_mps * dt)), 1).astype(int)
+    cos_h = np.maximum(np.cos(heading_rad), MIN_COS_HEADING)
+    gain = plant.gain(speed_mps)
+    g1, g2 = controller.gamma1, controller.gamma2
+    a, hold = _lag(dt, plant.lag_s)
+    queue = [0.0] * int(round(plant.delay_s / dt))
+    e_l, e_h, r = float(start_lateral_m), float(start_heading_rad), 0.0
+    left = int(math.ceil(horizon_s / dt))  # control steps to follow past the blend's end
+    for c in range(first, k):
+        v = float(speed_mps[c])
+        ref_l, ref_h = blend_reference(c - first, start_lateral_m, start_heading_rad,
+                                       approach, k_ic)
+        sum_l = sum_h = 0.0
+        for _ in range(steps[c]):
+            d_l, d_h = e_l - ref_l, e_h - ref_h
+            sum_l, sum_h = sum_l + d_l, sum_h + d_h
+            queue.append((-g1 * d_l - g2 * v * d_h) / (v * cos_h[c]))
+            target = gain[c] * queue.pop(0)
+            e_h_next = e_h + dt * (target + (r - target) * hold)
+            r = a * r + (1.0 - a) * target
+            e_l, e_h = e_l + dt * v * 0.5 * (e_h + e_h_next), e_h_next
+        lateral[c], heading[c] = sum_l / steps[c], sum_h / steps[c]
+        if c >= end:
+            left -= steps[c]
+            if left <= 0:
+                break
+    return lateral, heading
 
 
 def band_to_dense(band: np.ndarray, lo: int = 0, hi: int | None = None) -> np.ndarray:

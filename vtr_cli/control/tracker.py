@@ -23,7 +23,7 @@ import numpy as np
 
 from vtr_cli.control.feedback import feedback_yaw_rate
 from vtr_cli.control.feedforward import achieved_curvature, feedforward_at, schedulable
-from vtr_cli.control.ilc import initial_condition_weight
+from vtr_cli.control.ilc import blend_approach_rad, blend_reference
 from vtr_cli.geometry import NearestVertexTracker, planar_errors
 from vtr_cli.params import ControllerParams, IlcParams
 from vtr_cli.store.mapstore import Vertices
@@ -116,14 +116,11 @@ class PathController:
         """
         if self._start is None:
             end = min(vertex + self._ilc.k_ic, self.last_vertex)
-            length = self._dist[end] - self._dist[vertex]
-            approach = math.atan2(lat_m, length) if length > 0 else 0.0
+            approach = blend_approach_rad(lat_m, self._dist[end] - self._dist[vertex])
             self._start = (vertex, lat_m, head_rad, approach)
         first, lat0, head0, approach = self._start
-        w = initial_condition_weight(vertex - first, self._ilc.k_ic)
-        e_l = lat_m - w * lat0
-        # relative to the blend's desired heading w * head0 - approach (towards the path)
-        e_h = head_rad - w * head0 + (approach if w > 0 else 0.0)
+        ref_l, ref_h = blend_reference(vertex - first, lat0, head0, approach, self._ilc.k_ic)
+        e_l, e_h = lat_m - ref_l, head_rad - ref_h
         fb = feedback_yaw_rate(e_l, e_h, speed_mps, *self._gains)
         ach = self._achieved[vertex]
         ff = (self._ff[vertex] if ach is None else
