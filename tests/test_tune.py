@@ -112,3 +112,48 @@ def test_the_sweep_reports_progress_per_candidate(tmp_path):
     tune(TuneConfig(s, "p", trials=3, grid={"gamma_l": (0.5, 1.0, 2.0, 3.0)},
                     progress=lambda done, total: calls.append((done, total))), evaluate=toy)
     assert calls == [(1, 4), (2, 4), (3, 4), (4, 4)]
+
+
+def test_a_map_in_use_is_refused_before_the_sweep_and_not_written(tmp_path):
+    """Issue 14: `vtr ilc tune --map` wrote tuning.json without the map's lock, so a repeat
+    running on the map could read the settings half-way (or a tune race another). A map in
+    use is refused before the sweep, and tuning.json is left as it was."""
+    import pytest
+
+    from vtr_cli.errors import LockError
+    from vtr_cli.store.lock import map_lock
+
+    s = tmp_path / "s.toml"
+    s.write_text(SMALL_SCENARIO)
+    teach(TeachConfig(map_dir=tmp_path / "m", scenario_path=s))
+
+    def never(job):
+        raise AssertionError("the sweep ran on a map in use")
+
+    with map_lock(tmp_path / "m"), pytest.raises(LockError, match="in use by vtr process"):
+        tune(TuneConfig(s, "p", trials=2, map_dir=tmp_path / "m",
+                        grid={"gamma_l": (0.5, 2.0)}), evaluate=never)
+    assert read_tuning(tmp_path / "m") is None
+    # free, it sweeps and writes
+    res = tune(TuneConfig(s, "p", trials=6, map_dir=tmp_path / "m",
+                          grid={"gamma_l": (0.5, 2.0)}), evaluate=toy)
+    assert read_tuning(tmp_path / "m") == res.best
+
+
+def test_repeat_reads_tuning_json_once(tmp_path, monkeypatch):
+    """Issue 14: repeat read tuning.json to apply it, then again to name it in the summary; a
+    file replaced in between was named for settings it did not set. One read serves both."""
+    import vtr_cli.tuning as tuning
+
+    s = tmp_path / "s.toml"
+    s.write_text(SMALL_SCENARIO)
+    teach(TeachConfig(map_dir=tmp_path / "m", scenario_path=s))
+    tuning.write_tuning(tmp_path / "m", {"gamma_l": 0.45})
+    reads = []
+    real = tuning.read_json
+    monkeypatch.setattr(tuning, "read_json", lambda path, *a: reads.append(path) or real(path, *a))
+    r = repeat(RepeatConfig(map_dir=tmp_path / "m", scenario_path=s, trial=1,
+                            localization="truth"))
+    assert [p.name for p in reads] == ["tuning.json"]
+    assert r.tuning_file == str(tmp_path / "m" / "tuning.json")
+    assert r.ilc_params["gamma_l"] == 0.45

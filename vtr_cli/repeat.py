@@ -54,7 +54,7 @@ from vtr_cli.store.trials import (
     trials_to_discard,
     write_trial,
 )
-from vtr_cli.tuning import TUNING_FILE, apply_tuning, read_tuning
+from vtr_cli.tuning import tuned_ilc
 
 if TYPE_CHECKING:
     from vtr_cli.vision.reloc import ExperienceCollector
@@ -192,6 +192,7 @@ class _Run:
     ilc: IlcParams
     plant: PlantModel
     collector: ExperienceCollector | None = None  # vision with experiences: what it saw
+    tuning_file: str | None = None  # the map's tuning.json, when it set the [ilc] settings
 
 
 def repeat(cfg: RepeatConfig) -> RepeatResult:
@@ -239,8 +240,7 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
             "plant_model": dataclasses.asdict(run.plant),
             "controller": dataclasses.asdict(run.controller),
             "ilc_params": dataclasses.asdict(run.ilc),
-            **({"tuning_file": str(Path(cfg.map_dir) / TUNING_FILE)}
-               if read_tuning(cfg.map_dir) else {}),
+            **({"tuning_file": run.tuning_file} if run.tuning_file else {}),
         }
         summary["degraded"] = summary["degraded"] or result.refused
         if "max_lateral_error_at_untracked_vertex" in summary:
@@ -318,7 +318,7 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied: Memor
     controller = scenario.controller
     if cfg.curvature_ff is not None:
         controller = dataclasses.replace(controller, curvature_ff=cfg.curvature_ff)
-    ilc = _ilc_for(cfg, scenario.ilc)
+    ilc, tuning_file = _ilc_for(cfg, scenario.ilc)
     r = scenario.robot  # the tool's model of the robot is the simulated one
     plant = PlantModel(r.control_rate_hz, r.delay_s, r.lag_s, r.yaw_gain, r.understeer)
     mode = cfg.localization or ("vision" if vmap.info.keyframes else "truth")
@@ -362,7 +362,7 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied: Memor
         "seed": scenario.seed,
         **(log_identity("record", cfg.record) if cfg.record else {}),
     }
-    return _Run(steps, summary, controller, ilc, plant, collector)
+    return _Run(steps, summary, controller, ilc, plant, collector, tuning_file)
 
 
 class _ProgressObserver:
@@ -394,7 +394,7 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
     max_yaw_dps = plant.pop("max_yaw_rate_dps", DEFAULT_PLANT_MAX_YAW_RATE_DPS)
     if cfg.curvature_ff is not None:
         controller = dataclasses.replace(controller, curvature_ff=cfg.curvature_ff)
-    ilc = _ilc_for(cfg, ilc)
+    ilc, tuning_file = _ilc_for(cfg, ilc)
     if cfg.odometry_required and cfg.odometry_topic:
         _require_topic(cfg.log, cfg.odometry_topic)
     run = drive_log(vmap, cfg.log, cfg.stereo, applied.omega_ff_radps, controller, ilc,
@@ -429,7 +429,7 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
     # the robot's control rate: --params' when given, else what the log shows (its commands)
     rate = plant.pop("control_rate_hz", 0.0) or run.control_rate_hz
     return _Run(add_log_truth(vmap, cfg.log, run.steps), summary, controller, ilc,
-                PlantModel(rate, **plant), run.collector)
+                PlantModel(rate, **plant), run.collector, tuning_file)
 
 
 def _require_topic(path: Path, topic: str) -> None:
@@ -482,11 +482,11 @@ def _recorded_plant(log_path: Path) -> tuple[dict, str]:
     return {}, "none"
 
 
-def _ilc_for(cfg: RepeatConfig, ilc: IlcParams) -> IlcParams:
+def _ilc_for(cfg: RepeatConfig, ilc: IlcParams) -> tuple[IlcParams, str | None]:
     """The ILC settings of this trial: the scenario's (or --params'), then what `vtr ilc tune`
-    stored in the map, then --law."""
-    ilc = apply_tuning(ilc, cfg.map_dir)
-    return dataclasses.replace(ilc, law=cfg.law) if cfg.law else ilc
+    stored in the map (and its tuning.json, or None), then --law."""
+    ilc, path = tuned_ilc(ilc, cfg.map_dir)
+    return (dataclasses.replace(ilc, law=cfg.law) if cfg.law else ilc), path
 
 
 def _first_finite(values: pd.Series) -> float:

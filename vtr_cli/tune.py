@@ -29,6 +29,7 @@ from vtr_cli.control.convergence import MARGIN
 from vtr_cli.errors import VtrError
 from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.sim.scenario import load_scenario
+from vtr_cli.store.lock import map_lock
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.teach import TeachConfig, teach
 from vtr_cli.tuning import write_tuning
@@ -139,8 +140,17 @@ def tune(cfg: TuneConfig, evaluate: Callable[[tuple], dict] | None = None) -> Tu
     if cfg.trials < 2:
         raise VtrError("--trials must be at least 2 to measure a reduction")
     load_scenario(cfg.scenario_path)  # a bad scenario fails here, once, not in every job
-    if cfg.map_dir is not None:
-        load_map(cfg.map_dir)  # it must be a map: said before the sweep, not after it
+    with contextlib.ExitStack() as stack:
+        if cfg.map_dir is not None:
+            load_map(cfg.map_dir)  # it must be a map: said before the sweep, not after it
+            # held from before the sweep until tuning.json is written: a map in use is
+            # refused now, and no repeat reads the file half-way through
+            stack.enter_context(map_lock(cfg.map_dir))
+        return _sweep(cfg, evaluate)
+
+
+def _sweep(cfg: TuneConfig, evaluate: Callable[[tuple], dict] | None) -> TuneResult:
+    """The sweep of ``tune``, its ranking and, with a map, its tuning.json."""
     grid = cfg.grid or GRIDS[cfg.law]
     names = list(grid)
     candidates = [dict(zip(names, values, strict=True))

@@ -44,14 +44,21 @@ def read_tuning(map_dir: Path) -> dict | None:
 
 def apply_tuning(ilc: IlcParams, map_dir: Path) -> IlcParams:
     """The map's tuned settings over the scenario's (said on stderr, with what they change)."""
+    return tuned_ilc(ilc, map_dir)[0]
+
+
+def tuned_ilc(ilc: IlcParams, map_dir: Path) -> tuple[IlcParams, str | None]:
+    """``apply_tuning``, and the tuning.json that set the settings (None: there is none),
+    from one read of the file."""
     tuned = read_tuning(map_dir)
     if not tuned:
-        return ilc
-    applied = validated_ilc(ilc, tuned, str(Path(map_dir) / TUNING_FILE))
+        return ilc, None
+    path = str(Path(map_dir) / TUNING_FILE)
+    applied = validated_ilc(ilc, tuned, path)
     changed = [f"{k} {getattr(ilc, k)} -> {getattr(applied, k)}" for k in tuned
                if getattr(ilc, k) != getattr(applied, k)]
-    log.info("applying %s (vtr ilc tune): %s", Path(map_dir) / TUNING_FILE,
+    log.info("applying %s (vtr ilc tune): %s", path,
              ", ".join(changed) or "the same settings as given")
-    return applied
+    return applied, path
 
 

@@ -90,7 +90,7 @@ def learning_gain(speed_mps: np.ndarray, heading_rad: np.ndarray, params: IlcPar
     for i in range(k):
         window = np.arange(lo[i], hi[i] + 1)
         G[i, 2 * window] = gains.gamma_l[i] * scale[i]
-        G[i, 2 * window + 1] = gains.gamma_h[i] * scale[i] / speed_mps[window]
+        G[i, 2 * window + 1] = gains.gamma_h * scale[i] / speed_mps[window]
     return G
 
 

@@ -71,11 +71,11 @@ def lookahead_windows(n: int, lookahead: int | np.ndarray) -> tuple[np.ndarray, 
 
 @dataclass(frozen=True)
 class Eq2Gains:
-    """Eq. (2)'s gains per vertex: ``gamma_l`` (rad/s per m), ``gamma_h`` (rad/s) and the
-    lookahead ``m`` (vertices)."""
+    """Eq. (2)'s gains: per vertex ``gamma_l`` (rad/s per m) and the lookahead ``m``
+    (vertices); ``gamma_h`` (rad/s), which the speed does not change, one for all."""
 
     gamma_l: np.ndarray
-    gamma_h: np.ndarray
+    gamma_h: float
     lookahead: np.ndarray
 
 
@@ -99,7 +99,7 @@ def eq2_gains(speed_mps: np.ndarray | None, n: int, params: IlcParams) -> Eq2Gai
         with np.errstate(invalid="ignore"):
             ratio = np.where(np.isfinite(v), np.maximum(v / params.gain_speed_mps, 1.0), 1.0)
     lookahead = np.maximum(np.rint(params.lookahead * ratio), params.lookahead).astype(int)
-    return Eq2Gains(params.gamma_l / ratio, np.full(n, params.gamma_h), lookahead)
+    return Eq2Gains(params.gamma_l / ratio, params.gamma_h, lookahead)
 
 
 def eq2_cos(heading_mean_rad: np.ndarray) -> np.ndarray:
