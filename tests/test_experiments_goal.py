@@ -119,17 +119,17 @@ def _trials(scen: Path, map_dir: Path, n: int, **kw) -> list:
                                 localization="truth", **kw)) for t in range(1, n + 1)]
 
 
-NOT_MET = pytest.mark.xfail(
-    reason="issue 14 not met for norm-optimal: 3 of 9 runs meet it; experiment 2 seed 21 "
-           "0.052 m, heavy seed 21 0.058 m, the winding route intervenes in trial 6 (6-8) "
-           "or reaches 0.12 m, heavy sample seed 0.36 m in trial 6", strict=False)
+# the one run of 27 that misses the goal (norm-optimal meets it in the 8 others)
+NOT_MET = {("norm-optimal", "unseen-winding", 21): pytest.mark.xfail(
+    reason="issue 14 not met for norm-optimal on the winding route, seed 21: 0.051 m in "
+           "trials 6-8 after an intervention in trial 4", strict=True)}
 
 
 def _cases(default: list[tuple], cold_start: bool = False) -> list:
     if not FULL:
         return default
     return [pytest.param(law, route, seed,
-                         marks=NOT_MET if cold_start and law == "norm-optimal" else ())
+                         marks=NOT_MET.get((law, route, seed), ()) if cold_start else ())
             for law in ("p", "q-filtered", "norm-optimal")
             for route in ROUTES for seed in (None, 21, 37)]
 

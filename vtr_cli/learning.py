@@ -93,12 +93,10 @@ def trial_errors(steps: pd.DataFrame, n: int) -> TrialErrors:
     taught_speed = vertex_errors(vertex, np.where(recovering, np.nan, speed_steps), n)
     speed = np.where(np.isfinite(taught_speed), taught_speed,
                      vertex_errors(vertex, speed_steps, n))
+    start = ((float(steps["lateral_error_m"].iloc[first]),
+              float(steps["heading_error_rad"].iloc[first])) if first is not None else (0.0, 0.0))
     return TrialErrors(vertex_errors(vertex, taught_l, n), vertex_errors(vertex, taught_h, n),
-                       speed, lost, kept & ~lost,
-                       start_vertex(vertex, e_l_steps),
-                       *((float(steps["lateral_error_m"].iloc[first]),
-                          float(steps["heading_error_rad"].iloc[first])) if first is not None
-                         else (0.0, 0.0)))
+                       speed, lost, kept & ~lost, start_vertex(vertex, e_l_steps), *start)
 
 
 def check_trial(distance_m: np.ndarray, errors: TrialErrors, controller: ControllerParams,

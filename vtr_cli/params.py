@@ -36,12 +36,13 @@ class IlcParams:
     law: str = "p"
     q_cutoff_cpm: float = 0.5  # q-filtered: half-amplitude cut-off, cycles per metre
     # norm-optimal weights: Q on lateral error (1/m^2) and on v sin eH ((s/m)^2), R on the
-    # feedforward and S on its change per trial (s^2/rad^2; S given at gain_speed_mps, times
-    # (v / gain_speed_mps)^2 faster: control.ilc.norm_optimal_s)
+    # feedforward and S on its change per trial (s^2/rad^2). S = 0.1, not 0.001: at 1.0 m/s
+    # B'QB's largest eigenvalue is 12 (1.4 at 0.35 m/s), and with S = 0.001 the law fitted
+    # each trial whole, what does not repeat included (README, "Learning at 1.0 m/s")
     no_q_lateral: float = 1.0
     no_q_heading: float = 1.0
     no_r: float = 1e-2
-    no_s: float = 1e-2
+    no_s: float = 0.1
     # apply each vertex's feedforward at the speed driven, not only at the speed it was learned
     # at (holding the curvature the robot achieves; vtr_cli/control/feedforward.py)
     speed_schedule: bool = True

@@ -7,7 +7,6 @@ import re
 import numpy as np
 
 from tests.conftest import EXP2
-from vtr_cli.control.ilc import norm_optimal_s
 from vtr_cli.control.laws import norm_optimal_bounded, norm_optimal_change
 from vtr_cli.control.lifted import (
     PlantModel,
@@ -58,11 +57,11 @@ def test_the_start_response_predicts_the_simulated_start_transient():
     assert not np.any(zero[0]) and not np.any(zero[1])
 
 
-def _cost(du, omega, e, q, B, p, v):
-    """The norm-optimal cost of a change (e = -z stacked, q its weights, at speeds v)."""
+def _cost(du, omega, e, q, B, p):
+    """The norm-optimal cost of a change (e = -z stacked, q its weights)."""
     r = e - B @ du
     return (r @ (q * r) + p.no_r * np.sum((omega + du) ** 2)
-            + norm_optimal_s(p, v) * np.sum(du ** 2))
+            + p.no_s * np.sum(du ** 2))
 
 
 def test_the_bound_is_inside_the_solve():
@@ -94,14 +93,14 @@ def test_the_bound_is_inside_the_solve():
     e[0::2] = -e_l
     q = np.zeros(2 * n)
     q[0::2], q[1::2] = p.no_q_lateral, p.no_q_heading
-    assert _cost(bounded, omega, e, q, B, p, v) < _cost(clipped, omega, e, q, B, p, v)
+    assert _cost(bounded, omega, e, q, B, p) < _cost(clipped, omega, e, q, B, p)
     held = np.abs(free) > bound
     np.testing.assert_allclose(np.abs(bounded[held]), bound, rtol=1e-5)
 
     at_bound = np.abs(bounded) >= bound * (1 - 1e-5)  # held, and any its neighbours pushed
 
     def gradient(du):  # of the cost, at the vertices the bound does not hold
-        g = -B.T @ (q * (e - B @ du)) + p.no_r * (omega + du) + norm_optimal_s(p, v) * du
+        g = -B.T @ (q * (e - B @ du)) + p.no_r * (omega + du) + p.no_s * du
         return np.abs(g[~at_bound]).max()
 
     # the others are the optimum given the held ones (the cost is flat along them); the

@@ -29,7 +29,6 @@ from vtr_cli.control.ilc import (
     learning_ramp,
     lookahead_average,
     lookahead_windows,
-    norm_optimal_s,
 )
 from vtr_cli.control.laws import gaussian_filter_matrix
 from vtr_cli.control.lifted import (
@@ -126,7 +125,7 @@ def check_update(distance_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np.
             q = np.tile([params.no_q_lateral, params.no_q_heading], e - s)
             BQB = B.T @ (q[:, None] * B)
             R = params.no_r * np.eye(e - s)
-            K = np.linalg.inv(BQB + R + norm_optimal_s(params, v) * np.eye(e - s))
+            K = np.linalg.inv(BQB + R + params.no_s * np.eye(e - s))
             M = np.eye(e - s) - ramp[:, None] * (K @ (BQB + R))
         else:
             G = learning_gain(v[s:e], h[s:e], params, ramp)

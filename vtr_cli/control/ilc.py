@@ -102,26 +102,6 @@ def eq2_gains(speed_mps: np.ndarray | None, n: int, params: IlcParams) -> Eq2Gai
     return Eq2Gains(params.gamma_l / ratio, params.gamma_h, lookahead)
 
 
-def norm_optimal_s(params: IlcParams, speed_mps: np.ndarray) -> float:
-    """Norm-optimal's weight ``S`` on the change per trial at a trial's speed (its vertices'
-    median): ``no_s`` as given at ``gain_speed_mps``, times ``(v / gain_speed_mps)^2`` faster.
-
-    ``B' Q B`` grows as ``v^2`` (a feedforward held over a vertex turns the robot for less
-    time, but its lateral error grows with ``v`` twice, through the heading and the rate;
-    its largest eigenvalue is 1.4 at 0.35 m/s and 12 at 1.0 m/s on experiment 2's robot),
-    so a fixed ``S`` lets the law correct ever more of each trial's error the faster it
-    goes: at 1.0 m/s it fitted the last trial whole, and with it what does not repeat (the
-    start offset's transient, noise), met again with the opposite sign the next trial. As
-    ``S`` grows with ``v^2`` the law limits each trial's change as it does at the speed its
-    weights are given at, like eq. (2)'s gains (``eq2_gains``). ``gain_speed_mps = 0``:
-    as given at any speed."""
-    v = np.asarray(speed_mps, dtype=float)
-    v = v[np.isfinite(v)]
-    if params.gain_speed_mps <= 0 or not v.size:
-        return params.no_s
-    return params.no_s * max(float(np.median(v)) / params.gain_speed_mps, 1.0) ** 2
-
-
 def eq2_cos(heading_mean_rad: np.ndarray) -> np.ndarray:
     """The ``cos eH_i`` eq. (2) divides by: of the lookahead mean heading error, clipped at
     the feedback law's ``MIN_COS_HEADING`` (the law is singular at 90 deg)."""

@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from vtr_cli.control.ilc import bound_feedforward, learn, learning_ramp, norm_optimal_s
+from vtr_cli.control.ilc import bound_feedforward, learn, learning_ramp
 from vtr_cli.control.lifted import band_to_dense
 from vtr_cli.params import IlcParams
 
@@ -100,7 +100,7 @@ def norm_optimal_change(omega: np.ndarray, e_l: np.ndarray, e_h: np.ndarray, spe
     pin_w, pin_r = np.zeros(size), np.zeros(size)
     pin_w[:n], pin_r[:n] = _pins(pinned, n)
     padded = np.zeros((b, 2 * b + 1, 2))
-    ridge = params.no_r + norm_optimal_s(params, speed)
+    ridge = params.no_r + params.no_s
     solved = []  # per block J but the last: D'_J^-1 [H[J, J+1], y'_J]
     D = y = below = None
     for J in range(nb):
@@ -143,7 +143,7 @@ def norm_optimal_dense(omega, e_l, e_h, speed, band, params, pinned=None) -> np.
     B = band_to_dense(band)
     pin_w, pin_r = _pins(pinned, omega.size)
     H = B.T @ (q[:, None] * B)
-    H[np.diag_indices_from(H)] += params.no_r + norm_optimal_s(params, speed) + pin_w
+    H[np.diag_indices_from(H)] += params.no_r + params.no_s + pin_w
     return np.linalg.solve(H, B.T @ (q * e) - params.no_r * omega + pin_r)
 
 
