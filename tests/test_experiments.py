@@ -65,8 +65,8 @@ def test_norm_optimal_learns_faster_on_experiment_1(tmp_path, seed):
     ic = [r.max_lateral_error_after_ic_m for r in runs]
     rms = [r.rms_lateral_error_after_ic_m for r in runs]
     assert all(r.interventions == 0 for r in runs)
-    assert ic[0] / ic[-1] >= 5.0  # measured 13x on the sample seed
-    assert ic[1] < 0.5 * paper[1].max_lateral_error_after_ic_m  # trial 2: 0.06 m vs 0.23 m
+    assert ic[0] / ic[-1] >= 5.0  # measured 22x on the sample seed
+    assert ic[1] < 0.5 * paper[1].max_lateral_error_after_ic_m  # trial 2: 0.08 m vs 0.23 m
     assert all(b <= a + 0.005 for a, b in zip(rms[:-1], rms[1:], strict=True))  # monotonic, noise
     assert runs[-1].convergence_spectral_radius < 1.0
 
