@@ -71,11 +71,11 @@ def lookahead_windows(n: int, lookahead: int | np.ndarray) -> tuple[np.ndarray, 
 
 @dataclass(frozen=True)
 class Eq2Gains:
-    """Eq. (2)'s gains per vertex: ``gamma_l`` (rad/s per m), ``gamma_h`` (rad/s) and the
-    lookahead ``m`` (vertices)."""
+    """Eq. (2)'s gains: per vertex ``gamma_l`` (rad/s per m) and the lookahead ``m``
+    (vertices); ``gamma_h`` (rad/s), which the speed does not change, one for all."""
 
     gamma_l: np.ndarray
-    gamma_h: np.ndarray
+    gamma_h: float
     lookahead: np.ndarray
 
 
@@ -99,7 +99,7 @@ def eq2_gains(speed_mps: np.ndarray | None, n: int, params: IlcParams) -> Eq2Gai
         with np.errstate(invalid="ignore"):
             ratio = np.where(np.isfinite(v), np.maximum(v / params.gain_speed_mps, 1.0), 1.0)
     lookahead = np.maximum(np.rint(params.lookahead * ratio), params.lookahead).astype(int)
-    return Eq2Gains(params.gamma_l / ratio, np.full(n, params.gamma_h), lookahead)
+    return Eq2Gains(params.gamma_l / ratio, params.gamma_h, lookahead)
 
 
 def eq2_cos(heading_mean_rad: np.ndarray) -> np.ndarray:
@@ -171,6 +171,22 @@ def initial_condition_weight(vertex: int, k_ic: int) -> float:
     if k_ic <= 0 or vertex >= k_ic:
         return 0.0
     return (k_ic - max(vertex, 0)) / k_ic
+
+
+def blend_approach_rad(start_lateral_m: float, blend_length_m: float) -> float:
+    """The angle (rad) of the eq. (3) blend's path back to the route: the start lateral error
+    over the blend's length (0 for a blend of no length)."""
+    return math.atan2(start_lateral_m, blend_length_m) if blend_length_m > 0 else 0.0
+
+
+def blend_reference(vertex_from_start: int, start_lateral_m: float, start_heading_rad: float,
+                    approach_rad: float, k_ic: int) -> tuple[float, float]:
+    """Eq. (3)'s desired lateral (m) and heading (rad) errors ``vertex_from_start`` vertices
+    into a trial that started at those errors: the start lateral error fades out over
+    ``k_ic`` vertices, and the desired heading is that of the fading path itself (the start
+    heading fading, minus the approach angle towards the route) while it lasts."""
+    w = initial_condition_weight(vertex_from_start, k_ic)
+    return w * start_lateral_m, w * start_heading_rad - (approach_rad if w > 0 else 0.0)
 
 
 def learning_ramp(vertices: np.ndarray, start_vertex: int, params: IlcParams) -> np.ndarray:
