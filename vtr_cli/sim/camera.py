@@ -191,6 +191,7 @@ NOON = sun_at(LightParams.latitude_deg, LightParams.day_of_year, 12.0)  # today'
 GROUND_ALBEDO = 0.3  # what the ground reflects onto vertical faces (dry soil and gravel)
 FACE_ALBEDO = 1.5  # rock faces reflect 1.5x what the ground texture's value does
 RELIEF_M_PER_DN = 1.5e-4  # the ground's relief: its texture value as height (4 cm over 255 DN)
+SUN_DIAMETER_RAD = math.radians(0.53)  # the sun's disc, seen from the Earth: the penumbra's angle
 SHADE_SCALE = 64.0  # the per-pixel light factor of the ground, stored as uint8 times this
 # the auto-exposure keeps the mean level of the image's lower half (the ground the robot drives
 # on, which it localizes against) within this band
@@ -259,24 +260,48 @@ class Lighting:
         direct = np.float32(k * sun.direct_w_m2) * np.maximum(cos_i, 0.0)
         del gx, gy, cos_i
         if sun.elevation_deg > 0.0:
-            direct[self._shadow_mask(world, sun) > 0] = 0.0
+            direct *= 1.0 - self._shadow_mask(world, sun)
         return direct + np.float32(k * sun.diffuse_w_m2)
 
     @staticmethod
     def _shadow_mask(world: World, sun: Sun) -> np.ndarray:
-        """1 where a box or wall shades the ground: each face's corners projected onto z = 0
-        along the sun's rays, the convex hull of them and of the face's own footprint filled
-        (a box is the union of its faces' shadows)."""
+        """The share of the sun's disc that a box or wall hides from each ground pixel
+        (float32, 0..1).
+
+        Each face's corners are projected onto z = 0 along the sun's rays, and the convex hull of
+        them and of the face's own footprint is filled (a box is the union of its faces'
+        shadows). Its edge is then softened by the penumbra: the sun's disc
+        (``SUN_DIAMETER_RAD``) seen past an edge at height h blurs it over
+        ``h * SUN_DIAMETER_RAD / sin(el)`` across the sun's rays and ``1 / sin(el)`` times that
+        along them on the ground. The shadow's outline far from the caster is its top edge's,
+        so each face's shadow is blurred at its top's height: centimetres at noon, most of a
+        metre for a 3 m wall at dusk, so a shadow grows soft as it lengthens.
+        """
         res = world.params.ground_res_m
-        mask = np.zeros(world.ground.shape, np.uint8)
+        mask = np.zeros(world.ground.shape, np.float32)
         # ground displacement per metre of height (at most 100 m: a sun at the horizon)
-        run = -sun.direction[:2] / max(sun.direction[2], 0.01)
+        sin_el = max(float(sun.direction[2]), 0.01)
+        run = -sun.direction[:2] / sin_el
+        h, w = mask.shape
         for f in world.faces:
             c = f.corners
             pts = c[:, :2] + c[:, 2:3] * run
             pix = np.round((np.vstack([pts, c[:, :2]]) - [world.x0, world.y0]) / res)
-            hull = cv2.convexHull(pix.astype(np.int32))
-            cv2.fillConvexPoly(mask, hull, 1)
+            top = float(c[:, 2].max())
+            # a uniform disc's edge is close to a Gaussian's of a quarter of its width
+            sigma = top * SUN_DIAMETER_RAD / sin_el ** 1.5 / res / 4.0  # px, mean of both axes
+            pad = int(math.ceil(3.0 * sigma)) + 1
+            x0, y0 = np.maximum(pix.min(0).astype(int) - pad, 0)
+            x1, y1 = pix.max(0).astype(int) + pad + 1
+            x1, y1 = min(int(x1), w), min(int(y1), h)
+            if x1 <= x0 or y1 <= y0:
+                continue
+            patch = np.zeros((y1 - y0, x1 - x0), np.float32)
+            hull = cv2.convexHull((pix - [x0, y0]).astype(np.int32))
+            cv2.fillConvexPoly(patch, hull, 1.0)
+            if sigma > 0.5:
+                patch = cv2.GaussianBlur(patch, (0, 0), sigma)
+            np.maximum(mask[y0:y1, x0:x1], patch, out=mask[y0:y1, x0:x1])
         return mask
 
     def frame_gain(self, mean_dn: float) -> float:
