@@ -95,29 +95,54 @@ def test_face_brightness_follows_the_cosine_of_incidence(one_box):
 
 def test_auto_exposure_gain_and_noise_rise_towards_dusk():
     """The camera's exposure rises as the light falls (noon's sunlit ground needs none: 1),
-    within its range; beyond the longest exposure time its analog gain amplifies the sensor
-    noise: the noise measured on a frame (the noisy render less the noiseless one) has sigma
-    noise_dn * gain / EXPOSURE_TIME_MAX (at least noise_dn), within 15 % (pixels clipped at 0
-    or 255 lose some)."""
+    within its range; its analog gain amplifies the sensor's read and shot noise: the noise
+    measured on a frame (the noisy render less the noiseless one), in bins of the clean
+    level, has the sigma of the sensor model at that level, sqrt((noise_dn G)^2 + DN G / e),
+    within 15 % (the output is rounded to whole DN, which adds 1/12 DN^2)."""
     sc = parse_scenario(SMALL_SCENARIO)
     world = World(build_route(sc.segments), sc.world)
     gains, sigmas = [], []
     for hour in (12.0, 16.0, 18.0, 19.5):
         cam = StereoCamera(world, sc.camera, Lighting(world, sun_at(50.0, 172, hour)))
-        clean = cam.render_pair(1.0, 0.0, 0.0)[0].astype(float)
         noisy = cam.render_pair(1.0, 0.0, 0.0, np.random.default_rng(5))[0].astype(float)
-        inside = (clean > 30) & (clean < 225)
         gains.append(cam.exposure_gain)
-        sigmas.append(float(np.std((noisy - clean)[inside])))
-        assert cam.noise_gain == max(1.0, cam.exposure_gain / cam_mod.EXPOSURE_TIME_MAX)
+        _, analog = cam_mod.exposure_split(cam.exposure_gain)
+        assert cam.noise_gain == analog >= 1.0
+        boost = cam.exposure_gain / cam.light.pass_gain  # the clean frame at this exposure
+        raw = cam.render(1.0, 0.0, 0.0, "left")
+        clean = np.floor(np.clip(raw * boost, 0, 255))  # what the exposure's table gives
+        for lo, hi in ((40, 80), (80, 130), (130, 200)):
+            inside = (clean >= lo) & (clean < hi) & (raw < 255)  # saturated: brighter still
+            if inside.sum() < 2000:
+                continue
+            level = float(np.mean(clean[inside]))
+            expected = math.sqrt((sc.camera.noise_dn * analog) ** 2
+                                 + level * analog / cam_mod.SENSOR_E_PER_DN + 1.0 / 12.0)
+            got = float(np.std((noisy - clean)[inside]))
+            assert got == pytest.approx(expected, rel=0.15), (hour, lo, got, expected)
+        sigmas.append(float(np.std((noisy - clean)[(clean > 30) & (clean < 225) & (raw < 255)])))
     assert gains[0] == pytest.approx(1.0, abs=0.01)
     assert gains == sorted(gains), gains
     # at 19:30 sunlit ground has a twentieth of noon's light, shadowed ground under a thirtieth
     assert 3.0 < gains[-1] <= cam_mod.GAIN_MAX
-    for g, s in zip(gains, sigmas, strict=True):
-        expected = sc.camera.noise_dn * max(1.0, g / cam_mod.EXPOSURE_TIME_MAX)
-        assert s == pytest.approx(expected, rel=0.15), (gains, sigmas)
     assert sigmas[-1] > 1.3 * sigmas[0]  # dusk is noisier than noon
+
+
+def test_the_exposure_is_split_smoothly_between_time_and_gain():
+    """The exposure's split into time and analog gain is continuous and smooth: the time
+    never exceeds EXPOSURE_TIME_MAX, the gain never falls below 1, their product is the
+    exposure, and neither jumps from one step of 1 % of the exposure to the next by more than
+    the step itself (a switch from time to gain would jump the gain's slope from 0 to 1)."""
+    gains = np.geomspace(cam_mod.GAIN_MIN, cam_mod.GAIN_MAX, 400)
+    split = np.array([cam_mod.exposure_split(float(g)) for g in gains])
+    t, analog = split[:, 0], split[:, 1]
+    assert np.allclose(t * analog, gains)
+    assert np.all(t <= cam_mod.EXPOSURE_TIME_MAX) and np.all(analog >= 1.0)
+    assert np.all(np.diff(t) > 0) and np.all(np.diff(analog) > 0)
+    # the log-slope of the gain, d ln G / d ln g, changes by under 2 % between neighbours:
+    # a switch at EXPOSURE_TIME_MAX would change it by 1 within one step
+    slope = np.diff(np.log(analog)) / np.diff(np.log(gains))
+    assert np.max(np.abs(np.diff(slope))) < 0.02
 
 
 def test_an_hour_out_of_daylight_is_refused():

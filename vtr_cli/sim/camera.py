@@ -197,9 +197,12 @@ SHADE_SCALE = 64.0  # the per-pixel light factor of the ground, stored as uint8 
 # on, which it localizes against) within this band
 EXPOSURE_BAND_DN = (90.0, 170.0)
 GAIN_MIN, GAIN_MAX = 0.25, 16.0  # the camera's exposure range about the noon setting
-# it lengthens the exposure time first, up to 8x noon's (1/1000 -> 1/125 s: under 8 mm of
-# motion blur at 1 m/s), then raises the sensor's analog gain, which amplifies its noise
+# its exposure time approaches 8x noon's (1/1000 -> 1/125 s: under 8 mm of motion blur at
+# 1 m/s), the rest is the sensor's analog gain (exposure_split), which amplifies its noise
 EXPOSURE_TIME_MAX = 8.0
+# the sensor's electrons per DN at unity analog gain: a full well of about 10,000 e- over
+# 255 DN, as in a 4-6 um global-shutter machine-vision pixel; its shot noise is Poisson in them
+SENSOR_E_PER_DN = 40.0
 
 
 def _irradiance(sun: Sun, normal: np.ndarray) -> float:
@@ -448,8 +451,8 @@ class StereoCamera:
         """Left and right images; with ``rng`` the pass's exposure and sensor noise are added.
 
         The auto-exposure meters the pair's mean and sets the frame's exposure
-        (:meth:`Lighting.frame_gain`, ``exposure_gain``); beyond a longer exposure time its
-        analog gain amplifies the sensor noise (``noise_gain``), so low light brings more noise.
+        (:meth:`Lighting.frame_gain`, ``exposure_gain``); its analog gain (``noise_gain``)
+        amplifies the sensor's read and photon shot noise, so low light brings more noise.
         """
         pair = [self.render(x_m, y_m, yaw_rad, s) for s in ("left", "right")]
         mean = float(np.mean([cv2.mean(img, self._meter_mask)[0] for img in pair]))
@@ -461,34 +464,53 @@ class StereoCamera:
         lut = np.clip(np.arange(256) * (gain * boost) + offset, 0, 255).astype(np.uint8)
         if boost < 1.0:  # what saturated at the textures' exposure is brighter still
             lut[255] = 255
-        amp = self.noise_gain
+        sigma = noise_sigma_lut(self.params.noise_dn, self.noise_gain)
         for img in pair:
             f = cv2.LUT(img, lut)  # exposure of this pass and frame
-            if rng is not None and self.params.noise_dn > 0:
-                # sensor noise: one of a bank of Gaussian frames, at a random row shift
+            if rng is not None:
+                # sensor noise: one of a bank of unit Gaussian frames, at a random row shift,
+                # scaled per pixel by the read and shot noise of its level
                 bank = self._noise_bank(rng)
                 k = int(rng.integers(0, bank.shape[0]))
                 shift = int(rng.integers(0, img.shape[0]))
                 noise = np.roll(bank[k], shift, axis=0)
-                if amp == 1.0:
-                    f = np.clip(f.astype(np.int16) + noise, 0, 255).astype(np.uint8)
-                else:
-                    f = cv2.addWeighted(f, 1.0, noise, amp, 0.0, dtype=cv2.CV_8U)
+                noise *= cv2.LUT(f, sigma)
+                f = cv2.add(f, noise, dtype=cv2.CV_8U)
             out.append(f)
         return out[0], out[1]
 
     @property
     def noise_gain(self) -> float:
         """The sensor's analog gain in the last pair's exposure: what its noise is amplified by
-        (the exposure beyond what a longer exposure time gives, ``EXPOSURE_TIME_MAX``)."""
-        return max(self.exposure_gain / EXPOSURE_TIME_MAX, 1.0)
+        (:func:`exposure_split`)."""
+        return exposure_split(self.exposure_gain)[1]
 
     def _noise_bank(self, rng: np.random.Generator) -> np.ndarray:
+        """Four frames of unit Gaussian noise (float32), drawn once per camera."""
         if self._bank is None:
             shape = (4, self.params.height, self.params.width)
-            self._bank = np.round(rng.standard_normal(shape) * self.params.noise_dn).astype(
-                np.int16)
+            self._bank = rng.standard_normal(shape).astype(np.float32)
         return self._bank
+
+
+def exposure_split(gain: float) -> tuple[float, float]:
+    """(exposure time, analog gain) of a total exposure ``gain`` (both relative to noon's):
+    the time follows the gain and bends smoothly towards ``EXPOSURE_TIME_MAX``,
+    ``t = g / sqrt(1 + (g / T)^2)``, and the analog gain makes up the rest,
+    ``sqrt(1 + (g / T)^2)`` (at least 1), so the noise rises smoothly as the light falls,
+    with no switch from one to the other."""
+    analog = math.sqrt(1.0 + (gain / EXPOSURE_TIME_MAX) ** 2)
+    return gain / analog, analog
+
+
+def noise_sigma_lut(read_dn: float, analog_gain: float) -> np.ndarray:
+    """The sensor noise's sigma (DN, float32) for each output level 0..255 at ``analog_gain``:
+    the read noise (``read_dn`` at unity gain) and the photon shot noise of the electrons that
+    made the level, both amplified by the analog gain:
+    ``sqrt((read_dn G)^2 + DN G / SENSOR_E_PER_DN)``."""
+    dn = np.arange(256, dtype=np.float64)
+    return np.sqrt((read_dn * analog_gain) ** 2 + dn * analog_gain / SENSOR_E_PER_DN
+                   ).astype(np.float32)
 
 
 class FisheyeStereoCamera(StereoCamera):
