@@ -71,6 +71,49 @@ def test_the_shadow_of_a_box_moves_and_lengthens_with_the_sun(one_box):
     assert _lit_ratio(Lighting(world, sun_at(50.0, 172, 18.0)), world, *spot) < 0.5
 
 
+def _penumbra_m(world: World, sun, height_m: float) -> float:
+    """The 5-95 % width (m) of the far edge of the shadow of a 1 m x 1 m box ``height_m`` tall
+    at BOX_XY, measured along the sun's azimuth on the shadow mask."""
+    world.faces = _box(*BOX_XY, 0.0, 1.0, 1.0, height_m, 0)
+    mask = Lighting._shadow_mask(world, sun)
+    away = -sun.direction[:2] / np.linalg.norm(sun.direction[:2])
+    length = height_m / math.tan(math.radians(sun.elevation_deg))
+    step = world.params.ground_res_m / 4.0
+    ds = np.arange(0.5, length + 2.0, step)
+    rows, cols = zip(*(_ground_px(world, *np.add(BOX_XY, away * d)) for d in ds), strict=True)
+    assert max(rows) < mask.shape[0] and max(cols) < mask.shape[1]  # the tip is on the ground
+    m = mask[np.array(rows), np.array(cols)]
+    assert m[0] > 0.99 and m[-1] < 0.01  # full shadow by the box, full sun beyond the tip
+    return float(np.sum((m > 0.05) & (m < 0.95)) * step)
+
+
+def test_the_penumbra_widens_with_the_casters_height_and_as_the_sun_sinks():
+    """The sun's disc (0.53 deg) softens a shadow's edge over a width that grows with the
+    distance from the casting edge to the ground: h / sin(el) along the ray. The far edge of a
+    box's shadow, cast by its top, is about 3x wider for a 3 m box than for a 1 m one, wider at
+    18:00 than at 16:00, and sharp at noon (under one ground pixel: 4 mm for a 1 m box). Its
+    width lies within what a disc allows: at most the penumbra's width along the rays on the
+    ground, ``h * 0.53 deg / sin(el)^2``, and, where the ground's pixels resolve it, at least
+    half its width across them, ``h * 0.53 deg / sin(el)``."""
+    sc = parse_scenario(BARE)
+    world = World(build_route(sc.segments), sc.world)
+    theta = math.radians(0.53)
+    noon, four, six = (sun_at(50.0, 172, h) for h in (12.0, 16.0, 18.0))
+    assert _penumbra_m(world, noon, 1.0) < world.params.ground_res_m
+    widths = {}
+    for sun in (four, six):
+        sin_el = math.sin(math.radians(sun.elevation_deg))
+        for h in (1.0, 3.0):
+            w = widths[sun.elevation_deg, h] = _penumbra_m(world, sun, h)
+            across = h * theta / sin_el
+            assert w <= across / sin_el, (sun, h, w)
+            if across >= 2 * world.params.ground_res_m:  # resolved by the ground's pixels
+                assert w >= 0.5 * across, (sun, h, w)
+    e4, e6 = four.elevation_deg, six.elevation_deg
+    assert widths[e6, 3.0] > widths[e4, 3.0]
+    assert 2.0 < widths[e6, 3.0] / widths[e6, 1.0] < 4.0, widths
+
+
 def test_face_brightness_follows_the_cosine_of_incidence(one_box):
     """Two vertical faces of the box differ in light only by the direct sun's share, which
     is the sun's irradiance times the cosine of its incidence: cos(el) cos(az_sun - az_face)
