@@ -222,9 +222,10 @@ class Lighting:
     A pixel's value is its texture value (the albedo) times its irradiance over the irradiance
     of flat sunlit ground at noon (the default light, :data:`NOON`), times the exposure. The
     ground is shaded by its relief (its texture read as a height field, ``RELIEF_M_PER_DN``)
-    and darkened to the sky's light inside the hard shadows of the boxes and walls (each
-    projected onto the ground along the sun's direction); faces are shaded as planes; the sky
-    of the panorama follows the diffuse light, its hills the sunlit ground's.
+    and darkened to the sky's light inside the shadows of the boxes and walls (each
+    projected onto the ground along the sun's direction, its edge the penumbra of the sun's
+    disc); faces are shaded as planes; the sky of the panorama follows the diffuse light, its
+    hills the sunlit ground's.
 
     The camera's auto-exposure sets each frame's gain from its mean level
     (:meth:`frame_gain`). So that a dim hour keeps its 8-bit precision, the textures are
