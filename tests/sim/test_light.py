@@ -9,12 +9,15 @@ from tests.conftest import SMALL_SCENARIO
 from tests.test_cli import one_line_error, vtr
 from vtr_cli.errors import ScenarioError
 from vtr_cli.sim import camera as cam_mod
-from vtr_cli.sim.camera import Lighting, StereoCamera, World, _box
+from vtr_cli.sim.camera import Lighting, StereoCamera, World, _box, sim_calibration
 from vtr_cli.sim.passcam import PassCamera
 from vtr_cli.sim.robot import RobotState
 from vtr_cli.sim.route import build_route
 from vtr_cli.sim.scenario import parse_scenario
 from vtr_cli.sim.sun import sun_at
+from vtr_cli.store.keyframes import Keyframe
+from vtr_cli.vision.features import StereoFeatures
+from vtr_cli.vision.reloc import Relocalizer
 
 BARE = SMALL_SCENARIO + "[world]\nrocks_per_100m2 = 0.0\nwalls = false\n"
 BOX_XY, BOX_H = (4.0, -4.0), 1.0  # a 1 m cube 4 m right of the route's first leg
@@ -260,3 +263,41 @@ def test_noon_light_keeps_the_ground_as_it_was():
     light = Lighting(world)
     diff = np.abs(light.ground.astype(int) - world.ground.astype(int))
     assert np.median(diff) <= 2
+
+
+def test_teach_only_inliers_fall_with_every_hour_after_the_teach():
+    """The light changes gradually (issue 15): frames of a small pass 0.1 m beside the taught
+    path, relocalized against keyframes taken at 11:00, keep fewer inliers (median over the
+    pass) at every later hour: the sun's relief shading strengthens and turns with it, the
+    light falls and the noise rises. A light that stopped changing with the hour, or an hour
+    that looked more like noon than the one before, breaks the order."""
+    sc = parse_scenario(SMALL_SCENARIO)
+    route = build_route(sc.segments)
+    world = World(route, sc.world)
+    p = sc.camera
+    cal = sim_calibration(p)
+    features = StereoFeatures(cal, parallel=False)
+    T_base_cam = np.eye(4)
+    T_base_cam[:3, :3], T_base_cam[:3, 3] = p.R_optical_base().T, p.camera_in_base("left")
+    reloc = Relocalizer(type("NoMap", (), {"keyframes": {}, "vertices": None})(), cal,
+                        T_base_cam)
+    poses = range(0, route.x_m.size, 30)
+
+    def frames(hour: float, off_m: float) -> list:
+        cam = StereoCamera(world, p, Lighting(world, sun_at(50.0, 172, hour)))
+        out = []
+        for i in poses:
+            x, y, yaw = route.x_m[i], route.y_m[i], route.yaw_rad[i]
+            out.append(features(*cam.render_pair(x - off_m * math.sin(yaw),
+                                                 y + off_m * math.cos(yaw), yaw,
+                                                 np.random.default_rng(i))))
+        return out
+
+    taught = [Keyframe.from_points(q, q.xyz @ T_base_cam[:3, :3].T + T_base_cam[:3, 3])
+              for q in frames(11.0, 0.0)]
+    medians = []
+    for hour in (11.0, 14.0, 17.0, 19.0):
+        inl = [0 if (r := reloc.against(q, kf)) is None else r.inliers
+               for q, kf in zip(frames(hour, 0.1), taught, strict=True)]
+        medians.append(float(np.median(inl)))
+    assert np.all(np.diff(medians) < 0), medians
