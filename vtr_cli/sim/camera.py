@@ -277,9 +277,10 @@ class Lighting:
         shadows). Its edge is then softened by the penumbra: the sun's disc
         (``SUN_DIAMETER_RAD``) seen past an edge at height h blurs it over
         ``h * SUN_DIAMETER_RAD / sin(el)`` across the sun's rays and ``1 / sin(el)`` times that
-        along them on the ground. The shadow's outline far from the caster is its top edge's,
-        so each face's shadow is blurred at its top's height: centimetres at noon, most of a
-        metre for a 3 m wall at dusk, so a shadow grows soft as it lengthens.
+        along them on the ground (blurred here alike in both directions, by a Gaussian at the
+        geometric mean of the two). The shadow's outline far from the caster is its top
+        edge's, so each face's shadow is blurred at its top's height: millimetres at noon,
+        tens of centimetres for a 3 m wall at dusk, so a shadow grows soft as it lengthens.
         """
         res = world.params.ground_res_m
         mask = np.zeros(world.ground.shape, np.float32)
@@ -293,7 +294,7 @@ class Lighting:
             pix = np.round((np.vstack([pts, c[:, :2]]) - [world.x0, world.y0]) / res)
             top = float(c[:, 2].max())
             # a uniform disc's edge is close to a Gaussian's of a quarter of its width
-            sigma = top * SUN_DIAMETER_RAD / sin_el ** 1.5 / res / 4.0  # px, mean of both axes
+            sigma = top * SUN_DIAMETER_RAD / sin_el ** 1.5 / res / 4.0  # px
             pad = int(math.ceil(3.0 * sigma)) + 1
             x0, y0 = np.maximum(pix.min(0).astype(int) - pad, 0)
             x1, y1 = pix.max(0).astype(int) + pad + 1
