@@ -9,12 +9,15 @@ from tests.conftest import SMALL_SCENARIO
 from tests.test_cli import one_line_error, vtr
 from vtr_cli.errors import ScenarioError
 from vtr_cli.sim import camera as cam_mod
-from vtr_cli.sim.camera import Lighting, StereoCamera, World, _box
+from vtr_cli.sim.camera import Lighting, StereoCamera, World, _box, sim_calibration
 from vtr_cli.sim.passcam import PassCamera
 from vtr_cli.sim.robot import RobotState
 from vtr_cli.sim.route import build_route
 from vtr_cli.sim.scenario import parse_scenario
 from vtr_cli.sim.sun import sun_at
+from vtr_cli.store.keyframes import Keyframe
+from vtr_cli.vision.features import StereoFeatures
+from vtr_cli.vision.reloc import Relocalizer
 
 BARE = SMALL_SCENARIO + "[world]\nrocks_per_100m2 = 0.0\nwalls = false\n"
 BOX_XY, BOX_H = (4.0, -4.0), 1.0  # a 1 m cube 4 m right of the route's first leg
@@ -71,6 +74,49 @@ def test_the_shadow_of_a_box_moves_and_lengthens_with_the_sun(one_box):
     assert _lit_ratio(Lighting(world, sun_at(50.0, 172, 18.0)), world, *spot) < 0.5
 
 
+def _penumbra_m(world: World, sun, height_m: float) -> float:
+    """The 5-95 % width (m) of the far edge of the shadow of a 1 m x 1 m box ``height_m`` tall
+    at BOX_XY, measured along the sun's azimuth on the shadow mask."""
+    world.faces = _box(*BOX_XY, 0.0, 1.0, 1.0, height_m, 0)
+    mask = Lighting._shadow_mask(world, sun)
+    away = -sun.direction[:2] / np.linalg.norm(sun.direction[:2])
+    length = height_m / math.tan(math.radians(sun.elevation_deg))
+    step = world.params.ground_res_m / 4.0
+    ds = np.arange(0.5, length + 2.0, step)
+    rows, cols = zip(*(_ground_px(world, *np.add(BOX_XY, away * d)) for d in ds), strict=True)
+    assert max(rows) < mask.shape[0] and max(cols) < mask.shape[1]  # the tip is on the ground
+    m = mask[np.array(rows), np.array(cols)]
+    assert m[0] > 0.99 and m[-1] < 0.01  # full shadow by the box, full sun beyond the tip
+    return float(np.sum((m > 0.05) & (m < 0.95)) * step)
+
+
+def test_the_penumbra_widens_with_the_casters_height_and_as_the_sun_sinks():
+    """The sun's disc (0.53 deg) softens a shadow's edge over a width that grows with the
+    distance from the casting edge to the ground: h / sin(el) along the ray. The far edge of a
+    box's shadow, cast by its top, is about 3x wider for a 3 m box than for a 1 m one, wider at
+    18:00 than at 16:00, and sharp at noon (under one ground pixel: 4 mm for a 1 m box). Its
+    width lies within what a disc allows: at most the penumbra's width along the rays on the
+    ground, ``h * 0.53 deg / sin(el)^2``, and, where the ground's pixels resolve it, at least
+    half its width across them, ``h * 0.53 deg / sin(el)``."""
+    sc = parse_scenario(BARE)
+    world = World(build_route(sc.segments), sc.world)
+    theta = math.radians(0.53)
+    noon, four, six = (sun_at(50.0, 172, h) for h in (12.0, 16.0, 18.0))
+    assert _penumbra_m(world, noon, 1.0) < world.params.ground_res_m
+    widths = {}
+    for sun in (four, six):
+        sin_el = math.sin(math.radians(sun.elevation_deg))
+        for h in (1.0, 3.0):
+            w = widths[sun.elevation_deg, h] = _penumbra_m(world, sun, h)
+            across = h * theta / sin_el
+            assert w <= across / sin_el, (sun, h, w)
+            if across >= 2 * world.params.ground_res_m:  # resolved by the ground's pixels
+                assert w >= 0.5 * across, (sun, h, w)
+    e4, e6 = four.elevation_deg, six.elevation_deg
+    assert widths[e6, 3.0] > widths[e4, 3.0]
+    assert 2.0 < widths[e6, 3.0] / widths[e6, 1.0] < 4.0, widths
+
+
 def test_face_brightness_follows_the_cosine_of_incidence(one_box):
     """Two vertical faces of the box differ in light only by the direct sun's share, which
     is the sun's irradiance times the cosine of its incidence: cos(el) cos(az_sun - az_face)
@@ -95,29 +141,54 @@ def test_face_brightness_follows_the_cosine_of_incidence(one_box):
 
 def test_auto_exposure_gain_and_noise_rise_towards_dusk():
     """The camera's exposure rises as the light falls (noon's sunlit ground needs none: 1),
-    within its range; beyond the longest exposure time its analog gain amplifies the sensor
-    noise: the noise measured on a frame (the noisy render less the noiseless one) has sigma
-    noise_dn * gain / EXPOSURE_TIME_MAX (at least noise_dn), within 15 % (pixels clipped at 0
-    or 255 lose some)."""
+    within its range; its analog gain amplifies the sensor's read and shot noise: the noise
+    measured on a frame (the noisy render less the noiseless one), in bins of the clean
+    level, has the sigma of the sensor model at that level, sqrt((noise_dn G)^2 + DN G / e),
+    within 15 % (the output is rounded to whole DN, which adds 1/12 DN^2)."""
     sc = parse_scenario(SMALL_SCENARIO)
     world = World(build_route(sc.segments), sc.world)
     gains, sigmas = [], []
     for hour in (12.0, 16.0, 18.0, 19.5):
         cam = StereoCamera(world, sc.camera, Lighting(world, sun_at(50.0, 172, hour)))
-        clean = cam.render_pair(1.0, 0.0, 0.0)[0].astype(float)
         noisy = cam.render_pair(1.0, 0.0, 0.0, np.random.default_rng(5))[0].astype(float)
-        inside = (clean > 30) & (clean < 225)
         gains.append(cam.exposure_gain)
-        sigmas.append(float(np.std((noisy - clean)[inside])))
-        assert cam.noise_gain == max(1.0, cam.exposure_gain / cam_mod.EXPOSURE_TIME_MAX)
+        _, analog = cam_mod.exposure_split(cam.exposure_gain)
+        assert cam.noise_gain == analog >= 1.0
+        boost = cam.exposure_gain / cam.light.pass_gain  # the clean frame at this exposure
+        raw = cam.render(1.0, 0.0, 0.0, "left")
+        clean = np.floor(np.clip(raw * boost, 0, 255))  # what the exposure's table gives
+        for lo, hi in ((40, 80), (80, 130), (130, 200)):
+            inside = (clean >= lo) & (clean < hi) & (raw < 255)  # saturated: brighter still
+            if inside.sum() < 2000:
+                continue
+            level = float(np.mean(clean[inside]))
+            expected = math.sqrt((sc.camera.noise_dn * analog) ** 2
+                                 + level * analog / cam_mod.SENSOR_E_PER_DN + 1.0 / 12.0)
+            got = float(np.std((noisy - clean)[inside]))
+            assert got == pytest.approx(expected, rel=0.15), (hour, lo, got, expected)
+        sigmas.append(float(np.std((noisy - clean)[(clean > 30) & (clean < 225) & (raw < 255)])))
     assert gains[0] == pytest.approx(1.0, abs=0.01)
     assert gains == sorted(gains), gains
     # at 19:30 sunlit ground has a twentieth of noon's light, shadowed ground under a thirtieth
     assert 3.0 < gains[-1] <= cam_mod.GAIN_MAX
-    for g, s in zip(gains, sigmas, strict=True):
-        expected = sc.camera.noise_dn * max(1.0, g / cam_mod.EXPOSURE_TIME_MAX)
-        assert s == pytest.approx(expected, rel=0.15), (gains, sigmas)
     assert sigmas[-1] > 1.3 * sigmas[0]  # dusk is noisier than noon
+
+
+def test_the_exposure_is_split_smoothly_between_time_and_gain():
+    """The exposure's split into time and analog gain is continuous and smooth: the time
+    never exceeds EXPOSURE_TIME_MAX, the gain never falls below 1, their product is the
+    exposure, and neither jumps from one step of 1 % of the exposure to the next by more than
+    the step itself (a switch from time to gain would jump the gain's slope from 0 to 1)."""
+    gains = np.geomspace(cam_mod.GAIN_MIN, cam_mod.GAIN_MAX, 400)
+    split = np.array([cam_mod.exposure_split(float(g)) for g in gains])
+    t, analog = split[:, 0], split[:, 1]
+    assert np.allclose(t * analog, gains)
+    assert np.all(t <= cam_mod.EXPOSURE_TIME_MAX) and np.all(analog >= 1.0)
+    assert np.all(np.diff(t) > 0) and np.all(np.diff(analog) > 0)
+    # the log-slope of the gain, d ln G / d ln g, changes by under 2 % between neighbours:
+    # a switch at EXPOSURE_TIME_MAX would change it by 1 within one step
+    slope = np.diff(np.log(analog)) / np.diff(np.log(gains))
+    assert np.max(np.abs(np.diff(slope))) < 0.02
 
 
 def test_an_hour_out_of_daylight_is_refused():
@@ -192,3 +263,41 @@ def test_noon_light_keeps_the_ground_as_it_was():
     light = Lighting(world)
     diff = np.abs(light.ground.astype(int) - world.ground.astype(int))
     assert np.median(diff) <= 2
+
+
+def test_teach_only_inliers_fall_with_every_hour_after_the_teach():
+    """The light changes gradually (issue 15): frames of a small pass 0.1 m beside the taught
+    path, relocalized against keyframes taken at 11:00, keep fewer inliers (median over the
+    pass) at every later hour: the sun's relief shading strengthens and turns with it, the
+    light falls and the noise rises. A light that stopped changing with the hour, or an hour
+    that looked more like noon than the one before, breaks the order."""
+    sc = parse_scenario(SMALL_SCENARIO)
+    route = build_route(sc.segments)
+    world = World(route, sc.world)
+    p = sc.camera
+    cal = sim_calibration(p)
+    features = StereoFeatures(cal, parallel=False)
+    T_base_cam = np.eye(4)
+    T_base_cam[:3, :3], T_base_cam[:3, 3] = p.R_optical_base().T, p.camera_in_base("left")
+    reloc = Relocalizer(type("NoMap", (), {"keyframes": {}, "vertices": None})(), cal,
+                        T_base_cam)
+    poses = range(0, route.x_m.size, 30)
+
+    def frames(hour: float, off_m: float) -> list:
+        cam = StereoCamera(world, p, Lighting(world, sun_at(50.0, 172, hour)))
+        out = []
+        for i in poses:
+            x, y, yaw = route.x_m[i], route.y_m[i], route.yaw_rad[i]
+            out.append(features(*cam.render_pair(x - off_m * math.sin(yaw),
+                                                 y + off_m * math.cos(yaw), yaw,
+                                                 np.random.default_rng(i))))
+        return out
+
+    taught = [Keyframe.from_points(q, q.xyz @ T_base_cam[:3, :3].T + T_base_cam[:3, 3])
+              for q in frames(11.0, 0.0)]
+    medians = []
+    for hour in (11.0, 14.0, 17.0, 19.0):
+        inl = [0 if (r := reloc.against(q, kf)) is None else r.inliers
+               for q, kf in zip(frames(hour, 0.1), taught, strict=True)]
+        medians.append(float(np.median(inl)))
+    assert np.all(np.diff(medians) < 0), medians

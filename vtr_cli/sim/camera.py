@@ -191,14 +191,18 @@ NOON = sun_at(LightParams.latitude_deg, LightParams.day_of_year, 12.0)  # today'
 GROUND_ALBEDO = 0.3  # what the ground reflects onto vertical faces (dry soil and gravel)
 FACE_ALBEDO = 1.5  # rock faces reflect 1.5x what the ground texture's value does
 RELIEF_M_PER_DN = 1.5e-4  # the ground's relief: its texture value as height (4 cm over 255 DN)
+SUN_DIAMETER_RAD = math.radians(0.53)  # the sun's disc, seen from the Earth: the penumbra's angle
 SHADE_SCALE = 64.0  # the per-pixel light factor of the ground, stored as uint8 times this
 # the auto-exposure keeps the mean level of the image's lower half (the ground the robot drives
 # on, which it localizes against) within this band
 EXPOSURE_BAND_DN = (90.0, 170.0)
 GAIN_MIN, GAIN_MAX = 0.25, 16.0  # the camera's exposure range about the noon setting
-# it lengthens the exposure time first, up to 8x noon's (1/1000 -> 1/125 s: under 8 mm of
-# motion blur at 1 m/s), then raises the sensor's analog gain, which amplifies its noise
+# its exposure time approaches 8x noon's (1/1000 -> 1/125 s: under 8 mm of motion blur at
+# 1 m/s), the rest is the sensor's analog gain (exposure_split), which amplifies its noise
 EXPOSURE_TIME_MAX = 8.0
+# the sensor's electrons per DN at unity analog gain: a full well of about 10,000 e- over
+# 255 DN, as in a 4-6 um global-shutter machine-vision pixel; its shot noise is Poisson in them
+SENSOR_E_PER_DN = 40.0
 
 
 def _irradiance(sun: Sun, normal: np.ndarray) -> float:
@@ -218,9 +222,10 @@ class Lighting:
     A pixel's value is its texture value (the albedo) times its irradiance over the irradiance
     of flat sunlit ground at noon (the default light, :data:`NOON`), times the exposure. The
     ground is shaded by its relief (its texture read as a height field, ``RELIEF_M_PER_DN``)
-    and darkened to the sky's light inside the hard shadows of the boxes and walls (each
-    projected onto the ground along the sun's direction); faces are shaded as planes; the sky
-    of the panorama follows the diffuse light, its hills the sunlit ground's.
+    and darkened to the sky's light inside the shadows of the boxes and walls (each
+    projected onto the ground along the sun's direction, its edge the penumbra of the sun's
+    disc); faces are shaded as planes; the sky of the panorama follows the diffuse light, its
+    hills the sunlit ground's.
 
     The camera's auto-exposure sets each frame's gain from its mean level
     (:meth:`frame_gain`). So that a dim hour keeps its 8-bit precision, the textures are
@@ -259,24 +264,49 @@ class Lighting:
         direct = np.float32(k * sun.direct_w_m2) * np.maximum(cos_i, 0.0)
         del gx, gy, cos_i
         if sun.elevation_deg > 0.0:
-            direct[self._shadow_mask(world, sun) > 0] = 0.0
+            direct *= 1.0 - self._shadow_mask(world, sun)
         return direct + np.float32(k * sun.diffuse_w_m2)
 
     @staticmethod
     def _shadow_mask(world: World, sun: Sun) -> np.ndarray:
-        """1 where a box or wall shades the ground: each face's corners projected onto z = 0
-        along the sun's rays, the convex hull of them and of the face's own footprint filled
-        (a box is the union of its faces' shadows)."""
+        """The share of the sun's disc that a box or wall hides from each ground pixel
+        (float32, 0..1).
+
+        Each face's corners are projected onto z = 0 along the sun's rays, and the convex hull of
+        them and of the face's own footprint is filled (a box is the union of its faces'
+        shadows). Its edge is then softened by the penumbra: the sun's disc
+        (``SUN_DIAMETER_RAD``) seen past an edge at height h blurs it over
+        ``h * SUN_DIAMETER_RAD / sin(el)`` across the sun's rays and ``1 / sin(el)`` times that
+        along them on the ground (blurred here alike in both directions, by a Gaussian at the
+        geometric mean of the two). The shadow's outline far from the caster is its top
+        edge's, so each face's shadow is blurred at its top's height: millimetres at noon,
+        tens of centimetres for a 3 m wall at dusk, so a shadow grows soft as it lengthens.
+        """
         res = world.params.ground_res_m
-        mask = np.zeros(world.ground.shape, np.uint8)
+        mask = np.zeros(world.ground.shape, np.float32)
         # ground displacement per metre of height (at most 100 m: a sun at the horizon)
-        run = -sun.direction[:2] / max(sun.direction[2], 0.01)
+        sin_el = max(float(sun.direction[2]), 0.01)
+        run = -sun.direction[:2] / sin_el
+        h, w = mask.shape
         for f in world.faces:
             c = f.corners
             pts = c[:, :2] + c[:, 2:3] * run
             pix = np.round((np.vstack([pts, c[:, :2]]) - [world.x0, world.y0]) / res)
-            hull = cv2.convexHull(pix.astype(np.int32))
-            cv2.fillConvexPoly(mask, hull, 1)
+            top = float(c[:, 2].max())
+            # a uniform disc's edge is close to a Gaussian's of a quarter of its width
+            sigma = top * SUN_DIAMETER_RAD / sin_el ** 1.5 / res / 4.0  # px
+            pad = int(math.ceil(3.0 * sigma)) + 1
+            x0, y0 = np.maximum(pix.min(0).astype(int) - pad, 0)
+            x1, y1 = pix.max(0).astype(int) + pad + 1
+            x1, y1 = min(int(x1), w), min(int(y1), h)
+            if x1 <= x0 or y1 <= y0:
+                continue
+            patch = np.zeros((y1 - y0, x1 - x0), np.float32)
+            hull = cv2.convexHull((pix - [x0, y0]).astype(np.int32))
+            cv2.fillConvexPoly(patch, hull, 1.0)
+            if sigma > 0.5:
+                patch = cv2.GaussianBlur(patch, (0, 0), sigma)
+            np.maximum(mask[y0:y1, x0:x1], patch, out=mask[y0:y1, x0:x1])
         return mask
 
     def frame_gain(self, mean_dn: float) -> float:
@@ -423,8 +453,8 @@ class StereoCamera:
         """Left and right images; with ``rng`` the pass's exposure and sensor noise are added.
 
         The auto-exposure meters the pair's mean and sets the frame's exposure
-        (:meth:`Lighting.frame_gain`, ``exposure_gain``); beyond a longer exposure time its
-        analog gain amplifies the sensor noise (``noise_gain``), so low light brings more noise.
+        (:meth:`Lighting.frame_gain`, ``exposure_gain``); its analog gain (``noise_gain``)
+        amplifies the sensor's read and photon shot noise, so low light brings more noise.
         """
         pair = [self.render(x_m, y_m, yaw_rad, s) for s in ("left", "right")]
         mean = float(np.mean([cv2.mean(img, self._meter_mask)[0] for img in pair]))
@@ -436,34 +466,53 @@ class StereoCamera:
         lut = np.clip(np.arange(256) * (gain * boost) + offset, 0, 255).astype(np.uint8)
         if boost < 1.0:  # what saturated at the textures' exposure is brighter still
             lut[255] = 255
-        amp = self.noise_gain
+        sigma = noise_sigma_lut(self.params.noise_dn, self.noise_gain)
         for img in pair:
             f = cv2.LUT(img, lut)  # exposure of this pass and frame
-            if rng is not None and self.params.noise_dn > 0:
-                # sensor noise: one of a bank of Gaussian frames, at a random row shift
+            if rng is not None:
+                # sensor noise: one of a bank of unit Gaussian frames, at a random row shift,
+                # scaled per pixel by the read and shot noise of its level
                 bank = self._noise_bank(rng)
                 k = int(rng.integers(0, bank.shape[0]))
                 shift = int(rng.integers(0, img.shape[0]))
                 noise = np.roll(bank[k], shift, axis=0)
-                if amp == 1.0:
-                    f = np.clip(f.astype(np.int16) + noise, 0, 255).astype(np.uint8)
-                else:
-                    f = cv2.addWeighted(f, 1.0, noise, amp, 0.0, dtype=cv2.CV_8U)
+                noise *= cv2.LUT(f, sigma)
+                f = cv2.add(f, noise, dtype=cv2.CV_8U)
             out.append(f)
         return out[0], out[1]
 
     @property
     def noise_gain(self) -> float:
         """The sensor's analog gain in the last pair's exposure: what its noise is amplified by
-        (the exposure beyond what a longer exposure time gives, ``EXPOSURE_TIME_MAX``)."""
-        return max(self.exposure_gain / EXPOSURE_TIME_MAX, 1.0)
+        (:func:`exposure_split`)."""
+        return exposure_split(self.exposure_gain)[1]
 
     def _noise_bank(self, rng: np.random.Generator) -> np.ndarray:
+        """Four frames of unit Gaussian noise (float32), drawn once per camera."""
         if self._bank is None:
             shape = (4, self.params.height, self.params.width)
-            self._bank = np.round(rng.standard_normal(shape) * self.params.noise_dn).astype(
-                np.int16)
+            self._bank = rng.standard_normal(shape).astype(np.float32)
         return self._bank
+
+
+def exposure_split(gain: float) -> tuple[float, float]:
+    """(exposure time, analog gain) of a total exposure ``gain`` (both relative to noon's):
+    the time follows the gain and bends smoothly towards ``EXPOSURE_TIME_MAX``,
+    ``t = g / sqrt(1 + (g / T)^2)``, and the analog gain makes up the rest,
+    ``sqrt(1 + (g / T)^2)`` (at least 1), so the noise rises smoothly as the light falls,
+    with no switch from one to the other."""
+    analog = math.sqrt(1.0 + (gain / EXPOSURE_TIME_MAX) ** 2)
+    return gain / analog, analog
+
+
+def noise_sigma_lut(read_dn: float, analog_gain: float) -> np.ndarray:
+    """The sensor noise's sigma (DN, float32) for each output level 0..255 at ``analog_gain``:
+    the read noise (``read_dn`` at unity gain) and the photon shot noise of the electrons that
+    made the level, both amplified by the analog gain:
+    ``sqrt((read_dn G)^2 + DN G / SENSOR_E_PER_DN)``."""
+    dn = np.arange(256, dtype=np.float64)
+    return np.sqrt((read_dn * analog_gain) ** 2 + dn * analog_gain / SENSOR_E_PER_DN
+                   ).astype(np.float32)
 
 
 class FisheyeStereoCamera(StereoCamera):
