@@ -15,10 +15,11 @@
 - per-frame cost of finding the nearest vertex and its keyframe on maps of 250 to 25,000
   vertices (constant: keyframes are loaded in blocks, lazily),
 - in a block of its own, teach-only relocalization by the hour of the repeat (the light).
-- experiences (issue 15): both sample experiments taught at 11:00 and repeated 8 trials an
-  hour apart with vision in the loop, with experiences and with the teach keyframes only: per
-  trial the share localized, the localization error, the true maximum lateral error, the
-  per-frame relocalization cost, and the map's experiences after the 8 trials.
+- in a block of its own, experiences (issue 15): both sample experiments taught at 11:00 and
+  repeated 8 trials an hour apart with vision in the loop, with experiences and with the teach
+  keyframes only: per trial the share localized, the localization error, the true maximum
+  lateral error, the per-frame relocalization cost (on the same frames), what ILC cut, and
+  the map's experiences after the 8 trials.
 """
 
 from __future__ import annotations
@@ -347,68 +348,148 @@ def bench_log_repeat() -> None:
 
 LIGHT = "\n[light]\ntime_of_day_h = 11.0\nhours_per_trial = 1.0\n"
 EXPERIENCE_TRIALS = 8
+EXPERIENCE_NAMES = ("exp1-side-slope.toml", "exp2-valley-speed.toml")
+
+
+def _experience_teach(name: str, folder: str) -> str:
+    """Sample experiment ``name`` with LIGHT (teach 11:00, an hour a trial) written to
+    ``folder``, recorded at 5 Hz and taught; the folder."""
+    from vtr_cli.record import RecordConfig, record
+    from vtr_cli.teach import TeachConfig, teach
+
+    d = Path(folder) / name.split(".")[0]
+    d.mkdir()
+    (d / "s.toml").write_text((ROOT / "sample_data" / name).read_text() + LIGHT)
+    record(RecordConfig(d / "s.toml", d / "teach.mcap", rate_hz=5.0))
+    teach(TeachConfig(map_dir=d / "map", log=d / "teach.mcap"))
+    return str(d)
+
+
+def _experience_chain(job: tuple[str, int]) -> dict:
+    """Trials 1-EXPERIENCE_TRIALS with vision in the loop on a copy of the map in folder
+    ``job[0]``, keeping ``job[1]`` experiences a vertex (0: teach only): per trial its figures
+    and the per-frame relocalization cost. With experiences, every frame is also relocalized
+    against the teach keyframes alone (the frame's own features, back to back, the order
+    alternating): the cost ratio on the same frames at the same machine load. Then trial 1's
+    speed and the last's without ILC (truth localization): what ILC cut."""
+    import copy
+    import shutil
+    from collections import deque
+
+    from vtr_cli.repeat import RepeatConfig, repeat
+    from vtr_cli.store.mapstore import load_map
+    from vtr_cli.vision import reloc
+
+    folder, n = Path(job[0]), job[1]
+    m = shutil.copytree(folder / "map", folder / f"map-{n}")
+    cost = {"with": 0.0, "teach": 0.0, "frames": 0}
+    shadow: dict[int, reloc.Relocalizer] = {}
+    localize = reloc.Relocalizer.localize
+
+    def timed(self, pts, vertex, *args, **kwargs):
+        if n == 0:  # teach only: its own cost is the chain's
+            t0 = time.perf_counter()
+            r = localize(self, pts, vertex, *args, **kwargs)
+            cost["teach"] += time.perf_counter() - t0
+            cost["frames"] += 1
+            return r
+        if id(self) not in shadow:  # the same relocalizer without the experiences
+            shadow[id(self)] = copy.copy(self)
+            shadow[id(self)].experiences, shadow[id(self)].recent = None, deque(maxlen=1)
+        first = cost["frames"] % 2
+        for which in ((0, 1) if first else (1, 0)):
+            t0 = time.perf_counter()
+            if which:
+                r = localize(self, pts, vertex, *args, **kwargs)
+                cost["with"] += time.perf_counter() - t0
+            else:
+                localize(shadow[id(self)], pts, vertex, *args, **kwargs)
+                cost["teach"] += time.perf_counter() - t0
+        cost["frames"] += 1
+        return r
+
+    reloc.Relocalizer.localize = timed
+    trials = []
+    try:
+        for t in range(1, EXPERIENCE_TRIALS + 1):
+            cost.update({"with": 0.0, "teach": 0.0, "frames": 0})
+            r = repeat(RepeatConfig(map_dir=m, scenario_path=folder / "s.toml", trial=t,
+                                    experiences=n))
+            trials.append({"hour": r.time_of_day_h, "localized": r.localized_fraction,
+                           "p50_m": r.localization_error_p50_m, "completed": r.completed,
+                           "true_max_m": r.true_max_lateral_error_m, "speed_mps": r.speed_mps,
+                           "interventions": r.interventions, "frames": cost["frames"],
+                           "with_s": cost["with"], "teach_s": cost["teach"]})
+    finally:
+        reloc.Relocalizer.localize = localize
+    no_ilc = []  # with experiences only (the acceptance), at trial 1's and the last's speed
+    for i, speed in enumerate((trials[0]["speed_mps"], trials[-1]["speed_mps"]) if n else ()):
+        fresh = shutil.copytree(folder / "map", folder / f"no-ilc-{i}")
+        no_ilc.append(repeat(RepeatConfig(map_dir=fresh, scenario_path=folder / "s.toml",
+                                          trial=1, ilc=False, localization="truth",
+                                          speed_mps=speed)).max_lateral_error_m)
+    vmap = load_map(m)
+    store = vmap.experiences
+    return {"trials": trials, "no_ilc_m": no_ilc, "experiences": len(store),
+            "at_vertices": len(store.by_vertex), "vertices": len(vmap.vertices),
+            "bytes": store.bytes}
 
 
 def bench_experiences() -> None:
-    """Teach at 11:00, trials 1-8 from 12:00 to 19:00, vision in the loop: experiences (the
-    default, 4 a vertex) against the teach keyframes only (``--experiences 0``)."""
-    import shutil
+    """Issue 15's scenario: each sample experiment taught at 11:00 and repeated for
+    EXPERIENCE_TRIALS trials an hour apart with vision in the loop, with experiences (the
+    default, 4 a vertex) and with the teach keyframes only (``--experiences 0``): per trial
+    the share localized, the localization error, the true maximum lateral error; what ILC cut;
+    the per-frame relocalization cost on the same frames; the map's experiences at the end
+    (the four chains run in parallel, one process each)."""
     import tempfile
+    from concurrent.futures import ProcessPoolExecutor
 
-    from vtr_cli.record import RecordConfig, record
-    from vtr_cli.repeat import RepeatConfig, repeat
-    from vtr_cli.store.mapstore import load_map
-    from vtr_cli.teach import TeachConfig, teach
-    from vtr_cli.vision import reloc
+    from vtr_cli.store.experiences import DEFAULT_PER_VERTEX
 
-    cost = [0.0, 0]  # seconds in Relocalizer.localize, calls
-    localize = reloc.Relocalizer.localize
-
-    def timed(self, *args, **kwargs):
-        t0 = time.perf_counter()
-        try:
-            return localize(self, *args, **kwargs)
-        finally:
-            cost[0] += time.perf_counter() - t0
-            cost[1] += 1
-
-    print(f"experiences (issue 15): teach at 11:00, trials 1-{EXPERIENCE_TRIALS} an hour apart "
-          f"(to {11 + EXPERIENCE_TRIALS}:00), vision in the loop; localized share, localization "
-          "error p50, true max lateral error (trial 1 -> last), per-frame relocalization cost")
-    print("  | experiment | keyframes | localized (worst trial) | loc. error p50 (worst) | "
-          "true max lateral error, trial 1 -> last | reloc per frame | experiences after |")
-    print("  |---|---|---|---|---|---|---|")
-    reloc.Relocalizer.localize = timed
-    try:
-        for name in ("exp1-side-slope.toml", "exp2-valley-speed.toml"):
-            with tempfile.TemporaryDirectory() as tmp:
-                scen = Path(tmp) / name
-                scen.write_text((ROOT / "sample_data" / name).read_text() + LIGHT)
-                record(RecordConfig(scen, Path(tmp) / "teach.mcap", rate_hz=5.0))
-                teach(TeachConfig(map_dir=Path(tmp) / "map", log=Path(tmp) / "teach.mcap"))
-                per_frame = {}
-                for n in (4, 0):
-                    m = shutil.copytree(Path(tmp) / "map", Path(tmp) / f"map-{n}")
-                    cost[:] = [0.0, 0]
-                    res = [repeat(RepeatConfig(map_dir=m, scenario_path=scen, trial=t,
-                                               experiences=n))
-                           for t in range(1, EXPERIENCE_TRIALS + 1)]
-                    per_frame[n] = cost[0] / max(cost[1], 1)
-                    vmap = load_map(m)
-                    kept = (f"{len(vmap.experiences)} at {len(vmap.experiences.by_vertex)} of "
-                            f"{len(vmap.vertices)} vertices, "
-                            f"{vmap.experiences.bytes / 2**20:.1f} MiB" if n else "-")
-                    first, last = res[0].true_max_lateral_error_m, res[-1].true_max_lateral_error_m
-                    print(f"  | {name.split('.')[0]} | "
-                          f"{'teach + experiences' if n else 'teach only'} | "
-                          f"{100 * min(r.localized_fraction for r in res):.1f} % | "
-                          f"{1000 * max(r.localization_error_p50_m for r in res):.1f} mm | "
-                          f"{first:.3f} -> {last:.3f} m ({first / last:.1f}x) | "
-                          f"{1000 * per_frame[n]:.1f} ms | {kept} |")
-                print(f"  {name.split('.')[0]}: relocalization with experiences costs "
-                      f"{per_frame[4] / per_frame[0]:.2f}x teach-only per frame")
-    finally:
-        reloc.Relocalizer.localize = localize
+    modes = (DEFAULT_PER_VERTEX, 0)
+    last = 11 + EXPERIENCE_TRIALS
+    print(f"experiences (issue 15): taught at 11:00 from a 5 Hz recording, trials 1-"
+          f"{EXPERIENCE_TRIALS} an hour apart (12:00-{last}:00), vision in the loop; with "
+          f"experiences (--experiences {DEFAULT_PER_VERTEX}) and teach keyframes only "
+          "(--experiences 0): localized share, localization error p50 against the truth, "
+          "true max lateral error; cost: relocalization per frame with experiences / teach "
+          "only, the same frames back to back")
+    with tempfile.TemporaryDirectory() as tmp, ProcessPoolExecutor(
+            max_workers=len(EXPERIENCE_NAMES) * len(modes)) as pool:
+        folders = list(pool.map(_experience_teach, EXPERIENCE_NAMES, [tmp] * 2))
+        jobs = [(f, n) for f in folders for n in modes]
+        got = dict(zip(jobs, pool.map(_experience_chain, jobs), strict=True))
+    for name, f in zip(EXPERIENCE_NAMES, folders, strict=True):
+        exp, base = got[f, modes[0]], got[f, 0]
+        print(f"  {name.split('.')[0]}")
+        print("  | trial | hour | speed | experiences: localized, error p50, true max lateral | "
+              "teach only: localized, error p50, true max lateral | cost |")
+        print("  |---|---|---|---|---|---|")
+        for t, (a, b) in enumerate(zip(exp["trials"], base["trials"], strict=True), 1):
+            cells = [f"{100 * x['localized']:5.1f} %, {1e3 * x['p50_m']:4.1f} mm, "
+                     f"{x['true_max_m']:.3f} m{'' if x['completed'] else ' (not completed)'}"
+                     + (f" ({x['interventions']} interventions)" if x["interventions"] else "")
+                     for x in (a, b)]
+            print(f"  | {t} | {a['hour']:02.0f}:00 | {a['speed_mps']:.2f} m/s | {cells[0]} | "
+                  f"{cells[1]} | {a['with_s'] / a['teach_s']:.2f}x |")
+        ts = exp["trials"]
+        ratio = sum(x["with_s"] for x in ts) / sum(x["teach_s"] for x in ts)
+        frames = sum(x["frames"] for x in ts)
+        own = sum(x["teach_s"] for x in base["trials"]) / max(
+            sum(x["frames"] for x in base["trials"]), 1)
+        print(f"  {name.split('.')[0]}: relocalization per frame with experiences "
+              f"{1e3 * sum(x['with_s'] for x in ts) / frames:.1f} ms, teach only on the same "
+              f"frames {1e3 * sum(x['teach_s'] for x in ts) / frames:.1f} ms: {ratio:.2f}x "
+              f"over {frames} frames (the teach-only trials' own: {1e3 * own:.1f} ms)")
+        print(f"  {name.split('.')[0]}: true max lateral error without ILC (truth "
+              f"localization) {exp['no_ilc_m'][0]:.3f} m at trial 1's speed, "
+              f"{exp['no_ilc_m'][1]:.3f} m at the last's; with ILC and experiences the last "
+              f"trial's {ts[-1]['true_max_m']:.3f} m "
+              f"({exp['no_ilc_m'][1] / ts[-1]['true_max_m']:.1f}x less)")
+        print(f"  {name.split('.')[0]}: the map after {EXPERIENCE_TRIALS} trials: "
+              f"{exp['experiences']} experiences at {exp['at_vertices']} of {exp['vertices']} "
+              f"vertices, {exp['bytes'] / 2**20:.1f} MiB")
 
 
 def bench_map_scale() -> None:
@@ -517,6 +598,9 @@ README_END = "<!-- bench: end -->"
 # rewritten alone (--only light) without re-running the other benchmarks
 LIGHT_START = "<!-- bench light: start"
 LIGHT_END = "<!-- bench light: end -->"
+# the experiences comparison (issue 15): 32 vision trials, a block of its own (--only experiences)
+EXPERIENCES_START = "<!-- bench experiences: start"
+EXPERIENCES_END = "<!-- bench experiences: end -->"
 
 
 def readme_block(lines: list[str], stamp: str, start: str = README_START,
@@ -565,16 +649,18 @@ class _Tee:
 
 def main() -> int:
     """Run every benchmark; ``--readme README.md`` also rewrites that file's benchmark blocks;
-    ``--only light`` runs (and rewrites) only the light table."""
+    ``--only light`` (``experiences``) runs (and rewrites) only the light table (the
+    experiences comparison)."""
     import contextlib
     import datetime
     import os
 
     readme = Path(sys.argv[sys.argv.index("--readme") + 1]) if "--readme" in sys.argv else None
     only = sys.argv[sys.argv.index("--only") + 1] if "--only" in sys.argv else None
-    blocks = [(_run_all, README_START, README_END), (bench_light, LIGHT_START, LIGHT_END)]
+    blocks = [(_run_all, README_START, README_END), (bench_light, LIGHT_START, LIGHT_END),
+              (bench_experiences, EXPERIENCES_START, EXPERIENCES_END)]
     for run, start, end in blocks:
-        if only == "light" and run is not bench_light:
+        if only is not None and run.__name__ != f"bench_{only}":
             continue
         stamp = (f"{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d}, {os.cpu_count()} "
                  f"cores, load average {os.getloadavg()[0]:.1f} at the start")
@@ -601,7 +687,6 @@ def _run_all() -> None:
     bench_vision_loop()
     bench_log_repeat()
     bench_map_scale()
-    bench_experiences()
 
 
 if __name__ == "__main__":
