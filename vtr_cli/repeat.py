@@ -10,7 +10,7 @@ import json
 import logging
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -38,7 +38,11 @@ from vtr_cli.sim.scenario import (
     plant_of,
     robot_from_table,
 )
-from vtr_cli.store.experiences import DEFAULT_PER_VERTEX, update_experiences
+from vtr_cli.store.experiences import (
+    DEFAULT_PER_VERTEX,
+    recover_experiences,
+    staged_experiences,
+)
 from vtr_cli.store.lock import map_lock
 from vtr_cli.store.mapstore import VtrMap, load_map, read_map_info
 from vtr_cli.store.trials import (
@@ -208,6 +212,7 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
     with map_lock(cfg.map_dir, cfg.wait_s):
         vmap = load_map(cfg.map_dir)
         recover_trials(vmap)  # what a killed run left: restored or completed, and said so
+        _recover_experiences(vmap)
         discard = trials_to_discard(list_trials(vmap), cfg.trial, cfg.force, Path(cfg.map_dir))
         previous = read_memory(vmap, cfg.trial - 1)
         applied = Memory.empty(vmap) if not cfg.ilc else previous
@@ -251,17 +256,18 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
                         summary["max_lateral_error_tracked_m"])
         summary["degraded_causes"] = (repeat_causes(summary, steps, vmap.vertices)
                                       if summary["degraded"] else [])
-        if run.collector is not None:
-            summary.update(_add_experiences(vmap, cfg, run.collector))
-        if discard:
-            log.warning("discarding trials %d-%d (--force)", discard[0], discard[-1])
-        moved = discard_trials(vmap, discard)
-        try:
-            folder = write_trial(vmap, cfg.trial, summary, steps, result.memory)
-        except BaseException:
-            restore_trials(moved)  # a failed write (disk full, ...) loses nothing
-            raise
-        drop_trials(moved)
+        with contextlib.ExitStack() as stack:  # the experiences swapped in after the trial
+            if run.collector is not None:
+                summary.update(stack.enter_context(_add_experiences(vmap, cfg, run.collector)))
+            if discard:
+                log.warning("discarding trials %d-%d (--force)", discard[0], discard[-1])
+            moved = discard_trials(vmap, discard)
+            try:
+                folder = write_trial(vmap, cfg.trial, summary, steps, result.memory)
+            except BaseException:
+                restore_trials(moved)  # a failed write (disk full, ...) loses nothing
+                raise
+            drop_trials(moved)
     fields = {f.name for f in dataclasses.fields(RepeatResult)}
     return RepeatResult(
         trial=cfg.trial, trial_dir=str(folder), wall_time_s=time.perf_counter() - t0,
@@ -269,19 +275,37 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
     )
 
 
-def _add_experiences(vmap: VtrMap, cfg: RepeatConfig, collector: ExperienceCollector) -> dict:
-    """Store what the trial saw as experiences (crash-safe: the map keeps its old ones until
-    the new set is in place); the summary's experience figures."""
+@contextlib.contextmanager
+def _add_experiences(vmap: VtrMap, cfg: RepeatConfig, collector: ExperienceCollector
+                     ) -> Iterator[dict]:
+    """Stage what the trial saw as experiences, yield the summary's experience figures (the
+    body writes the trial), then swap them in: a crash leaves the map's old experiences, or,
+    once the trial is written, a staged set the next repeat puts in place."""
     new = collector.new_experiences()
     if new:
         vmap.upgrade()
-    up = update_experiences(vmap.experiences, cfg.trial, new, dict(collector.matched),
-                            cfg.experiences)
-    if up.added or up.dropped:
-        log.info("experiences: %d added, %d dropped; the map holds %d (%.1f MiB)", up.added,
-                 up.dropped, up.total, up.bytes / 2**20)
-    return {"experiences_added": up.added, "experiences_dropped": up.dropped,
-            "experiences_total": up.total, "experiences_bytes": up.bytes}
+    with staged_experiences(vmap.experiences, cfg.trial, new, dict(collector.matched),
+                            cfg.experiences) as up:
+        if up.added or up.dropped:
+            log.info("experiences: %d added, %d dropped; the map holds %d (%.1f MiB)",
+                     up.added, up.dropped, up.total, up.bytes / 2**20)
+        yield {"experiences_added": up.added, "experiences_dropped": up.dropped,
+               "experiences_total": up.total, "experiences_bytes": up.bytes,
+               **({"experiences_set_id": up.set_id} if up.set_id else {})}
+
+
+def _recover_experiences(vmap: VtrMap) -> None:
+    """Put in place the experiences a killed repeat staged for the trial it wrote (see
+    :func:`vtr_cli.store.experiences.recover_experiences`), or delete what it staged."""
+    def newest() -> tuple[int | None, str | None]:
+        trials = list_trials(vmap)
+        if not trials:
+            return None, None
+        return trials[-1], read_summary(vmap, trials[-1]).get("experiences_set_id")
+
+    for line in recover_experiences(vmap.path, newest):
+        log.warning("%s", line)
+        vmap.__dict__.pop("experiences", None)  # read again: the set in place changed
 
 
 def _warn_divergent(check, plant: PlantModel, safe: bool) -> None:

@@ -11,6 +11,7 @@ from vtr_cli.store import experiences as ex
 from vtr_cli.store.experiences import (
     EXPERIENCES_DIR,
     INDEX_FILE,
+    TRIAL_FILE,
     NewExperience,
     update_experiences,
 )
@@ -65,7 +66,7 @@ def test_experiences_round_trip_with_their_pose_and_bytes(vmap_dir):
         assert store.keyframe(e.id) == k
         np.testing.assert_array_equal(store.pose(e.id), pose(0.1 * v))
     assert sorted(p.name for p in (vmap_dir / EXPERIENCES_DIR).iterdir()) == \
-        [block_name(0), block_name(1), INDEX_FILE]
+        [block_name(0), block_name(1), INDEX_FILE, TRIAL_FILE]
 
 
 def test_a_vertex_keeps_the_newest_and_the_most_recently_matched(vmap_dir):

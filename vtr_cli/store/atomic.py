@@ -110,22 +110,29 @@ def staged_dir(final: Path) -> Iterator[Path]:
     try:
         os.chmod(tmp, DIR_MODE)  # the folder it becomes follows the umask, like its files
         yield tmp
-        fsync_tree(tmp)
-        if final.exists() and _exchange(tmp, final):  # tmp now holds the old folder
-            fsync_dir(final.parent)
-            shutil.rmtree(tmp, ignore_errors=True)
-            return
-        old = None
-        if final.exists():
-            old = final.parent / f"{TMP_PREFIX}old-{final.name}-{os.getpid()}"
-            os.replace(final, old)
-        os.replace(tmp, final)
-        fsync_dir(final.parent)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+        swap_in(tmp, final)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def swap_in(tmp: Path, final: Path) -> None:
+    """Put the complete folder ``tmp`` in place of ``final`` (:func:`staged_dir`'s last step:
+    one atomic exchange where the system can, else ``final`` renamed aside first), then delete
+    the old one."""
+    fsync_tree(tmp)
+    if final.exists() and _exchange(tmp, final):  # tmp now holds the old folder
+        fsync_dir(final.parent)
+        shutil.rmtree(tmp, ignore_errors=True)
+        return
+    old = None
+    if final.exists():
+        old = final.parent / f"{TMP_PREFIX}old-{final.name}-{os.getpid()}"
+        os.replace(final, old)
+    os.replace(tmp, final)
+    fsync_dir(final.parent)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
 
 
 def check_replaceable(folder: Path, belongs: Callable[[Path], bool], what: str,
@@ -170,6 +177,22 @@ def _remove(p: Path) -> None:
             p.unlink()
 
 
+def _staged_pattern(suffix: str = "") -> re.Pattern:
+    return re.compile(re.escape(TMP_PREFIX) + r"(?P<name>.+)-(?P<pid>\d+)-" + _RANDOM
+                      + re.escape(suffix))
+
+
+def dead_staged_dirs(folder: Path, name: str) -> list[Path]:
+    """The folders :func:`staged_dir` staged for ``folder / name`` whose process is gone (a
+    killed write; :func:`remove_dead_temps` deletes them), oldest process first."""
+    found = []
+    for p in Path(folder).glob(f"{TMP_PREFIX}{name}-*"):
+        m = _staged_pattern().fullmatch(p.name)
+        if m and m["name"] == name and _ours(p) and p.is_dir() and not _alive(int(m["pid"])):
+            found.append((int(m["pid"]), p))
+    return [p for _, p in sorted(found)]
+
+
 def remove_dead_temps(folder: Path, name: str | None = None, suffix: str = "") -> list[Path]:
     """Delete the staged leftovers (``.tmp-NAME-PID-XXXXXXXX[suffix]``, exactly as
     :func:`staged_dir` and the log writer name them) whose process is gone: a killed write.
@@ -180,8 +203,7 @@ def remove_dead_temps(folder: Path, name: str | None = None, suffix: str = "") -
     ``.tmp-old-NAME-PID`` is put back when ``NAME`` is missing. Returns what was removed.
     """
     folder = Path(folder)
-    staged = re.compile(re.escape(TMP_PREFIX) + r"(?P<name>.+)-(?P<pid>\d+)-" + _RANDOM
-                        + re.escape(suffix))
+    staged = _staged_pattern(suffix)
     old = re.compile(re.escape(TMP_PREFIX) + r"old-(?P<name>.+)-(?P<pid>\d+)")
     removed = []
     for p in sorted(folder.glob(TMP_PREFIX + "*")):

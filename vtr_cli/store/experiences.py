@@ -19,18 +19,29 @@ while adding experiences leaves the map's experiences as they were.
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import shutil
+import uuid
 import zipfile
 from collections import OrderedDict
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from vtr_cli.errors import MapFormatError
+from vtr_cli.errors import MapFormatError, VtrError
 from vtr_cli.store import schema as sc
-from vtr_cli.store.atomic import atomic_write_text, staged_dir
+from vtr_cli.store.atomic import (
+    atomic_write_text,
+    dead_staged_dirs,
+    fsync_tree,
+    remove_dead_temps,
+    staged_dir,
+    swap_in,
+)
 from vtr_cli.store.keyframes import (
     _ARRAYS,
     BLOCK_SIZE,
@@ -45,6 +56,8 @@ EXPERIENCES_FORMAT = "vtr-experiences"
 EXPERIENCES_VERSION = 1
 EXPERIENCES_DIR = "experiences"
 INDEX_FILE = "index.json"
+TRIAL_FILE = "trial.json"  # the trial that wrote the set, and the set's id (its summary's too)
+TRIAL_FORMAT = "vtr-experiences-trial"
 TEACH = -1  # the experience id of a vertex's teach keyframe (the step table's experience_id)
 NOT_RELOCALIZED = -2  # a step no keyframe localized (dead-reckoned, lost, or truth)
 # a vertex keeps at most this many (besides its teach keyframe) unless --experiences says
@@ -106,6 +119,7 @@ class ExperienceUpdate:
     dropped: int
     total: int
     bytes: int
+    set_id: str | None = None  # the staged set's id (trial.json), None when nothing changed
 
 
 class ExperienceStore:
@@ -264,13 +278,28 @@ class ExperienceStore:
 
 def update_experiences(store: ExperienceStore, trial: int, new: list[NewExperience],
                        matched: dict[int, int], max_per_vertex: int) -> ExperienceUpdate:
-    """Store what repeat trial ``trial`` saw (the caller holds the map's lock).
+    """Store what repeat trial ``trial`` saw at once (:func:`staged_experiences` with
+    nothing to write between staging and the swap)."""
+    with staged_experiences(store, trial, new, matched, max_per_vertex) as up:
+        return up
+
+
+@contextlib.contextmanager
+def staged_experiences(store: ExperienceStore, trial: int, new: list[NewExperience],
+                       matched: dict[int, int], max_per_vertex: int
+                       ) -> Iterator[ExperienceUpdate]:
+    """Stage what repeat trial ``trial`` saw (the caller holds the map's lock); the ``with``
+    body writes the trial (its summary carrying ``set_id``), and leaving it swaps the staged
+    folder in: the experiences of a trial go in with it, one swap after its folder.
 
     ``matched`` counts the frames each experience localized; ``new`` are added (each kept: the
     newest view of its vertex), and a vertex with more than ``max_per_vertex`` drops the least
-    useful (:meth:`Experience.usefulness`). Only blocks whose vertices changed are rewritten;
-    the folder is staged and swapped in whole, the index alone rewritten (atomically) when only
-    the counts changed.
+    useful (:meth:`Experience.usefulness`). Blocks whose vertices changed are written anew, the
+    others hard-linked (copied where the file system cannot link) into the staged folder, whose
+    ``trial.json``, written last, names the trial and ``set_id``. A run killed in the body
+    leaves that folder beside ``experiences/``: :func:`recover_experiences` swaps it in if
+    its trial is there with that ``set_id``, else deletes it. Nothing changed: nothing staged
+    (``set_id`` None).
     """
     if max_per_vertex < 1:
         raise ValueError("max_per_vertex must be >= 1 (0: the caller stores nothing)")
@@ -298,28 +327,63 @@ def update_experiences(store: ExperienceStore, trial: int, new: list[NewExperien
         del entries[i]
     touched = {entries[i].vertex // store.block_size for i in fresh} | \
         {store.entries[i].vertex // store.block_size for i in dropped}
+    up = ExperienceUpdate(len(fresh), len(dropped), len(entries),
+                          sum(e.bytes for e in entries.values()))
+    if not touched and entries == store.entries:
+        yield up
+        return
     doc = {"format": EXPERIENCES_FORMAT, "version": EXPERIENCES_VERSION,
            "map_id": store.map_id, "block_size": store.block_size, "next_id": next_id,
            "experiences": [asdict(entries[i]) for i in sorted(entries)]}
-    if not touched:
-        if entries != store.entries:
-            atomic_write_text(store.folder / INDEX_FILE, dump_json(doc))
-    else:
-        with staged_dir(store.folder) as tmp:
-            blocks = {e.vertex // store.block_size for e in entries.values()}
-            for b in sorted(blocks):
-                if b not in touched:
-                    shutil.copyfile(store.regular_block(b), tmp / block_name(b))
-                    continue
-                ids = sorted(i for i, e in entries.items() if e.vertex // store.block_size == b)
-                kfs = [fresh[i].keyframe if i in fresh else store.keyframe(i) for i in ids]
-                poses = [fresh[i].T_vertex_keyframe if i in fresh else store.pose(i)
-                         for i in ids]
-                _write_block(tmp / block_name(b), store.map_id, ids,
-                             [entries[i].vertex for i in ids], kfs, poses)
-            atomic_write_text(tmp / INDEX_FILE, dump_json(doc))
-    return ExperienceUpdate(len(fresh), len(dropped), len(entries),
-                            sum(e.bytes for e in entries.values()))
+    up = replace(up, set_id=uuid.uuid4().hex)
+    with staged_dir(store.folder) as tmp:
+        for b in sorted({e.vertex // store.block_size for e in entries.values()}):
+            if b not in touched:  # blocks are never written in place: a link is a copy
+                _keep(store.regular_block(b), tmp / block_name(b))
+                continue
+            ids = sorted(i for i, e in entries.items() if e.vertex // store.block_size == b)
+            kfs = [fresh[i].keyframe if i in fresh else store.keyframe(i) for i in ids]
+            poses = [fresh[i].T_vertex_keyframe if i in fresh else store.pose(i) for i in ids]
+            _write_block(tmp / block_name(b), store.map_id, ids,
+                         [entries[i].vertex for i in ids], kfs, poses)
+        atomic_write_text(tmp / INDEX_FILE, dump_json(doc))
+        atomic_write_text(tmp / TRIAL_FILE, dump_json(
+            {"format": TRIAL_FORMAT, "version": 1, "trial": trial, "set_id": up.set_id}))
+        fsync_tree(tmp)  # complete on disk before the trial that names it is written
+        yield up
+
+
+def _keep(src: Path, dst: Path) -> None:
+    """An unchanged block into a staged folder: a hard link, or a copy where none can be."""
+    try:
+        os.link(src, dst)
+    except OSError:
+        shutil.copyfile(src, dst)
+
+
+def recover_experiences(map_path: Path,
+                        newest: Callable[[], tuple[int | None, str | None]]) -> list[str]:
+    """Finish what a run killed between its trial's write and its experiences' swap left
+    (call under the map's lock, after the trials are recovered and before experiences are
+    staged): a dead process's staged folder whose ``trial.json`` names the newest trial and
+    that trial's set id (``newest()``: from its summary, asked only when such a folder is
+    there) is swapped in; the others are deleted (their trial was never written, or they are
+    the old set a swap had put aside). Returns what was done, one sentence each."""
+    done = []
+    final = Path(map_path) / EXPERIENCES_DIR
+    staged = dead_staged_dirs(final.parent, final.name)
+    last_trial, set_id = newest() if staged else (None, None)
+    for p in staged:
+        doc = None
+        with contextlib.suppress(VtrError, OSError):
+            doc = read_json(p / TRIAL_FILE, TRIAL_FORMAT, 1, MapFormatError, _FIX)
+        if (set_id is not None and isinstance(doc, dict) and doc.get("trial") == last_trial
+                and doc.get("set_id") == set_id):
+            swap_in(p, final)
+            done.append(f"put in place the experiences of trial {last_trial}, which an "
+                        "interrupted repeat had written the trial of but not swapped in")
+    remove_dead_temps(final.parent, final.name)
+    return done
 
 
 def _write_block(path: Path, map_id: str, ids: list[int], vertices: list[int],

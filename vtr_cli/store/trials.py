@@ -80,7 +80,8 @@ SUMMARY_OPTIONAL = {"ilc": sc.flag, "law": sc.text, "degraded": sc.flag, "steps"
                     "plant_source": sc.text, "scenario": sc.text, "scenario_sha256": sc.text,
                     "seed": sc.count, "time_of_day_h": sc.number_or_null,
                     "experiences_added": sc.count, "experiences_dropped": sc.count,
-                    "experiences_total": sc.count, "experiences_bytes": sc.count}
+                    "experiences_total": sc.count, "experiences_bytes": sc.count,
+                    "experiences_set_id": sc.text}
 # every figure with a unit (or a fraction) is a number, or null where it was not measured
 _FIGURE_SUFFIXES = ("_m", "_deg", "_s", "_mps", "_fraction", "_radius", "_value", "_hz")
 MEMORY_META = {"map_id": sc.text, "trial": sc.count, "law": sc.text, "params": sc.mapping,
