@@ -192,6 +192,41 @@ def test_readme_light_table_is_the_block_make_bench_writes():
     assert [int(r.split("|")[1].split(":")[0]) for r in rows] == list(LIGHT_HOURS)
 
 
+def test_readme_experiences_block_is_the_one_make_bench_writes():
+    """The comparison with `--experiences 0` (issue 15) is a block of its own that bench.py
+    writes whole: nothing in it edited by hand."""
+    from bench.bench import EXPERIENCES_END, EXPERIENCES_START, parse_readme_block, readme_block
+
+    lines, stamp = parse_readme_block(README, EXPERIENCES_START, EXPERIENCES_END)
+    a, b = README.index(EXPERIENCES_START), README.index(EXPERIENCES_END) + len(EXPERIENCES_END)
+    assert README[a:b] == readme_block(lines, stamp, EXPERIENCES_START, EXPERIENCES_END)
+
+
+@pytest.mark.xfail(strict=True, reason="issue 15: the 8-trial comparison has not been run to "
+                   "the end yet (32 vision trials, too long on the loaded machine): run "
+                   "bench.py --only experiences --readme README.md, then drop this mark")
+def test_readme_experiences_block_has_every_trial_of_both_experiments():
+    """Its rows: trials 1-8 of each sample experiment, with the cost and the map's size."""
+    from bench.bench import (
+        EXPERIENCE_NAMES,
+        EXPERIENCE_TRIALS,
+        EXPERIENCES_END,
+        EXPERIENCES_START,
+        parse_readme_block,
+    )
+
+    lines, stamp = parse_readme_block(README, EXPERIENCES_START, EXPERIENCES_END)
+    assert re.match(r"\d{4}-\d\d-\d\d, \d+ cores, load average [\d.]+ at the start$", stamp)
+    rows = [ln for ln in lines if re.match(r"  \| \d+ \| \d\d:00 \|", ln)]
+    trials = list(range(1, EXPERIENCE_TRIALS + 1))
+    assert [int(r.split("|")[1]) for r in rows] == trials * len(EXPERIENCE_NAMES)
+    for name in EXPERIENCE_NAMES:
+        exp = name.split(".")[0]
+        assert any(ln.startswith(f"  {exp}: relocalization per frame") for ln in lines)
+        assert any(ln.startswith(f"  {exp}: the map after {EXPERIENCE_TRIALS} trials")
+                   for ln in lines)
+
+
 def test_readme_documents_the_light():
     """Every [light] key is in README's scenario tables, and --time-of-day is described."""
     import dataclasses
