@@ -18,6 +18,7 @@ from vtr_cli.store.experiences import (
     EXPERIENCES_DIR,
     TRIAL_FILE,
     NewExperience,
+    recover_experiences,
     update_experiences,
 )
 from vtr_cli.store.lock import map_lock
@@ -96,3 +97,24 @@ def test_a_repeat_killed_at_every_write_keeps_its_trial_and_experiences_together
         shutil.rmtree(m)
     # the kills spanned the window: before the trial, between it and the swap, after
     assert set(outcomes) == {"old", "new", "new, swapped in by the next run"}, outcomes
+
+
+def test_a_staged_set_that_is_not_ours_is_deleted_without_reading_it(tmp_path):
+    """A crafted leftover (trial.json a FIFO, or a link) is deleted, never read or swapped in;
+    a live process's staged set is left alone."""
+    import os
+    import subprocess
+
+    p = subprocess.Popen(["true"])
+    p.wait()
+    dead = p.pid
+    fifo = tmp_path / f".tmp-experiences-{dead}-abcdefgh"
+    fifo.mkdir()
+    os.mkfifo(fifo / TRIAL_FILE)
+    link = tmp_path / f".tmp-experiences-{dead}-ijklmnop"
+    link.mkdir()
+    (link / TRIAL_FILE).symlink_to(tmp_path / "elsewhere.json")
+    live = tmp_path / f".tmp-experiences-{os.getpid()}-qrstuvwx"
+    live.mkdir()
+    assert recover_experiences(tmp_path, lambda: (1, "x")) == []
+    assert sorted(q.name for q in tmp_path.iterdir()) == [live.name]

@@ -13,8 +13,9 @@ relocalizing against it gives the pose to the taught route as the teach keyframe
   as keyframe blocks plus ids, vertices and ``T_vertex_keyframe`` (the frame's base_link pose in
   the vertex frame), so that repeat loads only the blocks near the robot.
 
-The folder is replaced as a whole (staged, then swapped in, under the map's lock): a crash
-while adding experiences leaves the map's experiences as they were.
+The folder is replaced as a whole (staged, then swapped in, under the map's lock) after the
+folder of the trial that added them: a crash before the trial is written leaves the map's
+experiences as they were, one after it leaves a staged set the next repeat puts in place.
 """
 
 from __future__ import annotations
@@ -58,6 +59,7 @@ EXPERIENCES_DIR = "experiences"
 INDEX_FILE = "index.json"
 TRIAL_FILE = "trial.json"  # the trial that wrote the set, and the set's id (its summary's too)
 TRIAL_FORMAT = "vtr-experiences-trial"
+MAX_TRIAL_FILE_BYTES = 4096  # what vtr writes there takes about 250 B
 TEACH = -1  # the experience id of a vertex's teach keyframe (the step table's experience_id)
 NOT_RELOCALIZED = -2  # a step no keyframe localized (dead-reckoned, lost, or truth)
 # a vertex keeps at most this many (besides its teach keyframe) unless --experiences says
@@ -375,8 +377,10 @@ def recover_experiences(map_path: Path,
     last_trial, set_id = newest() if staged else (None, None)
     for p in staged:
         doc = None
-        with contextlib.suppress(VtrError, OSError):
-            doc = read_json(p / TRIAL_FILE, TRIAL_FORMAT, 1, MapFormatError, _FIX)
+        with contextlib.suppress(VtrError, OSError):  # a link, FIFO or bulk: not a set of ours
+            f = check_regular(p / TRIAL_FILE, _FIX)
+            if f.stat().st_size <= MAX_TRIAL_FILE_BYTES:
+                doc = read_json(f, TRIAL_FORMAT, 1, MapFormatError, _FIX)
         if (set_id is not None and isinstance(doc, dict) and doc.get("trial") == last_trial
                 and doc.get("set_id") == set_id):
             swap_in(p, final)
