@@ -19,7 +19,7 @@ def rot_x(deg: float) -> np.ndarray:
     return np.array([[1.0, 0, 0], [0, c, -s], [0, s, c]])
 
 
-def imu_log(path, up_in_base, R_base_imu=None, jerk=0.0, tf=True):
+def imu_log(path, up_in_base, R_base_imu=None, jerk=0.0, tf=True, q_imu=None, extra_tf=()):
     """A log with a 200 Hz IMU (frame imu_link, placed by /tf_static) at rest: its
     accelerometer reads gravity's reaction, ``up_in_base`` (unit, base_link) seen in imu_link,
     plus noise, and ``jerk`` m/s^2 of alternating acceleration along base_link x."""
@@ -30,7 +30,7 @@ def imu_log(path, up_in_base, R_base_imu=None, jerk=0.0, tf=True):
         out.register({IMU_TYPE: msgdef})
         if tf:
             out.tf_static(T0, [("base_link", "imu_link", (0.1, 0.0, 0.2),
-                                tuple(quat_from_matrix(R_base_imu)))])
+                                q_imu or tuple(quat_from_matrix(R_base_imu))), *extra_tf])
         for k in range(-50, 300):
             t = T0 + k * 5_000_000
             f = GRAVITY_MPS2 * np.asarray(up_in_base) + [jerk * (-1) ** k, 0, 0]
@@ -70,6 +70,20 @@ def test_without_gravity_the_map_says_it_is_not_aligned(tmp_path):
     assert not rec["aligned"] and "no /tf_static from 'imu_link'" in rec["note"]
     np.testing.assert_array_equal(R, np.eye(3))
     assert "x-y plane of base_link where teach began" in rec["note"]
+
+
+def test_a_bad_transform_off_the_imus_chain_does_not_stop_teach(tmp_path):
+    """Review 2: a /tf_static transform of another frame with a zero quaternion stopped teach
+    even with --extrinsic (which its error message advises): gravity_alignment checked every
+    transform. Only the chain from the IMU's frame to base_link is checked now; a bad one on it
+    leaves the map unaligned, saying which transform, since --extrinsic cannot mend it."""
+    up = np.array([0.0, 0.0, 1.0])
+    zero = ("base_link", "lidar", (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0))
+    R, rec = gravity_alignment(imu_log(tmp_path / "a.mcap", up, extra_tf=[zero]), T0)
+    assert rec["aligned"]
+    R, rec = gravity_alignment(imu_log(tmp_path / "b.mcap", up, q_imu=(0.0, 0.0, 0.0, 0.0)), T0)
+    assert not rec["aligned"] and "base_link -> imu_link" in rec["note"]
+    np.testing.assert_array_equal(R, np.eye(3))
 
 
 def test_a_sim_log_without_imu_says_so_in_map_json(sim_teach):

@@ -110,9 +110,11 @@ def _teach_sim(cfg: TeachConfig) -> TeachResult:
                        taught.duration_s, time.perf_counter() - t0)
 
 
-def _tf_parents(log) -> dict[str, tuple[str, np.ndarray]]:
-    """/tf_static as child frame -> (parent frame, T_parent_child)."""
-    parent: dict[str, tuple[str, np.ndarray]] = {}
+def _tf_parents(log) -> dict[str, tuple[str, tuple, tuple, str]]:
+    """/tf_static as child frame -> (parent frame, translation, rotation xyzw, where said);
+    checked only where :func:`_in_base` walks (a bad transform of a frame not used, which
+    ``--extrinsic`` could not mend, stops nothing)."""
+    parent: dict[str, tuple[str, tuple, tuple, str]] = {}
     if not any(t.name == "/tf_static" for t in log.topics()):
         return parent
     for m in log.messages(["/tf_static"]):
@@ -120,22 +122,23 @@ def _tf_parents(log) -> dict[str, tuple[str, np.ndarray]]:
             p, o = tr.transform.translation, tr.transform.rotation
             where = (f"{log.path}: /tf_static {tr.header.frame_id} -> {tr.child_frame_id} "
                      f"at log time {m.log_time_ns} ns")
-            parent[tr.child_frame_id] = (tr.header.frame_id, checked_pose(
-                (p.x, p.y, p.z), (o.x, o.y, o.z, o.w), where,
-                "fix the transform's publisher, or give --extrinsic"))
+            parent[tr.child_frame_id] = (tr.header.frame_id, (p.x, p.y, p.z),
+                                         (o.x, o.y, o.z, o.w), where)
     return parent
 
 
-def _in_base(parent: dict[str, tuple[str, np.ndarray]], frame: str) -> np.ndarray | None:
-    """T_base_frame by walking /tf_static up to base_link, or None when it does not get there."""
+def _in_base(parent: dict[str, tuple[str, tuple, tuple, str]], frame: str,
+             fix: str) -> np.ndarray | None:
+    """T_base_frame by walking /tf_static up to base_link, or None when it does not get there;
+    a transform on the way that is not a pose is a LogError saying ``fix``."""
     T = np.eye(4)
     for _ in range(len(parent) + 1):  # a cycle in a crafted tree ends here
         if frame == "base_link":
             return T
         if frame not in parent:
             return None
-        up, T_up = parent[frame]
-        T, frame = T_up @ T, up
+        up, xyz, q, where = parent[frame]
+        T, frame = checked_pose(xyz, q, where, fix) @ T, up
     return None
 
 
@@ -147,7 +150,7 @@ def camera_extrinsic(log, frame_id: str, given: tuple[float, ...] | None) -> tup
         if len(given) != 7:
             raise VtrError("--extrinsic: give x y z qx qy qz qw (m, unit quaternion)")
         return pose_from(given[:3], given[3:]), "--extrinsic"
-    T = _in_base(_tf_parents(log), frame_id)
+    T = _in_base(_tf_parents(log), frame_id, "fix the transform's publisher, or give --extrinsic")
     if T is not None:
         return T, "/tf_static"
     return DEFAULT_T_BASE_CAMERA.copy(), "default (camera at base_link, looking forward)"
@@ -190,7 +193,12 @@ def gravity_alignment(log, first_ns: int) -> tuple[np.ndarray, dict]:
     record["samples"] = len(acc)
     acc = np.asarray(acc, float).reshape(-1, 3)
     acc = acc[np.all(np.isfinite(acc), axis=1)]
-    T_base_imu = _in_base(_tf_parents(log), frame) if frame is not None else None
+    try:
+        T_base_imu = (_in_base(_tf_parents(log), frame, "fix the transform's publisher")
+                      if frame is not None else None)
+    except LogError as exc:  # only the IMU needs it: the map is taught, not turned
+        _log.warning("%s", exc)
+        return np.eye(3), {**record, "note": f"{exc}: " + NOT_ALIGNED}
     if len(acc) < 2 or T_base_imu is None:
         why = ("no IMU reading in the first second" if len(acc) < 2 else
                f"no /tf_static from {frame!r} to base_link")
