@@ -57,6 +57,17 @@ def test_the_start_response_predicts_the_simulated_start_transient():
     assert not np.any(zero[0]) and not np.any(zero[1])
 
 
+def test_a_start_of_unknown_errors_has_no_start_response():
+    """Review 2: a trial whose first measured step has a NaN (or infinite) start error gave a
+    response of NaN from the start on, and norm-optimal then took every vertex of the trial as
+    unmeasured (q = 0) and learned nothing from it; with the start unknown there is no start
+    response to take away, so it is zero and the trial's errors are learned as measured."""
+    lin = linearization(np.arange(40) * 0.5, np.full(40, 1.0), np.zeros(40))
+    for lateral, heading in ((math.nan, 0.0), (0.06, math.inf), (-math.inf, math.nan)):
+        z_l, z_h = start_response(*lin, 3, lateral, heading, 10, ControllerParams())
+        assert np.all(z_l == 0.0) and np.all(z_h == 0.0)
+
+
 def _cost(du, omega, e, q, B, p):
     """The norm-optimal cost of a change (e = -z stacked, q its weights)."""
     r = e - B @ du

@@ -207,11 +207,13 @@ def start_response(spacing_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np
     steps; the loop is stepped as ``lifted_band`` steps it, linearized about the trial, over
     the blend and then ``horizon_s`` (None: ``response_horizon_s``) while the rest dies out.
     The start offset is drawn anew every trial, so this part of a trial's errors does not
-    repeat; a law that fits the last trial exactly must not learn it."""
+    repeat; a law that fits the last trial exactly must not learn it. A start of unknown
+    (non-finite) errors has no response: zero, the trial's errors are learned as measured."""
     plant = plant or PlantModel()
     k = spacing_m.size
     lateral, heading = np.zeros(k), np.zeros(k)
-    if not 0 <= first < k:
+    if not (0 <= first < k and math.isfinite(start_lateral_m)
+            and math.isfinite(start_heading_rad)):
         return lateral, heading
     dt = 1.0 / plant.control_rate_hz
     if horizon_s is None:
