@@ -511,3 +511,41 @@ def test_split_parts_overlapping_three_at_once_are_refused(tmp_path):
         list(log.messages(["/chatter"]))
     # a topic no part holds: nothing, from a split bag as from one file
     assert list(open_log(write_ros1_parts(tmp_path / "n", [(0, 1), (2, 3)])).messages(["/x"])) == []
+
+
+def _zstd_folder(d: Path, sizes: list[int]) -> tuple[Path, tuple[Path, ...]]:
+    """A rosbag2 folder compressed by file: metadata.yaml and one zstd file of zeros (of each
+    size, decompressed) per part, a few hundred bytes each on disk."""
+    import yaml
+    import zstandard
+
+    d.mkdir()
+    files = []
+    for i, n in enumerate(sizes):
+        files.append(d / f"b_{i}.db3.zstd")
+        files[-1].write_bytes(zstandard.ZstdCompressor().compress(bytes(n)))
+    (d / "metadata.yaml").write_text(yaml.safe_dump({"rosbag2_bagfile_information": {
+        "storage_identifier": "sqlite3", "compression_mode": "file",
+        "compression_format": "zstd", "relative_file_paths": [f.name for f in files]}}))
+    return d / "metadata.yaml", tuple(files)
+
+
+def test_a_folder_compressed_by_file_is_bounded_as_a_whole(tmp_path, monkeypatch):
+    """Review 2: each file of a zstd-by-file rosbag2 folder was bounded alone (100 times its
+    size, at least MIN_FILE_LIMIT_BYTES, 64 MiB), and all are decompressed to the temp folder
+    at once, so a folder of many tiny parts took 64 MiB of temp space each (a 100 KB folder of
+    400 parts: 25 GiB). The parts together are bounded as one file of their total size; and a
+    temp disk that fills is one line naming the file and where (not a bare ENOSPC)."""
+    from vtr_cli.errors import LimitError, LogError
+    from vtr_cli.logs import bags
+
+    limit = 2**20  # the minimum, made small: three parts of 0.9 MiB pass it one by one
+    monkeypatch.setattr(bags, "MIN_FILE_LIMIT_BYTES", limit)
+    meta, files = _zstd_folder(tmp_path / "many", [900_000] * 3)
+    assert all(limit > 100 * f.stat().st_size for f in files)
+    scratch = bags._Scratch()
+    with pytest.raises(LimitError, match="many"):
+        scratch.folder(meta, files)
+    assert not list(scratch._dir.iterdir())  # nothing of it is left in the temp folder
+    with pytest.raises(LogError, match=r"b_0.db3.zstd.*/dev/full.*TMPDIR"):
+        bags.check_file_compressed(files[0], Path("/dev/full"))

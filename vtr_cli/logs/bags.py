@@ -162,7 +162,7 @@ class _Scratch:
         """A rosbag2 folder compressed by file (its ``metadata.yaml`` and ``files``, checked),
         decompressed once a run: a folder of the decompressed files and a metadata.yaml that
         says they are not compressed, which rosbags then reads as it is. Each file is bounded
-        while it is written (:func:`check_file_compressed`)."""
+        while it is written (:func:`check_file_compressed`), and all of them together."""
         key = tuple(_file_id(f) for f in (meta, *files))
         if key in self._folders:
             return self._folders[key]
@@ -175,10 +175,17 @@ class _Scratch:
             atexit.register(shutil.rmtree, self._dir, True)
         out = Path(tempfile.mkdtemp(dir=self._dir))
         try:
-            names = []
+            # all are decompressed at once: together bounded as one file of their total size
+            # (each alone may take MIN_FILE_LIMIT_BYTES, however small: a folder of many
+            # tiny parts would take that many times it)
+            names, left = [], _file_limit(sum(f.stat().st_size for f in files))
             for i, f in enumerate(files):
                 names.append(f"{i}_{f.stem if f.suffix == '.zstd' else f.name}")
-                check_file_compressed(f, out / names[-1])
+                own = _file_limit(f.stat().st_size)
+                left -= check_file_compressed(
+                    f, out / names[-1], min(own, left),
+                    "" if own <= left else f" for the {len(files)} files of {meta.parent} "
+                    "together, less the files before it")
             info = yaml.safe_load(meta.read_text(encoding="utf-8"))
             bag = info["rosbag2_bagfile_information"]
             bag.update(compression_mode="", compression_format="", relative_file_paths=names)
@@ -223,11 +230,13 @@ def _bounded(decompressor, key: tuple | None = None):
     return decompress
 
 
-def check_file_compressed(file: Path, out: Path | None = None) -> None:
-    """Refuse a zstd-compressed bag file whose decompressed size passes
-    :data:`MAX_FILE_RATIO` times its own (or :data:`MIN_FILE_LIMIT_BYTES`); decompressed in
-    pieces, written to ``out`` (when given) as they come, nothing kept in memory."""
-    limit = _file_limit(file.stat().st_size)
+def check_file_compressed(file: Path, out: Path | None = None, limit: int | None = None,
+                          whose: str = "") -> int:
+    """Refuse a zstd-compressed bag file whose decompressed size passes ``limit`` (None:
+    :data:`MAX_FILE_RATIO` times its own, or :data:`MIN_FILE_LIMIT_BYTES`; ``whose`` says
+    whose limit it is when another); decompressed in pieces, written to ``out`` (when given)
+    as they come, nothing kept in memory. Returns the bytes it decompresses to."""
+    limit = _file_limit(file.stat().st_size) if limit is None else limit
     n = 0
     try:
         with open(file, "rb") as f, \
@@ -237,15 +246,22 @@ def check_file_compressed(file: Path, out: Path | None = None) -> None:
                 n += len(piece)
                 if n > limit:
                     raise LimitError(
-                        f"{file}: decompresses to more than {limit} bytes, vtr's limit ("
+                        f"{file}: decompresses to more than {limit} bytes, vtr's limit{whose} ("
                         f"{MAX_FILE_RATIO} times the compressed size, at least "
                         f"{MIN_FILE_LIMIT_BYTES} bytes: zstd shrinks sensor logs 1.5 to 5 "
                         "times); the file is damaged or crafted")
                 if out is not None:
-                    sink.write(piece)
+                    try:
+                        sink.write(piece)
+                    except OSError as exc:
+                        raise LogError(
+                            f"{file}: cannot decompress it to {out} ({exc.strerror or exc}); "
+                            "free space there, or set TMPDIR to a folder on a larger "
+                            "disk") from None
     except zstandard.ZstdError as exc:
         raise LogError(f"{file}: not a readable zstd-compressed bag file "
                        f"({_reason(exc)}); {_FIX['mcap']}") from None
+    return n
 
 
 def _close_quietly(reader: AnyReader) -> None:
