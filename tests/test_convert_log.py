@@ -51,3 +51,14 @@ def test_convert_log_refuses_the_folder_or_a_part_of_a_split_input(small_mcap, t
     # a new file beside it is fine
     p = vtr("convert", "log", bag, "--out", tmp_path / "one.mcap")
     assert p.returncode == 0, p.stderr
+
+
+def test_convert_log_refuses_the_metadata_of_a_rosbag2_input(small_mcap, tmp_path):
+    """Review 2: ``--out BAG/metadata.yaml --force`` replaced the input bag's metadata.yaml by
+    the MCAP written (it is no part file, nor a folder holding one), leaving the bag
+    unreadable; it is the input's as much as its parts are."""
+    bag = write_rosbag2(small_mcap, tmp_path / "split", "mcap", parts=2)
+    before = _unchanged([bag / "metadata.yaml"])
+    one_line_error(vtr("convert", "log", bag, "--out", bag / "metadata.yaml", "--force"), 1,
+                   "metadata.yaml", "input")
+    assert _unchanged([bag / "metadata.yaml"]) == before

@@ -70,9 +70,9 @@ def _fields(msg):
 
 
 def refuse_own_input(out: Path, log) -> None:
-    """Refuse an ``--out`` that is one of ``log``'s files or its folder, or a folder holding
-    them (``--force`` would replace that folder whole), links followed: the conversion would
-    write over what it reads."""
+    """Refuse an ``--out`` that is one of ``log``'s files or its folder, inside that folder,
+    or a folder holding them (``--force`` would replace that folder whole), links followed:
+    the conversion would write over what it reads."""
     target = os.path.realpath(out)
     for src in dict.fromkeys((log.path, *log.files)):
         real = os.path.realpath(src)
@@ -82,6 +82,10 @@ def refuse_own_input(out: Path, log) -> None:
         if real.startswith(target.rstrip(os.sep) + os.sep):
             raise OutputExistsError(f"{out}: holds the input {src}, and --force replaces that "
                                     "folder whole; give another --out")
+    if os.path.isdir(log.path) and target.startswith(os.path.realpath(log.path) + os.sep):
+        # a rosbag2 folder's metadata.yaml is as much the input as its parts
+        raise OutputExistsError(f"{out}: is inside the input folder {log.path}; give an --out "
+                                "outside it")
 
 
 def convert_log(cfg: ConvertLogConfig) -> ConvertLogResult:
