@@ -206,3 +206,28 @@ def test_format_md_states_the_block_bounds():
     text = " ".join(text.split())
     assert f"at most {MAX_FEATURES:,} features a keyframe" in text
     assert f"{FEATURE_BYTES} B a feature, {MEMBER_BYTES // 1024} KiB a member" in text
+
+
+def test_the_keyframe_cache_at_its_bound_fits_issue_16s_peak(kf_map):
+    """Review 2: a keyframe of up to 100,000 features was read (vtr keeps at most 4,000 a
+    frame, vision.features), so a crafted block of 64 was allowed 390 MB of arrays, and the
+    cache of CACHE_BLOCKS blocks 3.1 GB, ten times issue 16's 300 MB peak for a crafted
+    input. A keyframe of one feature more than vtr keeps is refused, and the full cache at the
+    bound fits in that peak."""
+    from vtr_cli.store.keyframes import (
+        BLOCK_SIZE,
+        CACHE_BLOCKS,
+        FEATURE_BYTES,
+        MAX_FEATURES,
+        MEMBER_BYTES,
+    )
+
+    assert CACHE_BLOCKS * BLOCK_SIZE * (MAX_FEATURES * FEATURE_BYTES + MEMBER_BYTES) < 300e6
+    path, _ = kf_map
+    n = 4_001
+    _edit_block(path, offsets=np.array([0, *range(n, n + 64)], dtype=np.int64),
+                uv=np.zeros((n + 63, 2), np.float32), desc=np.zeros((n + 63, 32), np.uint8),
+                xyz=np.zeros((n + 63, 3), np.float32), level=np.zeros(n + 63, np.uint8),
+                size=np.zeros(n + 63, np.float32), response=np.zeros(n + 63, np.float32))
+    with pytest.raises(MapFormatError, match="features"):
+        load_map(path).keyframes[0]

@@ -31,8 +31,9 @@ V1_SIZE_PX = 31.0  # ORB's patch size: what a version-1 keyframe's features were
 _ARRAYS = {"uv": (np.float32, 2), "desc": (np.uint8, 32), "xyz": (np.float32, 3),
            "level": (np.uint8, 0), "size": (np.float32, 0), "response": (np.float32, 0)}
 # a keyframe (a teach vertex's or an experience's) of more features than this is not one vtr
-# wrote: teach and repeat keep at most 4,000 a frame (vision.features)
-MAX_FEATURES = 100_000
+# wrote: teach and repeat keep at most 4,000 a frame (vision.features, since the first map
+# format); so the CACHE_BLOCKS blocks a reader keeps take at most 127 MB, a crafted map's too
+MAX_FEATURES = 4_000
 FEATURE_BYTES = sum(np.dtype(t).itemsize * max(w, 1) for t, w in _ARRAYS.values())
 # what a member of a block takes beyond its array's data: its zip and .npy headers, a scalar
 MEMBER_BYTES = 4096
