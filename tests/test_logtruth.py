@@ -139,3 +139,24 @@ def test_export_hints_at_the_camera_frame(replay, tmp_path):
     p = vtr("export", "path", "--map", log_map, "--format", "kitti", "--frame", "camera",
             "--out", tmp_path / "c.txt")
     assert p.returncode == 0 and "--frame camera" not in p.stderr
+
+
+def test_a_teach_log_of_map_json_that_is_no_path_gives_no_true_errors(tmp_path, monkeypatch,
+                                                                     caplog):
+    """Review 2: map.json's ``source.log`` is read as a path when the repeat log has ground
+    truth; a crafted one that is no string (a number, a list) raised TypeError, a traceback
+    after the whole repeat had run. It is said on stderr, and the trial goes without true
+    errors, as when the teach log is not there."""
+    from types import SimpleNamespace
+
+    import pandas as pd
+
+    import vtr_cli.logtruth as lt
+
+    monkeypatch.setattr(lt, "_truth", lambda path: (np.zeros(1, np.int64), [np.eye(4)]))
+    steps = pd.DataFrame({"stamp_ns": [0], "vertex": [0]})
+    for bad in (5, ["teach.mcap"], {"path": "teach.mcap"}):
+        vmap = SimpleNamespace(info=SimpleNamespace(source={"kind": "log", "log": bad}))
+        with caplog.at_level("WARNING"):
+            assert lt.add_log_truth(vmap, tmp_path / "r.mcap", steps) is steps
+        assert "source.log" in caplog.text

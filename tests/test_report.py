@@ -57,3 +57,17 @@ def test_force_replaces_the_report_folder_whole(small_map, small_scenario, tmp_p
     (tmp_path / "f").write_text("x")
     with pytest.raises(OutputExistsError, match="f: exists and is not a folder"):
         report(ReportConfig(map_dir=small_map, out_dir=tmp_path / "f", force=True))
+
+
+def test_a_scenario_file_of_map_json_that_is_no_path_is_left_out():
+    """Review 2: report reads map.json's ``source.scenario_file`` as a path for the route's
+    zones; a crafted one that is no string (a number) raised TypeError, a traceback. The
+    figures go without the zones, as when the file is not there."""
+    from types import SimpleNamespace
+
+    from vtr_cli.report import _route
+
+    for bad in (5, ["s.toml"]):
+        vmap = SimpleNamespace(info=SimpleNamespace(source={"kind": "sim", "scenario_file": bad}),
+                               vertices=SimpleNamespace(tracked=None))
+        assert _route(vmap).zones == ()

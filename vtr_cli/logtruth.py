@@ -50,6 +50,10 @@ def add_log_truth(vmap: VtrMap, repeat_log: Path, steps: pd.DataFrame) -> pd.Dat
         if rep is None:
             return steps
         teach_log = vmap.info.source.get("log")
+        if teach_log is not None and not isinstance(teach_log, str):  # a crafted map.json
+            log.warning("%s has %s, but map.json's source.log is %r, not a path: no true "
+                        "errors", repeat_log, TRUTH_TOPIC, teach_log)
+            return steps
         if not teach_log or not Path(teach_log).exists():
             log.warning("%s has %s, but the teach log %s is not there: no true errors (run "
                         "from the folder teach ran in)", repeat_log, TRUTH_TOPIC, teach_log)

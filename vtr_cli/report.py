@@ -148,7 +148,7 @@ def _route(vmap: VtrMap) -> _Route:
     src = vmap.info.source
     path = src.get("scenario_file") or (src.get("recorded_by") or {}).get("scenario_file")
     zones, corridor = (), None
-    if path and Path(path).is_file():
+    if isinstance(path, str) and path and Path(path).is_file():  # crafted: perhaps no str
         try:
             sc = load_scenario(Path(path))
             zones = tuple((z.kind, z.from_m, z.to_m) for z in sc.zones)
