@@ -353,6 +353,16 @@ def corpus(tmp_path_factory):
                                  "compression_mode": "FILE", "compression_format": "zstd"},
                    {"z.mcap.zstd": zeros})
     case("file-compressed-part-of-200-mb", ["info", p], "z.mcap.zstd")
+    # review 2: each part passes its own bound (64 MiB at least), all are decompressed at once
+    part = zstandard.ZstdCompressor().compress(ok.read_bytes() + bytes(40 * 2**20))
+    p = bag_folder("tiny-parts", {"relative_file_paths": ["a.mcap.zstd", "b.mcap.zstd",
+                                                          "c.mcap.zstd"],
+                                  "compression_mode": "FILE", "compression_format": "zstd"},
+                   {"a.mcap.zstd": part, "b.mcap.zstd": part, "c.mcap.zstd": part})
+    case("file-compressed-parts-of-40-mb-together", ["info", p], "tiny-parts together")
+    p = bag_folder("one-part", {"relative_file_paths": ["a.mcap"]}, {"a.mcap": ok.read_bytes()})
+    case("convert-log-force-over-its-metadata-yaml",
+         ["convert", "log", p, "--out", p / "metadata.yaml", "--force"], "one-part")
     data = ok.read_bytes()
     (root / "cut.mcap").write_bytes(data[: len(data) // 2])
     case("truncated", ["teach", root / "cut.mcap", "--map", m_out], "cut.mcap")
