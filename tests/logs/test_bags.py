@@ -549,3 +549,21 @@ def test_a_folder_compressed_by_file_is_bounded_as_a_whole(tmp_path, monkeypatch
     assert not list(scratch._dir.iterdir())  # nothing of it is left in the temp folder
     with pytest.raises(LogError, match=r"b_0.db3.zstd.*/dev/full.*TMPDIR"):
         bags.check_file_compressed(files[0], Path("/dev/full"))
+
+
+def test_a_temp_folder_that_cannot_hold_the_spill_file_only_costs_time(monkeypatch):
+    """Review 2: the spill file of decompressed ROS 1 chunks was made outside the guard that
+    lets a full disk fall back to decompressing again, so a temp folder where no file can be
+    made (read-only, out of inodes) stopped the read with an OSError; now nothing is kept."""
+    import tempfile
+
+    from vtr_cli.logs import bags
+
+    def refuse(*args, **kwargs):
+        raise OSError(30, "Read-only file system")
+
+    monkeypatch.setattr(tempfile, "TemporaryFile", refuse)
+    scratch = bags._Scratch()
+    key = ((1, 2, 3000, 4), 17)
+    scratch.keep_chunk(key, b"x" * 100)
+    assert scratch.chunk(key) is None

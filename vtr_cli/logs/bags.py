@@ -142,17 +142,17 @@ class _Scratch:
         """Keep a decompressed chunk of the file ``key[0]`` for later passes, room allowing."""
         if self._kept[key[0]] + len(data) > _file_limit(key[0][2]):
             return
-        if self._chunks is None:
-            self._chunks = tempfile.TemporaryFile(prefix="vtr-chunks-")
-        fd = self._chunks.fileno()
         try:
+            if self._chunks is None:
+                self._chunks = tempfile.TemporaryFile(prefix="vtr-chunks-")
+            fd = self._chunks.fileno()
             if not self._room(fd, len(data)):
                 return
             view, at = memoryview(data), self._end
             while view:
                 n = os.pwrite(fd, view, at)
                 view, at = view[n:], at + n
-        except OSError:  # no room after all: later passes decompress again
+        except OSError:  # no room after all (or no file): later passes decompress again
             return
         self._where[key] = (self._end, len(data))
         self._end += len(data)
