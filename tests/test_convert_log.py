@@ -62,3 +62,15 @@ def test_convert_log_refuses_the_metadata_of_a_rosbag2_input(small_mcap, tmp_pat
     one_line_error(vtr("convert", "log", bag, "--out", bag / "metadata.yaml", "--force"), 1,
                    "metadata.yaml", "input")
     assert _unchanged([bag / "metadata.yaml"]) == before
+
+
+def test_convert_log_refuses_another_name_of_its_input_file(small_mcap, tmp_path):
+    """Review 2: the input was told from ``--out`` by their real paths, which differ for one
+    file under two names that are no links: a hard link here, and as much ``IN.MCAP`` for
+    ``in.mcap`` on a case-insensitive file system or a bind mount's other path. The file's
+    identity (device, inode) tells them apart."""
+    other = tmp_path / "other-name.mcap"
+    os.link(small_mcap, other)
+    one_line_error(vtr("convert", "log", small_mcap, "--out", other, "--force"), 1,
+                   str(other), "is the input")
+    assert os.path.samefile(small_mcap, other)

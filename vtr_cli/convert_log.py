@@ -69,14 +69,23 @@ def _fields(msg):
     return msg
 
 
+def _same_file(a: Path, b: Path) -> bool:
+    """``a`` and ``b`` are one file (device, inode): a hard link, or the other spelling of a
+    name on a case-insensitive file system, whose real paths differ."""
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # one of them is not there (yet)
+        return False
+
+
 def refuse_own_input(out: Path, log) -> None:
     """Refuse an ``--out`` that is one of ``log``'s files or its folder, inside that folder,
-    or a folder holding them (``--force`` would replace that folder whole), links followed:
-    the conversion would write over what it reads."""
+    or a folder holding them (``--force`` would replace that folder whole), links followed and
+    other names of the same file too: the conversion would write over what it reads."""
     target = os.path.realpath(out)
     for src in dict.fromkeys((log.path, *log.files)):
         real = os.path.realpath(src)
-        if real == target:
+        if real == target or _same_file(src, out):
             raise OutputExistsError(f"{out}: is the input {src} (the same file or folder); "
                                     "give another --out")
         if real.startswith(target.rstrip(os.sep) + os.sep):
