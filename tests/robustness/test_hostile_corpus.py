@@ -360,6 +360,10 @@ def corpus(tmp_path_factory):
                                   "compression_mode": "FILE", "compression_format": "zstd"},
                    {"a.mcap.zstd": part, "b.mcap.zstd": part, "c.mcap.zstd": part})
     case("file-compressed-parts-of-40-mb-together", ["info", p], "tiny-parts together")
+    p = bag_folder("files-a-number", {"relative_file_paths": ["z.mcap.zstd"], "files": 5,
+                                      "compression_mode": "file", "compression_format": "zstd"},
+                   {"z.mcap.zstd": zstandard.ZstdCompressor().compress(ok.read_bytes())})
+    case("file-compressed-files-entry-a-number", ["info", p], "files-a-number")
     p = bag_folder("one-part", {"relative_file_paths": ["a.mcap"]}, {"a.mcap": ok.read_bytes()})
     case("convert-log-force-over-its-metadata-yaml",
          ["convert", "log", p, "--out", p / "metadata.yaml", "--force"], "one-part")

@@ -189,7 +189,9 @@ class _Scratch:
             info = yaml.safe_load(meta.read_text(encoding="utf-8"))
             bag = info["rosbag2_bagfile_information"]
             bag.update(compression_mode="", compression_format="", relative_file_paths=names)
-            for entry, name in zip(bag.get("files") or [], names, strict=False):
+            entries = bag.get("files")  # crafted: not a list (rosbags then refuses it)
+            for entry, name in zip(entries if isinstance(entries, list) else [], names,
+                                   strict=False):
                 if isinstance(entry, dict):
                     entry["path"] = name
             (out / "metadata.yaml").write_text(yaml.safe_dump(info), encoding="utf-8")
