@@ -184,15 +184,20 @@ def test_a_block_file_larger_than_its_keyframes_can_be_is_refused(kf_map):
         load_map(path).keyframes[69]
 
 
+def _first_keyframe_of(path, n: int) -> None:
+    """Block 0 edited so that its first keyframe has ``n`` features (the others one each)."""
+    _edit_block(path, offsets=np.array([0, *range(n, n + 64)], dtype=np.int64),
+                uv=np.zeros((n + 63, 2), np.float32), desc=np.zeros((n + 63, 32), np.uint8),
+                xyz=np.zeros((n + 63, 3), np.float32), level=np.zeros(n + 63, np.uint8),
+                size=np.zeros(n + 63, np.float32), response=np.zeros(n + 63, np.float32))
+
+
 def test_a_keyframe_of_more_features_than_vtr_writes_is_refused(kf_map):
     from vtr_cli.store.keyframes import MAX_FEATURES
 
     path, _ = kf_map
     n = MAX_FEATURES + 1
-    _edit_block(path, offsets=np.array([0, *range(n, n + 64)], dtype=np.int64),
-                uv=np.zeros((n + 63, 2), np.float32), desc=np.zeros((n + 63, 32), np.uint8),
-                xyz=np.zeros((n + 63, 3), np.float32), level=np.zeros(n + 63, np.uint8),
-                size=np.zeros(n + 63, np.float32), response=np.zeros(n + 63, np.float32))
+    _first_keyframe_of(path, n)
     with pytest.raises(MapFormatError, match="features"):
         load_map(path).keyframes[0]
 
@@ -225,9 +230,6 @@ def test_the_keyframe_cache_at_its_bound_fits_issue_16s_peak(kf_map):
     assert CACHE_BLOCKS * BLOCK_SIZE * (MAX_FEATURES * FEATURE_BYTES + MEMBER_BYTES) < 300e6
     path, _ = kf_map
     n = 4_001
-    _edit_block(path, offsets=np.array([0, *range(n, n + 64)], dtype=np.int64),
-                uv=np.zeros((n + 63, 2), np.float32), desc=np.zeros((n + 63, 32), np.uint8),
-                xyz=np.zeros((n + 63, 3), np.float32), level=np.zeros(n + 63, np.uint8),
-                size=np.zeros(n + 63, np.float32), response=np.zeros(n + 63, np.float32))
+    _first_keyframe_of(path, n)
     with pytest.raises(MapFormatError, match="features"):
         load_map(path).keyframes[0]
