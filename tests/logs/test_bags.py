@@ -567,3 +567,20 @@ def test_a_temp_folder_that_cannot_hold_the_spill_file_only_costs_time(monkeypat
     key = ((1, 2, 3000, 4), 17)
     scratch.keep_chunk(key, b"x" * 100)
     assert scratch.chunk(key) is None
+
+
+def test_what_a_small_file_keeps_is_bounded_by_its_own_size():
+    """Review 2: each ROS 1 file kept up to MIN_FILE_LIMIT_BYTES (64 MiB) of its chunks
+    decompressed however small it was, so a split bag of many tiny parts could fill the temp
+    folder (a tmpfs: memory) up to the last GiB. What is kept is an optimisation: up to
+    MAX_FILE_RATIO times the file's size, far more than sensor logs shrink by; beyond it a
+    pass decompresses again."""
+    from vtr_cli.logs import bags
+
+    scratch = bags._Scratch()
+    small, large = ((1, 2, 1000, 4), 17), ((1, 3, 10**6, 4), 17)
+    data = b"\0" * (bags.MAX_FILE_RATIO * 1000 + 1)
+    scratch.keep_chunk(small, data)
+    scratch.keep_chunk(large, data)
+    assert scratch.chunk(small) is None and scratch.chunk(large) == data
+    scratch.clear()

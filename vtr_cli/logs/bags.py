@@ -87,7 +87,7 @@ def _file_id(path: Path) -> tuple[int, int, int, int]:
 
 
 def _file_limit(size: int) -> int:
-    """The most a compressed file of ``size`` bytes may decompress to (and be kept of it)."""
+    """The most a compressed file of ``size`` bytes may decompress to."""
     return max(MIN_FILE_LIMIT_BYTES, MAX_FILE_RATIO * size)
 
 
@@ -139,8 +139,10 @@ class _Scratch:
         return b"".join(parts)
 
     def keep_chunk(self, key: tuple, data: bytes) -> None:
-        """Keep a decompressed chunk of the file ``key[0]`` for later passes, room allowing."""
-        if self._kept[key[0]] + len(data) > _file_limit(key[0][2]):
+        """Keep a decompressed chunk of the file ``key[0]`` for later passes, room allowing: up
+        to :data:`MAX_FILE_RATIO` times the file's size (not the refusal's 64 MiB at least,
+        which every tiny part of a crafted split bag would take)."""
+        if self._kept[key[0]] + len(data) > MAX_FILE_RATIO * key[0][2]:
             return
         try:
             if self._chunks is None:
