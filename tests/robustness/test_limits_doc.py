@@ -47,6 +47,8 @@ def test_the_values_are_the_code_s():
         f"{reader.MAX_MESSAGE_BYTES[COMPRESSED_IMAGE]} bytes"
     assert t["file of a bag compressed by file"][0] == \
         f"{bags.MAX_FILE_RATIO} times its size, at least {bags.MIN_FILE_LIMIT_BYTES} bytes"
+    assert t["files of a bag compressed by file, together"][0] == \
+        f"{bags.MAX_FILE_RATIO} times their size, at least {bags.MIN_FILE_LIMIT_BYTES} bytes"
     assert t["CameraInfo message"][0] == f"{reader.MAX_MESSAGE_BYTES[CAMERA_INFO]} bytes"
     assert t["any other message"][0] == f"{reader.MAX_OTHER_MESSAGE_BYTES} bytes"
     assert t["distortion coefficients"][0] == str(images.MAX_DISTORTION_COEFFS)
@@ -56,7 +58,7 @@ def test_the_values_are_the_code_s():
         f"{reader.REORDER_MESSAGES} messages, {reader.REORDER_BYTES} bytes"
     assert t["time stamps"][0] == f"0 to {MAX_STAMP_NS // 10**9} s"
     assert t["split bag parts read at once"][0] == str(bags.MAX_OPEN_PARTS)
-    assert len(t) == 13  # every row is checked here
+    assert len(t) == 14  # every row is checked here
 
 
 def _matches(says: str, message: str) -> bool:
@@ -101,6 +103,12 @@ def test_the_refusals_are_what_vtr_says(tmp_path):
     with pytest.raises(LogError) as e:
         bags.check_file_compressed(zst)
     assert _matches(t["file of a bag compressed by file"][1], str(e.value)), e.value
+    half = tmp_path / "h.mcap.zstd"  # two parts, each under its own bound, not together
+    half.write_bytes(zstandard.ZstdCompressor().compress(bytes(bags.MIN_FILE_LIMIT_BYTES // 2 + 1)))
+    (tmp_path / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
+    with pytest.raises(LogError) as e:
+        bags._Scratch().folder(tmp_path / "metadata.yaml", (half, half))
+    assert _matches(t["files of a bag compressed by file, together"][1], str(e.value)), e.value
 
     (tmp_path / "times.txt").write_text("0\nnan\n")
     with pytest.raises(LogError) as e:
