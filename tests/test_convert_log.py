@@ -51,3 +51,26 @@ def test_convert_log_refuses_the_folder_or_a_part_of_a_split_input(small_mcap, t
     # a new file beside it is fine
     p = vtr("convert", "log", bag, "--out", tmp_path / "one.mcap")
     assert p.returncode == 0, p.stderr
+
+
+def test_convert_log_refuses_the_metadata_of_a_rosbag2_input(small_mcap, tmp_path):
+    """Review 2: ``--out BAG/metadata.yaml --force`` replaced the input bag's metadata.yaml by
+    the MCAP written (it is no part file, nor a folder holding one), leaving the bag
+    unreadable; it is the input's as much as its parts are."""
+    bag = write_rosbag2(small_mcap, tmp_path / "split", "mcap", parts=2)
+    before = _unchanged([bag / "metadata.yaml"])
+    one_line_error(vtr("convert", "log", bag, "--out", bag / "metadata.yaml", "--force"), 1,
+                   "metadata.yaml", "input")
+    assert _unchanged([bag / "metadata.yaml"]) == before
+
+
+def test_convert_log_refuses_another_name_of_its_input_file(small_mcap, tmp_path):
+    """Review 2: the input was told from ``--out`` by their real paths, which differ for one
+    file under two names that are no links: a hard link here, and as much ``IN.MCAP`` for
+    ``in.mcap`` on a case-insensitive file system or a bind mount's other path. The file's
+    identity (device, inode) tells them apart."""
+    other = tmp_path / "other-name.mcap"
+    os.link(small_mcap, other)
+    one_line_error(vtr("convert", "log", small_mcap, "--out", other, "--force"), 1,
+                   str(other), "is the input")
+    assert os.path.samefile(small_mcap, other)

@@ -511,3 +511,76 @@ def test_split_parts_overlapping_three_at_once_are_refused(tmp_path):
         list(log.messages(["/chatter"]))
     # a topic no part holds: nothing, from a split bag as from one file
     assert list(open_log(write_ros1_parts(tmp_path / "n", [(0, 1), (2, 3)])).messages(["/x"])) == []
+
+
+def _zstd_folder(d: Path, sizes: list[int]) -> tuple[Path, tuple[Path, ...]]:
+    """A rosbag2 folder compressed by file: metadata.yaml and one zstd file of zeros (of each
+    size, decompressed) per part, a few hundred bytes each on disk."""
+    import yaml
+    import zstandard
+
+    d.mkdir()
+    files = []
+    for i, n in enumerate(sizes):
+        files.append(d / f"b_{i}.db3.zstd")
+        files[-1].write_bytes(zstandard.ZstdCompressor().compress(bytes(n)))
+    (d / "metadata.yaml").write_text(yaml.safe_dump({"rosbag2_bagfile_information": {
+        "storage_identifier": "sqlite3", "compression_mode": "file",
+        "compression_format": "zstd", "relative_file_paths": [f.name for f in files]}}))
+    return d / "metadata.yaml", tuple(files)
+
+
+def test_a_folder_compressed_by_file_is_bounded_as_a_whole(tmp_path, monkeypatch):
+    """Review 2: each file of a zstd-by-file rosbag2 folder was bounded alone (100 times its
+    size, at least MIN_FILE_LIMIT_BYTES, 64 MiB), and all are decompressed to the temp folder
+    at once, so a folder of many tiny parts took 64 MiB of temp space each (a 100 KB folder of
+    400 parts: 25 GiB). The parts together are bounded as one file of their total size; and a
+    temp disk that fills is one line naming the file and where (not a bare ENOSPC)."""
+    from vtr_cli.errors import LimitError, LogError
+    from vtr_cli.logs import bags
+
+    limit = 2**20  # the minimum, made small: three parts of 0.9 MiB pass it one by one
+    monkeypatch.setattr(bags, "MIN_FILE_LIMIT_BYTES", limit)
+    meta, files = _zstd_folder(tmp_path / "many", [900_000] * 3)
+    assert all(limit > 100 * f.stat().st_size for f in files)
+    scratch = bags._Scratch()
+    with pytest.raises(LimitError, match="many"):
+        scratch.folder(meta, files)
+    assert not list(scratch._dir.iterdir())  # nothing of it is left in the temp folder
+    with pytest.raises(LogError, match=r"b_0.db3.zstd.*/dev/full.*TMPDIR"):
+        bags.check_file_compressed(files[0], Path("/dev/full"))
+
+
+def test_a_temp_folder_that_cannot_hold_the_spill_file_only_costs_time(monkeypatch):
+    """Review 2: the spill file of decompressed ROS 1 chunks was made outside the guard that
+    lets a full disk fall back to decompressing again, so a temp folder where no file can be
+    made (read-only, out of inodes) stopped the read with an OSError; now nothing is kept."""
+    import tempfile
+
+    from vtr_cli.logs import bags
+
+    def refuse(*args, **kwargs):
+        raise OSError(30, "Read-only file system")
+
+    monkeypatch.setattr(tempfile, "TemporaryFile", refuse)
+    scratch = bags._Scratch()
+    key = ((1, 2, 3000, 4), 17)
+    scratch.keep_chunk(key, b"x" * 100)
+    assert scratch.chunk(key) is None
+
+
+def test_what_a_small_file_keeps_is_bounded_by_its_own_size():
+    """Review 2: each ROS 1 file kept up to MIN_FILE_LIMIT_BYTES (64 MiB) of its chunks
+    decompressed however small it was, so a split bag of many tiny parts could fill the temp
+    folder (a tmpfs: memory) up to the last GiB. What is kept is an optimisation: up to
+    MAX_FILE_RATIO times the file's size, far more than sensor logs shrink by; beyond it a
+    pass decompresses again."""
+    from vtr_cli.logs import bags
+
+    scratch = bags._Scratch()
+    small, large = ((1, 2, 1000, 4), 17), ((1, 3, 10**6, 4), 17)
+    data = b"\0" * (bags.MAX_FILE_RATIO * 1000 + 1)
+    scratch.keep_chunk(small, data)
+    scratch.keep_chunk(large, data)
+    assert scratch.chunk(small) is None and scratch.chunk(large) == data
+    scratch.clear()

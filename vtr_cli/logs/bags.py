@@ -87,7 +87,7 @@ def _file_id(path: Path) -> tuple[int, int, int, int]:
 
 
 def _file_limit(size: int) -> int:
-    """The most a compressed file of ``size`` bytes may decompress to (and be kept of it)."""
+    """The most a compressed file of ``size`` bytes may decompress to."""
     return max(MIN_FILE_LIMIT_BYTES, MAX_FILE_RATIO * size)
 
 
@@ -139,20 +139,22 @@ class _Scratch:
         return b"".join(parts)
 
     def keep_chunk(self, key: tuple, data: bytes) -> None:
-        """Keep a decompressed chunk of the file ``key[0]`` for later passes, room allowing."""
-        if self._kept[key[0]] + len(data) > _file_limit(key[0][2]):
+        """Keep a decompressed chunk of the file ``key[0]`` for later passes, room allowing: up
+        to :data:`MAX_FILE_RATIO` times the file's size (not the refusal's 64 MiB at least,
+        which every tiny part of a crafted split bag would take)."""
+        if self._kept[key[0]] + len(data) > MAX_FILE_RATIO * key[0][2]:
             return
-        if self._chunks is None:
-            self._chunks = tempfile.TemporaryFile(prefix="vtr-chunks-")
-        fd = self._chunks.fileno()
         try:
+            if self._chunks is None:
+                self._chunks = tempfile.TemporaryFile(prefix="vtr-chunks-")
+            fd = self._chunks.fileno()
             if not self._room(fd, len(data)):
                 return
             view, at = memoryview(data), self._end
             while view:
                 n = os.pwrite(fd, view, at)
                 view, at = view[n:], at + n
-        except OSError:  # no room after all: later passes decompress again
+        except OSError:  # no room after all (or no file): later passes decompress again
             return
         self._where[key] = (self._end, len(data))
         self._end += len(data)
@@ -162,7 +164,7 @@ class _Scratch:
         """A rosbag2 folder compressed by file (its ``metadata.yaml`` and ``files``, checked),
         decompressed once a run: a folder of the decompressed files and a metadata.yaml that
         says they are not compressed, which rosbags then reads as it is. Each file is bounded
-        while it is written (:func:`check_file_compressed`)."""
+        while it is written (:func:`check_file_compressed`), and all of them together."""
         key = tuple(_file_id(f) for f in (meta, *files))
         if key in self._folders:
             return self._folders[key]
@@ -175,14 +177,23 @@ class _Scratch:
             atexit.register(shutil.rmtree, self._dir, True)
         out = Path(tempfile.mkdtemp(dir=self._dir))
         try:
-            names = []
+            # all are decompressed at once: together bounded as one file of their total size
+            # (each alone may take MIN_FILE_LIMIT_BYTES, however small: a folder of many
+            # tiny parts would take that many times it)
+            names, left = [], _file_limit(sum(f.stat().st_size for f in files))
             for i, f in enumerate(files):
                 names.append(f"{i}_{f.stem if f.suffix == '.zstd' else f.name}")
-                check_file_compressed(f, out / names[-1])
+                own = _file_limit(f.stat().st_size)
+                left -= check_file_compressed(
+                    f, out / names[-1], min(own, left),
+                    "" if own <= left else f" for the {len(files)} files of {meta.parent} "
+                    "together, less the files before it")
             info = yaml.safe_load(meta.read_text(encoding="utf-8"))
             bag = info["rosbag2_bagfile_information"]
             bag.update(compression_mode="", compression_format="", relative_file_paths=names)
-            for entry, name in zip(bag.get("files") or [], names, strict=False):
+            entries = bag.get("files")  # crafted: not a list (rosbags then refuses it)
+            for entry, name in zip(entries if isinstance(entries, list) else [], names,
+                                   strict=False):
                 if isinstance(entry, dict):
                     entry["path"] = name
             (out / "metadata.yaml").write_text(yaml.safe_dump(info), encoding="utf-8")
@@ -223,11 +234,13 @@ def _bounded(decompressor, key: tuple | None = None):
     return decompress
 
 
-def check_file_compressed(file: Path, out: Path | None = None) -> None:
-    """Refuse a zstd-compressed bag file whose decompressed size passes
-    :data:`MAX_FILE_RATIO` times its own (or :data:`MIN_FILE_LIMIT_BYTES`); decompressed in
-    pieces, written to ``out`` (when given) as they come, nothing kept in memory."""
-    limit = _file_limit(file.stat().st_size)
+def check_file_compressed(file: Path, out: Path | None = None, limit: int | None = None,
+                          whose: str = "") -> int:
+    """Refuse a zstd-compressed bag file whose decompressed size passes ``limit`` (None:
+    :data:`MAX_FILE_RATIO` times its own, or :data:`MIN_FILE_LIMIT_BYTES`; ``whose`` says
+    whose limit it is when another); decompressed in pieces, written to ``out`` (when given)
+    as they come, nothing kept in memory. Returns the bytes it decompresses to."""
+    limit = _file_limit(file.stat().st_size) if limit is None else limit
     n = 0
     try:
         with open(file, "rb") as f, \
@@ -237,15 +250,22 @@ def check_file_compressed(file: Path, out: Path | None = None) -> None:
                 n += len(piece)
                 if n > limit:
                     raise LimitError(
-                        f"{file}: decompresses to more than {limit} bytes, vtr's limit ("
+                        f"{file}: decompresses to more than {limit} bytes, vtr's limit{whose} ("
                         f"{MAX_FILE_RATIO} times the compressed size, at least "
                         f"{MIN_FILE_LIMIT_BYTES} bytes: zstd shrinks sensor logs 1.5 to 5 "
                         "times); the file is damaged or crafted")
                 if out is not None:
-                    sink.write(piece)
+                    try:
+                        sink.write(piece)
+                    except OSError as exc:
+                        raise LogError(
+                            f"{file}: cannot decompress it to {out} ({exc.strerror or exc}); "
+                            "free space there, or set TMPDIR to a folder on a larger "
+                            "disk") from None
     except zstandard.ZstdError as exc:
         raise LogError(f"{file}: not a readable zstd-compressed bag file "
                        f"({_reason(exc)}); {_FIX['mcap']}") from None
+    return n
 
 
 def _close_quietly(reader: AnyReader) -> None:
