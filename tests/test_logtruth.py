@@ -84,7 +84,14 @@ def test_trial_export_reads_back_in_evo(replay, tmp_path, fmt):
     steps = read_steps(vmap, 1)
     x, y = driven_path(vmap, steps)
     assert est.num_poses == res["poses"] == len(steps)  # every frame localized
-    np.testing.assert_allclose(est.positions_xyz[:, 0], x, atol=1e-6)
+    # driven_path is planar; the export composes each error with its vertex's full 3D pose
+    # (R = Rz(yaw) Ry(pitch) Rx(roll)), whose x differs from the planar one by
+    # lon cos(yaw) (cos p - 1) + lat (cos(yaw) sin p sin r + sin(yaw) (1 - cos r)): at most
+    # |error| (1.5 tilt^2) for a tilt (rad) from level; 1e-7 m for the file's 9 digits
+    tilt = np.array([np.arccos(np.clip(vmap.vertices.T_map_vertex(int(i))[2, 2], -1, 1))
+                     for i in steps["vertex"]])
+    err_m = np.hypot(steps["longitudinal_error_m"], steps["lateral_error_m"]).to_numpy()
+    assert np.all(np.abs(est.positions_xyz[:, 0] - x) <= err_m * 1.5 * tilt ** 2 + 1e-7)
     np.testing.assert_allclose(true.positions_xyz[:, 1], steps["true_y_m"], atol=1e-6)
     if fmt != "kitti":
         np.testing.assert_allclose(est.timestamps, steps["stamp_ns"] / 1e9, atol=1e-6)
