@@ -8,6 +8,8 @@ import pytest
 from vtr_cli.logs.calib import StereoCalibration
 from vtr_cli.vision.features import (
     MAX_ROW_ERROR_PX,
+    ORB_FAST_THRESHOLD,
+    ORB_LEVELS,
     ORB_SCALE,
     StereoFeatures,
     match_rows,
@@ -120,6 +122,32 @@ def test_features_spread_over_the_image(cal):
     x_plain = cv2.KeyPoint_convert(plain.detect(left, None))[:, 0]
     x = cv2.KeyPoint_convert(kps)[:, 0]
     assert np.mean(x >= W // 2) > np.mean(x_plain >= W // 2)
+
+
+def test_a_bright_half_does_not_take_orbs_budget_from_the_faint_halfs_cells(cal):
+    """Issue 15: sunlit walls (several times the ground's corner response) above faint ground.
+    Every cell keeps its share of all the image's corners (or all it has), counted by an ORB
+    without a cap: ORB's own budget, spent on the strongest corners before the grid chooses,
+    must not leave the faint half's cells with none. The image has about 9,900 corners, under
+    the budget of 10 x 1,200; at 2 x 1,200 the faint half kept none."""
+    img = texture(5).astype(np.float32)
+    img[H // 2:] = 128 + 0.5 * (img[H // 2:] - 128)  # corner response ~6x lower below
+    img = img.astype(np.uint8)
+    f = StereoFeatures(cal, parallel=False)
+
+    def per_cell(kps):
+        pt = cv2.KeyPoint_convert(kps)
+        cx = np.minimum((pt[:, 0] * f.cells_x / W).astype(int), f.cells_x - 1)
+        cy = np.minimum((pt[:, 1] * f.cells_y / H).astype(int), f.cells_y - 1)
+        return np.bincount(cy * f.cells_x + cx, minlength=f.cells_x * f.cells_y)
+
+    every = cv2.ORB_create(nfeatures=10**6, scaleFactor=ORB_SCALE, nlevels=ORB_LEVELS,
+                           fastThreshold=ORB_FAST_THRESHOLD).detect(img, None)
+    kps, _ = f.detect(img)
+    share = f.n_features // (f.cells_x * f.cells_y)
+    faint = per_cell(kps).reshape(f.cells_y, f.cells_x)[f.cells_y // 2:]
+    assert np.all(faint > 0)
+    assert np.all(per_cell(kps) >= np.minimum(per_cell(every), share))
 
 
 def test_keypoints_are_placed_on_the_full_images_pixel_grid_at_every_level(cal):

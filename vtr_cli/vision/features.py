@@ -27,7 +27,10 @@ ORB_LEVELS = 4  # scale pyramid: 1.2^3 = 1.7x, for a repeat seen from nearer or 
 ORB_FAST_THRESHOLD = 20  # strong corners only: weak ones on smooth ground drift
 FEATURES_PER_PIXEL = 1200 / (640 * 480)
 BUCKET_PX = 64  # features are kept per cell of this size, so that they spread over the image
-DETECT_OVERSAMPLE = 2  # detect this many times the features kept, then choose per cell
+# ORB detects this many times the features kept, the strongest first, then the grid chooses per
+# cell: at 2x, sunlit walls (3x the ground's corner response, exp1 at 17:00) took the whole
+# budget, 45 of 2,400 keypoints on the ground, and relocalization against an 11:00 map failed
+DETECT_OVERSAMPLE = 10
 
 
 def level0_positions(kps, shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
