@@ -137,15 +137,16 @@ def test_kitti_taught_path_against_poses(tmp_path, name):
     assert (tmp_path / "est.times.txt").is_file()
 
 
-@pytest.mark.xfail(strict=True, reason="issue 12's 1 % goal is not reached against poses.txt, "
-                   "and on kitti-05-turn it cannot be: vtr's disparity agrees with independent "
-                   "estimates at its own points (ZNCC fine search within 0.01 px at every "
-                   "level, SGBM -0.02 / -0.04 px, KLT +0.01 / +0.05 px; a +0.6 px offset would "
-                   "be needed), and a VO sharing no vtr code (Shi-Tomasi, KLT, PnP) finds each "
-                   "step 2.4 % (turn) / 0.9 % (straight) longer than poses.txt says, as vtr's "
-                   "does (2.3 % / 1.2 %): the turn's 2.4 % is in poses.txt or in calib.txt for "
-                   "that excerpt, not in the stereo (make bench: disparity check)")
-@pytest.mark.parametrize("name", ["kitti-straight", "kitti-05-turn"])
+@pytest.mark.parametrize("name", [
+    "kitti-straight",  # 0.90 % since ORB detects ten times the features kept (issue 15)
+    pytest.param("kitti-05-turn", marks=pytest.mark.xfail(
+        strict=True, reason="issue 12's 1 % goal cannot be reached on kitti-05-turn against "
+        "its poses.txt: vtr's disparity agrees with independent estimates at its own points "
+        "(ZNCC fine search within 0.01 px at every level, SGBM -0.02 / -0.04 px, KLT +0.01 / "
+        "+0.05 px; a +0.6 px offset would be needed), and a VO sharing no vtr code "
+        "(Shi-Tomasi, KLT, PnP) finds each step 2.4 % longer than poses.txt says, as vtr's "
+        "does (2.3 %): the 2.4 % is in poses.txt or in calib.txt for that excerpt, not in the "
+        "stereo (make bench: disparity check)"))])
 def test_kitti_drift_within_one_percent(tmp_path, name):
     drift, _ = end_drift(*kitti_teach(tmp_path, shared(name))[1:])
     assert drift <= 0.01
