@@ -98,6 +98,14 @@ def test_a_plane_at_known_disparity_triangulates_to_its_depth(cal):
     assert np.all(pts.size > 0) and np.all(pts.response >= 0)
 
 
+def per_cell(f: StereoFeatures, kps) -> np.ndarray:
+    """How many of the keypoints ``kps`` (of a W x H image) lie in each of ``f``'s grid cells."""
+    pt = cv2.KeyPoint_convert(kps)
+    cx = np.minimum((pt[:, 0] * f.cells_x / W).astype(int), f.cells_x - 1)
+    cy = np.minimum((pt[:, 1] * f.cells_y / H).astype(int), f.cells_y - 1)
+    return np.bincount(cy * f.cells_x + cx, minlength=f.cells_x * f.cells_y)
+
+
 def test_features_spread_over_the_image(cal):
     """A pair whose right half has fainter texture: every cell of the bucketing grid keeps its
     share of the features (or all the corners it has), where plain ORB lets the strong half's
@@ -107,17 +115,11 @@ def test_features_spread_over_the_image(cal):
     left = left.astype(np.uint8)
     f = StereoFeatures(cal, n_features=600, parallel=False)
 
-    def per_cell(kps):
-        pt = cv2.KeyPoint_convert(kps)
-        cx = np.minimum((pt[:, 0] * f.cells_x / W).astype(int), f.cells_x - 1)
-        cy = np.minimum((pt[:, 1] * f.cells_y / H).astype(int), f.cells_y - 1)
-        return np.bincount(cy * f.cells_x + cx, minlength=f.cells_x * f.cells_y)
-
-    candidates = per_cell(f.orbs[0].detectAndCompute(left, None)[0])
+    candidates = per_cell(f, f.orbs[0].detectAndCompute(left, None)[0])
     kps, desc = f.detect(left)
     assert len(kps) == 600 and desc.shape == (600, 32)
     share = 600 // (f.cells_x * f.cells_y)
-    assert np.all(per_cell(kps) >= np.minimum(candidates, share))
+    assert np.all(per_cell(f, kps) >= np.minimum(candidates, share))
     plain = cv2.ORB_create(nfeatures=600, scaleFactor=1.2, nlevels=4, fastThreshold=20)
     x_plain = cv2.KeyPoint_convert(plain.detect(left, None))[:, 0]
     x = cv2.KeyPoint_convert(kps)[:, 0]
@@ -135,19 +137,13 @@ def test_a_bright_half_does_not_take_orbs_budget_from_the_faint_halfs_cells(cal)
     img = img.astype(np.uint8)
     f = StereoFeatures(cal, parallel=False)
 
-    def per_cell(kps):
-        pt = cv2.KeyPoint_convert(kps)
-        cx = np.minimum((pt[:, 0] * f.cells_x / W).astype(int), f.cells_x - 1)
-        cy = np.minimum((pt[:, 1] * f.cells_y / H).astype(int), f.cells_y - 1)
-        return np.bincount(cy * f.cells_x + cx, minlength=f.cells_x * f.cells_y)
-
     every = cv2.ORB_create(nfeatures=10**6, scaleFactor=ORB_SCALE, nlevels=ORB_LEVELS,
                            fastThreshold=ORB_FAST_THRESHOLD).detect(img, None)
     kps, _ = f.detect(img)
     share = f.n_features // (f.cells_x * f.cells_y)
-    faint = per_cell(kps).reshape(f.cells_y, f.cells_x)[f.cells_y // 2:]
+    faint = per_cell(f, kps).reshape(f.cells_y, f.cells_x)[f.cells_y // 2:]
     assert np.all(faint > 0)
-    assert np.all(per_cell(kps) >= np.minimum(per_cell(every), share))
+    assert np.all(per_cell(f, kps) >= np.minimum(per_cell(f, every), share))
 
 
 def test_keypoints_are_placed_on_the_full_images_pixel_grid_at_every_level(cal):
