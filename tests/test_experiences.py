@@ -87,6 +87,9 @@ def recorded(lit):
     return logs
 
 
+@pytest.mark.xfail(strict=True, reason="since ORB detects ten times the features kept (issue 15), "
+                   "the teach keyframes alone localize the whole 17:00 pass "
+                   "(localized_fraction 1.0): this comparison needs a later hour")
 def test_the_teach_keyframes_alone_lose_the_dusk(lit, recorded, tmp_path):
     """The comparison: the 17:00 pass against the teach keyframes only."""
     m = shutil.copytree(lit / "taught", tmp_path / "map")
