@@ -1,11 +1,11 @@
 """Experiences in the loop (issue 15): repeats in the simulator's later light, closed loop and
 on recorded logs.
 
-The small scenario is taught at 11:00 (``[light]``) and repeated at 16:00 and 17:00
+The small scenario is taught at 11:00 (``[light]``) and repeated at 16:00, 17:00 and 18:00
 (``--time-of-day``): at 16:00 the teach keyframes still localize every frame, with few
-inliers, so the repeat adds its views; at 17:00 (low sun, long shadows, a brighter exposure)
-the teach keyframes match nothing on the first half of the route, while the 16:00 views keep
-trial 2 localized. The issue's acceptance on both sample
+inliers, so the repeat adds its views; each later hour localizes on the hour before's views,
+while at 18:00 (low sun, long shadows, a brighter exposure) the teach keyframes alone lose
+more than the issue's 10 % of the frames. The issue's acceptance on both sample
 experiments (8 trials an hour apart) is tests/test_experiences_light.py.
 """
 
@@ -24,7 +24,7 @@ from vtr_cli.store.trials import read_steps
 from vtr_cli.teach import TeachConfig, teach
 
 LIGHT = "\n[light]\ntime_of_day_h = 11.0\n"
-HOURS = (16.0, 17.0)  # trials 1 and 2
+HOURS = (16.0, 17.0, 18.0)  # trials 1, 2 and 3, an hour apart
 RATE_HZ = 5.0  # the recorded logs' frame rate: half the camera's, twice as quick to repeat
 
 
@@ -41,8 +41,8 @@ def lit(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def afternoon(lit):
-    """Trials 1 (16:00) and 2 (17:00) with vision in the loop and experiences: (map, results,
-    the map's experiences after each trial)."""
+    """Trials 1-3 (16:00-18:00) with vision in the loop and experiences: (map, results, the
+    map's experiences after each trial)."""
     m = shutil.copytree(lit / "taught", lit / "sim-map")
     results, after = [], []
     for t, hour in enumerate(HOURS, 1):
@@ -60,24 +60,29 @@ def test_experiences_keep_a_repeat_at_dusk_localized(afternoon):
         assert r.localized_fraction >= 0.99  # the issue's bound for every trial
         assert r.localization_error_p50_m <= 0.02  # the issue's bound, against the truth
     vmap = load_map(m)
-    first, second = read_steps(vmap, 1), read_steps(vmap, 2)
+    first = read_steps(vmap, 1)
     # trial 1 had only the teach keyframes; it added views where they matched poorly
     assert set(first["experience_id"]) <= {TEACH, NOT_RELOCALIZED}
     assert results[0].experiences_added > 0 and results[0].experiences_dropped == 0
     assert {e.trial for e in after[0].entries.values()} == {1}
-    # trial 2 localized on them (the teach keyframes alone lose the dusk: the next test)
-    used = second.loc[second["experience_id"] >= 0, "experience_id"]
-    assert len(used) > 0 and set(used) <= set(after[0].entries)
-    store = after[1]
+    # the later trials localized on them (the teach keyframes alone lose 18:00: the next test)
+    used = 0
+    for t in range(2, len(HOURS) + 1):
+        ids = read_steps(vmap, t)["experience_id"]
+        ids = ids[ids >= 0]
+        assert len(ids) > 0 and set(ids) <= set(after[t - 2].entries)
+        used += len(ids)
+    store = after[-1]
     assert all(len(es) <= DEFAULT_PER_VERTEX for es in store.by_vertex.values())
-    assert results[1].experiences_total == len(store)
-    assert results[1].experiences_bytes == store.bytes
-    assert sum(e.matched_frames for e in store.entries.values()) == len(used)
+    assert results[-1].experiences_total == len(store)
+    assert results[-1].experiences_bytes == store.bytes
+    assert sum(results[t].experiences_dropped for t in range(len(HOURS))) == 0
+    assert sum(e.matched_frames for e in store.entries.values()) == used
 
 
 @pytest.fixture(scope="module")
 def recorded(lit):
-    """Repeat passes recorded at 16:00 and 17:00 (``vtr sim record --pass repeat``)."""
+    """Repeat passes recorded at HOURS (``vtr sim record --pass repeat``)."""
     logs = []
     for t, hour in enumerate(HOURS, 1):
         p = vtr("sim", "record", lit / "s.toml", "--pass", "repeat", "--trial", t,
@@ -87,13 +92,10 @@ def recorded(lit):
     return logs
 
 
-@pytest.mark.xfail(strict=True, reason="since ORB detects ten times the features kept (issue 15), "
-                   "the teach keyframes alone localize the whole 17:00 pass "
-                   "(localized_fraction 1.0): this comparison needs a later hour")
 def test_the_teach_keyframes_alone_lose_the_dusk(lit, recorded, tmp_path):
-    """The comparison: the 17:00 pass against the teach keyframes only."""
+    """The comparison: the 18:00 pass against the teach keyframes only."""
     m = shutil.copytree(lit / "taught", tmp_path / "map")
-    out = json.loads(vtr("repeat", recorded[1], "--map", m, "--trial", 1, "--experiences", 0,
+    out = json.loads(vtr("repeat", recorded[-1], "--map", m, "--trial", 1, "--experiences", 0,
                          "--json").stdout)
     # the issue's measure of a change of light that matters: >= 10 % of the frames lost
     # against the teach keyframes alone
@@ -102,19 +104,20 @@ def test_the_teach_keyframes_alone_lose_the_dusk(lit, recorded, tmp_path):
 
 
 def test_recorded_repeats_build_experiences_one_after_the_other(lit, recorded, tmp_path):
-    """`vtr repeat LOG` on the 16:00 and then the 17:00 pass builds experiences as the loop
-    does, and the second localizes on them."""
+    """`vtr repeat LOG` on the 16:00, 17:00 and 18:00 passes, one after another, builds
+    experiences as the loop does, and the later ones localize on them."""
     m = shutil.copytree(lit / "taught", tmp_path / "map")
     runs = [json.loads(vtr("repeat", log, "--map", m, "--trial", t, "--json").stdout)
             for t, log in enumerate(recorded, 1)]
     assert runs[0]["experiences_added"] > 0
-    assert runs[1]["localized_fraction"] >= 0.99  # the issue's 99 %
-    steps = read_steps(load_map(m), 2)
-    assert (steps["experience_id"] >= 0).any()
+    assert all(r["localized_fraction"] >= 0.99 for r in runs)  # the issue's 99 %
+    for t in range(2, len(HOURS) + 1):
+        assert (read_steps(load_map(m), t)["experience_id"] >= 0).any()
     info = json.loads(vtr("info", "--map", m, "--json").stdout)
-    assert info["format_version"] == 2 and info["trials"] == [1, 2]
-    assert info["experiences_total"] == runs[1]["experiences_total"] > 0
+    assert info["format_version"] == 2 and info["trials"] == list(range(1, len(HOURS) + 1))
+    assert info["experiences_total"] == runs[-1]["experiences_total"] > 0
     assert info["experiences_bytes"] == sum(v["bytes"] for v in info["experiences"])
-    assert {e["trial"] for v in info["experiences"] for e in v["experiences"]} <= {1, 2}
+    trials = {e["trial"] for v in info["experiences"] for e in v["experiences"]}
+    assert trials <= set(info["trials"])
     text = vtr("info", "--map", m).stdout
     assert f"experiences: {info['experiences_total']} at" in text
