@@ -50,8 +50,8 @@ from vtr_cli.store.keyframes import (
     MAX_FEATURES,
     Keyframe,
     block_name,
-    check_block_bytes,
     check_regular,
+    load_block,
 )
 from vtr_cli.store.table import dump_json, read_json
 
@@ -197,17 +197,8 @@ class ExperienceStore:
         ids = sorted(e.id for e in self.entries.values() if e.vertex // self.block_size == b)
         # bounded before reading: what the index's experiences take, plus the small arrays
         limit = sum(self.entries[i].bytes + 64 for i in ids) + 4096
-        try:
-            check_block_bytes(f, limit, 7 + len(_ARRAYS),
-                              f"larger than its experiences in {INDEX_FILE} take; {_FIX}")
-            with np.load(f, allow_pickle=False) as z:
-                data = {k: z[k] for k in z.files}
-        except FileNotFoundError:
-            raise MapFormatError(f"{f}: missing; {_FIX}") from None
-        except MapFormatError:
-            raise
-        except Exception as exc:  # noqa: BLE001 - a damaged zip raises many kinds of error
-            raise MapFormatError(f"{f}: damaged ({exc.__class__.__name__}); {_FIX}") from None
+        data = load_block(f, limit, 7 + len(_ARRAYS),
+                          f"larger than its experiences in {INDEX_FILE} take; {_FIX}", _FIX, _FIX)
         self._cache[b] = self._validate(f, data, ids)
         if len(self._cache) > CACHE_BLOCKS:
             self._cache.popitem(last=False)

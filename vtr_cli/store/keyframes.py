@@ -94,18 +94,30 @@ def check_regular(f: Path, fix: str) -> Path:
     return f
 
 
-def check_block_bytes(f: Path, data_bytes: int, members: int, too_big: str) -> None:
-    """Refuse the ``.npz`` block ``f`` (MapFormatError ``f: too_big``) when it holds more than
-    ``data_bytes`` of array data (what its content may take) in its ``members`` members, each
-    allowed :data:`MEMBER_BYTES` of headers: first its size on disk (before ZipFile parses a
-    central directory of perhaps a million members), then the sizes its members declare, which
-    is what reading them takes (a few KB of deflated zeros may declare gigabytes)."""
+def load_block(f: Path, data_bytes: int, members: int, too_big: str, missing: str,
+               damaged: str) -> dict[str, np.ndarray]:
+    """The arrays of the ``.npz`` block ``f``, refused (MapFormatError ``f: too_big``) when it
+    holds more than ``data_bytes`` of array data (what its content may take) in its ``members``
+    members, each allowed :data:`MEMBER_BYTES` of headers: first its size on disk (before
+    ZipFile parses a central directory of perhaps a million members), then the sizes its
+    members declare, which is what reading them takes (a few KB of deflated zeros may declare
+    gigabytes). A missing or damaged block is a MapFormatError ending in ``missing`` /
+    ``damaged`` (the fix)."""
     allowed = data_bytes + MEMBER_BYTES * members
-    if f.stat().st_size > allowed:
-        raise MapFormatError(f"{f}: {too_big}")
-    with zipfile.ZipFile(f) as z:
-        if sum(i.file_size for i in z.infolist()) > allowed:
+    try:
+        if f.stat().st_size > allowed:
             raise MapFormatError(f"{f}: {too_big}")
+        with zipfile.ZipFile(f) as z:
+            if sum(i.file_size for i in z.infolist()) > allowed:
+                raise MapFormatError(f"{f}: {too_big}")
+        with np.load(f, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except FileNotFoundError:
+        raise MapFormatError(f"{f}: missing; {missing}") from None
+    except MapFormatError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - a damaged zip raises many kinds of error
+        raise MapFormatError(f"{f}: damaged ({exc.__class__.__name__}); {damaged}") from None
 
 
 class KeyframeWriter:
@@ -186,19 +198,12 @@ class KeyframeStore:
             return self._cache[b]
         f = check_regular(self.folder / block_name(b), "the map is incomplete (teach again)")
         n_kf = max(0, min(self.block_size, self.num_vertices - b * self.block_size))
-        try:
-            check_block_bytes(f, n_kf * (MAX_FEATURES * FEATURE_BYTES + 8) + 8,
-                              len(_HEADER_MEMBERS) + len(_ARRAYS),
-                              f"larger than {n_kf} keyframes of at most {MAX_FEATURES} features "
-                              "take; teach the map again")
-            with np.load(f, allow_pickle=False) as z:
-                data = {k: z[k] for k in z.files if k in (*_HEADER_MEMBERS, *_ARRAYS)}
-        except FileNotFoundError:
-            raise MapFormatError(f"{f}: missing; the map is incomplete (teach again)") from None
-        except MapFormatError:
-            raise
-        except Exception as exc:  # noqa: BLE001 - a damaged zip raises many kinds of error
-            raise MapFormatError(f"{f}: damaged ({exc.__class__.__name__}); teach again") from None
+        data = load_block(f, n_kf * (MAX_FEATURES * FEATURE_BYTES + 8) + 8,
+                          len(_HEADER_MEMBERS) + len(_ARRAYS),
+                          f"larger than {n_kf} keyframes of at most {MAX_FEATURES} features "
+                          "take; teach the map again", "the map is incomplete (teach again)",
+                          "teach again")
+        data = {k: v for k, v in data.items() if k in (*_HEADER_MEMBERS, *_ARRAYS)}
         self._cache[b] = self._validate(f, b, data)
         if len(self._cache) > CACHE_BLOCKS:
             self._cache.popitem(last=False)
