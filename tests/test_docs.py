@@ -202,9 +202,6 @@ def test_readme_experiences_block_is_the_one_make_bench_writes():
     assert README[a:b] == readme_block(lines, stamp, EXPERIENCES_START, EXPERIENCES_END)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 15: the 8-trial comparison has not been run to "
-                   "the end yet (32 vision trials, too long on the loaded machine): run "
-                   "bench.py --only experiences --readme README.md, then drop this mark")
 def test_readme_experiences_block_has_every_trial_of_both_experiments():
     """Its rows: trials 1-8 of each sample experiment, with the cost and the map's size."""
     from bench.bench import (
