@@ -54,18 +54,35 @@ def test_offset_views_relocalize_to_the_true_errors(sim_teach):
     assert np.median(np.abs(heading)) < 0.3
 
 
-@pytest.mark.parametrize("query, vertex, match", [
-    pytest.param(1, 0, 0, marks=pytest.mark.xfail(
-        strict=True, reason="1.9 deg from EuRoC's truth with 225 to 298 inliers, whichever "
-        "way it is solved: a systematic error (truth or calibration), not match noise")),
-    (3, 1, 2)])
-def test_euroc_revisits_relocalize_to_the_ground_truth(tmp_path, query, vertex, match):
-    """The query image relocalizes against its match image's keyframe (a two-vertex map
-    written with vtr's own writer); the relative body pose is compared with EuRoC's truth."""
+# world_T_body of EuRoC V1_01_easy img_0..3 (w, x, y, z; m), from ../shared/data/README.md
+EUROC_TRUTH = [((0.338337, 0.608466, -0.535476, 0.478082), (1.573832, 2.023348, 1.738755)),
+               ((0.478634, 0.415595, -0.700197, 0.328505), (1.872115, 1.786064, 1.586159)),
+               ((0.3394, -0.672895, -0.492724, -0.435018), (-0.662997, -0.495046, 1.347300)),
+               ((0.39266, -0.590667, -0.58023, -0.400326), (-0.345638, -0.501712, 1.320441))]
+
+
+def euroc_truth(i):
+    """EuRoC's world_T_body of revisit image i (4x4)."""
+    from vtr_cli.geometry import rotation_from_quat
+
+    (w, x, y, z), t = EUROC_TRUTH[i]
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = rotation_from_quat(x, y, z, w), t
+    return T
+
+
+def rotation_deg(R):
+    """The angle of a rotation matrix, degrees."""
+    return math.degrees(math.acos(np.clip((np.trace(R) - 1) / 2, -1, 1)))
+
+
+def euroc_relocalize(tmp_path, query, vertex):
+    """The query image relocalized by vtr against a two-vertex map of img_0's and img_2's
+    keyframes (written with vtr's own writer, posed by EuRoC's truth): the result, in the body
+    frame."""
     import cv2
 
     from tests.conftest import shared
-    from vtr_cli.geometry import rotation_from_quat
     from vtr_cli.logs.calib import Rectifier, euroc_camera, load_calibration
     from vtr_cli.store.keyframes import Keyframe
     from vtr_cli.store.mapstore import Vertices, new_map_info, write_map
@@ -74,18 +91,6 @@ def test_euroc_revisits_relocalize_to_the_ground_truth(tmp_path, query, vertex, 
     cal = load_calibration([src / "sensorLeft.yaml", src / "sensorRight.yaml"])
     T_body_cam = euroc_camera(src / "sensorLeft.yaml")[1].copy()
     T_body_cam[:3, :3] = T_body_cam[:3, :3] @ cal.left.R.T  # into the rectified left camera
-    # world_T_body of img_0..3 (w, x, y, z; m), from ../shared/data/README.md
-    truth = [((0.338337, 0.608466, -0.535476, 0.478082), (1.573832, 2.023348, 1.738755)),
-             ((0.478634, 0.415595, -0.700197, 0.328505), (1.872115, 1.786064, 1.586159)),
-             ((0.3394, -0.672895, -0.492724, -0.435018), (-0.662997, -0.495046, 1.347300)),
-             ((0.39266, -0.590667, -0.58023, -0.400326), (-0.345638, -0.501712, 1.320441))]
-
-    def pose(i):
-        (w, x, y, z), t = truth[i]
-        T = np.eye(4)
-        T[:3, :3], T[:3, 3] = rotation_from_quat(x, y, z, w), t
-        return T
-
     rectify, features = Rectifier(cal), StereoFeatures(cal)
 
     def points(i):
@@ -97,17 +102,73 @@ def test_euroc_revisits_relocalize_to_the_ground_truth(tmp_path, query, vertex, 
         p = points(i)
         xyz = (T_body_cam[:3, :3] @ p.xyz.T).T + T_body_cam[:3, 3]
         keyframes.append(Keyframe.from_points(p, xyz))
-    vertices = Vertices.from_poses([1, 2], [0.0, 1.0], [pose(0), pose(2)])
+    vertices = Vertices.from_poses([1, 2], [0.0, 1.0], [euroc_truth(0), euroc_truth(2)])
     write_map(tmp_path / "m", new_map_info({"kind": "test"}, vertices, 0.2, 3.5), vertices,
               keyframes=keyframes)
     reloc = Relocalizer(load_map(tmp_path / "m"), cal, T_body_cam)
-    r = reloc.localize(points(query), vertex, neighbours=0)
+    return reloc.localize(points(query), vertex, neighbours=0)
+
+
+@pytest.mark.parametrize("query, vertex, match", [
+    pytest.param(1, 0, 0, marks=pytest.mark.xfail(
+        strict=True, reason="the reference pose, not vtr: vtr's rotation is 1.9 deg from "
+        "EuRoC's (5.5 cm), but within 0.04-0.7 deg of essential matrices that share nothing "
+        "with vtr's stereo (SIFT or ORB, each raw camera alone, 5-point on undistorted "
+        "points: left / right 2.3 / 2.2 deg from the reference and 0.19 deg from each other; "
+        "test_euroc_revisit_rotation_agrees_with_an_independent_essential_matrix). The "
+        "rotation's angle agrees with the reference's within 0.2 deg (37.7 / 37.4 vs 37.5), "
+        "its axis is 3 deg off; one fixed 11 deg frame rotation of the reference explains "
+        "both pairs' rotations to 0.2 deg and halves both translation directions' 6-7 deg: "
+        "a frame / extrinsic mismatch of the reference poses (Kimera-VIO's test data, whose "
+        "own bound is 0.055 rad), not match noise")),
+    (3, 1, 2)])
+def test_euroc_revisits_relocalize_to_the_ground_truth(tmp_path, query, vertex, match):
+    """The query image relocalizes against its match image's keyframe; the relative body pose
+    is compared with EuRoC's truth."""
+    r = euroc_relocalize(tmp_path, query, vertex)
     assert r is not None and r.inliers >= MIN_INLIERS
-    error = np.linalg.inv(np.linalg.inv(pose(match)) @ pose(query)) @ r.T_vertex_base
-    angle = math.degrees(math.acos(np.clip((np.trace(error[:3, :3]) - 1) / 2, -1, 1)))
+    error = (np.linalg.inv(np.linalg.inv(euroc_truth(match)) @ euroc_truth(query))
+             @ r.T_vertex_base)
     # issue 12's bound for the EuRoC revisits (img_1 is 0.41 m and 37.5 deg from its match,
     # 98 s apart; img_3 0.5 s)
-    assert np.linalg.norm(error[:3, 3]) <= 0.05 and angle <= 1.0
+    assert np.linalg.norm(error[:3, 3]) <= 0.05 and rotation_deg(error[:3, :3]) <= 1.0
+
+
+def test_euroc_revisit_rotation_agrees_with_an_independent_essential_matrix(tmp_path):
+    """img_1 against img_0: vtr's relocalized rotation against one that shares nothing with
+    vtr's stereo, rectification or pose solve: SIFT on the raw left images, a mutual ratio
+    test, undistorted normalized points, the 5-point essential matrix (USAC) and its pose, through
+    the left camera's T_BS into the body frame. They agree within issue 12's 1 deg, and both
+    are more than that from the reference pose, so the xfail above is the reference's."""
+    import cv2
+
+    from tests.conftest import shared
+    from vtr_cli.logs.calib import euroc_camera
+
+    src = shared("euroc-revisit")
+    camera, T_BS = euroc_camera(src / "sensorLeft.yaml")
+    sift = cv2.SIFT_create()
+    (k0, d0), (k1, d1) = (sift.detectAndCompute(cv2.imread(str(src / f"left_img_{i}.png"), 0),
+                                                None) for i in (0, 1))
+    matcher = cv2.BFMatcher(cv2.NORM_L2)
+    back = {m.queryIdx: m.trainIdx for m in matcher.match(d1, d0)}
+    good = [m for m, n in matcher.knnMatch(d0, d1, k=2)
+            if m.distance < 0.8 * n.distance and back.get(m.trainIdx) == m.queryIdx]
+    n0, n1 = (cv2.undistortPoints(np.float64([k[i].pt for i in idx]).reshape(-1, 1, 2),
+                                  camera.K, camera.D).reshape(-1, 2)
+              for k, idx in ((k0, [m.queryIdx for m in good]), (k1, [m.trainIdx for m in good])))
+    # USAC_ACCURATE: GC-RANSAC with local optimization and a final least-squares polish
+    # (plain RANSAC's minimal-sample pose is 0.5 deg noisier here)
+    E, mask = cv2.findEssentialMat(n0, n1, np.eye(3), cv2.USAC_ACCURATE, 0.9999,
+                                   1.0 / camera.K[0, 0])  # 1 px
+    inliers, R_c1_c0, _, _ = cv2.recoverPose(E, n0, n1, np.eye(3), mask=mask)
+    assert inliers >= 100  # hundreds of SIFT matches on a textured room; the 5 points need few
+    R_essential = T_BS[:3, :3] @ R_c1_c0.T @ T_BS[:3, :3].T  # body_0 R body_1
+    r = euroc_relocalize(tmp_path, 1, 0)
+    assert r is not None and r.inliers >= MIN_INLIERS
+    R_truth = (np.linalg.inv(euroc_truth(0)) @ euroc_truth(1))[:3, :3]
+    assert rotation_deg(R_essential.T @ r.T_vertex_base[:3, :3]) <= 1.0
+    assert rotation_deg(R_essential.T @ R_truth) > 1.0
 
 
 def test_kitti_odd_frames_relocalize_against_the_even_frames_map(tmp_path):
