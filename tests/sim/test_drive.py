@@ -108,3 +108,20 @@ def test_the_simulators_odometry_is_the_recorded_one():
         v, w = a.update(0.1 * t, 0.1 * t, 0.0, 0.0)
     assert a.pose[0] == pytest.approx(a.scale * 1.0 * math.cos(a.bias_radps), rel=1e-3)
     assert v == pytest.approx(a.scale) and w == pytest.approx(a.bias_radps)
+
+
+def test_a_start_without_a_fix_is_dead_reckoned_from_the_routes_start():
+    """Issue 15: at dusk the first frames may not localize (experiment 2 at 19:00 against the
+    11:00 keyframes). A repeat starts where the route does, so those frames are dead-reckoned
+    from vertex 0 by the rule gaps mid-route follow (at most 1 m and 2 s), and the first fix
+    takes over; it was lost at its first frame and the whole trial ended there (1 step, 0 %).
+    Blind for the first 0.5 m (1 s at 0.5 m/s, within the limits): the trial completes."""
+    sc = parse_scenario(SMALL_SCENARIO)
+    v = drive_teach(sc).vertices
+    run = drive_repeat(sc, v, 1, 0.5, np.zeros(len(v)), sc.controller, sc.ilc,
+                       localizer=_BlindOnTheCurve(v, 0.0, 0.5), true_vertices=v)
+    steps = run.steps
+    assert run.completed and run.interventions == 0
+    assert steps["status"].iloc[0] == "dead-reckoned"
+    assert (steps["status"] == "dead-reckoned").sum() >= 8  # 0.5 m at 0.5 m/s: 10 steps
+    assert (steps["status"] == "lost").sum() == 0

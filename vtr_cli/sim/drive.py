@@ -199,7 +199,8 @@ def drive_repeat(
     wheel odometry (``WheelOdometry``, the recorded ``/odom``'s model) by the rule logs
     follow too (``control.deadreckon``: the errors to the vertex nearest the carried pose, for
     at most 1 m and 2 s), after which the robot is lost and stopped (an intervention; the
-    trial ends unfinished).
+    trial ends unfinished). The first frames before a fix are dead-reckoned from vertex 0
+    (the repeat starts where the route does).
     ``true_vertices`` are then the teach pass's true vertex poses, for the true errors. When
     the true lateral error leaves the corridor (``[repeat] corridor_m``) an operator
     intervenes: the robot is put back at rest on the nearest vertex and the run goes on
@@ -232,6 +233,10 @@ def drive_repeat(
         true_vertices, controller, ilc, omega_ff_radps, max_yaw)
     est_vertex = 0
     reckoner = DeadReckoner()
+    # a repeat starts where the route does: until its first fix the robot is dead-reckoned
+    # from vertex 0 by the rule gaps mid-route follow, not lost at a first frame that fails
+    reckoner.fixed(0.0, (float(vertices.x_m[0]), float(vertices.y_m[0]),
+                         float(vertices.yaw_rad[0])))
     odometry = WheelOdometry(scenario, trial)
     odometry.update(0.0, st.x_m, st.y_m, st.yaw_rad)
     odo_at_fix = odometry.pose
