@@ -54,6 +54,13 @@ def level0_positions(kps, shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarra
     return out, level
 
 
+def descending_key(x: np.ndarray) -> np.ndarray:
+    """Non-negative int64 keys (below 2^32) that sort float32 values from the largest to the
+    smallest (equal values, 0.0 and -0.0 included, get equal keys)."""
+    b = (np.negative(x, dtype=np.float32) + np.float32(0.0)).view(np.int32).astype(np.int64)
+    return (b ^ ((b >> 31) & 0x7FFFFFFF)) + (1 << 31)
+
+
 def hamming(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Bit distances between the rows of two equally long N x 32 arrays of packed descriptors
     (as four 64-bit words a row: a quarter of the work of byte-wise counting)."""
@@ -236,21 +243,32 @@ class StereoFeatures:
         return kps, desc
 
     def _spread(self, kps, shape: tuple[int, ...]) -> list:
-        """The ``n_features`` keypoints chosen per grid cell (see ``detect``), in their order."""
+        """The ``n_features`` keypoints chosen per grid cell (see ``detect``), in their order:
+        by cell, then response (strongest first), then detection order, as one integer key
+        (an unstable sort of unique keys is the stable sort's order at a sixth of its time)."""
         pt = cv2.KeyPoint_convert(kps)
         resp = np.array([k.response for k in kps], np.float32)
         cx = np.minimum((pt[:, 0] * self.cells_x / shape[1]).astype(int), self.cells_x - 1)
         cy = np.minimum((pt[:, 1] * self.cells_y / shape[0]).astype(int), self.cells_y - 1)
         cell = cy * self.cells_x + cx
-        order = np.lexsort((-resp, cell))
+        weaker = descending_key(resp)
+        index = np.arange(len(kps), dtype=np.int64)
+        bits = max(1, int(len(kps) - 1).bit_length())
+        order = np.argsort((cell.astype(np.int64) << (32 + bits)) | (weaker << bits) | index)
         sorted_cell = cell[order]
         start = np.searchsorted(sorted_cell, sorted_cell)
-        rank = np.empty(len(kps), int)
-        rank[order] = np.arange(len(kps)) - start
+        rank = np.empty(len(kps), np.int64)
+        rank[order] = index - start
         share = self.n_features // (self.cells_x * self.cells_y)
-        # in each cell's order, then by response among the rest: the first n_features
-        key = np.where(rank < share, -np.inf, -resp)
-        chosen = np.sort(np.argsort(key, kind="stable")[:self.n_features])
+        # each cell's first ``share``, then the strongest of the rest (ties in detection
+        # order) up to n_features
+        first = rank < share
+        rest = np.flatnonzero(~first)
+        room = self.n_features - int(first.sum())
+        if room < rest.size:
+            key = (weaker[rest] << bits) | rest
+            rest = rest[np.argpartition(key, room)[:room]] if room > 0 else rest[:0]
+        chosen = np.sort(np.concatenate([np.flatnonzero(first), rest]))
         return [kps[i] for i in chosen]
 
     def __call__(self, left: np.ndarray, right: np.ndarray) -> StereoPoints:
