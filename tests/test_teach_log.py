@@ -248,3 +248,43 @@ def test_vo_drift_on_experiment_one_at_ten_hertz(tmp_path):
     assert dist == pytest.approx(40.0, abs=1.0)
     assert err <= 0.005 * dist  # measured 0.33 %
     assert abs(yaw) <= 0.5  # measured 0.02 deg
+
+
+def test_a_map_taught_before_the_pixel_grid_placement_warns_on_repeat(sim_teach, tmp_path,
+                                                                       caplog):
+    """map.json says how keyframe positions were placed; a map without it (taught with
+    OpenCV's x_l * 1.2^l, 0.1-0.36 px off at levels 1-3) still reads, and repeat tells the
+    user to teach it again; a placement vtr does not know is refused."""
+    import json
+    import shutil
+
+    from vtr_cli.errors import LogError, MapFormatError
+    from vtr_cli.logrepeat import drive_log
+    from vtr_cli.logs.stereo import StereoOptions
+    from vtr_cli.params import ControllerParams, IlcParams
+    from vtr_cli.store.table import _canonical, _sha256
+    from vtr_cli.vision.features import KEYPOINT_PLACEMENT
+
+    doc = json.loads((sim_teach / "map" / "map.json").read_text())
+    assert doc["keyframes"]["keypoint_placement"] == KEYPOINT_PLACEMENT
+
+    def repeat_on(placement):
+        m = tmp_path / f"map-{placement}"
+        shutil.copytree(sim_teach / "map", m)
+        kf = {k: v for k, v in doc["keyframes"].items() if k != "keypoint_placement"}
+        if placement is not None:
+            kf["keypoint_placement"] = placement
+        new = {k: v for k, v in doc.items() if k != "sha256"} | {"keyframes": kf}
+        (m / "map.json").write_text(json.dumps({**new, "sha256": _sha256(_canonical(new))}))
+        vmap = load_map(m)
+        caplog.clear()
+        # the warning comes before the log is read: a missing log is enough to show it
+        with pytest.raises(LogError):
+            drive_log(vmap, tmp_path / "missing.mcap", StereoOptions(),
+                      np.zeros(len(vmap.vertices)), ControllerParams(), IlcParams())
+        return caplog.text
+
+    assert "teach the map again" not in repeat_on(KEYPOINT_PLACEMENT)
+    assert "teach the map again" in repeat_on(None)
+    with pytest.raises(MapFormatError, match="keypoint_placement"):
+        repeat_on("octave-scaled")

@@ -14,6 +14,7 @@ search widens until a frame relocalizes again.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from collections.abc import Callable
@@ -35,9 +36,11 @@ from vtr_cli.steps import LOG_COLUMNS, StepRow, step_table
 from vtr_cli.store.experiences import NOT_RELOCALIZED
 from vtr_cli.store.keyframes import Keyframe
 from vtr_cli.store.mapstore import VtrMap
-from vtr_cli.vision.features import points_ahead
+from vtr_cli.vision.features import placement_warning, points_ahead
 from vtr_cli.vision.reloc import ExperienceCollector, Relocalizer
 from vtr_cli.vision.vo import inv_T
+
+_log = logging.getLogger(__name__)
 
 START_SEARCH = 30  # vertices either side searched (every 3rd) for the first fix, and when lost
 
@@ -151,6 +154,8 @@ def drive_log(
     if vmap.keyframes is None or not vmap.info.camera:
         raise LocalizationError(f"{vmap.path}: the map has no keyframes; teach it from a stereo "
                                 "log (vtr teach LOG) to repeat on a log")
+    if note := placement_warning(vmap.info.keyframes, vmap.path / "map.json"):
+        _log.warning("%s", note)
     log = open_log(log_path, strict=stereo.strict)
     mc = vmap.info.camera["calibration"]
     if stereo.rectified_fov_deg is None and mc.get("rectified_fov_deg"):  # a fisheye map:

@@ -351,7 +351,10 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied: Memor
     extra: dict = {}
     if mode == "vision":
         from vtr_cli.sim.vision import VisionLocalizer, true_vertices
+        from vtr_cli.vision.features import placement_warning
 
+        if note := placement_warning(vmap.info.keyframes, vmap.path / "map.json"):
+            log.warning("%s", note)
         extra = {"localizer": VisionLocalizer(vmap, camera, cfg.experiences),
                  "true_vertices": true_vertices(scenario, vmap)}
     with contextlib.ExitStack() as stack:

@@ -223,7 +223,7 @@ def gravity_alignment(log, first_ns: int) -> tuple[np.ndarray, dict]:
 def _teach_log(cfg: TeachConfig) -> TeachResult:
     from vtr_cli.logs.reader import open_log
     from vtr_cli.logs.stereo import StereoStream, check_paired, choose_stereo
-    from vtr_cli.vision.features import points_ahead
+    from vtr_cli.vision.features import KEYPOINT_PLACEMENT, points_ahead
     from vtr_cli.vision.vo import StereoVO, inv_T, rotation_angle
 
     t0 = time.perf_counter()
@@ -303,7 +303,9 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
                   "odometry": cfg.odometry_topic or "stereo-vo", "gravity": gravity,
                   **({"recorded_by": sim} if (sim := log.metadata().get("vtr_sim")) else {})}
         info = replace(new_map_info(source, vertices, spacing, cfg.teach.vertex_rotation_deg),
-                       map_id=map_id, camera=camera, keyframes=keyframes.close())
+                       map_id=map_id, camera=camera,
+                       keyframes={**keyframes.close(),
+                                  "keypoint_placement": KEYPOINT_PLACEMENT})
         finish_map(tmp, info, vertices)
     wall = time.perf_counter() - t0
     duration = (stamps[-1] - stamps[0]) / 1e9

@@ -33,6 +33,30 @@ BUCKET_PX = 64  # features are kept per cell of this size, so that they spread o
 DETECT_OVERSAMPLE = 10
 
 
+# map.json ``keyframes.keypoint_placement``: keypoints placed by the pyramid's geometry
+# (level0_positions). Maps taught before it was written carry OpenCV's placement, x_l * 1.2^l,
+# 0.1 / 0.22 / 0.36 px off at levels 1-3: they still read, and repeat warns
+KEYPOINT_PLACEMENT = "pyramid-grid"
+
+
+def placement_warning(keyframes: dict, where: object) -> str | None:
+    """What to tell the user of a map whose keyframes (``map.json`` ``keyframes``, read from
+    ``where``) were placed the old way, or None; a placement this vtr does not know is a
+    MapFormatError."""
+    from vtr_cli.errors import MapFormatError
+
+    placement = keyframes.get("keypoint_placement")
+    if placement == KEYPOINT_PLACEMENT:
+        return None
+    if placement is not None:
+        raise MapFormatError(f"{where}: keyframes.keypoint_placement {placement!r} is not "
+                             f"one this vtr reads ({KEYPOINT_PLACEMENT!r}); upgrade vtr or "
+                             "teach the map again")
+    return (f"{where}: the keyframes were taught before vtr placed ORB keypoints on the full "
+            "image's pixel grid (pyramid levels 1-3 are 0.1-0.36 px off, up to 0.8 px at the "
+            "far edge of wide images): teach the map again for the exact placement")
+
+
 def level0_positions(kps, shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
     """Keypoint positions (N x 2 float32, px) in the full image's pixel grid, and their pyramid
     levels. OpenCV's ORB reports a level-l keypoint at ``x_l * 1.2^l``, but its pyramid is
