@@ -181,14 +181,17 @@ def refine_disparity(left: np.ndarray, right: np.ndarray, pl: np.ndarray, pr: np
     # maps laid out one patch per row: remap needs fewer than 32767 rows
     L = cv2.remap(left, np.tile(pl[:, 0, None] + g[None, :], (1, size)),
                   np.repeat(pl[:, 1, None] + g[None, :], size, axis=1), cv2.INTER_LINEAR,
-                  borderMode=cv2.BORDER_REPLICATE).reshape(n, 1, size, size).astype(np.float32)
+                  borderMode=cv2.BORDER_REPLICATE).reshape(n, size, size).astype(np.float64)
     S = cv2.remap(right, np.tile(pr[:, 0, None] + w[None, :], (1, size)),
                   np.repeat(pl[:, 1, None] + g[None, :], w.size, axis=1), cv2.INTER_LINEAR,
-                  borderMode=cv2.BORDER_REPLICATE).reshape(n, size, w.size).astype(np.float32)
-    R = np.lib.stride_tricks.sliding_window_view(S, size, axis=2).transpose(0, 2, 1, 3)
-    L -= L.mean(axis=(2, 3), keepdims=True)
-    R = R - R.mean(axis=(2, 3), keepdims=True)
-    ssd = ((L - R) ** 2).sum(axis=(2, 3))
+                  borderMode=cv2.BORDER_REPLICATE).reshape(n, size, w.size).astype(np.float64)
+    # the zero-mean SSD as sum(d^2) - sum(d)^2 / N, d = L - R: exact on 8-bit images (whose
+    # remap is 8-bit: integer sums), and a fifth of the work of subtracting each window's mean
+    ssd = np.empty((n, _OFFSETS.size))
+    for k in range(_OFFSETS.size):
+        d = L - S[:, :, k:k + size]
+        s1 = d.sum(axis=(1, 2))
+        ssd[:, k] = (size * size * np.einsum("nij,nij->n", d, d) - s1 * s1) / (size * size)
     k = np.argmin(ssd, axis=1)
     inner = (k > 0) & (k < _OFFSETS.size - 1)
     kc = np.clip(k, 1, _OFFSETS.size - 2)
