@@ -232,6 +232,7 @@ def bench_teach() -> None:
 
     from vtr_cli.convert import ConvertConfig, convert
     from vtr_cli.teach import TeachConfig, teach
+    from vtr_cli.vision.features import StereoFeatures
     from vtr_cli.vision.vo import StereoVO
 
     print("teach from a stereo log (ORB, stereo matching, PnP + RANSAC, keyframe map)")
@@ -256,14 +257,16 @@ def bench_teach() -> None:
             t0 = time.perf_counter()
             frames = list(StereoStream(log, topics, cal))
             read_s = time.perf_counter() - t0
-            # each stage timed around its own call in one pass, one frame after another (not
-            # as a difference of two runs: teach's feature threads overlap its tracking)
+            # each stage timed around its own call in one pass, one frame after another, on one
+            # thread (not as a difference of two runs: teach's feature threads overlap its
+            # tracking); the features' stages by StereoFeatures' own timer
             vo = StereoVO(cal)
+            feats = StereoFeatures(cal, parallel=False, timed=True)
             feat_s = track_s = 0.0
             counts = []
             for f in frames:
                 t0 = time.perf_counter()
-                pts = vo.features(f.left, f.right)
+                pts = feats(f.left, f.right)
                 t1 = time.perf_counter()
                 r = vo.track(pts)
                 t2 = time.perf_counter()
@@ -272,10 +275,12 @@ def bench_teach() -> None:
                 feat_s, track_s = feat_s + t1 - t0, track_s + t2 - t1
                 counts.append(len(pts))
             n = len(frames)
+            stages = ", ".join(f"{k} {1e3 * v / n:.1f}" for k, v in feats.stage_s.items())
             print(f"  {name}: {res.frames_per_s:5.1f} pairs/s ({res.frames_per_s / rate:4.1f}x "
-                  f"real time at {rate:g} Hz); per pair: read+decode {1e3 * read_s / n:.1f} ms, "
-                  f"features+stereo {1e3 * feat_s / n:.1f} ms, tracking "
-                  f"{1e3 * track_s / n:.1f} ms, {np.mean(counts):.0f} stereo points")
+                  f"real time at {rate:g} Hz); per pair, one thread: read+decode "
+                  f"{1e3 * read_s / n:.1f} ms, features+stereo {1e3 * feat_s / n:.1f} ms "
+                  f"({stages}), tracking {1e3 * track_s / n:.1f} ms, "
+                  f"{np.mean(counts):.0f} stereo points")
 
 
 def bench_real_sequences() -> None:

@@ -8,6 +8,7 @@ keypoint size (px) and corner response, and its 3D position in the left camera's
 
 from __future__ import annotations
 
+import time
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
@@ -241,8 +242,11 @@ class StereoFeatures:
     """Extracts and triangulates features with fixed settings (reused between frames)."""
 
     def __init__(self, cal: StereoCalibration, n_features: int | None = None,
-                 parallel: bool = True):
+                 parallel: bool = True, timed: bool = False):
         self.cal = cal
+        # seconds spent in each stage (ORB detect, grid, describe, row matching, refinement),
+        # summed over the calls, when ``timed`` (the benchmark's breakdown); else None
+        self.stage_s: dict[str, float] | None = {} if timed else None
         if n_features is None:  # scale with the image: 1200 at 640x480
             n_features = int(np.clip(FEATURES_PER_PIXEL * cal.width * cal.height, 1000, 4000))
         self.n_features = n_features
@@ -261,13 +265,21 @@ class StereoFeatures:
         computed for the chosen keypoints only (ORB detects DETECT_OVERSAMPLE times as many:
         describing them all was a third of the extraction's time)."""
         orb = self.orbs[which]
-        kps = orb.detect(img, None)
+        kps = self._timed("ORB detect", orb.detect, img, None)
         if len(kps) > self.n_features:
-            kps = self._spread(kps, img.shape)
+            kps = self._timed("grid", self._spread, kps, img.shape)
         if not kps:
             return [], None
-        kps, desc = orb.compute(img, kps)
-        return kps, desc
+        return self._timed("describe", orb.compute, img, kps)
+
+    def _timed(self, stage: str, fn: Callable, *args):
+        """``fn(*args)``, its time added to ``stage_s[stage]`` when timed."""
+        if self.stage_s is None:
+            return fn(*args)
+        t0 = time.perf_counter()
+        out = fn(*args)
+        self.stage_s[stage] = self.stage_s.get(stage, 0.0) + time.perf_counter() - t0
+        return out
 
     def _spread(self, kps, shape: tuple[int, ...]) -> list:
         """The ``n_features`` keypoints chosen per grid cell (see ``detect``), in their order:
@@ -310,14 +322,14 @@ class StereoFeatures:
             return StereoPoints.empty()
         ptl, lvl = level0_positions(kl, left.shape)
         ptr, lvr = level0_positions(kr, right.shape)
-        qi, ti = match_rows(ptl, dl, lvl, ptr, dr, lvr)
+        qi, ti = self._timed("row matching", match_rows, ptl, dl, lvl, ptr, dr, lvr)
         if qi.size < 8:
             return StereoPoints.empty()
         pl, pr = ptl[qi], ptr[ti]
         # no cornerSubPix: on the blob-like texture it pulled corners radially as the view
         # came nearer, which made the VO climb (0.3-0.45 m over 40 m); the disparity, what
         # depth is made of, is refined below by a search along the row instead
-        corr, found = refine_disparity(left, right, pl, pr)
+        corr, found = self._timed("refinement", refine_disparity, left, right, pl, pr)
         d = pl[:, 0] - pr[:, 0] - corr
         c = self.cal
         good = found & (d >= MIN_DISPARITY_PX)
@@ -343,14 +355,14 @@ def match_rows(ptl: np.ndarray, dl: np.ndarray, lvl: np.ndarray, ptr: np.ndarray
     tol_of = (MAX_ROW_ERROR_PX * ORB_SCALE ** np.arange(top + 1.0)).astype(np.float32)
     band = tol_of[np.minimum(lvl.astype(np.intp) + 1, top)]
     order = np.argsort(ptr[:, 1], kind="stable")
-    yr = ptr[order, 1]
-    lo = np.searchsorted(yr, ptl[:, 1] - band, side="left")
-    hi = np.searchsorted(yr, ptl[:, 1] + band, side="right")
+    xr, yr, lr = ptr[order, 0], ptr[order, 1], lvr[order].astype(np.int8)  # sorted by row
+    xl, yl, ll = ptl[:, 0].copy(), ptl[:, 1].copy(), lvl.astype(np.int8)
+    lo = np.searchsorted(yr, yl - band, side="left")
+    hi = np.searchsorted(yr, yl + band, side="right")
     qi, j = expand_ranges(lo, hi)
-    ti = order[j]
-    lq, lt = lvl[qi].astype(np.int8), lvr[ti].astype(np.int8)
-    ok = ((np.abs(ptl[qi, 1] - ptr[ti, 1]) <= tol_of[np.maximum(lq, lt)])
-          & (ptl[qi, 0] - ptr[ti, 0] >= MIN_DISPARITY_PX)
+    lq, lt = ll[qi], lr[j]
+    ok = ((np.abs(yl[qi] - yr[j]) <= tol_of[np.maximum(lq, lt)])
+          & (xl[qi] - xr[j] >= MIN_DISPARITY_PX)
           & (np.abs(lq - lt) <= 1))
-    qi, ti = qi[ok], ti[ok]
+    qi, ti = qi[ok], order[j[ok]]
     return unique_matches(qi, ti, hamming(dl[qi], dr[ti]), MAX_HAMMING, STEREO_RATIO)
