@@ -180,3 +180,34 @@ def test_disparity_is_unbiased_at_every_pyramid_level(cal):
     for level in range(4):
         assert (pts.level == level).sum() > 30
         assert abs(np.median(d[pts.level == level]) - 12.4) < 0.05
+
+
+@pytest.mark.parametrize("huge_grid", [False, True])
+def test_the_grid_keeps_each_cells_strongest_then_the_strongest_of_the_rest(cal, huge_grid):
+    """The grid's choice against its definition, written out cell by cell: each cell's
+    ``share`` strongest corners (equal responses in detection order), then the strongest of
+    the others up to n_features, returned in detection order. Responses drawn from a few
+    values (many ties, zero, -0.0 and negative ones) so that the order of ties decides; the
+    huge grid takes the path for grids too large for one sort key."""
+    rng = np.random.default_rng(3)
+    n = 3000
+    pts = rng.uniform([0, 0], [W, H], (n, 2))
+    resp = rng.choice(np.array([-1e-4, -0.0, 0.0, 1e-5, 2e-5, 3e-5], np.float32), n)
+    kps = [cv2.KeyPoint(float(x), float(y), 31.0, -1, float(r))
+           for (x, y), r in zip(pts, resp, strict=True)]
+    f = StereoFeatures(cal, n_features=500, parallel=False)
+    if huge_grid:
+        f.cells_x = 1 << 20  # cells of 640 / 2^20 px: each keypoint alone in its cell
+    share = f.n_features // (f.cells_x * f.cells_y)
+    cells: dict[int, list[int]] = {}
+    for i, (x, y) in enumerate(pts):
+        c = (min(int(np.float32(y) * f.cells_y / H), f.cells_y - 1) * f.cells_x
+             + min(int(np.float32(x) * f.cells_x / W), f.cells_x - 1))
+        cells.setdefault(c, []).append(i)
+    first = set()
+    for members in cells.values():
+        first |= set(sorted(members, key=lambda i: -resp[i])[:share])  # sorted() is stable
+    rest = sorted((i for i in range(n) if i not in first), key=lambda i: -resp[i])
+    expected = sorted(first | set(rest[:f.n_features - len(first)]))
+    chosen = f._spread(kps, (H, W))
+    assert [kps.index(k) for k in chosen] == expected

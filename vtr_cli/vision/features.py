@@ -293,7 +293,10 @@ class StereoFeatures:
         weaker = descending_key(resp)
         index = np.arange(len(kps), dtype=np.int64)
         bits = max(1, int(len(kps) - 1).bit_length())
-        order = np.argsort((cell.astype(np.int64) << (32 + bits)) | (weaker << bits) | index)
+        if (self.cells_x * self.cells_y).bit_length() + 32 + bits < 63:
+            order = np.argsort((cell.astype(np.int64) << (32 + bits)) | (weaker << bits) | index)
+        else:  # a grid too large for one int64 key: the same order, slower
+            order = np.lexsort((index, weaker, cell))
         sorted_cell = cell[order]
         start = np.searchsorted(sorted_cell, sorted_cell)
         rank = np.empty(len(kps), np.int64)
