@@ -106,15 +106,12 @@ def guided_matches(K: np.ndarray, size: tuple[int, int], xyz: np.ndarray, desc: 
     sorted_cells = cell_of[order]
     home = ((proj[:, 1] // radius_px + 1).astype(np.int64) * cols
             + (proj[:, 0] // radius_px + 1).astype(np.int64))
-    qs, ts = [], []
-    for dy in (-cols, 0, cols):
-        for dx in (-1, 0, 1):
-            c = home + dy + dx
-            q, j = expand_ranges(np.searchsorted(sorted_cells, c, side="left"),
-                                 np.searchsorted(sorted_cells, c, side="right"))
-            qs.append(q)
-            ts.append(order[j])
-    qi, ti = np.concatenate(qs), np.concatenate(ts)
+    # the nine neighbour cells of every projection at once, neighbour by neighbour
+    around = np.array([dy + dx for dy in (-cols, 0, cols) for dx in (-1, 0, 1)], np.int64)
+    c = (around[:, None] + home[None, :]).ravel()
+    qi, j = expand_ranges(np.searchsorted(sorted_cells, c, side="left"),
+                          np.searchsorted(sorted_cells, c, side="right"))
+    qi, ti = qi % home.size, order[j]
     near = np.sum((pts.uv[ti] - proj[qi]) ** 2, axis=1) <= radius_px ** 2
     qi, ti = qi[near], ti[near]
     q, t = unique_matches(qi, ti, hamming(desc[front[qi]], pts.desc[ti]), GUIDED_HAMMING,
