@@ -238,8 +238,9 @@ def write_map(path: Path, info: MapInfo, vertices: Vertices, force: bool = False
         if keyframes is not None:
             if len(keyframes) != len(vertices):
                 raise ValueError("one keyframe per vertex")
-            info = replace(info, keyframes=write_keyframes(tmp / KEYFRAMES_DIR, keyframes,
-                                                           info.map_id))
+            written = write_keyframes(tmp / KEYFRAMES_DIR, keyframes, info.map_id)
+            # what the store does not write itself (e.g. how teach placed the keypoints) stays
+            info = replace(info, keyframes={**(info.keyframes or {}), **written})
         finish_map(tmp, info, vertices)
     return info
 
