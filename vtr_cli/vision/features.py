@@ -8,6 +8,7 @@ keypoint size (px) and corner response, and its 3D position in the left camera's
 
 from __future__ import annotations
 
+import time
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
@@ -33,6 +34,30 @@ BUCKET_PX = 64  # features are kept per cell of this size, so that they spread o
 DETECT_OVERSAMPLE = 10
 
 
+# map.json ``keyframes.keypoint_placement``: keypoints placed by the pyramid's geometry
+# (level0_positions). Maps taught before it was written carry OpenCV's placement, x_l * 1.2^l,
+# 0.1 / 0.22 / 0.36 px off at levels 1-3: they still read, and repeat warns
+KEYPOINT_PLACEMENT = "pyramid-grid"
+
+
+def placement_warning(keyframes: dict, where: object) -> str | None:
+    """What to tell the user of a map whose keyframes (``map.json`` ``keyframes``, read from
+    ``where``) were placed the old way, or None; a placement this vtr does not know is a
+    MapFormatError."""
+    from vtr_cli.errors import MapFormatError
+
+    placement = keyframes.get("keypoint_placement")
+    if placement == KEYPOINT_PLACEMENT:
+        return None
+    if placement is not None:
+        raise MapFormatError(f"{where}: keyframes.keypoint_placement {placement!r} is not "
+                             f"one this vtr reads ({KEYPOINT_PLACEMENT!r}); upgrade vtr or "
+                             "teach the map again")
+    return (f"{where}: the keyframes were taught before vtr placed ORB keypoints on the full "
+            "image's pixel grid (pyramid levels 1-3 are 0.1-0.36 px off, up to 0.8 px at the "
+            "far edge of wide images): teach the map again for the exact placement")
+
+
 def level0_positions(kps, shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
     """Keypoint positions (N x 2 float32, px) in the full image's pixel grid, and their pyramid
     levels. OpenCV's ORB reports a level-l keypoint at ``x_l * 1.2^l``, but its pyramid is
@@ -52,6 +77,13 @@ def level0_positions(kps, shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarra
         s, ratio = scale[level], (n / n_l)[level]
         out[:, axis] = (pt[:, axis] / s + 0.5) * ratio - 0.5
     return out, level
+
+
+def descending_key(x: np.ndarray) -> np.ndarray:
+    """Non-negative int64 keys (below 2^32) that sort float32 values from the largest to the
+    smallest (equal values, 0.0 and -0.0 included, get equal keys)."""
+    b = (np.negative(x, dtype=np.float32) + np.float32(0.0)).view(np.int32).astype(np.int64)
+    return (b ^ ((b >> 31) & 0x7FFFFFFF)) + (1 << 31)
 
 
 def hamming(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -150,14 +182,17 @@ def refine_disparity(left: np.ndarray, right: np.ndarray, pl: np.ndarray, pr: np
     # maps laid out one patch per row: remap needs fewer than 32767 rows
     L = cv2.remap(left, np.tile(pl[:, 0, None] + g[None, :], (1, size)),
                   np.repeat(pl[:, 1, None] + g[None, :], size, axis=1), cv2.INTER_LINEAR,
-                  borderMode=cv2.BORDER_REPLICATE).reshape(n, 1, size, size).astype(np.float32)
+                  borderMode=cv2.BORDER_REPLICATE).reshape(n, size, size).astype(np.float64)
     S = cv2.remap(right, np.tile(pr[:, 0, None] + w[None, :], (1, size)),
                   np.repeat(pl[:, 1, None] + g[None, :], w.size, axis=1), cv2.INTER_LINEAR,
-                  borderMode=cv2.BORDER_REPLICATE).reshape(n, size, w.size).astype(np.float32)
-    R = np.lib.stride_tricks.sliding_window_view(S, size, axis=2).transpose(0, 2, 1, 3)
-    L -= L.mean(axis=(2, 3), keepdims=True)
-    R = R - R.mean(axis=(2, 3), keepdims=True)
-    ssd = ((L - R) ** 2).sum(axis=(2, 3))
+                  borderMode=cv2.BORDER_REPLICATE).reshape(n, size, w.size).astype(np.float64)
+    # the zero-mean SSD as sum(d^2) - sum(d)^2 / N, d = L - R: exact on 8-bit images (whose
+    # remap is 8-bit: integer sums), and a fifth of the work of subtracting each window's mean
+    ssd = np.empty((n, _OFFSETS.size))
+    for k in range(_OFFSETS.size):
+        d = L - S[:, :, k:k + size]
+        s1 = d.sum(axis=(1, 2))
+        ssd[:, k] = (size * size * np.einsum("nij,nij->n", d, d) - s1 * s1) / (size * size)
     k = np.argmin(ssd, axis=1)
     inner = (k > 0) & (k < _OFFSETS.size - 1)
     kc = np.clip(k, 1, _OFFSETS.size - 2)
@@ -207,8 +242,11 @@ class StereoFeatures:
     """Extracts and triangulates features with fixed settings (reused between frames)."""
 
     def __init__(self, cal: StereoCalibration, n_features: int | None = None,
-                 parallel: bool = True):
+                 parallel: bool = True, timed: bool = False):
         self.cal = cal
+        # seconds spent in each stage (ORB detect, grid, describe, row matching, refinement),
+        # summed over the calls, when ``timed`` (the benchmark's breakdown); else None
+        self.stage_s: dict[str, float] | None = {} if timed else None
         if n_features is None:  # scale with the image: 1200 at 640x480
             n_features = int(np.clip(FEATURES_PER_PIXEL * cal.width * cal.height, 1000, 4000))
         self.n_features = n_features
@@ -227,30 +265,52 @@ class StereoFeatures:
         computed for the chosen keypoints only (ORB detects DETECT_OVERSAMPLE times as many:
         describing them all was a third of the extraction's time)."""
         orb = self.orbs[which]
-        kps = orb.detect(img, None)
+        kps = self._timed("ORB detect", orb.detect, img, None)
         if len(kps) > self.n_features:
-            kps = self._spread(kps, img.shape)
+            kps = self._timed("grid", self._spread, kps, img.shape)
         if not kps:
             return [], None
-        kps, desc = orb.compute(img, kps)
-        return kps, desc
+        return self._timed("describe", orb.compute, img, kps)
+
+    def _timed(self, stage: str, fn: Callable, *args):
+        """``fn(*args)``, its time added to ``stage_s[stage]`` when timed."""
+        if self.stage_s is None:
+            return fn(*args)
+        t0 = time.perf_counter()
+        out = fn(*args)
+        self.stage_s[stage] = self.stage_s.get(stage, 0.0) + time.perf_counter() - t0
+        return out
 
     def _spread(self, kps, shape: tuple[int, ...]) -> list:
-        """The ``n_features`` keypoints chosen per grid cell (see ``detect``), in their order."""
+        """The ``n_features`` keypoints chosen per grid cell (see ``detect``), in their order:
+        by cell, then response (strongest first), then detection order, as one integer key
+        (an unstable sort of unique keys is the stable sort's order at a sixth of its time)."""
         pt = cv2.KeyPoint_convert(kps)
         resp = np.array([k.response for k in kps], np.float32)
         cx = np.minimum((pt[:, 0] * self.cells_x / shape[1]).astype(int), self.cells_x - 1)
         cy = np.minimum((pt[:, 1] * self.cells_y / shape[0]).astype(int), self.cells_y - 1)
         cell = cy * self.cells_x + cx
-        order = np.lexsort((-resp, cell))
+        weaker = descending_key(resp)
+        index = np.arange(len(kps), dtype=np.int64)
+        bits = max(1, int(len(kps) - 1).bit_length())
+        if (self.cells_x * self.cells_y).bit_length() + 32 + bits < 63:
+            order = np.argsort((cell.astype(np.int64) << (32 + bits)) | (weaker << bits) | index)
+        else:  # a grid too large for one int64 key: the same order, slower
+            order = np.lexsort((index, weaker, cell))
         sorted_cell = cell[order]
         start = np.searchsorted(sorted_cell, sorted_cell)
-        rank = np.empty(len(kps), int)
-        rank[order] = np.arange(len(kps)) - start
+        rank = np.empty(len(kps), np.int64)
+        rank[order] = index - start
         share = self.n_features // (self.cells_x * self.cells_y)
-        # in each cell's order, then by response among the rest: the first n_features
-        key = np.where(rank < share, -np.inf, -resp)
-        chosen = np.sort(np.argsort(key, kind="stable")[:self.n_features])
+        # each cell's first ``share``, then the strongest of the rest (ties in detection
+        # order) up to n_features
+        first = rank < share
+        rest = np.flatnonzero(~first)
+        room = self.n_features - int(first.sum())
+        if room < rest.size:
+            key = (weaker[rest] << bits) | rest
+            rest = rest[np.argpartition(key, room)[:room]] if room > 0 else rest[:0]
+        chosen = np.sort(np.concatenate([np.flatnonzero(first), rest]))
         return [kps[i] for i in chosen]
 
     def __call__(self, left: np.ndarray, right: np.ndarray) -> StereoPoints:
@@ -265,14 +325,14 @@ class StereoFeatures:
             return StereoPoints.empty()
         ptl, lvl = level0_positions(kl, left.shape)
         ptr, lvr = level0_positions(kr, right.shape)
-        qi, ti = match_rows(ptl, dl, lvl, ptr, dr, lvr)
+        qi, ti = self._timed("row matching", match_rows, ptl, dl, lvl, ptr, dr, lvr)
         if qi.size < 8:
             return StereoPoints.empty()
         pl, pr = ptl[qi], ptr[ti]
         # no cornerSubPix: on the blob-like texture it pulled corners radially as the view
         # came nearer, which made the VO climb (0.3-0.45 m over 40 m); the disparity, what
         # depth is made of, is refined below by a search along the row instead
-        corr, found = refine_disparity(left, right, pl, pr)
+        corr, found = self._timed("refinement", refine_disparity, left, right, pl, pr)
         d = pl[:, 0] - pr[:, 0] - corr
         c = self.cal
         good = found & (d >= MIN_DISPARITY_PX)
@@ -298,14 +358,14 @@ def match_rows(ptl: np.ndarray, dl: np.ndarray, lvl: np.ndarray, ptr: np.ndarray
     tol_of = (MAX_ROW_ERROR_PX * ORB_SCALE ** np.arange(top + 1.0)).astype(np.float32)
     band = tol_of[np.minimum(lvl.astype(np.intp) + 1, top)]
     order = np.argsort(ptr[:, 1], kind="stable")
-    yr = ptr[order, 1]
-    lo = np.searchsorted(yr, ptl[:, 1] - band, side="left")
-    hi = np.searchsorted(yr, ptl[:, 1] + band, side="right")
+    xr, yr, lr = ptr[order, 0], ptr[order, 1], lvr[order].astype(np.int8)  # sorted by row
+    xl, yl, ll = ptl[:, 0].copy(), ptl[:, 1].copy(), lvl.astype(np.int8)
+    lo = np.searchsorted(yr, yl - band, side="left")
+    hi = np.searchsorted(yr, yl + band, side="right")
     qi, j = expand_ranges(lo, hi)
-    ti = order[j]
-    lq, lt = lvl[qi].astype(np.int8), lvr[ti].astype(np.int8)
-    ok = ((np.abs(ptl[qi, 1] - ptr[ti, 1]) <= tol_of[np.maximum(lq, lt)])
-          & (ptl[qi, 0] - ptr[ti, 0] >= MIN_DISPARITY_PX)
+    lq, lt = ll[qi], lr[j]
+    ok = ((np.abs(yl[qi] - yr[j]) <= tol_of[np.maximum(lq, lt)])
+          & (xl[qi] - xr[j] >= MIN_DISPARITY_PX)
           & (np.abs(lq - lt) <= 1))
-    qi, ti = qi[ok], ti[ok]
+    qi, ti = qi[ok], order[j[ok]]
     return unique_matches(qi, ti, hamming(dl[qi], dr[ti]), MAX_HAMMING, STEREO_RATIO)
