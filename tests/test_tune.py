@@ -157,3 +157,20 @@ def test_repeat_reads_tuning_json_once(tmp_path, monkeypatch):
     assert [p.name for p in reads] == ["tuning.json"]
     assert r.tuning_file == str(tmp_path / "m" / "tuning.json")
     assert r.ilc_params["gamma_l"] == 0.45
+
+
+def test_every_grid_holds_the_laws_defaults():
+    """Issue 14: norm-optimal's grid swept ``no_s`` over 1e-4 .. 1e-2 and ``no_r`` over 1e-5 ..
+    1e-3 while the defaults are 0.1 and 0.01 (``no_s`` raised from 0.001 for 1.0 m/s): a sweep
+    that cannot return the default cannot say whether anything beats it. Every swept setting's
+    grid holds its default, with a value on either side of it."""
+    import dataclasses
+
+    from vtr_cli.params import IlcParams
+    from vtr_cli.tune import GRIDS
+
+    defaults = {f.name: f.default for f in dataclasses.fields(IlcParams)}
+    for law, grid in GRIDS.items():
+        for name, values in grid.items():
+            assert defaults[name] in values, (law, name, values)
+            assert min(values) < defaults[name] < max(values), (law, name, values)

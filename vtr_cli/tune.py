@@ -38,12 +38,14 @@ log = logging.getLogger(__name__)
 
 NOISE_M = 0.005
 
+# each setting's values hold its default (``IlcParams``) with one on either side: a sweep that
+# cannot return the default cannot say whether anything beats it
 GRIDS: dict[str, dict[str, tuple[float, ...]]] = {
     "p": {"gamma_l": (0.3, 0.6, 1.0), "gamma_h": (0.5, 1.0, 1.5), "lookahead": (3, 5, 8)},
     "q-filtered": {"gamma_l": (0.3, 0.6, 1.0), "gamma_h": (0.5, 1.0, 1.5),
                    "q_cutoff_cpm": (0.25, 0.5, 1.0)},
-    "norm-optimal": {"no_q_heading": (0.1, 1.0, 10.0), "no_r": (1e-5, 1e-4, 1e-3),
-                     "no_s": (1e-4, 1e-3, 1e-2)},
+    "norm-optimal": {"no_q_heading": (0.1, 1.0, 10.0), "no_r": (1e-3, 1e-2, 1e-1),
+                     "no_s": (0.03, 0.1, 0.3)},
 }
 
 
