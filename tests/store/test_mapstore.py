@@ -191,3 +191,28 @@ def test_map_json_names_its_sources_by_absolute_paths(sim_teach, tmp_path, monke
     teach(TeachConfig(map_dir=Path("m"), scenario_path=Path("s.toml")))
     scenario = read_map_info(tmp_path / "m").source["scenario_file"]
     assert os.path.isabs(scenario) and os.path.samefile(scenario, tmp_path / "s.toml"), scenario
+
+
+def test_a_vertex_gap_no_teach_makes_is_refused(tmp_path):
+    """Issue 14 (review): a crafted map with 1e7 m between two vertices made the lifted model
+    step the closed loop through the gap (the band took 9 s, the start response 20 s). Teach
+    cuts a vertex at the first frame ``vertex_spacing_m`` (or 3.5 deg) past the last, so two
+    vertices lie at most that plus one frame's travel apart (``MAX_FRAME_TRAVEL_M``): a gap
+    beyond it is refused at read, naming the file, the vertices and the bound."""
+    from vtr_cli.store.mapstore import MAX_FRAME_TRAVEL_M
+
+    for gap, refused in ((1e7, True), (0.2 + MAX_FRAME_TRAVEL_M + 0.5, True),
+                         (0.2 + MAX_FRAME_TRAVEL_M - 0.5, False)):
+        s = np.r_[np.arange(10) * 0.2, 1.8 + gap + np.arange(10) * 0.2]
+        v = Vertices.planar((np.arange(20) * 1e9).astype(np.int64), s, s, np.zeros(20),
+                            np.zeros(20))
+        path = tmp_path / f"m{gap:g}"
+        write_map(path, new_map_info({"kind": "test"}, v, 0.2, 3.5), v)
+        if not refused:
+            assert len(load_map(path).vertices) == 20
+            continue
+        with pytest.raises(MapFormatError) as err:
+            load_map(path)
+        msg = str(err.value)
+        assert str(path / VERTICES_FILE) in msg and "vertices 9 and 10" in msg
+        assert f"{0.2 + MAX_FRAME_TRAVEL_M:g} m" in msg

@@ -44,6 +44,11 @@ VERTICES_VERSION = 1
 MAP_FILE = "map.json"
 VERTICES_FILE = "vertices.csv"
 TRIALS_DIR = "trials"
+# teach cuts a vertex at the first frame vertex_spacing_m (or 3.5 deg) past the last, so two
+# vertices lie at most that plus one frame's travel apart: 30 m is a road vehicle at 108 km/h
+# logged at 1 Hz. A longer gap no teach makes; the lifted model would step the closed loop
+# through it control step by control step (1e7 m: minutes)
+MAX_FRAME_TRAVEL_M = 30.0
 
 VERTEX_COLUMNS = (
     "vertex_id", "stamp_ns", "distance_m", "x_m", "y_m", "z_m", "qx", "qy", "qz", "qw",
@@ -385,6 +390,14 @@ def load_map(path: Path) -> VtrMap:
         raise MapFormatError(f"{f}: damaged (NaN or infinite values); re-create the map")
     if not np.array_equal(ids, np.arange(len(frame))) or np.any(np.diff(cols["distance_m"]) <= 0):
         raise MapFormatError(f"{f}: damaged (vertex ids or distances out of order)")
+    gaps = np.diff(cols["distance_m"])
+    bound = float(info.vertex_spacing_m) + MAX_FRAME_TRAVEL_M
+    if gaps.size and float(gaps.max()) > bound:
+        i = int(np.argmax(gaps))
+        raise MapFormatError(
+            f"{f}: damaged (vertices {i} and {i + 1} lie {gaps[i]:.6g} m apart; teach cuts one "
+            f"every {info.vertex_spacing_m:g} m, so no map has a gap over {bound:g} m, its "
+            f"spacing plus a frame's travel); re-create the map")
     norms = np.sqrt(cols["qx"] ** 2 + cols["qy"] ** 2 + cols["qz"] ** 2 + cols["qw"] ** 2)
     if np.any(np.abs(norms - 1.0) > 1e-6):
         raise MapFormatError(f"{f}: damaged (quaternions are not unit length)")
