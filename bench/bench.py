@@ -24,6 +24,8 @@
 
 from __future__ import annotations
 
+import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -127,6 +129,123 @@ def bench_laws() -> None:
               f"q-filtered {times['q-filtered'] * 1e3:7.1f} ms, norm-optimal "
               f"{times['norm-optimal']:6.3f} s (with the band "
               f"{band_s + times['norm-optimal']:6.3f} s); check {check_s:5.2f} s")
+
+
+def _learning_job(job: tuple) -> tuple:
+    """One learning run of ``bench_learning`` in its own process (truth localization): teach,
+    then the trials, in a temporary folder; ``job`` is (kind, law, route, seed)."""
+    import logging
+    import tempfile
+
+    sys.path.insert(0, str(ROOT))  # the goal's routes are the tests' (one definition)
+    from tests.conftest import EXP1, EXP2, SMALL_SCENARIO, with_seed
+    from tests.robustness.test_safe_learning import RANDOM
+    from tests.test_experiments_goal import ROUTES
+    from vtr_cli.repeat import RepeatConfig, SpeedAuto, repeat
+    from vtr_cli.store.mapstore import load_map
+    from vtr_cli.store.trials import read_memory
+    from vtr_cli.teach import TeachConfig, teach
+
+    logging.getLogger("vtr_cli").setLevel(logging.ERROR)
+    kind, law, route, seed = job
+    texts = {"exp1": EXP1.read_text(), "exp2": EXP2.read_text(), "random": RANDOM,
+             "small": SMALL_SCENARIO, **{k: v for k, v in ROUTES.items() if v is not None}}
+    kw = {"goal": {"speed_mps": 1.0}, "creep": {"speed_auto": SpeedAuto()},
+          "steady": {"speed_mps": 0.7}, "paper": {}, "random": {}}[kind]
+    n = {"goal": 10, "creep": 13, "steady": 6, "paper": 6, "random": 20}[kind]
+    with tempfile.TemporaryDirectory(prefix="vtr-bench-") as tmp:
+        scen, m = Path(tmp) / "s.toml", Path(tmp) / "m"
+        text = texts[route]
+        scen.write_text(text if seed is None else with_seed(text, seed))
+        teach(TeachConfig(map_dir=m, scenario_path=scen))
+        runs, ff = [], []
+        for t in range(1, n + 1):
+            runs.append(repeat(RepeatConfig(map_dir=m, scenario_path=scen, trial=t,
+                                            localization="truth", law=law, **kw)))
+            if kind == "random":
+                ff.append(math.degrees(float(np.sqrt(np.mean(
+                    read_memory(load_map(m), t).omega_ff_radps ** 2)))))
+    return job, [(r.speed_mps, r.interventions, r.max_lateral_error_after_ic_m,
+                  r.max_heading_error_after_ic_deg, r.convergence_spectral_radius)
+                 for r in runs], ff
+
+
+def bench_learning() -> None:
+    """Issue 14's figures, from runs (truth localization; the README quotes this block): the
+    goal at 1.0 m/s from a cold start and ``--speed auto``'s creep held at 1.0 m/s, per law,
+    route and seed; experiment 1 (6 trials at 0.35 m/s) and a steady 0.7 m/s on experiment
+    2's route per law; norm-optimal on a random disturbance; the ``vtr ilc tune`` sweeps."""
+    import itertools
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from vtr_cli.tune import TuneConfig, _single_threaded_children, tune
+
+    laws = ("p", "q-filtered", "norm-optimal")
+    routes = ("exp2", "unseen-winding", "unseen-heavy")
+    seeds = (None, 21, 37)
+    jobs = [(k, law, r, s) for k in ("goal", "creep")
+            for law, r, s in itertools.product(laws, routes, seeds)]
+    jobs += [("paper", law, "exp1", None) for law in laws]
+    jobs += [("steady", law, "exp2", None) for law in laws]
+    jobs += [("random", "norm-optimal", "random", None)]
+    t0 = time.perf_counter()
+    with _single_threaded_children(), ProcessPoolExecutor(
+            mp_context=multiprocessing.get_context("spawn")) as pool:
+        got = {job: (runs, ff) for job, runs, ff in pool.map(_learning_job, jobs)}
+    print(f"learning (issue 14; truth localization; {len(jobs)} runs, "
+          f"{time.perf_counter() - t0:.0f} s on {os.cpu_count()} cores)")
+    seed_name = "sample seed / 21 / 37"
+    print(f"  10 trials at 1.0 m/s from trial 1: worst past-blend max lateral error in trials "
+          f"6-10 ({seed_name}); interventions in trial 1; last trial with one")
+    for law, r in itertools.product(laws, routes):
+        runs = [got["goal", law, r, s][0] for s in seeds]
+        worst = " / ".join(f"{max(x[2] for x in rs[5:]):.3f}" for rs in runs)
+        first = "/".join(str(rs[0][1]) for rs in runs)
+        last = "/".join(str(max((i + 1 for i, x in enumerate(rs) if x[1]), default=0))
+                        for rs in runs)
+        print(f"    {law:12s} {r:14s} {worst} m (interventions {first}, last in trial {last})")
+    print("  --speed auto held at 1.0 m/s for 6 trials: mean past-blend max of the last three "
+          f"over the first three, and its range over the six ({seed_name})")
+    for law, r in itertools.product(laws, routes):
+        parts = []
+        for s in seeds:
+            rs = got["creep", law, r, s][0]
+            first = next((i for i, x in enumerate(rs) if x[0] == 1.0), None)
+            held = rs[first:first + 6] if first is not None else []
+            if len(held) < 6 or any(x[0] != 1.0 for x in held):
+                parts.append("not held at 1.0 m/s")
+                continue
+            e = [x[2] for x in held]
+            parts.append(f"{sum(e[3:]) / sum(e[:3]):.2f}x ({min(e):.3f}-{max(e):.3f} m)")
+        print(f"    {law:12s} {r:14s} " + " / ".join(parts))
+    print("  experiment 1, 6 trials at 0.35 m/s: past-blend max lateral trial 1 -> 2 -> 6 "
+          "(heading 1 -> 6), last update's spectral radius")
+    for law in laws:
+        rs = got["paper", law, "exp1", None][0]
+        print(f"    {law:12s} {rs[0][2]:.3f} -> {rs[1][2]:.3f} -> {rs[5][2]:.3f} m "
+              f"({rs[0][2] / rs[5][2]:.1f}x; heading {rs[0][3]:.1f} -> {rs[5][3]:.1f} deg), "
+              f"radius {rs[5][4]:.3f}")
+    print("  experiment 2's route at a steady 0.7 m/s, 6 trials: past-blend max lateral 1 -> 6")
+    for law in laws:
+        rs = got["steady", law, "exp2", None][0]
+        print(f"    {law:12s} {rs[0][2]:.3f} -> {rs[5][2]:.3f} m ({rs[0][2] / rs[5][2]:.1f}x)")
+    ff = got["random", "norm-optimal", "random", None][1]
+    print(f"  a random (non-repeating) side-slope, norm-optimal, 20 trials: feedforward "
+          f"{min(ff):.1f}-{max(ff):.1f} deg/s RMS (trials 1-5 {np.mean(ff[:5]):.1f}, 16-20 "
+          f"{np.mean(ff[-5:]):.1f})")
+    print("  vtr ilc tune (27 candidates x 6 trials, both cores): best settings, their "
+          "lateral / heading reduction past the blend, radius, wall time")
+    for name in ("exp1-side-slope.toml", "exp2-valley-speed.toml"):
+        for law in ("p", "norm-optimal"):
+            t0 = time.perf_counter()
+            res = tune(TuneConfig(ROOT / "sample_data" / name, law, trials=6))
+            secs = time.perf_counter() - t0
+            best = res.rows[0]
+            gains = ", ".join(f"{k} {v:g}" for k, v in res.best.items() if k != "law")
+            print(f"    {name[:4]} {law:12s} {gains} ({best['lateral_reduction']:.1f}x, "
+                  f"{best['heading_reduction']:.1f}x, radius {best['spectral_radius']:.3f}); "
+                  f"{secs:.0f} s")
 
 
 def bench_nearest() -> None:
@@ -731,6 +850,9 @@ LIGHT_END = "<!-- bench light: end -->"
 # the experiences comparison (issue 15): 32 vision trials, a block of its own (--only experiences)
 EXPERIENCES_START = "<!-- bench experiences: start"
 EXPERIENCES_END = "<!-- bench experiences: end -->"
+# issue 14's learning figures: 63 runs of 6-20 trials and four tune sweeps, a block of its own
+LEARNING_START = "<!-- bench learning: start"
+LEARNING_END = "<!-- bench learning: end -->"
 
 
 def readme_block(lines: list[str], stamp: str, start: str = README_START,
@@ -827,6 +949,7 @@ BLOCKS = {
     "main": (_run_all, README_START, README_END),
     "light": (bench_light, LIGHT_START, LIGHT_END),
     "experiences": (bench_experiences, EXPERIENCES_START, EXPERIENCES_END),
+    "learning": (bench_learning, LEARNING_START, LEARNING_END),
 }
 
 

@@ -119,24 +119,15 @@ def _trials(scen: Path, map_dir: Path, n: int, **kw) -> list:
                                 localization="truth", **kw)) for t in range(1, n + 1)]
 
 
-# the one run of 27 that misses the goal (norm-optimal meets it in the 8 others)
-NOT_MET = {("norm-optimal", "unseen-winding", 21): pytest.mark.xfail(
-    reason="issue 14 not met for norm-optimal on the winding route, seed 21: 0.051 m in "
-           "trials 6-8 after an intervention in trial 4", strict=True)}
-
-
-def _cases(default: list[tuple], cold_start: bool = False) -> list:
+def _cases(default: list[tuple]) -> list:
     if not FULL:
         return default
-    return [pytest.param(law, route, seed,
-                         marks=NOT_MET.get((law, route, seed), ()) if cold_start else ())
-            for law in ("p", "q-filtered", "norm-optimal")
+    return [(law, route, seed) for law in ("p", "q-filtered", "norm-optimal")
             for route in ROUTES for seed in (None, 21, 37)]
 
 
 @pytest.mark.parametrize("law, route, seed", _cases([("p", "exp2", None),
-                                                     ("p", "unseen-winding", None)],
-                                                    cold_start=True))
+                                                     ("p", "unseen-winding", None)]))
 def test_ten_trials_at_one_metre_per_second_from_a_cold_start(tmp_path, law, route, seed):
     runs = _trials(_scenario(tmp_path, route, seed), tmp_path / "m", 10, law=law, speed_mps=1.0)
     assert runs[0].interventions > 0  # a cold start at 1.0 m/s: learning through them

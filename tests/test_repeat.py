@@ -24,22 +24,37 @@ def test_trials_chain_through_the_memory(small_map, small_scenario):
     assert np.any(mem1.omega_ff_radps != 0.0)
     run(small_map, small_scenario, 2)
     steps2 = read_steps(vmap, 2)
-    # trial 2 applied trial 1's memory at each step's vertex, at the speed driven there
+    # trial 2 applied trial 1's memory at each step's place on the path, at the speed driven
+    # there: each vertex's at the vertex, linear towards the neighbour on the step's side
     v = steps2["vertex"].to_numpy()
     speed = steps2["speed_mps"].to_numpy()
     assert np.isfinite(mem1.speed_mps[v[speed > 0.2]]).all()
-    # applied at another speed, the feedforward keeps the curvature the robot achieves
+    lon = steps2["longitudinal_error_m"].to_numpy()
+    n = len(vmap.vertices)
+    j = np.clip(v + np.where(lon >= 0, 1, -1), 0, n - 1)
+    d = vmap.vertices.distance_m
+    w = np.where(j != v, np.minimum(np.abs(lon) / np.maximum(np.abs(d[j] - d[v]), 1e-12), 1), 0)
+    # applied at another speed, a vertex's feedforward keeps the curvature the robot achieves
     # (command curvature kappa + omega / v over 1 + understeer v^2) that it was learned for
     u = load_scenario(small_scenario).robot.understeer
-    kappa = vmap.vertices.curvature_per_m[v]
+    kappa = vmap.vertices.curvature_per_m
     m = speed > 0.2
-    v0, w0, v1 = mem1.speed_mps[v][m], mem1.omega_ff_radps[v][m], speed[m]
-    learned_for = (kappa[m] + w0 / v0) / (1 + u * v0 ** 2)
-    applied = (kappa[m] + steps2["omega_ff_radps"].to_numpy()[m] / v1) / (1 + u * v1 ** 2)
-    np.testing.assert_allclose(applied, learned_for, rtol=1e-9, atol=1e-12)
-    same = np.abs(speed - mem1.speed_mps[v]) < 1e-9  # at the learning speed: the memory itself
+    v1 = speed[m]
+
+    def at_this_speed(i):
+        learned_for = (kappa[i] + mem1.omega_ff_radps[i] / mem1.speed_mps[i]) / (
+            1 + u * mem1.speed_mps[i] ** 2)
+        return v1 * (learned_for * (1 + u * v1 ** 2) - kappa[i])
+
+    expected = (1 - w[m]) * at_this_speed(v[m]) + w[m] * at_this_speed(j[m])
+    np.testing.assert_allclose(steps2["omega_ff_radps"].to_numpy()[m], expected, rtol=1e-9,
+                               atol=1e-12)
+    # at the speed both vertices learned at: the memory itself, interpolated
+    same = (np.abs(speed - mem1.speed_mps[v]) < 1e-9) & (np.abs(speed - mem1.speed_mps[j]) < 1e-9)
     assert same.sum() > 50
-    np.testing.assert_allclose(steps2["omega_ff_radps"][same], mem1.omega_ff_radps[v][same])
+    ff = mem1.omega_ff_radps
+    np.testing.assert_allclose(steps2["omega_ff_radps"][same],
+                               ((1 - w) * ff[v] + w * ff[j])[same])
     assert list_trials(vmap) == [1, 2]
 
 

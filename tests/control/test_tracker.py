@@ -68,3 +68,25 @@ def test_the_applied_feedforward_is_bounded_at_any_speed():
     assert c.omega_ff_radps == pytest.approx(bound)
     slow = ctl.command(51, 0.0, 0.0, 0.0, 0.25)  # below the bound it scales freely
     assert 0.0 < slow.omega_ff_radps < bound
+
+
+def test_the_feedforward_is_applied_continuously_along_the_path():
+    """Issue 14 (winding route, seed 21): held per nearest vertex, the feedforward was sampled
+    by the control steps; at 1.0 m/s a 0.2 m vertex spans two 0.1 s steps, so a step's shift in
+    when the robot crossed from one vertex to the next (set by the trial's start) shifted the
+    applied feedforward by half a vertex, a change no law can learn. Applied as a function of
+    the robot's place on the path, it is each vertex's own at the vertex, linear between, and
+    the same from either vertex at the midpoint between them (here a profile alternating by
+    20 deg/s from vertex to vertex, the roughest a law can learn)."""
+    a = math.radians(10.0)
+    ff = a * (-1.0) ** np.arange(N)
+    ctl = _controller(ff, k_ic=0)
+    at = ctl.command(50, 0.0, 0.0, 0.0, 1.0).omega_ff_radps
+    assert at == pytest.approx(ff[50])
+    before = ctl.command(50, 0.0999, 0.0, 0.0, 1.0).omega_ff_radps
+    after = ctl.command(51, -0.0999, 0.0, 0.0, 1.0).omega_ff_radps
+    assert abs(after - before) < 0.01 * 2 * a  # no jump where the nearest vertex changes
+    quarter = ctl.command(50, -0.05, 0.0, 0.0, 1.0).omega_ff_radps
+    assert quarter == pytest.approx(0.75 * ff[50] + 0.25 * ff[49])
+    # the route's ends have no neighbour beyond: the end vertex's own
+    assert ctl.command(N - 1, 0.3, 0.0, 0.0, 1.0).omega_ff_radps == pytest.approx(ff[N - 1])

@@ -7,6 +7,10 @@ closed loop's settling time (``response_horizon_s``), not a fixed number of vert
 1.0 m/s with 0.2 m vertices the response still held 18 % of its peak 40 vertices on, and with
 0.1 m vertices it had not yet peaked there.
 
+The model holds a vertex's feedforward over the vertex's control steps; the controller applies
+it linearly between vertices (``tracker.PathController``), a hat over the spacings either side
+with the same area (distance x feedforward): the model's box is a simplification of it.
+
 The model is the paper's vertex-step model plus a ``PlantModel`` (delay, first-order lag,
 gain; the scenario's robot in the simulator), stepped at the control rate, so that it predicts
 what the robot does. The learning laws (``laws``) and the convergence check (``convergence``)
