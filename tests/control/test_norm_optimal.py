@@ -122,3 +122,37 @@ def test_the_bound_is_inside_the_solve():
     keep[held] = True
     np.testing.assert_array_equal(
         norm_optimal_bounded(omega, e_l, e_h, v, band, p, ones, keep)[held], 0.0 + free[held])
+
+
+def test_the_laws_and_the_check_run_blas_on_one_thread(monkeypatch):
+    """Issue 14, Speed: with BLAS on every core, the norm-optimal update of 25,000 vertices at
+    1.0 m/s took 12.8 s on a loaded machine instead of 0.25 s (threads spinning against other
+    processes on blocks too small to gain from them). The update and the check limit BLAS to
+    one thread, whatever the caller allows."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    import vtr_cli.control.convergence as convergence
+    import vtr_cli.control.laws as laws
+
+    seen = []
+
+    def blas_threads():
+        seen.append(max((p["num_threads"] for p in threadpool_info()
+                         if p["user_api"] == "blas"), default=1))
+
+    real_change, real_dense = laws.norm_optimal_change, convergence.band_to_dense
+    monkeypatch.setattr(laws, "norm_optimal_change",
+                        lambda *a, **k: (blas_threads(), real_change(*a, **k))[1])
+    monkeypatch.setattr(convergence, "band_to_dense",
+                        lambda *a, **k: (blas_threads(), real_dense(*a, **k))[1])
+    n = 120
+    d = np.arange(n) * 0.2
+    ds, v, h = linearization(d, np.full(n, 1.0), np.zeros(n))
+    plant = PlantModel(10.0, 0.1, 0.3, 0.85)
+    band = lifted_band(ds, v, h, ControllerParams(), plant)
+    p = IlcParams(law="norm-optimal")
+    with threadpool_limits(limits=4, user_api="blas"):  # a caller that allows more
+        laws.apply_law(np.zeros(n), np.full(n, 0.05), np.zeros(n), p, np.zeros(n, bool), d, v,
+                       band)
+        convergence.check_update(d, v, h, ControllerParams(), p, plant, band)
+    assert seen and all(t == 1 for t in seen), seen

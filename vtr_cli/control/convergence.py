@@ -36,6 +36,7 @@ from vtr_cli.control.lifted import (
     band_to_dense,
     lifted_band,
     linearization,
+    one_blas_thread,
 )
 from vtr_cli.params import ControllerParams, IlcParams
 
@@ -94,6 +95,7 @@ def learning_gain(speed_mps: np.ndarray, heading_rad: np.ndarray, params: IlcPar
     return G
 
 
+@one_blas_thread
 def check_update(distance_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np.ndarray,
                  controller: ControllerParams, params: IlcParams,
                  plant: PlantModel | None = None, band: np.ndarray | None = None,

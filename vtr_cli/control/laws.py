@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from vtr_cli.control.ilc import bound_feedforward, learn, learning_ramp
-from vtr_cli.control.lifted import band_to_dense
+from vtr_cli.control.lifted import band_to_dense, one_blas_thread
 from vtr_cli.params import IlcParams
 
 LAWS = ("p", "q-filtered", "norm-optimal")
@@ -173,6 +173,7 @@ def norm_optimal_bounded(previous: np.ndarray, e_l: np.ndarray, e_h: np.ndarray,
     return previous + ramp * du
 
 
+@one_blas_thread
 def apply_law(previous: np.ndarray, e_l: np.ndarray, e_h: np.ndarray, params: IlcParams,
               keep: np.ndarray, distance_m: np.ndarray, speed_mps: np.ndarray,
               band: np.ndarray | None, start_vertex: int = 0) -> np.ndarray:

@@ -23,10 +23,21 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from vtr_cli.control.feedback import MIN_COS_HEADING, MIN_SPEED_MPS
 from vtr_cli.control.ilc import blend_approach_rad, blend_reference
 from vtr_cli.params import ControllerParams
+
+
+def one_blas_thread(fn):
+    """``fn`` run with BLAS on one thread: the laws' and the check's matrices are blocks of at
+    most a few hundred vertices, which threads do not speed up, and on a loaded machine
+    (other processes on every core) BLAS threads spinning against them made the norm-optimal
+    update of 25,000 vertices at 1.0 m/s take 12.8 s, not 0.25 s (``make bench``, load 15 on
+    2 cores)."""
+    return threadpool_limits.wrap(limits=1, user_api="blas")(fn)
+
 
 # a response is followed until it has fallen below this fraction of its peak for good: what
 # the band leaves out is then of the order of the linearization's own error or less
