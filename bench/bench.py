@@ -151,8 +151,8 @@ def _learning_job(job: tuple) -> tuple:
     texts = {"exp1": EXP1.read_text(), "exp2": EXP2.read_text(), "random": RANDOM,
              "small": SMALL_SCENARIO, **{k: v for k, v in ROUTES.items() if v is not None}}
     kw = {"goal": {"speed_mps": 1.0}, "creep": {"speed_auto": SpeedAuto()},
-          "steady": {"speed_mps": 0.7}, "paper": {}, "random": {}}[kind]
-    n = {"goal": 10, "creep": 13, "steady": 6, "paper": 6, "random": 20}[kind]
+          "steady": {"speed_mps": 0.7}, "paper": {}, "ramp": {}, "random": {}}[kind]
+    n = {"goal": 10, "creep": 13, "steady": 6, "paper": 6, "ramp": 10, "random": 20}[kind]
     with tempfile.TemporaryDirectory(prefix="vtr-bench-") as tmp:
         scen, m = Path(tmp) / "s.toml", Path(tmp) / "m"
         text = texts[route]
@@ -173,8 +173,9 @@ def _learning_job(job: tuple) -> tuple:
 def bench_learning() -> None:
     """Issue 14's figures, from runs (truth localization; the README quotes this block): the
     goal at 1.0 m/s from a cold start and ``--speed auto``'s creep held at 1.0 m/s, per law,
-    route and seed; experiment 1 (6 trials at 0.35 m/s) and a steady 0.7 m/s on experiment
-    2's route per law; norm-optimal on a random disturbance; the ``vtr ilc tune`` sweeps."""
+    route and seed; experiment 1 (6 trials at 0.35 m/s), a steady 0.7 m/s on experiment 2's
+    route and experiment 2's speed ramp per law; norm-optimal on a random disturbance; the
+    ``vtr ilc tune`` sweeps."""
     import itertools
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
@@ -188,6 +189,7 @@ def bench_learning() -> None:
             for law, r, s in itertools.product(laws, routes, seeds)]
     jobs += [("paper", law, "exp1", None) for law in laws]
     jobs += [("steady", law, "exp2", None) for law in laws]
+    jobs += [("ramp", law, "exp2", None) for law in laws]
     jobs += [("random", "norm-optimal", "random", None)]
     t0 = time.perf_counter()
     with _single_threaded_children(), ProcessPoolExecutor(
@@ -230,6 +232,13 @@ def bench_learning() -> None:
     for law in laws:
         rs = got["steady", law, "exp2", None][0]
         print(f"    {law:12s} {rs[0][2]:.3f} -> {rs[5][2]:.3f} m ({rs[0][2] / rs[5][2]:.1f}x)")
+    print("  experiment 2 with its speed ramp (0.35 -> 1.0 m/s over 10 trials): past-blend max "
+          "lateral at trial 6 and trial 10, their speeds")
+    for law in laws:
+        rs = got["ramp", law, "exp2", None][0]
+        print(f"    {law:12s} {rs[5][2]:.3f} m at {rs[5][0]:.2f} m/s, {rs[9][2]:.3f} m at "
+              f"{rs[9][0]:.2f} m/s (interventions after trial 5: "
+              f"{sum(x[1] for x in rs[5:])})")
     ff = got["random", "norm-optimal", "random", None][1]
     print(f"  a random (non-repeating) side-slope, norm-optimal, 20 trials: feedforward "
           f"{min(ff):.1f}-{max(ff):.1f} deg/s RMS (trials 1-5 {np.mean(ff[:5]):.1f}, 16-20 "

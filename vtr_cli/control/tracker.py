@@ -1,6 +1,7 @@
 """The repeat controller: from a pose estimate to a yaw-rate command, one control step at a time.
 
-``omega_cmd = omega_fb + omega_ff[vertex] + curvature[vertex] * v``, saturated, where the errors
+``omega_cmd = omega_fb + omega_ff(s) + curvature[vertex] * v``, saturated, ``omega_ff(s)`` the
+feedforward at the robot's place on the path (linear between vertices), where the errors
 fed to omega_fb are taken relative to the desired state of eq. (3) (the start error fades out
 over the first ``k_ic`` vertices). The blend's desired heading is the heading of the blended
 path itself: eq. (3) fades ``z1 = eL`` and ``z2 = v sin eH`` each on its own, so its desired
