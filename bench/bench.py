@@ -221,24 +221,24 @@ def bench_learning() -> None:
             e = [x[2] for x in held]
             parts.append(f"{sum(e[3:]) / sum(e[:3]):.2f}x ({min(e):.3f}-{max(e):.3f} m)")
         print(f"    {law:12s} {r:14s} " + " / ".join(parts))
-    print("  experiment 1, 6 trials at 0.35 m/s: past-blend max lateral trial 1 -> 2 -> 6 "
-          "(heading 1 -> 6), last update's spectral radius")
-    for law in laws:
-        rs = got["paper", law, "exp1", None][0]
-        print(f"    {law:12s} {rs[0][2]:.3f} -> {rs[1][2]:.3f} -> {rs[5][2]:.3f} m "
-              f"({rs[0][2] / rs[5][2]:.1f}x; heading {rs[0][3]:.1f} -> {rs[5][3]:.1f} deg), "
-              f"radius {rs[5][4]:.3f}")
-    print("  experiment 2's route at a steady 0.7 m/s, 6 trials: past-blend max lateral 1 -> 6")
-    for law in laws:
-        rs = got["steady", law, "exp2", None][0]
-        print(f"    {law:12s} {rs[0][2]:.3f} -> {rs[5][2]:.3f} m ({rs[0][2] / rs[5][2]:.1f}x)")
-    print("  experiment 2 with its speed ramp (0.35 -> 1.0 m/s over 10 trials): past-blend max "
-          "lateral at trial 6 and trial 10, their speeds")
-    for law in laws:
-        rs = got["ramp", law, "exp2", None][0]
-        print(f"    {law:12s} {rs[5][2]:.3f} m at {rs[5][0]:.2f} m/s, {rs[9][2]:.3f} m at "
-              f"{rs[9][0]:.2f} m/s (interventions after trial 5: "
-              f"{sum(x[1] for x in rs[5:])})")
+    def per_law(title: str, kind: str, route: str, line) -> None:
+        print(title)
+        for law in laws:
+            print(f"    {law:12s} " + line(got[kind, law, route, None][0]))
+
+    per_law("  experiment 1, 6 trials at 0.35 m/s: past-blend max lateral trial 1 -> 2 -> 6 "
+            "(heading 1 -> 6), last update's spectral radius", "paper", "exp1",
+            lambda rs: f"{rs[0][2]:.3f} -> {rs[1][2]:.3f} -> {rs[5][2]:.3f} m "
+                       f"({rs[0][2] / rs[5][2]:.1f}x; heading {rs[0][3]:.1f} -> "
+                       f"{rs[5][3]:.1f} deg), radius {rs[5][4]:.3f}")
+    per_law("  experiment 2's route at a steady 0.7 m/s, 6 trials: past-blend max lateral 1 -> 6",
+            "steady", "exp2",
+            lambda rs: f"{rs[0][2]:.3f} -> {rs[5][2]:.3f} m ({rs[0][2] / rs[5][2]:.1f}x)")
+    per_law("  experiment 2 with its speed ramp (0.35 -> 1.0 m/s over 10 trials): past-blend max "
+            "lateral at trial 6 and trial 10, their speeds", "ramp", "exp2",
+            lambda rs: f"{rs[5][2]:.3f} m at {rs[5][0]:.2f} m/s, {rs[9][2]:.3f} m at "
+                       f"{rs[9][0]:.2f} m/s (interventions after trial 5: "
+                       f"{sum(x[1] for x in rs[5:])})")
     ff = got["random", "norm-optimal", "random", None][1]
     print(f"  a random (non-repeating) side-slope, norm-optimal, 20 trials: feedforward "
           f"{min(ff):.1f}-{max(ff):.1f} deg/s RMS (trials 1-5 {np.mean(ff[:5]):.1f}, 16-20 "
