@@ -151,23 +151,62 @@ def _learning_job(job: tuple) -> tuple:
     texts = {"exp1": EXP1.read_text(), "exp2": EXP2.read_text(), "random": RANDOM,
              "small": SMALL_SCENARIO, **{k: v for k, v in ROUTES.items() if v is not None}}
     kw = {"goal": {"speed_mps": 1.0}, "creep": {"speed_auto": SpeedAuto()},
-          "steady": {"speed_mps": 0.7}, "paper": {}, "ramp": {}, "random": {}}[kind]
-    n = {"goal": 10, "creep": 13, "steady": 6, "paper": 6, "ramp": 10, "random": 20}[kind]
+          "steady": {"speed_mps": 0.7}, "paper": {}, "ramp": {}, "random": {},
+          "floor": {"speed_mps": 1.0}}[kind]
+    n = {"goal": 10, "creep": 13, "steady": 6, "paper": 6, "ramp": 10, "random": 20,
+         "floor": 6}[kind]
     with tempfile.TemporaryDirectory(prefix="vtr-bench-") as tmp:
         scen, m = Path(tmp) / "s.toml", Path(tmp) / "m"
         text = texts[route]
         scen.write_text(text if seed is None else with_seed(text, seed))
         teach(TeachConfig(map_dir=m, scenario_path=scen))
-        runs, ff = [], []
+        runs, extra = [], []
         for t in range(1, n + 1):
             runs.append(repeat(RepeatConfig(map_dir=m, scenario_path=scen, trial=t,
                                             localization="truth", law=law, **kw)))
             if kind == "random":
-                ff.append(math.degrees(float(np.sqrt(np.mean(
+                extra.append(math.degrees(float(np.sqrt(np.mean(
                     read_memory(load_map(m), t).omega_ff_radps ** 2)))))
+        if kind == "floor":
+            extra = _same_memory_again(scen, load_map(m), n, law)
     return job, [(r.speed_mps, r.interventions, r.max_lateral_error_after_ic_m,
                   r.max_heading_error_after_ic_deg, r.convergence_spectral_radius)
-                 for r in runs], ff
+                 for r in runs], extra
+
+
+FLOOR_DRIVES = 20  # how often the floor run drives one memory again
+
+
+def _same_memory_again(scen: Path, vmap, trial: int, law: str) -> list:
+    """The memory after ``trial`` driven ``FLOOR_DRIVES`` more times at 1.0 m/s, as trials of
+    their own (their own start offset and noise; nothing learned, nothing stored): what does
+    not repeat from trial to trial. Returns the past-blend maxima, the largest standard
+    deviation over the drives of one vertex's worst lateral error, and that vertex's
+    distance (m)."""
+    import dataclasses
+
+    from vtr_cli.sim.drive import drive_repeat
+    from vtr_cli.store.trials import read_memory
+
+    sc = load_scenario(scen)
+    ilc = dataclasses.replace(sc.ilc, law=law)
+    mem = read_memory(vmap, trial)
+    n, maxima = len(vmap.vertices), []
+    worst = np.full((FLOOR_DRIVES, n), np.nan)
+    for k in range(FLOOR_DRIVES):
+        steps = drive_repeat(sc, vmap.vertices, 100 + k, 1.0, mem.omega_ff_radps,
+                             sc.controller, ilc, ff_speed_mps=mem.speed_mps,
+                             understeer_s2pm2=sc.robot.understeer).steps
+        vertex = steps["vertex"].to_numpy()
+        lat = np.abs(steps["lateral_error_m"].to_numpy(dtype=float))
+        past = vertex >= ilc.k_ic
+        maxima.append(float(np.nanmax(lat[past])))
+        np.fmax.at(worst[k], vertex[past], lat[past])
+    every = np.flatnonzero(np.isfinite(worst).all(axis=0))  # vertices every drive measured
+    spread = np.full(n, -1.0)
+    spread[every] = worst[:, every].std(axis=0)
+    v = int(np.argmax(spread))
+    return [maxima, float(spread[v]), float(vmap.vertices.distance_m[v])]
 
 
 def bench_learning() -> None:
@@ -191,10 +230,11 @@ def bench_learning() -> None:
     jobs += [("steady", law, "exp2", None) for law in laws]
     jobs += [("ramp", law, "exp2", None) for law in laws]
     jobs += [("random", "norm-optimal", "random", None)]
+    jobs += [("floor", "norm-optimal", "unseen-winding", 21)]
     t0 = time.perf_counter()
     with _single_threaded_children(), ProcessPoolExecutor(
             mp_context=multiprocessing.get_context("spawn")) as pool:
-        got = {job: (runs, ff) for job, runs, ff in pool.map(_learning_job, jobs)}
+        got = {job: (runs, extra) for job, runs, extra in pool.map(_learning_job, jobs)}
     print(f"learning (issue 14; truth localization; {len(jobs)} runs, "
           f"{time.perf_counter() - t0:.0f} s on {os.cpu_count()} cores)")
     seed_name = "sample seed / 21 / 37"
@@ -243,6 +283,11 @@ def bench_learning() -> None:
     print(f"  a random (non-repeating) side-slope, norm-optimal, 20 trials: feedforward "
           f"{min(ff):.1f}-{max(ff):.1f} deg/s RMS (trials 1-5 {np.mean(ff[:5]):.1f}, 16-20 "
           f"{np.mean(ff[-5:]):.1f})")
+    maxima, spread, at_m = got["floor", "norm-optimal", "unseen-winding", 21][1]
+    print(f"  what does not repeat: norm-optimal's memory after 6 trials (winding, seed 21) "
+          f"driven {FLOOR_DRIVES} more times at 1.0 m/s: past-blend max {min(maxima):.3f}-"
+          f"{max(maxima):.3f} m (median {np.median(maxima):.3f}); the vertex that varies most "
+          f"({at_m:.1f} m): {spread:.3f} m standard deviation of its worst lateral error")
     print("  vtr ilc tune (27 candidates x 6 trials, both cores): best settings, their "
           "lateral / heading reduction past the blend, radius, wall time")
     for name in ("exp1-side-slope.toml", "exp2-valley-speed.toml"):
