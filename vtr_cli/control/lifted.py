@@ -7,6 +7,10 @@ closed loop's settling time (``response_horizon_s``), not a fixed number of vert
 1.0 m/s with 0.2 m vertices the response still held 18 % of its peak 40 vertices on, and with
 0.1 m vertices it had not yet peaked there.
 
+The model holds a vertex's feedforward over the vertex's control steps; the controller applies
+it linearly between vertices (``tracker.PathController``), a hat over the spacings either side
+with the same area (distance x feedforward): the model's box is a simplification of it.
+
 The model is the paper's vertex-step model plus a ``PlantModel`` (delay, first-order lag,
 gain; the scenario's robot in the simulator), stepped at the control rate, so that it predicts
 what the robot does. The learning laws (``laws``) and the convergence check (``convergence``)
@@ -19,10 +23,21 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from vtr_cli.control.feedback import MIN_COS_HEADING, MIN_SPEED_MPS
 from vtr_cli.control.ilc import blend_approach_rad, blend_reference
 from vtr_cli.params import ControllerParams
+
+
+def one_blas_thread(fn):
+    """``fn`` run with BLAS on one thread: the laws' and the check's matrices are blocks of at
+    most a few hundred vertices, which threads do not speed up, and on a loaded machine
+    (other processes on every core) BLAS threads spinning against them made the norm-optimal
+    update of 25,000 vertices at 1.0 m/s take 12.8 s, not 0.25 s (``make bench``, load 15 on
+    2 cores)."""
+    return threadpool_limits.wrap(limits=1, user_api="blas")(fn)
+
 
 # a response is followed until it has fallen below this fraction of its peak for good: what
 # the band leaves out is then of the order of the linearization's own error or less
