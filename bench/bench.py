@@ -675,13 +675,16 @@ def _light_teach(name: str, folder: str) -> str:
     return str(Path(folder) / name)
 
 
-def _light_run(job: tuple[str, str, float]) -> tuple[str, float, float, float]:
+def _light_run(job: tuple[str, str, float]) -> tuple[str, float, float, float, str]:
     """One repeat (trial 1, vision in the loop) at ``hour`` on its own copy of a map taught
-    at LIGHT_TEACH_H: (experiment, hour, localized fraction, localization error p50 [m])."""
+    at LIGHT_TEACH_H: (experiment, hour, localized fraction, localization error p50 [m], where
+    a trial that did not finish stopped: the localized fraction is of the steps it drove)."""
     import shutil
     import tempfile
 
     from vtr_cli.repeat import RepeatConfig, repeat
+    from vtr_cli.store.mapstore import load_map
+    from vtr_cli.store.trials import read_steps
 
     name, taught, hour = job
     with tempfile.TemporaryDirectory() as tmp:
@@ -689,7 +692,11 @@ def _light_run(job: tuple[str, str, float]) -> tuple[str, float, float, float]:
         res = repeat(RepeatConfig(map_dir=Path(tmp) / "map", trial=1, localization="vision",
                                   scenario_path=ROOT / "sample_data" / name,
                                   time_of_day_h=float(hour)))
-    return name, float(hour), res.localized_fraction, res.localization_error_p50_m
+        vmap = load_map(Path(tmp) / "map")
+        stop = "" if res.completed else (
+            f", lost at {read_steps(vmap, 1)['distance_m'].max():.1f} of "
+            f"{vmap.vertices.distance_m[-1]:.1f} m")
+    return name, float(hour), res.localized_fraction, res.localization_error_p50_m, stop
 
 
 def bench_light() -> None:
@@ -705,20 +712,21 @@ def bench_light() -> None:
 
     names = ("exp1-side-slope.toml", "exp2-valley-speed.toml")
     print(f"teach-only localization by the hour of the repeat (taught at {LIGHT_TEACH_H:g}:00 "
-          "from a 5 Hz recording; trial 1 with vision in the loop; solar time)")
+          "from a 5 Hz recording; trial 1 with vision in the loop; solar time; localized: of "
+          "the steps driven, up to where a lost robot stopped)")
     with tempfile.TemporaryDirectory() as tmp, \
             ProcessPoolExecutor(max_workers=len(names) * len(LIGHT_HOURS)) as pool:
         maps = list(pool.map(_light_teach, names, [tmp] * len(names)))
         jobs = [(n, m, h) for n, m in zip(names, maps, strict=True) for h in LIGHT_HOURS]
-        got = {(n, h): (f, e) for n, h, f, e in pool.map(_light_run, jobs)}
+        got = {(n, h): (f, e, stop) for n, h, f, e, stop in pool.map(_light_run, jobs)}
     light = load_scenario(ROOT / "sample_data" / names[0]).light
     print("  | hour | sun elevation | " + " | ".join(
         f"{n.split('-')[0]} localized (error p50)" for n in names) + " |")
     print("  |---|---|" + "---|" * len(names))
     for h in LIGHT_HOURS:
         el = sun_at(light.latitude_deg, light.day_of_year, h).elevation_deg
-        cells = " | ".join(f"{100 * got[n, float(h)][0]:5.1f} % ({1e3 * got[n, float(h)][1]:.1f}"
-                           " mm)" for n in names)
+        cells = " | ".join(f"{100 * f:5.1f} % ({1e3 * e:.1f} mm){stop}"
+                           for f, e, stop in (got[n, float(h)] for n in names))
         print(f"  | {h:02d}:00 | {el:4.1f} deg | {cells} |")
 
 

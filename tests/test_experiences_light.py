@@ -5,7 +5,7 @@ Every trial localizes >= 99 % of its frames with a median lateral estimate error
 the simulator's truth, and ILC still cuts the true maximum lateral error >= 3x (the issue's
 figures). The 8 trials of both experiments take many minutes: VTR_TEST_ALL=1 (make test-all).
 The default suite runs a lighter version that can fail as well (tests/test_experiences.py: the
-small scenario taught at 11:00 and repeated at 18:00 and 19:00).
+small scenario taught at 11:00 and repeated at 16:00, 17:00 and 18:00).
 """
 
 import os
