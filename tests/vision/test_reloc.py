@@ -119,8 +119,9 @@ def euroc_relocalize(tmp_path, query, vertex):
         "rotation's angle agrees with the reference's within 0.2 deg (37.7 / 37.4 vs 37.5), "
         "its axis is 3 deg off; one fixed 11 deg frame rotation of the reference explains "
         "both pairs' rotations to 0.2 deg and halves both translation directions' 6-7 deg: "
-        "a frame / extrinsic mismatch of the reference poses (Kimera-VIO's test data, whose "
-        "own bound is 0.055 rad), not match noise")),
+        "a frame / extrinsic mismatch of the reference poses, not match noise (they are "
+        "Kimera-VIO's test poses, which its source calls 'the VIO estimate' and its own tests "
+        "hold to 0.055 rad)")),
     (3, 1, 2)])
 def test_euroc_revisits_relocalize_to_the_ground_truth(tmp_path, query, vertex, match):
     """The query image relocalizes against its match image's keyframe; the relative body pose
@@ -137,8 +138,8 @@ def test_euroc_revisits_relocalize_to_the_ground_truth(tmp_path, query, vertex, 
 def test_euroc_revisit_rotation_agrees_with_an_independent_essential_matrix(tmp_path):
     """img_1 against img_0: vtr's relocalized rotation against one that shares nothing with
     vtr's stereo, rectification or pose solve: SIFT on the raw left images, a mutual ratio
-    test, undistorted normalized points, the 5-point essential matrix (USAC) and its pose, through
-    the left camera's T_BS into the body frame. They agree within issue 12's 1 deg, and both
+    test, undistorted normalized points, the 5-point essential matrix (USAC) and its pose,
+    through the left camera's T_BS into the body frame. They agree within issue 12's 1 deg, and both
     are more than that from the reference pose, so the xfail above is the reference's."""
     import cv2
 
