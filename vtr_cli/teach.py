@@ -29,7 +29,14 @@ from vtr_cli.logs.poses import checked_pose, interpolate_pose, pose_from, read_p
 from vtr_cli.logs.stereo import StereoOptions
 from vtr_cli.params import TeachParams
 from vtr_cli.store.keyframes import KEYFRAMES_DIR, Keyframe, KeyframeWriter
-from vtr_cli.store.mapstore import Vertices, finish_map, new_map_info, staged_map, write_map
+from vtr_cli.store.mapstore import (
+    MAX_FRAME_TRAVEL_M,
+    Vertices,
+    finish_map,
+    new_map_info,
+    staged_map,
+    write_map,
+)
 
 _log = logging.getLogger(__name__)
 Progress = Callable[[int, int], None]  # (frames done, frames in all or 0 when unknown)
@@ -276,6 +283,13 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
                 step = float(np.linalg.norm(T_map_base[:3, 3] - last[:3, 3]))
                 turn = rotation_angle(inv_T(last)[:3, :3] @ T_map_base[:3, :3])
                 cut = step >= spacing or turn >= rotation
+                if step > spacing + MAX_FRAME_TRAVEL_M:  # a map load_map would refuse
+                    raise LogError(f"{log.path}: the frame at {frame.stamp_ns / 1e9:.3f} s lies "
+                                   f"{step:.1f} m from the last vertex's ({stamps[-1] / 1e9:.3f}"
+                                   " s): a gap in the images, or a frame rate too low for the "
+                                   "speed; a map's vertices lie at most "
+                                   f"{spacing + MAX_FRAME_TRAVEL_M:g} m apart: teach from a "
+                                   "log without the gap")
             if cut:
                 xyz_base = (T_base_cam[:3, :3] @ r.points.xyz.T).T + T_base_cam[:3, 3]
                 stamps.append(frame.stamp_ns)

@@ -1,0 +1,49 @@
+"""Review 3 (hostile review of the session's new code): each test is a repro of a defect found
+in it, written before its fix."""
+
+from __future__ import annotations
+
+import pytest
+
+from vtr_cli.errors import LogError
+from vtr_cli.store.mapstore import MAX_FRAME_TRAVEL_M
+
+# a straight 90 m taught at 4 m/s and recorded at 0.1 Hz: frames 40 m apart, more than one
+# frame's travel that load_map accepts between two vertices (MAX_FRAME_TRAVEL_M, 30 m)
+FAST_SCENARIO = """\
+name = "fast-straight"
+seed = 3
+[path]
+segments = [[90.0, 0.0]]
+teach_speed_mps = 4.0
+[robot]
+control_rate_hz = 10
+lag_s = 0.3
+delay_s = 0.1
+yaw_gain = 0.9
+understeer = 0.5
+max_yaw_rate_dps = 60
+[localization]
+lateral_noise_m = 0.005
+heading_noise_deg = 0.2
+[repeat]
+speed_mps = 0.5
+start_lateral_offset_m = 0.1
+"""
+
+
+def test_teach_refuses_a_frame_gap_the_map_reader_would_refuse(tmp_path):
+    """A log whose frames lie 40 m apart (a camera gap, or a rate too low for the speed) was
+    taught into a map that load_map then refused as damaged ("re-create the map", which gives
+    the same map), and ``vtr teach`` ended in a traceback (its degraded check reads the map
+    outside the error handler). Teach refuses it, naming the log, and leaves no map."""
+    from vtr_cli.record import RecordConfig, record
+    from vtr_cli.teach import TeachConfig, teach
+
+    (tmp_path / "s.toml").write_text(FAST_SCENARIO)
+    log = tmp_path / "fast.mcap"
+    record(RecordConfig(tmp_path / "s.toml", log, rate_hz=0.1))
+    assert 4.0 / 0.1 > 0.2 + MAX_FRAME_TRAVEL_M  # the premise: one frame's travel is too far
+    with pytest.raises(LogError, match=r"fast\.mcap: the frame at .* m from the last vertex"):
+        teach(TeachConfig(map_dir=tmp_path / "m", log=log, odometry_topic="/odom"))
+    assert not (tmp_path / "m").exists()
