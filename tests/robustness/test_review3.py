@@ -47,3 +47,34 @@ def test_teach_refuses_a_frame_gap_the_map_reader_would_refuse(tmp_path):
     with pytest.raises(LogError, match=r"fast\.mcap: the frame at .* m from the last vertex"):
         teach(TeachConfig(map_dir=tmp_path / "m", log=log, odometry_topic="/odom"))
     assert not (tmp_path / "m").exists()
+
+
+def test_vision_repeat_on_a_map_without_keyframes_is_a_localization_error(small_scenario,
+                                                                          tmp_path):
+    """``vtr repeat --sim S --map M --localization vision`` on a map taught in the simulator
+    (no keyframes) ended in an AttributeError traceback: the keypoint-placement check read
+    ``keyframes.get`` before VisionLocalizer's own refusal, which names the map."""
+    from vtr_cli.errors import LocalizationError
+    from vtr_cli.repeat import RepeatConfig, repeat
+    from vtr_cli.teach import TeachConfig, teach
+
+    teach(TeachConfig(map_dir=tmp_path / "m", scenario_path=small_scenario))
+    with pytest.raises(LocalizationError, match="the map has no keyframes"):
+        repeat(RepeatConfig(map_dir=tmp_path / "m", trial=1, scenario_path=small_scenario,
+                            localization="vision"))
+
+
+def test_a_crafted_keypoint_placement_is_refused_in_one_short_line():
+    """map.json ``keyframes.keypoint_placement`` is the map's text: a 1 MB string was echoed
+    whole into the refusal. The message names the file and the value's start; other types
+    (a number, a list) are refused the same way."""
+    from vtr_cli.errors import MapFormatError
+    from vtr_cli.vision.features import placement_warning
+
+    for crafted in ("x" * 1_000_000, 5, ["pyramid-grid"], {"a": 1}):
+        with pytest.raises(MapFormatError, match=r"m/map\.json: keyframes\.keypoint_placement") \
+                as err:
+            placement_warning({"keypoint_placement": crafted}, "m/map.json")
+        assert len(str(err.value)) < 400  # the message with 60 characters of the value
+    old = {"format": "vtr-keyframes", "version": 2, "count": 3}  # taught before the field
+    assert "teach the map again" in placement_warning(old, "m/map.json")  # a warning, no error

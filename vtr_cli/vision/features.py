@@ -46,11 +46,13 @@ def placement_warning(keyframes: dict, where: object) -> str | None:
     MapFormatError."""
     from vtr_cli.errors import MapFormatError
 
+    if not keyframes:  # a map without keyframes: the localizer refuses it, naming the map
+        return None
     placement = keyframes.get("keypoint_placement")
     if placement == KEYPOINT_PLACEMENT:
         return None
-    if placement is not None:
-        raise MapFormatError(f"{where}: keyframes.keypoint_placement {placement!r} is not "
+    if placement is not None:  # the map's text: its start only
+        raise MapFormatError(f"{where}: keyframes.keypoint_placement {placement!r:.60} is not "
                              f"one this vtr reads ({KEYPOINT_PLACEMENT!r}); upgrade vtr or "
                              "teach the map again")
     return (f"{where}: the keyframes were taught before vtr placed ORB keypoints on the full "
