@@ -1,0 +1,105 @@
+"""Review 3 (hostile review of the session's new code): each test is a repro of a defect found
+in it, written before its fix."""
+
+from __future__ import annotations
+
+import pytest
+
+from vtr_cli.errors import LogError
+from vtr_cli.store.mapstore import MAX_FRAME_TRAVEL_M
+
+# a straight 90 m taught at 4 m/s and recorded at 0.1 Hz: frames 40 m apart, more than one
+# frame's travel that load_map accepts between two vertices (MAX_FRAME_TRAVEL_M, 30 m)
+FAST_SCENARIO = """\
+name = "fast-straight"
+seed = 3
+[path]
+segments = [[90.0, 0.0]]
+teach_speed_mps = 4.0
+[robot]
+control_rate_hz = 10
+lag_s = 0.3
+delay_s = 0.1
+yaw_gain = 0.9
+understeer = 0.5
+max_yaw_rate_dps = 60
+[localization]
+lateral_noise_m = 0.005
+heading_noise_deg = 0.2
+[repeat]
+speed_mps = 0.5
+start_lateral_offset_m = 0.1
+"""
+
+
+def test_teach_refuses_a_frame_gap_the_map_reader_would_refuse(tmp_path):
+    """A log whose frames lie 40 m apart (a camera gap, or a rate too low for the speed) was
+    taught into a map that load_map then refused as damaged ("re-create the map", which gives
+    the same map), and ``vtr teach`` ended in a traceback (its degraded check reads the map
+    outside the error handler). Teach refuses it, naming the log, and leaves no map."""
+    from vtr_cli.record import RecordConfig, record
+    from vtr_cli.teach import TeachConfig, teach
+
+    (tmp_path / "s.toml").write_text(FAST_SCENARIO)
+    log = tmp_path / "fast.mcap"
+    record(RecordConfig(tmp_path / "s.toml", log, rate_hz=0.1))
+    assert 4.0 / 0.1 > 0.2 + MAX_FRAME_TRAVEL_M  # the premise: one frame's travel is too far
+    with pytest.raises(LogError, match=r"fast\.mcap: the frame at .* m from the last vertex"):
+        teach(TeachConfig(map_dir=tmp_path / "m", log=log, odometry_topic="/odom"))
+    assert not (tmp_path / "m").exists()
+
+
+def test_vision_repeat_on_a_map_without_keyframes_is_a_localization_error(small_scenario,
+                                                                          tmp_path):
+    """``vtr repeat --sim S --map M --localization vision`` on a map taught in the simulator
+    (no keyframes) ended in an AttributeError traceback: the keypoint-placement check read
+    ``keyframes.get`` before VisionLocalizer's own refusal, which names the map."""
+    from vtr_cli.errors import LocalizationError
+    from vtr_cli.repeat import RepeatConfig, repeat
+    from vtr_cli.teach import TeachConfig, teach
+
+    teach(TeachConfig(map_dir=tmp_path / "m", scenario_path=small_scenario))
+    with pytest.raises(LocalizationError, match="the map has no keyframes"):
+        repeat(RepeatConfig(map_dir=tmp_path / "m", trial=1, scenario_path=small_scenario,
+                            localization="vision"))
+
+
+def test_a_crafted_keypoint_placement_is_refused_in_one_short_line():
+    """map.json ``keyframes.keypoint_placement`` is the map's text: a 1 MB string was echoed
+    whole into the refusal. The message names the file and the value's start; other types
+    (a number, a list) are refused the same way."""
+    from vtr_cli.errors import MapFormatError
+    from vtr_cli.vision.features import placement_warning
+
+    for crafted in ("x" * 1_000_000, 5, ["pyramid-grid"], {"a": 1}):
+        with pytest.raises(MapFormatError, match=r"m/map\.json: keyframes\.keypoint_placement") \
+                as err:
+            placement_warning({"keypoint_placement": crafted}, "m/map.json")
+        assert len(str(err.value)) < 400  # the message with 60 characters of the value
+    old = {"format": "vtr-keyframes", "version": 2, "count": 3}  # taught before the field
+    assert "teach the map again" in placement_warning(old, "m/map.json")  # a warning, no error
+
+
+def test_a_repeat_where_no_frame_localizes_stops_within_the_dead_reckoning_limits():
+    """Issue 15's start without a fix, when no frame ever localizes (a scene the keyframes do
+    not know): the robot is dead-reckoned from vertex 0 for at most 1 m and 2 s (the rule of
+    gaps mid-route, ``control.deadreckon``), then lost: stopped, counted as an intervention,
+    the trial unfinished; no step claims a fix."""
+    import numpy as np
+
+    from tests.conftest import SMALL_SCENARIO
+    from vtr_cli.sim.drive import drive_repeat, drive_teach
+    from vtr_cli.sim.scenario import parse_scenario
+
+    sc = parse_scenario(SMALL_SCENARIO)
+    v = drive_teach(sc).vertices
+    run = drive_repeat(sc, v, 1, 0.5, np.zeros(len(v)), sc.controller, sc.ilc,
+                       localizer=lambda t_s, st, vertex: None, true_vertices=v)
+    status = run.steps["status"].tolist()
+    assert status[-1] == "lost" and set(status[:-1]) == {"dead-reckoned"}
+    assert not run.completed and run.interventions == 1
+    dt = 1.0 / sc.robot.control_rate_hz
+    assert run.steps["time_s"].iloc[-1] <= 2.0 + dt  # the dead-reckoning time limit, 2 s
+    xy = run.steps[["true_x_m", "true_y_m"]].to_numpy()
+    travelled = float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1)))
+    assert travelled <= 1.0 + 0.5 * dt  # and its distance limit, 1 m (0.5 m/s: 1 m in 2 s)
