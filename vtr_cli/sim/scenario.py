@@ -549,8 +549,11 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
 
     controller, ilc = _tuning(top)
     t = top.sub("teach", required=False)
+    from vtr_cli.store.mapstore import MAX_FRAME_TRAVEL_M  # a map's spacing is read up to it
+
     teach = TeachParams(
-        vertex_spacing_m=t.number("vertex_spacing_m", TeachParams.vertex_spacing_m, positive=True),
+        vertex_spacing_m=t.number("vertex_spacing_m", TeachParams.vertex_spacing_m, positive=True,
+                                  maximum=MAX_FRAME_TRAVEL_M),
         vertex_rotation_deg=t.number(
             "vertex_rotation_deg", TeachParams.vertex_rotation_deg, positive=True
         ),

@@ -391,6 +391,10 @@ def load_map(path: Path) -> VtrMap:
         raise MapFormatError(f"{f}: damaged (NaN or infinite values); re-create the map")
     if not np.array_equal(ids, np.arange(len(frame))) or np.any(np.diff(cols["distance_m"]) <= 0):
         raise MapFormatError(f"{f}: damaged (vertex ids or distances out of order)")
+    if info.vertex_spacing_m > MAX_FRAME_TRAVEL_M:  # a crafted spacing would lift the bound
+        raise MapFormatError(f"{path / MAP_FILE}: vertex_spacing_m {info.vertex_spacing_m:g} "
+                             f"is over {MAX_FRAME_TRAVEL_M:g} m, more than teach allows; "
+                             "re-create the map")
     gaps = np.diff(cols["distance_m"])
     bound = float(info.vertex_spacing_m) + MAX_FRAME_TRAVEL_M
     if gaps.size and float(gaps.max()) > bound:
