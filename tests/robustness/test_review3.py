@@ -1,35 +1,19 @@
-"""Review 3 (hostile review of the session's new code): each test is a repro of a defect found
-in it, written before its fix."""
+"""Review 3 (hostile review of the session's new code): repros of the defects found in it, each
+written before its fix, and the edge cases it was tried on that hold."""
 
 from __future__ import annotations
 
 import pytest
 
+from tests.conftest import SMALL_SCENARIO
 from vtr_cli.errors import LogError
 from vtr_cli.store.mapstore import MAX_FRAME_TRAVEL_M
 
 # a straight 90 m taught at 4 m/s and recorded at 0.1 Hz: frames 40 m apart, more than one
 # frame's travel that load_map accepts between two vertices (MAX_FRAME_TRAVEL_M, 30 m)
-FAST_SCENARIO = """\
-name = "fast-straight"
-seed = 3
-[path]
-segments = [[90.0, 0.0]]
-teach_speed_mps = 4.0
-[robot]
-control_rate_hz = 10
-lag_s = 0.3
-delay_s = 0.1
-yaw_gain = 0.9
-understeer = 0.5
-max_yaw_rate_dps = 60
-[localization]
-lateral_noise_m = 0.005
-heading_noise_deg = 0.2
-[repeat]
-speed_mps = 0.5
-start_lateral_offset_m = 0.1
-"""
+FAST_SCENARIO = SMALL_SCENARIO.replace(
+    "segments = [[3.0, 0.0], [3.0, 0.3], [3.0, 0.0]]\nteach_speed_mps = 0.4",
+    "segments = [[90.0, 0.0]]\nteach_speed_mps = 4.0")
 
 
 def test_teach_refuses_a_frame_gap_the_map_reader_would_refuse(tmp_path):
@@ -87,7 +71,6 @@ def test_a_repeat_where_no_frame_localizes_stops_within_the_dead_reckoning_limit
     the trial unfinished; no step claims a fix."""
     import numpy as np
 
-    from tests.conftest import SMALL_SCENARIO
     from vtr_cli.sim.drive import drive_repeat, drive_teach
     from vtr_cli.sim.scenario import parse_scenario
 
