@@ -40,7 +40,7 @@ DETECT_OVERSAMPLE = 10
 KEYPOINT_PLACEMENT = "pyramid-grid"
 
 
-def placement_warning(keyframes: dict, where: object) -> str | None:
+def placement_warning(keyframes: dict | None, where: object) -> str | None:
     """What to tell the user of a map whose keyframes (``map.json`` ``keyframes``, read from
     ``where``) were placed the old way, or None; a placement this vtr does not know is a
     MapFormatError."""
