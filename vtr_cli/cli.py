@@ -225,7 +225,7 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
     result = _call(run, cfg)
     from vtr_cli.degraded import teach_causes
 
-    causes = teach_causes(result)
+    causes = _call(teach_causes, result)  # it reads the map back
     _finish(result, as_json, degraded=bool(causes), causes=causes)
 
 

@@ -115,3 +115,23 @@ def test_a_crafted_vertex_spacing_does_not_lift_the_vertex_gap_bound(tmp_path):
     root = Path(__file__).resolve().parents[2]
     assert f"a spacing over {MAX_FRAME_TRAVEL_M:g} m" in (root / "docs/FORMAT.md").read_text()
     assert f"spacing at most {MAX_FRAME_TRAVEL_M:g} m" in (root / "README.md").read_text()
+
+
+def test_an_error_in_teachs_degraded_check_is_one_line(small_scenario, tmp_path, monkeypatch):
+    """``vtr teach`` read the finished map back for its degraded causes outside the CLI's error
+    handler: a map that read back refused (the 40 m frame gap above, or a map changed by
+    another process in between) ended in a traceback. A VtrError there is one line, exit 1."""
+    from click.testing import CliRunner
+
+    import vtr_cli.degraded
+    from vtr_cli.cli import main
+    from vtr_cli.errors import MapFormatError
+
+    def refused(result):
+        raise MapFormatError(f"{result.map_dir}/vertices.csv: damaged; re-create the map")
+
+    monkeypatch.setattr(vtr_cli.degraded, "teach_causes", refused)
+    r = CliRunner().invoke(main, ["teach", "--sim", str(small_scenario),
+                                  "--map", str(tmp_path / "m")])
+    assert isinstance(r.exception, SystemExit) and r.exit_code == 1  # not the MapFormatError
+    assert "vtr: error: " in r.output and "re-create the map" in r.output
