@@ -1,35 +1,19 @@
-"""Review 3 (hostile review of the session's new code): each test is a repro of a defect found
-in it, written before its fix."""
+"""Review 3 (hostile review of the session's new code): repros of the defects found in it, each
+written before its fix, and the edge cases it was tried on that hold."""
 
 from __future__ import annotations
 
 import pytest
 
+from tests.conftest import SMALL_SCENARIO
 from vtr_cli.errors import LogError
 from vtr_cli.store.mapstore import MAX_FRAME_TRAVEL_M
 
 # a straight 90 m taught at 4 m/s and recorded at 0.1 Hz: frames 40 m apart, more than one
 # frame's travel that load_map accepts between two vertices (MAX_FRAME_TRAVEL_M, 30 m)
-FAST_SCENARIO = """\
-name = "fast-straight"
-seed = 3
-[path]
-segments = [[90.0, 0.0]]
-teach_speed_mps = 4.0
-[robot]
-control_rate_hz = 10
-lag_s = 0.3
-delay_s = 0.1
-yaw_gain = 0.9
-understeer = 0.5
-max_yaw_rate_dps = 60
-[localization]
-lateral_noise_m = 0.005
-heading_noise_deg = 0.2
-[repeat]
-speed_mps = 0.5
-start_lateral_offset_m = 0.1
-"""
+FAST_SCENARIO = SMALL_SCENARIO.replace(
+    "segments = [[3.0, 0.0], [3.0, 0.3], [3.0, 0.0]]\nteach_speed_mps = 0.4",
+    "segments = [[90.0, 0.0]]\nteach_speed_mps = 4.0")
 
 
 def test_teach_refuses_a_frame_gap_the_map_reader_would_refuse(tmp_path):
@@ -87,7 +71,6 @@ def test_a_repeat_where_no_frame_localizes_stops_within_the_dead_reckoning_limit
     the trial unfinished; no step claims a fix."""
     import numpy as np
 
-    from tests.conftest import SMALL_SCENARIO
     from vtr_cli.sim.drive import drive_repeat, drive_teach
     from vtr_cli.sim.scenario import parse_scenario
 
@@ -103,3 +86,52 @@ def test_a_repeat_where_no_frame_localizes_stops_within_the_dead_reckoning_limit
     xy = run.steps[["true_x_m", "true_y_m"]].to_numpy()
     travelled = float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1)))
     assert travelled <= 1.0 + 0.5 * dt  # and its distance limit, 1 m (0.5 m/s: 1 m in 2 s)
+
+
+def test_a_crafted_vertex_spacing_does_not_lift_the_vertex_gap_bound(tmp_path):
+    """The map reader refuses a vertex gap over ``vertex_spacing_m`` + 30 m (issue 14: a
+    crafted 1e7 m gap stepped the lifted model through it for minutes), but took the spacing
+    from the same map.json: a map that says its spacing is 1e7 m passed with the 1e7 m gap.
+    The spacing is bounded too (by the frame travel, and so is a scenario's), so the
+    bound cannot be lifted by the file it guards."""
+    import numpy as np
+
+    from vtr_cli.errors import MapFormatError, ScenarioError
+    from vtr_cli.sim.scenario import parse_scenario
+    from vtr_cli.store.mapstore import Vertices, load_map, new_map_info, write_map
+
+    s = np.r_[np.arange(10) * 0.2, 1.8 + 1e7 + np.arange(10) * 0.2]
+    v = Vertices.planar((np.arange(20) * 1e9).astype(np.int64), s, s, np.zeros(20), np.zeros(20))
+    write_map(tmp_path / "m", new_map_info({"kind": "test"}, v, 1e7, 3.5), v)
+    with pytest.raises(MapFormatError, match=r"m/map\.json: .*vertex_spacing_m"):
+        load_map(tmp_path / "m")
+    # what a scenario may set, a map may hold: the simulator's teach makes no map it refuses
+    with pytest.raises(ScenarioError, match="vertex_spacing_m"):
+        parse_scenario(FAST_SCENARIO + f"[teach]\nvertex_spacing_m = {MAX_FRAME_TRAVEL_M + 1}\n")
+    parse_scenario(FAST_SCENARIO + f"[teach]\nvertex_spacing_m = {MAX_FRAME_TRAVEL_M}\n")
+    # the bounds as docs/FORMAT.md and the README's scenario table state them
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    assert f"a spacing over {MAX_FRAME_TRAVEL_M:g} m" in (root / "docs/FORMAT.md").read_text()
+    assert f"spacing at most {MAX_FRAME_TRAVEL_M:g} m" in (root / "README.md").read_text()
+
+
+def test_an_error_in_teachs_degraded_check_is_one_line(small_scenario, tmp_path, monkeypatch):
+    """``vtr teach`` read the finished map back for its degraded causes outside the CLI's error
+    handler: a map that read back refused (the 40 m frame gap above, or a map changed by
+    another process in between) ended in a traceback. A VtrError there is one line, exit 1."""
+    from click.testing import CliRunner
+
+    import vtr_cli.degraded
+    from vtr_cli.cli import main
+    from vtr_cli.errors import MapFormatError
+
+    def refused(result):
+        raise MapFormatError(f"{result.map_dir}/vertices.csv: damaged; re-create the map")
+
+    monkeypatch.setattr(vtr_cli.degraded, "teach_causes", refused)
+    r = CliRunner().invoke(main, ["teach", "--sim", str(small_scenario),
+                                  "--map", str(tmp_path / "m")])
+    assert isinstance(r.exception, SystemExit) and r.exit_code == 1  # not the MapFormatError
+    assert "vtr: error: " in r.output and "re-create the map" in r.output
