@@ -20,6 +20,8 @@
   keyframes only: per trial the share localized, the localization error, the true maximum
   lateral error, the per-frame relocalization cost (on the same frames), what ILC cut, and
   the map's experiences after the 8 trials.
+- in a block of its own, the paper's two experiments (truth localization, the sample seed and
+  others) and the safe-learning runs the README describes.
 """
 
 from __future__ import annotations
@@ -300,6 +302,147 @@ def bench_learning() -> None:
             print(f"    {name[:4]} {law:12s} {gains} ({best['lateral_reduction']:.1f}x, "
                   f"{best['heading_reduction']:.1f}x, radius {best['spectral_radius']:.3f}); "
                   f"{secs:.0f} s")
+
+
+def _experiments_job(job: tuple) -> tuple:
+    """One run of ``bench_experiments`` in its own process (truth localization): teach, then
+    ``n`` trials, in a temporary folder; ``job`` is (route, seed, extra [ilc] lines, n, ilc,
+    speed_mps, law); route "log" is experiment 1 driven on the map taught from the sample teach
+    log (1 Hz frames). Per trial: speed, interventions, max / RMS lateral, max / RMS heading, max
+    lateral past the IC blend, the update's spectral radius, the memory's feedforward RMS
+    (deg/s)."""
+    import logging
+    import tempfile
+
+    sys.path.insert(0, str(ROOT))  # the routes are the tests' (one definition)
+    from tests.conftest import EXP1, EXP2, SMALL_SCENARIO, with_seed
+    from tests.robustness.test_safe_learning import RANDOM
+    from vtr_cli.repeat import RepeatConfig, repeat
+    from vtr_cli.store.mapstore import load_map
+    from vtr_cli.store.trials import read_memory
+    from vtr_cli.teach import TeachConfig, teach
+
+    logging.getLogger("vtr_cli").setLevel(logging.ERROR)
+    route, seed, ilc_lines, n, ilc, speed, law = job
+    text = {"exp1": EXP1.read_text(), "exp2": EXP2.read_text(), "random": RANDOM,
+            "small": SMALL_SCENARIO, "log": EXP1.read_text()}[route]
+    text = text if seed is None else with_seed(text, seed)
+    with tempfile.TemporaryDirectory(prefix="vtr-bench-") as tmp:
+        scen, m = Path(tmp) / "s.toml", Path(tmp) / "m"
+        scen.write_text(text + (f"\n[ilc]\n{ilc_lines}\n" if ilc_lines else ""))
+        if route == "log":
+            teach(TeachConfig(map_dir=m, log=ROOT / "sample_data" / "exp1-teach.mcap"))
+        else:
+            teach(TeachConfig(map_dir=m, scenario_path=scen))
+        rows = []
+        for t in range(1, n + 1):
+            r = repeat(RepeatConfig(map_dir=m, scenario_path=scen, trial=t, ilc=ilc,
+                                    speed_mps=speed, localization="truth", law=law))
+            ff = (math.degrees(float(np.sqrt(np.mean(
+                read_memory(load_map(m), t).omega_ff_radps ** 2)))) if ilc else math.nan)
+            rows.append((r.speed_mps, r.interventions, r.max_lateral_error_m,
+                         r.rms_lateral_error_m, r.max_heading_error_deg, r.rms_heading_error_deg,
+                         r.max_lateral_error_after_ic_m, r.convergence_spectral_radius, ff))
+    return job, rows
+
+
+EXP1_SEEDS = (1, 2, 3, 11, 12, 13, 14, 15)  # experiment 1's other seeds
+EXP2_SEEDS = (1, 2, 3, 11, 12, 13)  # experiment 2's other seeds
+LONG_TRIALS = 40  # the long run of the paper's law on experiment 1
+
+
+def bench_experiments() -> None:
+    """The paper's two experiments on the sample scenarios (truth localization; the README's
+    section on them quotes this block): experiment 1's 6 trials and experiment 2's speed ramp
+    against a run without ILC, on the sample seed and others; and the safe-learning runs: the
+    paper's gains held for 40 trials, gamma_u = 0.9, greedy gains on the tests' small route,
+    a random (non-repeating) disturbance with gamma_u = 1 and 0.5, and each law for 40 trials on
+    the map taught from the sample teach log."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from vtr_cli.tune import _single_threaded_children
+
+    exp1 = [("exp1", s, "", 6, True, None, None) for s in (None, *EXP1_SEEDS)]
+    exp2 = [("exp2", s, "", 10, True, None, None) for s in (None, *EXP2_SEEDS)]
+    bare = [("exp2", s, "", 1, False, 1.0, None) for s in (None, *EXP2_SEEDS)]
+    long = ("exp1", None, "", LONG_TRIALS, True, None, None)
+    forget = ("exp1", None, "gamma_u = 0.9", 6, True, None, None)
+    greedy = ("small", None, "gamma_l = 2.5\ngamma_h = 5.0", 3, True, None, None)
+    rand = [("random", None, f"gamma_u = {gu}", 20, True, None, None) for gu in (1.0, 0.5)]
+    logmap = [("log", None, "", LONG_TRIALS, True, None, law)
+              for law in ("p", "q-filtered", "norm-optimal")]
+    jobs = [*logmap, long, *exp1, *exp2, *bare, forget, greedy, *rand]  # the longest first
+    t0 = time.perf_counter()
+    with _single_threaded_children(), ProcessPoolExecutor(
+            mp_context=multiprocessing.get_context("spawn")) as pool:
+        got = dict(pool.map(_experiments_job, jobs))
+
+    def radius(rs: list) -> str:
+        """The range of a run's spectral radii (NaN where no update was checked)."""
+        r = [x[7] for x in rs]
+        return f"{np.nanmin(r):.3f}-{np.nanmax(r):.3f}"
+
+    print(f"the paper's two experiments (truth localization; {len(jobs)} runs, "
+          f"{time.perf_counter() - t0:.0f} s on {os.cpu_count()} cores)")
+    print("  experiment 1 (exp1-side-slope.toml, sample seed), 6 trials at 0.35 m/s, gamma_u = 1")
+    print("  | trial | max lateral [m] | RMS lateral [m] | max heading [deg] | "
+          "RMS heading [deg] | max lateral past the IC blend [m] | interventions |")
+    print("  |---|---|---|---|---|---|---|")
+    rs = got[exp1[0]]
+    for t, x in enumerate(rs, 1):
+        print(f"  | {t} | {x[2]:.3f} | {x[3]:.3f} | {x[4]:.1f} | {x[5]:.2f} | {x[6]:.3f} | "
+              f"{x[1]} |")
+    print(f"  trial 1 -> 6: max lateral {rs[0][2] / rs[5][2]:.1f}x, max heading "
+          f"{rs[0][4] / rs[5][4]:.1f}x, past the IC blend {rs[0][6] / rs[5][6]:.1f}x lower; "
+          f"spectral radius {radius(rs)}")
+    lat = [got[j][0][2] / got[j][5][2] for j in exp1[1:]]
+    head = [got[j][0][4] / got[j][5][4] for j in exp1[1:]]
+    print(f"  seeds {', '.join(map(str, EXP1_SEEDS))}: trial 1 -> 6 max lateral "
+          f"{min(lat):.1f}-{max(lat):.1f}x, max heading {min(head):.1f}-{max(head):.1f}x lower; "
+          f"interventions {sum(x[1] for j in exp1 for x in got[j])}")
+    print("  experiment 2 (exp2-valley-speed.toml, sample seed), speed 0.35 -> 1.0 m/s over 10 "
+          "trials, against a fresh map without ILC at 1.0 m/s")
+    print("  | | speed [m/s] | max lateral [m] | max heading [deg] | interventions |")
+    print("  |---|---|---|---|---|")
+    rs, b = got[exp2[0]], got[bare[0]][0]
+    for name, x in (("trial 1", rs[0]), ("trial 10 (learned)", rs[9]), ("no ILC, fresh map", b)):
+        print(f"  | {name} | {x[0]:.2f} | {x[2]:.3f} | {x[4]:.1f} | {x[1]} |")
+    print(f"  at 1.0 m/s, learned against no ILC: max lateral {b[2] / rs[9][2]:.1f}x, max "
+          f"heading {b[4] / rs[9][4]:.1f}x lower; interventions in the 10 trials "
+          f"{sum(x[1] for x in rs)}")
+    lat = [got[n][0][2] / got[j][9][2] for j, n in zip(exp2[1:], bare[1:], strict=True)]
+    head = [got[n][0][4] / got[j][9][4] for j, n in zip(exp2[1:], bare[1:], strict=True)]
+    print(f"  seeds {', '.join(map(str, EXP2_SEEDS))}: max lateral {min(lat):.1f}-"
+          f"{max(lat):.1f}x, max heading {min(head):.1f}-{max(head):.1f}x lower; interventions "
+          f"learned {sum(x[1] for j in exp2[1:] for x in got[j])}, without ILC "
+          f"{'/'.join(str(got[n][0][1]) for n in bare[1:])}")
+    print("  safe learning: spectral radius of the update, past-blend max lateral")
+
+    def long_run(title: str, rs: list) -> None:
+        marks = ", ".join(f"{t} {rs[t - 1][6]:.3f}" for t in (1, 4, 8, 12, 16, 20, 30, LONG_TRIALS))
+        late = next((t for t, x in enumerate(rs, 1) if x[1]), None)
+        print(f"    {title}, {LONG_TRIALS} trials: radius {radius(rs)}; "
+              f"trial {marks} m; first intervention "
+              f"{'none' if late is None else f'in trial {late}'}")
+
+    long_run("experiment 1, the paper's law", got[long])
+    for j in logmap:
+        long_run(f"experiment 1 on the sample teach log's map (1 Hz), {j[6]}", got[j])
+    rs = got[forget]
+    print(f"    experiment 1, gamma_u = 0.9, 6 trials: radius {radius(rs)}; "
+          f"past-blend max {rs[0][6]:.3f} -> {rs[5][6]:.3f} m")
+    rs = got[greedy]
+    print(f"    the tests' 9 m route (SMALL_SCENARIO), gamma_l = 2.5, gamma_h = 5, 3 trials: "
+          f"radius {' / '.join(f'{x[7]:.2f}' for x in rs)}; past-blend max "
+          f"{' -> '.join(f'{x[6]:.2f}' for x in rs)} m; interventions "
+          f"{'/'.join(str(x[1]) for x in rs)}")
+    for j in rand:
+        ff = [x[8] for x in got[j]]
+        print(f"    a random side-slope (drawn anew each trial), {j[2]}, 20 trials: feedforward "
+              f"{ff[0]:.1f} deg/s RMS after trial 1, {min(ff):.1f}-{max(ff):.1f} over all, "
+              f"trials 16-20 {np.mean(ff[-5:]):.1f}; RMS lateral at most "
+              f"{max(x[3] for x in got[j]):.3f} m")
 
 
 def bench_nearest() -> None:
@@ -907,6 +1050,9 @@ EXPERIENCES_END = "<!-- bench experiences: end -->"
 # issue 14's learning figures: 63 runs of 6-20 trials and four tune sweeps, a block of its own
 LEARNING_START = "<!-- bench learning: start"
 LEARNING_END = "<!-- bench learning: end -->"
+# the paper's two experiments and the safe-learning runs (README's section on the experiments)
+EXPERIMENTS_START = "<!-- bench experiments: start"
+EXPERIMENTS_END = "<!-- bench experiments: end -->"
 
 
 def readme_block(lines: list[str], stamp: str, start: str = README_START,
@@ -1004,6 +1150,7 @@ BLOCKS = {
     "light": (bench_light, LIGHT_START, LIGHT_END),
     "experiences": (bench_experiences, EXPERIENCES_START, EXPERIENCES_END),
     "learning": (bench_learning, LEARNING_START, LEARNING_END),
+    "experiments": (bench_experiments, EXPERIMENTS_START, EXPERIMENTS_END),
 }
 
 

@@ -227,6 +227,32 @@ def test_readme_experiences_block_has_every_trial_of_both_experiments():
                    for ln in lines)
 
 
+# a measured figure: a ratio (4.5x), an error in m or deg to the mm / 0.01 deg, a rate in deg/s
+TYPED_FIGURE = re.compile(r"\d+(?:\.\d+)?x\b|\d\.\d{2,}(?: m(?![/\w])| deg)|\d+(?:\.\d+)? deg/s")
+
+
+def test_readme_experiments_block_is_the_one_make_bench_writes():
+    """The paper's two experiments and the safe-learning runs are a block bench.py writes whole
+    (the team rule: a figure in the docs comes from a run that writes it): experiment 1's six
+    trials and experiment 2's three rows, and no measured ratio or error typed in the prose of
+    the two sections that describe them."""
+    from bench.bench import EXPERIMENTS_END, EXPERIMENTS_START, parse_readme_block, readme_block
+
+    lines, stamp = parse_readme_block(README, EXPERIMENTS_START, EXPERIMENTS_END)
+    assert re.match(r"\d{4}-\d\d-\d\d, \d+ cores, load average [\d.]+ at the start$", stamp)
+    a, b = README.index(EXPERIMENTS_START), README.index(EXPERIMENTS_END) + len(EXPERIMENTS_END)
+    assert README[a:b] == readme_block(lines, stamp, EXPERIMENTS_START, EXPERIMENTS_END)
+    assert [int(ln.split("|")[1]) for ln in lines if re.match(r"  \| \d \|", ln)] == [*range(1, 7)]
+    assert [ln.split("|")[1].strip() for ln in lines if re.match(r"  \| [a-z][^|]*\| \d", ln)] == [
+        "trial 1", "trial 10 (learned)", "no ILC, fresh map"]
+    sections = [README[README.index(h):].split("\n#", 1)[0]
+                for h in ("### Safe learning", "## The paper's two experiments")]
+    for text in sections:
+        prose = text.split(EXPERIMENTS_START)[0] + text.partition(EXPERIMENTS_END)[2]
+        typed = TYPED_FIGURE.findall(prose)
+        assert not typed, f"figures typed outside the experiments block: {typed}"
+
+
 def test_readme_documents_the_light():
     """Every [light] key is in README's scenario tables, and --time-of-day is described."""
     import dataclasses
