@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from vtr_cli.errors import MapFormatError
 from vtr_cli.logs.calib import StereoCalibration
 
 MAX_ROW_ERROR_PX = 1.0  # at pyramid level 0; a level-l keypoint sits on a grid 1.2^l px coarser
@@ -44,8 +45,6 @@ def placement_warning(keyframes: dict | None, where: object) -> str | None:
     """What to tell the user of a map whose keyframes (``map.json`` ``keyframes``, read from
     ``where``) were placed the old way, or None; a placement this vtr does not know is a
     MapFormatError."""
-    from vtr_cli.errors import MapFormatError
-
     if not keyframes:  # a map without keyframes: the localizer refuses it, naming the map
         return None
     placement = keyframes.get("keypoint_placement")
