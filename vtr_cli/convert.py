@@ -227,7 +227,7 @@ def convert_kitti(cfg: ConvertConfig) -> ConvertResult:
         stamps = [STAMP_ORIGIN_NS + round(i * 1e9 / KITTI_RATE_HZ) for i in range(len(lefts))]
     poses = _kitti_poses(src / "poses.txt") if os.path.lexists(src / "poses.txt") else []
     info_l = camera_info_fields(w, h, cal.fx_px, cal.fy_px, cal.cx_px, cal.cy_px)
-    info_r = camera_info_fields(w, h, cal.fx_px, cal.fy_px, cal.cx_px, cal.cy_px,
+    info_r = camera_info_fields(w, h, cal.fx_px, cal.fy_px, cal.cx_right_px, cal.cy_px,
                                 -cal.fx_px * cal.baseline_m)
     q_opt = quat_from_matrix(R_BASE_OPTICAL)
     with LogWriter(cfg.out, force=cfg.force) as out:

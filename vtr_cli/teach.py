@@ -294,13 +294,16 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
                                    f"{spacing + MAX_FRAME_TRAVEL_M:g} m apart: teach from a "
                                    "log without the gap")
             if cut:
-                xyz_base = (T_base_cam[:3, :3] @ r.points.xyz.T).T + T_base_cam[:3, 3]
+                # the raw triangulated depths (offset 0), not the VO's: its running offset
+                # estimate changes from frame to frame (0 px at the first); the map reads
+                # every keyframe at its one final offset (MapInfo.keyframe_depths)
+                xyz_base = (T_base_cam[:3, :3] @ points.xyz.T).T + T_base_cam[:3, 3]
                 stamps.append(frame.stamp_ns)
                 dists.append(dists[-1] + step if dists else 0.0)
                 poses.append(T_map_base)
                 tracked_v.append(all_tracked)
                 all_tracked = True
-                keyframes.append(Keyframe.from_points(r.points, xyz_base))
+                keyframes.append(Keyframe.from_points(points, xyz_base))
                 if r.tracked:  # a frame posed only by the prior is no reference
                     vo.set_reference(r.points, r.T_world_cam)
             if cfg.progress:
@@ -316,8 +319,8 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
         camera = {"calibration": cal.to_dict(), "T_base_camera": T_base_cam.ravel().tolist(),
                   "extrinsic_source": extrinsic_source, "left": topics.left,
                   "right": topics.right,
-                  # the VO's final estimate: what the keyframes' depths were corrected with
-                  # (each with the estimate of its frame) and repeat corrects live ones with
+                  # the VO's final estimate: what the keyframes are read at and repeat
+                  # corrects live points with
                   "disparity_offset_px": vo.disparity_offset_px}
         source = {"kind": "log", "log": os.path.abspath(log.path),
                   "odometry": cfg.odometry_topic or "stereo-vo", "gravity": gravity,
@@ -325,7 +328,8 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
         info = replace(new_map_info(source, vertices, spacing, cfg.teach.vertex_rotation_deg),
                        map_id=map_id, camera=camera,
                        keyframes={**keyframes.close(),
-                                  "keypoint_placement": KEYPOINT_PLACEMENT})
+                                  "keypoint_placement": KEYPOINT_PLACEMENT,
+                                  "disparity_offset_px": 0.0})  # raw depths, stored
         finish_map(tmp, info, vertices)
     wall = time.perf_counter() - t0
     duration = (stamps[-1] - stamps[0]) / 1e9

@@ -33,7 +33,7 @@ from vtr_cli.convert import (
     read_text,
 )
 from vtr_cli.errors import CalibrationError, LogError, quoted
-from vtr_cli.logs.calib import check_baseline_value
+from vtr_cli.logs.calib import check_baseline_value, check_projections
 
 EARTH_RADIUS_M = 6378137.0  # the devkit's (WGS84 equatorial)
 OXTS_FIELDS = 30  # lat lon alt roll pitch yaw vn ve vf vl vu ax ay az af al au wx wy wz wf wl
@@ -107,15 +107,9 @@ def camera_models(calib: dict, f: Path, width: int, height: int, rectified: bool
     from vtr_cli.logs.writer import camera_info_fields
 
     Ps = [_get(calib, f, f"P_rect_{cam}", 12).reshape(3, 4) for cam in ("00", "01")]
-    for cam, P in zip(("00", "01"), Ps, strict=True):
-        if not (P[0, 0] > 0 and P[1, 1] > 0):
-            raise CalibrationError(f"{f}: P_rect_{cam} has focal lengths {P[0, 0]:g}, "
-                                   f"{P[1, 1]:g} px; a camera's are positive")
-    # one rectification makes both: the same fx, fy, cx, cy (KITTI writes them equal)
-    if not np.allclose(Ps[1][:, :3], Ps[0][:, :3], rtol=1e-6, atol=1e-6):
-        raise CalibrationError(f"{f}: P_rect_01's intrinsics (fx fy cx cy) differ from "
-                               "P_rect_00's; a rectified pair shares them (a damaged "
-                               "calibration, or one of another drive)")
+    # one rectification makes both: the same fx, fy, cy (KITTI writes cx equal too; a right
+    # cx of its own is carried, as calib.StereoCalibration.cx_right_px)
+    check_projections(*Ps, str(f), ("P_rect_00", "P_rect_01"))
     infos = []
     for cam, P in zip(("00", "01"), Ps, strict=True):
         if rectified:

@@ -134,7 +134,13 @@ def checked_camera(cam: CameraModel, where: str) -> CameraModel:
 
 @dataclass(frozen=True)
 class StereoCalibration:
-    """A rectified stereo pair (left camera intrinsics and baseline), and how to get there."""
+    """A rectified stereo pair (left camera intrinsics and baseline), and how to get there.
+
+    ``cx_right_px``: the rectified right camera's principal point x (px; None: the left's,
+    ``cx_px``). A rectification without OpenCV's CALIB_ZERO_DISPARITY (cv2.stereoRectify's
+    default is with it), or a ROS CameraInfo pair whose right P says so, gives the two cameras
+    different ones: a point at depth z is then seen at disparity fx * baseline / z +
+    ``disparity_shift_px``, which triangulation takes off before it makes depth."""
 
     width: int
     height: int
@@ -147,6 +153,17 @@ class StereoCalibration:
     left: CameraModel | None = None
     right: CameraModel | None = None
     rectified_fov_deg: float | None = None  # fisheye pairs: the rectified horizontal view
+    cx_right_px: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.cx_right_px is None:
+            object.__setattr__(self, "cx_right_px", self.cx_px)
+
+    @property
+    def disparity_shift_px(self) -> float:
+        """What the principal points add to every measured disparity (px): cx - cx_right (a
+        right camera at x = -baseline sees a point at u_r = fx (x - b) / z + cx_right)."""
+        return float(self.cx_px - self.cx_right_px)
 
     @property
     def needs_rectification(self) -> bool:
@@ -160,7 +177,8 @@ class StereoCalibration:
     def to_dict(self) -> dict:
         return {"width": self.width, "height": self.height, "fx_px": self.fx_px,
                 "fy_px": self.fy_px, "cx_px": self.cx_px, "cy_px": self.cy_px,
-                "baseline_m": self.baseline_m, "source": self.source,
+                "cx_right_px": self.cx_right_px, "baseline_m": self.baseline_m,
+                "source": self.source,
                 "rectify": self.needs_rectification, "distortion_model": self.distortion_model,
                 "rectified_fov_deg": self.rectified_fov_deg}
 
@@ -178,24 +196,48 @@ def check_baseline_value(baseline_m: float, where: str) -> float:
     return baseline_m
 
 
+def check_projections(P_left: np.ndarray, P_right: np.ndarray, where: str,
+                      names: tuple[str, str] = ("the left P", "the right P")) -> None:
+    """A CalibrationError naming ``where`` unless the two 3x4 projection matrices of a
+    rectified pair (``names``: how the file calls them) are a real camera's: finite, focal
+    lengths fx and fy positive, and the right's fx, fy and cy the left's (one rectification
+    makes both: a right P that differs comes from a damaged file or another rig). The
+    principal point's x may differ (``StereoCalibration.cx_right_px``)."""
+    for name, P in zip(names, (P_left, P_right), strict=True):
+        if not np.all(np.isfinite(P)):
+            raise CalibrationError(f"{where}: {name} has values that are not finite")
+        if not (P[0, 0] > 0 and P[1, 1] > 0):
+            raise CalibrationError(f"{where}: {name} has focal lengths fx {P[0, 0]:g}, fy "
+                                   f"{P[1, 1]:g} px; a camera's are positive")
+    idx = ((0, 0), (1, 1), (1, 2))
+    left, right = (np.array([P[i] for i in idx]) for P in (P_left, P_right))
+    if not np.allclose(right, left, rtol=1e-6, atol=1e-6):
+        raise CalibrationError(
+            f"{where}: {names[1]}'s fx, fy, cy ({', '.join(f'{v:g}' for v in right)}) differ "
+            f"from {names[0]}'s ({', '.join(f'{v:g}' for v in left)}); a rectified pair shares "
+            "them (a damaged calibration, or one of another rig)")
+
+
 def from_projections(P_left: np.ndarray, P_right: np.ndarray, width: int, height: int,
                      source: str, left: CameraModel | None = None,
                      right: CameraModel | None = None,
                      baseline_m: float | None = None) -> StereoCalibration:
-    """A rectified pair from its two 3x4 projection matrices (right: P[0,3] = -fx * baseline).
+    """A rectified pair from its two 3x4 projection matrices (right: P[0,3] = -fx * baseline),
+    checked (``check_projections``); the right principal point's x is kept as
+    ``cx_right_px``.
 
     ``baseline_m`` (``--baseline``) replaces the baseline the matrices give.
     """
+    check_projections(P_left, P_right, source)
     fx = float(P_left[0, 0])
-    if fx <= 0 or P_right[0, 0] <= 0:
-        raise CalibrationError(f"{source}: projection matrix has no focal length (P[0,0] = {fx})")
     if baseline_m is None:
         baseline = check_baseline_value(
             -(float(P_right[0, 3]) - float(P_left[0, 3])) / float(P_right[0, 0]), source)
     else:
         baseline = check_baseline_value(baseline_m, "--baseline")
     return StereoCalibration(width, height, fx, float(P_left[1, 1]), float(P_left[0, 2]),
-                             float(P_left[1, 2]), baseline, source, left, right)
+                             float(P_left[1, 2]), baseline, source, left, right,
+                             cx_right_px=float(P_right[0, 2]))
 
 
 def from_camera_infos(left_msg, right_msg, left_topic: str, right_topic: str,

@@ -14,6 +14,7 @@ import os
 import stat
 import zipfile
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -41,10 +42,31 @@ FEATURE_BYTES = sum(np.dtype(t).itemsize * max(w, 1) for t, w in _ARRAYS.values(
 MEMBER_BYTES = 4096
 # the members of a keyframe block besides the arrays of _ARRAYS
 _HEADER_MEMBERS = ("format", "version", "map_id", "first_vertex", "offsets")
-# map.json's description of the store (KeyframeWriter.close, and teach's keypoint_placement)
+class DisparityOffset:
+    """The check of map.json's ``camera.disparity_offset_px`` and
+    ``keyframes.disparity_offset_px``: a number (px) within the VO's bound,
+    ``vision.vo.MAX_OFFSET_PX`` (imported only when a map has the key: the store needs no
+    OpenCV), which the error message names."""
+
+    def __call__(self, v: Any) -> bool:
+        from vtr_cli.vision.vo import MAX_OFFSET_PX
+
+        return sc.number(v) and abs(v) <= MAX_OFFSET_PX
+
+    @property
+    def __name__(self) -> str:  # schema's name of a check
+        from vtr_cli.vision.vo import MAX_OFFSET_PX
+
+        return f"a number within +-{MAX_OFFSET_PX:g} px (what the VO estimates)"
+
+
+# map.json's description of the store (KeyframeWriter.close, and teach's keypoint_placement
+# and disparity_offset_px: the offset the stored depths were triangulated with, 0 from teach,
+# which stores raw depths; the map reads them at camera.disparity_offset_px)
 DESCRIPTION_FIELDS = {"format": sc.text, "version": sc.integer, "block_size": sc.integer,
                       "detector": sc.text, "descriptor_bytes": sc.count, "frame": sc.text,
-                      "count": sc.count, "keypoint_placement": sc.text}
+                      "count": sc.count, "keypoint_placement": sc.text,
+                      "disparity_offset_px": DisparityOffset()}
 
 
 @dataclass(frozen=True)
@@ -219,8 +241,12 @@ def write_keyframes(folder: Path, keyframes: list[Keyframe], map_id: str) -> dic
 class KeyframeStore:
     """Loads a map's keyframes on demand, a few blocks at a time (least recently used out)."""
 
-    def __init__(self, map_path: Path, description: dict, map_id: str, num_vertices: int):
-        """``description``: map.json's ``keyframes``, as :func:`check_description` passed it."""
+    def __init__(self, map_path: Path, description: dict, map_id: str, num_vertices: int,
+                 depths: Callable[[np.ndarray], np.ndarray] | None = None):
+        """``description``: map.json's ``keyframes``, as :func:`check_description` passed it;
+        ``depths``: what moves a block's landmarks to the map's disparity offset when it is
+        loaded (``MapInfo.keyframe_depths``; None: read as stored)."""
+        self.depths = depths
         self.block_size = description.get("block_size", BLOCK_SIZE)
         self.folder = Path(map_path) / KEYFRAMES_DIR
         self.map_id = map_id
@@ -240,6 +266,8 @@ class KeyframeStore:
                           "teach again")
         refuse_unknown_members(f, data, (*_HEADER_MEMBERS, *_ARRAYS), "teach the map again")
         self._cache[b] = self._validate(f, b, data)
+        if self.depths is not None:
+            data["xyz"] = self.depths(data["xyz"])
         if len(self._cache) > CACHE_BLOCKS:
             self._cache.popitem(last=False)
         return data

@@ -35,6 +35,7 @@ from vtr_cli.store.atomic import TMP_PREFIX, atomic_write_text, staged_dir
 from vtr_cli.store.experiences import ExperienceStore
 from vtr_cli.store.keyframes import (
     KEYFRAMES_DIR,
+    DisparityOffset,
     Keyframe,
     KeyframeStore,
     check_description,
@@ -147,9 +148,34 @@ class MapInfo:
 
     @property
     def disparity_offset_px(self) -> float:
-        """The stereo disparity offset (px) the keyframes' depths were made with (``camera``'s;
-        0 in a map taught before vtr estimated it, or without a camera)."""
+        """The map's stereo disparity offset (px, ``camera``'s): what its keyframes' depths are
+        read at and repeat brings live points to (0 in a map taught before vtr estimated it,
+        or without a camera)."""
         return float((self.camera or {}).get("disparity_offset_px", 0.0))
+
+    def keyframe_depths(self):
+        """The function that brings a keyframe block's landmarks (N x 3 float32, vertex frame)
+        from the offset they were stored at (``keyframes.disparity_offset_px``: teach stores
+        the raw triangulated depths, 0 px) to the map's, along their rays in the left camera
+        (``vision.features.at_disparity_offset``, imported only then: the store needs no
+        OpenCV); None when there is nothing to move: maps whose ``keyframes`` lack the key
+        (taught before it, each keyframe at the teach VO's running estimate then) read as
+        stored."""
+        stored = (self.keyframes or {}).get("disparity_offset_px")
+        if stored is None or self.camera is None or self.disparity_offset_px == stored:
+            return None
+        from vtr_cli.vision.features import at_disparity_offset
+
+        c = self.camera["calibration"]
+        fb, delta = c["fx_px"] * c["baseline_m"], self.disparity_offset_px - stored
+        T_base_cam = np.asarray(self.camera["T_base_camera"], dtype=float).reshape(4, 4)
+        R, t = T_base_cam[:3, :3], T_base_cam[:3, 3]
+
+        def move(xyz: np.ndarray) -> np.ndarray:
+            cam = (xyz.astype(np.float64) - t) @ R  # R^T (x - t): the left camera's frame
+            return (at_disparity_offset(cam, fb, delta) @ R.T + t).astype(xyz.dtype)
+
+        return move
 
 
 # every key a vtr ever wrote in map.json (docs/FORMAT.md; git history of teach and of these
@@ -170,35 +196,19 @@ MAP_FIELDS = {
 MAP_OPTIONAL = {"keyframes": sc.optional(sc.mapping), "camera": sc.optional(sc.mapping)}
 
 
-class _DisparityOffset:
-    """The check of ``camera.disparity_offset_px``: a number (px) within the VO's bound,
-    ``vision.vo.MAX_OFFSET_PX`` (imported only when a map has the key: the store needs no
-    OpenCV), which the error message names."""
-
-    def __call__(self, v: Any) -> bool:
-        from vtr_cli.vision.vo import MAX_OFFSET_PX
-
-        return sc.number(v) and abs(v) <= MAX_OFFSET_PX
-
-    @property
-    def __name__(self) -> str:  # schema's name of a check
-        from vtr_cli.vision.vo import MAX_OFFSET_PX
-
-        return f"a number within +-{MAX_OFFSET_PX:g} px (what the VO estimates)"
-
-
 CAMERA_FIELDS = {"calibration": sc.mapping, "T_base_camera": sc.numbers(16)}
-# disparity_offset_px: the teach VO's final estimate (StereoVO.disparity_offset_px), what the
-# keyframes' depths were corrected with; absent in maps taught before it was written: 0 px,
-# what their depths were made with
+# disparity_offset_px: the teach VO's final estimate (StereoVO.disparity_offset_px), the one
+# offset of the map's depths: keyframes are read at it (``keyframes.disparity_offset_px``, see
+# VtrMap.keyframes) and repeat brings live points to it; absent in maps taught before it was
+# written: 0 px
 CAMERA_OPTIONAL = {"extrinsic_source": sc.text, "left": sc.text, "right": sc.text,
-                   "disparity_offset_px": _DisparityOffset()}
+                   "disparity_offset_px": DisparityOffset()}
 CALIBRATION_FIELDS = {"width": sc.positive_count, "height": sc.positive_count,
                       "fx_px": sc.positive,
                       "fy_px": sc.positive, "cx_px": sc.number, "cy_px": sc.number,
                       "baseline_m": sc.positive}
 CALIBRATION_OPTIONAL = {"source": sc.text, "rectify": sc.flag, "distortion_model": sc.text,
-                        "rectified_fov_deg": sc.number_or_null}
+                        "rectified_fov_deg": sc.number_or_null, "cx_right_px": sc.number}
 
 
 @dataclass(frozen=True, eq=False)
@@ -241,7 +251,7 @@ class VtrMap:
         if not self.info.keyframes:
             return None
         return KeyframeStore(self.path, self.info.keyframes, self.info.map_id,
-                             self.info.num_vertices)
+                             self.info.num_vertices, self.info.keyframe_depths())
 
 
 def new_map_info(source: dict[str, Any], vertices: Vertices, spacing_m: float,

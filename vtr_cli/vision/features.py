@@ -357,7 +357,8 @@ class StereoFeatures:
             return StereoPoints.empty()
         ptl, lvl = level0_positions(kl, left.shape)
         ptr, lvr = level0_positions(kr, right.shape)
-        qi, ti = self._timed("row matching", match_rows, ptl, dl, lvl, ptr, dr, lvr)
+        qi, ti = self._timed("row matching", match_rows, ptl, dl, lvl, ptr, dr, lvr,
+                             self.cal.disparity_shift_px)
         if qi.size < 8:
             return StereoPoints.empty()
         pl, pr = ptl[qi], ptr[ti]
@@ -365,8 +366,8 @@ class StereoFeatures:
         # came nearer, which made the VO climb (0.3-0.45 m over 40 m); the disparity, what
         # depth is made of, is refined below by a search along the row instead
         corr, found = self._timed("refinement", refine_disparity, left, right, pl, pr)
-        d = pl[:, 0] - pr[:, 0] - corr
         c = self.cal
+        d = pl[:, 0] - pr[:, 0] - corr - c.disparity_shift_px  # the principal points' share
         good = found & (d >= MIN_DISPARITY_PX)
         pl, d, qi = pl[good], d[good], qi[good]
         z = c.fx_px * c.baseline_m / d
@@ -378,10 +379,13 @@ class StereoFeatures:
 
 
 def match_rows(ptl: np.ndarray, dl: np.ndarray, lvl: np.ndarray, ptr: np.ndarray,
-               dr: np.ndarray, lvr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+               dr: np.ndarray, lvr: np.ndarray, shift_px: float = 0.0
+               ) -> tuple[np.ndarray, np.ndarray]:
     """Stereo matches (left index, right index) on a rectified pair: a right candidate lies on
     the left keypoint's row (within MAX_ROW_ERROR_PX scaled by the coarser keypoint's pyramid
-    grid), left of it (disparity >= MIN_DISPARITY_PX) and at most one pyramid level away; the
+    grid), left of it by a disparity >= MIN_DISPARITY_PX (the disparity: x_left - x_right -
+    ``shift_px``, the pair's ``StereoCalibration.disparity_shift_px``) and at most one
+    pyramid level away; the
     best candidate by Hamming distance is taken when it is within MAX_HAMMING and clearly
     better than the second (STEREO_RATIO), and each right keypoint serves one left one."""
     # a pair's tolerance is its coarser keypoint's and levels differ by one at most: each left
@@ -397,7 +401,7 @@ def match_rows(ptl: np.ndarray, dl: np.ndarray, lvl: np.ndarray, ptr: np.ndarray
     qi, j = expand_ranges(lo, hi)
     lq, lt = ll[qi], lr[j]
     ok = ((np.abs(yl[qi] - yr[j]) <= tol_of[np.maximum(lq, lt)])
-          & (xl[qi] - xr[j] >= MIN_DISPARITY_PX)
+          & (xl[qi] - xr[j] - shift_px >= MIN_DISPARITY_PX)
           & (np.abs(lq - lt) <= 1))
     qi, ti = qi[ok], order[j[ok]]
     return unique_matches(qi, ti, hamming(dl[qi], dr[ti]), MAX_HAMMING, STEREO_RATIO)
