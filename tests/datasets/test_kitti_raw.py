@@ -31,12 +31,12 @@ def imu_path(k: int) -> tuple[float, float, float, float]:
     return 10.0 * k * math.cos(yaw), 10.0 * k * math.sin(yaw), 115.0 + 0.1 * k, yaw
 
 
-def write_drive(root, kind="sync", oxts=True):
+def write_drive(root, kind="sync", oxts=True, cx_right=CX):
     date = root / "2011_09_26"
     d = date / f"2011_09_26_drive_0001_{kind}"
     rng = np.random.default_rng(0)
     P0 = [[FX, 0, CX, 0], [0, FX, CY, 0], [0, 0, 1, 0]]
-    P1 = [[FX, 0, CX, -FX * BASELINE], [0, FX, CY, 0], [0, 0, 1, 0]]
+    P1 = [[FX, 0, cx_right, -FX * BASELINE], [0, FX, CY, 0], [0, 0, 1, 0]]
     lines = ["calib_time: 09-Jan-2012 13:57:47", "corner_dist: 9.950000e-02"]
     for cam, P in (("00", P0), ("01", P1)):
         lines += [f"S_{cam}: 1.392000e+03 5.120000e+02",
@@ -125,6 +125,30 @@ def test_an_extract_drive_carries_the_rectification(tmp_path):
     assert topics.left == "/stereo/left/image_raw"
     cal = resolve_calibration(log, topics)
     assert cal.baseline_m == pytest.approx(BASELINE, rel=1e-9)
+
+
+def test_a_right_principal_point_of_its_own_is_carried_on_both_layouts(tmp_path):
+    """A rectified right camera whose cx is not the left's (legitimate: cv2.stereoRectify
+    without CALIB_ZERO_DISPARITY) reaches the log's right CameraInfo P and the calibration
+    read back from it, on the raw layout (P_rect_01: refused before, as if damaged) and the
+    odometry one (calib.txt P1: its cx was dropped, every depth then biased by the
+    difference)."""
+    d = write_drive(tmp_path / "raw", oxts=False, cx_right=CX - 7.25)
+    convert(ConvertConfig("kitti", d, tmp_path / "raw.mcap"))
+    odo = tmp_path / "odometry"
+    for cam in ("image_0", "image_1"):
+        (odo / cam).mkdir(parents=True)
+        for k in range(2):
+            cv2.imwrite(str(odo / cam / f"{k:06d}.png"), np.zeros((H, W), np.uint8))
+    P0 = [FX, 0, CX, 0, 0, FX, CY, 0, 0, 0, 1, 0]
+    P1 = [FX, 0, CX - 7.25, -FX * BASELINE, 0, FX, CY, 0, 0, 0, 1, 0]
+    (odo / "calib.txt").write_text(f"P0: {mat(P0)}\nP1: {mat(P1)}\n")
+    convert(ConvertConfig("kitti", odo, tmp_path / "odo.mcap"))
+    for name in ("raw.mcap", "odo.mcap"):
+        log = Log(tmp_path / name)
+        cal = resolve_calibration(log, detect_stereo(log))
+        assert (cal.cx_px, cal.cx_right_px) == pytest.approx((CX, CX - 7.25)), name
+        assert cal.baseline_m == pytest.approx(BASELINE, rel=1e-9)
 
 
 def test_missing_calibration_names_the_file_and_the_option(tmp_path):
