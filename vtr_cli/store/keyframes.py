@@ -42,6 +42,8 @@ FEATURE_BYTES = sum(np.dtype(t).itemsize * max(w, 1) for t, w in _ARRAYS.values(
 MEMBER_BYTES = 4096
 # the members of a keyframe block besides the arrays of _ARRAYS
 _HEADER_MEMBERS = ("format", "version", "map_id", "first_vertex", "offsets")
+
+
 class DisparityOffset:
     """The check of map.json's ``camera.disparity_offset_px`` and
     ``keyframes.disparity_offset_px``: a number (px) within the VO's bound,

@@ -14,7 +14,7 @@ import functools
 import math
 import os
 import uuid
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, replace
 from datetime import datetime, timezone
 from pathlib import Path
@@ -153,7 +153,7 @@ class MapInfo:
         or without a camera)."""
         return float((self.camera or {}).get("disparity_offset_px", 0.0))
 
-    def keyframe_depths(self):
+    def keyframe_depths(self) -> Callable[[np.ndarray], np.ndarray] | None:
         """The function that brings a keyframe block's landmarks (N x 3 float32, vertex frame)
         from the offset they were stored at (``keyframes.disparity_offset_px``: teach stores
         the raw triangulated depths, 0 px) to the map's, along their rays in the left camera

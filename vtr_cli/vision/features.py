@@ -383,9 +383,8 @@ def match_rows(ptl: np.ndarray, dl: np.ndarray, lvl: np.ndarray, ptr: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:
     """Stereo matches (left index, right index) on a rectified pair: a right candidate lies on
     the left keypoint's row (within MAX_ROW_ERROR_PX scaled by the coarser keypoint's pyramid
-    grid), left of it by a disparity >= MIN_DISPARITY_PX (the disparity: x_left - x_right -
-    ``shift_px``, the pair's ``StereoCalibration.disparity_shift_px``) and at most one
-    pyramid level away; the
+    grid), left of it by a disparity >= MIN_DISPARITY_PX (x_left - x_right - ``shift_px``, the
+    pair's ``StereoCalibration.disparity_shift_px``) and at most one pyramid level away; the
     best candidate by Hamming distance is taken when it is within MAX_HAMMING and clearly
     better than the second (STEREO_RATIO), and each right keypoint serves one left one."""
     # a pair's tolerance is its coarser keypoint's and levels differ by one at most: each left
