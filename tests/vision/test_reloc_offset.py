@@ -5,6 +5,7 @@ from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 
 from tests.vision.test_reloc_experiences import in_other_light
 from tests.vision.test_vo import CAL, SINGLES, T_world_cam, frame
@@ -18,9 +19,11 @@ from vtr_cli.vision.reloc import ADD_BELOW_INLIERS
 OFFSET_PX = 0.4  # the rig's: its measured disparities read this much short of the true ones
 
 
-def offset_map(tmp_path):
-    """A two-vertex map of a rig with OFFSET_PX, as teach leaves it: keyframes at the true
-    depths (the VO's estimate applied), the estimate in map.json; camera along base_link x."""
+def offset_map(tmp_path, raw: bool = False):
+    """A two-vertex map of a rig with OFFSET_PX, the estimate in map.json; camera along
+    base_link x. Keyframes at the true depths (the VO's estimate applied, as teach before
+    ``keyframes.disparity_offset_px`` left them), or with ``raw`` as teach stores them now:
+    the depths as measured, read at the map's offset."""
     T = DEFAULT_T_BASE_CAMERA
 
     def keyframe(pts):
@@ -31,8 +34,11 @@ def offset_map(tmp_path):
     v = Vertices.from_poses([1, 2], [0.0, 0.2], [np.eye(4), T1])
     camera = {"calibration": CAL.to_dict(), "T_base_camera": T.ravel().tolist(),
               "disparity_offset_px": OFFSET_PX}
-    info = replace(new_map_info({"kind": "test"}, v, 0.2, 3.5), camera=camera)
-    taught = [frame(T_world_cam(0), SINGLES), frame(T_world_cam(1, 0.2), SINGLES)]
+    info = replace(new_map_info({"kind": "test"}, v, 0.2, 3.5), camera=camera,
+                   keyframes={"disparity_offset_px": 0.0} if raw else None)
+    measured = OFFSET_PX if raw else 0.0
+    taught = [frame(T_world_cam(0), SINGLES, offset_px=measured),
+              frame(T_world_cam(1, 0.2), SINGLES, offset_px=measured)]
     write_map(tmp_path / "m", info, v, keyframes=[keyframe(p) for p in taught])
     return load_map(tmp_path / "m")
 
@@ -47,8 +53,12 @@ class LiveCamera:
         return None, None
 
 
-def test_an_experience_from_a_live_frame_has_the_teach_keyframes_depths(tmp_path):
-    vmap = offset_map(tmp_path)
+@pytest.mark.parametrize("raw", [False, True], ids=["keyframes as stored", "raw keyframes"])
+def test_an_experience_from_a_live_frame_has_the_teach_keyframes_depths(tmp_path, raw):
+    """Experiences are stored at the map's offset (repeat corrects live points to it): they
+    agree with the teach keyframes as read, whether those were stored corrected (older maps)
+    or raw and moved to the offset on reading."""
+    vmap = offset_map(tmp_path, raw)
     assert vmap.info.disparity_offset_px == OFFSET_PX
     # the live frame at vertex 0's pose, its depths as the rig measures them (OFFSET_PX
     # short), half its features in another light: it localizes, poorly, and is kept
