@@ -2,6 +2,7 @@
 format, --odometry and path export."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -73,7 +74,12 @@ def test_keyframe_map_round_trips_exactly(sim_log, tmp_path):
     kfs = [a.keyframes[i] for i in range(len(a.vertices))]
     write_map(tmp_path / "b", a.info, a.vertices, keyframes=kfs)
     b = load_map(tmp_path / "b")
-    assert b.info == a.info
+    # a's keyframes are stored raw (offset 0) and read at the map's offset; written again as
+    # read, b records that they are at it: the same keyframes, read without a move
+    assert a.info.keyframes["disparity_offset_px"] == 0.0
+    assert b.info.keyframes["disparity_offset_px"] == a.info.disparity_offset_px
+    assert b.info == replace(a.info, keyframes={**a.info.keyframes,
+                                                "disparity_offset_px": a.info.disparity_offset_px})
     for name in ("x_m", "y_m", "z_m", "qx", "qy", "qz", "qw", "distance_m", "stamp_ns",
                  "tracked"):
         np.testing.assert_array_equal(getattr(b.vertices, name), getattr(a.vertices, name))

@@ -1,6 +1,7 @@
 """The map's stereo disparity offset on repeat (issue 12): live points are brought to the
 depths the teach keyframes were made with before an experience keeps them."""
 
+import json
 from dataclasses import replace
 from types import SimpleNamespace
 
@@ -12,6 +13,7 @@ from tests.vision.test_vo import CAL, SINGLES, T_world_cam, frame
 from vtr_cli.sim.vision import VisionLocalizer
 from vtr_cli.store.keyframes import Keyframe
 from vtr_cli.store.mapstore import Vertices, load_map, new_map_info, write_map
+from vtr_cli.store.table import dump_json
 from vtr_cli.teach import DEFAULT_T_BASE_CAMERA
 from vtr_cli.vision.features import at_disparity_offset
 from vtr_cli.vision.reloc import ADD_BELOW_INLIERS
@@ -34,12 +36,18 @@ def offset_map(tmp_path, raw: bool = False):
     v = Vertices.from_poses([1, 2], [0.0, 0.2], [np.eye(4), T1])
     camera = {"calibration": CAL.to_dict(), "T_base_camera": T.ravel().tolist(),
               "disparity_offset_px": OFFSET_PX}
-    info = replace(new_map_info({"kind": "test"}, v, 0.2, 3.5), camera=camera,
-                   keyframes={"disparity_offset_px": 0.0} if raw else None)
+    info = replace(new_map_info({"kind": "test"}, v, 0.2, 3.5), camera=camera)
     measured = OFFSET_PX if raw else 0.0
     taught = [frame(T_world_cam(0), SINGLES, offset_px=measured),
               frame(T_world_cam(1, 0.2), SINGLES, offset_px=measured)]
-    write_map(tmp_path / "m", info, v, keyframes=[keyframe(p) for p in taught])
+    write_map(tmp_path / "m", info, v, keyframes=[keyframe(p) for p in taught],
+              keyframes_offset_px=0.0 if raw else None)
+    if not raw:  # as a map taught before the key reads: nothing moves
+        f = tmp_path / "m" / "map.json"
+        doc = json.loads(f.read_text())
+        doc.pop("sha256")
+        del doc["keyframes"]["disparity_offset_px"]
+        f.write_text(dump_json(doc))
     return load_map(tmp_path / "m")
 
 

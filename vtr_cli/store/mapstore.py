@@ -291,8 +291,14 @@ def refuse_inside_map(out: Path, option: str = "--out") -> None:
 
 
 def write_map(path: Path, info: MapInfo, vertices: Vertices, force: bool = False,
-              keyframes: list[Keyframe] | None = None) -> MapInfo:
+              keyframes: list[Keyframe] | None = None,
+              keyframes_offset_px: float | None = None) -> MapInfo:
     """Write a new map folder at ``path`` atomically (a staged folder renamed into place).
+
+    ``keyframes``: one a vertex, their depths at disparity offset ``keyframes_offset_px``
+    (default: the map's, as its reader gives them, so that a map's keyframes written again
+    read back the same), recorded as ``keyframes.disparity_offset_px`` when the map has a
+    camera.
 
     An existing map is replaced only with ``force`` (its trials go with it: they belong to the old
     map's identity). A folder that exists and is not a map is never touched unless it is empty.
@@ -304,6 +310,10 @@ def write_map(path: Path, info: MapInfo, vertices: Vertices, force: bool = False
             if len(keyframes) != len(vertices):
                 raise ValueError("one keyframe per vertex")
             written = write_keyframes(tmp / KEYFRAMES_DIR, keyframes, info.map_id)
+            if info.camera is not None:
+                written["disparity_offset_px"] = float(
+                    info.disparity_offset_px if keyframes_offset_px is None
+                    else keyframes_offset_px)
             # what the store does not write itself (e.g. how teach placed the keypoints) stays
             info = replace(info, keyframes={**(info.keyframes or {}), **written})
         finish_map(tmp, info, vertices)
