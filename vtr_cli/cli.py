@@ -460,7 +460,9 @@ def _print_info(result) -> None:
     click.echo(f"  fx {s['fx_px']:.2f} px, baseline {s['baseline_m']:.4f} m, from {s['source']}"
                f"{', rectified by vtr' if s['rectify'] else ''}"
                + (f" (fisheye {s['distortion_model']}, {s['rectified_fov_deg']:g} deg wide)"
-                  if s["rectified_fov_deg"] else ""))
+                  if s["rectified_fov_deg"] else "")
+               + (f"; right cx {s['cx_right_px']:.2f} px, left {s['cx_px']:.2f}"
+                  if s["cx_right_px"] != s["cx_px"] else ""))
     click.echo(f"  {s['pairs']} pairs; unpaired: {s['unpaired_left']} left, "
                f"{s['unpaired_right']} right; corrupt messages skipped: {s['skipped_messages']}")
 
