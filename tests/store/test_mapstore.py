@@ -3,6 +3,7 @@ import json
 import math
 import os
 import re
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -249,3 +250,30 @@ def test_a_crafted_disparity_offset_is_refused_naming_the_file(tmp_path, value, 
     where = f"{m / MAP_FILE}: camera: damaged ("
     with pytest.raises(MapFormatError, match=re.escape(where + names)):
         load_map(m)
+
+
+@pytest.mark.parametrize("where, value, names", [
+    ("keyframes", "0", "'disparity_offset_px' is '0'"),
+    ("keyframes", 2.0, "'disparity_offset_px' is 2.0, not a number within +-1 px"),
+    ("calibration", "600", "'cx_right_px' is '600'")])
+def test_crafted_keyframe_offsets_and_right_principal_points_are_refused(tmp_path, where, value,
+                                                                        names):
+    """The keys this change adds, checked like the rest: keyframes.disparity_offset_px (the
+    offset the stored depths were made at: the VO's bound holds for it too) and
+    camera.calibration.cx_right_px, each refused naming map.json."""
+    from vtr_cli.store.keyframes import Keyframe
+
+    v = make_vertices(2)
+    kf = Keyframe(np.zeros((1, 2), np.float32), np.zeros((1, 32), np.uint8),
+                  np.ones((1, 3), np.float32))
+    write_map(tmp_path / "m", replace(new_map_info({"kind": "test"}, v, 0.2, 3.5),
+                                      camera=CAMERA), v, keyframes=[kf, kf])
+    f = tmp_path / "m" / MAP_FILE
+    doc = json.loads(f.read_text())
+    doc.pop("sha256")
+    node = doc["keyframes"] if where == "keyframes" else doc["camera"]["calibration"]
+    node["disparity_offset_px" if where == "keyframes" else "cx_right_px"] = value
+    f.write_text(json.dumps(doc))
+    with pytest.raises(MapFormatError, match=re.escape(names)) as err:
+        load_map(tmp_path / "m")
+    assert str(f) in str(err.value)
