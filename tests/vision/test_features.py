@@ -131,7 +131,9 @@ def test_features_spread_over_the_image(cal):
     left = left.astype(np.uint8)
     f = StereoFeatures(cal, n_features=600, parallel=False)
 
-    candidates = per_cell(f, f.orbs[0].detectAndCompute(left, None)[0])
+    every = cv2.ORB_create(nfeatures=10**6, scaleFactor=ORB_SCALE, nlevels=ORB_LEVELS,
+                           fastThreshold=ORB_FAST_THRESHOLD)
+    candidates = per_cell(f, every.detect(left, None))
     kps, desc = f.detect(left)
     assert len(kps) == 600 and desc.shape == (600, 32)
     share = 600 // (f.cells_x * f.cells_y)
@@ -146,8 +148,8 @@ def test_a_bright_half_does_not_take_orbs_budget_from_the_faint_halfs_cells(cal)
     """Issue 15: sunlit walls (several times the ground's corner response) above faint ground.
     Every cell keeps its share of all the image's corners (or all it has), counted by an ORB
     without a cap: ORB's own budget, spent on the strongest corners before the grid chooses,
-    must not leave the faint half's cells with none. The image has about 9,900 corners, under
-    the budget of 10 x 1,200; at 2 x 1,200 the faint half kept none."""
+    must not leave the faint half's cells with none (every corner is a candidate; at an ORB
+    budget of 2 x 1,200 the faint half kept none)."""
     img = texture(5).astype(np.float32)
     img[H // 2:] = 128 + 0.5 * (img[H // 2:] - 128)  # corner response ~6x lower below
     img = img.astype(np.uint8)

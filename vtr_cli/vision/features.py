@@ -20,6 +20,7 @@ import numpy as np
 
 from vtr_cli.errors import MapFormatError
 from vtr_cli.logs.calib import StereoCalibration
+from vtr_cli.vision import orb as orbk
 
 MAX_ROW_ERROR_PX = 1.0  # at pyramid level 0; a level-l keypoint sits on a grid 1.2^l px coarser
 MIN_DISPARITY_PX = 1.0
@@ -30,10 +31,10 @@ ORB_LEVELS = 4  # scale pyramid: 1.2^3 = 1.7x, for a repeat seen from nearer or 
 ORB_FAST_THRESHOLD = 20  # strong corners only: weak ones on smooth ground drift
 FEATURES_PER_PIXEL = 1200 / (640 * 480)
 BUCKET_PX = 64  # features are kept per cell of this size, so that they spread over the image
-# ORB detects this many times the features kept, the strongest first, then the grid chooses per
-# cell: at 2x, sunlit walls (3x the ground's corner response, exp1 at 17:00) took the whole
-# budget, 45 of 2,400 keypoints on the ground, and relocalization against an 11:00 map failed
-DETECT_OVERSAMPLE = 10
+# every FAST corner of every level is a candidate for the grid: ORB's own budget, spent on the
+# strongest corners before the grid chooses, let sunlit walls (3x the ground's corner response,
+# exp1 at 17:00) take it (at 2x the budget, 45 of 2,400 keypoints on the ground, and
+# relocalization against an 11:00 map failed)
 
 
 # map.json ``keyframes.keypoint_placement``: keypoints placed by the pyramid's geometry
@@ -72,7 +73,7 @@ def level0_positions(kps, shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarra
     level = attribute(kps, "octave", np.uint8)
     if pt.shape[0] == 0:
         return pt.reshape(0, 2).astype(np.float32), level
-    scale = np.float32(ORB_SCALE) ** np.arange(ORB_LEVELS, dtype=np.float32)
+    scale = orbk.level_scales(ORB_SCALE, ORB_LEVELS)
     out = np.empty_like(pt, dtype=np.float32)
     for axis, n in ((0, shape[1]), (1, shape[0])):
         n_l = np.rint(np.float32(n) * (np.float32(1) / scale))  # as ORB sizes its levels
@@ -266,40 +267,72 @@ class StereoFeatures:
     def __init__(self, cal: StereoCalibration, n_features: int | None = None,
                  parallel: bool = True, timed: bool = False):
         self.cal = cal
-        # CPU seconds spent in each stage (ORB detect, grid, describe, row matching,
-        # refinement), summed over the calls, when ``timed`` (the benchmark's breakdown, on
-        # one thread: the process's CPU time, OpenCV's own threads included); else None
+        # CPU seconds spent in each stage (corners, grid, orientation, describe, row
+        # matching, refinement), summed over the calls, when ``timed`` (the benchmark's
+        # breakdown, on one thread: the process's CPU time, OpenCV's own threads included);
+        # else None
         self.stage_s: dict[str, float] | None = {} if timed else None
         if n_features is None:  # scale with the image: 1200 at 640x480
             n_features = int(np.clip(FEATURES_PER_PIXEL * cal.width * cal.height, 1000, 4000))
         self.n_features = n_features
-        # one detector per image: left and right are detected in parallel (OpenCV drops the GIL)
-        self.orbs = [cv2.ORB_create(nfeatures=DETECT_OVERSAMPLE * n_features,
-                                    scaleFactor=ORB_SCALE, nlevels=ORB_LEVELS,
-                                    fastThreshold=ORB_FAST_THRESHOLD) for _ in range(2)]
+        # one detector and describer per image: left and right are detected in parallel
+        # (OpenCV and the kernels drop the GIL)
+        self.fasts = [cv2.FastFeatureDetector_create(ORB_FAST_THRESHOLD, True)
+                      for _ in range(2)]
+        self.orbs = [cv2.ORB_create(nfeatures=n_features, scaleFactor=ORB_SCALE,
+                                    nlevels=ORB_LEVELS, fastThreshold=ORB_FAST_THRESHOLD)
+                     for _ in range(2)]
+        self.scales = orbk.level_scales(ORB_SCALE, ORB_LEVELS)
         self.pool = ThreadPoolExecutor(max_workers=1) if parallel else None
         self.cells_x = max(1, round(cal.width / BUCKET_PX))
         self.cells_y = max(1, round(cal.height / BUCKET_PX))
 
     def detect(self, img: np.ndarray, which: int = 0) -> tuple[list, np.ndarray | None]:
-        """ORB keypoints and descriptors of one image, at most ``n_features``, spread over a
-        grid of cells: each cell keeps its strongest corners up to an equal share, and what
-        cells with few corners leave over goes to the strongest of the rest. Descriptors are
-        computed for the chosen keypoints only (ORB detects DETECT_OVERSAMPLE times as many:
-        describing them all was a third of the extraction's time)."""
-        orb = self.orbs[which]
-        kps = self._timed("ORB detect", orb.detect, img, None)
-        if len(kps) > self.n_features:
-            kps = self._timed("grid", self._choose, kps, img.shape)
-        if not kps:
+        """ORB keypoints and descriptors of one 8-bit image, at most ``n_features``, spread over
+        a grid of cells: each cell keeps its strongest corners up to an equal share, and what
+        cells with few corners leave over goes to the strongest of the rest. The candidates are
+        every FAST corner of every pyramid level with its Harris response, as ORB finds them
+        (vision/orb.py); only the chosen are oriented and described (orienting and describing
+        the ~10,000 candidates was two thirds of the extraction's time)."""
+        if img.dtype != np.uint8 or img.ndim != 2:
+            raise ValueError(f"features need an 8-bit gray image, not {img.dtype} {img.shape}")
+        img = np.ascontiguousarray(img)
+        pyr, xy, level, response = self._timed("corners", self._corners, img, which)
+        if level.size > self.n_features:
+            chosen = self._timed("grid", self._spread, self._reported(xy, level), response,
+                                 img.shape)
+            xy, level, response = xy[chosen], level[chosen], response[chosen]
+        if not level.size:
             return [], None
-        return self._timed("describe", orb.compute, img, kps)
+        kps = self._timed("orientation", self._oriented, pyr, xy, level, response)
+        return self._timed("describe", self.orbs[which].compute, img, kps)
 
-    def _choose(self, kps: tuple, shape: tuple[int, ...]) -> list:
-        """The keypoints ``_spread`` chooses of ``kps`` (ORB's, DETECT_OVERSAMPLE x n_features
-        of them: their responses are read by ``np.fromiter``, a quarter faster than a list)."""
-        chosen = self._spread(cv2.KeyPoint_convert(kps), attribute(kps, "response"), shape)
-        return list(map(kps.__getitem__, chosen.tolist()))
+    def _corners(self, img: np.ndarray, which: int) -> tuple[list, np.ndarray, np.ndarray,
+                                                              np.ndarray]:
+        """ORB's pyramid of ``img``, and its candidates: each level's FAST corners (N x 2 int32
+        in the level's pixels, levels in order), their levels (uint8) and Harris responses."""
+        pyr = orbk.pyramid(img, ORB_SCALE, ORB_LEVELS)
+        xy = [orbk.corners(self.fasts[which], p) for p in pyr]
+        response = [orbk.harris_responses(p, c) for p, c in zip(pyr, xy, strict=True)]
+        level = np.repeat(np.arange(len(xy), dtype=np.uint8), [len(c) for c in xy])
+        return pyr, np.concatenate(xy), level, np.concatenate(response)
+
+    def _reported(self, xy: np.ndarray, level: np.ndarray) -> np.ndarray:
+        """Positions (N x 2 float32) as ORB reports them, a level's pixel times its scale."""
+        return xy.astype(np.float32) * self.scales[level, None]
+
+    def _oriented(self, pyr: list, xy: np.ndarray, level: np.ndarray, response: np.ndarray
+                  ) -> list:
+        """cv2.KeyPoints as ORB makes them (position as ``_reported``, size 31 px times the
+        level's scale, angle, Harris response, octave the level) of level-ordered corners."""
+        angle = np.empty(level.size, np.float32)
+        bounds = np.searchsorted(level, np.arange(len(pyr) + 1))
+        for lv, p in enumerate(pyr):
+            angle[bounds[lv]:bounds[lv + 1]] = orbk.ic_angles(p, xy[bounds[lv]:bounds[lv + 1]])
+        pt = self._reported(xy, level).tolist()
+        size = (np.float32(orbk.PATCH_PX) * self.scales[level]).tolist()
+        return list(map(cv2.KeyPoint, *zip(*pt, strict=True), size, angle.tolist(),
+                        response.tolist(), level.tolist()))
 
     def _timed(self, stage: str, fn: Callable, *args):
         """``fn(*args)``, its CPU time added to ``stage_s[stage]`` when timed."""

@@ -1,0 +1,145 @@
+"""vtr's ORB stages (vision/orb.py, StereoFeatures.detect) against OpenCV's ORB itself, on real
+images: the same candidates, Harris responses, angles and descriptors, and no crash or hang on
+crafted images."""
+
+import cv2
+import numpy as np
+import pytest
+
+from tests.conftest import SAMPLE, shared
+from vtr_cli.logs.calib import StereoCalibration
+from vtr_cli.logs.reader import open_log
+from vtr_cli.logs.stereo import StereoStream, detect_stereo, resolve_calibration
+from vtr_cli.vision import orb as orbk
+from vtr_cli.vision.features import (
+    ORB_FAST_THRESHOLD,
+    ORB_LEVELS,
+    ORB_SCALE,
+    StereoFeatures,
+    attribute,
+)
+
+# fastAtan2 is a polynomial about 0.01 deg from the true angle; vtr evaluates the same
+# polynomial in float32, so only the order of float32 operations (or a fused multiply-add in
+# either build) can differ: a few ulps of 360 deg (3e-5 deg each). A true atan2 would be up to
+# 0.01 deg off and fail
+ANGLE_TOL_DEG = 1e-4
+
+
+def sample_image() -> np.ndarray:
+    """The third left image of the sample teach log (640 x 480, the simulator's texture)."""
+    log = open_log(SAMPLE / "exp1-teach.mcap")
+    topics = detect_stereo(log)
+    frames = iter(StereoStream(log, topics, resolve_calibration(log, topics)))
+    for _ in range(3):
+        frame = next(frames)
+    return frame.left
+
+
+def kitti_image() -> np.ndarray:
+    """A left image of the KITTI straight sequence (1226 x 370), or skip."""
+    path = shared("kitti-straight") / "image_l" / "000040.png"
+    return cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+
+
+@pytest.fixture(scope="module", params=["sample", "kitti"])
+def image(request) -> np.ndarray:
+    return sample_image() if request.param == "sample" else kitti_image()
+
+
+def uncapped() -> cv2.ORB:
+    """OpenCV's ORB with vtr's settings and caps that do not bind (a million keypoints)."""
+    return cv2.ORB_create(nfeatures=10**6, scaleFactor=ORB_SCALE, nlevels=ORB_LEVELS,
+                          fastThreshold=ORB_FAST_THRESHOLD)
+
+
+def calibration(img: np.ndarray) -> StereoCalibration:
+    h, w = img.shape
+    return StereoCalibration(w, h, 500.0, 500.0, w / 2, h / 2, 0.12, "test")
+
+
+def by_place(kps) -> dict[tuple[float, float, int], int]:
+    """Index of each keypoint by (reported x, y, level)."""
+    pt = cv2.KeyPoint_convert(kps)
+    return {(float(x), float(y), k.octave): i
+            for i, ((x, y), k) in enumerate(zip(pt, kps, strict=True))}
+
+
+def test_the_candidates_are_orbs_keypoints_with_its_responses_and_angles(image):
+    """Uncapped, ORB keeps every FAST corner of every level away from the 31 px edge: vtr's
+    candidates are that set, at ORB's reported positions (x_l times the float32 level scale),
+    with ORB's Harris responses (the same float32 formula: equal to the bit) and angles."""
+    ref = uncapped().detect(image, None)
+    f = StereoFeatures(calibration(image), parallel=False)
+    pyr, xy, level, response = f._corners(image, 0)
+    pt = f._reported(xy, level)
+    mine = {(float(x), float(y), int(lv)): i
+            for i, ((x, y), lv) in enumerate(zip(pt, level, strict=True))}
+    theirs = by_place(ref)
+    assert len(ref) > 5000  # textured images: thousands of corners
+    assert mine.keys() == theirs.keys()
+    keys = list(theirs)
+    i, j = [mine[k] for k in keys], [theirs[k] for k in keys]
+    assert np.array_equal(response[i], attribute(ref, "response")[j])
+    assert set(np.unique(level)) == set(range(ORB_LEVELS))
+    angle = np.concatenate([orbk.ic_angles(p, xy[level == lv]) for lv, p in enumerate(pyr)])
+    diff = (angle[i] - attribute(ref, "angle")[j] + 180) % 360 - 180
+    assert np.max(np.abs(diff)) <= ANGLE_TOL_DEG
+
+
+def test_the_chosen_keypoints_are_the_grids_choice_of_orbs_with_orbs_descriptors(image):
+    """``detect`` gives what the grid chooses of ORB's uncapped keypoints, each with ORB's
+    angle, size and descriptor (bit for bit: the same pattern on the same blurred pyramid)."""
+    ref, ref_desc = uncapped().detectAndCompute(image, None)
+    f = StereoFeatures(calibration(image), parallel=False)
+    kps, desc = f.detect(image)
+    expected = f._spread(cv2.KeyPoint_convert(ref), attribute(ref, "response"), image.shape)
+    theirs = by_place(ref)
+    got = [theirs[k] for k in by_place(kps)]
+    assert sorted(got) == sorted(expected.tolist())
+    assert len(kps) == f.n_features and desc.shape == (f.n_features, 32)
+    assert np.array_equal(desc, ref_desc[got])
+    for name in ("angle", "size", "response"):
+        a, b = attribute(kps, name), attribute([ref[g] for g in got], name)
+        assert np.max(np.abs(a - b)) <= (ANGLE_TOL_DEG if name == "angle" else 0.0)
+
+
+def test_the_kernels_refuse_positions_they_would_read_outside_the_image():
+    img = np.zeros((40, 40), np.uint8)
+    with pytest.raises(ValueError, match="edge"):
+        orbk.harris_responses(img, np.array([[2, 20]], np.int32))
+    with pytest.raises(ValueError, match="edge"):
+        orbk.ic_angles(img, np.array([[20, 30]], np.int32))
+
+
+@pytest.mark.parametrize("shape, fill", [((480, 640), 0), ((480, 640), 255), ((1, 1), 7),
+                                          ((30, 30), None), ((62, 200), None),
+                                          ((63, 63), None), ((90, 90), None),
+                                          ((370, 1226), None)])
+def test_crafted_images_give_orbs_keypoints_without_failing(shape, fill):
+    """Flat images have no corners, images within ORB's 31 px border none at all, small ones
+    a few at level 0 only: as many as ORB's (uncapped) up to n_features, and no stereo
+    points where there are none."""
+    rng = np.random.default_rng(1)
+    img = (np.full(shape, fill, np.uint8) if fill is not None
+           else rng.integers(0, 256, shape, dtype=np.uint8))
+    f = StereoFeatures(calibration(img), parallel=False)
+    kps, desc = f.detect(img)
+    assert len(kps) == min(len(uncapped().detect(img, None)), f.n_features)
+    if fill is not None or min(shape) <= 2 * orbk.EDGE_PX:
+        assert kps == [] and desc is None
+        assert len(f(img, img)) == 0
+    elif min(shape) > 80:
+        assert len(kps) > 0 and desc.shape == (len(kps), 32)
+
+
+def test_a_strided_image_is_detected_as_its_contiguous_copy():
+    img = kitti_like = np.random.default_rng(2).integers(0, 256, (480, 1280), dtype=np.uint8)
+    view = kitti_like[:, ::2]
+    f = StereoFeatures(calibration(view), parallel=False)
+    kps, desc = f.detect(view)
+    kc, dc = f.detect(np.ascontiguousarray(view))
+    assert len(kps) > 0 and np.array_equal(desc, dc)
+    assert np.array_equal(cv2.KeyPoint_convert(kps), cv2.KeyPoint_convert(kc))
+    with pytest.raises(ValueError, match="8-bit"):
+        f.detect(img.astype(np.uint16))

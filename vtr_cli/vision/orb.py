@@ -1,0 +1,191 @@
+"""ORB's detection stages, written to give OpenCV's ORB's own numbers (its ``orb.cpp``), so that
+the grid can choose among every corner before the costly orientation and description: the
+scale pyramid (each level ``cv2.resize``d, INTER_LINEAR_EXACT, from the one above), FAST
+corners (threshold, non-maximum suppression) of each level away from the 31 px edge, their
+Harris responses (7 x 7 block, k = 0.04, ORB's scaling) and, for the keypoints kept, the
+intensity-centroid angle over ORB's radius-15 disc with OpenCV's ``fastAtan2`` polynomial.
+
+The Harris and angle loops run over thousands of corners a frame: they are numba kernels
+(compiled on first use and cached; a read-only package directory makes numba cache in the
+user's cache directory instead). Only features.py imports this module.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+from numba import njit
+
+EDGE_PX = 31  # ORB's edgeThreshold: corners nearer a level's edge are dropped
+PATCH_PX = 31  # ORB's patchSize: the keypoint size at level 0, and the angle's disc diameter
+HARRIS_BLOCK = 7
+HARRIS_K = np.float32(0.04)
+# ORB's scaling of the Harris sums: 1 / (4 * block * 255), to the fourth power, in float32
+_S = np.float32(1.0) / np.float32(4 * HARRIS_BLOCK * 255.0)
+HARRIS_SCALE = np.float32(np.float32(np.float32(_S * _S) * _S) * _S)
+_HALF = PATCH_PX // 2
+
+# OpenCV's fastAtan2 (degrees): a 7th-order polynomial in min / max of |y|, |x|, in float32,
+# its coefficients scaled by (float)(180 / pi); about 0.01 deg from the true angle
+_DEG = np.float32(180.0 / math.pi)
+_P1 = np.float32(np.float32(0.9997878412794807) * _DEG)
+_P3 = np.float32(np.float32(-0.3258083974640975) * _DEG)
+_P5 = np.float32(np.float32(0.1555786518463281) * _DEG)
+_P7 = np.float32(np.float32(-0.04432655554792128) * _DEG)
+_EPS = np.float32(np.finfo(np.float64).eps)  # (float)DBL_EPSILON
+_F90, _F180, _F360 = np.float32(90.0), np.float32(180.0), np.float32(360.0)
+
+
+def _disc_rows(half: int) -> np.ndarray:
+    """ORB's ``umax``: the half width of each row v = 0..half of its circular patch, made
+    symmetric under swapping rows and columns (as orb.cpp builds it)."""
+    umax = [0] * (half + 2)
+    vmax = math.floor(half * math.sqrt(2.0) / 2 + 1)
+    vmin = math.ceil(half * math.sqrt(2.0) / 2)
+    for v in range(vmax + 1):
+        umax[v] = round(math.sqrt(half * half - v * v))
+    v0 = 0
+    for v in range(half, vmin - 1, -1):
+        while umax[v0] == umax[v0 + 1]:
+            v0 += 1
+        umax[v] = v0
+        v0 += 1
+    return np.array(umax[:half + 1], np.int64)
+
+
+UMAX = _disc_rows(_HALF)
+
+
+def level_scales(scale: float, levels: int) -> np.ndarray:
+    """Each level's scale factor (float32) as ORB computes it: (float)scale multiplied in float32
+    level by level (1.2^3 is 1.7280002, not the 1.728 of a float32 of the exact power: ORB
+    reports a level-3 keypoint at x_3 times the former)."""
+    out = np.ones(levels, np.float32)
+    for level in range(1, levels):
+        out[level] = out[level - 1] * np.float32(scale)
+    return out
+
+
+def level_sizes(width: int, height: int, scale: float, levels: int) -> list[tuple[int, int]]:
+    """(width, height) of each pyramid level as ORB sizes them: cvRound(n / scale_l)."""
+    return [(int(np.rint(np.float32(width) / s)), int(np.rint(np.float32(height) / s)))
+            for s in level_scales(scale, levels)]
+
+
+def pyramid(img: np.ndarray, scale: float, levels: int) -> list[np.ndarray]:
+    """ORB's scale pyramid of an 8-bit image: level 0 is the image, each next level the one
+    above resized (INTER_LINEAR_EXACT) to ``level_sizes``."""
+    out = [img]
+    for w, h in level_sizes(img.shape[1], img.shape[0], scale, levels)[1:]:
+        if w < 1 or h < 1:
+            break
+        out.append(cv2.resize(out[-1], (w, h), interpolation=cv2.INTER_LINEAR_EXACT))
+    return out
+
+
+def corners(fast, level_img: np.ndarray) -> np.ndarray:
+    """FAST corners (N x 2 int32, x y) of one pyramid level at least EDGE_PX from its edges
+    (ORB's ``runByImageBorder``), in FAST's (row-major) order."""
+    h, w = level_img.shape
+    if h <= 2 * EDGE_PX or w <= 2 * EDGE_PX:
+        return np.zeros((0, 2), np.int32)
+    kps = fast.detect(level_img, None)
+    if not kps:
+        return np.zeros((0, 2), np.int32)
+    xy = np.rint(cv2.KeyPoint_convert(kps)).astype(np.int32)
+    keep = ((xy[:, 0] >= EDGE_PX) & (xy[:, 0] < w - EDGE_PX)
+            & (xy[:, 1] >= EDGE_PX) & (xy[:, 1] < h - EDGE_PX))
+    return xy[keep]
+
+
+@njit(cache=True, nogil=True)
+def _harris(img, xy, out):  # pragma: no cover - numba-compiled
+    r = HARRIS_BLOCK // 2
+    for i in range(xy.shape[0]):
+        x0, y0 = xy[i, 0] - r, xy[i, 1] - r
+        a = 0
+        b = 0
+        c = 0
+        for dy in range(HARRIS_BLOCK):
+            y = y0 + dy
+            for dx in range(HARRIS_BLOCK):
+                x = x0 + dx
+                ix = ((np.int32(img[y, x + 1]) - np.int32(img[y, x - 1])) * 2
+                      + (np.int32(img[y - 1, x + 1]) - np.int32(img[y - 1, x - 1]))
+                      + (np.int32(img[y + 1, x + 1]) - np.int32(img[y + 1, x - 1])))
+                iy = ((np.int32(img[y + 1, x]) - np.int32(img[y - 1, x])) * 2
+                      + (np.int32(img[y + 1, x - 1]) - np.int32(img[y - 1, x - 1]))
+                      + (np.int32(img[y + 1, x + 1]) - np.int32(img[y - 1, x + 1])))
+                a += ix * ix
+                b += iy * iy
+                c += ix * iy
+        fa, fb, fc = np.float32(a), np.float32(b), np.float32(c)
+        s = fa + fb
+        out[i] = (fa * fb - fc * fc - HARRIS_K * s * s) * HARRIS_SCALE
+
+
+@njit(cache=True, nogil=True)
+def _fast_atan2(y, x):  # pragma: no cover - numba-compiled
+    ax, ay = abs(x), abs(y)
+    if ax >= ay:
+        c = ay / (ax + _EPS)
+        c2 = c * c
+        a = (((_P7 * c2 + _P5) * c2 + _P3) * c2 + _P1) * c
+    else:
+        c = ax / (ay + _EPS)
+        c2 = c * c
+        a = _F90 - (((_P7 * c2 + _P5) * c2 + _P3) * c2 + _P1) * c
+    if x < 0:
+        a = _F180 - a
+    if y < 0:
+        a = _F360 - a
+    return a
+
+
+@njit(cache=True, nogil=True)
+def _angles(img, xy, umax, out):  # pragma: no cover - numba-compiled
+    half = umax.shape[0] - 1
+    for i in range(xy.shape[0]):
+        cx, cy = xy[i, 0], xy[i, 1]
+        m01 = 0
+        m10 = 0
+        for u in range(-half, half + 1):
+            m10 += u * np.int64(img[cy, cx + u])
+        for v in range(1, half + 1):
+            vsum = 0
+            d = umax[v]
+            for u in range(-d, d + 1):
+                plus, minus = np.int64(img[cy + v, cx + u]), np.int64(img[cy - v, cx + u])
+                vsum += plus - minus
+                m10 += u * (plus + minus)
+            m01 += v * vsum
+        out[i] = _fast_atan2(np.float32(m01), np.float32(m10))
+
+
+def _inside(img: np.ndarray, xy: np.ndarray, margin: int) -> None:
+    """Refuse positions whose ``margin`` neighbourhood leaves the image (the kernels do not
+    check bounds)."""
+    if xy.size and (xy.min() < margin or xy[:, 0].max() >= img.shape[1] - margin
+                    or xy[:, 1].max() >= img.shape[0] - margin):
+        raise ValueError(f"corners nearer than {margin} px to the image's edge")
+
+
+def harris_responses(level_img: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """ORB's Harris response (float32) of each corner ``xy`` (N x 2 int32) of an 8-bit level."""
+    xy = np.ascontiguousarray(xy, np.int32)
+    _inside(level_img, xy, HARRIS_BLOCK // 2 + 1)
+    out = np.empty(xy.shape[0], np.float32)
+    _harris(np.ascontiguousarray(level_img, np.uint8), xy, out)
+    return out
+
+
+def ic_angles(level_img: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """ORB's orientation (degrees, [0, 360), float32) of each keypoint ``xy`` (N x 2 int32) of
+    an 8-bit level: the direction of the intensity centroid over the radius-15 disc."""
+    xy = np.ascontiguousarray(xy, np.int32)
+    _inside(level_img, xy, _HALF)
+    out = np.empty(xy.shape[0], np.float32)
+    _angles(np.ascontiguousarray(level_img, np.uint8), xy, UMAX, out)
+    return out
