@@ -2,6 +2,11 @@
 images: the same candidates, Harris responses, angles and descriptors, and no crash or hang on
 crafted images."""
 
+import os
+import shutil
+import subprocess
+import sys
+
 import cv2
 import numpy as np
 import pytest
@@ -143,3 +148,43 @@ def test_a_strided_image_is_detected_as_its_contiguous_copy():
     assert np.array_equal(cv2.KeyPoint_convert(kps), cv2.KeyPoint_convert(kc))
     with pytest.raises(ValueError, match="8-bit"):
         f.detect(img.astype(np.uint16))
+
+
+KERNEL_RUN = """
+import sys
+import numpy as np
+import orb
+img = np.arange(100 * 100, dtype=np.uint32).reshape(100, 100) * 2654435761 % 251
+img = img.astype(np.uint8)
+xy = np.array([[40, 50], [60, 35]], np.int32)
+print(orb.harris_responses(img, xy).tolist(), orb.ic_angles(img, xy).tolist())
+"""
+
+
+def run_kernels(where, env_extra: dict) -> subprocess.Popen:
+    env = {**os.environ, "PYTHONPATH": str(where), **env_extra}
+    env.pop("NUMBA_CACHE_DIR", None)
+    return subprocess.Popen([sys.executable, "-c", KERNEL_RUN], env=env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+def test_the_kernels_run_where_numba_cannot_cache_and_when_compiled_by_two_at_once(tmp_path):
+    """A package directory numba cannot write and no user cache directory (numba refuses
+    caching: the kernels are compiled in the process), and two processes compiling the same
+    fresh kernels at once (``vtr`` subprocesses do): the same numbers every time."""
+    (tmp_path / "ro").mkdir()
+    shutil.copy(orbk.__file__, tmp_path / "ro" / "orb.py")
+    (tmp_path / "ro" / "__pycache__").write_text("a file where numba's cache folder would be")
+    (tmp_path / "par").mkdir()
+    shutil.copy(orbk.__file__, tmp_path / "par" / "orb.py")
+    blocked = str(tmp_path / "ro" / "__pycache__" / "cache")  # under a file: not creatable
+    runs = [run_kernels(tmp_path / "ro", {"XDG_CACHE_HOME": blocked, "HOME": blocked}),
+            run_kernels(tmp_path / "par", {}), run_kernels(tmp_path / "par", {})]
+    outs = [p.communicate(timeout=120) for p in runs]
+    assert [p.returncode for p in runs] == [0, 0, 0], [err for _, err in outs]
+    assert (tmp_path / "par" / "__pycache__").is_dir()  # cached where it could be
+    img = (np.arange(100 * 100, dtype=np.uint32).reshape(100, 100) * 2654435761 % 251)
+    xy = np.array([[40, 50], [60, 35]], np.int32)
+    here = (f"{orbk.harris_responses(img.astype(np.uint8), xy).tolist()} "
+            f"{orbk.ic_angles(img.astype(np.uint8), xy).tolist()}\n")
+    assert [out for out, _ in outs] == [here] * 3

@@ -5,9 +5,10 @@ corners (threshold, non-maximum suppression) of each level away from the 31 px e
 Harris responses (7 x 7 block, k = 0.04, ORB's scaling) and, for the keypoints kept, the
 intensity-centroid angle over ORB's radius-15 disc with OpenCV's ``fastAtan2`` polynomial.
 
-The Harris and angle loops run over thousands of corners a frame: they are numba kernels
-(compiled on first use and cached; a read-only package directory makes numba cache in the
-user's cache directory instead). Only features.py imports this module.
+The Harris and angle loops run over thousands of corners a frame: they are numba kernels,
+compiled on first use (about 1 s) and cached beside this file, or in the user's cache
+directory when the package's is not writable (a cached load takes about 0.25 s); where
+neither is writable they are compiled in each process. Only features.py imports this module.
 """
 
 from __future__ import annotations
@@ -15,8 +16,8 @@ from __future__ import annotations
 import math
 
 import cv2
+import numba
 import numpy as np
-from numba import njit
 
 EDGE_PX = 31  # ORB's edgeThreshold: corners nearer a level's edge are dropped
 PATCH_PX = 31  # ORB's patchSize: the keypoint size at level 0, and the angle's disc diameter
@@ -56,6 +57,15 @@ def _disc_rows(half: int) -> np.ndarray:
 
 
 UMAX = _disc_rows(_HALF)
+
+
+def _kernel(fn):
+    """``fn`` compiled by numba without the GIL, its machine code cached on disk when numba
+    finds a writable place for it (else numba refuses caching: compiled anew per process)."""
+    try:
+        return numba.njit(cache=True, nogil=True)(fn)
+    except RuntimeError:  # "cannot cache function ...: no locator available"
+        return numba.njit(nogil=True)(fn)
 
 
 def level_scales(scale: float, levels: int) -> np.ndarray:
@@ -100,7 +110,7 @@ def corners(fast, level_img: np.ndarray) -> np.ndarray:
     return xy[keep]
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def _harris(img, xy, out):  # pragma: no cover - numba-compiled
     r = HARRIS_BLOCK // 2
     for i in range(xy.shape[0]):
@@ -126,7 +136,7 @@ def _harris(img, xy, out):  # pragma: no cover - numba-compiled
         out[i] = (fa * fb - fc * fc - HARRIS_K * s * s) * HARRIS_SCALE
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def _fast_atan2(y, x):  # pragma: no cover - numba-compiled
     ax, ay = abs(x), abs(y)
     if ax >= ay:
@@ -144,7 +154,7 @@ def _fast_atan2(y, x):  # pragma: no cover - numba-compiled
     return a
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def _angles(img, xy, umax, out):  # pragma: no cover - numba-compiled
     half = umax.shape[0] - 1
     for i in range(xy.shape[0]):
