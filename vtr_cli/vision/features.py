@@ -324,15 +324,22 @@ class StereoFeatures:
     def _oriented(self, pyr: list, xy: np.ndarray, level: np.ndarray, response: np.ndarray
                   ) -> list:
         """cv2.KeyPoints as ORB makes them (position as ``_reported``, size 31 px times the
-        level's scale, angle, Harris response, octave the level) of level-ordered corners."""
-        angle = np.empty(level.size, np.float32)
+        level's scale, angle, Harris response, octave the level) of level-ordered corners:
+        made a level at a time by ``KeyPoint_convert`` (a quarter of the time of one
+        constructor call each), then given their angles and responses."""
         bounds = np.searchsorted(level, np.arange(len(pyr) + 1))
+        pt = self._reported(xy, level)
+        kps, angle = [], []
         for lv, p in enumerate(pyr):
-            angle[bounds[lv]:bounds[lv + 1]] = orbk.ic_angles(p, xy[bounds[lv]:bounds[lv + 1]])
-        pt = self._reported(xy, level).tolist()
-        size = (np.float32(orbk.PATCH_PX) * self.scales[level]).tolist()
-        return list(map(cv2.KeyPoint, *zip(*pt, strict=True), size, angle.tolist(),
-                        response.tolist(), level.tolist()))
+            lo, hi = bounds[lv], bounds[lv + 1]
+            if hi > lo:
+                angle.append(orbk.ic_angles(p, xy[lo:hi]))
+                kps.extend(cv2.KeyPoint_convert(
+                    pt[lo:hi], float(np.float32(orbk.PATCH_PX) * self.scales[lv]), 0.0, lv))
+        for k, a, r in zip(kps, np.concatenate(angle).tolist(), response.tolist(),
+                           strict=True):
+            k.angle, k.response = a, r
+        return kps
 
     def _timed(self, stage: str, fn: Callable, *args):
         """``fn(*args)``, its CPU time added to ``stage_s[stage]`` when timed."""
