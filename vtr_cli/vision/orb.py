@@ -97,14 +97,17 @@ def pyramid(img: np.ndarray, scale: float, levels: int) -> list[np.ndarray]:
 
 def corners(fast, level_img: np.ndarray) -> np.ndarray:
     """FAST corners (N x 2 int32, x y) of one pyramid level at least EDGE_PX from its edges
-    (ORB's ``runByImageBorder``), in FAST's (row-major) order."""
+    (ORB's ``runByImageBorder``), in FAST's (row-major) order. FAST runs on the level less a
+    margin of EDGE_PX - 4: it scores pixels 3 px in from its image's edge, so those one pixel
+    outside the kept band are scored and suppress their neighbours as in the whole level."""
     h, w = level_img.shape
     if h <= 2 * EDGE_PX or w <= 2 * EDGE_PX:
         return np.zeros((0, 2), np.int32)
-    kps = fast.detect(level_img, None)
+    m = EDGE_PX - 4
+    kps = fast.detect(level_img[m:h - m, m:w - m], None)
     if not kps:
         return np.zeros((0, 2), np.int32)
-    xy = np.rint(cv2.KeyPoint_convert(kps)).astype(np.int32)
+    xy = np.rint(cv2.KeyPoint_convert(kps)).astype(np.int32) + m
     keep = ((xy[:, 0] >= EDGE_PX) & (xy[:, 0] < w - EDGE_PX)
             & (xy[:, 1] >= EDGE_PX) & (xy[:, 1] < h - EDGE_PX))
     return xy[keep]
