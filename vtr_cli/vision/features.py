@@ -31,10 +31,6 @@ ORB_LEVELS = 4  # scale pyramid: 1.2^3 = 1.7x, for a repeat seen from nearer or 
 ORB_FAST_THRESHOLD = 20  # strong corners only: weak ones on smooth ground drift
 FEATURES_PER_PIXEL = 1200 / (640 * 480)
 BUCKET_PX = 64  # features are kept per cell of this size, so that they spread over the image
-# every FAST corner of every level is a candidate for the grid: ORB's own budget, spent on the
-# strongest corners before the grid chooses, let sunlit walls (3x the ground's corner response,
-# exp1 at 17:00) take it (at 2x the budget, 45 of 2,400 keypoints on the ground, and
-# relocalization against an 11:00 map failed)
 
 
 # map.json ``keyframes.keypoint_placement``: keypoints placed by the pyramid's geometry
@@ -292,8 +288,11 @@ class StereoFeatures:
         a grid of cells: each cell keeps its strongest corners up to an equal share, and what
         cells with few corners leave over goes to the strongest of the rest. The candidates are
         every FAST corner of every pyramid level with its Harris response, as ORB finds them
-        (vision/orb.py); only the chosen are oriented and described (orienting and describing
-        the ~10,000 candidates was two thirds of the extraction's time)."""
+        (vision/orb.py): no budget of ORB's, spent on the strongest corners before the grid
+        chooses, for sunlit walls (3x the ground's corner response, exp1 at 17:00) to take
+        (at twice the features kept, 45 of 2,400 keypoints were on the ground and
+        relocalization against an 11:00 map failed). Only the chosen are oriented and
+        described: ORB orients every corner it detects."""
         if img.dtype != np.uint8 or img.ndim != 2:
             raise ValueError(f"features need an 8-bit gray image, not {img.dtype} {img.shape}")
         img = np.ascontiguousarray(img)
