@@ -139,8 +139,10 @@ def test_crafted_images_give_orbs_keypoints_without_failing(shape, fill):
 
 
 def test_a_strided_image_is_detected_as_its_contiguous_copy():
-    img = kitti_like = np.random.default_rng(2).integers(0, 256, (480, 1280), dtype=np.uint8)
-    view = kitti_like[:, ::2]
+    """Every other column of a wider image (a view), as its copy would be; 16 bits refused
+    (the log readers give 8-bit gray images: logs/images.py shifts 16-bit ones down)."""
+    img = np.random.default_rng(2).integers(0, 256, (480, 1280), dtype=np.uint8)
+    view = img[:, ::2]
     f = StereoFeatures(calibration(view), parallel=False)
     kps, desc = f.detect(view)
     kc, dc = f.detect(np.ascontiguousarray(view))
