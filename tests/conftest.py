@@ -129,3 +129,38 @@ def replay(sim_teach, tmp_path_factory):
                 "--experiences", 0)
             for t in (1, 2)]
     return d, sim_map, log_map, runs
+
+
+def crafted_stereo_log(src: Path, out: Path, craft) -> Path:
+    """The rectified stereo pairs of log ``src`` written to ``out`` (images and camera_info
+    only: no odometry, no ground truth), the list of (stamp_ns, left, right) passed through
+    ``craft`` first: a crafted log built by the project's own writer."""
+    from vtr_cli.logs.reader import open_log
+    from vtr_cli.logs.stereo import StereoOptions, StereoStream, choose_stereo
+    from vtr_cli.logs.writer import LogWriter, camera_info_fields
+
+    log = open_log(src)
+    topics, cal = choose_stereo(log, StereoOptions())
+    infos = {"left": camera_info_fields(cal.width, cal.height, cal.fx_px, cal.fy_px, cal.cx_px,
+                                        cal.cy_px),
+             "right": camera_info_fields(cal.width, cal.height, cal.fx_px, cal.fy_px, cal.cx_px,
+                                         cal.cy_px, -cal.fx_px * cal.baseline_m)}
+    frames = craft([(f.stamp_ns, f.left, f.right) for f in StereoStream(log, topics, cal)])
+    with LogWriter(out) as w:
+        for stamp, left, right in frames:
+            for side, img in (("left", left), ("right", right)):
+                frame = f"stereo_{side}_optical"
+                w.camera_info(f"/stereo/{side}/camera_info", stamp, frame, infos[side])
+                w.image(f"/stereo/{side}/image_rect", stamp, frame, img, None)
+    return out
+
+
+@pytest.fixture(scope="session")
+def kitti_even_map(tmp_path_factory) -> Path:
+    """The map taught on kitti-straight's even frames (a vertex every 2.4 m)."""
+    from vtr_cli.convert import ConvertConfig, convert
+
+    d = tmp_path_factory.mktemp("kitti-even")
+    convert(ConvertConfig("kitti", shared("kitti-straight"), d / "even.mcap", every=2))
+    teach(TeachConfig(map_dir=d / "m", log=d / "even.mcap"))
+    return d / "m"

@@ -215,8 +215,10 @@ def drive_log(
     vision_speed = 0.0
     counts = {"localized": 0, "dead-reckoned": 0, "lost": 0}
     stream = StereoStream(log, topics, cal)
+    last = None  # the frame before, to tell a frozen camera
     t_loop = time.perf_counter()
     for k, (frame, pts) in enumerate(points_ahead(stream.pairs(), stream.decode, cal)):
+        stale, last = frozen(frame, last), frame
         pts = reloc.corrected(pts)  # depths at the map's disparity offset
         stamp = frame.stamp_ns
         t_first = stamp if t_first is None else t_first
@@ -228,7 +230,9 @@ def drive_log(
             if fixes_in_a_row >= 2:  # and the pose, from a velocity between two fixes
                 prior = _T_planar(relative(_planar(verts.T_map_vertex(vertex)), predicted))
                 jump_m += 0.5 * MAX_ACCEL_MPS2 * (t_s - motion.t_s) ** 2
-        if searching:
+        if stale:  # the view of an earlier time: no fix, and no VO, at this stamp
+            r = None
+        elif searching:
             # around the last estimate first, then windows further out on alternate sides, one
             # per frame, so that a log starting anywhere on the route is found in the end
             step = (sweep + 1) // 2 * (1 if sweep % 2 else -1) * (2 * START_SEARCH + 1)
@@ -255,7 +259,7 @@ def drive_log(
             # VO against the last fixed frame; where the view has nothing to track either
             # (glare, a blank wall), the wheel odometry since the fix; then the rule the
             # simulator follows too (control.deadreckon)
-            d = reloc.against(pts, fix[1])
+            d = None if stale else reloc.against(pts, fix[1])
             if d is not None:
                 since, inliers = _planar(d.T_vertex_base), d.inliers
             elif odo_poses is not None:
@@ -270,9 +274,10 @@ def drive_log(
         fixes_in_a_row = (fixes_in_a_row + 1 if status == "localized"
                           else 0 if status == "dead-reckoned" else fixes_in_a_row)
         if pose is None:
-            searching = True  # lost: widen the search around the last estimate
-            reckoner.lose()
-            fix = None
+            if not stale:  # lost: widen the search around the last estimate; a frozen frame
+                searching = True  # leaves it all as it was: the next frame is predicted and
+                reckoner.lose()  # gated from the last estimate, over the time since it
+                fix = None
             v_log, w_log = _at_or_before(cmd, stamp)
             rows.append(StepRow(k, t_s, vertex, float(verts.distance_m[vertex]), "lost",
                                 stamp_ns=stamp, logged_speed_cmd_mps=v_log,
@@ -312,6 +317,15 @@ def drive_log(
                   odometry_topic if odo is not None else "vision",
                   _rate_hz(cmd[0] if cmd is not None and cmd[0].size > 1
                            else steps["stamp_ns"].to_numpy()), collector)
+
+
+def frozen(frame, last) -> bool:
+    """Whether stereo ``frame`` repeats the images of the frame before it (``last``, None at
+    the first) pixel for pixel: a frozen camera (a driver sending its last buffer again under a
+    new stamp). Two real exposures always differ (sensor noise, even on a parked robot), so
+    such a pair is the view of the earlier time, no measurement at its own stamp."""
+    return (last is not None and np.array_equal(frame.left, last.left)
+            and np.array_equal(frame.right, last.right))
 
 
 def _rate_hz(stamps_ns: np.ndarray) -> float:

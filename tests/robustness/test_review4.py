@@ -375,18 +375,6 @@ def test_an_existing_output_unicode_paths_and_a_killed_convert(tmp_path):
 
 # --- repeat on recorded logs ----------------------------------------------------------------
 
-@pytest.fixture(scope="module")
-def kitti_even_map(tmp_path_factory):
-    """The map taught on kitti-straight's even frames (a vertex every 2.4 m)."""
-    from tests.conftest import shared
-    from vtr_cli.teach import TeachConfig, teach
-
-    d = tmp_path_factory.mktemp("kitti-even")
-    convert(ConvertConfig("kitti", shared("kitti-straight"), d / "even.mcap", every=2))
-    teach(TeachConfig(map_dir=d / "m", log=d / "even.mcap"))
-    return d / "m"
-
-
 def test_a_kitti_log_starting_between_searched_vertices_is_found_at_once(kitti_even_map,
                                                                         tmp_path):
     """The search for a first fix tried every 3rd vertex, and a pose is accepted only within
@@ -410,27 +398,11 @@ def test_a_kitti_log_starting_between_searched_vertices_is_found_at_once(kitti_e
 def crafted_odd_log(tmp_path, craft):
     """kitti-straight's odd frames (a repeat of the even frames' map) as a log, each frame's
     (stamp_ns, left, right) list passed through ``craft`` first."""
-    from tests.conftest import shared
-    from vtr_cli.logs.reader import open_log
-    from vtr_cli.logs.stereo import StereoOptions, StereoStream, choose_stereo
-    from vtr_cli.logs.writer import LogWriter, camera_info_fields
+    from tests.conftest import crafted_stereo_log, shared
 
     convert(ConvertConfig("kitti", shared("kitti-straight"), tmp_path / "odd.mcap", first=1,
                           every=2))
-    log = open_log(tmp_path / "odd.mcap")
-    topics, cal = choose_stereo(log, StereoOptions())
-    infos = {"left": camera_info_fields(cal.width, cal.height, cal.fx_px, cal.fy_px, cal.cx_px,
-                                        cal.cy_px),
-             "right": camera_info_fields(cal.width, cal.height, cal.fx_px, cal.fy_px, cal.cx_px,
-                                         cal.cy_px, -cal.fx_px * cal.baseline_m)}
-    frames = craft([(f.stamp_ns, f.left, f.right) for f in StereoStream(log, topics, cal)])
-    with LogWriter(tmp_path / "crafted.mcap") as out:
-        for stamp, left, right in frames:
-            for side, img in (("left", left), ("right", right)):
-                frame = f"stereo_{side}_optical"
-                out.camera_info(f"/stereo/{side}/camera_info", stamp, frame, infos[side])
-                out.image(f"/stereo/{side}/image_rect", stamp, frame, img, None)
-    return tmp_path / "crafted.mcap"
+    return crafted_stereo_log(tmp_path / "odd.mcap", tmp_path / "crafted.mcap", craft)
 
 
 def kitti_base(stamp_ns):
