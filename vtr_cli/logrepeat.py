@@ -23,7 +23,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pandas as pd
 
-from vtr_cli.control.deadreckon import DeadReckoner, MotionEstimate, relative
+from vtr_cli.control.deadreckon import DeadReckoner, PredictionGate, planar
 from vtr_cli.control.feedback import MIN_SPEED_MPS
 from vtr_cli.control.tracker import PathController
 from vtr_cli.errors import LocalizationError, LogError
@@ -58,11 +58,6 @@ def search_stride(distance_m: np.ndarray) -> int:
     gaps = np.diff(distance_m)
     widest = float(gaps.max()) if gaps.size else 0.0
     return 3 if widest <= 0 else max(1, min(3, int(MAX_OFFSET_M // widest)))
-
-# the prediction (the last estimate moved on at its velocity) is off by at most half the
-# acceleration times the time since squared: 5 m/s^2 is half a g, a car braking hard, beyond
-# any field robot; a relocalization farther than MAX_PRIOR_JUMP_M plus that is rejected
-MAX_ACCEL_MPS2 = 5.0
 
 Progress = Callable[[int, int], None]
 
@@ -118,18 +113,6 @@ def _at_or_before(series, stamp_ns: int) -> tuple[float, float]:
         return math.nan, math.nan
     i = int(np.searchsorted(series[0], stamp_ns, side="right")) - 1
     return (float(series[1][i]), float(series[2][i])) if i >= 0 else (math.nan, math.nan)
-
-
-def _planar(T: np.ndarray) -> tuple[float, float, float]:
-    return float(T[0, 3]), float(T[1, 3]), math.atan2(T[1, 0], T[0, 0])
-
-
-def _T_planar(pose: tuple[float, float, float]) -> np.ndarray:
-    """The 4x4 of a planar pose (x_m, y_m, yaw_rad)."""
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    T = np.eye(4)
-    T[:2, :2], T[:2, 3] = [[c, -s], [s, c]], pose[:2]
-    return T
 
 
 def check_same_rectification(taught: dict, cal, log_path) -> None:
@@ -206,11 +189,10 @@ def drive_log(
 
     rows: list[StepRow] = []
     t_first: int | None = None
-    motion = MotionEstimate()  # the last estimate, its time, the velocity between estimates
+    gate = PredictionGate()  # the last estimate, its velocity, the pose a fix must agree with
     reckoner = DeadReckoner()  # the last fix
     fix: tuple[int, Keyframe] | None = None  # its stamp, and the frame as a keyframe (for VO)
     vertex, searching, sweep = 0, True, 0
-    fixes_in_a_row = 0  # of the last estimates (lost frames are none): a velocity to trust
     stride = search_stride(verts.distance_m)
     vision_speed = 0.0
     counts = {"localized": 0, "dead-reckoned": 0, "lost": 0}
@@ -223,13 +205,11 @@ def drive_log(
         stamp = frame.stamp_ns
         t_first = stamp if t_first is None else t_first
         t_s = (stamp - t_first) / 1e9
-        predicted = motion.predict(t_s)
+        predicted = gate.motion.predict(t_s)
         prior, jump_m = None, MAX_PRIOR_JUMP_M
-        if predicted is not None and not searching:  # predict the nearest vertex
+        if predicted is not None and not searching:  # predict the nearest vertex, and the pose
             vertex = ctl.errors(predicted[0], predicted[1], 0.0)[0]
-            if fixes_in_a_row >= 2:  # and the pose, from a velocity between two fixes
-                prior = _T_planar(relative(_planar(verts.T_map_vertex(vertex)), predicted))
-                jump_m += 0.5 * MAX_ACCEL_MPS2 * (t_s - motion.t_s) ** 2
+            prior, jump_m = gate.prior(t_s, verts.T_map_vertex(vertex))
         if stale:  # the view of an earlier time: no fix, and no VO, at this stamp
             r = None
         elif searching:
@@ -245,7 +225,7 @@ def drive_log(
             r = reloc.localize(pts, vertex, prior=prior, prior_jump_m=jump_m)
         status, inliers, pose, used = "lost", 0, None, NOT_RELOCALIZED
         if r is not None:
-            pose = _planar(verts.T_map_vertex(r.vertex) @ r.T_vertex_base)
+            pose = planar(verts.T_map_vertex(r.vertex) @ r.T_vertex_base)
             status, inliers, used = "localized", r.inliers, r.experience
             if collector is not None:
                 collector.offer(pts, r)
@@ -261,9 +241,9 @@ def drive_log(
             # simulator follows too (control.deadreckon)
             d = None if stale else reloc.against(pts, fix[1])
             if d is not None:
-                since, inliers = _planar(d.T_vertex_base), d.inliers
+                since, inliers = planar(d.T_vertex_base), d.inliers
             elif odo_poses is not None:
-                since = _planar(inv_T(interpolate_pose(*odo_poses, fix[0])) @
+                since = planar(inv_T(interpolate_pose(*odo_poses, fix[0])) @
                                 interpolate_pose(*odo_poses, stamp))
             else:
                 since = None
@@ -271,8 +251,6 @@ def drive_log(
             if pose is not None:
                 status = "dead-reckoned"
         counts[status] += 1
-        fixes_in_a_row = (fixes_in_a_row + 1 if status == "localized"
-                          else 0 if status == "dead-reckoned" else fixes_in_a_row)
         if pose is None:
             if not stale:  # lost: widen the search around the last estimate; a frozen frame
                 searching = True  # leaves it all as it was: the next frame is predicted and
@@ -285,15 +263,12 @@ def drive_log(
             if progress:
                 progress(k + 1, total)
             continue
-        if motion.t_s is not None and t_s > motion.t_s:
-            # since the last estimate, over *its* time (frames lost in between: not one dt)
-            dt = t_s - motion.t_s
-            vx, vy, _ = motion.update(t_s, pose)
-            # along the robot's heading, low-passed: the vision speed when there is no odometry
+        # since the last estimate, over *its* time (frames lost in between: not one dt)
+        dt = t_s - gate.motion.t_s if gate.motion.t_s is not None else 0.0
+        vx, vy, _ = gate.update(t_s, pose, status == "localized")
+        if dt > 0:  # along the robot's heading, low-passed: the speed when there is no odometry
             forward = vx * math.cos(pose[2]) + vy * math.sin(pose[2])
             vision_speed += min(1.0, dt / 0.5) * (forward - vision_speed)
-        else:
-            motion.update(t_s, pose)
         vertex, lon, lat, head = ctl.errors(*pose)
         v_odo = _at_or_before(odo, stamp)[0]
         speed = v_odo if math.isfinite(v_odo) else vision_speed

@@ -78,7 +78,7 @@ def test_a_repeat_where_no_frame_localizes_stops_within_the_dead_reckoning_limit
     sc = parse_scenario(SMALL_SCENARIO)
     v = drive_teach(sc).vertices
     run = drive_repeat(sc, v, 1, 0.5, np.zeros(len(v)), sc.controller, sc.ilc,
-                       localizer=lambda t_s, st, vertex: None, true_vertices=v)
+                       localizer=lambda t_s, st, vertex, **gate: None, true_vertices=v)
     status = run.steps["status"].tolist()
     assert set(status) == {"lost"} and run.steps["lateral_error_m"].isna().all()
     assert not run.completed and run.interventions == 1

@@ -487,7 +487,7 @@ def test_the_readme_states_the_gates_the_code_applies():
     """README's repeat-on-a-log bullet quotes the relocalization gates: they are the code's."""
     from pathlib import Path
 
-    from vtr_cli.logrepeat import MAX_ACCEL_MPS2
+    from vtr_cli.control.deadreckon import MAX_ACCEL_MPS2
     from vtr_cli.vision.reloc import (
         MAX_HEADING_RAD,
         MAX_OFFSET_M,
@@ -498,7 +498,7 @@ def test_the_readme_states_the_gates_the_code_applies():
     text = " ".join((Path(__file__).parents[2] / "README.md").read_text().split())
     assert (f"A pose is taken only within {MAX_OFFSET_M:g} m and "
             f"{math.degrees(MAX_HEADING_RAD):g} deg of the vertex it matched") in text
-    assert (f"on a log, once two fixes in a row give a velocity, within {MAX_PRIOR_JUMP_M:g} m "
+    assert (f"once two fixes in a row give a velocity, within {MAX_PRIOR_JUMP_M:g} m "
             f"(plus half of {MAX_ACCEL_MPS2:g} m/s^2 times the "
             f"time since the last estimate, squared) and {math.degrees(MAX_PRIOR_TURN_RAD):g} "
             "deg of the predicted pose") in text

@@ -54,7 +54,7 @@ class _BlindOnTheCurve:
     def __init__(self, vertices, from_m, to_m):
         self.v, self.from_m, self.to_m = vertices, from_m, to_m
 
-    def __call__(self, t_s, st, vertex):
+    def __call__(self, t_s, st, vertex, **gate):
         from types import SimpleNamespace
 
         d2 = (self.v.x_m - st.x_m) ** 2 + (self.v.y_m - st.y_m) ** 2
@@ -117,7 +117,7 @@ class _BlindUntil(_BlindOnTheCurve):
         super().__init__(vertices, -1.0, -1.0)
         self.t_s = t_s
 
-    def __call__(self, t_s, st, vertex):
+    def __call__(self, t_s, st, vertex, **gate):
         return None if t_s < self.t_s else super().__call__(t_s, st, vertex)
 
 
@@ -154,7 +154,7 @@ class _PushedOff(_BlindOnTheCurve):
         super().__init__(vertices, -1.0, -1.0)
         self.placed_s, self.last = None, None
 
-    def __call__(self, t_s, st, vertex):
+    def __call__(self, t_s, st, vertex, **gate):
         if self.last is not None and math.hypot(st.x_m - self.last[0], st.y_m - self.last[1]) \
                 > 0.2:  # moved by hand
             self.placed_s = t_s

@@ -9,16 +9,39 @@ lateral error). Beyond the limits the robot is lost. Poses are planar ``(x_m, y_
 ``MotionEstimate`` keeps the last estimate with its own time, so that a velocity between two
 estimates separated by frames without one is their motion over *their* time, not over one
 frame's (a log that lost 4 frames then showed 5 frames of motion over one frame's dt).
+``PredictionGate`` turns it into the pose a relocalization must agree with, for both loops.
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
+
+from vtr_cli.vision.reloc import MAX_PRIOR_JUMP_M
+
 MAX_DEAD_RECKON_M = 1.0
 MAX_DEAD_RECKON_S = 2.0
 
 Pose = tuple[float, float, float]
+
+# the prediction (the last estimate moved on at its velocity) is off by at most half the
+# acceleration times the time since squared: 5 m/s^2 is half a g, a car braking hard, beyond
+# any field robot; a relocalization farther than MAX_PRIOR_JUMP_M plus that is rejected
+MAX_ACCEL_MPS2 = 5.0
+
+
+def planar(T: np.ndarray) -> Pose:
+    """The planar pose (x_m, y_m, yaw_rad) of a 4x4."""
+    return float(T[0, 3]), float(T[1, 3]), math.atan2(T[1, 0], T[0, 0])
+
+
+def T_planar(pose: Pose) -> np.ndarray:
+    """The 4x4 of a planar pose (x_m, y_m, yaw_rad)."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    T = np.eye(4)
+    T[:2, :2], T[:2, 3] = [[c, -s], [s, c]], pose[:2]
+    return T
 
 
 def compose(pose: Pose, motion: Pose) -> Pose:
@@ -90,3 +113,33 @@ class MotionEstimate:
         dt = t_s - self.t_s
         vx, vy, w = self.velocity
         return self.pose[0] + vx * dt, self.pose[1] + vy * dt, self.pose[2] + w * dt
+
+
+class PredictionGate:
+    """The pose a relocalization must agree with, one rule for logs and the simulator: once
+    two fixes in a row give a velocity, the last estimate moved on at it (``MotionEstimate``),
+    within MAX_PRIOR_JUMP_M plus half of MAX_ACCEL_MPS2 times the time since that estimate
+    squared (and reloc's MAX_PRIOR_TURN_RAD): a view that only looks like one further on is no
+    fix. Dead-reckoned estimates keep it armed (their motion is measured, by odometry or VO
+    against the fix: a wrong match refused once must not pass at the next step); a step
+    without an estimate (lost, a frozen frame) leaves everything as it was."""
+
+    def __init__(self) -> None:
+        self.motion = MotionEstimate()
+        self.fixes_in_a_row = 0
+
+    def prior(self, t_s: float, T_map_vertex: np.ndarray) -> tuple[np.ndarray | None, float]:
+        """``Relocalizer.localize``'s ``prior`` (T_vertex_base predicted at ``t_s`` relative to
+        the vertex at ``T_map_vertex``; None while no velocity is to be trusted) and
+        ``prior_jump_m`` (m)."""
+        predicted = self.motion.predict(t_s)
+        if predicted is None or self.fixes_in_a_row < 2:
+            return None, MAX_PRIOR_JUMP_M
+        return (T_planar(relative(planar(T_map_vertex), predicted)),
+                MAX_PRIOR_JUMP_M + 0.5 * MAX_ACCEL_MPS2 * (t_s - self.motion.t_s) ** 2)
+
+    def update(self, t_s: float, pose: Pose, fixed: bool) -> Pose:
+        """Take the estimate at ``t_s`` (``fixed``: a relocalization, else dead-reckoned);
+        return the velocity since the last one (``MotionEstimate.update``)."""
+        self.fixes_in_a_row += fixed
+        return self.motion.update(t_s, pose)

@@ -13,7 +13,12 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pandas as pd
 
-from vtr_cli.control.deadreckon import MAX_DEAD_RECKON_S, DeadReckoner, relative
+from vtr_cli.control.deadreckon import (
+    MAX_DEAD_RECKON_S,
+    DeadReckoner,
+    PredictionGate,
+    relative,
+)
 from vtr_cli.control.tracker import PathController
 from vtr_cli.geometry import NearestVertexTracker, planar_errors, wrap_angle
 from vtr_cli.params import ControllerParams, IlcParams
@@ -241,6 +246,7 @@ def drive_repeat(
         true_vertices, controller, ilc, omega_ff_radps, max_yaw)
     est_vertex = 0
     reckoner = DeadReckoner()  # no fix yet: the start offset is unknown to the robot
+    gate = PredictionGate()  # the pose a fix must agree with, from the estimates' motion
     placed_s = 0.0  # when the robot was last put down (the start, an intervention)
     odometry = WheelOdometry(scenario, trial)
     odometry.update(0.0, st.x_m, st.y_m, st.yaw_rad)
@@ -263,6 +269,7 @@ def drive_repeat(
             truth.relocate(ti)
             est_vertex = ti
             reckoner.lose()
+            gate = PredictionGate()  # put down by hand: no motion to predict from
             placed_s = k * dt
             ti, t_lon, t_lat, t_head = truth.errors(st.x_m, st.y_m, st.yaw_rad)
         if localizer is None:
@@ -270,7 +277,8 @@ def drive_repeat(
             n = noise.standard_normal(3)
             lon, lat, head = lon + sig_l * n[0], lat + sig_l * n[1], wrap_angle(head + sig_h * n[2])
         else:
-            r = localizer(k * dt, st, est_vertex)
+            prior, jump_m = gate.prior(k * dt, vertices.T_map_vertex(est_vertex))
+            r = localizer(k * dt, st, est_vertex, prior=prior, prior_jump_m=jump_m)
             if r is not None:
                 inliers = r.inliers
                 # the pose in the map through the keyframe's vertex, then the errors to the
@@ -306,6 +314,7 @@ def drive_repeat(
                     true_y_m=st.y_m, true_yaw_rad=st.yaw_rad, true_lateral_error_m=t_lat,
                     true_heading_error_rad=t_head))
                 break
+            gate.update(k * dt, pose, r is not None)
             est_vertex, lon, lat, head = ctl.errors(*pose)
             i = est_vertex
         c = ctl.command(i, lon, lat, head, st.speed_mps)

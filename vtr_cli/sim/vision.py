@@ -21,7 +21,12 @@ from vtr_cli.sim.scenario import Scenario
 from vtr_cli.store.experiences import NOT_RELOCALIZED
 from vtr_cli.store.mapstore import Vertices, VtrMap
 from vtr_cli.vision.features import StereoFeatures
-from vtr_cli.vision.reloc import ExperienceCollector, Relocalization, Relocalizer
+from vtr_cli.vision.reloc import (
+    MAX_PRIOR_JUMP_M,
+    ExperienceCollector,
+    Relocalization,
+    Relocalizer,
+)
 
 
 def true_vertices(scenario: Scenario, vmap: VtrMap) -> Vertices:
@@ -75,12 +80,16 @@ class VisionLocalizer:
         self.collector = ExperienceCollector(vmap, T_base_cam) if experiences > 0 else None
         self._used: dict[int, int] = {}  # step time (us) -> the keyframe that localized it
 
-    def __call__(self, t_s: float, st: RobotState, vertex: int) -> Relocalization | None:
+    def __call__(self, t_s: float, st: RobotState, vertex: int, prior: np.ndarray | None = None,
+                 prior_jump_m: float = MAX_PRIOR_JUMP_M) -> Relocalization | None:
+        """The relocalization of the pair seen at ``st`` against ``vertex`` and its neighbours,
+        gated by the drive loop's prediction (``prior``, ``prior_jump_m``: the
+        ``control.deadreckon.PredictionGate`` that log repeats apply too)."""
         left, right = self.camera(t_s, st)
         if self.rectify is not None:
             left, right = self.rectify(left, right)
         pts = self.reloc.corrected(self.features(left, right))  # at the map's offset
-        r = self.reloc.localize(pts, vertex)
+        r = self.reloc.localize(pts, vertex, prior=prior, prior_jump_m=prior_jump_m)
         if r is not None:
             self._used[round(t_s * 1e6)] = r.experience
             if self.collector is not None:
