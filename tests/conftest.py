@@ -84,6 +84,19 @@ def sim_teach(tmp_path_factory) -> Path:
     return d
 
 
+@pytest.fixture(scope="session")
+def sim_trial(tmp_path_factory) -> Path:
+    """A folder with the small scenario (``s.toml``) and a map taught from it by the simulator
+    (``map``) with trial 1 repeated (truth-localized); shared, so tests copy the map."""
+    from vtr_cli.repeat import RepeatConfig, repeat
+
+    d = tmp_path_factory.mktemp("sim-trial")
+    (d / "s.toml").write_text(SMALL_SCENARIO)
+    teach(TeachConfig(map_dir=d / "map", scenario_path=d / "s.toml"))
+    repeat(RepeatConfig(map_dir=d / "map", scenario_path=d / "s.toml", trial=1))
+    return d
+
+
 @pytest.fixture
 def small_scenario(tmp_path: Path) -> Path:
     path = tmp_path / "small.toml"

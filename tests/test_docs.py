@@ -269,19 +269,21 @@ def test_readme_experiments_block_is_the_one_make_bench_writes():
         assert not typed, f"figures typed outside the experiments block: {typed}"
 
 
-# sentences of "Learning at 1.0 m/s" whose figures are the learning block's (issue 14's typed
-# "1.24x" of --speed auto's creep stayed in its prose): each from its start to its full stop
-LEARNING_FROM_THE_BLOCK = ("`S` scaled with `v^2`",)
-
-
 def test_readme_learning_prose_quotes_the_learning_block_not_typed_figures():
+    """README's "Learning at 1.0 m/s" held measured figures typed by hand (issue 14's "1.24x"
+    of --speed auto's creep; the P law's 0.31-0.49 m, norm-optimal's 0.033-0.052 m, experiment
+    1's 50.7 / 23.1 deg/s, ...): its figures are the learning block's, pointed to. The only
+    figures left in its prose are issue 14's goal (tests/test_experiments_goal.py's bounds)."""
+    from tests.test_experiments_goal import GOAL_M, GOAL_NORM_OPTIMAL_M
+
     section = README[README.index("### Learning at 1.0 m/s"):].split("\n#", 1)[0]
     section = " ".join(section.split())  # the sentences unwrapped
-    for start in LEARNING_FROM_THE_BLOCK:
-        assert start in section, start
-        sentence = section[section.index(start):].split(". ", 1)[0]
-        typed = TYPED_FIGURE.findall(sentence)
-        assert not typed, f"figures typed in {sentence!r}: {typed}"
+    assert "`S` scaled with `v^2`" in section and "the learning block" in section
+    goal = {f"{GOAL_M:.2f} m", f"{GOAL_NORM_OPTIMAL_M:.2f} m"}
+    typed = [f for f in TYPED_FIGURE.findall(section) if f not in goal]
+    assert not typed, f"figures typed in README's Learning at 1.0 m/s: {typed}"
+    assert (f"every law within {GOAL_M:.2f} m, norm-optimal within {GOAL_NORM_OPTIMAL_M:.2f} m"
+            in section)
 
 
 def test_readme_documents_the_light():

@@ -15,7 +15,6 @@ import time
 import numpy as np
 import pytest
 
-from tests.conftest import SMALL_SCENARIO
 from tests.test_cli import VTR
 from vtr_cli.errors import VtrError
 from vtr_cli.repeat import RepeatConfig, repeat
@@ -53,11 +52,10 @@ def state(m):
 
 
 @pytest.fixture(scope="module")
-def base(tmp_path_factory):
+def base(sim_trial, tmp_path_factory):
     d = tmp_path_factory.mktemp("crash")
-    (d / "s.toml").write_text(SMALL_SCENARIO)
-    teach(TeachConfig(map_dir=d / "map", scenario_path=d / "s.toml"))
-    repeat(RepeatConfig(map_dir=d / "map", scenario_path=d / "s.toml", trial=1))
+    shutil.copy(sim_trial / "s.toml", d / "s.toml")
+    shutil.copytree(sim_trial / "map", d / "map")
     t0 = time.perf_counter()
     subprocess.run(_cmd("repeat", "--sim", d / "s.toml", "--map", d / "map", "--trial", 2,
                         "--force"), check=True, capture_output=True)

@@ -12,7 +12,6 @@ import pytest
 
 from tests.test_docs import NAME, documented
 from vtr_cli.errors import IlcMemoryError, MapFormatError, ScenarioError
-from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.store.experiences import (
     EXPERIENCES_DIR,
     INDEX_FILE,
@@ -29,6 +28,7 @@ from vtr_cli.store.mapstore import (
     CAMERA_OPTIONAL,
     GRAVITY_FIELDS,
     MAP_FILE,
+    RECORDED_BY_FIELDS,
     SOURCE_FIELDS,
     load_map,
 )
@@ -97,17 +97,11 @@ def log_map(sim_teach, tmp_path):
 
 
 @pytest.fixture(scope="module")
-def trial_map(tmp_path_factory):
+def trial_map(sim_trial, tmp_path_factory):
     """A simulator map with trial 1 and a tuning.json (not to be edited: tests copy it)."""
-    from tests.conftest import SMALL_SCENARIO
-    from vtr_cli.teach import TeachConfig, teach
-
-    d = tmp_path_factory.mktemp("trial-map")
-    (d / "s.toml").write_text(SMALL_SCENARIO)
-    teach(TeachConfig(map_dir=d / "map", scenario_path=d / "s.toml"))
-    repeat(RepeatConfig(map_dir=d / "map", scenario_path=d / "s.toml", trial=1))
-    write_tuning(d / "map", {"law": "p", "lookahead": 3})
-    return d / "map"
+    m = shutil.copytree(sim_trial / "map", tmp_path_factory.mktemp("trial-map") / "map")
+    write_tuning(m, {"law": "p", "lookahead": 3})
+    return m
 
 
 @pytest.mark.parametrize("edit, key, near", [
@@ -117,12 +111,37 @@ def trial_map(tmp_path_factory):
     (lambda d: d["camera"].update(extrinsic_sorce="x"), "extrinsic_sorce", "extrinsic_source"),
     (lambda d: d["camera"]["calibration"].update(fx=1.0), "fx", "fx_px"),
     (lambda d: d["keyframes"].update(block_sise=64), "block_sise", "block_size"),
+    (lambda d: d["source"]["recorded_by"].update(scenario_sha265="x"),
+     "source.recorded_by.scenario_sha265", "scenario_sha256"),
+    (lambda d: d["source"]["recorded_by"].update(time_of_day=11), "source.recorded_by.time_of_day",
+     "time_of_day_h"),
 ])
 def test_a_misspelt_key_in_map_json_is_refused(log_map, edit, key, near):
     edit_json(log_map / MAP_FILE, edit)
     with pytest.raises(MapFormatError, match=unknown(key, near)) as err:
         load_map(log_map)
     assert str(err.value).startswith(str(log_map / MAP_FILE)) and "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("key, value, says", [
+    ("trial", 1, "a string of an integer"),  # MCAP metadata holds strings: teach copies them
+    ("trial", "1.5", "a string of an integer"),
+    ("stamp_origin_ns", "--5", "a string of an integer"),
+    ("time_of_day_h", "nan", "a string of a number"),
+    ("pass", "teech", "'teach' or 'repeat'"),
+    ("scenario_sha256", "ABC", "64 hexadecimal digits"),
+    ("robot", "[1, 2]", "a string of a JSON object"),
+    ("scenario", None, "a string"),
+])
+def test_a_wrongly_typed_recorded_by_value_is_refused(log_map, key, value, says):
+    """map.json source.recorded_by (teach's copy of the log's vtr_sim record) was any object:
+    its values are checked as `vtr sim record` writes them."""
+    f = log_map / MAP_FILE
+    assert key in json.loads(f.read_text())["source"]["recorded_by"]  # the edit replaces one
+    edit_json(f, lambda d: d["source"]["recorded_by"].update({key: value}))
+    with pytest.raises(MapFormatError, match=re.escape(f"'source.recorded_by.{key}' is ")) as e:
+        load_map(log_map)
+    assert says in str(e.value) and "\n" not in str(e.value)
 
 
 def test_a_newer_map_version_is_refused_as_such_before_its_keys(log_map):
@@ -283,7 +302,7 @@ def test_the_documented_keys_are_the_readers_known_keys():
     identity = {"format", "version", "sha256"}
     rows = documented("map.json")
     assert set(rows) - identity == {*MAP_FIELDS, *MAP_OPTIONAL}
-    for key, known in (("source", {**SOURCE_FIELDS, **GRAVITY_FIELDS}),
+    for key, known in (("source", {**SOURCE_FIELDS, **GRAVITY_FIELDS, **RECORDED_BY_FIELDS}),
                        ("camera", {**CAMERA_FIELDS, **CAMERA_OPTIONAL, **CALIBRATION_FIELDS,
                                    **CALIBRATION_OPTIONAL}),
                        ("keyframes", DESCRIPTION_FIELDS)):

@@ -156,12 +156,18 @@ class MapInfo:
 # readers: none has been dropped, so there are no legacy ones): any other is refused
 GRAVITY_FIELDS = {"aligned": sc.flag, "imu_topic": sc.optional(sc.text), "samples": sc.count,
                   "tilt_deg": sc.number_or_null, "note": sc.text}
+# the teach log's vtr_sim metadata record (record.sim_metadata), which teach copies: every key
+# `vtr sim record` ever wrote there (pass, scenario, scenario_sha256, stamp_origin_ns, trial
+# since the record exists, robot and time_of_day_h since the plant and the light), each value
+# a string as MCAP metadata holds it
+RECORDED_BY_FIELDS = {"pass": sc.one_of("teach", "repeat"), "scenario": sc.text,
+                      "scenario_sha256": sc.hex_digest(64), "stamp_origin_ns": sc.integer_text,
+                      "trial": sc.integer_text, "time_of_day_h": sc.number_text,
+                      "robot": sc.json_object_text}
 SOURCE_FIELDS = {"kind": sc.text, "scenario": sc.text, "scenario_file": sc.text,
                  "scenario_sha256": sc.text, "teach_speed_mps": sc.number, "log": sc.text,
                  "odometry": sc.text, "gravity": sc.record(GRAVITY_FIELDS),
-                 # the teach log's vtr_sim metadata record as it is (teach copies it): the log's
-                 # keys, which the log's reader (`vtr repeat LOG`) checks, not map.json's
-                 "recorded_by": sc.mapping}
+                 "recorded_by": sc.record(RECORDED_BY_FIELDS)}
 MAP_FIELDS = {
     "map_id": sc.text, "created_utc": sc.text, "source": sc.record(SOURCE_FIELDS),
     "vertex_spacing_m": sc.positive, "vertex_rotation_deg": sc.number,

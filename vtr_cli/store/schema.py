@@ -92,10 +92,53 @@ def positive_count(v: Any) -> bool:
     return integer(v) and v > 0
 
 
+def integer_text(v: Any) -> bool:
+    """A string holding a decimal integer (a value of MCAP metadata, which holds strings)."""
+    if not isinstance(v, str):
+        return False
+    digits = v[1:] if v.startswith("-") else v
+    return digits.isascii() and digits.isdigit()
+
+
+def number_text(v: Any) -> bool:
+    """A string holding a finite number (a value of MCAP metadata)."""
+    try:
+        return isinstance(v, str) and math.isfinite(float(v))
+    except ValueError:
+        return False
+
+
+def json_object_text(v: Any) -> bool:
+    """A string holding a JSON object (a value of MCAP metadata)."""
+    import json
+
+    try:
+        return isinstance(v, str) and isinstance(json.loads(v), dict)
+    except ValueError:
+        return False
+
+
+def one_of(*values: str) -> Check:
+    """One of the strings ``values``."""
+    def ok(v: Any) -> bool:
+        return v in values
+    ok.__name__ = " or ".join(repr(x) for x in values)
+    return ok
+
+
+def hex_digest(n: int) -> Check:
+    """A string of ``n`` lowercase hexadecimal digits (a SHA-256's 64)."""
+    def ok(v: Any) -> bool:
+        return isinstance(v, str) and len(v) == n and all(c in "0123456789abcdef" for c in v)
+    ok.__name__ = f"{n} hexadecimal digits"
+    return ok
+
+
 _NAMES = {number: "a number", number_or_null: "a number or null", integer: "an integer",
           text: "a string", flag: "true or false", mapping: "an object", texts: "a list of strings",
           positive: "a positive number", count: "an integer >= 0",
-          positive_count: "a positive integer"}
+          positive_count: "a positive integer", integer_text: "a string of an integer",
+          number_text: "a string of a number", json_object_text: "a string of a JSON object"}
 
 
 def _name(check: Check) -> str:
