@@ -31,6 +31,17 @@ def frozen(frames, at):
     return out
 
 
+def speed_error_mps(log, steps) -> float:
+    """The largest difference of a localized step's speed from the truth's (the log's
+    /ground_truth/pose between steps), past the first second (the low pass starts at 0 m/s)."""
+    truth = read_poses(open_log(log), "/ground_truth/pose")
+    xy = np.array([interpolate_pose(*truth, s)[:2, 3] for s in steps["stamp_ns"]])
+    true_speed = np.linalg.norm(np.diff(xy, axis=0), axis=1) / np.diff(steps["stamp_ns"]) * 1e9
+    fixed = (steps["status"] == "localized").to_numpy()[1:].copy()
+    fixed[:10] = False
+    return float(np.abs(steps["speed_mps"].to_numpy()[1:][fixed] - true_speed[fixed]).max())
+
+
 def test_a_frozen_camera_is_no_fix_and_leaves_the_speed_true(sim_teach, tmp_path):
     """The small scenario's teach log (0.4 m/s) repeated on its own map, vision speed only,
     with the camera frozen for five frames: before, each frozen frame was a fix at the 29th
@@ -46,13 +57,7 @@ def test_a_frozen_camera_is_no_fix_and_leaves_the_speed_true(sim_teach, tmp_path
     assert r.frames_lost == len(FROZEN) and r.degraded
     assert list(steps["status"].iloc[list(FROZEN)]) == ["lost"] * len(FROZEN)
     assert steps["status"].iloc[max(FROZEN) + 1:].eq("localized").all()
-    truth = read_poses(open_log(sim_teach / "teach.mcap"), "/ground_truth/pose")
-    xy = np.array([interpolate_pose(*truth, s)[:2, 3] for s in steps["stamp_ns"]])
-    true_speed = np.linalg.norm(np.diff(xy, axis=0), axis=1) / np.diff(steps["stamp_ns"]) * 1e9
-    fixed = (steps["status"] == "localized").to_numpy()[1:].copy()
-    fixed[:10] = False  # the low pass starts at 0 m/s: its first second is the filter's rise
-    d = steps["speed_mps"].to_numpy()[1:][fixed] - true_speed[fixed]
-    assert np.abs(d).max() <= SIM_SPEED_NOISE_MPS
+    assert speed_error_mps(sim_teach / "teach.mcap", steps) <= SIM_SPEED_NOISE_MPS
 
 
 def test_a_frozen_kitti_frame_spikes_no_speed_and_keeps_the_gate(kitti_even_map, tmp_path):

@@ -72,7 +72,7 @@ class LogRun:
     dead_reckoned: int
     lost: int
     unpaired_frames: int
-    skipped_messages: int
+    skipped_messages: int  # corrupt messages, and pairs out of stamp order, left out
     loop_s: float
     speed_source: str
     control_rate_hz: float  # the robot's: its command topic's rate, else the frame rate
@@ -198,11 +198,17 @@ def drive_log(
     counts = {"localized": 0, "dead-reckoned": 0, "lost": 0}
     stream = StereoStream(log, topics, cal)
     last = None  # the frame before, to tell a frozen camera
+    out_of_order = 0  # pairs whose stamp is not after the one before: left out
     t_loop = time.perf_counter()
     for k, (frame, pts) in enumerate(points_ahead(stream.pairs(), stream.decode, cal)):
+        stamp = frame.stamp_ns
+        if last is not None and stamp <= last.stamp_ns:  # a step cannot go back in time
+            out_of_order += 1
+            _log.warning("%s: the pair at %d ns is not after the one before (%d ns): left out",
+                         log.path, stamp, last.stamp_ns)
+            continue
         stale, last = frozen(frame, last), frame
         pts = reloc.corrected(pts)  # depths at the map's disparity offset
-        stamp = frame.stamp_ns
         t_first = stamp if t_first is None else t_first
         t_s = (stamp - t_first) / 1e9
         predicted = gate.motion.predict(t_s)
@@ -257,7 +263,7 @@ def drive_log(
                 reckoner.lose()  # gated from the last estimate, over the time since it
                 fix = None
             v_log, w_log = _at_or_before(cmd, stamp)
-            rows.append(StepRow(k, t_s, vertex, float(verts.distance_m[vertex]), "lost",
+            rows.append(StepRow(len(rows), t_s, vertex, float(verts.distance_m[vertex]), "lost",
                                 stamp_ns=stamp, logged_speed_cmd_mps=v_log,
                                 logged_omega_cmd_radps=w_log))
             if progress:
@@ -274,8 +280,8 @@ def drive_log(
         speed = v_odo if math.isfinite(v_odo) else vision_speed
         c = ctl.command(vertex, lon, lat, head, max(speed, MIN_SPEED_MPS))
         v_log, w_log = _at_or_before(cmd, stamp)
-        rows.append(StepRow(k, t_s, vertex, float(verts.distance_m[vertex]) + lon, status, lon,
-                            lat, head, speed, c.omega_fb_radps, c.omega_ff_radps,
+        rows.append(StepRow(len(rows), t_s, vertex, float(verts.distance_m[vertex]) + lon,
+                            status, lon, lat, head, speed, c.omega_fb_radps, c.omega_ff_radps,
                             c.omega_cmd_radps, c.ilc_lateral_error_m, c.ilc_heading_error_rad,
                             inliers, experience_id=used, stamp_ns=stamp,
                             logged_speed_cmd_mps=v_log, logged_omega_cmd_radps=w_log))
@@ -288,7 +294,7 @@ def drive_log(
     steps = step_table(rows, LOG_COLUMNS)
     unpaired = stream.stats.unpaired_left + stream.stats.unpaired_right
     return LogRun(steps, len(rows), counts["localized"], counts["dead-reckoned"], counts["lost"],
-                  unpaired, log.skipped + stream.stats.corrupt, loop_s,
+                  unpaired, log.skipped + stream.stats.corrupt + out_of_order, loop_s,
                   odometry_topic if odo is not None else "vision",
                   _rate_hz(cmd[0] if cmd is not None and cmd[0].size > 1
                            else steps["stamp_ns"].to_numpy()), collector)
