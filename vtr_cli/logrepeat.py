@@ -250,7 +250,7 @@ def drive_log(
                 since, inliers = planar(d.T_vertex_base), d.inliers
             elif odo_poses is not None:
                 since = planar(inv_T(interpolate_pose(*odo_poses, fix[0])) @
-                                interpolate_pose(*odo_poses, stamp))
+                               interpolate_pose(*odo_poses, stamp))
             else:
                 since = None
             pose = reckoner.carry(t_s, since)

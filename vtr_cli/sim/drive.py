@@ -219,7 +219,8 @@ def drive_repeat(
     intervenes: the robot is put back at rest on the nearest vertex and the run goes on
     (counted, and marked ``intervention`` in the step table). The trial ends when the robot
     passes the last vertex, or unfinished (lost, or after ``TIME_LIMIT_FACTOR`` times its
-    nominal duration).
+    nominal duration). A relocalization is gated by the prediction as a log repeat's is
+    (``control.deadreckon.PredictionGate``).
     """
     route = build_route(scenario.segments)
     terrain = Terrain(route, trial_zones(scenario, trial))
