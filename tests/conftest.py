@@ -144,10 +144,11 @@ def replay(sim_teach, tmp_path_factory):
     return d, sim_map, log_map, runs
 
 
-def crafted_stereo_log(src: Path, out: Path, craft) -> Path:
+def crafted_stereo_log(src: Path, out: Path, craft, info=None) -> Path:
     """The rectified stereo pairs of log ``src`` written to ``out`` (images and camera_info
     only: no odometry, no ground truth), the list of (stamp_ns, left, right) passed through
-    ``craft`` first: a crafted log built by the project's own writer."""
+    ``craft`` first, and each pair's CameraInfo fields through ``info(k, side, fields)``: a
+    crafted log built by the project's own writer."""
     from vtr_cli.logs.reader import open_log
     from vtr_cli.logs.stereo import StereoOptions, StereoStream, choose_stereo
     from vtr_cli.logs.writer import LogWriter, camera_info_fields
@@ -160,10 +161,11 @@ def crafted_stereo_log(src: Path, out: Path, craft) -> Path:
                                          cal.cy_px, -cal.fx_px * cal.baseline_m)}
     frames = craft([(f.stamp_ns, f.left, f.right) for f in StereoStream(log, topics, cal)])
     with LogWriter(out) as w:
-        for stamp, left, right in frames:
+        for k, (stamp, left, right) in enumerate(frames):
             for side, img in (("left", left), ("right", right)):
                 frame = f"stereo_{side}_optical"
-                w.camera_info(f"/stereo/{side}/camera_info", stamp, frame, infos[side])
+                fields = infos[side] if info is None else info(k, side, dict(infos[side]))
+                w.camera_info(f"/stereo/{side}/camera_info", stamp, frame, fields)
                 w.image(f"/stereo/{side}/image_rect", stamp, frame, img, None)
     return out
 

@@ -43,3 +43,23 @@ def test_a_pair_out_of_stamp_order_is_left_out(sim_teach, tmp_path, craft):
     assert len(steps) == FRAMES - 1 and (np.diff(steps["stamp_ns"]) > 0).all()
     assert (np.diff(steps["step"]) == 1).all()
     assert speed_error_mps(sim_teach / "teach.mcap", steps) <= SIM_SPEED_NOISE_MPS
+
+
+def test_a_camera_info_that_changes_mid_log_is_refused(sim_teach, tmp_path):
+    """The pair is rectified and relocalized with the first CameraInfo throughout: a log whose
+    left camera's K and P change (fx 10 % larger) at pair 20 repeated to the end with the old
+    calibration (exit 0). Now it is one line naming the log, the topic and where (exit 1)."""
+    def info(k, side, fields):
+        if k >= BAD and side == "left":
+            fields["k"] = [fields["k"][0] * 1.1, *fields["k"][1:]]
+            fields["p"] = [fields["p"][0] * 1.1, *fields["p"][1:]]
+        return fields
+
+    log = crafted_stereo_log(sim_teach / "teach.mcap", tmp_path / "c.mcap",
+                             lambda frames: frames[:FRAMES], info)
+    m = shutil.copytree(sim_teach / "map", tmp_path / "map")
+    p = vtr("repeat", log, "--map", m, "--trial", 1, "--experiences", 0)
+    errors = [ln for ln in p.stderr.splitlines() if ln.startswith("vtr: error: ")]
+    assert p.returncode == 1 and len(errors) == 1 and "Traceback" not in p.stderr, p.stderr
+    assert str(log) in errors[0] and "/stereo/left/camera_info changes at" in errors[0]
+    assert not (m / "trials" / "0001").exists()

@@ -196,7 +196,8 @@ def drive_log(
     stride = search_stride(verts.distance_m)
     vision_speed = 0.0
     counts = {"localized": 0, "dead-reckoned": 0, "lost": 0}
-    stream = StereoStream(log, topics, cal)
+    # rectified with the first CameraInfo throughout: a log that changes it is refused
+    stream = StereoStream(log, topics, cal, one_camera_info=not stereo.calib)
     last = None  # the frame before, to tell a frozen camera
     out_of_order = 0  # pairs whose stamp is not after the one before: left out
     t_loop = time.perf_counter()

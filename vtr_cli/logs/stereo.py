@@ -255,11 +255,15 @@ class PairStats:
     corrupt: int = 0
 
 
-def pair_messages(log_: Log, topics: StereoTopics, tolerance_ns: int, stats: PairStats
-                  ) -> Iterator[tuple[int, object, object]]:
+def pair_messages(log_: Log, topics: StereoTopics, tolerance_ns: int, stats: PairStats,
+                  one_camera_info: bool = False) -> Iterator[tuple[int, object, object]]:
     """(left stamp, left message, right message) of frames whose header stamps agree within
     ``tolerance_ns``; a frame whose partner never comes is counted in ``stats``, never paired
-    with another. Only a few frames are held at a time."""
+    with another. Only a few frames are held at a time. With ``one_camera_info`` the pair's
+    CameraInfo messages are read alongside (the same chunks) and a LogError names the first
+    that differs from its topic's first (:func:`camera_info_key`)."""
+    infos = [t for t in (topics.left_info, topics.right_info) if t] if one_camera_info else []
+    first_info: dict[str, tuple] = {}
     queues: dict[str, deque] = {topics.left: deque(), topics.right: deque()}
     other = {topics.left: topics.right, topics.right: topics.left}
 
@@ -269,7 +273,14 @@ def pair_messages(log_: Log, topics: StereoTopics, tolerance_ns: int, stats: Pai
         else:
             stats.unpaired_right += 1
 
-    for m in log_.messages([topics.left, topics.right]):
+    for m in log_.messages([topics.left, topics.right, *infos]):
+        if m.topic not in queues:  # a CameraInfo
+            if first_info.setdefault(m.topic, key := camera_info_key(m, log_.path)) != key:
+                raise LogError(f"{log_.path}: {m.topic} changes at log time {m.log_time_ns} ns "
+                               "(another size, distortion, K, R or P than its first message): "
+                               "the pair is rectified with one calibration; cut the log there, "
+                               "or give --calib FILE")
+            continue
         t = image_stamp_ns(m, log_.path)
         mine, theirs = queues[m.topic], queues[other[m.topic]]
         # drop partner frames too old to ever pair with this or a later frame
@@ -291,6 +302,18 @@ def pair_messages(log_: Log, topics: StereoTopics, tolerance_ns: int, stats: Pai
     for topic, q in queues.items():
         for _ in q:
             unpaired(topic)
+
+
+def camera_info_key(m, path: Path) -> tuple:
+    """What of a CameraInfo message rectification uses (size, distortion model and
+    coefficients, K, R, P), to compare messages by; a LogError if it is not a CameraInfo."""
+    msg = m.msg
+    try:
+        return (int(msg.width), int(msg.height), str(msg.distortion_model),
+                *(tuple(np.asarray(v, dtype=float).ravel()) for v in (msg.d, msg.k, msg.r, msg.p)))
+    except (AttributeError, TypeError, ValueError, OverflowError) as exc:
+        raise LogError(f"{path}: {m.topic} at log time {m.log_time_ns} ns: not a standard "
+                       f"sensor_msgs/CameraInfo ({exc})") from None
 
 
 def image_stamp_ns(m, path: Path) -> int:
@@ -335,6 +358,7 @@ class StereoStream:
     calibration: StereoCalibration
     tolerance_ns: int = DEFAULT_PAIR_TOLERANCE_NS
     stats: PairStats = field(default_factory=PairStats)
+    one_camera_info: bool = False  # refuse a log whose CameraInfo changes (pair_messages)
 
     def __post_init__(self) -> None:
         self._rectify = Rectifier(self.calibration)
@@ -347,7 +371,8 @@ class StereoStream:
 
     def pairs(self) -> Iterator[tuple[int, object, object]]:
         """The paired, still encoded messages (decode them with :meth:`decode`, in any thread)."""
-        return pair_messages(self.log, self.topics, self.tolerance_ns, self.stats)
+        return pair_messages(self.log, self.topics, self.tolerance_ns, self.stats,
+                             self.one_camera_info)
 
     def decode(self, t: int, lm, rm) -> StereoFrame | None:
         """Decode and rectify one pair of messages. A pair with a corrupt image is counted in
