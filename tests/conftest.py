@@ -84,6 +84,19 @@ def sim_teach(tmp_path_factory) -> Path:
     return d
 
 
+@pytest.fixture(scope="session")
+def sim_trial(tmp_path_factory) -> Path:
+    """A folder with the small scenario (``s.toml``) and a map taught from it by the simulator
+    (``map``) with trial 1 repeated (truth-localized); shared, so tests copy the map."""
+    from vtr_cli.repeat import RepeatConfig, repeat
+
+    d = tmp_path_factory.mktemp("sim-trial")
+    (d / "s.toml").write_text(SMALL_SCENARIO)
+    teach(TeachConfig(map_dir=d / "map", scenario_path=d / "s.toml"))
+    repeat(RepeatConfig(map_dir=d / "map", scenario_path=d / "s.toml", trial=1))
+    return d
+
+
 @pytest.fixture
 def small_scenario(tmp_path: Path) -> Path:
     path = tmp_path / "small.toml"
@@ -129,3 +142,40 @@ def replay(sim_teach, tmp_path_factory):
                 "--experiences", 0)
             for t in (1, 2)]
     return d, sim_map, log_map, runs
+
+
+def crafted_stereo_log(src: Path, out: Path, craft, info=None) -> Path:
+    """The rectified stereo pairs of log ``src`` written to ``out`` (images and camera_info
+    only: no odometry, no ground truth), the list of (stamp_ns, left, right) passed through
+    ``craft`` first, and each pair's CameraInfo fields through ``info(k, side, fields)``: a
+    crafted log built by the project's own writer."""
+    from vtr_cli.logs.reader import open_log
+    from vtr_cli.logs.stereo import StereoOptions, StereoStream, choose_stereo
+    from vtr_cli.logs.writer import LogWriter, camera_info_fields
+
+    log = open_log(src)
+    topics, cal = choose_stereo(log, StereoOptions())
+    infos = {"left": camera_info_fields(cal.width, cal.height, cal.fx_px, cal.fy_px, cal.cx_px,
+                                        cal.cy_px),
+             "right": camera_info_fields(cal.width, cal.height, cal.fx_px, cal.fy_px, cal.cx_px,
+                                         cal.cy_px, -cal.fx_px * cal.baseline_m)}
+    frames = craft([(f.stamp_ns, f.left, f.right) for f in StereoStream(log, topics, cal)])
+    with LogWriter(out) as w:
+        for k, (stamp, left, right) in enumerate(frames):
+            for side, img in (("left", left), ("right", right)):
+                frame = f"stereo_{side}_optical"
+                fields = infos[side] if info is None else info(k, side, dict(infos[side]))
+                w.camera_info(f"/stereo/{side}/camera_info", stamp, frame, fields)
+                w.image(f"/stereo/{side}/image_rect", stamp, frame, img, None)
+    return out
+
+
+@pytest.fixture(scope="session")
+def kitti_even_map(tmp_path_factory) -> Path:
+    """The map taught on kitti-straight's even frames (a vertex every 2.4 m)."""
+    from vtr_cli.convert import ConvertConfig, convert
+
+    d = tmp_path_factory.mktemp("kitti-even")
+    convert(ConvertConfig("kitti", shared("kitti-straight"), d / "even.mcap", every=2))
+    teach(TeachConfig(map_dir=d / "m", log=d / "even.mcap"))
+    return d / "m"

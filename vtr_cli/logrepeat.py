@@ -23,7 +23,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pandas as pd
 
-from vtr_cli.control.deadreckon import DeadReckoner, MotionEstimate, relative
+from vtr_cli.control.deadreckon import DeadReckoner, PredictionGate, planar
 from vtr_cli.control.feedback import MIN_SPEED_MPS
 from vtr_cli.control.tracker import PathController
 from vtr_cli.errors import LocalizationError, LogError
@@ -59,11 +59,6 @@ def search_stride(distance_m: np.ndarray) -> int:
     widest = float(gaps.max()) if gaps.size else 0.0
     return 3 if widest <= 0 else max(1, min(3, int(MAX_OFFSET_M // widest)))
 
-# the prediction (the last estimate moved on at its velocity) is off by at most half the
-# acceleration times the time since squared: 5 m/s^2 is half a g, a car braking hard, beyond
-# any field robot; a relocalization farther than MAX_PRIOR_JUMP_M plus that is rejected
-MAX_ACCEL_MPS2 = 5.0
-
 Progress = Callable[[int, int], None]
 
 
@@ -77,7 +72,7 @@ class LogRun:
     dead_reckoned: int
     lost: int
     unpaired_frames: int
-    skipped_messages: int
+    skipped_messages: int  # corrupt messages, and pairs out of stamp order, left out
     loop_s: float
     speed_source: str
     control_rate_hz: float  # the robot's: its command topic's rate, else the frame rate
@@ -118,18 +113,6 @@ def _at_or_before(series, stamp_ns: int) -> tuple[float, float]:
         return math.nan, math.nan
     i = int(np.searchsorted(series[0], stamp_ns, side="right")) - 1
     return (float(series[1][i]), float(series[2][i])) if i >= 0 else (math.nan, math.nan)
-
-
-def _planar(T: np.ndarray) -> tuple[float, float, float]:
-    return float(T[0, 3]), float(T[1, 3]), math.atan2(T[1, 0], T[0, 0])
-
-
-def _T_planar(pose: tuple[float, float, float]) -> np.ndarray:
-    """The 4x4 of a planar pose (x_m, y_m, yaw_rad)."""
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    T = np.eye(4)
-    T[:2, :2], T[:2, 3] = [[c, -s], [s, c]], pose[:2]
-    return T
 
 
 def check_same_rectification(taught: dict, cal, log_path) -> None:
@@ -206,29 +189,37 @@ def drive_log(
 
     rows: list[StepRow] = []
     t_first: int | None = None
-    motion = MotionEstimate()  # the last estimate, its time, the velocity between estimates
+    gate = PredictionGate()  # the last estimate, its velocity, the pose a fix must agree with
     reckoner = DeadReckoner()  # the last fix
     fix: tuple[int, Keyframe] | None = None  # its stamp, and the frame as a keyframe (for VO)
     vertex, searching, sweep = 0, True, 0
-    fixes_in_a_row = 0  # of the last estimates (lost frames are none): a velocity to trust
     stride = search_stride(verts.distance_m)
     vision_speed = 0.0
     counts = {"localized": 0, "dead-reckoned": 0, "lost": 0}
-    stream = StereoStream(log, topics, cal)
+    # rectified with the first CameraInfo throughout: a log that changes it is refused
+    stream = StereoStream(log, topics, cal, one_camera_info=not stereo.calib)
+    last = None  # the frame before, to tell a frozen camera
+    out_of_order = 0  # pairs whose stamp is not after the one before: left out
     t_loop = time.perf_counter()
     for k, (frame, pts) in enumerate(points_ahead(stream.pairs(), stream.decode, cal)):
-        pts = reloc.corrected(pts)  # depths at the map's disparity offset
         stamp = frame.stamp_ns
+        if last is not None and stamp <= last.stamp_ns:  # a step cannot go back in time
+            out_of_order += 1
+            _log.warning("%s: the pair at %d ns is not after the one before (%d ns): left out",
+                         log.path, stamp, last.stamp_ns)
+            continue
+        stale, last = frozen(frame, last), frame
+        pts = reloc.corrected(pts)  # depths at the map's disparity offset
         t_first = stamp if t_first is None else t_first
         t_s = (stamp - t_first) / 1e9
-        predicted = motion.predict(t_s)
+        predicted = gate.motion.predict(t_s)
         prior, jump_m = None, MAX_PRIOR_JUMP_M
-        if predicted is not None and not searching:  # predict the nearest vertex
+        if predicted is not None and not searching:  # predict the nearest vertex, and the pose
             vertex = ctl.errors(predicted[0], predicted[1], 0.0)[0]
-            if fixes_in_a_row >= 2:  # and the pose, from a velocity between two fixes
-                prior = _T_planar(relative(_planar(verts.T_map_vertex(vertex)), predicted))
-                jump_m += 0.5 * MAX_ACCEL_MPS2 * (t_s - motion.t_s) ** 2
-        if searching:
+            prior, jump_m = gate.prior(t_s, verts.T_map_vertex(vertex))
+        if stale:  # the view of an earlier time: no fix, and no VO, at this stamp
+            r = None
+        elif searching:
             # around the last estimate first, then windows further out on alternate sides, one
             # per frame, so that a log starting anywhere on the route is found in the end
             step = (sweep + 1) // 2 * (1 if sweep % 2 else -1) * (2 * START_SEARCH + 1)
@@ -241,7 +232,7 @@ def drive_log(
             r = reloc.localize(pts, vertex, prior=prior, prior_jump_m=jump_m)
         status, inliers, pose, used = "lost", 0, None, NOT_RELOCALIZED
         if r is not None:
-            pose = _planar(verts.T_map_vertex(r.vertex) @ r.T_vertex_base)
+            pose = planar(verts.T_map_vertex(r.vertex) @ r.T_vertex_base)
             status, inliers, used = "localized", r.inliers, r.experience
             if collector is not None:
                 collector.offer(pts, r)
@@ -255,47 +246,43 @@ def drive_log(
             # VO against the last fixed frame; where the view has nothing to track either
             # (glare, a blank wall), the wheel odometry since the fix; then the rule the
             # simulator follows too (control.deadreckon)
-            d = reloc.against(pts, fix[1])
+            d = None if stale else reloc.against(pts, fix[1])
             if d is not None:
-                since, inliers = _planar(d.T_vertex_base), d.inliers
+                since, inliers = planar(d.T_vertex_base), d.inliers
             elif odo_poses is not None:
-                since = _planar(inv_T(interpolate_pose(*odo_poses, fix[0])) @
-                                interpolate_pose(*odo_poses, stamp))
+                since = planar(inv_T(interpolate_pose(*odo_poses, fix[0])) @
+                               interpolate_pose(*odo_poses, stamp))
             else:
                 since = None
             pose = reckoner.carry(t_s, since)
             if pose is not None:
                 status = "dead-reckoned"
         counts[status] += 1
-        fixes_in_a_row = (fixes_in_a_row + 1 if status == "localized"
-                          else 0 if status == "dead-reckoned" else fixes_in_a_row)
         if pose is None:
-            searching = True  # lost: widen the search around the last estimate
-            reckoner.lose()
-            fix = None
+            if not stale:  # lost: widen the search around the last estimate; a frozen frame
+                searching = True  # leaves it all as it was: the next frame is predicted and
+                reckoner.lose()  # gated from the last estimate, over the time since it
+                fix = None
             v_log, w_log = _at_or_before(cmd, stamp)
-            rows.append(StepRow(k, t_s, vertex, float(verts.distance_m[vertex]), "lost",
+            rows.append(StepRow(len(rows), t_s, vertex, float(verts.distance_m[vertex]), "lost",
                                 stamp_ns=stamp, logged_speed_cmd_mps=v_log,
                                 logged_omega_cmd_radps=w_log))
             if progress:
                 progress(k + 1, total)
             continue
-        if motion.t_s is not None and t_s > motion.t_s:
-            # since the last estimate, over *its* time (frames lost in between: not one dt)
-            dt = t_s - motion.t_s
-            vx, vy, _ = motion.update(t_s, pose)
-            # along the robot's heading, low-passed: the vision speed when there is no odometry
+        # since the last estimate, over *its* time (frames lost in between: not one dt)
+        dt = t_s - gate.motion.t_s if gate.motion.t_s is not None else 0.0
+        vx, vy, _ = gate.update(t_s, pose, status == "localized")
+        if dt > 0:  # along the robot's heading, low-passed: the speed when there is no odometry
             forward = vx * math.cos(pose[2]) + vy * math.sin(pose[2])
             vision_speed += min(1.0, dt / 0.5) * (forward - vision_speed)
-        else:
-            motion.update(t_s, pose)
         vertex, lon, lat, head = ctl.errors(*pose)
         v_odo = _at_or_before(odo, stamp)[0]
         speed = v_odo if math.isfinite(v_odo) else vision_speed
         c = ctl.command(vertex, lon, lat, head, max(speed, MIN_SPEED_MPS))
         v_log, w_log = _at_or_before(cmd, stamp)
-        rows.append(StepRow(k, t_s, vertex, float(verts.distance_m[vertex]) + lon, status, lon,
-                            lat, head, speed, c.omega_fb_radps, c.omega_ff_radps,
+        rows.append(StepRow(len(rows), t_s, vertex, float(verts.distance_m[vertex]) + lon,
+                            status, lon, lat, head, speed, c.omega_fb_radps, c.omega_ff_radps,
                             c.omega_cmd_radps, c.ilc_lateral_error_m, c.ilc_heading_error_rad,
                             inliers, experience_id=used, stamp_ns=stamp,
                             logged_speed_cmd_mps=v_log, logged_omega_cmd_radps=w_log))
@@ -308,10 +295,19 @@ def drive_log(
     steps = step_table(rows, LOG_COLUMNS)
     unpaired = stream.stats.unpaired_left + stream.stats.unpaired_right
     return LogRun(steps, len(rows), counts["localized"], counts["dead-reckoned"], counts["lost"],
-                  unpaired, log.skipped + stream.stats.corrupt, loop_s,
+                  unpaired, log.skipped + stream.stats.corrupt + out_of_order, loop_s,
                   odometry_topic if odo is not None else "vision",
                   _rate_hz(cmd[0] if cmd is not None and cmd[0].size > 1
                            else steps["stamp_ns"].to_numpy()), collector)
+
+
+def frozen(frame, last) -> bool:
+    """Whether stereo ``frame`` repeats the images of the frame before it (``last``, None at
+    the first) pixel for pixel: a frozen camera (a driver sending its last buffer again under a
+    new stamp). Two real exposures always differ (sensor noise, even on a parked robot), so
+    such a pair is the view of the earlier time, no measurement at its own stamp."""
+    return (last is not None and np.array_equal(frame.left, last.left)
+            and np.array_equal(frame.right, last.right))
 
 
 def _rate_hz(stamps_ns: np.ndarray) -> float:
