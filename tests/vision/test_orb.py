@@ -109,12 +109,51 @@ def test_the_chosen_keypoints_are_the_grids_choice_of_orbs_with_orbs_descriptors
         assert np.max(np.abs(a - b)) <= (ANGLE_TOL_DEG if name == "angle" else 0.0)
 
 
+# the real keypoints' angles, then all keypoints at angles where the rotated points' rounding
+# is most sensitive (whole quadrants, 45 deg, near 360) and each at a random angle
+@pytest.mark.parametrize("forced", [None, 0.0, 90.0, 180.0, 270.0, 45.0, 45.5, 359.9, 1e-3,
+                                    "random"])
+def test_the_descriptor_kernel_is_orbs_compute_at_every_level_and_angle(image, forced):
+    """vtr's rBRIEF kernel on its own pyramid gives what cv2.ORB's ``compute`` gives for the
+    same keypoints (every candidate, every level), bit for bit, at any angle."""
+    f = StereoFeatures(calibration(image), parallel=False)
+    pyr, xy, level, response = f._corners(image, 0)
+    kps, angle = f._oriented(pyr, xy, level, response)
+    if forced is not None:
+        angle = (np.random.default_rng(2).uniform(0, 360, angle.size) if forced == "random"
+                 else np.full(angle.size, forced)).astype(np.float32)
+        for k, a in zip(kps, angle.tolist(), strict=True):
+            k.angle = a
+    kept, ref = uncapped().compute(image, kps)
+    assert len(kept) == len(kps)  # ORB's compute dropped none of them
+    desc = f._described(pyr, xy, level, angle)
+    assert set(np.unique(level)) == set(range(ORB_LEVELS))
+    assert np.array_equal(desc, ref)
+
+
+def test_the_rbrief_pairs_are_refused_when_the_probes_do_not_fix_them(monkeypatch):
+    """A bit whose probes no point pair explains (here: always 1) is an error, not a guess."""
+    probe = orbk._probe_bits
+
+    def contradicted(background, impulse):
+        bits, values = probe(background, impulse)
+        bits[:, 5] = True
+        return bits, values
+
+    monkeypatch.setattr(orbk, "_pairs", None)
+    monkeypatch.setattr(orbk, "_probe_bits", contradicted)
+    with pytest.raises(RuntimeError, match="bit 5: 0 point pairs"):
+        orbk.rbrief_pairs()
+
+
 def test_the_kernels_refuse_positions_they_would_read_outside_the_image():
     img = np.zeros((40, 40), np.uint8)
     with pytest.raises(ValueError, match="edge"):
         orbk.harris_responses(img, np.array([[2, 20]], np.int32))
     with pytest.raises(ValueError, match="edge"):
         orbk.ic_angles(img, np.array([[20, 30]], np.int32))
+    with pytest.raises(ValueError, match="edge"):
+        orbk.descriptors(img, np.array([[20, 21]], np.int32), np.zeros(1, np.float32))
 
 
 @pytest.mark.parametrize("shape, fill", [((480, 640), 0), ((480, 640), 255), ((1, 1), 7),

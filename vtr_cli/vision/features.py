@@ -271,13 +271,10 @@ class StereoFeatures:
         if n_features is None:  # scale with the image: 1200 at 640x480
             n_features = int(np.clip(FEATURES_PER_PIXEL * cal.width * cal.height, 1000, 4000))
         self.n_features = n_features
-        # one detector and describer per image: left and right are detected in parallel
-        # (OpenCV and the kernels drop the GIL)
+        # one FAST detector per image: left and right are detected in parallel (OpenCV and
+        # the kernels drop the GIL)
         self.fasts = [cv2.FastFeatureDetector_create(ORB_FAST_THRESHOLD, True)
                       for _ in range(2)]
-        self.orbs = [cv2.ORB_create(nfeatures=n_features, scaleFactor=ORB_SCALE,
-                                    nlevels=ORB_LEVELS, fastThreshold=ORB_FAST_THRESHOLD)
-                     for _ in range(2)]
         self.scales = orbk.level_scales(ORB_SCALE, ORB_LEVELS)
         self.pool = ThreadPoolExecutor(max_workers=1) if parallel else None
         self.cells_x = max(1, round(cal.width / BUCKET_PX))
@@ -303,8 +300,8 @@ class StereoFeatures:
             xy, level, response = xy[chosen], level[chosen], response[chosen]
         if not level.size:
             return [], None
-        kps = self._timed("orientation", self._oriented, pyr, xy, level, response)
-        return self._timed("describe", self.orbs[which].compute, img, kps)
+        kps, angle = self._timed("orientation", self._oriented, pyr, xy, level, response)
+        return kps, self._timed("describe", self._described, pyr, xy, level, angle)
 
     def _corners(self, img: np.ndarray, which: int) -> tuple[list, np.ndarray, np.ndarray,
                                                               np.ndarray]:
@@ -321,11 +318,12 @@ class StereoFeatures:
         return xy.astype(np.float32) * self.scales[level, None]
 
     def _oriented(self, pyr: list, xy: np.ndarray, level: np.ndarray, response: np.ndarray
-                  ) -> list:
+                  ) -> tuple[list, np.ndarray]:
         """cv2.KeyPoints as ORB makes them (position as ``_reported``, size 31 px times the
-        level's scale, angle, Harris response, octave the level) of level-ordered corners:
-        made a level at a time by ``KeyPoint_convert`` (a quarter of the time of one
-        constructor call each), then given their angles and responses."""
+        level's scale, angle, Harris response, octave the level) of level-ordered corners,
+        and their angles (degrees, float32): made a level at a time by ``KeyPoint_convert``
+        (a quarter of the time of one constructor call each), then given their angles and
+        responses."""
         bounds = np.searchsorted(level, np.arange(len(pyr) + 1))
         pt = self._reported(xy, level)
         kps, angle = [], []
@@ -335,10 +333,22 @@ class StereoFeatures:
                 angle.append(orbk.ic_angles(p, xy[lo:hi]))
                 kps.extend(cv2.KeyPoint_convert(
                     pt[lo:hi], float(np.float32(orbk.PATCH_PX) * self.scales[lv]), 0.0, lv))
-        for k, a, r in zip(kps, np.concatenate(angle).tolist(), response.tolist(),
-                           strict=True):
+        angle = np.concatenate(angle)
+        for k, a, r in zip(kps, angle.tolist(), response.tolist(), strict=True):
             k.angle, k.response = a, r
-        return kps
+        return kps, angle
+
+    @staticmethod
+    def _described(pyr: list, xy: np.ndarray, level: np.ndarray, angle: np.ndarray
+                   ) -> np.ndarray:
+        """ORB's descriptors (N x 32 uint8) of level-ordered keypoints (each level's pixel,
+        angle in degrees) on ``pyr``, the pyramid they were detected on, each level blurred
+        as ORB blurs it: what ``cv2.ORB.compute`` gives for their KeyPoints, without its
+        rebuilding the pyramid."""
+        bounds = np.searchsorted(level, np.arange(len(pyr) + 1))
+        return np.concatenate([
+            orbk.descriptors(orbk.blurred(p), xy[lo:hi], angle[lo:hi])
+            for p, lo, hi in zip(pyr, bounds[:-1], bounds[1:], strict=True) if hi > lo])
 
     def _timed(self, stage: str, fn: Callable, *args):
         """``fn(*args)``, its CPU time added to ``stage_s[stage]`` when timed."""

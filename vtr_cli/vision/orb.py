@@ -208,3 +208,122 @@ def ic_angles(level_img: np.ndarray, xy: np.ndarray) -> np.ndarray:
     out = np.empty(xy.shape[0], np.float32)
     _angles(np.ascontiguousarray(level_img, np.uint8), xy, UMAX, out)
     return out
+
+
+# ORB's descriptor: 256 intensity comparisons between point pairs of the 31 x 31 patch, on the
+# level blurred by a 7 x 7 Gaussian of sigma 2, the pairs rotated by the keypoint's angle
+BLUR_PX = 7
+BLUR_SIGMA = 2.0
+DESCRIPTOR_BYTES = 32
+_RAD = np.float32(math.pi / 180.0)  # orb.cpp: angle *= (float)(CV_PI / 180.f)
+_PROBE_STEP = 40  # px between probed keypoints: a patch (31) plus the blur's reach (2 x 3)
+_BLUR_KERNEL = cv2.getGaussianKernel(BLUR_PX, BLUR_SIGMA)
+_pairs: np.ndarray | None = None
+
+
+def blurred(level_img: np.ndarray) -> np.ndarray:
+    """A pyramid level blurred as ORB blurs it before describing: the 7 x 7 Gaussian of sigma
+    2, BORDER_REFLECT_101, summed in floating point and rounded (cv2.sepFilter2D of the kernel).
+    cv2.GaussianBlur's 8-bit fixed-point filter rounds differently: 0.2 % of the descriptor
+    bits on the sample log differ from ORB's (tests/vision/test_orb.py compares with cv2)."""
+    return cv2.sepFilter2D(level_img, -1, _BLUR_KERNEL, _BLUR_KERNEL,
+                           borderType=cv2.BORDER_REFLECT_101)
+
+
+def _probe_bits(background: int, impulse: int) -> tuple[np.ndarray, np.ndarray]:
+    """ORB's descriptors (P x 256 bits) of P angle-0 level-0 keypoints, each with one pixel of
+    ``impulse`` on ``background`` at a different offset of its patch (P = 31 x 31 offsets), and
+    the blurred images' values (P x 31 x 31, the patch of each keypoint) that ORB compared."""
+    offs = np.arange(-_HALF, _HALF + 1)
+    n = offs.size
+    size = 2 * EDGE_PX + n * _PROBE_STEP
+    img = np.full((size, size), background, np.uint8)
+    centre = EDGE_PX + _PROBE_STEP // 2 + _PROBE_STEP * np.arange(n)
+    cy, cx = np.meshgrid(centre, centre, indexing="ij")
+    oy, ox = np.meshgrid(offs, offs, indexing="ij")
+    img[(cy + oy).ravel(), (cx + ox).ravel()] = impulse
+    kps = cv2.KeyPoint_convert(np.column_stack([cx.ravel(), cy.ravel()]).astype(np.float32),
+                               float(PATCH_PX), 0.0, 0)
+    out_kps, desc = cv2.ORB_create(edgeThreshold=EDGE_PX, patchSize=PATCH_PX).compute(img, kps)
+    if desc is None or len(out_kps) != len(kps):
+        raise RuntimeError("cv2.ORB dropped probe keypoints: its rBRIEF pattern cannot be derived")
+    bits = np.unpackbits(desc, axis=1, bitorder="little").astype(bool)
+    blur = blurred(img)
+    win = offs[None, :]
+    patch = blur[(cy.ravel()[:, None] + win)[:, :, None], (cx.ravel()[:, None] + win)[:, None, :]]
+    return bits, patch.reshape(n * n, n * n)
+
+
+def rbrief_pairs() -> np.ndarray:
+    """ORB's 256 rBRIEF point pairs (256 x 4 float32: x1 y1 x2 y2, px from the keypoint; bit i
+    of a descriptor is 1 when the blurred level at the rotated (x1, y1) is darker than at
+    (x2, y2)), derived once a process from the installed cv2 by probing (about 50 ms), not
+    written out: the learned table is OpenCV's, kept out of this code base, and probing makes
+    the kernel follow the cv2 it is checked against. Each probe is an angle-0 keypoint with one
+    bright (then one dark) pixel at an offset of its patch; ``blurred`` gives the values ORB
+    compared, so each bit's pair is the one whose predicted comparisons over all
+    probes are the bits cv2 gave; a bit without exactly one such pair is an error."""
+    global _pairs
+    if _pairs is not None:
+        return _pairs
+    n = PATCH_PX * PATCH_PX
+    offs = np.arange(-_HALF, _HALF + 1)
+    pos = np.column_stack([np.tile(offs, PATCH_PX), np.repeat(offs, PATCH_PX)])  # row-major
+    bright_bits, bright = _probe_bits(0, 255)
+    dark_bits, dark = _probe_bits(255, 0)
+    # values[c, p]: the blurred value at patch position p with the impulse at offset c
+    values = np.concatenate([bright, dark])
+    bits = np.concatenate([bright_bits, dark_bits])
+    background = np.repeat(np.array([0, 255], np.uint8), n)[:, None]
+    moved = values != background  # probe c moved position p
+    out = np.empty((256, 4), np.float32)
+    for i in range(256):
+        # bit 1 under a bright impulse: it moved (x2, y2) up; under a dark one: it moved
+        # (x1, y1) down. Each point is among the positions every such probe moved
+        ones = bits[:, i]
+        c1 = np.flatnonzero(moved[n:][ones[n:]].all(axis=0))
+        c2 = np.flatnonzero(moved[:n][ones[:n]].all(axis=0))
+        pred = values[:, c1][:, :, None] < values[:, c2][:, None, :]  # probes x p1 x p2
+        hit = np.argwhere((pred == ones[:, None, None]).all(axis=0))
+        if len(hit) != 1:
+            raise RuntimeError(f"cv2.ORB's rBRIEF bit {i}: {len(hit)} point pairs fit the "
+                               "probes, not one")
+        out[i, :2], out[i, 2:] = pos[c1[hit[0, 0]]], pos[c2[hit[0, 1]]]
+    _pairs = out
+    return out
+
+
+@_kernel
+def _describe(img, xy, angle, pairs, out):  # pragma: no cover - numba-compiled
+    w = img.shape[1]
+    flat = img.reshape(-1)
+    for i in range(xy.shape[0]):
+        c = np.int64(xy[i, 1]) * w + np.int64(xy[i, 0])
+        t = angle[i] * _RAD
+        a = np.float32(math.cos(np.float64(t)))
+        b = np.float32(math.sin(np.float64(t)))
+        for byte in range(DESCRIPTOR_BYTES):
+            val = 0
+            for k in range(8):
+                p = pairs[byte * 8 + k]
+                x1 = np.int64(np.rint(p[0] * a - p[1] * b))
+                y1 = np.int64(np.rint(p[0] * b + p[1] * a))
+                x2 = np.int64(np.rint(p[2] * a - p[3] * b))
+                y2 = np.int64(np.rint(p[2] * b + p[3] * a))
+                if flat[np.uint64(c + y1 * w + x1)] < flat[np.uint64(c + y2 * w + x2)]:
+                    val |= 1 << k
+            out[i, byte] = val
+
+
+def descriptors(blurred_level: np.ndarray, xy: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """ORB's rBRIEF descriptors (N x 32 uint8) of keypoints ``xy`` (N x 2 int32, the level's
+    pixels) at ``angle`` (degrees, float32) on a level ``blurred`` as ORB blurs it."""
+    xy = np.ascontiguousarray(xy, np.int32)
+    pairs = rbrief_pairs()
+    # the farthest a rotated point lies from the keypoint, rounded up, plus cvRound's half px
+    reach = int(np.ceil(np.hypot(pairs[:, 0::2], pairs[:, 1::2]).max() + 0.5))
+    _inside(blurred_level, xy, reach)
+    out = np.empty((xy.shape[0], DESCRIPTOR_BYTES), np.uint8)
+    _describe(np.ascontiguousarray(blurred_level, np.uint8), xy,
+              np.ascontiguousarray(angle, np.float32), pairs, out)
+    return out
