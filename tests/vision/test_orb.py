@@ -109,10 +109,34 @@ def test_the_chosen_keypoints_are_the_grids_choice_of_orbs_with_orbs_descriptors
         assert np.max(np.abs(a - b)) <= (ANGLE_TOL_DEG if name == "angle" else 0.0)
 
 
+def sensitive_angles() -> np.ndarray:
+    """Angles (degrees, float32) among 200,000 random ones at which a rotated point of the
+    pattern rounds differently when the angle's radians or its cosine and sine are taken in
+    double rather than in ORB's float (or the cosine and sine in float): ORB's own roundings
+    are only pinned down at such angles."""
+    pairs = orbk.rbrief_pairs()
+    px, py = pairs[:, 0::2].ravel(), pairs[:, 1::2].ravel()
+    deg = np.random.default_rng(0).uniform(0, 360, 200_000).astype(np.float32)
+    rad = deg * np.float32(np.pi / 180)
+
+    def rounded(a, b):
+        a, b = a.astype(np.float32)[:, None], b.astype(np.float32)[:, None]
+        return np.concatenate([np.rint(px * a - py * b), np.rint(px * b + py * a)], axis=1)
+
+    orbs = rounded(np.cos(rad.astype(np.float64)), np.sin(rad.astype(np.float64)))
+    other = np.zeros(deg.size, bool)
+    for a, b in ((np.cos(rad), np.sin(rad)),
+                 (np.cos(np.radians(deg.astype(np.float64))),
+                  np.sin(np.radians(deg.astype(np.float64))))):
+        other |= (rounded(a, b) != orbs).any(axis=1)
+    return deg[other]
+
+
 # the real keypoints' angles, then all keypoints at angles where the rotated points' rounding
-# is most sensitive (whole quadrants, 45 deg, near 360) and each at a random angle
+# is most sensitive (whole quadrants, 45 deg, near 360, the float-or-double ones above) and
+# each at a random angle
 @pytest.mark.parametrize("forced", [None, 0.0, 90.0, 180.0, 270.0, 45.0, 45.5, 359.9, 1e-3,
-                                    "random"])
+                                    "sensitive", "random"])
 def test_the_descriptor_kernel_is_orbs_compute_at_every_level_and_angle(image, forced):
     """vtr's rBRIEF kernel on its own pyramid gives what cv2.ORB's ``compute`` gives for the
     same keypoints (every candidate, every level), bit for bit, at any angle."""
@@ -120,8 +144,14 @@ def test_the_descriptor_kernel_is_orbs_compute_at_every_level_and_angle(image, f
     pyr, xy, level, response = f._corners(image, 0)
     kps, angle = f._oriented(pyr, xy, level, response)
     if forced is not None:
-        angle = (np.random.default_rng(2).uniform(0, 360, angle.size) if forced == "random"
-                 else np.full(angle.size, forced)).astype(np.float32)
+        if forced == "sensitive":
+            some = sensitive_angles()
+            assert some.size > 10  # float and double differ at 1 in 5,000 random angles
+            angle = np.resize(some, angle.size)
+        elif forced == "random":
+            angle = np.random.default_rng(2).uniform(0, 360, angle.size).astype(np.float32)
+        else:
+            angle = np.full(angle.size, forced, np.float32)
         for k, a in zip(kps, angle.tolist(), strict=True):
             k.angle = a
     kept, ref = uncapped().compute(image, kps)
