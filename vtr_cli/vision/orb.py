@@ -3,12 +3,14 @@ the grid can choose among every corner before the costly orientation and descrip
 scale pyramid (each level ``cv2.resize``d, INTER_LINEAR_EXACT, from the one above), FAST
 corners (threshold, non-maximum suppression) of each level away from the 31 px edge, their
 Harris responses (7 x 7 block, k = 0.04, ORB's scaling) and, for the keypoints kept, the
-intensity-centroid angle over ORB's radius-15 disc with OpenCV's ``fastAtan2`` polynomial.
+intensity-centroid angle over ORB's radius-15 disc with OpenCV's ``fastAtan2`` polynomial, and
+their rBRIEF descriptors on the same pyramid, blurred as ORB blurs it (``cv2.ORB.compute``
+would build and blur the pyramid again).
 
-The Harris and angle loops run over thousands of corners a frame: they are numba kernels,
-compiled on first use (about 1 s) and cached beside this file, or in the user's cache
-directory when the package's is not writable (a cached load takes about 0.25 s); where
-neither is writable they are compiled in each process. Only features.py imports this module.
+The Harris, angle and descriptor loops run over thousands of corners a frame: they are numba
+kernels, compiled on first use (about 1 s) and cached beside this file, or in the user's cache
+directory when the package's is not writable (a cached load takes about 0.25 s); where neither
+is writable they are compiled in each process. Only features.py imports this module.
 """
 
 from __future__ import annotations
@@ -219,6 +221,7 @@ _RAD = np.float32(math.pi / 180.0)  # orb.cpp: angle *= (float)(CV_PI / 180.f)
 _PROBE_STEP = 40  # px between probed keypoints: a patch (31) plus the blur's reach (2 x 3)
 _BLUR_KERNEL = cv2.getGaussianKernel(BLUR_PX, BLUR_SIGMA)
 _pairs: np.ndarray | None = None
+_points: tuple[np.ndarray, np.ndarray, int] | None = None  # the pairs' x and y, their reach (px)
 
 
 def blurred(level_img: np.ndarray) -> np.ndarray:
@@ -293,24 +296,32 @@ def rbrief_pairs() -> np.ndarray:
     return out
 
 
+_ROUND = np.float32(1.5 * 2**23)  # x + this - this: x rounded to nearest, ties to even
+
+
 @_kernel
-def _describe(img, xy, angle, pairs, out):  # pragma: no cover - numba-compiled
+def _describe(img, xy, angle, px, py, out):  # pragma: no cover - numba-compiled
+    # px, py: the pairs' points in order (x1 y1 of pair 0, then x2 y2, then pair 1 ...)
     w = img.shape[1]
     flat = img.reshape(-1)
+    n = px.shape[0]
+    at = np.empty(n, np.int64)  # each rotated point's offset in the flat image
     for i in range(xy.shape[0]):
         c = np.int64(xy[i, 1]) * w + np.int64(xy[i, 0])
         t = angle[i] * _RAD
         a = np.float32(math.cos(np.float64(t)))
         b = np.float32(math.sin(np.float64(t)))
+        for j in range(n):  # a loop LLVM vectorizes
+            # as orb.cpp: float products, cvRound (to nearest, ties to even: exact by the
+            # float32 magic number for |x| < 2^22)
+            x = (px[j] * a - py[j] * b) + _ROUND - _ROUND
+            y = (px[j] * b + py[j] * a) + _ROUND - _ROUND
+            at[j] = c + np.int64(y) * w + np.int64(x)
         for byte in range(DESCRIPTOR_BYTES):
             val = 0
             for k in range(8):
-                p = pairs[byte * 8 + k]
-                x1 = np.int64(np.rint(p[0] * a - p[1] * b))
-                y1 = np.int64(np.rint(p[0] * b + p[1] * a))
-                x2 = np.int64(np.rint(p[2] * a - p[3] * b))
-                y2 = np.int64(np.rint(p[2] * b + p[3] * a))
-                if flat[np.uint64(c + y1 * w + x1)] < flat[np.uint64(c + y2 * w + x2)]:
+                j = 2 * (byte * 8 + k)
+                if flat[np.uint64(at[j])] < flat[np.uint64(at[j + 1])]:
                     val |= 1 << k
             out[i, byte] = val
 
@@ -318,12 +329,16 @@ def _describe(img, xy, angle, pairs, out):  # pragma: no cover - numba-compiled
 def descriptors(blurred_level: np.ndarray, xy: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """ORB's rBRIEF descriptors (N x 32 uint8) of keypoints ``xy`` (N x 2 int32, the level's
     pixels) at ``angle`` (degrees, float32) on a level ``blurred`` as ORB blurs it."""
+    global _points
+    if _points is None:
+        pairs = rbrief_pairs()
+        # the farthest a rotated point lies from the keypoint, plus cvRound's half pixel
+        reach = int(np.ceil(np.hypot(pairs[:, 0::2], pairs[:, 1::2]).max() + 0.5))
+        _points = pairs[:, 0::2].ravel(), pairs[:, 1::2].ravel(), reach
+    px, py, reach = _points
     xy = np.ascontiguousarray(xy, np.int32)
-    pairs = rbrief_pairs()
-    # the farthest a rotated point lies from the keypoint, rounded up, plus cvRound's half px
-    reach = int(np.ceil(np.hypot(pairs[:, 0::2], pairs[:, 1::2]).max() + 0.5))
     _inside(blurred_level, xy, reach)
     out = np.empty((xy.shape[0], DESCRIPTOR_BYTES), np.uint8)
     _describe(np.ascontiguousarray(blurred_level, np.uint8), xy,
-              np.ascontiguousarray(angle, np.float32), pairs, out)
+              np.ascontiguousarray(angle, np.float32), px, py, out)
     return out
