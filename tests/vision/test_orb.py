@@ -161,6 +161,42 @@ def test_the_descriptor_kernel_is_orbs_compute_at_every_level_and_angle(image, f
     assert np.array_equal(desc, ref)
 
 
+def stereo_pairs(which: str, count: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The first ``count`` stereo pairs of the sample teach log or of KITTI straight (or skip)."""
+    if which == "sample":
+        log = open_log(SAMPLE / "exp1-teach.mcap")
+        topics = detect_stereo(log)
+        frames = iter(StereoStream(log, topics, resolve_calibration(log, topics)))
+        return [(f.left, f.right) for f, _ in zip(frames, range(count), strict=False)]
+    root = shared("kitti-straight")
+    return [tuple(cv2.imread(str(root / side / f"{i:06d}.png"), cv2.IMREAD_GRAYSCALE)
+                  for side in ("image_l", "image_r")) for i in range(count)]
+
+
+@pytest.mark.parametrize("which", ["sample", "kitti"])
+def test_the_stereo_points_are_those_of_orbs_own_descriptors_pair_after_pair(which):
+    """Every field of every stereo point, pair after pair, is what the same pipeline gives
+    with cv2.ORB's ``compute`` describing the chosen keypoints (the describer vtr used before
+    its own kernel): the kernel changes no point a map or a repeat is made of."""
+    pairs = stereo_pairs(which, 6)
+    mine = StereoFeatures(calibration(pairs[0][0]), parallel=False)
+    ref = StereoFeatures(calibration(pairs[0][0]), parallel=False)
+    own = ref.detect
+
+    def described_by_cv2(img, which=0):
+        kps, _ = own(img, which)
+        kept, desc = uncapped().compute(img, kps) if kps else (kps, None)
+        assert len(kept) == len(kps)
+        return kps, desc
+
+    ref.detect = described_by_cv2
+    for left, right in pairs:
+        a, b = mine(left, right), ref(left, right)
+        assert len(a) > 100  # textured pairs: hundreds of stereo points
+        for name in ("uv", "desc", "xyz", "level", "size", "response"):
+            assert np.array_equal(getattr(a, name), getattr(b, name)), name
+
+
 def test_the_rbrief_pairs_are_refused_when_the_probes_do_not_fix_them(monkeypatch):
     """A bit whose probes no point pair explains (here: always 1) is an error, not a guess."""
     probe = orbk._probe_bits
