@@ -260,7 +260,7 @@ def _probe_bits(background: int, impulse: int) -> tuple[np.ndarray, np.ndarray]:
 def rbrief_pairs() -> np.ndarray:
     """ORB's 256 rBRIEF point pairs (256 x 4 float32: x1 y1 x2 y2, px from the keypoint; bit i
     of a descriptor is 1 when the blurred level at the rotated (x1, y1) is darker than at
-    (x2, y2)), derived once a process from the installed cv2 by probing (about 50 ms), not
+    (x2, y2)), derived once a process from the installed cv2 by probing (about 40 ms CPU), not
     written out: the learned table is OpenCV's, kept out of this code base, and probing makes
     the kernel follow the cv2 it is checked against. Each probe is an angle-0 keypoint with one
     bright (then one dark) pixel at an offset of its patch; ``blurred`` gives the values ORB
