@@ -109,12 +109,117 @@ def test_the_chosen_keypoints_are_the_grids_choice_of_orbs_with_orbs_descriptors
         assert np.max(np.abs(a - b)) <= (ANGLE_TOL_DEG if name == "angle" else 0.0)
 
 
+def sensitive_angles() -> np.ndarray:
+    """Angles (degrees, float32) among 200,000 random ones at which a rotated point of the
+    pattern rounds differently when the angle's radians or its cosine and sine are taken in
+    double rather than in ORB's float (or the cosine and sine in float): ORB's own roundings
+    are only pinned down at such angles."""
+    pairs = orbk.rbrief_pairs()
+    px, py = pairs[:, 0::2].ravel(), pairs[:, 1::2].ravel()
+    deg = np.random.default_rng(0).uniform(0, 360, 200_000).astype(np.float32)
+    rad = deg * np.float32(np.pi / 180)
+
+    def rounded(a, b):
+        a, b = a.astype(np.float32)[:, None], b.astype(np.float32)[:, None]
+        return np.concatenate([np.rint(px * a - py * b), np.rint(px * b + py * a)], axis=1)
+
+    orbs = rounded(np.cos(rad.astype(np.float64)), np.sin(rad.astype(np.float64)))
+    other = np.zeros(deg.size, bool)
+    for a, b in ((np.cos(rad), np.sin(rad)),
+                 (np.cos(np.radians(deg.astype(np.float64))),
+                  np.sin(np.radians(deg.astype(np.float64))))):
+        other |= (rounded(a, b) != orbs).any(axis=1)
+    return deg[other]
+
+
+# the real keypoints' angles, then all keypoints at angles where the rotated points' rounding
+# is most sensitive (whole quadrants, 45 deg, near 360, the float-or-double ones above) and
+# each at a random angle
+@pytest.mark.parametrize("forced", [None, 0.0, 90.0, 180.0, 270.0, 45.0, 45.5, 359.9, 1e-3,
+                                    "sensitive", "random"])
+def test_the_descriptor_kernel_is_orbs_compute_at_every_level_and_angle(image, forced):
+    """vtr's rBRIEF kernel on its own pyramid gives what cv2.ORB's ``compute`` gives for the
+    same keypoints (every candidate, every level), bit for bit, at any angle."""
+    f = StereoFeatures(calibration(image), parallel=False)
+    pyr, xy, level, response = f._corners(image, 0)
+    kps, angle = f._oriented(pyr, xy, level, response)
+    if forced is not None:
+        if forced == "sensitive":
+            some = sensitive_angles()
+            assert some.size > 10  # float and double differ at 1 in 5,000 random angles
+            angle = np.resize(some, angle.size)
+        elif forced == "random":
+            angle = np.random.default_rng(2).uniform(0, 360, angle.size).astype(np.float32)
+        else:
+            angle = np.full(angle.size, forced, np.float32)
+        for k, a in zip(kps, angle.tolist(), strict=True):
+            k.angle = a
+    kept, ref = uncapped().compute(image, kps)
+    assert len(kept) == len(kps)  # ORB's compute dropped none of them
+    desc = f._described(pyr, xy, level, angle)
+    assert set(np.unique(level)) == set(range(ORB_LEVELS))
+    assert np.array_equal(desc, ref)
+
+
+def stereo_pairs(which: str, count: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The first ``count`` stereo pairs of the sample teach log or of KITTI straight (or skip)."""
+    if which == "sample":
+        log = open_log(SAMPLE / "exp1-teach.mcap")
+        topics = detect_stereo(log)
+        frames = iter(StereoStream(log, topics, resolve_calibration(log, topics)))
+        return [(f.left, f.right) for f, _ in zip(frames, range(count), strict=False)]
+    root = shared("kitti-straight")
+    return [tuple(cv2.imread(str(root / side / f"{i:06d}.png"), cv2.IMREAD_GRAYSCALE)
+                  for side in ("image_l", "image_r")) for i in range(count)]
+
+
+@pytest.mark.parametrize("which", ["sample", "kitti"])
+def test_the_stereo_points_are_those_of_orbs_own_descriptors_pair_after_pair(which):
+    """Every field of every stereo point, pair after pair, is what the same pipeline gives
+    with cv2.ORB's ``compute`` describing the chosen keypoints (the describer vtr used before
+    its own kernel): the kernel changes no point a map or a repeat is made of."""
+    pairs = stereo_pairs(which, 6)
+    mine = StereoFeatures(calibration(pairs[0][0]), parallel=False)
+    ref = StereoFeatures(calibration(pairs[0][0]), parallel=False)
+    own = ref.detect
+
+    def described_by_cv2(img, which=0):
+        kps, _ = own(img, which)
+        kept, desc = uncapped().compute(img, kps) if kps else (kps, None)
+        assert len(kept) == len(kps)
+        return kps, desc
+
+    ref.detect = described_by_cv2
+    for left, right in pairs:
+        a, b = mine(left, right), ref(left, right)
+        assert len(a) > 100  # textured pairs: hundreds of stereo points
+        for name in ("uv", "desc", "xyz", "level", "size", "response"):
+            assert np.array_equal(getattr(a, name), getattr(b, name)), name
+
+
+def test_the_rbrief_pairs_are_refused_when_the_probes_do_not_fix_them(monkeypatch):
+    """A bit whose probes no point pair explains (here: always 1) is an error, not a guess."""
+    probe = orbk._probe_bits
+
+    def contradicted(background, impulse):
+        bits, values = probe(background, impulse)
+        bits[:, 5] = True
+        return bits, values
+
+    monkeypatch.setattr(orbk, "_pairs", None)
+    monkeypatch.setattr(orbk, "_probe_bits", contradicted)
+    with pytest.raises(RuntimeError, match="bit 5: 0 point pairs"):
+        orbk.rbrief_pairs()
+
+
 def test_the_kernels_refuse_positions_they_would_read_outside_the_image():
     img = np.zeros((40, 40), np.uint8)
     with pytest.raises(ValueError, match="edge"):
         orbk.harris_responses(img, np.array([[2, 20]], np.int32))
     with pytest.raises(ValueError, match="edge"):
         orbk.ic_angles(img, np.array([[20, 30]], np.int32))
+    with pytest.raises(ValueError, match="edge"):
+        orbk.descriptors(img, np.array([[20, 21]], np.int32), np.zeros(1, np.float32))
 
 
 @pytest.mark.parametrize("shape, fill", [((480, 640), 0), ((480, 640), 255), ((1, 1), 7),
