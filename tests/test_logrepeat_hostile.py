@@ -63,3 +63,22 @@ def test_a_camera_info_that_changes_mid_log_is_refused(sim_teach, tmp_path):
     assert p.returncode == 1 and len(errors) == 1 and "Traceback" not in p.stderr, p.stderr
     assert str(log) in errors[0] and "/stereo/left/camera_info changes at" in errors[0]
     assert not (m / "trials" / "0001").exists()
+
+
+def test_teach_refuses_a_camera_info_that_changes_mid_log(sim_teach, tmp_path):
+    """Teach rectifies and triangulates the whole log with its first CameraInfo, as repeat
+    does: a left K and P whose fx grows 10 % at pair 20 gave a map of two scales (exit 0).
+    Now it is one line naming the log and the topic (exit 1), and no map is left."""
+    def info(k, side, fields):
+        if k >= BAD and side == "left":
+            fields["k"] = [fields["k"][0] * 1.1, *fields["k"][1:]]
+            fields["p"] = [fields["p"][0] * 1.1, *fields["p"][1:]]
+        return fields
+
+    log = crafted_stereo_log(sim_teach / "teach.mcap", tmp_path / "c.mcap",
+                             lambda frames: frames[:FRAMES], info)
+    p = vtr("teach", log, "--map", tmp_path / "m")
+    errors = [ln for ln in p.stderr.splitlines() if ln.startswith("vtr: error: ")]
+    assert p.returncode == 1 and len(errors) == 1 and "Traceback" not in p.stderr, p.stderr
+    assert str(log) in errors[0] and "/stereo/left/camera_info changes at" in errors[0]
+    assert not (tmp_path / "m").exists()

@@ -260,7 +260,9 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
     T_odo0 = None
     frames = 0
     all_tracked = True  # every frame since the last vertex was tracked
-    stream = StereoStream(log, topics, cal)
+    # one calibration rectifies and triangulates the whole log: a CameraInfo that changes is
+    # refused (unless --calib gives the calibration), as repeat refuses it
+    stream = StereoStream(log, topics, cal, one_camera_info=not cfg.stereo.calib)
     T_cam_base = inv_T(T_base_cam)
     map_id = str(uuid.uuid4())
     # the map's folder is staged (and locked) from the start: keyframes go into it as they are
