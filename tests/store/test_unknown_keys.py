@@ -131,6 +131,8 @@ def test_a_misspelt_key_in_map_json_is_refused(log_map, edit, key, near):
     ("pass", "teech", "'teach' or 'repeat'"),
     ("scenario_sha256", "ABC", "64 hexadecimal digits"),
     ("robot", "[1, 2]", "a string of a JSON object"),
+    # nested past the JSON parser's recursion limit: RecursionError, a traceback, before review 5
+    ("robot", "[" * 100_000, "a string of a JSON object"),
     ("scenario", None, "a string"),
 ])
 def test_a_wrongly_typed_recorded_by_value_is_refused(log_map, key, value, says):
@@ -142,6 +144,16 @@ def test_a_wrongly_typed_recorded_by_value_is_refused(log_map, key, value, says)
     with pytest.raises(MapFormatError, match=re.escape(f"'source.recorded_by.{key}' is ")) as e:
         load_map(log_map)
     assert says in str(e.value) and "\n" not in str(e.value)
+
+
+def test_a_map_json_nested_past_the_parser_is_refused_as_damaged(log_map):
+    """A crafted map.json nested deeper than json's recursion limit is a damaged file naming
+    it (review 5: RecursionError escaped read_json, a traceback)."""
+    f = log_map / MAP_FILE
+    f.write_text('{"format": ' + "[" * 100_000)
+    with pytest.raises(MapFormatError, match="damaged") as e:
+        load_map(log_map)
+    assert str(e.value).startswith(str(f)) and "\n" not in str(e.value)
 
 
 def test_a_newer_map_version_is_refused_as_such_before_its_keys(log_map):

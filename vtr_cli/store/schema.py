@@ -109,12 +109,13 @@ def number_text(v: Any) -> bool:
 
 
 def json_object_text(v: Any) -> bool:
-    """A string holding a JSON object (a value of MCAP metadata)."""
+    """A string holding a JSON object (a value of MCAP metadata); one nested past the parser's
+    recursion limit is none."""
     import json
 
     try:
         return isinstance(v, str) and isinstance(json.loads(v), dict)
-    except ValueError:
+    except (ValueError, RecursionError):
         return False
 
 

@@ -161,7 +161,7 @@ def read_json(path: Path, format_name: str, max_version: int, error: type[VtrErr
     text = read_text(path, error, f"missing; {fix}")
     try:
         doc = json.loads(text)
-    except ValueError as exc:
+    except (ValueError, RecursionError) as exc:  # RecursionError: nested past the parser
         raise error(f"{path}: damaged ({exc}); {fix}") from None
     doc = check_format(path, doc, format_name, max_version, error)
     if "sha256" in doc and doc["sha256"] != _sha256(_canonical(doc)):
