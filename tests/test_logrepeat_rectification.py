@@ -108,3 +108,24 @@ def test_the_tolerances_follow_the_image_and_the_threshold():
     cal = StereoCalibration(640, 481, 500.0, 500.0, 320.0, 240.0, 0.1215, "log")
     with pytest.raises(LogError, match="height 480 vs 481; baseline_m 0.12 vs 0.1215"):
         check_same_rectification(taught, cal, "log.mcap")
+
+
+def test_a_right_principal_point_not_the_maps_is_refused():
+    """The right cx is what triangulation takes off every disparity (cx_right_px): a log's
+    that differs from the map's by more than cx's tolerance gives depths that disagree with
+    the keyframes'. A map that predates the key was taught as if it were the left cx (its
+    offset then absorbed the difference: review 5, applied twice by a repeat otherwise)."""
+    half = REPROJECTION_PX / 2
+    old = StereoCalibration(640, 480, 500.0, 500.0, 320.0, 240.0, 0.12, "map").to_dict()
+    del old["cx_right_px"]
+    own = StereoCalibration(640, 480, 500.0, 500.0, 320.0, 240.0, 0.12, "map",
+                            cx_right_px=330.0).to_dict()
+    for k, ok in ((0.99, True), (1.01, False)):
+        for taught, cx_right in ((old, 320.0), (own, 330.0)):
+            cal = StereoCalibration(640, 480, 500.0, 500.0, 320.0, 240.0, 0.12, "log",
+                                    cx_right_px=cx_right + k * half)
+            if ok:
+                check_same_rectification(taught, cal, "log.mcap")
+            else:
+                with pytest.raises(LogError, match="log.mcap: .*cx_right_px"):
+                    check_same_rectification(taught, cal, "log.mcap")

@@ -120,13 +120,16 @@ def check_same_rectification(taught: dict, cal, log_path) -> None:
     is not the map's (``taught``, the map's camera calibration): image size exactly; fx, fy,
     cx, cy so that no landmark's projection moves by more than half the relocalization's
     inlier threshold (at the image's edge for the focal lengths); the baseline within 1 %
-    (depth scales with it: the issue's 1 % drift goal)."""
+    (depth scales with it: the issue's 1 % drift goal). The right cx (``cx_right_px``, taken
+    off every disparity) as cx; a map without the key was taught as if it were the left cx."""
     from vtr_cli.vision.reloc import REPROJECTION_PX
 
+    taught = {"cx_right_px": taught["cx_px"], **taught}
     px = REPROJECTION_PX / 2
     limits = {"fx_px": px / (taught["width"] / 2) * taught["fx_px"],
               "fy_px": px / (taught["height"] / 2) * taught["fy_px"],
-              "cx_px": px, "cy_px": px, "baseline_m": 0.01 * taught["baseline_m"]}
+              "cx_px": px, "cy_px": px, "cx_right_px": px,
+              "baseline_m": 0.01 * taught["baseline_m"]}
     differs = [f"{k} {taught[k]} vs {getattr(cal, k)}" for k in ("width", "height")
                if taught[k] != getattr(cal, k)]
     differs += [f"{k} {taught[k]:.6g} vs {getattr(cal, k):.6g} (tolerance {tol:.3g})"
