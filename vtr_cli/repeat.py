@@ -490,7 +490,7 @@ def _recorded_plant(log_path: Path) -> tuple[dict, str]:
     if "robot" in sim:
         try:
             table = json.loads(sim["robot"])
-        except ValueError as exc:
+        except (ValueError, RecursionError) as exc:  # RecursionError: nested past the parser
             raise VtrError(f"{log_path}: its vtr_sim metadata's robot is not JSON ({exc}); "
                            "give the robot with --params") from None
         sc_robot = robot_from_table(table, f"{log_path} (vtr_sim robot)")
