@@ -307,7 +307,7 @@ def _yaml(path: Path) -> dict:
         text = text.split("\n", 1)[1]
     try:
         doc = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
+    except (yaml.YAMLError, RecursionError) as exc:  # RecursionError: nested past the parser
         raise CalibrationError(f"{path}: not valid YAML ({exc.__class__.__name__})") from None
     if not isinstance(doc, dict):
         raise CalibrationError(f"{path}: not a calibration file")

@@ -454,7 +454,7 @@ def load_tuning(path: Path) -> tuple[ControllerParams, IlcParams, dict[str, floa
     text = read_text(path, ScenarioError, "no such parameter file; check the path")
     try:
         doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:  # nested past the parser
         raise ScenarioError(f"{path}: not valid TOML ({exc}); fix the syntax") from None
     if "robot" in doc and "plant" not in doc:
         sc = parse_scenario(text, str(path))
@@ -512,7 +512,7 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
     """Parse and validate scenario TOML ``text``; ``source`` names the file in messages."""
     try:
         doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:  # nested past the parser
         raise ScenarioError(f"{source}: not valid TOML ({exc}); fix the syntax") from None
     top = _Reader(source, doc, "")
     path = top.sub("path")

@@ -123,7 +123,7 @@ def _check_header(path: Path, first: str, format_name: str, max_version: int,
         if not first.startswith("# "):
             raise ValueError
         meta = json.loads(first[2:])
-    except ValueError:
+    except (ValueError, RecursionError):  # RecursionError: nested past the parser
         raise error(f"{path}: not a {format_name} table (no format header line)") from None
     return check_format(path, meta, format_name, max_version, error)
 
