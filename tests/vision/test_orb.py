@@ -142,7 +142,11 @@ def test_the_descriptor_kernel_is_orbs_compute_at_every_level_and_angle(image, f
     same keypoints (every candidate, every level), bit for bit, at any angle."""
     f = StereoFeatures(calibration(image), parallel=False)
     pyr, xy, level, response = f._corners(image, 0)
-    kps, angle = f._oriented(pyr, xy, level, response)
+    angle = f._oriented(pyr, xy, level)
+    pt = f._reported(xy, level)
+    kps = [cv2.KeyPoint(float(x), float(y), float(np.float32(31) * f.scales[lv]), float(a),
+                        float(r), int(lv))
+           for (x, y), lv, a, r in zip(pt, level, angle, response, strict=True)]
     if forced is not None:
         if forced == "sensitive":
             some = sensitive_angles()
@@ -181,15 +185,16 @@ def test_the_stereo_points_are_those_of_orbs_own_descriptors_pair_after_pair(whi
     pairs = stereo_pairs(which, 6)
     mine = StereoFeatures(calibration(pairs[0][0]), parallel=False)
     ref = StereoFeatures(calibration(pairs[0][0]), parallel=False)
-    own = ref.detect
+    plain = StereoFeatures(calibration(pairs[0][0]), parallel=False)
 
     def described_by_cv2(img, which=0):
-        kps, _ = own(img, which)
+        kp, _ = plain.keypoints(img, which)
+        kps, _ = plain.detect(img, which)  # the same keypoints as cv2.KeyPoints
         kept, desc = uncapped().compute(img, kps) if kps else (kps, None)
         assert len(kept) == len(kps)
-        return kps, desc
+        return kp, desc
 
-    ref.detect = described_by_cv2
+    ref.keypoints = described_by_cv2
     for left, right in pairs:
         a, b = mine(left, right), ref(left, right)
         assert len(a) > 100  # textured pairs: hundreds of stereo points

@@ -57,25 +57,24 @@ def placement_warning(keyframes: dict | None, where: object) -> str | None:
             "far edge of wide images): teach the map again for the exact placement")
 
 
-def level0_positions(kps, shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """Keypoint positions (N x 2 float32, px) in the full image's pixel grid, and their pyramid
-    levels. OpenCV's ORB reports a level-l keypoint at ``x_l * 1.2^l``, but its pyramid is
-    made by ``cv2.resize``, whose pixel centres map as ``x_0 = (x_l + 0.5) * W / W_l - 0.5``
-    with ``W_l = round(W / 1.2^l)``: the reported point lies 0.5 (1.2^l - 1) px up and left of
-    the corner (0.36 px at level 3) and is scaled by ``1.2^l W_l / W`` about the image's corner
+def level0_positions(pt: np.ndarray, level: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """Keypoint positions (N x 2 float32, px) in the full image's pixel grid, from ORB's
+    reported positions ``pt`` (N x 2 float32) and pyramid levels. OpenCV's ORB reports a
+    level-l keypoint at ``x_l * 1.2^l``, but its pyramid is made by ``cv2.resize``, whose pixel
+    centres map as ``x_0 = (x_l + 0.5) * W / W_l - 0.5`` with ``W_l = round(W / 1.2^l)``: the
+    reported point lies 0.5 (1.2^l - 1) px up and left of the corner (0.36 px at level 3) and
+    is scaled by ``1.2^l W_l / W`` about the image's corner
     (on KITTI's 1226 x 370 images by up to 0.11 %, 0.8 px at the far edge). Placed by the
     pyramid's geometry, the simulator's teach drift (exact truth) halved."""
-    pt = cv2.KeyPoint_convert(kps)
-    level = attribute(kps, "octave", np.uint8)
     if pt.shape[0] == 0:
-        return pt.reshape(0, 2).astype(np.float32), level
+        return pt.reshape(0, 2).astype(np.float32)
     scale = orbk.level_scales(ORB_SCALE, ORB_LEVELS)
     out = np.empty_like(pt, dtype=np.float32)
     for axis, n in ((0, shape[1]), (1, shape[0])):
         n_l = np.rint(np.float32(n) * (np.float32(1) / scale))  # as ORB sizes its levels
         s, ratio = scale[level], (n / n_l)[level]
         out[:, axis] = (pt[:, axis] / s + 0.5) * ratio - 0.5
-    return out, level
+    return out
 
 
 def attribute(kps, name: str, dtype=np.float32) -> np.ndarray:
@@ -143,6 +142,20 @@ def unique_matches(qi: np.ndarray, ti: np.ndarray, dist: np.ndarray, max_dist: f
     q, t = q[order], t[order]
     lead = np.r_[True, t[1:] != t[:-1]]
     return q[lead], t[lead]
+
+
+@dataclass(frozen=True)
+class Keypoints:
+    """One image's chosen ORB keypoints, level-ordered, as arrays (no cv2.KeyPoint objects:
+    building them was most of the orientation stage's time)."""
+
+    xy: np.ndarray  # N x 2 int32: the corner's pixel in its pyramid level
+    level: np.ndarray  # N uint8: pyramid level
+    response: np.ndarray  # N float32: Harris response, as ORB scales it
+    angle: np.ndarray  # N float32: intensity-centroid angle (degrees), as ORB gives it
+
+    def __len__(self) -> int:
+        return int(self.level.size)
 
 
 @dataclass(frozen=True)
@@ -281,6 +294,26 @@ class StereoFeatures:
         self.cells_y = max(1, round(cal.height / BUCKET_PX))
 
     def detect(self, img: np.ndarray, which: int = 0) -> tuple[list, np.ndarray | None]:
+        """``keypoints``' choice as cv2.KeyPoints (as ORB makes them: position a level's pixel
+        times its scale, size 31 px times the scale, angle, Harris response, octave the
+        level) and their descriptors: to compare with OpenCV's ORB; the pipeline itself keeps
+        to arrays."""
+        kp, desc = self.keypoints(img, which)
+        if kp is None:
+            return [], None
+        pt = self._reported(kp.xy, kp.level)
+        kps = []
+        for lv in range(ORB_LEVELS):
+            at = kp.level == lv
+            if at.any():
+                kps.extend(cv2.KeyPoint_convert(
+                    pt[at], float(np.float32(orbk.PATCH_PX) * self.scales[lv]), 0.0, lv))
+        for k, a, r in zip(kps, kp.angle.tolist(), kp.response.tolist(), strict=True):
+            k.angle, k.response = a, r
+        return kps, desc
+
+    def keypoints(self, img: np.ndarray, which: int = 0) -> tuple[Keypoints | None,
+                                                                 np.ndarray | None]:
         """ORB keypoints and descriptors of one 8-bit image, at most ``n_features``, spread over
         a grid of cells: each cell keeps its strongest corners up to an equal share, and what
         cells with few corners leave over goes to the strongest of the rest. The candidates are
@@ -299,9 +332,10 @@ class StereoFeatures:
                                  img.shape)
             xy, level, response = xy[chosen], level[chosen], response[chosen]
         if not level.size:
-            return [], None
-        kps, angle = self._timed("orientation", self._oriented, pyr, xy, level, response)
-        return kps, self._timed("describe", self._described, pyr, xy, level, angle)
+            return None, None
+        angle = self._timed("orientation", self._oriented, pyr, xy, level)
+        return (Keypoints(xy, level, response, angle),
+                self._timed("describe", self._described, pyr, xy, level, angle))
 
     def _corners(self, img: np.ndarray, which: int) -> tuple[list, np.ndarray, np.ndarray,
                                                               np.ndarray]:
@@ -317,26 +351,13 @@ class StereoFeatures:
         """Positions (N x 2 float32) as ORB reports them, a level's pixel times its scale."""
         return xy.astype(np.float32) * self.scales[level, None]
 
-    def _oriented(self, pyr: list, xy: np.ndarray, level: np.ndarray, response: np.ndarray
-                  ) -> tuple[list, np.ndarray]:
-        """cv2.KeyPoints as ORB makes them (position as ``_reported``, size 31 px times the
-        level's scale, angle, Harris response, octave the level) of level-ordered corners,
-        and their angles (degrees, float32): made a level at a time by ``KeyPoint_convert``
-        (a quarter of the time of one constructor call each), then given their angles and
-        responses."""
+    @staticmethod
+    def _oriented(pyr: list, xy: np.ndarray, level: np.ndarray) -> np.ndarray:
+        """ORB's angles (degrees, float32) of level-ordered corners (each level's pixel)."""
         bounds = np.searchsorted(level, np.arange(len(pyr) + 1))
-        pt = self._reported(xy, level)
-        kps, angle = [], []
-        for lv, p in enumerate(pyr):
-            lo, hi = bounds[lv], bounds[lv + 1]
-            if hi > lo:
-                angle.append(orbk.ic_angles(p, xy[lo:hi]))
-                kps.extend(cv2.KeyPoint_convert(
-                    pt[lo:hi], float(np.float32(orbk.PATCH_PX) * self.scales[lv]), 0.0, lv))
-        angle = np.concatenate(angle)
-        for k, a, r in zip(kps, angle.tolist(), response.tolist(), strict=True):
-            k.angle, k.response = a, r
-        return kps, angle
+        return np.concatenate([orbk.ic_angles(p, xy[lo:hi])
+                               for p, lo, hi in zip(pyr, bounds[:-1], bounds[1:], strict=True)
+                               if hi > lo])
 
     @staticmethod
     def _described(pyr: list, xy: np.ndarray, level: np.ndarray, angle: np.ndarray
@@ -396,16 +417,17 @@ class StereoFeatures:
 
     def __call__(self, left: np.ndarray, right: np.ndarray) -> StereoPoints:
         if self.pool is not None:  # right in a second thread while this one does the left
-            fr = self.pool.submit(self.detect, right, 1)
-            kl, dl = self.detect(left, 0)
+            fr = self.pool.submit(self.keypoints, right, 1)
+            kl, dl = self.keypoints(left, 0)
             kr, dr = fr.result()
         else:
-            kl, dl = self.detect(left, 0)
-            kr, dr = self.detect(right, 1)
-        if dl is None or dr is None or len(kl) < 8 or len(kr) < 8:
+            kl, dl = self.keypoints(left, 0)
+            kr, dr = self.keypoints(right, 1)
+        if kl is None or kr is None or len(kl) < 8 or len(kr) < 8:
             return StereoPoints.empty()
-        ptl, lvl = level0_positions(kl, left.shape)
-        ptr, lvr = level0_positions(kr, right.shape)
+        lvl, lvr = kl.level, kr.level
+        ptl = level0_positions(self._reported(kl.xy, lvl), lvl, left.shape)
+        ptr = level0_positions(self._reported(kr.xy, lvr), lvr, right.shape)
         qi, ti = self._timed("row matching", match_rows, ptl, dl, lvl, ptr, dr, lvr,
                              self.cal.disparity_shift_px)
         if qi.size < 8:
@@ -422,9 +444,9 @@ class StereoFeatures:
         z = c.fx_px * c.baseline_m / d
         xyz = np.column_stack([(pl[:, 0] - c.cx_px) * z / c.fx_px,
                                (pl[:, 1] - c.cy_px) * z / c.fy_px, z])
-        matched = list(map(kl.__getitem__, qi.tolist()))
-        size, response = attribute(matched, "size"), attribute(matched, "response")
-        return StereoPoints(pl.astype(np.float32), dl[qi], xyz, lvl[qi], size, response)
+        size = np.float32(orbk.PATCH_PX) * self.scales[lvl[qi]]  # as ORB sizes a keypoint
+        return StereoPoints(pl.astype(np.float32), dl[qi], xyz, lvl[qi], size,
+                            kl.response[qi])
 
 
 def match_rows(ptl: np.ndarray, dl: np.ndarray, lvl: np.ndarray, ptr: np.ndarray,
