@@ -42,6 +42,15 @@ def test_yaml_aliases_in_metadata_are_refused(tmp_path):
     assert len(str(e.value)) < MAX_ERROR_CHARS
 
 
+def test_a_metadata_yaml_nested_past_the_parser_is_refused(tmp_path):
+    """100,000 nested brackets (100 KB, under the metadata bound) ran PyYAML's recursive
+    composer past Python's limit: a RecursionError traceback. Now one line naming the file."""
+    bag = _bag_folder(tmp_path, "[" * 100_000)
+    with pytest.raises(LogError, match="metadata.yaml: not a rosbag2 metadata.yaml") as e:
+        open_log(bag)
+    assert len(str(e.value)) < MAX_ERROR_CHARS
+
+
 def test_a_long_value_in_metadata_is_cut_in_the_error(tmp_path):
     doc = {"rosbag2_bagfile_information": {"storage_identifier": "x" * 1_000_000,
                                            "relative_file_paths": ["a.mcap"]}}

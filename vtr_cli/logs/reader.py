@@ -169,7 +169,7 @@ def _metadata_files(folder: Path) -> tuple[str, list[Path], str]:
             raise LogError(f"{meta}: not a rosbag2 metadata.yaml (ComposerError)") from None
         raise LogError(f"{meta}: YAML anchors or aliases (line {exc.problem_mark.line + 1}); "
                        "rosbag2 never writes them: write the metadata out in full") from None
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+    except (yaml.YAMLError, UnicodeDecodeError, RecursionError) as exc:  # nested past the parser
         raise LogError(f"{meta}: not a rosbag2 metadata.yaml ({exc.__class__.__name__})") from None
     except OSError as exc:
         raise LogError(f"{meta}: cannot read ({exc.strerror})") from None
