@@ -565,6 +565,18 @@ def bench_teach() -> None:
         if kitti.is_dir():
             convert(ConvertConfig("kitti", kitti, Path(tmp) / "kitti.mcap"))
             logs.append(("KITTI, 1226x370 raw", Path(tmp) / "kitti.mcap", 10.0))
+        # the feature kernels' first use in a process (numba: compiled on a machine's first
+        # run, then loaded from its cache; the rBRIEF pairs derived) is a one-off, not a pair's
+        # cost: paid here, on the sample log's first pair, and shown
+        log = open_log(logs[0][1])
+        topics = detect_stereo(log)
+        cal = resolve_calibration(log, topics)
+        first = next(iter(StereoStream(log, topics, cal)))
+        t0, cpu0 = time.perf_counter(), time.process_time()
+        StereoFeatures(cal, parallel=False)(first.left, first.right)
+        print(f"  the feature kernels' first use in a process: {time.perf_counter() - t0:.2f} s "
+              f"({time.process_time() - cpu0:.2f} s CPU; numba compiles them on a machine's "
+              "first run, then loads them from its cache)")
         for name, path, rate in logs:
             if not path.exists():
                 continue
