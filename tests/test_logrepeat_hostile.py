@@ -45,18 +45,20 @@ def test_a_pair_out_of_stamp_order_is_left_out(sim_teach, tmp_path, craft):
     assert speed_error_mps(sim_teach / "teach.mcap", steps) <= SIM_SPEED_NOISE_MPS
 
 
+def fx_grows_at_the_bad_pair(k, side, fields):
+    """The left CameraInfo's K and P with fx 10 % larger from pair BAD on."""
+    if k >= BAD and side == "left":
+        fields["k"] = [fields["k"][0] * 1.1, *fields["k"][1:]]
+        fields["p"] = [fields["p"][0] * 1.1, *fields["p"][1:]]
+    return fields
+
+
 def test_a_camera_info_that_changes_mid_log_is_refused(sim_teach, tmp_path):
     """The pair is rectified and relocalized with the first CameraInfo throughout: a log whose
     left camera's K and P change (fx 10 % larger) at pair 20 repeated to the end with the old
     calibration (exit 0). Now it is one line naming the log, the topic and where (exit 1)."""
-    def info(k, side, fields):
-        if k >= BAD and side == "left":
-            fields["k"] = [fields["k"][0] * 1.1, *fields["k"][1:]]
-            fields["p"] = [fields["p"][0] * 1.1, *fields["p"][1:]]
-        return fields
-
     log = crafted_stereo_log(sim_teach / "teach.mcap", tmp_path / "c.mcap",
-                             lambda frames: frames[:FRAMES], info)
+                             lambda frames: frames[:FRAMES], fx_grows_at_the_bad_pair)
     m = shutil.copytree(sim_teach / "map", tmp_path / "map")
     p = vtr("repeat", log, "--map", m, "--trial", 1, "--experiences", 0)
     errors = [ln for ln in p.stderr.splitlines() if ln.startswith("vtr: error: ")]
@@ -69,14 +71,8 @@ def test_teach_refuses_a_camera_info_that_changes_mid_log(sim_teach, tmp_path):
     """Teach rectifies and triangulates the whole log with its first CameraInfo, as repeat
     does: a left K and P whose fx grows 10 % at pair 20 gave a map of two scales (exit 0).
     Now it is one line naming the log and the topic (exit 1), and no map is left."""
-    def info(k, side, fields):
-        if k >= BAD and side == "left":
-            fields["k"] = [fields["k"][0] * 1.1, *fields["k"][1:]]
-            fields["p"] = [fields["p"][0] * 1.1, *fields["p"][1:]]
-        return fields
-
     log = crafted_stereo_log(sim_teach / "teach.mcap", tmp_path / "c.mcap",
-                             lambda frames: frames[:FRAMES], info)
+                             lambda frames: frames[:FRAMES], fx_grows_at_the_bad_pair)
     p = vtr("teach", log, "--map", tmp_path / "m")
     errors = [ln for ln in p.stderr.splitlines() if ln.startswith("vtr: error: ")]
     assert p.returncode == 1 and len(errors) == 1 and "Traceback" not in p.stderr, p.stderr
