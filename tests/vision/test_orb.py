@@ -21,7 +21,6 @@ from vtr_cli.vision.features import (
     ORB_LEVELS,
     ORB_SCALE,
     StereoFeatures,
-    attribute,
 )
 
 # fastAtan2 is a polynomial about 0.01 deg from the true angle; vtr evaluates the same
@@ -29,6 +28,11 @@ from vtr_cli.vision.features import (
 # either build) can differ: a few ulps of 360 deg (3e-5 deg each). A true atan2 would be up to
 # 0.01 deg off and fail
 ANGLE_TOL_DEG = 1e-4
+
+
+def attribute(kps, name: str, dtype=np.float32) -> np.ndarray:
+    """One attribute of each cv2.KeyPoint (``response``, ``angle``, ``size``) as an array."""
+    return np.array([getattr(k, name) for k in kps], dtype)
 
 
 def sample_image() -> np.ndarray:

@@ -13,7 +13,6 @@ from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from operator import attrgetter
 
 import cv2
 import numpy as np
@@ -75,11 +74,6 @@ def level0_positions(pt: np.ndarray, level: np.ndarray, shape: tuple[int, ...]) 
         s, ratio = scale[level], (n / n_l)[level]
         out[:, axis] = (pt[:, axis] / s + 0.5) * ratio - 0.5
     return out
-
-
-def attribute(kps, name: str, dtype=np.float32) -> np.ndarray:
-    """One attribute of each cv2.KeyPoint (``response``, ``size``, ``octave``) as an array."""
-    return np.fromiter(map(attrgetter(name), kps), dtype, len(kps))
 
 
 def descending_key(x: np.ndarray) -> np.ndarray:
