@@ -145,8 +145,7 @@ def _route(vmap: VtrMap) -> _Route:
     from vtr_cli.degraded import untracked_vertices
     from vtr_cli.sim.scenario import load_scenario
 
-    src = vmap.info.source
-    path = src.get("scenario_file") or (src.get("recorded_by") or {}).get("scenario_file")
+    path = vmap.info.source.get("scenario_file")
     zones, corridor = (), None
     if isinstance(path, str) and path and Path(path).is_file():  # crafted: perhaps no str
         try:
