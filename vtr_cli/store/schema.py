@@ -14,6 +14,7 @@ from __future__ import annotations
 import difflib
 import math
 import os
+import re
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -92,20 +93,22 @@ def positive_count(v: Any) -> bool:
     return integer(v) and v > 0
 
 
+# a plain JSON number, as str() of a Python int or float writes one: float() and int() take
+# more (blanks around it, "1_0", "+5", "5.", non-ASCII digits), which no vtr writes
+_INTEGER_TEXT = re.compile(r"-?(?:0|[1-9][0-9]*)")
+_NUMBER_TEXT = re.compile(r"-?(?:0|[1-9][0-9]*)(?:\.[0-9]+)?(?:[eE][+-]?[0-9]+)?")
+
+
 def integer_text(v: Any) -> bool:
-    """A string holding a decimal integer (a value of MCAP metadata, which holds strings)."""
-    if not isinstance(v, str):
-        return False
-    digits = v[1:] if v.startswith("-") else v
-    return digits.isascii() and digits.isdigit()
+    """A string holding a plain decimal integer (a value of MCAP metadata, which holds
+    strings)."""
+    return isinstance(v, str) and _INTEGER_TEXT.fullmatch(v) is not None
 
 
 def number_text(v: Any) -> bool:
-    """A string holding a finite number (a value of MCAP metadata)."""
-    try:
-        return isinstance(v, str) and math.isfinite(float(v))
-    except ValueError:
-        return False
+    """A string holding a plain, finite JSON number (a value of MCAP metadata)."""
+    return (isinstance(v, str) and _NUMBER_TEXT.fullmatch(v) is not None
+            and math.isfinite(float(v)))
 
 
 def json_object_text(v: Any) -> bool:
