@@ -304,13 +304,18 @@ def write_map(path: Path, info: MapInfo, vertices: Vertices, force: bool = False
     ``keyframes``: one a vertex, their depths at disparity offset ``keyframes_offset_px``
     (default: the map's, as its reader gives them, so that a map's keyframes written again
     read back the same), recorded as ``keyframes.disparity_offset_px`` when the map has a
-    camera.
+    camera. An ``info`` that describes keyframes (``info.keyframes``, e.g. a taught map's)
+    needs them: without, map.json would claim a store it has not (docs/FORMAT.md:
+    ``keyframes`` is the store, null a map without one), so that is refused.
 
     An existing map is replaced only with ``force`` (its trials go with it: they belong to the old
     map's identity). A folder that exists and is not a map is never touched unless it is empty.
     The map's lock is held from the check to the swap, so two teaches to one path never both
     succeed and a repeat never writes into a map being replaced.
     """
+    if keyframes is None and info.keyframes:
+        raise ValueError("info describes keyframes: write them (keyframes=) or none "
+                         "(info.keyframes None)")
     with staged_map(path, force) as tmp:
         if keyframes is not None:
             if len(keyframes) != len(vertices):
