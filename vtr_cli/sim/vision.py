@@ -62,8 +62,10 @@ class VisionLocalizer:
         if vmap.keyframes is None or c is None:
             raise LocalizationError(f"{vmap.path}: the map has no keyframes; teach it from a "
                                     "stereo log for --localization vision")
+        # the right cx as taught (a map without it: the left's), as a log repeat's pair has it
         self.cal = StereoCalibration(c["width"], c["height"], c["fx_px"], c["fy_px"], c["cx_px"],
-                                     c["cy_px"], c["baseline_m"], "map")
+                                     c["cy_px"], c["baseline_m"], "map",
+                                     cx_right_px=c.get("cx_right_px"))
         params = camera.camera.params
         self.rectify = None
         if params.model == "equidistant":  # a fisheye pair: rectified as teach rectified it
