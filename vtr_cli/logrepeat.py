@@ -219,7 +219,7 @@ def drive_log(
         prior, jump_m = None, MAX_PRIOR_JUMP_M
         if predicted is not None and not searching:  # predict the nearest vertex, and the pose
             vertex = ctl.errors(predicted[0], predicted[1], 0.0)[0]
-            prior, jump_m = gate.prior(t_s, verts.T_map_vertex(vertex))
+            prior, jump_m = gate.prior(t_s, verts.T_map_vertex(vertex), predicted)
         if stale:  # the view of an earlier time: no fix, and no VO, at this stamp
             r = None
         elif searching:

@@ -128,11 +128,14 @@ class PredictionGate:
         self.motion = MotionEstimate()
         self.fixes_in_a_row = 0
 
-    def prior(self, t_s: float, T_map_vertex: np.ndarray) -> tuple[np.ndarray | None, float]:
+    def prior(self, t_s: float, T_map_vertex: np.ndarray, predicted: Pose | None = None
+              ) -> tuple[np.ndarray | None, float]:
         """``Relocalizer.localize``'s ``prior`` (T_vertex_base predicted at ``t_s`` relative to
         the vertex at ``T_map_vertex``; None while no velocity is to be trusted) and
-        ``prior_jump_m`` (m)."""
-        predicted = self.motion.predict(t_s)
+        ``prior_jump_m`` (m). ``predicted``: ``motion.predict(t_s)``, when the caller has
+        it already (a log repeat chooses the vertex by it), else predicted here."""
+        if predicted is None:
+            predicted = self.motion.predict(t_s)
         if predicted is None or self.fixes_in_a_row < 2:
             return None, MAX_PRIOR_JUMP_M
         return (T_planar(relative(planar(T_map_vertex), predicted)),
