@@ -1,7 +1,7 @@
 """``vtr repeat LOG`` after a loss: the search's first fix is not gated by the prediction (the
-robot is lost: there is none), and the gate must then start again as at the log's start. It
-did not (``PredictionGate`` kept its velocity and its count of fixes), so the first fix after
-the loss armed the gate with the motion from the estimate before the loss to that fix: a wrong
+robot is lost: there is none), and the gate must then wait for two fixes as at the log's
+start. It did not (``PredictionGate`` kept its count of fixes), so the first fix after the
+loss armed the gate with the motion from the estimate before the loss to that fix: a wrong
 search fix (a view of a parallel lane) then refused every true fix until dead reckoning from
 it ended (2 s). Also: one prediction a frame (the log path predicted the motion twice).
 Hygiene 6 (review 5, by reading; stop 23's left-alone list)."""
@@ -80,6 +80,24 @@ def after_a_loss(sim_teach, tmp_path_factory):
         mp.setattr(deadreckon.MotionEstimate, "predict", counted)
         repeat(RepeatConfig(map_dir=m, trial=1, log=log, odometry_topic=None, experiences=0))
     return read_steps(load_map(m), 1), calls
+
+
+def test_true_fixes_after_a_wrong_search_fix_are_taken(after_a_loss):
+    """Before: the frames after the wrong fix were refused and dead-reckoned from it, 2 m off,
+    for 2 s (20 frames). Now the gate waits for two fixes after the loss, as at the log's
+    start: the next frame's true fix is taken, and from it on every estimate is within TRUE_M
+    of the taught path (the one frame that the velocity from the wrong fix to the true one
+    refuses is dead-reckoned by VO from the true fix)."""
+    steps, _ = after_a_loss
+    status = steps["status"].tolist()
+    assert status[BLANK.start:BLANK.stop] == ["lost"] * len(BLANK)
+    assert status[WRONG] == "localized"
+    assert abs(steps["lateral_error_m"].iloc[WRONG]) > WRONG_LEFT_M - TRUE_M  # it was wrong
+    assert status[WRONG + 1] == "localized"
+    after = steps.iloc[WRONG + 1:]
+    assert after["status"].isin(["localized", "dead-reckoned"]).all()
+    assert after["lateral_error_m"].abs().max() <= TRUE_M
+    assert (after["status"] == "localized").sum() >= len(after) - 1
 
 
 def test_the_motion_is_predicted_once_a_frame(after_a_loss):

@@ -262,9 +262,10 @@ def drive_log(
                 status = "dead-reckoned"
         counts[status] += 1
         if pose is None:
-            if not stale:  # lost: widen the search around the last estimate; a frozen frame
-                searching = True  # leaves it all as it was: the next frame is predicted and
-                reckoner.lose()  # gated from the last estimate, over the time since it
+            if not stale:  # lost: widen the search around the last estimate, and gate by
+                searching = True  # nothing from before the loss; a frozen frame leaves it
+                reckoner.lose()  # all as it was: the next frame is predicted and gated from
+                gate.lose()  # the last estimate, over the time since it
                 fix = None
             v_log, w_log = _at_or_before(cmd, stamp)
             rows.append(StepRow(len(rows), t_s, vertex, float(verts.distance_m[vertex]), "lost",

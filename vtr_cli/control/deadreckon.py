@@ -122,7 +122,12 @@ class PredictionGate:
     squared (and reloc's MAX_PRIOR_TURN_RAD): a view that only looks like one further on is no
     fix. Dead-reckoned estimates keep it armed (their motion is measured, by odometry or VO
     against the fix: a wrong match refused once must not pass at the next step); a step
-    without an estimate (lost, a frozen frame) leaves everything as it was."""
+    without an estimate (a frozen frame, the robot waiting for a first fix) leaves everything
+    as it was. Once the robot is lost (``lose``) nothing measured links the estimate before to
+    the next one, which a search finds ungated: the gate waits for two fixes again, as at the
+    start (armed by the velocity from before the loss to a wrong search fix, it refused every
+    true fix until dead reckoning from the wrong one ended). The velocity over the loss is
+    still taken (``MotionEstimate``: right when that fix is, the speed without odometry)."""
 
     def __init__(self) -> None:
         self.motion = MotionEstimate()
@@ -140,6 +145,10 @@ class PredictionGate:
             return None, MAX_PRIOR_JUMP_M
         return (T_planar(relative(planar(T_map_vertex), predicted)),
                 MAX_PRIOR_JUMP_M + 0.5 * MAX_ACCEL_MPS2 * (t_s - self.motion.t_s) ** 2)
+
+    def lose(self) -> None:
+        """The robot is lost: no prior until two fixes have given a velocity again."""
+        self.fixes_in_a_row = 0
 
     def update(self, t_s: float, pose: Pose, fixed: bool) -> Pose:
         """Take the estimate at ``t_s`` (``fixed``: a relocalization, else dead-reckoned);
