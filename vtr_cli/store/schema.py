@@ -96,7 +96,7 @@ def positive_count(v: Any) -> bool:
 # a plain JSON number, as str() of a Python int or float writes one: float() and int() take
 # more (blanks around it, "1_0", "+5", "5.", non-ASCII digits), which no vtr writes
 _INTEGER_TEXT = re.compile(r"-?(?:0|[1-9][0-9]*)")
-_NUMBER_TEXT = re.compile(r"-?(?:0|[1-9][0-9]*)(?:\.[0-9]+)?(?:[eE][+-]?[0-9]+)?")
+_NUMBER_TEXT = re.compile(_INTEGER_TEXT.pattern + r"(?:\.[0-9]+)?(?:[eE][+-]?[0-9]+)?")
 
 
 def integer_text(v: Any) -> bool:
