@@ -21,9 +21,9 @@ from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.trials import read_steps
 from vtr_cli.vision.reloc import Relocalizer
 
-FRAMES = 40  # of the small scenario's teach log (0.4 m/s, 10 Hz): 4 m on its first straight
-BLANK = range(20, 23)  # nothing to see (uniform grey): no fix, no VO, no odometry: lost
-WRONG = 23  # the search's fix: every keyframe match of this frame is WRONG_LEFT_M to the left
+FRAMES = 30  # of the small scenario's teach log (0.4 m/s, 10 Hz): ~1 m of its first straight
+BLANK = range(12, 15)  # nothing to see (uniform grey): no fix, no VO, no odometry: lost
+WRONG = 15  # the search's fix: every keyframe match of this frame is WRONG_LEFT_M to the left
 WRONG_LEFT_M = 2.0  # within reloc's 3 m of a vertex (a fix), twice the gate's 1 m
 # the teach log repeated on its own map: a true estimate is within the relocalization's
 # error of the taught path (issue 12's 3 cm); the wrong fix is WRONG_LEFT_M off it
