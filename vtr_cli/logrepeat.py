@@ -219,7 +219,7 @@ def drive_log(
         prior, jump_m = None, MAX_PRIOR_JUMP_M
         if predicted is not None and not searching:  # predict the nearest vertex, and the pose
             vertex = ctl.errors(predicted[0], predicted[1], 0.0)[0]
-            prior, jump_m = gate.prior(t_s, verts.T_map_vertex(vertex))
+            prior, jump_m = gate.prior(t_s, verts.T_map_vertex(vertex), predicted)
         if stale:  # the view of an earlier time: no fix, and no VO, at this stamp
             r = None
         elif searching:
@@ -262,9 +262,10 @@ def drive_log(
                 status = "dead-reckoned"
         counts[status] += 1
         if pose is None:
-            if not stale:  # lost: widen the search around the last estimate; a frozen frame
-                searching = True  # leaves it all as it was: the next frame is predicted and
-                reckoner.lose()  # gated from the last estimate, over the time since it
+            if not stale:  # lost: widen the search around the last estimate, and gate by
+                searching = True  # nothing from before the loss; a frozen frame leaves it
+                reckoner.lose()  # all as it was: the next frame is predicted and gated from
+                gate.lose()  # the last estimate, over the time since it
                 fix = None
             v_log, w_log = _at_or_before(cmd, stamp)
             rows.append(StepRow(len(rows), t_s, vertex, float(verts.distance_m[vertex]), "lost",
