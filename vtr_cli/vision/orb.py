@@ -10,7 +10,8 @@ would build and blur the pyramid again).
 The Harris, angle and descriptor loops run over thousands of corners a frame: they are numba
 kernels, compiled on first use (about 1 s) and cached beside this file, or in the user's cache
 directory when the package's is not writable (a cached load takes about 0.25 s); where neither
-is writable they are compiled in each process. Only features.py imports this module.
+is writable they are compiled in each process. Only features.py imports this module (its
+disparity refinement is a ``kernel`` too).
 """
 
 from __future__ import annotations
@@ -61,7 +62,7 @@ def _disc_rows(half: int) -> np.ndarray:
 UMAX = _disc_rows(_HALF)
 
 
-def _kernel(fn):
+def kernel(fn):
     """``fn`` compiled by numba without the GIL, its machine code cached on disk when numba
     finds a writable place for it (else numba refuses caching: compiled anew per process)."""
     try:
@@ -115,24 +116,30 @@ def corners(fast, level_img: np.ndarray) -> np.ndarray:
     return xy[keep]
 
 
-@_kernel
+@kernel
 def _harris(img, xy, out):  # pragma: no cover - numba-compiled
+    # on the flat image, indexed by unsigned ints, as _angles (a sixth faster than 2-D
+    # indexing); the sums fit int32: 49 squared Sobel responses of at most 4 x 255
     r = HARRIS_BLOCK // 2
+    w = img.shape[1]
+    flat = img.reshape(-1)
     for i in range(xy.shape[0]):
-        x0, y0 = xy[i, 0] - r, xy[i, 1] - r
-        a = 0
-        b = 0
-        c = 0
+        c0 = (np.int64(xy[i, 1]) - r) * w + np.int64(xy[i, 0]) - r
+        a = np.int32(0)
+        b = np.int32(0)
+        c = np.int32(0)
         for dy in range(HARRIS_BLOCK):
-            y = y0 + dy
             for dx in range(HARRIS_BLOCK):
-                x = x0 + dx
-                ix = ((np.int32(img[y, x + 1]) - np.int32(img[y, x - 1])) * 2
-                      + (np.int32(img[y - 1, x + 1]) - np.int32(img[y - 1, x - 1]))
-                      + (np.int32(img[y + 1, x + 1]) - np.int32(img[y + 1, x - 1])))
-                iy = ((np.int32(img[y + 1, x]) - np.int32(img[y - 1, x])) * 2
-                      + (np.int32(img[y + 1, x - 1]) - np.int32(img[y - 1, x - 1]))
-                      + (np.int32(img[y + 1, x + 1]) - np.int32(img[y - 1, x + 1])))
+                o = c0 + dy * w + dx
+                nw = np.int32(flat[np.uint64(o - w - 1)])
+                n = np.int32(flat[np.uint64(o - w)])
+                ne = np.int32(flat[np.uint64(o - w + 1)])
+                sw = np.int32(flat[np.uint64(o + w - 1)])
+                so = np.int32(flat[np.uint64(o + w)])
+                se = np.int32(flat[np.uint64(o + w + 1)])
+                ix = ((np.int32(flat[np.uint64(o + 1)]) - np.int32(flat[np.uint64(o - 1)])) * 2
+                      + (ne - nw) + (se - sw))
+                iy = (so - n) * 2 + (sw - nw) + (se - ne)
                 a += ix * ix
                 b += iy * iy
                 c += ix * iy
@@ -141,7 +148,7 @@ def _harris(img, xy, out):  # pragma: no cover - numba-compiled
         out[i] = (fa * fb - fc * fc - HARRIS_K * s * s) * HARRIS_SCALE
 
 
-@_kernel
+@kernel
 def _fast_atan2(y, x):  # pragma: no cover - numba-compiled
     ax, ay = abs(x), abs(y)
     if ax >= ay:
@@ -159,7 +166,7 @@ def _fast_atan2(y, x):  # pragma: no cover - numba-compiled
     return a
 
 
-@_kernel
+@kernel
 def _angles(img, xy, umax, out):  # pragma: no cover - numba-compiled
     # on the flat image, indexed by unsigned ints (no negative-index wrap to check: 2.4x
     # faster than 2-D indexing)
@@ -299,7 +306,7 @@ def rbrief_pairs() -> np.ndarray:
 _ROUND = np.float32(1.5 * 2**23)  # x + this - this: x rounded to nearest, ties to even
 
 
-@_kernel
+@kernel
 def _describe(img, xy, angle, px, py, out):  # pragma: no cover - numba-compiled
     # px, py: the pairs' points in order (x1 y1 of pair 0, then x2 y2, then pair 1 ...)
     w = img.shape[1]
