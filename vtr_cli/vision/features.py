@@ -192,6 +192,56 @@ PATCH = 5  # half size of the 11x11 patch that refines disparity
 _OFFSETS = np.arange(-2, 3, dtype=np.float32)
 
 
+@orbk.kernel
+def _patch_maps(pl, pr, g, w, lx, ly, sx, sy):  # pragma: no cover - numba-compiled
+    # remap's maps, one patch a row: the left patch (x + g[c], y + g[r]) at lx, ly; the
+    # right image along the left row over the whole search (x_r + w[c], y + g[r]) at sx, sy
+    # (float32 sums, as numpy's broadcast of the same arrays)
+    size, ws = g.size, w.size
+    for i in range(pl.shape[0]):
+        for r in range(size):
+            y = pl[i, 1] + g[r]
+            for c in range(size):
+                lx[i, r * size + c] = pl[i, 0] + g[c]
+                ly[i, r * size + c] = y
+            for c in range(ws):
+                sx[i, r * ws + c] = pr[i, 0] + w[c]
+                sy[i, r * ws + c] = y
+
+
+@orbk.kernel
+def _refined(L, S, size, offsets, corr, found):  # pragma: no cover - numba-compiled
+    # the zero-mean SSD of each offset as sum(d^2) - sum(d)^2 / N, d = L - R: integer sums of
+    # the 8-bit samples (exact), then in float64; the parabola through the minimum's
+    # neighbours, in float64 as numpy would compute it
+    nn = size * size
+    ws = S.shape[1] // size
+    n_off = offsets.size
+    ssd = np.empty(n_off)
+    for i in range(L.shape[0]):
+        for k in range(n_off):
+            s1 = np.int32(0)
+            s2 = np.int32(0)
+            for r in range(size):
+                for c in range(size):
+                    d = np.int32(L[i, r * size + c]) - np.int32(S[i, r * ws + c + k])
+                    s1 += d
+                    s2 += d * d
+            ssd[k] = (np.float64(nn) * np.float64(s2) - np.float64(s1) * np.float64(s1)) / nn
+        k = 0  # the first minimum, as argmin
+        for j in range(1, n_off):
+            if ssd[j] < ssd[k]:
+                k = j
+        kc = min(max(k, 1), n_off - 2)
+        a, b, c = ssd[kc - 1], ssd[kc], ssd[kc + 1]
+        denom = a - 2 * b + c
+        found[i] = 0 < k < n_off - 1 and denom > 0
+        corr[i] = 0.0
+        if found[i]:
+            frac = min(max(0.5 * (a - c) / denom, -0.5), 0.5)
+            corr[i] = np.float32(np.float64(offsets[kc]) + frac)
+
+
 def refine_disparity(left: np.ndarray, right: np.ndarray, pl: np.ndarray, pr: np.ndarray
                      ) -> tuple[np.ndarray, np.ndarray]:
     """Sub-pixel correction (px) of each right x, and whether it was found: the minimum, by a
@@ -206,29 +256,15 @@ def refine_disparity(left: np.ndarray, right: np.ndarray, pl: np.ndarray, pr: np
     # the five windows are views of it
     w = np.arange(-PATCH + _OFFSETS[0], PATCH + _OFFSETS[-1] + 1, dtype=np.float32)
     # maps laid out one patch per row: remap needs fewer than 32767 rows
-    L = cv2.remap(left, np.tile(pl[:, 0, None] + g[None, :], (1, size)),
-                  np.repeat(pl[:, 1, None] + g[None, :], size, axis=1), cv2.INTER_LINEAR,
-                  borderMode=cv2.BORDER_REPLICATE).reshape(n, size, size).astype(np.float64)
-    S = cv2.remap(right, np.tile(pr[:, 0, None] + w[None, :], (1, size)),
-                  np.repeat(pl[:, 1, None] + g[None, :], w.size, axis=1), cv2.INTER_LINEAR,
-                  borderMode=cv2.BORDER_REPLICATE).reshape(n, size, w.size).astype(np.float64)
-    # the zero-mean SSD as sum(d^2) - sum(d)^2 / N, d = L - R: exact on 8-bit images (whose
-    # remap is 8-bit: integer sums), and a fifth of the work of subtracting each window's mean
-    ssd = np.empty((n, _OFFSETS.size))
-    for k in range(_OFFSETS.size):
-        d = L - S[:, :, k:k + size]
-        s1 = d.sum(axis=(1, 2))
-        ssd[:, k] = (size * size * np.einsum("nij,nij->n", d, d) - s1 * s1) / (size * size)
-    k = np.argmin(ssd, axis=1)
-    inner = (k > 0) & (k < _OFFSETS.size - 1)
-    kc = np.clip(k, 1, _OFFSETS.size - 2)
-    rows = np.arange(n)
-    a, b, c = ssd[rows, kc - 1], ssd[rows, kc], ssd[rows, kc + 1]
-    denom = a - 2 * b + c
-    found = inner & (denom > 0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        frac = np.where(found, 0.5 * (a - c) / denom, 0.0)
-    return np.where(found, _OFFSETS[kc] + np.clip(frac, -0.5, 0.5), 0.0).astype(np.float32), found
+    lx, ly = np.empty((2, n, size * size), np.float32)
+    sx, sy = np.empty((2, n, size * w.size), np.float32)
+    _patch_maps(np.ascontiguousarray(pl, np.float32), np.ascontiguousarray(pr, np.float32),
+                g, w, lx, ly, sx, sy)
+    corr, found = np.empty(n, np.float32), np.empty(n, np.bool_)
+    _refined(cv2.remap(left, lx, ly, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE),
+             cv2.remap(right, sx, sy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE),
+             size, _OFFSETS, corr, found)
+    return corr, found
 
 
 def points_ahead(pairs: Iterable[tuple], decode: Callable, cal: StereoCalibration,
