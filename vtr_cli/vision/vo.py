@@ -157,7 +157,6 @@ class StereoVO:
         self.K = np.array([[cal.fx_px, 0, cal.cx_px], [0, cal.fy_px, cal.cy_px], [0, 0, 1.0]])
         self.size = (cal.width, cal.height)
         self.fb = cal.fx_px * cal.baseline_m  # depth (m) times disparity (px)
-        self.matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
         self.T0 = np.eye(4) if T_world_cam0 is None else T_world_cam0
         self._ref: _Reference | None = None  # the keyframe tracked against
         self._prev: _Reference | None = None  # the last tracked frame
@@ -252,15 +251,18 @@ class StereoVO:
 
     def _global_matches(self, ref: StereoPoints, pts: StereoPoints
                         ) -> tuple[np.ndarray, np.ndarray]:
-        knn = self.matcher.knnMatch(pts.desc, ref.desc, k=2)
-        good = [m[0] for m in knn if len(m) == 2 and m[0].distance < RATIO * m[1].distance]
-        if not good:
+        """(landmark index, current index) pairs: each current feature's nearest landmark by
+        Hamming distance when it beats the second nearest by RATIO, one feature per landmark.
+        The two nearest are cv2.BFMatcher's knnMatch (k = 2) as arrays: the batchDistance it
+        runs, without a DMatch object per feature to build and read back under the GIL."""
+        dist, nearest = cv2.batchDistance(pts.desc, ref.desc, cv2.CV_32S,
+                                          normType=cv2.NORM_HAMMING, K=2, update=0,
+                                          crosscheck=False)
+        d = dist.astype(np.float64)  # as DMatch.distance: unique_matches keeps ties stable
+        ci = np.flatnonzero((nearest[:, 1] >= 0) & (d[:, 0] < RATIO * d[:, 1]))
+        if ci.size == 0:
             return np.zeros(0, int), np.zeros(0, int)
-        ci = np.array([m.queryIdx for m in good])
-        ri = np.array([m.trainIdx for m in good])
-        dist = np.array([m.distance for m in good])
-        r, c = unique_matches(ri, ci, dist)  # one feature per landmark
-        return r, c
+        return unique_matches(nearest[ci, 0].astype(np.int64), ci, d[ci, 0])
 
     def _track(self, ref: _Reference, pts: StereoPoints, prior: np.ndarray
                ) -> tuple[np.ndarray | None, int, tuple[float, float]]:
