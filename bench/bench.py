@@ -548,6 +548,8 @@ def bench_teach() -> None:
     """Teach throughput, and where a frame's time goes (read + decode, features, tracking)."""
     import tempfile
 
+    import cv2
+
     from vtr_cli.convert import ConvertConfig, convert
     from vtr_cli.teach import TeachConfig, teach
     from vtr_cli.vision.features import StereoFeatures
@@ -591,7 +593,10 @@ def bench_teach() -> None:
             # each stage's CPU time around its own call in one pass, one frame after another,
             # on one thread (not as a difference of two runs: teach's feature threads overlap
             # its tracking); the features' stages by StereoFeatures' own timer. The pairs are
-            # read as they are used: a 10 Hz log's pairs do not all fit in memory at once
+            # read as they are used: a 10 Hz log's pairs do not all fit in memory at once.
+            # OpenCV's pool off, as teach runs its features (points_ahead)
+            cv_threads = cv2.getNumThreads()
+            cv2.setNumThreads(1)
             vo = StereoVO(cal)
             feats = StereoFeatures(cal, parallel=False, timed=True)
             read_s = feat_s = track_s = 0.0
@@ -611,11 +616,13 @@ def bench_teach() -> None:
                     vo.set_reference(r.points, r.T_world_cam)
                 read_s, feat_s, track_s = read_s + t1 - t0, feat_s + t2 - t1, track_s + t3 - t2
                 counts.append(len(pts))
+            cv2.setNumThreads(cv_threads)
             n = len(counts)
             stages = ", ".join(f"{k} {1e3 * v / n:.1f}" for k, v in feats.stage_s.items())
             print(f"  {name}: {res.frames_per_s:5.1f} pairs/s ({res.frames_per_s / rate:4.1f}x "
                   f"real time at {rate:g} Hz), {1e3 * teach_cpu:.1f} ms CPU a pair (all "
-                  f"threads: {2 / teach_cpu:.0f} pairs/s on 2 busy cores); per pair, one "
+                  f"threads: {2 / teach_cpu:.0f} pairs/s on 2 busy cores; "
+                  f"{teach_cpu * res.frames_per_s:.2f} cores busy); per pair, one "
                   f"thread, CPU: read+decode {1e3 * read_s / n:.1f} ms, features+stereo "
                   f"{1e3 * feat_s / n:.1f} ms ({stages}), tracking {1e3 * track_s / n:.1f} ms,"
                   f" {np.mean(counts):.0f} stereo points")
