@@ -100,7 +100,17 @@ def expand_ranges(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarra
     and the slices of a sorted array that searchsorted found for them."""
     counts = np.maximum(hi - lo, 0)
     qi = np.repeat(np.arange(lo.size), counts)
-    return qi, np.arange(qi.size) + np.repeat(lo - np.r_[0, np.cumsum(counts)[:-1]], counts)
+    before = np.zeros(lo.size, np.int64)  # the candidates of the queries before each
+    np.cumsum(counts[:-1], out=before[1:])
+    return qi, np.arange(qi.size) + np.repeat(lo - before, counts)
+
+
+def run_starts(x: np.ndarray) -> np.ndarray:
+    """Where each run of equal values of ``x`` (sorted, 1-D, not empty) begins (bool)."""
+    out = np.empty(x.size, bool)
+    out[0] = True
+    np.not_equal(x[1:], x[:-1], out=out[1:])
+    return out
 
 
 def _order(major: np.ndarray, minor: np.ndarray) -> np.ndarray:
@@ -121,9 +131,9 @@ def unique_matches(qi: np.ndarray, ti: np.ndarray, dist: np.ndarray, max_dist: f
         return qi, ti
     order = _order(qi, dist)
     qi, ti, dist = qi[order], ti[order], dist[order]
-    first = np.flatnonzero(np.r_[True, qi[1:] != qi[:-1]])
+    first = np.flatnonzero(run_starts(qi))
     second = first + 1
-    has2 = np.r_[first[1:], qi.size] > second
+    has2 = np.append(first[1:], qi.size) > second
     d2 = np.full(first.size, np.inf)
     d2[has2] = dist[second[has2]]
     keep = dist[first] <= max_dist
@@ -134,7 +144,7 @@ def unique_matches(qi: np.ndarray, ti: np.ndarray, dist: np.ndarray, max_dist: f
         return q, t
     order = _order(t, d)
     q, t = q[order], t[order]
-    lead = np.r_[True, t[1:] != t[:-1]]
+    lead = run_starts(t)
     return q[lead], t[lead]
 
 
@@ -439,7 +449,7 @@ class StereoFeatures:
         # where each keypoint's cell begins in the sorted order (a quarter of searchsorted's
         # time): the rank within the cell is the distance from there
         start = np.maximum.accumulate(
-            np.where(np.r_[True, sorted_cell[1:] != sorted_cell[:-1]], index, 0))
+            np.where(run_starts(sorted_cell), index, 0))
         rank = np.empty(n, np.int64)
         rank[order] = index - start
         share = self.n_features // (self.cells_x * self.cells_y)
