@@ -107,6 +107,8 @@ def guided_matches(K: np.ndarray, size: tuple[int, int], xyz: np.ndarray, desc: 
     inside = ((proj[:, 0] > -radius_px) & (proj[:, 0] < size[0] + radius_px)
               & (proj[:, 1] > -radius_px) & (proj[:, 1] < size[1] + radius_px))
     front, proj = front[inside], proj[inside]
+    if front.size == 0:
+        return none
     # candidates from the 3 x 3 cells (of the window's size) around each projection, then the
     # exact window
     cols = int(size[0] // radius_px) + 3
@@ -119,8 +121,12 @@ def guided_matches(K: np.ndarray, size: tuple[int, int], xyz: np.ndarray, desc: 
     # the nine neighbour cells of every projection at once, neighbour by neighbour
     around = np.array([dy + dx for dy in (-cols, 0, cols) for dx in (-1, 0, 1)], np.int64)
     c = (around[:, None] + home[None, :]).ravel()
-    qi, j = expand_ranges(np.searchsorted(sorted_cells, c, side="left"),
-                          np.searchsorted(sorted_cells, c, side="right"))
+    # each cell's slice of the sorted cells (what searchsorted left and right give) from a
+    # table of the cells' counts: a binary search per query was most of this function's time
+    first = min(int(c.min()), int(sorted_cells[0]))
+    ends = np.zeros(max(int(c.max()), int(sorted_cells[-1])) - first + 2, np.int64)
+    np.cumsum(np.bincount(sorted_cells - first, minlength=ends.size - 1), out=ends[1:])
+    qi, j = expand_ranges(ends[c - first], ends[c - first + 1])
     qi, ti = qi % home.size, order[j]
     near = np.sum((pts.uv[ti] - proj[qi]) ** 2, axis=1) <= radius_px ** 2
     qi, ti = qi[near], ti[near]
