@@ -258,7 +258,10 @@ def refine_disparity(left: np.ndarray, right: np.ndarray, pl: np.ndarray, pr: np
     parabola through five one-pixel steps, of the zero-mean SSD between 11x11 patches sampled
     (bilinearly) around the left point and along the same row of the right image. A minimum
     at the end of the search is not a minimum (the match lies outside it, or the patch has no
-    texture along the row): such points are not found, and the caller drops them."""
+    texture along the row): such points are not found, and the caller drops them. The images
+    are 8-bit (the kernel sums their samples as integers)."""
+    if left.dtype != np.uint8 or right.dtype != np.uint8:
+        raise ValueError(f"refinement needs 8-bit images, not {left.dtype} and {right.dtype}")
     n = pl.shape[0]
     g = np.arange(-PATCH, PATCH + 1, dtype=np.float32)
     size = g.size
