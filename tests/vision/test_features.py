@@ -99,6 +99,14 @@ def test_disparity_refinement_is_its_numpy_arithmetic_bit_for_bit():
     assert corr.view(np.int32).tolist() == ref_corr.view(np.int32).tolist()
 
 
+def test_disparity_refinement_refuses_images_that_are_not_8_bit():
+    """Its sums are exact integer sums of 8-bit samples: a float image would be truncated."""
+    left = texture()
+    pl = np.array([[100.0, 100.0]], np.float32)
+    with pytest.raises(ValueError, match="8-bit"):
+        refine_disparity(left.astype(np.float32), left, pl, pl - [3.0, 0.0])
+
+
 def test_hamming_counts_every_differing_bit():
     """Bit distances against a bit-by-bit count, from 0 to all 256 bits (the four 64-bit
     words' counts are summed within one 32-bit word: 256 must not wrap to 0)."""
