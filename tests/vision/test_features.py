@@ -1,6 +1,8 @@
 """Stereo features: disparity refinement, row matching, uniqueness, triangulation, on synthetic
 pairs whose disparity is known exactly."""
 
+from types import SimpleNamespace
+
 import cv2
 import numpy as np
 import pytest
@@ -14,6 +16,7 @@ from vtr_cli.vision.features import (
     StereoFeatures,
     hamming,
     match_rows,
+    points_ahead,
     refine_disparity,
     unique_matches,
 )
@@ -47,6 +50,61 @@ def test_disparity_refinement_finds_the_sub_pixel_shift_and_refuses_the_range_en
     # the point is refused (issue 12, defect 5: it was kept, unrefined)
     _, found = refine_disparity(left, right, pl, (pl - [3.0, 0.0]).astype(np.float32))
     assert not found.any()
+
+
+def numpy_refinement(left, right, pl, pr):
+    """refine_disparity's arithmetic written with numpy (broadcast maps, float64 arrays, the
+    parabola by np.where): the reference its kernels must equal bit for bit."""
+    g = np.arange(-5, 6, dtype=np.float32)
+    w = np.arange(-7, 8, dtype=np.float32)
+    n, size = len(pl), g.size
+    L = cv2.remap(left, np.tile(pl[:, 0, None] + g, (1, size)),
+                  np.repeat(pl[:, 1, None] + g, size, axis=1), cv2.INTER_LINEAR,
+                  borderMode=cv2.BORDER_REPLICATE).reshape(n, size, size).astype(np.float64)
+    S = cv2.remap(right, np.tile(pr[:, 0, None] + w, (1, size)),
+                  np.repeat(pl[:, 1, None] + g, w.size, axis=1), cv2.INTER_LINEAR,
+                  borderMode=cv2.BORDER_REPLICATE).reshape(n, size, w.size).astype(np.float64)
+    ssd = np.empty((n, 5))
+    for k in range(5):
+        d = L - S[:, :, k:k + size]
+        s1 = d.sum(axis=(1, 2))
+        ssd[:, k] = (size * size * np.einsum("nij,nij->n", d, d) - s1 * s1) / (size * size)
+    k = np.argmin(ssd, axis=1)
+    kc = np.clip(k, 1, 3)
+    a, b, c = (ssd[np.arange(n), kc + i] for i in (-1, 0, 1))
+    denom = a - 2 * b + c
+    found = (k > 0) & (k < 4) & (denom > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        frac = np.where(found, 0.5 * (a - c) / denom, 0.0)
+    offsets = np.arange(-2, 3, dtype=np.float32)
+    return np.where(found, offsets[kc] + np.clip(frac, -0.5, 0.5), 0.0).astype(np.float32), found
+
+
+def test_disparity_refinement_is_its_numpy_arithmetic_bit_for_bit():
+    """The compiled refinement against the same arithmetic in numpy, at sub-pixel positions
+    near and far from the image's edge (remap's replicated border) and at offsets in, at the
+    end of and beyond the search: equal bits (teach's output must not move, issue 12)."""
+    rng = np.random.default_rng(3)
+    left = texture(4)
+    right = shifted(left, 5.6)
+    pl = np.column_stack([rng.uniform(-3, W + 3, 600), rng.uniform(-3, H + 3, 600)])
+    pl = pl.astype(np.float32)
+    pr = pl - np.column_stack([rng.choice([3.0, 5.0, 5.5, 6.0, 8.0], 600), np.zeros(600)])
+    pr = pr.astype(np.float32)
+    corr, found = refine_disparity(left, right, pl, pr)
+    ref_corr, ref_found = numpy_refinement(left, right, pl, pr)
+    assert found.dtype == bool and corr.dtype == np.float32
+    assert 0 < found.sum() < found.size  # both outcomes are compared
+    assert found.tolist() == ref_found.tolist()
+    assert corr.view(np.int32).tolist() == ref_corr.view(np.int32).tolist()
+
+
+def test_disparity_refinement_refuses_images_that_are_not_8_bit():
+    """Its sums are exact integer sums of 8-bit samples: a float image would be truncated."""
+    left = texture()
+    pl = np.array([[100.0, 100.0]], np.float32)
+    with pytest.raises(ValueError, match="8-bit"):
+        refine_disparity(left.astype(np.float32), left, pl, pl - [3.0, 0.0])
 
 
 def test_hamming_counts_every_differing_bit():
@@ -229,3 +287,28 @@ def test_the_grid_keeps_each_cells_strongest_then_the_strongest_of_the_rest(cal,
     expected = sorted(first | set(rest[:f.n_features - len(first)]))
     chosen = f._spread(cv2.KeyPoint_convert(kps), resp, (H, W))
     assert chosen.tolist() == expected
+
+
+def test_points_ahead_turns_opencvs_pool_off_while_it_runs_and_back_after(cal):
+    """Its workers see one OpenCV thread (the cores are theirs); afterwards, whether the
+    caller read every frame or stopped early, the caller's setting is back."""
+    left = texture(5)
+    seen: list[int] = []
+
+    def decode(k: int):
+        seen.append(cv2.getNumThreads())
+        return None if k % 2 else SimpleNamespace(left=left, right=shifted(left, 9.0))
+
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(2)
+    try:
+        got = list(points_ahead(((k,) for k in range(4)), decode, cal))
+        assert [len(p) > 300 for _, p in got] == [True, True]  # the corrupt pairs left out
+        assert cv2.getNumThreads() == 2
+        early = points_ahead(((k,) for k in range(6)), decode, cal)
+        next(early)
+        assert cv2.getNumThreads() == 1
+        early.close()
+        assert cv2.getNumThreads() == 2 and set(seen) == {1}
+    finally:
+        cv2.setNumThreads(before)

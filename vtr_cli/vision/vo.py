@@ -107,6 +107,8 @@ def guided_matches(K: np.ndarray, size: tuple[int, int], xyz: np.ndarray, desc: 
     inside = ((proj[:, 0] > -radius_px) & (proj[:, 0] < size[0] + radius_px)
               & (proj[:, 1] > -radius_px) & (proj[:, 1] < size[1] + radius_px))
     front, proj = front[inside], proj[inside]
+    if front.size == 0:
+        return none
     # candidates from the 3 x 3 cells (of the window's size) around each projection, then the
     # exact window
     cols = int(size[0] // radius_px) + 3
@@ -119,8 +121,12 @@ def guided_matches(K: np.ndarray, size: tuple[int, int], xyz: np.ndarray, desc: 
     # the nine neighbour cells of every projection at once, neighbour by neighbour
     around = np.array([dy + dx for dy in (-cols, 0, cols) for dx in (-1, 0, 1)], np.int64)
     c = (around[:, None] + home[None, :]).ravel()
-    qi, j = expand_ranges(np.searchsorted(sorted_cells, c, side="left"),
-                          np.searchsorted(sorted_cells, c, side="right"))
+    # each cell's slice of the sorted cells (what searchsorted left and right give) from a
+    # table of the cells' counts: a binary search per query was most of this function's time
+    first = min(int(c.min()), int(sorted_cells[0]))
+    ends = np.zeros(max(int(c.max()), int(sorted_cells[-1])) - first + 2, np.int64)
+    np.cumsum(np.bincount(sorted_cells - first, minlength=ends.size - 1), out=ends[1:])
+    qi, j = expand_ranges(ends[c - first], ends[c - first + 1])
     qi, ti = qi % home.size, order[j]
     near = np.sum((pts.uv[ti] - proj[qi]) ** 2, axis=1) <= radius_px ** 2
     qi, ti = qi[near], ti[near]
@@ -157,7 +163,6 @@ class StereoVO:
         self.K = np.array([[cal.fx_px, 0, cal.cx_px], [0, cal.fy_px, cal.cy_px], [0, 0, 1.0]])
         self.size = (cal.width, cal.height)
         self.fb = cal.fx_px * cal.baseline_m  # depth (m) times disparity (px)
-        self.matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
         self.T0 = np.eye(4) if T_world_cam0 is None else T_world_cam0
         self._ref: _Reference | None = None  # the keyframe tracked against
         self._prev: _Reference | None = None  # the last tracked frame
@@ -252,15 +257,18 @@ class StereoVO:
 
     def _global_matches(self, ref: StereoPoints, pts: StereoPoints
                         ) -> tuple[np.ndarray, np.ndarray]:
-        knn = self.matcher.knnMatch(pts.desc, ref.desc, k=2)
-        good = [m[0] for m in knn if len(m) == 2 and m[0].distance < RATIO * m[1].distance]
-        if not good:
+        """(landmark index, current index) pairs: each current feature's nearest landmark by
+        Hamming distance when it beats the second nearest by RATIO, one feature per landmark.
+        The two nearest are cv2.BFMatcher's knnMatch (k = 2) as arrays: the batchDistance it
+        runs, without a DMatch object per feature to build and read back under the GIL."""
+        dist, nearest = cv2.batchDistance(pts.desc, ref.desc, cv2.CV_32S,
+                                          normType=cv2.NORM_HAMMING, K=2, update=0,
+                                          crosscheck=False)
+        d = dist.astype(np.float64)  # as DMatch.distance: unique_matches keeps ties stable
+        ci = np.flatnonzero((nearest[:, 1] >= 0) & (d[:, 0] < RATIO * d[:, 1]))
+        if ci.size == 0:
             return np.zeros(0, int), np.zeros(0, int)
-        ci = np.array([m.queryIdx for m in good])
-        ri = np.array([m.trainIdx for m in good])
-        dist = np.array([m.distance for m in good])
-        r, c = unique_matches(ri, ci, dist)  # one feature per landmark
-        return r, c
+        return unique_matches(nearest[ci, 0].astype(np.int64), ci, d[ci, 0])
 
     def _track(self, ref: _Reference, pts: StereoPoints, prior: np.ndarray
                ) -> tuple[np.ndarray | None, int, tuple[float, float]]:
