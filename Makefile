@@ -56,12 +56,17 @@ samples: $(STAMP)
 	$(BIN)/vtr sim record $(EXP1) --pass repeat --trial 1 --out sample_data/exp1-repeat.mcap \
 	  $(SAMPLE_REC)
 
+# Two pytest-xdist workers (the two cores), a test file per worker at a time (--dist loadfile:
+# a file's module fixtures are built once); TEST_WORKERS=0 runs in one process.
+TEST_WORKERS ?= 2
+XDIST := -n $(TEST_WORKERS) --dist loadfile
+
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest $(XDIST)
 
 # The fault-injection suite at its full counts (2,000 fuzzed logs, 90 kill points, ...).
 test-all: $(STAMP)
-	VTR_TEST_ALL=1 $(BIN)/python -m pytest
+	VTR_TEST_ALL=1 $(BIN)/python -m pytest $(XDIST)
 
 # prints the figures and rewrites README.md's benchmark block with them (run it on a quiet machine)
 bench: $(STAMP)

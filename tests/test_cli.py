@@ -40,26 +40,38 @@ def scen(tmp_path):
 
 
 def test_teach_repeat_report_through_the_command(tmp_path, scen):
+    """One map through teach, repeat and report: the files, --json (strict JSON) and the plain
+    human output; -v after the subcommand (one run of each command checked for all three)."""
     m = tmp_path / "map"
-    p = vtr("teach", "--sim", scen, "--map", m, "--json")
+    p = vtr("teach", "--sim", scen, "--map", m, "--json", "-v")
     assert p.returncode == 0, p.stderr
-    assert json.loads(p.stdout)["vertices"] > 30
+    res = strict_json(p.stdout)
+    assert res["vertices"] > 30 and res["frames_per_s"] is None  # no frames in the simulator
     assert (m / "map.json").is_file() and (m / "vertices.csv").is_file()
     for t in (1, 2):
         p = vtr("repeat", "--sim", scen, "--map", m, "--trial", t, "--json")
         assert p.returncode == 0, p.stderr
-        res = json.loads(p.stdout)
+        res = strict_json(p.stdout)
         assert all(k in res for k in REQUIRED) and res["trial"] == t
+        assert res["frames_per_s"] is None and res["ilc_params"]["lookahead"] == 5
         assert sorted(os.listdir(m / "trials" / f"{t:04d}")) == [
             "memory.csv", "steps.csv", "steps.meta.json", "summary.json"]
+        strict_json((m / "trials" / f"{t:04d}" / "summary.json").read_text())
+    p = vtr("report", "--map", m, "--out", tmp_path / "r", "--json")
+    assert [r["trial"] for r in strict_json(p.stdout)["trials"]] == [1, 2]
     p = vtr("repeat", "--sim", scen, "--map", m, "--trial", 2)
     one_line_error(p, 1, "trial 2 exists", "--force")
     p = vtr("repeat", "--sim", scen, "--map", m, "--trial", 1, "--force")
-    assert p.returncode == 0 and "max_lateral_error_m:" in p.stdout
+    assert p.returncode == 0, p.stderr
+    for repr_ in ("nan", "True", "False", "{", "}"):
+        assert repr_ not in p.stdout, p.stdout
+    assert "ilc: yes" in p.stdout and "frames_per_s" not in p.stdout
+    assert "max_lateral_error_m: 0." in p.stdout  # metres to the millimetre
     assert "discarding trials 1-2" in p.stderr
+    strict_json((m / "trials" / "0001" / "summary.json").read_text())
     p = vtr("report", "--map", m, "--out", tmp_path / "rep", "--json")
     assert p.returncode == 0, p.stderr
-    assert [r["trial"] for r in json.loads(p.stdout)["trials"]] == [1]
+    assert [r["trial"] for r in strict_json(p.stdout)["trials"]] == [1]
     assert (tmp_path / "rep" / "error_vs_trial.png").is_file()
     one_line_error(vtr("report", "--map", m, "--out", tmp_path / "rep"), 1, "exists", "--force")
 
@@ -165,29 +177,6 @@ def test_ilc_check_exits_3_exactly_when_it_does_not_converge(tmp_path):
             assert out["spectral_radius"] >= 1.05 and "spectral radius" in degraded_warning(p)
         else:
             assert p.returncode == 0 and out["spectral_radius"] < 1.05, p.stderr
-
-
-def test_json_is_strict_and_human_output_plain(tmp_path, scen):
-    m = tmp_path / "m"
-    p = vtr("teach", "--sim", scen, "--map", m, "--json")
-    assert strict_json(p.stdout)["frames_per_s"] is None  # no frames in the simulator
-    p = vtr("repeat", "--sim", scen, "--map", m, "--trial", 1, "--json")
-    res = strict_json(p.stdout)
-    assert res["frames_per_s"] is None and res["ilc_params"]["lookahead"] == 5
-    p = vtr("repeat", "--sim", scen, "--map", m, "--trial", 2)
-    assert p.returncode == 0, p.stderr
-    for repr_ in ("nan", "True", "False", "{", "}"):
-        assert repr_ not in p.stdout, p.stdout
-    assert "ilc: yes" in p.stdout and "frames_per_s" not in p.stdout
-    assert "max_lateral_error_m: 0." in p.stdout  # metres to the millimetre
-    strict_json((m / "trials" / "0002" / "summary.json").read_text())
-    p = vtr("report", "--map", m, "--out", tmp_path / "r", "--json")
-    assert [r["trial"] for r in strict_json(p.stdout)["trials"]] == [1, 2]
-
-
-def test_verbose_after_the_subcommand(tmp_path, scen):
-    p = vtr("teach", "--sim", scen, "--map", tmp_path / "m", "-v")
-    assert p.returncode == 0, p.stderr
 
 
 def test_repeat_on_a_missing_map_names_the_folder(tmp_path, scen):

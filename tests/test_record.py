@@ -74,17 +74,14 @@ def test_convert_through_the_command(tmp_path):
     assert json.loads(p.stdout)["stereo"]["width"] == 1226
 
 
-def test_teach_from_the_sample_log_through_the_command(tmp_path):
-    from tests.conftest import SAMPLE
-
-    p = vtr("teach", SAMPLE / "exp1-teach.mcap", "--map", tmp_path / "m", "--json")
+def test_teach_from_the_sample_log_through_the_command(sample_teach, tmp_path):
+    m, p = sample_teach  # vtr teach exp1-teach.mcap --map M --json (shared)
     assert p.returncode in (0, 3), p.stderr  # 3: some frames could not be tracked
     res = json.loads(p.stdout)
     assert res["frames"] == 137 and res["vertices"] > 100
     assert 35.0 < res["distance_m"] < 45.0
-    assert (tmp_path / "m" / "keyframes").is_dir()
-    p = vtr("export", "path", "--map", tmp_path / "m", "--format", "tum", "--out",
-            tmp_path / "p.tum")
+    assert (m / "keyframes").is_dir()
+    p = vtr("export", "path", "--map", m, "--format", "tum", "--out", tmp_path / "p.tum")
     assert p.returncode == 0, p.stderr
     assert vtr("teach", "--map", tmp_path / "x").returncode == 2  # neither LOG nor --sim
 

@@ -30,12 +30,10 @@ def _copy_map(src, dst):
 
 
 @pytest.fixture(scope="module")
-def recorded_trial(sim_teach, tmp_path_factory):
-    """Trial 1 of the small scenario with vision in the loop, recorded with --record."""
-    d = tmp_path_factory.mktemp("recorded")
-    m = _copy_map(sim_teach / "map", d / "sim-map")
-    r = repeat(RepeatConfig(map_dir=m, scenario_path=sim_teach / "s.toml", trial=1,
-                            record=d / "trial1.mcap"))
+def recorded_trial(sim_vision_trial):
+    """Trial 1 of the small scenario with vision in the loop, recorded with --record (the
+    shared ``sim_vision_trial``: read only)."""
+    d, m, r = sim_vision_trial
     assert r.completed and not r.degraded
     return d, m
 
@@ -168,18 +166,18 @@ def test_lost_longer_than_the_limit_stops_the_robot(glare, tmp_path):
     assert np.all(mem.omega_ff_radps[reached + 1:] == 0.0)  # never reached: nothing learned
 
 
-def test_kitti_even_frames_taught_odd_frames_repeated(tmp_path):
-    """The odd frames of the KITTI drive repeat the route taught from its even frames; the
-    errors vtr reports agree with those from poses.txt (the truth to the vertex vtr chose)."""
+def test_kitti_even_frames_taught_odd_frames_repeated(kitti_even_map, tmp_path):
+    """The odd frames of the KITTI drive repeat the route taught from its even frames (the
+    shared map, copied); the errors vtr reports agree with those from poses.txt (the truth to
+    the vertex vtr chose)."""
     import math
 
     from tests.conftest import shared
     from vtr_cli.convert import R_BASE_OPTICAL, STAMP_ORIGIN_NS, ConvertConfig, convert
 
     src = shared("kitti-straight")
-    for name, first in (("even", 0), ("odd", 1)):
-        convert(ConvertConfig("kitti", src, tmp_path / f"{name}.mcap", first=first, every=2))
-    teach(TeachConfig(map_dir=tmp_path / "m", log=tmp_path / "even.mcap"))
+    convert(ConvertConfig("kitti", src, tmp_path / "odd.mcap", first=1, every=2))
+    shutil.copytree(kitti_even_map, tmp_path / "m")
     r = repeat(RepeatConfig(map_dir=tmp_path / "m", trial=1, log=tmp_path / "odd.mcap"))
     assert r.localized_fraction == 1.0 and r.frames_lost == 0
     vmap = load_map(tmp_path / "m")
@@ -204,7 +202,15 @@ def test_kitti_even_frames_taught_odd_frames_repeated(tmp_path):
     assert np.median(np.abs(d_head)) < 0.5
 
 
-def test_a_log_that_starts_mid_route_is_found(tmp_path):
+@pytest.fixture(scope="module")
+def sample_map(sample_teach):
+    """The map taught from the sample teach log (shared, read only: tests repeat on copies)."""
+    m, p = sample_teach
+    assert p.returncode in (0, 3), p.stderr  # 3: some frames could not be tracked
+    return m
+
+
+def test_a_log_that_starts_mid_route_is_found(sample_map, tmp_path):
     """The sample repeat log from its 60th frame on (about 20 m in, far outside the first
     search window): the search sweeps out until a frame relocalizes, then tracks."""
     from tests.conftest import SAMPLE
@@ -224,7 +230,7 @@ def test_a_log_that_starts_mid_route_is_found(tmp_path):
             for side, img, info in (("left", frame.left, info_l), ("right", frame.right, info_r)):
                 out.camera_info(f"/stereo/{side}/camera_info", frame.stamp_ns, side, info)
                 out.image(f"/stereo/{side}/image_raw", frame.stamp_ns, side, img, "jpeg")
-    teach(TeachConfig(map_dir=tmp_path / "m", log=SAMPLE / "exp1-teach.mcap"))
+    _copy_map(sample_map, tmp_path / "m")
     r = repeat(RepeatConfig(map_dir=tmp_path / "m", trial=1, log=tmp_path / "late.mcap"))
     steps = read_steps(load_map(tmp_path / "m"), 1)
     assert len(steps) == 57 and r.frames_lost <= 3  # found within a few frames
@@ -233,14 +239,14 @@ def test_a_log_that_starts_mid_route_is_found(tmp_path):
     assert steps["status"].iloc[-1] == "localized"
 
 
-def test_the_check_models_the_robots_control_rate_not_the_cameras(tmp_path):
+def test_the_check_models_the_robots_control_rate_not_the_cameras(sample_map, tmp_path):
     """The sample repeat log has frames at 1 Hz and /cmd_vel at 10 Hz: the robot was
     controlled at 10 Hz, and that is the rate the convergence check steps its model at."""
     from tests.conftest import SAMPLE
     from vtr_cli.sim.scenario import load_scenario
     from vtr_cli.store.trials import read_summary
 
-    teach(TeachConfig(map_dir=tmp_path / "m", log=SAMPLE / "exp1-teach.mcap"))
+    _copy_map(sample_map, tmp_path / "m")
     r = repeat(RepeatConfig(map_dir=tmp_path / "m", trial=1, log=SAMPLE / "exp1-repeat.mcap"))
     assert r.frames_lost == 0
     summary = read_summary(load_map(tmp_path / "m"), 1)

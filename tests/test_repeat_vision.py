@@ -13,18 +13,19 @@ from vtr_cli.store.trials import read_memory, read_steps
 
 
 @pytest.fixture(scope="module")
-def vision_map(sim_teach, tmp_path_factory):
-    """A copy of the shared VO-taught map, since these tests add trials to it."""
+def vision_map(sim_vision_trial, sim_teach, tmp_path_factory):
+    """A copy of the shared VO-taught map with the shared vision trial 1, since these tests add
+    trials to it: (folder, trial 1's RepeatResult)."""
     d = tmp_path_factory.mktemp("vision")
     shutil.copy(sim_teach / "s.toml", d / "s.toml")
-    shutil.copytree(sim_teach / "map", d / "map")
-    return d
+    shutil.copytree(sim_vision_trial[1], d / "map")
+    return d, sim_vision_trial[2]
 
 
 def test_vision_closed_loop_matches_the_truth(vision_map):
-    d = vision_map
-    results = [repeat(RepeatConfig(map_dir=d / "map", scenario_path=d / "s.toml", trial=t))
-               for t in (1, 2)]
+    d, first = vision_map
+    results = [first, repeat(RepeatConfig(map_dir=d / "map", scenario_path=d / "s.toml",
+                                          trial=2))]
     for r in results:
         assert r.completed and r.interventions == 0 and not r.degraded
         assert r.localized_fraction >= 0.99
@@ -42,5 +43,5 @@ def test_vision_closed_loop_matches_the_truth(vision_map):
 def test_vision_needs_a_map_of_this_scenario(vision_map, tmp_path):
     other = tmp_path / "other.toml"
     other.write_text(SMALL_SCENARIO.replace("seed = 7", "seed = 8"))
-    one_line_error(vtr("repeat", "--sim", other, "--map", vision_map / "map", "--trial", 1,
+    one_line_error(vtr("repeat", "--sim", other, "--map", vision_map[0] / "map", "--trial", 1,
                        "--force", "--localization", "vision"), 1, "vtr sim record")

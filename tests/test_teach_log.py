@@ -44,11 +44,11 @@ def sim_log(sim_teach):
 SIM_OFFSET_PX = 0.1
 
 
-def test_vo_drift_on_simulator_truth(sim_log, tmp_path):
-    res = teach(TeachConfig(map_dir=tmp_path / "m", log=sim_log))
+def test_vo_drift_on_simulator_truth(sim_log, sim_teach, sim_teach_result):
+    res = sim_teach_result  # the shared map's teach
     assert res.vo_failures == 0 and res.frames > 200
     assert abs(res.disparity_offset_px) < SIM_OFFSET_PX  # measured +0.04 px
-    vmap = load_map(tmp_path / "m")
+    vmap = load_map(sim_teach / "map")
     assert vmap.info.disparity_offset_px == res.disparity_offset_px  # what repeat applies
     v = vmap.vertices
     truth = truth_at(sim_log, v.stamp_ns)
@@ -68,9 +68,8 @@ def test_vo_drift_on_simulator_truth(sim_log, tmp_path):
     assert np.abs(np.median(kf.xyz[:, 2])) < 1.0  # landmarks on the ground, near z = 0
 
 
-def test_keyframe_map_round_trips_exactly(sim_log, tmp_path):
-    teach(TeachConfig(map_dir=tmp_path / "a", log=sim_log))
-    a = load_map(tmp_path / "a")
+def test_keyframe_map_round_trips_exactly(sim_teach, tmp_path):
+    a = load_map(sim_teach / "map")  # taught from the log (read only)
     kfs = [a.keyframes[i] for i in range(len(a.vertices))]
     write_map(tmp_path / "b", a.info, a.vertices, keyframes=kfs)
     b = load_map(tmp_path / "b")
@@ -224,9 +223,8 @@ def test_a_parked_camera_cuts_no_vertex(tmp_path):
                           teach=TeachParams(vertex_spacing_m=0.01)))
 
 
-def test_export_tum_and_refusals(sim_log, tmp_path):
-    teach(TeachConfig(map_dir=tmp_path / "m", log=sim_log))
-    res = export_path(ExportConfig(tmp_path / "m", "tum", "base_link", tmp_path / "p.tum"))
+def test_export_tum_and_refusals(sim_teach, tmp_path):
+    res = export_path(ExportConfig(sim_teach / "map", "tum", "base_link", tmp_path / "p.tum"))
     rows = np.loadtxt(tmp_path / "p.tum")
     assert rows.shape == (res.poses, 8)
     np.testing.assert_allclose(rows[0, 1:], [0, 0, 0, 0, 0, 0, 1], atol=1e-9)
@@ -234,7 +232,7 @@ def test_export_tum_and_refusals(sim_log, tmp_path):
     from vtr_cli.errors import OutputExistsError
 
     with pytest.raises(OutputExistsError):
-        export_path(ExportConfig(tmp_path / "m", "tum", "base_link", tmp_path / "p.tum"))
+        export_path(ExportConfig(sim_teach / "map", "tum", "base_link", tmp_path / "p.tum"))
 
 
 @full_only("test_vo_drift_on_simulator_truth (the small route, 1 % of distance)")

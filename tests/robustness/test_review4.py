@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -390,8 +392,9 @@ def test_a_kitti_log_starting_between_searched_vertices_is_found_at_once(kitti_e
 
     log = tmp_path / "late.mcap"
     convert(ConvertConfig("kitti", shared("kitti-straight"), log, first=21, every=2))
-    r = repeat(RepeatConfig(map_dir=kitti_even_map, trial=1, log=log, force=True))
-    steps = read_steps(load_map(kitti_even_map), 1)
+    m = shutil.copytree(kitti_even_map, tmp_path / "map")  # the shared map stays unchanged
+    r = repeat(RepeatConfig(map_dir=m, trial=1, log=log))
+    steps = read_steps(load_map(m), 1)
     assert steps["status"].iloc[0] == "localized" and r.frames_lost == 0
 
 
@@ -419,13 +422,15 @@ def kitti_base(stamp_ns):
 
 
 def repeat_on(vmap_dir, log):
-    """Trial 1 (again) of ``log`` on the map: the result and its steps."""
+    """Trial 1 of ``log`` on a copy of the map (beside the log: the shared map gains neither
+    trials nor experiences, so no test sees another's): the result and its steps."""
     from vtr_cli.repeat import RepeatConfig, repeat
     from vtr_cli.store.mapstore import load_map
     from vtr_cli.store.trials import read_steps
 
-    r = repeat(RepeatConfig(map_dir=vmap_dir, trial=1, log=log, force=True))
-    return r, read_steps(load_map(vmap_dir), 1)
+    m = shutil.copytree(vmap_dir, Path(log).parent / "repeat-map")
+    r = repeat(RepeatConfig(map_dir=m, trial=1, log=log))
+    return r, read_steps(load_map(m), 1)
 
 
 def truth_speed_max(steps) -> float:
