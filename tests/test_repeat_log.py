@@ -72,7 +72,7 @@ def test_replayed_trial_reproduces_the_simulators_errors(recorded_trial, sim_tea
 
 
 def test_scenario_as_params_gives_the_simulators_convergence_check(recorded_trial, sim_teach,
-                                                                  tmp_path):
+                                                                  replay, tmp_path):
     """A scenario file as --params: its [robot] is the plant the check models; the check of the
     replayed trial then reads what the simulator's did. Without it the plant is the paper's
     (no delay or lag) at the log's command rate (/cmd_vel), not the frame rate."""
@@ -89,23 +89,26 @@ def test_scenario_as_params_gives_the_simulators_convergence_check(recorded_tria
     assert got["convergence_spectral_radius"] == pytest.approx(
         sim["convergence_spectral_radius"], abs=0.02)
     # without --params, a log recorded by vtr carries its robot (vtr_sim metadata): the same
-    # plant and check (issue 14 defect 8)
-    p = vtr("repeat", d / "trial1.mcap", "--map", m, "--trial", 1, "--force")
-    assert p.returncode == 0, p.stderr
-    got = read_summary(load_map(m), 1)
+    # plant and check (issue 14 defect 8); the shared replay's trial 1 ran so
+    _, _, log_map, runs = replay
+    assert runs[0].returncode == 0, runs[0].stderr
+    got = read_summary(load_map(log_map), 1)
     assert got["plant_model"] == pytest.approx(sim["plant_model"], rel=0.01)
     assert got["plant_source"].endswith("(vtr_sim robot)")
 
 
-def test_log_trial_numbering_and_report(recorded_trial, sim_teach, tmp_path):
-    d, _ = recorded_trial
+def test_log_trial_numbering_and_report(replay, sim_teach, tmp_path):
+    """Trials on a log are numbered as in the simulator: 2 before 1 is refused; the shared
+    replay ran trial 1, then 2, through the command; the report reads them; --speed is
+    refused."""
+    d, _, log_map, runs = replay
     m = _copy_map(sim_teach / "map", tmp_path / "map")
     assert vtr("repeat", d / "trial1.mcap", "--map", m, "--trial", 2).returncode == 1
-    for trial in (1, 2):
-        assert vtr("repeat", d / "trial1.mcap", "--map", m, "--trial", trial).returncode == 0
-    p = vtr("report", "--map", m, "--out", tmp_path / "report")
+    assert [r.returncode for r in runs] == [0, 0], [r.stderr for r in runs]  # trials 1, 2
+    p = vtr("report", "--map", log_map, "--out", tmp_path / "report")
     assert p.returncode == 0, p.stderr
     assert (tmp_path / "report" / "summary.csv").is_file()
+    m = _copy_map(log_map, tmp_path / "log-map")
     p = vtr("repeat", d / "trial1.mcap", "--map", m, "--trial", 3, "--speed", 1.0)
     assert p.returncode == 2  # --speed is for the simulator
 

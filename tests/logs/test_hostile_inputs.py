@@ -58,7 +58,9 @@ def test_a_long_value_in_metadata_is_cut_in_the_error(tmp_path):
     with pytest.raises(LogError, match="storage_identifier is 'xxx") as e:
         open_log(bag)
     assert len(str(e.value)) < MAX_ERROR_CHARS
-    doc["rosbag2_bagfile_information"] = {"relative_file_paths": [[1] * 200_000]}
+    # 10,000 items: a list 30 KB long as Python writes it, 50 times the error's bound (200,000
+    # cost seconds of YAML in both directions and proved no more)
+    doc["rosbag2_bagfile_information"] = {"relative_file_paths": [[1] * 10_000]}
     (bag / "metadata.yaml").write_text(yaml.safe_dump(doc))
     with pytest.raises(LogError, match="relative_file_paths must be a list") as e:
         open_log(bag)
