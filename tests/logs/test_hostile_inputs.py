@@ -52,14 +52,14 @@ def test_a_metadata_yaml_nested_past_the_parser_is_refused(tmp_path):
 
 
 def test_a_long_value_in_metadata_is_cut_in_the_error(tmp_path):
-    doc = {"rosbag2_bagfile_information": {"storage_identifier": "x" * 1_000_000,
+    # values 30 KB long, 50 times the error's bound (1 MB ones cost seconds of YAML, both
+    # directions, and proved no more)
+    doc = {"rosbag2_bagfile_information": {"storage_identifier": "x" * 30_000,
                                            "relative_file_paths": ["a.mcap"]}}
     bag = _bag_folder(tmp_path, yaml.safe_dump(doc))
     with pytest.raises(LogError, match="storage_identifier is 'xxx") as e:
         open_log(bag)
     assert len(str(e.value)) < MAX_ERROR_CHARS
-    # 10,000 items: a list 30 KB long as Python writes it, 50 times the error's bound (200,000
-    # cost seconds of YAML in both directions and proved no more)
     doc["rosbag2_bagfile_information"] = {"relative_file_paths": [[1] * 10_000]}
     (bag / "metadata.yaml").write_text(yaml.safe_dump(doc))
     with pytest.raises(LogError, match="relative_file_paths must be a list") as e:
