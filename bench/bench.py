@@ -544,6 +544,9 @@ def bench_bag_read() -> None:
                   f"+ paired ({ref[1] / pair_s:4.2f}x MCAP's speed)")
 
 
+TEACH_RUNS = 3  # teaches of each log in bench_teach, the median shown
+
+
 def bench_teach() -> None:
     """Teach throughput, and where a frame's time goes (read + decode, features, tracking)."""
     import tempfile
@@ -583,11 +586,18 @@ def bench_teach() -> None:
             if not path.exists():
                 continue
             log = open_log(path)  # first: the readers' imports are not the teach's CPU
-            cpu0 = time.process_time()
-            res = teach(TeachConfig(map_dir=Path(tmp) / f"map-{path.stem}", log=path))
-            # every thread's CPU (the feature workers, OpenCV's and the tracking): on a shared
-            # machine the wall-clock rate falls with the load, the CPU a pair does not
-            teach_cpu = (time.process_time() - cpu0) / res.frames
+            # TEACH_RUNS teaches of the log, the median shown with the range: one run's rate
+            # (even its CPU a pair) varies by 10-30 % on this virtual machine, quiet or not.
+            # CPU: every thread's (the feature workers, OpenCV's and the tracking): on a
+            # shared machine the wall-clock rate falls with the load, the CPU a pair does not
+            runs = []
+            for k in range(TEACH_RUNS):
+                cpu0 = time.process_time()
+                res = teach(TeachConfig(map_dir=Path(tmp) / f"map-{path.stem}-{k}", log=path))
+                runs.append((res.frames_per_s, (time.process_time() - cpu0) / res.frames))
+            rates = sorted(r for r, _ in runs)
+            rate_s = float(np.median(rates))
+            teach_cpu = float(np.median([c for _, c in runs]))
             topics = detect_stereo(log)
             cal = resolve_calibration(log, topics)
             # each stage's CPU time around its own call in one pass, one frame after another,
@@ -619,10 +629,11 @@ def bench_teach() -> None:
             cv2.setNumThreads(cv_threads)
             n = len(counts)
             stages = ", ".join(f"{k} {1e3 * v / n:.1f}" for k, v in feats.stage_s.items())
-            print(f"  {name}: {res.frames_per_s:5.1f} pairs/s ({res.frames_per_s / rate:4.1f}x "
+            print(f"  {name}: {rate_s:5.1f} pairs/s (median of {TEACH_RUNS} teaches, "
+                  f"{rates[0]:.1f}-{rates[-1]:.1f}; {rate_s / rate:4.1f}x "
                   f"real time at {rate:g} Hz), {1e3 * teach_cpu:.1f} ms CPU a pair (all "
                   f"threads: {2 / teach_cpu:.0f} pairs/s on 2 busy cores; "
-                  f"{teach_cpu * res.frames_per_s:.2f} cores busy); per pair, one "
+                  f"{teach_cpu * rate_s:.2f} cores busy); per pair, one "
                   f"thread, CPU: read+decode {1e3 * read_s / n:.1f} ms, features+stereo "
                   f"{1e3 * feat_s / n:.1f} ms ({stages}), tracking {1e3 * track_s / n:.1f} ms,"
                   f" {np.mean(counts):.0f} stereo points")
