@@ -1,8 +1,6 @@
 """Stereo features: disparity refinement, row matching, uniqueness, triangulation, on synthetic
 pairs whose disparity is known exactly."""
 
-from types import SimpleNamespace
-
 import cv2
 import numpy as np
 import pytest
@@ -16,7 +14,6 @@ from vtr_cli.vision.features import (
     StereoFeatures,
     hamming,
     match_rows,
-    points_ahead,
     refine_disparity,
     unique_matches,
 )
@@ -287,28 +284,3 @@ def test_the_grid_keeps_each_cells_strongest_then_the_strongest_of_the_rest(cal,
     expected = sorted(first | set(rest[:f.n_features - len(first)]))
     chosen = f._spread(cv2.KeyPoint_convert(kps), resp, (H, W))
     assert chosen.tolist() == expected
-
-
-def test_points_ahead_turns_opencvs_pool_off_while_it_runs_and_back_after(cal):
-    """Its workers see one OpenCV thread (the cores are theirs); afterwards, whether the
-    caller read every frame or stopped early, the caller's setting is back."""
-    left = texture(5)
-    seen: list[int] = []
-
-    def decode(k: int):
-        seen.append(cv2.getNumThreads())
-        return None if k % 2 else SimpleNamespace(left=left, right=shifted(left, 9.0))
-
-    before = cv2.getNumThreads()
-    cv2.setNumThreads(2)
-    try:
-        got = list(points_ahead(((k,) for k in range(4)), decode, cal))
-        assert [len(p) > 300 for _, p in got] == [True, True]  # the corrupt pairs left out
-        assert cv2.getNumThreads() == 2
-        early = points_ahead(((k,) for k in range(6)), decode, cal)
-        next(early)
-        assert cv2.getNumThreads() == 1
-        early.close()
-        assert cv2.getNumThreads() == 2 and set(seen) == {1}
-    finally:
-        cv2.setNumThreads(before)

@@ -286,10 +286,7 @@ def points_ahead(pairs: Iterable[tuple], decode: Callable, cal: StereoCalibratio
     its points computed up to ``depth`` pairs ahead by ``workers`` threads (OpenCV releases
     the GIL), so both cores work while the caller tracks the current frame. Each thread has
     its own extractor (an ORB detector is not safe to share between threads). Pairs that
-    ``decode`` gives as None (corrupt) are left out. While it runs, OpenCV's own thread pool
-    is off (``cv2.setNumThreads(1)``, restored at the end): the workers already keep the cores
-    busy, and the pool's extra thread splitting each resize, filter and remap only competed
-    with them (about 1 ms CPU a 640x480 pair; the same numbers either way)."""
+    ``decode`` gives as None (corrupt) are left out."""
     import threading
 
     local = threading.local()
@@ -306,19 +303,14 @@ def points_ahead(pairs: Iterable[tuple], decode: Callable, cal: StereoCalibratio
         return item[0] is not None
 
     queue: deque = deque()
-    cv_threads = cv2.getNumThreads()
-    cv2.setNumThreads(1)
-    try:
-        with ThreadPoolExecutor(max_workers=workers) as pool:
-            for pair in pairs:
-                queue.append(pool.submit(work, pair))
-                if len(queue) >= depth and done(item := queue.popleft().result()):
-                    yield item
-            while queue:
-                if done(item := queue.popleft().result()):
-                    yield item
-    finally:
-        cv2.setNumThreads(cv_threads)
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        for pair in pairs:
+            queue.append(pool.submit(work, pair))
+            if len(queue) >= depth and done(item := queue.popleft().result()):
+                yield item
+        while queue:
+            if done(item := queue.popleft().result()):
+                yield item
 
 
 class StereoFeatures:
