@@ -551,8 +551,6 @@ def bench_teach() -> None:
     """Teach throughput, and where a frame's time goes (read + decode, features, tracking)."""
     import tempfile
 
-    import cv2
-
     from vtr_cli.convert import ConvertConfig, convert
     from vtr_cli.teach import TeachConfig, teach
     from vtr_cli.vision.features import StereoFeatures
@@ -604,9 +602,6 @@ def bench_teach() -> None:
             # on one thread (not as a difference of two runs: teach's feature threads overlap
             # its tracking); the features' stages by StereoFeatures' own timer. The pairs are
             # read as they are used: a 10 Hz log's pairs do not all fit in memory at once.
-            # OpenCV's pool off, as teach runs its features (points_ahead)
-            cv_threads = cv2.getNumThreads()
-            cv2.setNumThreads(1)
             vo = StereoVO(cal)
             feats = StereoFeatures(cal, parallel=False, timed=True)
             read_s = feat_s = track_s = 0.0
@@ -626,7 +621,6 @@ def bench_teach() -> None:
                     vo.set_reference(r.points, r.T_world_cam)
                 read_s, feat_s, track_s = read_s + t1 - t0, feat_s + t2 - t1, track_s + t3 - t2
                 counts.append(len(pts))
-            cv2.setNumThreads(cv_threads)
             n = len(counts)
             stages = ", ".join(f"{k} {1e3 * v / n:.1f}" for k, v in feats.stage_s.items())
             print(f"  {name}: {rate_s:5.1f} pairs/s (median of {TEACH_RUNS} teaches, "
