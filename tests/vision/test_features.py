@@ -104,6 +104,23 @@ def test_disparity_refinement_refuses_images_that_are_not_8_bit():
         refine_disparity(left.astype(np.float32), left, pl, pl - [3.0, 0.0])
 
 
+def test_disparity_refinement_refuses_point_lists_it_would_read_past():
+    """Review 6: the kernels index the right points by the left ones' rows and read two
+    columns of each, without bounds checks: a right list shorter than the left, or points that
+    are not N x 2, read past the arrays (garbage, or a crash); numpy's broadcast refused them.
+    No points is no work: nothing to refine (remap refuses empty maps)."""
+    left = texture()
+    pl = np.array([[100.0, 100.0], [200.0, 150.0], [300.0, 200.0]], np.float32)
+    for a, b in ((pl, pl[:2] - [3.0, 0.0]), (pl[:, :1], pl - [3.0, 0.0]),
+                 (pl, (pl - [3.0, 0.0])[:, :1])):
+        with pytest.raises(ValueError, match="N x 2"):
+            refine_disparity(left, left, np.ascontiguousarray(a, np.float32),
+                             np.ascontiguousarray(b, np.float32))
+    corr, found = refine_disparity(left, left, pl[:0], pl[:0])
+    assert corr.shape == found.shape == (0,)
+    assert corr.dtype == np.float32 and found.dtype == bool
+
+
 def test_hamming_counts_every_differing_bit():
     """Bit distances against a bit-by-bit count, from 0 to all 256 bits (the four 64-bit
     words' counts are summed within one 32-bit word: 256 must not wrap to 0)."""

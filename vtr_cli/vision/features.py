@@ -263,6 +263,10 @@ def refine_disparity(left: np.ndarray, right: np.ndarray, pl: np.ndarray, pr: np
     if left.dtype != np.uint8 or right.dtype != np.uint8:
         raise ValueError(f"refinement needs 8-bit images, not {left.dtype} and {right.dtype}")
     n = pl.shape[0]
+    if pl.shape != (n, 2) or pr.shape != (n, 2):  # the kernels read these without bounds checks
+        raise ValueError(f"refinement needs two N x 2 point lists, not {pl.shape} and {pr.shape}")
+    if n == 0:  # remap refuses empty maps
+        return np.zeros(0, np.float32), np.zeros(0, bool)
     g = np.arange(-PATCH, PATCH + 1, dtype=np.float32)
     size = g.size
     # the right image is sampled once per patch row over the whole search (size + 4 columns):
