@@ -2,6 +2,8 @@
 jump check, the reference kept after a failure (issue 12, defect 4), and the disparity offset
 estimated from the motion."""
 
+from types import SimpleNamespace
+
 import numpy as np
 
 from vtr_cli.logs.calib import StereoCalibration
@@ -121,3 +123,18 @@ def test_exact_disparities_leave_the_offset_at_zero_and_a_parked_camera_learns_n
     # parked: the same view again and again says nothing about depth, whatever the offset
     vo, out = run([frame(T_world_cam(0), SINGLES, offset_px=0.3) for _ in range(6)])
     assert all(r.tracked for r in out) and abs(vo.disparity_offset_px) < 0.01
+
+
+def test_the_global_match_of_fewer_than_two_landmarks_is_none():
+    """Review 6: the two nearest landmarks come from cv2.batchDistance (K = 2), which gives one
+    column when there is one landmark and none when there is none: indexing the second
+    raised IndexError. knnMatch, which it replaced, gave no pair that passes the ratio test
+    (no second nearest): no matches, and so now."""
+    vo = StereoVO(CAL)
+    pts = frame(T_world_cam(0))
+    assert len(pts) > 2
+    for n in (0, 1):  # the match reads only the descriptors
+        ri, ci = vo._global_matches(SimpleNamespace(desc=pts.desc[:n]), pts)
+        assert ri.size == ci.size == 0
+    ri, ci = vo._global_matches(pts, SimpleNamespace(desc=pts.desc[:0]))
+    assert ri.size == ci.size == 0

@@ -261,6 +261,8 @@ class StereoVO:
         Hamming distance when it beats the second nearest by RATIO, one feature per landmark.
         The two nearest are cv2.BFMatcher's knnMatch (k = 2) as arrays: the batchDistance it
         runs, without a DMatch object per feature to build and read back under the GIL."""
+        if len(ref.desc) < 2 or len(pts.desc) == 0:  # no second nearest: knnMatch's none
+            return np.zeros(0, int), np.zeros(0, int)
         dist, nearest = cv2.batchDistance(pts.desc, ref.desc, cv2.CV_32S,
                                           normType=cv2.NORM_HAMMING, K=2, update=0,
                                           crosscheck=False)
