@@ -31,12 +31,14 @@ from vtr_cli.params import TeachParams
 from vtr_cli.store.keyframes import KEYFRAMES_DIR, Keyframe, KeyframeWriter
 from vtr_cli.store.mapstore import (
     MAX_FRAME_TRAVEL_M,
+    RECORDED_BY_FIELDS,
     Vertices,
     finish_map,
     new_map_info,
     staged_map,
     write_map,
 )
+from vtr_cli.store.schema import check_document
 
 _log = logging.getLogger(__name__)
 Progress = Callable[[int, int], None]  # (frames done, frames in all or 0 when unknown)
@@ -238,6 +240,13 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
 
     t0 = time.perf_counter()
     log = open_log(cfg.log, strict=cfg.stereo.strict)
+    # what made the log goes into map.json (source.recorded_by), whose reader refuses a key or
+    # value it does not know: such a record is refused here, before the work, not by every
+    # command after it
+    if sim := log.metadata().get("vtr_sim"):
+        check_document(sim, {}, RECORDED_BY_FIELDS, f"{log.path}: its vtr_sim metadata record",
+                       LogError, "map.json could not hold it; teach a copy without the record "
+                       "(vtr convert log LOG --out COPY.mcap)", document=False)
     topics, cal = choose_stereo(log, cfg.stereo)
     first = next(iter(log.messages([topics.left])))
     T_base_cam, extrinsic_source = camera_extrinsic(log, first.msg.header.frame_id, cfg.extrinsic)
@@ -326,7 +335,7 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
                   "disparity_offset_px": vo.disparity_offset_px}
         source = {"kind": "log", "log": os.path.abspath(log.path),
                   "odometry": cfg.odometry_topic or "stereo-vo", "gravity": gravity,
-                  **({"recorded_by": sim} if (sim := log.metadata().get("vtr_sim")) else {})}
+                  **({"recorded_by": sim} if sim else {})}
         info = replace(new_map_info(source, vertices, spacing, cfg.teach.vertex_rotation_deg),
                        map_id=map_id, camera=camera,
                        keyframes={**keyframes.close(),

@@ -81,3 +81,24 @@ def test_a_map_of_a_recorded_log_reads_and_a_padded_number_is_refused(tmp_path, 
                 "'source.recorded_by.time_of_day_h' is ")) as e:
             load_map(tmp_path / "m")
         assert str(e.value).startswith(str(f)) and "a string of a number" in str(e.value)
+
+
+@pytest.mark.parametrize("change", [{"time_of_day_h": "+12"}, {"time_of_day": "12.0"}])
+def test_teach_refuses_a_vtr_sim_record_its_map_could_not_hold(tmp_path, change):
+    """Review 6: teach copied a log's ``vtr_sim`` record into map.json unchecked, so a record
+    the map reader refuses (a value it no longer reads, as "+12" since this check, or a key
+    it does not know) gave a map that every later command refused, after the whole teach,
+    with "re-create the map with `vtr teach`" (which made the same map). It is refused
+    before any work, naming the log and the key; nothing is written."""
+    from vtr_cli.errors import LogError
+    from vtr_cli.teach import TeachConfig, teach
+
+    log = tmp_path / "meta.mcap"
+    rec = sim_metadata(parse_scenario(SMALL_SCENARIO), "teach", 0, 12.0)
+    with LogWriter(log, force=True) as w:
+        w.metadata("vtr_sim", {**rec, **change})
+    key = next(iter(change))
+    with pytest.raises(LogError, match=re.escape(f"{log}: its vtr_sim metadata")) as e:
+        teach(TeachConfig(map_dir=tmp_path / "m", log=log))
+    assert f"'{key}'" in str(e.value) and "\n" not in str(e.value)
+    assert not (tmp_path / "m").exists()
