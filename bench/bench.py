@@ -140,9 +140,8 @@ def _learning_job(job: tuple) -> tuple:
     import tempfile
 
     sys.path.insert(0, str(ROOT))  # the goal's routes are the tests' (one definition)
-    from tests.conftest import EXP1, EXP2, SMALL_SCENARIO, with_seed
-    from tests.robustness.test_safe_learning import RANDOM
-    from tests.test_experiments_goal import ROUTES
+    from tests.helpers.paths import EXP1, EXP2
+    from tests.helpers.scenarios import RANDOM, ROUTES, SMALL_SCENARIO, with_seed
     from vtr_cli.repeat import RepeatConfig, SpeedAuto, repeat
     from vtr_cli.store.mapstore import load_map
     from vtr_cli.store.trials import read_memory
@@ -315,8 +314,8 @@ def _experiments_job(job: tuple) -> tuple:
     import tempfile
 
     sys.path.insert(0, str(ROOT))  # the routes are the tests' (one definition)
-    from tests.conftest import EXP1, EXP2, SMALL_SCENARIO, with_seed
-    from tests.robustness.test_safe_learning import RANDOM
+    from tests.helpers.paths import EXP1, EXP2
+    from tests.helpers.scenarios import RANDOM, SMALL_SCENARIO, with_seed
     from vtr_cli.repeat import RepeatConfig, repeat
     from vtr_cli.store.mapstore import load_map
     from vtr_cli.store.trials import read_memory
@@ -514,7 +513,7 @@ def bench_bag_read() -> None:
     from vtr_cli.logs.bags import SCRATCH
 
     sys.path.insert(0, str(ROOT))  # the bags are written by rosbags, as the tests write them
-    from tests.logs.bag_writers import FORMATS, write_format
+    from tests.helpers.bags import FORMATS, write_format
 
     kitti = ROOT.parent / "shared" / "data" / "kitti-straight"
     if not kitti.is_dir():

@@ -5,66 +5,14 @@ from __future__ import annotations
 import fcntl
 import os
 import pickle
-import re
 import shutil
 from pathlib import Path
 
 import pytest
 
+from tests.helpers.paths import SAMPLE, shared
+from tests.helpers.scenarios import SMALL_SCENARIO
 from vtr_cli.teach import TeachConfig, teach
-
-REPO = Path(__file__).resolve().parents[1]
-SAMPLE = REPO / "sample_data"
-EXP1 = SAMPLE / "exp1-side-slope.toml"
-EXP2 = SAMPLE / "exp2-valley-speed.toml"
-
-SMALL_SCENARIO = """\
-name = "small"
-seed = 7
-[path]
-segments = [[3.0, 0.0], [3.0, 0.3], [3.0, 0.0]]
-teach_speed_mps = 0.4
-[robot]
-control_rate_hz = 10
-lag_s = 0.3
-delay_s = 0.1
-yaw_gain = 0.9
-understeer = 0.5
-max_yaw_rate_dps = 60
-[[zones]]
-kind = "side-slope"
-from_m = 3.0
-to_m = 6.0
-slope_deg = 12.0
-[localization]
-lateral_noise_m = 0.005
-heading_noise_deg = 0.2
-[repeat]
-speed_mps = 0.5
-start_lateral_offset_m = 0.1
-"""
-
-
-FULL = os.environ.get("VTR_TEST_ALL") == "1"  # make test-all: the full-count variants too
-
-
-def full_only(covered_by: str):
-    """The mark of a full-count variant (minutes: a longer route, more seeds) run only with
-    VTR_TEST_ALL=1 (``make test-all``); ``covered_by`` names the default test of the same
-    behaviour, which the skip reason says."""
-    return pytest.mark.skipif(not FULL, reason=f"full-count variant of {covered_by}: "
-                                               "VTR_TEST_ALL=1 (make test-all)")
-
-
-def full_only_seeds(*seeds: int) -> list:
-    """Other seeds of a test whose sample-seed case (``None``) runs by default: parameters
-    marked :func:`full_only`."""
-    return [pytest.param(s, marks=full_only("its sample-seed case [None]")) for s in seeds]
-
-
-def with_seed(text: str, seed: int) -> str:
-    """Scenario text with another top-level seed."""
-    return re.sub(r"(?m)^seed = \d+", f"seed = {seed}", text, count=1)
 
 
 def built_once(tmp_path_factory, name: str, build):
@@ -150,16 +98,6 @@ def small_map(tmp_path: Path, small_scenario: Path) -> Path:
     teach(TeachConfig(map_dir=map_dir, scenario_path=small_scenario))
     return map_dir
 
-SHARED = REPO.parent / "shared" / "data"
-
-
-def shared(name: str) -> Path:
-    """A folder of ../shared/data, or skip the test saying what is missing."""
-    path = SHARED / name
-    if not path.exists():
-        pytest.skip(f"{path} is absent: the real recordings live in ../shared/data")
-    return path
-
 
 @pytest.fixture(scope="session")
 def sim_vision_trial(sim_teach, tmp_path_factory):
@@ -182,7 +120,7 @@ def replay(sim_teach, sim_vision_trial, tmp_path_factory):
     """Trial 1 of the small scenario with vision in the loop, recorded (``trial1.mcap``,
     ``sim_vision_trial``), and that log repeated on a copy of the map as trials 1 and 2 through
     the command: (folder, the simulator's map, the log's map, the two CompletedProcess)."""
-    from tests.test_cli import vtr
+    from tests.helpers.cli import vtr
 
     d, sim_map, _ = sim_vision_trial
 
@@ -198,34 +136,8 @@ def replay(sim_teach, sim_vision_trial, tmp_path_factory):
     return d, sim_map, r / "log-map", runs
 
 
-def crafted_stereo_log(src: Path, out: Path, craft, info=None) -> Path:
-    """The rectified stereo pairs of log ``src`` written to ``out`` (images and camera_info
-    only: no odometry, no ground truth), the list of (stamp_ns, left, right) passed through
-    ``craft`` first, and each pair's CameraInfo fields through ``info(k, side, fields)``: a
-    crafted log built by the project's own writer."""
-    from vtr_cli.logs.reader import open_log
-    from vtr_cli.logs.stereo import StereoOptions, StereoStream, choose_stereo
-    from vtr_cli.logs.writer import LogWriter, camera_info_fields
-
-    log = open_log(src)
-    topics, cal = choose_stereo(log, StereoOptions())
-    infos = {"left": camera_info_fields(cal.width, cal.height, cal.fx_px, cal.fy_px, cal.cx_px,
-                                        cal.cy_px),
-             "right": camera_info_fields(cal.width, cal.height, cal.fx_px, cal.fy_px, cal.cx_px,
-                                         cal.cy_px, -cal.fx_px * cal.baseline_m)}
-    frames = craft([(f.stamp_ns, f.left, f.right) for f in StereoStream(log, topics, cal)])
-    with LogWriter(out) as w:
-        for k, (stamp, left, right) in enumerate(frames):
-            for side, img in (("left", left), ("right", right)):
-                frame = f"stereo_{side}_optical"
-                fields = infos[side] if info is None else info(k, side, dict(infos[side]))
-                w.camera_info(f"/stereo/{side}/camera_info", stamp, frame, fields)
-                w.image(f"/stereo/{side}/image_rect", stamp, frame, img, None)
-    return out
-
-
 def _sample_teach(d: Path):
-    from tests.test_cli import vtr
+    from tests.helpers.cli import vtr
 
     return vtr("teach", SAMPLE / "exp1-teach.mcap", "--map", d / "m", "--json")
 

@@ -5,7 +5,7 @@ import re
 
 import pytest
 
-from tests.conftest import REPO
+from tests.helpers.paths import REPO
 
 README = (REPO / "README.md").read_text()
 

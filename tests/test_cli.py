@@ -4,32 +4,16 @@ import json
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
-from tests.conftest import EXP1, SMALL_SCENARIO
+from tests.helpers.cli import one_line_error, vtr
+from tests.helpers.paths import EXP1
+from tests.helpers.scenarios import SMALL_SCENARIO
 from vtr_cli.store.mapstore import MAP_VERSION
 
-VTR = Path(sys.executable).with_name("vtr")
 REQUIRED = ("trial", "speed_mps", "max_lateral_error_m", "rms_lateral_error_m",
             "max_heading_error_deg", "rms_heading_error_deg", "interventions")
-
-
-def vtr(*args, cwd=None) -> subprocess.CompletedProcess:
-    cmd = [str(VTR)] if VTR.exists() else [sys.executable, "-m", "vtr_cli"]
-    return subprocess.run(cmd + [str(a) for a in args], capture_output=True, text=True, cwd=cwd,
-                          env=os.environ | {"MPLBACKEND": "Agg"}, timeout=300)
-
-
-def one_line_error(p: subprocess.CompletedProcess, code: int, *fragments: str) -> None:
-    assert p.returncode == code, (p.returncode, p.stdout, p.stderr)
-    lines = p.stderr.strip().splitlines()
-    errors = [ln for ln in lines if ln.startswith("vtr: error: ")]
-    assert len(errors) == 1 and "Traceback" not in p.stderr, p.stderr
-    assert all(ln.startswith("vtr: ") for ln in lines), p.stderr  # the rest: log lines
-    for f in fragments:
-        assert f in errors[0], errors[0]
 
 
 @pytest.fixture

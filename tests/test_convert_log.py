@@ -5,8 +5,8 @@ import os
 
 import pytest
 
-from tests.logs.bag_writers import write_rosbag2
-from tests.test_cli import one_line_error, vtr
+from tests.helpers.bags import write_rosbag2
+from tests.helpers.cli import one_line_error, vtr
 from vtr_cli.logs.writer import LogWriter
 
 

@@ -12,41 +12,16 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tests.conftest import REPO, SMALL_SCENARIO
-from tests.test_cli import vtr
+from tests.helpers.cli import vtr
+from tests.helpers.docs import NAME, documented
+from tests.helpers.paths import REPO
+from tests.helpers.scenarios import SMALL_SCENARIO
 from vtr_cli.repeat import RepeatConfig, SpeedAuto, repeat
 from vtr_cli.store.mapstore import Vertices, load_map, write_map
 from vtr_cli.teach import TeachConfig, teach
 from vtr_cli.tune import write_tuning
 
-FORMAT = (REPO / "docs" / "FORMAT.md").read_text()
 README = (REPO / "README.md").read_text()
-NAME = re.compile(r"`([a-zA-Z_][a-zA-Z0-9_]*)`")
-
-
-def section(title: str) -> str:
-    """The text of FORMAT.md's ``## `title` ...`` section, up to the next ``## ``."""
-    m = re.search(rf"^## `{re.escape(title)}`.*?$(.*?)(?=^## |\Z)", FORMAT, re.M | re.S)
-    assert m, f"FORMAT.md has no section for {title}"
-    return m.group(1)
-
-
-def table_rows(text: str) -> dict[str, str]:
-    """First-column names of a section's tables -> the rest of their row."""
-    rows = {}
-    for line in text.splitlines():
-        cells = [c.strip() for c in line.strip().strip("|").split("|")]
-        if len(cells) < 2 or not line.lstrip().startswith("|") or set(cells[0]) <= set("-: "):
-            continue
-        for name in NAME.findall(cells[0]):
-            rows[name] = " | ".join(cells[1:])
-    return rows
-
-
-def documented(title: str) -> dict[str, str]:
-    rows = table_rows(section(title))
-    assert rows, f"FORMAT.md's {title} section has no table"
-    return rows
 
 
 def check(title: str, produced: set[str], rows: dict[str, str] | None = None) -> None:
@@ -274,7 +249,7 @@ def test_readme_learning_prose_quotes_the_learning_block_not_typed_figures():
     of --speed auto's creep; the P law's 0.31-0.49 m, norm-optimal's 0.033-0.052 m, experiment
     1's 50.7 / 23.1 deg/s, ...): its figures are the learning block's, pointed to. The only
     figures left in its prose are issue 14's goal (tests/test_experiments_goal.py's bounds)."""
-    from tests.test_experiments_goal import GOAL_M, GOAL_NORM_OPTIMAL_M
+    from tests.helpers.scenarios import GOAL_M, GOAL_NORM_OPTIMAL_M
 
     section = README[README.index("### Learning at 1.0 m/s"):].split("\n#", 1)[0]
     section = " ".join(section.split())  # the sentences unwrapped

@@ -14,8 +14,8 @@ import shutil
 
 import pytest
 
-from tests.conftest import SMALL_SCENARIO
-from tests.test_cli import vtr
+from tests.helpers.cli import vtr
+from tests.helpers.scenarios import SMALL_SCENARIO
 from vtr_cli.record import RecordConfig, record
 from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.store.experiences import DEFAULT_PER_VERTEX, NOT_RELOCALIZED, TEACH

@@ -10,8 +10,8 @@ from collections import Counter
 
 import numpy as np
 
-from tests.robustness.test_crash_and_concurrency import KILLED, killed_at
-from tests.store.test_experiences import keyframe
+from tests.helpers.crash import KILLED, killed_at
+from tests.helpers.store import keyframe
 from vtr_cli import repeat as repeat_mod
 from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.store.experiences import (

@@ -13,7 +13,7 @@ import shutil
 
 import pytest
 
-from tests.conftest import EXP1, EXP2
+from tests.helpers.paths import EXP1, EXP2
 from vtr_cli.record import RecordConfig, record
 from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.teach import TeachConfig, teach

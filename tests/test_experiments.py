@@ -10,7 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import EXP1, EXP2, full_only_seeds, with_seed
+from tests.helpers.marks import full_only_seeds
+from tests.helpers.paths import EXP1, EXP2
+from tests.helpers.scenarios import with_seed
 from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.teach import TeachConfig, teach
 

@@ -14,96 +14,17 @@ The default run checks the paper's law on experiment 2 and one unseen route (it 
 ``VTR_TEST_ALL=1`` runs every law on every route, with other seeds.
 """
 
-import os
 from pathlib import Path
 
 import pytest
 
-from tests.conftest import EXP2, with_seed
+from tests.helpers.marks import FULL
+from tests.helpers.paths import EXP2
+from tests.helpers.scenarios import GOAL_M, GOAL_NORM_OPTIMAL_M, ROUTES, with_seed
 from vtr_cli.repeat import RepeatConfig, SpeedAuto, repeat
 from vtr_cli.teach import TeachConfig, teach
 
-FULL = os.environ.get("VTR_TEST_ALL") == "1"
-GOAL_M = 0.10  # issue 14: every law, past the start blend, trials 6-10
-GOAL_NORM_OPTIMAL_M = 0.05  # issue 14: norm-optimal
 CREEP = 1.2  # issue 14: no more than 20 % up while held at 1.0 m/s
-
-# a Husky-like robot on a winding 45 m route: tighter bends than the samples (up to 0.4 1/m,
-# 23 deg/s at 1.0 m/s), a moderate side-slope falling to the left across a bend, and sand
-UNSEEN_WINDING = """\
-name = "unseen-winding-slope"
-seed = 5
-[path]
-segments = [[6.0, 0.0], [4.0, -0.35], [3.0, 0.0], [5.0, 0.2], [4.0, 0.0], [3.0, 0.4],
-            [5.0, -0.15], [4.0, 0.0], [4.0, -0.3], [7.0, 0.0]]
-teach_speed_mps = 0.3
-[robot]
-control_rate_hz = 10
-lag_s = 0.35
-delay_s = 0.1
-yaw_gain = 0.85
-understeer = 0.4
-max_yaw_rate_dps = 60
-[[zones]]
-kind = "side-slope"
-from_m = 20.0
-to_m = 29.0
-slope_deg = -9.0
-ramp_m = 2.0
-[[zones]]
-kind = "sand"
-from_m = 12.0
-to_m = 22.0
-yaw_gain = 0.8
-speed_gain = 0.92
-[localization]
-lateral_noise_m = 0.005
-heading_noise_deg = 0.2
-[repeat]
-speed_mps = 1.0
-start_lateral_offset_m = 0.1
-"""
-
-# a heavy robot (more delay and lag, strong understeer, a 50 deg/s limit) on a gentle 60 m
-# route: a slope across a right bend and a gravel patch
-UNSEEN_HEAVY = """\
-name = "unseen-gentle-heavy"
-seed = 11
-[path]
-segments = [[10.0, 0.0], [8.0, 0.12], [6.0, 0.0], [6.0, -0.18], [10.0, 0.0], [8.0, 0.1],
-            [12.0, 0.0]]
-teach_speed_mps = 0.35
-[robot]
-control_rate_hz = 10
-lag_s = 0.45
-delay_s = 0.2
-yaw_gain = 0.8
-understeer = 0.6
-max_yaw_rate_dps = 50
-accel_mps2 = 0.4
-slope_yaw_per_m = 1.0
-[[zones]]
-kind = "side-slope"
-from_m = 24.0
-to_m = 34.0
-slope_deg = 7.0
-ramp_m = 2.5
-[[zones]]
-kind = "sand"
-from_m = 40.0
-to_m = 52.0
-yaw_gain = 0.85
-speed_gain = 0.95
-[localization]
-lateral_noise_m = 0.005
-heading_noise_deg = 0.2
-[repeat]
-speed_mps = 1.0
-start_lateral_offset_m = 0.1
-corridor_m = 0.5
-"""
-
-ROUTES = {"exp2": None, "unseen-winding": UNSEEN_WINDING, "unseen-heavy": UNSEEN_HEAVY}
 
 
 def _scenario(tmp_path: Path, route: str, seed: int | None) -> Path:

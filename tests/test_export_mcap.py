@@ -13,7 +13,7 @@ import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from tests.test_cli import one_line_error, vtr
+from tests.helpers.cli import one_line_error, vtr
 from vtr_cli.export_mcap import EXPORT_MSGDEFS, ExportMcapConfig, export_mcap
 from vtr_cli.geometry import planar_errors, yaw_from_quat
 from vtr_cli.logs import messages
@@ -255,7 +255,7 @@ def test_message_definitions_are_ros2_humbles():
 def test_foxglove_layout_shows_what_the_export_writes(trial, tmp_path):
     """docs/foxglove-layout.json: every panel of the mosaic configured, every topic and plotted
     field one the export writes."""
-    from tests.conftest import REPO
+    from tests.helpers.paths import REPO
 
     layout = json.loads((REPO / "docs" / "foxglove-layout.json").read_text())
     panels = layout["configById"]

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tests.conftest import SMALL_SCENARIO
+from tests.helpers.scenarios import SMALL_SCENARIO
 from vtr_cli.control.feedforward import rescale_feedforward
 from vtr_cli.control.lifted import PlantModel
 from vtr_cli.learning import RECOVERED_SPEED_FRACTION, recovering_steps, trial_errors, update

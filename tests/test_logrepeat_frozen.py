@@ -6,21 +6,15 @@ from __future__ import annotations
 
 import shutil
 
-import numpy as np
 import pytest
 
-from tests.conftest import SHARED, crafted_stereo_log
-from vtr_cli.logs.poses import interpolate_pose, read_poses
-from vtr_cli.logs.reader import open_log
+from tests.helpers.logs import SIM_SPEED_NOISE_MPS, crafted_stereo_log, speed_error_mps
+from tests.helpers.paths import SHARED
 from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.trials import read_steps
 
 FROZEN = range(30, 35)  # the camera frozen for 0.5 s (five pairs repeat the 29th's images)
-
-# the vision speed is a low pass (weight dt / 0.5 s = 0.2 at the simulator's 10 Hz) of
-# fix-to-fix speeds, each off by at most two fixes' error (issue 12's 3 cm median) over 0.1 s
-SIM_SPEED_NOISE_MPS = 0.2 * 2 * 0.03 / 0.1
 
 
 def frozen(frames, at):
@@ -29,17 +23,6 @@ def frozen(frames, at):
     for k in sorted(at):
         out[k] = (out[k][0], *out[k - 1][1:])
     return out
-
-
-def speed_error_mps(log, steps) -> float:
-    """The largest difference of a localized step's speed from the truth's (the log's
-    /ground_truth/pose between steps), past the first second (the low pass starts at 0 m/s)."""
-    truth = read_poses(open_log(log), "/ground_truth/pose")
-    xy = np.array([interpolate_pose(*truth, s)[:2, 3] for s in steps["stamp_ns"]])
-    true_speed = np.linalg.norm(np.diff(xy, axis=0), axis=1) / np.diff(steps["stamp_ns"]) * 1e9
-    fixed = (steps["status"] == "localized").to_numpy()[1:].copy()
-    fixed[:10] = False
-    return float(np.abs(steps["speed_mps"].to_numpy()[1:][fixed] - true_speed[fixed]).max())
 
 
 def test_a_frozen_camera_is_no_fix_and_leaves_the_speed_true(sim_teach, tmp_path):
@@ -68,12 +51,7 @@ def test_a_frozen_kitti_frame_spikes_no_speed_and_keeps_the_gate(kitti_even_map,
     and the speed stays within SPEED_NOISE_MPS of the truth's fastest."""
     if not SHARED.exists():
         pytest.skip(f"{SHARED} is absent: the real recordings live in ../shared/data")
-    from tests.robustness.test_review4 import (
-        SPEED_NOISE_MPS,
-        crafted_odd_log,
-        repeat_on,
-        truth_speed_max,
-    )
+    from tests.helpers.kitti import SPEED_NOISE_MPS, crafted_odd_log, repeat_on, truth_speed_max
 
     log = crafted_odd_log(tmp_path, lambda frames: frozen(frames, [8]))
     r, steps = repeat_on(kitti_even_map, log)

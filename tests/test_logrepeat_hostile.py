@@ -10,9 +10,8 @@ import shutil
 import numpy as np
 import pytest
 
-from tests.conftest import crafted_stereo_log
-from tests.test_cli import vtr
-from tests.test_logrepeat_frozen import SIM_SPEED_NOISE_MPS, speed_error_mps
+from tests.helpers.cli import vtr
+from tests.helpers.logs import SIM_SPEED_NOISE_MPS, crafted_stereo_log, speed_error_mps
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.trials import read_steps
 

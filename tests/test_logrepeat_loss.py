@@ -14,7 +14,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from tests.conftest import crafted_stereo_log
+from tests.helpers.logs import crafted_stereo_log
 from vtr_cli.control import deadreckon
 from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.store.mapstore import load_map

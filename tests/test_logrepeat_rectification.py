@@ -7,7 +7,7 @@ import shutil
 import numpy as np
 import pytest
 
-from tests.conftest import shared
+from tests.helpers.paths import shared
 from vtr_cli.convert import ConvertConfig, convert
 from vtr_cli.errors import LogError
 from vtr_cli.logrepeat import check_same_rectification

@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from tests.test_cli import vtr
+from tests.helpers.cli import vtr
 from vtr_cli.record import STAMP_ORIGIN_NS
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.trials import read_steps
@@ -130,7 +130,7 @@ def test_untracked_teach_vertices_are_carried_into_the_repeat(replay, tmp_path):
 def test_an_odometry_topic_asked_for_must_be_in_the_log(replay, sim_teach, tmp_path):
     import shutil
 
-    from tests.test_cli import one_line_error
+    from tests.helpers.cli import one_line_error
 
     d = replay[0]
     m = shutil.copytree(sim_teach / "map", tmp_path / "m")

@@ -5,8 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from tests.conftest import SMALL_SCENARIO, shared
-from tests.test_cli import one_line_error, vtr
+from tests.helpers.cli import one_line_error, vtr
+from tests.helpers.paths import shared
+from tests.helpers.scenarios import SMALL_SCENARIO
 from vtr_cli.logs.reader import Log
 from vtr_cli.logs.stereo import StereoStream, detect_stereo, resolve_calibration
 

@@ -6,8 +6,8 @@ import shutil
 import numpy as np
 import pytest
 
-from tests.conftest import SMALL_SCENARIO
-from tests.test_cli import vtr
+from tests.helpers.cli import vtr
+from tests.helpers.scenarios import SMALL_SCENARIO
 from vtr_cli.control.ilc import passed_while_lost
 from vtr_cli.record import STAMP_ORIGIN_NS, RecordConfig, record
 from vtr_cli.repeat import RepeatConfig, repeat
@@ -175,7 +175,7 @@ def test_kitti_even_frames_taught_odd_frames_repeated(kitti_even_map, tmp_path):
     the vertex vtr chose)."""
     import math
 
-    from tests.conftest import shared
+    from tests.helpers.paths import shared
     from vtr_cli.convert import R_BASE_OPTICAL, STAMP_ORIGIN_NS, ConvertConfig, convert
 
     src = shared("kitti-straight")
@@ -216,7 +216,7 @@ def sample_map(sample_teach):
 def test_a_log_that_starts_mid_route_is_found(sample_map, tmp_path):
     """The sample repeat log from its 60th frame on (about 20 m in, far outside the first
     search window): the search sweeps out until a frame relocalizes, then tracks."""
-    from tests.conftest import SAMPLE
+    from tests.helpers.paths import SAMPLE
     from vtr_cli.logs.reader import Log
     from vtr_cli.logs.stereo import StereoOptions, StereoStream, choose_stereo
     from vtr_cli.logs.writer import LogWriter, camera_info_fields
@@ -245,7 +245,7 @@ def test_a_log_that_starts_mid_route_is_found(sample_map, tmp_path):
 def test_the_check_models_the_robots_control_rate_not_the_cameras(sample_map, tmp_path):
     """The sample repeat log has frames at 1 Hz and /cmd_vel at 10 Hz: the robot was
     controlled at 10 Hz, and that is the rate the convergence check steps its model at."""
-    from tests.conftest import SAMPLE
+    from tests.helpers.paths import SAMPLE
     from vtr_cli.sim.scenario import load_scenario
     from vtr_cli.store.trials import read_summary
 

@@ -5,8 +5,8 @@ import shutil
 
 import pytest
 
-from tests.conftest import SMALL_SCENARIO
-from tests.test_cli import one_line_error, vtr
+from tests.helpers.cli import one_line_error, vtr
+from tests.helpers.scenarios import SMALL_SCENARIO
 from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.trials import read_memory, read_steps

@@ -100,7 +100,7 @@ def test_teach_turns_the_whole_taught_path_by_the_alignment(tmp_path, monkeypatc
     import shutil
 
     import vtr_cli.teach as teach_mod
-    from tests.conftest import shared
+    from tests.helpers.paths import shared
     from vtr_cli.convert import ConvertConfig, convert
     from vtr_cli.store.mapstore import load_map
     from vtr_cli.teach import TeachConfig, teach

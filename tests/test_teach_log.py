@@ -7,30 +7,17 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from tests.conftest import full_only, shared
+from tests.helpers.logs import truth_at
+from tests.helpers.marks import full_only
+from tests.helpers.paths import shared
 from vtr_cli.convert import ConvertConfig, convert
 from vtr_cli.export import ExportConfig, export_path
-from vtr_cli.geometry import rotation_from_quat
 from vtr_cli.logs.reader import Log
 from vtr_cli.logs.stereo import StereoStream, detect_stereo, resolve_calibration
 from vtr_cli.record import RecordConfig, record
 from vtr_cli.store.mapstore import load_map, write_map
 from vtr_cli.teach import TeachConfig, teach
 from vtr_cli.vision.vo import StereoVO
-
-
-def truth_at(log_path, stamps):
-    """Ground-truth base_link poses (4x4) at the given stamps, relative to the first."""
-    gt = {}
-    for m in Log(log_path).messages(["/ground_truth/pose"]):
-        p = m.msg.pose
-        T = np.eye(4)
-        T[:3, :3] = rotation_from_quat(p.orientation.x, p.orientation.y, p.orientation.z,
-                                       p.orientation.w)
-        T[:3, 3] = (p.position.x, p.position.y, p.position.z)
-        gt[m.msg.header.stamp.sec * 1_000_000_000 + m.msg.header.stamp.nanosec] = T
-    first = np.linalg.inv(gt[int(stamps[0])])
-    return [first @ gt[int(s)] for s in stamps]
 
 
 @pytest.fixture
@@ -238,7 +225,7 @@ def test_export_tum_and_refusals(sim_teach, tmp_path):
 @full_only("test_vo_drift_on_simulator_truth (the small route, 1 % of distance)")
 def test_vo_drift_on_experiment_one_at_ten_hertz(tmp_path):
     """The issue's bar on simulator logs: <= 0.5 % of distance, <= 0.5 deg of heading per 40 m."""
-    from tests.conftest import EXP1
+    from tests.helpers.paths import EXP1
 
     log = tmp_path / "exp1.mcap"
     record(RecordConfig(EXP1, log))

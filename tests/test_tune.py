@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from tests.conftest import SMALL_SCENARIO
-from tests.test_cli import vtr
+from tests.helpers.cli import vtr
+from tests.helpers.scenarios import SMALL_SCENARIO
 from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.teach import TeachConfig, teach
 from vtr_cli.tune import TuneConfig, rank, summarize, tune

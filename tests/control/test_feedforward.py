@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from tests.conftest import EXP2
+from tests.helpers.paths import EXP2
 from vtr_cli.control.feedforward import rescale_feedforward
 from vtr_cli.sim.robot import Robot
 from vtr_cli.sim.route import build_route

@@ -6,7 +6,7 @@ import re
 
 import numpy as np
 
-from tests.conftest import EXP2
+from tests.helpers.paths import EXP2
 from vtr_cli.control.laws import norm_optimal_bounded, norm_optimal_change
 from vtr_cli.control.lifted import (
     PlantModel,

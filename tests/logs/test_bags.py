@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.conftest import shared
-from tests.logs.bag_writers import FORMATS, write_format, write_ros1_parts, write_rosbag2
-from tests.test_cli import one_line_error, vtr
+from tests.helpers.bags import FORMATS, write_format, write_ros1_parts, write_rosbag2
+from tests.helpers.cli import one_line_error, vtr
+from tests.helpers.paths import shared
 from vtr_cli.convert import ConvertConfig, convert
 from vtr_cli.errors import VtrError
 from vtr_cli.info import InfoConfig, info
@@ -429,7 +429,7 @@ def test_readme_says_what_these_tests_and_info_hold(logs):
     """The README's count of bad-bag kinds and its list of `vtr info --json` fields are these."""
     import re
 
-    from tests.conftest import REPO
+    from tests.helpers.paths import REPO
 
     readme = REPO.joinpath("README.md").read_text()
     assert f"- {len(BAD)} kinds of bad bag through" in readme

@@ -11,8 +11,9 @@ import cv2
 import numpy as np
 import pytest
 
-from tests.conftest import EXP1, SMALL_SCENARIO
-from tests.test_teach_log import truth_at
+from tests.helpers.logs import truth_at
+from tests.helpers.paths import EXP1
+from tests.helpers.scenarios import SMALL_SCENARIO
 from vtr_cli.errors import ScenarioError
 from vtr_cli.logs.calib import Rectifier
 from vtr_cli.logs.reader import Log

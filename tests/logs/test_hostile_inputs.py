@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 import yaml
 
-from tests.robustness.test_hostile_corpus import stereo_log
-from tests.test_cli import one_line_error, vtr
+from tests.helpers.cli import one_line_error, vtr
+from tests.helpers.logs import stereo_log
 from vtr_cli.errors import LimitError, LogError
 from vtr_cli.logs.reader import open_log
 

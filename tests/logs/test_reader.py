@@ -11,43 +11,11 @@ from mcap.reader import NonSeekingReader
 from mcap.writer import CompressionType
 from mcap_ros2.writer import Writer
 
+from tests.helpers.logs import write_log
 from vtr_cli.errors import CalibrationError, LogError
-from vtr_cli.logs.messages import CAMERA_INFO, IMAGE, MSGDEFS, POSE_STAMPED, header
+from vtr_cli.logs.messages import IMAGE, MSGDEFS, POSE_STAMPED, header
 from vtr_cli.logs.reader import Log
 from vtr_cli.logs.stereo import StereoStream, detect_stereo, resolve_calibration
-from vtr_cli.logs.writer import camera_info_fields
-
-
-def write_log(path, *, n=5, left="/stereo/left/image_raw", right="/stereo/right/image_raw",
-              baseline=0.12, right_offset_ns=0, drop_right=(), right_size=(40, 30),
-              info=True, compression=CompressionType.ZSTD, encoding="mono8", size=(40, 30),
-              crcs=True):
-    """A stereo log written with mcap_ros2.writer directly (not vtr's LogWriter); ``crcs``
-    False: without chunk CRCs (MCAP allows it), as a writer that wrote damaged data would."""
-    rng = np.random.default_rng(1)
-    with open(path, "wb") as f:
-        w = Writer(f, chunk_size=4096, compression=compression,  # many chunks, as in real logs
-                   enable_crcs=crcs)
-        img_s = w.register_msgdef(IMAGE, MSGDEFS[IMAGE])
-        info_s = w.register_msgdef(CAMERA_INFO, MSGDEFS[CAMERA_INFO])
-        for k in range(n):
-            t = 1_000_000_000 + k * 100_000_000
-            for topic, (wd, ht), dt in ((left, size, 0), (right, right_size, right_offset_ns)):
-                if topic == right and k in drop_right:
-                    continue
-                img = rng.integers(0, 255, (ht, wd), dtype=np.uint8)
-                w.write_message(topic, img_s, {
-                    "header": header(t + dt, "cam"), "height": ht, "width": wd,
-                    "encoding": encoding, "is_bigendian": 0, "step": wd, "data": img.tobytes()},
-                    log_time=t + dt)
-                if info:
-                    ns = topic.rsplit("/", 1)[0]
-                    tx = -50.0 * baseline if topic == right else 0.0
-                    w.write_message(f"{ns}/camera_info", info_s, {
-                        "header": header(t + dt, "cam"),
-                        **camera_info_fields(wd, ht, 50.0, 50.0, 20.0, 15.0, tx)}, log_time=t + dt)
-        w.finish()
-    return path
 
 
 def test_independent_writer_round_trip(tmp_path):

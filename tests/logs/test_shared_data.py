@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from tests.conftest import shared
+from tests.helpers.paths import shared
 from vtr_cli.convert import ConvertConfig, convert
 from vtr_cli.errors import CalibrationError
 from vtr_cli.logs.calib import load_calibration

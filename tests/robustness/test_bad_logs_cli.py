@@ -3,8 +3,8 @@ traceback, for `vtr info`, `vtr teach` and `vtr repeat LOG` alike."""
 
 import pytest
 
-from tests.logs.test_reader import write_log
-from tests.test_cli import one_line_error, vtr
+from tests.helpers.cli import one_line_error, vtr
+from tests.helpers.logs import write_log
 
 
 def _not_mcap(d):

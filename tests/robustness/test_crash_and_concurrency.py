@@ -15,7 +15,9 @@ import time
 import numpy as np
 import pytest
 
-from tests.test_cli import VTR
+from tests.helpers.cli import VTR
+from tests.helpers.crash import KILLED, killed_at
+from tests.helpers.marks import FULL
 from vtr_cli.errors import VtrError
 from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.store.lock import map_lock
@@ -29,7 +31,6 @@ from vtr_cli.store.trials import (
 )
 from vtr_cli.teach import TeachConfig, teach
 
-FULL = os.environ.get("VTR_TEST_ALL") == "1"
 KILLS = 60 if FULL else 12
 
 
@@ -172,37 +173,6 @@ def test_write_failures_leave_the_old_data(base, tmp_path, monkeypatch, code, wh
     assert len(calls) == 3
     assert state(m) == old, where
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m"]  # no staged folder left
-
-
-# The calls through which vtr changes the disk: a fault point before each one.
-_FAULT_CALLS = ("replace", "rename", "unlink", "rmdir", "mkdir", "fsync", "ftruncate", "write")
-KILLED = 137
-
-
-def killed_at(point: int, fn) -> int:
-    """Run ``fn`` in a forked child that dies (os._exit, no cleanup, as SIGKILL) at its
-    ``point``-th call that writes; its exit code: KILLED, or 0 when it finished before it."""
-    pid = os.fork()
-    if pid == 0:  # pragma: no cover - the child
-        code = 1
-        try:
-            seen = [0]
-
-            def fault(name, real):
-                def call(*a, **k):
-                    seen[0] += 1
-                    if seen[0] == point:
-                        os._exit(KILLED)
-                    return real(*a, **k)
-                return call
-
-            for name in _FAULT_CALLS:
-                setattr(os, name, fault(name, getattr(os, name)))
-            fn()
-            code = 0
-        finally:
-            os._exit(code)
-    return os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1])
 
 
 def test_repeat_force_killed_at_every_write(base, tmp_path):

@@ -8,8 +8,8 @@ import shutil
 import numpy as np
 import pytest
 
-from tests.conftest import SMALL_SCENARIO
-from tests.test_cli import one_line_error, vtr
+from tests.helpers.cli import one_line_error, vtr
+from tests.helpers.scenarios import SMALL_SCENARIO
 from vtr_cli.errors import VtrError
 from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.report import ReportConfig, report

@@ -7,7 +7,7 @@ import os
 import numpy as np
 import pytest
 
-from tests.logs.test_reader import write_log
+from tests.helpers.logs import write_log
 from vtr_cli.errors import VtrError
 from vtr_cli.logs.reader import Log
 from vtr_cli.logs.stereo import StereoOptions, StereoStream, choose_stereo

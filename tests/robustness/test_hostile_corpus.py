@@ -30,12 +30,12 @@ import yaml
 import zstandard
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
-from mcap_ros2.writer import Writer
 
-from tests.conftest import SMALL_SCENARIO
-from tests.logs.bag_writers import write_ros1_parts
+from tests.helpers.bags import write_ros1_parts
+from tests.helpers.logs import H, W, stereo_log
+from tests.helpers.marks import FULL
+from tests.helpers.scenarios import SMALL_SCENARIO
 from vtr_cli.logs.messages import (
-    CAMERA_INFO,
     COMPRESSED_IMAGE,
     IMAGE,
     MSGDEFS,
@@ -43,47 +43,10 @@ from vtr_cli.logs.messages import (
     TF_MESSAGE,
     header,
 )
-from vtr_cli.logs.writer import camera_info_fields
 from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.teach import TeachConfig, teach
 
-FULL = os.environ.get("VTR_TEST_ALL") == "1"
 PEAK_LIMIT_MB = 300.0  # issue 16: a refusal never needs more than this
-W, H = 40, 30
-
-
-def _image(rng, side: str, t: int) -> dict:
-    img = rng.integers(0, 255, (H, W), dtype=np.uint8)
-    return {"header": header(t, f"{side}_cam"), "height": H, "width": W, "encoding": "mono8",
-            "is_bigendian": 0, "step": W, "data": img.tobytes()}
-
-
-def stereo_log(path: Path, *, n: int = 4, image=None, info=None, image_type: str = IMAGE,
-               image_msgdef: str | None = None, right_offset_ns: int = 0,
-               compression: CompressionType = CompressionType.ZSTD, extra=None) -> Path:
-    """A small stereo log written by mcap_ros2's writer; ``image(rng, side, t)`` and
-    ``info(side)`` replace the image fields or update the CameraInfo fields."""
-    rng = np.random.default_rng(3)
-    suffix = "/compressed" if image_type == COMPRESSED_IMAGE else ""
-    with open(path, "wb") as f:
-        w = Writer(f, chunk_size=4096, compression=compression)
-        img_s = w.register_msgdef(image_type, image_msgdef or MSGDEFS[image_type])
-        info_s = w.register_msgdef(CAMERA_INFO, MSGDEFS[CAMERA_INFO])
-        for k in range(n):
-            t = 1_000_000_000 + k * 100_000_000
-            for side, dt in (("left", 0), ("right", right_offset_ns)):
-                fields = (image or _image)(rng, side, t + dt)
-                w.write_message(f"/stereo/{side}/image_raw{suffix}", img_s, fields,
-                                log_time=t + dt)
-                ci = camera_info_fields(W, H, 50.0, 50.0, 20.0, 15.0,
-                                        -6.0 if side == "right" else 0.0)
-                ci.update(info(side) if info else {})
-                w.write_message(f"/stereo/{side}/camera_info", info_s,
-                                {"header": header(t + dt, f"{side}_cam"), **ci}, log_time=t + dt)
-        if extra:
-            extra(w)
-        w.finish()
-    return path
 
 
 def png_bomb(rng, side, t) -> dict:
@@ -659,10 +622,10 @@ def corpus(tmp_path_factory):
              "trials/1")
 
     def steps_vertex_beyond_the_map(m):  # the checksums made anew, as a crafter would
-        from tests.store.test_trials import _edit_steps
+        from tests.helpers.store import edit_steps
         from vtr_cli.store.mapstore import load_map
 
-        _edit_steps(load_map(m), 2, "vertex", "1000000")
+        edit_steps(load_map(m), 2, "vertex", "1000000")
     for cmd in (report, ["export", "trial", "--map", "MAP", "--trial", 2, "--out",
                          root / "never.mcap"]):
         map_case(f"steps-vertex-beyond-the-map-{cmd[0]}", steps_vertex_beyond_the_map, cmd,

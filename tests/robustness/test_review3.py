@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from tests.conftest import SMALL_SCENARIO
+from tests.helpers.scenarios import SMALL_SCENARIO
 from vtr_cli.errors import LogError
 from vtr_cli.store.mapstore import MAX_FRAME_TRAVEL_M
 

@@ -18,7 +18,17 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from tests.datasets.test_kitti_raw import N, mat, truth, write_drive
+from tests.helpers.kitti import (
+    SPEED_NOISE_MPS,
+    N,
+    crafted_odd_log,
+    kitti_base,
+    mat,
+    repeat_on,
+    truth,
+    truth_speed_max,
+    write_drive,
+)
 from vtr_cli.convert import R_BASE_OPTICAL, ConvertConfig, convert
 from vtr_cli.errors import CalibrationError, LimitError, LogError, OutputExistsError
 
@@ -385,7 +395,7 @@ def test_a_kitti_log_starting_between_searched_vertices_is_found_at_once(kitti_e
     3.6 m from the tried 9 and 12) was lost for its first 2 frames (and a frozen frame, a
     camera repeating its last image, was followed by 2 lost frames, now 1). The stride keeps
     three vertex gaps within the 3 m: here every vertex is tried."""
-    from tests.conftest import shared
+    from tests.helpers.paths import shared
     from vtr_cli.repeat import RepeatConfig, repeat
     from vtr_cli.store.mapstore import load_map
     from vtr_cli.store.trials import read_steps
@@ -396,53 +406,6 @@ def test_a_kitti_log_starting_between_searched_vertices_is_found_at_once(kitti_e
     r = repeat(RepeatConfig(map_dir=m, trial=1, log=log))
     steps = read_steps(load_map(m), 1)
     assert steps["status"].iloc[0] == "localized" and r.frames_lost == 0
-
-
-def crafted_odd_log(tmp_path, craft):
-    """kitti-straight's odd frames (a repeat of the even frames' map) as a log, each frame's
-    (stamp_ns, left, right) list passed through ``craft`` first."""
-    from tests.conftest import crafted_stereo_log, shared
-
-    convert(ConvertConfig("kitti", shared("kitti-straight"), tmp_path / "odd.mcap", first=1,
-                          every=2))
-    return crafted_stereo_log(tmp_path / "odd.mcap", tmp_path / "crafted.mcap", craft)
-
-
-def kitti_base(stamp_ns):
-    """base_link (REP 103, at the left camera) of kitti-straight's frame at ``stamp_ns`` in
-    the first frame's, from poses.txt."""
-    from tests.conftest import shared
-    from vtr_cli.convert import STAMP_ORIGIN_NS
-
-    poses = np.loadtxt(shared("kitti-straight") / "poses.txt").reshape(-1, 3, 4)
-    C = np.eye(4)
-    C[:3, :3] = R_BASE_OPTICAL
-    T = np.vstack([poses[round((int(stamp_ns) - STAMP_ORIGIN_NS) / 1e8)], [0, 0, 0, 1]])
-    return C @ T @ C.T
-
-
-def repeat_on(vmap_dir, log):
-    """Trial 1 of ``log`` on a copy of the map (beside the log: the shared map gains neither
-    trials nor experiences, so no test sees another's): the result and its steps."""
-    from vtr_cli.repeat import RepeatConfig, repeat
-    from vtr_cli.store.mapstore import load_map
-    from vtr_cli.store.trials import read_steps
-
-    m = shutil.copytree(vmap_dir, Path(log).parent / "repeat-map")
-    r = repeat(RepeatConfig(map_dir=m, trial=1, log=log))
-    return r, read_steps(load_map(m), 1)
-
-
-def truth_speed_max(steps) -> float:
-    """The fastest frame-to-frame speed of the truth over the steps' stamps (m/s)."""
-    xy = np.array([kitti_base(s)[:2, 3] for s in steps["stamp_ns"]])
-    return float(np.max(np.linalg.norm(np.diff(xy, axis=0), axis=1)
-                        / np.diff(steps["stamp_ns"]) * 1e9))
-
-
-# the vision speed (a weighted mean of fix-to-fix speeds) exceeds the truth's fastest by at
-# most two fixes' error over one frame: 2 x 3 cm (issue 12's relocalization median) / 0.2 s
-SPEED_NOISE_MPS = 0.5
 
 
 def test_four_blanked_kitti_frames_leave_speed_and_errors_true(kitti_even_map, tmp_path):
@@ -490,7 +453,6 @@ def test_a_relocalization_the_robot_cannot_have_reached_is_no_fix(kitti_even_map
 
 def test_the_readme_states_the_gates_the_code_applies():
     """README's repeat-on-a-log bullet quotes the relocalization gates: they are the code's."""
-    from pathlib import Path
 
     from vtr_cli.control.deadreckon import MAX_ACCEL_MPS2
     from vtr_cli.vision.reloc import (

@@ -5,8 +5,8 @@ import json
 
 import numpy as np
 
-from tests.conftest import SMALL_SCENARIO
-from tests.test_cli import vtr
+from tests.helpers.cli import vtr
+from tests.helpers.scenarios import RANDOM, SMALL_SCENARIO
 from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.trials import read_memory
@@ -47,18 +47,6 @@ def test_default_gains_are_not_refused(tmp_path):
     assert not out["update_refused"] and out["convergence_spectral_radius"] < 1.05
     p = vtr("ilc", "check", "--map", tmp_path / "m")
     assert p.returncode == 0 and "spectral_radius" in p.stdout
-
-
-RANDOM = SMALL_SCENARIO.replace("""[[zones]]
-kind = "side-slope"
-from_m = 3.0
-to_m = 6.0
-slope_deg = 12.0""", """[[zones]]
-kind = "side-slope"
-from_m = 1.0
-to_m = 9.0
-slope_deg = 15.0
-random = true""").replace("start_lateral_offset_m = 0.1", "start_lateral_offset_m = 0.0")
 
 
 def test_forgetting_keeps_a_random_disturbance_from_drifting_in(tmp_path):

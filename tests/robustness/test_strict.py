@@ -5,8 +5,8 @@ import json
 import pytest
 from mcap.writer import CompressionType
 
-from tests.logs.test_reader import write_log
-from tests.test_cli import one_line_error, vtr
+from tests.helpers.cli import one_line_error, vtr
+from tests.helpers.logs import write_log
 from vtr_cli.errors import LogError
 from vtr_cli.logs.reader import Log
 from vtr_cli.logs.stereo import StereoOptions, StereoStream, choose_stereo

@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from tests.conftest import SMALL_SCENARIO
+from tests.helpers.scenarios import SMALL_SCENARIO
 from vtr_cli.sim.camera import StereoCamera, World
 from vtr_cli.sim.route import build_route
 from vtr_cli.sim.scenario import parse_scenario

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from tests.conftest import SMALL_SCENARIO
+from tests.helpers.scenarios import SMALL_SCENARIO
 from vtr_cli.geometry import planar_errors, wrap_angles
 from vtr_cli.sim.drive import drive_repeat, drive_teach, start_offset
 from vtr_cli.sim.scenario import parse_scenario

@@ -26,7 +26,7 @@ import math
 import numpy as np
 import pytest
 
-from tests.conftest import EXP1
+from tests.helpers.paths import EXP1
 from vtr_cli.sim.drive import drive_teach, trial_zones
 from vtr_cli.sim.robot import Robot, RobotState
 from vtr_cli.sim.route import build_route

@@ -6,8 +6,8 @@ import cv2
 import numpy as np
 import pytest
 
-from tests.conftest import SMALL_SCENARIO
-from tests.test_cli import one_line_error, vtr
+from tests.helpers.cli import one_line_error, vtr
+from tests.helpers.scenarios import SMALL_SCENARIO
 from vtr_cli.errors import ScenarioError
 from vtr_cli.sim import camera as cam_mod
 from vtr_cli.sim.camera import Lighting, StereoCamera, World, _box, sim_calibration

@@ -2,7 +2,7 @@ import math
 
 import pytest
 
-from tests.conftest import SMALL_SCENARIO
+from tests.helpers.scenarios import SMALL_SCENARIO
 from vtr_cli.sim.robot import Robot, RobotState
 from vtr_cli.sim.route import build_route
 from vtr_cli.sim.scenario import RobotParams, Zone, parse_scenario

@@ -2,7 +2,8 @@ import re
 
 import pytest
 
-from tests.conftest import EXP1, EXP2, SMALL_SCENARIO
+from tests.helpers.paths import EXP1, EXP2
+from tests.helpers.scenarios import SMALL_SCENARIO
 from vtr_cli.errors import ScenarioError
 from vtr_cli.sim.scenario import load_scenario, parse_scenario
 

@@ -9,7 +9,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from tests.conftest import SMALL_SCENARIO
+from tests.helpers.scenarios import SMALL_SCENARIO
 from vtr_cli.sim.camera import sim_calibration
 from vtr_cli.sim.passcam import PassCamera
 from vtr_cli.sim.robot import RobotState

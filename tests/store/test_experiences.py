@@ -6,6 +6,7 @@ import shutil
 import numpy as np
 import pytest
 
+from tests.helpers.store import keyframe
 from vtr_cli.errors import MapFormatError
 from vtr_cli.store import experiences as ex
 from vtr_cli.store.experiences import (
@@ -15,7 +16,7 @@ from vtr_cli.store.experiences import (
     NewExperience,
     update_experiences,
 )
-from vtr_cli.store.keyframes import Keyframe, block_name
+from vtr_cli.store.keyframes import block_name
 from vtr_cli.store.mapstore import MAP_FILE, load_map
 from vtr_cli.store.table import dump_json
 
@@ -26,16 +27,6 @@ def vmap_dir(sim_teach, tmp_path, monkeypatch):
     blocks of 16 vertices (so that it has several)."""
     monkeypatch.setattr(ex, "BLOCK_SIZE", 16)
     return shutil.copytree(sim_teach / "map", tmp_path / "map")
-
-
-def keyframe(seed: int, n: int = 50) -> Keyframe:
-    rng = np.random.default_rng(seed)
-    return Keyframe(rng.uniform(0, 300, (n, 2)).astype(np.float32),
-                    rng.integers(0, 256, (n, 32), dtype=np.uint8),
-                    rng.uniform(-5, 5, (n, 3)).astype(np.float32),
-                    rng.integers(0, 8, n).astype(np.uint8),
-                    rng.uniform(10, 60, n).astype(np.float32),
-                    rng.uniform(0, 1, n).astype(np.float32))
 
 
 def pose(dx: float) -> np.ndarray:
@@ -164,7 +155,7 @@ def test_a_crafted_block_is_refused_before_it_is_read(vmap_dir):
 def test_the_documented_bounds_are_the_codes():
     from click.testing import CliRunner
 
-    from tests.conftest import REPO
+    from tests.helpers.paths import REPO
     from vtr_cli.cli import main
     from vtr_cli.vision.reloc import ADD_BELOW_INLIERS, EXPERIENCE_BUDGET
 
@@ -179,7 +170,7 @@ def test_the_documented_bounds_are_the_codes():
 
 
 def test_info_map_lists_a_map_without_experiences(small_map, tmp_path):
-    from tests.test_cli import one_line_error, vtr
+    from tests.helpers.cli import one_line_error, vtr
 
     out = json.loads(vtr("info", "--map", small_map, "--json").stdout)
     assert out["experiences_total"] == 0 and out["experiences"] == [] and out["trials"] == []

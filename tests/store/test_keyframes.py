@@ -203,7 +203,7 @@ def test_a_keyframe_of_more_features_than_vtr_writes_is_refused(kf_map):
 
 
 def test_format_md_states_the_block_bounds():
-    from tests.conftest import REPO
+    from tests.helpers.paths import REPO
     from vtr_cli.store.keyframes import FEATURE_BYTES, MAX_FEATURES, MEMBER_BYTES
 
     fmt = (REPO / "docs" / "FORMAT.md").read_text()

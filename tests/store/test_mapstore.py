@@ -182,7 +182,7 @@ def test_map_json_names_its_sources_by_absolute_paths(sim_teach, tmp_path, monke
     """Review (stop 19): ``source.log`` (and ``scenario_file``) were stored as given, relative
     to the folder teach ran in, so a repeat run elsewhere lost the teach log's ground truth.
     conftest's map is taught from ``teach.mcap`` inside its folder."""
-    from tests.conftest import SMALL_SCENARIO
+    from tests.helpers.scenarios import SMALL_SCENARIO
     from vtr_cli.store.mapstore import read_map_info
     from vtr_cli.teach import TeachConfig, teach
 

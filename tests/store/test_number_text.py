@@ -9,7 +9,7 @@ import re
 import numpy as np
 import pytest
 
-from tests.conftest import SMALL_SCENARIO
+from tests.helpers.scenarios import SMALL_SCENARIO
 from vtr_cli.errors import MapFormatError
 from vtr_cli.logs.reader import open_log
 from vtr_cli.logs.writer import LogWriter

@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from tests.helpers.store import edit_steps
 from vtr_cli.errors import IlcMemoryError, MapFormatError, TrialError
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.table import dump_table
@@ -212,7 +213,7 @@ def test_a_gap_in_trial_numbers_says_what_is_there_and_what_is_missing(tmp_path)
 def _documented_summary_fields():
     """Every key docs/FORMAT.md names for summary.json, and the keys of its nested objects
     (tests/test_docs.py checks that these are all the writers produce)."""
-    from tests.test_docs import NAME, documented
+    from tests.helpers.docs import NAME, documented
 
     rows = documented("trials/NNNN/summary.json")
     top = [k for k in rows if k not in ("format", "version", "sha256")]
@@ -254,25 +255,6 @@ def test_every_summary_field_is_type_checked(small_map, small_scenario):
     assert read_summary(vmap, 1)["trial"] == 1
 
 
-def _edit_steps(vmap, trial, column, value):
-    """Set the first step's ``column`` to ``value`` with the checksums made anew (as a crafted
-    table would have them)."""
-    from vtr_cli.store.table import _canonical, _sha256
-
-    f = trial_dir(vmap, trial) / "steps.csv"
-    lines = f.read_text().splitlines()
-    cols = lines[1].split(",")
-    cols[lines[0].split(",").index(column)] = value
-    lines[1] = ",".join(cols)
-    body = "\n".join(lines) + "\n"
-    f.write_text(body)
-    side = f.with_name("steps.meta.json")
-    meta = json.loads(side.read_text())
-    meta["csv_sha256"] = _sha256(body)
-    meta["sha256"] = _sha256(_canonical(meta))
-    side.write_text(json.dumps(meta))
-
-
 @pytest.mark.parametrize("column,value,says", [
     ("vertex", "1000000", "vertex 1000000 is not one of the map's"),
     ("vertex", "-1", "vertex -1 is not one of the map's"),
@@ -285,7 +267,7 @@ def test_a_step_table_with_checksums_made_anew_is_still_checked(small_map, colum
     beyond the map was an IndexError in export, report and ilc check; words in a number column
     a ValueError. Refused on read, naming the file, the row and the column."""
     vmap = _three_trials(small_map)
-    _edit_steps(vmap, 2, column, value)
+    edit_steps(vmap, 2, column, value)
     if says is None:
         assert np.isnan(read_steps(vmap, 2)[column].iloc[0])
         return

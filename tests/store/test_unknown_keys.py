@@ -10,7 +10,7 @@ import shutil
 import numpy as np
 import pytest
 
-from tests.test_docs import NAME, documented
+from tests.helpers.docs import NAME, documented
 from vtr_cli.errors import IlcMemoryError, MapFormatError, ScenarioError
 from vtr_cli.store.experiences import (
     EXPERIENCES_DIR,

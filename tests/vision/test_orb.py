@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 import pytest
 
-from tests.conftest import SAMPLE, shared
+from tests.helpers.paths import SAMPLE, shared
 from vtr_cli.logs.calib import StereoCalibration
 from vtr_cli.logs.reader import open_log
 from vtr_cli.logs.stereo import StereoStream, detect_stereo, resolve_calibration

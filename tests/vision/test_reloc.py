@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from tests.conftest import SMALL_SCENARIO
+from tests.helpers.scenarios import SMALL_SCENARIO
+from tests.helpers.vision import synthetic_map
 from vtr_cli.geometry import planar_errors
 from vtr_cli.logs.reader import Log
 from vtr_cli.logs.stereo import detect_stereo, resolve_calibration
@@ -82,7 +83,7 @@ def euroc_relocalize(tmp_path, query, vertex):
     frame."""
     import cv2
 
-    from tests.conftest import shared
+    from tests.helpers.paths import shared
     from vtr_cli.logs.calib import Rectifier, euroc_camera, load_calibration
     from vtr_cli.store.keyframes import Keyframe
     from vtr_cli.store.mapstore import Vertices, new_map_info, write_map
@@ -143,7 +144,7 @@ def test_euroc_revisit_rotation_agrees_with_an_independent_essential_matrix(tmp_
     are more than that from the reference pose, so the xfail above is the reference's."""
     import cv2
 
-    from tests.conftest import shared
+    from tests.helpers.paths import shared
     from vtr_cli.logs.calib import euroc_camera
 
     src = shared("euroc-revisit")
@@ -178,7 +179,7 @@ def test_kitti_odd_frames_relocalize_against_the_even_frames_map(tmp_path):
     issue 12's 3 cm and 0.2 deg median. Frames are 0.6 m from their nearest vertex."""
     import cv2
 
-    from tests.conftest import shared
+    from tests.helpers.paths import shared
     from vtr_cli.convert import ConvertConfig, convert
     from vtr_cli.logs.calib import load_calibration
     from vtr_cli.teach import TeachConfig, teach
@@ -211,28 +212,10 @@ def test_kitti_odd_frames_relocalize_against_the_even_frames_map(tmp_path):
     assert np.median(np.abs(lateral)) <= 0.03 and np.median(np.abs(heading)) <= 0.2
 
 
-def synthetic_map(tmp_path):
-    """A two-vertex map whose first keyframe holds test_vo's synthetic landmarks (no twins),
-    seen from the camera at the origin; the camera looks along base_link x (teach's default)."""
-    from tests.vision.test_vo import SINGLES, T_world_cam, frame
-    from vtr_cli.store.keyframes import Keyframe
-    from vtr_cli.store.mapstore import Vertices, new_map_info, write_map
-    from vtr_cli.teach import DEFAULT_T_BASE_CAMERA
-
-    p = frame(T_world_cam(0), SINGLES)
-    xyz = p.xyz @ DEFAULT_T_BASE_CAMERA[:3, :3].T + DEFAULT_T_BASE_CAMERA[:3, 3]
-    T1 = np.eye(4)
-    T1[0, 3] = 0.2
-    v = Vertices.from_poses([1, 2], [0.0, 0.2], [np.eye(4), T1])
-    write_map(tmp_path / "m", new_map_info({"kind": "test"}, v, 0.2, 3.5), v,
-              keyframes=[Keyframe.from_points(p, xyz), Keyframe.from_points(p, xyz)])
-    return load_map(tmp_path / "m"), DEFAULT_T_BASE_CAMERA
-
-
 def test_relocalization_is_gated_by_the_distance_to_the_vertex_and_the_prior(tmp_path):
     """Issue 12 defect 2: any pose with enough inliers was accepted, however far from the
     vertex it was matched to or from where the robot was predicted to be."""
-    from tests.vision.test_vo import CAL, SINGLES, T_world_cam, frame
+    from tests.helpers.vision import CAL, SINGLES, T_world_cam, frame
     from vtr_cli.vision.reloc import MAX_OFFSET_M, MAX_PRIOR_JUMP_M
 
     vmap, T_base_cam = synthetic_map(tmp_path)
@@ -254,7 +237,7 @@ def test_relocalization_is_gated_by_the_distance_to_the_vertex_and_the_prior(tmp
 def test_relocalization_counts_each_landmark_once(tmp_path):
     """Issue 12 defect 3: several features matching one landmark inflated the inlier count.
     The query holds every feature twice (duplicated rows): the count stays the landmarks'."""
-    from tests.vision.test_vo import CAL, SINGLES, T_world_cam, frame
+    from tests.helpers.vision import CAL, SINGLES, T_world_cam, frame
     from vtr_cli.vision.features import StereoPoints
 
     vmap, T_base_cam = synthetic_map(tmp_path)

@@ -4,25 +4,15 @@ The light of a later pass is mimicked exactly: the same landmarks, their descrip
 (every bit flipped: a Hamming distance of 256 minus the original one, so no ratio test matches
 them to the teach keyframe's)."""
 
-from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from tests.vision.test_reloc import synthetic_map
-from tests.vision.test_vo import CAL, SINGLES, T_world_cam, frame
+from tests.helpers.vision import CAL, SINGLES, T_world_cam, frame, in_other_light, synthetic_map
 from vtr_cli.store.experiences import TEACH, NewExperience, update_experiences
 from vtr_cli.store.keyframes import Keyframe
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.vision.reloc import ADD_BELOW_INLIERS, ExperienceCollector, Relocalizer
-
-
-def in_other_light(pts, share: float):
-    """``pts`` with the descriptors of the first ``share`` of the features inverted."""
-    desc = pts.desc.copy()
-    n = round(share * len(pts))
-    desc[:n] = np.bitwise_not(desc[:n])
-    return replace(pts, desc=desc)
 
 
 def test_an_experience_localizes_the_light_the_teach_keyframe_cannot(tmp_path):

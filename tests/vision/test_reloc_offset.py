@@ -8,8 +8,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from tests.vision.test_reloc_experiences import in_other_light
-from tests.vision.test_vo import CAL, SINGLES, T_world_cam, frame
+from tests.helpers.vision import CAL, SINGLES, T_world_cam, frame, in_other_light
 from vtr_cli.sim.vision import VisionLocalizer
 from vtr_cli.store.keyframes import Keyframe
 from vtr_cli.store.mapstore import Vertices, load_map, new_map_info, write_map

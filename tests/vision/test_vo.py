@@ -6,44 +6,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from vtr_cli.logs.calib import StereoCalibration
-from vtr_cli.vision.features import StereoPoints
+from tests.helpers.vision import CAL, SINGLES, WORLD, T_world_cam, frame
 from vtr_cli.vision.vo import MAX_JUMP_M, StereoVO, inv_T, rotation_angle
-
-CAL = StereoCalibration(640, 480, 500.0, 500.0, 320.0, 240.0, 0.12, "test")
-K = np.array([[500.0, 0, 320.0], [0, 500.0, 240.0], [0, 0, 1]])
-RNG = np.random.default_rng(0)
-WORLD = np.column_stack([RNG.uniform(-6, 6, 600), RNG.uniform(-2, 2, 600),
-                         RNG.uniform(4, 25, 600)])
-# every landmark has a twin: the same descriptor, elsewhere in the image (a repeated texture).
-# A global ratio test (best vs second best) refuses both; only a search near the landmark's
-# projection tells them apart.
-BASE = RNG.integers(0, 256, (300, 32), dtype=np.uint8)
-DESC = np.concatenate([BASE, BASE])
-SINGLES = np.arange(len(WORLD)) < 300  # one of each pair: no twins
-
-
-def T_world_cam(k: int, step_m: float = 0.5) -> np.ndarray:
-    T = np.eye(4)
-    T[2, 3] = k * step_m  # forward along the optical axis
-    return T
-
-
-def frame(T_wc: np.ndarray, keep=None, offset_px: float = 0.0) -> StereoPoints:
-    """The landmarks the camera at ``T_wc`` sees, as stereo points (exact, no noise), their
-    depths measured from a disparity ``offset_px`` short of the true one (a rig whose
-    calibration puts the right principal point that far off)."""
-    cam = WORLD @ inv_T(T_wc)[:3, :3].T + inv_T(T_wc)[:3, 3]
-    uvw = cam @ K.T
-    uv = uvw[:, :2] / uvw[:, 2:]
-    ok = (cam[:, 2] > 1) & (uv[:, 0] >= 0) & (uv[:, 0] < 640) & (uv[:, 1] >= 0) & (uv[:, 1] < 480)
-    ok &= np.tile(ok[:300] & ok[300:], 2)  # a landmark is seen with its twin or not at all
-    idx = np.flatnonzero(ok if keep is None else ok & keep)
-    n = idx.size
-    fb = CAL.fx_px * CAL.baseline_m
-    xyz = cam[idx] * (fb / cam[idx, 2:]) / (fb / cam[idx, 2:] - offset_px)
-    return StereoPoints(uv[idx].astype(np.float32), DESC[idx], xyz, np.zeros(n, np.uint8),
-                        np.full(n, 31, np.float32), np.ones(n, np.float32))
 
 
 def run(frames) -> tuple[StereoVO, list]:

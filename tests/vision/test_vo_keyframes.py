@@ -5,7 +5,7 @@ stores the raw triangulated depths and the map reads every keyframe at its offse
 
 import numpy as np
 
-from tests.vision.test_vo import CAL, SINGLES, T_world_cam, frame
+from tests.helpers.vision import CAL, SINGLES, T_world_cam, frame
 from vtr_cli.logs.writer import LogWriter, camera_info_fields
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.teach import TeachConfig, teach
