@@ -15,10 +15,11 @@ import numpy as np
 import pytest
 
 from tests.conftest import crafted_stereo_log
+from tests.loop.golden import assert_golden
 from vtr_cli.control import deadreckon
 from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.store.mapstore import load_map
-from vtr_cli.store.trials import read_steps
+from vtr_cli.store.trials import STEPS_FILE, read_steps, trial_dir
 from vtr_cli.vision.reloc import Relocalizer
 
 FRAMES = 30  # of the small scenario's teach log (0.4 m/s, 10 Hz): ~1 m of its first straight
@@ -79,6 +80,8 @@ def after_a_loss(sim_teach, tmp_path_factory):
         mp.setattr("vtr_cli.logrepeat.Relocalizer", _WrongSearch)
         mp.setattr(deadreckon.MotionEstimate, "predict", counted)
         repeat(RepeatConfig(map_dir=m, trial=1, log=log, odometry_topic=None, experiences=0))
+    # the losses' step table, frozen before the one step loop (issue 26)
+    assert_golden("loss.csv", trial_dir(load_map(m), 1) / STEPS_FILE)
     return read_steps(load_map(m), 1), calls
 
 

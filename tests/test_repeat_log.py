@@ -7,12 +7,13 @@ import numpy as np
 import pytest
 
 from tests.conftest import SMALL_SCENARIO
+from tests.loop.golden import assert_golden
 from tests.test_cli import vtr
 from vtr_cli.control.ilc import passed_while_lost
 from vtr_cli.record import STAMP_ORIGIN_NS, RecordConfig, record
 from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.store.mapstore import load_map
-from vtr_cli.store.trials import read_memory, read_steps
+from vtr_cli.store.trials import STEPS_FILE, read_memory, read_steps, trial_dir
 from vtr_cli.teach import TeachConfig, teach
 
 # the camera is blinded for 0.6 m, 4.0-4.6 m along the route, in repeat passes only
@@ -184,6 +185,8 @@ def test_kitti_even_frames_taught_odd_frames_repeated(kitti_even_map, tmp_path):
     r = repeat(RepeatConfig(map_dir=tmp_path / "m", trial=1, log=tmp_path / "odd.mcap"))
     assert r.localized_fraction == 1.0 and r.frames_lost == 0
     vmap = load_map(tmp_path / "m")
+    # frozen before the one step loop (issue 26): third-party data, so its SHA-256 only
+    assert_golden("kitti-even-odd.csv", trial_dir(vmap, 1) / STEPS_FILE, whole=False)
     steps = read_steps(vmap, 1)
     assert len(steps) == 25
 
@@ -252,6 +255,8 @@ def test_the_check_models_the_robots_control_rate_not_the_cameras(sample_map, tm
     _copy_map(sample_map, tmp_path / "m")
     r = repeat(RepeatConfig(map_dir=tmp_path / "m", trial=1, log=SAMPLE / "exp1-repeat.mcap"))
     assert r.frames_lost == 0
+    # the sample log's step table, frozen before the one step loop (issue 26)
+    assert_golden("sample-exp1-repeat.csv", trial_dir(load_map(tmp_path / "m"), 1) / STEPS_FILE)
     summary = read_summary(load_map(tmp_path / "m"), 1)
     plant = summary["plant_model"]
     assert plant["control_rate_hz"] == pytest.approx(10.0, rel=0.02)
