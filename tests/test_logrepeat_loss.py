@@ -77,7 +77,7 @@ def after_a_loss(sim_teach, tmp_path_factory):
         return predict(self, t_s)
 
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr("vtr_cli.logrepeat.Relocalizer", _WrongSearch)
+        mp.setattr("vtr_cli.loop.logsource.Relocalizer", _WrongSearch)
         mp.setattr(deadreckon.MotionEstimate, "predict", counted)
         repeat(RepeatConfig(map_dir=m, trial=1, log=log, odometry_topic=None, experiences=0))
     # the losses' step table, frozen before the one step loop (issue 26)

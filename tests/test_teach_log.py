@@ -288,7 +288,8 @@ def test_a_map_taught_before_the_pixel_grid_placement_warns_on_repeat(sim_teach,
         # the warning comes before the log is read: a missing log is enough to show it
         with pytest.raises(LogError):
             drive_log(vmap, tmp_path / "missing.mcap", StereoOptions(),
-                      np.zeros(len(vmap.vertices)), ControllerParams(), IlcParams())
+                      np.zeros(len(vmap.vertices)), ControllerParams(), IlcParams(),
+                      max_yaw_rate_radps=1.0)
         return caplog.text
 
     assert "teach the map again" not in repeat_on(KEYPOINT_PLACEMENT)

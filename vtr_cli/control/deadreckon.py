@@ -1,4 +1,5 @@
-"""Carrying a pose estimate over steps without a fix: one rule for the simulator and for logs.
+"""Carrying a pose estimate over steps without a fix: one rule for the simulator and for logs
+(applied by the localization state machine, ``vtr_cli.loop.states``).
 
 Between two relocalizations the estimate is the last fix's map pose moved on by the motion
 measured since (wheel odometry, or visual odometry against the fixed frame), for at most
@@ -133,14 +134,12 @@ class PredictionGate:
         self.motion = MotionEstimate()
         self.fixes_in_a_row = 0
 
-    def prior(self, t_s: float, T_map_vertex: np.ndarray, predicted: Pose | None = None
+    def prior(self, t_s: float, T_map_vertex: np.ndarray, predicted: Pose | None
               ) -> tuple[np.ndarray | None, float]:
         """``Relocalizer.localize``'s ``prior`` (T_vertex_base predicted at ``t_s`` relative to
         the vertex at ``T_map_vertex``; None while no velocity is to be trusted) and
-        ``prior_jump_m`` (m). ``predicted``: ``motion.predict(t_s)``, when the caller has
-        it already (a log repeat chooses the vertex by it), else predicted here."""
-        if predicted is None:
-            predicted = self.motion.predict(t_s)
+        ``prior_jump_m`` (m). ``predicted``: ``motion.predict(t_s)``, which the caller has
+        already (once a step: the vertex the frame is tried at is chosen by it)."""
         if predicted is None or self.fixes_in_a_row < 2:
             return None, MAX_PRIOR_JUMP_M
         return (T_planar(relative(planar(T_map_vertex), predicted)),

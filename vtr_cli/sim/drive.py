@@ -1,4 +1,5 @@
-"""Driving the simulated robot: the teach operator and the closed-loop repeat trial.
+"""Driving the simulated robot: the teach operator, and the closed-loop repeat trial (the robot as
+the plant of the one step loop, ``vtr_cli.loop``).
 
 Randomness is drawn from ``numpy.random.default_rng([scenario.seed, trial, stream])`` so that a
 trial is reproducible from the scenario file and its number alone.
@@ -13,21 +14,19 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pandas as pd
 
-from vtr_cli.control.deadreckon import (
-    MAX_DEAD_RECKON_S,
-    DeadReckoner,
-    PredictionGate,
-    relative,
-)
+from vtr_cli.control.deadreckon import relative
 from vtr_cli.control.tracker import PathController
 from vtr_cli.geometry import NearestVertexTracker, planar_errors, wrap_angle
+from vtr_cli.loop.core import Step, Truth, drive
+from vtr_cli.loop.states import FIX, LOCALIZED, LOST, WAITING, Estimate, Localization
 from vtr_cli.params import ControllerParams, IlcParams
 from vtr_cli.sim.robot import Robot, RobotState
 from vtr_cli.sim.route import Route, build_route
 from vtr_cli.sim.scenario import Scenario, Zone
 from vtr_cli.sim.terrain import Terrain
-from vtr_cli.steps import SIM_COLUMNS, StepRow, step_table
+from vtr_cli.steps import SIM_COLUMNS, step_table
 from vtr_cli.store.mapstore import Vertices
+from vtr_cli.vision.reloc import MAX_PRIOR_JUMP_M
 
 # random streams of a trial: start offset, localization noise, camera exposure and noise, odometry
 STREAM_START, STREAM_LOCALIZATION, STREAM_EXPOSURE, STREAM_NOISE, STREAM_ODOM = 1, 2, 3, 4, 5
@@ -187,6 +186,122 @@ def start_offset(scenario: Scenario, trial: int) -> float:
     return float(rng.choice([-1.0, 1.0]) * rng.uniform(0.5, 1.0) * scenario.start_lateral_offset_m)
 
 
+class _SimPlant:
+    """The simulated robot as the loop's plant: its control steps until it passes the last
+    vertex, or the time limit; the truth for the row; the operator's interventions; the
+    wheel odometry; a robot without a pose stands while it waits for a first fix and is
+    stopped when lost (an intervention, the trial unfinished)."""
+
+    def __init__(self, scenario: Scenario, trial: int, robot: Robot, truth: PathController,
+                 speed_mps: float, max_steps: int, observer: Observer | None):
+        self.scenario, self.robot, self.truth = scenario, robot, truth
+        self.speed_mps, self.max_steps, self.observer = speed_mps, max_steps, observer
+        self.odometry = WheelOdometry(scenario, trial)
+        self.interventions, self.completed, self.lost = 0, False, False
+        st = robot.state
+        self.odometry.update(0.0, st.x_m, st.y_m, st.yaw_rad)
+
+    def steps(self):
+        dt = self.robot.dt_s
+        if self.observer:
+            self.observer(0.0, self.robot.state, 0.0, 0.0)
+        for k in range(self.max_steps):
+            st = self.robot.state
+            ti, t_lon, t_lat, t_head = self.truth.errors(st.x_m, st.y_m, st.yaw_rad)
+            if ti == self.truth.last_vertex and t_lon >= 0.0:
+                self.completed = True
+                return
+            placed = None
+            if abs(t_lat) > self.scenario.corridor_m:  # put back at rest on the nearest vertex
+                self.interventions += 1
+                placed = ti
+                self.robot.place(*self.truth.vertex_pose(ti))
+                st = self.robot.state
+                self.odometry.place(k * dt, st.x_m, st.y_m, st.yaw_rad)
+                self.truth.relocate(ti)
+                ti, t_lon, t_lat, t_head = self.truth.errors(st.x_m, st.y_m, st.yaw_rad)
+            yield Step(k * dt, st, placed=placed, plant={
+                "k": k, "truth": (ti, t_lon, t_lat, t_head)})
+
+    def speed(self, step: Step, est: Estimate) -> tuple[float, float]:
+        return step.frame.speed_mps, step.frame.speed_mps
+
+    def act(self, step: Step, command, est: Estimate) -> bool:
+        if command is None and est.state == LOST:  # stopped: the trial ends unfinished
+            self.lost = True
+            return False
+        v, w = (0.0, 0.0) if command is None else (self.speed_mps, command.omega_cmd_radps)
+        st = self.robot.step(v, w)
+        t_next = (step.plant["k"] + 1) * self.robot.dt_s
+        self.odometry.update(t_next, st.x_m, st.y_m, st.yaw_rad)
+        if self.observer:
+            self.observer(t_next, st, v, w)
+        return True
+
+    def fields(self, step: Step, vertex: int, est: Estimate) -> dict:
+        st = step.frame
+        ti, _, lat, head = step.plant["truth"]
+        posed = est.pose is not None or isinstance(est, Truth)
+        if posed and vertex != ti:  # the true errors to the vertex the estimate used (at a
+            # turn the heading to the next vertex differs by up to the 3.5 deg vertex rule)
+            e_t = planar_errors(st.x_m, st.y_m, st.yaw_rad, *self.truth.vertex_pose(vertex))
+            lat, head = e_t.lateral_error_m, e_t.heading_error_rad
+        own = {"speed_cmd_mps": self.speed_mps, "true_x_m": st.x_m, "true_y_m": st.y_m,
+               "true_yaw_rad": st.yaw_rad, "true_lateral_error_m": lat,
+               "true_heading_error_rad": head}
+        if step.placed is not None:
+            own["status"] = "intervention"
+        if not posed:  # no pose: no command
+            own |= {"speed_mps": st.speed_mps, "omega_fb_radps": 0.0, "omega_ff_radps": 0.0,
+                    "omega_cmd_radps": 0.0}
+            if est.state == WAITING:  # it stands still
+                own["speed_cmd_mps"] = 0.0
+            else:
+                own["status"] = "lost"
+        return own
+
+
+class _TruthLocalized:
+    """The simulator's truth plus Gaussian noise (scenario ``[localization]``) as the source."""
+
+    def __init__(self, scenario: Scenario, trial: int):
+        self.noise = run_rng(scenario, trial, STREAM_LOCALIZATION)
+        self.sig_l = scenario.lateral_noise_m
+        self.sig_h = math.radians(scenario.heading_noise_deg)
+
+    def observe(self, step: Step) -> Estimate:
+        i, lon, lat, head = step.plant["truth"]
+        n = self.noise.standard_normal(3)
+        return Truth(LOCALIZED, LOCALIZED, FIX, errors=(
+            i, lon + self.sig_l * n[0], lat + self.sig_l * n[1],
+            wrap_angle(head + self.sig_h * n[2])))
+
+
+class _Rendered:
+    """The pair rendered at the true pose, relocalized by ``localizer``
+    (``vtr_cli.sim.vision.VisionLocalizer``), as the source; the motion since a fix is the
+    wheel odometry's (the recorded ``/odom``'s model)."""
+
+    def __init__(self, localizer: Callable, localization: Localization,
+                 odometry: WheelOdometry):
+        self.localizer, self.localization, self.odometry = localizer, localization, odometry
+        self.odo_at_fix = odometry.pose
+
+    def observe(self, step: Step) -> Estimate:
+        return self.localization.step(step.t_s, step, self)
+
+    def localize(self, step: Step, vertex: int, neighbours: int | None = None,
+                 stride: int = 1, prior=None, prior_jump_m: float = MAX_PRIOR_JUMP_M):
+        return self.localizer(step.t_s, step.frame, vertex, neighbours=neighbours,
+                              stride=stride, prior=prior, prior_jump_m=prior_jump_m)
+
+    def fixed(self, step: Step, fix) -> None:
+        self.odo_at_fix = self.odometry.pose
+
+    def motion_since_fix(self, step: Step, stale: bool):
+        return relative(self.odo_at_fix, self.odometry.pose), 0
+
+
 def drive_repeat(
     scenario: Scenario,
     vertices: Vertices,
@@ -202,25 +317,24 @@ def drive_repeat(
     understeer_s2pm2: float = 0.0,
 ) -> RepeatRun:
     """Run trial ``trial`` closed loop at ``speed_mps`` with the given feedforward (learned at
-    ``ff_speed_mps``, applied at the speed driven through the plant model's ``understeer``).
+    ``ff_speed_mps``, applied at the speed driven through the plant model's ``understeer``):
+    the simulated robot as the plant of the one step loop (``vtr_cli.loop.core``).
 
     Localization is the truth plus Gaussian noise (scenario ``[localization]``), or, with a
-    ``localizer`` (``vtr_cli.sim.vision.VisionLocalizer``), vision: each step relocalizes
-    against the keyframes; a step that does not is dead-reckoned from the last fix with the
-    wheel odometry (``WheelOdometry``, the recorded ``/odom``'s model) by the rule logs
-    follow too (``control.deadreckon``: the errors to the vertex nearest the carried pose, for
-    at most 1 m and 2 s), after which the robot is lost and stopped (an intervention; the
-    trial ends unfinished). A robot that has had no fix since it was placed (at the start, the
-    scenario's random offset from vertex 0 unknown to it; after an intervention) has no pose
-    to carry: it stands still and takes no step as localized (status ``lost``, errors NaN)
-    until a frame relocalizes, for at most ``MAX_DEAD_RECKON_S``, then it is lost.
-    ``true_vertices`` are then the teach pass's true vertex poses, for the true errors. When
-    the true lateral error leaves the corridor (``[repeat] corridor_m``) an operator
-    intervenes: the robot is put back at rest on the nearest vertex and the run goes on
-    (counted, and marked ``intervention`` in the step table). The trial ends when the robot
-    passes the last vertex, or unfinished (lost, or after ``TIME_LIMIT_FACTOR`` times its
-    nominal duration). A relocalization is gated by the prediction as a log repeat's is
-    (``control.deadreckon.PredictionGate``).
+    ``localizer`` (``vtr_cli.sim.vision.VisionLocalizer``), vision through the localization
+    state machine logs follow too (``vtr_cli.loop.states``): each step relocalizes against
+    the keyframes, gated by the prediction; a step that does not is dead-reckoned from the
+    last fix with the wheel odometry (``WheelOdometry``, the recorded ``/odom``'s model) for
+    at most 1 m and 2 s, after which the robot is lost and stopped (an intervention; the
+    trial ends unfinished). A robot put down (at the start, the scenario's random offset from
+    vertex 0 unknown to it; after an intervention) waits there for a first fix, standing
+    still and claiming no pose (status ``lost``, errors NaN), for at most
+    ``MAX_DEAD_RECKON_S``, then it is lost. ``true_vertices`` are then the teach pass's true
+    vertex poses, for the true errors. When the true lateral error leaves the corridor
+    (``[repeat] corridor_m``) an operator intervenes: the robot is put back at rest on the
+    nearest vertex and the run goes on (counted, and marked ``intervention`` in the step
+    table). The trial ends when the robot passes the last vertex, or unfinished (lost, or
+    after ``TIME_LIMIT_FACTOR`` times its nominal duration).
     """
     route = build_route(scenario.segments)
     terrain = Terrain(route, trial_zones(scenario, trial))
@@ -232,109 +346,20 @@ def drive_repeat(
     max_yaw = math.radians(scenario.robot.max_yaw_rate_dps)
     ctl = PathController(vertices, controller, ilc, omega_ff_radps, max_yaw, ff_speed_mps,
                          understeer_s2pm2)
-    noise = run_rng(scenario, trial, STREAM_LOCALIZATION)
-    sig_l = scenario.lateral_noise_m
-    sig_h = math.radians(scenario.heading_noise_deg)
-    dt = robot.dt_s
     length = float(vertices.distance_m[-1])
-    max_steps = int(TIME_LIMIT_FACTOR * length / speed_mps / dt) + 300
-    rows: list[StepRow] = []
-    interventions = 0
-    completed = False
-    st = robot.state
+    max_steps = int(TIME_LIMIT_FACTOR * length / speed_mps / robot.dt_s) + 300
     # vision: true errors against the true teach poses; the estimate comes from the localizer
     truth = ctl if localizer is None else PathController(
         true_vertices, controller, ilc, omega_ff_radps, max_yaw)
-    est_vertex = 0
-    reckoner = DeadReckoner()  # no fix yet: the start offset is unknown to the robot
-    gate = PredictionGate()  # the pose a fix must agree with, from the estimates' motion
-    placed_s = 0.0  # when the robot was last put down (the start, an intervention)
-    odometry = WheelOdometry(scenario, trial)
-    odometry.update(0.0, st.x_m, st.y_m, st.yaw_rad)
-    odo_at_fix = odometry.pose
-    lost = False
-    if observer:
-        observer(0.0, st, 0.0, 0.0)
-    for k in range(max_steps):
-        ti, t_lon, t_lat, t_head = truth.errors(st.x_m, st.y_m, st.yaw_rad)
-        if ti == truth.last_vertex and t_lon >= 0.0:
-            completed = True
-            break
-        status, inliers = "localized", 0
-        if abs(t_lat) > scenario.corridor_m:
-            interventions += 1
-            status = "intervention"
-            robot.place(*truth.vertex_pose(ti))
-            st = robot.state
-            odometry.place(k * dt, st.x_m, st.y_m, st.yaw_rad)
-            truth.relocate(ti)
-            est_vertex = ti
-            reckoner.lose()
-            gate = PredictionGate()  # put down by hand: no motion to predict from
-            placed_s = k * dt
-            ti, t_lon, t_lat, t_head = truth.errors(st.x_m, st.y_m, st.yaw_rad)
-        if localizer is None:
-            i, (lon, lat, head) = ti, (t_lon, t_lat, t_head)
-            n = noise.standard_normal(3)
-            lon, lat, head = lon + sig_l * n[0], lat + sig_l * n[1], wrap_angle(head + sig_h * n[2])
-        else:
-            prior, jump_m = gate.prior(k * dt, vertices.T_map_vertex(est_vertex))
-            r = localizer(k * dt, st, est_vertex, prior=prior, prior_jump_m=jump_m)
-            if r is not None:
-                inliers = r.inliers
-                # the pose in the map through the keyframe's vertex, then the errors to the
-                # nearest vertex (the keyframe that matched best may lie a vertex or two away)
-                T = vertices.T_map_vertex(r.vertex) @ r.T_vertex_base
-                pose = (T[0, 3], T[1, 3], math.atan2(T[1, 0], T[0, 0]))
-                reckoner.fixed(k * dt, pose)
-                odo_at_fix = odometry.pose
-            elif reckoner.pose is not None:  # the wheel odometry since the fix
-                pose = reckoner.carry(k * dt, relative(odo_at_fix, odometry.pose))
-                status = "dead-reckoned" if status == "localized" else status
-            else:
-                pose = None
-            if pose is None and reckoner.pose is None and k * dt - placed_s <= MAX_DEAD_RECKON_S:
-                # no fix since it was put down: it waits there for one, claiming no pose
-                rows.append(StepRow(
-                    k, k * dt, est_vertex, float(vertices.distance_m[est_vertex]),
-                    "lost" if status == "localized" else status, speed_mps=st.speed_mps,
-                    omega_fb_radps=0.0, omega_ff_radps=0.0, omega_cmd_radps=0.0,
-                    speed_cmd_mps=0.0, true_x_m=st.x_m, true_y_m=st.y_m, true_yaw_rad=st.yaw_rad,
-                    true_lateral_error_m=t_lat, true_heading_error_rad=t_head))
-                st = robot.step(0.0, 0.0)
-                odometry.update((k + 1) * dt, st.x_m, st.y_m, st.yaw_rad)
-                if observer:
-                    observer((k + 1) * dt, st, 0.0, 0.0)
-                continue
-            if pose is None:
-                lost = True
-                rows.append(StepRow(
-                    k, k * dt, est_vertex, float(vertices.distance_m[est_vertex]), "lost",
-                    speed_mps=st.speed_mps, omega_fb_radps=0.0, omega_ff_radps=0.0,
-                    omega_cmd_radps=0.0, speed_cmd_mps=speed_mps, true_x_m=st.x_m,
-                    true_y_m=st.y_m, true_yaw_rad=st.yaw_rad, true_lateral_error_m=t_lat,
-                    true_heading_error_rad=t_head))
-                break
-            gate.update(k * dt, pose, r is not None)
-            est_vertex, lon, lat, head = ctl.errors(*pose)
-            i = est_vertex
-        c = ctl.command(i, lon, lat, head, st.speed_mps)
-        # the true errors for the table, to the vertex the estimate used (at a turn the
-        # heading to the next vertex differs by up to the 3.5 deg vertex rule)
-        lat, head = t_lat, t_head
-        if localizer is not None and i != ti:
-            e_t = planar_errors(st.x_m, st.y_m, st.yaw_rad, *truth.vertex_pose(i))
-            lat, head = e_t.lateral_error_m, e_t.heading_error_rad
-        rows.append(StepRow(
-            k, k * dt, i, float(vertices.distance_m[i]) + c.longitudinal_error_m, status,
-            c.longitudinal_error_m, c.lateral_error_m, c.heading_error_rad, st.speed_mps,
-            c.omega_fb_radps, c.omega_ff_radps, c.omega_cmd_radps, c.ilc_lateral_error_m,
-            c.ilc_heading_error_rad, inliers, speed_cmd_mps=speed_mps, true_x_m=st.x_m,
-            true_y_m=st.y_m, true_yaw_rad=st.yaw_rad, true_lateral_error_m=lat,
-            true_heading_error_rad=head))
-        st = robot.step(speed_mps, c.omega_cmd_radps)
-        odometry.update((k + 1) * dt, st.x_m, st.y_m, st.yaw_rad)
-        if observer:
-            observer((k + 1) * dt, st, speed_mps, c.omega_cmd_radps)
-    return RepeatRun(step_table(rows, SIM_COLUMNS), interventions + int(lost),
-                     completed and not lost, offset)
+    plant = _SimPlant(scenario, trial, robot, truth, speed_mps, max_steps, observer)
+    localization = None
+    if localizer is None:
+        source = _TruthLocalized(scenario, trial)
+    else:  # put down at vertex 0 (where exactly is unknown to it): it waits for a first fix
+        localization = Localization(len(vertices), vertices.T_map_vertex,
+                                    lambda x, y: ctl.errors(x, y, 0.0)[0], ctl.relocate,
+                                    start=WAITING, vertex=0, predict_vertex=False)
+        source = _Rendered(localizer, localization, plant.odometry)
+    rows = drive(plant, source, ctl, vertices.distance_m, localization)
+    return RepeatRun(step_table(rows, SIM_COLUMNS), plant.interventions + int(plant.lost),
+                     plant.completed and not plant.lost, offset)

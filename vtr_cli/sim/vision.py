@@ -83,15 +83,18 @@ class VisionLocalizer:
         self._used: dict[int, int] = {}  # step time (us) -> the keyframe that localized it
 
     def __call__(self, t_s: float, st: RobotState, vertex: int, prior: np.ndarray | None = None,
-                 prior_jump_m: float = MAX_PRIOR_JUMP_M) -> Relocalization | None:
-        """The relocalization of the pair seen at ``st`` against ``vertex`` and its neighbours,
-        gated by the drive loop's prediction (``prior``, ``prior_jump_m``: the
-        ``control.deadreckon.PredictionGate`` that log repeats apply too)."""
+                 prior_jump_m: float = MAX_PRIOR_JUMP_M, neighbours: int | None = None,
+                 stride: int = 1) -> Relocalization | None:
+        """The relocalization of the pair seen at ``st`` against ``vertex`` and its
+        ``neighbours`` (every ``stride``-th; ``Relocalizer.localize``), gated by the loop's
+        prediction (``prior``, ``prior_jump_m``: the ``control.deadreckon.PredictionGate``
+        that log repeats apply too)."""
         left, right = self.camera(t_s, st)
         if self.rectify is not None:
             left, right = self.rectify(left, right)
         pts = self.reloc.corrected(self.features(left, right))  # at the map's offset
-        r = self.reloc.localize(pts, vertex, prior=prior, prior_jump_m=prior_jump_m)
+        r = self.reloc.localize(pts, vertex, neighbours, stride=stride, prior=prior,
+                                prior_jump_m=prior_jump_m)
         if r is not None:
             self._used[round(t_s * 1e6)] = r.experience
             if self.collector is not None:
