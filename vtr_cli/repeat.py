@@ -223,8 +223,12 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
             run = _run_log(cfg, vmap, applied)
         steps = mark_untracked(run.steps, vmap.vertices)
         earlier = [t for t in (cfg.trial - 2, cfg.trial - 1) if t >= 1]
+        if cfg.ilc and not run.summary["completed"]:
+            log.warning("trial %d did not %s: it learns nothing (its memory is trial %d's)",
+                        cfg.trial, "localize once" if not _localized(steps).any()
+                        else "reach the route's end", cfg.trial - 1)
         result = update(previous, cfg.trial, steps, vmap.vertices, run.controller, run.ilc,
-                        run.plant, learn=cfg.ilc, safe=cfg.safe,
+                        run.plant, learn=cfg.ilc and run.summary["completed"], safe=cfg.safe,
                         history_m=[read_memory(vmap, t).lateral_error_m for t in earlier],
                         speeds_mps=[read_summary(vmap, t)["speed_mps"] for t in earlier]
                         + [run.summary["speed_mps"]])
@@ -435,11 +439,13 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
     _same_log_notice(cfg, vmap)
     speed = run.steps["speed_mps"].to_numpy(dtype=float)
     speed = speed[np.isfinite(speed)]
+    completed = reached_end(run.steps, len(vmap.vertices))
     summary = {
         "speed_mps": float(np.median(speed)) if speed.size else math.nan,
         "interventions": 0,
-        "completed": True,
-        "degraded": run.lost > 0 or run.unpaired_frames > 0 or run.skipped_messages > 0,
+        "completed": completed,
+        "degraded": run.lost > 0 or run.unpaired_frames > 0 or run.skipped_messages > 0
+        or not completed,
         "start_lateral_offset_m": _first_finite(run.steps["lateral_error_m"]),
         "localization": "vision",
         **log_identity("log", cfg.log),
@@ -457,6 +463,21 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
     rate = plant.pop("control_rate_hz", 0.0) or run.control_rate_hz
     return _Run(add_log_truth(vmap, cfg.log, run.steps), summary, controller, ilc,
                 PlantModel(rate, **plant), run.collector, tuning_file)
+
+
+def _localized(steps: pd.DataFrame) -> np.ndarray:
+    """Mask of the steps whose pose was estimated (by a fix, or dead-reckoned from one)."""
+    return steps["status"].isin(["localized", "dead-reckoned"]).to_numpy()
+
+
+def reached_end(steps: pd.DataFrame, n_vertices: int) -> bool:
+    """Whether a repeat over a log completed the route: a step's estimated pose had the
+    route's last vertex as its nearest (the simulator's rule, which also asks the robot to be
+    past it, cannot hold on a log that stops at the teach's last frame). A log that never
+    localized, or that ends before the route does, did not: it is no trial to learn from."""
+    estimated = _localized(steps)
+    return bool(estimated.any()
+                and (steps["vertex"].to_numpy()[estimated] == n_vertices - 1).any())
 
 
 def _require_topic(path: Path, topic: str) -> None:

@@ -57,7 +57,8 @@ STEP_OPTIONAL_COLUMNS = (
 STEPS_META = {"map_id": sc.text, "trial": sc.count, "rows": sc.count, "table": sc.text,
               "columns": sc.texts, "csv_sha256": sc.text}
 log = logging.getLogger(__name__)
-SUMMARY_FIELDS = {"map_id": sc.text, "trial": sc.count, "speed_mps": sc.number}
+# speed_mps is null where no speed was measured (a log repeat that never localized)
+SUMMARY_FIELDS = {"map_id": sc.text, "trial": sc.count, "speed_mps": sc.number_or_null}
 # every field a summary may hold (docs/FORMAT.md), read by a command or not: a crafted or damaged
 # summary is a one-line error naming the field, never a traceback in report or export
 _GAINS = {"gamma1": sc.number, "gamma2": sc.number, "curvature_ff": sc.flag}
@@ -312,11 +313,25 @@ def write_trial(
                         {**meta, "rows": len(steps)}, steps, sidecar=True)
             write_table(tmp / MEMORY_FILE, MEMORY_FORMAT, MEMORY_VERSION, mem_meta, mem_frame)
             atomic_write_text(tmp / SUMMARY_FILE, dump_json(doc))
+            _read_back(vmap, trial, tmp)
     except OSError as exc:
         raise TrialError(f"{final}: cannot write the trial ({exc.strerror or exc}); check free "
                          "space and permissions: the map and its earlier trials are unchanged"
                          ) from None
     return final
+
+
+def _read_back(vmap: VtrMap, trial: int, folder: Path) -> None:
+    """Read a staged trial folder with the readers every command uses: a trial they would
+    refuse is never put in place (a TrialError naming what, the map unchanged), so no run
+    leaves a map its own commands refuse."""
+    try:
+        _summary_at(vmap, trial, folder / SUMMARY_FILE)
+        _steps_at(vmap, trial, folder / STEPS_FILE)
+        _memory_at(vmap, trial, folder / MEMORY_FILE)
+    except (MapFormatError, IlcMemoryError) as exc:
+        raise TrialError(f"{trial_dir(vmap, trial)}: not written, its readers would refuse it "
+                         f"({exc}); the map and its earlier trials are unchanged") from None
 
 
 def _check_number(f: Path, inside: Any, trial: int, error: type[Exception]) -> None:
@@ -334,7 +349,11 @@ def _check_number(f: Path, inside: Any, trial: int, error: type[Exception]) -> N
 
 def read_summary(vmap: VtrMap, trial: int) -> dict[str, Any]:
     """The summary of a stored trial, checked against the map's identity."""
-    f = trial_dir(vmap, trial) / SUMMARY_FILE
+    return _summary_at(vmap, trial, trial_dir(vmap, trial) / SUMMARY_FILE)
+
+
+def _summary_at(vmap: VtrMap, trial: int, f: Path) -> dict[str, Any]:
+    """The summary of trial ``trial`` in file ``f`` (:func:`read_summary`)."""
     fix = f"re-run trial {trial} with --force"
     doc = read_json(f, SUMMARY_FORMAT, SUMMARY_VERSION, MapFormatError, fix)
     sc.check_document(doc, SUMMARY_FIELDS, {**SUMMARY_OPTIONAL, **SUMMARY_FIGURES}, str(f),
@@ -402,7 +421,11 @@ def _utc(ns: int) -> str:
 
 def read_steps(vmap: VtrMap, trial: int) -> pd.DataFrame:
     """The per-step table of a stored trial."""
-    f = trial_dir(vmap, trial) / STEPS_FILE
+    return _steps_at(vmap, trial, trial_dir(vmap, trial) / STEPS_FILE)
+
+
+def _steps_at(vmap: VtrMap, trial: int, f: Path) -> pd.DataFrame:
+    """The step table of trial ``trial`` in file ``f`` (:func:`read_steps`)."""
     meta, frame = read_table(f, STEPS_FORMAT, STEPS_VERSION, STEP_COLUMNS, MapFormatError,
                              STEP_OPTIONAL_COLUMNS, STEPS_META)
     if meta.get("map_id") != vmap.info.map_id:
@@ -442,7 +465,11 @@ def read_memory(vmap: VtrMap, trial: int) -> Memory:
     """The memory learned from ``trial`` (trial 0: the empty memory)."""
     if trial == 0:
         return Memory.empty(vmap)
-    f = trial_dir(vmap, trial) / MEMORY_FILE
+    return _memory_at(vmap, trial, trial_dir(vmap, trial) / MEMORY_FILE)
+
+
+def _memory_at(vmap: VtrMap, trial: int, f: Path) -> Memory:
+    """The memory learned from trial ``trial``, in file ``f`` (:func:`read_memory`)."""
     meta, frame = read_table(f, MEMORY_FORMAT, MEMORY_VERSION, MEMORY_COLUMNS, IlcMemoryError,
                              MEMORY_OPTIONAL_COLUMNS)
     # its header: every key there, none unknown (the nearest known one named), of its type
