@@ -217,3 +217,14 @@ def test_the_checks_gain_is_the_laws_linearization():
         d[j] = 1e-6
         law = (p_update(np.zeros(n), d, h, p, v) - base) / 1e-6
         np.testing.assert_allclose(G[:, 2 * j] * -1.0, law, rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.parametrize("law", ["p", "q-filtered", "norm-optimal"])
+def test_a_route_where_no_vertex_learns_is_not_measured(law):
+    """Two vertices, a trial that started at the last one (a 1-frame log): eq. (3)'s ramp is
+    zero at both, no vertex learns, so there is no trial-to-trial map; NaN figures, not a
+    zero-size reduction (issue 26, defect 2)."""
+    d, v, h = _route(2)
+    c = check_update(d, v, h, ControllerParams(), IlcParams(law=law), ROBOT, start_vertex=1)
+    assert math.isnan(c.spectral_radius) and math.isnan(c.max_singular_value)
+    assert not c.converges and not c.diverges and c.vertices == 2

@@ -19,6 +19,7 @@ control rate, so the check predicts what the robot does.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -109,7 +110,8 @@ def check_update(distance_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np.
     eq. (3) ramp from the trial's ``start_vertex``. Routes longer than ``window`` vertices are
     checked in windows overlapping by half, and the worst window is reported: the lifted
     matrices' entries decay with distance, so the windows see what the whole would (at most
-    ``MAX_WINDOWS``, spread over the route).
+    ``MAX_WINDOWS``, spread over the route). Where no vertex learns (every one within the
+    start of the ramp) there is no map: both figures are NaN (not measured).
     """
     n = distance_m.size
     ds, v, h = linearization(distance_m, speed_mps, heading_rad)
@@ -119,6 +121,7 @@ def check_update(distance_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np.
     if len(starts) > MAX_WINDOWS:
         starts = [starts[i] for i in np.linspace(0, len(starts) - 1, MAX_WINDOWS).astype(int)]
     rho = sigma = 0.0
+    checked = False
     for s in starts:
         e = min(s + window, n)
         B = band_to_dense(band, s, e)
@@ -137,7 +140,12 @@ def check_update(distance_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np.
         # vertices that never learn (the start of the eq. 3 ramp) keep their feedforward: an
         # eigenvalue of exactly 1 that says nothing about convergence
         active = ramp > 0
+        if not active.any():  # a window where nothing learns: no map to check
+            continue
         M = M[np.ix_(active, active)]
         rho = max(rho, float(np.max(np.abs(np.linalg.eigvals(M)))))
         sigma = max(sigma, float(np.linalg.norm(M, 2)))
+        checked = True
+    if not checked:  # no vertex learns (a route shorter than the eq. 3 ramp): not measured
+        return ConvergenceCheck(math.nan, math.nan, n, len(starts))
     return ConvergenceCheck(rho, sigma, n, len(starts))
