@@ -260,3 +260,20 @@ def test_a_block_of_many_members_is_refused_by_its_size_on_disk(vmap_dir):
     store = load_map(vmap_dir).experiences
     with pytest.raises(MapFormatError, match="larger than"):
         store.keyframe(next(iter(store.entries)))
+
+
+@pytest.mark.parametrize("name", ["xyz", "uv", "size"])
+def test_an_experience_block_with_nan_is_refused(vmap_dir, name):
+    """An experience's arrays are checked finite on read, as a keyframe's (issue 26, defect
+    6): a NaN landmark would localize confidently wrong."""
+    add(vmap_dir, 1, [NewExperience(3, keyframe(1, 40), pose(0.1))])
+    f = vmap_dir / EXPERIENCES_DIR / block_name(0)
+    with np.load(f) as z:
+        data = {k: z[k] for k in z.files}
+    data[name].reshape(len(data[name]), -1)[5, 0] = np.nan
+    with open(f, "wb") as fh:
+        np.savez(fh, **data)
+    store = load_map(vmap_dir).experiences
+    with pytest.raises(MapFormatError) as e:
+        store.keyframe(store.at(3)[0].id)
+    assert str(f) in str(e.value) and f"{name} (row 5) is not finite" in str(e.value)

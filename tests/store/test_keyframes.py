@@ -233,3 +233,19 @@ def test_the_keyframe_cache_at_its_bound_fits_issue_16s_peak(kf_map):
     _first_keyframe_of(path, n)
     with pytest.raises(MapFormatError, match="features"):
         load_map(path).keyframes[0]
+
+
+@pytest.mark.parametrize("name, value", [("xyz", np.nan), ("xyz", np.inf), ("uv", np.nan),
+                                         ("size", np.nan), ("response", -np.inf)])
+def test_a_block_of_right_dtype_and_shape_with_nan_is_refused(kf_map, name, value):
+    """NaN landmarks give confident wrong fixes (issue 26, defect 6): refused on read, naming
+    the file, the array and the row."""
+    path, kfs = kf_map
+    with np.load(path / "keyframes" / block_name(0)) as z:
+        a = z[name].copy()
+    a.reshape(len(a), -1)[7, 0] = value
+    f = _edit_block(path, **{name: a})
+    with pytest.raises(MapFormatError) as e:
+        load_map(path).keyframes[10]
+    msg = str(e.value)
+    assert str(f) in msg and f"{name} (row 7) is not finite" in msg and "\n" not in msg

@@ -53,6 +53,7 @@ from vtr_cli.store.keyframes import (
     check_block_version,
     check_regular,
     load_block,
+    nonfinite_array,
     refuse_unknown_members,
 )
 from vtr_cli.store.table import dump_json, read_json
@@ -249,6 +250,8 @@ class ExperienceStore:
             shape = (n, width) if width else (n,)
             if data[name].dtype != dtype or data[name].shape != shape:
                 raise bad(f"{name} must be {np.dtype(dtype).name} of shape {shape}")
+        if (where := nonfinite_array(data)) is not None:
+            raise bad(f"{where} is not finite (NaN or infinite)")
         data["row"] = {int(i): j for j, i in enumerate(ids)}
         return data
 

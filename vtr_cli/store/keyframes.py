@@ -159,6 +159,21 @@ def refuse_unknown_members(f: Path, data: dict, known: tuple[str, ...], fix: str
                                  f"{sc.nearest(k, known)!r}?); {fix}")
 
 
+def nonfinite_array(data: dict) -> str | None:
+    """The first floating array of :data:`_ARRAYS` in a block (checked in dtype and shape)
+    holding a NaN or an infinity, with the row of the first; None when all are finite. A NaN
+    landmark is no landmark: PnP takes it, and a map that holds some gives confident wrong
+    fixes."""
+    for name, (dtype, _) in _ARRAYS.items():
+        a = data[name]
+        if np.dtype(dtype).kind == "f":
+            bad = ~np.isfinite(a)
+            if bad.any():
+                row = int(np.flatnonzero(bad.reshape(len(a), -1).any(axis=1))[0])
+                return f"{name} (row {row})"
+    return None
+
+
 def check_block_version(f: Path, data: dict, format_name: str, version: int, fix: str) -> None:
     """A block's scalar ``format`` and integer ``version`` (1 to ``version``; a newer one is
     refused as written by a newer vtr)."""
@@ -314,6 +329,8 @@ class KeyframeStore:
                           f"{data[name].dtype.name} {data[name].shape}")
         if n_lacking and int(data["version"]) >= 2:
             raise bad("a version-2 block needs level, size and response")
+        if (where := nonfinite_array(data)) is not None:
+            raise bad(f"{where} is not finite (NaN or infinite)")
         return data
 
     def __getitem__(self, vertex: int) -> Keyframe:
