@@ -103,3 +103,17 @@ def test_the_writer_refuses_what_the_reader_would(small_map):
     with pytest.raises(TrialError, match="readers would refuse"):
         write_trial(vmap, 1, {"speed_mps": "fast"}, steps, Memory.empty(vmap))
     assert not (vmap.trials_dir / "0001").exists()
+
+
+def test_the_odd_frames_of_the_taught_road_complete_and_learn(kitti_even_map, tmp_path):
+    """The other side on real data: kitti-straight's odd frames against its even frames' map
+    end 1.2 m (a frame) before the last vertex, in the route's last vertex gap: completed."""
+    from vtr_cli.convert import ConvertConfig, convert
+
+    log = tmp_path / "odd.mcap"
+    convert(ConvertConfig("kitti", shared("kitti-straight"), log, first=1, every=2))
+    m = shutil.copytree(kitti_even_map, tmp_path / "m")
+    p = vtr("repeat", log, "--map", m, "--trial", 1, "--json", "--experiences", 0)
+    assert p.returncode in (0, 3), p.stderr
+    assert json.loads(p.stdout)["completed"]
+    assert np.abs(read_memory(load_map(m), 1).omega_ff_radps).max() > 0

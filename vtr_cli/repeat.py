@@ -439,7 +439,7 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
     _same_log_notice(cfg, vmap)
     speed = run.steps["speed_mps"].to_numpy(dtype=float)
     speed = speed[np.isfinite(speed)]
-    completed = reached_end(run.steps, len(vmap.vertices))
+    completed = reached_end(run.steps, vmap.vertices.distance_m)
     summary = {
         "speed_mps": float(np.median(speed)) if speed.size else math.nan,
         "interventions": 0,
@@ -470,14 +470,16 @@ def _localized(steps: pd.DataFrame) -> np.ndarray:
     return steps["status"].isin(["localized", "dead-reckoned"]).to_numpy()
 
 
-def reached_end(steps: pd.DataFrame, n_vertices: int) -> bool:
-    """Whether a repeat over a log completed the route: a step's estimated pose had the
-    route's last vertex as its nearest (the simulator's rule, which also asks the robot to be
-    past it, cannot hold on a log that stops at the teach's last frame). A log that never
-    localized, or that ends before the route does, did not: it is no trial to learn from."""
+def reached_end(steps: pd.DataFrame, distance_m: np.ndarray) -> bool:
+    """Whether a repeat over a log completed the route: a step's estimated pose lay in the
+    route's last vertex gap (along the route past the last vertex but one). The map's last
+    vertex is the teach log's last frame, and a repeat log of the same route recorded at its
+    own frame times stops up to one frame before it (the simulator's rule, past the last
+    vertex, cannot hold). A log that never localized, or that ends before the route does, did
+    not: it is no trial to learn from."""
     estimated = _localized(steps)
-    return bool(estimated.any()
-                and (steps["vertex"].to_numpy()[estimated] == n_vertices - 1).any())
+    end = float(distance_m[-2]) if len(distance_m) > 1 else float(distance_m[-1])
+    return bool((steps["distance_m"].to_numpy(dtype=float)[estimated] >= end).any())
 
 
 def _require_topic(path: Path, topic: str) -> None:
