@@ -40,6 +40,7 @@ from vtr_cli.sim.scenario import (
 )
 from vtr_cli.store.experiences import (
     DEFAULT_PER_VERTEX,
+    MAX_PER_VERTEX,
     recover_experiences,
     staged_experiences,
 )
@@ -215,6 +216,8 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
         recover_trials(vmap)  # what a killed run left: restored or completed, and said so
         _recover_experiences(vmap)
         discard = trials_to_discard(list_trials(vmap), cfg.trial, cfg.force, Path(cfg.map_dir))
+        # the views the discarded trials added go with them: not tried now, not written back
+        forgotten = vmap.experiences.forget_trials_from(discard[0]) if discard else 0
         previous = read_memory(vmap, cfg.trial - 1)
         applied = Memory.empty(vmap) if not cfg.ilc else previous
         if scenario is not None:
@@ -261,7 +264,7 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
         summary["degraded_causes"] = (repeat_causes(summary, steps, vmap.vertices)
                                       if summary["degraded"] else [])
         with contextlib.ExitStack() as stack:  # the experiences swapped in after the trial
-            if run.collector is not None:
+            if run.collector is not None or forgotten:
                 summary.update(stack.enter_context(_add_experiences(vmap, cfg, run.collector)))
             if discard:
                 log.warning("discarding trials %d-%d (--force)", discard[0], discard[-1])
@@ -280,16 +283,18 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
 
 
 @contextlib.contextmanager
-def _add_experiences(vmap: VtrMap, cfg: RepeatConfig, collector: ExperienceCollector
+def _add_experiences(vmap: VtrMap, cfg: RepeatConfig, collector: ExperienceCollector | None
                      ) -> Iterator[dict]:
-    """Stage what the trial saw as experiences, yield the summary's experience figures (the
-    body writes the trial), then swap them in: a crash leaves the map's old experiences, or,
-    once the trial is written, a staged set the next repeat puts in place."""
-    new = collector.new_experiences()
+    """Stage what the trial saw as experiences (``collector``; None: nothing, the set only
+    loses what discarded trials added), yield the summary's experience figures (the body
+    writes the trial), then swap them in: a crash leaves the map's old experiences, or, once
+    the trial is written, a staged set the next repeat puts in place."""
+    new = collector.new_experiences() if collector is not None else []
     if new:
         vmap.upgrade()
-    with staged_experiences(vmap.experiences, cfg.trial, new, dict(collector.matched),
-                            cfg.experiences) as up:
+    matched = dict(collector.matched) if collector is not None else {}
+    with staged_experiences(vmap.experiences, cfg.trial, new, matched,
+                            cfg.experiences or MAX_PER_VERTEX) as up:
         if up.added or up.dropped:
             log.info("experiences: %d added, %d dropped; the map holds %d (%.1f MiB)",
                      up.added, up.dropped, up.total, up.bytes / 2**20)

@@ -277,3 +277,22 @@ def test_an_experience_block_with_nan_is_refused(vmap_dir, name):
     with pytest.raises(MapFormatError) as e:
         store.keyframe(store.at(3)[0].id)
     assert str(f) in str(e.value) and f"{name} (row 5) is not finite" in str(e.value)
+
+
+def test_forgotten_trials_are_not_tried_and_not_written_back(vmap_dir):
+    """``repeat --trial 2 --force``: the experiences trials 2.. added are out of the store at
+    once (the run must not relocalize against them) and out of the set it writes (issue 26,
+    defect 4); trial 1's stay, their blocks read."""
+    add(vmap_dir, 1, [NewExperience(3, keyframe(1), pose(0.1))])
+    add(vmap_dir, 2, [NewExperience(3, keyframe(2), pose(0.2)),
+                      NewExperience(30, keyframe(3), pose(0.3))])
+    add(vmap_dir, 3, [NewExperience(4, keyframe(4), pose(0.4))])
+    store = load_map(vmap_dir).experiences
+    assert store.forget_trials_from(2) == 3
+    assert [e.trial for e in store.at(3)] == [1] and not store.at(30) and not store.at(4)
+    assert store.keyframe(store.at(3)[0].id) == keyframe(1)  # its block still reads
+    up = update_experiences(store, 2, [], {}, 4)
+    assert (up.added, up.dropped, up.total) == (0, 3, 1)
+    again = load_map(vmap_dir).experiences
+    assert [(e.vertex, e.trial) for e in again.entries.values()] == [(3, 1)]
+    assert again.keyframe(again.at(3)[0].id) == keyframe(1)

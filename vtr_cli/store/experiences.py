@@ -144,9 +144,23 @@ class ExperienceStore:
         self._cache: OrderedDict[int, dict] = OrderedDict()
         if read and (self.folder.exists() or self.folder.is_symlink()):
             self._read_index()
+        self.on_disk = dict(self.entries)  # the index as read: what the blocks hold
+        self._index_vertices()
+
+    def _index_vertices(self) -> None:
         self.by_vertex: dict[int, list[Experience]] = {}
         for e in self.entries.values():
             self.by_vertex.setdefault(e.vertex, []).append(e)
+
+    def forget_trials_from(self, trial: int) -> int:
+        """Leave out the experiences trials ``trial`` and later added (``repeat --force``
+        discards those trials): from here on they are neither tried nor kept, and the next
+        :func:`staged_experiences` writes the set without them. Returns how many."""
+        gone = [i for i, e in self.entries.items() if e.trial >= trial]
+        for i in gone:
+            del self.entries[i]
+        self._index_vertices()
+        return len(gone)
 
     def __len__(self) -> int:
         return len(self.entries)
@@ -198,9 +212,9 @@ class ExperienceStore:
             self._cache.move_to_end(b)
             return self._cache[b]
         f = self.regular_block(b)
-        ids = sorted(e.id for e in self.entries.values() if e.vertex // self.block_size == b)
+        ids = sorted(e.id for e in self.on_disk.values() if e.vertex // self.block_size == b)
         # bounded before reading: what the index's experiences take, plus the small arrays
-        limit = sum(self.entries[i].bytes + 64 for i in ids) + 4096
+        limit = sum(self.on_disk[i].bytes + 64 for i in ids) + 4096
         data = load_block(f, limit, 7 + len(_ARRAYS),
                           f"larger than its experiences in {INDEX_FILE} take; {_FIX}", _FIX, _FIX)
         self._cache[b] = self._validate(f, data, ids)
@@ -236,14 +250,14 @@ class ExperienceStore:
                 raise bad(f"{name} must be {shape[0]} integers")
         if not np.array_equal(data["ids"], ids):
             raise bad(f"its experiences are not the ones {INDEX_FILE} lists")
-        if not np.array_equal(data["vertex"], [self.entries[i].vertex for i in ids]):
+        if not np.array_equal(data["vertex"], [self.on_disk[i].vertex for i in ids]):
             raise bad(f"vertices differ from {INDEX_FILE}")
         T = data["T_vertex_keyframe"]
         if T.dtype != np.float64 or T.shape != (k, 4, 4) or not np.all(np.isfinite(T)):
             raise bad("T_vertex_keyframe must be finite float64 of shape (n, 4, 4)")
         offsets = data["offsets"]
         if int(offsets[0]) != 0 or not np.array_equal(np.diff(offsets),
-                                                      [self.entries[i].features for i in ids]):
+                                                      [self.on_disk[i].features for i in ids]):
             raise bad(f"offsets disagree with the feature counts in {INDEX_FILE}")
         n = int(offsets[-1])
         for name, (dtype, width) in _ARRAYS.items():
@@ -257,14 +271,14 @@ class ExperienceStore:
 
     def keyframe(self, exp_id: int) -> Keyframe:
         """The keyframe of experience ``exp_id`` (landmarks in its vertex's frame)."""
-        data = self._block(self.entries[exp_id].vertex // self.block_size)
+        data = self._block(self.on_disk[exp_id].vertex // self.block_size)
         j = data["row"][exp_id]
         a, b = int(data["offsets"][j]), int(data["offsets"][j + 1])
         return Keyframe(*(data[k][a:b] for k in _ARRAYS))
 
     def pose(self, exp_id: int) -> np.ndarray:
         """``T_vertex_keyframe`` of experience ``exp_id``."""
-        data = self._block(self.entries[exp_id].vertex // self.block_size)
+        data = self._block(self.on_disk[exp_id].vertex // self.block_size)
         return data["T_vertex_keyframe"][data["row"][exp_id]].copy()
 
 
@@ -309,19 +323,19 @@ def staged_experiences(store: ExperienceStore, trial: int, new: list[NewExperien
     per_vertex: dict[int, list[Experience]] = {}
     for e in entries.values():
         per_vertex.setdefault(e.vertex, []).append(e)
-    dropped = set()
+    dropped = set(store.on_disk) - set(store.entries)  # forgotten (forget_trials_from)
     for es in per_vertex.values():
         old = sorted((e for e in es if e.id not in fresh), key=Experience.usefulness,
                      reverse=True)
         room = max(max_per_vertex - sum(e.id in fresh for e in es), 0)
         dropped.update(e.id for e in old[room:])
     for i in dropped:
-        del entries[i]
+        entries.pop(i, None)
     touched = {entries[i].vertex // store.block_size for i in fresh} | \
-        {store.entries[i].vertex // store.block_size for i in dropped}
+        {store.on_disk[i].vertex // store.block_size for i in dropped}
     up = ExperienceUpdate(len(fresh), len(dropped), len(entries),
                           sum(e.bytes for e in entries.values()))
-    if not touched and entries == store.entries:
+    if not touched and entries == store.on_disk:
         yield up
         return
     doc = {"format": EXPERIENCES_FORMAT, "version": EXPERIENCES_VERSION,
