@@ -40,6 +40,7 @@ from vtr_cli.sim.scenario import (
 )
 from vtr_cli.store.experiences import (
     DEFAULT_PER_VERTEX,
+    MAX_PER_VERTEX,
     recover_experiences,
     staged_experiences,
 )
@@ -215,6 +216,8 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
         recover_trials(vmap)  # what a killed run left: restored or completed, and said so
         _recover_experiences(vmap)
         discard = trials_to_discard(list_trials(vmap), cfg.trial, cfg.force, Path(cfg.map_dir))
+        # the views the discarded trials added go with them: not tried now, not written back
+        forgotten = vmap.experiences.forget_trials_from(discard[0]) if discard else 0
         previous = read_memory(vmap, cfg.trial - 1)
         applied = Memory.empty(vmap) if not cfg.ilc else previous
         if scenario is not None:
@@ -223,8 +226,12 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
             run = _run_log(cfg, vmap, applied)
         steps = mark_untracked(run.steps, vmap.vertices)
         earlier = [t for t in (cfg.trial - 2, cfg.trial - 1) if t >= 1]
+        if cfg.ilc and not run.summary["completed"]:
+            log.warning("trial %d did not %s: it learns nothing (its memory is trial %d's)",
+                        cfg.trial, "localize once" if not _localized(steps).any()
+                        else "reach the route's end", cfg.trial - 1)
         result = update(previous, cfg.trial, steps, vmap.vertices, run.controller, run.ilc,
-                        run.plant, learn=cfg.ilc, safe=cfg.safe,
+                        run.plant, learn=cfg.ilc and run.summary["completed"], safe=cfg.safe,
                         history_m=[read_memory(vmap, t).lateral_error_m for t in earlier],
                         speeds_mps=[read_summary(vmap, t)["speed_mps"] for t in earlier]
                         + [run.summary["speed_mps"]])
@@ -257,7 +264,7 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
         summary["degraded_causes"] = (repeat_causes(summary, steps, vmap.vertices)
                                       if summary["degraded"] else [])
         with contextlib.ExitStack() as stack:  # the experiences swapped in after the trial
-            if run.collector is not None:
+            if run.collector is not None or forgotten:
                 summary.update(stack.enter_context(_add_experiences(vmap, cfg, run.collector)))
             if discard:
                 log.warning("discarding trials %d-%d (--force)", discard[0], discard[-1])
@@ -276,16 +283,18 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
 
 
 @contextlib.contextmanager
-def _add_experiences(vmap: VtrMap, cfg: RepeatConfig, collector: ExperienceCollector
+def _add_experiences(vmap: VtrMap, cfg: RepeatConfig, collector: ExperienceCollector | None
                      ) -> Iterator[dict]:
-    """Stage what the trial saw as experiences, yield the summary's experience figures (the
-    body writes the trial), then swap them in: a crash leaves the map's old experiences, or,
-    once the trial is written, a staged set the next repeat puts in place."""
-    new = collector.new_experiences()
+    """Stage what the trial saw as experiences (``collector``; None: nothing, the set only
+    loses what discarded trials added), yield the summary's experience figures (the body
+    writes the trial), then swap them in: a crash leaves the map's old experiences, or, once
+    the trial is written, a staged set the next repeat puts in place."""
+    new = collector.new_experiences() if collector is not None else []
     if new:
         vmap.upgrade()
-    with staged_experiences(vmap.experiences, cfg.trial, new, dict(collector.matched),
-                            cfg.experiences) as up:
+    matched = dict(collector.matched) if collector is not None else {}
+    with staged_experiences(vmap.experiences, cfg.trial, new, matched,
+                            cfg.experiences or MAX_PER_VERTEX) as up:
         if up.added or up.dropped:
             log.info("experiences: %d added, %d dropped; the map holds %d (%.1f MiB)",
                      up.added, up.dropped, up.total, up.bytes / 2**20)
@@ -435,11 +444,13 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
     _same_log_notice(cfg, vmap)
     speed = run.steps["speed_mps"].to_numpy(dtype=float)
     speed = speed[np.isfinite(speed)]
+    completed = reached_end(run.steps, vmap.vertices.distance_m)
     summary = {
         "speed_mps": float(np.median(speed)) if speed.size else math.nan,
         "interventions": 0,
-        "completed": True,
-        "degraded": run.lost > 0 or run.unpaired_frames > 0 or run.skipped_messages > 0,
+        "completed": completed,
+        "degraded": run.lost > 0 or run.unpaired_frames > 0 or run.skipped_messages > 0
+        or not completed,
         "start_lateral_offset_m": _first_finite(run.steps["lateral_error_m"]),
         "localization": "vision",
         **log_identity("log", cfg.log),
@@ -457,6 +468,23 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
     rate = plant.pop("control_rate_hz", 0.0) or run.control_rate_hz
     return _Run(add_log_truth(vmap, cfg.log, run.steps), summary, controller, ilc,
                 PlantModel(rate, **plant), run.collector, tuning_file)
+
+
+def _localized(steps: pd.DataFrame) -> np.ndarray:
+    """Mask of the steps whose pose was estimated (by a fix, or dead-reckoned from one)."""
+    return steps["status"].isin(["localized", "dead-reckoned"]).to_numpy()
+
+
+def reached_end(steps: pd.DataFrame, distance_m: np.ndarray) -> bool:
+    """Whether a repeat over a log completed the route: a step's estimated pose lay in the
+    route's last vertex gap (along the route past the last vertex but one). The map's last
+    vertex is the teach log's last frame, and a repeat log of the same route recorded at its
+    own frame times stops up to one frame before it (the simulator's rule, past the last
+    vertex, cannot hold). A log that never localized, or that ends before the route does, did
+    not: it is no trial to learn from."""
+    estimated = _localized(steps)
+    end = float(distance_m[-2]) if len(distance_m) > 1 else float(distance_m[-1])
+    return bool((steps["distance_m"].to_numpy(dtype=float)[estimated] >= end).any())
 
 
 def _require_topic(path: Path, topic: str) -> None:
