@@ -7,8 +7,9 @@ import shutil
 import numpy as np
 import pytest
 
-from tests.conftest import SAMPLE, crafted_stereo_log, shared
-from tests.test_cli import vtr
+from tests.helpers.cli import vtr
+from tests.helpers.logs import crafted_stereo_log
+from tests.helpers.paths import SAMPLE, shared
 from vtr_cli.errors import TrialError
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.trials import Memory, read_memory, read_summary, write_trial

@@ -6,8 +6,8 @@ import shutil
 
 import pytest
 
-from tests.conftest import SAMPLE, shared
-from tests.test_cli import vtr
+from tests.helpers.cli import vtr
+from tests.helpers.paths import SAMPLE, shared
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.trials import read_steps
 

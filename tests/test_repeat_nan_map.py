@@ -5,8 +5,8 @@ import shutil
 
 import numpy as np
 
-from tests.conftest import SAMPLE, shared
-from tests.test_cli import one_line_error, vtr
+from tests.helpers.cli import one_line_error, vtr
+from tests.helpers.paths import SAMPLE, shared
 from vtr_cli.store.keyframes import block_name
 
 

@@ -5,8 +5,9 @@ import json
 
 import pytest
 
-from tests.conftest import SAMPLE, crafted_stereo_log, shared
-from tests.test_cli import vtr
+from tests.helpers.cli import vtr
+from tests.helpers.logs import crafted_stereo_log
+from tests.helpers.paths import SAMPLE, shared
 
 
 def _short_map_and_log(tmp_path, teach_log, repeat_log, teach_frames, repeat_frame):
