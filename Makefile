@@ -7,7 +7,7 @@ OUT    := demo_out
 EXP1   := sample_data/exp1-side-slope.toml
 EXP2   := sample_data/exp2-valley-speed.toml
 
-.PHONY: demo demo-truth demo-exp2 samples test test-all bench lint clean
+.PHONY: demo demo-truth demo-exp2 samples test test-all bench setup-times lint clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -68,9 +68,13 @@ test: $(STAMP)
 test-all: $(STAMP)
 	VTR_TEST_ALL=1 $(BIN)/python -m pytest $(XDIST)
 
-# prints the figures and rewrites README.md's benchmark block with them (run it on a quiet machine)
+# prints the figures and rewrites docs/benchmarks.md's blocks with them (run it on a quiet machine)
 bench: $(STAMP)
-	$(BIN)/python bench/bench.py --readme README.md
+	$(BIN)/python bench/bench.py --readme docs/benchmarks.md
+
+# times the README's set-up in a fresh clone and rewrites its set-up block and learning figure
+setup-times: $(STAMP)
+	$(BIN)/python bench/setup_times.py --readme README.md
 
 lint: $(STAMP)
 	$(BIN)/ruff check vtr_cli tests bench

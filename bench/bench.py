@@ -236,7 +236,7 @@ def bench_learning() -> None:
     with _single_threaded_children(), ProcessPoolExecutor(
             mp_context=multiprocessing.get_context("spawn")) as pool:
         got = {job: (runs, extra) for job, runs, extra in pool.map(_learning_job, jobs)}
-    print(f"learning (issue 14; truth localization; {len(jobs)} runs, "
+    print(f"learning (truth localization; {len(jobs)} runs, "
           f"{time.perf_counter() - t0:.0f} s on {os.cpu_count()} cores)")
     seed_name = "sample seed / 21 / 37"
     print(f"  10 trials at 1.0 m/s from trial 1: worst past-blend max lateral error in trials "
@@ -966,7 +966,7 @@ def bench_experiences() -> None:
 
     modes = (DEFAULT_PER_VERTEX, 0)
     last = 11 + EXPERIENCE_TRIALS
-    print(f"experiences (issue 15): taught at 11:00 from a 5 Hz recording, trials 1-"
+    print(f"experiences: taught at 11:00 from a 5 Hz recording, trials 1-"
           f"{EXPERIENCE_TRIALS} an hour apart (12:00-{last}:00), vision in the loop; with "
           f"experiences (--experiences {DEFAULT_PER_VERTEX}) and teach keyframes only "
           "(--experiences 0): localized share, localization error p50 against the truth, "
@@ -1187,7 +1187,9 @@ def main(argv: list[str] | None = None) -> int:
     import os
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--readme", type=Path, help="rewrite this README's benchmark blocks")
+    parser.add_argument("--readme", type=Path, metavar="PAGE",
+                        help="rewrite this page's benchmark blocks (make bench: "
+                             "docs/benchmarks.md)")
     parser.add_argument("--only", choices=list(BLOCKS), metavar="NAME",
                         help=f"run one block alone: {', '.join(BLOCKS)}")
     args = parser.parse_args(argv)

@@ -1,13 +1,13 @@
-"""bench/bench.py's command line: ``--only NAME`` runs and rewrites one README block alone, and
-every block the README has is one it can name."""
+"""bench/bench.py's command line: ``--only NAME`` runs and rewrites one block of the benchmarks
+page alone (docs/benchmarks.md, which ``make bench`` writes), and every block it has is one
+bench.py can name."""
 
-import re
 
 import pytest
 
 from tests.helpers.paths import REPO
 
-README = (REPO / "README.md").read_text()
+PAGE = (REPO / "docs" / "benchmarks.md").read_text()
 
 
 def test_only_an_unknown_block_is_refused_naming_the_known_ones(capsys):
@@ -27,8 +27,8 @@ def test_only_runs_and_rewrites_that_block_alone(tmp_path, monkeypatch):
     blocks = {name: (lambda name=name: (ran.append(name), print(f"{name} figures")),
                      start, end) for name, (_, start, end) in bench.BLOCKS.items()}
     monkeypatch.setattr(bench, "BLOCKS", blocks)
-    readme = tmp_path / "README.md"
-    readme.write_text(README)
+    readme = tmp_path / "benchmarks.md"
+    readme.write_text(PAGE)
     for name in blocks:
         ran.clear()
         assert bench.main(["--only", name, "--readme", str(readme)]) == 0
@@ -40,12 +40,9 @@ def test_only_runs_and_rewrites_that_block_alone(tmp_path, monkeypatch):
     assert bench.main([]) == 0 and ran == list(blocks)
 
 
-def test_every_readme_bench_block_has_a_name():
-    """A block in the README that --only could not name could never be rewritten alone."""
-    from bench import bench
-
-    starts = re.findall(r"<!-- (bench[\w ]*): start", README)
-    assert sorted(starts) == sorted(start.removeprefix("<!-- ").removesuffix(": start")
-                                    for _, start, _ in bench.BLOCKS.values())
-    names = re.search(r"Each block below is named (.*?): `python", README, re.S).group(1)
-    assert re.findall(r"`(\w+)`", names) == list(bench.BLOCKS)
+def test_make_bench_writes_the_benchmarks_page():
+    """make bench rewrites docs/benchmarks.md, whose blocks the tests check
+    (tests/test_user_docs.py)."""
+    makefile = (REPO / "Makefile").read_text()
+    bench = makefile[makefile.index("\nbench:"):].split("\n\n", 1)[0]
+    assert "bench/bench.py --readme docs/benchmarks.md" in bench

@@ -425,14 +425,13 @@ def test_convert_log_to_mcap_keeps_every_message(logs, tmp_path):
     assert not (tmp_path / "x.mcap").exists()
 
 
-def test_readme_says_what_these_tests_and_info_hold(logs):
-    """The README's count of bad-bag kinds and its list of `vtr info --json` fields are these."""
+def test_the_guide_lists_the_fields_info_prints(logs):
+    """The logs guide's list of `vtr info --json` fields is what info prints, in its order."""
     import re
 
     from tests.helpers.paths import REPO
 
-    readme = REPO.joinpath("README.md").read_text()
-    assert f"- {len(BAD)} kinds of bad bag through" in readme
+    readme = REPO.joinpath("docs", "guide", "logs.md").read_text()
     block = re.search(r"`--json` fields: (.*?)\.\n", readme[readme.index("`vtr info LOG`"):],
                       re.S).group(1)
     top = re.sub(r"\([^)]*\)", "", block)

@@ -1,5 +1,5 @@
-"""The README's table of limits states the values the code enforces, and each refusal it quotes
-is what vtr really prints (issue 16)."""
+"""The guide's table of limits (docs/guide/errors.md) states the values the code enforces, and
+each refusal it quotes is what vtr really prints."""
 
 from __future__ import annotations
 
@@ -20,13 +20,13 @@ from vtr_cli.logs import bags, images, reader, stereo
 from vtr_cli.logs.messages import CAMERA_INFO, COMPRESSED_IMAGE, IMAGE, MSGDEFS, header
 from vtr_cli.logs.writer import camera_info_fields
 
-README = Path(__file__).parents[2] / "README.md"
+PAGE = Path(__file__).parents[2] / "docs" / "guide" / "errors.md"
 
 
 def limits_table() -> dict[str, tuple[str, str]]:
-    """limit -> (value, what the refusal says) from the README's table."""
-    text = README.read_text()
-    section = text[text.index("### Limits and what each refusal says"):]
+    """limit -> (value, what the refusal says) from the guide's table."""
+    text = PAGE.read_text()
+    section = text[text.index("## Limits and what each refusal says"):]
     rows = {}
     for line in section.splitlines()[1:]:
         if line.startswith("#"):
@@ -65,7 +65,7 @@ def test_the_values_are_the_code_s():
 
 
 def _matches(says: str, message: str) -> bool:
-    """The README's words, with ``N`` and ``...`` for what varies, occur in ``message``."""
+    """The guide's words, with ``N`` and ``...`` for what varies, occur in ``message``."""
     pattern = re.escape(says).replace(r"\.\.\.", ".*").replace("N", r"\d+")
     return re.search(pattern, message) is not None
 

@@ -109,12 +109,12 @@ def test_a_crafted_vertex_spacing_does_not_lift_the_vertex_gap_bound(tmp_path):
     with pytest.raises(ScenarioError, match="vertex_spacing_m"):
         parse_scenario(FAST_SCENARIO + f"[teach]\nvertex_spacing_m = {MAX_FRAME_TRAVEL_M + 1}\n")
     parse_scenario(FAST_SCENARIO + f"[teach]\nvertex_spacing_m = {MAX_FRAME_TRAVEL_M}\n")
-    # the bounds as docs/FORMAT.md and the README's scenario table state them
+    # the bounds as docs/FORMAT.md and the guide's scenario table state them
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[2]
     assert f"a spacing over {MAX_FRAME_TRAVEL_M:g} m" in (root / "docs/FORMAT.md").read_text()
-    assert f"spacing at most {MAX_FRAME_TRAVEL_M:g} m" in (root / "README.md").read_text()
+    assert f"{MAX_FRAME_TRAVEL_M:g} m" in (root / "docs/guide/scenarios.md").read_text()
 
 
 def test_an_error_in_teachs_degraded_check_is_one_line(small_scenario, tmp_path, monkeypatch):

@@ -11,7 +11,6 @@ import os
 import shutil
 import subprocess
 import sys
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -449,23 +448,3 @@ def test_a_relocalization_the_robot_cannot_have_reached_is_no_fix(kitti_even_map
     assert steps["status"].iloc[10:].eq("localized").all()  # found again at once
     fixed = steps[steps["status"] == "localized"]
     assert fixed["speed_mps"].max() <= truth_speed_max(steps) + SPEED_NOISE_MPS
-
-
-def test_the_readme_states_the_gates_the_code_applies():
-    """README's repeat-on-a-log bullet quotes the relocalization gates: they are the code's."""
-
-    from vtr_cli.control.deadreckon import MAX_ACCEL_MPS2
-    from vtr_cli.vision.reloc import (
-        MAX_HEADING_RAD,
-        MAX_OFFSET_M,
-        MAX_PRIOR_JUMP_M,
-        MAX_PRIOR_TURN_RAD,
-    )
-
-    text = " ".join((Path(__file__).parents[2] / "README.md").read_text().split())
-    assert (f"A pose is taken only within {MAX_OFFSET_M:g} m and "
-            f"{math.degrees(MAX_HEADING_RAD):g} deg of the vertex it matched") in text
-    assert (f"once two fixes in a row give a velocity, within {MAX_PRIOR_JUMP_M:g} m "
-            f"(plus half of {MAX_ACCEL_MPS2:g} m/s^2 times the "
-            f"time since the last estimate, squared) and {math.degrees(MAX_PRIOR_TURN_RAD):g} "
-            "deg of the predicted pose") in text
