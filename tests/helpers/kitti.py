@@ -132,3 +132,27 @@ def truth_speed_max(steps) -> float:
 # the vision speed (a weighted mean of fix-to-fix speeds) exceeds the truth's fastest by at
 # most two fixes' error over one frame: 2 x 3 cm (issue 12's relocalization median) / 0.2 s
 SPEED_NOISE_MPS = 0.5
+
+
+P0 = "7.188560e+02 0 6.071928e+02 0 0 7.188560e+02 1.852157e+02 0 0 0 1 0"  # KITTI 05's
+
+
+P1 = "7.188560e+02 0 6.071928e+02 -3.861448e+02 0 7.188560e+02 1.852157e+02 0 0 0 1 0"
+
+
+ODOMETRY_FILES = {"calib.txt": f"P0: {P0}\nP1: {P1}\nP2: {P0}\nP3: {P1}\n",
+                  "times.txt": "".join(f"{0.1 * k:e}\n" for k in range(N)),
+                  "poses.txt": "".join(f"1 0 0 0 0 1 0 0 0 0 1 {0.8 * k}\n" for k in range(N))}
+
+
+def odometry(d):
+    """A KITTI odometry sequence folder (image_0/ image_1/ calib.txt times.txt poses.txt)."""
+    rng = np.random.default_rng(1)
+    for sub in ("image_0", "image_1"):
+        (d / sub).mkdir(parents=True)
+        for k in range(N):
+            cv2.imwrite(str(d / sub / f"{k:06d}.png"),
+                        rng.integers(0, 255, (370, 1226), dtype=np.uint8))
+    for name, text in ODOMETRY_FILES.items():
+        (d / name).write_text(text)
+    return d

@@ -129,3 +129,10 @@ corridor_m = 0.5
 
 
 ROUTES = {"exp2": None, "unseen-winding": UNSEEN_WINDING, "unseen-heavy": UNSEEN_HEAVY}
+
+
+# a straight 90 m taught at 4 m/s and recorded at 0.1 Hz: frames 40 m apart, more than one
+# frame's travel that load_map accepts between two vertices (MAX_FRAME_TRAVEL_M, 30 m)
+FAST_SCENARIO = SMALL_SCENARIO.replace(
+    "segments = [[3.0, 0.0], [3.0, 0.3], [3.0, 0.0]]\nteach_speed_mps = 0.4",
+    "segments = [[90.0, 0.0]]\nteach_speed_mps = 4.0")
