@@ -111,3 +111,25 @@ def test_record_reports_progress_per_frame(tmp_path, scen):
     assert len(calls) == res.frames + 1 and len({total for _, total in calls}) == 1
     done = [d for d, _ in calls]
     assert done == sorted(done) and calls[-1][0] == calls[-1][1]
+
+
+def test_a_raw_recording_says_how_large_it_will_be_before_it_starts(tmp_path, caplog):
+    """``vtr sim record`` without --compressed wrote hundreds of MB of raw images without a
+    word; it now says, before it starts, about how many bytes of images it will write, and the
+    log it writes is about that large (the images are nearly all of it: the other messages of a
+    frame are hundreds of bytes against a 2 x 640 x 480 pair; the route's start and stop make
+    the pass longer than its length over its speed, hence the margin)."""
+    import logging
+    import re
+
+    from vtr_cli.record import RecordConfig, record
+
+    (tmp_path / "s.toml").write_text(SMALL_SCENARIO)
+    with caplog.at_level(logging.INFO, logger="vtr_cli"):
+        record(RecordConfig(tmp_path / "s.toml", tmp_path / "raw.mcap", rate_hz=2.0))
+    notes = [r.getMessage() for r in caplog.records if "raw stereo pairs" in r.getMessage()]
+    assert len(notes) == 1, caplog.text
+    amount, unit = re.search(r"about ([\d.]+) (GB|MB) of images", notes[0]).groups()
+    said = float(amount) * (1e9 if unit == "GB" else 1e6)
+    actual = (tmp_path / "raw.mcap").stat().st_size
+    assert 0.7 * actual <= said <= 1.3 * actual, (said, actual)

@@ -74,17 +74,36 @@ def _warn_degraded(causes: list[str]) -> None:
     click.echo(f"vtr: WARNING: finished degraded (exit 3): {'; '.join(causes)}", err=True)
 
 
+_log = logging.getLogger("vtr_cli.cli")
+
+
+def _fail(message: str, code: int) -> None:
+    """Exit ``code`` with ``message`` as the one error line on stderr; under ``--json`` also as
+    a JSON object on stdout (``error``, ``exit_code``), so that a pipeline reading stdout
+    learns of the failure and why, not only that nothing came."""
+    from vtr_cli.store.table import dumps_strict
+
+    click.echo(f"vtr: error: {message}", err=True)
+    ctx = click.get_current_context(silent=True)
+    if ctx is not None and ctx.params.get("as_json"):
+        click.echo(dumps_strict({"error": message, "exit_code": code}))
+    sys.exit(code)
+
+
 def _call(fn: Callable, cfg: Any) -> Any:
-    """Run a core function; a VtrError becomes one line on stderr and exit code 1."""
+    """Run a core function; a VtrError becomes one line on stderr and its exit code (1). With
+    ``-v``, the configuration it ran with and its wall time are debug lines on stderr."""
+    _log.debug("%s: %s", getattr(fn, "__name__", "run"), cfg)
+    t0 = time.perf_counter()
     try:
-        return fn(cfg)
+        result = fn(cfg)
     except VtrError as exc:
-        click.echo(f"vtr: error: {exc}", err=True)
-        sys.exit(exc.exit_code)
+        _fail(str(exc), exc.exit_code)
     except OSError as exc:
         where = f"{exc.filename}: " if exc.filename else ""
-        click.echo(f"vtr: error: {where}{exc.strerror or exc}", err=True)
-        sys.exit(EXIT_ERROR)
+        _fail(f"{where}{exc.strerror or exc}", EXIT_ERROR)
+    _log.debug("%s: done in %.2f s", getattr(fn, "__name__", "run"), time.perf_counter() - t0)
+    return result
 
 
 # a camera further than this from base_link is not on a robot (the largest field robots are
@@ -102,6 +121,10 @@ class FiniteFloat(click.FloatRange):
         if not math.isfinite(rv):
             self.fail(f"{value!r} is not a finite number", param, ctx)
         return rv
+
+    def _describe_range(self) -> str:
+        """The range for --help; nothing for an unbounded one (click's reads ``x<=None``)."""
+        return "" if self.min is None and self.max is None else super()._describe_range()
 
 
 _existing_file = click.Path(exists=True, dir_okay=False, path_type=Path)
@@ -243,8 +266,9 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
                    "has it; a topic given must be there); 'none' for neither.")
 @click.option("--params", "params_path", type=_existing_file, default=None,
               help="LOG: [controller] and [ilc] gains and the robot's [plant] (delay_s, lag_s, "
-                   "yaw_gain, understeer, control_rate_hz) from this TOML; a scenario file will "
-                   "do, its [robot] as the plant (default: built-in gains, no plant model).")
+                   "yaw_gain, understeer, control_rate_hz, max_yaw_rate_dps) from this TOML; a "
+                   "scenario file will do, its [robot] as the plant (default: built-in gains, "
+                   "no plant model).")
 @click.option("--speed", default=None, metavar="M/S|auto",
               help="--sim: repeat speed [m/s], or auto: raise it trial by trial while the "
                    "last trial stayed within --max-lateral-error; default: the scenario's.")
@@ -473,11 +497,12 @@ def convert() -> None:
 
 
 def _convert_command(kind: str, title: str) -> None:
-    def calib_option(f):  # KITTI raw only
+    def calib_option(f):  # KITTI only
         return f if kind != "kitti" else click.option(
             "--calib", type=click.Path(exists=True, dir_okay=False, path_type=Path),
-            default=None, help="KITTI raw: calib_cam_to_cam.txt (default: the one in the "
-                               "drive's date folder).")(f)
+            default=None, help="The calibration to use: an odometry sequence's calib.txt "
+                               "(default: the folder's), a raw drive's calib_cam_to_cam.txt "
+                               "(default: the one in its date folder).")(f)
 
     @convert.command(name=kind, help=f"Convert a {title} folder to an MCAP log.")
     @click.argument("source", type=click.Path(exists=True, file_okay=False, path_type=Path))
@@ -502,8 +527,9 @@ def _convert_command(kind: str, title: str) -> None:
                                          calib, _Progress("convert", "pairs"))), as_json)
 
 
-_convert_command("kitti", "KITTI odometry (image_l/ image_r/ calib.txt [poses.txt]) or KITTI "
-                          "raw drive (..._sync/ or ..._extract/ with image_00/ image_01/)")
+_convert_command("kitti", "KITTI odometry sequence (image_l/ image_r/ or image_0/ image_1/, "
+                          "calib.txt [times.txt] [poses.txt]) or KITTI raw drive (..._sync/ or "
+                          "..._extract/ with image_00/ image_01/)")
 _convert_command("euroc", "EuRoC (cam0/ cam1/ with data.csv and sensor.yaml)")
 
 
@@ -511,15 +537,18 @@ _convert_command("euroc", "EuRoC (cam0/ cam1/ with data.csv and sensor.yaml)")
 @click.argument("source", type=click.Path(exists=True, path_type=Path))
 @click.option("--out", type=click.Path(path_type=Path), required=True,
               help="LOG.mcap, or a folder (DIR/) for a rosbag2 folder with metadata.yaml.")
+@click.option("--strict", is_flag=True,
+              help="Stop at the first corrupt message (default: leave it out, count it, and "
+                   "finish degraded, exit 3).")
 @click.option("--force", is_flag=True, help="Overwrite an existing log.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
-def convert_log(source: Path, out: Path, force: bool, as_json: bool) -> None:
+def convert_log(source: Path, out: Path, strict: bool, force: bool, as_json: bool) -> None:
     """Convert any LOG vtr reads (ROS 1 bag, rosbag2 sqlite3 or split bag) to one ROS 2 MCAP
     file, every topic kept."""
     from vtr_cli.convert_log import ConvertLogConfig
     from vtr_cli.convert_log import convert_log as run
 
-    _finish(_call(run, ConvertLogConfig(source, out, force)), as_json)
+    _finish(_call(run, ConvertLogConfig(source, out, force, strict)), as_json)
 
 
 @main.group()
@@ -539,7 +568,8 @@ def sim() -> None:
               help="Store CompressedImage instead of raw mono8 Image.")
 @click.option("--rate", type=FiniteFloat(min=0.1, max=100.0), default=None,
               help="Camera frame rate [Hz]; default: the scenario's [camera] rate_hz.")
-@click.option("--jpeg-quality", type=click.IntRange(10, 100), default=90, show_default=True)
+@click.option("--jpeg-quality", type=click.IntRange(10, 100), default=90, show_default=True,
+              help="--compressed jpeg: the JPEG quality (lower: smaller, blockier images).")
 @click.option("--time-of-day", "time_of_day", type=FiniteFloat(min=0.0, max=24.0), default=None,
               metavar="H", help="Solar hour of the pass's light (default: the scenario's "
               "[light]); refused outside daylight.")
@@ -587,7 +617,8 @@ def ilc_check(map_dir: Path, trial: int | None, as_json: bool) -> None:
               help="Scenario to tune on (trials are localized from the simulator's truth).")
 @click.option("--law", type=click.Choice(["p", "q-filtered", "norm-optimal"]), default="p",
               show_default=True, help="Which law's gains to sweep.")
-@click.option("--trials", type=click.IntRange(min=2, max=50), default=6, show_default=True)
+@click.option("--trials", type=click.IntRange(min=2, max=50), default=6, show_default=True,
+              help="Trials each candidate runs (the reductions compare the first with the last).")
 @click.option("--jobs", type=click.IntRange(min=0), default=0,
               help="Processes in parallel (default: one per core).")
 @click.option("--map", "map_dir", type=_dir, default=None,
@@ -607,8 +638,8 @@ def ilc_tune(scenario: Path, law: str, trials: int, jobs: int, map_dir: Path | N
     import pandas as pd
 
     click.echo(pd.DataFrame(result.rows).to_string(index=False, float_format=lambda v: f"{v:.3g}"))
-    click.echo(f"best: {result.best}" + (f" (written to {result.written})" if result.written
-                                          else ""))
+    best = _human("", result.best) if isinstance(result.best, dict) else result.best
+    click.echo(f"best: {best}" + (f" (written to {result.written})" if result.written else ""))
     sys.exit(EXIT_OK)
 
 
@@ -628,7 +659,8 @@ def export() -> None:
 @click.option("--frame", type=click.Choice(["base_link", "camera"]), default=None,
               help="base_link (default) in the map frame; camera: the left camera's poses "
                    "relative to the taught first one, as KITTI's poses.txt holds them.")
-@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True)
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
+              help="The trajectory file to write.")
 @click.option("--force", is_flag=True, help="Overwrite an existing file.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
 def export_path(map_dir: Path, trial: int | None, fmt: str, frame: str | None, out: Path,

@@ -59,7 +59,7 @@ class ConvertConfig:
     force: bool = False
     first: int = 0  # keep frames first, first + every, ... (e.g. even and odd ones for a
     every: int = 1  # teach log and a repeat log of one recording)
-    calib: Path | None = None  # KITTI raw: calib_cam_to_cam.txt (default: the date folder's)
+    calib: Path | None = None  # KITTI: calib.txt (odometry) or calib_cam_to_cam.txt (raw)
     progress: Callable[[int, int], None] | None = None  # (pairs written, pairs to write)
 
 
@@ -217,9 +217,12 @@ def convert_kitti(cfg: ConvertConfig) -> ConvertResult:
     if [p.name for p in lefts] != [p.name for p in rights] or not lefts:
         raise LogError(f"{src}: {left_dir.name}/ and {right_dir.name}/ hold different frames")
     h, w = _read_gray(lefts[0], src).shape
-    if os.path.lexists(src / "calib.txt"):  # a FIFO or a link out refused before it is read
-        read_text(src / "calib.txt", src, "KITTI calib.txt", MAX_CALIB_BYTES)
-    cal = read_calibration([src / "calib.txt"], w, h)
+    # --calib: the user's calibration file in place of the folder's calib.txt (the same format)
+    calib = Path(cfg.calib) if cfg.calib is not None else src / "calib.txt"
+    if os.path.lexists(calib):  # a FIFO or a link out refused before it is read
+        read_text(calib, None if cfg.calib is not None else src, "KITTI calib.txt",
+                  MAX_CALIB_BYTES)
+    cal = read_calibration([calib], w, h)
     times_file = src / "times.txt"
     if os.path.lexists(times_file):
         stamps = _kitti_times(times_file, len(lefts))

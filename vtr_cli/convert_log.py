@@ -32,6 +32,7 @@ class ConvertLogConfig:
     source: Path
     out: Path
     force: bool = False
+    strict: bool = False  # stop at the first corrupt message instead of leaving it out
 
 
 @dataclass(frozen=True)
@@ -100,7 +101,7 @@ def refuse_own_input(out: Path, log) -> None:
 def convert_log(cfg: ConvertLogConfig) -> ConvertLogResult:
     """Copy every topic of ``cfg.source`` into one MCAP file (written atomically)."""
     t0 = time.perf_counter()
-    log = open_log(cfg.source)
+    log = open_log(cfg.source, cfg.strict)
     refuse_own_input(cfg.out, log)
     stores = [ROS2_TYPES] + [p.typestore for p in getattr(log, "parts", [log])
                              if hasattr(p, "typestore")]

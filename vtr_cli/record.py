@@ -13,6 +13,7 @@ The log is a ROS 2 bag in MCAP with the topics a real stereo robot records:
 from __future__ import annotations
 
 import json
+import logging
 import math
 import time
 from collections.abc import Callable
@@ -28,6 +29,8 @@ from vtr_cli.sim.drive import WheelOdometry, drive_repeat, drive_teach
 from vtr_cli.sim.passcam import PassCamera
 from vtr_cli.sim.robot import RobotState
 from vtr_cli.sim.scenario import Scenario, load_scenario
+
+_log = logging.getLogger(__name__)
 
 STAMP_ORIGIN_NS = 1_700_000_000_000_000_000  # logs start at a fixed, realistic epoch
 
@@ -119,6 +122,16 @@ def sim_metadata(sc: Scenario, pass_: str, trial: int, time_of_day_h: float) -> 
             "robot": json.dumps(asdict(sc.robot))}
 
 
+def raw_size_note(pairs: int, width: int, height: int) -> str:
+    """What a raw recording will write, said before it starts: ``pairs`` stereo pairs of
+    ``width`` x ``height`` mono8 images are ``2 * pairs * width * height`` bytes, which at a
+    camera's rate is soon gigabytes."""
+    size = 2 * pairs * width * height
+    amount = f"{size / 1e9:.1f} GB" if size >= 1e9 else f"{size / 1e6:.0f} MB"
+    return (f"recording about {pairs} raw stereo pairs of {width}x{height}: about {amount} of "
+            "images (--compressed jpeg or png writes far less)")
+
+
 def record(cfg: RecordConfig) -> RecordResult:
     """Drive the scenario once (teach: the operator; repeat: the repeat controller on the taught
     path, start offset and exposure of ``trial``) and write the log."""
@@ -133,6 +146,8 @@ def record(cfg: RecordConfig) -> RecordResult:
         rec = Recorder(sc, out, trial, cfg.compressed, rate, camera)
         speed = sc.teach_speed_mps if cfg.pass_ == "teach" else sc.speed_for_trial(cfg.trial)
         expected = max(2, round(sc.length_m / speed * rate))
+        if cfg.compressed is None:
+            _log.info(raw_size_note(expected, sc.camera.width, sc.camera.height))
 
         def observe(t: float, st: RobotState, v_cmd: float, w_cmd: float) -> None:
             before = rec.frames

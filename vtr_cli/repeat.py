@@ -210,7 +210,7 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
     elif cfg.time_of_day_h is not None:
         raise VtrError("--time-of-day sets the simulator's light: it needs --sim SCENARIO")
     read_map_info(cfg.map_dir)  # a missing or foreign folder is named before its lock is made
-    with map_lock(cfg.map_dir, cfg.wait_s):
+    with map_lock(cfg.map_dir, cfg.wait_s, wait_option="--wait"):
         vmap = load_map(cfg.map_dir)
         recover_trials(vmap)  # what a killed run left: restored or completed, and said so
         _recover_experiences(vmap)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import logging
 import math
 import os
 from collections.abc import Iterator
@@ -39,12 +40,22 @@ from vtr_cli.store.atomic import (  # noqa: E402
 from vtr_cli.store.mapstore import VtrMap, load_map, refuse_inside_map  # noqa: E402
 from vtr_cli.store.trials import list_trials, read_steps, read_summary  # noqa: E402
 
+_log = logging.getLogger(__name__)
+
 FORMATS = ("png", "pdf", "svg")
 SUMMARY_COLUMNS = (
     "trial", "speed_mps", "ilc", "max_lateral_error_m", "rms_lateral_error_m",
     "max_heading_error_deg", "rms_heading_error_deg", "max_lateral_error_after_ic_m",
     "max_heading_error_after_ic_deg", "interventions", "completed", "localized_fraction",
+    "degraded", "update_refused",
 )
+# one speed, measured: a log repeat's mean speeds of one pass differ in the micrometres per
+# second, while --speed and --speed-step are given in tenths of m/s; speeds within a centimetre
+# per second of each other are one speed (speed_vs_trial would draw a flat line)
+SPEED_TOLERANCE_MPS = 0.01
+# a route driven again is its length within a few per cent (VO drifts under 1 %, an operator
+# keeps to the corridor); maps a tenth longer or shorter than the others were taught elsewhere
+ROUTE_LENGTH_TOLERANCE = 0.1
 # the gains of each law (summary ``ilc_params``); the table shows the ones applied per trial
 LAW_GAINS = {"p": ("gamma_u", "gamma_l", "gamma_h", "lookahead"),
              "q-filtered": ("gamma_u", "gamma_l", "gamma_h", "lookahead", "q_cutoff_cpm"),
@@ -101,8 +112,41 @@ def _trial_colors(n: int) -> list:
     return [cmap(x) for x in np.linspace(0.0, 0.75, max(n, 1))]
 
 
-SAWTOOTH_NOTE = ("heading is to the nearest vertex: on turns vertices every 3.5 deg leave a "
-                 "+-1.75 deg sawtooth, not an oscillation")
+def sawtooth_note(rotation_deg: float) -> str:
+    """The heading panel's note: the heading error is to the nearest vertex, so on turns the
+    map's vertex rotation leaves a sawtooth of up to half of it (deg), not an oscillation."""
+    return (f"heading is to the nearest vertex: on turns vertices every {rotation_deg:g} deg "
+            f"leave a sawtooth of up to +-{rotation_deg / 2:g} deg, not an oscillation")
+
+
+def speeds_differ(table: pd.DataFrame) -> bool:
+    """Whether the trials ran at more than one speed (beyond SPEED_TOLERANCE_MPS)."""
+    v = table["speed_mps"].dropna()
+    return len(v) > 1 and float(v.max() - v.min()) > SPEED_TOLERANCE_MPS
+
+
+def _plot_if_any(ax: plt.Axes, x, y, fmt: str, **kw) -> bool:
+    """Plot a series that has a finite value; an all-NaN one (past the IC blend on a route no
+    longer than the blend) is left out, legend entry and all. Whether it was drawn."""
+    if not np.isfinite(np.asarray(y, dtype=float)).any():
+        return False
+    ax.plot(x, y, fmt, **kw)
+    return True
+
+
+def _mark_interventions(ax: plt.Axes, table: pd.DataFrame, key: str, label: bool) -> None:
+    """A red cross at the trials that had interventions (their maximum is where the operator
+    stepped in, not what the robot learned)."""
+    hit = table[table["interventions"].fillna(0) > 0]
+    if len(hit):
+        ax.plot(hit["trial"], hit[key], "x", color="red", ms=9, mew=2, zorder=5,
+                label="trial with interventions" if label else None)
+
+
+def _blend_note(fig: plt.Figure, drawn: bool) -> None:
+    if not drawn:
+        fig.text(0.01, 0.005, f"no vertex lies {IC_LABEL} (the route is no longer than the "
+                 "blend): no figures past it", fontsize="x-small", color="0.35")
 
 
 def _error_vs_trial(table: pd.DataFrame) -> plt.Figure:
@@ -112,14 +156,16 @@ def _error_vs_trial(table: pd.DataFrame) -> plt.Figure:
     # small filled one keeps both visible
     big = {"ms": 10, "mfc": "none", "mew": 1.5, "lw": 2.0, "alpha": 0.8}
     ax_l.plot(t, table["max_lateral_error_m"], "o-", label="max", **big)
-    ax_l.plot(t, table["max_lateral_error_after_ic_m"], "s--", ms=4,
-              label=f"max {IC_LABEL}")
+    drawn = _plot_if_any(ax_l, t, table["max_lateral_error_after_ic_m"], "s--", ms=4,
+                         label=f"max {IC_LABEL}")
     ax_l.plot(t, table["rms_lateral_error_m"], "^-", label="RMS")
+    _mark_interventions(ax_l, table, "max_lateral_error_m", label=True)
     ax_l.set_ylabel("lateral error [m]")
     ax_h.plot(t, table["max_heading_error_deg"], "o-", label="max", **big)
-    ax_h.plot(t, table["max_heading_error_after_ic_deg"], "s--", ms=4,
-              label=f"max {IC_LABEL}")
+    _plot_if_any(ax_h, t, table["max_heading_error_after_ic_deg"], "s--", ms=4,
+                 label=f"max {IC_LABEL}")
     ax_h.plot(t, table["rms_heading_error_deg"], "^-", label="RMS")
+    _mark_interventions(ax_h, table, "max_heading_error_deg", label=False)
     ax_h.set_ylabel("heading error [deg]")
     ax_h.set_xlabel("trial")
     ax_h.set_xticks(list(t))
@@ -128,6 +174,7 @@ def _error_vs_trial(table: pd.DataFrame) -> plt.Figure:
         ax.grid(alpha=0.3)
         ax.legend()
     ax_l.set_title("Path-tracking error per trial")
+    _blend_note(fig, drawn)
     return fig
 
 
@@ -193,8 +240,10 @@ def _error_vs_distance(vmap: VtrMap, steps: dict[int, pd.DataFrame], route: _Rou
     ax_l.set_ylabel("lateral error [m]")
     ax_h.set_ylabel("heading error [deg]")
     ax_h.set_xlabel("distance along path [m]")
-    ax_h.text(0.01, 0.03, SAWTOOTH_NOTE, transform=ax_h.transAxes, fontsize="x-small",
-              color="0.35")
+    # below the axes, under the distance label: inside, it lay over the curves
+    ax_h.annotate(sawtooth_note(vmap.info.vertex_rotation_deg), xy=(0.0, 0.0),
+                  xycoords="axes fraction", xytext=(0, -32), textcoords="offset points",
+                  va="top", fontsize="x-small", color="0.35")
     # outside the axes: a legend over the data hides what it explains
     ax_l.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax_l.set_title("Path-tracking error along the route")
@@ -255,15 +304,18 @@ def _speed_vs_trial(table: pd.DataFrame) -> plt.Figure:
     ax_v.plot(t, table["speed_mps"], "o-", color="tab:green")
     ax_v.set_ylabel("repeat speed [m/s]")
     ax_v.set_ylim(bottom=0.0)
-    ax_e.plot(t, table["max_lateral_error_after_ic_m"], "o-", color="tab:blue",
+    past = np.isfinite(table["max_lateral_error_after_ic_m"].to_numpy(dtype=float)).any()
+    suffix, where = ("_after_ic", f" {IC_LABEL}") if past else ("", " (whole trial)")
+    ax_e.plot(t, table[f"max_lateral_error{suffix}_m"], "o-", color="tab:blue",
               label="max lateral [m]")
-    ax_e.set_ylabel(f"max lateral error {IC_LABEL} [m]", fontsize="small")
+    _mark_interventions(ax_e, table, f"max_lateral_error{suffix}_m", label=True)
+    ax_e.set_ylabel(f"max lateral error{where} [m]", fontsize="small")
     ax_e.set_xlabel("trial")
     ax_e.set_xticks(list(t))
     ax_h = ax_e.twinx()
-    ax_h.plot(t, table["max_heading_error_after_ic_deg"], "s--", color="tab:orange",
+    ax_h.plot(t, table[f"max_heading_error{suffix}_deg"], "s--", color="tab:orange",
               label="max heading [deg]")
-    ax_h.set_ylabel(f"max heading error {IC_LABEL} [deg]", fontsize="small")
+    ax_h.set_ylabel(f"max heading error{where} [deg]", fontsize="small")
     ax_e.set_ylim(bottom=0.0)
     ax_h.set_ylim(bottom=0.0)
     lines = ax_e.get_lines() + ax_h.get_lines()
@@ -346,6 +398,12 @@ def compare(cfg: ReportConfig) -> ReportResult:
         if table.empty:
             raise VtrError(f"{m}: no trials to compare; run `vtr repeat ... --trial 1` first")
         loaded.append(table)
+    lengths = [load_map(m).info.length_m for m in cfg.compare]
+    for m, length in zip(cfg.compare, lengths, strict=True):
+        if abs(length - np.median(lengths)) > ROUTE_LENGTH_TOLERANCE * np.median(lengths):
+            _log.warning("%s: its route is %.1f m long, the others' %.1f m (median): it was "
+                         "taught on another route, and its curves are not comparable",
+                         m, length, float(np.median(lengths)))
     labels = _labels([Path(m).name for m in cfg.compare], loaded)
     tables, rows = dict(zip(labels, loaded, strict=True)), []
     for m, label, table in zip(cfg.compare, labels, loaded, strict=True):
@@ -371,6 +429,8 @@ def compare(cfg: ReportConfig) -> ReportResult:
     for ax, (key, name) in zip(axes, keys, strict=True):
         for label, table in tables.items():
             ax.plot(table["trial"], table[key], "o-", label=label)
+        for k, table in enumerate(tables.values()):
+            _mark_interventions(ax, table, key, label=ax is axes[0] and k == 0)
         ax.set_ylabel(name)
         ax.set_ylim(bottom=0.0)
         ax.grid(alpha=0.3)
@@ -396,7 +456,7 @@ def report(cfg: ReportConfig) -> ReportResult:
         raise VtrError(f"{cfg.map_dir}: no trials to report; run `vtr repeat ... --trial 1` first")
     out = Path(cfg.out_dir)
     names = ["error_vs_trial", "error_vs_distance", "path"]
-    if table["speed_mps"].nunique() > 1:
+    if speeds_differ(table):
         names.append("speed_vs_trial")
     _prepare(cfg)
     steps = {t: read_steps(vmap, t) for t in table["trial"]}

@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import fcntl
+import logging
 import os
 import stat
 import time
@@ -19,6 +20,7 @@ from pathlib import Path
 
 from vtr_cli.errors import LockError
 
+_log = logging.getLogger(__name__)
 _POLL_S = 0.05
 
 
@@ -55,8 +57,9 @@ def _same_file(fd: int, path: Path) -> bool:
     return (st.st_dev, st.st_ino) == (mine.st_dev, mine.st_ino)
 
 
-def _acquire(path: Path, map_dir: Path, wait_s: float) -> int:
+def _acquire(path: Path, map_dir: Path, wait_s: float, wait_option: str | None) -> int:
     deadline = time.monotonic() + wait_s
+    said = False
     while True:
         fd = _open(path, map_dir)
         try:
@@ -65,9 +68,13 @@ def _acquire(path: Path, map_dir: Path, wait_s: float) -> int:
             holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "another"
             os.close(fd)
             if time.monotonic() >= deadline:
-                raise LockError(
-                    f"{map_dir}: in use by vtr process {holder}; wait for it to finish "
-                    f"(or pass --wait SECONDS), then run again") from None
+                hint = f" (or pass {wait_option} SECONDS)" if wait_option else ""
+                raise LockError(f"{map_dir}: in use by vtr process {holder}; wait for it to "
+                                f"finish{hint}, then run again") from None
+            if not said:  # a wait is never silent: the user learns what the run waits on
+                _log.info("%s: in use by vtr process %s; waiting up to %g s for it",
+                          map_dir, holder, wait_s)
+                said = True
             time.sleep(_POLL_S)
             continue
         if _same_file(fd, path):
@@ -76,15 +83,18 @@ def _acquire(path: Path, map_dir: Path, wait_s: float) -> int:
 
 
 @contextlib.contextmanager
-def map_lock(map_dir: Path, wait_s: float = 0.0) -> Iterator[None]:
+def map_lock(map_dir: Path, wait_s: float = 0.0, wait_option: str | None = None
+             ) -> Iterator[None]:
     """Hold the exclusive lock of the map at ``map_dir`` (which need not exist yet); if
-    another process holds it, wait up to ``wait_s`` seconds for it (polling), then refuse.
+    another process holds it, wait up to ``wait_s`` seconds for it (polling, saying so once),
+    then refuse (LockError); the refusal suggests ``wait_option`` (the caller's option that
+    waits, e.g. ``--wait``) only when the command has one.
 
     The lock is an ``flock``: the kernel drops it when the holder exits, even on SIGKILL, so a
     crashed run never leaves a map locked (only, at worst, an unlocked lock file).
     """
     path = lock_path(map_dir)
-    fd = _acquire(path, Path(map_dir), wait_s)
+    fd = _acquire(path, Path(map_dir), wait_s, wait_option)
     try:
         os.ftruncate(fd, 0)
         os.pwrite(fd, str(os.getpid()).encode(), 0)
