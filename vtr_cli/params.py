@@ -16,7 +16,8 @@ class ControllerParams:
 
 @dataclass(frozen=True)
 class IlcParams:
-    """P-type spatial ILC (paper eqs. 2 and 3)."""
+    """The learning law and its settings (``[ilc]``): the paper's P-type spatial ILC (eqs. 2 and
+    3) or one of the other laws; gains per vertex at ``gain_speed_mps``, errors in m and rad."""
 
     gamma_u: float = 1.0
     gamma_l: float = 0.6
@@ -36,9 +37,8 @@ class IlcParams:
     law: str = "p"
     q_cutoff_cpm: float = 0.5  # q-filtered: half-amplitude cut-off, cycles per metre
     # norm-optimal weights: Q on lateral error (1/m^2) and on v sin eH ((s/m)^2), R on the
-    # feedforward and S on its change per trial (s^2/rad^2). S = 0.1, not 0.001: at 1.0 m/s
-    # B'QB's largest eigenvalue is 12 (1.4 at 0.35 m/s), and with S = 0.001 the law fitted
-    # each trial whole, what does not repeat included (README, "Learning at 1.0 m/s")
+    # feedforward and S on its change per trial (s^2/rad^2); S large enough that one trial's
+    # non-repeating part is not learned whole (docs/design/learning-at-speed.md)
     no_q_lateral: float = 1.0
     no_q_heading: float = 1.0
     no_r: float = 1e-2

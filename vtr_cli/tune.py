@@ -77,7 +77,8 @@ class TuneResult:
 def score(row: dict) -> tuple:
     """Sort key, best first: monotonic ones first, of those the ones whose last update the
     convergence check does not call divergent (a radius of 1.05 or more can look fine for a
-    dozen trials and then grow: README, Safe learning), then by the mean reduction."""
+    dozen trials and then grow: docs/guide/learning.md, Safe learning), then by the mean
+    reduction."""
     radius = row.get("spectral_radius", math.nan)
     return (not row["monotonic"], bool(radius >= 1.0 + MARGIN), -row["reduction"])
 
