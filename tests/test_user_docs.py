@@ -260,3 +260,21 @@ def test_the_repeat_guide_states_the_gates_the_code_applies():
                    f"{MAX_PRIOR_JUMP_M:g} m", f"{MAX_ACCEL_MPS2:g} m/s^2",
                    f"{math.degrees(MAX_PRIOR_TURN_RAD):g} deg"):
         assert figure in text, f"the repeat guide does not give the gate {figure}"
+
+
+def test_the_scenario_guide_s_error_example_is_what_vtr_says(tmp_path):
+    """The bad-scenario example of the scenario guide is the parser's message for that file
+    (it had gone stale: a zone kind was added after it was written)."""
+    from tests.helpers.scenarios import SMALL_SCENARIO
+    from vtr_cli.errors import ScenarioError
+    from vtr_cli.sim.scenario import load_scenario
+
+    text = " ".join((REPO / "docs" / "guide" / "scenarios.md").read_text().split())
+    example = re.search(r"`vtr: error: (s\.toml: zones\[0\]\.kind is unknown: '(\w+)'[^`]*)`",
+                        text)
+    assert example, "the scenario guide has no error example"
+    (tmp_path / "s.toml").write_text(SMALL_SCENARIO.replace('kind = "side-slope"',
+                                                            f'kind = "{example.group(2)}"'))
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(tmp_path / "s.toml")
+    assert str(err.value).endswith(example.group(1)), (str(err.value), example.group(1))
