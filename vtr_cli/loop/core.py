@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 from vtr_cli.control.tracker import PathController, StepCommand
-from vtr_cli.loop.states import Estimate
+from vtr_cli.loop.states import Estimate, Localization
 from vtr_cli.steps import StepRow
 from vtr_cli.store.experiences import NOT_RELOCALIZED
 
@@ -68,7 +68,7 @@ class Truth(Estimate):
 
 
 def drive(plant: Plant, source: Source, ctl: PathController, distance_m,
-          localization=None) -> list[StepRow]:
+          localization: Localization | None = None) -> list[StepRow]:
     """Run the loop: per step, the source's estimate, the controller's command at the
     plant's speed, the row; ``localization`` (the source's ``states.Localization``, if any) is
     told where the robot is put down and the vertex of each estimate. ``distance_m``: the
