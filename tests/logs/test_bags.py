@@ -3,6 +3,7 @@ images: the same pairs, calibration and taught map as the MCAP log (issue 13), a
 error naming the file for each kind of bad bag (issues 13 and 16)."""
 
 import contextlib
+import io
 import json
 import math
 import shutil
@@ -178,14 +179,19 @@ def counting_decompressions():
             return make(*args, **kwargs)
         return new
 
-    class Zstd:  # a file is decompressed as a stream (MCAP's chunks: whole, not counted)
+    class Zstd:  # a file is decompressed as a stream (chunks from memory: not counted)
         def __init__(self, *args, **kwargs):
             self._real = real_zstd(*args, **kwargs)
 
         def __getattr__(self, name):
-            if name in ("stream_reader", "copy_stream", "read_to_iter"):
-                count["zstd"] += 1
-            return getattr(self._real, name)
+            real = getattr(self._real, name)
+            if name not in ("stream_reader", "copy_stream", "read_to_iter"):
+                return real
+
+            def from_file(source, *args, **kwargs):
+                count["zstd"] += not isinstance(source, io.BytesIO)
+                return real(source, *args, **kwargs)
+            return from_file
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(bz2, "BZ2Decompressor", counted("bz2", real_bz2))
@@ -449,11 +455,11 @@ def test_a_chunk_is_decompressed_only_up_to_the_limit(logs, monkeypatch, fmt):
     from vtr_cli.errors import LogError
     from vtr_cli.logs import bags
 
-    monkeypatch.setattr(bags, "MAX_CHUNK_BYTES", 200_000)
+    monkeypatch.setattr(bags.budget, "MAX_CHUNK_BYTES", 200_000)
     log = open_log(logs["kitti"][fmt])
     with pytest.raises(LogError, match=r"ros1-\w+\.bag: .*more than 0.191 MB"):
         list(log.messages(["/stereo/left/image_rect"]))
-    monkeypatch.setattr(bags, "MAX_CHUNK_BYTES", 512 * 2**20)
+    monkeypatch.setattr(bags.budget, "MAX_CHUNK_BYTES", 512 * 2**20)
     assert len(list(open_log(logs["kitti"][fmt]).messages(["/stereo/left/image_rect"]))) == \
         KITTI_FRAMES
 
@@ -540,7 +546,7 @@ def test_a_folder_compressed_by_file_is_bounded_as_a_whole(tmp_path, monkeypatch
     from vtr_cli.logs import bags
 
     limit = 2**20  # the minimum, made small: three parts of 0.9 MiB pass it one by one
-    monkeypatch.setattr(bags, "MIN_FILE_LIMIT_BYTES", limit)
+    monkeypatch.setattr(bags.budget, "MIN_FILE_LIMIT_BYTES", limit)
     meta, files = _zstd_folder(tmp_path / "many", [900_000] * 3)
     assert all(limit > 100 * f.stat().st_size for f in files)
     scratch = bags._Scratch()

@@ -12,7 +12,6 @@ interface of :class:`vtr_cli.logs.reader.Log`; :func:`vtr_cli.logs.reader.open_l
 from __future__ import annotations
 
 import atexit
-import bz2
 import heapq
 import io
 import os
@@ -25,7 +24,6 @@ from contextlib import suppress
 from pathlib import Path
 from typing import Any
 
-import lz4.frame
 import yaml
 import zstandard
 from rosbags.convert.converter import migrate_message
@@ -34,7 +32,9 @@ from rosbags.interfaces import Nodetype
 from rosbags.rosbag1 import reader as ros1_reader
 from rosbags.typesys import Stores, get_typestore
 
-from vtr_cli.errors import LimitError, LogError
+from vtr_cli.errors import LimitError, LogError, VtrError
+from vtr_cli.logs import budget
+from vtr_cli.logs.budget import MAX_CHUNK_BYTES, MAX_FILE_RATIO, MIN_FILE_LIMIT_BYTES
 from vtr_cli.logs.reader import (
     LogMessage,
     TopicInfo,
@@ -46,16 +46,6 @@ from vtr_cli.logs.reader import (
 # the types of sqlite3 bags that carry no definitions (ROS 2 Humble writes none), and the shape
 # ROS 1 messages are migrated to
 ROS2_TYPES = get_typestore(Stores.ROS2_HUMBLE)
-# a ROS 1 chunk decompressed: rosbag record's hold 768 KB, and a chunk holds at least one
-# message: the largest image vtr reads (images.MAX_IMAGE_BYTES, 64 MiB) with room for a few
-# smaller ones; a crafted few-KB bz2 chunk may expand to gigabytes, and the run may take 300 MB
-MAX_CHUNK_BYTES = 96 * 2**20
-# a file of a rosbag2 bag compressed by file (zstd) decompressed, which rosbags writes whole to a
-# temporary file: zstd shrinks sensor logs (images, point clouds, IMU) 1.5 to 5 times, and only
-# long runs of one byte 100 times or more; at most 100 times the compressed size (at least
-# 64 MiB, for small files), so a crafted 100 KB file can no longer fill the disk with gigabytes
-MAX_FILE_RATIO = 100
-MIN_FILE_LIMIT_BYTES = 64 * 2**20
 # what is decompressed is kept in the run's temp space for later passes (a repeat reads its
 # images, /odom, /cmd_vel and the ground truth in passes of their own), so a log is decompressed
 # once a run: kept while the temp file system has this much free beyond it, and, per file, up
@@ -86,9 +76,7 @@ def _file_id(path: Path) -> tuple[int, int, int, int]:
     return st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns
 
 
-def _file_limit(size: int) -> int:
-    """The most a compressed file of ``size`` bytes may decompress to."""
-    return max(MIN_FILE_LIMIT_BYTES, MAX_FILE_RATIO * size)
+_file_limit = budget.file_limit
 
 
 class _Scratch:
@@ -208,25 +196,21 @@ SCRATCH = _Scratch()
 
 
 def _bounded(decompressor, key: tuple | None = None):
-    """A ROS 1 chunk decompressor that stops at :data:`MAX_CHUNK_BYTES` (rosbags' own
-    decompresses a chunk whole, however large); with ``key`` (file id, chunk position) the
-    chunk is decompressed once a run (:data:`SCRATCH`)."""
-    make = {ros1_reader.decompressors["bz2"]: bz2.BZ2Decompressor,
-            ros1_reader.decompressors["lz4"]: lz4.frame.LZ4FrameDecompressor}.get(decompressor)
-    if make is None:  # not compressed: the chunk is what the file holds
+    """A ROS 1 chunk decompressor within the read's :class:`~vtr_cli.logs.budget.Budget`,
+    stopping at :data:`MAX_CHUNK_BYTES` (rosbags' own decompresses a chunk whole, however
+    large); with ``key`` (file id, chunk position) the chunk is decompressed once a run
+    (:data:`SCRATCH`), and one kept is not charged again."""
+    codec = {ros1_reader.decompressors["bz2"]: "bz2",
+             ros1_reader.decompressors["lz4"]: "lz4"}.get(decompressor)
+    if codec is None:  # not compressed: the chunk is what the file holds
         return decompressor
 
     def decompress(data: bytes) -> bytes:
         if key is not None and (out := SCRATCH.chunk(key)) is not None:
-            if len(out) > MAX_CHUNK_BYTES:
-                raise ValueError(f"a chunk decompresses to more than "
-                                 f"{MAX_CHUNK_BYTES / 2**20:.3g} MB")
+            if len(out) > budget.MAX_CHUNK_BYTES:  # kept when the limit was higher
+                return budget.decompress(out, "", budget.MAX_CHUNK_BYTES, "a chunk")
             return out
-        d = make()
-        out = d.decompress(data, max_length=MAX_CHUNK_BYTES)
-        if not d.eof:
-            raise ValueError(f"a chunk decompresses to more than {MAX_CHUNK_BYTES / 2**20:.3g} MB"
-                             if len(out) >= MAX_CHUNK_BYTES else "a chunk ends early")
+        out = budget.decompress(data, codec, budget.MAX_CHUNK_BYTES, "a chunk")
         if key is not None:
             SCRATCH.keep_chunk(key, out)
         return out
@@ -386,12 +370,16 @@ class BagLog(_Topics):
         migrate: dict[str, bool] = {}
         cache: dict[str, object] = {}
         it = r.messages(connections=conns)
+        spent = budget.Budget(self.path, sum(os.stat(f).st_size for f in self.files))
         while True:
             try:
-                conn, t, raw = next(it)
+                with spent:
+                    conn, t, raw = next(it)
             except StopIteration:
                 self._free_chunks()
                 return
+            except VtrError:
+                raise
             except _READ_ERRORS as exc:
                 raise LogError(
                     f"{self.path}: truncated or damaged after {n} readable messages of "

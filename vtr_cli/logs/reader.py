@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import heapq
 import io
+import os
 import re
 from collections import Counter
 from collections.abc import Iterable, Iterator
@@ -24,7 +25,8 @@ from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import CRCValidationError, StreamReader
 from mcap_ros2.decoder import DecoderFactory
 
-from vtr_cli.errors import LimitError, LogError, quoted
+from vtr_cli.errors import LimitError, LogError, VtrError, quoted
+from vtr_cli.logs import budget
 from vtr_cli.logs.images import MAX_IMAGE_BYTES
 from vtr_cli.logs.messages import CAMERA_INFO, COMPRESSED_IMAGE, IMAGE
 
@@ -47,6 +49,7 @@ REORDER_BYTES = 64 * 2**20
 MAX_MESSAGE_BYTES = {IMAGE: MAX_IMAGE_BYTES + 65536, COMPRESSED_IMAGE: MAX_IMAGE_BYTES + 65536,
                      CAMERA_INFO: 65536}
 MAX_OTHER_MESSAGE_BYTES = 16 * 2**20
+budget.install()  # every chunk the mcap library and rosbags decompress: within a budget
 
 
 def skip_corrupt(log: Any, topic: str, log_time_ns: int, exc: BaseException) -> None:
@@ -357,7 +360,7 @@ class Log:
         schemas: dict[int, str] = {}
         channels: dict[int, Channel] = {}
         counts: Counter[int] = Counter()
-        with open(self.path, "rb") as f:
+        with open(self.path, "rb") as f, budget.Budget(self.path, os.fstat(f.fileno()).st_size):
             try:
                 for rec in StreamReader(f, skip_magic=False, validate_crcs=True).records:
                     if isinstance(rec, Schema):
@@ -366,6 +369,8 @@ class Log:
                         channels[rec.id] = rec
                     elif isinstance(rec, Message):
                         counts[rec.channel_id] += 1
+            except LimitError:
+                raise
             except _READ_ERRORS:
                 pass  # what was readable is listed; reading messages will say where it broke
         return checked_topics(self.path, (TopicInfo(c.topic, schemas.get(c.schema_id, ""),
@@ -408,6 +413,7 @@ class Log:
         n = 0
         decoders: dict[int, Any] = {}
         with open(self.path, "rb") as f:
+            spent = budget.Budget(self.path, os.fstat(f.fileno()).st_size)
             if self.indexed:  # the index gives log-time order chunk by chunk
                 it = SeekingReader(f, validate_crcs=True).iter_messages(
                     topics=wanted, log_time_order=True)
@@ -416,9 +422,12 @@ class Log:
                     topics=wanted, log_time_order=False))
             while True:
                 try:
-                    schema, channel, message = next(it)
+                    with spent:
+                        schema, channel, message = next(it)
                 except StopIteration:
                     return
+                except VtrError:
+                    raise
                 except _READ_ERRORS as exc:
                     what = ("a chunk's CRC does not match its data (damaged on disk or in "
                             "transfer)" if isinstance(exc, CRCValidationError) else
