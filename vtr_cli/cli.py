@@ -18,7 +18,7 @@ from typing import Any
 import click
 
 from vtr_cli import __version__
-from vtr_cli.errors import EXIT_DEGRADED, EXIT_ERROR, EXIT_OK, VtrError
+from vtr_cli.errors import EXIT_DEGRADED, EXIT_ERROR, EXIT_OK, VtrError, one_line
 
 # decimals of a float by its unit suffix: mm for metres, a hundredth of a degree or second
 _DECIMALS = (("_m", 3), ("_deg", 2), ("_rad", 4), ("_radps", 4), ("_mps", 3), ("_s", 2),
@@ -71,7 +71,8 @@ def _finish(result: Any, as_json: bool, degraded: bool = False,
 
 def _warn_degraded(causes: list[str]) -> None:
     """The one WARNING line of an exit 3: what went wrong, and where."""
-    click.echo(f"vtr: WARNING: finished degraded (exit 3): {'; '.join(causes)}", err=True)
+    click.echo(f"vtr: WARNING: finished degraded (exit 3): {one_line('; '.join(causes))}",
+               err=True)
 
 
 def _call(fn: Callable, cfg: Any) -> Any:
@@ -79,11 +80,11 @@ def _call(fn: Callable, cfg: Any) -> Any:
     try:
         return fn(cfg)
     except VtrError as exc:
-        click.echo(f"vtr: error: {exc}", err=True)
+        click.echo(f"vtr: error: {one_line(str(exc))}", err=True)
         sys.exit(exc.exit_code)
     except OSError as exc:
         where = f"{exc.filename}: " if exc.filename else ""
-        click.echo(f"vtr: error: {where}{exc.strerror or exc}", err=True)
+        click.echo(f"vtr: error: {one_line(f'{where}{exc.strerror or exc}')}", err=True)
         sys.exit(EXIT_ERROR)
 
 
@@ -108,14 +109,22 @@ _existing_file = click.Path(exists=True, dir_okay=False, path_type=Path)
 _dir = click.Path(file_okay=False, path_type=Path)
 
 
+class _OneLineFormatter(logging.Formatter):
+    """Log lines as vtr's: a name from a file cannot split one or forge another."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        return one_line(super().format(record))
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="vtr")
 @click.option("-v", "--verbose", is_flag=True, help="More log output on stderr.")
 def main(verbose: bool) -> None:
     """Visual teach and repeat with iterative learning control."""
     # vtr's own log lines at INFO; other libraries' only when they warn
-    logging.basicConfig(level=logging.WARNING, format="vtr: %(levelname)s: %(message)s",
-                        stream=sys.stderr)
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(_OneLineFormatter("vtr: %(levelname)s: %(message)s"))
+    logging.basicConfig(level=logging.WARNING, handlers=[handler])
     logging.getLogger("vtr_cli").setLevel(logging.DEBUG if verbose else logging.INFO)
 
 
@@ -402,7 +411,7 @@ def info(log: Path | None, map_dir: Path | None, left, right, left_info, right_i
     else:
         _print_info(result)
     if result.missing_for_teach:
-        click.echo(f"vtr: error: {result.missing_for_teach}", err=True)
+        click.echo(f"vtr: error: {one_line(result.missing_for_teach)}", err=True)
         sys.exit(EXIT_ERROR)
     if causes:
         _warn_degraded(causes)
@@ -519,7 +528,8 @@ def convert_log(source: Path, out: Path, force: bool, as_json: bool) -> None:
     from vtr_cli.convert_log import ConvertLogConfig
     from vtr_cli.convert_log import convert_log as run
 
-    _finish(_call(run, ConvertLogConfig(source, out, force)), as_json)
+    result = _call(run, ConvertLogConfig(source, out, force))
+    _finish(result, as_json, degraded=bool(result.degraded_causes))
 
 
 @main.group()

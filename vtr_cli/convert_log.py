@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vtr_cli.errors import LogError, OutputExistsError
+from vtr_cli.errors import LogError, OutputExistsError, listed
 from vtr_cli.logs.bags import ROS2_TYPES
 from vtr_cli.logs.reader import open_log
 from vtr_cli.logs.writer import LogWriter
@@ -47,6 +47,17 @@ class ConvertLogResult:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    @property
+    def degraded_causes(self) -> list[str]:
+        """What of the source is not in the output (a degraded finish, exit 3); empty: all."""
+        causes = []
+        if self.skipped_messages:
+            causes.append(f"{self.skipped_messages} corrupt messages skipped (of {self.source})")
+        if self.left_out_topics:
+            causes.append(f"{len(self.left_out_topics)} topics left out, no ROS 2 definition of "
+                          f"their type: {listed(self.left_out_topics)}")
+        return causes
 
 
 def _msgdef(stores: list, type_name: str) -> str | None:
@@ -110,9 +121,6 @@ def convert_log(cfg: ConvertLogConfig) -> ConvertLogResult:
     if not kept:
         raise LogError(f"{log.path}: no topic of a type with a ROS 2 definition; nothing to "
                        "convert")
-    for name in left_out:
-        _log.warning("%s: %s is left out: no ROS 2 definition of %s", log.path, name,
-                     log.topic_type(name))
     n = 0
     with LogWriter(cfg.out, force=cfg.force) as out:
         for type_name in {log.topic_type(t) for t in kept}:

@@ -21,6 +21,23 @@ def quoted(value: object) -> str:
     return text if len(text) <= MAX_QUOTED_CHARS else text[:MAX_QUOTED_CHARS - 3] + "..."
 
 
+MAX_LISTED = 20  # names an error lists before "... and N more": enough to recognise the set
+
+
+def listed(names, limit: int = MAX_LISTED) -> str:
+    """``names`` joined by commas for a one-line message, cut after ``limit`` with how many more
+    there are (a crafted log may have 20,000 topics)."""
+    names = [str(n) for n in names]
+    head = ", ".join(names[:limit])
+    return head if len(names) <= limit else f"{head}, ... and {len(names) - limit} more"
+
+
+def one_line(text: str) -> str:
+    """``text`` with every control character (a newline, ESC, ...) written as its escape, so a
+    name from a file can neither split vtr's one line nor forge another or move the cursor."""
+    return "".join(c if c.isprintable() or c == " " else repr(c)[1:-1] for c in text)
+
+
 class VtrError(Exception):
     """Base of all errors vtr raises on purpose; the message is shown to the user as one line."""
 

@@ -29,15 +29,17 @@ def _bag_folder(tmp_path, meta: str):
     return bag
 
 
-def test_yaml_aliases_in_metadata_are_refused(tmp_path):
-    """A 'billion laughs' metadata.yaml (9 levels of 10 aliases: 10**9 strings) is refused as
-    soon as the first alias is read, never expanded."""
+def test_yaml_aliases_expanding_past_the_bound_are_refused(tmp_path):
+    """A 'billion laughs' metadata.yaml (9 levels of 10 aliases: 10**9 strings) is refused
+    before anything is built of it, never expanded (issue 29: aliases within the bound are
+    read, tests/robustness/test_hostile_logs.py)."""
     lines = ["x:", "  a0: &a0 [" + ",".join(['"lol"'] * 10) + "]"]
     lines += [f"  a{i}: &a{i} [" + ",".join([f"*a{i - 1}"] * 10) + "]" for i in range(1, 9)]
     lines += ["rosbag2_bagfile_information:", "  storage_identifier: mcap",
               "  relative_file_paths: *a8"]
     bag = _bag_folder(tmp_path, "\n".join(lines) + "\n")
-    with pytest.raises(LogError, match="metadata.yaml: YAML anchors or aliases") as e:
+    with pytest.raises(LogError, match="metadata.yaml: more than 1000000 nodes with its "
+                       "aliases expanded") as e:
         open_log(bag)
     assert len(str(e.value)) < MAX_ERROR_CHARS
 

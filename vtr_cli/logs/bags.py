@@ -32,13 +32,14 @@ from rosbags.interfaces import Nodetype
 from rosbags.rosbag1 import reader as ros1_reader
 from rosbags.typesys import Stores, get_typestore
 
-from vtr_cli.errors import LimitError, LogError, VtrError
+from vtr_cli.errors import LimitError, LogError, VtrError, listed, quoted
 from vtr_cli.logs import budget
 from vtr_cli.logs.budget import MAX_CHUNK_BYTES, MAX_FILE_RATIO, MIN_FILE_LIMIT_BYTES
 from vtr_cli.logs.reader import (
     LogMessage,
     TopicInfo,
     check_message_size,
+    check_shape,
     checked_topics,
     skip_corrupt,
 )
@@ -57,6 +58,7 @@ SPILL_FREE_BYTES = 2**30
 MAX_OPEN_PARTS = 2
 # untrusted bytes: rosbags and the sqlite and decompression layers under it raise almost anything
 _READ_ERRORS = (Exception,)
+_URI_CHARS = "%?#"  # what a sqlite file: URI reads as other than a path
 _KIND = {"ros1": "ROS 1 bag", "sqlite3": "rosbag2 sqlite3 file", "mcap": "rosbag2 MCAP file"}
 _SUFFIX = {"ros1": ".bag", "sqlite3": ".db3", "mcap": ".mcap"}
 _FIX = {"ros1": "re-record it, or repair it with `rosbag reindex`",
@@ -148,6 +150,33 @@ class _Scratch:
         self._end += len(data)
         self._kept[key[0]] += len(data)
 
+    def _run_dir(self) -> Path:
+        if self._dir is None:
+            from vtr_cli.store.atomic import remove_dead_temps, temp_prefix
+
+            tmp = Path(tempfile.gettempdir())
+            remove_dead_temps(tmp, "vtr-run")  # a killed run's
+            self._dir = Path(tempfile.mkdtemp(prefix=temp_prefix("vtr-run"), dir=tmp))
+            atexit.register(shutil.rmtree, self._dir, True)
+        return self._dir
+
+    def sqlite_name(self, path: Path) -> Path:
+        """``path`` (a .db3 file or a rosbag2 folder) under a name sqlite reads as a path:
+        rosbags opens a database by a ``file:`` URI made of the path as it is, so ``%31``
+        reads as ``1`` and ``#`` or ``?`` end the path; such a path is given as a link of
+        a plain name in the run's temp space (a folder: a folder of links to its entries)."""
+        if not any(c in str(path) for c in _URI_CHARS):
+            return path
+        out = Path(tempfile.mkdtemp(dir=self._run_dir()))
+        target = Path(os.path.abspath(path))
+        if path.is_dir():
+            (out / "bag").mkdir()
+            for entry in target.iterdir():
+                (out / "bag" / entry.name).symlink_to(entry)
+            return out / "bag"
+        (out / f"bag{path.suffix}").symlink_to(target)
+        return out / f"bag{path.suffix}"
+
     def folder(self, meta: Path, files: tuple[Path, ...]) -> Path:
         """A rosbag2 folder compressed by file (its ``metadata.yaml`` and ``files``, checked),
         decompressed once a run: a folder of the decompressed files and a metadata.yaml that
@@ -156,14 +185,7 @@ class _Scratch:
         key = tuple(_file_id(f) for f in (meta, *files))
         if key in self._folders:
             return self._folders[key]
-        if self._dir is None:
-            from vtr_cli.store.atomic import remove_dead_temps, temp_prefix
-
-            tmp = Path(tempfile.gettempdir())
-            remove_dead_temps(tmp, "vtr-run")  # a killed run's
-            self._dir = Path(tempfile.mkdtemp(prefix=temp_prefix("vtr-run"), dir=tmp))
-            atexit.register(shutil.rmtree, self._dir, True)
-        out = Path(tempfile.mkdtemp(dir=self._dir))
+        out = Path(tempfile.mkdtemp(dir=self._run_dir()))
         try:
             # all are decompressed at once: together bounded as one file of their total size
             # (each alone may take MIN_FILE_LIMIT_BYTES, however small: a folder of many
@@ -218,6 +240,24 @@ def _bounded(decompressor, key: tuple | None = None):
     return decompress
 
 
+def _read_chunk_info_once(read):
+    """rosbags' ROS 1 ``read_chunk_info``, refusing a chunk the index lists again: rosbags
+    then reads that chunk's index records once per listing (a chunk listed 60 times took 60
+    times the memory, each message read 60 times); ``rosbag record`` lists each chunk once."""
+    def read_chunk_info(self):
+        info = read(self)
+        seen = self.__dict__.setdefault("_vtr_chunks_listed", set())
+        if (id(self.bio), info.pos) in seen:  # per opening of the file
+            raise ros1_reader.ReaderError(f"the index lists the chunk at byte {info.pos} again "
+                                          "(rosbag lists each chunk once)")
+        seen.add((id(self.bio), info.pos))
+        return info
+    return read_chunk_info
+
+
+ros1_reader.Reader.read_chunk_info = _read_chunk_info_once(ros1_reader.Reader.read_chunk_info)
+
+
 def check_file_compressed(file: Path, out: Path | None = None, limit: int | None = None,
                           whose: str = "") -> int:
     """Refuse a zstd-compressed bag file whose decompressed size passes ``limit`` (None:
@@ -250,6 +290,34 @@ def check_file_compressed(file: Path, out: Path | None = None, limit: int | None
         raise LogError(f"{file}: not a readable zstd-compressed bag file "
                        f"({_reason(exc)}); {_FIX['mcap']}") from None
     return n
+
+
+def _refuse_write_ahead_log(db: Path) -> None:
+    """Refuse a .db3 with a write-ahead log beside it: what a recorder in WAL mode (rosbag2's
+    resilient preset) wrote last is there, not yet in the database, and rosbags reads the
+    database alone (opened immutable, which never writes beside a user's bag)."""
+    wal = Path(f"{db}-wal")
+    with suppress(OSError):
+        if wal.stat().st_size > 0:
+            raise LogError(
+                f"{wal}: a write-ahead log of {wal.stat().st_size} bytes beside {db.name} (a "
+                "recorder in WAL mode was killed, or is still recording): its messages are not "
+                "in the database yet; copy both files elsewhere, run `sqlite3 COPY.db3 'PRAGMA "
+                "wal_checkpoint(TRUNCATE)'` on the copy and give the copy")
+
+
+def _check_cells(log: BagLog, topic: str, n: int, t: object, raw: object) -> None:
+    """Refuse a message whose stored time or data is not what a bag holds (a sqlite3 cell may
+    hold any type: NULL, text, a real): a log time in ns from 0 to 2^63 - 1 and bytes."""
+    if type(t) is not int or not 0 <= t < 2**63:
+        bad = f"log time {quoted(t)} (a {type(t).__name__})"
+    elif not isinstance(raw, (bytes, bytearray, memoryview)):
+        bad = f"data of type {type(raw).__name__}"
+    else:
+        return
+    raise LogError(f"{log.path}: {quoted(topic)} message {n + 1} (after {n} readable) has {bad}; "
+                   "a bag stores a log time of 0 to 2^63 - 1 ns and bytes: the file is damaged "
+                   f"or crafted; {_FIX[log.storage]}")
 
 
 def _close_quietly(reader: AnyReader) -> None:
@@ -304,6 +372,10 @@ class BagLog(_Topics):
                            f"{self.path.stem}{_SUFFIX[storage]}")
         # opened once (reading a ROS 1 bag's index, or parsing a bag's message definitions,
         # is most of the cost of a short read) and closed with this object
+        if storage == "sqlite3":
+            for f in self.files:
+                _refuse_write_ahead_log(f)
+            read_from = read_from or SCRATCH.sqlite_name(self.path)
         r = None
         try:
             self._reader = r = AnyReader([read_from or self.path], default_typestore=ROS2_TYPES)
@@ -369,6 +441,7 @@ class BagLog(_Topics):
             return
         migrate: dict[str, bool] = {}
         cache: dict[str, object] = {}
+        shaped: set[str] = set()
         it = r.messages(connections=conns)
         spent = budget.Budget(self.path, sum(os.stat(f).st_size for f in self.files))
         while True:
@@ -383,7 +456,8 @@ class BagLog(_Topics):
             except _READ_ERRORS as exc:
                 raise LogError(
                     f"{self.path}: truncated or damaged after {n} readable messages of "
-                    f"{', '.join(wanted)} ({_reason(exc)}); {_FIX[self.storage]}") from None
+                    f"{listed(wanted)} ({_reason(exc)}); {_FIX[self.storage]}") from None
+            _check_cells(self, conn.topic, n, t, raw)
             check_message_size(self.path, conn.topic, t, conn.msgtype, len(raw))
             try:
                 msg: Any = r.deserialize(raw, conn.msgtype)
@@ -396,6 +470,7 @@ class BagLog(_Topics):
             except _READ_ERRORS as exc:
                 skip_corrupt(self, conn.topic, t, exc)
                 continue
+            check_shape(self.path, conn.topic, conn.msgtype, msg, shaped)
             n += 1
             yield LogMessage(conn.topic, conn.msgtype, int(t), msg)
 

@@ -34,6 +34,10 @@ POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
 ODOMETRY = "nav_msgs/msg/Odometry"
 TWIST = "geometry_msgs/msg/Twist"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+IMU = "sensor_msgs/msg/Imu"
+# the types whose fields vtr reads: a log's topic of one of them must have their standard fields
+READ_TYPES = (IMAGE, COMPRESSED_IMAGE, CAMERA_INFO, POSE_STAMPED, ODOMETRY, TWIST, TF_MESSAGE,
+              IMU)
 
 MSGDEFS: dict[str, str] = {
     IMAGE: _join(

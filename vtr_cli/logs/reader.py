@@ -25,10 +25,10 @@ from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import CRCValidationError, StreamReader
 from mcap_ros2.decoder import DecoderFactory
 
-from vtr_cli.errors import LimitError, LogError, VtrError, quoted
+from vtr_cli.errors import LimitError, LogError, VtrError, listed, quoted
 from vtr_cli.logs import budget
 from vtr_cli.logs.images import MAX_IMAGE_BYTES
-from vtr_cli.logs.messages import CAMERA_INFO, COMPRESSED_IMAGE, IMAGE
+from vtr_cli.logs.messages import CAMERA_INFO, COMPRESSED_IMAGE, IMAGE, READ_TYPES
 
 if TYPE_CHECKING:
     from vtr_cli.logs.bags import BagLog, SplitLog
@@ -70,6 +70,38 @@ def check_message_size(path: Path, topic: str, log_time_ns: int, type_name: str,
         raise LimitError(f"{path}: {topic} message at log time {log_time_ns} ns: {n_bytes} bytes "
                          f"exceed vtr's limit of {limit} bytes for a {type_name or 'message'}; "
                          "the log is damaged or crafted")
+
+
+def _lacks(msg: Any, type_name: str) -> str | None:
+    """The first field (a dotted path) of ``type_name``'s ROS 2 Humble definition that the
+    decoded ``msg`` lacks, nested types and the first element of arrays included; None."""
+    from rosbags.interfaces import Nodetype
+
+    from vtr_cli.logs.bags import ROS2_TYPES
+
+    for name, (node, spec) in ROS2_TYPES.fielddefs[type_name][1]:
+        if not hasattr(msg, name):
+            return name
+        value = getattr(msg, name)
+        if node in (Nodetype.ARRAY, Nodetype.SEQUENCE):
+            node, spec = spec[0]
+            value = value[0] if isinstance(value, (list, tuple)) and value else None
+        if node == Nodetype.NAME and value is not None and (inner := _lacks(value, spec)):
+            return f"{name}.{inner}"
+    return None
+
+
+def check_shape(path: Path, topic: str, type_name: str, msg: Any, checked: set) -> None:
+    """Refuse a message of a type whose fields vtr reads (:data:`READ_TYPES`) whose log defines
+    that type without one of its standard fields (checked once a topic, ``checked`` keeping
+    which): the reading code would meet the missing field deep inside."""
+    if topic in checked or type_name not in READ_TYPES:
+        return
+    if (missing := _lacks(msg, type_name)) is not None:
+        raise LogError(f"{path}: {quoted(topic)} is a {type_name} defined without its field "
+                       f"{missing}; vtr reads the standard definition (ROS 2 Humble's): "
+                       "re-record the topic with the standard message")
+    checked.add(topic)
 
 
 # ROS 2 names (topics, and the package/msg/Type names of types) are at most 255 characters
@@ -120,16 +152,43 @@ _STORAGE_IDS = {"mcap": "mcap", "sqlite3": "sqlite3"}  # rosbag2 storage_identif
 MAX_METADATA_BYTES = 4 * 1024 * 1024  # real ones are a few KB (~300 bytes a topic or file)
 
 
-class _NoAliasLoader(yaml.SafeLoader):
-    """PyYAML's safe loader refusing anchors and aliases: rosbag2 never writes them, and a few
-    hundred bytes of nested aliases expand to gigabytes ("billion laughs")."""
+# a metadata.yaml's nodes with every alias expanded: a MAX_METADATA_BYTES document of the
+# smallest nodes ("- a" a line) holds a million; anchors and aliases (legal YAML, which PyYAML's
+# dump writes for shared parts) may share parts, but a few hundred bytes of nested aliases
+# expand to billions ("billion laughs"), which any walk over the document would then visit
+MAX_METADATA_NODES = 1_000_000
 
-    def compose_node(self, parent, index):
-        event = self.peek_event()
-        if isinstance(event, yaml.AliasEvent) or getattr(event, "anchor", None) is not None:
-            raise yaml.composer.ComposerError(None, None, "YAML anchors and aliases",
-                                              event.start_mark)
-        return super().compose_node(parent, index)
+
+def _expanded(node, memo: dict[int, int]) -> int:
+    """Nodes of ``node`` with every alias expanded (shared parts counted as often as used),
+    each distinct node visited once; stops past :data:`MAX_METADATA_NODES`."""
+    if id(node) in memo:
+        return memo[id(node)]
+    memo[id(node)] = 0  # a node within itself (a recursive alias): counted as it is reached
+    if isinstance(node, yaml.MappingNode):
+        n = 1 + sum(_expanded(k, memo) + _expanded(v, memo) for k, v in node.value)
+    elif isinstance(node, yaml.SequenceNode):
+        n = 1 + sum(_expanded(v, memo) for v in node.value)
+    else:
+        n = 1
+    if n > MAX_METADATA_NODES:
+        raise yaml.YAMLError(f"more than {MAX_METADATA_NODES} nodes with its aliases expanded")
+    memo[id(node)] = n
+    return n
+
+
+def _bounded_yaml(text: str) -> Any:
+    """``text`` read by PyYAML's safe loader, anchors and aliases included, refused when its
+    aliases expand it past :data:`MAX_METADATA_NODES` (before anything is built of it)."""
+    loader = yaml.SafeLoader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        _expanded(node, {})
+        return loader.construct_document(node)
+    finally:
+        loader.dispose()
 
 
 @dataclass(frozen=True)
@@ -166,14 +225,14 @@ def _metadata_files(folder: Path) -> tuple[str, list[Path], str]:
         if meta.stat().st_size > MAX_METADATA_BYTES:
             raise LogError(f"{meta}: larger than {MAX_METADATA_BYTES >> 20} MB; not a rosbag2 "
                            "metadata.yaml")
-        info = yaml.load(meta.read_text(encoding="utf-8"), Loader=_NoAliasLoader)  # noqa: S506
-    except yaml.composer.ComposerError as exc:
-        if exc.problem != "YAML anchors and aliases":
-            raise LogError(f"{meta}: not a rosbag2 metadata.yaml (ComposerError)") from None
-        raise LogError(f"{meta}: YAML anchors or aliases (line {exc.problem_mark.line + 1}); "
-                       "rosbag2 never writes them: write the metadata out in full") from None
+        info = _bounded_yaml(meta.read_text(encoding="utf-8"))
     except (yaml.YAMLError, UnicodeDecodeError, RecursionError) as exc:  # nested past the parser
-        raise LogError(f"{meta}: not a rosbag2 metadata.yaml ({exc.__class__.__name__})") from None
+        if "aliases expanded" not in str(exc):
+            raise LogError(f"{meta}: not a rosbag2 metadata.yaml ({exc.__class__.__name__})"
+                           ) from None
+        raise LogError(f"{meta}: {exc}, vtr's limit (a metadata.yaml of "
+                       f"{MAX_METADATA_BYTES >> 20} MB holds at most that many); its anchors and "
+                       "aliases nest past any bag's: write the metadata out in full") from None
     except OSError as exc:
         raise LogError(f"{meta}: cannot read ({exc.strerror})") from None
     bag = info.get("rosbag2_bagfile_information") if isinstance(info, dict) else None
@@ -232,13 +291,20 @@ def _ros1_split(folder: Path, files: list[Path]) -> list[Path]:
         raise LogError(f"{folder}: {len(files)} log files and no metadata.yaml to say whether "
                        "and in which order they form one split bag; give one file, or the "
                        "rosbag2 folder with its metadata.yaml")
-    index = {int(m.group(2)): f for m, f in zip(named, files, strict=True)}
+    index: dict[int, Path] = {}
+    for m, f in zip(named, files, strict=True):
+        if (twin := index.setdefault(int(m.group(2)), f)) is not f:
+            raise LogError(f"{folder}: {twin.name} and {f.name} are both split bag part "
+                           f"{int(m.group(2))}; rosbag record names each part once: remove "
+                           "the one that is not a part")
     prefix = prefixes.pop()
-    missing = [i for i in range(max(index) + 1) if i not in index]
-    if missing:
-        raise LogError(f"{folder}: ROS 1 split bag part {prefix}_{missing[0]}.bag is missing "
-                       f"(the folder has {len(index)} of {max(index) + 1}); copy it into the "
-                       "folder")
+    # the parts present, in order: 0, 1, ... up to one less than their number (never a range
+    # up to the largest index a file's name claims)
+    missing = next((i for i in range(len(index)) if i not in index), None)
+    if missing is not None:
+        raise LogError(f"{folder}: ROS 1 split bag part {prefix}_{missing}.bag is missing "
+                       f"(the folder has {len(index)} parts, the last "
+                       f"{quoted(index[max(index)].name)}); copy it into the folder")
     return [index[i] for i in range(len(index))]
 
 
@@ -412,6 +478,7 @@ class Log:
         wanted = list(topics)
         n = 0
         decoders: dict[int, Any] = {}
+        shaped: set[str] = set()
         with open(self.path, "rb") as f:
             spent = budget.Budget(self.path, os.fstat(f.fileno()).st_size)
             if self.indexed:  # the index gives log-time order chunk by chunk
@@ -434,11 +501,13 @@ class Log:
                             exc.__class__.__name__)
                     raise LogError(
                         f"{self.path}: truncated or damaged after {n} readable messages of "
-                        f"{', '.join(wanted)} ({what}); re-record it or recover it with "
+                        f"{listed(wanted)} ({what}); re-record it or recover it with "
                         "`mcap recover`") from None
                 decoded = self._decode(decoders, schema, channel, message)
                 if decoded is None:
                     continue
+                check_shape(self.path, channel.topic, schema.name if schema else "", decoded,
+                            shaped)
                 n += 1
                 yield LogMessage(channel.topic, schema.name if schema else "",
                                  int(message.log_time), decoded)

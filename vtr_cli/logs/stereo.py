@@ -17,7 +17,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from vtr_cli.errors import CalibrationError, LimitError, LogError
+from vtr_cli.errors import CalibrationError, LimitError, LogError, listed
 from vtr_cli.logs.calib import (
     Rectifier,
     StereoCalibration,
@@ -100,7 +100,7 @@ def detect_stereo(log_: Log, left: str | None = None, right: str | None = None,
     """Choose the stereo pair (or check the user's choice) and find its CameraInfo topics."""
     topics = {t.name: t for t in log_.topics()}
     images = {n: t for n, t in topics.items() if t.type in IMAGE_TYPES}
-    there = ", ".join(f"{n} ({t.type})" for n, t in sorted(topics.items())) or "none"
+    there = listed(f"{n} ({t.type})" for n, t in sorted(topics.items())) or "none"
     if left or right:
         for name, opt in ((left, "--left"), (right, "--right")):
             if not name:
