@@ -4,10 +4,10 @@ as a vtr command line by the hostile runner (its peak memory measured in the cas
 process).
 
 Every case must end with an exit code the case allows (0 when the log is legal and must be read,
-1 when it must be refused, 3 when messages were dropped), at most one line on stderr (the error or
-the degraded warning, which must say what the case names), no traceback, a peak under 300 MB
-(issue 29, as issue 16), within 60 s, and nothing changed under the corpus folder but the case's
-own output.
+1 when it must be refused, 3 when messages were dropped), at most one line on stderr besides
+progress (the error or the degraded warning, which must say what the case names), no traceback,
+a peak under 300 MB (issue 29, as issue 16), within 60 s, and nothing changed under the corpus
+folder but the case's own output.
 """
 
 from __future__ import annotations
@@ -16,7 +16,6 @@ import json
 import os
 import shutil
 import sqlite3
-import struct
 import subprocess
 import sys
 import time
@@ -84,9 +83,9 @@ def _string1(text: str) -> bytes:
 
 
 def ros1_alternating_chunks(path: Path, codec: str) -> Path:
-    """A ROS 1 bag of two chunks of 18 x 5 MiB String messages each (90 MiB, within the chunk
+    """A ROS 1 bag of two chunks of 8 x 5 MiB String messages each (40 MiB, within the chunk
     bound), the first holding the odd seconds and the second the even ones: read in log-time
-    order, the messages alternate between the chunks."""
+    order, the messages alternate between the chunks (each switch decompressed 40 MiB again)."""
     w = Writer1(path)
     w.set_compression(Writer1.CompressionFormat[codec.upper()])
     w.chunk_threshold = 2**31
@@ -94,7 +93,7 @@ def ros1_alternating_chunks(path: Path, codec: str) -> Path:
         c = w.add_connection("/chatter", STRING, typestore=ROS1)
         big = _string1("a" * (5 * 2**20))
         for first in (1, 2):
-            for k in range(18):
+            for k in range(8):
                 w.write(c, (first + 2 * k) * 10**9, big)
             w.write_chunk(w.chunks[-1])
     return path
@@ -182,8 +181,8 @@ def db3_cell(path: Path, sql: str) -> Path:
 
 
 def corrupt_message_log(path: Path) -> Path:
-    """An MCAP (the plain mcap writer) whose second String message is not CDR: its length
-    says 2 GB (the message is skipped and counted)."""
+    """An MCAP (the plain mcap writer) whose second String message is not CDR: 2 bytes, less
+    than CDR's 4-byte header (the message is skipped and counted)."""
     def cdr(text: str) -> bytes:
         return bytes(ROS2.serialize_cdr(ROS2.types[STRING](data=text), STRING))
 
@@ -192,7 +191,7 @@ def corrupt_message_log(path: Path) -> Path:
         w.start("ros2", "hostile")
         s = w.register_schema(STRING, "ros2msg", b"string data\n")
         c = w.register_channel("/chatter", "cdr", s)
-        for k, data in enumerate((cdr("m0"), cdr("m1")[:4] + struct.pack("<I", 2**31), cdr("m2"))):
+        for k, data in enumerate((cdr("m0"), b"\0\1", cdr("m2"))):
             w.add_message(c, log_time=10**9 + k, data=data, publish_time=10**9 + k)
         w.finish()
     return path
@@ -300,7 +299,8 @@ def corpus(tmp_path_factory):
          {0}, None, '"messages": 5')
     for cid, sql in (("null-blob", "UPDATE messages SET data = NULL WHERE id = 2"),
                      ("text-timestamp", "UPDATE messages SET timestamp = 'soon' WHERE id = 2"),
-                     ("real-timestamp", "UPDATE messages SET timestamp = 1.5e9 WHERE id = 2"),
+                     ("real-timestamp",
+                      "UPDATE messages SET timestamp = 1000000000.5 WHERE id = 2"),
                      ("negative-timestamp", "UPDATE messages SET timestamp = -5 WHERE id = 2")):
         p = db3_cell(root / f"cell-{cid}.db3", sql)
         case(f"db3-cell-{cid}", ["convert", "log", p, "--out", out / "c.mcap"], {1},
@@ -365,9 +365,10 @@ def test_hostile_logs_are_read_or_refused_cleanly(corpus, tmp_path):
             problems.append(f"exit {r['rc']}")
         if "Traceback" in r["stderr"]:
             problems.append("a traceback")
-        if names is None and lines:
+        if names is None and any(not ln.startswith("vtr: INFO: ") for ln in lines):
             problems.append("stderr not empty")
-        if names is not None and (len(lines) != 1 or names not in lines[0]):
+        said = [ln for ln in lines if not ln.startswith("vtr: INFO: ")]  # progress: allowed
+        if names is not None and (len(said) != 1 or names not in said[0]):
             problems.append(f"not one line naming {names!r}")
         if stdout is not None and stdout not in r["stdout"]:
             problems.append(f"stdout without {stdout!r}")

@@ -131,8 +131,11 @@ def _chunk(size: int, codec: str, data: bytes) -> bytes:
     """A chunk whose record declares ``size`` bytes decompressed: refused before any work when
     the declared size passes :data:`MAX_CHUNK_BYTES`, and never decompressed past it."""
     if size > MAX_CHUNK_BYTES:
-        raise _over(f"a chunk (its record says {size} bytes)", MAX_CHUNK_BYTES,
-                    _ACTIVE[-1] if _ACTIVE else None, MAX_CHUNK_BYTES)
+        where = _ACTIVE[-1].path if _ACTIVE else "the log"
+        raise LimitError(f"{where}: a chunk's record says it decompresses to {size} bytes, more "
+                         f"than vtr's limit of {MAX_CHUNK_BYTES / 2**20:.3g} MB a chunk (the "
+                         "largest image with room for smaller messages); the log is damaged or "
+                         "crafted: re-record it")
     out = decompress(data, codec, size, "a chunk")
     if len(out) != size:
         raise ValueError(f"a chunk decompresses to {len(out)} bytes, its record says {size}")
