@@ -207,6 +207,32 @@ def many_topics_log(path: Path, n: int, name=lambda k: f"/t{k:05d}") -> Path:
     return path
 
 
+WIDE = "".join(f"float64 f{i}\n" for i in range(60_000))  # issue 29: 59-80 s a read
+
+
+def mcap_wide_schema(path: Path) -> Path:
+    """An MCAP whose stereo image topics' schema (named sensor_msgs/msg/Image) has 60,000
+    fields (the plain mcap writer: mcap_ros2's parses the schema it writes)."""
+    with open(path, "wb") as f:
+        w = McapWriter(f)
+        w.start("ros2", "hostile")
+        s = w.register_schema("sensor_msgs/msg/Image", "ros2msg", WIDE.encode())
+        for side in ("left", "right"):
+            c = w.register_channel(f"/stereo/{side}/image_raw", "cdr", s)
+            w.add_message(c, log_time=10**9, data=b"\0\1\0\0" + bytes(8),
+                          publish_time=10**9)
+        w.finish()
+    return path
+
+
+def ros1_wide_definition(path: Path) -> Path:
+    """A ROS 1 bag whose one connection's message definition has 60,000 fields."""
+    with Writer1(path) as w:
+        c = w.add_connection("/wide", "wide/msg/Wide", msgdef=WIDE, md5sum="0" * 32)
+        w.write(c, 10**9, bytes(8))
+    return path
+
+
 def tf_static_of_another_shape(path: Path) -> Path:
     """A stereo log whose /tf_static is named tf2_msgs/msg/TFMessage but defined otherwise."""
     def extra(w):
@@ -274,6 +300,10 @@ def corpus(tmp_path_factory):
     p = ros1_chunk_listed(root / "listed-60.bag", 60)
     case("ros1-index-lists-one-chunk-60-times", ["convert", "log", p, "--out", out / "l.mcap"],
          {1}, "listed-60.bag")
+    p = mcap_wide_schema(root / "wide.mcap")
+    case("mcap-schema-of-60000-fields", ["info", p], {1}, "wide.mcap")
+    p = ros1_wide_definition(root / "wide.bag")
+    case("ros1-definition-of-60000-fields", ["info", p], {1}, "wide.bag")
     # split bags: the index from the files present
     d = root / "huge-index"
     d.mkdir()

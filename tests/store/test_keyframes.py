@@ -233,3 +233,16 @@ def test_the_keyframe_cache_at_its_bound_fits_issue_16s_peak(kf_map):
     _first_keyframe_of(path, n)
     with pytest.raises(MapFormatError, match="features"):
         load_map(path).keyframes[0]
+
+
+def test_a_big_endian_array_is_refused_saying_its_byte_order(kf_map):
+    """Issue 29: a block's uv stored big-endian ('>f4') was refused as "must be float32 ..., not
+    float32 ..." (NumPy names both float32): the message now tells the byte orders apart."""
+    path, _ = kf_map
+    with np.load(path / "keyframes" / block_name(0)) as z:
+        uv = z["uv"]
+    f = _edit_block(path, uv=uv.astype(">f4"))
+    with pytest.raises(MapFormatError, match=r"uv must be float32 of shape .*, not big-endian "
+                       r"float32 \('>f4'\)") as e:
+        load_map(path).keyframes[10]
+    assert str(f) in str(e.value)

@@ -379,13 +379,18 @@ class BagLog(_Topics):
         r = None
         try:
             self._reader = r = AnyReader([read_from or self.path], default_typestore=ROS2_TYPES)
-            r.open()
+            with budget.Budget(self.path, sum(os.stat(f).st_size for f in self.files)):
+                r.open()  # its message definitions checked before they are parsed
             self._close = weakref.finalize(self, _close_quietly, r)
             # counts and times: from the bag's index, or a compressed bag's metadata.yaml
             topics = [TopicInfo(name, str(t.msgtype or ""), int(t.msgcount))
                       for name, t in r.topics.items()]
             # rosbags' end time is one past the last message
             self._range = (int(r.start_time), int(r.end_time) - 1) if r.message_count else None
+        except VtrError:
+            if r is not None:
+                _close_quietly(r)
+            raise
         except _READ_ERRORS as exc:
             if r is not None:
                 _close_quietly(r)

@@ -39,6 +39,11 @@ MAX_MESSAGE_OUT_BYTES = MAX_IMAGE_BYTES + 65536
 # 100 times the compressed size, and at least 64 MiB (one large chunk) for small files
 MAX_FILE_RATIO = 100
 MIN_FILE_LIMIT_BYTES = 64 * 2**20
+# a message definition (its dependencies appended): the largest of ROS 2 Humble's standard
+# types, visualization_msgs/msg/InteractiveMarkerUpdate, has 111 field lines (4 KB); the
+# parsers take time growing with the square of the fields (60,000 took 59-80 s a read)
+MAX_DEFINITION_FIELDS = 4096
+MAX_DEFINITION_BYTES = 2**20
 _PIECE = 4 * 2**20  # streamed out this much at a time
 _ACTIVE: list[Budget] = []
 
@@ -127,6 +132,35 @@ def decompress(data: bytes, codec: str, limit: int, what: str) -> bytes:
     return out
 
 
+def check_definition(text: str | bytes, type_name: str, where: Path | None = None) -> None:
+    """Refuse a message definition past :data:`MAX_DEFINITION_BYTES` or
+    :data:`MAX_DEFINITION_FIELDS` field lines (blank, comment and separator lines not
+    counted) before any parser reads it; ``where``: the log (default: the active budget's)."""
+    where = where or (_ACTIVE[-1].path if _ACTIVE else "the log")
+    if len(text) > MAX_DEFINITION_BYTES:
+        raise LimitError(f"{where}: the definition of {quoted(type_name)} is {len(text)} bytes, "
+                         f"more than vtr's limit of {MAX_DEFINITION_BYTES >> 20} MB; the log is "
+                         "damaged or crafted: re-record it")
+    lines = text.splitlines() if isinstance(text, str) else text.decode("utf-8", "replace"
+                                                                         ).splitlines()
+    n = sum(1 for ln in lines if (t := ln.strip()) and not t.startswith(("#", "=", "MSG:",
+                                                                          "IDL:")))
+    if n > MAX_DEFINITION_FIELDS:
+        raise LimitError(f"{where}: the definition of {quoted(type_name)} has {n} field lines, "
+                         f"more than vtr's limit of {MAX_DEFINITION_FIELDS} (the largest standard "
+                         "ROS 2 message has 111 with its dependencies); the log is damaged or "
+                         "crafted: re-record it")
+
+
+def _checked_parser(parse):
+    """rosbags' ``get_types_from_msg`` / ``get_types_from_idl``, the definition checked first."""
+    def checked(text, name=None, *args, **kwargs):
+        check_definition(text, name or "an IDL type")
+        return parse(text, name, *args, **kwargs) if name is not None else parse(text, *args,
+                                                                                  **kwargs)
+    return checked
+
+
 def _chunk(size: int, codec: str, data: bytes) -> bytes:
     """A chunk whose record declares ``size`` bytes decompressed: refused before any work when
     the declared size passes :data:`MAX_CHUNK_BYTES`, and never decompressed past it."""
@@ -179,6 +213,7 @@ def install() -> None:
     if _INSTALLED:
         return
     import mcap.stream_reader
+    from rosbags.highlevel import anyreader
     from rosbags.rosbag2 import reader as rosbag2_reader
     from rosbags.rosbag2 import storage_mcap
 
@@ -187,4 +222,6 @@ def install() -> None:
         "lz4": lambda data, size: _chunk(size, "lz4", data),
         "zstd": lambda data, size: _chunk(size, "zstd", data)})
     rosbag2_reader.zstd = _MessageZstd(rosbag2_reader.zstd)
+    anyreader.get_types_from_msg = _checked_parser(anyreader.get_types_from_msg)
+    anyreader.get_types_from_idl = _checked_parser(anyreader.get_types_from_idl)
     _INSTALLED = True

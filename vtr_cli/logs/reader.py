@@ -517,6 +517,8 @@ class Log:
         """The decoded ROS 2 message, or None when it is corrupt and may be skipped."""
         key = schema.id if schema is not None else -1
         if key not in decoders:
+            if schema is not None:
+                budget.check_definition(schema.data, schema.name, self.path)
             try:
                 # the schema parser prints its complaints to stdout, which carries our results,
                 # and to stderr, where our one error line follows

@@ -52,6 +52,7 @@ from vtr_cli.store.keyframes import (
     block_name,
     check_block_version,
     check_regular,
+    dtype_text,
     load_block,
     refuse_unknown_members,
 )
@@ -248,7 +249,8 @@ class ExperienceStore:
         for name, (dtype, width) in _ARRAYS.items():
             shape = (n, width) if width else (n,)
             if data[name].dtype != dtype or data[name].shape != shape:
-                raise bad(f"{name} must be {np.dtype(dtype).name} of shape {shape}")
+                raise bad(f"{name} must be {dtype_text(dtype)} of shape {shape}, not "
+                          f"{dtype_text(data[name].dtype)} {data[name].shape}")
         data["row"] = {int(i): j for j, i in enumerate(ids)}
         return data
 

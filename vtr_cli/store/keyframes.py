@@ -106,6 +106,16 @@ class Keyframe:
     __hash__ = None  # type: ignore[assignment]
 
 
+def dtype_text(dtype) -> str:
+    """A NumPy dtype for a message that tells byte orders apart: ``float32``, or
+    ``big-endian float32 ('>f4')`` (``.name`` says float32 for both)."""
+    dt = np.dtype(dtype)
+    if dt.isnative or dt.byteorder == "|":
+        return dt.name
+    order = "big" if dt.byteorder == ">" else "little"
+    return f"{order}-endian {dt.name} ({dt.str!r})"
+
+
 def block_name(block: int) -> str:
     return f"block_{block:06d}.npz"
 
@@ -310,8 +320,8 @@ class KeyframeStore:
                 continue
             shape = (n, width) if width else (n,)
             if data[name].dtype != dtype or data[name].shape != shape:
-                raise bad(f"{name} must be {np.dtype(dtype).name} of shape {shape}, not "
-                          f"{data[name].dtype.name} {data[name].shape}")
+                raise bad(f"{name} must be {dtype_text(dtype)} of shape {shape}, not "
+                          f"{dtype_text(data[name].dtype)} {data[name].shape}")
         if n_lacking and int(data["version"]) >= 2:
             raise bad("a version-2 block needs level, size and response")
         return data
