@@ -18,7 +18,7 @@ from typing import Any
 import click
 
 from vtr_cli import __version__
-from vtr_cli.errors import EXIT_DEGRADED, EXIT_ERROR, EXIT_OK, VtrError, one_line
+from vtr_cli.errors import EXIT_DEGRADED, EXIT_ERROR, EXIT_OK, VtrError, listed, one_line
 
 # decimals of a float by its unit suffix: mm for metres, a hundredth of a degree or second
 _DECIMALS = (("_m", 3), ("_deg", 2), ("_rad", 4), ("_radps", 4), ("_mps", 3), ("_s", 2),
@@ -449,8 +449,8 @@ def _print_info(result) -> None:
         t = datetime.fromtimestamp(ns / 1e9, tz=timezone.utc)
         return f"{t:%Y-%m-%d %H:%M:%S}.{ns % 1_000_000_000 // 1_000_000:03d} UTC ({ns} ns)"
 
-    click.echo(f"log:       {result.log}")
-    click.echo(f"files:     {', '.join(Path(f).name for f in result.files)}")
+    click.echo(f"log:       {one_line(result.log)}")
+    click.echo(f"files:     {one_line(listed(Path(f).name for f in result.files))}")
     click.echo(f"size:      {result.size_bytes / 2**20:.1f} MiB")
     click.echo(f"storage:   {result.storage}{'' if result.indexed else ' (no index: truncated?)'}")
     click.echo(f"duration:  {result.duration_s:.3f} s")
@@ -460,7 +460,7 @@ def _print_info(result) -> None:
     click.echo("topics:")
     for t in result.topics:
         rate = f"{t['rate_hz']:8.2f} Hz" if t["rate_hz"] is not None else "       - Hz"
-        click.echo(f"  {t['topic']:45s} {t['type']:32s} {t['count']:7d} {rate}")
+        click.echo(f"  {one_line(t['topic']):45s} {one_line(t['type']):32s} {t['count']:7d} {rate}")
     s = result.stereo
     if s is None:
         click.echo("stereo: none usable for teach (see the error below)")
