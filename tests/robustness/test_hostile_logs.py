@@ -35,6 +35,7 @@ from rosbags.rosbag2 import Writer as Writer2
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 from rosbags.typesys import Stores, get_typestore
 
+from tests.logs.bag_writers import write_ros1_parts
 from tests.robustness.test_hostile_corpus import FULL, PEAK_LIMIT_MB, stereo_log
 from vtr_cli.logs.messages import TF_MESSAGE
 
@@ -310,10 +311,9 @@ def corpus(tmp_path_factory):
     shutil.copy(ros1_chunk_listed(root / "one.bag", 1), d / "run_0.bag")
     (d / "run_99999999999.bag").write_bytes(b"#R")
     case("ros1-split-part-99999999999", ["info", d], {1}, "run_1.bag is missing")
-    d = root / "two-spellings"
-    d.mkdir()
-    for name in ("run_0.bag", "run_1.bag", "run_01.bag"):
-        shutil.copy(root / "one.bag", d / name)
+    d = write_ros1_parts(root / "two-spellings", [(0, 10), (10, 20), (20, 30)])
+    for i, name in enumerate(("run_0.bag", "run_1.bag", "run_01.bag")):  # three distinct parts
+        (d / f"two-spellings_{i}.bag").rename(d / name)
     case("ros1-split-run_1-and-run_01", ["info", d], {1}, "run_01.bag")
     # sqlite: WAL, paths as data, cells of other types
     p = wal_db3(root / "killed.db3")
