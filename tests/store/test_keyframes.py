@@ -249,3 +249,16 @@ def test_a_block_of_right_dtype_and_shape_with_nan_is_refused(kf_map, name, valu
         load_map(path).keyframes[10]
     msg = str(e.value)
     assert str(f) in msg and f"{name} (row 7) is not finite" in msg and "\n" not in msg
+
+
+def test_a_big_endian_array_is_refused_saying_its_byte_order(kf_map):
+    """Issue 29: a block's uv stored big-endian ('>f4') was refused as "must be float32 ..., not
+    float32 ..." (NumPy names both float32): the message now tells the byte orders apart."""
+    path, _ = kf_map
+    with np.load(path / "keyframes" / block_name(0)) as z:
+        uv = z["uv"]
+    f = _edit_block(path, uv=uv.astype(">f4"))
+    with pytest.raises(MapFormatError, match=r"uv must be float32 of shape .*, not big-endian "
+                       r"float32 \('>f4'\)") as e:
+        load_map(path).keyframes[10]
+    assert str(f) in str(e.value)
