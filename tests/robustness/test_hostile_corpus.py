@@ -32,6 +32,7 @@ from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 
 from tests.helpers.bags import write_ros1_parts
+from tests.helpers.hostile import PEAK_LIMIT_MB
 from tests.helpers.logs import H, W, stereo_log
 from tests.helpers.marks import FULL
 from tests.helpers.scenarios import SMALL_SCENARIO
@@ -45,8 +46,6 @@ from vtr_cli.logs.messages import (
 )
 from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.teach import TeachConfig, teach
-
-PEAK_LIMIT_MB = 300.0  # issue 16: a refusal never needs more than this
 
 
 def png_bomb(rng, side, t) -> dict:

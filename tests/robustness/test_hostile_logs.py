@@ -36,7 +36,9 @@ from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 from rosbags.typesys import Stores, get_typestore
 
 from tests.helpers.bags import write_ros1_parts
-from tests.robustness.test_hostile_corpus import FULL, PEAK_LIMIT_MB, stereo_log
+from tests.helpers.hostile import PEAK_LIMIT_MB
+from tests.helpers.logs import stereo_log
+from tests.helpers.marks import FULL
 from vtr_cli.logs.messages import TF_MESSAGE
 
 TIME_LIMIT_S = 60.0  # issue 29: every case ends within a minute
