@@ -282,6 +282,15 @@ class ExperienceStore:
         return data["T_vertex_keyframe"][data["row"][exp_id]].copy()
 
 
+def views_wanted(new: list[NewExperience], fixed_at: set[int]) -> list[NewExperience]:
+    """Of the views a repeat offers, the ones a map lacks: those of vertices none of whose
+    stored views (the teach keyframe, an experience) matched a frame of the repeat, giving a
+    fix taken at once (``fixed_at``). Where one did, the map has a view that works there,
+    and another (the same log repeated gives the same frames) would be tried after it, never
+    matched."""
+    return [x for x in new if x.vertex not in fixed_at]
+
+
 def update_experiences(store: ExperienceStore, trial: int, new: list[NewExperience],
                        matched: dict[int, int], max_per_vertex: int) -> ExperienceUpdate:
     """Store what repeat trial ``trial`` saw at once (:func:`staged_experiences` with

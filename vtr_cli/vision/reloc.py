@@ -29,7 +29,7 @@ import numpy as np
 
 from vtr_cli.geometry import PathErrors
 from vtr_cli.logs.calib import StereoCalibration
-from vtr_cli.store.experiences import TEACH, ExperienceStore, NewExperience
+from vtr_cli.store.experiences import TEACH, ExperienceStore, NewExperience, views_wanted
 from vtr_cli.store.keyframes import Keyframe
 from vtr_cli.store.mapstore import VtrMap
 from vtr_cli.vision.features import (
@@ -244,12 +244,15 @@ class ExperienceCollector:
         self.vertices = vmap.vertices
         self.T_base_cam = T_base_cam
         self.matched: Counter[int] = Counter()
+        self.fixed_at: set[int] = set()  # vertices a keyframe or experience of matched
         self._nearest: dict[int, tuple[float, StereoPoints | None, np.ndarray]] = {}
 
     def offer(self, pts: StereoPoints, r: Relocalization) -> None:
         """A localized frame: counted for its experience, and kept if nearest its vertex."""
         if r.experience != TEACH:
             self.matched[r.experience] += 1
+        if r.inliers >= ACCEPT_INLIERS:  # a view of r.vertex matched, a fix taken at once
+            self.fixed_at.add(r.vertex)
         verts = self.vertices
         T_map_base = verts.T_map_vertex(r.vertex) @ r.T_vertex_base
         near = range(max(r.vertex - 2, 0), min(r.vertex + 2, len(verts) - 1) + 1)
@@ -265,7 +268,8 @@ class ExperienceCollector:
 
     def new_experiences(self) -> list[NewExperience]:
         """The keyframes of the vertices whose nearest frame matched poorly (fewer than
-        ``ADD_BELOW_INLIERS`` inliers, whichever keyframe gave them)."""
+        ``ADD_BELOW_INLIERS`` inliers, whichever keyframe gave them), of those the ones
+        :func:`views_wanted` keeps."""
         out = []
         for u, (_, pts, T_u_base) in sorted(self._nearest.items()):
             if pts is None:
@@ -273,4 +277,4 @@ class ExperienceCollector:
             T = T_u_base @ self.T_base_cam  # camera -> vertex frame
             xyz = pts.xyz @ T[:3, :3].T + T[:3, 3]
             out.append(NewExperience(u, Keyframe.from_points(pts, xyz), T_u_base))
-        return out
+        return views_wanted(out, self.fixed_at)
