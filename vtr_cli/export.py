@@ -9,9 +9,12 @@
 Without ``trial``: the vertex poses with their teach stamps. With ``trial`` N: the base_link pose
 of every step of trial N that had an estimate (lost steps have none), as the controller saw it
 (the step's vertex pose moved by its longitudinal, lateral and heading errors), stamped with the
-log's ``stamp_ns`` (simulator: ``time_s`` from the trial's start); where the trial knows the truth
-(``true_x_m``, ``true_y_m``, ``true_yaw_rad``: the simulator's, or a log's ``/ground_truth/pose``),
-the true trajectory goes beside it as ``<stem>.true<suffix>``, in the truth's own world frame.
+log's ``stamp_ns`` (simulator: ``time_s`` from the trial's start). Where the truth is known the
+true trajectory goes beside it as ``<stem>.true<suffix>``, in the estimate's frame and origin:
+the simulator's (its world is the map frame), or the repeat log's ``/ground_truth/pose`` (3-D),
+put in the map frame through the teach log's truth at the first vertex (a teach log without
+truth: in the truth's own world, with a warning). The taught path's truth goes beside it
+likewise when the teach log has ``/ground_truth/pose``.
 
 ``--frame base_link`` gives base_link in the map frame (the first teach pose); ``--frame camera``
 the left camera's poses relative to the taught first camera pose, as KITTI's ``poses.txt`` does
@@ -28,9 +31,10 @@ import numpy as np
 
 from vtr_cli.errors import OutputExistsError, VtrError
 from vtr_cli.geometry import quat_from_matrix, quat_from_yaw, rotation_from_quat
+from vtr_cli.logtruth import truth_in_map
 from vtr_cli.store.atomic import atomic_write_text
 from vtr_cli.store.mapstore import VtrMap, load_map, refuse_inside_map
-from vtr_cli.store.trials import read_steps, require_trial
+from vtr_cli.store.trials import read_steps, read_summary, require_trial, trial_log
 
 log = logging.getLogger(__name__)
 
@@ -70,8 +74,14 @@ def _planar_pose(x: float, y: float, yaw: float) -> np.ndarray:
     return T
 
 
-def _trial_poses(vmap: VtrMap, trial: int) -> tuple[np.ndarray, list, np.ndarray, list]:
-    """(stamps ns, estimated T_map_base) and (stamps ns, true T_world_base) of a trial's steps."""
+def _trial_poses(vmap: VtrMap, trial: int) -> tuple[np.ndarray, list, np.ndarray, list, bool]:
+    """(stamps ns, estimated T_map_base) and (stamps ns, true T_base) of a trial's steps, and
+    whether the truth is in the map frame (the estimate's frame and origin).
+
+    On a log the truth is the log's ``/ground_truth/pose`` at each step's stamp (3-D: z, roll
+    and pitch kept), put in the map frame through the teach log's truth at the first vertex
+    (:func:`vtr_cli.logtruth.truth_in_map`); in the simulator the steps' planar ``true_*``
+    columns, whose world is the map frame."""
     require_trial(vmap, trial)
     s = read_steps(vmap, trial)
     stamps = (s["stamp_ns"].to_numpy(dtype=np.int64) if "stamp_ns" in s
@@ -80,12 +90,16 @@ def _trial_poses(vmap: VtrMap, trial: int) -> tuple[np.ndarray, list, np.ndarray
     known = np.all(np.isfinite(err), axis=1)
     est = [vmap.vertices.T_map_vertex(int(i)) @ _planar_pose(*e)
            for i, e in zip(s["vertex"].to_numpy()[known], err[known], strict=True)]
+    summary = read_summary(vmap, trial)
+    log_path = trial_log(summary, trial) if summary.get("log") else None
+    if log_path is not None and (found := truth_in_map(vmap, log_path, stamps)) is not None:
+        return stamps[known], est, *found
     true_stamps, truth = np.zeros(0, dtype=np.int64), []
-    if "true_x_m" in s:
+    if "true_x_m" in s and not summary.get("log"):
         xyz = s[["true_x_m", "true_y_m", "true_yaw_rad"]].to_numpy(dtype=float)
         ok = np.all(np.isfinite(xyz), axis=1)
         true_stamps, truth = stamps[ok], [_planar_pose(*p) for p in xyz[ok]]
-    return stamps[known], est, true_stamps, truth
+    return stamps[known], est, true_stamps, truth, True
 
 
 def _lines(fmt: str, stamps_ns: np.ndarray, poses: list[np.ndarray]) -> str:
@@ -129,9 +143,14 @@ def export_path(cfg: ExportConfig) -> ExportResult:
     if cfg.trial is None:
         v = vmap.vertices
         stamps, poses = v.stamp_ns, [v.T_map_vertex(i) for i in range(len(v))]
-        true_stamps, truth = np.zeros(0, dtype=np.int64), []
+        true_stamps, truth, in_map = np.zeros(0, dtype=np.int64), [], True
+        teach_log = vmap.info.source.get("log")
+        if isinstance(teach_log, str) and Path(teach_log).exists():  # the taught path's truth
+            found = truth_in_map(vmap, Path(teach_log), stamps)
+            if found is not None:
+                true_stamps, truth, in_map = found
     else:
-        stamps, poses, true_stamps, truth = _trial_poses(vmap, cfg.trial)
+        stamps, poses, true_stamps, truth, in_map = _trial_poses(vmap, cfg.trial)
         if not poses:
             raise VtrError(f"{vmap.path}: trial {cfg.trial} has no localized step to export")
     targets = [out] + ([_true_path(out)] if truth else [])
@@ -147,7 +166,9 @@ def export_path(cfg: ExportConfig) -> ExportResult:
         T_bc = np.asarray(cam["T_base_camera"], dtype=float).reshape(4, 4)
         first_inv = np.linalg.inv(vmap.vertices.T_map_vertex(0) @ T_bc)
         poses = [first_inv @ T @ T_bc for T in poses]
-        if truth:  # the truth in its own frame: the camera relative to its first pose
+        if truth and in_map:  # the same frame and origin as the estimate
+            truth = [first_inv @ T @ T_bc for T in truth]
+        elif truth:  # a truth the map cannot place: the camera relative to its first pose
             t_first = np.linalg.inv(truth[0] @ T_bc)
             truth = [t_first @ T @ T_bc for T in truth]
     elif cfg.frame is None and vmap.info.camera:

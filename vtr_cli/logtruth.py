@@ -42,6 +42,49 @@ def _inside(series: tuple[np.ndarray, list], t_ns: int) -> bool:
     return bool(series[0][0] <= t_ns <= series[0][-1])
 
 
+def truth_in_map(vmap: VtrMap, log_path: Path, stamps_ns: np.ndarray
+                 ) -> tuple[np.ndarray, list[np.ndarray], bool] | None:
+    """The true base_link poses of log ``log_path`` at ``stamps_ns`` (those within its
+    ``/ground_truth/pose``; 3-D: z, roll and pitch kept), in the map frame: the world of the
+    truth is put on the map through the teach log's truth at the first vertex, so that they
+    share the estimate's frame and origin. Returns (stamps, T_map_base, True); when the teach
+    log cannot place the truth (absent, or without truth at the first vertex), the poses in
+    the truth's own world and False (warned); None when the log has no truth."""
+    try:
+        rep = _truth(Path(log_path))
+    except LogError as exc:
+        log.warning("no true trajectory: %s", exc)
+        return None
+    if rep is None:
+        return None
+    keep = np.array([_inside(rep, int(t)) for t in stamps_ns], dtype=bool)
+    stamps = np.asarray(stamps_ns, dtype=np.int64)[keep]
+    poses = [interpolate_pose(*rep, int(t)) for t in stamps]
+    T_map_world = _map_from_world(vmap)
+    if T_map_world is None:
+        log.warning("%s: the teach log's %s does not reach the map's first vertex: the true "
+                    "trajectory is in its own world frame, not the map's", log_path,
+                    TRUTH_TOPIC)
+        return stamps, poses, False
+    return stamps, [T_map_world @ T for T in poses], True
+
+
+def _map_from_world(vmap: VtrMap) -> np.ndarray | None:
+    """T_map_world: the teach log's ground truth at the first vertex's stamp is the first
+    vertex's pose; None without a teach log, its truth, or truth at that stamp."""
+    teach_log = vmap.info.source.get("log")
+    if not isinstance(teach_log, str) or not Path(teach_log).exists():
+        return None
+    try:
+        taught = _truth(Path(teach_log))
+    except LogError:
+        return None
+    t0 = int(vmap.vertices.stamp_ns[0])
+    if taught is None or not _inside(taught, t0):
+        return None
+    return vmap.vertices.T_map_vertex(0) @ np.linalg.inv(interpolate_pose(*taught, t0))
+
+
 def add_log_truth(vmap: VtrMap, repeat_log: Path, steps: pd.DataFrame) -> pd.DataFrame:
     """``steps`` with the ``true_*`` columns when both logs have ground truth (else unchanged,
     saying why on stderr when the repeat log has it and the teach log cannot give it)."""
