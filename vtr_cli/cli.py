@@ -18,6 +18,7 @@ from typing import Any
 import click
 
 from vtr_cli import __version__
+from vtr_cli.control.laws import LAWS
 from vtr_cli.errors import EXIT_DEGRADED, EXIT_ERROR, EXIT_OK, VtrError
 
 # decimals of a float by its unit suffix: mm for metres, a hundredth of a degree or second
@@ -278,7 +279,7 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
 @click.option("--wait", "wait_s", type=FiniteFloat(min=0.0), default=0.0,
               show_default=True,
               help="Seconds to wait for a map another vtr process is using (then refuse).")
-@click.option("--law", type=click.Choice(["p", "q-filtered", "norm-optimal"]), default=None,
+@click.option("--law", type=click.Choice(LAWS), default=None,
               help="Learning law (default: the scenario's [ilc] law, else p, the paper's).")
 @click.option("--safe", is_flag=True,
               help="Refuse a memory update the convergence check says would not converge "
@@ -585,7 +586,7 @@ def ilc_check(map_dir: Path, trial: int | None, as_json: bool) -> None:
 @ilc.command(name="tune")
 @click.option("--sim", "scenario", type=_existing_file, required=True,
               help="Scenario to tune on (trials are localized from the simulator's truth).")
-@click.option("--law", type=click.Choice(["p", "q-filtered", "norm-optimal"]), default="p",
+@click.option("--law", type=click.Choice(LAWS), default="p",
               show_default=True, help="Which law's gains to sweep.")
 @click.option("--trials", type=click.IntRange(min=2, max=50), default=6, show_default=True)
 @click.option("--jobs", type=click.IntRange(min=0), default=0,

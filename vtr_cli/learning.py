@@ -21,7 +21,7 @@ import pandas as pd
 from vtr_cli.control.convergence import ConvergenceCheck, check_update
 from vtr_cli.control.feedforward import rescale_feedforward, schedulable
 from vtr_cli.control.ilc import growing_vertices, passed_while_lost, start_vertex, vertex_errors
-from vtr_cli.control.laws import apply_law
+from vtr_cli.control.laws import apply_law, law_named
 from vtr_cli.control.lifted import PlantModel, lifted_band, linearization, start_response
 from vtr_cli.control.tracker import fed_curvature
 from vtr_cli.params import ControllerParams, IlcParams
@@ -174,7 +174,7 @@ def update(previous: Memory, trial: int, steps: pd.DataFrame, vertices: Vertices
                                        plant.understeer)
             learned_at = np.where(schedulable(now), now, learned_at)
         e_l, e_h = (repeating_errors(errors, lin, controller, ilc, plant)
-                    if ilc.law == "norm-optimal" else
+                    if law_named(ilc.law).repeating_errors else
                     (errors.lateral_error_m, errors.heading_error_rad))
         learned = apply_law(base, e_l, e_h, ilc, kept | frozen, distance, lin[1], band,
                             errors.first_vertex)

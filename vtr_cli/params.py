@@ -32,7 +32,7 @@ class IlcParams:
     # a vertex whose error magnitude grew by more than this two trials in a row stops learning
     # for that update (its feedforward is kept); 0 turns the freeze off
     freeze_growth_m: float = 0.01
-    # the learning law: "p" (the paper's eq. 2), "q-filtered" or "norm-optimal"
+    # the learning law: a name of control.laws.REGISTRY ("p": the paper's eq. 2)
     law: str = "p"
     q_cutoff_cpm: float = 0.5  # q-filtered: half-amplitude cut-off, cycles per metre
     # norm-optimal weights: Q on lateral error (1/m^2) and on v sin eH ((s/m)^2), R on the

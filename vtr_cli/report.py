@@ -29,6 +29,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from vtr_cli.control.laws import REGISTRY  # noqa: E402
 from vtr_cli.errors import OutputExistsError, VtrError  # noqa: E402
 from vtr_cli.store.atomic import (  # noqa: E402
     atomic_write_bytes,
@@ -46,9 +47,7 @@ SUMMARY_COLUMNS = (
     "max_heading_error_after_ic_deg", "interventions", "completed", "localized_fraction",
 )
 # the gains of each law (summary ``ilc_params``); the table shows the ones applied per trial
-LAW_GAINS = {"p": ("gamma_u", "gamma_l", "gamma_h", "lookahead"),
-             "q-filtered": ("gamma_u", "gamma_l", "gamma_h", "lookahead", "q_cutoff_cpm"),
-             "norm-optimal": ("no_q_lateral", "no_q_heading", "no_r", "no_s")}
+LAW_GAINS = {name: law.gains for name, law in REGISTRY.items()}
 GAIN_COLUMNS = tuple(dict.fromkeys(g for gains in LAW_GAINS.values() for g in gains))
 IC_LABEL = "after the IC blend"  # the summary's ``_after_ic_``: vertices >= k_ic (eq. 3)
 

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from vtr_cli.control.convergence import MARGIN
+from vtr_cli.control.laws import REGISTRY
 from vtr_cli.errors import VtrError
 from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.sim.scenario import load_scenario
@@ -38,15 +39,9 @@ log = logging.getLogger(__name__)
 
 NOISE_M = 0.005
 
-# each setting's values hold its default (``IlcParams``) with one on either side: a sweep that
-# cannot return the default cannot say whether anything beats it
-GRIDS: dict[str, dict[str, tuple[float, ...]]] = {
-    "p": {"gamma_l": (0.3, 0.6, 1.0), "gamma_h": (0.5, 1.0, 1.5), "lookahead": (3, 5, 8)},
-    "q-filtered": {"gamma_l": (0.3, 0.6, 1.0), "gamma_h": (0.5, 1.0, 1.5),
-                   "q_cutoff_cpm": (0.25, 0.5, 1.0)},
-    "norm-optimal": {"no_q_heading": (0.1, 1.0, 10.0), "no_r": (1e-3, 1e-2, 1e-1),
-                     "no_s": (0.03, 0.1, 0.3)},
-}
+# each law's default sweep (control.laws.REGISTRY: each setting's values hold its default with
+# one on either side, so that a sweep can say whether anything beats it)
+GRIDS: dict[str, dict[str, tuple[float, ...]]] = {n: law.grid for n, law in REGISTRY.items()}
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,7 @@ from vtr_cli.control.ilc import (
     lookahead_average,
     lookahead_windows,
 )
-from vtr_cli.control.laws import gaussian_filter_matrix
+from vtr_cli.control.laws import law_named
 from vtr_cli.control.lifted import (
     PlantModel,
     band_to_dense,
@@ -104,10 +104,9 @@ def check_update(distance_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np.
     """Spectral radius and largest singular value of the law's trial-to-trial map about a trial.
 
     ``speed_mps`` and ``heading_rad`` are the trial's per-vertex speed and heading error (NaN:
-    not reached). The map of the feedforward is, for the law ``params.law``:
-    p: ``gamma_u I - Gamma B``; q-filtered: ``F (gamma_u I - Gamma B)`` with ``F`` the filter;
-    norm-optimal: ``I - W K (B' Q B + R)`` with ``K = (B' Q B + R + S)^-1`` and ``W`` the
-    eq. (3) ramp from the trial's ``start_vertex``. Routes longer than ``window`` vertices are
+    not reached). The map of the feedforward is the law's (``params.law``:
+    ``control.laws.REGISTRY``, e.g. p's ``gamma_u I - Gamma B``), with the eq. (3) ramp from the
+    trial's ``start_vertex``. Routes longer than ``window`` vertices are
     checked in windows overlapping by half, and the worst window is reported: the lifted
     matrices' entries decay with distance, so the windows see what the whole would (at most
     ``MAX_WINDOWS``, spread over the route). Where no vertex learns (every one within the
@@ -120,23 +119,17 @@ def check_update(distance_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np.
     starts = [0] if n <= window else list(range(0, n - window, window // 2)) + [n - window]
     if len(starts) > MAX_WINDOWS:
         starts = [starts[i] for i in np.linspace(0, len(starts) - 1, MAX_WINDOWS).astype(int)]
+    law = law_named(params.law)
     rho = sigma = 0.0
     checked = False
     for s in starts:
         e = min(s + window, n)
         B = band_to_dense(band, s, e)
         ramp = learning_ramp(np.arange(s, e), start_vertex, params)
-        if params.law == "norm-optimal":
-            q = np.tile([params.no_q_lateral, params.no_q_heading], e - s)
-            BQB = B.T @ (q[:, None] * B)
-            R = params.no_r * np.eye(e - s)
-            K = np.linalg.inv(BQB + R + params.no_s * np.eye(e - s))
-            M = np.eye(e - s) - ramp[:, None] * (K @ (BQB + R))
-        else:
-            G = learning_gain(v[s:e], h[s:e], params, ramp)
-            M = params.gamma_u * np.eye(e - s) - G @ B
-            if params.law == "q-filtered":
-                M = gaussian_filter_matrix(distance_m[s:e], params.q_cutoff_cpm) @ M
+        def gain(s=s, e=e, ramp=ramp) -> np.ndarray:  # eq. (2)'s Gamma, for the laws of it
+            return learning_gain(v[s:e], h[s:e], params, ramp)
+
+        M = law.trial_map(B, ramp, gain, params, distance_m[s:e])
         # vertices that never learn (the start of the eq. 3 ramp) keep their feedforward: an
         # eigenvalue of exactly 1 that says nothing about convergence
         active = ramp > 0

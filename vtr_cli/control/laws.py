@@ -15,14 +15,14 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from vtr_cli.control.ilc import bound_feedforward, learn, learning_ramp
 from vtr_cli.control.lifted import band_to_dense, one_blas_thread
 from vtr_cli.params import IlcParams
-
-LAWS = ("p", "q-filtered", "norm-optimal")
 
 
 def _sigma_m(cutoff_cpm: float) -> float:
@@ -173,6 +173,96 @@ def norm_optimal_bounded(previous: np.ndarray, e_l: np.ndarray, e_h: np.ndarray,
     return previous + ramp * du
 
 
+@dataclass(frozen=True)
+class Law:
+    """One learning law, everything the commands need of it in one place: adding a law is
+    adding an entry to :data:`REGISTRY`.
+
+    ``gains``: the ``IlcParams`` fields it reads (report's table); ``grid``: ``vtr ilc tune``'s
+    default sweep, each setting's values holding its default with one on either side;
+    ``update(previous, e_l, e_h, params, keep, distance_m, speed_mps, band, start_vertex)``:
+    the next feedforward before ``keep`` and the bound; ``trial_map(B, ramp, gain, params,
+    distance_m)``: its trial-to-trial map of the feedforward over a window (``gain()`` gives
+    eq. 2's ``Gamma``); ``repeating_errors``: it learns from the errors less the lifted
+    model's response to the trial's start (``learning.repeating_errors``); ``check``: a
+    problem with its settings (key, message), or None."""
+
+    name: str
+    gains: tuple[str, ...]
+    grid: dict[str, tuple[float, ...]]
+    update: Callable[..., np.ndarray]
+    trial_map: Callable[..., np.ndarray]
+    repeating_errors: bool = False
+    check: Callable[[IlcParams], tuple[str, str] | None] = field(default=lambda p: None)
+
+
+def _p_update(previous, e_l, e_h, params, keep, distance_m, speed_mps, band, start_vertex):
+    return learn(previous, e_l, e_h, params, start_vertex=start_vertex, speed_mps=speed_mps)
+
+
+def _q_update(previous, e_l, e_h, params, keep, distance_m, speed_mps, band, start_vertex):
+    return q_filter(_p_update(previous, e_l, e_h, params, keep, distance_m, speed_mps, band,
+                              start_vertex), distance_m, params.q_cutoff_cpm)
+
+
+def _no_update(previous, e_l, e_h, params, keep, distance_m, speed_mps, band, start_vertex):
+    return norm_optimal_bounded(previous, e_l, e_h, speed_mps, band, params,
+                                learning_ramp(np.arange(previous.size), start_vertex, params),
+                                np.asarray(keep, dtype=bool))
+
+
+def _p_map(B, ramp, gain, params, distance_m):
+    """``gamma_u I - Gamma B``."""
+    return params.gamma_u * np.eye(B.shape[1]) - gain() @ B
+
+
+def _q_map(B, ramp, gain, params, distance_m):
+    """``F (gamma_u I - Gamma B)``, ``F`` the filter."""
+    return gaussian_filter_matrix(distance_m, params.q_cutoff_cpm) @ _p_map(B, ramp, gain,
+                                                                           params, distance_m)
+
+
+def _no_map(B, ramp, gain, params, distance_m):
+    """``I - W K (B' Q B + R)`` with ``K = (B' Q B + R + S)^-1``, ``W`` the eq. (3) ramp."""
+    k = B.shape[1]
+    q = np.tile([params.no_q_lateral, params.no_q_heading], k)
+    BQB = B.T @ (q[:, None] * B)
+    R = params.no_r * np.eye(k)
+    K = np.linalg.inv(BQB + R + params.no_s * np.eye(k))
+    return np.eye(k) - ramp[:, None] * (K @ (BQB + R))
+
+
+def _no_check(params: IlcParams) -> tuple[str, str] | None:
+    if params.no_r + params.no_s <= 0:
+        return "no_s", "no_r + no_s must be > 0 for the norm-optimal law"
+    return None
+
+
+_P_GAINS = ("gamma_u", "gamma_l", "gamma_h", "lookahead")
+REGISTRY: dict[str, Law] = {law.name: law for law in (
+    Law("p", _P_GAINS,
+        {"gamma_l": (0.3, 0.6, 1.0), "gamma_h": (0.5, 1.0, 1.5), "lookahead": (3, 5, 8)},
+        _p_update, _p_map),
+    Law("q-filtered", (*_P_GAINS, "q_cutoff_cpm"),
+        {"gamma_l": (0.3, 0.6, 1.0), "gamma_h": (0.5, 1.0, 1.5),
+         "q_cutoff_cpm": (0.25, 0.5, 1.0)},
+        _q_update, _q_map),
+    Law("norm-optimal", ("no_q_lateral", "no_q_heading", "no_r", "no_s"),
+        {"no_q_heading": (0.1, 1.0, 10.0), "no_r": (1e-3, 1e-2, 1e-1),
+         "no_s": (0.03, 0.1, 0.3)},
+        _no_update, _no_map, repeating_errors=True, check=_no_check),
+)}
+LAWS = tuple(REGISTRY)  # the law names, in the order the commands list them
+
+
+def law_named(name: str) -> Law:
+    """The law called ``name``; ValueError naming the known ones otherwise."""
+    try:
+        return REGISTRY[name]
+    except KeyError:
+        raise ValueError(f"unknown learning law {name!r}; use {', '.join(LAWS)}") from None
+
+
 @one_blas_thread
 def apply_law(previous: np.ndarray, e_l: np.ndarray, e_h: np.ndarray, params: IlcParams,
               keep: np.ndarray, distance_m: np.ndarray, speed_mps: np.ndarray,
@@ -181,15 +271,6 @@ def apply_law(previous: np.ndarray, e_l: np.ndarray, e_h: np.ndarray, params: Il
     ``start_vertex`` (eq. 3); ``keep`` vertices (lost, frozen) keep theirs, and the result is
     bounded to +-``max_ff_dps``."""
     previous = np.asarray(previous, dtype=float)
-    if params.law == "p":
-        new = learn(previous, e_l, e_h, params, start_vertex=start_vertex, speed_mps=speed_mps)
-    elif params.law == "q-filtered":
-        new = q_filter(learn(previous, e_l, e_h, params, start_vertex=start_vertex,
-                             speed_mps=speed_mps), distance_m, params.q_cutoff_cpm)
-    elif params.law == "norm-optimal":
-        new = norm_optimal_bounded(previous, e_l, e_h, speed_mps, band, params,
-                                   learning_ramp(np.arange(previous.size), start_vertex,
-                                                 params), np.asarray(keep, dtype=bool))
-    else:
-        raise ValueError(f"unknown learning law {params.law!r}")
+    new = law_named(params.law).update(previous, e_l, e_h, params, keep, distance_m, speed_mps,
+                                       band, start_vertex)
     return bound_feedforward(np.where(keep, previous, new), params)

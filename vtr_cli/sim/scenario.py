@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from vtr_cli.control.laws import REGISTRY
 from vtr_cli.errors import ScenarioError
 from vtr_cli.params import ControllerParams, IlcParams, TeachParams
 from vtr_cli.sim.sun import daylight_hours
@@ -408,10 +409,10 @@ def _tuning(top: _Reader) -> tuple[ControllerParams, IlcParams]:
         no_s=i.number("no_s", IlcParams.no_s, minimum=0.0),
         speed_schedule=i.boolean("speed_schedule", IlcParams.speed_schedule),
     )
-    if ilc.law not in ("p", "q-filtered", "norm-optimal"):
-        raise i.fail("law", f"is unknown: {ilc.law!r}; use p, q-filtered or norm-optimal")
-    if ilc.law == "norm-optimal" and ilc.no_r + ilc.no_s <= 0:
-        raise i.fail("no_s", "no_r + no_s must be > 0 for the norm-optimal law")
+    if ilc.law not in REGISTRY:
+        raise i.fail("law", f"is unknown: {ilc.law!r}; use {', '.join(REGISTRY)}")
+    if (problem := REGISTRY[ilc.law].check(ilc)) is not None:
+        raise i.fail(*problem)
     return controller, ilc
 
 
