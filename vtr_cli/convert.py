@@ -20,7 +20,6 @@ import io
 import math
 import os
 import re
-import stat
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass
@@ -28,13 +27,15 @@ from pathlib import Path, PurePosixPath
 
 import cv2
 import numpy as np
+import pandas as pd
 
-from vtr_cli.errors import LimitError, LogError
+from vtr_cli.errors import LogError
 from vtr_cli.geometry import quat_from_matrix
 from vtr_cli.logs.calib import euroc_camera
 from vtr_cli.logs.images import MAX_IMAGE_BYTES, check_image_size, compressed_size
 from vtr_cli.logs.stereo import read_calibration
 from vtr_cli.logs.writer import LogWriter, camera_info_fields
+from vtr_cli.store.regular import inside, read_regular
 
 # base_link (x forward, y left, z up) from camera optical (z forward, x right, y down)
 R_BASE_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
@@ -104,25 +105,12 @@ def _pgm_size(data: bytes, where: str) -> tuple[int, int, int]:
 
 
 def _read_file(path: Path, root: Path | None, limit: int, what: str) -> bytes:
-    """The bytes of a dataset file: a regular file (never a FIFO or device, which would block
-    or never end; never a link out of ``root``, the dataset folder) of at most ``limit``
-    bytes, checked before it is read. ``what`` names the kind of file in the messages."""
-    if root is not None and not os.path.realpath(path).startswith(os.path.realpath(root) + os.sep):
-        raise LogError(f"{path}: a link out of the dataset folder {root}; vtr reads only the "
-                       f"dataset's own files (copy the {what} into it)")
-    try:
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
-    except OSError as exc:
-        raise LogError(f"{path}: cannot read {what} ({exc.strerror})") from None
-    with os.fdopen(fd, "rb") as f:
-        st = os.fstat(f.fileno())
-        if not stat.S_ISREG(st.st_mode):
-            raise LogError(f"{path}: not a regular file (a FIFO, device or folder); a dataset "
-                           f"{what} is a file")
-        if st.st_size > limit:
-            raise LimitError(f"{path}: {st.st_size} bytes exceeds vtr's limit of {limit} bytes "
-                             f"for a {what}; the file is damaged or crafted")
-        return f.read(limit + 1)
+    """The bytes of a dataset file, read by :func:`vtr_cli.store.regular.read_regular`: a
+    regular file (never a FIFO or device, which would block or never end; never a link out of
+    ``root``, the dataset folder) of at most ``limit`` bytes, checked before it is read.
+    ``what`` names the kind of file in the messages."""
+    return read_regular(path, what, limit, LogError, root, "no such file in the dataset",
+                        "dataset folder")
 
 
 def read_text(path: Path, root: Path | None, what: str, limit: int = MAX_TEXT_BYTES) -> str:
@@ -249,15 +237,15 @@ def convert_kitti(cfg: ConvertConfig) -> ConvertResult:
                          time.perf_counter() - t0)
 
 
-def _euroc_list(cam_dir: Path) -> dict[int, Path]:
-    """EuRoC ``camN/data.csv``: image stamp (ns) -> image file, which must lie in ``data/``."""
+def _euroc_list(cam_dir: Path, root: Path) -> dict[int, Path]:
+    """EuRoC ``camN/data.csv`` (read within the dataset folder ``root``): image stamp (ns) ->
+    image file, which must lie in ``data/``."""
     f = cam_dir / "data.csv"
     data = cam_dir / "data"
-    inside = os.path.realpath(data) + os.sep
+    text = read_text(f, root, "EuRoC data.csv")
     try:
-        with open(f, newline="") as fh:
-            rows = [(i, r) for i, r in enumerate(csv.reader(fh), 1)
-                    if r and not r[0].startswith("#")]
+        rows = [(i, r) for i, r in enumerate(csv.reader(io.StringIO(text, newline="")), 1)
+                if r and not r[0].startswith("#")]
         out = {}
         for i, r in rows:
             t, name = int(r[0]), r[1].strip()
@@ -265,12 +253,12 @@ def _euroc_list(cam_dir: Path) -> dict[int, Path]:
                 raise LogError(f"{f}: row {i}: timestamp {t} ns is outside 0 to {MAX_STAMP_NS}")
             rel = PurePosixPath(name)
             if (not name or rel.is_absolute() or ".." in rel.parts
-                    or not os.path.realpath(data / rel).startswith(inside)):
+                    or not inside(data / rel, data)):
                 raise LogError(f"{f}: row {i}: image {name!r} is not a file inside {data}; "
                                "vtr reads only the dataset's own images")
             out[t] = data / rel
         return out
-    except (OSError, ValueError, IndexError, UnicodeDecodeError):
+    except (ValueError, IndexError, csv.Error):
         raise LogError(f"{f}: not an EuRoC data.csv (timestamp [ns], filename)") from None
 
 
@@ -281,8 +269,10 @@ def convert_euroc(cfg: ConvertConfig) -> ConvertResult:
     cams = [root / "cam0", root / "cam1"]
     if not all(c.is_dir() for c in cams):
         raise LogError(f"{src}: no EuRoC cam0/ and cam1/ folders")
+    for c in cams:  # a FIFO or a link out refused before the calibration reader opens it
+        read_text(c / "sensor.yaml", src, "EuRoC sensor.yaml", MAX_CALIB_BYTES)
     cal = read_calibration([c / "sensor.yaml" for c in cams])
-    lists = [_euroc_list(c) for c in cams]
+    lists = [_euroc_list(c, src) for c in cams]
     stamps = sorted(set(lists[0]) & set(lists[1]))
     if not stamps:
         raise LogError(f"{src}: cam0 and cam1 share no timestamps")
@@ -296,7 +286,7 @@ def convert_euroc(cfg: ConvertConfig) -> ConvertResult:
                  "k": [float(v) for v in cam.K.ravel()], "r": [float(v) for v in cam.R.ravel()],
                  "p": [float(v) for v in cam.P.ravel()]}
         infos.append(info)
-    truth = _euroc_ground_truth(root / "state_groundtruth_estimate0" / "data.csv")
+    truth = _euroc_ground_truth(root / "state_groundtruth_estimate0" / "data.csv", src)
     with LogWriter(cfg.out, force=cfg.force) as out:
         out.tf_static(stamps[0], [("base_link", f"cam{i}", *_pose_fields(T)) for i, T in
                                   enumerate(T_BS)])
@@ -305,36 +295,41 @@ def convert_euroc(cfg: ConvertConfig) -> ConvertResult:
             for i in (0, 1):
                 out.camera_info(f"/cam{i}/camera_info", t, f"cam{i}", infos[i])
                 out.image(f"/cam{i}/image_raw", t, f"cam{i}",
-                          _read_gray(lists[i][t], shape=(cal.height, cal.width)), cfg.compressed)
-        for t, xyz, q in truth:
-            out.pose("/ground_truth/pose", t, "world", xyz, q)
+                          _read_gray(lists[i][t], src, (cal.height, cal.width)), cfg.compressed)
+        for t, r in zip(truth[0], truth[1], strict=True):
+            out.pose("/ground_truth/pose", int(t), "world", tuple(r[:3]), tuple(r[3:]))
         path = out.close()
-    return ConvertResult(str(path), len(_kept(cfg, len(stamps))), len(truth), cal.baseline_m,
+    return ConvertResult(str(path), len(_kept(cfg, len(stamps))), len(truth[0]), cal.baseline_m,
                          time.perf_counter() - t0)
 
 
-def _euroc_ground_truth(f: Path) -> list[tuple[int, tuple, tuple]]:
-    """EuRoC ``state_groundtruth_estimate0/data.csv``: (stamp, position, quaternion xyzw) of
-    the body in the world; empty when the dataset has none."""
-    if not f.is_file():
-        return []
-    try:
-        rows = np.loadtxt(f, delimiter=",", comments="#", ndmin=2)
-    except (ValueError, UnicodeDecodeError):
-        raise LogError(f"{f}: not an EuRoC ground-truth file") from None
-    if rows.size == 0:
-        return []
-    if rows.shape[1] < 8 or not np.all(np.isfinite(rows[:, :8])):
-        raise LogError(f"{f}: {rows.shape[1]} columns, or values not finite; EuRoC ground truth "
-                       "holds timestamp [ns], p_RS_R x y z [m], q_RS w x y z, ... per row")
-    out = []
-    for i, r in enumerate(rows):
-        q = np.array([r[5], r[6], r[7], r[4]])
-        if not (0 <= r[0] <= MAX_STAMP_NS) or abs(np.linalg.norm(q) - 1.0) > 1e-3:
-            raise LogError(f"{f}: data row {i + 1}: timestamp out of range or quaternion not of "
-                           "unit length")
-        out.append((int(r[0]), (r[1], r[2], r[3]), tuple(q)))
-    return out
+def _euroc_ground_truth(f: Path, root: Path) -> tuple[np.ndarray, np.ndarray]:
+    """EuRoC ``state_groundtruth_estimate0/data.csv``, read within the dataset folder
+    ``root`` and of at most :data:`MAX_TEXT_BYTES`: the stamps (ns, int64: a float64 would
+    round them to 256 ns) and, per row, the position (m) and quaternion (x, y, z, w) of the
+    body in the world; empty when the dataset has none."""
+    if not os.path.lexists(f):
+        return np.zeros(0, np.int64), np.zeros((0, 7))
+    data = _read_file(f, root, MAX_TEXT_BYTES, "EuRoC ground truth")
+    try:  # parsed in place from the bytes, the columns vtr uses only
+        frame = pd.read_csv(io.BytesIO(data), comment="#", header=None, skip_blank_lines=True,
+                            usecols=range(8), dtype={0: np.int64, **dict.fromkeys(
+                                range(1, 8), np.float64)}, engine="c")
+    except pd.errors.EmptyDataError:
+        return np.zeros(0, np.int64), np.zeros((0, 7))
+    except (ValueError, OverflowError, UnicodeDecodeError, pd.errors.ParserError):
+        raise LogError(f"{f}: not an EuRoC ground-truth file: EuRoC ground truth holds "
+                       "timestamp [ns], p_RS_R x y z [m], q_RS w x y z, ... per row") from None
+    stamps = frame[0].to_numpy(np.int64)
+    rows = frame[list(range(1, 8))].to_numpy(np.float64)
+    q = rows[:, [4, 5, 6, 3]]  # w x y z -> x y z w
+    bad = ~np.all(np.isfinite(rows), axis=1) | (stamps < 0) | (stamps > MAX_STAMP_NS) | (
+        np.abs(np.linalg.norm(q, axis=1) - 1.0) > 1e-3)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise LogError(f"{f}: data row {i + 1}: values not finite, timestamp out of range or "
+                       "quaternion not of unit length")
+    return stamps, np.hstack([rows[:, :3], q])
 
 
 def convert(cfg: ConvertConfig) -> ConvertResult:

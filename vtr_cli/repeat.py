@@ -20,7 +20,7 @@ import pandas as pd
 
 from vtr_cli.control.lifted import PlantModel
 from vtr_cli.degraded import mark_untracked, repeat_causes, untracked_figures
-from vtr_cli.errors import LogError, VtrError
+from vtr_cli.errors import LogError, ScenarioError, VtrError
 from vtr_cli.learning import update
 from vtr_cli.logs.stereo import StereoOptions
 from vtr_cli.logs.writer import LogWriter
@@ -45,6 +45,7 @@ from vtr_cli.store.experiences import (
 )
 from vtr_cli.store.lock import map_lock
 from vtr_cli.store.mapstore import VtrMap, load_map, read_map_info
+from vtr_cli.store.regular import read_regular
 from vtr_cli.store.trials import (
     Memory,
     discard_trials,
@@ -502,7 +503,8 @@ def _recorded_plant(log_path: Path) -> tuple[dict, str]:
         for path in sorted(folder.glob("*.toml")):
             if path.is_symlink() or not path.is_file() or path.stat().st_size > 1_000_000:
                 continue
-            if hashlib.sha256(path.read_bytes()).hexdigest() == sha:
+            if hashlib.sha256(read_regular(path, "scenario file", 1_000_000,
+                                           ScenarioError)).hexdigest() == sha:
                 log.info("%s: the robot model is %s's [robot], the scenario the log was "
                          "recorded from (same SHA-256)", log_path, path)
                 return plant_of(load_scenario(path).robot), str(path)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import os
 from pathlib import Path
 
 from vtr_cli.errors import ScenarioError
@@ -37,7 +38,7 @@ def write_tuning(map_dir: Path, settings: dict) -> Path:
 def read_tuning(map_dir: Path) -> dict | None:
     """The [ilc] settings stored in a map by ``vtr ilc tune``, or None."""
     path = Path(map_dir) / TUNING_FILE
-    if not path.exists():
+    if not os.path.lexists(path):  # a dangling link is refused by read_json, not ignored
         return None
     fix = "run `vtr ilc tune --map` again or delete it"
     doc = read_json(path, TUNING_FORMAT, TUNING_VERSION, ScenarioError, fix)

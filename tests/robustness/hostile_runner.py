@@ -13,10 +13,29 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
+import time
 import traceback
 from pathlib import Path
+
+TIMEOUT_S = 60.0  # issue 29: every case ends within this; a case still running is killed
+
+
+def _wait(pid: int) -> tuple[int, float]:
+    """Wait for the child ``pid`` at most :data:`TIMEOUT_S`, then kill it (a blocked read of a
+    FIFO, a run that never ends): (exit code, -9 when killed; peak MB)."""
+    deadline = time.monotonic() + TIMEOUT_S
+    while True:
+        done, status, usage = os.wait4(pid, os.WNOHANG)
+        if done:
+            return os.waitstatus_to_exitcode(status), usage.ru_maxrss / 1024.0
+        if time.monotonic() > deadline:
+            os.kill(pid, signal.SIGKILL)
+            _, status, usage = os.wait4(pid, 0)
+            return os.waitstatus_to_exitcode(status), usage.ru_maxrss / 1024.0
+        time.sleep(0.02)
 
 
 def _child(args: list[str]) -> int:
@@ -48,8 +67,7 @@ def run_forked(args: list[str], out: Path, err: Path) -> tuple[int, float]:
             sys.stdout.flush()
             sys.stderr.flush()
             os._exit(code)
-    _, status, usage = os.wait4(pid, 0)
-    return os.waitstatus_to_exitcode(status), usage.ru_maxrss / 1024.0
+    return _wait(pid)
 
 
 def run_exec(args: list[str], out: Path, err: Path) -> tuple[int, float]:
@@ -57,9 +75,9 @@ def run_exec(args: list[str], out: Path, err: Path) -> tuple[int, float]:
     cmd = [str(vtr)] if vtr.exists() else [sys.executable, "-m", "vtr_cli"]
     with open(out, "wb") as fo, open(err, "wb") as fe:
         p = subprocess.Popen([*cmd, *args], stdout=fo, stderr=fe, stdin=subprocess.DEVNULL)
-        _, status, usage = os.wait4(p.pid, 0)
-        p.returncode = os.waitstatus_to_exitcode(status)
-    return p.returncode, usage.ru_maxrss / 1024.0
+        rc, peak_mb = _wait(p.pid)
+        p.returncode = rc
+    return rc, peak_mb
 
 
 def snapshot(root: Path) -> dict[str, tuple]:

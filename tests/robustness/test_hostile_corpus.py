@@ -718,6 +718,64 @@ def corpus(tmp_path_factory):
                                      *"0 -101 0 0 0 0 1".split()], "--extrinsic")
     case("option--extrinsic-nan", ["teach", ok, "--map", m_out, "--extrinsic",
                                    *"0 0 nan 0 0 0 1".split()], "--extrinsic")
+    # issue 29: regular files only (a FIFO in a file's place blocked for ever, repeat while
+    # holding the map's lock), nothing followed out, outputs refused inside a map through links
+    def fifo(path: Path) -> None:
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        else:
+            path.unlink(missing_ok=True)
+        os.mkfifo(path)
+
+    trial2 = ["export", "trial", "--map", "MAP", "--trial", 2, "--out", root / "never.mcap"]
+    for cid, rel, args in (("vertices-csv", "vertices.csv", rep2),
+                           ("map-json", "map.json", rep2),
+                           ("steps-csv", "trials/0002/steps.csv", trial2),
+                           ("memory-csv", "trials/0002/memory.csv", rep2),
+                           ("steps-csv-report", "trials/0002/steps.csv", report),
+                           ("summary-json", "trials/0002/summary.json", trial2),
+                           ("tuning-json", "tuning.json", rep2)):
+        map_case(f"fifo-{cid}", lambda m, rel=rel: fifo(m / rel), args, Path(rel).name)
+    f = root / "fifo-calib.yaml"
+    os.mkfifo(f)
+    case("fifo-calib", ["info", ok, "--calib", f], "fifo-calib.yaml")
+    f = root / "fifo-calib.txt"
+    os.mkfifo(f)
+    case("fifo-calib-kitti", ["info", ok, "--calib", f], "fifo-calib.txt")
+    f = root / "fifo-params.toml"
+    os.mkfifo(f)
+    case("fifo-params", ["repeat", ok, "--map", base, "--trial", 3, "--params", f],
+         "fifo-params.toml")
+    f = root / "fifo-scenario.toml"
+    os.mkfifo(f)
+    case("fifo-scenario", ["sim", "record", f, "--out", root / "never.mcap"],
+         "fifo-scenario.toml")
+    for cid, rel in (("sensor-yaml", "mav0/cam1/sensor.yaml"), ("data-csv", "mav0/cam0/data.csv"),
+                     ("ground-truth", "mav0/state_groundtruth_estimate0/data.csv")):
+        e = euroc(root / f"e-fifo-{cid}", truth="1403636579763555584,0,0,0,1,0,0,0\n")
+        fifo(e / rel)
+        convert(f"euroc-fifo-{cid}", "euroc", e, Path(rel).name)
+    e = euroc(root / "e-truth-link", truth="1403636579763555584,0,0,0,1,0,0,0\n")
+    gt = e / "mav0" / "state_groundtruth_estimate0" / "data.csv"
+    shutil.copy(gt, outside / "truth.csv")
+    gt.unlink()
+    gt.symlink_to(outside / "truth.csv")
+    convert("euroc-ground-truth-link-outside", "euroc", e, "a link out of")
+    for name in ("calib.txt", "times.txt", "poses.txt"):
+        k = kitti(root / f"k-fifo-{name[:-4]}", times="0\n0.1\n0.2\n0.3\n")
+        fifo(k / name)
+        convert(f"kitti-fifo-{name[:-4]}", "kitti", k, name)
+
+    def trials_link_beside(m):  # report --out tlink/0002 wrote a trial folder into the map
+        (m.parent / f"tlink-{m.name}").symlink_to(m / "trials")
+    for cid, out, extra in (("report", "0003", []), ("export-path", "x.tum",
+                                                     ["--format", "tum"])):
+        m = a_map(f"map-out-through-link-{cid}")
+        trials_link_beside(m)
+        cmd = ["report"] if cid == "report" else ["export", "path"]
+        case(f"{cid}-out-through-a-link-into-the-map",
+             [*cmd, "--map", m, *extra, "--out", m.parent / f"tlink-{m.name}" / out],
+             "inside the vtr map")
     return root, cases
 
 

@@ -24,6 +24,7 @@ import numpy as np
 import yaml
 
 from vtr_cli.errors import CalibrationError
+from vtr_cli.store.regular import read_regular_text
 
 _log = logging.getLogger(__name__)
 
@@ -296,13 +297,18 @@ def _pinhole_fov(fov_deg: float | None, source: str, kind: str) -> None:
                                f"{kind} pair (leave the option out)")
 
 
+MAX_CALIBRATION_BYTES = 1 << 20  # a calibration file (YAML or text) far larger is not one
+
+
+def read_calibration_text(path: Path) -> str:
+    """The text of a calibration file (``--calib``, a dataset's sensor.yaml or calib.txt): a
+    regular file of at most :data:`MAX_CALIBRATION_BYTES` (a FIFO would block forever)."""
+    return read_regular_text(path, "calibration file", MAX_CALIBRATION_BYTES,
+                             CalibrationError, missing="no such calibration file; check the path")
+
+
 def _yaml(path: Path) -> dict:
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise CalibrationError(f"{path}: cannot read calibration ({exc.strerror})") from None
-    except UnicodeDecodeError:
-        raise CalibrationError(f"{path}: not a calibration file (not UTF-8 text)") from None
+    text = read_calibration_text(path)
     if text.startswith("%YAML:"):  # OpenCV-style header (EuRoC), not valid YAML 1.1
         text = text.split("\n", 1)[1]
     try:
@@ -478,7 +484,7 @@ def camchain_topics(files) -> tuple[str | None, str | None] | None:
 
 def _kitti(path: Path, baseline_m: float | None) -> StereoCalibration:
     try:
-        lines = [ln.split(":", 1)[-1].split() for ln in Path(path).read_text().splitlines()
+        lines = [ln.split(":", 1)[-1].split() for ln in read_calibration_text(path).splitlines()
                  if ln.strip()]
         Ps = [np.asarray(v, dtype=float).reshape(3, 4) for v in lines if len(v) == 12]
     except (OSError, ValueError, UnicodeDecodeError):

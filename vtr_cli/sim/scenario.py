@@ -451,7 +451,8 @@ def load_tuning(path: Path) -> tuple[ControllerParams, IlcParams, dict[str, floa
     ``control_rate_hz``, ``max_yaw_rate_dps``: the robot as the convergence check, the
     feedforward's speed schedule and the command's saturation model it) of a TOML file. A
     scenario file will do: it is validated whole, and its [robot] is the plant."""
-    text = read_text(path, ScenarioError, "no such parameter file; check the path")
+    text = read_text(path, ScenarioError, "no such parameter file; check the path",
+                     what="parameter file")
     try:
         doc = tomllib.loads(text)
     except (tomllib.TOMLDecodeError, RecursionError) as exc:  # nested past the parser
@@ -625,5 +626,6 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
 
 def load_scenario(path: Path) -> Scenario:
     """Read and validate the scenario file at ``path``."""
-    text = read_text(path, ScenarioError, "no such scenario file; check the path")
+    text = read_text(path, ScenarioError, "no such scenario file; check the path",
+                     what="scenario file")
     return parse_scenario(text, str(path))

@@ -166,7 +166,7 @@ class ExperienceStore:
         if f.exists() and f.stat().st_size > limit:
             raise MapFormatError(f"{f}: larger than {MAX_PER_VERTEX} experiences a vertex of "
                                  f"this map take ({limit} B); {_FIX}")
-        doc = read_json(f, EXPERIENCES_FORMAT, EXPERIENCES_VERSION, MapFormatError, _FIX)
+        doc = read_json(f, EXPERIENCES_FORMAT, EXPERIENCES_VERSION, MapFormatError, _FIX, limit)
         sc.check_document(doc, {"map_id": sc.text, "block_size": sc.count, "next_id": sc.count,
                                 "experiences": lambda v: isinstance(v, list)}, {}, str(f),
                           MapFormatError, _FIX)

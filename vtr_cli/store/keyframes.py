@@ -23,6 +23,7 @@ import numpy as np
 
 from vtr_cli.errors import MapFormatError
 from vtr_cli.store import schema as sc
+from vtr_cli.store.regular import open_regular
 
 KEYFRAMES_FORMAT = "vtr-keyframes"
 KEYFRAMES_VERSION = 2
@@ -134,16 +135,17 @@ def load_block(f: Path, data_bytes: int, members: int, too_big: str, missing: st
     gigabytes). A missing or damaged block is a MapFormatError ending in ``missing`` /
     ``damaged`` (the fix)."""
     allowed = data_bytes + MEMBER_BYTES * members
+    fh = open_regular(f, "block", 2**62, MapFormatError, missing=f"missing; {missing}")
     try:
-        if f.stat().st_size > allowed:
-            raise MapFormatError(f"{f}: {too_big}")
-        with zipfile.ZipFile(f) as z:
-            if sum(i.file_size for i in z.infolist()) > allowed:
+        with fh:  # the file checked is the file read (a FIFO swapped in is never opened)
+            if os.fstat(fh.fileno()).st_size > allowed:
                 raise MapFormatError(f"{f}: {too_big}")
-        with np.load(f, allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
-    except FileNotFoundError:
-        raise MapFormatError(f"{f}: missing; {missing}") from None
+            with zipfile.ZipFile(fh) as z:
+                if sum(i.file_size for i in z.infolist()) > allowed:
+                    raise MapFormatError(f"{f}: {too_big}")
+            fh.seek(0)
+            with np.load(fh, allow_pickle=False) as z:
+                return {k: z[k] for k in z.files}
     except MapFormatError:
         raise
     except Exception as exc:  # noqa: BLE001 - a damaged zip raises many kinds of error

@@ -42,7 +42,14 @@ from vtr_cli.store.keyframes import (
     write_keyframes,
 )
 from vtr_cli.store.lock import map_lock
-from vtr_cli.store.table import dump_json, read_json, read_table, write_table
+from vtr_cli.store.regular import read_regular
+from vtr_cli.store.table import (
+    MAX_DOCUMENT_BYTES,
+    dump_json,
+    read_json,
+    read_table,
+    write_table,
+)
 
 MAP_FORMAT = "vtr-map"
 MAP_VERSION = 2  # 2: experiences/ (version-1 maps still read, without experiences)
@@ -280,18 +287,18 @@ def is_map_dir(path: Path) -> bool:
 
 def refuse_inside_map(out: Path, option: str = "--out") -> None:
     """Refuse an output path inside a vtr map folder (the path or a folder above it holds a
-    ``map.json`` of the vtr map format): a map is written only by teach and repeat, and a file
+    ``map.json`` of the vtr map format; the path as given and with its links resolved): a map
+    is written only by teach and repeat, and a file
     added inside it would be read as part of it, or go with it when it is replaced."""
     p = Path(os.path.abspath(out))
-    for folder in (p, *p.parents):
-        f = folder / MAP_FILE
+    real = Path(os.path.realpath(out))  # through links: tlink/0002 with tlink -> MAP/trials
+    for folder in dict.fromkeys((p, *p.parents, real, *real.parents)):
         try:
-            if not f.is_file() or f.stat().st_size > 1_000_000:
-                continue
-            is_vtr_map = f'"{MAP_FORMAT}"' in f.read_text(errors="replace")
-        except OSError:
+            text = read_regular(folder / MAP_FILE, "map document", MAX_DOCUMENT_BYTES,
+                                MapFormatError)
+        except VtrError:  # no map.json there (or none vtr could read): not a map
             continue
-        if is_vtr_map:
+        if f'"{MAP_FORMAT}"'.encode() in text:
             raise OutputExistsError(f"{out}: {option} is inside the vtr map {folder}; write "
                                     "outputs outside the map folder")
 

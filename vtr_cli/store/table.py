@@ -18,6 +18,7 @@ version does not name, naming the nearest known one.
 
 from __future__ import annotations
 
+import csv
 import hashlib
 import io
 import json
@@ -28,12 +29,23 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from vtr_cli.errors import VtrError
+from vtr_cli.errors import VtrError, quoted
 from vtr_cli.store import schema as sc
 from vtr_cli.store.atomic import atomic_write_text
+from vtr_cli.store.regular import read_regular_text
 
 # pandas < 3 parses floats with a fast, not always exact, parser unless asked; 3 is exact
 INT64_MIN, INT64_MAX = -(2**63), 2**63 - 1
+# a document vtr reads whole (map.json, summary.json, tuning.json, a scenario or --params file)
+# takes a few KB, a scenario of scenario.MAX_SEGMENTS segments about 300 KB; parsed JSON takes
+# up to 70 times its text (a list of empty objects), so this keeps a crafted one under 100 MB.
+# An experiences index, larger, passes its own limit.
+MAX_DOCUMENT_BYTES = 1 << 20
+# a table's (vertices.csv, steps.csv) body: 20 km of route (scenario.MAX_ROUTE_M) is 100,000
+# vertices at 0.2 m and about 300 B a row; a trial's steps at 10 Hz and 0.5 m/s about 400,000
+MAX_TABLE_BYTES = 256 << 20
+# a table's header line (the column names): what the longest format names takes, many times
+MAX_HEADER_CHARS = 64 << 10
 
 
 def _beyond_int64(value: Any) -> bool:
@@ -119,6 +131,9 @@ def write_table(
 
 def _check_header(path: Path, first: str, format_name: str, max_version: int,
                   error: type[VtrError]) -> dict:
+    if len(first) > MAX_HEADER_CHARS:  # bounded before it is parsed
+        raise error(f"{path}: header line of {len(first)} characters, beyond vtr's limit of "
+                    f"{MAX_HEADER_CHARS}; the table is damaged or crafted (re-create it)")
     try:
         if not first.startswith("# "):
             raise ValueError
@@ -145,20 +160,20 @@ def check_format(path: Path, doc: Any, format_name: str, max_version: int,
     return doc
 
 
-def read_text(path: Path, error: type[VtrError], missing: str) -> str:
-    """A UTF-8 file's text; ``error`` with ``missing`` (what to do) when it is not there."""
-    try:
-        return Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise error(f"{path}: {missing}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise error(f"{path}: cannot read ({exc})") from None
+def read_text(path: Path, error: type[VtrError], missing: str,
+              limit: int = MAX_DOCUMENT_BYTES, what: str = "document",
+              root: Path | None = None) -> str:
+    """A UTF-8 file's text, read as :func:`vtr_cli.store.regular.read_regular_text` checks it
+    (a regular file of at most ``limit`` bytes, inside ``root`` when given); ``error`` with
+    ``missing`` (what to do) when it is not there."""
+    return read_regular_text(path, what, limit, error, root, missing)
 
 
 def read_json(path: Path, format_name: str, max_version: int, error: type[VtrError],
-              fix: str) -> dict:
-    """Read a versioned JSON document; ``fix`` says how to repair a missing or damaged one."""
-    text = read_text(path, error, f"missing; {fix}")
+              fix: str, limit: int = MAX_DOCUMENT_BYTES) -> dict:
+    """Read a versioned JSON document of at most ``limit`` bytes; ``fix`` says how to repair a
+    missing or damaged one."""
+    text = read_text(path, error, f"missing; {fix}", limit)
     try:
         doc = json.loads(text)
     except (ValueError, RecursionError) as exc:  # RecursionError: nested past the parser
@@ -167,6 +182,31 @@ def read_json(path: Path, format_name: str, max_version: int, error: type[VtrErr
     if "sha256" in doc and doc["sha256"] != _sha256(_canonical(doc)):
         raise error(f"{path}: damaged (checksum mismatch); {fix}")
     return doc
+
+
+def _check_columns(path: Path, line: str | None, required: tuple[str, ...],
+                   known: tuple[str, ...], error: type[VtrError],
+                   names: list[str] | None = None) -> None:
+    """The column names (of the CSV header ``line``, or ``names``) are known ones, none twice,
+    and the ``required`` ones are there. The header line is checked before the table is parsed:
+    a parser makes a column of every name, so a header of 200,000 names took gigabytes."""
+    if names is None:
+        if len(line) > MAX_HEADER_CHARS:
+            raise error(f"{path}: column header of {len(line)} characters, beyond vtr's limit "
+                        f"of {MAX_HEADER_CHARS}; the table is damaged or crafted (re-create it)")
+        try:
+            names = next(csv.reader([line]), [])
+        except csv.Error as exc:
+            raise error(f"{path}: damaged table ({exc}); re-create it") from None
+    for col in names:
+        if col not in known:
+            raise error(f"{path}: unknown column {quoted(col)} (did you mean "
+                        f"{sc.nearest(col, known)!r}?); re-create it")
+    if len(set(names)) != len(names):
+        raise error(f"{path}: damaged table, a column named twice; re-create it")
+    missing = [c for c in required if c not in names]
+    if missing:
+        raise error(f"{path}: damaged table, columns missing: {', '.join(missing)}")
 
 
 def read_table(
@@ -181,7 +221,8 @@ def read_table(
     """Read a versioned table; check its header (against ``meta_fields``, when given: a key of
     neither it nor :data:`schema.DOCUMENT_KEYS` is refused), that the ``required`` columns are
     there and that it has no column of neither ``required`` nor ``optional``."""
-    text = read_text(path, error, "missing; the folder is incomplete (re-create it)")
+    text = read_text(path, error, "missing; the folder is incomplete (re-create it)",
+                     MAX_TABLE_BYTES, "table")
     first, _, body = text.partition("\n")
     if first.startswith("# "):
         meta = _check_header(Path(path), first, format_name, max_version, error)
@@ -202,18 +243,13 @@ def read_table(
     if meta_fields is not None:
         where = str(path if first.startswith("# ") else sidecar_path(path))
         sc.check_document(meta, {}, meta_fields, where, error, "re-create it")
+    known = (*required, *optional)
+    _check_columns(Path(path), body.partition("\n")[0], required, known, error)
     try:
         frame = pd.read_csv(io.StringIO(body), **_EXACT_FLOATS)
     except (ValueError, pd.errors.ParserError) as exc:
         raise error(f"{path}: damaged table ({exc}); re-create it") from None
-    missing = [c for c in required if c not in frame.columns]
-    if missing:
-        raise error(f"{path}: damaged table, columns missing: {', '.join(missing)}")
-    known = (*required, *optional)
-    for col in frame.columns:
-        if col not in known:
-            raise error(f"{path}: unknown column {col!r} (did you mean "
-                        f"{sc.nearest(col, known)!r}?); re-create it")
+    _check_columns(Path(path), None, required, known, error, list(map(str, frame.columns)))
     for col in frame.columns:  # integers beyond int64 (read as uint64 or text) overflow later
         values = frame[col]
         if values.dtype == np.uint64 and int(values.max()) > INT64_MAX or (
