@@ -36,13 +36,12 @@ from vtr_cli.logs.images import MAX_IMAGE_BYTES, check_image_size, compressed_si
 from vtr_cli.logs.stereo import read_calibration
 from vtr_cli.logs.writer import LogWriter, camera_info_fields
 from vtr_cli.store.regular import inside, read_regular
+from vtr_cli.store.schema import MAX_STAMP_NS
 
 # base_link (x forward, y left, z up) from camera optical (z forward, x right, y down)
 R_BASE_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 KITTI_RATE_HZ = 10.0
 STAMP_ORIGIN_NS = 1_000_000_000
-# a ROS 2 time stamp's seconds are an int32 (builtin_interfaces/Time): the latest stamp a log holds
-MAX_STAMP_NS = (2**31 - 1) * 1_000_000_000
 # a dataset's text file (times.txt, poses.txt, timestamps.txt) larger than this is not one:
 # 64 MiB is 300,000 lines of poses.txt (~200 bytes a line), 8 hours at KITTI's 10 Hz
 MAX_TEXT_BYTES = 64 * 2**20

@@ -4,6 +4,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+# the bounds of a robot's (plant's) parameters, (minimum, maximum, must be > 0), wherever one
+# is read (a scenario's [robot], a --params [plant], a summary's plant_model): 1000 Hz is past
+# any ground robot's control loop, 5 s of delay and 10 s of lag past any teleoperated one, and
+# the convergence check's band grows with rate x delay (a summary at 1e6 Hz never finished)
+PLANT_LIMITS: dict[str, tuple[float, float, bool]] = {
+    "control_rate_hz": (0.0, 1000.0, True), "delay_s": (0.0, 5.0, False),
+    "lag_s": (0.0, 10.0, False), "yaw_gain": (0.0, 5.0, True),
+    "understeer": (0.0, 100.0, False)}
+
 
 @dataclass(frozen=True)
 class ControllerParams:

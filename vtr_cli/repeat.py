@@ -26,7 +26,7 @@ from vtr_cli.logs.stereo import StereoOptions
 from vtr_cli.logs.writer import LogWriter
 from vtr_cli.logtruth import add_log_truth
 from vtr_cli.metrics import error_figures
-from vtr_cli.params import ControllerParams, IlcParams
+from vtr_cli.params import PLANT_LIMITS, ControllerParams, IlcParams
 from vtr_cli.record import Recorder, sim_metadata
 from vtr_cli.sim.drive import drive_repeat
 from vtr_cli.sim.passcam import PassCamera
@@ -456,6 +456,10 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
     }
     # the robot's control rate: --params' when given, else what the log shows (its commands)
     rate = plant.pop("control_rate_hz", 0.0) or run.control_rate_hz
+    if not 0.0 < rate <= PLANT_LIMITS["control_rate_hz"][1]:  # the check's band grows with it
+        raise LogError(f"{cfg.log}: its commands or frames come at {rate:g} Hz, beyond any "
+                       f"robot's control loop ({PLANT_LIMITS['control_rate_hz'][1]:g} Hz); "
+                       "give the robot's rate with --params ([plant] control_rate_hz)")
     return _Run(add_log_truth(vmap, cfg.log, run.steps), summary, controller, ilc,
                 PlantModel(rate, **plant), run.collector, tuning_file)
 

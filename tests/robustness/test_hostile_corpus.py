@@ -776,6 +776,35 @@ def corpus(tmp_path_factory):
         case(f"{cid}-out-through-a-link-into-the-map",
              [*cmd, "--map", m, *extra, "--out", m.parent / f"tlink-{m.name}" / out],
              "inside the vtr map")
+    # issue 29: tracebacks on values within the types but beyond what the code can take
+    from tests.datasets.test_kitti_raw import mat, write_drive
+    from tests.store.test_trials import _edit_steps
+    from vtr_cli.store.mapstore import load_map
+
+    ilc_check = ["ilc", "check", "--map", "MAP"]
+    for cid, key, value in (("rate-0", "control_rate_hz", 0), ("rate-1e6", "control_rate_hz", 1e6),
+                            ("delay-1e9", "delay_s", 1e9)):  # ZeroDivisionError, hang, MemoryError
+        map_case(f"ilc-check-plant-{cid}", lambda m, key=key, value=value: edit_json(
+            m / "trials" / "0002" / "summary.json", **{f"plant_model.{key}": value}),
+            ilc_check, f"plant_model.{key}")
+    map_case("report-summary-figure-1.7e308", lambda m: edit_json(
+        m / "trials" / "0002" / "summary.json", max_lateral_error_m=1.7e308), report,
+        "max_lateral_error_m")  # an OverflowError in the figures
+    map_case("report-step-figure-1.7e308", lambda m: _edit_steps(
+        load_map(m), 2, "lateral_error_m", "1.7e308"), report, "lateral_error_m")
+    map_case("export-path-nan-step-time", lambda m: _edit_steps(load_map(m), 2, "time_s", ""),
+             ["export", "path", "--map", "MAP", "--trial", 2, "--format", "tum", "--out",
+              root / "never.tum"], "time_s nan")  # was written as -9223372037.1
+    map_case("export-trial-step-time-beyond-a-log", lambda m: _edit_steps(
+        load_map(m), 2, "time_s", "3e9"), trial2, "time_s 3e+09")  # struct.error
+    map_case("export-map-vertex-stamp-beyond-a-log",
+             vertex_cell(1, str(2**62)), ["export", "map", "--map", "MAP", "--out",
+                                          root / "never-map.mcap"], "stamp_ns")  # struct.error
+    for cid, R in (("zero", np.zeros((3, 3))), ("2I", 2 * np.eye(3))):
+        d = write_drive(root / f"kraw-rect-{cid}")
+        f = d.parent / "calib_cam_to_cam.txt"
+        f.write_text(f.read_text().replace(f"R_rect_00: {mat(np.eye(3))}", f"R_rect_00: {mat(R)}"))
+        convert(f"kitti-raw-R_rect_00-{cid}", "kitti", d, "R_rect_00")
     return root, cases
 
 

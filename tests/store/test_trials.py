@@ -278,7 +278,10 @@ def _edit_steps(vmap, trial, column, value):
     ("vertex", "-1", "vertex -1 is not one of the map's"),
     ("vertex", "2.5", "'vertex' holds"),
     ("lateral_error_m", "far", "'lateral_error_m' holds"),
-    ("time_s", "", None),  # an empty cell of a number column is NaN: allowed (not measured)
+    ("lateral_error_m", "", None),  # an empty cell of a number column is NaN: not measured
+    # issue 29: but a step's time is always known (export wrote -9223372037.1 for a NaN one)
+    ("time_s", "", "time_s nan is outside 0 to"),
+    ("time_s", "3e9", "time_s 3e[+]09 is outside 0 to"),  # export trial: a struct.error
 ])
 def test_a_step_table_with_checksums_made_anew_is_still_checked(small_map, column, value, says):
     """A crafted steps.csv whose checksums were computed again (crafted-input review): a vertex

@@ -210,6 +210,8 @@ def T_imu_cam(date_dir: Path, cam_to_cam: Path, calib: dict) -> np.ndarray:
     T_cam_velo = _rigid(read_calib(velo_cam, date_dir), velo_cam)
     R_rect = np.eye(4)
     R_rect[:3, :3] = _get(calib, cam_to_cam, "R_rect_00", 9).reshape(3, 3)
+    # a rectification is a rotation: all zero was a LinAlgError, 2I doubled the ground truth
+    _check_rotation(R_rect[:3, :3], f"{cam_to_cam}: R_rect_00")
     return np.linalg.inv(R_rect @ T_cam_velo @ T_velo_imu)
 
 

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from vtr_cli.errors import ScenarioError
-from vtr_cli.params import ControllerParams, IlcParams, TeachParams
+from vtr_cli.params import PLANT_LIMITS, ControllerParams, IlcParams, TeachParams
 from vtr_cli.sim.sun import daylight_hours
 from vtr_cli.store.table import read_text
 
@@ -415,14 +415,16 @@ def _tuning(top: _Reader) -> tuple[ControllerParams, IlcParams]:
     return controller, ilc
 
 
+def _plant_number(r: _Reader, key: str, default: float | None = None) -> float:
+    """A robot's (plant's) parameter within :data:`vtr_cli.params.PLANT_LIMITS`."""
+    lo, hi, above = PLANT_LIMITS[key]
+    return r.number(key, default, minimum=None if above else lo, positive=above, maximum=hi)
+
+
 def _robot(r: _Reader) -> RobotParams:
     """The [robot] section."""
     return RobotParams(
-        control_rate_hz=r.number("control_rate_hz", positive=True, maximum=1000.0),
-        lag_s=r.number("lag_s", minimum=0.0, maximum=10.0),
-        delay_s=r.number("delay_s", minimum=0.0, maximum=5.0),
-        yaw_gain=r.number("yaw_gain", positive=True, maximum=5.0),
-        understeer=r.number("understeer", minimum=0.0, maximum=100.0),
+        **{k: _plant_number(r, k) for k in PLANT_LIMITS},
         max_yaw_rate_dps=r.number("max_yaw_rate_dps", positive=True, maximum=720.0),
         accel_mps2=r.number("accel_mps2", RobotParams.accel_mps2, positive=True, maximum=20.0),
         slope_yaw_per_m=r.number("slope_yaw_per_m", RobotParams.slope_yaw_per_m, minimum=0.0),
@@ -462,12 +464,11 @@ def load_tuning(path: Path) -> tuple[ControllerParams, IlcParams, dict[str, floa
         return sc.controller, sc.ilc, plant_of(sc.robot)
     top = _Reader(str(path), doc, "")
     pl = top.sub("plant", required=False)
-    plant = {"delay_s": pl.number("delay_s", 0.0, minimum=0.0, maximum=5.0),
-             "lag_s": pl.number("lag_s", 0.0, minimum=0.0, maximum=10.0),
-             "yaw_gain": pl.number("yaw_gain", 1.0, positive=True, maximum=5.0),
-             "understeer": pl.number("understeer", 0.0, minimum=0.0, maximum=100.0),
-             # 0: the log's (the rate of its command topic, else of its frames)
-             "control_rate_hz": pl.number("control_rate_hz", 0.0, minimum=0.0, maximum=1000.0),
+    plant = {k: _plant_number(pl, k, default) for k, default in
+             (("delay_s", 0.0), ("lag_s", 0.0), ("yaw_gain", 1.0), ("understeer", 0.0))}
+    plant |= {  # 0: the log's (the rate of its command topic, else of its frames)
+             "control_rate_hz": pl.number("control_rate_hz", 0.0, minimum=0.0,
+                                          maximum=PLANT_LIMITS["control_rate_hz"][1]),
              "max_yaw_rate_dps": pl.number("max_yaw_rate_dps", DEFAULT_PLANT_MAX_YAW_RATE_DPS,
                                            positive=True, maximum=720.0)}
     controller, ilc = _tuning(top)

@@ -478,8 +478,13 @@ def load_map(path: Path) -> VtrMap:
         ids = frame["vertex_id"].to_numpy(dtype=np.int64)
     except (ValueError, TypeError):
         raise MapFormatError(f"{f}: damaged (non-numeric values); re-create the map") from None
-    if not all(np.all(np.isfinite(v)) for v in cols.values()):
-        raise MapFormatError(f"{f}: damaged (NaN or infinite values); re-create the map")
+    if not all(np.all(np.abs(v) <= sc.MAX_NUMBER) for v in cols.values()):  # NaN fails too
+        raise MapFormatError(f"{f}: damaged (NaN, infinite or values beyond "
+                             f"+-{sc.MAX_NUMBER:g}); re-create the map")
+    if np.any((stamps < 0) | (stamps > sc.MAX_STAMP_NS)):
+        i = int(np.argmax((stamps < 0) | (stamps > sc.MAX_STAMP_NS)))
+        raise MapFormatError(f"{f}: damaged (vertex {i}: stamp_ns {stamps[i]} is outside 0 to "
+                             f"{sc.MAX_STAMP_NS}, what a log holds); re-create the map")
     if not np.array_equal(ids, np.arange(len(frame))) or np.any(np.diff(cols["distance_m"]) <= 0):
         raise MapFormatError(f"{f}: damaged (vertex ids or distances out of order)")
     if info.vertex_spacing_m > MAX_FRAME_TRAVEL_M:  # a crafted spacing would lift the bound

@@ -19,13 +19,26 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 Check = Callable[[Any], bool]
+# the latest stamp a log holds: a ROS 2 time stamp's seconds are an int32
+# (builtin_interfaces/Time); a stamp is never before the epoch. A vertex's or step's stamp
+# outside 0 to this is refused on read (export would fail to write it, or write nonsense)
+MAX_STAMP_NS = (2**31 - 1) * 1_000_000_000
 # the keys of every versioned document besides its schema's (its format, version and checksum)
 DOCUMENT_KEYS = ("format", "version", "sha256")
 
 
+# the magnitude of a number a document or a table may hold (a stamp in ns is an integer, checked
+# on its own): no quantity vtr writes comes near it in its unit (lengths within a 20 km route,
+# times within MAX_STAMP_NS, 2.1e9 s), and it leaves float64 room for every square, sum and
+# span a reader takes (report's axes overflowed on a figure of 1.7e308)
+MAX_NUMBER = 1e15
+
+
 def number(v: Any) -> bool:
-    """A finite int or float (JSON has no NaN; bool is not a number here)."""
-    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+    """A finite int or float of magnitude at most :data:`MAX_NUMBER` (JSON has no NaN; bool is
+    not a number here)."""
+    return (isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+            and abs(v) <= MAX_NUMBER)
 
 
 def number_or_null(v: Any) -> bool:
@@ -83,6 +96,14 @@ def positive(v: Any) -> bool:
     return number(v) and v > 0
 
 
+def within(minimum: float, maximum: float, above: bool = False) -> Check:
+    """A finite number from ``minimum`` to ``maximum`` (``above``: greater than ``minimum``)."""
+    def ok(v: Any) -> bool:
+        return number(v) and (v > minimum if above else v >= minimum) and v <= maximum
+    ok.__name__ = f"a number {'>' if above else '>='} {minimum:g} and <= {maximum:g}"
+    return ok
+
+
 def count(v: Any) -> bool:
     """An integer >= 0."""
     return integer(v) and v >= 0
@@ -138,7 +159,8 @@ def hex_digest(n: int) -> Check:
     return ok
 
 
-_NAMES = {number: "a number", number_or_null: "a number or null", integer: "an integer",
+_NAMES = {number: f"a number within +-{MAX_NUMBER:g}",
+          number_or_null: f"a number within +-{MAX_NUMBER:g} or null", integer: "an integer",
           text: "a string", flag: "true or false", mapping: "an object", texts: "a list of strings",
           positive: "a positive number", count: "an integer >= 0",
           positive_count: "a positive integer", integer_text: "a string of an integer",

@@ -22,6 +22,7 @@ import numpy as np
 import pandas as pd
 
 from vtr_cli.errors import IlcMemoryError, LogError, MapFormatError, TrialError
+from vtr_cli.params import PLANT_LIMITS
 from vtr_cli.store import schema as sc
 from vtr_cli.store.atomic import (
     atomic_write_text,
@@ -66,7 +67,7 @@ _ILC = {"law": sc.text, "gamma_u": sc.number, "gamma_l": sc.number, "gamma_h": s
         "ic_learning_ramp": sc.flag, "freeze_growth_m": sc.number, "speed_schedule": sc.flag,
         "q_cutoff_cpm": sc.number, "no_q_lateral": sc.number, "no_q_heading": sc.number,
         "no_r": sc.number, "no_s": sc.number, "gain_speed_mps": sc.number}
-_PLANT = {k: sc.number for k in ("control_rate_hz", "delay_s", "lag_s", "yaw_gain", "understeer")}
+_PLANT = {k: sc.within(lo, hi, above) for k, (lo, hi, above) in PLANT_LIMITS.items()}
 _SPEED_AUTO = {"start_mps": sc.number_or_null, "step_mps": sc.number,
                "max_lateral_error_m": sc.number, "max_mps": sc.number}
 SUMMARY_OPTIONAL = {"ilc": sc.flag, "law": sc.text, "degraded": sc.flag, "steps": sc.count,
@@ -430,6 +431,19 @@ def _check_steps(f: Path, frame: pd.DataFrame, n_vertices: int, fix: str) -> Non
             shown = bad.iloc[0] if len(bad) else col.iloc[0]
             raise MapFormatError(f"{f}: damaged ({c!r} holds {shown!r:.40}, not "
                                  f"{'whole numbers' if c in integers else 'numbers'}); {fix}")
+    for c in frame.columns:  # a figure past any quantity's (report's axes overflowed)
+        col = frame[c]
+        if pd.api.types.is_float_dtype(col) and (col.abs() > sc.MAX_NUMBER).any():
+            i = int(np.argmax(col.abs().to_numpy() > sc.MAX_NUMBER))
+            raise MapFormatError(f"{f}: damaged (row {i + 1}: {c} {float(col.iloc[i]):g} is "
+                                 f"beyond +-{sc.MAX_NUMBER:g}, what any figure takes); {fix}")
+    for c, scale in (("stamp_ns", 1), ("time_s", 1e-9)):  # stamps a log can hold, no NaN
+        t = frame[c].to_numpy(dtype=float) if c in frame.columns else np.zeros(0)
+        bad = np.flatnonzero(~((t >= 0) & (t <= sc.MAX_STAMP_NS * scale)))
+        if bad.size:
+            i = int(bad[0])
+            raise MapFormatError(f"{f}: damaged (row {i + 1}: {c} {float(t[i]):g} is outside 0 to "
+                                 f"{sc.MAX_STAMP_NS * scale:g}, what a log holds); {fix}")
     v = frame["vertex"].to_numpy()
     outside = np.flatnonzero((v < 0) | (v >= n_vertices))
     if outside.size:
