@@ -50,19 +50,26 @@ def _noise_texture(rng: np.random.Generator, h: int, w: int, contrast: float,
 
     ``periodic``: the texture tiles without seams (noise and blobs wrap around its edges).
     """
+    # in place, one float32 image and one temporary at a time (the same arithmetic as the
+    # expressions it replaces, so the same texture): a world's ground has millions of cells
     img = np.zeros((h, w), np.float32)
     amp = 1.0
     for cells in octaves:
         small = rng.random((max(2, h * cells // max(h, w)), max(2, cells))).astype(np.float32)
         if periodic:  # upsample the grid with its wrapped neighbours, keep the middle tile
             big = cv2.resize(np.tile(small, (3, 3)), (3 * w, 3 * h),
-                             interpolation=cv2.INTER_CUBIC)
-            img += amp * big[h:2 * h, w:2 * w]
+                             interpolation=cv2.INTER_CUBIC)[h:2 * h, w:2 * w]
         else:
-            img += amp * cv2.resize(small, (w, h), interpolation=cv2.INTER_CUBIC)
+            big = cv2.resize(small, (w, h), interpolation=cv2.INTER_CUBIC)
+        np.multiply(big, np.float32(amp), out=big)
+        img += big
+        del big
         amp *= 0.6
-    img = (img - img.min()) / max(float(np.ptp(img)), 1e-6)
-    out = (60 + 120 * img).astype(np.float32)
+    img -= img.min()
+    img /= np.float32(max(float(np.ptp(img)), 1e-6))
+    img *= np.float32(120)
+    img += np.float32(60)
+    out = img
     n_blobs = h * w // 150
     ys, xs = rng.integers(0, h, n_blobs), rng.integers(0, w, n_blobs)
     rs = rng.integers(1, 5, n_blobs)
@@ -72,9 +79,16 @@ def _noise_texture(rng: np.random.Generator, h: int, w: int, contrast: float,
         for dx, dy in shifts:
             cv2.circle(out, (int(x) + dx, int(y) + dy), int(r), float(v), -1,
                        lineType=cv2.LINE_AA)
-    out = 128 + contrast * (out - 128)
-    padded = np.pad(out, 2, mode="wrap" if periodic else "reflect")
-    return np.clip(cv2.GaussianBlur(padded, (3, 3), 0.8)[2:-2, 2:-2], 0, 255).astype(np.uint8)
+    out -= np.float32(128)
+    out *= np.float32(contrast)
+    out += np.float32(128)
+    if periodic:
+        blurred = cv2.GaussianBlur(np.pad(out, 2, mode="wrap"), (3, 3), 0.8)[2:-2, 2:-2]
+    else:  # np.pad's "reflect" is OpenCV's BORDER_REFLECT_101: no padded copy needed
+        blurred = cv2.GaussianBlur(out, (3, 3), 0.8, borderType=cv2.BORDER_REFLECT_101)
+    del out, img
+    np.clip(blurred, 0, 255, out=blurred)
+    return blurred.astype(np.uint8)
 
 
 DETAIL_TILE_M = 2.56  # the near-ground detail texture repeats every 2.56 m
@@ -199,6 +213,8 @@ SHADOW_FINE_SIGMA_PX = 4.0
 # points a cell each way (at most one a ground pixel) at which a coarse shadow's hull is filled:
 # its edge kept to a sixteenth of the blur, which moves the mask by under 0.4 / 32 of the disc
 COARSE_SUPERSAMPLE = 8
+SHADE_STRIP = 256  # rows of the ground shaded at once (Lighting._ground_shade)
+SHADE_HALO = 8  # rows beyond a strip its blur (sigma 1: 4 rows) and Sobel (1 row) read
 SHADE_SCALE = 64.0  # the per-pixel light factor of the ground, stored as uint8 times this
 # the auto-exposure keeps the mean level of the image's lower half (the ground the robot drives
 # on, which it localizes against) within this band
@@ -251,8 +267,11 @@ class Lighting:
         self.face_gain = np.array([FACE_ALBEDO * k * _irradiance(sun, f.normal)
                                    for f in world.faces], np.float32)
         shade = self._ground_shade(world, sun, k)
-        self.ground = np.clip(world.ground * shade, 0, 255).astype(np.uint8)
-        self.shade = np.clip(shade * SHADE_SCALE, 0, 255).astype(np.uint8)
+        lit_ground = np.multiply(world.ground, shade)  # float32, one buffer for both
+        self.ground = np.clip(lit_ground, 0, 255, out=lit_ground).astype(np.uint8)
+        np.multiply(shade, np.float32(SHADE_SCALE), out=shade)
+        self.shade = np.clip(shade, 0, 255, out=shade).astype(np.uint8)
+        del lit_ground, shade
         sky = k * sun.diffuse_w_m2 / NOON.diffuse_w_m2 * noon
         self.panorama = np.clip(world.panorama * np.where(world.sky_mask, sky, k * lit),
                                 0, 255).astype(np.uint8)
@@ -261,18 +280,29 @@ class Lighting:
         """The ground's light factor per texture pixel: its relief's Lambertian shading in the
         sun outside the cast shadows, the sky's light everywhere."""
         res = world.params.ground_res_m
-        height = cv2.GaussianBlur(world.ground.astype(np.float32), (0, 0), 1.0)
         scale = np.float32(RELIEF_M_PER_DN / (8.0 * res))  # Sobel's 3x3 sums 8x the slope
-        gx = cv2.Sobel(height, cv2.CV_32F, 1, 0, ksize=3, scale=float(scale))
-        gy = cv2.Sobel(height, cv2.CV_32F, 0, 1, ksize=3, scale=float(scale))
         sx, sy, sz = (np.float32(c) for c in sun.direction)
-        # the normal is (-gx, -gy, 1) / |.|, texture columns along +x and rows along +y
-        cos_i = (sz - gx * sx - gy * sy) / np.sqrt(1.0 + gx * gx + gy * gy)
-        direct = np.float32(k * sun.direct_w_m2) * np.maximum(cos_i, 0.0)
-        del gx, gy, cos_i
+        h = world.ground.shape[0]
+        direct = np.empty(world.ground.shape, np.float32)
+        # in strips of rows, each with SHADE_HALO rows of its neighbours (the blur's and the
+        # Sobel's reach), so the float32 temporaries are a strip's, not the ground's: the
+        # same values as the whole image at once, whose border the strips' outer edges share
+        for r0 in range(0, h, SHADE_STRIP):
+            r1 = min(r0 + SHADE_STRIP, h)
+            a, b = max(r0 - SHADE_HALO, 0), min(r1 + SHADE_HALO, h)
+            height = cv2.GaussianBlur(world.ground[a:b].astype(np.float32), (0, 0), 1.0)
+            gx = cv2.Sobel(height, cv2.CV_32F, 1, 0, ksize=3, scale=float(scale))[r0 - a:r1 - a]
+            gy = cv2.Sobel(height, cv2.CV_32F, 0, 1, ksize=3, scale=float(scale))[r0 - a:r1 - a]
+            # the normal is (-gx, -gy, 1) / |.|, texture columns along +x and rows along +y
+            cos_i = (sz - gx * sx - gy * sy) / np.sqrt(1.0 + gx * gx + gy * gy)
+            direct[r0:r1] = np.float32(k * sun.direct_w_m2) * np.maximum(cos_i, 0.0)
         if sun.elevation_deg > 0.0:
-            direct *= 1.0 - self._shadow_mask(world, sun)
-        return direct + np.float32(k * sun.diffuse_w_m2)
+            mask = self._shadow_mask(world, sun)
+            np.subtract(np.float32(1.0), mask, out=mask)
+            direct *= mask
+            del mask
+        direct += np.float32(k * sun.diffuse_w_m2)
+        return direct
 
     @staticmethod
     def _shadow_mask(world: World, sun: Sun) -> np.ndarray:
