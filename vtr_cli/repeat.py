@@ -33,6 +33,7 @@ from vtr_cli.sim.passcam import PassCamera
 from vtr_cli.sim.scenario import (
     DEFAULT_PLANT_MAX_YAW_RATE_DPS,
     Scenario,
+    check_pass_budget,
     load_scenario,
     load_tuning,
     plant_of,
@@ -340,6 +341,8 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied: Memor
     else:
         speed = cfg.speed_mps if cfg.speed_mps is not None else \
             scenario.speed_for_trial(cfg.trial)
+    check_pass_budget(scenario, speed, "--speed" if cfg.speed_mps is not None or cfg.speed_auto
+                      else "[repeat] speed_mps")  # --speed 1e-9 never finished
     controller = scenario.controller
     if cfg.curvature_ff is not None:
         controller = dataclasses.replace(controller, curvature_ff=cfg.curvature_ff)

@@ -805,6 +805,27 @@ def corpus(tmp_path_factory):
         f = d.parent / "calib_cam_to_cam.txt"
         f.write_text(f.read_text().replace(f"R_rect_00: {mat(np.eye(3))}", f"R_rect_00: {mat(R)}"))
         convert(f"kitti-raw-R_rect_00-{cid}", "kitti", d, "R_rect_00")
+    # issue 29: values each within their bounds that together ask for more than the machine
+    # holds (GB of texture, steps or band), refused before any work naming the key
+    for cid, text, names in (
+            ("ground-res-0.005", SMALL_SCENARIO + "[world]\nground_res_m = 0.005\n",
+             "ground_res_m = 0.005"),
+            ("route-2-km", SMALL_SCENARIO.replace("[[3.0, 0.0], [3.0, 0.3], [3.0, 0.0]]",
+                                                  "[[2000.0, 0.0]]"), "ground_res_m"),
+            ("ground-range-60", SMALL_SCENARIO + "[world]\nground_range_m = 60\n",
+             "ground_range_m = 60"),
+            ("1000-hz-spacing-1e-4", SMALL_SCENARIO.replace("control_rate_hz = 10",
+                                                            "control_rate_hz = 1000")
+             + "[teach]\nvertex_spacing_m = 1e-4\n", "vertex_spacing_m = 0.0001"),
+            ("1000-hz-at-0.01-mps", SMALL_SCENARIO.replace(
+                "control_rate_hz = 10", "control_rate_hz = 1000").replace(
+                "speed_mps = 0.5", "speed_mps = 0.01"), "control_rate_hz = 1000")):
+        f = root / f"budget-{cid}.toml"
+        f.write_text(text)
+        case(f"scenario-{cid}-sim-record", ["sim", "record", f, "--out", root / "never.mcap"],
+             names)
+        case(f"scenario-{cid}-teach", ["teach", "--sim", f, "--map", m_out], names)
+    case("repeat-speed-1e-9", [*rep, "--speed", "1e-9"], "--speed = 1e-09")
     return root, cases
 
 

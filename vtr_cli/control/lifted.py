@@ -42,6 +42,7 @@ def one_blas_thread(fn):
 # a response is followed until it has fallen below this fraction of its peak for good: what
 # the band leaves out is then of the order of the linearization's own error or less
 HORIZON_TOLERANCE = 1e-5
+MIN_SPACING_M = 1e-3  # a vertex's spacing is linearized at this at least
 MAX_HORIZON_S = 60.0  # a barely damped loop (gains near instability) is followed this long
 
 
@@ -293,5 +294,5 @@ def linearization(distance_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np
     v = np.maximum(np.where(np.isfinite(v), v, fill), MIN_SPEED_MPS)
     h = np.where(np.isfinite(h), h, 0.0)
     last = distance_m[-1] - distance_m[-2] if n > 1 else 0.2
-    ds = np.maximum(np.diff(distance_m, append=distance_m[-1] + last), 1e-3)
+    ds = np.maximum(np.diff(distance_m, append=distance_m[-1] + last), MIN_SPACING_M)
     return ds, v, h

@@ -30,6 +30,7 @@ import numpy as np
 
 from vtr_cli.logs.calib import StereoCalibration, from_camera_infos
 from vtr_cli.logs.writer import camera_info_fields
+from vtr_cli.sim.budget import ground_grid
 from vtr_cli.sim.route import Route
 from vtr_cli.sim.scenario import CameraParams, LightParams, WorldParams
 from vtr_cli.sim.sun import Sun, sun_at
@@ -102,12 +103,8 @@ class World:
     def __init__(self, route: Route, params: WorldParams):
         self.params = params
         rng = np.random.default_rng([params.seed, 1])
-        margin = params.ground_range_m + 2.0
-        self.x0 = float(route.x_m.min() - margin)
-        self.y0 = float(route.y_m.min() - margin)
-        res = params.ground_res_m
-        w = int(math.ceil((route.x_m.max() + margin - self.x0) / res))
-        h = int(math.ceil((route.y_m.max() + margin - self.y0) / res))
+        self.x0, self.y0, w, h = ground_grid(route.x_m, route.y_m, params.ground_range_m,
+                                             params.ground_res_m)
         self.ground = _noise_texture(rng, h, w, params.texture_contrast,
                                      octaves=(max(4, w // 200), max(8, w // 40), max(16, w // 10),
                                               max(32, w // 4)))

@@ -20,6 +20,7 @@ import numpy as np
 
 from vtr_cli.errors import ScenarioError
 from vtr_cli.params import PLANT_LIMITS, ControllerParams, IlcParams, TeachParams
+from vtr_cli.sim.budget import budget_problem, ground_grid, run_cost
 from vtr_cli.sim.sun import daylight_hours
 from vtr_cli.store.table import read_text
 
@@ -622,7 +623,47 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
         sha256=hashlib.sha256(text.encode()).hexdigest(),
     )
     top.refuse_unknown()
+    _check_budget(scenario)
     return scenario
+
+
+def texture_cells(scenario: Scenario) -> int:
+    """The cells of the ground texture a camera of ``scenario`` renders from."""
+    from vtr_cli.sim.route import build_route
+
+    route = build_route(scenario.segments)
+    w = scenario.world
+    _, _, width, height = ground_grid(route.x_m, route.y_m, w.ground_range_m, w.ground_res_m)
+    return width * height
+
+
+def check_pass_budget(scenario: Scenario, speed_mps: float, speed_key: str,
+                      cells: int | None = None) -> None:
+    """Refuse (ScenarioError, one line naming the key) a pass at ``speed_mps`` (``speed_key``
+    says where it was given) whose estimated memory (:mod:`vtr_cli.sim.budget`) is beyond
+    vtr's budget, before any work."""
+    cells = texture_cells(scenario) if cells is None else cells
+    r, w = scenario.robot, scenario.world
+    cost = run_cost(scenario.length_m, scenario.teach.vertex_spacing_m, speed_mps,
+                    r.control_rate_hz, cells)
+    problem = budget_problem(cost, {
+        "texture": (f"[world] ground_res_m = {w.ground_res_m:g} with ground_range_m = "
+                    f"{w.ground_range_m:g} around the route",
+                    "raise ground_res_m, lower ground_range_m or shorten the route"),
+        "steps": (f"[robot] control_rate_hz = {r.control_rate_hz:g} at {speed_key} = "
+                  f"{speed_mps:g} m/s over {scenario.length_m:g} m",
+                  "raise the speed or lower the rate"),
+        "band": (f"[teach] vertex_spacing_m = {scenario.teach.vertex_spacing_m:g} over "
+                 f"{scenario.length_m:g} m", "raise the spacing or shorten the route")})
+    if problem:
+        raise ScenarioError(f"{scenario.source}: {problem}")
+
+
+def _check_budget(scenario: Scenario) -> None:
+    """The teach pass and the slowest repeat within vtr's memory budget."""
+    cells = texture_cells(scenario)
+    check_pass_budget(scenario, scenario.teach_speed_mps, "[path] teach_speed_mps", cells)
+    check_pass_budget(scenario, min(scenario.speeds_mps), "[repeat] speed_mps", cells)
 
 
 def load_scenario(path: Path) -> Scenario:
