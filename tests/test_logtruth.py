@@ -167,3 +167,39 @@ def test_a_teach_log_of_map_json_that_is_no_path_gives_no_true_errors(tmp_path, 
         with caplog.at_level("WARNING"):
             assert lt.add_log_truth(vmap, tmp_path / "r.mcap", steps) is steps
         assert "source.log" in caplog.text
+
+
+def test_a_teach_log_recorded_again_at_its_path_gives_no_true_errors(tmp_path, monkeypatch,
+                                                                      caplog):
+    """Issue 29: re-recording the teach log at its old path silently changed every later
+    trial's true errors (0.43 -> 2.36 m): nothing recorded which log the map was taught
+    from. map.json's source.log_identity (size, stamps, truth digest) is checked first; a log
+    of another size or ground truth gives no true errors, said on stderr."""
+    from types import SimpleNamespace
+
+    import pandas as pd
+
+    import vtr_cli.logtruth as lt
+
+    teach = tmp_path / "teach.mcap"
+    teach.write_bytes(b"x" * 100)
+    series = (np.array([0, 10], np.int64), [np.eye(4), np.eye(4)])
+    monkeypatch.setattr(lt, "_truth", lambda path: series)
+    ident = lt.log_identity(teach, 0, 10)
+    assert ident["size_bytes"] == 100 and ident["truth_poses"] == 2
+    steps = pd.DataFrame({"stamp_ns": [0], "vertex": [0]})
+    vmap = SimpleNamespace(path=tmp_path, vertices=SimpleNamespace(stamp_ns=np.array([0])),
+                           info=SimpleNamespace(source={"kind": "log", "log": str(teach),
+                                                        "log_identity": ident}))
+    assert "true_x_m" in lt.add_log_truth(vmap, tmp_path / "r.mcap", steps)  # the same log
+    moved = np.eye(4)
+    moved[0, 3] = 1.9
+    monkeypatch.setattr(lt, "_truth", lambda path: (series[0], [np.eye(4), moved]))
+    with caplog.at_level("WARNING"):
+        assert lt.add_log_truth(vmap, tmp_path / "r.mcap", steps) is steps
+    assert "not the log the map was taught from (its ground truth differs" in caplog.text
+    teach.write_bytes(b"x" * 101)
+    caplog.clear()
+    with caplog.at_level("WARNING"):
+        assert lt.add_log_truth(vmap, tmp_path / "r.mcap", steps) is steps
+    assert "101 bytes, the map was taught from 100" in caplog.text

@@ -10,8 +10,10 @@ in the true pose of the vertex the estimate used (the teach log's ground truth a
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +40,54 @@ def _truth(path: Path) -> tuple[np.ndarray, list[np.ndarray]] | None:
     return read_poses(lg, TRUTH_TOPIC)
 
 
+def truth_digest(series: tuple[np.ndarray, list[np.ndarray]] | None) -> str | None:
+    """SHA-256 of a ground-truth series (its stamps as int64, its poses as float64), None
+    for none."""
+    if series is None:
+        return None
+    h = hashlib.sha256(np.asarray(series[0], dtype="<i8").tobytes())
+    h.update(np.asarray(series[1], dtype="<f8").tobytes())
+    return h.hexdigest()
+
+
+def log_size(path: Path | str) -> int:
+    """The bytes of a log: its file's, or a folder's (a rosbag2 bag) files' together."""
+    if os.path.isdir(path):
+        return sum(e.stat(follow_symlinks=False).st_size for e in os.scandir(path)
+                   if e.is_file(follow_symlinks=False))
+    return os.stat(path).st_size
+
+
+def log_identity(path: Path, first_stamp_ns: int, last_stamp_ns: int) -> dict:
+    """map.json's ``source.log_identity`` of the teach log at ``path``: its size, the stamps
+    of the first and last frames taught, and the digest of its ground truth."""
+    try:
+        truth = _truth(path)
+    except LogError:  # unreadable now: no true errors will be taken from it either
+        truth = None
+    return {"size_bytes": log_size(path), "first_stamp_ns": int(first_stamp_ns),
+            "last_stamp_ns": int(last_stamp_ns),
+            "truth_poses": 0 if truth is None else len(truth[0]),
+            "truth_sha256": truth_digest(truth)}
+
+
+def _changed(vmap: VtrMap, teach_log: str, taught) -> str | None:
+    """Why the teach log at ``teach_log`` is not the one the map was taught from (its
+    ``source.log_identity``), or None when it is (or the map, taught before vtr kept the
+    identity, cannot tell: said on stderr)."""
+    ident = vmap.info.source.get("log_identity")
+    if ident is None:
+        log.info("%s records no identity of its teach log (taught before vtr kept one): the "
+                 "true errors are taken from %s as it is now", vmap.path / "map.json", teach_log)
+        return None
+    size = log_size(teach_log)
+    if size != ident["size_bytes"]:
+        return f"{size} bytes, the map was taught from {ident['size_bytes']}"
+    if truth_digest(taught) != ident["truth_sha256"]:
+        return "its ground truth differs from the one the map was taught with"
+    return None
+
+
 def _inside(series: tuple[np.ndarray, list], t_ns: int) -> bool:
     return bool(series[0][0] <= t_ns <= series[0][-1])
 
@@ -61,6 +111,11 @@ def add_log_truth(vmap: VtrMap, repeat_log: Path, steps: pd.DataFrame) -> pd.Dat
         taught = _truth(Path(teach_log))
     except LogError as exc:
         log.warning("no true errors: %s", exc)
+        return steps
+    why = _changed(vmap, teach_log, taught)
+    if why is not None:  # re-recorded at its old path: its truth is another pass's
+        log.warning("%s: not the log the map was taught from (%s): no true errors for %s; "
+                    "give the map's own teach log at that path", teach_log, why, repeat_log)
         return steps
     if taught is None:
         log.warning("%s has no %s: no true errors for %s", teach_log, TRUTH_TOPIC, repeat_log)

@@ -27,6 +27,7 @@ import numpy as np
 from vtr_cli.errors import LogError, VtrError
 from vtr_cli.logs.poses import checked_pose, interpolate_pose, pose_from, read_poses
 from vtr_cli.logs.stereo import StereoOptions
+from vtr_cli.logtruth import log_identity
 from vtr_cli.params import TeachParams
 from vtr_cli.store.keyframes import KEYFRAMES_DIR, Keyframe, KeyframeWriter
 from vtr_cli.store.mapstore import (
@@ -335,7 +336,8 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
                   "disparity_offset_px": vo.disparity_offset_px}
         source = {"kind": "log", "log": os.path.abspath(log.path),
                   "odometry": cfg.odometry_topic or "stereo-vo", "gravity": gravity,
-                  **({"recorded_by": sim} if sim else {})}
+                  **({"recorded_by": sim} if sim else {}),
+                  "log_identity": log_identity(log.path, stamps[0], stamps[-1])}
         info = replace(new_map_info(source, vertices, spacing, cfg.teach.vertex_rotation_deg),
                        map_id=map_id, camera=camera,
                        keyframes={**keyframes.close(),

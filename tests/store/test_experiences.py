@@ -16,7 +16,7 @@ from vtr_cli.store.experiences import (
     update_experiences,
 )
 from vtr_cli.store.keyframes import Keyframe, block_name
-from vtr_cli.store.mapstore import MAP_FILE, load_map
+from vtr_cli.store.mapstore import MAP_FILE, MAP_VERSION, load_map
 from vtr_cli.store.table import dump_json
 
 
@@ -58,7 +58,7 @@ def test_experiences_round_trip_with_their_pose_and_bytes(vmap_dir):
     # 61 B a feature (uv 8, descriptor 32, xyz 12, level 1, size 4, response 4) + the pose
     assert up.bytes == (40 + 60) * 61 + 2 * 128
     vmap = load_map(vmap_dir)
-    assert vmap.version == 2
+    assert vmap.version == MAP_VERSION
     store = vmap.experiences
     for v, k in kfs.items():
         (e,) = store.at(v)
@@ -99,13 +99,15 @@ def test_a_version_1_map_reads_without_experiences_and_is_upgraded_when_adding(v
     f = vmap_dir / MAP_FILE
     doc = json.loads(f.read_text())
     doc.pop("sha256")
+    doc["source"].pop("log_identity", None)  # a key of version 3
     f.write_text(dump_json({**doc, "version": 1}))  # a map of the previous version
     vmap = load_map(vmap_dir)
     assert vmap.version == 1 and len(vmap.experiences) == 0  # its folder is not read
     shutil.rmtree(vmap_dir / EXPERIENCES_DIR)
     add(vmap_dir, 2, [NewExperience(6, keyframe(1), pose(0.0))])
     vmap = load_map(vmap_dir)
-    assert vmap.version == 2 and [e.vertex for e in vmap.experiences.entries.values()] == [6]
+    assert vmap.version == MAP_VERSION
+    assert [e.vertex for e in vmap.experiences.entries.values()] == [6]
     assert vmap.info == load_map(vmap_dir).info and len(vmap.vertices) > 0
 
 
@@ -183,7 +185,7 @@ def test_info_map_lists_a_map_without_experiences(small_map, tmp_path):
 
     out = json.loads(vtr("info", "--map", small_map, "--json").stdout)
     assert out["experiences_total"] == 0 and out["experiences"] == [] and out["trials"] == []
-    assert out["format_version"] == 2 and out["keyframes"] == 0 and out["vertices"] > 0
+    assert out["format_version"] == MAP_VERSION and out["keyframes"] == 0 and out["vertices"] > 0
     assert "experiences: 0 at 0 vertices" in vtr("info", "--map", small_map).stdout
     assert vtr("info").returncode == 2  # neither a LOG nor --map
     one_line_error(vtr("info", "--map", tmp_path / "nowhere"), 1, "no such map folder")
@@ -196,13 +198,15 @@ def test_a_version_1_maps_stale_folder_is_replaced_not_read_when_adding(vmap_dir
     f = vmap_dir / MAP_FILE
     doc = json.loads(f.read_text())
     doc.pop("sha256")
+    doc["source"].pop("log_identity", None)  # a key of version 3
     f.write_text(dump_json({**doc, "version": 1}))
     (vmap_dir / EXPERIENCES_DIR).mkdir()
     (vmap_dir / EXPERIENCES_DIR / INDEX_FILE).write_text("not what vtr wrote")
     up = add(vmap_dir, 1, [NewExperience(6, keyframe(1), pose(0.0))])
     assert (up.added, up.total) == (1, 1)
     vmap = load_map(vmap_dir)
-    assert vmap.version == 2 and [e.vertex for e in vmap.experiences.entries.values()] == [6]
+    assert vmap.version == MAP_VERSION
+    assert [e.vertex for e in vmap.experiences.entries.values()] == [6]
 
 
 def _alarm_after(seconds: int):

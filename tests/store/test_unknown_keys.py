@@ -28,6 +28,7 @@ from vtr_cli.store.mapstore import (
     CAMERA_OPTIONAL,
     GRAVITY_FIELDS,
     MAP_FILE,
+    MAP_VERSION,
     RECORDED_BY_FIELDS,
     SOURCE_FIELDS,
     load_map,
@@ -159,8 +160,8 @@ def test_a_map_json_nested_past_the_parser_is_refused_as_damaged(log_map):
 def test_a_newer_map_version_is_refused_as_such_before_its_keys(log_map):
     f = log_map / MAP_FILE
     good = f.read_text()
-    edit_json(f, lambda d: d.update(version=3, lenght_m=1.0))
-    with pytest.raises(MapFormatError, match="version 3 is newer.*written by a newer vtr"):
+    edit_json(f, lambda d: d.update(version=MAP_VERSION + 1, lenght_m=1.0))
+    with pytest.raises(MapFormatError, match=f"version {MAP_VERSION + 1} is newer.*written by"):
         load_map(log_map)
     f.write_text(good)
     edit_json(f, lambda d: d["keyframes"].update(version=3, block_sise=64))

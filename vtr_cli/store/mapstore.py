@@ -52,7 +52,8 @@ from vtr_cli.store.table import (
 )
 
 MAP_FORMAT = "vtr-map"
-MAP_VERSION = 2  # 2: experiences/ (version-1 maps still read, without experiences)
+MAP_VERSION = 3  # 2: experiences/ (version-1 maps still read, without experiences);
+# 3: source.log_identity (the teach log's, checked before true errors are taken from it)
 VERTICES_FORMAT = "vtr-vertices"
 VERTICES_VERSION = 1
 MAP_FILE = "map.json"
@@ -197,10 +198,16 @@ RECORDED_BY_FIELDS = {"pass": sc.one_of("teach", "repeat"), "scenario": sc.text,
                       "scenario_sha256": sc.hex_digest(64), "stamp_origin_ns": sc.integer_text,
                       "trial": sc.integer_text, "time_of_day_h": sc.number_text,
                       "robot": sc.json_object_text}
+# the teach log's identity (map.json version 3): its size, the stamps of its first and last
+# stereo frames taught, and a digest of its ground truth (None: it has none)
+LOG_IDENTITY_FIELDS = {"size_bytes": sc.count, "first_stamp_ns": sc.integer,
+                       "last_stamp_ns": sc.integer, "truth_poses": sc.count,
+                       "truth_sha256": sc.optional(sc.hex_digest(64))}
 SOURCE_FIELDS = {"kind": sc.text, "scenario": sc.text, "scenario_file": sc.text,
                  "scenario_sha256": sc.text, "teach_speed_mps": sc.number, "log": sc.text,
                  "odometry": sc.text, "gravity": sc.record(GRAVITY_FIELDS),
-                 "recorded_by": sc.record(RECORDED_BY_FIELDS)}
+                 "recorded_by": sc.record(RECORDED_BY_FIELDS),
+                 "log_identity": sc.record(LOG_IDENTITY_FIELDS)}
 MAP_FIELDS = {
     "map_id": sc.text, "created_utc": sc.text, "source": sc.record(SOURCE_FIELDS),
     "vertex_spacing_m": sc.positive, "vertex_rotation_deg": sc.number,
@@ -446,6 +453,9 @@ def _read_map_json(path: Path) -> tuple[int, MapInfo]:
     fix = "re-create the map with `vtr teach`"
     doc = read_json(f, MAP_FORMAT, MAP_VERSION, MapFormatError, fix)
     sc.check_document(doc, MAP_FIELDS, MAP_OPTIONAL, str(f), MapFormatError, fix)
+    if doc["version"] < 3 and "log_identity" in doc["source"]:  # a key of version 3
+        raise MapFormatError(f"{f}: version {doc['version']} has no source.log_identity "
+                             f"(a key of version 3); {fix}")
     if doc.get("camera") is not None:
         sc.check_document(doc["camera"], CAMERA_FIELDS, CAMERA_OPTIONAL, f"{f}: camera",
                           MapFormatError, fix, document=False)
