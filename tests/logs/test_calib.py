@@ -386,3 +386,19 @@ def test_camchain_rostopics_choose_the_pair(tmp_path):
     topics, cal = choose_stereo(Log(log), StereoOptions(calib=(chain,)))
     assert (topics.left, topics.right) == ("/rig/left/image_raw", "/rig/right/image_raw")
     assert cal.left.fisheye and cal.rectified_fov_deg == 90.0
+
+
+def test_kalibr_cameras_facing_opposite_ways_are_no_stereo_pair(tmp_path):
+    """Issue 29: a camchain whose cam1 looks backwards (rotated 180 deg about y) was accepted
+    as a stereo pair; cameras whose optical axes are 90 deg or more apart see ahead nothing in
+    common."""
+    f = tmp_path / "camchain.yaml"
+    f.write_text(EUROC_CAMCHAIN.replace(
+        "[0.9999972564779, 0.0023129076, 0.0003760869, -0.1100738612]",
+        "[-1.0, 0.0, 0.0, -0.1100738612]").replace(
+        "[-0.0023168009, 0.9999325452, 0.0113820009, 0.0003991557]",
+        "[0.0, 1.0, 0.0, 0.0003991557]").replace(
+        "[-0.0003497170, -0.0113828436, 0.9999351500, -0.0008537830]",
+        "[0.0, 0.0, -1.0, -0.0008537830]"))
+    with pytest.raises(CalibrationError, match="optical axes are 180 deg apart"):
+        load_calibration([f])

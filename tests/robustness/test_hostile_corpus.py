@@ -826,6 +826,13 @@ def corpus(tmp_path_factory):
              names)
         case(f"scenario-{cid}-teach", ["teach", "--sim", f, "--map", m_out], names)
     case("repeat-speed-1e-9", [*rep, "--speed", "1e-9"], "--speed = 1e-09")
+    from tests.logs.test_calib import EUROC_CAMCHAIN  # issue 29: opposite-facing cameras
+    f = root / "camchain-backwards.yaml"
+    f.write_text(EUROC_CAMCHAIN.replace(
+        "[0.9999972564779, 0.0023129076, 0.0003760869,", "[-1.0, 0.0, 0.0,").replace(
+        "[-0.0023168009, 0.9999325452, 0.0113820009,", "[0.0, 1.0, 0.0,").replace(
+        "[-0.0003497170, -0.0113828436, 0.9999351500,", "[0.0, 0.0, -1.0,"))
+    case("kalibr-cameras-facing-opposite-ways", ["info", ok, "--calib", f], "optical axes")
     return root, cases
 
 

@@ -527,6 +527,9 @@ def load_calibration(files: list[Path], width: int = 0, height: int = 0,
                               baseline_m, fov_deg)
 
 
+MAX_AXES_DEG = 90.0  # two cameras of a stereo pair: their optical axes less far apart
+
+
 def rectify_pair(left: CameraModel, right: CameraModel, T_right_left: np.ndarray,
                  source: str, baseline_m: float | None = None,
                  fov_deg: float | None = None) -> StereoCalibration:
@@ -538,6 +541,14 @@ def rectify_pair(left: CameraModel, right: CameraModel, T_right_left: np.ndarray
     size = (left.width, left.height)
     R = T_right_left[:3, :3].copy()
     t = T_right_left[:3, 3].reshape(3, 1).copy()
+    # the angle between the optical axes (z): rectification turns each camera by half of it,
+    # and past 90 deg apart two cameras see ahead nothing in common (opposite-facing cameras
+    # were accepted as a pair)
+    axes_deg = math.degrees(math.acos(float(np.clip(R[2, 2], -1.0, 1.0))))
+    if axes_deg >= MAX_AXES_DEG:
+        raise CalibrationError(f"{source}: the cameras' optical axes are {axes_deg:.0f} deg "
+                               f"apart (at most {MAX_AXES_DEG:g}); a stereo pair looks the same "
+                               "way: give the calibration of a forward-looking pair")
     if not left.fisheye:
         _pinhole_fov(fov_deg, source, left.distortion_model)
         R1, R2, P1, P2, *_ = cv2.stereoRectify(left.K, left.D, right.K, right.D, size, R, t,
