@@ -60,7 +60,7 @@ def open_regular(path: Path | str, what: str, limit: int, error: type[VtrError],
                         "is a file")
         if st.st_size > limit:
             raise error(f"{path}: {st.st_size} bytes exceeds vtr's limit of {limit} bytes for "
-                        f"the {what}; the file is damaged or crafted")
+                        f"a {what}; the file is damaged or crafted")
         return os.fdopen(fd, "rb")
     except BaseException:
         os.close(fd)
