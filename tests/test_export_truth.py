@@ -8,8 +8,8 @@ import shutil
 import numpy as np
 import pytest
 
-from tests.conftest import shared
-from tests.test_cli import vtr
+from tests.helpers.cli import vtr
+from tests.helpers.paths import shared
 from vtr_cli.store.mapstore import load_map
 
 STAMP_ORIGIN_NS = 1_000_000_000  # vtr convert kitti's first stamp, then 10 Hz

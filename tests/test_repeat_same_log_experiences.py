@@ -5,8 +5,8 @@ import shutil
 
 import numpy as np
 
-from tests.conftest import SAMPLE
-from tests.test_cli import vtr
+from tests.helpers.cli import vtr
+from tests.helpers.paths import SAMPLE
 from vtr_cli.store.experiences import NewExperience, views_wanted
 from vtr_cli.store.keyframes import Keyframe
 from vtr_cli.store.mapstore import load_map

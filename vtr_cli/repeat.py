@@ -20,19 +20,20 @@ import pandas as pd
 
 from vtr_cli.control.lifted import PlantModel
 from vtr_cli.degraded import mark_untracked, repeat_causes, untracked_figures
-from vtr_cli.errors import LogError, VtrError
+from vtr_cli.errors import LogError, ScenarioError, VtrError
 from vtr_cli.learning import update
 from vtr_cli.logs.stereo import StereoOptions
 from vtr_cli.logs.writer import LogWriter
 from vtr_cli.logtruth import add_log_truth
 from vtr_cli.metrics import error_figures
-from vtr_cli.params import ControllerParams, IlcParams
+from vtr_cli.params import PLANT_LIMITS, ControllerParams, IlcParams
 from vtr_cli.record import Recorder, sim_metadata
 from vtr_cli.sim.drive import drive_repeat
 from vtr_cli.sim.passcam import PassCamera
 from vtr_cli.sim.scenario import (
     DEFAULT_PLANT_MAX_YAW_RATE_DPS,
     Scenario,
+    check_pass_budget,
     load_scenario,
     load_tuning,
     plant_of,
@@ -46,6 +47,7 @@ from vtr_cli.store.experiences import (
 )
 from vtr_cli.store.lock import map_lock
 from vtr_cli.store.mapstore import VtrMap, load_map, read_map_info
+from vtr_cli.store.regular import read_regular
 from vtr_cli.store.trials import (
     Memory,
     discard_trials,
@@ -348,6 +350,8 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied: Memor
     else:
         speed = cfg.speed_mps if cfg.speed_mps is not None else \
             scenario.speed_for_trial(cfg.trial)
+    check_pass_budget(scenario, speed, "--speed" if cfg.speed_mps is not None or cfg.speed_auto
+                      else "[repeat] speed_mps")  # --speed 1e-9 never finished
     controller = scenario.controller
     if cfg.curvature_ff is not None:
         controller = dataclasses.replace(controller, curvature_ff=cfg.curvature_ff)
@@ -466,6 +470,10 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
     }
     # the robot's control rate: --params' when given, else what the log shows (its commands)
     rate = plant.pop("control_rate_hz", 0.0) or run.control_rate_hz
+    if not 0.0 < rate <= PLANT_LIMITS["control_rate_hz"][1]:  # the check's band grows with it
+        raise LogError(f"{cfg.log}: its commands or frames come at {rate:g} Hz, beyond any "
+                       f"robot's control loop ({PLANT_LIMITS['control_rate_hz'][1]:g} Hz); "
+                       "give the robot's rate with --params ([plant] control_rate_hz)")
     return _Run(add_log_truth(vmap, cfg.log, run.steps), summary, controller, ilc,
                 PlantModel(rate, **plant), run.collector, tuning_file)
 
@@ -530,7 +538,8 @@ def _recorded_plant(log_path: Path) -> tuple[dict, str]:
         for path in sorted(folder.glob("*.toml")):
             if path.is_symlink() or not path.is_file() or path.stat().st_size > 1_000_000:
                 continue
-            if hashlib.sha256(path.read_bytes()).hexdigest() == sha:
+            if hashlib.sha256(read_regular(path, "scenario file", 1_000_000,
+                                           ScenarioError)).hexdigest() == sha:
                 log.info("%s: the robot model is %s's [robot], the scenario the log was "
                          "recorded from (same SHA-256)", log_path, path)
                 return plant_of(load_scenario(path).robot), str(path)

@@ -6,7 +6,7 @@ import re
 
 import pytest
 
-from tests.conftest import REPO
+from tests.helpers.paths import REPO
 from vtr_cli.control.laws import LAWS, REGISTRY, law_named
 from vtr_cli.params import IlcParams
 

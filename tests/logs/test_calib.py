@@ -242,30 +242,6 @@ def test_fisheye_needs_four_coefficients_and_rectified_fov_needs_a_fisheye(tmp_p
         rectify_pair(*pin, T_RL, "t", fov_deg=80.0)
 
 
-# Kalibr's camchain.yaml for the EuRoC MAV sensor (its published cam0/cam1 calibration)
-EUROC_CAMCHAIN = """\
-cam0:
-  cam_overlaps: [1]
-  camera_model: pinhole
-  distortion_coeffs: [-0.28340811, 0.07395907, 0.00019359, 1.76187114e-05]
-  distortion_model: radtan
-  intrinsics: [458.654, 457.296, 367.215, 248.375]
-  resolution: [752, 480]
-  rostopic: /cam0/image_raw
-cam1:
-  T_cn_cnm1:
-  - [0.9999972564779, 0.0023129076, 0.0003760869, -0.1100738612]
-  - [-0.0023168009, 0.9999325452, 0.0113820009, 0.0003991557]
-  - [-0.0003497170, -0.0113828436, 0.9999351500, -0.0008537830]
-  - [0.0, 0.0, 0.0, 1.0]
-  cam_overlaps: [0]
-  camera_model: pinhole
-  distortion_coeffs: [-0.28368365, 0.07451284, -0.00010473, -3.555907e-05]
-  distortion_model: radtan
-  intrinsics: [457.587, 456.134, 379.999, 255.238]
-  resolution: [752, 480]
-  rostopic: /cam1/image_raw
-"""
 
 
 def test_kalibr_camchain_radtan_euroc(tmp_path):
@@ -351,7 +327,8 @@ def _fisheye_log(path, pairs=(("/camera/fisheye1", "/camera/fisheye2"),), info=T
 
 
 def test_vtr_info_on_a_fisheye_log_with_rectified_fov(tmp_path):
-    from tests.helpers.cli import vtr
+    from tests.helpers.calib import EUROC_CAMCHAIN
+from tests.helpers.cli import vtr
 
     log = _fisheye_log(tmp_path / "fish.mcap")
     p = vtr("info", log, "--json", "--rectified-fov", 80)
@@ -386,3 +363,19 @@ def test_camchain_rostopics_choose_the_pair(tmp_path):
     topics, cal = choose_stereo(Log(log), StereoOptions(calib=(chain,)))
     assert (topics.left, topics.right) == ("/rig/left/image_raw", "/rig/right/image_raw")
     assert cal.left.fisheye and cal.rectified_fov_deg == 90.0
+
+
+def test_kalibr_cameras_facing_opposite_ways_are_no_stereo_pair(tmp_path):
+    """Issue 29: a camchain whose cam1 looks backwards (rotated 180 deg about y) was accepted
+    as a stereo pair; cameras whose optical axes are 90 deg or more apart see ahead nothing in
+    common."""
+    f = tmp_path / "camchain.yaml"
+    f.write_text(EUROC_CAMCHAIN.replace(
+        "[0.9999972564779, 0.0023129076, 0.0003760869, -0.1100738612]",
+        "[-1.0, 0.0, 0.0, -0.1100738612]").replace(
+        "[-0.0023168009, 0.9999325452, 0.0113820009, 0.0003991557]",
+        "[0.0, 1.0, 0.0, 0.0003991557]").replace(
+        "[-0.0003497170, -0.0113828436, 0.9999351500, -0.0008537830]",
+        "[0.0, 0.0, -1.0, -0.0008537830]"))
+    with pytest.raises(CalibrationError, match="optical axes are 180 deg apart"):
+        load_calibration([f])

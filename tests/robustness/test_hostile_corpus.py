@@ -680,6 +680,121 @@ def corpus(tmp_path_factory):
                                      *"0 -101 0 0 0 0 1".split()], "--extrinsic")
     case("option--extrinsic-nan", ["teach", ok, "--map", m_out, "--extrinsic",
                                    *"0 0 nan 0 0 0 1".split()], "--extrinsic")
+    # issue 29: regular files only (a FIFO in a file's place blocked for ever, repeat while
+    # holding the map's lock), nothing followed out, outputs refused inside a map through links
+    def fifo(path: Path) -> None:
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        else:
+            path.unlink(missing_ok=True)
+        os.mkfifo(path)
+
+    trial2 = ["export", "trial", "--map", "MAP", "--trial", 2, "--out", root / "never.mcap"]
+    for cid, rel, args in (("vertices-csv", "vertices.csv", rep2),
+                           ("map-json", "map.json", rep2),
+                           ("steps-csv", "trials/0002/steps.csv", trial2),
+                           ("memory-csv", "trials/0002/memory.csv", rep2),
+                           ("steps-csv-report", "trials/0002/steps.csv", report),
+                           ("summary-json", "trials/0002/summary.json", trial2),
+                           ("tuning-json", "tuning.json", rep2)):
+        map_case(f"fifo-{cid}", lambda m, rel=rel: fifo(m / rel), args, Path(rel).name)
+    f = root / "fifo-calib.yaml"
+    os.mkfifo(f)
+    case("fifo-calib", ["info", ok, "--calib", f], "fifo-calib.yaml")
+    f = root / "fifo-calib.txt"
+    os.mkfifo(f)
+    case("fifo-calib-kitti", ["info", ok, "--calib", f], "fifo-calib.txt")
+    f = root / "fifo-params.toml"
+    os.mkfifo(f)
+    case("fifo-params", ["repeat", ok, "--map", base, "--trial", 3, "--params", f],
+         "fifo-params.toml")
+    f = root / "fifo-scenario.toml"
+    os.mkfifo(f)
+    case("fifo-scenario", ["sim", "record", f, "--out", root / "never.mcap"],
+         "fifo-scenario.toml")
+    for cid, rel in (("sensor-yaml", "mav0/cam1/sensor.yaml"), ("data-csv", "mav0/cam0/data.csv"),
+                     ("ground-truth", "mav0/state_groundtruth_estimate0/data.csv")):
+        e = euroc(root / f"e-fifo-{cid}", truth="1403636579763555584,0,0,0,1,0,0,0\n")
+        fifo(e / rel)
+        convert(f"euroc-fifo-{cid}", "euroc", e, Path(rel).name)
+    e = euroc(root / "e-truth-link", truth="1403636579763555584,0,0,0,1,0,0,0\n")
+    gt = e / "mav0" / "state_groundtruth_estimate0" / "data.csv"
+    shutil.copy(gt, outside / "truth.csv")
+    gt.unlink()
+    gt.symlink_to(outside / "truth.csv")
+    convert("euroc-ground-truth-link-outside", "euroc", e, "a link out of")
+    for name in ("calib.txt", "times.txt", "poses.txt"):
+        k = kitti(root / f"k-fifo-{name[:-4]}", times="0\n0.1\n0.2\n0.3\n")
+        fifo(k / name)
+        convert(f"kitti-fifo-{name[:-4]}", "kitti", k, name)
+
+    def trials_link_beside(m):  # report --out tlink/0002 wrote a trial folder into the map
+        (m.parent / f"tlink-{m.name}").symlink_to(m / "trials")
+    for cid, out, extra in (("report", "0003", []), ("export-path", "x.tum",
+                                                     ["--format", "tum"])):
+        m = a_map(f"map-out-through-link-{cid}")
+        trials_link_beside(m)
+        cmd = ["report"] if cid == "report" else ["export", "path"]
+        case(f"{cid}-out-through-a-link-into-the-map",
+             [*cmd, "--map", m, *extra, "--out", m.parent / f"tlink-{m.name}" / out],
+             "inside the vtr map")
+    # issue 29: tracebacks on values within the types but beyond what the code can take
+    from tests.helpers.kitti import mat, write_drive
+    from tests.helpers.store import edit_steps
+    from vtr_cli.store.mapstore import load_map
+
+    ilc_check = ["ilc", "check", "--map", "MAP"]
+    for cid, key, value in (("rate-0", "control_rate_hz", 0), ("rate-1e6", "control_rate_hz", 1e6),
+                            ("delay-1e9", "delay_s", 1e9)):  # ZeroDivisionError, hang, MemoryError
+        map_case(f"ilc-check-plant-{cid}", lambda m, key=key, value=value: edit_json(
+            m / "trials" / "0002" / "summary.json", **{f"plant_model.{key}": value}),
+            ilc_check, f"plant_model.{key}")
+    map_case("report-summary-figure-1.7e308", lambda m: edit_json(
+        m / "trials" / "0002" / "summary.json", max_lateral_error_m=1.7e308), report,
+        "max_lateral_error_m")  # an OverflowError in the figures
+    map_case("report-step-figure-1.7e308", lambda m: edit_steps(
+        load_map(m), 2, "lateral_error_m", "1.7e308"), report, "lateral_error_m")
+    map_case("export-path-nan-step-time", lambda m: edit_steps(load_map(m), 2, "time_s", ""),
+             ["export", "path", "--map", "MAP", "--trial", 2, "--format", "tum", "--out",
+              root / "never.tum"], "time_s nan")  # was written as -9223372037.1
+    map_case("export-trial-step-time-beyond-a-log", lambda m: edit_steps(
+        load_map(m), 2, "time_s", "3e9"), trial2, "time_s 3e+09")  # struct.error
+    map_case("export-map-vertex-stamp-beyond-a-log",
+             vertex_cell(1, str(2**62)), ["export", "map", "--map", "MAP", "--out",
+                                          root / "never-map.mcap"], "stamp_ns")  # struct.error
+    for cid, R in (("zero", np.zeros((3, 3))), ("2I", 2 * np.eye(3))):
+        d = write_drive(root / f"kraw-rect-{cid}")
+        f = d.parent / "calib_cam_to_cam.txt"
+        f.write_text(f.read_text().replace(f"R_rect_00: {mat(np.eye(3))}", f"R_rect_00: {mat(R)}"))
+        convert(f"kitti-raw-R_rect_00-{cid}", "kitti", d, "R_rect_00")
+    # issue 29: values each within their bounds that together ask for more than the machine
+    # holds (GB of texture, steps or band), refused before any work naming the key
+    for cid, text, names in (
+            ("ground-res-0.005", SMALL_SCENARIO + "[world]\nground_res_m = 0.005\n",
+             "ground_res_m = 0.005"),
+            ("route-2-km", SMALL_SCENARIO.replace("[[3.0, 0.0], [3.0, 0.3], [3.0, 0.0]]",
+                                                  "[[2000.0, 0.0]]"), "ground_res_m"),
+            ("ground-range-60", SMALL_SCENARIO + "[world]\nground_range_m = 60\n",
+             "ground_range_m = 60"),
+            ("1000-hz-spacing-1e-4", SMALL_SCENARIO.replace("control_rate_hz = 10",
+                                                            "control_rate_hz = 1000")
+             + "[teach]\nvertex_spacing_m = 1e-4\n", "vertex_spacing_m = 0.0001"),
+            ("1000-hz-at-0.01-mps", SMALL_SCENARIO.replace(
+                "control_rate_hz = 10", "control_rate_hz = 1000").replace(
+                "speed_mps = 0.5", "speed_mps = 0.01"), "control_rate_hz = 1000")):
+        f = root / f"budget-{cid}.toml"
+        f.write_text(text)
+        case(f"scenario-{cid}-sim-record", ["sim", "record", f, "--out", root / "never.mcap"],
+             names)
+        case(f"scenario-{cid}-teach", ["teach", "--sim", f, "--map", m_out], names)
+    case("repeat-speed-1e-9", [*rep, "--speed", "1e-9"], "--speed = 1e-09")
+    from tests.helpers.calib import EUROC_CAMCHAIN  # opposite-facing cameras
+    f = root / "camchain-backwards.yaml"
+    f.write_text(EUROC_CAMCHAIN.replace(
+        "[0.9999972564779, 0.0023129076, 0.0003760869,", "[-1.0, 0.0, 0.0,").replace(
+        "[-0.0023168009, 0.9999325452, 0.0113820009,", "[0.0, 1.0, 0.0,").replace(
+        "[-0.0003497170, -0.0113828436, 0.9999351500,", "[0.0, 0.0, -1.0,"))
+    case("kalibr-cameras-facing-opposite-ways", ["info", ok, "--calib", f], "optical axes")
     return root, cases
 
 

@@ -24,6 +24,7 @@ import numpy as np
 import yaml
 
 from vtr_cli.errors import CalibrationError
+from vtr_cli.store.regular import read_regular_text
 
 _log = logging.getLogger(__name__)
 
@@ -296,13 +297,18 @@ def _pinhole_fov(fov_deg: float | None, source: str, kind: str) -> None:
                                f"{kind} pair (leave the option out)")
 
 
+MAX_CALIBRATION_BYTES = 1 << 20  # a calibration file (YAML or text) far larger is not one
+
+
+def read_calibration_text(path: Path) -> str:
+    """The text of a calibration file (``--calib``, a dataset's sensor.yaml or calib.txt): a
+    regular file of at most :data:`MAX_CALIBRATION_BYTES` (a FIFO would block forever)."""
+    return read_regular_text(path, "calibration file", MAX_CALIBRATION_BYTES,
+                             CalibrationError, missing="no such calibration file; check the path")
+
+
 def _yaml(path: Path) -> dict:
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise CalibrationError(f"{path}: cannot read calibration ({exc.strerror})") from None
-    except UnicodeDecodeError:
-        raise CalibrationError(f"{path}: not a calibration file (not UTF-8 text)") from None
+    text = read_calibration_text(path)
     if text.startswith("%YAML:"):  # OpenCV-style header (EuRoC), not valid YAML 1.1
         text = text.split("\n", 1)[1]
     try:
@@ -478,7 +484,7 @@ def camchain_topics(files) -> tuple[str | None, str | None] | None:
 
 def _kitti(path: Path, baseline_m: float | None) -> StereoCalibration:
     try:
-        lines = [ln.split(":", 1)[-1].split() for ln in Path(path).read_text().splitlines()
+        lines = [ln.split(":", 1)[-1].split() for ln in read_calibration_text(path).splitlines()
                  if ln.strip()]
         Ps = [np.asarray(v, dtype=float).reshape(3, 4) for v in lines if len(v) == 12]
     except (OSError, ValueError, UnicodeDecodeError):
@@ -521,6 +527,9 @@ def load_calibration(files: list[Path], width: int = 0, height: int = 0,
                               baseline_m, fov_deg)
 
 
+MAX_AXES_DEG = 90.0  # two cameras of a stereo pair: their optical axes less far apart
+
+
 def rectify_pair(left: CameraModel, right: CameraModel, T_right_left: np.ndarray,
                  source: str, baseline_m: float | None = None,
                  fov_deg: float | None = None) -> StereoCalibration:
@@ -532,6 +541,14 @@ def rectify_pair(left: CameraModel, right: CameraModel, T_right_left: np.ndarray
     size = (left.width, left.height)
     R = T_right_left[:3, :3].copy()
     t = T_right_left[:3, 3].reshape(3, 1).copy()
+    # the angle between the optical axes (z): rectification turns each camera by half of it,
+    # and past 90 deg apart two cameras see ahead nothing in common (opposite-facing cameras
+    # were accepted as a pair)
+    axes_deg = math.degrees(math.acos(float(np.clip(R[2, 2], -1.0, 1.0))))
+    if axes_deg >= MAX_AXES_DEG:
+        raise CalibrationError(f"{source}: the cameras' optical axes are {axes_deg:.0f} deg "
+                               f"apart (at most {MAX_AXES_DEG:g}); a stereo pair looks the same "
+                               "way: give the calibration of a forward-looking pair")
     if not left.fisheye:
         _pinhole_fov(fov_deg, source, left.distortion_model)
         R1, R2, P1, P2, *_ = cv2.stereoRectify(left.K, left.D, right.K, right.D, size, R, t,

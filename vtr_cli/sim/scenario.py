@@ -20,7 +20,8 @@ import numpy as np
 
 from vtr_cli.control.laws import REGISTRY
 from vtr_cli.errors import ScenarioError
-from vtr_cli.params import ControllerParams, IlcParams, TeachParams
+from vtr_cli.params import PLANT_LIMITS, ControllerParams, IlcParams, TeachParams
+from vtr_cli.sim.budget import budget_problem, ground_grid, run_cost
 from vtr_cli.sim.sun import daylight_hours
 from vtr_cli.store.table import read_text
 
@@ -416,14 +417,16 @@ def _tuning(top: _Reader) -> tuple[ControllerParams, IlcParams]:
     return controller, ilc
 
 
+def _plant_number(r: _Reader, key: str, default: float | None = None) -> float:
+    """A robot's (plant's) parameter within :data:`vtr_cli.params.PLANT_LIMITS`."""
+    lo, hi, above = PLANT_LIMITS[key]
+    return r.number(key, default, minimum=None if above else lo, positive=above, maximum=hi)
+
+
 def _robot(r: _Reader) -> RobotParams:
     """The [robot] section."""
     return RobotParams(
-        control_rate_hz=r.number("control_rate_hz", positive=True, maximum=1000.0),
-        lag_s=r.number("lag_s", minimum=0.0, maximum=10.0),
-        delay_s=r.number("delay_s", minimum=0.0, maximum=5.0),
-        yaw_gain=r.number("yaw_gain", positive=True, maximum=5.0),
-        understeer=r.number("understeer", minimum=0.0, maximum=100.0),
+        **{k: _plant_number(r, k) for k in PLANT_LIMITS},
         max_yaw_rate_dps=r.number("max_yaw_rate_dps", positive=True, maximum=720.0),
         accel_mps2=r.number("accel_mps2", RobotParams.accel_mps2, positive=True, maximum=20.0),
         slope_yaw_per_m=r.number("slope_yaw_per_m", RobotParams.slope_yaw_per_m, minimum=0.0),
@@ -452,7 +455,8 @@ def load_tuning(path: Path) -> tuple[ControllerParams, IlcParams, dict[str, floa
     ``control_rate_hz``, ``max_yaw_rate_dps``: the robot as the convergence check, the
     feedforward's speed schedule and the command's saturation model it) of a TOML file. A
     scenario file will do: it is validated whole, and its [robot] is the plant."""
-    text = read_text(path, ScenarioError, "no such parameter file; check the path")
+    text = read_text(path, ScenarioError, "no such parameter file; check the path",
+                     what="parameter file")
     try:
         doc = tomllib.loads(text)
     except (tomllib.TOMLDecodeError, RecursionError) as exc:  # nested past the parser
@@ -462,12 +466,11 @@ def load_tuning(path: Path) -> tuple[ControllerParams, IlcParams, dict[str, floa
         return sc.controller, sc.ilc, plant_of(sc.robot)
     top = _Reader(str(path), doc, "")
     pl = top.sub("plant", required=False)
-    plant = {"delay_s": pl.number("delay_s", 0.0, minimum=0.0, maximum=5.0),
-             "lag_s": pl.number("lag_s", 0.0, minimum=0.0, maximum=10.0),
-             "yaw_gain": pl.number("yaw_gain", 1.0, positive=True, maximum=5.0),
-             "understeer": pl.number("understeer", 0.0, minimum=0.0, maximum=100.0),
-             # 0: the log's (the rate of its command topic, else of its frames)
-             "control_rate_hz": pl.number("control_rate_hz", 0.0, minimum=0.0, maximum=1000.0),
+    plant = {k: _plant_number(pl, k, default) for k, default in
+             (("delay_s", 0.0), ("lag_s", 0.0), ("yaw_gain", 1.0), ("understeer", 0.0))}
+    plant |= {  # 0: the log's (the rate of its command topic, else of its frames)
+             "control_rate_hz": pl.number("control_rate_hz", 0.0, minimum=0.0,
+                                          maximum=PLANT_LIMITS["control_rate_hz"][1]),
              "max_yaw_rate_dps": pl.number("max_yaw_rate_dps", DEFAULT_PLANT_MAX_YAW_RATE_DPS,
                                            positive=True, maximum=720.0)}
     controller, ilc = _tuning(top)
@@ -621,10 +624,51 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
         sha256=hashlib.sha256(text.encode()).hexdigest(),
     )
     top.refuse_unknown()
+    _check_budget(scenario)
     return scenario
+
+
+def texture_cells(scenario: Scenario) -> int:
+    """The cells of the ground texture a camera of ``scenario`` renders from."""
+    from vtr_cli.sim.route import build_route
+
+    route = build_route(scenario.segments)
+    w = scenario.world
+    _, _, width, height = ground_grid(route.x_m, route.y_m, w.ground_range_m, w.ground_res_m)
+    return width * height
+
+
+def check_pass_budget(scenario: Scenario, speed_mps: float, speed_key: str,
+                      cells: int | None = None) -> None:
+    """Refuse (ScenarioError, one line naming the key) a pass at ``speed_mps`` (``speed_key``
+    says where it was given) whose estimated memory (:mod:`vtr_cli.sim.budget`) is beyond
+    vtr's budget, before any work."""
+    cells = texture_cells(scenario) if cells is None else cells
+    r, w = scenario.robot, scenario.world
+    cost = run_cost(scenario.length_m, scenario.teach.vertex_spacing_m, speed_mps,
+                    r.control_rate_hz, cells)
+    problem = budget_problem(cost, {
+        "texture": (f"[world] ground_res_m = {w.ground_res_m:g} with ground_range_m = "
+                    f"{w.ground_range_m:g} around the route",
+                    "raise ground_res_m, lower ground_range_m or shorten the route"),
+        "steps": (f"[robot] control_rate_hz = {r.control_rate_hz:g} at {speed_key} = "
+                  f"{speed_mps:g} m/s over {scenario.length_m:g} m",
+                  "raise the speed or lower the rate"),
+        "band": (f"[teach] vertex_spacing_m = {scenario.teach.vertex_spacing_m:g} over "
+                 f"{scenario.length_m:g} m", "raise the spacing or shorten the route")})
+    if problem:
+        raise ScenarioError(f"{scenario.source}: {problem}")
+
+
+def _check_budget(scenario: Scenario) -> None:
+    """The teach pass and the slowest repeat within vtr's memory budget."""
+    cells = texture_cells(scenario)
+    check_pass_budget(scenario, scenario.teach_speed_mps, "[path] teach_speed_mps", cells)
+    check_pass_budget(scenario, min(scenario.speeds_mps), "[repeat] speed_mps", cells)
 
 
 def load_scenario(path: Path) -> Scenario:
     """Read and validate the scenario file at ``path``."""
-    text = read_text(path, ScenarioError, "no such scenario file; check the path")
+    text = read_text(path, ScenarioError, "no such scenario file; check the path",
+                     what="scenario file")
     return parse_scenario(text, str(path))

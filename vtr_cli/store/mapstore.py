@@ -42,10 +42,18 @@ from vtr_cli.store.keyframes import (
     write_keyframes,
 )
 from vtr_cli.store.lock import map_lock
-from vtr_cli.store.table import dump_json, read_json, read_table, write_table
+from vtr_cli.store.regular import read_regular
+from vtr_cli.store.table import (
+    MAX_DOCUMENT_BYTES,
+    dump_json,
+    read_json,
+    read_table,
+    write_table,
+)
 
 MAP_FORMAT = "vtr-map"
-MAP_VERSION = 2  # 2: experiences/ (version-1 maps still read, without experiences)
+MAP_VERSION = 3  # 2: experiences/ (version-1 maps still read, without experiences);
+# 3: source.log_identity (the teach log's, checked before true errors are taken from it)
 VERTICES_FORMAT = "vtr-vertices"
 VERTICES_VERSION = 1
 MAP_FILE = "map.json"
@@ -190,10 +198,16 @@ RECORDED_BY_FIELDS = {"pass": sc.one_of("teach", "repeat"), "scenario": sc.text,
                       "scenario_sha256": sc.hex_digest(64), "stamp_origin_ns": sc.integer_text,
                       "trial": sc.integer_text, "time_of_day_h": sc.number_text,
                       "robot": sc.json_object_text}
+# the teach log's identity (map.json version 3): its size, the stamps of its first and last
+# stereo frames taught, and a digest of its ground truth (None: it has none)
+LOG_IDENTITY_FIELDS = {"size_bytes": sc.count, "first_stamp_ns": sc.integer,
+                       "last_stamp_ns": sc.integer, "truth_poses": sc.count,
+                       "truth_sha256": sc.optional(sc.hex_digest(64))}
 SOURCE_FIELDS = {"kind": sc.text, "scenario": sc.text, "scenario_file": sc.text,
                  "scenario_sha256": sc.text, "teach_speed_mps": sc.number, "log": sc.text,
                  "odometry": sc.text, "gravity": sc.record(GRAVITY_FIELDS),
-                 "recorded_by": sc.record(RECORDED_BY_FIELDS)}
+                 "recorded_by": sc.record(RECORDED_BY_FIELDS),
+                 "log_identity": sc.record(LOG_IDENTITY_FIELDS)}
 MAP_FIELDS = {
     "map_id": sc.text, "created_utc": sc.text, "source": sc.record(SOURCE_FIELDS),
     "vertex_spacing_m": sc.positive, "vertex_rotation_deg": sc.number,
@@ -280,18 +294,18 @@ def is_map_dir(path: Path) -> bool:
 
 def refuse_inside_map(out: Path, option: str = "--out") -> None:
     """Refuse an output path inside a vtr map folder (the path or a folder above it holds a
-    ``map.json`` of the vtr map format): a map is written only by teach and repeat, and a file
+    ``map.json`` of the vtr map format; the path as given and with its links resolved): a map
+    is written only by teach and repeat, and a file
     added inside it would be read as part of it, or go with it when it is replaced."""
     p = Path(os.path.abspath(out))
-    for folder in (p, *p.parents):
-        f = folder / MAP_FILE
+    real = Path(os.path.realpath(out))  # through links: tlink/0002 with tlink -> MAP/trials
+    for folder in dict.fromkeys((p, *p.parents, real, *real.parents)):
         try:
-            if not f.is_file() or f.stat().st_size > 1_000_000:
-                continue
-            is_vtr_map = f'"{MAP_FORMAT}"' in f.read_text(errors="replace")
-        except OSError:
+            text = read_regular(folder / MAP_FILE, "map document", MAX_DOCUMENT_BYTES,
+                                MapFormatError)
+        except VtrError:  # no map.json there (or none vtr could read): not a map
             continue
-        if is_vtr_map:
+        if f'"{MAP_FORMAT}"'.encode() in text:
             raise OutputExistsError(f"{out}: {option} is inside the vtr map {folder}; write "
                                     "outputs outside the map folder")
 
@@ -439,6 +453,9 @@ def _read_map_json(path: Path) -> tuple[int, MapInfo]:
     fix = "re-create the map with `vtr teach`"
     doc = read_json(f, MAP_FORMAT, MAP_VERSION, MapFormatError, fix)
     sc.check_document(doc, MAP_FIELDS, MAP_OPTIONAL, str(f), MapFormatError, fix)
+    if doc["version"] < 3 and "log_identity" in doc["source"]:  # a key of version 3
+        raise MapFormatError(f"{f}: version {doc['version']} has no source.log_identity "
+                             f"(a key of version 3); {fix}")
     if doc.get("camera") is not None:
         sc.check_document(doc["camera"], CAMERA_FIELDS, CAMERA_OPTIONAL, f"{f}: camera",
                           MapFormatError, fix, document=False)
@@ -471,8 +488,13 @@ def load_map(path: Path) -> VtrMap:
         ids = frame["vertex_id"].to_numpy(dtype=np.int64)
     except (ValueError, TypeError):
         raise MapFormatError(f"{f}: damaged (non-numeric values); re-create the map") from None
-    if not all(np.all(np.isfinite(v)) for v in cols.values()):
-        raise MapFormatError(f"{f}: damaged (NaN or infinite values); re-create the map")
+    if not all(np.all(np.abs(v) <= sc.MAX_NUMBER) for v in cols.values()):  # NaN fails too
+        raise MapFormatError(f"{f}: damaged (NaN, infinite or values beyond "
+                             f"+-{sc.MAX_NUMBER:g}); re-create the map")
+    if np.any((stamps < 0) | (stamps > sc.MAX_STAMP_NS)):
+        i = int(np.argmax((stamps < 0) | (stamps > sc.MAX_STAMP_NS)))
+        raise MapFormatError(f"{f}: damaged (vertex {i}: stamp_ns {stamps[i]} is outside 0 to "
+                             f"{sc.MAX_STAMP_NS}, what a log holds); re-create the map")
     if not np.array_equal(ids, np.arange(len(frame))) or np.any(np.diff(cols["distance_m"]) <= 0):
         raise MapFormatError(f"{f}: damaged (vertex ids or distances out of order)")
     if info.vertex_spacing_m > MAX_FRAME_TRAVEL_M:  # a crafted spacing would lift the bound
