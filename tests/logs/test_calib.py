@@ -10,6 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
+from tests.helpers.calib import EUROC_CAMCHAIN
 from vtr_cli.errors import CalibrationError
 from vtr_cli.logs.calib import (
     CameraModel,
@@ -327,8 +328,7 @@ def _fisheye_log(path, pairs=(("/camera/fisheye1", "/camera/fisheye2"),), info=T
 
 
 def test_vtr_info_on_a_fisheye_log_with_rectified_fov(tmp_path):
-    from tests.helpers.calib import EUROC_CAMCHAIN
-from tests.helpers.cli import vtr
+    from tests.helpers.cli import vtr
 
     log = _fisheye_log(tmp_path / "fish.mcap")
     p = vtr("info", log, "--json", "--rectified-fov", 80)
