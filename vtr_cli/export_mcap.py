@@ -36,7 +36,6 @@ import pandas as pd
 from vtr_cli.errors import LogError, OutputExistsError
 from vtr_cli.geometry import quat_from_matrix
 from vtr_cli.logs import messages as m
-from vtr_cli.logs.messages import _HEADER, _POINT, _POSE, _QUAT, _TIME, _join
 from vtr_cli.logs.writer import LogWriter
 from vtr_cli.record import STAMP_ORIGIN_NS
 from vtr_cli.store.mapstore import VtrMap, load_map
@@ -47,23 +46,7 @@ POSE_ARRAY = "geometry_msgs/msg/PoseArray"
 POINT_CLOUD2 = "sensor_msgs/msg/PointCloud2"
 FLOAT64 = "std_msgs/msg/Float64"
 STRING = "std_msgs/msg/String"
-_POSE_STAMPED = ("geometry_msgs/PoseStamped", "std_msgs/Header header\ngeometry_msgs/Pose pose\n")
-_POINT_FIELD = ("sensor_msgs/PointField",
-                "uint8 INT8    = 1\nuint8 UINT8   = 2\nuint8 INT16   = 3\nuint8 UINT16  = 4\n"
-                "uint8 INT32   = 5\nuint8 UINT32  = 6\nuint8 FLOAT32 = 7\nuint8 FLOAT64 = 8\n"
-                "string name\nuint32 offset\nuint8  datatype\nuint32 count\n")
-EXPORT_MSGDEFS: dict[str, str] = {
-    PATH: _join("std_msgs/Header header\ngeometry_msgs/PoseStamped[] poses\n", _HEADER, _TIME,
-                _POSE_STAMPED, _POSE, _POINT, _QUAT),
-    POSE_ARRAY: _join("std_msgs/Header header\ngeometry_msgs/Pose[] poses\n", _HEADER, _TIME,
-                      _POSE, _POINT, _QUAT),
-    POINT_CLOUD2: _join(
-        "std_msgs/Header header\nuint32 height\nuint32 width\nsensor_msgs/PointField[] fields\n"
-        "bool is_bigendian\nuint32 point_step\nuint32 row_step\nuint8[] data\nbool is_dense\n",
-        _HEADER, _TIME, _POINT_FIELD),
-    FLOAT64: "float64 data\n",
-    STRING: "string data\n",
-}
+EXPORT_MSGDEFS: dict[str, str] = m.msgdefs(PATH, POSE_ARRAY, POINT_CLOUD2, FLOAT64, STRING)
 
 EXPORT_FORMAT, EXPORT_VERSION = "vtr-export-mcap", 1  # the MCAP metadata record "vtr_export"
 MAX_MAP_POINTS = 2_000_000  # the map's landmark cloud is thinned (evenly) beyond this many
