@@ -20,7 +20,7 @@ import pandas as pd
 
 from vtr_cli.control.lifted import PlantModel
 from vtr_cli.degraded import mark_untracked, repeat_causes, untracked_figures
-from vtr_cli.errors import LogError, VtrError
+from vtr_cli.errors import LogError, ScenarioError, VtrError
 from vtr_cli.learning import update
 from vtr_cli.logs.stereo import StereoOptions
 from vtr_cli.logs.writer import LogWriter
@@ -210,7 +210,9 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
         scenario.light.hour_for_trial(cfg.trial, cfg.time_of_day_h, scenario.source)
     elif cfg.time_of_day_h is not None:
         raise VtrError("--time-of-day sets the simulator's light: it needs --sim SCENARIO")
-    read_map_info(cfg.map_dir)  # a missing or foreign folder is named before its lock is made
+    info = read_map_info(cfg.map_dir)  # a missing or foreign folder is named before its lock
+    if scenario is not None:
+        _check_taught_scenario(info.source, scenario, Path(cfg.map_dir))
     with map_lock(cfg.map_dir, cfg.wait_s, wait_option="--wait"):
         vmap = load_map(cfg.map_dir)
         recover_trials(vmap)  # what a killed run left: restored or completed, and said so
@@ -335,11 +337,24 @@ def _ff_schedule(ilc: IlcParams, memory: Memory) -> np.ndarray | None:
     return memory.speed_mps if ilc.speed_schedule else None
 
 
+def _check_taught_scenario(source: dict, scenario: Scenario, map_dir: Path) -> None:
+    """Refuse (ScenarioError) a simulator repeat whose scenario file is not, byte for byte, the
+    one the map was taught with (``scenario_sha256`` in map.json; a map of a log has none): its
+    trial would be stored in the history of another route and world."""
+    taught = source.get("scenario_sha256")
+    if taught is None or taught == scenario.sha256:
+        return
+    file = source.get("scenario_file", "?")
+    name = source.get("scenario", "?")
+    same = " (edited since the teach)" if name == scenario.name else ""
+    raise ScenarioError(
+        f"{scenario.source}: scenario {scenario.name!r}{same} is not the one map {map_dir} was "
+        f"taught with ({name!r}, {file}); repeat with --sim {file}, or teach a new map with "
+        f"--sim {scenario.source}")
+
+
 def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied: Memory) -> _Run:
     """The closed loop in the simulator (truth + noise, or vision), optionally recorded."""
-    if vmap.info.source.get("scenario_sha256") not in (None, scenario.sha256):
-        log.warning("%s differs from the scenario the map was taught with (%s)",
-                    cfg.scenario_path, vmap.info.source.get("scenario_file"))
     if cfg.speed_auto is not None:
         start = cfg.speed_auto.start_mps or vmap.info.source.get("teach_speed_mps") \
             or scenario.teach_speed_mps
