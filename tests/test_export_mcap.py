@@ -14,6 +14,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from tests.helpers.cli import one_line_error, vtr
+from tests.helpers.logs import corrupt_log
 from vtr_cli.export_mcap import EXPORT_MSGDEFS, ExportMcapConfig, export_mcap
 from vtr_cli.geometry import planar_errors, yaw_from_quat
 from vtr_cli.logs import messages
@@ -205,6 +206,28 @@ def test_export_refuses_a_log_that_changed_since_the_trial(trial, sim_teach, tmp
     p = vtr("export", "trial", "--map", d / "map", "--trial", 1, "--out", tmp_path / "t.mcap",
             "--no-images", "--json")
     assert p.returncode == 0 and json.loads(p.stdout)["images"] == 0, p.stderr
+
+
+def test_corrupt_images_are_left_out_and_counted_or_stop_a_strict_export(trial, tmp_path):
+    """Like `convert log`: a corrupt image message of the trial's log is left out, counted, and
+    the export finishes degraded (exit 3); with --strict it is a one-line error (exit 1)."""
+    d = tmp_path / "copy"
+    shutil.copytree(trial / "map", d)
+    rec = corrupt_log(tmp_path / "c.mcap")  # 6 pairs, 2 of their 12 images corrupt
+    summary = _summary_file(d)
+    doc = json.loads(summary.read_text())
+    doc.pop("sha256")
+    doc.update(record=str(rec), record_size_bytes=rec.stat().st_size,
+               record_mtime_ns=rec.stat().st_mtime_ns)
+    summary.write_text(json.dumps(doc))
+    p = vtr("export", "trial", "--map", d, "--trial", 1, "--out", tmp_path / "t.mcap", "--json")
+    assert p.returncode == 3, p.stderr
+    res = json.loads(p.stdout)
+    assert (res["images"], res["skipped_messages"]) == (10, 2)
+    assert "2 corrupt messages skipped" in p.stderr
+    one_line_error(vtr("export", "trial", "--map", d, "--trial", 1, "--out",
+                       tmp_path / "s.mcap", "--strict"), 1, str(rec), "--strict")
+    assert not (tmp_path / "s.mcap").exists()
 
 
 def test_export_never_writes_over_the_trial_log_it_reads(trial):

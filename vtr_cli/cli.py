@@ -481,12 +481,17 @@ def _print_info(result) -> None:
         click.echo("stereo: none usable for teach (see the error below)")
         return
     click.echo(f"stereo: {s['left']} + {s['right']} ({s['encoding']}, {s['width']}x{s['height']})")
-    click.echo(f"  fx {s['fx_px']:.2f} px, baseline {s['baseline_m']:.4f} m, from {s['source']}"
+    own = s["baseline_source"] == s["source"]  # else --baseline: named as its source
+    click.echo(f"  fx {s['fx_px']:.2f} px, "
+               + (f"baseline {s['baseline_m']:.4f} m, " if own else "")
+               + f"from {s['source']}"
                f"{', rectified by vtr' if s['rectify'] else ''}"
                + (f" (fisheye {s['distortion_model']}, {s['rectified_fov_deg']:g} deg wide)"
                   if s["rectified_fov_deg"] else "")
                + (f"; right cx {s['cx_right_px']:.2f} px, left {s['cx_px']:.2f}"
-                  if s["cx_right_px"] != s["cx_px"] else ""))
+                  if s["cx_right_px"] != s["cx_px"] else "")
+               + ("" if own else f"; baseline {s['baseline_m']:.4f} m, from "
+                                 f"{s['baseline_source']}"))
     click.echo(f"  {s['pairs']} pairs; unpaired: {s['unpaired_left']} left, "
                f"{s['unpaired_right']} right; corrupt messages skipped: {s['skipped_messages']}")
 
@@ -683,16 +688,20 @@ _mcap_out = click.option("--out", type=click.Path(path_type=Path), required=True
 @_mcap_out
 @click.option("--no-images", is_flag=True,
               help="Leave out the stereo images of the trial's log (--record or LOG).")
+@click.option("--strict", is_flag=True,
+              help="Stop at the first corrupt image message of the trial's log (default: "
+                   "leave it out, count it, and finish degraded, exit 3).")
 @click.option("--force", is_flag=True, help="Overwrite an existing file.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
-def export_trial(map_dir: Path, trial: int, out: Path, no_images: bool, force: bool,
-                 as_json: bool) -> None:
+def export_trial(map_dir: Path, trial: int, out: Path, no_images: bool, strict: bool,
+                 force: bool, as_json: bool) -> None:
     """Write a trial as a ROS 2 MCAP for Foxglove (docs/foxglove-layout.json) or ros2 bag play:
     taught path, estimated and true poses, /tf, errors and commands, status, landmarks, images."""
     from vtr_cli.export_mcap import ExportMcapConfig, export_mcap
 
-    _finish(_call(export_mcap, ExportMcapConfig(map_dir, out, trial, not no_images, force)),
-            as_json)
+    result = _call(export_mcap, ExportMcapConfig(map_dir, out, trial, not no_images, force,
+                                                 strict))
+    _finish(result, as_json, degraded=result.degraded)
 
 
 @export.command(name="map")

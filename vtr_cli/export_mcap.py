@@ -78,6 +78,7 @@ class ExportMcapConfig:
     trial: int | None = None  # None: the map alone
     images: bool = True  # the trial's stereo images, when its log is there
     force: bool = False
+    strict: bool = False  # stop at the first corrupt image message instead of leaving it out
 
 
 @dataclass(frozen=True)
@@ -89,6 +90,16 @@ class ExportMcapResult:
     images: int
     landmarks: int
     images_from: str | None
+    skipped_messages: int = 0  # corrupt image messages of the trial's log, left out
+
+    @property
+    def degraded(self) -> bool:
+        """Images were left out (exit 3)."""
+        return self.skipped_messages > 0
+
+    @property
+    def degraded_causes(self) -> list[str]:
+        return [f"{self.skipped_messages} corrupt messages skipped"] if self.degraded else []
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -211,12 +222,13 @@ class _Export:
                            _cloud(stamp, "map", _in_map(self.vmap, vertex, kfs[vertex].xyz)))
                 last_vertex = vertex
 
-    def images(self, log_path: Path) -> int:
-        """Copy the stereo images of a trial's log, as they were recorded."""
+    def images(self, log_path: Path, strict: bool = False) -> tuple[int, int]:
+        """Copy the stereo images of a trial's log, as they were recorded; returns how many,
+        and how many corrupt ones were left out (``strict``: a LogError at the first)."""
         from vtr_cli.logs.reader import open_log
         from vtr_cli.logs.stereo import detect_stereo
 
-        log = open_log(log_path)
+        log = open_log(log_path, strict)
         topics = detect_stereo(log)
         n = 0
         for msg in log.messages([topics.left, topics.right]):
@@ -233,7 +245,7 @@ class _Export:
                               data=bytes(msg.msg.data))
             self.write(msg.topic, msg.type, msg.log_time_ns, fields)
             n += 1
-        return n
+        return n, log.skipped
 
 
 def step_stamps_ns(steps: pd.DataFrame) -> np.ndarray:
@@ -268,7 +280,7 @@ def export_mcap(cfg: ExportMcapConfig) -> ExportMcapResult:
     stamps = step_stamps_ns(steps) if steps is not None else None
     v0 = int(vmap.vertices.stamp_ns[0])
     t0 = int(stamps[0]) if stamps is not None and len(stamps) else (v0 or STAMP_ORIGIN_NS)
-    n_images = 0
+    n_images = skipped = 0
     with LogWriter(cfg.out, force=cfg.force) as out:
         out.register(EXPORT_MSGDEFS)
         out.metadata("vtr_export", {"format": EXPORT_FORMAT, "version": EXPORT_VERSION,
@@ -280,11 +292,11 @@ def export_mcap(cfg: ExportMcapConfig) -> ExportMcapResult:
             ex.step_messages(steps, stamps)
         if images_from is not None:
             try:
-                n_images = ex.images(images_from)
+                n_images, skipped = ex.images(images_from, cfg.strict)
             except LogError as exc:
                 raise LogError(f"trial {cfg.trial}'s images: {exc}; pass --no-images to "
                                "export without them") from None
         path = out.close()
     return ExportMcapResult(str(path), cfg.trial, 0 if steps is None else len(steps),
                             sum(ex.counts.values()), n_images, points,
-                            None if images_from is None else str(images_from))
+                            None if images_from is None else str(images_from), skipped)

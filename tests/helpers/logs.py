@@ -77,6 +77,26 @@ def write_log(path, *, n=5, left="/stereo/left/image_raw", right="/stereo/right/
 W, H = 40, 30
 
 
+MONO8 = b"\x06\x00\x00\x00mono8\x00"  # the CDR string field "encoding" of an Image
+
+
+def corrupt_log(path, which=(2, 6)):
+    """A 6-pair log whose images number ``which`` (in file order) have a garbage string length,
+    as its writer stored them (no chunk CRC: with one, damage after writing is an error of the
+    whole chunk, tests/logs/test_reader.py)."""
+    data = bytearray(write_log(path, n=6, compression=CompressionType.NONE, crcs=False)
+                     .read_bytes())
+    starts, i = [], data.find(MONO8)
+    while i >= 0:
+        starts.append(i)
+        i = data.find(MONO8, i + 1)
+    assert len(starts) == 12
+    for k in which:
+        data[starts[k]:starts[k] + 4] = b"\xff\xff\xff\x7f"
+    path.write_bytes(bytes(data))
+    return path
+
+
 def _image(rng, side: str, t: int) -> dict:
     img = rng.integers(0, 255, (H, W), dtype=np.uint8)
     return {"header": header(t, f"{side}_cam"), "height": H, "width": W, "encoding": "mono8",

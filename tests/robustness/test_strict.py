@@ -3,32 +3,12 @@
 import json
 
 import pytest
-from mcap.writer import CompressionType
 
 from tests.helpers.cli import one_line_error, vtr
-from tests.helpers.logs import write_log
+from tests.helpers.logs import corrupt_log
 from vtr_cli.errors import LogError
 from vtr_cli.logs.reader import Log
 from vtr_cli.logs.stereo import StereoOptions, StereoStream, choose_stereo
-
-MONO8 = b"\x06\x00\x00\x00mono8\x00"  # the CDR string field "encoding" of an Image
-
-
-def corrupt_log(path, which=(2, 6)):
-    """A 6-pair log whose images number ``which`` (in file order) have a garbage string length,
-    as its writer stored them (no chunk CRC: with one, damage after writing is an error of the
-    whole chunk, tests/logs/test_reader.py)."""
-    data = bytearray(write_log(path, n=6, compression=CompressionType.NONE, crcs=False)
-                     .read_bytes())
-    starts, i = [], data.find(MONO8)
-    while i >= 0:
-        starts.append(i)
-        i = data.find(MONO8, i + 1)
-    assert len(starts) == 12
-    for k in which:
-        data[starts[k]:starts[k] + 4] = b"\xff\xff\xff\x7f"
-    path.write_bytes(bytes(data))
-    return path
 
 
 def pairs(path, strict):
