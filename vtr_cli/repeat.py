@@ -388,13 +388,16 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied: Memor
                                                     camera.time_of_day_h))
             extra["observer"] = Recorder(scenario, writer, cfg.trial, cfg.record_compressed,
                                          scenario.camera.rate_hz, camera)
+        progress = None
         if cfg.progress is not None and mode == "vision":  # about 30 steps/s: minutes long
-            extra["observer"] = _ProgressObserver(
+            progress = extra["observer"] = _ProgressObserver(
                 cfg.progress, r.control_rate_hz, float(vmap.vertices.distance_m[-1]) / speed,
                 extra.get("observer"))
         run = drive_repeat(scenario, vmap.vertices, cfg.trial, speed, applied.omega_ff_radps,
                            controller, ilc, ff_speed_mps=_ff_schedule(ilc, applied),
                            understeer_s2pm2=plant.understeer, **extra)
+        if progress is not None:
+            progress.finish(len(run.steps))
     steps, collector = run.steps, None
     if mode == "vision":  # which keyframe localized each step (the drive loop keeps inliers)
         steps = steps.assign(experience_id=extra["localizer"].experience_at(steps["time_s"]))
@@ -417,8 +420,13 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied: Memor
 
 
 class _ProgressObserver:
-    """A drive observer that reports control steps done of the nominal count, then passes the
-    step on (to the --record recorder, if any)."""
+    """A drive observer that reports control steps done, then passes the step on (to the
+    --record recorder, if any).
+
+    The total is an estimate while the trial runs (the route's length at the trial's speed:
+    starting, slowing and waiting for a fix add steps), raised to one past the steps done when
+    they pass it, so no step before the last reads as 100 %; :meth:`finish` reports the trial's
+    real step count as done and total."""
 
     def __init__(self, progress: Callable[[int, int], None], rate_hz: float, nominal_s: float,
                  inner: Callable | None = None):
@@ -428,7 +436,13 @@ class _ProgressObserver:
     def __call__(self, t_s: float, *state) -> None:
         if self.inner is not None:
             self.inner(t_s, *state)
-        self.progress(min(round(t_s * self.rate_hz), self.total), self.total)
+        done = round(t_s * self.rate_hz)
+        self.total = max(self.total, done + 1)
+        self.progress(done, self.total)
+
+    def finish(self, steps: int) -> None:
+        """The trial is over: ``steps`` control steps, the real total."""
+        self.progress(steps, steps)
 
 
 def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
