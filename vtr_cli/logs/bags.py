@@ -36,6 +36,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from vtr_cli.errors import LimitError, LogError
 from vtr_cli.logs.reader import (
+    REPAIR_FIX,
     LogMessage,
     TopicInfo,
     check_message_size,
@@ -69,9 +70,6 @@ MAX_OPEN_PARTS = 2
 _READ_ERRORS = (Exception,)
 _KIND = {"ros1": "ROS 1 bag", "sqlite3": "rosbag2 sqlite3 file", "mcap": "rosbag2 MCAP file"}
 _SUFFIX = {"ros1": ".bag", "sqlite3": ".db3", "mcap": ".mcap"}
-_FIX = {"ros1": "re-record it, or repair it with `rosbag reindex`",
-        "sqlite3": "re-record it, or recover the database with `sqlite3 .recover`",
-        "mcap": "re-record it, or recover it with `mcap recover`"}
 
 
 def _reason(exc: BaseException) -> str:
@@ -264,7 +262,7 @@ def check_file_compressed(file: Path, out: Path | None = None, limit: int | None
                             "disk") from None
     except zstandard.ZstdError as exc:
         raise LogError(f"{file}: not a readable zstd-compressed bag file "
-                       f"({_reason(exc)}); {_FIX['mcap']}") from None
+                       f"({_reason(exc)}); {REPAIR_FIX['mcap']}") from None
     return n
 
 
@@ -335,7 +333,7 @@ class BagLog(_Topics):
                 _close_quietly(r)
             what = f"zstd-compressed rosbag2 {storage} bag" if files else _KIND[storage]
             raise LogError(f"{self.path}: not a readable {what}, or truncated "
-                           f"({_reason(exc)}); {_FIX[self.storage]}") from None
+                           f"({_reason(exc)}); {REPAIR_FIX[self.storage]}") from None
         self._topics = checked_topics(self.path, topics)
         for sub in r.readers:
             if chunks := getattr(sub, "chunks", None):  # ROS 1 only
@@ -395,7 +393,7 @@ class BagLog(_Topics):
             except _READ_ERRORS as exc:
                 raise LogError(
                     f"{self.path}: truncated or damaged after {n} readable messages of "
-                    f"{', '.join(wanted)} ({_reason(exc)}); {_FIX[self.storage]}") from None
+                    f"{', '.join(wanted)} ({_reason(exc)}); {REPAIR_FIX[self.storage]}") from None
             check_message_size(self.path, conn.topic, t, conn.msgtype, len(raw))
             try:
                 msg: Any = r.deserialize(raw, conn.msgtype)

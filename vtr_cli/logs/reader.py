@@ -47,6 +47,14 @@ REORDER_BYTES = 64 * 2**20
 MAX_MESSAGE_BYTES = {IMAGE: MAX_IMAGE_BYTES + 65536, COMPRESSED_IMAGE: MAX_IMAGE_BYTES + 65536,
                      CAMERA_INFO: 65536}
 MAX_OTHER_MESSAGE_BYTES = 16 * 2**20
+# the fix a damaged file's error suggests, by storage: re-recording, or a tool of its format that
+# vtr does not install (vtr reads around a corrupt message, not a damaged chunk or index), named
+# as that tool's and, when it ships apart from ROS, where to get it
+REPAIR_FIX = {
+    "ros1": "re-record it, or repair it with ROS 1's `rosbag reindex`",
+    "sqlite3": "re-record it, or recover the database with the sqlite3 tool's `.recover`",
+    "mcap": "re-record it, or recover what is readable with `mcap recover` of the mcap CLI (a "
+            "separate download: https://mcap.dev/guides/cli)"}
 
 
 def skip_corrupt(log: Any, topic: str, log_time_ns: int, exc: BaseException) -> None:
@@ -425,8 +433,7 @@ class Log:
                             exc.__class__.__name__)
                     raise LogError(
                         f"{self.path}: truncated or damaged after {n} readable messages of "
-                        f"{', '.join(wanted)} ({what}); re-record it or recover it with "
-                        "`mcap recover`") from None
+                        f"{', '.join(wanted)} ({what}); {REPAIR_FIX['mcap']}") from None
                 decoded = self._decode(decoders, schema, channel, message)
                 if decoded is None:
                     continue
