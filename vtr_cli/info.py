@@ -65,7 +65,8 @@ def _stereo(log, options: StereoOptions) -> dict:
     check_paired(log, topics, stats)
     return {"left": topics.left, "right": topics.right, "left_info": topics.left_info,
             "right_info": topics.right_info, "type": topics.image_type, "encoding": encoding,
-            **cal.to_dict(), "pairs": stats.pairs, "unpaired_left": stats.unpaired_left,
+            **cal.to_dict(), "baseline_source": cal.baseline_source or cal.source,
+            "pairs": stats.pairs, "unpaired_left": stats.unpaired_left,
             "unpaired_right": stats.unpaired_right, "skipped_messages": log.skipped}
 
 

@@ -154,6 +154,8 @@ class StereoCalibration:
     right: CameraModel | None = None
     rectified_fov_deg: float | None = None  # fisheye pairs: the rectified horizontal view
     cx_right_px: float | None = None
+    # where baseline_m came from when not from ``source`` (``--baseline``); None: ``source``
+    baseline_source: str | None = None
 
     def __post_init__(self) -> None:
         if self.cx_right_px is None:
@@ -237,7 +239,8 @@ def from_projections(P_left: np.ndarray, P_right: np.ndarray, width: int, height
         baseline = check_baseline_value(baseline_m, "--baseline")
     return StereoCalibration(width, height, fx, float(P_left[1, 1]), float(P_left[0, 2]),
                              float(P_left[1, 2]), baseline, source, left, right,
-                             cx_right_px=float(P_right[0, 2]))
+                             cx_right_px=float(P_right[0, 2]),
+                             baseline_source=None if baseline_m is None else "--baseline")
 
 
 def from_camera_infos(left_msg, right_msg, left_topic: str, right_topic: str,
