@@ -4,7 +4,7 @@ Foxglove opens as it is, and ``ros2 bag play`` replays to rviz2.
 Every message is a standard ROS 2 type (definitions as rosbag2 records them). Frames: ``map``
 (the map's frame; in the simulator also its world frame, the teach pass starting at its origin),
 ``base_link`` (the estimated robot), ``base_link_true`` (the simulator's truth) and the camera
-frame below ``base_link``. Topics (see the README's table for the Foxglove panels):
+frame below ``base_link``. Topics (the Foxglove panels: docs/foxglove-layout.json):
 
 - ``/vtr/map/path`` (nav_msgs/Path), ``/vtr/map/vertices`` (geometry_msgs/PoseArray) and
   ``/vtr/map/landmarks`` (sensor_msgs/PointCloud2, every keyframe's landmarks in ``map``), once

@@ -172,8 +172,8 @@ def _sweep(cfg: TuneConfig, evaluate: Callable[[tuple], dict] | None) -> TuneRes
     else:
         workers = cfg.jobs or os.cpu_count() or 1
         # fresh (spawned) workers with one BLAS thread each: forked ones would share the
-        # parent's thread pool, and N workers x N BLAS threads spin against each other (27
-        # candidates x 6 trials took 92 s on 2 cores that way, 11 s like this)
+        # parent's thread pool, and N workers x N BLAS threads spin against each other
+        # (docs/design/localization-and-runtime.md)
         with _single_threaded_children(), ProcessPoolExecutor(
                 max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
             rows = done(pool.map(_simulate, jobs))

@@ -117,18 +117,19 @@ class MotionEstimate:
 
 
 class PredictionGate:
-    """The pose a relocalization must agree with, one rule for logs and the simulator: once
-    two fixes in a row give a velocity, the last estimate moved on at it (``MotionEstimate``),
-    within MAX_PRIOR_JUMP_M plus half of MAX_ACCEL_MPS2 times the time since that estimate
-    squared (and reloc's MAX_PRIOR_TURN_RAD): a view that only looks like one further on is no
-    fix. Dead-reckoned estimates keep it armed (their motion is measured, by odometry or VO
-    against the fix: a wrong match refused once must not pass at the next step); a step
-    without an estimate (a frozen frame, the robot waiting for a first fix) leaves everything
-    as it was. Once the robot is lost (``lose``) nothing measured links the estimate before to
-    the next one, which a search finds ungated: the gate waits for two fixes again, as at the
-    start (armed by the velocity from before the loss to a wrong search fix, it refused every
-    true fix until dead reckoning from the wrong one ended). The velocity over the loss is
-    still taken (``MotionEstimate``: right when that fix is, the speed without odometry)."""
+    """The gate a relocalization must pass, one rule for logs and the simulator: a fix must
+    agree with the pose predicted from the last estimate.
+
+    Once two fixes in a row give a velocity (``MotionEstimate``), :meth:`prior` is the last
+    estimate moved on at it, and a fix is accepted within ``MAX_PRIOR_JUMP_M`` plus
+    ``0.5 * MAX_ACCEL_MPS2 * dt**2`` (m; dt, s, since that estimate) and reloc's
+    ``MAX_PRIOR_TURN_RAD`` of it; before that, no prior. Dead-reckoned estimates keep the gate
+    armed (their motion is measured, by odometry or VO, so a wrong match refused once is
+    refused at the next step too); a step without an estimate (a frozen frame, the robot
+    waiting for a first fix) changes nothing; :meth:`lose` disarms it until two fixes again,
+    as at the start, since nothing measured links the estimate before a loss to the fix a
+    search finds after it (the velocity over the loss is still taken by ``update``). Why: a
+    view that only looks like one further along the route must not become a fix."""
 
     def __init__(self) -> None:
         self.motion = MotionEstimate()

@@ -19,7 +19,7 @@ from vtr_cli.errors import LimitError, LogError, quoted
 # coefficients. The pixel cap is not a memory cap (a 50 MP 16-bit RGBA image is 400 MB): an image
 # decoded (width x height x channels x bytes a channel) is at most 64 MiB, which a 4K (3840x2160)
 # 16-bit RGBA frame (66.4 MB) or a 45 MP mono8 sensor fits, and keeps a stereo pair with its
-# copies under the 300 MB a run may take (issue 16).
+# copies under the 300 MB a run may take.
 MAX_IMAGE_PIXELS = 50_000_000
 MAX_IMAGE_SIDE = 16384
 MAX_IMAGE_BYTES = 64 * 2**20

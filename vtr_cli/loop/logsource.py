@@ -109,7 +109,7 @@ def check_same_rectification(taught: dict, cal, log_path) -> None:
     is not the map's (``taught``, the map's camera calibration): image size exactly; fx, fy,
     cx, cy so that no landmark's projection moves by more than half the relocalization's
     inlier threshold (at the image's edge for the focal lengths); the baseline within 1 %
-    (depth scales with it: the issue's 1 % drift goal). The right cx (``cx_right_px``, taken
+    (depth scales with it: the 1 % drift goal of the VO). The right cx (``cx_right_px``, taken
     off every disparity) as cx; a map without the key was taught as if it were the left cx."""
     taught = {"cx_right_px": taught["cx_px"], **taught}
     px = REPROJECTION_PX / 2

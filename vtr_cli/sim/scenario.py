@@ -1,8 +1,8 @@
 """Simulator scenario files (TOML): the route, the robot, the terrain and the trial settings.
 
 Reading validates every key and raises :class:`~vtr_cli.errors.ScenarioError` with a message
-that names the file, the key and what a valid value looks like. The key names are documented in
-the README ("Scenario file").
+that names the file, the key and what a valid value looks like. The keys, their units and
+defaults: docs/guide/scenarios.md.
 """
 
 from __future__ import annotations

@@ -57,8 +57,8 @@ MAX_HEADING_RAD = math.radians(45.0)
 MAX_PRIOR_JUMP_M = 1.0  # a pose this far from the caller's predicted pose is rejected
 MAX_PRIOR_TURN_RAD = math.radians(15.0)
 # keyframes of the vertex tried a frame: the best-ranked, the teach one and one more in turn;
-# with the neighbours' best-ranked that is at most 5 matches, against 3 teach-only (issue 15:
-# the cost per frame with experiences stays within 2x)
+# with the neighbours' best-ranked that is at most 5 matches, against 3 teach-only: a frame's
+# cost with experiences stays within twice the teach-only one
 EXPERIENCE_BUDGET = 3
 RECENT_FRAMES = 5  # the ranking's memory: half a second at 10 Hz, a few vertices' worth
 # a vertex's nearest localized frame with fewer inliers than this is a view the map holds
