@@ -22,3 +22,14 @@ def test_repeat_with_the_taught_scenario_is_not_refused(small_map, small_scenari
     p = vtr("repeat", "--map", small_map, "--sim", small_scenario, "--trial", 1)
     assert p.returncode == 0, p.stderr
     assert list_trials(load_map(small_map)) == [1]
+
+
+def test_the_map_s_scenario_edited_since_the_teach_runs_with_a_warning(small_map,
+                                                                       small_scenario):
+    """A trial setting changed in the map's own scenario (the corridor) is no other route."""
+    small_scenario.write_text(small_scenario.read_text().replace(
+        "start_lateral_offset_m = 0.1", "start_lateral_offset_m = 0.1\ncorridor_m = 0.3"))
+    p = vtr("repeat", "--map", small_map, "--sim", small_scenario, "--trial", 1)
+    assert p.returncode == 0, p.stderr
+    assert "edited since the teach" in p.stderr
+    assert list_trials(load_map(small_map)) == [1]

@@ -338,18 +338,22 @@ def _ff_schedule(ilc: IlcParams, memory: Memory) -> np.ndarray | None:
 
 
 def _check_taught_scenario(source: dict, scenario: Scenario, map_dir: Path) -> None:
-    """Refuse (ScenarioError) a simulator repeat whose scenario file is not, byte for byte, the
-    one the map was taught with (``scenario_sha256`` in map.json; a map of a log has none): its
-    trial would be stored in the history of another route and world."""
-    taught = source.get("scenario_sha256")
-    if taught is None or taught == scenario.sha256:
+    """Refuse (ScenarioError) a simulator repeat with another scenario than the map's (its
+    ``name`` is not map.json's ``source.scenario``): its trial would be stored in the history
+    of another route. The map's scenario edited since the teach (another SHA-256, the same
+    name: a trial setting such as ``[repeat]``, say) is run, with a warning. A map taught from
+    a log names no scenario and is not checked."""
+    taught = source.get("scenario")
+    if taught is None or source.get("scenario_sha256") in (None, scenario.sha256):
         return
     file = source.get("scenario_file", "?")
-    name = source.get("scenario", "?")
-    same = " (edited since the teach)" if name == scenario.name else ""
+    if taught == scenario.name:
+        log.warning("%s differs from the scenario file the map was taught with (%s): edited "
+                    "since the teach; its route must be the taught one", scenario.source, file)
+        return
     raise ScenarioError(
-        f"{scenario.source}: scenario {scenario.name!r}{same} is not the one map {map_dir} was "
-        f"taught with ({name!r}, {file}); repeat with --sim {file}, or teach a new map with "
+        f"{scenario.source}: scenario {scenario.name!r} is not the one map {map_dir} was "
+        f"taught with ({taught!r}, {file}); repeat with --sim {file}, or teach a new map with "
         f"--sim {scenario.source}")
 
 
