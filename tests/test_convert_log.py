@@ -1,12 +1,14 @@
 """`vtr convert log`: an output that is the input (the file itself, a link to it, or the folder
 of a split bag's parts) is refused before anything is written, naming both, even with --force."""
 
+import json
 import os
 
 import pytest
 
 from tests.helpers.bags import write_rosbag2
 from tests.helpers.cli import one_line_error, vtr
+from tests.helpers.logs import corrupt_log
 from vtr_cli.logs.writer import LogWriter
 
 
@@ -74,3 +76,16 @@ def test_convert_log_refuses_another_name_of_its_input_file(small_mcap, tmp_path
     one_line_error(vtr("convert", "log", small_mcap, "--out", other, "--force"), 1,
                    str(other), "is the input")
     assert os.path.samefile(small_mcap, other)
+
+
+def test_corrupt_messages_are_left_out_and_the_conversion_finishes_degraded(tmp_path):
+    """What `convert log --help` promises: a corrupt message left out, counted, exit 3; with
+    --strict a one-line error and no output."""
+    src = corrupt_log(tmp_path / "c.mcap")  # 2 of its 12 images corrupt
+    p = vtr("convert", "log", src, "--out", tmp_path / "out.mcap", "--json")
+    assert p.returncode == 3, p.stderr
+    assert json.loads(p.stdout)["skipped_messages"] == 2
+    assert "2 corrupt messages skipped" in p.stderr
+    one_line_error(vtr("convert", "log", src, "--out", tmp_path / "s.mcap", "--strict"), 1,
+                   str(src), "--strict")
+    assert not (tmp_path / "s.mcap").exists()

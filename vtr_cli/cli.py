@@ -553,7 +553,8 @@ def convert_log(source: Path, out: Path, strict: bool, force: bool, as_json: boo
     from vtr_cli.convert_log import ConvertLogConfig
     from vtr_cli.convert_log import convert_log as run
 
-    _finish(_call(run, ConvertLogConfig(source, out, force, strict)), as_json)
+    result = _call(run, ConvertLogConfig(source, out, force, strict))
+    _finish(result, as_json, degraded=result.degraded)
 
 
 @main.group()

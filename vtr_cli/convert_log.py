@@ -46,6 +46,15 @@ class ConvertLogResult:
     skipped_messages: int  # corrupt messages of the source, left out
     wall_time_s: float
 
+    @property
+    def degraded(self) -> bool:
+        """Corrupt messages were left out (exit 3)."""
+        return self.skipped_messages > 0
+
+    @property
+    def degraded_causes(self) -> list[str]:
+        return [f"{self.skipped_messages} corrupt messages skipped"] if self.degraded else []
+
     def to_dict(self) -> dict:
         return asdict(self)
 
