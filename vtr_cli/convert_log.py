@@ -46,6 +46,11 @@ class ConvertLogResult:
     skipped_messages: int  # corrupt messages of the source, left out
     wall_time_s: float
 
+    @property
+    def degraded(self) -> bool:
+        """Corrupt messages or whole topics were left out (exit 3)."""
+        return bool(self.degraded_causes)
+
     def to_dict(self) -> dict:
         return asdict(self)
 

@@ -212,7 +212,9 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
         scenario.light.hour_for_trial(cfg.trial, cfg.time_of_day_h, scenario.source)
     elif cfg.time_of_day_h is not None:
         raise VtrError("--time-of-day sets the simulator's light: it needs --sim SCENARIO")
-    read_map_info(cfg.map_dir)  # a missing or foreign folder is named before its lock is made
+    info = read_map_info(cfg.map_dir)  # a missing or foreign folder is named before its lock
+    if scenario is not None:
+        _check_taught_scenario(info.source, scenario, Path(cfg.map_dir))
     with map_lock(cfg.map_dir, cfg.wait_s, wait_option="--wait"):
         vmap = load_map(cfg.map_dir)
         recover_trials(vmap)  # what a killed run left: restored or completed, and said so
@@ -337,11 +339,28 @@ def _ff_schedule(ilc: IlcParams, memory: Memory) -> np.ndarray | None:
     return memory.speed_mps if ilc.speed_schedule else None
 
 
+def _check_taught_scenario(source: dict, scenario: Scenario, map_dir: Path) -> None:
+    """Refuse (ScenarioError) a simulator repeat with another scenario than the map's (its
+    ``name`` is not map.json's ``source.scenario``): its trial would be stored in the history
+    of another route. The map's scenario edited since the teach (another SHA-256, the same
+    name: a trial setting such as ``[repeat]``, say) is run, with a warning. A map taught from
+    a log names no scenario and is not checked."""
+    taught = source.get("scenario")
+    if taught is None or source.get("scenario_sha256") in (None, scenario.sha256):
+        return
+    file = source.get("scenario_file", "?")
+    if taught == scenario.name:
+        log.warning("%s differs from the scenario file the map was taught with (%s): edited "
+                    "since the teach; its route must be the taught one", scenario.source, file)
+        return
+    raise ScenarioError(
+        f"{scenario.source}: scenario {scenario.name!r} is not the one map {map_dir} was "
+        f"taught with ({taught!r}, {file}); repeat with --sim {file}, or teach a new map with "
+        f"--sim {scenario.source}")
+
+
 def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied: Memory) -> _Run:
     """The closed loop in the simulator (truth + noise, or vision), optionally recorded."""
-    if vmap.info.source.get("scenario_sha256") not in (None, scenario.sha256):
-        log.warning("%s differs from the scenario the map was taught with (%s)",
-                    cfg.scenario_path, vmap.info.source.get("scenario_file"))
     if cfg.speed_auto is not None:
         start = cfg.speed_auto.start_mps or vmap.info.source.get("teach_speed_mps") \
             or scenario.teach_speed_mps
@@ -377,13 +396,16 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied: Memor
                                                     camera.time_of_day_h))
             extra["observer"] = Recorder(scenario, writer, cfg.trial, cfg.record_compressed,
                                          scenario.camera.rate_hz, camera)
+        progress = None
         if cfg.progress is not None and mode == "vision":  # about 30 steps/s: minutes long
-            extra["observer"] = _ProgressObserver(
+            progress = extra["observer"] = _ProgressObserver(
                 cfg.progress, r.control_rate_hz, float(vmap.vertices.distance_m[-1]) / speed,
                 extra.get("observer"))
         run = drive_repeat(scenario, vmap.vertices, cfg.trial, speed, applied.omega_ff_radps,
                            controller, ilc, ff_speed_mps=_ff_schedule(ilc, applied),
                            understeer_s2pm2=plant.understeer, **extra)
+        if progress is not None:
+            progress.finish(len(run.steps))
     steps, collector = run.steps, None
     if mode == "vision":  # which keyframe localized each step (the drive loop keeps inliers)
         steps = steps.assign(experience_id=extra["localizer"].experience_at(steps["time_s"]))
@@ -406,8 +428,13 @@ def _run_sim(cfg: RepeatConfig, scenario: Scenario, vmap: VtrMap, applied: Memor
 
 
 class _ProgressObserver:
-    """A drive observer that reports control steps done of the nominal count, then passes the
-    step on (to the --record recorder, if any)."""
+    """A drive observer that reports control steps done, then passes the step on (to the
+    --record recorder, if any).
+
+    The total is an estimate while the trial runs (the route's length at the trial's speed:
+    starting, slowing and waiting for a fix add steps), raised to one past the steps done when
+    they pass it, so no step before the last reads as 100 %; :meth:`finish` reports the trial's
+    real step count as done and total."""
 
     def __init__(self, progress: Callable[[int, int], None], rate_hz: float, nominal_s: float,
                  inner: Callable | None = None):
@@ -417,7 +444,13 @@ class _ProgressObserver:
     def __call__(self, t_s: float, *state) -> None:
         if self.inner is not None:
             self.inner(t_s, *state)
-        self.progress(min(round(t_s * self.rate_hz), self.total), self.total)
+        done = round(t_s * self.rate_hz)
+        self.total = max(self.total, done + 1)
+        self.progress(done, self.total)
+
+    def finish(self, steps: int) -> None:
+        """The trial is over: ``steps`` control steps, the real total."""
+        self.progress(steps, steps)
 
 
 def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:

@@ -36,6 +36,7 @@ from vtr_cli.errors import LimitError, LogError, VtrError, listed, quoted
 from vtr_cli.logs import budget
 from vtr_cli.logs.budget import MAX_CHUNK_BYTES, MAX_FILE_RATIO, MIN_FILE_LIMIT_BYTES
 from vtr_cli.logs.reader import (
+    REPAIR_FIX,
     LogMessage,
     TopicInfo,
     check_message_size,
@@ -61,9 +62,6 @@ _READ_ERRORS = (Exception,)
 _URI_CHARS = "%?#"  # what a sqlite file: URI reads as other than a path
 _KIND = {"ros1": "ROS 1 bag", "sqlite3": "rosbag2 sqlite3 file", "mcap": "rosbag2 MCAP file"}
 _SUFFIX = {"ros1": ".bag", "sqlite3": ".db3", "mcap": ".mcap"}
-_FIX = {"ros1": "re-record it, or repair it with `rosbag reindex`",
-        "sqlite3": "re-record it, or recover the database with `sqlite3 .recover`",
-        "mcap": "re-record it, or recover it with `mcap recover`"}
 
 
 def _reason(exc: BaseException) -> str:
@@ -288,7 +286,7 @@ def check_file_compressed(file: Path, out: Path | None = None, limit: int | None
                             "disk") from None
     except zstandard.ZstdError as exc:
         raise LogError(f"{file}: not a readable zstd-compressed bag file "
-                       f"({_reason(exc)}); {_FIX['mcap']}") from None
+                       f"({_reason(exc)}); {REPAIR_FIX['mcap']}") from None
     return n
 
 
@@ -317,7 +315,7 @@ def _check_cells(log: BagLog, topic: str, n: int, t: object, raw: object) -> Non
         return
     raise LogError(f"{log.path}: {quoted(topic)} message {n + 1} (after {n} readable) has {bad}; "
                    "a bag stores a log time of 0 to 2^63 - 1 ns and bytes: the file is damaged "
-                   f"or crafted; {_FIX[log.storage]}")
+                   f"or crafted; {REPAIR_FIX[log.storage]}")
 
 
 def _close_quietly(reader: AnyReader) -> None:
@@ -396,7 +394,7 @@ class BagLog(_Topics):
                 _close_quietly(r)
             what = f"zstd-compressed rosbag2 {storage} bag" if files else _KIND[storage]
             raise LogError(f"{self.path}: not a readable {what}, or truncated "
-                           f"({_reason(exc)}); {_FIX[self.storage]}") from None
+                           f"({_reason(exc)}); {REPAIR_FIX[self.storage]}") from None
         self._topics = checked_topics(self.path, topics)
         for sub in r.readers:
             if chunks := getattr(sub, "chunks", None):  # ROS 1 only
@@ -461,7 +459,7 @@ class BagLog(_Topics):
             except _READ_ERRORS as exc:
                 raise LogError(
                     f"{self.path}: truncated or damaged after {n} readable messages of "
-                    f"{listed(wanted)} ({_reason(exc)}); {_FIX[self.storage]}") from None
+                    f"{listed(wanted)} ({_reason(exc)}); {REPAIR_FIX[self.storage]}") from None
             _check_cells(self, conn.topic, n, t, raw)
             check_message_size(self.path, conn.topic, t, conn.msgtype, len(raw))
             try:
