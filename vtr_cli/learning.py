@@ -13,6 +13,7 @@ Per vertex (``control.ilc.vertex_errors``) the errors the ILC learns from are th
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -103,9 +104,13 @@ def check_trial(distance_m: np.ndarray, errors: TrialErrors, controller: Control
                 ilc: IlcParams, plant: PlantModel) -> tuple[ConvergenceCheck, np.ndarray,
                                                             tuple[np.ndarray, ...]]:
     """The convergence check of the update about a trial, with the lifted band and the
-    linearization (spacing, speed, heading per vertex) it used (the laws need both)."""
+    linearization (spacing, speed, heading per vertex) it used (the laws need both). A trial
+    that measured no error at any vertex (lost throughout) has no update to check: NaN figures
+    (not measured), never those about a speed no step measured."""
     lin = linearization(distance_m, errors.speed_mps, errors.heading_error_rad)
     band = lifted_band(*lin, controller, plant)
+    if not np.isfinite(errors.lateral_error_m).any():
+        return ConvergenceCheck(math.nan, math.nan, distance_m.size, 0), band, lin
     check = check_update(distance_m, lin[1], lin[2], controller, ilc, plant, band,
                          errors.first_vertex)
     return check, band, lin
