@@ -39,3 +39,16 @@ def test_a_trial_stored_before_the_gain_speed_is_checked_with_the_gains_as_given
     old = ilc_check(IlcCheckConfig(small_map, 1))
     assert old.ilc_params["gain_speed_mps"] == 0.0 and now.ilc_params["gain_speed_mps"] == 0.35
     assert old.spectral_radius != pytest.approx(now.spectral_radius, rel=1e-6)
+
+
+def test_an_unmeasured_check_is_no_verdict_of_marginal():
+    """NaN figures (no vertex learned: a route shorter than eq. (3)'s ramp, a trial lost
+    throughout) are not measured: neither 'marginal' nor 'does not converge'."""
+    import math
+
+    from vtr_cli.control.convergence import ConvergenceCheck
+    from vtr_cli.ilccheck import verdict
+
+    assert verdict(ConvergenceCheck(math.nan, math.nan, 2, 0)) == "not measured (no vertex learned)"
+    assert verdict(ConvergenceCheck(1.02, 1.1, 2, 1)).startswith("marginal")
+    assert verdict(ConvergenceCheck(1.2, 1.3, 2, 1)) == "does not converge"

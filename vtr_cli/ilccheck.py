@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from vtr_cli.control.convergence import ConvergenceCheck
 from vtr_cli.control.lifted import PlantModel
 from vtr_cli.errors import TrialError
 from vtr_cli.learning import check_trial, trial_errors
@@ -38,6 +40,16 @@ class IlcCheckResult:
         return dataclasses.asdict(self)
 
 
+def verdict(check: ConvergenceCheck) -> str:
+    """The check in words: NaN figures (no vertex learned) are not measured, not marginal."""
+    if math.isnan(check.spectral_radius):
+        return "not measured (no vertex learned)"
+    return ("converges monotonically" if check.monotonic else
+            "converges" if check.converges else
+            "does not converge" if check.diverges else
+            "marginal (spectral radius within 5 % of 1)")
+
+
 def ilc_check(cfg: IlcCheckConfig) -> IlcCheckResult:
     """Recompute the convergence check of a stored trial (linearized about that trial)."""
     vmap = load_map(cfg.map_dir)
@@ -60,10 +72,7 @@ def ilc_check(cfg: IlcCheckConfig) -> IlcCheckResult:
     # the check the update made: the same errors (without the steps that did not teach)
     check, _, _ = check_trial(vmap.vertices.distance_m, trial_errors(steps, n), controller, ilc,
                               plant)
-    verdict = ("converges monotonically" if check.monotonic else
-               "converges" if check.converges else
-               "does not converge" if check.diverges else
-               "marginal (spectral radius within 5 % of 1)")
     return IlcCheckResult(trial, n, check.spectral_radius, check.max_singular_value,
-                          check.converges, check.monotonic, verdict, dataclasses.asdict(ilc),
+                          check.converges, check.monotonic, verdict(check),
+                          dataclasses.asdict(ilc),
                           dataclasses.asdict(plant))
