@@ -44,7 +44,7 @@ def repeat_causes(summary: dict, steps: pd.DataFrame, vertices: Vertices) -> lis
     if not summary.get("completed", True):
         last = int(steps["vertex"].iloc[-1]) if len(steps) else 0
         why = ("the robot was lost" if len(steps) and status[-1] == "lost"
-               else "out of time")
+               else "the log ended" if summary.get("log") else "out of time")
         causes.append(f"route not finished ({why}): stopped at vertex {last} of "
                       f"{len(vertices) - 1}, {vertices.distance_m[last]:.1f} of "
                       f"{vertices.distance_m[-1]:.1f} m")
