@@ -28,3 +28,11 @@ def test_a_simulated_trial_stopped_short_ran_out_of_time():
     assert causes[0].startswith("route not finished (out of time)")
     lost = repeat_causes({"completed": False, "log": "/r.mcap"}, _steps("lost"), _vertices())
     assert lost[0].startswith("route not finished (the robot was lost)")
+
+
+def test_pairs_left_out_of_stamp_order_are_not_called_corrupt():
+    """``skipped_messages`` of a log repeat counts the pairs whose stamp is not after the one
+    before (docs/FORMAT.md) with the corrupt messages: the cause names both."""
+    causes = repeat_causes({"skipped_messages": 26, "log": "/r.mcap"}, _steps("localized"),
+                           _vertices())
+    assert causes == ["26 messages skipped (corrupt, or pairs out of stamp order)"]

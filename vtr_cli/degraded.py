@@ -55,7 +55,8 @@ def repeat_causes(summary: dict, steps: pd.DataFrame, vertices: Vertices) -> lis
     if summary.get("unpaired_frames", 0) > 0:
         causes.append(f"{summary['unpaired_frames']} frames without a stereo partner")
     if summary.get("skipped_messages", 0) > 0:
-        causes.append(f"{summary['skipped_messages']} corrupt messages skipped")
+        causes.append(f"{summary['skipped_messages']} messages skipped (corrupt, or pairs out "
+                      "of stamp order)")
     if summary.get("update_refused"):
         causes.append("the memory update was refused (--safe: spectral radius "
                       f"{summary.get('convergence_spectral_radius', float('nan')):.3f})")
