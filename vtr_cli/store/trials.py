@@ -144,11 +144,15 @@ def trial_dir(vmap: VtrMap, trial: int) -> Path:
 
 
 def list_trials(vmap: VtrMap) -> list[int]:
-    """Numbers of the complete trials of a map, ascending."""
+    """Numbers of the complete trials of a map, ascending; trials a ``repeat --force`` has
+    set aside (not yet dropped or restored) are warned of, naming how they come back."""
     if not vmap.trials_dir.is_dir():
         return []
     found = []
+    aside: dict[int, list[int]] = {}
     for p in vmap.trials_dir.iterdir():
+        if (m := _DISCARDED.fullmatch(p.name)) and p.is_dir():
+            aside.setdefault(int(m["pid"]), []).append(int(m["trial"]))
         if p.is_dir() and p.name.isdigit():
             if p.name != trial_dir(vmap, int(p.name)).name:  # "1", "00001": not vtr's
                 raise MapFormatError(f"{p}: not a trial folder name (trial {int(p.name)} is "
@@ -160,6 +164,11 @@ def list_trials(vmap: VtrMap) -> list[int]:
                 raise MapFormatError(f"{p / SUMMARY_FILE}: missing; the trial is damaged: move "
                                      f"{p} and the trials after it away, then re-run them")
             found.append(int(p.name))
+    for pid, trials in sorted(aside.items()):  # not gone: recover_trials puts them back
+        log.warning("%s: %s %s set aside by a `vtr repeat --force` (process %d), running or "
+                    "killed: the next `vtr repeat` on this map restores them if it was killed "
+                    "before its trial was written", vmap.trials_dir,
+                    describe_trials(sorted(trials)), "is" if len(trials) == 1 else "are", pid)
     return sorted(found)
 
 
