@@ -22,7 +22,9 @@ States:
 A frozen frame (the images of the frame before, under a new stamp) is no measurement: no fix,
 no visual odometry; only the wheel odometry can carry it, and where nothing does, it leaves the
 state as it was (the next frame is predicted and gated from the last estimate over the time
-since it).
+since it), while tracking for at most ``MAX_DEAD_RECKON_S`` after the last fix: beyond it
+nothing measured where the robot went, and it is lost (the sweep searches around the vertex
+it was last tried at).
 """
 
 from __future__ import annotations
@@ -205,8 +207,8 @@ class Localization:
                 pose = self.reckoner.carry(t_s, motion)
             if pose is not None:
                 event = CARRIED
-            elif stale:
-                event = FROZEN
+            elif stale and not (state in TRACKING and self.reckoner.expired(t_s)):
+                event = FROZEN  # past the limit it measured nothing for too long: lost
             elif state == WAITING and t_s - self.placed_s > MAX_DEAD_RECKON_S:
                 event = WAIT_OVER
             else:
