@@ -1,4 +1,5 @@
 import json
+import logging
 import os
 import shutil
 
@@ -287,3 +288,25 @@ def test_a_trial_folder_of_another_spelling_is_refused(small_map):
     with pytest.raises(MapFormatError, match=r"trials/1: not a trial folder name \(trial 1 is "
                                              r"trials/0001\)"):
         list_trials(vmap)
+
+
+# Trials a ``repeat --force`` set aside and did not drop (killed between the discard and the
+# new trial's write) are not gone: the commands that read a map's trials say so, and how they
+# come back, instead of only 'no trials yet'.
+
+def test_trials_set_aside_are_named_by_the_readers(small_map, caplog):
+    vmap = _three_trials(small_map)
+    discard_trials(vmap, [1, 2, 3])
+    with caplog.at_level(logging.WARNING):
+        assert list_trials(vmap) == []
+    said = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert said == [f"{vmap.trials_dir}: trials 1-3 are set aside by a `vtr repeat --force` "
+                    f"(process {os.getpid()}), running or killed: the next `vtr repeat` on "
+                    "this map restores them if it was killed before its trial was written"]
+
+
+def test_a_map_with_nothing_set_aside_says_nothing(small_map, caplog):
+    vmap = _three_trials(small_map)
+    with caplog.at_level(logging.WARNING):
+        assert list_trials(vmap) == [1, 2, 3]
+    assert not [r for r in caplog.records if r.levelno >= logging.WARNING]
