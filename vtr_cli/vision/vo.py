@@ -10,18 +10,9 @@ pyramid level.
 
 Depth is fb / (disparity + offset), the offset estimated online (``disparity_offset_px``): a
 rectified pair whose right principal point is off by a fraction of a pixel gives every matcher
-the same wrong disparity (vtr's, OpenCV's SGBM, a ZNCC fine search and KLT agree within 0.05 px
-on KITTI), but motion tells it: landmarks near and far then disagree about each step's length.
-On kitti-straight and kitti-05-turn the steps given by landmarks of 3-10 px disparity were 3.5
-and 5.6 % longer than poses.txt's, of 40 px and more 0.2 and 0.8 %, and a fit of the images
-alone (KLT tracks, per-step PnP, poses.txt unused) puts the offset at +0.20 and +0.39 px (the
-simulator's exact rigs: -0.05 to +0.02 px). With it, the VO's path is no longer 0.6 / 1.6 %
-longer than poses.txt's; taking the translation from the near landmarks alone (what the VO did
-against this bias before) then changed nothing and is gone. Measured and left out before:
-KLT refinement of the matches (end drift +0.3 / -0.1 % on the two KITTI sequences, 2-3x the
-tracking time), and a sliding-window bundle adjustment (commit 61854d2: the last 3-8 frames'
-poses and landmarks, Huber, scipy's sparse least squares; drift against poses.txt up, at 4x
-the frame time: a window does not average a bias away).
+the same wrong disparity, which no image-based refinement can see, but motion tells it:
+landmarks near and far then disagree about each step's length (docs/design/vision.md gives
+what was measured and what was rejected).
 
 The reference is the last keyframe the caller sets (a path vertex in teach), or the previous
 tracked frame when tracking against it weakens; when the keyframe gives no pose, the previous
