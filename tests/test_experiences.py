@@ -19,7 +19,7 @@ from tests.helpers.scenarios import SMALL_SCENARIO
 from vtr_cli.record import RecordConfig, record
 from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.store.experiences import DEFAULT_PER_VERTEX, NOT_RELOCALIZED, TEACH
-from vtr_cli.store.mapstore import load_map
+from vtr_cli.store.mapstore import MAP_VERSION, load_map
 from vtr_cli.store.trials import read_steps
 from vtr_cli.teach import TeachConfig, teach
 
@@ -114,7 +114,8 @@ def test_recorded_repeats_build_experiences_one_after_the_other(lit, recorded, t
     for t in range(2, len(HOURS) + 1):
         assert (read_steps(load_map(m), t)["experience_id"] >= 0).any()
     info = json.loads(vtr("info", "--map", m, "--json").stdout)
-    assert info["format_version"] == 2 and info["trials"] == list(range(1, len(HOURS) + 1))
+    assert info["format_version"] == MAP_VERSION
+    assert info["trials"] == list(range(1, len(HOURS) + 1))
     assert info["experiences_total"] == runs[-1]["experiences_total"] > 0
     assert info["experiences_bytes"] == sum(v["bytes"] for v in info["experiences"])
     trials = {e["trial"] for v in info["experiences"] for e in v["experiences"]}

@@ -19,8 +19,11 @@ def _view(vertex: int) -> NewExperience:
 
 
 def test_views_are_wanted_only_where_no_stored_view_matched():
-    new = [_view(v) for v in (2, 3, 7)]
-    assert [x.vertex for x in views_wanted(new, {3, 4})] == [2, 7]
+    """A vertex with an experience and a fix taken at once gets no other view; one held only by
+    its teach keyframe keeps its poorly matched view (for later light)."""
+    new = [_view(v) for v in (2, 3, 7, 8)]
+    held = {3, 4, 7}.__contains__
+    assert [x.vertex for x in views_wanted(new, {3, 4, 8}, held)] == [2, 7, 8]
 
 
 def test_the_same_log_again_adds_no_view_never_matched(sample_teach, tmp_path):

@@ -1,5 +1,7 @@
 """The real recordings of ../shared/data: T265 bag, KITTI and EuRoC converted and read back."""
 
+import shutil
+
 import cv2
 import numpy as np
 import pytest
@@ -66,8 +68,8 @@ def test_euroc_converted_rectified_and_read_back(tmp_path):
 
 def test_euroc_ground_truth_when_present(tmp_path):
     src = shared("euroc-static")
-    for cam in ("cam0", "cam1"):
-        (tmp_path / cam).symlink_to(src / cam)
+    for cam in ("cam0", "cam1"):  # copied: vtr refuses a link out of a dataset
+        shutil.copytree(src / cam, tmp_path / cam)
     gt = tmp_path / "state_groundtruth_estimate0"
     gt.mkdir()
     (gt / "data.csv").write_text("#timestamp, p_x, p_y, p_z, q_w, q_x, q_y, q_z\n"

@@ -37,7 +37,8 @@ def test_a_deep_calibration_file_is_not_valid_yaml(tmp_path):
 
 def test_a_table_whose_header_line_is_deep_is_not_a_table(tmp_path):
     f = tmp_path / "steps.csv"
-    f.write_text("# " + "[" * DEEP + "\na\n1\n")
+    # within the header line's length bound (64 Ki characters), still far past the recursion limit
+    f.write_text("# " + "[" * 60_000 + "\na\n1\n")
     with pytest.raises(MapFormatError, match="no format header line") as e:
         read_table(f, "vtr-steps", 1, ("a",), MapFormatError)
     one_line(e, f)

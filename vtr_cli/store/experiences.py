@@ -284,13 +284,15 @@ class ExperienceStore:
         return data["T_vertex_keyframe"][data["row"][exp_id]].copy()
 
 
-def views_wanted(new: list[NewExperience], fixed_at: set[int]) -> list[NewExperience]:
-    """Of the views a repeat offers, the ones a map lacks: those of vertices none of whose
-    stored views (the teach keyframe, an experience) matched a frame of the repeat, giving a
-    fix taken at once (``fixed_at``). Where one did, the map has a view that works there,
-    and another (the same log repeated gives the same frames) would be tried after it, never
-    matched."""
-    return [x for x in new if x.vertex not in fixed_at]
+def views_wanted(new: list[NewExperience], fixed_at: set[int],
+                 held: Callable[[int], bool]) -> list[NewExperience]:
+    """Of the views a repeat offers, the ones a map lacks: all but those of vertices that already
+    hold an experience (``held(vertex)``) and where a stored view matched a frame of the repeat,
+    giving a fix taken at once (``fixed_at``). There the experience is tried only after that
+    view, so another (the same log repeated gives the same frames) would never be matched; a
+    vertex the map holds only by its teach keyframe keeps its poorly matched view, which a later
+    trial in other light needs."""
+    return [x for x in new if not (x.vertex in fixed_at and held(x.vertex))]
 
 
 def update_experiences(store: ExperienceStore, trial: int, new: list[NewExperience],

@@ -245,6 +245,7 @@ class ExperienceCollector:
         self.T_base_cam = T_base_cam
         self.matched: Counter[int] = Counter()
         self.fixed_at: set[int] = set()  # vertices a keyframe or experience of matched
+        self.held = vmap.experiences.at  # the experiences a vertex already holds
         self._nearest: dict[int, tuple[float, StereoPoints | None, np.ndarray]] = {}
 
     def offer(self, pts: StereoPoints, r: Relocalization) -> None:
@@ -277,4 +278,4 @@ class ExperienceCollector:
             T = T_u_base @ self.T_base_cam  # camera -> vertex frame
             xyz = pts.xyz @ T[:3, :3].T + T[:3, 3]
             out.append(NewExperience(u, Keyframe.from_points(pts, xyz), T_u_base))
-        return views_wanted(out, self.fixed_at)
+        return views_wanted(out, self.fixed_at, lambda v: bool(self.held(v)))
