@@ -15,7 +15,7 @@
 - per-frame cost of finding the nearest vertex and its keyframe on maps of 250 to 25,000
   vertices (constant: keyframes are loaded in blocks, lazily),
 - in a block of its own, teach-only relocalization by the hour of the repeat (the light).
-- in a block of its own, experiences (issue 15): both sample experiments taught at 11:00 and
+- in a block of its own, experiences: both sample experiments taught at 11:00 and
   repeated 8 trials an hour apart with vision in the loop, with experiences and with the teach
   keyframes only: per trial the share localized, the localization error, the true maximum
   lateral error, the per-frame relocalization cost (on the same frames), what ILC cut, and

@@ -29,7 +29,7 @@ from vtr_cli.logs.images import MAX_IMAGE_BYTES
 
 # a chunk decompressed: rosbag record's hold 768 KB and MCAP writers' 1 to 4 MB, and a chunk
 # holds at least one message: the largest image vtr reads (images.MAX_IMAGE_BYTES, 64 MiB) with
-# room for a few smaller ones; the run itself may take 300 MB (issue 16)
+# room for a few smaller ones; the run itself may take 300 MB
 MAX_CHUNK_BYTES = 96 * 2**20
 # a message compressed on its own (rosbag2's message mode) holds one message: the largest vtr
 # reads of any type (an image, images.MAX_IMAGE_BYTES, with its header)

@@ -18,7 +18,7 @@ import numpy as np
 
 from vtr_cli.control.lifted import BAND_CHUNK, MAX_HORIZON_S, MIN_SPACING_M
 
-# issue 29: every run's peak (normal runs included) stays under 300 MB; of that, the process
+# every run's peak (normal runs included) stays under 300 MB; of that, the process
 # with numpy, OpenCV, pandas and the log libraries loaded takes about 100 MB (vtr info peaks
 # at 103 MB) before any work
 MEMORY_BUDGET_BYTES = 300 * 2**20
