@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from tests.helpers.cli import vtr
+from vtr_cli.geometry import PoseSeries
 from vtr_cli.record import STAMP_ORIGIN_NS
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.trials import read_steps
@@ -160,7 +161,7 @@ def test_a_teach_log_of_map_json_that_is_no_path_gives_no_true_errors(tmp_path, 
 
     import vtr_cli.logtruth as lt
 
-    monkeypatch.setattr(lt, "_truth", lambda path: (np.zeros(1, np.int64), [np.eye(4)]))
+    monkeypatch.setattr(lt, "_truth", lambda path: PoseSeries(np.zeros(1, np.int64), [np.eye(4)]))
     steps = pd.DataFrame({"stamp_ns": [0], "vertex": [0]})
     for bad in (5, ["teach.mcap"], {"path": "teach.mcap"}):
         vmap = SimpleNamespace(info=SimpleNamespace(source={"kind": "log", "log": bad}))
@@ -183,7 +184,7 @@ def test_a_teach_log_recorded_again_at_its_path_gives_no_true_errors(tmp_path, m
 
     teach = tmp_path / "teach.mcap"
     teach.write_bytes(b"x" * 100)
-    series = (np.array([0, 10], np.int64), [np.eye(4), np.eye(4)])
+    series = PoseSeries(np.array([0, 10], np.int64), [np.eye(4), np.eye(4)])
     monkeypatch.setattr(lt, "_truth", lambda path: series)
     ident = lt.log_identity(teach, 0, 10)
     assert ident["size_bytes"] == 100 and ident["truth_poses"] == 2
@@ -194,7 +195,7 @@ def test_a_teach_log_recorded_again_at_its_path_gives_no_true_errors(tmp_path, m
     assert "true_x_m" in lt.add_log_truth(vmap, tmp_path / "r.mcap", steps)  # the same log
     moved = np.eye(4)
     moved[0, 3] = 1.9
-    monkeypatch.setattr(lt, "_truth", lambda path: (series[0], [np.eye(4), moved]))
+    monkeypatch.setattr(lt, "_truth", lambda path: PoseSeries(series.stamps_ns, [np.eye(4), moved]))
     with caplog.at_level("WARNING"):
         assert lt.add_log_truth(vmap, tmp_path / "r.mcap", steps) is steps
     assert "not the log the map was taught from (its ground truth differs" in caplog.text

@@ -30,7 +30,7 @@ import numpy as np
 import pandas as pd
 
 from vtr_cli.errors import LogError
-from vtr_cli.geometry import quat_from_matrix
+from vtr_cli.geometry import invert, quat_from_matrix
 from vtr_cli.logs.calib import euroc_camera
 from vtr_cli.logs.images import MAX_IMAGE_BYTES, check_image_size, compressed_size
 from vtr_cli.logs.stereo import read_calibration
@@ -178,7 +178,7 @@ def _kitti_poses(f: Path) -> list[np.ndarray]:
     for i, r in enumerate(rows):
         T_cam0_cam = np.vstack([r.reshape(3, 4), [0, 0, 0, 1]])
         _check_rotation(T_cam0_cam[:3, :3], f"{f}: line {i + 1}")
-        poses.append(C @ T_cam0_cam @ np.linalg.inv(C))
+        poses.append(C @ T_cam0_cam @ invert(C))
     return poses
 
 

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from vtr_cli.errors import OutputExistsError, VtrError
-from vtr_cli.geometry import quat_from_matrix, quat_from_yaw, rotation_from_quat
+from vtr_cli.geometry import T_planar, invert, quat_from_matrix
 from vtr_cli.logtruth import truth_in_map
 from vtr_cli.store.atomic import atomic_write_text
 from vtr_cli.store.mapstore import VtrMap, load_map, refuse_inside_map
@@ -67,13 +67,6 @@ class ExportResult:
         return asdict(self)
 
 
-def _planar_pose(x: float, y: float, yaw: float) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3] = rotation_from_quat(*quat_from_yaw(yaw))
-    T[:3, 3] = (x, y, 0.0)
-    return T
-
-
 def _trial_poses(vmap: VtrMap, trial: int) -> tuple[np.ndarray, list, np.ndarray, list, bool]:
     """(stamps ns, estimated T_map_base) and (stamps ns, true T_base) of a trial's steps, and
     whether the truth is in the map frame (the estimate's frame and origin).
@@ -88,7 +81,7 @@ def _trial_poses(vmap: VtrMap, trial: int) -> tuple[np.ndarray, list, np.ndarray
               else np.round(s["time_s"].to_numpy(dtype=float) * 1e9).astype(np.int64))
     err = s[["longitudinal_error_m", "lateral_error_m", "heading_error_rad"]].to_numpy(float)
     known = np.all(np.isfinite(err), axis=1)
-    est = [vmap.vertices.T_map_vertex(int(i)) @ _planar_pose(*e)
+    est = [vmap.vertices.T_map_vertex(int(i)) @ T_planar(e)
            for i, e in zip(s["vertex"].to_numpy()[known], err[known], strict=True)]
     summary = read_summary(vmap, trial)
     log_path = trial_log(summary, trial) if summary.get("log") else None
@@ -98,7 +91,7 @@ def _trial_poses(vmap: VtrMap, trial: int) -> tuple[np.ndarray, list, np.ndarray
     if "true_x_m" in s and not summary.get("log"):
         xyz = s[["true_x_m", "true_y_m", "true_yaw_rad"]].to_numpy(dtype=float)
         ok = np.all(np.isfinite(xyz), axis=1)
-        true_stamps, truth = stamps[ok], [_planar_pose(*p) for p in xyz[ok]]
+        true_stamps, truth = stamps[ok], [T_planar(p) for p in xyz[ok]]
     return stamps[known], est, true_stamps, truth, True
 
 
@@ -164,12 +157,12 @@ def export_path(cfg: ExportConfig) -> ExportResult:
             raise VtrError(f"{cfg.map_dir}: map has no camera extrinsic (taught in the "
                            "simulator); use --frame base_link")
         T_bc = np.asarray(cam["T_base_camera"], dtype=float).reshape(4, 4)
-        first_inv = np.linalg.inv(vmap.vertices.T_map_vertex(0) @ T_bc)
+        first_inv = invert(vmap.vertices.T_map_vertex(0) @ T_bc)
         poses = [first_inv @ T @ T_bc for T in poses]
         if truth and in_map:  # the same frame and origin as the estimate
             truth = [first_inv @ T @ T_bc for T in truth]
         elif truth:  # a truth the map cannot place: the camera relative to its first pose
-            t_first = np.linalg.inv(truth[0] @ T_bc)
+            t_first = invert(truth[0] @ T_bc)
             truth = [t_first @ T @ T_bc for T in truth]
     elif cfg.frame is None and vmap.info.camera:
         log.info("poses of base_link (x forward, z up); KITTI's poses.txt and TUM's "

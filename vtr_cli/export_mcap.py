@@ -34,7 +34,7 @@ import numpy as np
 import pandas as pd
 
 from vtr_cli.errors import LogError, OutputExistsError
-from vtr_cli.geometry import quat_from_matrix
+from vtr_cli.geometry import T_planar, compose_planar, quat_from_matrix
 from vtr_cli.logs import messages as m
 from vtr_cli.logs.writer import LogWriter
 from vtr_cli.record import STAMP_ORIGIN_NS
@@ -110,14 +110,6 @@ def _cloud(stamp: int, frame: str, xyz: np.ndarray) -> dict:
             "data": xyz.tobytes(), "is_dense": True}
 
 
-def _planar(yaw: float, x: float, y: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    T = np.eye(4)
-    T[:2, :2] = [[c, -s], [s, c]]
-    T[:2, 3] = (x, y)
-    return T
-
-
 def _in_map(vmap: VtrMap, vertex: int, xyz: np.ndarray) -> np.ndarray:
     T = vmap.vertices.T_map_vertex(vertex)
     return xyz @ T[:3, :3].T + T[:3, 3]
@@ -184,17 +176,15 @@ class _Export:
             if all(math.isfinite(e) for e in errors):
                 # the errors are the planar pose relative to the vertex's x, y and yaw, as the
                 # controller measures them (vtr_cli.geometry.planar_errors), inverted
-                lon, lat, head = errors
-                c, s = math.cos(yaw_v[vertex]), math.sin(yaw_v[vertex])
-                T_est = _planar(yaw_v[vertex] + head, v.x_m[vertex] + c * lon - s * lat,
-                                v.y_m[vertex] + s * lon + c * lat)
-                T_est[2, 3] = v.z_m[vertex]
+                T_est = T_planar(compose_planar(
+                    (float(v.x_m[vertex]), float(v.y_m[vertex]), float(yaw_v[vertex])),
+                    tuple(errors)), z_m=float(v.z_m[vertex]))
                 self.write("/vtr/pose/estimated", m.POSE_STAMPED, stamp,
                            {"header": m.header(stamp, "map"), "pose": _pose(T_est)})
                 tf.append(_transform(stamp, "map", "base_link", T_est))
             if truth and math.isfinite(float(row["true_x_m"])):
-                T_true = _planar(float(row["true_yaw_rad"]), float(row["true_x_m"]),
-                                 float(row["true_y_m"]))
+                T_true = T_planar((float(row["true_x_m"]), float(row["true_y_m"]),
+                                   float(row["true_yaw_rad"])))
                 self.write("/vtr/pose/true", m.POSE_STAMPED, stamp,
                            {"header": m.header(stamp, "map"), "pose": _pose(T_true)})
                 tf.append(_transform(stamp, "map", "base_link_true", T_true))

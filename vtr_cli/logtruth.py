@@ -20,8 +20,8 @@ import numpy as np
 import pandas as pd
 
 from vtr_cli.errors import LogError
-from vtr_cli.geometry import project_to_vertex
-from vtr_cli.logs.poses import interpolate_pose, read_poses
+from vtr_cli.geometry import PoseSeries, invert, project_to_vertex, yaw_of
+from vtr_cli.logs.poses import read_poses
 from vtr_cli.logs.reader import open_log
 from vtr_cli.store.mapstore import VtrMap
 
@@ -32,21 +32,21 @@ TRUTH_COLUMNS = ("true_x_m", "true_y_m", "true_yaw_rad", "true_lateral_error_m",
                  "true_heading_error_rad")
 
 
-def _truth(path: Path) -> tuple[np.ndarray, list[np.ndarray]] | None:
-    """(stamps ns, T_world_base) of a log's ground truth, or None when it has none."""
+def _truth(path: Path) -> PoseSeries | None:
+    """The series of T_world_base of a log's ground truth, or None when it has none."""
     lg = open_log(path)
     if lg.topic_type(TRUTH_TOPIC) is None:
         return None
     return read_poses(lg, TRUTH_TOPIC)
 
 
-def truth_digest(series: tuple[np.ndarray, list[np.ndarray]] | None) -> str | None:
+def truth_digest(series: PoseSeries | None) -> str | None:
     """SHA-256 of a ground-truth series (its stamps as int64, its poses as float64), None
     for none."""
     if series is None:
         return None
-    h = hashlib.sha256(np.asarray(series[0], dtype="<i8").tobytes())
-    h.update(np.asarray(series[1], dtype="<f8").tobytes())
+    h = hashlib.sha256(np.asarray(series.stamps_ns, dtype="<i8").tobytes())
+    h.update(np.asarray(series.poses, dtype="<f8").tobytes())
     return h.hexdigest()
 
 
@@ -67,7 +67,7 @@ def log_identity(path: Path, first_stamp_ns: int, last_stamp_ns: int) -> dict:
         truth = None
     return {"size_bytes": log_size(path), "first_stamp_ns": int(first_stamp_ns),
             "last_stamp_ns": int(last_stamp_ns),
-            "truth_poses": 0 if truth is None else len(truth[0]),
+            "truth_poses": 0 if truth is None else len(truth),
             "truth_sha256": truth_digest(truth)}
 
 
@@ -88,10 +88,6 @@ def _changed(vmap: VtrMap, teach_log: str, taught) -> str | None:
     return None
 
 
-def _inside(series: tuple[np.ndarray, list], t_ns: int) -> bool:
-    return bool(series[0][0] <= t_ns <= series[0][-1])
-
-
 def truth_in_map(vmap: VtrMap, log_path: Path, stamps_ns: np.ndarray
                  ) -> tuple[np.ndarray, list[np.ndarray], bool] | None:
     """The true base_link poses of log ``log_path`` at ``stamps_ns`` (those within its
@@ -107,9 +103,9 @@ def truth_in_map(vmap: VtrMap, log_path: Path, stamps_ns: np.ndarray
         return None
     if rep is None:
         return None
-    keep = np.array([_inside(rep, int(t)) for t in stamps_ns], dtype=bool)
+    keep = np.array([rep.inside(int(t)) for t in stamps_ns], dtype=bool)
     stamps = np.asarray(stamps_ns, dtype=np.int64)[keep]
-    poses = [interpolate_pose(*rep, int(t)) for t in stamps]
+    poses = list(rep.at_all(stamps))
     T_map_world = _map_from_world(vmap)
     if T_map_world is None:
         log.warning("%s: the teach log's %s does not reach the map's first vertex: the true "
@@ -130,9 +126,9 @@ def _map_from_world(vmap: VtrMap) -> np.ndarray | None:
     except LogError:
         return None
     t0 = int(vmap.vertices.stamp_ns[0])
-    if taught is None or not _inside(taught, t0):
+    if taught is None or not taught.inside(t0):
         return None
-    return vmap.vertices.T_map_vertex(0) @ np.linalg.inv(interpolate_pose(*taught, t0))
+    return vmap.vertices.T_map_vertex(0) @ invert(taught.at(t0))
 
 
 def add_log_truth(vmap: VtrMap, repeat_log: Path, steps: pd.DataFrame) -> pd.DataFrame:
@@ -170,13 +166,13 @@ def add_log_truth(vmap: VtrMap, repeat_log: Path, steps: pd.DataFrame) -> pd.Dat
                              steps["vertex"].to_numpy(dtype=int), strict=True):
         if vertex not in vertex_truth:
             t_v = int(stamps[vertex])
-            vertex_truth[vertex] = interpolate_pose(*taught, t_v) if _inside(taught, t_v) else None
+            vertex_truth[vertex] = taught.at(t_v) if taught.inside(t_v) else None
         T_v = vertex_truth[vertex]
-        if T_v is None or not _inside(rep, int(stamp)):
+        if T_v is None or not rep.inside(int(stamp)):
             rows.append((math.nan,) * len(TRUTH_COLUMNS))
             continue
-        T = interpolate_pose(*rep, int(stamp))
+        T = rep.at(int(stamp))
         e = project_to_vertex(T_v, T)
-        rows.append((T[0, 3], T[1, 3], math.atan2(T[1, 0], T[0, 0]), e.lateral_error_m,
+        rows.append((T[0, 3], T[1, 3], yaw_of(T), e.lateral_error_m,
                      e.heading_error_rad))
     return steps.assign(**dict(zip(TRUTH_COLUMNS, np.array(rows, dtype=float).T, strict=True)))

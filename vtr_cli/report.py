@@ -32,6 +32,7 @@ import pandas as pd  # noqa: E402
 
 from vtr_cli.control.laws import REGISTRY  # noqa: E402
 from vtr_cli.errors import OutputExistsError, VtrError  # noqa: E402
+from vtr_cli.geometry import compose_planar  # noqa: E402
 from vtr_cli.store.atomic import (  # noqa: E402
     atomic_write_bytes,
     atomic_write_text,
@@ -253,11 +254,11 @@ def driven_path(vmap: VtrMap, s: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
     """Map-frame positions of a trial: each step's vertex pose offset by its errors."""
     v = vmap.vertices
     i = s["vertex"].to_numpy(dtype=int)
-    yaw = v.yaw_rad[i]
-    lon = s["longitudinal_error_m"].to_numpy(dtype=float)
-    lat = s["lateral_error_m"].to_numpy(dtype=float)
-    return (v.x_m[i] + lon * np.cos(yaw) - lat * np.sin(yaw),
-            v.y_m[i] + lon * np.sin(yaw) + lat * np.cos(yaw))
+    errors = s[["longitudinal_error_m", "lateral_error_m"]].to_numpy(dtype=float)
+    xy = np.array([compose_planar(p, (lon, lat, 0.0))[:2] for p, (lon, lat) in
+                   zip(zip(v.x_m[i], v.y_m[i], v.yaw_rad[i], strict=True), errors, strict=True)]
+                  ).reshape(-1, 2)
+    return xy[:, 0], xy[:, 1]
 
 
 MAX_ASPECT = 4.0  # a route longer than this many times its width is drawn not to scale

@@ -21,11 +21,11 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from vtr_cli.errors import LogError, VtrError
-from vtr_cli.logs.poses import checked_pose, interpolate_pose, pose_from, read_poses
+from vtr_cli.geometry import T_from, invert, pose_from, rotation_angle, rotation_from_rotvec
+from vtr_cli.logs.poses import checked_pose, read_poses
 from vtr_cli.logs.stereo import StereoOptions
 from vtr_cli.logtruth import log_identity
 from vtr_cli.params import TeachParams
@@ -227,7 +227,7 @@ def gravity_alignment(log, first_ns: int) -> tuple[np.ndarray, dict]:
     tilt = math.atan2(float(np.linalg.norm(axis)), float(up[2]))
     if np.linalg.norm(axis) < 1e-9:  # level, or upside down: any horizontal axis will do
         axis = np.array([1.0, 0.0, 0.0])
-    R = cv2.Rodrigues(axis / np.linalg.norm(axis) * tilt)[0]
+    R = rotation_from_rotvec(axis / np.linalg.norm(axis) * tilt)
     return R, {**record, "aligned": True, "tilt_deg": math.degrees(tilt),
                "note": "z is up (gravity from the IMU at the first frame); repeat takes "
                        "lateral and heading errors in the level plane"}
@@ -237,7 +237,7 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
     from vtr_cli.logs.reader import open_log
     from vtr_cli.logs.stereo import StereoStream, check_paired, choose_stereo
     from vtr_cli.vision.features import KEYPOINT_PLACEMENT, points_ahead
-    from vtr_cli.vision.vo import StereoVO, inv_T, rotation_angle
+    from vtr_cli.vision.vo import StereoVO
 
     t0 = time.perf_counter()
     log = open_log(cfg.log, strict=cfg.stereo.strict)
@@ -252,16 +252,13 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
     first = next(iter(log.messages([topics.left])))
     T_base_cam, extrinsic_source = camera_extrinsic(log, first.msg.header.frame_id, cfg.extrinsic)
     if cal.needs_rectification and cal.left is not None:  # the rectified frame is rotated
-        T_raw_rect = np.eye(4)
-        T_raw_rect[:3, :3] = cal.left.R.T
-        T_base_cam = T_base_cam @ T_raw_rect
+        T_base_cam = T_base_cam @ T_from(cal.left.R.T)
     odo = read_poses(log, cfg.odometry_topic) if cfg.odometry_topic else None
     total = next((t.count for t in log.topics() if t.name == topics.left), 0)
 
     R_map_base0, gravity = gravity_alignment(log, first.msg.header.stamp.sec * 1_000_000_000
                                              + first.msg.header.stamp.nanosec)
-    T_map_base0 = np.eye(4)
-    T_map_base0[:3, :3] = R_map_base0
+    T_map_base0 = T_from(R_map_base0)
     # map frame: base_link at the first frame, turned so that z is up when gravity is known
     vo = StereoVO(cal, T_map_base0 @ T_base_cam)
     spacing = cfg.teach.vertex_spacing_m
@@ -273,7 +270,7 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
     # one calibration rectifies and triangulates the whole log: a CameraInfo that changes is
     # refused (unless --calib gives the calibration), as repeat refuses it
     stream = StereoStream(log, topics, cal, one_camera_info=not cfg.stereo.calib)
-    T_cam_base = inv_T(T_base_cam)
+    T_cam_base = invert(T_base_cam)
     map_id = str(uuid.uuid4())
     # the map's folder is staged (and locked) from the start: keyframes go into it as they are
     # cut, a block at a time, so teach's memory does not grow with the route
@@ -285,9 +282,9 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
             frames += 1
             all_tracked &= r.tracked
             if odo is not None:
-                T_odo = interpolate_pose(*odo, frame.stamp_ns)
+                T_odo = odo.at(frame.stamp_ns)
                 T_odo0 = T_odo if T_odo0 is None else T_odo0
-                T_map_base = T_map_base0 @ inv_T(T_odo0) @ T_odo
+                T_map_base = T_map_base0 @ invert(T_odo0) @ T_odo
             else:
                 T_map_base = r.T_world_cam @ T_cam_base
             cut, step = not poses, 0.0
@@ -296,7 +293,7 @@ def _teach_log(cfg: TeachConfig) -> TeachResult:
                 # parked camera's jitter (mm a frame) must not add up to a vertex spacing
                 last = poses[-1]
                 step = float(np.linalg.norm(T_map_base[:3, 3] - last[:3, 3]))
-                turn = rotation_angle(inv_T(last)[:3, :3] @ T_map_base[:3, :3])
+                turn = rotation_angle(invert(last)[:3, :3] @ T_map_base[:3, :3])
                 cut = step >= spacing or turn >= rotation
                 if step > spacing + MAX_FRAME_TRAVEL_M:  # a map load_map would refuse
                     raise LogError(f"{log.path}: the frame at {frame.stamp_ns / 1e9:.3f} s lies "

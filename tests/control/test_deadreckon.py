@@ -1,7 +1,5 @@
 """The dead-reckoning rule shared by the simulator and the log path."""
 
-import math
-
 import pytest
 
 from vtr_cli.control.deadreckon import (
@@ -9,16 +7,7 @@ from vtr_cli.control.deadreckon import (
     MAX_DEAD_RECKON_S,
     DeadReckoner,
     MotionEstimate,
-    compose,
-    relative,
 )
-
-
-def test_compose_and_relative_are_inverse():
-    a, b = (1.0, 2.0, 0.7), (1.5, 2.9, -0.4)
-    assert compose(a, relative(a, b)) == pytest.approx(b)
-    # 1 m forward from a pose facing +y
-    assert compose((0.0, 0.0, math.pi / 2), (1.0, 0.0, 0.0)) == pytest.approx((0, 1, math.pi / 2))
 
 
 def test_the_limits():

@@ -11,7 +11,7 @@ from mcap_ros2.writer import Writer
 
 from vtr_cli.geometry import rotation_from_quat
 from vtr_cli.logs.messages import CAMERA_INFO, COMPRESSED_IMAGE, IMAGE, MSGDEFS, header
-from vtr_cli.logs.poses import interpolate_pose, read_poses
+from vtr_cli.logs.poses import read_poses
 from vtr_cli.logs.reader import Log, open_log
 from vtr_cli.logs.writer import camera_info_fields
 
@@ -154,7 +154,7 @@ def speed_error_mps(log, steps) -> float:
     """The largest difference of a localized step's speed from the truth's (the log's
     /ground_truth/pose between steps), past the first second (the low pass starts at 0 m/s)."""
     truth = read_poses(open_log(log), "/ground_truth/pose")
-    xy = np.array([interpolate_pose(*truth, s)[:2, 3] for s in steps["stamp_ns"]])
+    xy = truth.at_all(steps["stamp_ns"].to_numpy(dtype=np.int64))[:, :2, 3]
     true_speed = np.linalg.norm(np.diff(xy, axis=0), axis=1) / np.diff(steps["stamp_ns"]) * 1e9
     fixed = (steps["status"] == "localized").to_numpy()[1:].copy()
     fixed[:10] = False

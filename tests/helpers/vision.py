@@ -4,10 +4,10 @@ from dataclasses import replace
 
 import numpy as np
 
+from vtr_cli.geometry import invert
 from vtr_cli.logs.calib import StereoCalibration
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.vision.features import StereoPoints
-from vtr_cli.vision.vo import inv_T
 
 CAL = StereoCalibration(640, 480, 500.0, 500.0, 320.0, 240.0, 0.12, "test")
 K = np.array([[500.0, 0, 320.0], [0, 500.0, 240.0], [0, 0, 1]])
@@ -34,7 +34,7 @@ def frame(T_wc: np.ndarray, keep=None, offset_px: float = 0.0) -> StereoPoints:
     """The landmarks the camera at ``T_wc`` sees, as stereo points (exact, no noise), their
     depths measured from a disparity ``offset_px`` short of the true one (a rig whose
     calibration puts the right principal point that far off)."""
-    cam = WORLD @ inv_T(T_wc)[:3, :3].T + inv_T(T_wc)[:3, 3]
+    cam = WORLD @ invert(T_wc)[:3, :3].T + invert(T_wc)[:3, 3]
     uvw = cam @ K.T
     uv = uvw[:, :2] / uvw[:, 2:]
     ok = (cam[:, 2] > 1) & (uv[:, 0] >= 0) & (uv[:, 0] < 640) & (uv[:, 1] >= 0) & (uv[:, 1] < 480)

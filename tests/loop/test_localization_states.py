@@ -10,7 +10,8 @@ import math
 import numpy as np
 import pytest
 
-from vtr_cli.control.deadreckon import MAX_DEAD_RECKON_S, T_planar, relative
+from vtr_cli.control.deadreckon import MAX_DEAD_RECKON_S
+from vtr_cli.geometry import T_planar, relative_planar
 from vtr_cli.loop import states
 from vtr_cli.loop.states import (
     CARRIED,
@@ -43,7 +44,7 @@ NEIGHBOURS = 2  # the relocalizer's default window either side of the tried vert
 class _Fix:
     def __init__(self, vertex: int, pose):
         self.vertex, self.inliers = vertex, 50
-        self.T_vertex_base = T_planar(relative(_vertex_pose(vertex), pose))
+        self.T_vertex_base = T_planar(relative_planar(_vertex_pose(vertex), pose))
 
 
 def _vertex_pose(v: int):
@@ -83,7 +84,7 @@ class Scripted:
     def motion_since_fix(self, frame, stale):
         if not frame.get("motion", True):
             return None, 0
-        return relative(self.fix_pose, frame["pose"]), 0
+        return relative_planar(self.fix_pose, frame["pose"]), 0
 
 
 def machine(start=SEARCHING, vertex=0, predict_vertex=True, n_vertices=N_VERTICES):

@@ -7,7 +7,8 @@ from types import SimpleNamespace
 import numpy as np
 
 from tests.helpers.vision import CAL, SINGLES, WORLD, T_world_cam, frame
-from vtr_cli.vision.vo import MAX_JUMP_M, StereoVO, inv_T, rotation_angle
+from vtr_cli.geometry import invert, rotation_angle
+from vtr_cli.vision.vo import MAX_JUMP_M, StereoVO
 
 
 def run(frames) -> tuple[StereoVO, list]:
@@ -28,7 +29,7 @@ def test_the_guided_path_tracks_where_a_global_ratio_test_finds_nothing():
     vo, out = run([frame(T_world_cam(k), SINGLES if k < 2 else None) for k in range(5)])
     for k in range(2, 5):
         assert out[k].tracked and out[k].inliers > 200
-        err = inv_T(T_world_cam(k)) @ out[k].T_world_cam
+        err = invert(T_world_cam(k)) @ out[k].T_world_cam
         assert np.linalg.norm(err[:3, 3]) < 1e-3 and rotation_angle(err[:3, :3]) < 1e-4
 
 
@@ -41,7 +42,7 @@ def test_a_failed_frame_does_not_become_the_reference():
     vo, out = run(frames)
     assert [r.tracked for r in out] == [True, True, True, False, True, True, True]
     assert vo.failures == 1
-    err = inv_T(T_world_cam(6)) @ out[6].T_world_cam
+    err = invert(T_world_cam(6)) @ out[6].T_world_cam
     assert np.linalg.norm(err[:3, 3]) < 1e-3
 
 

@@ -19,12 +19,11 @@ import math
 
 import numpy as np
 
+from vtr_cli.geometry import Pose2, T_planar, compose_planar, planar, relative_planar
 from vtr_cli.vision.reloc import MAX_PRIOR_JUMP_M
 
 MAX_DEAD_RECKON_M = 1.0
 MAX_DEAD_RECKON_S = 2.0
-
-Pose = tuple[float, float, float]
 
 # the prediction (the last estimate moved on at its velocity) is off by at most half the
 # acceleration times the time since squared: 5 m/s^2 is half a g, a car braking hard, beyond
@@ -32,42 +31,14 @@ Pose = tuple[float, float, float]
 MAX_ACCEL_MPS2 = 5.0
 
 
-def planar(T: np.ndarray) -> Pose:
-    """The planar pose (x_m, y_m, yaw_rad) of a 4x4."""
-    return float(T[0, 3]), float(T[1, 3]), math.atan2(T[1, 0], T[0, 0])
-
-
-def T_planar(pose: Pose) -> np.ndarray:
-    """The 4x4 of a planar pose (x_m, y_m, yaw_rad)."""
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    T = np.eye(4)
-    T[:2, :2], T[:2, 3] = [[c, -s], [s, c]], pose[:2]
-    return T
-
-
-def compose(pose: Pose, motion: Pose) -> Pose:
-    """``pose`` moved on by ``motion`` (dx, dy in the frame of ``pose``, dyaw)."""
-    x, y, yaw = pose
-    dx, dy, dyaw = motion
-    c, s = math.cos(yaw), math.sin(yaw)
-    return x + c * dx - s * dy, y + s * dx + c * dy, math.remainder(yaw + dyaw, math.tau)
-
-
-def relative(a: Pose, b: Pose) -> Pose:
-    """The motion from pose ``a`` to pose ``b``, in the frame of ``a``."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    dx, dy = b[0] - a[0], b[1] - a[1]
-    return c * dx + s * dy, -s * dx + c * dy, math.remainder(b[2] - a[2], math.tau)
-
-
 class DeadReckoner:
     """The last fix (its time and map pose) and the limits of carrying it on."""
 
     def __init__(self) -> None:
         self.t_s: float | None = None
-        self.pose: Pose | None = None
+        self.pose: Pose2 | None = None
 
-    def fixed(self, t_s: float, pose: Pose) -> None:
+    def fixed(self, t_s: float, pose: Pose2) -> None:
         """A relocalization at ``t_s`` put the robot at ``pose``."""
         self.t_s, self.pose = t_s, pose
 
@@ -79,13 +50,13 @@ class DeadReckoner:
         """No fix, or too long ago to carry on at ``t_s``."""
         return self.t_s is None or t_s - self.t_s > MAX_DEAD_RECKON_S
 
-    def carry(self, t_s: float, motion: Pose | None) -> Pose | None:
+    def carry(self, t_s: float, motion: Pose2 | None) -> Pose2 | None:
         """The map pose at ``t_s`` from the fix and the ``motion`` measured since (None: no
         measurement), or None when there is no fix or a limit is passed."""
         if motion is None or self.expired(t_s) or \
                 math.hypot(motion[0], motion[1]) > MAX_DEAD_RECKON_M:
             return None
-        return compose(self.pose, motion)
+        return compose_planar(self.pose, motion)
 
 
 class MotionEstimate:
@@ -94,10 +65,10 @@ class MotionEstimate:
 
     def __init__(self) -> None:
         self.t_s: float | None = None
-        self.pose: Pose | None = None
-        self.velocity: Pose = (0.0, 0.0, 0.0)
+        self.pose: Pose2 | None = None
+        self.velocity: Pose2 = (0.0, 0.0, 0.0)
 
-    def update(self, t_s: float, pose: Pose) -> Pose:
+    def update(self, t_s: float, pose: Pose2) -> Pose2:
         """Take a new estimate; return the velocity since the last one (unchanged when the
         time has not moved on)."""
         if self.pose is not None and t_s > self.t_s:
@@ -107,7 +78,7 @@ class MotionEstimate:
         self.t_s, self.pose = t_s, pose
         return self.velocity
 
-    def predict(self, t_s: float) -> Pose | None:
+    def predict(self, t_s: float) -> Pose2 | None:
         """Where the estimate is expected at ``t_s`` (None before the first)."""
         if self.pose is None:
             return None
@@ -135,7 +106,7 @@ class PredictionGate:
         self.motion = MotionEstimate()
         self.fixes_in_a_row = 0
 
-    def prior(self, t_s: float, T_map_vertex: np.ndarray, predicted: Pose | None
+    def prior(self, t_s: float, T_map_vertex: np.ndarray, predicted: Pose2 | None
               ) -> tuple[np.ndarray | None, float]:
         """``Relocalizer.localize``'s ``prior`` (T_vertex_base predicted at ``t_s`` relative to
         the vertex at ``T_map_vertex``; None while no velocity is to be trusted) and
@@ -143,14 +114,14 @@ class PredictionGate:
         already (once a step: the vertex the frame is tried at is chosen by it)."""
         if predicted is None or self.fixes_in_a_row < 2:
             return None, MAX_PRIOR_JUMP_M
-        return (T_planar(relative(planar(T_map_vertex), predicted)),
+        return (T_planar(relative_planar(planar(T_map_vertex), predicted)),
                 MAX_PRIOR_JUMP_M + 0.5 * MAX_ACCEL_MPS2 * (t_s - self.motion.t_s) ** 2)
 
     def lose(self) -> None:
         """The robot is lost: no prior until two fixes have given a velocity again."""
         self.fixes_in_a_row = 0
 
-    def update(self, t_s: float, pose: Pose, fixed: bool) -> Pose:
+    def update(self, t_s: float, pose: Pose2, fixed: bool) -> Pose2:
         """Take the estimate at ``t_s`` (``fixed``: a relocalization, else dead-reckoned);
         return the velocity since the last one (``MotionEstimate.update``)."""
         self.fixes_in_a_row += fixed

@@ -33,6 +33,7 @@ from vtr_cli.convert import (
     read_text,
 )
 from vtr_cli.errors import CalibrationError, LogError, quoted
+from vtr_cli.geometry import T_from, invert, quat_from_matrix, rotation_from_rpy
 from vtr_cli.logs.calib import check_baseline_value, check_projections
 
 EARTH_RADIUS_M = 6378137.0  # the devkit's (WGS84 equatorial)
@@ -177,22 +178,13 @@ def oxts_poses(files: list[Path], root: Path | None = None) -> list[np.ndarray]:
             scale = math.cos(math.radians(lat))
         t = [scale * math.radians(lon) * EARTH_RADIUS_M,
              scale * EARTH_RADIUS_M * math.log(math.tan(math.radians(90.0 + lat) / 2.0)), alt]
-        cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch),
-                                  math.sin(pitch), math.cos(yaw), math.sin(yaw))
-        Rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
-        Ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-        Rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
-        T = np.eye(4)
-        T[:3, :3], T[:3, 3] = Rz @ Ry @ Rx, t
-        poses.append(T)
-    first = np.linalg.inv(poses[0])
+        poses.append(T_from(rotation_from_rpy(roll, pitch, yaw), t))
+    first = invert(poses[0])
     return [first @ T for T in poses]
 
 
 def _rigid(calib: dict, f: Path) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3] = _get(calib, f, "R", 9).reshape(3, 3)
-    T[:3, 3] = _get(calib, f, "T", 3)
+    T = T_from(_get(calib, f, "R", 9).reshape(3, 3), _get(calib, f, "T", 3))
     _check_rotation(T[:3, :3], f"{f}: R")
     return T
 
@@ -273,7 +265,6 @@ def convert_kitti_raw(cfg):
     """Write the log of a raw drive (``cfg``: a ConvertConfig) as ``vtr_cli.convert`` writes
     KITTI odometry folders; a ConvertResult."""
     from vtr_cli.convert import R_BASE_OPTICAL, ConvertResult, _kept, _pose_fields, _progressing
-    from vtr_cli.geometry import quat_from_matrix
     from vtr_cli.logs.writer import LogWriter
 
     t0 = time.perf_counter()

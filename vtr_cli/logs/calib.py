@@ -24,6 +24,7 @@ import numpy as np
 import yaml
 
 from vtr_cli.errors import CalibrationError
+from vtr_cli.geometry import T_from
 from vtr_cli.store.regular import read_regular_text
 
 _log = logging.getLogger(__name__)
@@ -288,10 +289,8 @@ def stereo_from_models(left: CameraModel, right: CameraModel, pair: str, source:
     if not np.any(t_rect):
         raise CalibrationError(f"{source}: fisheye CameraInfo without the stereo extrinsic (the "
                                "right P has no baseline); give --calib camchain.yaml (Kalibr)")
-    T_right_left = np.eye(4)
-    T_right_left[:3, :3] = right.R.T @ left.R
-    T_right_left[:3, 3] = right.R.T @ t_rect
-    return rectify_pair(left, right, T_right_left, source, baseline_m, fov_deg)
+    return rectify_pair(left, right, T_from(right.R.T @ left.R, right.R.T @ t_rect), source,
+                        baseline_m, fov_deg)
 
 
 def _pinhole_fov(fov_deg: float | None, source: str, kind: str) -> None:

@@ -1,4 +1,4 @@
-"""Poses in logs: 4x4 transforms from ROS messages, pose topics read whole, interpolation."""
+"""Poses in logs: 4x4 transforms from ROS messages checked, pose topics read whole."""
 
 from __future__ import annotations
 
@@ -7,15 +7,7 @@ import math
 import numpy as np
 
 from vtr_cli.errors import LogError
-from vtr_cli.geometry import quat_from_matrix, rotation_from_quat
-
-
-def pose_from(xyz, q) -> np.ndarray:
-    """4x4 pose from a position (x, y, z) and a quaternion (qx, qy, qz, qw)."""
-    T = np.eye(4)
-    T[:3, :3] = rotation_from_quat(*q)
-    T[:3, 3] = xyz
-    return T
+from vtr_cli.geometry import PoseSeries, pose_from
 
 
 def checked_pose(xyz, q, where: str, fix: str) -> np.ndarray:
@@ -30,8 +22,9 @@ def checked_pose(xyz, q, where: str, fix: str) -> np.ndarray:
     return pose_from(xyz, q / norm)
 
 
-def read_poses(log, topic: str) -> tuple[np.ndarray, list[np.ndarray]]:
-    """(header stamps in ns, 4x4 poses) of an Odometry or PoseStamped topic of ``log``."""
+def read_poses(log, topic: str) -> PoseSeries:
+    """The 4x4 poses of an Odometry or PoseStamped topic of ``log`` at their header stamps
+    (ns), as a series to interpolate."""
     types = {t.name: t.type for t in log.topics()}
     if topic not in types:
         raise LogError(f"{log.path}: no odometry topic {topic}; topics there: "
@@ -53,19 +46,4 @@ def read_poses(log, topic: str) -> tuple[np.ndarray, list[np.ndarray]]:
         poses.append(checked_pose(xyz, q, where, "fix the odometry source or teach with VO"))
     if len(stamps) < 2:
         raise LogError(f"{log.path}: {topic} has fewer than two poses")
-    return np.array(stamps), poses
-
-
-def interpolate_pose(stamps: np.ndarray, poses: list[np.ndarray], t: int) -> np.ndarray:
-    """The pose at ``t`` (ns): linear in position, along the shorter arc in rotation."""
-    i = int(np.clip(np.searchsorted(stamps, t), 1, len(stamps) - 1))
-    a, b = poses[i - 1], poses[i]
-    w = float(np.clip((t - stamps[i - 1]) / max(stamps[i] - stamps[i - 1], 1), 0.0, 1.0))
-    qa, qb = np.array(quat_from_matrix(a[:3, :3])), np.array(quat_from_matrix(b[:3, :3]))
-    if qa @ qb < 0:
-        qb = -qb
-    q = (1 - w) * qa + w * qb
-    T = np.eye(4)
-    T[:3, :3] = rotation_from_quat(*q)
-    T[:3, 3] = (1 - w) * a[:3, 3] + w * b[:3, 3]
-    return T
+    return PoseSeries(np.array(stamps), poses)

@@ -23,11 +23,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pandas as pd
 
-from vtr_cli.control.deadreckon import planar
 from vtr_cli.control.feedback import MIN_SPEED_MPS
 from vtr_cli.control.tracker import PathController, StepCommand
 from vtr_cli.errors import LocalizationError, LogError
-from vtr_cli.logs.poses import interpolate_pose, read_poses
+from vtr_cli.geometry import invert, planar
+from vtr_cli.logs.poses import read_poses
 from vtr_cli.logs.reader import Log, open_log
 from vtr_cli.logs.stereo import StereoOptions, StereoStream, check_paired, choose_stereo
 from vtr_cli.loop.core import Step, drive
@@ -43,7 +43,6 @@ from vtr_cli.vision.reloc import (
     ExperienceCollector,
     Relocalizer,
 )
-from vtr_cli.vision.vo import inv_T
 
 _log = logging.getLogger(__name__)
 
@@ -221,8 +220,7 @@ class LogFrames:
         if d is not None:
             return planar(d.T_vertex_base), d.inliers
         if self.odo_poses is not None:
-            return planar(inv_T(interpolate_pose(*self.odo_poses, self.fix[0])) @
-                          interpolate_pose(*self.odo_poses, stamp)), 0
+            return planar(invert(self.odo_poses.at(self.fix[0])) @ self.odo_poses.at(stamp)), 0
         return None, 0
 
 

@@ -35,13 +35,8 @@ from typing import Protocol
 
 import numpy as np
 
-from vtr_cli.control.deadreckon import (
-    MAX_DEAD_RECKON_S,
-    DeadReckoner,
-    Pose,
-    PredictionGate,
-    planar,
-)
+from vtr_cli.control.deadreckon import MAX_DEAD_RECKON_S, DeadReckoner, PredictionGate
+from vtr_cli.geometry import Pose2, planar
 from vtr_cli.vision.reloc import MAX_OFFSET_M, MAX_PRIOR_JUMP_M
 
 WAITING, SEARCHING, LOCALIZED, DEAD_RECKONED, LOST = (
@@ -112,7 +107,7 @@ class Observer(Protocol):
     def fixed(self, frame, fix: Fix) -> None:
         """The frame is the fix now: the one the motion since is measured from."""
 
-    def motion_since_fix(self, frame, stale: bool) -> tuple[Pose | None, int]:
+    def motion_since_fix(self, frame, stale: bool) -> tuple[Pose2 | None, int]:
         """The motion (dx, dy, dyaw in the fix's frame) since the last fix and its VO inliers
         (0: not by VO), or None when nothing measured it (``stale``: a frozen frame, no VO)."""
 
@@ -125,11 +120,11 @@ class Estimate:
     status: str
     state: str
     event: str
-    pose: Pose | None = None
+    pose: Pose2 | None = None
     inliers: int = 0
     fix: Fix | None = None
     dt_s: float = 0.0  # since the estimate before (over frames without one; 0 at the first)
-    velocity: Pose = (0.0, 0.0, 0.0)  # of the estimate in the map since the one before
+    velocity: Pose2 = (0.0, 0.0, 0.0)  # of the estimate in the map since the one before
 
 
 class Localization:

@@ -28,6 +28,7 @@ from types import SimpleNamespace
 import cv2
 import numpy as np
 
+from vtr_cli.geometry import compose_planar, rotation_z
 from vtr_cli.logs.calib import StereoCalibration, from_camera_infos
 from vtr_cli.logs.writer import camera_info_fields
 from vtr_cli.sim.budget import ground_grid
@@ -141,9 +142,8 @@ class World:
             i = rng.integers(0, route.x_m.size)
             side = rng.choice([-1.0, 1.0])
             off = side * rng.uniform(lo, hi)
-            yaw = route.yaw_rad[i]
-            cx = route.x_m[i] - off * math.sin(yaw)
-            cy = route.y_m[i] + off * math.cos(yaw)
+            cx, cy, _ = compose_planar((route.x_m[i], route.y_m[i], route.yaw_rad[i]),
+                                       (0.0, off, 0.0))
             size = rng.uniform(0.3, 1.6)
             if _route_distance(route, cx, cy) < lo:  # a bend brought the route near: skip
                 continue
@@ -155,8 +155,8 @@ class World:
             idx = sorted({*range(0, route.x_m.size, stride), route.x_m.size - 1})
             for side in (-1.0, 1.0):
                 off = side * p.wall_offset_m
-                pts = [(route.x_m[i] - off * math.sin(route.yaw_rad[i]),
-                        route.y_m[i] + off * math.cos(route.yaw_rad[i])) for i in idx]
+                pts = [compose_planar((route.x_m[i], route.y_m[i], route.yaw_rad[i]),
+                                      (0.0, off, 0.0))[:2] for i in idx]
                 for j in range(len(pts) - 1):
                     (ax, ay), (bx, by) = pts[j], pts[j + 1]
                     # inside a bend tighter than the offset the wall would cross the route
@@ -183,8 +183,7 @@ def _normal(c: np.ndarray) -> np.ndarray:
 
 def _box(cx: float, cy: float, yaw: float, lx: float, ly: float, hz: float,
          tex: int) -> list[_Face]:
-    c, s = math.cos(yaw), math.sin(yaw)
-    pts = [(cx + c * dx - s * dy, cy + s * dx + c * dy)
+    pts = [compose_planar((cx, cy, yaw), (dx, dy, 0.0))[:2]
            for dx, dy in ((lx / 2, ly / 2), (-lx / 2, ly / 2), (-lx / 2, -ly / 2),
                           (lx / 2, -ly / 2))]
     faces = []
@@ -451,8 +450,7 @@ class StereoCamera:
     def pose_matrices(self, x_m: float, y_m: float, yaw_rad: float, side: str
                       ) -> tuple[np.ndarray, np.ndarray]:
         """Rotation world -> optical and the camera centre in the world."""
-        c, s = math.cos(yaw_rad), math.sin(yaw_rad)
-        R_wb = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        R_wb = rotation_z(yaw_rad)
         centre = np.array([x_m, y_m, 0.0]) + R_wb @ self.params.camera_in_base(side)
         return self.R_ob @ R_wb.T, centre
 

@@ -14,9 +14,14 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pandas as pd
 
-from vtr_cli.control.deadreckon import relative
 from vtr_cli.control.tracker import PathController
-from vtr_cli.geometry import NearestVertexTracker, planar_errors, wrap_angle
+from vtr_cli.geometry import (
+    NearestVertexTracker,
+    compose_planar,
+    planar_errors,
+    relative_planar,
+    wrap_angle,
+)
 from vtr_cli.loop.core import Step, Truth, drive
 from vtr_cli.loop.states import FIX, LOCALIZED, LOST, WAITING, Estimate, Localization
 from vtr_cli.params import ControllerParams, IlcParams
@@ -124,8 +129,8 @@ def drive_teach(scenario: Scenario, observer: Observer | None = None) -> TeachPa
         observer(0.0, st, 0.0, 0.0)
     for k in range(1, max_steps + 1):
         i = near.update(st.x_m, st.y_m)
-        dx_end = (st.x_m - route.x_m[last]) * math.cos(route.yaw_rad[last]) + (
-            st.y_m - route.y_m[last]) * math.sin(route.yaw_rad[last])
+        dx_end = relative_planar((route.x_m[last], route.y_m[last], route.yaw_rad[last]),
+                                 (st.x_m, st.y_m, st.yaw_rad))[0]
         if i == last and dx_end >= 0.0:
             break
         j = min(i + ahead_n, last)
@@ -299,7 +304,7 @@ class _Rendered:
         self.odo_at_fix = self.odometry.pose
 
     def motion_since_fix(self, step: Step, stale: bool):
-        return relative(self.odo_at_fix, self.odometry.pose), 0
+        return relative_planar(self.odo_at_fix, self.odometry.pose), 0
 
 
 def drive_repeat(
@@ -342,7 +347,7 @@ def drive_repeat(
     start = true_vertices if true_vertices is not None else vertices
     vx, vy, vyaw = float(start.x_m[0]), float(start.y_m[0]), float(start.yaw_rad[0])
     robot = Robot(scenario.robot, terrain, RobotState(
-        vx - offset * math.sin(vyaw), vy + offset * math.cos(vyaw), vyaw))
+        *compose_planar((vx, vy, vyaw), (0.0, offset, 0.0))))
     max_yaw = math.radians(scenario.robot.max_yaw_rate_dps)
     ctl = PathController(vertices, controller, ilc, omega_ff_radps, max_yaw, ff_speed_mps,
                          understeer_s2pm2)

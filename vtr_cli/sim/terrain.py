@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from vtr_cli.geometry import NearestVertexTracker
+from vtr_cli.geometry import NearestVertexTracker, relative_planar
 from vtr_cli.sim.route import Route
 from vtr_cli.sim.scenario import Zone
 
@@ -52,7 +52,7 @@ class Terrain:
         r = self._route
         i = self._tracker.update(x_m, y_m)
         yaw = float(r.yaw_rad[i])
-        offset = -math.sin(yaw) * (x_m - r.x_m[i]) + math.cos(yaw) * (y_m - r.y_m[i])
+        offset = relative_planar((r.x_m[i], r.y_m[i], yaw), (x_m, y_m, yaw))[1]
         return float(r.distance_m[i]), offset, yaw
 
     def glare(self, x_m: float, y_m: float) -> bool:

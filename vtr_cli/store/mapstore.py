@@ -26,8 +26,8 @@ import pandas as pd
 from vtr_cli.errors import MapFormatError, OutputExistsError, VtrError
 from vtr_cli.geometry import (
     heading_rate_per_m,
+    pose_from,
     quat_from_matrix,
-    rotation_from_quat,
     yaw_from_quat,
 )
 from vtr_cli.store import schema as sc
@@ -127,10 +127,8 @@ class Vertices:
 
     def T_map_vertex(self, i: int) -> np.ndarray:
         """4x4 pose of vertex ``i``."""
-        T = np.eye(4)
-        T[:3, :3] = rotation_from_quat(self.qx[i], self.qy[i], self.qz[i], self.qw[i])
-        T[:3, 3] = (self.x_m[i], self.y_m[i], self.z_m[i])
-        return T
+        return pose_from((self.x_m[i], self.y_m[i], self.z_m[i]),
+                         (self.qx[i], self.qy[i], self.qz[i], self.qw[i]))
 
     def frame(self) -> pd.DataFrame:
         cols = {"vertex_id": np.arange(len(self)), **{c: getattr(self, c)

@@ -27,7 +27,7 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
-from vtr_cli.geometry import PathErrors
+from vtr_cli.geometry import PathErrors, T_from_rotvec, invert, rotation_angle, yaw_of
 from vtr_cli.logs.calib import StereoCalibration
 from vtr_cli.store.experiences import TEACH, ExperienceStore, NewExperience, views_wanted
 from vtr_cli.store.keyframes import Keyframe
@@ -38,7 +38,7 @@ from vtr_cli.vision.features import (
     at_disparity_offset,
     unique_matches,
 )
-from vtr_cli.vision.vo import guided_matches, inv_T, rotation_angle, to_T
+from vtr_cli.vision.vo import guided_matches
 
 RATIO = 0.8
 REPROJECTION_PX = 2.0  # at pyramid level 0; level l: 1.2^l times this
@@ -97,7 +97,7 @@ class Relocalizer:
         self.size = (cal.width, cal.height)
         self.fb = cal.fx_px * cal.baseline_m  # depth (m) times disparity (px)
         self.T_base_cam = T_base_cam
-        self.T_cam_base = inv_T(T_base_cam)
+        self.T_cam_base = invert(T_base_cam)
         self.neighbours = neighbours
         self.matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
 
@@ -182,8 +182,8 @@ class Relocalizer:
         if prior is None:
             return True
         verts = self.vmap.vertices
-        T_vertex = inv_T(verts.T_map_vertex(vertex)) @ verts.T_map_vertex(r.vertex) @ T
-        off = inv_T(prior) @ T_vertex
+        T_vertex = invert(verts.T_map_vertex(vertex)) @ verts.T_map_vertex(r.vertex) @ T
+        off = invert(prior) @ T_vertex
         return bool(np.linalg.norm(off[:3, 3]) <= prior_jump_m
                     and rotation_angle(off[:3, :3]) <= MAX_PRIOR_TURN_RAD)
 
@@ -214,7 +214,7 @@ class Relocalizer:
         inl = inl.ravel()
         rvec, tvec = cv2.solvePnPRefineLM(obj[inl], img[inl], self.K, None, rvec, tvec)
         # guided: every landmark projected with this pose, matched again near its projection
-        gk, gc = guided_matches(self.K, self.size, obj_all, kf.desc, pts, to_T(rvec, tvec),
+        gk, gc = guided_matches(self.K, self.size, obj_all, kf.desc, pts, T_from_rotvec(rvec, tvec),
                                 GUIDED_RADIUS_PX)
         if gk.size >= ki.size:
             obj, img = obj_all[gk], pts.uv[gc].astype(np.float64)
@@ -226,11 +226,11 @@ class Relocalizer:
         if inl.size < MIN_INLIERS:
             return None
         rvec, tvec = cv2.solvePnPRefineLM(obj[inl], img[inl], self.K, None, rvec, tvec)
-        T_cur_kfcam = to_T(rvec, tvec)  # keyframe-camera points -> current camera
-        T_vertex_base = self.T_base_cam @ inv_T(T_cur_kfcam) @ self.T_cam_base
+        T_cur_kfcam = T_from_rotvec(rvec, tvec)  # keyframe-camera points -> current camera
+        T_vertex_base = self.T_base_cam @ invert(T_cur_kfcam) @ self.T_cam_base
         if not np.all(np.isfinite(T_vertex_base)):
             return None
-        heading = math.atan2(T_vertex_base[1, 0], T_vertex_base[0, 0])
+        heading = yaw_of(T_vertex_base)
         errors = PathErrors(float(T_vertex_base[0, 3]), float(T_vertex_base[1, 3]), heading)
         return Relocalization(v, T_vertex_base, int(inl.size), errors, experience)
 
@@ -259,7 +259,7 @@ class ExperienceCollector:
         near = range(max(r.vertex - 2, 0), min(r.vertex + 2, len(verts) - 1) + 1)
         u = min(near, key=lambda v: math.hypot(verts.x_m[v] - T_map_base[0, 3],
                                                verts.y_m[v] - T_map_base[1, 3]))
-        T_u_base = inv_T(verts.T_map_vertex(u)) @ T_map_base
+        T_u_base = invert(verts.T_map_vertex(u)) @ T_map_base
         offset = float(np.linalg.norm(T_u_base[:2, 3]))
         if u not in self._nearest or offset < self._nearest[u][0]:
             # a view the map holds well is not kept (only that it was nearest): the memory a

@@ -28,6 +28,13 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
+from vtr_cli.geometry import (
+    T_from_rotvec,
+    invert,
+    rotation_angle,
+    rotation_from_rotvec,
+    rotvec_from_rotation,
+)
 from vtr_cli.logs.calib import StereoCalibration
 from vtr_cli.vision.features import (
     MIN_DISPARITY_PX,
@@ -59,25 +66,6 @@ OFFSET_PRIOR_PX = 1.0
 # and kept within the smallest disparity triangulated (features.MIN_DISPARITY_PX): an offset
 # that large is not a calibration residual but a wrong calibration
 MAX_OFFSET_PX = MIN_DISPARITY_PX
-
-
-def to_T(rvec: np.ndarray, tvec: np.ndarray) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3] = cv2.Rodrigues(rvec)[0]
-    T[:3, 3] = np.asarray(tvec).ravel()
-    return T
-
-
-def inv_T(T: np.ndarray) -> np.ndarray:
-    out = np.eye(4)
-    out[:3, :3] = T[:3, :3].T
-    out[:3, 3] = -T[:3, :3].T @ T[:3, 3]
-    return out
-
-
-def rotation_angle(R: np.ndarray) -> float:
-    """The angle (rad) of a rotation matrix."""
-    return float(np.arccos(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0)))
 
 
 def guided_matches(K: np.ndarray, size: tuple[int, int], xyz: np.ndarray, desc: np.ndarray,
@@ -220,7 +208,7 @@ class StereoVO:
         self._offset_info += info
         self._offset_sum += info * estimate
         pts = self.corrected(pts)
-        self._velocity = inv_T(self._last_T) @ T
+        self._velocity = invert(self._last_T) @ T
         self._last_T = T
         self._moving, self._lost = True, 0
         self._prev = _Reference(pts, T, self.disparity_offset_px)
@@ -271,8 +259,8 @@ class StereoVO:
         if len(pts) < MIN_INLIERS or len(ref.points) < MIN_INLIERS:
             return none
         xyz = self._rescaled(ref.points.xyz, ref.offset_px)  # at the current offset
-        T_cur_ref_prior = inv_T(prior) @ ref.T_world_cam
-        rvec = cv2.Rodrigues(T_cur_ref_prior[:3, :3])[0]
+        T_cur_ref_prior = invert(prior) @ ref.T_world_cam
+        rvec = rotvec_from_rotation(T_cur_ref_prior[:3, :3]).reshape(3, 1)
         tvec = T_cur_ref_prior[:3, 3].reshape(3, 1).copy()
         pose = None
         if self._moving:
@@ -301,7 +289,7 @@ class StereoVO:
         if inl.size < MIN_INLIERS:
             return none
         rvec, tvec = cv2.solvePnPRefineLM(obj[inl], img[inl], self.K, None, rvec, tvec)
-        T = ref.T_world_cam @ inv_T(to_T(rvec, tvec))
+        T = ref.T_world_cam @ invert(T_from_rotvec(rvec, tvec))
         if not self.plausible(T, prior):
             return none
         return T, int(inl.size), self._offset_evidence(obj[inl], img[inl], tol[inl], rvec, tvec)
@@ -315,7 +303,7 @@ class StereoVO:
         (``tol`` ~ 1.2^level) times the frame's own residual scale (MAD); the offset's
         information is the pose's Schur complement, small when the motion does not tell
         near from far (a parked or only turning camera)."""
-        R = cv2.Rodrigues(rvec)[0]
+        R = rotation_from_rotvec(rvec)
         P = obj @ R.T + tvec.reshape(3)
         x, y, z = P.T
         fx, fy = self.K[0, 0], self.K[1, 1]
@@ -359,7 +347,7 @@ class StereoVO:
             return False
         if not self._moving:
             return True
-        off = inv_T(prior) @ T
+        off = invert(prior) @ T
         frames = 1 + self._lost
         allowed = frames * (MAX_JUMP_M + np.linalg.norm(self._velocity[:3, 3]))
         return bool(np.linalg.norm(off[:3, 3]) <= allowed
