@@ -87,7 +87,10 @@ def norm_optimal_change(omega: np.ndarray, e_l: np.ndarray, e_h: np.ndarray, spe
     ``b >= L`` vertices: column block J of ``B`` reaches row blocks J and J+1 only. Block by
     block, H's blocks are built from those two-block columns and eliminated (one solve per
     block, whose result serves the back-substitution too): O(K L^2), linear in the route's
-    length, with no windows, and each block's arrays stay small.
+    length, with no windows, and each block's arrays stay small. Not scipy's
+    ``solveh_banded``: its solve is quick, but H's band must first be built diagonal by
+    diagonal, elementwise, which for a long band costs more than these blocks' BLAS products
+    (and ``scipy.sparse``'s product and ``spsolve`` more again).
     """
     n = omega.size
     e, q = _weights(e_l, e_h, speed, params)
