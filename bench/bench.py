@@ -1013,8 +1013,9 @@ def bench_map_scale() -> None:
     """Nearest vertex + its keyframe per frame on synthetic maps of 250 to 25,000 vertices."""
     import tempfile
 
-    from vtr_cli.store.keyframes import Keyframe
-    from vtr_cli.store.mapstore import Vertices, load_map, new_map_info, write_map
+    from vtr_cli.model.keyframe import Keyframe
+    from vtr_cli.model.vertices import Vertices
+    from vtr_cli.store.mapstore import load_map, new_map_info, write_map
 
     print("per-frame map access (nearest vertex + its keyframe, 300 features each; blocks of 64 "
           "vertices, 8 cached), robot driving the route at 0.035 m per frame")

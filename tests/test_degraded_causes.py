@@ -5,7 +5,7 @@ import numpy as np
 import pandas as pd
 
 from vtr_cli.degraded import repeat_causes
-from vtr_cli.store.mapstore import Vertices
+from vtr_cli.model.vertices import Vertices
 
 
 def _vertices(n: int = 10) -> Vertices:

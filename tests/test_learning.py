@@ -10,11 +10,11 @@ from tests.helpers.scenarios import SMALL_SCENARIO
 from vtr_cli.control.feedforward import rescale_feedforward
 from vtr_cli.control.lifted import PlantModel
 from vtr_cli.learning import RECOVERED_SPEED_FRACTION, recovering_steps, trial_errors, update
+from vtr_cli.model.memory import Memory
+from vtr_cli.model.vertices import Vertices
 from vtr_cli.params import ControllerParams, IlcParams
 from vtr_cli.sim.drive import drive_repeat, drive_teach
 from vtr_cli.sim.scenario import parse_scenario
-from vtr_cli.store.mapstore import Vertices
-from vtr_cli.store.trials import Memory
 
 
 def test_the_steps_after_an_intervention_until_back_at_speed_are_marked():

@@ -9,9 +9,9 @@ import pandas as pd
 
 from vtr_cli.control.lifted import PlantModel
 from vtr_cli.learning import update
+from vtr_cli.model.memory import Memory
+from vtr_cli.model.vertices import Vertices
 from vtr_cli.params import ControllerParams, IlcParams
-from vtr_cli.store.mapstore import Vertices
-from vtr_cli.store.trials import Memory
 
 
 def _straight(n: int) -> Vertices:

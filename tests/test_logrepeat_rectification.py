@@ -11,7 +11,7 @@ from tests.helpers.paths import shared
 from vtr_cli.convert import ConvertConfig, convert
 from vtr_cli.errors import LogError
 from vtr_cli.logrepeat import check_same_rectification
-from vtr_cli.logs.calib import StereoCalibration
+from vtr_cli.model.camera import StereoCalibration
 from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.teach import TeachConfig, teach
 from vtr_cli.vision.reloc import REPROJECTION_PX

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from tests.helpers.cli import vtr
-from vtr_cli.record import STAMP_ORIGIN_NS
+from vtr_cli.sim.robot import STAMP_ORIGIN_NS
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.trials import read_steps
 
@@ -105,7 +105,8 @@ def test_trial_export_reads_back_in_evo(replay, tmp_path, fmt):
 
 def test_untracked_teach_vertices_are_carried_into_the_repeat(replay, tmp_path):
     """Issue 17 item 2: steps at teach gaps are marked, and counted apart in the summary."""
-    from vtr_cli.store.mapstore import Vertices, write_map
+    from vtr_cli.model.vertices import Vertices
+    from vtr_cli.store.mapstore import write_map
 
     d, _, log_map, _ = replay
     vmap = load_map(log_map)

@@ -11,8 +11,9 @@ from tests.helpers.cli import vtr
 from tests.helpers.logs import crafted_stereo_log
 from tests.helpers.paths import SAMPLE, shared
 from vtr_cli.errors import TrialError
+from vtr_cli.model.memory import Memory
 from vtr_cli.store.mapstore import load_map
-from vtr_cli.store.trials import Memory, read_memory, read_summary, write_trial
+from vtr_cli.store.trials import read_memory, read_summary, write_trial
 
 
 def _map_stays_usable(m, tmp_path, log) -> None:
@@ -102,7 +103,8 @@ def test_the_writer_refuses_what_the_reader_would(small_map):
         "heading_error_rad", "speed_mps", "omega_fb_radps", "omega_ff_radps",
         "omega_cmd_radps")}).astype({"step": int, "vertex": int}).assign(status="localized")
     with pytest.raises(TrialError, match="readers would refuse"):
-        write_trial(vmap, 1, {"speed_mps": "fast"}, steps, Memory.empty(vmap))
+        write_trial(vmap, 1, {"speed_mps": "fast"}, steps,
+                    Memory.empty(vmap.info.map_id, len(vmap.vertices)))
     assert not (vmap.trials_dir / "0001").exists()
 
 

@@ -7,8 +7,8 @@ import numpy as np
 
 from tests.helpers.cli import vtr
 from tests.helpers.paths import SAMPLE
+from vtr_cli.model.keyframe import Keyframe
 from vtr_cli.store.experiences import NewExperience, views_wanted
-from vtr_cli.store.keyframes import Keyframe
 from vtr_cli.store.mapstore import load_map
 
 

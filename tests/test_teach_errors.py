@@ -7,7 +7,7 @@ import pytest
 
 from tests.helpers.scenarios import FAST_SCENARIO
 from vtr_cli.errors import LogError
-from vtr_cli.store.mapstore import MAX_FRAME_TRAVEL_M
+from vtr_cli.model.vertices import MAX_FRAME_TRAVEL_M
 
 
 def test_teach_refuses_a_frame_gap_the_map_reader_would_refuse(tmp_path):

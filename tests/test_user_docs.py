@@ -248,12 +248,8 @@ def test_the_repeat_guide_states_the_gates_the_code_applies():
     import math
 
     from vtr_cli.control.deadreckon import MAX_ACCEL_MPS2
-    from vtr_cli.vision.reloc import (
-        MAX_HEADING_RAD,
-        MAX_OFFSET_M,
-        MAX_PRIOR_JUMP_M,
-        MAX_PRIOR_TURN_RAD,
-    )
+    from vtr_cli.model.localization import MAX_PRIOR_JUMP_M
+    from vtr_cli.vision.reloc import MAX_HEADING_RAD, MAX_OFFSET_M, MAX_PRIOR_TURN_RAD
 
     text = " ".join(prose(REPO / "docs" / "guide" / "repeat.md").split())
     for figure in (f"{MAX_OFFSET_M:g} m", f"{math.degrees(MAX_HEADING_RAD):g} deg",

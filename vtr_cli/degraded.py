@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from vtr_cli.store.mapstore import Vertices
+from vtr_cli.model.vertices import Vertices
 
 
 def ranges(values, limit: int = 6) -> str:

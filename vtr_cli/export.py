@@ -31,10 +31,11 @@ import numpy as np
 
 from vtr_cli.errors import OutputExistsError, VtrError
 from vtr_cli.geometry import quat_from_matrix, quat_from_yaw, rotation_from_quat
+from vtr_cli.logs.identity import trial_log
 from vtr_cli.logtruth import truth_in_map
 from vtr_cli.store.atomic import atomic_write_text
 from vtr_cli.store.mapstore import VtrMap, load_map, refuse_inside_map
-from vtr_cli.store.trials import read_steps, read_summary, require_trial, trial_log
+from vtr_cli.store.trials import read_steps, read_summary, require_trial
 
 log = logging.getLogger(__name__)
 

@@ -36,10 +36,11 @@ import pandas as pd
 from vtr_cli.errors import LogError, OutputExistsError
 from vtr_cli.geometry import quat_from_matrix
 from vtr_cli.logs import messages as m
+from vtr_cli.logs.identity import trial_log
 from vtr_cli.logs.writer import LogWriter
-from vtr_cli.record import STAMP_ORIGIN_NS
+from vtr_cli.sim.robot import STAMP_ORIGIN_NS
 from vtr_cli.store.mapstore import VtrMap, load_map
-from vtr_cli.store.trials import read_steps, read_summary, require_trial, trial_log
+from vtr_cli.store.trials import read_steps, read_summary, require_trial
 
 PATH = "nav_msgs/msg/Path"
 POSE_ARRAY = "geometry_msgs/msg/PoseArray"

@@ -25,9 +25,9 @@ from vtr_cli.control.ilc import growing_vertices, passed_while_lost, start_verte
 from vtr_cli.control.laws import apply_law, law_named
 from vtr_cli.control.lifted import PlantModel, lifted_band, linearization, start_response
 from vtr_cli.control.tracker import fed_curvature
+from vtr_cli.model.memory import Memory
+from vtr_cli.model.vertices import Vertices
 from vtr_cli.params import ControllerParams, IlcParams
-from vtr_cli.store.mapstore import Vertices
-from vtr_cli.store.trials import Memory
 
 # after an intervention the robot is back at speed when it drives this fraction of the command
 RECOVERED_SPEED_FRACTION = 0.95

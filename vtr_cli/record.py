@@ -27,12 +27,11 @@ from vtr_cli.logs.writer import LogWriter
 from vtr_cli.sim.camera import camera_info_pair
 from vtr_cli.sim.drive import WheelOdometry, drive_repeat, drive_teach
 from vtr_cli.sim.passcam import PassCamera
-from vtr_cli.sim.robot import RobotState
+from vtr_cli.sim.robot import STAMP_ORIGIN_NS, RobotState
 from vtr_cli.sim.scenario import Scenario, load_scenario
 
 _log = logging.getLogger(__name__)
 
-STAMP_ORIGIN_NS = 1_700_000_000_000_000_000  # logs start at a fixed, realistic epoch
 
 
 @dataclass(frozen=True)

@@ -22,10 +22,12 @@ from vtr_cli.control.lifted import PlantModel
 from vtr_cli.degraded import mark_untracked, repeat_causes, untracked_figures
 from vtr_cli.errors import LogError, ScenarioError, VtrError
 from vtr_cli.learning import update
+from vtr_cli.logs.identity import log_identity
 from vtr_cli.logs.stereo import StereoOptions
 from vtr_cli.logs.writer import LogWriter
 from vtr_cli.logtruth import add_log_truth
 from vtr_cli.metrics import error_figures
+from vtr_cli.model.memory import Memory
 from vtr_cli.params import PLANT_LIMITS, ControllerParams, IlcParams
 from vtr_cli.record import Recorder, sim_metadata
 from vtr_cli.sim.drive import drive_repeat
@@ -49,11 +51,9 @@ from vtr_cli.store.lock import map_lock
 from vtr_cli.store.mapstore import VtrMap, load_map, read_map_info
 from vtr_cli.store.regular import read_regular
 from vtr_cli.store.trials import (
-    Memory,
     discard_trials,
     drop_trials,
     list_trials,
-    log_identity,
     read_memory,
     read_summary,
     recover_trials,
@@ -223,7 +223,7 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
         # the views the discarded trials added go with them: not tried now, not written back
         forgotten = vmap.experiences.forget_trials_from(discard[0]) if discard else 0
         previous = read_memory(vmap, cfg.trial - 1)
-        applied = Memory.empty(vmap) if not cfg.ilc else previous
+        applied = Memory.empty(vmap.info.map_id, len(vmap.vertices)) if not cfg.ilc else previous
         if scenario is not None:
             run = _run_sim(cfg, scenario, vmap, applied)
         else:

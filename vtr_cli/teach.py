@@ -28,12 +28,12 @@ from vtr_cli.errors import LogError, VtrError
 from vtr_cli.logs.poses import checked_pose, interpolate_pose, pose_from, read_poses
 from vtr_cli.logs.stereo import StereoOptions
 from vtr_cli.logtruth import log_identity
+from vtr_cli.model.keyframe import Keyframe
+from vtr_cli.model.vertices import MAX_FRAME_TRAVEL_M, Vertices
 from vtr_cli.params import TeachParams
-from vtr_cli.store.keyframes import KEYFRAMES_DIR, Keyframe, KeyframeWriter
+from vtr_cli.store.keyframes import KEYFRAMES_DIR, KeyframeWriter
 from vtr_cli.store.mapstore import (
-    MAX_FRAME_TRAVEL_M,
     RECORDED_BY_FIELDS,
-    Vertices,
     finish_map,
     new_map_info,
     staged_map,

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from vtr_cli.control.tracker import PathController
+from vtr_cli.model.vertices import Vertices
 from vtr_cli.params import ControllerParams, IlcParams
-from vtr_cli.store.mapstore import Vertices
 
 N = 100
 

@@ -12,7 +12,8 @@ import numpy as np
 
 from tests.helpers.logs import crafted_stereo_log
 from tests.helpers.paths import shared
-from vtr_cli.convert import R_BASE_OPTICAL, ConvertConfig, convert
+from vtr_cli.convert import ConvertConfig, convert
+from vtr_cli.datasets.common import R_BASE_OPTICAL
 from vtr_cli.geometry import rotation_from_quat
 from vtr_cli.logs.reader import Log
 

@@ -4,7 +4,7 @@ import json
 
 import numpy as np
 
-from vtr_cli.store.keyframes import Keyframe
+from vtr_cli.model.keyframe import Keyframe
 from vtr_cli.store.trials import trial_dir
 
 

@@ -13,13 +13,13 @@ import pytest
 from tests.helpers.calib import EUROC_CAMCHAIN
 from vtr_cli.errors import CalibrationError
 from vtr_cli.logs.calib import (
-    CameraModel,
     Rectifier,
     from_camera_infos,
     kalibr_camchain,
     load_calibration,
     rectify_pair,
 )
+from vtr_cli.model.camera import CameraModel
 
 # a RealSense T265-like pair: 848x800 fisheye, 64 mm baseline, slightly toed in
 W, H = 848, 800

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from vtr_cli.errors import CalibrationError
-from vtr_cli.logs.calib import StereoCalibration, from_camera_infos, load_calibration
+from vtr_cli.logs.calib import from_camera_infos, load_calibration
+from vtr_cli.model.camera import StereoCalibration
 from vtr_cli.vision.features import StereoFeatures
 
 W, H = 640, 480

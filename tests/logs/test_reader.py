@@ -188,7 +188,7 @@ def test_missing_topics_list_what_is_there(tmp_path):
 def test_left_right_of_different_sizes(tmp_path):
     log = Log(write_log(tmp_path / "a.mcap", right_size=(32, 30), info=False))
     topics = detect_stereo(log)
-    from vtr_cli.logs.calib import StereoCalibration
+    from vtr_cli.model.camera import StereoCalibration
 
     cal = StereoCalibration(40, 30, 50.0, 50.0, 20.0, 15.0, 0.12, "test")
     with pytest.raises(LogError, match="differ in size"):
@@ -246,7 +246,7 @@ def test_each_encoding_through_an_independent_mcap(tmp_path, enc):
         w.finish()
     log = Log(tmp_path / "a.mcap")
     topics = detect_stereo(log)
-    from vtr_cli.logs.calib import StereoCalibration
+    from vtr_cli.model.camera import StereoCalibration
 
     cal = StereoCalibration(32, 24, 30.0, 30.0, 16.0, 12.0, 0.1, "test")
     frame = next(iter(StereoStream(log, topics, cal)))

@@ -4,7 +4,7 @@ suggested `mcap recover`, which nothing the set-up installs provides)."""
 
 from tests.helpers.cli import one_line_error, vtr
 from tests.helpers.logs import write_log
-from vtr_cli.logs.reader import REPAIR_FIX
+from vtr_cli.logs.base import REPAIR_FIX
 
 
 def test_a_truncated_mcap_names_the_mcap_cli_as_a_separate_download(tmp_path):

@@ -14,9 +14,10 @@ from click.testing import CliRunner
 from mcap_ros2.writer import Writer
 
 from vtr_cli.cli import main
-from vtr_cli.convert import MAX_CALIB_BYTES, MAX_STAMP_NS, MAX_TEXT_BYTES, _kitti_times, read_text
+from vtr_cli.convert import MAX_STAMP_NS, _kitti_times
+from vtr_cli.datasets.common import MAX_CALIB_BYTES, MAX_TEXT_BYTES, read_text
 from vtr_cli.errors import LogError
-from vtr_cli.logs import bags, images, reader, stereo
+from vtr_cli.logs import bags, base, images, reader, stereo
 from vtr_cli.logs.messages import CAMERA_INFO, COMPRESSED_IMAGE, IMAGE, MSGDEFS, header
 from vtr_cli.logs.writer import camera_info_fields
 
@@ -43,14 +44,14 @@ def test_the_values_are_the_code_s():
     assert t["image side"][0] == f"{images.MAX_IMAGE_SIDE} px"
     assert t["image decoded"][0] == f"{images.MAX_IMAGE_BYTES} bytes"
     assert t["Image / CompressedImage message"][0] == \
-        f"{reader.MAX_MESSAGE_BYTES[IMAGE]} bytes" == \
-        f"{reader.MAX_MESSAGE_BYTES[COMPRESSED_IMAGE]} bytes"
+        f"{base.MAX_MESSAGE_BYTES[IMAGE]} bytes" == \
+        f"{base.MAX_MESSAGE_BYTES[COMPRESSED_IMAGE]} bytes"
     assert t["file of a bag compressed by file"][0] == \
         f"{bags.MAX_FILE_RATIO} times its size, at least {bags.MIN_FILE_LIMIT_BYTES} bytes"
     assert t["files of a bag compressed by file, together"][0] == \
         f"{bags.MAX_FILE_RATIO} times their size, at least {bags.MIN_FILE_LIMIT_BYTES} bytes"
-    assert t["CameraInfo message"][0] == f"{reader.MAX_MESSAGE_BYTES[CAMERA_INFO]} bytes"
-    assert t["any other message"][0] == f"{reader.MAX_OTHER_MESSAGE_BYTES} bytes"
+    assert t["CameraInfo message"][0] == f"{base.MAX_MESSAGE_BYTES[CAMERA_INFO]} bytes"
+    assert t["any other message"][0] == f"{base.MAX_OTHER_MESSAGE_BYTES} bytes"
     assert t["distortion coefficients"][0] == str(images.MAX_DISTORTION_COEFFS)
     assert t["frames waiting for their stereo partner"][0] == \
         f"{stereo.MAX_PENDING_FRAMES} per camera"

@@ -9,6 +9,7 @@ import pytest
 from tests.helpers.cli import one_line_error, vtr
 from tests.helpers.scenarios import SMALL_SCENARIO
 from vtr_cli.errors import ScenarioError
+from vtr_cli.model.keyframe import Keyframe
 from vtr_cli.sim import camera as cam_mod
 from vtr_cli.sim.camera import Lighting, StereoCamera, World, _box, sim_calibration
 from vtr_cli.sim.passcam import PassCamera
@@ -16,7 +17,6 @@ from vtr_cli.sim.robot import RobotState
 from vtr_cli.sim.route import build_route
 from vtr_cli.sim.scenario import LightParams, parse_scenario
 from vtr_cli.sim.sun import sun_at
-from vtr_cli.store.keyframes import Keyframe
 from vtr_cli.vision.features import StereoFeatures
 from vtr_cli.vision.reloc import Relocalizer
 

@@ -10,13 +10,14 @@ from dataclasses import replace
 import numpy as np
 
 from tests.helpers.scenarios import SMALL_SCENARIO
+from vtr_cli.model.keyframe import Keyframe
+from vtr_cli.model.vertices import Vertices
 from vtr_cli.sim.camera import sim_calibration
 from vtr_cli.sim.passcam import PassCamera
 from vtr_cli.sim.robot import RobotState
 from vtr_cli.sim.scenario import parse_scenario
 from vtr_cli.sim.vision import VisionLocalizer
-from vtr_cli.store.keyframes import Keyframe
-from vtr_cli.store.mapstore import Vertices, load_map, new_map_info, write_map
+from vtr_cli.store.mapstore import load_map, new_map_info, write_map
 from vtr_cli.vision.features import StereoFeatures
 
 SHIFT_PX = 8  # the right camera's cx this much larger than the left's

@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 
 from vtr_cli.errors import MapFormatError
-from vtr_cli.store.keyframes import KEYFRAMES_FORMAT, Keyframe, block_name
-from vtr_cli.store.mapstore import Vertices, load_map, new_map_info, write_map
+from vtr_cli.model.keyframe import Keyframe
+from vtr_cli.model.vertices import Vertices
+from vtr_cli.store.keyframes import KEYFRAMES_FORMAT, block_name
+from vtr_cli.store.mapstore import load_map, new_map_info, write_map
 
 
 def keyframe(n: int, seed: int) -> Keyframe:

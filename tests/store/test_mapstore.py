@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from vtr_cli.errors import MapFormatError, OutputExistsError, VtrError
+from vtr_cli.model.vertices import Vertices
 from vtr_cli.store.mapstore import (
     MAP_FILE,
     VERTICES_FILE,
-    Vertices,
     load_map,
     new_map_info,
     staged_map,
@@ -201,7 +201,7 @@ def test_a_vertex_gap_no_teach_makes_is_refused(tmp_path):
     cuts a vertex at the first frame ``vertex_spacing_m`` (or 3.5 deg) past the last, so two
     vertices lie at most that plus one frame's travel apart (``MAX_FRAME_TRAVEL_M``): a gap
     beyond it is refused at read, naming the file, the vertices and the bound."""
-    from vtr_cli.store.mapstore import MAX_FRAME_TRAVEL_M
+    from vtr_cli.model.vertices import MAX_FRAME_TRAVEL_M
 
     for gap, refused in ((1e7, True), (0.2 + MAX_FRAME_TRAVEL_M + 0.5, True),
                          (0.2 + MAX_FRAME_TRAVEL_M - 0.5, False)):
@@ -261,7 +261,7 @@ def test_crafted_keyframe_offsets_and_right_principal_points_are_refused(tmp_pat
     """The keys this change adds, checked like the rest: keyframes.disparity_offset_px (the
     offset the stored depths were made at: the VO's bound holds for it too) and
     camera.calibration.cx_right_px, each refused naming map.json."""
-    from vtr_cli.store.keyframes import Keyframe
+    from vtr_cli.model.keyframe import Keyframe
 
     v = make_vertices(2)
     kf = Keyframe(np.zeros((1, 2), np.float32), np.zeros((1, 32), np.uint8),

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from tests.helpers.scenarios import FAST_SCENARIO
-from vtr_cli.store.mapstore import MAX_FRAME_TRAVEL_M
+from vtr_cli.model.vertices import MAX_FRAME_TRAVEL_M
 
 
 def test_a_crafted_vertex_spacing_does_not_lift_the_vertex_gap_bound(tmp_path):
@@ -17,8 +17,9 @@ def test_a_crafted_vertex_spacing_does_not_lift_the_vertex_gap_bound(tmp_path):
     import numpy as np
 
     from vtr_cli.errors import MapFormatError, ScenarioError
+    from vtr_cli.model.vertices import Vertices
     from vtr_cli.sim.scenario import parse_scenario
-    from vtr_cli.store.mapstore import Vertices, load_map, new_map_info, write_map
+    from vtr_cli.store.mapstore import load_map, new_map_info, write_map
 
     s = np.r_[np.arange(10) * 0.2, 1.8 + 1e7 + np.arange(10) * 0.2]
     v = Vertices.planar((np.arange(20) * 1e9).astype(np.int64), s, s, np.zeros(20), np.zeros(20))

@@ -9,10 +9,10 @@ import pytest
 
 from tests.helpers.store import edit_steps
 from vtr_cli.errors import IlcMemoryError, MapFormatError, TrialError
+from vtr_cli.model.memory import Memory
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.table import dump_table
 from vtr_cli.store.trials import (
-    Memory,
     discard_trials,
     list_trials,
     read_memory,

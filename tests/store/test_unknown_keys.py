@@ -12,6 +12,7 @@ import pytest
 
 from tests.helpers.docs import NAME, documented
 from vtr_cli.errors import IlcMemoryError, MapFormatError, ScenarioError
+from vtr_cli.model.keyframe import Keyframe
 from vtr_cli.store.experiences import (
     EXPERIENCES_DIR,
     INDEX_FILE,
@@ -20,7 +21,7 @@ from vtr_cli.store.experiences import (
     recover_experiences,
     update_experiences,
 )
-from vtr_cli.store.keyframes import DESCRIPTION_FIELDS, Keyframe, block_name
+from vtr_cli.store.keyframes import DESCRIPTION_FIELDS, block_name
 from vtr_cli.store.mapstore import (
     CALIBRATION_FIELDS,
     CALIBRATION_OPTIONAL,
@@ -302,7 +303,8 @@ def test_a_staged_set_whose_trial_json_has_an_unknown_key_is_refused(with_experi
 def test_the_documented_keys_are_the_readers_known_keys():
     """docs/FORMAT.md's keys (tests/test_docs.py: exactly those the writers produce) are what
     the readers know: none documented is refused, none known is undocumented."""
-    from vtr_cli.store.mapstore import MAP_FIELDS, MAP_OPTIONAL, VERTEX_COLUMNS, VERTEX_OPTIONAL
+    from vtr_cli.model.vertices import VERTEX_COLUMNS
+    from vtr_cli.store.mapstore import MAP_FIELDS, MAP_OPTIONAL, VERTEX_OPTIONAL
     from vtr_cli.store.trials import (
         MEMORY_COLUMNS,
         MEMORY_OPTIONAL_COLUMNS,

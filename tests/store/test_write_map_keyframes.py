@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from vtr_cli.errors import MapFormatError
-from vtr_cli.store.keyframes import Keyframe
-from vtr_cli.store.mapstore import MAP_FILE, Vertices, load_map, new_map_info, write_map
+from vtr_cli.model.keyframe import Keyframe
+from vtr_cli.model.vertices import Vertices
+from vtr_cli.store.mapstore import MAP_FILE, load_map, new_map_info, write_map
 from vtr_cli.store.table import dump_json
 
 

@@ -5,7 +5,7 @@ import cv2
 import numpy as np
 import pytest
 
-from vtr_cli.logs.calib import StereoCalibration
+from vtr_cli.model.camera import StereoCalibration
 from vtr_cli.vision.features import (
     MAX_ROW_ERROR_PX,
     ORB_FAST_THRESHOLD,

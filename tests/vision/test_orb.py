@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from tests.helpers.paths import SAMPLE, shared
-from vtr_cli.logs.calib import StereoCalibration
 from vtr_cli.logs.reader import open_log
 from vtr_cli.logs.stereo import StereoStream, detect_stereo, resolve_calibration
+from vtr_cli.model.camera import StereoCalibration
 from vtr_cli.vision import orb as orbk
 from vtr_cli.vision.features import (
     ORB_FAST_THRESHOLD,

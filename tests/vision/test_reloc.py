@@ -85,8 +85,9 @@ def euroc_relocalize(tmp_path, query, vertex):
 
     from tests.helpers.paths import shared
     from vtr_cli.logs.calib import Rectifier, euroc_camera, load_calibration
-    from vtr_cli.store.keyframes import Keyframe
-    from vtr_cli.store.mapstore import Vertices, new_map_info, write_map
+    from vtr_cli.model.keyframe import Keyframe
+    from vtr_cli.model.vertices import Vertices
+    from vtr_cli.store.mapstore import new_map_info, write_map
 
     src = shared("euroc-revisit")
     cal = load_calibration([src / "sensorLeft.yaml", src / "sensorRight.yaml"])
@@ -216,7 +217,8 @@ def test_relocalization_is_gated_by_the_distance_to_the_vertex_and_the_prior(tmp
     """Issue 12 defect 2: any pose with enough inliers was accepted, however far from the
     vertex it was matched to or from where the robot was predicted to be."""
     from tests.helpers.vision import CAL, SINGLES, T_world_cam, frame
-    from vtr_cli.vision.reloc import MAX_OFFSET_M, MAX_PRIOR_JUMP_M
+    from vtr_cli.model.localization import MAX_PRIOR_JUMP_M
+    from vtr_cli.vision.reloc import MAX_OFFSET_M
 
     vmap, T_base_cam = synthetic_map(tmp_path)
     reloc = Relocalizer(vmap, CAL, T_base_cam, neighbours=0)

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from tests.helpers.vision import CAL, SINGLES, T_world_cam, frame, in_other_light, synthetic_map
+from vtr_cli.model.keyframe import Keyframe
 from vtr_cli.store.experiences import TEACH, NewExperience, update_experiences
-from vtr_cli.store.keyframes import Keyframe
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.vision.reloc import ADD_BELOW_INLIERS, ExperienceCollector, Relocalizer
 

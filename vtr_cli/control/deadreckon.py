@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from vtr_cli.vision.reloc import MAX_PRIOR_JUMP_M
+from vtr_cli.model.localization import MAX_PRIOR_JUMP_M
 
 MAX_DEAD_RECKON_M = 1.0
 MAX_DEAD_RECKON_S = 2.0

@@ -26,8 +26,8 @@ from vtr_cli.control.feedback import feedback_yaw_rate
 from vtr_cli.control.feedforward import achieved_curvature, feedforward_at, schedulable
 from vtr_cli.control.ilc import blend_approach_rad, blend_reference
 from vtr_cli.geometry import NearestVertexTracker, planar_errors
+from vtr_cli.model.vertices import Vertices
 from vtr_cli.params import ControllerParams, IlcParams
-from vtr_cli.store.mapstore import Vertices
 
 
 @dataclass(frozen=True)

@@ -25,15 +25,22 @@ from pathlib import Path
 
 import numpy as np
 
-from vtr_cli.convert import (
+from vtr_cli.datasets.common import (
     MAX_CALIB_BYTES,
-    MAX_STAMP_NS,
+    R_BASE_OPTICAL,
+    ConvertResult,
     _check_rotation,
+    _kept,
+    _pose_fields,
+    _progressing,
     _read_gray,
     read_text,
 )
 from vtr_cli.errors import CalibrationError, LogError, quoted
+from vtr_cli.geometry import quat_from_matrix
 from vtr_cli.logs.calib import check_baseline_value, check_projections
+from vtr_cli.logs.writer import LogWriter, camera_info_fields
+from vtr_cli.store.schema import MAX_STAMP_NS
 
 EARTH_RADIUS_M = 6378137.0  # the devkit's (WGS84 equatorial)
 OXTS_FIELDS = 30  # lat lon alt roll pitch yaw vn ve vf vl vu ax ay az af al au wx wy wz wf wl
@@ -104,8 +111,6 @@ def camera_models(calib: dict, f: Path, width: int, height: int, rectified: bool
     """CameraInfo fields of image_00 and image_01 from ``calib_cam_to_cam.txt`` (``f``, read
     into ``calib``): the rectified pinhole cameras (sync) or the raw ones with their
     rectification (extract)."""
-    from vtr_cli.logs.writer import camera_info_fields
-
     Ps = [_get(calib, f, f"P_rect_{cam}", 12).reshape(3, 4) for cam in ("00", "01")]
     # one rectification makes both: the same fx, fy, cy (KITTI writes cx equal too; a right
     # cx of its own is carried, as calib.StereoCalibration.cx_right_px)
@@ -272,10 +277,6 @@ def _nearest_records(src: Path, count: int, stamps: list[int]) -> np.ndarray:
 def convert_kitti_raw(cfg):
     """Write the log of a raw drive (``cfg``: a ConvertConfig) as ``vtr_cli.convert`` writes
     KITTI odometry folders; a ConvertResult."""
-    from vtr_cli.convert import R_BASE_OPTICAL, ConvertResult, _kept, _pose_fields, _progressing
-    from vtr_cli.geometry import quat_from_matrix
-    from vtr_cli.logs.writer import LogWriter
-
     t0 = time.perf_counter()
     d = drive(Path(cfg.source), cfg.calib)
     baseline = (d["infos"][0]["p"][3] - d["infos"][1]["p"][3]) / d["infos"][0]["p"][0]

@@ -30,24 +30,24 @@ from rosbags.convert.converter import migrate_message
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Nodetype
 from rosbags.rosbag1 import reader as ros1_reader
-from rosbags.typesys import Stores, get_typestore
 
 from vtr_cli.errors import LimitError, LogError, VtrError, listed, quoted
 from vtr_cli.logs import budget
-from vtr_cli.logs.budget import MAX_CHUNK_BYTES, MAX_FILE_RATIO, MIN_FILE_LIMIT_BYTES
-from vtr_cli.logs.reader import (
+from vtr_cli.logs.base import (
     REPAIR_FIX,
     LogMessage,
     TopicInfo,
     check_message_size,
     check_shape,
     checked_topics,
+    ros2_types,
     skip_corrupt,
 )
+from vtr_cli.logs.budget import MAX_CHUNK_BYTES, MAX_FILE_RATIO, MIN_FILE_LIMIT_BYTES
 
 # the types of sqlite3 bags that carry no definitions (ROS 2 Humble writes none), and the shape
 # ROS 1 messages are migrated to
-ROS2_TYPES = get_typestore(Stores.ROS2_HUMBLE)
+ROS2_TYPES = ros2_types()
 # what is decompressed is kept in the run's temp space for later passes (a repeat reads its
 # images, /odom, /cmd_vel and the ground truth in passes of their own), so a log is decompressed
 # once a run: kept while the temp file system has this much free beyond it, and, per file, up

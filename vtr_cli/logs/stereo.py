@@ -18,13 +18,7 @@ import cv2
 import numpy as np
 
 from vtr_cli.errors import CalibrationError, LimitError, LogError, listed
-from vtr_cli.logs.calib import (
-    Rectifier,
-    StereoCalibration,
-    camchain_topics,
-    from_camera_infos,
-    load_calibration,
-)
+from vtr_cli.logs.calib import Rectifier, camchain_topics, from_camera_infos, load_calibration
 from vtr_cli.logs.images import (
     MAX_DISTORTION_COEFFS,
     check_image_size,
@@ -32,6 +26,7 @@ from vtr_cli.logs.images import (
 )
 from vtr_cli.logs.messages import CAMERA_INFO, COMPRESSED_IMAGE, IMAGE, stamp_ns
 from vtr_cli.logs.reader import Log
+from vtr_cli.model.camera import StereoCalibration
 
 log = logging.getLogger(__name__)
 

@@ -42,7 +42,8 @@ from vtr_cli.control.deadreckon import (
     PredictionGate,
     planar,
 )
-from vtr_cli.vision.reloc import MAX_OFFSET_M, MAX_PRIOR_JUMP_M
+from vtr_cli.model.localization import MAX_PRIOR_JUMP_M
+from vtr_cli.vision.reloc import MAX_OFFSET_M
 
 WAITING, SEARCHING, LOCALIZED, DEAD_RECKONED, LOST = (
     "waiting", "searching", "localized", "dead-reckoned", "lost")

@@ -28,8 +28,9 @@ from types import SimpleNamespace
 import cv2
 import numpy as np
 
-from vtr_cli.logs.calib import StereoCalibration, from_camera_infos
+from vtr_cli.logs.calib import from_camera_infos
 from vtr_cli.logs.writer import camera_info_fields
+from vtr_cli.model.camera import StereoCalibration
 from vtr_cli.sim.budget import ground_grid
 from vtr_cli.sim.route import Route
 from vtr_cli.sim.scenario import CameraParams, LightParams, WorldParams

@@ -27,6 +27,8 @@ from dataclasses import dataclass
 from vtr_cli.sim.scenario import RobotParams
 from vtr_cli.sim.terrain import Terrain
 
+# the simulated clock's time 0 as a log stamp: recorded logs start at a fixed, realistic epoch
+STAMP_ORIGIN_NS = 1_700_000_000_000_000_000
 SUBSTEPS = 5
 
 

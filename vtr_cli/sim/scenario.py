@@ -20,6 +20,7 @@ import numpy as np
 
 from vtr_cli.control.laws import REGISTRY
 from vtr_cli.errors import ScenarioError
+from vtr_cli.model.vertices import MAX_FRAME_TRAVEL_M
 from vtr_cli.params import PLANT_LIMITS, ControllerParams, IlcParams, TeachParams
 from vtr_cli.sim.budget import budget_problem, ground_grid, run_cost
 from vtr_cli.sim.sun import daylight_hours
@@ -553,8 +554,6 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
 
     controller, ilc = _tuning(top)
     t = top.sub("teach", required=False)
-    from vtr_cli.store.mapstore import MAX_FRAME_TRAVEL_M  # a map's spacing is read up to it
-
     teach = TeachParams(
         vertex_spacing_m=t.number("vertex_spacing_m", TeachParams.vertex_spacing_m, positive=True,
                                   maximum=MAX_FRAME_TRAVEL_M),

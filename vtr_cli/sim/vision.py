@@ -11,22 +11,19 @@ from __future__ import annotations
 import numpy as np
 
 from vtr_cli.errors import LocalizationError
-from vtr_cli.logs.calib import Rectifier, StereoCalibration
-from vtr_cli.record import STAMP_ORIGIN_NS
+from vtr_cli.logs.calib import Rectifier
+from vtr_cli.model.camera import StereoCalibration
+from vtr_cli.model.localization import MAX_PRIOR_JUMP_M
+from vtr_cli.model.vertices import Vertices
 from vtr_cli.sim.camera import sim_calibration
 from vtr_cli.sim.drive import drive_teach
 from vtr_cli.sim.passcam import PassCamera
-from vtr_cli.sim.robot import RobotState
+from vtr_cli.sim.robot import STAMP_ORIGIN_NS, RobotState
 from vtr_cli.sim.scenario import Scenario
 from vtr_cli.store.experiences import NOT_RELOCALIZED
-from vtr_cli.store.mapstore import Vertices, VtrMap
+from vtr_cli.store.mapstore import VtrMap
 from vtr_cli.vision.features import StereoFeatures
-from vtr_cli.vision.reloc import (
-    MAX_PRIOR_JUMP_M,
-    ExperienceCollector,
-    Relocalization,
-    Relocalizer,
-)
+from vtr_cli.vision.reloc import ExperienceCollector, Relocalization, Relocalizer
 
 
 def true_vertices(scenario: Scenario, vmap: VtrMap) -> Vertices:

@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from vtr_cli.errors import MapFormatError, VtrError
+from vtr_cli.model.keyframe import FEATURE_ARRAYS, Keyframe
 from vtr_cli.store import schema as sc
 from vtr_cli.store.atomic import (
     atomic_write_text,
@@ -43,12 +44,10 @@ from vtr_cli.store.atomic import (
     swap_in,
 )
 from vtr_cli.store.keyframes import (
-    _ARRAYS,
     BLOCK_SIZE,
     CACHE_BLOCKS,
     FEATURE_BYTES,
     MAX_FEATURES,
-    Keyframe,
     block_name,
     check_block_version,
     check_regular,
@@ -216,7 +215,7 @@ class ExperienceStore:
         ids = sorted(e.id for e in self.on_disk.values() if e.vertex // self.block_size == b)
         # bounded before reading: what the index's experiences take, plus the small arrays
         limit = sum(self.on_disk[i].bytes + 64 for i in ids) + 4096
-        data = load_block(f, limit, 7 + len(_ARRAYS),
+        data = load_block(f, limit, 7 + len(FEATURE_ARRAYS),
                           f"larger than its experiences in {INDEX_FILE} take; {_FIX}", _FIX, _FIX)
         self._cache[b] = self._validate(f, data, ids)
         if len(self._cache) > CACHE_BLOCKS:
@@ -235,7 +234,7 @@ class ExperienceStore:
             return MapFormatError(f"{f}: {what}; {_FIX}")
 
         need = ("format", "version", "map_id", "ids", "vertex", "offsets", "T_vertex_keyframe",
-                *_ARRAYS)
+                *FEATURE_ARRAYS)
         for k in need:
             if k not in data:
                 raise bad(f"no {k!r} array")
@@ -261,7 +260,7 @@ class ExperienceStore:
                                                       [self.on_disk[i].features for i in ids]):
             raise bad(f"offsets disagree with the feature counts in {INDEX_FILE}")
         n = int(offsets[-1])
-        for name, (dtype, width) in _ARRAYS.items():
+        for name, (dtype, width) in FEATURE_ARRAYS.items():
             shape = (n, width) if width else (n,)
             if data[name].dtype != dtype or data[name].shape != shape:
                 raise bad(f"{name} must be {dtype_text(dtype)} of shape {shape}, not "
@@ -276,7 +275,7 @@ class ExperienceStore:
         data = self._block(self.on_disk[exp_id].vertex // self.block_size)
         j = data["row"][exp_id]
         a, b = int(data["offsets"][j]), int(data["offsets"][j + 1])
-        return Keyframe(*(data[k][a:b] for k in _ARRAYS))
+        return Keyframe(*(data[k][a:b] for k in FEATURE_ARRAYS))
 
     def pose(self, exp_id: int) -> np.ndarray:
         """``T_vertex_keyframe`` of experience ``exp_id``."""
@@ -414,7 +413,7 @@ def _write_block(path: Path, map_id: str, ids: list[int], vertices: list[int],
                  kfs: list[Keyframe], poses: list[np.ndarray]) -> None:
     counts = np.array([len(k) for k in kfs], dtype=np.int64)
     arrays = {k: np.concatenate([getattr(kf, k) for kf in kfs]).astype(dtype)
-              for k, (dtype, _) in _ARRAYS.items()}
+              for k, (dtype, _) in FEATURE_ARRAYS.items()}
     with open(path, "wb") as f:
         np.savez(f, format=np.array(EXPERIENCES_FORMAT), version=np.array(EXPERIENCES_VERSION),
                  map_id=np.array(map_id), ids=np.array(ids, dtype=np.int64),

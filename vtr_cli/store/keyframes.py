@@ -15,13 +15,14 @@ import stat
 import zipfile
 from collections import OrderedDict
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from vtr_cli.errors import MapFormatError
+from vtr_cli.model.camera import MAX_OFFSET_PX
+from vtr_cli.model.keyframe import FEATURE_ARRAYS, V1_SIZE_PX, Keyframe
 from vtr_cli.store import schema as sc
 from vtr_cli.store.regular import open_regular
 
@@ -31,35 +32,27 @@ KEYFRAMES_DIR = "keyframes"
 BLOCK_SIZE = 64
 MAX_BLOCK_SIZE = 1 << 20  # a block of more vertices than this is not one vtr wrote
 CACHE_BLOCKS = 8
-V1_SIZE_PX = 31.0  # ORB's patch size: what a version-1 keyframe's features were described at
-_ARRAYS = {"uv": (np.float32, 2), "desc": (np.uint8, 32), "xyz": (np.float32, 3),
-           "level": (np.uint8, 0), "size": (np.float32, 0), "response": (np.float32, 0)}
 # a keyframe (a teach vertex's or an experience's) of more features than this is not one vtr
 # wrote: teach and repeat keep at most 4,000 a frame (vision.features, since the first map
 # format); so the CACHE_BLOCKS blocks a reader keeps take at most 127 MB, a crafted map's too
 MAX_FEATURES = 4_000
-FEATURE_BYTES = sum(np.dtype(t).itemsize * max(w, 1) for t, w in _ARRAYS.values())
+FEATURE_BYTES = sum(np.dtype(t).itemsize * max(w, 1) for t, w in FEATURE_ARRAYS.values())
 # what a member of a block takes beyond its array's data: its zip and .npy headers, a scalar
 MEMBER_BYTES = 4096
-# the members of a keyframe block besides the arrays of _ARRAYS
+# the members of a keyframe block besides the arrays of FEATURE_ARRAYS
 _HEADER_MEMBERS = ("format", "version", "map_id", "first_vertex", "offsets")
 
 
 class DisparityOffset:
     """The check of map.json's ``camera.disparity_offset_px`` and
     ``keyframes.disparity_offset_px``: a number (px) within the VO's bound,
-    ``vision.vo.MAX_OFFSET_PX`` (imported only when a map has the key: the store needs no
-    OpenCV), which the error message names."""
+    ``model.camera.MAX_OFFSET_PX``, which the error message names."""
 
     def __call__(self, v: Any) -> bool:
-        from vtr_cli.vision.vo import MAX_OFFSET_PX
-
         return sc.number(v) and abs(v) <= MAX_OFFSET_PX
 
     @property
     def __name__(self) -> str:  # schema's name of a check
-        from vtr_cli.vision.vo import MAX_OFFSET_PX
-
         return f"a number within +-{MAX_OFFSET_PX:g} px (what the VO estimates)"
 
 
@@ -70,41 +63,6 @@ DESCRIPTION_FIELDS = {"format": sc.text, "version": sc.integer, "block_size": sc
                       "detector": sc.text, "descriptor_bytes": sc.count, "frame": sc.text,
                       "count": sc.count, "keypoint_placement": sc.text,
                       "disparity_offset_px": DisparityOffset()}
-
-
-@dataclass(frozen=True)
-class Keyframe:
-    """One vertex's features: pixel positions in the left image (px), descriptors, landmarks (m),
-    ORB pyramid levels, keypoint sizes (px) and corner responses (the last three optional:
-    level 0, size 31 px, response 0 when not given)."""
-
-    uv: np.ndarray  # N x 2 float32
-    desc: np.ndarray  # N x 32 uint8
-    xyz: np.ndarray  # N x 3 float32, in the vertex (base_link) frame
-    level: np.ndarray = field(default=None)  # N uint8
-    size: np.ndarray = field(default=None)  # N float32, px
-    response: np.ndarray = field(default=None)  # N float32
-
-    def __post_init__(self) -> None:
-        n = len(self)
-        for name, default in (("level", 0), ("size", V1_SIZE_PX), ("response", 0.0)):
-            if getattr(self, name) is None:
-                object.__setattr__(self, name, np.full(n, default, _ARRAYS[name][0]))
-
-    @staticmethod
-    def from_points(points, xyz_vertex: np.ndarray) -> Keyframe:
-        """A keyframe from a frame's StereoPoints and their landmarks in the vertex frame."""
-        return Keyframe(points.uv, points.desc, xyz_vertex.astype(np.float32), points.level,
-                        points.size, points.response)
-
-    def __len__(self) -> int:
-        return int(self.uv.shape[0])
-
-    def __eq__(self, other: object) -> bool:
-        return isinstance(other, Keyframe) and all(
-            np.array_equal(getattr(self, k), getattr(other, k)) for k in _ARRAYS)
-
-    __hash__ = None  # type: ignore[assignment]
 
 
 def dtype_text(dtype) -> str:
@@ -172,11 +130,11 @@ def refuse_unknown_members(f: Path, data: dict, known: tuple[str, ...], fix: str
 
 
 def nonfinite_array(data: dict) -> str | None:
-    """The first floating array of :data:`_ARRAYS` in a block (checked in dtype and shape)
+    """The first floating array of :data:`FEATURE_ARRAYS` in a block (checked in dtype and shape)
     holding a NaN or an infinity, with the row of the first; None when all are finite. A NaN
     landmark is no landmark: PnP takes it, and a map that holds some gives confident wrong
     fixes."""
-    for name, (dtype, _) in _ARRAYS.items():
+    for name, (dtype, _) in FEATURE_ARRAYS.items():
         a = data[name]
         if np.dtype(dtype).kind == "f":
             bad = ~np.isfinite(a)
@@ -219,7 +177,7 @@ class KeyframeWriter:
         kfs, first = self._pending, self.count - len(self._pending)
         counts = np.array([len(k) for k in kfs], dtype=np.int64)
         arrays = {k: np.concatenate([getattr(kf, k) for kf in kfs]).astype(dtype)
-                  for k, (dtype, _) in _ARRAYS.items()}
+                  for k, (dtype, _) in FEATURE_ARRAYS.items()}
         with open(self.folder / block_name(first // BLOCK_SIZE), "wb") as f:
             np.savez(
                 f, format=np.array(KEYFRAMES_FORMAT), version=np.array(KEYFRAMES_VERSION),
@@ -289,11 +247,11 @@ class KeyframeStore:
         f = check_regular(self.folder / block_name(b), "the map is incomplete (teach again)")
         n_kf = max(0, min(self.block_size, self.num_vertices - b * self.block_size))
         data = load_block(f, n_kf * (MAX_FEATURES * FEATURE_BYTES + 8) + 8,
-                          len(_HEADER_MEMBERS) + len(_ARRAYS),
+                          len(_HEADER_MEMBERS) + len(FEATURE_ARRAYS),
                           f"larger than {n_kf} keyframes of at most {MAX_FEATURES} features "
                           "take; teach the map again", "the map is incomplete (teach again)",
                           "teach again")
-        refuse_unknown_members(f, data, (*_HEADER_MEMBERS, *_ARRAYS), "teach the map again")
+        refuse_unknown_members(f, data, (*_HEADER_MEMBERS, *FEATURE_ARRAYS), "teach the map again")
         self._cache[b] = self._validate(f, b, data)
         if self.depths is not None:
             data["xyz"] = self.depths(data["xyz"])
@@ -330,7 +288,7 @@ class KeyframeStore:
         if np.any(np.diff(offsets) > MAX_FEATURES):
             raise bad(f"a keyframe of more than {MAX_FEATURES} features")
         n_lacking = 0
-        for name, (dtype, width) in _ARRAYS.items():
+        for name, (dtype, width) in FEATURE_ARRAYS.items():
             if name not in data:  # version 1: no level, size or response
                 n_lacking += 1
                 data[name] = np.full(n, {"level": 0, "size": V1_SIZE_PX}.get(name, 0.0), dtype)
@@ -351,7 +309,7 @@ class KeyframeStore:
         data = self._block(vertex // self.block_size)
         i = vertex - int(data["first_vertex"])
         a, b = int(data["offsets"][i]), int(data["offsets"][i + 1])
-        return Keyframe(*(data[k][a:b] for k in _ARRAYS))
+        return Keyframe(*(data[k][a:b] for k in FEATURE_ARRAYS))
 
     @property
     def cached_blocks(self) -> int:

@@ -21,22 +21,17 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from vtr_cli.errors import MapFormatError, OutputExistsError, VtrError
-from vtr_cli.geometry import (
-    heading_rate_per_m,
-    quat_from_matrix,
-    rotation_from_quat,
-    yaw_from_quat,
-)
+from vtr_cli.model.camera import at_disparity_offset
+from vtr_cli.model.keyframe import Keyframe
+from vtr_cli.model.vertices import MAX_FRAME_TRAVEL_M, VERTEX_COLUMNS, Vertices
 from vtr_cli.store import schema as sc
 from vtr_cli.store.atomic import TMP_PREFIX, atomic_write_text, staged_dir
 from vtr_cli.store.experiences import ExperienceStore
 from vtr_cli.store.keyframes import (
     KEYFRAMES_DIR,
     DisparityOffset,
-    Keyframe,
     KeyframeStore,
     check_description,
     write_keyframes,
@@ -59,85 +54,8 @@ VERTICES_VERSION = 1
 MAP_FILE = "map.json"
 VERTICES_FILE = "vertices.csv"
 TRIALS_DIR = "trials"
-# teach cuts a vertex at the first frame vertex_spacing_m (or 3.5 deg) past the last, so two
-# vertices lie at most that plus one frame's travel apart: 30 m is a road vehicle at 108 km/h
-# logged at 1 Hz. A longer gap no teach makes; the lifted model would step the closed loop
-# through it control step by control step (1e7 m: minutes)
-MAX_FRAME_TRAVEL_M = 30.0
-
-VERTEX_COLUMNS = (
-    "vertex_id", "stamp_ns", "distance_m", "x_m", "y_m", "z_m", "qx", "qy", "qz", "qw",
-)
 VERTEX_OPTIONAL = ("tracked",)  # teach from a log
 VERTEX_META = {"map_id": sc.text, "rows": sc.count}
-
-
-@dataclass(frozen=True)
-class Vertices:
-    """The taught path: vertex ``i`` has pose ``T_map_vertex`` (position + unit quaternion).
-
-    ``distance_m`` is the distance travelled along the teach pass up to the vertex.
-    """
-
-    stamp_ns: np.ndarray
-    distance_m: np.ndarray
-    x_m: np.ndarray
-    y_m: np.ndarray
-    z_m: np.ndarray
-    qx: np.ndarray
-    qy: np.ndarray
-    qz: np.ndarray
-    qw: np.ndarray
-    tracked: np.ndarray | None = None  # teach from a log: False where VO failed (a gap)
-
-    def __len__(self) -> int:
-        return int(self.x_m.size)
-
-    @property
-    def yaw_rad(self) -> np.ndarray:
-        """Vertex yaws (rad)."""
-        return yaw_from_quat(self.qx, self.qy, self.qz, self.qw)
-
-    @property
-    def curvature_per_m(self) -> np.ndarray:
-        """Curvature of the taught path at each vertex (1/m, + = left)."""
-        return heading_rate_per_m(self.distance_m, self.yaw_rad)
-
-    @classmethod
-    def planar(cls, stamp_ns, distance_m, x_m, y_m, yaw_rad) -> Vertices:
-        """Vertices on the ground plane z = 0 from 2D poses."""
-        yaw = np.asarray(yaw_rad, dtype=float)
-        zeros = np.zeros_like(yaw)
-        return cls(
-            np.asarray(stamp_ns, dtype=np.int64), np.asarray(distance_m, dtype=float),
-            np.asarray(x_m, dtype=float), np.asarray(y_m, dtype=float), zeros,
-            zeros.copy(), zeros.copy(), np.sin(yaw / 2.0), np.cos(yaw / 2.0),
-        )
-
-    @classmethod
-    def from_poses(cls, stamp_ns, distance_m, T_map_vertex: list[np.ndarray],
-                   tracked=None) -> Vertices:
-        """Vertices from 4x4 poses ``T_map_vertex``."""
-        q = np.array([quat_from_matrix(T[:3, :3]) for T in T_map_vertex]).reshape(-1, 4)
-        p = np.array([T[:3, 3] for T in T_map_vertex]).reshape(-1, 3)
-        return cls(np.asarray(stamp_ns, dtype=np.int64), np.asarray(distance_m, dtype=float),
-                   p[:, 0].copy(), p[:, 1].copy(), p[:, 2].copy(), q[:, 0].copy(),
-                   q[:, 1].copy(), q[:, 2].copy(), q[:, 3].copy(),
-                   None if tracked is None else np.asarray(tracked, dtype=bool))
-
-    def T_map_vertex(self, i: int) -> np.ndarray:
-        """4x4 pose of vertex ``i``."""
-        T = np.eye(4)
-        T[:3, :3] = rotation_from_quat(self.qx[i], self.qy[i], self.qz[i], self.qw[i])
-        T[:3, 3] = (self.x_m[i], self.y_m[i], self.z_m[i])
-        return T
-
-    def frame(self) -> pd.DataFrame:
-        cols = {"vertex_id": np.arange(len(self)), **{c: getattr(self, c)
-                                                       for c in VERTEX_COLUMNS[1:]}}
-        if self.tracked is not None:
-            cols["tracked"] = self.tracked.astype(int)
-        return pd.DataFrame(cols)
 
 
 @dataclass(frozen=True)
@@ -165,15 +83,12 @@ class MapInfo:
         """The function that brings a keyframe block's landmarks (N x 3 float32, vertex frame)
         from the offset they were stored at (``keyframes.disparity_offset_px``: teach stores
         the raw triangulated depths, 0 px) to the map's, along their rays in the left camera
-        (``vision.features.at_disparity_offset``, imported only then: the store needs no
-        OpenCV); None when there is nothing to move: maps whose ``keyframes`` lack the key
-        (taught before it, each keyframe at the teach VO's running estimate then) read as
-        stored."""
+        (``model.camera.at_disparity_offset``); None when there is nothing to move: maps whose
+        ``keyframes`` lack the key (taught before it, each keyframe at the teach VO's running
+        estimate then) read as stored."""
         stored = (self.keyframes or {}).get("disparity_offset_px")
         if stored is None or self.camera is None or self.disparity_offset_px == stored:
             return None
-        from vtr_cli.vision.features import at_disparity_offset
-
         c = self.camera["calibration"]
         fb, delta = c["fx_px"] * c["baseline_m"], self.disparity_offset_px - stored
         T_base_cam = np.asarray(self.camera["T_base_camera"], dtype=float).reshape(4, 4)

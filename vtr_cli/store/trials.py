@@ -13,15 +13,14 @@ import math
 import os
 import re
 import shutil
-from dataclasses import dataclass, field
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from vtr_cli.errors import IlcMemoryError, LogError, MapFormatError, TrialError
+from vtr_cli.errors import IlcMemoryError, MapFormatError, TrialError
+from vtr_cli.model.memory import Memory
 from vtr_cli.params import PLANT_LIMITS
 from vtr_cli.store import schema as sc
 from vtr_cli.store.atomic import (
@@ -112,32 +111,6 @@ MEMORY_OPTIONAL_COLUMNS = ("speed_mps",)  # version 2
 DISCARD_PREFIX = ".discard-"
 _DISCARDED = re.compile(r"\.(?:tmp-)?discard-(?P<trial>\d{4,})-(?P<pid>\d+)")
 MEMORY_COLUMNS = ("vertex_id", "omega_ff_radps", "lateral_error_m", "heading_error_rad")
-
-
-@dataclass(frozen=True)
-class Memory:
-    """The ILC memory: one feedforward yaw rate per vertex (rad/s).
-
-    ``trial`` is the trial it was learned from (0: the empty memory of a new map);
-    ``lateral_error_m`` / ``heading_error_rad`` are that trial's per-vertex errors (NaN where
-    not measured) that the update used; ``speed_mps`` the speed each vertex's feedforward was
-    learned at (NaN: unknown, applied as is at any speed; ``control.feedforward``).
-    """
-
-    map_id: str
-    trial: int
-    omega_ff_radps: np.ndarray
-    lateral_error_m: np.ndarray
-    heading_error_rad: np.ndarray
-    speed_mps: np.ndarray
-    law: str = "p"
-    params: dict[str, Any] = field(default_factory=dict)
-
-    @classmethod
-    def empty(cls, vmap: VtrMap) -> Memory:
-        n = len(vmap.vertices)
-        nan = np.full(n, np.nan)
-        return cls(vmap.info.map_id, 0, np.zeros(n), nan, nan.copy(), nan.copy())
 
 
 def trial_dir(vmap: VtrMap, trial: int) -> Path:
@@ -375,60 +348,6 @@ def _summary_at(vmap: VtrMap, trial: int, f: Path) -> dict[str, Any]:
     return {k: math.nan if v is None else v for k, v in doc.items()}
 
 
-def log_identity(key: str, path: Path) -> dict[str, Any]:
-    """What a summary records of the log a trial ran on (``key`` ``log``) or recorded
-    (``record``): its absolute path (a relative one would be taken from wherever a later command
-    runs), the total size of its files and their latest modification time, by which
-    :func:`trial_log` tells that it is still that log."""
-    from vtr_cli.logs.reader import resolve_log
-
-    stats = [f.stat() for f in resolve_log(Path(path)).files]
-    return {key: str(Path(path).resolve()), f"{key}_size_bytes": sum(s.st_size for s in stats),
-            f"{key}_mtime_ns": max(s.st_mtime_ns for s in stats)}
-
-
-def trial_log(summary: dict[str, Any], trial: int) -> Path | None:
-    """The log trial ``trial`` recorded (``record``) or ran on (``log``), checked against what
-    its summary recorded of it (:func:`log_identity`). None when the summary names none or the
-    log is gone (warned); a LogError naming the file and what changed when another log, or a
-    changed one, lies at its path. Summaries written before the check: the path as it is
-    (relative ones from the working directory), with a warning."""
-    key = "record" if summary.get("record") else "log" if summary.get("log") else None
-    if key is None:
-        return None
-    path = Path(summary[key])
-    if not path.exists():
-        log.warning("%s: the log of trial %d is not there; exported without images", path, trial)
-        return None
-    verb = "recorded" if key == "record" else "ran on"
-    if f"{key}_size_bytes" not in summary:
-        log.warning("%s: trial %d's summary was written before vtr recorded a log's absolute "
-                    "path and size: the log cannot be checked%s; pass --no-images if it is not "
-                    "the log trial %d %s", path, trial,
-                    "" if path.is_absolute() else " (the path is taken from the working folder)",
-                    trial, verb)
-        return path
-    now = log_identity(key, path)
-    size, then = now[f"{key}_size_bytes"], summary[f"{key}_size_bytes"]
-    if size != then:
-        changed = f"{size} bytes, the trial's was {then} bytes"
-    elif now[f"{key}_mtime_ns"] != summary[f"{key}_mtime_ns"]:
-        changed = (f"modified {_utc(now[f'{key}_mtime_ns'])}, the trial's was last modified "
-                   f"{_utc(summary[f'{key}_mtime_ns'])}")
-    else:
-        return path
-    raise LogError(f"{path}: not the log trial {trial} {verb} ({changed}); put that log back, "
-                   "or pass --no-images to export without its images")
-
-
-def _utc(ns: int) -> str:
-    """``ns`` since 1970 as a UTC date, or as it is when no date is that far (a crafted one)."""
-    try:
-        return datetime.fromtimestamp(ns / 1e9, tz=UTC).isoformat(timespec="seconds")
-    except (OverflowError, ValueError, OSError):
-        return f"{ns} ns after 1970"
-
-
 def read_steps(vmap: VtrMap, trial: int) -> pd.DataFrame:
     """The per-step table of a stored trial."""
     return _steps_at(vmap, trial, trial_dir(vmap, trial) / STEPS_FILE)
@@ -487,7 +406,7 @@ def _check_steps(f: Path, frame: pd.DataFrame, n_vertices: int, fix: str) -> Non
 def read_memory(vmap: VtrMap, trial: int) -> Memory:
     """The memory learned from ``trial`` (trial 0: the empty memory)."""
     if trial == 0:
-        return Memory.empty(vmap)
+        return Memory.empty(vmap.info.map_id, len(vmap.vertices))
     return _memory_at(vmap, trial, trial_dir(vmap, trial) / MEMORY_FILE)
 
 

@@ -18,11 +18,10 @@ import cv2
 import numpy as np
 
 from vtr_cli.errors import MapFormatError
-from vtr_cli.logs.calib import StereoCalibration
+from vtr_cli.model.camera import MIN_DISPARITY_PX, StereoCalibration
 from vtr_cli.vision import orb as orbk
 
 MAX_ROW_ERROR_PX = 1.0  # at pyramid level 0; a level-l keypoint sits on a grid 1.2^l px coarser
-MIN_DISPARITY_PX = 1.0
 MAX_HAMMING = 50  # of 256 bits: a stereo match must look alike, not only be the best
 STEREO_RATIO = 0.9  # the best right candidate on the row must beat the second by this much
 ORB_SCALE = 1.2
@@ -185,17 +184,6 @@ class StereoPoints:
         return StereoPoints(np.zeros((0, 2), np.float32), np.zeros((0, 32), np.uint8),
                             np.zeros((0, 3)), np.zeros(0, np.uint8), np.zeros(0, np.float32),
                             np.zeros(0, np.float32))
-
-
-def at_disparity_offset(xyz: np.ndarray, fb: float, delta_px: float) -> np.ndarray:
-    """Stereo positions (m, camera frame; ``fb`` = fx times baseline, px m) moved along their
-    rays to the depth a disparity offset ``delta_px`` larger than theirs gives, z' = fb /
-    (fb / z + delta), the corrected disparity at least half MIN_DISPARITY_PX (a finite depth
-    under any offset within the VO's bound); ``xyz`` itself when delta is 0."""
-    if delta_px == 0.0 or len(xyz) == 0:
-        return xyz
-    d = fb / xyz[:, 2:]
-    return xyz * (d / np.maximum(d + delta_px, 0.5 * MIN_DISPARITY_PX))
 
 
 PATCH = 5  # half size of the 11x11 patch that refines disparity

@@ -28,16 +28,12 @@ import cv2
 import numpy as np
 
 from vtr_cli.geometry import PathErrors
-from vtr_cli.logs.calib import StereoCalibration
+from vtr_cli.model.camera import StereoCalibration, at_disparity_offset
+from vtr_cli.model.keyframe import Keyframe
+from vtr_cli.model.localization import MAX_PRIOR_JUMP_M
 from vtr_cli.store.experiences import TEACH, ExperienceStore, NewExperience, views_wanted
-from vtr_cli.store.keyframes import Keyframe
 from vtr_cli.store.mapstore import VtrMap
-from vtr_cli.vision.features import (
-    ORB_SCALE,
-    StereoPoints,
-    at_disparity_offset,
-    unique_matches,
-)
+from vtr_cli.vision.features import ORB_SCALE, StereoPoints, unique_matches
 from vtr_cli.vision.vo import guided_matches, inv_T, rotation_angle, to_T
 
 RATIO = 0.8
@@ -54,7 +50,6 @@ GUIDED_RADIUS_PX = 10.0  # re-matching window around landmarks projected with th
 # or turned more than this left the corridor the controller corrects within
 MAX_OFFSET_M = 3.0
 MAX_HEADING_RAD = math.radians(45.0)
-MAX_PRIOR_JUMP_M = 1.0  # a pose this far from the caller's predicted pose is rejected
 MAX_PRIOR_TURN_RAD = math.radians(15.0)
 # keyframes of the vertex tried a frame: the best-ranked, the teach one and one more in turn;
 # with the neighbours' best-ranked that is at most 5 matches, against 3 teach-only: a frame's

@@ -28,13 +28,15 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
-from vtr_cli.logs.calib import StereoCalibration
+from vtr_cli.model.camera import (
+    MAX_OFFSET_PX,
+    StereoCalibration,
+    at_disparity_offset,
+)
 from vtr_cli.vision.features import (
-    MIN_DISPARITY_PX,
     ORB_SCALE,
     StereoFeatures,
     StereoPoints,
-    at_disparity_offset,
     expand_ranges,
     hamming,
     unique_matches,
@@ -56,9 +58,6 @@ MAX_TURN_RAD = np.radians(20.0)
 # a few tenths of a pixel, so one pixel is a generous prior that the first frames' evidence
 # outweighs
 OFFSET_PRIOR_PX = 1.0
-# and kept within the smallest disparity triangulated (features.MIN_DISPARITY_PX): an offset
-# that large is not a calibration residual but a wrong calibration
-MAX_OFFSET_PX = MIN_DISPARITY_PX
 
 
 def to_T(rvec: np.ndarray, tvec: np.ndarray) -> np.ndarray:
