@@ -142,10 +142,10 @@ def _learning_job(job: tuple) -> tuple:
     sys.path.insert(0, str(ROOT))  # the goal's routes are the tests' (one definition)
     from tests.helpers.paths import EXP1, EXP2
     from tests.helpers.scenarios import RANDOM, ROUTES, SMALL_SCENARIO, with_seed
-    from vtr_cli.repeat import RepeatConfig, SpeedAuto, repeat
+    from vtr_cli.commands.repeat import RepeatConfig, SpeedAuto, repeat
+    from vtr_cli.commands.teach import TeachConfig, teach
     from vtr_cli.store.mapstore import load_map
     from vtr_cli.store.trials import read_memory
-    from vtr_cli.teach import TeachConfig, teach
 
     logging.getLogger("vtr_cli").setLevel(logging.ERROR)
     kind, law, route, seed = job
@@ -220,7 +220,7 @@ def bench_learning() -> None:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
-    from vtr_cli.tune import TuneConfig, _single_threaded_children, tune
+    from vtr_cli.commands.ilc_tune import TuneConfig, _single_threaded_children, tune
 
     laws = ("p", "q-filtered", "norm-optimal")
     routes = ("exp2", "unseen-winding", "unseen-heavy")
@@ -316,10 +316,10 @@ def _experiments_job(job: tuple) -> tuple:
     sys.path.insert(0, str(ROOT))  # the routes are the tests' (one definition)
     from tests.helpers.paths import EXP1, EXP2
     from tests.helpers.scenarios import RANDOM, SMALL_SCENARIO, with_seed
-    from vtr_cli.repeat import RepeatConfig, repeat
+    from vtr_cli.commands.repeat import RepeatConfig, repeat
+    from vtr_cli.commands.teach import TeachConfig, teach
     from vtr_cli.store.mapstore import load_map
     from vtr_cli.store.trials import read_memory
-    from vtr_cli.teach import TeachConfig, teach
 
     logging.getLogger("vtr_cli").setLevel(logging.ERROR)
     route, seed, ilc_lines, n, ilc, speed, law = job
@@ -360,7 +360,7 @@ def bench_experiments() -> None:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
-    from vtr_cli.tune import _single_threaded_children
+    from vtr_cli.commands.ilc_tune import _single_threaded_children
 
     exp1 = [("exp1", s, "", 6, True, None, None) for s in (None, *EXP1_SEEDS)]
     exp2 = [("exp2", s, "", 10, True, None, None) for s in (None, *EXP2_SEEDS)]
@@ -509,7 +509,7 @@ def bench_bag_read() -> None:
     reads what a ROS 1 bag's compressed chunks were decompressed to in the first."""
     import tempfile
 
-    from vtr_cli.convert import ConvertConfig, convert
+    from vtr_cli.commands.convert import ConvertConfig, convert
     from vtr_cli.logs.bags import SCRATCH
 
     sys.path.insert(0, str(ROOT))  # the bags are written by rosbags, as the tests write them
@@ -550,14 +550,14 @@ def bench_teach() -> None:
     """Teach throughput, and where a frame's time goes (read + decode, features, tracking)."""
     import tempfile
 
-    from vtr_cli.convert import ConvertConfig, convert
-    from vtr_cli.teach import TeachConfig, teach
+    from vtr_cli.commands.convert import ConvertConfig, convert
+    from vtr_cli.commands.teach import TeachConfig, teach
     from vtr_cli.vision.features import StereoFeatures
     from vtr_cli.vision.vo import StereoVO
 
     print("teach from a stereo log (ORB, stereo matching, PnP + RANSAC, keyframe map)")
     with tempfile.TemporaryDirectory() as tmp:
-        from vtr_cli.record import RecordConfig, record
+        from vtr_cli.commands.record import RecordConfig, record
 
         sim_log = Path(tmp) / "exp1-10hz.mcap"
         record(RecordConfig(ROOT / "sample_data" / "exp1-side-slope.toml", sim_log))
@@ -637,9 +637,9 @@ def bench_real_sequences() -> None:
     import math
     import tempfile
 
-    from vtr_cli.convert import ConvertConfig, convert
-    from vtr_cli.export import ExportConfig, export_path
-    from vtr_cli.teach import TeachConfig, teach
+    from vtr_cli.commands.convert import ConvertConfig, convert
+    from vtr_cli.commands.export_path import ExportConfig, export_path
+    from vtr_cli.commands.teach import TeachConfig, teach
 
     data = ROOT.parent / "shared" / "data"
     names = [n for n in ("kitti-straight", "kitti-05-turn") if (data / n).is_dir()]
@@ -827,9 +827,9 @@ def bench_vision_loop() -> None:
     """Closed-loop steps per second with vision: render, features, relocalize, control."""
     import tempfile
 
-    from vtr_cli.record import RecordConfig, record
-    from vtr_cli.repeat import RepeatConfig, repeat
-    from vtr_cli.teach import TeachConfig, teach
+    from vtr_cli.commands.record import RecordConfig, record
+    from vtr_cli.commands.repeat import RepeatConfig, repeat
+    from vtr_cli.commands.teach import TeachConfig, teach
 
     scen = ROOT / "sample_data" / "exp1-side-slope.toml"
     with tempfile.TemporaryDirectory() as tmp:
@@ -849,8 +849,8 @@ def bench_log_repeat() -> None:
     """Repeat on the sample repeat log: frames relocalized per second against its teach map."""
     import tempfile
 
-    from vtr_cli.repeat import RepeatConfig, repeat
-    from vtr_cli.teach import TeachConfig, teach
+    from vtr_cli.commands.repeat import RepeatConfig, repeat
+    from vtr_cli.commands.teach import TeachConfig, teach
 
     with tempfile.TemporaryDirectory() as tmp:
         teach(TeachConfig(map_dir=Path(tmp) / "map", log=ROOT / "sample_data" / "exp1-teach.mcap"))
@@ -871,8 +871,8 @@ EXPERIENCE_NAMES = ("exp1-side-slope.toml", "exp2-valley-speed.toml")
 def _experience_teach(name: str, folder: str) -> str:
     """Sample experiment ``name`` with LIGHT (teach 11:00, an hour a trial) written to
     ``folder``, recorded at 5 Hz and taught; the folder."""
-    from vtr_cli.record import RecordConfig, record
-    from vtr_cli.teach import TeachConfig, teach
+    from vtr_cli.commands.record import RecordConfig, record
+    from vtr_cli.commands.teach import TeachConfig, teach
 
     d = Path(folder) / name.split(".")[0]
     d.mkdir()
@@ -893,7 +893,7 @@ def _experience_chain(job: tuple[str, int]) -> dict:
     import shutil
     from collections import deque
 
-    from vtr_cli.repeat import RepeatConfig, repeat
+    from vtr_cli.commands.repeat import RepeatConfig, repeat
     from vtr_cli.store.mapstore import load_map
     from vtr_cli.vision import reloc
 
@@ -1053,8 +1053,8 @@ LIGHT_TEACH_H = 11.0
 def _light_teach(name: str, folder: str) -> str:
     """Record sample experiment ``name`` at 5 Hz at LIGHT_TEACH_H and teach a map in
     ``folder`` from it; the map's folder."""
-    from vtr_cli.record import RecordConfig, record
-    from vtr_cli.teach import TeachConfig, teach
+    from vtr_cli.commands.record import RecordConfig, record
+    from vtr_cli.commands.teach import TeachConfig, teach
 
     log = Path(folder) / f"{name}.mcap"
     record(RecordConfig(ROOT / "sample_data" / name, log, rate_hz=5.0,
@@ -1070,7 +1070,7 @@ def _light_run(job: tuple[str, str, float]) -> tuple[str, float, float, float, s
     import shutil
     import tempfile
 
-    from vtr_cli.repeat import RepeatConfig, repeat
+    from vtr_cli.commands.repeat import RepeatConfig, repeat
     from vtr_cli.store.mapstore import load_map
     from vtr_cli.store.trials import read_steps
 

@@ -12,7 +12,7 @@ import pytest
 
 from tests.helpers.paths import SAMPLE, shared
 from tests.helpers.scenarios import SMALL_SCENARIO
-from vtr_cli.teach import TeachConfig, teach
+from vtr_cli.commands.teach import TeachConfig, teach
 
 
 def built_once(tmp_path_factory, name: str, build):
@@ -38,7 +38,7 @@ def built_once(tmp_path_factory, name: str, build):
 
 
 def _sim_teach(d: Path):
-    from vtr_cli.record import RecordConfig, record
+    from vtr_cli.commands.record import RecordConfig, record
 
     (d / "s.toml").write_text(SMALL_SCENARIO)
     record(RecordConfig(d / "s.toml", d / "teach.mcap"))
@@ -71,7 +71,7 @@ def sim_teach_result(_sim_teach_built):
 
 
 def _sim_trial(d: Path) -> None:
-    from vtr_cli.repeat import RepeatConfig, repeat
+    from vtr_cli.commands.repeat import RepeatConfig, repeat
 
     (d / "s.toml").write_text(SMALL_SCENARIO)
     teach(TeachConfig(map_dir=d / "map", scenario_path=d / "s.toml"))
@@ -104,7 +104,7 @@ def sim_vision_trial(sim_teach, tmp_path_factory):
     """Trial 1 of the small scenario with vision in the loop on a copy of ``sim_teach``'s map,
     recorded with --record (``trial1.mcap``): (folder, that map, the RepeatResult). Shared, so
     tests copy the map before adding trials."""
-    from vtr_cli.repeat import RepeatConfig, repeat
+    from vtr_cli.commands.repeat import RepeatConfig, repeat
 
     def build(d: Path):
         sim_map = shutil.copytree(sim_teach / "map", d / "sim-map")
@@ -151,7 +151,7 @@ def sample_teach(tmp_path_factory):
 
 
 def _kitti_even_map(d: Path) -> None:
-    from vtr_cli.convert import ConvertConfig, convert
+    from vtr_cli.commands.convert import ConvertConfig, convert
 
     convert(ConvertConfig("kitti", shared("kitti-straight"), d / "even.mcap", every=2))
     teach(TeachConfig(map_dir=d / "m", log=d / "even.mcap"))

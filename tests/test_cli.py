@@ -174,7 +174,7 @@ def test_repeat_on_a_missing_map_names_the_folder(tmp_path, scen):
 
 
 def test_tuning_is_said_when_written_and_applied(tmp_path, scen):
-    from vtr_cli.tune import write_tuning
+    from vtr_cli.commands.ilc_tune import write_tuning
 
     m = tmp_path / "m"
     assert vtr("teach", "--sim", scen, "--map", m).returncode == 0

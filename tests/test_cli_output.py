@@ -74,7 +74,7 @@ def test_a_failure_under_json_is_a_json_object_on_stdout(tmp_path):
 
 def test_ilc_tune_prints_its_best_settings_as_words(monkeypatch, tmp_path):
     """ilc tune printed its best settings as a Python dict ({'gamma_l': 1.0, ...})."""
-    from vtr_cli import tune
+    from vtr_cli.commands import ilc_tune as tune
 
     class Result:
         rows = [{"gamma_l": 1.0, "lateral_reduction": 2.5}]

@@ -4,7 +4,7 @@ used (it was silently ignored for this layout), and KITTI's own folder names are
 import pytest
 
 from tests.helpers.kitti import P0, odometry
-from vtr_cli.convert import ConvertConfig, convert
+from vtr_cli.commands.convert import ConvertConfig, convert
 
 FX = 718.856  # KITTI 05's P0 focal length [px]
 

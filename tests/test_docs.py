@@ -13,11 +13,11 @@ import pytest
 from tests.helpers.cli import vtr
 from tests.helpers.docs import NAME, documented
 from tests.helpers.scenarios import SMALL_SCENARIO
+from vtr_cli.commands.ilc_tune import write_tuning
+from vtr_cli.commands.repeat import RepeatConfig, SpeedAuto, repeat
+from vtr_cli.commands.teach import TeachConfig, teach
 from vtr_cli.model.vertices import Vertices
-from vtr_cli.repeat import RepeatConfig, SpeedAuto, repeat
 from vtr_cli.store.mapstore import load_map, write_map
-from vtr_cli.teach import TeachConfig, teach
-from vtr_cli.tune import write_tuning
 
 
 def check(title: str, produced: set[str], rows: dict[str, str] | None = None) -> None:

@@ -16,12 +16,12 @@ import pytest
 
 from tests.helpers.cli import vtr
 from tests.helpers.scenarios import SMALL_SCENARIO
-from vtr_cli.record import RecordConfig, record
-from vtr_cli.repeat import RepeatConfig, repeat
+from vtr_cli.commands.record import RecordConfig, record
+from vtr_cli.commands.repeat import RepeatConfig, repeat
+from vtr_cli.commands.teach import TeachConfig, teach
 from vtr_cli.store.experiences import DEFAULT_PER_VERTEX, NOT_RELOCALIZED, TEACH
 from vtr_cli.store.mapstore import MAP_VERSION, load_map
 from vtr_cli.store.trials import read_steps
-from vtr_cli.teach import TeachConfig, teach
 
 LIGHT = "\n[light]\ntime_of_day_h = 11.0\n"
 HOURS = (16.0, 17.0, 18.0)  # trials 1, 2 and 3, an hour apart

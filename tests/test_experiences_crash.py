@@ -12,8 +12,8 @@ import numpy as np
 
 from tests.helpers.crash import KILLED, killed_at
 from tests.helpers.store import keyframe
-from vtr_cli import repeat as repeat_mod
-from vtr_cli.repeat import RepeatConfig, repeat
+from vtr_cli.commands import repeat as repeat_mod
+from vtr_cli.commands.repeat import RepeatConfig, repeat
 from vtr_cli.store.experiences import (
     EXPERIENCES_DIR,
     TRIAL_FILE,

@@ -14,9 +14,9 @@ import shutil
 import pytest
 
 from tests.helpers.paths import EXP1, EXP2
-from vtr_cli.record import RecordConfig, record
-from vtr_cli.repeat import RepeatConfig, repeat
-from vtr_cli.teach import TeachConfig, teach
+from vtr_cli.commands.record import RecordConfig, record
+from vtr_cli.commands.repeat import RepeatConfig, repeat
+from vtr_cli.commands.teach import TeachConfig, teach
 
 FULL = os.environ.get("VTR_TEST_ALL") == "1"
 LIGHT = "\n[light]\ntime_of_day_h = 11.0\nhours_per_trial = 1.0\n"

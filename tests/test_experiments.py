@@ -13,8 +13,8 @@ import pytest
 from tests.helpers.marks import full_only_seeds
 from tests.helpers.paths import EXP1, EXP2
 from tests.helpers.scenarios import with_seed
-from vtr_cli.repeat import RepeatConfig, repeat
-from vtr_cli.teach import TeachConfig, teach
+from vtr_cli.commands.repeat import RepeatConfig, repeat
+from vtr_cli.commands.teach import TeachConfig, teach
 
 
 def scenario(tmp_path: Path, sample: Path, seed: int | None) -> Path:
@@ -75,7 +75,7 @@ def test_norm_optimal_learns_faster_on_experiment_1(tmp_path, seed):
 
 def test_speed_auto_reaches_one_metre_per_second(tmp_path):
     """The paper's experiment 2 done by vtr: --speed auto from the teach speed (0.35 m/s)."""
-    from vtr_cli.repeat import SpeedAuto
+    from vtr_cli.commands.repeat import SpeedAuto
 
     runs = trials(EXP2, tmp_path / "m", 10, speed_auto=SpeedAuto())
     speeds = [r.speed_mps for r in runs]

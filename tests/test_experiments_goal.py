@@ -21,8 +21,8 @@ import pytest
 from tests.helpers.marks import FULL
 from tests.helpers.paths import EXP2
 from tests.helpers.scenarios import GOAL_M, GOAL_NORM_OPTIMAL_M, ROUTES, with_seed
-from vtr_cli.repeat import RepeatConfig, SpeedAuto, repeat
-from vtr_cli.teach import TeachConfig, teach
+from vtr_cli.commands.repeat import RepeatConfig, SpeedAuto, repeat
+from vtr_cli.commands.teach import TeachConfig, teach
 
 CREEP = 1.2  # issue 14: no more than 20 % up while held at 1.0 m/s
 

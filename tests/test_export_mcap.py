@@ -15,11 +15,11 @@ from mcap_ros2.decoder import DecoderFactory
 
 from tests.helpers.cli import one_line_error, vtr
 from tests.helpers.logs import corrupt_log
-from vtr_cli.export_mcap import EXPORT_MSGDEFS, ExportMcapConfig, export_mcap
+from vtr_cli.commands.export_mcap import EXPORT_MSGDEFS, ExportMcapConfig, export_mcap
+from vtr_cli.commands.repeat import RepeatConfig, repeat
 from vtr_cli.geometry import planar_errors, yaw_from_quat
 from vtr_cli.logs import messages
 from vtr_cli.logs.reader import Log
-from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.trials import read_steps
 

@@ -44,9 +44,9 @@ def _trajectory(stamps, T):
 @pytest.fixture(scope="module")
 def turn(tmp_path_factory):
     """kitti-05-turn: a map of its even frames, trial 1 on its odd frames."""
-    from vtr_cli.convert import ConvertConfig, convert
-    from vtr_cli.repeat import RepeatConfig, repeat
-    from vtr_cli.teach import TeachConfig, teach
+    from vtr_cli.commands.convert import ConvertConfig, convert
+    from vtr_cli.commands.repeat import RepeatConfig, repeat
+    from vtr_cli.commands.teach import TeachConfig, teach
 
     src = shared("kitti-05-turn")
     d = tmp_path_factory.mktemp("turn")

@@ -2,8 +2,8 @@
 
 import pytest
 
-from vtr_cli.ilccheck import IlcCheckConfig, ilc_check
-from vtr_cli.repeat import RepeatConfig, repeat
+from vtr_cli.commands.ilc_check import IlcCheckConfig, ilc_check
+from vtr_cli.commands.repeat import RepeatConfig, repeat
 
 
 @pytest.mark.parametrize("law", ["p", "norm-optimal"])
@@ -46,8 +46,8 @@ def test_an_unmeasured_check_is_no_verdict_of_marginal():
     throughout) are not measured: neither 'marginal' nor 'does not converge'."""
     import math
 
+    from vtr_cli.commands.ilc_check import verdict
     from vtr_cli.control.convergence import ConvergenceCheck
-    from vtr_cli.ilccheck import verdict
 
     assert verdict(ConvergenceCheck(math.nan, math.nan, 2, 0)) == "not measured (no vertex learned)"
     assert verdict(ConvergenceCheck(1.02, 1.1, 2, 1)).startswith("marginal")

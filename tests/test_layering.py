@@ -57,6 +57,16 @@ def test_a_layer_imports_nothing_above_it(package, forbidden):
     assert _breaking(package, *forbidden) == {}
 
 
+def test_nothing_below_the_commands_imports_one():
+    """The core is usable without the commands: a command module imports the core (and a command
+    may run another: ``ilc tune`` runs teach and repeat), never the other way round."""
+    top = ("vtr_cli.commands", "vtr_cli.cli", "vtr_cli.__main__")
+    assert _modules("vtr_cli.commands")
+    for m in all_modules():
+        if not _in(m, *top):
+            assert not {r for r in reached(m) if _in(r, "vtr_cli.commands")}, m
+
+
 def test_the_log_repeat_imports_nothing_from_the_simulator():
     """A recorded log is a frame source and plant of its own, not the simulator's with the
     robot taken out."""
@@ -73,4 +83,4 @@ def test_the_import_reader_sees_what_is_imported():
     """The rules above hold because they are read, not because nothing is seen: the simulator's
     drive imports its robot, a command its core."""
     assert "vtr_cli.sim.robot" in reached("vtr_cli.sim.drive")
-    assert "vtr_cli.store.mapstore" in reached("vtr_cli.teach")
+    assert "vtr_cli.store.mapstore" in reached("vtr_cli.commands.teach")

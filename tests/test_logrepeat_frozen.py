@@ -10,7 +10,7 @@ import pytest
 
 from tests.helpers.logs import SIM_SPEED_NOISE_MPS, crafted_stereo_log, speed_error_mps
 from tests.helpers.paths import SHARED
-from vtr_cli.repeat import RepeatConfig, repeat
+from vtr_cli.commands.repeat import RepeatConfig, repeat
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.trials import read_steps
 

@@ -15,7 +15,7 @@ from tests.helpers.kitti import (
     repeat_on,
     truth_speed_max,
 )
-from vtr_cli.convert import ConvertConfig, convert
+from vtr_cli.commands.convert import ConvertConfig, convert
 
 
 def test_a_kitti_log_starting_between_searched_vertices_is_found_at_once(kitti_even_map,
@@ -27,7 +27,7 @@ def test_a_kitti_log_starting_between_searched_vertices_is_found_at_once(kitti_e
     camera repeating its last image, was followed by 2 lost frames, now 1). The stride keeps
     three vertex gaps within the 3 m: here every vertex is tried."""
     from tests.helpers.paths import shared
-    from vtr_cli.repeat import RepeatConfig, repeat
+    from vtr_cli.commands.repeat import RepeatConfig, repeat
     from vtr_cli.store.mapstore import load_map
     from vtr_cli.store.trials import read_steps
 

@@ -16,8 +16,8 @@ import pytest
 
 from tests.helpers.golden import assert_golden
 from tests.helpers.logs import crafted_stereo_log
+from vtr_cli.commands.repeat import RepeatConfig, repeat
 from vtr_cli.control import deadreckon
-from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.trials import STEPS_FILE, read_steps, trial_dir
 from vtr_cli.vision.reloc import Relocalizer

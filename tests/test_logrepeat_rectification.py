@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 from tests.helpers.paths import shared
-from vtr_cli.convert import ConvertConfig, convert
+from vtr_cli.commands.convert import ConvertConfig, convert
+from vtr_cli.commands.repeat import RepeatConfig, repeat
+from vtr_cli.commands.teach import TeachConfig, teach
 from vtr_cli.errors import LogError
-from vtr_cli.logrepeat import check_same_rectification
+from vtr_cli.loop.logsource import check_same_rectification
 from vtr_cli.model.camera import StereoCalibration
-from vtr_cli.repeat import RepeatConfig, repeat
-from vtr_cli.teach import TeachConfig, teach
 from vtr_cli.vision.reloc import REPROJECTION_PX
 
 FRAMES = 8  # enough for a map of a few vertices (KITTI moves ~1.2 m a frame)

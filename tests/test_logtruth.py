@@ -68,7 +68,7 @@ def test_trial_export_reads_back_in_evo(replay, tmp_path, fmt):
     from evo.core import sync
     from evo.core.metrics import APE, PoseRelation
 
-    from vtr_cli.report import driven_path
+    from vtr_cli.commands.report import driven_path
 
     _, _, log_map, _ = replay
     out = tmp_path / f"t1.{fmt}"

@@ -88,10 +88,10 @@ def test_teach_from_the_sample_log_through_the_command(sample_teach, tmp_path):
 
 
 def test_recorded_logs_say_what_made_them(tmp_path, scen):
-    from vtr_cli.record import RecordConfig, record
+    from vtr_cli.commands.record import RecordConfig, record
+    from vtr_cli.commands.teach import TeachConfig, teach
     from vtr_cli.sim.scenario import load_scenario
     from vtr_cli.store.mapstore import load_map
-    from vtr_cli.teach import TeachConfig, teach
 
     record(RecordConfig(scen, tmp_path / "t.mcap"))
     meta = Log(tmp_path / "t.mcap").metadata()["vtr_sim"]
@@ -103,7 +103,7 @@ def test_recorded_logs_say_what_made_them(tmp_path, scen):
 def test_record_reports_progress_per_frame(tmp_path, scen):
     """Issue 17 item 6: a recording (seconds to minutes) says how far it got: once per frame,
     against the frames the route takes at the pass's speed, and 100 % when it is written."""
-    from vtr_cli.record import RecordConfig, record
+    from vtr_cli.commands.record import RecordConfig, record
 
     calls = []
     res = record(RecordConfig(scen, tmp_path / "t.mcap",
@@ -122,7 +122,7 @@ def test_a_raw_recording_says_how_large_it_will_be_before_it_starts(tmp_path, ca
     import logging
     import re
 
-    from vtr_cli.record import RecordConfig, record
+    from vtr_cli.commands.record import RecordConfig, record
 
     (tmp_path / "s.toml").write_text(SMALL_SCENARIO)
     with caplog.at_level(logging.INFO, logger="vtr_cli"):

@@ -3,8 +3,8 @@ import logging
 import numpy as np
 import pytest
 
+from vtr_cli.commands.repeat import RepeatConfig, repeat
 from vtr_cli.errors import LockError, TrialError
-from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.sim.scenario import load_scenario
 from vtr_cli.store.lock import map_lock
 from vtr_cli.store.mapstore import load_map
@@ -99,7 +99,7 @@ def test_speed_auto_steps_up_holds_and_steps_down():
     """--speed auto (the paper's experiment 2): up a step after a trial within the bound, held
     between the bound and half again, down a step after an intervention or beyond half again,
     never under the start speed nor over the maximum."""
-    from vtr_cli.repeat import SpeedAuto
+    from vtr_cli.commands.repeat import SpeedAuto
 
     auto = SpeedAuto(step_mps=0.1, max_lateral_error_m=0.2, max_mps=1.0)
     ok = {"speed_mps": 0.6, "max_lateral_error_m": 0.15, "interventions": 0}
@@ -116,7 +116,7 @@ def test_speed_auto_slows_down_after_an_intervention(small_map, small_scenario):
     """The speed-down branch end to end: trial 1 at 0.4 m/s within the bound, trial 2 a step
     faster in a corridor of 2 cm (under the 0.05-0.1 m start offset: it intervenes), trial 3
     a step slower again."""
-    from vtr_cli.repeat import SpeedAuto
+    from vtr_cli.commands.repeat import SpeedAuto
 
     auto = SpeedAuto(start_mps=0.4, step_mps=0.1)
     r1 = run(small_map, small_scenario, 1, speed_auto=auto)

@@ -80,7 +80,7 @@ def test_the_whole_sample_log_completes_and_learns(sample_teach, tmp_path):
 def test_another_road_never_localizes_and_the_map_stays_usable(kitti_even_map, tmp_path):
     """The issue's case: kitti-05-turn's odd frames against the map of kitti-straight's even
     frames (same camera, another road)."""
-    from vtr_cli.convert import ConvertConfig, convert
+    from vtr_cli.commands.convert import ConvertConfig, convert
 
     log = tmp_path / "turn-odd.mcap"
     convert(ConvertConfig("kitti", shared("kitti-05-turn"), log, first=1, every=2))
@@ -111,7 +111,7 @@ def test_the_writer_refuses_what_the_reader_would(small_map):
 def test_the_odd_frames_of_the_taught_road_complete_and_learn(kitti_even_map, tmp_path):
     """The other side on real data: kitti-straight's odd frames against its even frames' map
     end 1.2 m (a frame) before the last vertex, in the route's last vertex gap: completed."""
-    from vtr_cli.convert import ConvertConfig, convert
+    from vtr_cli.commands.convert import ConvertConfig, convert
 
     log = tmp_path / "odd.mcap"
     convert(ConvertConfig("kitti", shared("kitti-straight"), log, first=1, every=2))

@@ -10,9 +10,9 @@ def test_vision_repeat_on_a_map_without_keyframes_is_a_localization_error(small_
     """``vtr repeat --sim S --map M --localization vision`` on a map taught in the simulator
     (no keyframes) ended in an AttributeError traceback: the keypoint-placement check read
     ``keyframes.get`` before VisionLocalizer's own refusal, which names the map."""
+    from vtr_cli.commands.repeat import RepeatConfig, repeat
+    from vtr_cli.commands.teach import TeachConfig, teach
     from vtr_cli.errors import LocalizationError
-    from vtr_cli.repeat import RepeatConfig, repeat
-    from vtr_cli.teach import TeachConfig, teach
 
     teach(TeachConfig(map_dir=tmp_path / "m", scenario_path=small_scenario))
     with pytest.raises(LocalizationError, match="the map has no keyframes"):

@@ -43,7 +43,7 @@ def test_force_discards_the_experiences_of_the_sample_trials(sample_teach, tmp_p
 
 @pytest.mark.parametrize("seq", ["kitti-straight"])
 def test_force_discards_the_experiences_of_kitti_trials(seq, kitti_even_map, tmp_path):
-    from vtr_cli.convert import ConvertConfig, convert
+    from vtr_cli.commands.convert import ConvertConfig, convert
 
     log = tmp_path / "odd.mcap"
     convert(ConvertConfig("kitti", shared(seq), log, first=1, every=2))

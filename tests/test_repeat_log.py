@@ -9,13 +9,13 @@ import pytest
 from tests.helpers.cli import vtr
 from tests.helpers.golden import assert_golden
 from tests.helpers.scenarios import SMALL_SCENARIO
+from vtr_cli.commands.record import RecordConfig, record
+from vtr_cli.commands.repeat import RepeatConfig, repeat
+from vtr_cli.commands.teach import TeachConfig, teach
 from vtr_cli.control.ilc import passed_while_lost
-from vtr_cli.record import RecordConfig, record
-from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.sim.robot import STAMP_ORIGIN_NS
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.trials import STEPS_FILE, read_memory, read_steps, trial_dir
-from vtr_cli.teach import TeachConfig, teach
 
 # the camera is blinded for 0.6 m, 4.0-4.6 m along the route, in repeat passes only
 GLARE = SMALL_SCENARIO + """
@@ -178,7 +178,7 @@ def test_kitti_even_frames_taught_odd_frames_repeated(kitti_even_map, tmp_path):
     import math
 
     from tests.helpers.paths import shared
-    from vtr_cli.convert import STAMP_ORIGIN_NS, ConvertConfig, convert
+    from vtr_cli.commands.convert import STAMP_ORIGIN_NS, ConvertConfig, convert
     from vtr_cli.datasets.common import R_BASE_OPTICAL
 
     src = shared("kitti-straight")

@@ -30,7 +30,7 @@ def test_repeat_on_a_map_with_nan_landmarks_is_one_line(sample_teach, tmp_path):
 
 
 def test_repeat_on_a_kitti_map_with_nan_landmarks_is_one_line(kitti_even_map, tmp_path):
-    from vtr_cli.convert import ConvertConfig, convert
+    from vtr_cli.commands.convert import ConvertConfig, convert
 
     log = tmp_path / "odd.mcap"
     convert(ConvertConfig("kitti", shared("kitti-straight"), log, first=1, every=2))

@@ -3,7 +3,7 @@ for a 1,166-step trial, and read 100 % while the trial went on)."""
 
 import shutil
 
-from vtr_cli.repeat import RepeatConfig, repeat
+from vtr_cli.commands.repeat import RepeatConfig, repeat
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.trials import read_steps
 

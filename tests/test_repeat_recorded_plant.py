@@ -6,8 +6,8 @@ raised RecursionError). The log is written by the mcap reference writer."""
 import pytest
 from mcap.writer import Writer
 
+from vtr_cli.commands.repeat import _recorded_plant
 from vtr_cli.errors import VtrError
-from vtr_cli.repeat import _recorded_plant
 
 
 @pytest.mark.parametrize("robot", ["{not json", "[" * 100_000])

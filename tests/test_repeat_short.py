@@ -43,7 +43,7 @@ def test_one_frame_against_two_vertices_of_the_sample(tmp_path):
 @pytest.mark.parametrize("seq", ["kitti-straight"])
 def test_one_frame_against_two_vertices_of_kitti(seq, tmp_path):
     """The issue's case: a map from two KITTI frames, a log of one frame between them."""
-    from vtr_cli.convert import ConvertConfig, convert
+    from vtr_cli.commands.convert import ConvertConfig, convert
 
     src = tmp_path / "all.mcap"
     convert(ConvertConfig("kitti", shared(seq), src))

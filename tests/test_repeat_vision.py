@@ -7,7 +7,7 @@ import pytest
 
 from tests.helpers.cli import one_line_error, vtr
 from tests.helpers.scenarios import SMALL_SCENARIO
-from vtr_cli.repeat import RepeatConfig, repeat
+from vtr_cli.commands.repeat import RepeatConfig, repeat
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.trials import read_memory, read_steps
 

@@ -1,9 +1,9 @@
 import pandas as pd
 import pytest
 
+from vtr_cli.commands.repeat import RepeatConfig, repeat
+from vtr_cli.commands.report import ReportConfig, report
 from vtr_cli.errors import OutputExistsError, VtrError
-from vtr_cli.repeat import RepeatConfig, repeat
-from vtr_cli.report import ReportConfig, report
 
 
 def test_report_draws_figures_and_table(small_map, small_scenario, tmp_path):
@@ -65,7 +65,7 @@ def test_a_scenario_file_of_map_json_that_is_no_path_is_left_out():
     figures go without the zones, as when the file is not there."""
     from types import SimpleNamespace
 
-    from vtr_cli.report import _route
+    from vtr_cli.commands.report import _route
 
     for bad in (5, ["s.toml"]):
         vmap = SimpleNamespace(info=SimpleNamespace(source={"kind": "sim", "scenario_file": bad}),

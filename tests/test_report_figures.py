@@ -12,11 +12,11 @@ import pandas as pd
 import pytest
 
 from tests.helpers.scenarios import SMALL_SCENARIO
-from vtr_cli import report as report_mod
-from vtr_cli.repeat import RepeatConfig, repeat
-from vtr_cli.report import IC_LABEL, ReportConfig, report, speeds_differ, summary_table
+from vtr_cli.commands import report as report_mod
+from vtr_cli.commands.repeat import RepeatConfig, repeat
+from vtr_cli.commands.report import IC_LABEL, ReportConfig, report, speeds_differ, summary_table
+from vtr_cli.commands.teach import TeachConfig, teach
 from vtr_cli.store.mapstore import load_map
-from vtr_cli.teach import TeachConfig, teach
 
 
 def table(**columns) -> pd.DataFrame:

@@ -15,8 +15,8 @@ def test_teach_refuses_a_frame_gap_the_map_reader_would_refuse(tmp_path):
     taught into a map that load_map then refused as damaged ("re-create the map", which gives
     the same map), and ``vtr teach`` ended in a traceback (its degraded check reads the map
     outside the error handler). Teach refuses it, naming the log, and leaves no map."""
-    from vtr_cli.record import RecordConfig, record
-    from vtr_cli.teach import TeachConfig, teach
+    from vtr_cli.commands.record import RecordConfig, record
+    from vtr_cli.commands.teach import TeachConfig, teach
 
     (tmp_path / "s.toml").write_text(FAST_SCENARIO)
     log = tmp_path / "fast.mcap"

@@ -6,10 +6,10 @@ import math
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
 
+from vtr_cli.commands.teach import GRAVITY_MPS2, IMU_TYPE, gravity_alignment
 from vtr_cli.geometry import quat_from_matrix
 from vtr_cli.logs.reader import open_log
 from vtr_cli.logs.writer import LogWriter
-from vtr_cli.teach import GRAVITY_MPS2, IMU_TYPE, gravity_alignment
 
 T0 = 1_000_000_000  # the first image's stamp (ns)
 
@@ -99,11 +99,11 @@ def test_teach_turns_the_whole_taught_path_by_the_alignment(tmp_path, monkeypatc
     map's axes point), and map.json says it is aligned."""
     import shutil
 
-    import vtr_cli.teach as teach_mod
+    import vtr_cli.commands.teach as teach_mod
     from tests.helpers.paths import shared
-    from vtr_cli.convert import ConvertConfig, convert
+    from vtr_cli.commands.convert import ConvertConfig, convert
+    from vtr_cli.commands.teach import TeachConfig, teach
     from vtr_cli.store.mapstore import load_map
-    from vtr_cli.teach import TeachConfig, teach
 
     src, dst = shared("kitti-straight"), tmp_path / "k"
     for sub in ("image_l", "image_r"):

@@ -10,13 +10,13 @@ import pytest
 from tests.helpers.logs import truth_at
 from tests.helpers.marks import full_only
 from tests.helpers.paths import shared
-from vtr_cli.convert import ConvertConfig, convert
-from vtr_cli.export import ExportConfig, export_path
+from vtr_cli.commands.convert import ConvertConfig, convert
+from vtr_cli.commands.export_path import ExportConfig, export_path
+from vtr_cli.commands.record import RecordConfig, record
+from vtr_cli.commands.teach import TeachConfig, teach
 from vtr_cli.logs.reader import Log
 from vtr_cli.logs.stereo import StereoStream, detect_stereo, resolve_calibration
-from vtr_cli.record import RecordConfig, record
 from vtr_cli.store.mapstore import load_map, write_map
-from vtr_cli.teach import TeachConfig, teach
 from vtr_cli.vision.vo import StereoVO
 
 
@@ -169,7 +169,7 @@ def test_a_blank_frame_costs_one_frame_not_two(tmp_path):
     """Issue 12 defect 4: the failed frame became the reference, so the next one failed too.
     Vertices every 2 m (frames are 1.2 m apart): the vertex after the gap is not tracked
     (defect 6: the flag recorded only the frame a vertex was cut on)."""
-    from vtr_cli.convert import STAMP_ORIGIN_NS
+    from vtr_cli.commands.convert import STAMP_ORIGIN_NS
     from vtr_cli.params import TeachParams
 
     src = kitti_with_blank_frames(tmp_path, "kitti-straight", {20})
@@ -253,8 +253,8 @@ def test_a_map_taught_before_the_pixel_grid_placement_warns_on_repeat(sim_teach,
     import shutil
 
     from vtr_cli.errors import LogError, MapFormatError
-    from vtr_cli.logrepeat import drive_log
     from vtr_cli.logs.stereo import StereoOptions
+    from vtr_cli.loop.logsource import drive_log
     from vtr_cli.params import ControllerParams, IlcParams
     from vtr_cli.store.table import _canonical, _sha256
     from vtr_cli.vision.features import KEYPOINT_PLACEMENT

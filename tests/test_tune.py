@@ -8,9 +8,9 @@ import numpy as np
 
 from tests.helpers.cli import vtr
 from tests.helpers.scenarios import SMALL_SCENARIO
-from vtr_cli.repeat import RepeatConfig, repeat
-from vtr_cli.teach import TeachConfig, teach
-from vtr_cli.tune import TuneConfig, rank, summarize, tune
+from vtr_cli.commands.ilc_tune import TuneConfig, rank, summarize, tune
+from vtr_cli.commands.repeat import RepeatConfig, repeat
+from vtr_cli.commands.teach import TeachConfig, teach
 from vtr_cli.tuning import read_tuning
 
 
@@ -166,8 +166,8 @@ def test_every_grid_holds_the_laws_defaults():
     grid holds its default, with a value on either side of it."""
     import dataclasses
 
+    from vtr_cli.commands.ilc_tune import GRIDS
     from vtr_cli.params import IlcParams
-    from vtr_cli.tune import GRIDS
 
     defaults = {f.name: f.default for f in dataclasses.fields(IlcParams)}
     for law, grid in GRIDS.items():

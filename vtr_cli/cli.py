@@ -237,8 +237,8 @@ def teach(log: Path | None, scenario: Path | None, map_dir: Path, left, right, l
           right_info, calib, baseline, rectified_fov, strict, odometry_topic, extrinsic,
           force: bool, as_json: bool) -> None:
     """Teach a route from a stereo LOG (or --sim SCENARIO) into a map of vertices and keyframes."""
-    from vtr_cli.teach import TeachConfig
-    from vtr_cli.teach import teach as run
+    from vtr_cli.commands.teach import TeachConfig
+    from vtr_cli.commands.teach import teach as run
 
     if (log is None) == (scenario is None):
         raise click.UsageError("give a LOG or --sim SCENARIO (one of them)")
@@ -330,8 +330,8 @@ def repeat(log: Path | None, scenario: Path | None, map_dir: Path, trial: int, l
            law: str | None, wait_s: float, safe: bool, force: bool, as_json: bool) -> None:
     """Repeat the taught route once (trial N) on a recorded stereo LOG or in the simulator
     (--sim), and learn from it."""
-    from vtr_cli.repeat import RepeatConfig, SpeedAuto
-    from vtr_cli.repeat import repeat as run
+    from vtr_cli.commands.repeat import RepeatConfig, SpeedAuto
+    from vtr_cli.commands.repeat import repeat as run
 
     auto = None
     if speed == "auto":
@@ -384,8 +384,8 @@ def report(maps: tuple[Path, ...], map_dir: Path | None, compare: bool, out_dir:
            force: bool, as_json: bool) -> None:
     """Draw error-vs-trial, error-vs-distance, path and speed figures and summary.csv of --map;
     or, with --compare MAP [MAP ...], the learning curves of several maps in one figure."""
-    from vtr_cli.report import ReportConfig
-    from vtr_cli.report import report as run
+    from vtr_cli.commands.report import ReportConfig
+    from vtr_cli.commands.report import report as run
 
     if compare != bool(maps) or (compare and map_dir) or not (compare or map_dir):
         raise click.UsageError("give --map MAP, or --compare MAP [MAP ...]")
@@ -414,8 +414,8 @@ def info(log: Path | None, map_dir: Path | None, left, right, left_info, right_i
     """Show what a LOG holds (storage, files, size, time range, topics with types, counts and
     rates), then the stereo pair and calibration vtr would use; exit 1, after the listing, when
     teach could not run on it (the line says what is missing). With --map, what a map holds."""
-    from vtr_cli.info import InfoConfig
-    from vtr_cli.info import info as run
+    from vtr_cli.commands.info import InfoConfig
+    from vtr_cli.commands.info import info as run
 
     if (log is None) == (map_dir is None):
         raise click.UsageError("give a LOG or --map DIR (one of them)")
@@ -445,7 +445,7 @@ def info(log: Path | None, map_dir: Path | None, left, right, left_info, right_i
 
 def _map_info(map_dir: Path, as_json: bool) -> None:
     """``vtr info --map``: the map, then one line per vertex that has experiences."""
-    from vtr_cli.info import MapInfoConfig, map_info
+    from vtr_cli.commands.info import MapInfoConfig, map_info
 
     r = _call(map_info, MapInfoConfig(map_dir))
     if as_json:
@@ -535,8 +535,8 @@ def _convert_command(kind: str, title: str) -> None:
     @calib_option
     def cmd(source: Path, out: Path, compressed: str | None, first: int, every: int,
             force: bool, as_json: bool, calib: Path | None = None) -> None:
-        from vtr_cli.convert import ConvertConfig
-        from vtr_cli.convert import convert as run
+        from vtr_cli.commands.convert import ConvertConfig
+        from vtr_cli.commands.convert import convert as run
 
         _finish(_call(run, ConvertConfig(kind, source, out, compressed, force, first, every,
                                          calib, _Progress("convert", "pairs"))), as_json)
@@ -560,8 +560,8 @@ _convert_command("euroc", "EuRoC (cam0/ cam1/ with data.csv and sensor.yaml)")
 def convert_log(source: Path, out: Path, strict: bool, force: bool, as_json: bool) -> None:
     """Convert any LOG vtr reads (ROS 1 bag, rosbag2 sqlite3 or split bag) to one ROS 2 MCAP
     file, every topic kept."""
-    from vtr_cli.convert_log import ConvertLogConfig
-    from vtr_cli.convert_log import convert_log as run
+    from vtr_cli.commands.convert_log import ConvertLogConfig
+    from vtr_cli.commands.convert_log import convert_log as run
 
     result = _call(run, ConvertLogConfig(source, out, force, strict))
     _finish(result, as_json, degraded=result.degraded)
@@ -595,8 +595,8 @@ def sim_record(scenario: Path, out: Path, pass_: str, trial: int, compressed: st
                rate: float | None, jpeg_quality: int, time_of_day: float | None, force: bool,
                as_json: bool) -> None:
     """Drive SCENARIO and record a ROS 2 stereo log (MCAP)."""
-    from vtr_cli.record import RecordConfig
-    from vtr_cli.record import record as run
+    from vtr_cli.commands.record import RecordConfig
+    from vtr_cli.commands.record import record as run
 
     _finish(_call(run, RecordConfig(scenario, out, pass_, trial, compressed, force, rate,
                                     jpeg_quality, _Progress("sim record"), time_of_day)),
@@ -618,8 +618,8 @@ def ilc_check(map_dir: Path, trial: int | None, as_json: bool) -> None:
     (paper section IV-B) of the update learned from a trial; exit 3 if it does not converge:
     a radius of 1.05 or more, where vtr repeat warns and --safe refuses (1-1.05 is marginal:
     exit 0, verdict 'marginal')."""
-    from vtr_cli.ilccheck import IlcCheckConfig
-    from vtr_cli.ilccheck import ilc_check as run
+    from vtr_cli.commands.ilc_check import IlcCheckConfig
+    from vtr_cli.commands.ilc_check import ilc_check as run
 
     result = _call(run, IlcCheckConfig(map_dir, trial))
     causes = [] if result.verdict != "does not converge" else [
@@ -644,8 +644,8 @@ def ilc_tune(scenario: Path, law: str, trials: int, jobs: int, map_dir: Path | N
              as_json: bool) -> None:
     """Sweep a law's gains on the simulator and rank them by the reduction of the maximum
     lateral and heading errors past the start blend, monotonically converging ones first."""
-    from vtr_cli.tune import TuneConfig
-    from vtr_cli.tune import tune as run
+    from vtr_cli.commands.ilc_tune import TuneConfig
+    from vtr_cli.commands.ilc_tune import tune as run
 
     result = _call(run, TuneConfig(scenario, law, trials, jobs, map_dir=map_dir,
                                    progress=_Progress("ilc tune", "candidates")))
@@ -683,8 +683,8 @@ def export_path(map_dir: Path, trial: int | None, fmt: str, frame: str | None, o
                 force: bool, as_json: bool) -> None:
     """Write the taught path's vertex poses, or a trial's trajectory, with their stamps in TUM,
     KITTI or CSV format (evo reads all three)."""
-    from vtr_cli.export import ExportConfig
-    from vtr_cli.export import export_path as run
+    from vtr_cli.commands.export_path import ExportConfig
+    from vtr_cli.commands.export_path import export_path as run
 
     _finish(_call(run, ExportConfig(map_dir, fmt, frame, out, force, trial)), as_json)
 
@@ -708,7 +708,7 @@ def export_trial(map_dir: Path, trial: int, out: Path, no_images: bool, strict: 
                  force: bool, as_json: bool) -> None:
     """Write a trial as a ROS 2 MCAP for Foxglove (docs/foxglove-layout.json) or ros2 bag play:
     taught path, estimated and true poses, /tf, errors and commands, status, landmarks, images."""
-    from vtr_cli.export_mcap import ExportMcapConfig, export_mcap
+    from vtr_cli.commands.export_mcap import ExportMcapConfig, export_mcap
 
     result = _call(export_mcap, ExportMcapConfig(map_dir, out, trial, not no_images, force,
                                                  strict))
@@ -722,7 +722,7 @@ def export_trial(map_dir: Path, trial: int, out: Path, no_images: bool, strict: 
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
 def export_map(map_dir: Path, out: Path, force: bool, as_json: bool) -> None:
     """Write a map as a ROS 2 MCAP: the taught path, its vertices and the keyframe landmarks."""
-    from vtr_cli.export_mcap import ExportMcapConfig, export_mcap
+    from vtr_cli.commands.export_mcap import ExportMcapConfig, export_mcap
 
     _finish(_call(export_mcap, ExportMcapConfig(map_dir, out, None, False, force)), as_json)
 

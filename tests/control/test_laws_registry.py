@@ -32,8 +32,8 @@ def test_each_laws_parameters_are_ilc_settings_and_its_grid_holds_the_defaults()
 
 def test_the_commands_take_the_registry():
     from vtr_cli.cli import main
-    from vtr_cli.report import LAW_GAINS
-    from vtr_cli.tune import GRIDS
+    from vtr_cli.commands.ilc_tune import GRIDS
+    from vtr_cli.commands.report import LAW_GAINS
 
     assert LAW_GAINS == {n: law.gains for n, law in REGISTRY.items()}
     assert GRIDS == {n: law.grid for n, law in REGISTRY.items()}

@@ -23,7 +23,7 @@ from tests.helpers.kitti import (
     truth,
     write_drive,
 )
-from vtr_cli.convert import ConvertConfig, convert
+from vtr_cli.commands.convert import ConvertConfig, convert
 from vtr_cli.datasets.common import R_BASE_OPTICAL
 from vtr_cli.errors import CalibrationError, LogError
 from vtr_cli.logs.reader import Log

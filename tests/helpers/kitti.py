@@ -12,7 +12,7 @@ import numpy as np
 
 from tests.helpers.logs import crafted_stereo_log
 from tests.helpers.paths import shared
-from vtr_cli.convert import ConvertConfig, convert
+from vtr_cli.commands.convert import ConvertConfig, convert
 from vtr_cli.datasets.common import R_BASE_OPTICAL
 from vtr_cli.geometry import rotation_from_quat
 from vtr_cli.logs.reader import Log
@@ -102,7 +102,7 @@ def crafted_odd_log(tmp_path, craft):
 def kitti_base(stamp_ns):
     """base_link (REP 103, at the left camera) of kitti-straight's frame at ``stamp_ns`` in
     the first frame's, from poses.txt."""
-    from vtr_cli.convert import STAMP_ORIGIN_NS
+    from vtr_cli.commands.convert import STAMP_ORIGIN_NS
 
     poses = np.loadtxt(shared("kitti-straight") / "poses.txt").reshape(-1, 3, 4)
     C = np.eye(4)
@@ -114,7 +114,7 @@ def kitti_base(stamp_ns):
 def repeat_on(vmap_dir, log):
     """Trial 1 of ``log`` on a copy of the map (beside the log: the shared map gains neither
     trials nor experiences, so no test sees another's): the result and its steps."""
-    from vtr_cli.repeat import RepeatConfig, repeat
+    from vtr_cli.commands.repeat import RepeatConfig, repeat
     from vtr_cli.store.mapstore import load_map
     from vtr_cli.store.trials import read_steps
 

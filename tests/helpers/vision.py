@@ -50,10 +50,10 @@ def frame(T_wc: np.ndarray, keep=None, offset_px: float = 0.0) -> StereoPoints:
 def synthetic_map(tmp_path):
     """A two-vertex map whose first keyframe holds test_vo's synthetic landmarks (no twins),
     seen from the camera at the origin; the camera looks along base_link x (teach's default)."""
+    from vtr_cli.commands.teach import DEFAULT_T_BASE_CAMERA
     from vtr_cli.model.keyframe import Keyframe
     from vtr_cli.model.vertices import Vertices
     from vtr_cli.store.mapstore import new_map_info, write_map
-    from vtr_cli.teach import DEFAULT_T_BASE_CAMERA
 
     p = frame(T_world_cam(0), SINGLES)
     xyz = p.xyz @ DEFAULT_T_BASE_CAMERA[:3, :3].T + DEFAULT_T_BASE_CAMERA[:3, 3]

@@ -15,15 +15,15 @@ import pytest
 from tests.helpers.bags import FORMATS, write_format, write_ros1_parts, write_rosbag2
 from tests.helpers.cli import one_line_error, vtr
 from tests.helpers.paths import shared
-from vtr_cli.convert import ConvertConfig, convert
+from vtr_cli.commands.convert import ConvertConfig, convert
+from vtr_cli.commands.info import InfoConfig, info
+from vtr_cli.commands.repeat import RepeatConfig, repeat
+from vtr_cli.commands.teach import TeachConfig, teach
 from vtr_cli.errors import VtrError
-from vtr_cli.info import InfoConfig, info
 from vtr_cli.logs.bags import SplitLog
 from vtr_cli.logs.reader import open_log
 from vtr_cli.logs.stereo import StereoOptions, StereoStream, choose_stereo
-from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.store.mapstore import load_map
-from vtr_cli.teach import TeachConfig, teach
 
 KITTI_FRAMES = 12  # consecutive: 13 m of driving, one vertex a frame (1.2 m apart)
 

@@ -14,18 +14,18 @@ import pytest
 from tests.helpers.logs import truth_at
 from tests.helpers.paths import EXP1
 from tests.helpers.scenarios import SMALL_SCENARIO
+from vtr_cli.commands.record import RecordConfig, record
+from vtr_cli.commands.repeat import RepeatConfig, repeat
+from vtr_cli.commands.teach import TeachConfig, teach
 from vtr_cli.errors import ScenarioError
 from vtr_cli.logs.calib import Rectifier
 from vtr_cli.logs.reader import Log
 from vtr_cli.logs.stereo import StereoOptions, detect_stereo, resolve_calibration
-from vtr_cli.record import RecordConfig, record
-from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.sim.camera import StereoCamera, World, sim_calibration
 from vtr_cli.sim.passcam import PassCamera
 from vtr_cli.sim.route import build_route
 from vtr_cli.sim.scenario import load_scenario
 from vtr_cli.store.mapstore import load_map
-from vtr_cli.teach import TeachConfig, teach
 
 # a wide pair: 640x480 at 350 px/rad sees 2 x 52 deg across, its corners outside the lens's
 # 60 deg image circle; a T265-like lens distortion

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from rosbags.typesys import Stores, get_typestore
 
-from vtr_cli.export_mcap import EXPORT_MSGDEFS
+from vtr_cli.commands.export_mcap import EXPORT_MSGDEFS
 from vtr_cli.logs import messages
 
 PACKAGE = Path(messages.__file__).parents[1]

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from tests.helpers.paths import shared
-from vtr_cli.convert import ConvertConfig, convert
+from vtr_cli.commands.convert import ConvertConfig, convert
 from vtr_cli.errors import CalibrationError
 from vtr_cli.logs.calib import load_calibration
 from vtr_cli.logs.reader import Log

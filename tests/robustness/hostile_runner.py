@@ -104,12 +104,12 @@ def main() -> None:
     fresh = "--exec" in sys.argv[4:]
     if not fresh:  # imported once, before the forks
         import vtr_cli.cli  # noqa: F401
-        import vtr_cli.convert  # noqa: F401
-        import vtr_cli.export  # noqa: F401
-        import vtr_cli.info  # noqa: F401
-        import vtr_cli.repeat  # noqa: F401
-        import vtr_cli.report  # noqa: F401
-        import vtr_cli.teach  # noqa: F401
+        import vtr_cli.commands.convert  # noqa: F401
+        import vtr_cli.commands.export_path  # noqa: F401
+        import vtr_cli.commands.info  # noqa: F401
+        import vtr_cli.commands.repeat  # noqa: F401
+        import vtr_cli.commands.report  # noqa: F401
+        import vtr_cli.commands.teach  # noqa: F401
     results = []
     before = snapshot(root)
     for case in cases:

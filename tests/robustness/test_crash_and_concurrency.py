@@ -18,8 +18,9 @@ import pytest
 from tests.helpers.cli import VTR
 from tests.helpers.crash import KILLED, killed_at
 from tests.helpers.marks import FULL
+from vtr_cli.commands.repeat import RepeatConfig, repeat
+from vtr_cli.commands.teach import TeachConfig, teach
 from vtr_cli.errors import VtrError
-from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.store.lock import map_lock
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.trials import (
@@ -29,7 +30,6 @@ from vtr_cli.store.trials import (
     read_summary,
     recover_trials,
 )
-from vtr_cli.teach import TeachConfig, teach
 
 KILLS = 60 if FULL else 12
 

@@ -10,11 +10,11 @@ import pytest
 
 from tests.helpers.cli import one_line_error, vtr
 from tests.helpers.scenarios import SMALL_SCENARIO
+from vtr_cli.commands.repeat import RepeatConfig, repeat
+from vtr_cli.commands.report import ReportConfig, report
+from vtr_cli.commands.teach import TeachConfig, teach
 from vtr_cli.errors import VtrError
-from vtr_cli.repeat import RepeatConfig, repeat
-from vtr_cli.report import ReportConfig, report
 from vtr_cli.store.mapstore import load_map
-from vtr_cli.teach import TeachConfig, teach
 
 DAMAGES = ("deleted", "truncated", "garbled")
 

@@ -36,6 +36,8 @@ from tests.helpers.hostile import PEAK_LIMIT_MB
 from tests.helpers.logs import H, W, stereo_log
 from tests.helpers.marks import FULL
 from tests.helpers.scenarios import SMALL_SCENARIO
+from vtr_cli.commands.repeat import RepeatConfig, repeat
+from vtr_cli.commands.teach import TeachConfig, teach
 from vtr_cli.logs.messages import (
     COMPRESSED_IMAGE,
     IMAGE,
@@ -44,8 +46,6 @@ from vtr_cli.logs.messages import (
     TF_MESSAGE,
     header,
 )
-from vtr_cli.repeat import RepeatConfig, repeat
-from vtr_cli.teach import TeachConfig, teach
 
 
 def png_bomb(rng, side, t) -> dict:

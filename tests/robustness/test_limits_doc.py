@@ -14,7 +14,7 @@ from click.testing import CliRunner
 from mcap_ros2.writer import Writer
 
 from vtr_cli.cli import main
-from vtr_cli.convert import MAX_STAMP_NS, _kitti_times
+from vtr_cli.commands.convert import MAX_STAMP_NS, _kitti_times
 from vtr_cli.datasets.common import MAX_CALIB_BYTES, MAX_TEXT_BYTES, read_text
 from vtr_cli.errors import LogError
 from vtr_cli.logs import bags, base, images, reader, stereo

@@ -7,10 +7,10 @@ import numpy as np
 
 from tests.helpers.cli import vtr
 from tests.helpers.scenarios import RANDOM, SMALL_SCENARIO
-from vtr_cli.repeat import RepeatConfig, repeat
+from vtr_cli.commands.repeat import RepeatConfig, repeat
+from vtr_cli.commands.teach import TeachConfig, teach
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.trials import read_memory
-from vtr_cli.teach import TeachConfig, teach
 
 GREEDY = SMALL_SCENARIO + "[ilc]\ngamma_l = 2.5\ngamma_h = 5.0\n"
 

@@ -7,9 +7,9 @@ import time
 
 import pytest
 
+from vtr_cli.commands.teach import TeachConfig, teach
 from vtr_cli.errors import LockError
 from vtr_cli.store.lock import map_lock
-from vtr_cli.teach import TeachConfig, teach
 
 
 def test_teach_on_a_map_in_use_does_not_suggest_an_option_it_lacks(tmp_path, small_scenario):

@@ -183,8 +183,8 @@ def test_map_json_names_its_sources_by_absolute_paths(sim_teach, tmp_path, monke
     to the folder teach ran in, so a repeat run elsewhere lost the teach log's ground truth.
     conftest's map is taught from ``teach.mcap`` inside its folder."""
     from tests.helpers.scenarios import SMALL_SCENARIO
+    from vtr_cli.commands.teach import TeachConfig, teach
     from vtr_cli.store.mapstore import read_map_info
-    from vtr_cli.teach import TeachConfig, teach
 
     log = read_map_info(sim_teach / "map").source["log"]
     assert os.path.isabs(log) and os.path.samefile(log, sim_teach / "teach.mcap"), log

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 from tests.helpers.scenarios import SMALL_SCENARIO
+from vtr_cli.commands.record import sim_metadata
 from vtr_cli.errors import MapFormatError
 from vtr_cli.logs.reader import open_log
 from vtr_cli.logs.writer import LogWriter
 from vtr_cli.model.vertices import Vertices
-from vtr_cli.record import sim_metadata
 from vtr_cli.sim.scenario import parse_scenario
 from vtr_cli.store import schema as sc
 from vtr_cli.store.mapstore import MAP_FILE, load_map, new_map_info, write_map
@@ -91,8 +91,8 @@ def test_teach_refuses_a_vtr_sim_record_its_map_could_not_hold(tmp_path, change)
     it does not know) gave a map that every later command refused, after the whole teach,
     with "re-create the map with `vtr teach`" (which made the same map). It is refused
     before any work, naming the log and the key; nothing is written."""
+    from vtr_cli.commands.teach import TeachConfig, teach
     from vtr_cli.errors import LogError
-    from vtr_cli.teach import TeachConfig, teach
 
     log = tmp_path / "meta.mcap"
     rec = sim_metadata(parse_scenario(SMALL_SCENARIO), "teach", 0, 12.0)

@@ -227,7 +227,7 @@ def test_every_summary_field_is_type_checked(small_map, small_scenario):
     """The review's finding: fields no command reads (seed, degraded_causes, frames, ...) were
     not type-checked. Each documented field, and each key of the nested objects, holding a list
     of a number (the wrong type for every one of them) is refused naming it."""
-    from vtr_cli.repeat import RepeatConfig, repeat
+    from vtr_cli.commands.repeat import RepeatConfig, repeat
 
     repeat(RepeatConfig(map_dir=small_map, scenario_path=small_scenario, trial=1))
     vmap = load_map(small_map)

@@ -7,6 +7,7 @@ import pytest
 
 from tests.helpers.scenarios import SMALL_SCENARIO
 from tests.helpers.vision import synthetic_map
+from vtr_cli.commands.teach import camera_extrinsic
 from vtr_cli.geometry import planar_errors
 from vtr_cli.logs.reader import Log
 from vtr_cli.logs.stereo import detect_stereo, resolve_calibration
@@ -14,7 +15,6 @@ from vtr_cli.sim.camera import StereoCamera, World
 from vtr_cli.sim.route import build_route
 from vtr_cli.sim.scenario import parse_scenario
 from vtr_cli.store.mapstore import load_map
-from vtr_cli.teach import camera_extrinsic
 from vtr_cli.vision.features import StereoFeatures
 from vtr_cli.vision.reloc import MIN_INLIERS, Relocalizer
 
@@ -181,9 +181,9 @@ def test_kitti_odd_frames_relocalize_against_the_even_frames_map(tmp_path):
     import cv2
 
     from tests.helpers.paths import shared
-    from vtr_cli.convert import ConvertConfig, convert
+    from vtr_cli.commands.convert import ConvertConfig, convert
+    from vtr_cli.commands.teach import TeachConfig, teach
     from vtr_cli.logs.calib import load_calibration
-    from vtr_cli.teach import TeachConfig, teach
 
     src = shared("kitti-straight")
     convert(ConvertConfig("kitti", src, tmp_path / "even.mcap", first=0, every=2))

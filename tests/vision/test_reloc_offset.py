@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 
 from tests.helpers.vision import CAL, SINGLES, T_world_cam, frame, in_other_light
+from vtr_cli.commands.teach import DEFAULT_T_BASE_CAMERA
 from vtr_cli.model.camera import at_disparity_offset
 from vtr_cli.model.keyframe import Keyframe
 from vtr_cli.model.vertices import Vertices
 from vtr_cli.sim.vision import VisionLocalizer
 from vtr_cli.store.mapstore import load_map, new_map_info, write_map
 from vtr_cli.store.table import dump_json
-from vtr_cli.teach import DEFAULT_T_BASE_CAMERA
 from vtr_cli.vision.reloc import ADD_BELOW_INLIERS
 
 OFFSET_PX = 0.4  # the rig's: its measured disparities read this much short of the true ones

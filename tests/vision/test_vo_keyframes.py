@@ -6,9 +6,9 @@ stores the raw triangulated depths and the map reads every keyframe at its offse
 import numpy as np
 
 from tests.helpers.vision import CAL, SINGLES, T_world_cam, frame
+from vtr_cli.commands.teach import TeachConfig, teach
 from vtr_cli.logs.writer import LogWriter, camera_info_fields
 from vtr_cli.store.mapstore import load_map
-from vtr_cli.teach import TeachConfig, teach
 
 OFFSET_PX = 0.3  # the rig's: its disparities read this much short (test_vo's offset rig)
 FRAMES = 12

@@ -54,7 +54,7 @@ def is_kitti_raw(src: Path) -> bool:
 
 def read_calib(f: Path, root: Path | None = None) -> dict[str, np.ndarray]:
     """A KITTI ``key: numbers`` calibration file (``calib_time`` and other text keys left out);
-    read as :func:`vtr_cli.convert.read_text` checks it (within ``root``, when given)."""
+    read as :func:`vtr_cli.commands.convert.read_text` checks it (within ``root``, when given)."""
     try:
         text = read_text(f, root, "KITTI calibration", MAX_CALIB_BYTES)
     except LogError as exc:
@@ -275,7 +275,7 @@ def _nearest_records(src: Path, count: int, stamps: list[int]) -> np.ndarray:
 
 
 def convert_kitti_raw(cfg):
-    """Write the log of a raw drive (``cfg``: a ConvertConfig) as ``vtr_cli.convert`` writes
+    """Write the log of a raw drive (``cfg``: a ConvertConfig) as ``vtr convert kitti`` writes
     KITTI odometry folders; a ConvertResult."""
     t0 = time.perf_counter()
     d = drive(Path(cfg.source), cfg.calib)

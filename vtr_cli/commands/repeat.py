@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
+from vtr_cli.commands.record import Recorder, sim_metadata
 from vtr_cli.control.lifted import PlantModel
 from vtr_cli.degraded import mark_untracked, repeat_causes, untracked_figures
 from vtr_cli.errors import LogError, ScenarioError, VtrError
@@ -29,7 +30,6 @@ from vtr_cli.logtruth import add_log_truth
 from vtr_cli.metrics import error_figures
 from vtr_cli.model.memory import Memory
 from vtr_cli.params import PLANT_LIMITS, ControllerParams, IlcParams
-from vtr_cli.record import Recorder, sim_metadata
 from vtr_cli.sim.drive import drive_repeat
 from vtr_cli.sim.passcam import PassCamera
 from vtr_cli.sim.scenario import (
@@ -455,7 +455,7 @@ class _ProgressObserver:
 
 def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
     """Relocalize every frame of a recorded repeat log and compute the commands."""
-    from vtr_cli.logrepeat import drive_log
+    from vtr_cli.loop.logsource import drive_log
 
     if cfg.params_path is not None:
         controller, ilc, plant = load_tuning(cfg.params_path)

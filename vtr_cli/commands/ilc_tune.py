@@ -25,14 +25,14 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from vtr_cli.commands.repeat import RepeatConfig, repeat
+from vtr_cli.commands.teach import TeachConfig, teach
 from vtr_cli.control.convergence import MARGIN
 from vtr_cli.control.laws import REGISTRY
 from vtr_cli.errors import VtrError
-from vtr_cli.repeat import RepeatConfig, repeat
 from vtr_cli.sim.scenario import load_scenario
 from vtr_cli.store.lock import map_lock
 from vtr_cli.store.mapstore import load_map
-from vtr_cli.teach import TeachConfig, teach
 from vtr_cli.tuning import write_tuning
 
 log = logging.getLogger(__name__)
