@@ -8,8 +8,13 @@ import pytest
 
 from tests.helpers.scenarios import SMALL_SCENARIO
 from vtr_cli.control.feedforward import rescale_feedforward
+from vtr_cli.control.learning import (
+    RECOVERED_SPEED_FRACTION,
+    recovering_steps,
+    trial_errors,
+    update,
+)
 from vtr_cli.control.lifted import PlantModel
-from vtr_cli.learning import RECOVERED_SPEED_FRACTION, recovering_steps, trial_errors, update
 from vtr_cli.model.memory import Memory
 from vtr_cli.model.vertices import Vertices
 from vtr_cli.params import ControllerParams, IlcParams

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pandas as pd
 
+from vtr_cli.control.learning import update
 from vtr_cli.control.lifted import PlantModel
-from vtr_cli.learning import update
 from vtr_cli.model.memory import Memory
 from vtr_cli.model.vertices import Vertices
 from vtr_cli.params import ControllerParams, IlcParams

@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 
 from vtr_cli.model.vertices import Vertices
+from vtr_cli.store.mapstore import load_map
 
 
 def ranges(values, limit: int = 6) -> str:
@@ -65,8 +66,6 @@ def repeat_causes(summary: dict, steps: pd.DataFrame, vertices: Vertices) -> lis
 
 def teach_causes(result) -> list[str]:
     """The causes of a degraded teach (a ``TeachResult``; its map names the gaps)."""
-    from vtr_cli.store.mapstore import load_map
-
     causes = []
     vo_failures, unpaired_frames = result.vo_failures, result.unpaired_frames
     skipped_messages = result.skipped_messages

@@ -8,6 +8,7 @@ import numpy as np
 
 from tests.helpers.paths import EXP2
 from vtr_cli.control.laws import norm_optimal_bounded, norm_optimal_change
+from vtr_cli.control.learning import trial_errors
 from vtr_cli.control.lifted import (
     PlantModel,
     band_to_dense,
@@ -15,7 +16,6 @@ from vtr_cli.control.lifted import (
     linearization,
     start_response,
 )
-from vtr_cli.learning import trial_errors
 from vtr_cli.params import ControllerParams, IlcParams
 from vtr_cli.sim.drive import drive_repeat, drive_teach
 from vtr_cli.sim.scenario import parse_scenario

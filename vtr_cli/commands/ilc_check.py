@@ -8,9 +8,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from vtr_cli.control.convergence import ConvergenceCheck
+from vtr_cli.control.learning import check_trial, trial_errors
 from vtr_cli.control.lifted import PlantModel
 from vtr_cli.errors import TrialError
-from vtr_cli.learning import check_trial, trial_errors
 from vtr_cli.params import ControllerParams, IlcParams
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.trials import list_trials, read_steps, read_summary

@@ -18,11 +18,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
-from vtr_cli.commands.record import Recorder, sim_metadata
+from vtr_cli.control.learning import update
 from vtr_cli.control.lifted import PlantModel
 from vtr_cli.degraded import mark_untracked, repeat_causes, untracked_figures
 from vtr_cli.errors import LogError, ScenarioError, VtrError
-from vtr_cli.learning import update
 from vtr_cli.logs.identity import log_identity
 from vtr_cli.logs.stereo import StereoOptions
 from vtr_cli.logs.writer import LogWriter
@@ -32,6 +31,7 @@ from vtr_cli.model.memory import Memory
 from vtr_cli.params import PLANT_LIMITS, ControllerParams, IlcParams
 from vtr_cli.sim.drive import drive_repeat
 from vtr_cli.sim.passcam import PassCamera
+from vtr_cli.sim.recorder import Recorder, sim_metadata
 from vtr_cli.sim.scenario import (
     DEFAULT_PLANT_MAX_YAW_RATE_DPS,
     Scenario,

@@ -31,6 +31,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from vtr_cli.control.laws import REGISTRY  # noqa: E402
+from vtr_cli.degraded import untracked_vertices  # noqa: E402
 from vtr_cli.errors import OutputExistsError, VtrError  # noqa: E402
 from vtr_cli.store.atomic import (  # noqa: E402
     atomic_write_bytes,
@@ -188,7 +189,6 @@ class _Route:
 
 
 def _route(vmap: VtrMap) -> _Route:
-    from vtr_cli.degraded import untracked_vertices
     from vtr_cli.sim.scenario import load_scenario
 
     path = vmap.info.source.get("scenario_file")

@@ -44,6 +44,7 @@ from vtr_cli.logs.base import (
     skip_corrupt,
 )
 from vtr_cli.logs.budget import MAX_CHUNK_BYTES, MAX_FILE_RATIO, MIN_FILE_LIMIT_BYTES
+from vtr_cli.store.atomic import remove_dead_temps, temp_prefix
 
 # the types of sqlite3 bags that carry no definitions (ROS 2 Humble writes none), and the shape
 # ROS 1 messages are migrated to
@@ -150,8 +151,6 @@ class _Scratch:
 
     def _run_dir(self) -> Path:
         if self._dir is None:
-            from vtr_cli.store.atomic import remove_dead_temps, temp_prefix
-
             tmp = Path(tempfile.gettempdir())
             remove_dead_temps(tmp, "vtr-run")  # a killed run's
             self._dir = Path(tempfile.mkdtemp(prefix=temp_prefix("vtr-run"), dir=tmp))

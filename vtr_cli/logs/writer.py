@@ -27,6 +27,7 @@ from vtr_cli.store.atomic import (
     staged_dir,
     temp_prefix,
 )
+from vtr_cli.store.mapstore import refuse_inside_map
 
 
 def _quat_dict(q) -> dict:
@@ -63,8 +64,6 @@ class LogWriter:
     """Writes typed ROS 2 messages to a new log; use as a context manager."""
 
     def __init__(self, out: Path, force: bool = False, jpeg_quality: int = 90):
-        from vtr_cli.store.mapstore import refuse_inside_map
-
         out = Path(out)
         refuse_inside_map(out)
         self.folder = out if (str(out).endswith(os.sep) or out.suffix != ".mcap") else None

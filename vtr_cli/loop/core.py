@@ -19,7 +19,7 @@ from typing import Protocol
 
 from vtr_cli.control.tracker import PathController, StepCommand
 from vtr_cli.loop.states import Estimate, Localization
-from vtr_cli.steps import StepRow
+from vtr_cli.loop.steps import StepRow
 from vtr_cli.store.experiences import NOT_RELOCALIZED
 
 

@@ -32,10 +32,10 @@ from vtr_cli.logs.reader import Log, open_log
 from vtr_cli.logs.stereo import StereoOptions, StereoStream, check_paired, choose_stereo
 from vtr_cli.loop.core import Step, drive
 from vtr_cli.loop.states import SEARCHING, Estimate, Localization, search_stride
+from vtr_cli.loop.steps import LOG_COLUMNS, step_table
 from vtr_cli.model.keyframe import Keyframe
 from vtr_cli.model.localization import MAX_PRIOR_JUMP_M
 from vtr_cli.params import ControllerParams, IlcParams
-from vtr_cli.steps import LOG_COLUMNS, step_table
 from vtr_cli.store.mapstore import VtrMap
 from vtr_cli.vision.features import placement_warning, points_ahead
 from vtr_cli.vision.reloc import REPROJECTION_PX, ExperienceCollector, Relocalizer

@@ -19,6 +19,7 @@ from vtr_cli.control.tracker import PathController
 from vtr_cli.geometry import NearestVertexTracker, planar_errors, wrap_angle
 from vtr_cli.loop.core import Step, Truth, drive
 from vtr_cli.loop.states import FIX, LOCALIZED, LOST, WAITING, Estimate, Localization
+from vtr_cli.loop.steps import SIM_COLUMNS, step_table
 from vtr_cli.model.localization import MAX_PRIOR_JUMP_M
 from vtr_cli.model.vertices import Vertices
 from vtr_cli.params import ControllerParams, IlcParams
@@ -26,7 +27,6 @@ from vtr_cli.sim.robot import Robot, RobotState
 from vtr_cli.sim.route import Route, build_route
 from vtr_cli.sim.scenario import Scenario, Zone
 from vtr_cli.sim.terrain import Terrain
-from vtr_cli.steps import SIM_COLUMNS, step_table
 
 # random streams of a trial: start offset, localization noise, camera exposure and noise, odometry
 STREAM_START, STREAM_LOCALIZATION, STREAM_EXPOSURE, STREAM_NOISE, STREAM_ODOM = 1, 2, 3, 4, 5

@@ -23,6 +23,7 @@ from vtr_cli.errors import ScenarioError
 from vtr_cli.model.vertices import MAX_FRAME_TRAVEL_M
 from vtr_cli.params import PLANT_LIMITS, ControllerParams, IlcParams, TeachParams
 from vtr_cli.sim.budget import budget_problem, ground_grid, run_cost
+from vtr_cli.sim.route import build_route
 from vtr_cli.sim.sun import daylight_hours
 from vtr_cli.store.table import read_text
 
@@ -629,8 +630,6 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
 
 def texture_cells(scenario: Scenario) -> int:
     """The cells of the ground texture a camera of ``scenario`` renders from."""
-    from vtr_cli.sim.route import build_route
-
     route = build_route(scenario.segments)
     w = scenario.world
     _, _, width, height = ground_grid(route.x_m, route.y_m, w.ground_range_m, w.ground_res_m)
