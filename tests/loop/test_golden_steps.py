@@ -2,7 +2,7 @@
 recorded log repeated, byte for byte as frozen before the one step loop (issue 26): the move
 of both drive loops into ``vtr_cli.loop`` changes no step. Read from the session fixtures'
 trials (no run of its own). The sample log, KITTI and loss tables are checked where their
-tests repeat them (tests/test_repeat_log.py, tests/test_logrepeat_loss.py)."""
+tests repeat them (tests/loop/test_logsource_replay.py, tests/loop/test_logsource_loss.py)."""
 
 from __future__ import annotations
 

@@ -6,7 +6,7 @@ The small scenario is taught at 11:00 (``[light]``) and repeated at 16:00, 17:00
 inliers, so the repeat adds its views; each later hour localizes on the hour before's views,
 while at 18:00 (low sun, long shadows, a brighter exposure) the teach keyframes alone lose
 more than the issue's 10 % of the frames. The issue's acceptance on both sample
-experiments (8 trials an hour apart) is tests/test_experiences_light.py.
+experiments (8 trials an hour apart) is tests/commands/test_repeat_experiences_light.py.
 """
 
 import json

@@ -4,8 +4,9 @@ and repeated 8 trials an hour apart (to 19:00) with vision in the loop and exper
 Every trial localizes >= 99 % of its frames with a median lateral estimate error <= 2 cm against
 the simulator's truth, and ILC still cuts the true maximum lateral error >= 3x (the issue's
 figures). The 8 trials of both experiments take many minutes: VTR_TEST_ALL=1 (make test-all).
-The default suite runs a lighter version that can fail as well (tests/test_experiences.py: the
-small scenario taught at 11:00 and repeated at 16:00, 17:00 and 18:00).
+The default suite runs a lighter version that can fail as well
+(tests/commands/test_repeat_experiences.py: the small scenario taught at 11:00 and repeated at
+16:00, 17:00 and 18:00).
 """
 
 import os
@@ -45,7 +46,7 @@ def test_eight_trials_from_noon_to_dusk(tmp_path, sample):
     check_trials(results)
     if sample == EXP1:  # at one speed: trial 1 against trial 8
         first = results[0].true_max_lateral_error_m
-    else:  # speeding up: trial 8's speed without ILC (as tests/test_experiments.py compares)
+    else:  # speeding up: trial 8's speed without ILC (as commands/test_experiments.py compares)
         # (its localization the truth plus noise: the control error, whatever the light)
         fresh = shutil.copytree(m, tmp_path / "no-ilc")
         first = repeat(RepeatConfig(map_dir=fresh, scenario_path=scen, trial=1, ilc=False,
