@@ -169,7 +169,7 @@ def test_a_blank_frame_costs_one_frame_not_two(tmp_path):
     """Issue 12 defect 4: the failed frame became the reference, so the next one failed too.
     Vertices every 2 m (frames are 1.2 m apart): the vertex after the gap is not tracked
     (defect 6: the flag recorded only the frame a vertex was cut on)."""
-    from vtr_cli.commands.convert import STAMP_ORIGIN_NS
+    from vtr_cli.datasets.kitti import STAMP_ORIGIN_NS
     from vtr_cli.params import TeachParams
 
     src = kitti_with_blank_frames(tmp_path, "kitti-straight", {20})

@@ -102,7 +102,7 @@ def crafted_odd_log(tmp_path, craft):
 def kitti_base(stamp_ns):
     """base_link (REP 103, at the left camera) of kitti-straight's frame at ``stamp_ns`` in
     the first frame's, from poses.txt."""
-    from vtr_cli.commands.convert import STAMP_ORIGIN_NS
+    from vtr_cli.datasets.kitti import STAMP_ORIGIN_NS
 
     poses = np.loadtxt(shared("kitti-straight") / "poses.txt").reshape(-1, 3, 4)
     C = np.eye(4)

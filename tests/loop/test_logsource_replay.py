@@ -178,8 +178,9 @@ def test_kitti_even_frames_taught_odd_frames_repeated(kitti_even_map, tmp_path):
     import math
 
     from tests.helpers.paths import shared
-    from vtr_cli.commands.convert import STAMP_ORIGIN_NS, ConvertConfig, convert
+    from vtr_cli.commands.convert import ConvertConfig, convert
     from vtr_cli.datasets.common import R_BASE_OPTICAL
+    from vtr_cli.datasets.kitti import STAMP_ORIGIN_NS
 
     src = shared("kitti-straight")
     convert(ConvertConfig("kitti", src, tmp_path / "odd.mcap", first=1, every=2))

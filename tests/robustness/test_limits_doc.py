@@ -14,12 +14,13 @@ from click.testing import CliRunner
 from mcap_ros2.writer import Writer
 
 from vtr_cli.cli import main
-from vtr_cli.commands.convert import MAX_STAMP_NS, _kitti_times
 from vtr_cli.datasets.common import MAX_CALIB_BYTES, MAX_TEXT_BYTES, read_text
+from vtr_cli.datasets.kitti import _kitti_times
 from vtr_cli.errors import LogError
 from vtr_cli.logs import bags, base, images, reader, stereo
 from vtr_cli.logs.messages import CAMERA_INFO, COMPRESSED_IMAGE, IMAGE, MSGDEFS, header
 from vtr_cli.logs.writer import camera_info_fields
+from vtr_cli.store.schema import MAX_STAMP_NS
 
 PAGE = Path(__file__).parents[2] / "docs" / "guide" / "errors.md"
 
