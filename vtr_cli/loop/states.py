@@ -37,7 +37,8 @@ import numpy as np
 
 from vtr_cli.control.deadreckon import MAX_DEAD_RECKON_S, DeadReckoner, PredictionGate
 from vtr_cli.geometry import Pose2, planar
-from vtr_cli.vision.reloc import MAX_OFFSET_M, MAX_PRIOR_JUMP_M
+from vtr_cli.model.localization import MAX_PRIOR_JUMP_M
+from vtr_cli.vision.reloc import MAX_OFFSET_M
 
 WAITING, SEARCHING, LOCALIZED, DEAD_RECKONED, LOST = (
     "waiting", "searching", "localized", "dead-reckoned", "lost")
