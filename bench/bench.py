@@ -543,11 +543,41 @@ def bench_bag_read() -> None:
                   f"+ paired ({ref[1] / pair_s:4.2f}x MCAP's speed)")
 
 
-TEACH_RUNS = 3  # teaches of each log in bench_teach, the median shown
+TEACH_RUNS = 3  # teaches of each log in bench_teach (each followed by a floor pass), the median
+FLOOR_FEATURES = 1000  # the floor: OpenCV's ORB at its defaults with this many features an image
+
+
+def orb_floor(log: Log) -> tuple[float, float]:
+    """The single-core floor teach is measured against: cv2.ORB (FLOOR_FEATURES, its default
+    pyramid) detecting and describing the left and the right image of every pair of ``log``,
+    on one thread (OpenCV's own threads off). Returns (pairs per wall-clock second, CPU
+    seconds a pair), decoding not counted: what one core gives for the features alone."""
+    import cv2
+
+    topics = detect_stereo(log)
+    cal = resolve_calibration(log, topics)
+    orb = cv2.ORB_create(FLOOR_FEATURES)
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    wall = cpu = 0.0
+    n = 0
+    try:
+        for f in StereoStream(log, topics, cal):
+            t0, c0 = time.perf_counter(), time.process_time()
+            orb.detectAndCompute(f.left, None)
+            orb.detectAndCompute(f.right, None)
+            wall += time.perf_counter() - t0
+            cpu += time.process_time() - c0
+            n += 1
+    finally:
+        cv2.setNumThreads(threads)
+    return n / wall, cpu / n
 
 
 def bench_teach() -> None:
-    """Teach throughput, and where a frame's time goes (read + decode, features, tracking)."""
+    """Teach throughput against the single-core cv2.ORB floor measured in the same run (a
+    teach, then a floor pass, TEACH_RUNS times: load from other processes falls on both), and
+    where a frame's time goes (read + decode, each feature stage, tracking)."""
     import tempfile
 
     from vtr_cli.convert import ConvertConfig, convert
@@ -555,7 +585,8 @@ def bench_teach() -> None:
     from vtr_cli.vision.features import StereoFeatures
     from vtr_cli.vision.vo import StereoVO
 
-    print("teach from a stereo log (ORB, stereo matching, PnP + RANSAC, keyframe map)")
+    print("teach from a stereo log (ORB, stereo matching, PnP + RANSAC, keyframe map) against "
+          f"the floor: cv2.ORB ({FLOOR_FEATURES} features, left + right) on one core")
     with tempfile.TemporaryDirectory() as tmp:
         from vtr_cli.record import RecordConfig, record
 
@@ -567,34 +598,38 @@ def bench_teach() -> None:
         if kitti.is_dir():
             convert(ConvertConfig("kitti", kitti, Path(tmp) / "kitti.mcap"))
             logs.append(("KITTI, 1226x370 raw", Path(tmp) / "kitti.mcap", 10.0))
-        # the feature kernels' first use in a process (numba: compiled on a machine's first
-        # run, then loaded from its cache; the rBRIEF pairs derived) is a one-off, not a pair's
-        # cost: paid here, on the sample log's first pair, and shown
+        # the feature front end's first use in a process (imports, OpenCV's first calls) is
+        # a one-off, not a pair's cost: paid here, on the sample log's first pair, and shown
         log = open_log(logs[0][1])
         topics = detect_stereo(log)
         cal = resolve_calibration(log, topics)
         first = next(iter(StereoStream(log, topics, cal)))
         t0, cpu0 = time.perf_counter(), time.process_time()
         StereoFeatures(cal, parallel=False)(first.left, first.right)
-        print(f"  the feature kernels' first use in a process: {time.perf_counter() - t0:.2f} s "
-              f"({time.process_time() - cpu0:.2f} s CPU; numba compiles them on a machine's "
-              "first run, then loads them from its cache)")
+        print(f"  the feature front end's first use in a process: "
+              f"{time.perf_counter() - t0:.2f} s ({time.process_time() - cpu0:.2f} s CPU)")
         for name, path, rate in logs:
             if not path.exists():
                 continue
             log = open_log(path)  # first: the readers' imports are not the teach's CPU
-            # TEACH_RUNS teaches of the log, the median shown with the range: one run's rate
-            # (even its CPU a pair) varies by 10-30 % on this virtual machine, quiet or not.
-            # CPU: every thread's (the feature workers, OpenCV's and the tracking): on a
-            # shared machine the wall-clock rate falls with the load, the CPU a pair does not
-            runs = []
+            # TEACH_RUNS teaches of the log, each followed by a floor pass, the medians shown
+            # with the ranges: one run's rate (even its CPU a pair) varies by 10-30 % on this
+            # virtual machine, quiet or not. CPU: every thread's (the feature workers,
+            # OpenCV's and the tracking): on a shared machine the wall-clock rate falls with
+            # the load, the CPU a pair does not
+            runs, floors = [], []
             for k in range(TEACH_RUNS):
                 cpu0 = time.process_time()
                 res = teach(TeachConfig(map_dir=Path(tmp) / f"map-{path.stem}-{k}", log=path))
                 runs.append((res.frames_per_s, (time.process_time() - cpu0) / res.frames))
+                floors.append(orb_floor(log))
             rates = sorted(r for r, _ in runs)
             rate_s = float(np.median(rates))
             teach_cpu = float(np.median([c for _, c in runs]))
+            floor_rates = sorted(r for r, _ in floors)
+            floor_s = float(np.median(floor_rates))
+            floor_cpu = float(np.median([c for _, c in floors]))
+            ratio = float(np.median([r / f for (r, _), (f, _) in zip(runs, floors, strict=True)]))
             topics = detect_stereo(log)
             cal = resolve_calibration(log, topics)
             # each stage's CPU time around its own call in one pass, one frame after another,
@@ -624,12 +659,14 @@ def bench_teach() -> None:
             stages = ", ".join(f"{k} {1e3 * v / n:.1f}" for k, v in feats.stage_s.items())
             print(f"  {name}: {rate_s:5.1f} pairs/s (median of {TEACH_RUNS} teaches, "
                   f"{rates[0]:.1f}-{rates[-1]:.1f}; {rate_s / rate:4.1f}x "
-                  f"real time at {rate:g} Hz), {1e3 * teach_cpu:.1f} ms CPU a pair (all "
-                  f"threads: {2 / teach_cpu:.0f} pairs/s on 2 busy cores; "
-                  f"{teach_cpu * rate_s:.2f} cores busy); per pair, one "
-                  f"thread, CPU: read+decode {1e3 * read_s / n:.1f} ms, features+stereo "
-                  f"{1e3 * feat_s / n:.1f} ms ({stages}), tracking {1e3 * track_s / n:.1f} ms,"
-                  f" {np.mean(counts):.0f} stereo points")
+                  f"real time at {rate:g} Hz) against the floor's {floor_s:5.1f} "
+                  f"({floor_rates[0]:.1f}-{floor_rates[-1]:.1f}): {ratio:.2f}x the floor "
+                  f"(median of the runs' ratios); CPU a pair: teach {1e3 * teach_cpu:.1f} ms "
+                  f"(all threads; {teach_cpu * rate_s:.2f} cores busy), floor "
+                  f"{1e3 * floor_cpu:.1f} ms; per pair, one thread, CPU: read+decode "
+                  f"{1e3 * read_s / n:.1f} ms, features+stereo {1e3 * feat_s / n:.1f} ms "
+                  f"({stages}), tracking {1e3 * track_s / n:.1f} ms, "
+                  f"{np.mean(counts):.0f} stereo points")
 
 
 def bench_real_sequences() -> None:

@@ -49,53 +49,6 @@ def test_disparity_refinement_finds_the_sub_pixel_shift_and_refuses_the_range_en
     assert not found.any()
 
 
-def numpy_refinement(left, right, pl, pr):
-    """refine_disparity's arithmetic written with numpy (broadcast maps, float64 arrays, the
-    parabola by np.where): the reference its kernels must equal bit for bit."""
-    g = np.arange(-5, 6, dtype=np.float32)
-    w = np.arange(-7, 8, dtype=np.float32)
-    n, size = len(pl), g.size
-    L = cv2.remap(left, np.tile(pl[:, 0, None] + g, (1, size)),
-                  np.repeat(pl[:, 1, None] + g, size, axis=1), cv2.INTER_LINEAR,
-                  borderMode=cv2.BORDER_REPLICATE).reshape(n, size, size).astype(np.float64)
-    S = cv2.remap(right, np.tile(pr[:, 0, None] + w, (1, size)),
-                  np.repeat(pl[:, 1, None] + g, w.size, axis=1), cv2.INTER_LINEAR,
-                  borderMode=cv2.BORDER_REPLICATE).reshape(n, size, w.size).astype(np.float64)
-    ssd = np.empty((n, 5))
-    for k in range(5):
-        d = L - S[:, :, k:k + size]
-        s1 = d.sum(axis=(1, 2))
-        ssd[:, k] = (size * size * np.einsum("nij,nij->n", d, d) - s1 * s1) / (size * size)
-    k = np.argmin(ssd, axis=1)
-    kc = np.clip(k, 1, 3)
-    a, b, c = (ssd[np.arange(n), kc + i] for i in (-1, 0, 1))
-    denom = a - 2 * b + c
-    found = (k > 0) & (k < 4) & (denom > 0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        frac = np.where(found, 0.5 * (a - c) / denom, 0.0)
-    offsets = np.arange(-2, 3, dtype=np.float32)
-    return np.where(found, offsets[kc] + np.clip(frac, -0.5, 0.5), 0.0).astype(np.float32), found
-
-
-def test_disparity_refinement_is_its_numpy_arithmetic_bit_for_bit():
-    """The compiled refinement against the same arithmetic in numpy, at sub-pixel positions
-    near and far from the image's edge (remap's replicated border) and at offsets in, at the
-    end of and beyond the search: equal bits (teach's output must not move, issue 12)."""
-    rng = np.random.default_rng(3)
-    left = texture(4)
-    right = shifted(left, 5.6)
-    pl = np.column_stack([rng.uniform(-3, W + 3, 600), rng.uniform(-3, H + 3, 600)])
-    pl = pl.astype(np.float32)
-    pr = pl - np.column_stack([rng.choice([3.0, 5.0, 5.5, 6.0, 8.0], 600), np.zeros(600)])
-    pr = pr.astype(np.float32)
-    corr, found = refine_disparity(left, right, pl, pr)
-    ref_corr, ref_found = numpy_refinement(left, right, pl, pr)
-    assert found.dtype == bool and corr.dtype == np.float32
-    assert 0 < found.sum() < found.size  # both outcomes are compared
-    assert found.tolist() == ref_found.tolist()
-    assert corr.view(np.int32).tolist() == ref_corr.view(np.int32).tolist()
-
-
 def test_disparity_refinement_refuses_images_that_are_not_8_bit():
     """Its sums are exact integer sums of 8-bit samples: a float image would be truncated."""
     left = texture()
@@ -104,11 +57,10 @@ def test_disparity_refinement_refuses_images_that_are_not_8_bit():
         refine_disparity(left.astype(np.float32), left, pl, pl - [3.0, 0.0])
 
 
-def test_disparity_refinement_refuses_point_lists_it_would_read_past():
-    """Review 6: the kernels index the right points by the left ones' rows and read two
-    columns of each, without bounds checks: a right list shorter than the left, or points that
-    are not N x 2, read past the arrays (garbage, or a crash); numpy's broadcast refused them.
-    No points is no work: nothing to refine (remap refuses empty maps)."""
+def test_disparity_refinement_refuses_point_lists_of_two_lengths():
+    """Review 6: each left point refines one right point: a right list shorter than the
+    left, or points that are not N x 2, are refused, not broadcast. No points is no work:
+    nothing to refine (remap refuses empty maps)."""
     left = texture()
     pl = np.array([[100.0, 100.0], [200.0, 150.0], [300.0, 200.0]], np.float32)
     for a, b in ((pl, pl[:2] - [3.0, 0.0]), (pl[:, :1], pl - [3.0, 0.0]),

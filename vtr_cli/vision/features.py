@@ -8,6 +8,7 @@ keypoint size (px) and corner response, and its 3D position in the left camera's
 
 from __future__ import annotations
 
+import math
 import time
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
@@ -16,10 +17,10 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 
 from vtr_cli.errors import MapFormatError
 from vtr_cli.logs.calib import StereoCalibration
-from vtr_cli.vision import orb as orbk
 
 MAX_ROW_ERROR_PX = 1.0  # at pyramid level 0; a level-l keypoint sits on a grid 1.2^l px coarser
 MIN_DISPARITY_PX = 1.0
@@ -30,6 +31,10 @@ ORB_LEVELS = 4  # scale pyramid: 1.2^3 = 1.7x, for a repeat seen from nearer or 
 ORB_FAST_THRESHOLD = 20  # strong corners only: weak ones on smooth ground drift
 FEATURES_PER_PIXEL = 1200 / (640 * 480)
 BUCKET_PX = 64  # features are kept per cell of this size, so that they spread over the image
+EDGE_PX = 31  # ORB's edgeThreshold: no corner nearer a level's edge (its descriptor's reach)
+PATCH_PX = 31  # ORB's patchSize: the keypoint size at level 0, and the orientation disc's
+FAST_BORDER_PX = 3  # FAST scores no pixel nearer its image's edge (its circle's radius)
+DESCRIPTOR_BYTES = 32  # ORB's 256 bits
 
 
 # map.json ``keyframes.keypoint_placement``: keypoints placed by the pyramid's geometry
@@ -56,6 +61,30 @@ def placement_warning(keyframes: dict | None, where: object) -> str | None:
             "far edge of wide images): teach the map again for the exact placement")
 
 
+def level_scales(scale: float, levels: int) -> np.ndarray:
+    """Each pyramid level's scale factor (float32) as ORB computes it: (float)scale multiplied
+    in float32 level by level, so that a level's pixel times it is where ORB reports it."""
+    out = np.ones(levels, np.float32)
+    for level in range(1, levels):
+        out[level] = out[level - 1] * np.float32(scale)
+    return out
+
+
+def pyramid(img: np.ndarray) -> list[np.ndarray]:
+    """ORB's scale pyramid of an 8-bit image (ORB_LEVELS levels, ORB_SCALE apart): level 0 is
+    the image, each next level the one above resized (INTER_LINEAR_EXACT, as ORB resizes) to
+    cvRound(n / scale_l), as ORB sizes its levels (``level0_positions`` places keypoints by
+    them): ``cv2.ORB`` would build the same levels."""
+    out = [img]
+    for s in level_scales(ORB_SCALE, ORB_LEVELS)[1:]:
+        size = (int(np.rint(np.float32(img.shape[1]) / s)),
+                int(np.rint(np.float32(img.shape[0]) / s)))
+        if min(size) < 1:
+            break
+        out.append(cv2.resize(out[-1], size, interpolation=cv2.INTER_LINEAR_EXACT))
+    return out
+
+
 def level0_positions(pt: np.ndarray, level: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
     """Keypoint positions (N x 2 float32, px) in the full image's pixel grid, from ORB's
     reported positions ``pt`` (N x 2 float32) and pyramid levels. OpenCV's ORB reports a
@@ -67,7 +96,7 @@ def level0_positions(pt: np.ndarray, level: np.ndarray, shape: tuple[int, ...]) 
     pyramid's geometry, the simulator's teach drift (exact truth) halved."""
     if pt.shape[0] == 0:
         return pt.reshape(0, 2).astype(np.float32)
-    scale = orbk.level_scales(ORB_SCALE, ORB_LEVELS)
+    scale = level_scales(ORB_SCALE, ORB_LEVELS)
     out = np.empty_like(pt, dtype=np.float32)
     for axis, n in ((0, shape[1]), (1, shape[0])):
         n_l = np.rint(np.float32(n) * (np.float32(1) / scale))  # as ORB sizes its levels
@@ -148,6 +177,35 @@ def unique_matches(qi: np.ndarray, ti: np.ndarray, dist: np.ndarray, max_dist: f
     return q[lead], t[lead]
 
 
+def disc_rows(half: int) -> np.ndarray:
+    """ORB's ``umax``: the half width of each row v = 0..half of its circular patch, made
+    symmetric under swapping rows and columns (as OpenCV's orb.cpp builds it)."""
+    umax = [0] * (half + 2)
+    vmax = math.floor(half * math.sqrt(2.0) / 2 + 1)
+    vmin = math.ceil(half * math.sqrt(2.0) / 2)
+    for v in range(vmax + 1):
+        umax[v] = round(math.sqrt(half * half - v * v))
+    v0 = 0
+    for v in range(half, vmin - 1, -1):
+        while umax[v0] == umax[v0 + 1]:
+            v0 += 1
+        umax[v] = v0
+        v0 += 1
+    return np.array(umax[:half + 1], np.int64)
+
+
+def _disc_moments() -> np.ndarray:
+    """The weights (2 x PATCH_PX^2 int32: u, v; row-major over the patch) whose product with
+    a keypoint's patch gives its moments m10, m01 over ORB's disc (``disc_rows``)."""
+    r = PATCH_PX // 2
+    v, u = np.mgrid[-r:r + 1, -r:r + 1]
+    disc = np.abs(u) <= disc_rows(r)[np.abs(v)]
+    return np.stack([u * disc, v * disc]).reshape(2, -1).astype(np.int32)
+
+
+_DISC_MOMENTS = _disc_moments()
+
+
 @dataclass(frozen=True)
 class Keypoints:
     """One image's chosen ORB keypoints, level-ordered, as arrays (no cv2.KeyPoint objects:
@@ -155,8 +213,8 @@ class Keypoints:
 
     xy: np.ndarray  # N x 2 int32: the corner's pixel in its pyramid level
     level: np.ndarray  # N uint8: pyramid level
-    response: np.ndarray  # N float32: Harris response, as ORB scales it
-    angle: np.ndarray  # N float32: intensity-centroid angle (degrees), as ORB gives it
+    response: np.ndarray  # N float32: FAST score
+    angle: np.ndarray  # N float32: intensity-centroid angle (degrees)
 
     def __len__(self) -> int:
         return int(self.level.size)
@@ -171,7 +229,7 @@ class StereoPoints:
     xyz: np.ndarray  # N x 3 float64, left camera optical frame
     level: np.ndarray  # N uint8: ORB pyramid level (position uncertainty ~ 1.2^level px)
     size: np.ndarray  # N float32: keypoint diameter (px)
-    response: np.ndarray  # N float32: corner (Harris) response
+    response: np.ndarray  # N float32: corner (FAST) score
 
     def __len__(self) -> int:
         return int(self.uv.shape[0])
@@ -202,56 +260,6 @@ PATCH = 5  # half size of the 11x11 patch that refines disparity
 _OFFSETS = np.arange(-2, 3, dtype=np.float32)
 
 
-@orbk.kernel
-def _patch_maps(pl, pr, g, w, lx, ly, sx, sy):  # pragma: no cover - numba-compiled
-    # remap's maps, one patch a row: the left patch (x + g[c], y + g[r]) at lx, ly; the
-    # right image along the left row over the whole search (x_r + w[c], y + g[r]) at sx, sy
-    # (float32 sums, as numpy's broadcast of the same arrays)
-    size, ws = g.size, w.size
-    for i in range(pl.shape[0]):
-        for r in range(size):
-            y = pl[i, 1] + g[r]
-            for c in range(size):
-                lx[i, r * size + c] = pl[i, 0] + g[c]
-                ly[i, r * size + c] = y
-            for c in range(ws):
-                sx[i, r * ws + c] = pr[i, 0] + w[c]
-                sy[i, r * ws + c] = y
-
-
-@orbk.kernel
-def _refined(L, S, size, offsets, corr, found):  # pragma: no cover - numba-compiled
-    # the zero-mean SSD of each offset as sum(d^2) - sum(d)^2 / N, d = L - R: integer sums of
-    # the 8-bit samples (exact), then in float64; the parabola through the minimum's
-    # neighbours, in float64 as numpy would compute it
-    nn = size * size
-    ws = S.shape[1] // size
-    n_off = offsets.size
-    ssd = np.empty(n_off)
-    for i in range(L.shape[0]):
-        for k in range(n_off):
-            s1 = np.int32(0)
-            s2 = np.int32(0)
-            for r in range(size):
-                for c in range(size):
-                    d = np.int32(L[i, r * size + c]) - np.int32(S[i, r * ws + c + k])
-                    s1 += d
-                    s2 += d * d
-            ssd[k] = (np.float64(nn) * np.float64(s2) - np.float64(s1) * np.float64(s1)) / nn
-        k = 0  # the first minimum, as argmin
-        for j in range(1, n_off):
-            if ssd[j] < ssd[k]:
-                k = j
-        kc = min(max(k, 1), n_off - 2)
-        a, b, c = ssd[kc - 1], ssd[kc], ssd[kc + 1]
-        denom = a - 2 * b + c
-        found[i] = 0 < k < n_off - 1 and denom > 0
-        corr[i] = 0.0
-        if found[i]:
-            frac = min(max(0.5 * (a - c) / denom, -0.5), 0.5)
-            corr[i] = np.float32(np.float64(offsets[kc]) + frac)
-
-
 def refine_disparity(left: np.ndarray, right: np.ndarray, pl: np.ndarray, pr: np.ndarray
                      ) -> tuple[np.ndarray, np.ndarray]:
     """Sub-pixel correction (px) of each right x, and whether it was found: the minimum, by a
@@ -259,29 +267,42 @@ def refine_disparity(left: np.ndarray, right: np.ndarray, pl: np.ndarray, pr: np
     (bilinearly) around the left point and along the same row of the right image. A minimum
     at the end of the search is not a minimum (the match lies outside it, or the patch has no
     texture along the row): such points are not found, and the caller drops them. The images
-    are 8-bit (the kernel sums their samples as integers)."""
+    are 8-bit (the SSD sums their samples as integers, exactly)."""
     if left.dtype != np.uint8 or right.dtype != np.uint8:
         raise ValueError(f"refinement needs 8-bit images, not {left.dtype} and {right.dtype}")
     n = pl.shape[0]
-    if pl.shape != (n, 2) or pr.shape != (n, 2):  # the kernels read these without bounds checks
+    if pl.shape != (n, 2) or pr.shape != (n, 2):  # each left point refines one right one
         raise ValueError(f"refinement needs two N x 2 point lists, not {pl.shape} and {pr.shape}")
     if n == 0:  # remap refuses empty maps
         return np.zeros(0, np.float32), np.zeros(0, bool)
+    pl, pr = np.asarray(pl, np.float32), np.asarray(pr, np.float32)
     g = np.arange(-PATCH, PATCH + 1, dtype=np.float32)
     size = g.size
     # the right image is sampled once per patch row over the whole search (size + 4 columns):
-    # the five windows are views of it
+    # the five windows are views of it. Maps laid out one patch per row: remap needs fewer
+    # than 32767 rows
     w = np.arange(-PATCH + _OFFSETS[0], PATCH + _OFFSETS[-1] + 1, dtype=np.float32)
-    # maps laid out one patch per row: remap needs fewer than 32767 rows
-    lx, ly = np.empty((2, n, size * size), np.float32)
-    sx, sy = np.empty((2, n, size * w.size), np.float32)
-    _patch_maps(np.ascontiguousarray(pl, np.float32), np.ascontiguousarray(pr, np.float32),
-                g, w, lx, ly, sx, sy)
-    corr, found = np.empty(n, np.float32), np.empty(n, np.bool_)
-    _refined(cv2.remap(left, lx, ly, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE),
-             cv2.remap(right, sx, sy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE),
-             size, _OFFSETS, corr, found)
-    return corr, found
+    rows = np.repeat(pl[:, 1, None] + g, size, axis=1)
+    L = cv2.remap(left, np.tile(pl[:, 0, None] + g, (1, size)), rows, cv2.INTER_LINEAR,
+                  borderMode=cv2.BORDER_REPLICATE).reshape(n, size, size).astype(np.int32)
+    S = cv2.remap(right, np.tile(pr[:, 0, None] + w, (1, size)),
+                  np.repeat(pl[:, 1, None] + g, w.size, axis=1), cv2.INTER_LINEAR,
+                  borderMode=cv2.BORDER_REPLICATE).reshape(n, size, w.size).astype(np.int32)
+    nn = size * size
+    ssd = np.empty((n, _OFFSETS.size))
+    for k in range(_OFFSETS.size):  # sum(d^2) - sum(d)^2 / N, d = L - R: integer sums
+        d = (L - S[:, :, k:k + size]).reshape(n, nn)
+        s1 = d.sum(axis=1).astype(np.float64)
+        ssd[:, k] = (nn * np.einsum("ni,ni->n", d, d).astype(np.float64) - s1 * s1) / nn
+    k = np.argmin(ssd, axis=1)
+    kc = np.clip(k, 1, _OFFSETS.size - 2)
+    a, b, c = (ssd[np.arange(n), kc + i] for i in (-1, 0, 1))
+    denom = a - 2 * b + c
+    found = (k > 0) & (k < _OFFSETS.size - 1) & (denom > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        frac = np.where(found, 0.5 * (a - c) / denom, 0.0)
+    corr = np.where(found, _OFFSETS[kc] + np.clip(frac, -0.5, 0.5), 0.0)
+    return corr.astype(np.float32), found
 
 
 def points_ahead(pairs: Iterable[tuple], decode: Callable, cal: StereoCalibration,
@@ -318,7 +339,11 @@ def points_ahead(pairs: Iterable[tuple], decode: Callable, cal: StereoCalibratio
 
 
 class StereoFeatures:
-    """Extracts and triangulates features with fixed settings (reused between frames)."""
+    """Extracts and triangulates features with fixed settings (reused between frames), the way
+    ORB-SLAM's extractor works, from OpenCV's parts: OpenCV's FAST on each level of ORB's scale
+    pyramid, every corner a candidate; the grid chooses among them by FAST score; then ORB's
+    intensity-centroid orientation of the chosen, and OpenCV's ORB (``cv2.ORB.compute``)
+    describes them."""
 
     def __init__(self, cal: StereoCalibration, n_features: int | None = None,
                  parallel: bool = True, timed: bool = False):
@@ -331,20 +356,22 @@ class StereoFeatures:
         if n_features is None:  # scale with the image: 1200 at 640x480
             n_features = int(np.clip(FEATURES_PER_PIXEL * cal.width * cal.height, 1000, 4000))
         self.n_features = n_features
-        # one FAST detector per image: left and right are detected in parallel (OpenCV and
-        # the kernels drop the GIL)
+        # a FAST detector and an ORB describer (of one level: each level is described on this
+        # pyramid, not on ORB's own built again) per image: left and right are detected in
+        # parallel (OpenCV drops the GIL), and neither is safe to share between threads
         self.fasts = [cv2.FastFeatureDetector_create(ORB_FAST_THRESHOLD, True)
                       for _ in range(2)]
-        self.scales = orbk.level_scales(ORB_SCALE, ORB_LEVELS)
+        self.orbs = [cv2.ORB_create(nlevels=1, edgeThreshold=EDGE_PX, patchSize=PATCH_PX)
+                     for _ in range(2)]
+        self.scales = level_scales(ORB_SCALE, ORB_LEVELS)
         self.pool = ThreadPoolExecutor(max_workers=1) if parallel else None
         self.cells_x = max(1, round(cal.width / BUCKET_PX))
         self.cells_y = max(1, round(cal.height / BUCKET_PX))
 
     def detect(self, img: np.ndarray, which: int = 0) -> tuple[list, np.ndarray | None]:
-        """``keypoints``' choice as cv2.KeyPoints (as ORB makes them: position a level's pixel
-        times its scale, size 31 px times the scale, angle, Harris response, octave the
-        level) and their descriptors: to compare with OpenCV's ORB; the pipeline itself keeps
-        to arrays."""
+        """``keypoints``' choice as cv2.KeyPoints as ORB makes them (position a level's pixel
+        times its scale, size 31 px times the scale, angle, FAST score, octave the level) and
+        their descriptors: to compare with OpenCV's ORB; the pipeline itself keeps to arrays."""
         kp, desc = self.keypoints(img, which)
         if kp is None:
             return [], None
@@ -354,7 +381,7 @@ class StereoFeatures:
             at = kp.level == lv
             if at.any():
                 kps.extend(cv2.KeyPoint_convert(
-                    pt[at], float(np.float32(orbk.PATCH_PX) * self.scales[lv]), 0.0, lv))
+                    pt[at], float(np.float32(PATCH_PX) * self.scales[lv]), 0.0, lv))
         for k, a, r in zip(kps, kp.angle.tolist(), kp.response.tolist(), strict=True):
             k.angle, k.response = a, r
         return kps, desc
@@ -364,12 +391,11 @@ class StereoFeatures:
         """ORB keypoints and descriptors of one 8-bit image, at most ``n_features``, spread over
         a grid of cells: each cell keeps its strongest corners up to an equal share, and what
         cells with few corners leave over goes to the strongest of the rest. The candidates are
-        every FAST corner of every pyramid level with its Harris response, as ORB finds them
-        (vision/orb.py): no budget of ORB's, spent on the strongest corners before the grid
-        chooses, for sunlit walls (3x the ground's corner response, exp1 at 17:00) to take
-        (at twice the features kept, 45 of 2,400 keypoints were on the ground and
-        relocalization against an 11:00 map failed). Only the chosen are oriented and
-        described: ORB orients every corner it detects."""
+        every FAST corner of every pyramid level at least EDGE_PX from its edges: no budget
+        spent on the strongest corners before the grid chooses, for sunlit walls (3x the
+        ground's corner response, exp1 at 17:00) to take (at twice the features kept, 45 of
+        2,400 keypoints were on the ground and relocalization against an 11:00 map failed).
+        Only the chosen are oriented and described."""
         if img.dtype != np.uint8 or img.ndim != 2:
             raise ValueError(f"features need an 8-bit gray image, not {img.dtype} {img.shape}")
         img = np.ascontiguousarray(img)
@@ -381,16 +407,28 @@ class StereoFeatures:
         if not level.size:
             return None, None
         angle = self._timed("orientation", self._oriented, pyr, xy, level)
-        return (Keypoints(xy, level, response, angle),
-                self._timed("describe", self._described, pyr, xy, level, angle))
+        desc = self._timed("describe", self._described, pyr, xy, level, angle, which)
+        return Keypoints(xy, level, response, angle), desc
 
     def _corners(self, img: np.ndarray, which: int) -> tuple[list, np.ndarray, np.ndarray,
                                                               np.ndarray]:
-        """ORB's pyramid of ``img``, and its candidates: each level's FAST corners (N x 2 int32
-        in the level's pixels, levels in order), their levels (uint8) and Harris responses."""
-        pyr = orbk.pyramid(img, ORB_SCALE, ORB_LEVELS)
-        xy = [orbk.corners(self.fasts[which], p) for p in pyr]
-        response = [orbk.harris_responses(p, c) for p, c in zip(pyr, xy, strict=True)]
+        """ORB's pyramid of ``img``, and its candidates: each level's FAST corners (threshold,
+        non-maximum suppression) at least EDGE_PX from the level's edges (N x 2 int32 in the
+        level's pixels, levels in order, each in FAST's row-major order), their levels (uint8)
+        and FAST scores (float32): what ``cv2.ORB`` (FAST score, no cap) detects."""
+        pyr = pyramid(img)
+        # FAST scores the pixels one outside the kept band too: they suppress their
+        # neighbours as in the whole level
+        m = EDGE_PX - FAST_BORDER_PX - 1
+        xy, response = [], []
+        for p in pyr:
+            h, w = p.shape
+            kps = self.fasts[which].detect(p[m:h - m, m:w - m]) if min(h, w) > 2 * EDGE_PX else ()
+            c = np.rint(cv2.KeyPoint_convert(kps)).astype(np.int32).reshape(-1, 2) + m
+            keep = ((c[:, 0] >= EDGE_PX) & (c[:, 0] < w - EDGE_PX)
+                    & (c[:, 1] >= EDGE_PX) & (c[:, 1] < h - EDGE_PX))
+            xy.append(c[keep])
+            response.append(np.fromiter((k.response for k in kps), np.float32, len(kps))[keep])
         level = np.repeat(np.arange(len(xy), dtype=np.uint8), [len(c) for c in xy])
         return pyr, np.concatenate(xy), level, np.concatenate(response)
 
@@ -400,23 +438,41 @@ class StereoFeatures:
 
     @staticmethod
     def _oriented(pyr: list, xy: np.ndarray, level: np.ndarray) -> np.ndarray:
-        """ORB's angles (degrees, float32) of level-ordered corners (each level's pixel)."""
+        """ORB's orientation (degrees, [0, 360), float32) of level-ordered corners (each
+        level's pixel, at least PATCH_PX // 2 from its edges): the direction of the intensity
+        centroid over ORB's disc of diameter PATCH_PX. OpenCV computes it only inside
+        ``ORB.detect``, for every corner ORB keeps before any grid; here it is one product of
+        the chosen corners' patches with the disc's moment weights."""
+        angle = np.empty(level.size, np.float32)
         bounds = np.searchsorted(level, np.arange(len(pyr) + 1))
-        return np.concatenate([orbk.ic_angles(p, xy[lo:hi])
-                               for p, lo, hi in zip(pyr, bounds[:-1], bounds[1:], strict=True)
-                               if hi > lo])
+        half = PATCH_PX // 2
+        for p, lo, hi in zip(pyr, bounds[:-1], bounds[1:], strict=True):
+            if hi > lo:
+                win = sliding_window_view(p, (PATCH_PX, PATCH_PX))
+                patches = win[xy[lo:hi, 1] - half, xy[lo:hi, 0] - half].reshape(hi - lo, -1)
+                # integer sums (no BLAS: its threads spin on a busy machine)
+                m10, m01 = np.einsum("ni,ki->kn", patches, _DISC_MOMENTS)
+                angle[lo:hi] = np.degrees(np.arctan2(m01, m10)) % 360.0
+        return angle
 
-    @staticmethod
-    def _described(pyr: list, xy: np.ndarray, level: np.ndarray, angle: np.ndarray
-                   ) -> np.ndarray:
-        """ORB's descriptors (N x 32 uint8) of level-ordered keypoints (each level's pixel,
-        angle in degrees) on ``pyr``, the pyramid they were detected on, each level blurred
-        as ORB blurs it: what ``cv2.ORB.compute`` gives for their KeyPoints, without its
-        rebuilding the pyramid."""
+    def _described(self, pyr: list, xy: np.ndarray, level: np.ndarray, angle: np.ndarray,
+                   which: int) -> np.ndarray:
+        """OpenCV's ORB descriptors (N x 32 uint8) of level-ordered keypoints (each level's
+        pixel, angle in degrees), each level's by ``cv2.ORB.compute`` on that level of
+        ``pyr``."""
+        out = np.empty((level.size, DESCRIPTOR_BYTES), np.uint8)
         bounds = np.searchsorted(level, np.arange(len(pyr) + 1))
-        return np.concatenate([
-            orbk.descriptors(orbk.blurred(p), xy[lo:hi], angle[lo:hi])
-            for p, lo, hi in zip(pyr, bounds[:-1], bounds[1:], strict=True) if hi > lo])
+        for p, lo, hi in zip(pyr, bounds[:-1], bounds[1:], strict=True):
+            if hi > lo:
+                kps = cv2.KeyPoint_convert(xy[lo:hi].astype(np.float32), float(PATCH_PX))
+                for k, a in zip(kps, angle[lo:hi].tolist(), strict=True):
+                    k.angle = a
+                kept, desc = self.orbs[which].compute(p, kps)
+                # every keypoint lies EDGE_PX inside its level, ORB's border: it keeps them all
+                if desc is None or len(kept) != hi - lo:
+                    raise RuntimeError(f"cv2.ORB described {len(kept)} of {hi - lo} keypoints")
+                out[lo:hi] = desc
+        return out
 
     def _timed(self, stage: str, fn: Callable, *args):
         """``fn(*args)``, its CPU time added to ``stage_s[stage]`` when timed."""
@@ -491,7 +547,7 @@ class StereoFeatures:
         z = c.fx_px * c.baseline_m / d
         xyz = np.column_stack([(pl[:, 0] - c.cx_px) * z / c.fx_px,
                                (pl[:, 1] - c.cy_px) * z / c.fy_px, z])
-        size = np.float32(orbk.PATCH_PX) * self.scales[lvl[qi]]  # as ORB sizes a keypoint
+        size = np.float32(PATCH_PX) * self.scales[lvl[qi]]  # as ORB sizes a keypoint
         return StereoPoints(pl.astype(np.float32), dl[qi], xyz, lvl[qi], size,
                             kl.response[qi])
 
