@@ -114,6 +114,26 @@ def test_row_matching_uses_the_row_threshold_scaled_by_the_pyramid_level():
     assert sorted(qi.tolist()) == [0, 2, 3] and np.array_equal(qi, ti)
 
 
+def test_row_matching_pairs_corners_of_one_pyramid_level_only():
+    """A rectified pair sees a point at one depth from both cameras, so at one scale: a left
+    corner whose same-level counterpart the right grid did not keep has no match, even where a
+    look-alike of the next level lies on its row (the wrong 70 px disparity of a sky corner on
+    the small scenario's first frame, whose counterpart was 10 px away)."""
+    rng = np.random.default_rng(3)
+    desc = rng.integers(0, 256, (2, 32), dtype=np.uint8)
+    ptl = np.array([[300, 100], [300, 200]], np.float32)
+    ptr = ptl - [30, 0]
+    qi, ti = match_rows(ptl, desc, np.array([1, 1], np.uint8), ptr, desc.copy(),
+                        np.array([0, 1], np.uint8))
+    assert qi.tolist() == [1] and ti.tolist() == [1]
+    # nor does a same-level rival count against a match (the ratio test) from another level
+    ptr = np.vstack([ptl - [30, 0], ptl[:1] - [50, 0]]).astype(np.float32)
+    dr = np.vstack([desc, desc[:1]])
+    qi, ti = match_rows(ptl[:1], desc[:1], np.array([0], np.uint8), ptr[[0, 2]], dr[[0, 2]],
+                        np.array([0, 1], np.uint8))
+    assert qi.tolist() == [0] and ti.tolist() == [0]
+
+
 def test_row_matching_refuses_a_right_point_right_of_the_left_one():
     desc = np.random.default_rng(2).integers(0, 256, (1, 32), dtype=np.uint8)
     ptl = np.array([[300, 100]], np.float32)

@@ -556,25 +556,30 @@ def match_rows(ptl: np.ndarray, dl: np.ndarray, lvl: np.ndarray, ptr: np.ndarray
                dr: np.ndarray, lvr: np.ndarray, shift_px: float = 0.0
                ) -> tuple[np.ndarray, np.ndarray]:
     """Stereo matches (left index, right index) on a rectified pair: a right candidate lies on
-    the left keypoint's row (within MAX_ROW_ERROR_PX scaled by the coarser keypoint's pyramid
+    the left keypoint's pyramid level and row (within MAX_ROW_ERROR_PX scaled by the level's
     grid), left of it by a disparity >= MIN_DISPARITY_PX (x_left - x_right - ``shift_px``, the
-    pair's ``StereoCalibration.disparity_shift_px``) and at most one pyramid level away; the
-    best candidate by Hamming distance is taken when it is within MAX_HAMMING and clearly
-    better than the second (STEREO_RATIO), and each right keypoint serves one left one."""
-    # a pair's tolerance is its coarser keypoint's and levels differ by one at most: each left
-    # keypoint searches the band of the level above its own
+    pair's ``StereoCalibration.disparity_shift_px``); the best candidate by Hamming distance is
+    taken when it is within MAX_HAMMING and clearly better than the second (STEREO_RATIO), and
+    each right keypoint serves one left one. Both cameras see a point at one depth, so at one
+    scale: its counterpart is a corner of the same level. A keypoint of the next level is a
+    patch 1.2x larger or smaller, whose descriptor lies far from the corner's even when it is
+    the same corner, so across levels a look-alike elsewhere on the row could win when the
+    grid had not kept the counterpart, and the same corner's duplicate on the next level was
+    a rival that failed the ratio test of a good match."""
     top = int(max(lvl.max(), lvr.max()))
     tol_of = (MAX_ROW_ERROR_PX * ORB_SCALE ** np.arange(top + 1.0)).astype(np.float32)
-    band = tol_of[np.minimum(lvl.astype(np.intp) + 1, top)]
-    order = np.argsort(ptr[:, 1], kind="stable")
-    xr, yr, lr = ptr[order, 0], ptr[order, 1], lvr[order].astype(np.int8)  # sorted by row
-    xl, yl, ll = ptl[:, 0].copy(), ptl[:, 1].copy(), lvl.astype(np.int8)
-    lo = np.searchsorted(yr, yl - band, side="left")
-    hi = np.searchsorted(yr, yl + band, side="right")
+    # one sorted key, level then row (rows are >= 0; a level's span holds every row and its
+    # band): each left keypoint's candidates are one slice of it
+    span = float(max(ptl[:, 1].max(), ptr[:, 1].max())) + 2.0 * float(tol_of[top]) + 1.0
+    key = lvr * span + ptr[:, 1].astype(np.float64)
+    order = np.argsort(key, kind="stable")
+    xr, yr, sk = ptr[order, 0], ptr[order, 1], key[order]
+    xl, yl = ptl[:, 0].copy(), ptl[:, 1].copy()
+    band = tol_of[lvl.astype(np.intp)]
+    at = lvl * span + yl.astype(np.float64)
+    lo = np.searchsorted(sk, at - band, side="left")
+    hi = np.searchsorted(sk, at + band, side="right")
     qi, j = expand_ranges(lo, hi)
-    lq, lt = ll[qi], lr[j]
-    ok = ((np.abs(yl[qi] - yr[j]) <= tol_of[np.maximum(lq, lt)])
-          & (xl[qi] - xr[j] - shift_px >= MIN_DISPARITY_PX)
-          & (np.abs(lq - lt) <= 1))
+    ok = (np.abs(yl[qi] - yr[j]) <= band[qi]) & (xl[qi] - xr[j] - shift_px >= MIN_DISPARITY_PX)
     qi, ti = qi[ok], order[j[ok]]
     return unique_matches(qi, ti, hamming(dl[qi], dr[ti]), MAX_HAMMING, STEREO_RATIO)
