@@ -2,9 +2,9 @@
 
 A fresh clone of the repository's committed state in a temporary folder, then, timed one after
 another as a newcomer runs them: the virtual environment with vtr installed, ``vtr --help`` (the
-start-up every command pays), the first teach from the sample log (numba compiles and caches its
-kernels on first use) and a second, ``make demo-truth`` and ``make demo``. ``--readme
-README.md`` rewrites the README's set-up block with the figures and copies the demo report's
+start-up every command pays), the first teach from the sample log (Python writes its bytecode
+caches on first use) and a second, ``make demo-truth`` and ``make demo``. ``--readme README.md``
+rewrites the README's set-up block with the figures and copies the demo report's
 learning figure to ``docs/img/demo-error-vs-trial.png``; without it they are only printed.
 """
 
@@ -29,9 +29,9 @@ STEPS = (
     ("make .venv/.installed-stamp", "the virtual environment, vtr and its dependencies"),
     (".venv/bin/vtr --help", "start-up: what every vtr command pays before it works"),
     (".venv/bin/vtr teach sample_data/exp1-teach.mcap --map first-teach",
-     "the first teach from a log (numba compiles the image kernels, then caches them)"),
+     "the first teach from a log (Python writes its bytecode caches)"),
     (".venv/bin/vtr teach sample_data/exp1-teach.mcap --map second-teach",
-     "the same teach again (the kernels from the cache)"),
+     "the same teach again"),
     ("make demo-truth", "experiment 1, 6 trials localized from the simulator's truth"),
     ("make demo", "experiment 1 recorded, taught by VO, 6 trials with vision in the loop"),
 )
