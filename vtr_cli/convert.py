@@ -36,7 +36,7 @@ from vtr_cli.logs.images import MAX_IMAGE_BYTES, check_image_size, compressed_si
 from vtr_cli.logs.stereo import read_calibration
 from vtr_cli.logs.writer import LogWriter, camera_info_fields
 from vtr_cli.store.regular import inside, read_regular
-from vtr_cli.store.schema import MAX_STAMP_NS
+from vtr_cli.validation import MAX_STAMP_NS
 
 # base_link (x forward, y left, z up) from camera optical (z forward, x right, y down)
 R_BASE_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])

@@ -39,7 +39,7 @@ from vtr_cli.store.mapstore import (
     staged_map,
     write_map,
 )
-from vtr_cli.store.schema import check_document
+from vtr_cli.validation import check_document
 
 _log = logging.getLogger(__name__)
 Progress = Callable[[int, int], None]  # (frames done, frames in all or 0 when unknown)

@@ -8,10 +8,10 @@ import logging
 import os
 from pathlib import Path
 
+from vtr_cli import validation as sc
 from vtr_cli.errors import ScenarioError
 from vtr_cli.params import IlcParams
 from vtr_cli.sim.scenario import validated_ilc
-from vtr_cli.store import schema as sc
 from vtr_cli.store.atomic import atomic_write_text
 from vtr_cli.store.table import dump_json, read_json
 

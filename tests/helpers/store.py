@@ -1,8 +1,10 @@
-"""Map store helpers: a keyframe of random features, a trial's steps edited in place."""
+"""Map store helpers: a keyframe of random features, a trial's steps (made, or edited in
+place)."""
 
 import json
 
 import numpy as np
+import pandas as pd
 
 from vtr_cli.store.keyframes import Keyframe
 from vtr_cli.store.trials import trial_dir
@@ -37,3 +39,14 @@ def edit_steps(vmap, trial, column, value):
     meta["csv_sha256"] = _sha256(body)
     meta["sha256"] = _sha256(_canonical(meta))
     side.write_text(json.dumps(meta))
+
+
+def steps_frame(n: int = 5) -> pd.DataFrame:
+    """A trial's step table of ``n`` localized steps, one a vertex from vertex 0."""
+    return pd.DataFrame({
+        "step": range(n), "time_s": np.arange(n) * 0.1, "vertex": range(n),
+        "distance_m": np.arange(n) * 0.2, "longitudinal_error_m": 0.0,
+        "lateral_error_m": np.linspace(0, 0.1, n), "heading_error_rad": 0.01,
+        "speed_mps": 0.35, "omega_fb_radps": 0.0, "omega_ff_radps": 0.0,
+        "omega_cmd_radps": 0.0, "status": "localized",
+    })

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 from tests.helpers.scenarios import SMALL_SCENARIO
+from vtr_cli import validation as sc
 from vtr_cli.errors import MapFormatError
 from vtr_cli.logs.reader import open_log
 from vtr_cli.logs.writer import LogWriter
 from vtr_cli.record import sim_metadata
 from vtr_cli.sim.scenario import parse_scenario
-from vtr_cli.store import schema as sc
 from vtr_cli.store.mapstore import MAP_FILE, Vertices, load_map, new_map_info, write_map
 from vtr_cli.store.table import dump_json
 

@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tests.helpers.store import edit_steps
+from tests.helpers.store import edit_steps, steps_frame
 from vtr_cli.errors import IlcMemoryError, MapFormatError, TrialError
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.table import dump_table
@@ -37,16 +37,6 @@ def test_numbering_rules(tmp_path):
     assert trials_to_discard([1, 2, 3], 2, True, tmp_path) == [2, 3]
     with pytest.raises(TrialError, match="start at 1"):
         trials_to_discard([], 0, False, tmp_path)
-
-
-def steps_frame(n=5) -> pd.DataFrame:
-    return pd.DataFrame({
-        "step": range(n), "time_s": np.arange(n) * 0.1, "vertex": range(n),
-        "distance_m": np.arange(n) * 0.2, "longitudinal_error_m": 0.0,
-        "lateral_error_m": np.linspace(0, 0.1, n), "heading_error_rad": 0.01,
-        "speed_mps": 0.35, "omega_fb_radps": 0.0, "omega_ff_radps": 0.0,
-        "omega_cmd_radps": 0.0, "status": "localized",
-    })
 
 
 def test_trial_round_trip_and_memory_identity(small_map):

@@ -13,7 +13,6 @@ of view is ``--rectified-fov`` (default 90 deg, or 90 % of the fisheye's own if 
 
 from __future__ import annotations
 
-import difflib
 import logging
 import math
 from dataclasses import dataclass, replace
@@ -25,6 +24,7 @@ import yaml
 
 from vtr_cli.errors import CalibrationError
 from vtr_cli.store.regular import read_regular_text
+from vtr_cli.validation import nearest
 
 _log = logging.getLogger(__name__)
 
@@ -36,17 +36,12 @@ DEFAULT_RECTIFIED_FOV_DEG = 90.0
 MIN_RECTIFIED_FOV_DEG, MAX_RECTIFIED_FOV_DEG = 10.0, 160.0
 
 
-def nearest_key(key: str, known) -> str:
-    """The known key most like ``key`` (for "unknown key ...; did you mean ...?")."""
-    return (difflib.get_close_matches(str(key), list(known), n=1, cutoff=0.0) or [""])[0]
-
-
 def check_keys(doc: dict, known, where: str) -> None:
     """A CalibrationError for the first key of ``doc`` that is not ``known``."""
     for key in doc:
         if key not in known:
             raise CalibrationError(f"{where}: unknown key {key!r}; did you mean "
-                                   f"{nearest_key(key, known)!r}?")
+                                   f"{nearest(key, known)!r}?")
 
 
 def distortion_model(name: str | None, n_coeffs: int, where: str) -> str:
@@ -61,7 +56,7 @@ def distortion_model(name: str | None, n_coeffs: int, where: str) -> str:
     if name not in PINHOLE_MODELS:
         known = PINHOLE_MODELS + FISHEYE_MODELS
         raise CalibrationError(f"{where}: distortion model {name!r} is not supported (did you "
-                               f"mean {nearest_key(name, known)!r}?); supported: "
+                               f"mean {nearest(name, known)!r}?); supported: "
                                f"{', '.join(known)}")
     return name
 
@@ -373,7 +368,7 @@ def euroc_camera(path: Path) -> tuple[CameraModel, np.ndarray]:
     name = doc.get("distortion_model", "radial-tangential")
     if name not in EUROC_MODELS:
         raise CalibrationError(f"{path}: distortion model {name!r} is not supported (did you "
-                               f"mean {nearest_key(name, EUROC_MODELS)!r}?)")
+                               f"mean {nearest(name, EUROC_MODELS)!r}?)")
     K = np.array([[fu, 0, cu], [0, fv, cv], [0, 0, 1.0]])
     T_BS = _matrix(doc, "T_BS", (4, 4), path)
     return checked_camera(CameraModel(w, h, K, D, np.eye(3), np.hstack([K, np.zeros((3, 1))]),
@@ -423,13 +418,13 @@ def _kalibr_camera(cam, name: str, path: Path) -> tuple[CameraModel, str | None]
     model = cam["camera_model"]
     if model != "pinhole":
         hint = "is not supported" if model in KALIBR_CAMERA_MODELS else \
-            f"is unknown (did you mean {nearest_key(model, KALIBR_CAMERA_MODELS)!r}?)"
+            f"is unknown (did you mean {nearest(model, KALIBR_CAMERA_MODELS)!r}?)"
         raise CalibrationError(f"{where}: camera_model {model!r} {hint}; vtr reads pinhole "
                                "cameras with radtan or equidistant distortion")
     dist = cam["distortion_model"]
     if dist not in KALIBR_DISTORTION:
         raise CalibrationError(f"{where}: distortion_model {dist!r} is not supported (did you "
-                               f"mean {nearest_key(dist, KALIBR_DISTORTION)!r}?); use radtan "
+                               f"mean {nearest(dist, KALIBR_DISTORTION)!r}?); use radtan "
                                "or equidistant")
     canonical, n_coeffs = KALIBR_DISTORTION[dist]
     fu, fv, cu, cv = _kalibr_numbers(cam, "intrinsics", 4, where)
@@ -455,7 +450,7 @@ def kalibr_camchain(path: Path, doc: dict | None = None) -> Camchain:
     for key in doc:
         if key not in cams:
             raise CalibrationError(f"{path}: unknown key {key!r}; did you mean "
-                                   f"{nearest_key(key, ('cam0', 'cam1'))!r}? (a Kalibr "
+                                   f"{nearest(key, ('cam0', 'cam1'))!r}? (a Kalibr "
                                    "camchain.yaml holds cam0, cam1, ...)")
     if "cam0" not in doc or "cam1" not in doc:
         raise CalibrationError(f"{path}: a stereo camchain needs cam0 and cam1")

@@ -8,7 +8,6 @@ defaults: docs/guide/scenarios.md.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import hashlib
 import math
 import sys
@@ -24,6 +23,7 @@ from vtr_cli.params import PLANT_LIMITS, ControllerParams, IlcParams, TeachParam
 from vtr_cli.sim.budget import budget_problem, ground_grid, run_cost
 from vtr_cli.sim.sun import daylight_hours
 from vtr_cli.store.table import read_text
+from vtr_cli.validation import bounds_of, nearest
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -224,10 +224,9 @@ class _Reader:
         experiment as if the key were absent."""
         for key in self.table:
             if key not in self.known:
-                near = difflib.get_close_matches(key, sorted(self.known), n=1, cutoff=0.5)
+                near = nearest(key, self.known)
                 what = f"section [{key}]" if isinstance(self.table[key], dict) else key
-                hint = (f"did you mean {near[0]}?" if near else
-                        f"known here: {', '.join(sorted(self.known))}")
+                hint = (f"did you mean {near}?" if near else "this table takes no keys")
                 raise ScenarioError(f"{self.source}: {self.prefix}{what} is not a known key "
                                     f"({hint}); fix or remove it")
         for child in self.children:
@@ -384,37 +383,33 @@ def _zone(source: str, index: int, raw: Any, length_m: float) -> Zone:
 
 def _tuning(top: _Reader) -> tuple[ControllerParams, IlcParams]:
     """The optional [controller] and [ilc] sections (defaults where absent)."""
-    c = top.sub("controller", required=False)
-    controller = ControllerParams(
-        gamma1=c.number("gamma1", ControllerParams.gamma1, positive=True, maximum=100.0),
-        gamma2=c.number("gamma2", ControllerParams.gamma2, positive=True, maximum=100.0),
-        curvature_ff=c.boolean("curvature_ff", ControllerParams.curvature_ff),
-    )
+    controller = _section(top.sub("controller", required=False), ControllerParams)
     i = top.sub("ilc", required=False)
-    ilc = IlcParams(
-        gamma_u=i.number("gamma_u", IlcParams.gamma_u, minimum=0.0, maximum=1.0),
-        gamma_l=i.number("gamma_l", IlcParams.gamma_l, minimum=0.0, maximum=100.0),
-        gamma_h=i.number("gamma_h", IlcParams.gamma_h, minimum=0.0, maximum=100.0),
-        lookahead=i.integer("lookahead", IlcParams.lookahead, minimum=2, maximum=100),
-        gain_speed_mps=i.number("gain_speed_mps", IlcParams.gain_speed_mps, minimum=0.0,
-                                maximum=10.0),
-        k_ic=i.integer("k_ic", IlcParams.k_ic, minimum=0, maximum=100_000),
-        max_ff_dps=i.number("max_ff_dps", IlcParams.max_ff_dps, positive=True, maximum=360.0),
-        ic_learning_ramp=i.boolean("ic_learning_ramp", IlcParams.ic_learning_ramp),
-        freeze_growth_m=i.number("freeze_growth_m", IlcParams.freeze_growth_m, minimum=0.0),
-        law=i.string("law", IlcParams.law),
-        q_cutoff_cpm=i.number("q_cutoff_cpm", IlcParams.q_cutoff_cpm, positive=True),
-        no_q_lateral=i.number("no_q_lateral", IlcParams.no_q_lateral, minimum=0.0),
-        no_q_heading=i.number("no_q_heading", IlcParams.no_q_heading, minimum=0.0),
-        no_r=i.number("no_r", IlcParams.no_r, minimum=0.0),
-        no_s=i.number("no_s", IlcParams.no_s, minimum=0.0),
-        speed_schedule=i.boolean("speed_schedule", IlcParams.speed_schedule),
-    )
+    ilc = _section(i, IlcParams)
     if ilc.law not in REGISTRY:
         raise i.fail("law", f"is unknown: {ilc.law!r}; use {', '.join(REGISTRY)}")
     if (problem := REGISTRY[ilc.law].check(ilc)) is not None:
         raise i.fail(*problem)
     return controller, ilc
+
+
+def _section(r: _Reader, cls: type) -> Any:
+    """A parameter dataclass (``params.IlcParams``, ...) from its section, each field of its
+    type within the dataclass's bounds (``validation.bounds_of``), its default where absent."""
+    values: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        default = getattr(cls, f.name)
+        lo, hi, above = bounds_of(cls, f.name)
+        if isinstance(default, bool):
+            values[f.name] = r.boolean(f.name, default)
+        elif isinstance(default, int):
+            values[f.name] = r.integer(f.name, default, minimum=lo, maximum=hi)
+        elif isinstance(default, float):
+            values[f.name] = r.number(f.name, default, minimum=None if above else lo,
+                                      positive=above and lo == 0, maximum=hi)
+        else:
+            values[f.name] = r.string(f.name, default)
+    return cls(**values)
 
 
 def _plant_number(r: _Reader, key: str, default: float | None = None) -> float:

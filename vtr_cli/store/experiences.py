@@ -32,8 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from vtr_cli import validation as sc
 from vtr_cli.errors import MapFormatError, VtrError
-from vtr_cli.store import schema as sc
 from vtr_cli.store.atomic import (
     atomic_write_text,
     dead_staged_dirs,
@@ -184,7 +184,7 @@ class ExperienceStore:
                                  f"this map take ({limit} B); {_FIX}")
         doc = read_json(f, EXPERIENCES_FORMAT, EXPERIENCES_VERSION, MapFormatError, _FIX, limit)
         sc.check_document(doc, {"map_id": sc.text, "block_size": sc.count, "next_id": sc.count,
-                                "experiences": lambda v: isinstance(v, list)}, {}, str(f),
+                                "experiences": sc.array}, {}, str(f),
                           MapFormatError, _FIX)
         if doc["map_id"] != self.map_id:
             raise MapFormatError(f"{f}: belongs to another map (map_id differs); {_FIX}")

@@ -21,8 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from vtr_cli import validation as sc
 from vtr_cli.errors import MapFormatError
-from vtr_cli.store import schema as sc
 from vtr_cli.store.regular import open_regular
 
 KEYFRAMES_FORMAT = "vtr-keyframes"
@@ -45,22 +45,18 @@ MEMBER_BYTES = 4096
 _HEADER_MEMBERS = ("format", "version", "map_id", "first_vertex", "offsets")
 
 
-class DisparityOffset:
-    """The check of map.json's ``camera.disparity_offset_px`` and
-    ``keyframes.disparity_offset_px``: a number (px) within the VO's bound,
-    ``vision.vo.MAX_OFFSET_PX`` (imported only when a map has the key: the store needs no
-    OpenCV), which the error message names."""
+def _offset_bound() -> float:
+    from vtr_cli.vision.vo import MAX_OFFSET_PX
 
-    def __call__(self, v: Any) -> bool:
-        from vtr_cli.vision.vo import MAX_OFFSET_PX
+    return MAX_OFFSET_PX
 
-        return sc.number(v) and abs(v) <= MAX_OFFSET_PX
 
-    @property
-    def __name__(self) -> str:  # schema's name of a check
-        from vtr_cli.vision.vo import MAX_OFFSET_PX
-
-        return f"a number within +-{MAX_OFFSET_PX:g} px (what the VO estimates)"
+# the kind of map.json's ``camera.disparity_offset_px`` and ``keyframes.disparity_offset_px``: a
+# number (px) within the VO's bound, ``vision.vo.MAX_OFFSET_PX`` (imported only when a map is
+# checked: the store needs no OpenCV), which the error message names
+DISPARITY_OFFSET = sc.satisfying(
+    sc.number, lambda: f"a number within +-{_offset_bound():g} px (what the VO estimates)",
+    lambda v: abs(v) <= _offset_bound())
 
 
 # map.json's description of the store (KeyframeWriter.close, and teach's keypoint_placement
@@ -69,7 +65,7 @@ class DisparityOffset:
 DESCRIPTION_FIELDS = {"format": sc.text, "version": sc.integer, "block_size": sc.integer,
                       "detector": sc.text, "descriptor_bytes": sc.count, "frame": sc.text,
                       "count": sc.count, "keypoint_placement": sc.text,
-                      "disparity_offset_px": DisparityOffset()}
+                      "disparity_offset_px": DISPARITY_OFFSET}
 
 
 @dataclass(frozen=True)

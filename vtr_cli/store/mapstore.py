@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from vtr_cli import validation as sc
 from vtr_cli.errors import MapFormatError, OutputExistsError, VtrError
 from vtr_cli.geometry import (
     heading_rate_per_m,
@@ -30,12 +31,11 @@ from vtr_cli.geometry import (
     rotation_from_quat,
     yaw_from_quat,
 )
-from vtr_cli.store import schema as sc
 from vtr_cli.store.atomic import TMP_PREFIX, atomic_write_text, staged_dir
 from vtr_cli.store.experiences import ExperienceStore
 from vtr_cli.store.keyframes import (
+    DISPARITY_OFFSET,
     KEYFRAMES_DIR,
-    DisparityOffset,
     Keyframe,
     KeyframeStore,
     check_description,
@@ -222,7 +222,7 @@ CAMERA_FIELDS = {"calibration": sc.mapping, "T_base_camera": sc.numbers(16)}
 # VtrMap.keyframes) and repeat brings live points to it; absent in maps taught before it was
 # written: 0 px
 CAMERA_OPTIONAL = {"extrinsic_source": sc.text, "left": sc.text, "right": sc.text,
-                   "disparity_offset_px": DisparityOffset()}
+                   "disparity_offset_px": DISPARITY_OFFSET}
 CALIBRATION_FIELDS = {"width": sc.positive_count, "height": sc.positive_count,
                       "fx_px": sc.positive,
                       "fy_px": sc.positive, "cx_px": sc.number, "cy_px": sc.number,

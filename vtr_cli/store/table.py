@@ -29,8 +29,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from vtr_cli import validation as sc
 from vtr_cli.errors import VtrError, quoted
-from vtr_cli.store import schema as sc
 from vtr_cli.store.atomic import atomic_write_text
 from vtr_cli.store.regular import read_regular_text
 

@@ -8,6 +8,7 @@ memory trial N runs with is the one of trial N-1 (all zero for trial 1); nothing
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 import os
@@ -21,9 +22,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from vtr_cli import validation as sc
 from vtr_cli.errors import IlcMemoryError, LogError, MapFormatError, TrialError
-from vtr_cli.params import PLANT_LIMITS
-from vtr_cli.store import schema as sc
+from vtr_cli.params import ControllerParams, IlcParams, PlantBounds
 from vtr_cli.store.atomic import (
     atomic_write_text,
     fsync_dir,
@@ -31,10 +32,17 @@ from vtr_cli.store.atomic import (
     staged_dir,
 )
 from vtr_cli.store.mapstore import VtrMap
-from vtr_cli.store.table import dump_json, read_json, read_table, write_table
+from vtr_cli.store.table import (
+    MAX_TABLE_BYTES,
+    dump_json,
+    read_json,
+    read_table,
+    read_text,
+    write_table,
+)
 
 SUMMARY_FORMAT = "vtr-trial"
-SUMMARY_VERSION = 1
+SUMMARY_VERSION = 2  # 2: learned_from (the trial it learned from); version 1 still reads
 STEPS_FORMAT = "vtr-steps"
 STEPS_VERSION = 2  # 2: plain CSV, metadata and checksum in steps.meta.json; 1 still reads
 MEMORY_FORMAT = "vtr-ilc-memory"
@@ -62,16 +70,18 @@ log = logging.getLogger(__name__)
 SUMMARY_FIELDS = {"map_id": sc.text, "trial": sc.count, "speed_mps": sc.number_or_null}
 # every field a summary may hold (docs/FORMAT.md), read by a command or not: a crafted or damaged
 # summary is a one-line error naming the field, never a traceback in report or export
-_GAINS = {"gamma1": sc.number, "gamma2": sc.number, "curvature_ff": sc.flag}
-_ILC = {"law": sc.text, "gamma_u": sc.number, "gamma_l": sc.number, "gamma_h": sc.number,
-        "lookahead": sc.count, "k_ic": sc.count, "max_ff_dps": sc.number,
-        "ic_learning_ramp": sc.flag, "freeze_growth_m": sc.number, "speed_schedule": sc.flag,
-        "q_cutoff_cpm": sc.number, "no_q_lateral": sc.number, "no_q_heading": sc.number,
-        "no_r": sc.number, "no_s": sc.number, "gain_speed_mps": sc.number}
-_PLANT = {k: sc.within(lo, hi, above) for k, (lo, hi, above) in PLANT_LIMITS.items()}
+# the settings a trial ran with: the parameter dataclasses' fields, with their bounds
+_GAINS = sc.fields_of(ControllerParams)
+_ILC = sc.fields_of(IlcParams)
+_PLANT = sc.fields_of(PlantBounds)
 _SPEED_AUTO = {"start_mps": sc.number_or_null, "step_mps": sc.number,
                "max_lateral_error_m": sc.number, "max_mps": sc.number}
-SUMMARY_OPTIONAL = {"ilc": sc.flag, "law": sc.text, "degraded": sc.flag, "steps": sc.count,
+# the trial whose memory a trial's feedforward came from (0: the empty memory) and the digests
+# of that trial's summary and memory (their sha256 checksums; null for trial 0)
+LEARNED_FROM_FIELDS = {"trial": sc.count, "summary_sha256": sc.optional(sc.hex_digest(64)),
+                       "memory_sha256": sc.optional(sc.hex_digest(64))}
+SUMMARY_OPTIONAL = {"learned_from": sc.record(LEARNED_FROM_FIELDS),
+                    "ilc": sc.flag, "law": sc.text, "degraded": sc.flag, "steps": sc.count,
                     "completed": sc.flag, "interventions": sc.count,
                     "controller": sc.record(_GAINS), "plant_model": sc.record(_PLANT),
                     "ilc_params": sc.record(_ILC), "speed_auto": sc.record(_SPEED_AUTO),
@@ -307,7 +317,8 @@ def write_trial(
                              "inside the map: make it a real folder")
     vmap.trials_dir.mkdir(exist_ok=True)
     meta = {"map_id": vmap.info.map_id, "trial": trial}
-    doc = {"format": SUMMARY_FORMAT, "version": SUMMARY_VERSION, **meta, **summary}
+    doc = {"format": SUMMARY_FORMAT, "version": SUMMARY_VERSION, **meta, **summary,
+           "learned_from": predecessor(vmap, trial)}
     mem_meta = {**meta, "law": memory.law, "params": memory.params,
                 "rows": int(memory.omega_ff_radps.size)}
     mem_frame = pd.DataFrame({
@@ -371,8 +382,54 @@ def _summary_at(vmap: VtrMap, trial: int, f: Path) -> dict[str, Any]:
     if doc.get("map_id") != vmap.info.map_id:
         raise MapFormatError(f"{f}: belongs to another map (map_id differs)")
     _check_number(f, doc["trial"], trial, MapFormatError)
+    if doc["version"] < 2 and "learned_from" in doc:  # a key of version 2
+        raise MapFormatError(f"{f}: version {doc['version']} has no learned_from (a key of "
+                             f"version 2); {fix}")
+    if doc["version"] >= 2:
+        if "learned_from" not in doc:
+            raise MapFormatError(f"{f}: damaged (no 'learned_from'); {fix}")
+        _check_lineage(vmap, trial, f, doc["learned_from"])
     # JSON has no NaN: a figure that could not be measured is written as null
     return {k: math.nan if v is None else v for k, v in doc.items()}
+
+
+def predecessor(vmap: VtrMap, trial: int) -> dict[str, Any]:
+    """What trial ``trial`` learns from, as its summary records it (``learned_from``): trial
+    ``trial - 1``, with the checksums of its summary and its memory as they are on disk now
+    (null for trial 0, the empty memory; a predecessor written before checksums: null)."""
+    before = trial - 1
+    if before == 0:
+        return {"trial": 0, "summary_sha256": None, "memory_sha256": None}
+    d = trial_dir(vmap, before)
+    fix = f"re-run trial {before} with --force"
+    doc = read_json(d / SUMMARY_FILE, SUMMARY_FORMAT, SUMMARY_VERSION, MapFormatError, fix)
+    first = read_text(d / MEMORY_FILE, MapFormatError, f"missing; {fix}", MAX_TABLE_BYTES,
+                      "table").partition("\n")[0]
+    try:
+        memory = json.loads(first[2:]).get("sha256") if first.startswith("# ") else None
+    except (ValueError, RecursionError, AttributeError):
+        memory = None  # a damaged memory: no digest, which no recorded one matches
+    return {"trial": before, "summary_sha256": doc.get("sha256"),
+            "memory_sha256": memory if isinstance(memory, str) else None}
+
+
+def _check_lineage(vmap: VtrMap, trial: int, f: Path, recorded: dict[str, Any]) -> None:
+    """Refuse a summary whose recorded predecessor (``learned_from``) is not the map's trial
+    before it as it is now: a trial copied from another copy of the map (one map_id), or its
+    predecessor replaced since, learned from a feedforward this map does not hold."""
+    if recorded.get("trial") != trial - 1:
+        raise MapFormatError(f"{f}: damaged (learned_from names trial {recorded.get('trial')}, "
+                             f"not {trial - 1}); re-run trial {trial} with --force")
+    now = predecessor(vmap, trial)
+    differ = [k.removesuffix("_sha256") for k in ("summary_sha256", "memory_sha256")
+              if recorded.get(k) != now[k]]
+    if differ:
+        raise MapFormatError(
+            f"{f}: trial {trial} learned from a trial {trial - 1} that is not this map's trial "
+            f"{trial - 1} (its {' and '.join(differ)} differ{'s' if len(differ) == 1 else ''} "
+            f"from what trial {trial} recorded): a trial copied from another copy of the map, "
+            f"or trial {trial - 1} replaced since; put back the trial {trial - 1} it learned "
+            f"from, or re-run trial {trial} with --force")
 
 
 def log_identity(key: str, path: Path) -> dict[str, Any]:
