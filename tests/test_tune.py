@@ -174,3 +174,17 @@ def test_every_grid_holds_the_laws_defaults():
         for name, values in grid.items():
             assert defaults[name] in values, (law, name, values)
             assert min(values) < defaults[name] < max(values), (law, name, values)
+
+
+def test_an_unknown_setting_is_not_written_and_names_the_nearest(tmp_path):
+    """write_tuning listed unknown settings without the nearest known one, unlike every other
+    "unknown key" message (one rule: validation.nearest)."""
+    import pytest
+
+    from vtr_cli.errors import ScenarioError
+    from vtr_cli.tuning import write_tuning
+
+    with pytest.raises(ScenarioError, match=r"tuning.json: unknown \[ilc\] setting 'lookahed' "
+                       r"\(did you mean 'lookahead'\?\)"):
+        write_tuning(tmp_path, {"lookahed": 3})
+    assert not (tmp_path / "tuning.json").exists()

@@ -25,11 +25,12 @@ TUNING_FIELDS = {"ilc": sc.mapping}  # its [ilc] keys are checked as a scenario'
 
 def write_tuning(map_dir: Path, settings: dict) -> Path:
     """Store [ilc] settings in a map, for ``vtr repeat`` to use on it."""
-    fields = {f.name for f in dataclasses.fields(IlcParams)}
-    unknown = set(settings) - fields
-    if unknown:
-        raise ScenarioError(f"unknown [ilc] settings: {', '.join(sorted(unknown))}")
     path = Path(map_dir) / TUNING_FILE
+    fields = [f.name for f in dataclasses.fields(IlcParams)]
+    for key in settings:
+        if key not in fields:
+            raise ScenarioError(f"{path}: unknown [ilc] setting {key!r} (did you mean "
+                                f"{sc.nearest(key, fields)!r}?); nothing was written")
     atomic_write_text(path, dump_json({"format": TUNING_FORMAT, "version": TUNING_VERSION,
                                        "ilc": settings}))
     return path

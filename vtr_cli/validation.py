@@ -188,6 +188,38 @@ number_text = _predicate("a string of a number", lambda v: _NUMBER_TEXT.fullmatc
 json_object_text = _predicate("a string of a JSON object", _json_object)
 
 
+@functools.cache
+def bounded(base: str, minimum: float | None = None, above: bool = False,
+            maximum: float | None = None) -> Kind:
+    """A number (``base`` "float") or an integer ("int") from ``minimum`` (``above``: greater
+    than it) to ``maximum``, either None for no bound; one kind per bounds."""
+    bounds = [b for b in ((at.Gt(minimum) if above else at.Ge(minimum))
+                          if minimum is not None else None,
+                          at.Le(maximum) if maximum is not None else None) if b is not None]
+    return Kind(_SAYS[{"float": float, "int": int}[base]],
+                (_number_type if base == "float" else _int_type)(*bounds))
+
+
+# a pydantic error type -> what a value must be, with its context (the bound)
+_MUST = {"greater_than": "> {gt:g}", "greater_than_equal": ">= {ge:g}",
+         "less_than": "< {lt:g}", "less_than_equal": "<= {le:g}", "finite_number": "finite"}
+
+
+def problem(kind: Kind, value: Any) -> str | None:
+    """What is wrong with ``value`` as a ``kind``, as a scenario's message says it (``must be a
+    number, got 'slow'``, ``must be >= 2, got 1``); None when it is one."""
+    from pydantic import ValidationError
+
+    try:
+        _adapter(kind).validate_python(value, strict=True)
+    except ValidationError as exc:
+        err = exc.errors(include_url=False)[0]
+        must = _MUST.get(err["type"])
+        return f"must be {must.format(**err.get('ctx', {})) if must else kind.says}, " \
+               f"got {value!r}"
+    return None
+
+
 class Record(Kind):
     """A nested object whose ``fields`` (all optional) are checked, and no other key."""
 

@@ -96,3 +96,14 @@ def test_params_files_are_validated_like_scenarios(tmp_path):
         load_tuning(p)
     p.write_text(SMALL_SCENARIO)
     assert load_tuning(p)[2]["max_yaw_rate_dps"] == 60.0
+
+
+def test_a_number_past_any_quantity_is_refused_as_in_a_document():
+    """Every number vtr reads is checked by one model (vtr_cli.validation): a scenario's too is
+    bounded by MAX_NUMBER, what no quantity in its unit comes near (1e300 m of wall height was
+    accepted, and its squares overflow)."""
+    from vtr_cli.validation import MAX_NUMBER
+
+    bad(SMALL_SCENARIO + "[world]\nwall_height_m = 1e300\n", "[world] wall_height_m",
+        f"<= {MAX_NUMBER:g}")
+    bad(SMALL_SCENARIO.replace("seed = 7", "seed = true"), "seed", "integer")

@@ -23,7 +23,7 @@ from vtr_cli.params import PLANT_LIMITS, ControllerParams, IlcParams, TeachParam
 from vtr_cli.sim.budget import budget_problem, ground_grid, run_cost
 from vtr_cli.sim.sun import daylight_hours
 from vtr_cli.store.table import read_text
-from vtr_cli.validation import bounds_of, nearest
+from vtr_cli.validation import bounded, bounds_of, nearest, problem
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -206,8 +206,8 @@ class _Reader:
         self.known: set[str] = set()  # every key the parser asked for, present or not
         self.children: list[_Reader] = []
 
-    def fail(self, key: str, problem: str) -> ScenarioError:
-        return ScenarioError(f"{self.source}: {self.prefix}{key} {problem}")
+    def fail(self, key: str, what: str) -> ScenarioError:
+        return ScenarioError(f"{self.source}: {self.prefix}{key} {what}")
 
     def has(self, key: str) -> bool:
         self.known.add(key)
@@ -242,18 +242,10 @@ class _Reader:
                 raise self.fail(key, "is missing: add it (a number)")
             return default
         value = self.table[key]
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(key, f"must be a number, got {value!r}")
-        value = float(value)
-        if not math.isfinite(value):
-            raise self.fail(key, f"must be finite, got {value!r}")
-        if positive and value <= 0:
-            raise self.fail(key, f"must be > 0, got {value!r}")
-        if minimum is not None and value < minimum:
-            raise self.fail(key, f"must be >= {minimum:g}, got {value!r}")
-        if maximum is not None and value > maximum:
-            raise self.fail(key, f"must be <= {maximum:g}, got {value!r}")
-        return value
+        kind = bounded("float", 0.0 if positive else minimum, positive, maximum)
+        if (wrong := problem(kind, value)) is not None:
+            raise self.fail(key, wrong)
+        return float(value)
 
     def integer(self, key: str, default: int | None = None, *, minimum: int | None = None,
                 maximum: int | None = None) -> int:
@@ -263,12 +255,8 @@ class _Reader:
                 raise self.fail(key, "is missing: add it (an integer)")
             return default
         value = self.table[key]
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.fail(key, f"must be an integer, got {value!r}")
-        if minimum is not None and value < minimum:
-            raise self.fail(key, f"must be >= {minimum}, got {value!r}")
-        if maximum is not None and value > maximum:
-            raise self.fail(key, f"must be <= {maximum}, got {value!r}")
+        if (wrong := problem(bounded("int", minimum, False, maximum), value)) is not None:
+            raise self.fail(key, wrong)
         return value
 
     def string(self, key: str, default: str | None = None) -> str:
