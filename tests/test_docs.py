@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 
 from tests.helpers.cli import vtr
-from tests.helpers.docs import NAME, documented
+from tests.helpers.docs import NAME, documented, summary_records
 from tests.helpers.scenarios import SMALL_SCENARIO
 from vtr_cli.repeat import RepeatConfig, SpeedAuto, repeat
 from vtr_cli.store.mapstore import Vertices, load_map, write_map
@@ -84,7 +84,7 @@ def test_vertices_columns(written):
 def test_summary_fields(written):
     docs = [json.loads((t / "summary.json").read_text()) for t in _trials(written)]
     check("trials/NNNN/summary.json", set().union(*docs))
-    for key in ("controller", "ilc_params", "plant_model", "speed_auto"):
+    for key in summary_records():
         check_nested("trials/NNNN/summary.json", key,
                      set().union(*(d[key] for d in docs if key in d)))
 

@@ -127,3 +127,34 @@ def test_speed_auto_slows_down_after_an_intervention(small_map, small_scenario):
     assert r2.speed_mps == pytest.approx(0.5) and r2.interventions > 0
     r3 = run(small_map, small_scenario, 3, speed_auto=auto)
     assert r3.speed_mps == pytest.approx(0.4)
+
+
+def test_the_result_returned_is_the_summary_read_back(small_map, small_scenario):
+    """One summary type written, read and returned: every field of the result but what only the
+    run knows is a field of the summary model, with the value the trial store reads back,
+    including which trial the feedforward was learned from."""
+    import dataclasses
+    import math
+
+    from vtr_cli.repeat import RUN_FIELDS, RepeatResult
+    from vtr_cli.store.trials import (
+        SUMMARY_FIELDS,
+        SUMMARY_FIGURES,
+        SUMMARY_OPTIONAL,
+        read_summary,
+    )
+
+    repeat(RepeatConfig(map_dir=small_map, scenario_path=small_scenario, trial=1))
+    result = repeat(RepeatConfig(map_dir=small_map, scenario_path=small_scenario, trial=2))
+    stored = read_summary(load_map(small_map), 2)
+    fields = {f.name: f for f in dataclasses.fields(RepeatResult)}
+    summary_model = {**SUMMARY_FIELDS, **SUMMARY_OPTIONAL, **SUMMARY_FIGURES}
+    assert set(fields) - set(RUN_FIELDS) <= set(summary_model)
+    for name in set(fields) - set(RUN_FIELDS):
+        got = getattr(result, name)
+        want = stored.get(name, fields[name].default if fields[name].default_factory is
+                          dataclasses.MISSING else fields[name].default_factory())
+        same = (isinstance(got, float) and isinstance(want, float) and math.isnan(got)
+                and math.isnan(want)) or got == want
+        assert same, (name, got, want)
+    assert result.learned_from == stored["learned_from"] and result.learned_from["trial"] == 1

@@ -184,6 +184,8 @@ class RepeatResult:
     experiences_dropped: int = 0
     experiences_total: int = 0
     experiences_bytes: int = 0
+    # the trial whose memory the feedforward came from, and its digests (summary.json's)
+    learned_from: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -279,11 +281,21 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
                 restore_trials(moved)  # a failed write (disk full, ...) loses nothing
                 raise
             drop_trials(moved)
-    fields = {f.name for f in dataclasses.fields(RepeatResult)}
-    return RepeatResult(
-        trial=cfg.trial, trial_dir=str(folder), wall_time_s=time.perf_counter() - t0,
-        discarded_trials=discard, **{k: v for k, v in summary.items() if k in fields},
-    )
+    return result_of(read_summary(vmap, cfg.trial), folder, time.perf_counter() - t0, discard)
+
+
+# what a RepeatResult holds besides its summary's fields: of the run, not of the stored trial
+RUN_FIELDS = ("trial_dir", "wall_time_s", "discarded_trials")
+
+
+def result_of(summary: dict, folder: Path, wall_time_s: float,
+              discarded: list[int]) -> RepeatResult:
+    """The result of a repeat: the summary as the trial store read it back (the one summary
+    type written, read and returned), with what the run knows besides."""
+    fields = {f.name for f in dataclasses.fields(RepeatResult)} - set(RUN_FIELDS)
+    return RepeatResult(trial_dir=str(folder), wall_time_s=wall_time_s,
+                        discarded_trials=discarded,
+                        **{k: v for k, v in summary.items() if k in fields})
 
 
 @contextlib.contextmanager

@@ -31,3 +31,13 @@ def documented(title: str) -> dict[str, str]:
     rows = table_rows(section(title))
     assert rows, f"FORMAT.md's {title} section has no table"
     return rows
+
+
+def summary_records() -> dict[str, dict]:
+    """The nested objects of the summary model (``controller``, ``learned_from``, ...) and their
+    fields, found by walking the model, so that a record added to it is checked here too."""
+    from vtr_cli.store.trials import SUMMARY_FIELDS, SUMMARY_FIGURES, SUMMARY_OPTIONAL
+    from vtr_cli.validation import Record
+
+    model = {**SUMMARY_FIELDS, **SUMMARY_OPTIONAL, **SUMMARY_FIGURES}
+    return {k: kind.fields for k, kind in model.items() if isinstance(kind, Record)}

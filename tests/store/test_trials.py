@@ -204,12 +204,11 @@ def test_a_gap_in_trial_numbers_says_what_is_there_and_what_is_missing(tmp_path)
 def _documented_summary_fields():
     """Every key docs/FORMAT.md names for summary.json, and the keys of its nested objects
     (tests/test_docs.py checks that these are all the writers produce)."""
-    from tests.helpers.docs import NAME, documented
+    from tests.helpers.docs import NAME, documented, summary_records
 
     rows = documented("trials/NNNN/summary.json")
     top = [k for k in rows if k not in ("format", "version", "sha256")]
-    nested = [(k, sub) for k in ("controller", "ilc_params", "plant_model", "speed_auto")
-              for sub in NAME.findall(rows[k])]
+    nested = [(k, sub) for k in summary_records() for sub in NAME.findall(rows[k])]
     return top, nested
 
 

@@ -10,7 +10,7 @@ import shutil
 import numpy as np
 import pytest
 
-from tests.helpers.docs import NAME, documented
+from tests.helpers.docs import NAME, documented, summary_records
 from vtr_cli.errors import IlcMemoryError, MapFormatError, ScenarioError
 from vtr_cli.store.experiences import (
     EXPERIENCES_DIR,
@@ -27,6 +27,7 @@ from vtr_cli.store.mapstore import (
     CAMERA_FIELDS,
     CAMERA_OPTIONAL,
     GRAVITY_FIELDS,
+    LOG_IDENTITY_FIELDS,
     MAP_FILE,
     MAP_VERSION,
     RECORDED_BY_FIELDS,
@@ -315,15 +316,16 @@ def test_the_documented_keys_are_the_readers_known_keys():
     identity = {"format", "version", "sha256"}
     rows = documented("map.json")
     assert set(rows) - identity == {*MAP_FIELDS, *MAP_OPTIONAL}
-    for key, known in (("source", {**SOURCE_FIELDS, **GRAVITY_FIELDS, **RECORDED_BY_FIELDS}),
+    for key, known in (("source", {**SOURCE_FIELDS, **GRAVITY_FIELDS, **RECORDED_BY_FIELDS,
+                                   **LOG_IDENTITY_FIELDS}),
                        ("camera", {**CAMERA_FIELDS, **CAMERA_OPTIONAL, **CALIBRATION_FIELDS,
                                    **CALIBRATION_OPTIONAL}),
                        ("keyframes", DESCRIPTION_FIELDS)):
         assert set(known) - identity <= set(NAME.findall(rows[key])), key
     summary = documented("trials/NNNN/summary.json")
     assert set(summary) - identity == {*SUMMARY_FIELDS, *SUMMARY_OPTIONAL, *SUMMARY_FIGURES}
-    for key in ("controller", "ilc_params", "plant_model", "speed_auto"):
-        assert set(NAME.findall(summary[key])) == set(SUMMARY_OPTIONAL[key].fields), key
+    for key, fields in summary_records().items():
+        assert set(NAME.findall(summary[key])) == set(fields), key
     assert set(documented("trials/NNNN/steps.meta.json")) - identity == set(STEPS_META)
     assert set(documented("tuning.json")) - identity == set(TUNING_FIELDS)
     for title, known in (("vertices.csv", (*VERTEX_COLUMNS, *VERTEX_OPTIONAL)),
