@@ -73,13 +73,7 @@ class Kind:
         return self.build()
 
     def __call__(self, value: Any) -> bool:
-        from pydantic import ValidationError
-
-        try:
-            _adapter(self).validate_python(value, strict=True)
-        except ValidationError:
-            return False
-        return True
+        return problem(self, value) is None
 
 
 @functools.cache
@@ -133,12 +127,6 @@ def optional(kind: Kind) -> Kind:
 
 number_or_null = Kind(f"a number within +-{MAX_NUMBER:g} or null",
                       lambda: number.annotation | None)
-
-
-def within(minimum: float, maximum: float, above: bool = False) -> Kind:
-    """A finite number from ``minimum`` to ``maximum`` (``above``: greater than ``minimum``)."""
-    return Kind(f"a number {'>' if above else '>='} {minimum:g} and <= {maximum:g}",
-                _number_type(at.Gt(minimum) if above else at.Ge(minimum), at.Le(maximum)))
 
 
 def numbers(n: int) -> Kind:
@@ -372,20 +360,3 @@ def _walk(rec: Record, doc: Any, loc: tuple) -> tuple[list[str], Record, Any]:
         path.append(part)
         value = value.get(part)
     return path, holder, value
-
-
-def first_unknown(doc: Mapping[str, Any], fields: Mapping[str, Kind], extra: tuple = (),
-                  prefix: str = "") -> tuple[str, str] | None:
-    """The first key of ``doc`` that is neither in ``fields`` nor ``extra`` (inside a present
-    :func:`record` field, one not among its fields, named ``outer.inner``), with the nearest
-    known key; None when all are known."""
-    known = (*fields, *extra)
-    for key in doc:
-        if key not in known:
-            return f"{prefix}{key}", nearest(key, known)
-    for key, kind in fields.items():
-        if isinstance(kind, Record) and isinstance(doc.get(key), dict):
-            if (odd := first_unknown(doc[key], kind.fields, (), f"{prefix}{key}.")) is not None:
-                return odd
-    return None
-

@@ -23,7 +23,7 @@ from vtr_cli.params import PLANT_LIMITS, ControllerParams, IlcParams, TeachParam
 from vtr_cli.sim.budget import budget_problem, ground_grid, run_cost
 from vtr_cli.sim.sun import daylight_hours
 from vtr_cli.store.table import read_text
-from vtr_cli.validation import bounded, bounds_of, nearest, problem
+from vtr_cli.validation import bounded, bounds_of, flag, nearest, problem
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -273,8 +273,8 @@ class _Reader:
     def boolean(self, key: str, default: bool) -> bool:
         self.known.add(key)
         value = self.table.get(key, default)
-        if not isinstance(value, bool):
-            raise self.fail(key, f"must be true or false, got {value!r}")
+        if (wrong := problem(flag, value)) is not None:
+            raise self.fail(key, wrong)
         return value
 
     def sub(self, key: str, required: bool = True) -> _Reader:

@@ -32,12 +32,13 @@ from vtr_cli.store.atomic import (
     staged_dir,
 )
 from vtr_cli.store.mapstore import VtrMap
+from vtr_cli.store.regular import open_regular
 from vtr_cli.store.table import (
+    MAX_HEADER_CHARS,
     MAX_TABLE_BYTES,
     dump_json,
     read_json,
     read_table,
-    read_text,
     write_table,
 )
 
@@ -403,10 +404,11 @@ def predecessor(vmap: VtrMap, trial: int) -> dict[str, Any]:
     d = trial_dir(vmap, before)
     fix = f"re-run trial {before} with --force"
     doc = read_json(d / SUMMARY_FILE, SUMMARY_FORMAT, SUMMARY_VERSION, MapFormatError, fix)
-    first = read_text(d / MEMORY_FILE, MapFormatError, f"missing; {fix}", MAX_TABLE_BYTES,
-                      "table").partition("\n")[0]
+    with open_regular(d / MEMORY_FILE, "table", MAX_TABLE_BYTES, MapFormatError,
+                      missing=f"missing; {fix}") as fh:  # its header line only
+        first = fh.readline(MAX_HEADER_CHARS + 1)
     try:
-        memory = json.loads(first[2:]).get("sha256") if first.startswith("# ") else None
+        memory = json.loads(first[2:]).get("sha256") if first.startswith(b"# ") else None
     except (ValueError, RecursionError, AttributeError):
         memory = None  # a damaged memory: no digest, which no recorded one matches
     return {"trial": before, "summary_sha256": doc.get("sha256"),
