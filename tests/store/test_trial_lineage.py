@@ -105,3 +105,22 @@ def test_a_version_1_summary_reads_unchecked_and_holds_no_learned_from(small_map
     f.write_text(dump_json({**doc, "version": 2}))  # version 2 without it: damaged
     with pytest.raises(MapFormatError, match="no 'learned_from'"):
         read_summary(vmap, 2)
+
+
+def test_vtr_repeat_refuses_to_learn_on_a_history_with_a_trial_replaced(small_map,
+                                                                        small_scenario):
+    """The real command: trial 3 would learn from a trial 2 whose own predecessor was replaced
+    by a copy's: one line naming the file and the fix, exit 1, and nothing written."""
+    from tests.helpers.cli import one_line_error, vtr
+
+    copy = shutil.copytree(small_map, small_map.parent / "copy")
+    for m, t, speed in ((small_map, 1, 0.5), (small_map, 2, 0.5), (copy, 1, 0.4)):
+        assert vtr("repeat", "--sim", small_scenario, "--map", m, "--trial", t,
+                   "--speed", speed).returncode == 0
+    here = load_map(small_map)
+    shutil.rmtree(trial_dir(here, 1))
+    shutil.copytree(trial_dir(load_map(copy), 1), trial_dir(here, 1))
+    one_line_error(vtr("repeat", "--sim", small_scenario, "--map", small_map, "--trial", 3),
+                   1, "0002/summary.json", "trial 2 learned from a trial 1 that is not",
+                   "--force")
+    assert not trial_dir(here, 3).exists()
