@@ -26,7 +26,7 @@ from vtr_cli.logs.stereo import StereoOptions
 from vtr_cli.logs.writer import LogWriter
 from vtr_cli.logtruth import add_log_truth
 from vtr_cli.metrics import error_figures
-from vtr_cli.params import PLANT_LIMITS, ControllerParams, IlcParams
+from vtr_cli.params import PLANT_LIMITS, ControllerParams, IlcParams, SpeedAuto
 from vtr_cli.record import Recorder, sim_metadata
 from vtr_cli.sim.drive import drive_repeat
 from vtr_cli.sim.passcam import PassCamera
@@ -67,31 +67,6 @@ if TYPE_CHECKING:
     from vtr_cli.vision.reloc import ExperienceCollector
 
 log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class SpeedAuto:
-    """``--speed auto``: the paper's experiment 2 done by vtr. Trial 1 runs at ``start_mps``
-    (None: the teach pass's speed); each later trial raises the last one's speed by
-    ``step_mps`` if that trial stayed within ``max_lateral_error_m`` without interventions,
-    lowers it by a step if it intervened or exceeded the bound by half again, and holds it
-    otherwise; never above ``max_mps``."""
-
-    start_mps: float | None = None
-    step_mps: float = 0.1
-    max_lateral_error_m: float = 0.25
-    max_mps: float = 1.0
-
-    def next_speed(self, last: dict | None, start_mps: float) -> float:
-        """This trial's speed from the last trial's summary (None for trial 1)."""
-        if last is None:
-            return min(start_mps, self.max_mps)
-        v, err = float(last["speed_mps"]), float(last["max_lateral_error_m"])
-        if last.get("interventions", 0) > 0 or err > 1.5 * self.max_lateral_error_m:
-            return max(v - self.step_mps, min(start_mps, self.max_mps))
-        if err <= self.max_lateral_error_m:
-            return min(round(v + self.step_mps, 6), self.max_mps)
-        return v
 
 
 @dataclass(frozen=True)

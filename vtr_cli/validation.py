@@ -27,6 +27,7 @@ import json
 import math
 import os
 import re
+import types
 import typing
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any
@@ -231,7 +232,12 @@ _SAYS = {float: "a number", int: "an integer", bool: "true or false", str: "a st
 
 def kind_of(annotation: Any) -> Kind:
     """The kind of a dataclass field annotated ``float``, ``int``, ``bool``, ``str`` or
-    ``Annotated[...]`` of one with annotated_types bounds (``Ge``, ``Gt``, ``Le``, ``Lt``)."""
+    ``Annotated[...]`` of one with annotated_types bounds (``Ge``, ``Gt``, ``Le``, ``Lt``), or
+    one of those ``| None``."""
+    args = typing.get_args(annotation)
+    if typing.get_origin(annotation) in (typing.Union, types.UnionType) and type(None) in args:
+        (inner,) = [a for a in args if a is not type(None)]
+        return optional(kind_of(inner))
     base, bounds = annotation, ()
     if typing.get_origin(annotation) is typing.Annotated:
         base, *bounds = typing.get_args(annotation)

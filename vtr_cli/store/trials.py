@@ -24,7 +24,7 @@ import pandas as pd
 
 from vtr_cli import validation as sc
 from vtr_cli.errors import IlcMemoryError, LogError, MapFormatError, TrialError
-from vtr_cli.params import ControllerParams, IlcParams, PlantBounds
+from vtr_cli.params import ControllerParams, IlcParams, PlantBounds, SpeedAuto
 from vtr_cli.store.atomic import (
     atomic_write_text,
     fsync_dir,
@@ -75,8 +75,7 @@ SUMMARY_FIELDS = {"map_id": sc.text, "trial": sc.count, "speed_mps": sc.number_o
 _GAINS = sc.fields_of(ControllerParams)
 _ILC = sc.fields_of(IlcParams)
 _PLANT = sc.fields_of(PlantBounds)
-_SPEED_AUTO = {"start_mps": sc.number_or_null, "step_mps": sc.number,
-               "max_lateral_error_m": sc.number, "max_mps": sc.number}
+_SPEED_AUTO = sc.fields_of(SpeedAuto)
 # the trial whose memory a trial's feedforward came from (0: the empty memory) and the digests
 # of that trial's summary and memory (their sha256 checksums; null for trial 0)
 LEARNED_FROM_FIELDS = {"trial": sc.count, "summary_sha256": sc.optional(sc.hex_digest(64)),
