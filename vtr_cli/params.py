@@ -12,19 +12,26 @@ from typing import Annotated
 
 from annotated_types import Ge, Gt, Le
 
+# a robot's (plant's) parameters, wherever one is read (a scenario's [robot], a --params
+# [plant], a summary's plant_model): 1000 Hz is past any ground robot's control loop, 5 s of
+# delay and 10 s of lag past any teleoperated one, and the convergence check's band grows with
+# rate x delay (a summary at 1e6 Hz never finished)
+ControlRateHz = Annotated[float, Gt(0.0), Le(1000.0)]
+DelayS = Annotated[float, Ge(0.0), Le(5.0)]
+LagS = Annotated[float, Ge(0.0), Le(10.0)]
+YawGain = Annotated[float, Gt(0.0), Le(5.0)]
+Understeer = Annotated[float, Ge(0.0), Le(100.0)]
+
 
 @dataclass(frozen=True)
 class PlantBounds:
-    """The bounds of a robot's (plant's) parameters wherever one is read (a scenario's [robot],
-    a --params [plant], a summary's plant_model): 1000 Hz is past any ground robot's control
-    loop, 5 s of delay and 10 s of lag past any teleoperated one, and the convergence check's
-    band grows with rate x delay (a summary at 1e6 Hz never finished)."""
+    """The plant parameters a summary records (``plant_model``), with their bounds."""
 
-    control_rate_hz: Annotated[float, Gt(0.0), Le(1000.0)] = 10.0
-    delay_s: Annotated[float, Ge(0.0), Le(5.0)] = 0.0
-    lag_s: Annotated[float, Ge(0.0), Le(10.0)] = 0.0
-    yaw_gain: Annotated[float, Gt(0.0), Le(5.0)] = 1.0
-    understeer: Annotated[float, Ge(0.0), Le(100.0)] = 0.0
+    control_rate_hz: ControlRateHz = 10.0
+    delay_s: DelayS = 0.0
+    lag_s: LagS = 0.0
+    yaw_gain: YawGain = 1.0
+    understeer: Understeer = 0.0
 
 
 def _limits() -> dict[str, tuple[float, float, bool]]:

@@ -11,15 +11,27 @@ import dataclasses
 import hashlib
 import math
 import sys
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
+from annotated_types import Ge, Gt, Le
 
 from vtr_cli.control.laws import REGISTRY
 from vtr_cli.errors import ScenarioError
-from vtr_cli.params import PLANT_LIMITS, ControllerParams, IlcParams, TeachParams
+from vtr_cli.params import (
+    PLANT_LIMITS,
+    ControllerParams,
+    ControlRateHz,
+    DelayS,
+    IlcParams,
+    LagS,
+    TeachParams,
+    Understeer,
+    YawGain,
+)
 from vtr_cli.sim.budget import budget_problem, ground_grid, run_cost
 from vtr_cli.sim.sun import daylight_hours
 from vtr_cli.store.table import read_text
@@ -44,16 +56,16 @@ MAX_TRIAL_SPEEDS = 1_000
 class RobotParams:
     """Plant of the simulated skid-steer robot (see ``vtr_cli.sim.robot`` for the model)."""
 
-    control_rate_hz: float
-    lag_s: float
-    delay_s: float
-    yaw_gain: float
-    understeer: float
-    max_yaw_rate_dps: float
-    accel_mps2: float = 0.5
-    slope_yaw_per_m: float = 0.8
-    slope_yaw_speed_s_per_m: float = 1.0
-    slope_slip: float = 0.05
+    control_rate_hz: ControlRateHz
+    lag_s: LagS
+    delay_s: DelayS
+    yaw_gain: YawGain
+    understeer: Understeer
+    max_yaw_rate_dps: Annotated[float, Gt(0.0), Le(720.0)]
+    accel_mps2: Annotated[float, Gt(0.0), Le(20.0)] = 0.5
+    slope_yaw_per_m: Annotated[float, Ge(0.0)] = 0.8
+    slope_yaw_speed_s_per_m: Annotated[float, Ge(0.0)] = 1.0
+    slope_slip: Annotated[float, Ge(0.0), Le(1.0)] = 0.05
 
 
 @dataclass(frozen=True)
@@ -136,10 +148,11 @@ class LightParams:
     ``time_of_day_h + N * hours_per_trial``; an hour outside the day's daylight is refused.
     """
 
-    time_of_day_h: float = 12.0
-    hours_per_trial: float = 0.0
-    latitude_deg: float = 50.0
-    day_of_year: int = 172  # midsummer: at 50 N sunrise about 04:00, sunset about 20:00
+    time_of_day_h: Annotated[float, Ge(0.0), Le(24.0)] = 12.0
+    hours_per_trial: Annotated[float, Ge(-24.0), Le(24.0)] = 0.0
+    latitude_deg: Annotated[float, Ge(-90.0), Le(90.0)] = 50.0
+    # midsummer: at 50 N sunrise about 04:00, sunset about 20:00
+    day_of_year: Annotated[int, Ge(1), Le(366)] = 172
 
     def hour_for_trial(self, trial: int, override_h: float | None = None,
                        source: str = "<memory>") -> float:
@@ -234,7 +247,7 @@ class _Reader:
 
     def number(
         self, key: str, default: float | None = None, *, minimum: float | None = None,
-        positive: bool = False, maximum: float | None = None,
+        positive: bool = False, maximum: float | None = None, above: bool = False,
     ) -> float:
         self.known.add(key)
         if key not in self.table:
@@ -242,7 +255,7 @@ class _Reader:
                 raise self.fail(key, "is missing: add it (a number)")
             return default
         value = self.table[key]
-        kind = bounded("float", 0.0 if positive else minimum, positive, maximum)
+        kind = bounded("float", 0.0 if positive else minimum, positive or above, maximum)
         if (wrong := problem(kind, value)) is not None:
             raise self.fail(key, wrong)
         return float(value)
@@ -382,19 +395,22 @@ def _tuning(top: _Reader) -> tuple[ControllerParams, IlcParams]:
 
 
 def _section(r: _Reader, cls: type) -> Any:
-    """A parameter dataclass (``params.IlcParams``, ...) from its section, each field of its
-    type within the dataclass's bounds (``validation.bounds_of``), its default where absent."""
+    """A parameter dataclass (``params.IlcParams``, ``RobotParams``, ...) from its section,
+    each field of its type within the dataclass's bounds (``validation.bounds_of``), its
+    default where absent (a field without one must be there)."""
+    hints = typing.get_type_hints(cls, include_extras=True)
     values: dict[str, Any] = {}
     for f in dataclasses.fields(cls):
-        default = getattr(cls, f.name)
+        default = None if f.default is dataclasses.MISSING else f.default
+        base = hints[f.name]
+        base = typing.get_args(base)[0] if typing.get_origin(base) is Annotated else base
         lo, hi, above = bounds_of(cls, f.name)
-        if isinstance(default, bool):
+        if base is bool:
             values[f.name] = r.boolean(f.name, default)
-        elif isinstance(default, int):
+        elif base is int:
             values[f.name] = r.integer(f.name, default, minimum=lo, maximum=hi)
-        elif isinstance(default, float):
-            values[f.name] = r.number(f.name, default, minimum=None if above else lo,
-                                      positive=above and lo == 0, maximum=hi)
+        elif base is float:
+            values[f.name] = r.number(f.name, default, minimum=lo, above=above, maximum=hi)
         else:
             values[f.name] = r.string(f.name, default)
     return cls(**values)
@@ -408,16 +424,7 @@ def _plant_number(r: _Reader, key: str, default: float | None = None) -> float:
 
 def _robot(r: _Reader) -> RobotParams:
     """The [robot] section."""
-    return RobotParams(
-        **{k: _plant_number(r, k) for k in PLANT_LIMITS},
-        max_yaw_rate_dps=r.number("max_yaw_rate_dps", positive=True, maximum=720.0),
-        accel_mps2=r.number("accel_mps2", RobotParams.accel_mps2, positive=True, maximum=20.0),
-        slope_yaw_per_m=r.number("slope_yaw_per_m", RobotParams.slope_yaw_per_m, minimum=0.0),
-        slope_yaw_speed_s_per_m=r.number(
-            "slope_yaw_speed_s_per_m", RobotParams.slope_yaw_speed_s_per_m, minimum=0.0
-        ),
-        slope_slip=r.number("slope_slip", RobotParams.slope_slip, minimum=0.0, maximum=1.0),
-    )
+    return _section(r, RobotParams)
 
 
 def robot_from_table(table: Any, source: str) -> RobotParams:
@@ -482,15 +489,7 @@ def validated_ilc(base: IlcParams, settings: dict, source: str) -> IlcParams:
 
 def _light(li: _Reader) -> LightParams:
     """The optional [light] section; the teach pass's hour must lie in daylight."""
-    light = LightParams(
-        time_of_day_h=li.number("time_of_day_h", LightParams.time_of_day_h, minimum=0.0,
-                                maximum=24.0),
-        hours_per_trial=li.number("hours_per_trial", LightParams.hours_per_trial,
-                                  minimum=-24.0, maximum=24.0),
-        latitude_deg=li.number("latitude_deg", LightParams.latitude_deg, minimum=-90.0,
-                               maximum=90.0),
-        day_of_year=li.integer("day_of_year", LightParams.day_of_year, minimum=1, maximum=366),
-    )
+    light = _section(li, LightParams)
     light.hour_for_trial(0, source=li.source)
     return light
 
