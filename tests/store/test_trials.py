@@ -299,3 +299,20 @@ def test_a_map_with_nothing_set_aside_says_nothing(small_map, caplog):
     with caplog.at_level(logging.WARNING):
         assert list_trials(vmap) == [1, 2, 3]
     assert not [r for r in caplog.records if r.levelno >= logging.WARNING]
+
+
+def test_a_recorded_setting_outside_the_scenario_bounds_is_refused(small_map):
+    """A summary's settings are held to the one table of bounds a scenario's keys have
+    (params.py): eq. (2) learns nothing at lookahead 1, which no scenario accepts, so no trial
+    records it; before, any integer >= 0 passed."""
+    import dataclasses
+
+    from vtr_cli.params import IlcParams
+
+    vmap = load_map(small_map)
+    bad = {**dataclasses.asdict(IlcParams()), "lookahead": 1}
+    with pytest.raises(TrialError, match=r"'ilc_params.lookahead' is 1, not an integer >= 2 "
+                       r"and <= 100"):
+        write_trial(vmap, 1, {"speed_mps": 0.35, "ilc_params": bad}, steps_frame(),
+                    Memory.empty(vmap))
+    assert list_trials(vmap) == []
