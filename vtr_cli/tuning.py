@@ -8,10 +8,10 @@ import logging
 import os
 from pathlib import Path
 
+from vtr_cli import validation as sc
 from vtr_cli.errors import ScenarioError
 from vtr_cli.params import IlcParams
 from vtr_cli.sim.scenario import validated_ilc
-from vtr_cli.store import schema as sc
 from vtr_cli.store.atomic import atomic_write_text
 from vtr_cli.store.table import dump_json, read_json
 
@@ -25,11 +25,12 @@ TUNING_FIELDS = {"ilc": sc.mapping}  # its [ilc] keys are checked as a scenario'
 
 def write_tuning(map_dir: Path, settings: dict) -> Path:
     """Store [ilc] settings in a map, for ``vtr repeat`` to use on it."""
-    fields = {f.name for f in dataclasses.fields(IlcParams)}
-    unknown = set(settings) - fields
-    if unknown:
-        raise ScenarioError(f"unknown [ilc] settings: {', '.join(sorted(unknown))}")
     path = Path(map_dir) / TUNING_FILE
+    fields = [f.name for f in dataclasses.fields(IlcParams)]
+    for key in settings:
+        if key not in fields:
+            raise ScenarioError(f"{path}: unknown [ilc] setting {key!r} (did you mean "
+                                f"{sc.nearest(key, fields)!r}?); nothing was written")
     atomic_write_text(path, dump_json({"format": TUNING_FORMAT, "version": TUNING_VERSION,
                                        "ilc": settings}))
     return path

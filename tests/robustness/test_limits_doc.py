@@ -20,7 +20,7 @@ from vtr_cli.errors import LogError
 from vtr_cli.logs import bags, base, images, reader, stereo
 from vtr_cli.logs.messages import CAMERA_INFO, COMPRESSED_IMAGE, IMAGE, MSGDEFS, header
 from vtr_cli.logs.writer import camera_info_fields
-from vtr_cli.store.schema import MAX_STAMP_NS
+from vtr_cli.validation import MAX_STAMP_NS
 
 PAGE = Path(__file__).parents[2] / "docs" / "guide" / "errors.md"
 

@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tests.helpers.store import edit_steps
+from tests.helpers.store import edit_steps, steps_frame
 from vtr_cli.errors import IlcMemoryError, MapFormatError, TrialError
 from vtr_cli.model.memory import Memory
 from vtr_cli.store.mapstore import load_map
@@ -37,16 +37,6 @@ def test_numbering_rules(tmp_path):
     assert trials_to_discard([1, 2, 3], 2, True, tmp_path) == [2, 3]
     with pytest.raises(TrialError, match="start at 1"):
         trials_to_discard([], 0, False, tmp_path)
-
-
-def steps_frame(n=5) -> pd.DataFrame:
-    return pd.DataFrame({
-        "step": range(n), "time_s": np.arange(n) * 0.1, "vertex": range(n),
-        "distance_m": np.arange(n) * 0.2, "longitudinal_error_m": 0.0,
-        "lateral_error_m": np.linspace(0, 0.1, n), "heading_error_rad": 0.01,
-        "speed_mps": 0.35, "omega_fb_radps": 0.0, "omega_ff_radps": 0.0,
-        "omega_cmd_radps": 0.0, "status": "localized",
-    })
 
 
 def test_trial_round_trip_and_memory_identity(small_map):
@@ -214,12 +204,11 @@ def test_a_gap_in_trial_numbers_says_what_is_there_and_what_is_missing(tmp_path)
 def _documented_summary_fields():
     """Every key docs/FORMAT.md names for summary.json, and the keys of its nested objects
     (tests/test_docs.py checks that these are all the writers produce)."""
-    from tests.helpers.docs import NAME, documented
+    from tests.helpers.docs import NAME, documented, summary_records
 
     rows = documented("trials/NNNN/summary.json")
     top = [k for k in rows if k not in ("format", "version", "sha256")]
-    nested = [(k, sub) for k in ("controller", "ilc_params", "plant_model", "speed_auto")
-              for sub in NAME.findall(rows[k])]
+    nested = [(k, sub) for k in summary_records() for sub in NAME.findall(rows[k])]
     return top, nested
 
 
@@ -310,3 +299,20 @@ def test_a_map_with_nothing_set_aside_says_nothing(small_map, caplog):
     with caplog.at_level(logging.WARNING):
         assert list_trials(vmap) == [1, 2, 3]
     assert not [r for r in caplog.records if r.levelno >= logging.WARNING]
+
+
+def test_a_recorded_setting_outside_the_scenario_bounds_is_refused(small_map):
+    """A summary's settings are held to the one table of bounds a scenario's keys have
+    (params.py): eq. (2) learns nothing at lookahead 1, which no scenario accepts, so no trial
+    records it; before, any integer >= 0 passed."""
+    import dataclasses
+
+    from vtr_cli.params import IlcParams
+
+    vmap = load_map(small_map)
+    bad = {**dataclasses.asdict(IlcParams()), "lookahead": 1}
+    with pytest.raises(TrialError, match=r"'ilc_params.lookahead' is 1, not an integer >= 2 "
+                       r"and <= 100"):
+        write_trial(vmap, 1, {"speed_mps": 0.35, "ilc_params": bad}, steps_frame(),
+                    Memory.empty(vmap.info.map_id, len(vmap.vertices)))
+    assert list_trials(vmap) == []

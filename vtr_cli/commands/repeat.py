@@ -28,7 +28,7 @@ from vtr_cli.logs.writer import LogWriter
 from vtr_cli.logtruth import add_log_truth
 from vtr_cli.metrics import error_figures
 from vtr_cli.model.memory import Memory
-from vtr_cli.params import PLANT_LIMITS, ControllerParams, IlcParams
+from vtr_cli.params import PLANT_LIMITS, ControllerParams, IlcParams, SpeedAuto
 from vtr_cli.sim.drive import drive_repeat
 from vtr_cli.sim.passcam import PassCamera
 from vtr_cli.sim.recorder import Recorder, sim_metadata
@@ -67,31 +67,6 @@ if TYPE_CHECKING:
     from vtr_cli.vision.reloc import ExperienceCollector
 
 log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class SpeedAuto:
-    """``--speed auto``: the paper's experiment 2 done by vtr. Trial 1 runs at ``start_mps``
-    (None: the teach pass's speed); each later trial raises the last one's speed by
-    ``step_mps`` if that trial stayed within ``max_lateral_error_m`` without interventions,
-    lowers it by a step if it intervened or exceeded the bound by half again, and holds it
-    otherwise; never above ``max_mps``."""
-
-    start_mps: float | None = None
-    step_mps: float = 0.1
-    max_lateral_error_m: float = 0.25
-    max_mps: float = 1.0
-
-    def next_speed(self, last: dict | None, start_mps: float) -> float:
-        """This trial's speed from the last trial's summary (None for trial 1)."""
-        if last is None:
-            return min(start_mps, self.max_mps)
-        v, err = float(last["speed_mps"]), float(last["max_lateral_error_m"])
-        if last.get("interventions", 0) > 0 or err > 1.5 * self.max_lateral_error_m:
-            return max(v - self.step_mps, min(start_mps, self.max_mps))
-        if err <= self.max_lateral_error_m:
-            return min(round(v + self.step_mps, 6), self.max_mps)
-        return v
 
 
 @dataclass(frozen=True)
@@ -184,6 +159,8 @@ class RepeatResult:
     experiences_dropped: int = 0
     experiences_total: int = 0
     experiences_bytes: int = 0
+    # the trial whose memory the feedforward came from, and its digests (summary.json's)
+    learned_from: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -279,11 +256,21 @@ def repeat(cfg: RepeatConfig) -> RepeatResult:
                 restore_trials(moved)  # a failed write (disk full, ...) loses nothing
                 raise
             drop_trials(moved)
-    fields = {f.name for f in dataclasses.fields(RepeatResult)}
-    return RepeatResult(
-        trial=cfg.trial, trial_dir=str(folder), wall_time_s=time.perf_counter() - t0,
-        discarded_trials=discard, **{k: v for k, v in summary.items() if k in fields},
-    )
+    return result_of(read_summary(vmap, cfg.trial), folder, time.perf_counter() - t0, discard)
+
+
+# what a RepeatResult holds besides its summary's fields: of the run, not of the stored trial
+RUN_FIELDS = ("trial_dir", "wall_time_s", "discarded_trials")
+
+
+def result_of(summary: dict, folder: Path, wall_time_s: float,
+              discarded: list[int]) -> RepeatResult:
+    """The result of a repeat: the summary as the trial store read it back (the one summary
+    type written, read and returned), with what the run knows besides."""
+    fields = {f.name for f in dataclasses.fields(RepeatResult)} - set(RUN_FIELDS)
+    return RepeatResult(trial_dir=str(folder), wall_time_s=wall_time_s,
+                        discarded_trials=discarded,
+                        **{k: v for k, v in summary.items() if k in fields})
 
 
 @contextlib.contextmanager

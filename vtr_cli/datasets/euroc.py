@@ -33,7 +33,7 @@ from vtr_cli.logs.calib import euroc_camera
 from vtr_cli.logs.stereo import read_calibration
 from vtr_cli.logs.writer import LogWriter, camera_info_fields
 from vtr_cli.store.regular import inside
-from vtr_cli.store.schema import MAX_STAMP_NS
+from vtr_cli.validation import MAX_STAMP_NS
 
 
 def _euroc_list(cam_dir: Path, root: Path) -> dict[int, Path]:

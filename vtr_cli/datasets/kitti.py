@@ -33,7 +33,7 @@ from vtr_cli.errors import LogError
 from vtr_cli.geometry import invert, quat_from_matrix
 from vtr_cli.logs.stereo import read_calibration
 from vtr_cli.logs.writer import LogWriter, camera_info_fields
-from vtr_cli.store.schema import MAX_STAMP_NS
+from vtr_cli.validation import MAX_STAMP_NS
 
 KITTI_RATE_HZ = 10.0
 STAMP_ORIGIN_NS = 1_000_000_000

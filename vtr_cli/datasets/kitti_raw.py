@@ -40,7 +40,7 @@ from vtr_cli.errors import CalibrationError, LogError, quoted
 from vtr_cli.geometry import T_from, invert, quat_from_matrix, rotation_from_rpy
 from vtr_cli.logs.calib import check_baseline_value, check_projections
 from vtr_cli.logs.writer import LogWriter, camera_info_fields
-from vtr_cli.store.schema import MAX_STAMP_NS
+from vtr_cli.validation import MAX_STAMP_NS
 
 EARTH_RADIUS_M = 6378137.0  # the devkit's (WGS84 equatorial)
 OXTS_FIELDS = 30  # lat lon alt roll pitch yaw vn ve vf vl vu ax ay az af al au wx wy wz wf wl

@@ -8,24 +8,36 @@ defaults: docs/guide/scenarios.md.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import hashlib
 import math
 import sys
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
+from annotated_types import Ge, Gt, Le
 
 from vtr_cli.control.laws import REGISTRY
 from vtr_cli.errors import ScenarioError
 from vtr_cli.model.vertices import MAX_FRAME_TRAVEL_M
-from vtr_cli.params import PLANT_LIMITS, ControllerParams, IlcParams, TeachParams
+from vtr_cli.params import (
+    PLANT_LIMITS,
+    ControllerParams,
+    ControlRateHz,
+    DelayS,
+    IlcParams,
+    LagS,
+    TeachParams,
+    Understeer,
+    YawGain,
+)
 from vtr_cli.sim.budget import budget_problem, ground_grid, run_cost
 from vtr_cli.sim.route import build_route
 from vtr_cli.sim.sun import daylight_hours
 from vtr_cli.store.table import read_text
+from vtr_cli.validation import bounded, bounds_of, flag, nearest, problem
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -46,16 +58,16 @@ MAX_TRIAL_SPEEDS = 1_000
 class RobotParams:
     """Plant of the simulated skid-steer robot (see ``vtr_cli.sim.robot`` for the model)."""
 
-    control_rate_hz: float
-    lag_s: float
-    delay_s: float
-    yaw_gain: float
-    understeer: float
-    max_yaw_rate_dps: float
-    accel_mps2: float = 0.5
-    slope_yaw_per_m: float = 0.8
-    slope_yaw_speed_s_per_m: float = 1.0
-    slope_slip: float = 0.05
+    control_rate_hz: ControlRateHz
+    lag_s: LagS
+    delay_s: DelayS
+    yaw_gain: YawGain
+    understeer: Understeer
+    max_yaw_rate_dps: Annotated[float, Gt(0.0), Le(720.0)]
+    accel_mps2: Annotated[float, Gt(0.0), Le(20.0)] = 0.5
+    slope_yaw_per_m: Annotated[float, Ge(0.0)] = 0.8
+    slope_yaw_speed_s_per_m: Annotated[float, Ge(0.0)] = 1.0
+    slope_slip: Annotated[float, Ge(0.0), Le(1.0)] = 0.05
 
 
 @dataclass(frozen=True)
@@ -138,10 +150,11 @@ class LightParams:
     ``time_of_day_h + N * hours_per_trial``; an hour outside the day's daylight is refused.
     """
 
-    time_of_day_h: float = 12.0
-    hours_per_trial: float = 0.0
-    latitude_deg: float = 50.0
-    day_of_year: int = 172  # midsummer: at 50 N sunrise about 04:00, sunset about 20:00
+    time_of_day_h: Annotated[float, Ge(0.0), Le(24.0)] = 12.0
+    hours_per_trial: Annotated[float, Ge(-24.0), Le(24.0)] = 0.0
+    latitude_deg: Annotated[float, Ge(-90.0), Le(90.0)] = 50.0
+    # midsummer: at 50 N sunrise about 04:00, sunset about 20:00
+    day_of_year: Annotated[int, Ge(1), Le(366)] = 172
 
     def hour_for_trial(self, trial: int, override_h: float | None = None,
                        source: str = "<memory>") -> float:
@@ -208,8 +221,8 @@ class _Reader:
         self.known: set[str] = set()  # every key the parser asked for, present or not
         self.children: list[_Reader] = []
 
-    def fail(self, key: str, problem: str) -> ScenarioError:
-        return ScenarioError(f"{self.source}: {self.prefix}{key} {problem}")
+    def fail(self, key: str, what: str) -> ScenarioError:
+        return ScenarioError(f"{self.source}: {self.prefix}{key} {what}")
 
     def has(self, key: str) -> bool:
         self.known.add(key)
@@ -226,10 +239,9 @@ class _Reader:
         experiment as if the key were absent."""
         for key in self.table:
             if key not in self.known:
-                near = difflib.get_close_matches(key, sorted(self.known), n=1, cutoff=0.5)
+                near = nearest(key, self.known)
                 what = f"section [{key}]" if isinstance(self.table[key], dict) else key
-                hint = (f"did you mean {near[0]}?" if near else
-                        f"known here: {', '.join(sorted(self.known))}")
+                hint = (f"did you mean {near}?" if near else "this table takes no keys")
                 raise ScenarioError(f"{self.source}: {self.prefix}{what} is not a known key "
                                     f"({hint}); fix or remove it")
         for child in self.children:
@@ -237,7 +249,7 @@ class _Reader:
 
     def number(
         self, key: str, default: float | None = None, *, minimum: float | None = None,
-        positive: bool = False, maximum: float | None = None,
+        positive: bool = False, maximum: float | None = None, above: bool = False,
     ) -> float:
         self.known.add(key)
         if key not in self.table:
@@ -245,18 +257,10 @@ class _Reader:
                 raise self.fail(key, "is missing: add it (a number)")
             return default
         value = self.table[key]
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(key, f"must be a number, got {value!r}")
-        value = float(value)
-        if not math.isfinite(value):
-            raise self.fail(key, f"must be finite, got {value!r}")
-        if positive and value <= 0:
-            raise self.fail(key, f"must be > 0, got {value!r}")
-        if minimum is not None and value < minimum:
-            raise self.fail(key, f"must be >= {minimum:g}, got {value!r}")
-        if maximum is not None and value > maximum:
-            raise self.fail(key, f"must be <= {maximum:g}, got {value!r}")
-        return value
+        kind = bounded("float", 0.0 if positive else minimum, positive or above, maximum)
+        if (wrong := problem(kind, value)) is not None:
+            raise self.fail(key, wrong)
+        return float(value)
 
     def integer(self, key: str, default: int | None = None, *, minimum: int | None = None,
                 maximum: int | None = None) -> int:
@@ -266,12 +270,8 @@ class _Reader:
                 raise self.fail(key, "is missing: add it (an integer)")
             return default
         value = self.table[key]
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.fail(key, f"must be an integer, got {value!r}")
-        if minimum is not None and value < minimum:
-            raise self.fail(key, f"must be >= {minimum}, got {value!r}")
-        if maximum is not None and value > maximum:
-            raise self.fail(key, f"must be <= {maximum}, got {value!r}")
+        if (wrong := problem(bounded("int", minimum, False, maximum), value)) is not None:
+            raise self.fail(key, wrong)
         return value
 
     def string(self, key: str, default: str | None = None) -> str:
@@ -288,8 +288,8 @@ class _Reader:
     def boolean(self, key: str, default: bool) -> bool:
         self.known.add(key)
         value = self.table.get(key, default)
-        if not isinstance(value, bool):
-            raise self.fail(key, f"must be true or false, got {value!r}")
+        if (wrong := problem(flag, value)) is not None:
+            raise self.fail(key, wrong)
         return value
 
     def sub(self, key: str, required: bool = True) -> _Reader:
@@ -386,37 +386,36 @@ def _zone(source: str, index: int, raw: Any, length_m: float) -> Zone:
 
 def _tuning(top: _Reader) -> tuple[ControllerParams, IlcParams]:
     """The optional [controller] and [ilc] sections (defaults where absent)."""
-    c = top.sub("controller", required=False)
-    controller = ControllerParams(
-        gamma1=c.number("gamma1", ControllerParams.gamma1, positive=True, maximum=100.0),
-        gamma2=c.number("gamma2", ControllerParams.gamma2, positive=True, maximum=100.0),
-        curvature_ff=c.boolean("curvature_ff", ControllerParams.curvature_ff),
-    )
+    controller = _section(top.sub("controller", required=False), ControllerParams)
     i = top.sub("ilc", required=False)
-    ilc = IlcParams(
-        gamma_u=i.number("gamma_u", IlcParams.gamma_u, minimum=0.0, maximum=1.0),
-        gamma_l=i.number("gamma_l", IlcParams.gamma_l, minimum=0.0, maximum=100.0),
-        gamma_h=i.number("gamma_h", IlcParams.gamma_h, minimum=0.0, maximum=100.0),
-        lookahead=i.integer("lookahead", IlcParams.lookahead, minimum=2, maximum=100),
-        gain_speed_mps=i.number("gain_speed_mps", IlcParams.gain_speed_mps, minimum=0.0,
-                                maximum=10.0),
-        k_ic=i.integer("k_ic", IlcParams.k_ic, minimum=0, maximum=100_000),
-        max_ff_dps=i.number("max_ff_dps", IlcParams.max_ff_dps, positive=True, maximum=360.0),
-        ic_learning_ramp=i.boolean("ic_learning_ramp", IlcParams.ic_learning_ramp),
-        freeze_growth_m=i.number("freeze_growth_m", IlcParams.freeze_growth_m, minimum=0.0),
-        law=i.string("law", IlcParams.law),
-        q_cutoff_cpm=i.number("q_cutoff_cpm", IlcParams.q_cutoff_cpm, positive=True),
-        no_q_lateral=i.number("no_q_lateral", IlcParams.no_q_lateral, minimum=0.0),
-        no_q_heading=i.number("no_q_heading", IlcParams.no_q_heading, minimum=0.0),
-        no_r=i.number("no_r", IlcParams.no_r, minimum=0.0),
-        no_s=i.number("no_s", IlcParams.no_s, minimum=0.0),
-        speed_schedule=i.boolean("speed_schedule", IlcParams.speed_schedule),
-    )
+    ilc = _section(i, IlcParams)
     if ilc.law not in REGISTRY:
         raise i.fail("law", f"is unknown: {ilc.law!r}; use {', '.join(REGISTRY)}")
     if (problem := REGISTRY[ilc.law].check(ilc)) is not None:
         raise i.fail(*problem)
     return controller, ilc
+
+
+def _section(r: _Reader, cls: type) -> Any:
+    """A parameter dataclass (``params.IlcParams``, ``RobotParams``, ...) from its section,
+    each field of its type within the dataclass's bounds (``validation.bounds_of``), its
+    default where absent (a field without one must be there)."""
+    hints = typing.get_type_hints(cls, include_extras=True)
+    values: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        default = None if f.default is dataclasses.MISSING else f.default
+        base = hints[f.name]
+        base = typing.get_args(base)[0] if typing.get_origin(base) is Annotated else base
+        lo, hi, above = bounds_of(cls, f.name)
+        if base is bool:
+            values[f.name] = r.boolean(f.name, default)
+        elif base is int:
+            values[f.name] = r.integer(f.name, default, minimum=lo, maximum=hi)
+        elif base is float:
+            values[f.name] = r.number(f.name, default, minimum=lo, above=above, maximum=hi)
+        else:
+            values[f.name] = r.string(f.name, default)
+    return cls(**values)
 
 
 def _plant_number(r: _Reader, key: str, default: float | None = None) -> float:
@@ -427,16 +426,7 @@ def _plant_number(r: _Reader, key: str, default: float | None = None) -> float:
 
 def _robot(r: _Reader) -> RobotParams:
     """The [robot] section."""
-    return RobotParams(
-        **{k: _plant_number(r, k) for k in PLANT_LIMITS},
-        max_yaw_rate_dps=r.number("max_yaw_rate_dps", positive=True, maximum=720.0),
-        accel_mps2=r.number("accel_mps2", RobotParams.accel_mps2, positive=True, maximum=20.0),
-        slope_yaw_per_m=r.number("slope_yaw_per_m", RobotParams.slope_yaw_per_m, minimum=0.0),
-        slope_yaw_speed_s_per_m=r.number(
-            "slope_yaw_speed_s_per_m", RobotParams.slope_yaw_speed_s_per_m, minimum=0.0
-        ),
-        slope_slip=r.number("slope_slip", RobotParams.slope_slip, minimum=0.0, maximum=1.0),
-    )
+    return _section(r, RobotParams)
 
 
 def robot_from_table(table: Any, source: str) -> RobotParams:
@@ -501,15 +491,7 @@ def validated_ilc(base: IlcParams, settings: dict, source: str) -> IlcParams:
 
 def _light(li: _Reader) -> LightParams:
     """The optional [light] section; the teach pass's hour must lie in daylight."""
-    light = LightParams(
-        time_of_day_h=li.number("time_of_day_h", LightParams.time_of_day_h, minimum=0.0,
-                                maximum=24.0),
-        hours_per_trial=li.number("hours_per_trial", LightParams.hours_per_trial,
-                                  minimum=-24.0, maximum=24.0),
-        latitude_deg=li.number("latitude_deg", LightParams.latitude_deg, minimum=-90.0,
-                               maximum=90.0),
-        day_of_year=li.integer("day_of_year", LightParams.day_of_year, minimum=1, maximum=366),
-    )
+    light = _section(li, LightParams)
     light.hour_for_trial(0, source=li.source)
     return light
 

@@ -20,10 +20,10 @@ from typing import Any
 
 import numpy as np
 
+from vtr_cli import validation as sc
 from vtr_cli.errors import MapFormatError
 from vtr_cli.model.camera import MAX_OFFSET_PX
 from vtr_cli.model.keyframe import FEATURE_ARRAYS, V1_SIZE_PX, Keyframe
-from vtr_cli.store import schema as sc
 from vtr_cli.store.regular import open_regular
 
 KEYFRAMES_FORMAT = "vtr-keyframes"
@@ -43,17 +43,11 @@ MEMBER_BYTES = 4096
 _HEADER_MEMBERS = ("format", "version", "map_id", "first_vertex", "offsets")
 
 
-class DisparityOffset:
-    """The check of map.json's ``camera.disparity_offset_px`` and
-    ``keyframes.disparity_offset_px``: a number (px) within the VO's bound,
-    ``model.camera.MAX_OFFSET_PX``, which the error message names."""
-
-    def __call__(self, v: Any) -> bool:
-        return sc.number(v) and abs(v) <= MAX_OFFSET_PX
-
-    @property
-    def __name__(self) -> str:  # schema's name of a check
-        return f"a number within +-{MAX_OFFSET_PX:g} px (what the VO estimates)"
+# the kind of map.json's ``camera.disparity_offset_px`` and ``keyframes.disparity_offset_px``: a
+# number (px) within the VO's bound, ``model.camera.MAX_OFFSET_PX``, which the error message names
+DISPARITY_OFFSET = sc.satisfying(
+    sc.number, f"a number within +-{MAX_OFFSET_PX:g} px (what the VO estimates)",
+    lambda v: abs(v) <= MAX_OFFSET_PX)
 
 
 # map.json's description of the store (KeyframeWriter.close, and teach's keypoint_placement
@@ -62,7 +56,7 @@ class DisparityOffset:
 DESCRIPTION_FIELDS = {"format": sc.text, "version": sc.integer, "block_size": sc.integer,
                       "detector": sc.text, "descriptor_bytes": sc.count, "frame": sc.text,
                       "count": sc.count, "keypoint_placement": sc.text,
-                      "disparity_offset_px": DisparityOffset()}
+                      "disparity_offset_px": DISPARITY_OFFSET}
 
 
 def dtype_text(dtype) -> str:

@@ -22,16 +22,16 @@ from typing import Any
 
 import numpy as np
 
+from vtr_cli import validation as sc
 from vtr_cli.errors import MapFormatError, OutputExistsError, VtrError
 from vtr_cli.model.camera import at_disparity_offset
 from vtr_cli.model.keyframe import Keyframe
 from vtr_cli.model.vertices import MAX_FRAME_TRAVEL_M, VERTEX_COLUMNS, Vertices
-from vtr_cli.store import schema as sc
 from vtr_cli.store.atomic import TMP_PREFIX, atomic_write_text, staged_dir
 from vtr_cli.store.experiences import ExperienceStore
 from vtr_cli.store.keyframes import (
+    DISPARITY_OFFSET,
     KEYFRAMES_DIR,
-    DisparityOffset,
     KeyframeStore,
     check_description,
     write_keyframes,
@@ -137,7 +137,7 @@ CAMERA_FIELDS = {"calibration": sc.mapping, "T_base_camera": sc.numbers(16)}
 # VtrMap.keyframes) and repeat brings live points to it; absent in maps taught before it was
 # written: 0 px
 CAMERA_OPTIONAL = {"extrinsic_source": sc.text, "left": sc.text, "right": sc.text,
-                   "disparity_offset_px": DisparityOffset()}
+                   "disparity_offset_px": DISPARITY_OFFSET}
 CALIBRATION_FIELDS = {"width": sc.positive_count, "height": sc.positive_count,
                       "fx_px": sc.positive,
                       "fy_px": sc.positive, "cx_px": sc.number, "cy_px": sc.number,
