@@ -72,6 +72,23 @@ def test_a_failure_under_json_is_a_json_object_on_stdout(tmp_path):
     assert f"vtr: error: {out['error']}" in p.stderr
 
 
+def test_a_usage_error_under_json_is_a_json_object_on_stdout(tmp_path):
+    """A usage error (exit 2: an unknown option, a value out of range, an unknown command)
+    printed nothing on stdout under --json, where every other failure prints its error and
+    exit code; stderr keeps click's usage lines."""
+    cases = [("info", SAMPLE / "exp1-teach.mcap", "--json", "--bogus"),
+             ("repeat", "--json", "--map", tmp_path / "m", "--trial", 0),
+             ("frobnicate", "--json")]
+    for args in cases:
+        p = vtr(*args)
+        assert p.returncode == 2, (args, p.stderr)
+        out = json.loads(p.stdout)
+        assert out["exit_code"] == 2 and out["error"], (args, out)
+        assert f"Error: {out['error']}" in p.stderr, (args, p.stderr)
+    plain = vtr("repeat", "--map", tmp_path / "m", "--trial", 0)  # no --json: stdout stays empty
+    assert plain.returncode == 2 and plain.stdout == ""
+
+
 def test_ilc_tune_prints_its_best_settings_as_words(monkeypatch, tmp_path):
     """ilc tune printed its best settings as a Python dict ({'gamma_l': 1.0, ...})."""
     from vtr_cli import tune

@@ -79,17 +79,45 @@ def _warn_degraded(causes: list[str]) -> None:
 _log = logging.getLogger("vtr_cli.cli")
 
 
-def _fail(message: str, code: int) -> None:
-    """Exit ``code`` with ``message`` as the one error line on stderr; under ``--json`` also as
-    a JSON object on stdout (``error``, ``exit_code``), so that a pipeline reading stdout
-    learns of the failure and why, not only that nothing came."""
-    from vtr_cli.store.table import dumps_strict
+def _exit_failed(message: str, code: int, as_json: bool) -> None:
+    """Exit ``code`` after a failure already told on stderr; under ``--json`` (``as_json``)
+    also as a JSON object on stdout (``error``, ``exit_code``), so that a pipeline reading
+    stdout learns of the failure and why, not only that nothing came. Every failure of vtr
+    (its own errors, click's usage errors) ends here."""
+    if as_json:
+        from vtr_cli.store.table import dumps_strict
 
-    click.echo(f"vtr: error: {message}", err=True)
-    ctx = click.get_current_context(silent=True)
-    if ctx is not None and ctx.params.get("as_json"):
         click.echo(dumps_strict({"error": message, "exit_code": code}))
     sys.exit(code)
+
+
+def _fail(message: str, code: int) -> None:
+    """Exit ``code`` with ``message`` as the one error line on stderr (and on stdout under
+    ``--json``: :func:`_exit_failed`)."""
+    click.echo(f"vtr: error: {message}", err=True)
+    ctx = click.get_current_context(silent=True)
+    _exit_failed(message, code, ctx is not None and bool(ctx.params.get("as_json")))
+
+
+class _Vtr(click.Group):
+    """The ``vtr`` group: a usage error (exit 2) is shown as click shows it (the usage, then
+    ``Error: ...`` on stderr) and then ends as every failure does (:func:`_exit_failed`)."""
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True,
+             **extra):
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, False, **extra)
+        args = sys.argv[1:] if args is None else list(args)
+        try:
+            rv = super().main(args, prog_name, complete_var, False, **extra)
+        except click.ClickException as e:
+            e.show()
+            options = args[:args.index("--")] if "--" in args else args
+            _exit_failed(one_line(e.format_message()), e.exit_code, "--json" in options)
+        except click.Abort:
+            click.echo("Aborted!", err=True)
+            sys.exit(EXIT_ERROR)
+        sys.exit(rv if isinstance(rv, int) else EXIT_OK)
 
 
 def _call(fn: Callable, cfg: Any) -> Any:
@@ -140,7 +168,7 @@ class _OneLineFormatter(logging.Formatter):
         return one_line(super().format(record))
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=_Vtr, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="vtr")
 @click.option("-v", "--verbose", is_flag=True, help="More log output on stderr.")
 def main(verbose: bool) -> None:
