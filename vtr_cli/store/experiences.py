@@ -287,11 +287,12 @@ class ExperienceStore:
 def views_wanted(new: list[NewExperience], fixed_at: set[int],
                  held: Callable[[int], bool]) -> list[NewExperience]:
     """Of the views a repeat offers, the ones a map lacks: all but those of vertices that already
-    hold an experience (``held(vertex)``) and where a stored view matched a frame of the repeat,
-    giving a fix taken at once (``fixed_at``). There the experience is tried only after that
-    view, so another (the same log repeated gives the same frames) would never be matched; a
-    vertex the map holds only by its teach keyframe keeps its poorly matched view, which a later
-    trial in other light needs."""
+    hold an experience (``held(vertex)``) and where a frame of the repeat nearest the vertex
+    (the frames its view is chosen from) was matched by a stored view, giving a fix taken at
+    once (``fixed_at``). There another view would be tried only after the one that matched, so
+    it (the same log repeated gives the same frames) would never be matched; a vertex the map
+    holds only by its teach keyframe keeps its poorly matched view, which a later trial in other
+    light needs."""
     return [x for x in new if not (x.vertex in fixed_at and held(x.vertex))]
 
 

@@ -238,13 +238,17 @@ class Relocalizer:
 class ExperienceCollector:
     """What a repeat saw, for the map's experiences: per vertex the localized frame nearest it
     (its keyframe, chained into the vertex frame through the frame's estimated pose, so that
-    errors stay errors to the taught route) and how many frames each experience localized."""
+    errors stay errors to the taught route), whether a frame nearest it was taken at once, and
+    how many frames each experience localized. A frame counts for the vertex nearest it, not
+    the one whose keyframe matched it (a frame midway between two vertices is often tried at,
+    and matched by, the other): its view and its fix are kept under one vertex, the one the
+    rule of :func:`views_wanted` asks about."""
 
     def __init__(self, vmap: VtrMap, T_base_cam: np.ndarray):
         self.vertices = vmap.vertices
         self.T_base_cam = T_base_cam
         self.matched: Counter[int] = Counter()
-        self.fixed_at: set[int] = set()  # vertices a keyframe or experience of matched
+        self.fixed_at: set[int] = set()  # vertices nearest a frame taken at once
         self.held = vmap.experiences.at  # the experiences a vertex already holds
         self._nearest: dict[int, tuple[float, StereoPoints | None, np.ndarray]] = {}
 
@@ -252,13 +256,13 @@ class ExperienceCollector:
         """A localized frame: counted for its experience, and kept if nearest its vertex."""
         if r.experience != TEACH:
             self.matched[r.experience] += 1
-        if r.inliers >= ACCEPT_INLIERS:  # a view of r.vertex matched, a fix taken at once
-            self.fixed_at.add(r.vertex)
         verts = self.vertices
         T_map_base = verts.T_map_vertex(r.vertex) @ r.T_vertex_base
         near = range(max(r.vertex - 2, 0), min(r.vertex + 2, len(verts) - 1) + 1)
         u = min(near, key=lambda v: math.hypot(verts.x_m[v] - T_map_base[0, 3],
                                                verts.y_m[v] - T_map_base[1, 3]))
+        if r.inliers >= ACCEPT_INLIERS:  # the map's views hold the place of u: a fix at once
+            self.fixed_at.add(u)
         T_u_base = inv_T(verts.T_map_vertex(u)) @ T_map_base
         offset = float(np.linalg.norm(T_u_base[:2, 3]))
         if u not in self._nearest or offset < self._nearest[u][0]:
