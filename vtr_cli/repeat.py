@@ -25,6 +25,7 @@ from vtr_cli.learning import update
 from vtr_cli.logs.stereo import StereoOptions
 from vtr_cli.logs.writer import LogWriter
 from vtr_cli.logtruth import add_log_truth
+from vtr_cli.loop.core import completed as completed_route
 from vtr_cli.metrics import error_figures
 from vtr_cli.params import PLANT_LIMITS, ControllerParams, IlcParams
 from vtr_cli.record import Recorder, sim_metadata
@@ -481,7 +482,8 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
     _same_log_notice(cfg, vmap)
     speed = run.steps["speed_mps"].to_numpy(dtype=float)
     speed = speed[np.isfinite(speed)]
-    completed = reached_end(run.steps, vmap.vertices.distance_m)
+    completed = completed_route(run.steps["status"], run.steps["distance_m"],
+                                vmap.vertices.distance_m)
     summary = {
         "speed_mps": float(np.median(speed)) if speed.size else math.nan,
         "interventions": 0,
@@ -514,18 +516,6 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
 def _localized(steps: pd.DataFrame) -> np.ndarray:
     """Mask of the steps whose pose was estimated (by a fix, or dead-reckoned from one)."""
     return steps["status"].isin(["localized", "dead-reckoned"]).to_numpy()
-
-
-def reached_end(steps: pd.DataFrame, distance_m: np.ndarray) -> bool:
-    """Whether a repeat over a log completed the route: a step's estimated pose lay in the
-    route's last vertex gap (along the route past the last vertex but one). The map's last
-    vertex is the teach log's last frame, and a repeat log of the same route recorded at its
-    own frame times stops up to one frame before it (the simulator's rule, past the last
-    vertex, cannot hold). A log that never localized, or that ends before the route does, did
-    not: it is no trial to learn from."""
-    estimated = _localized(steps)
-    end = float(distance_m[-2]) if len(distance_m) > 1 else float(distance_m[-1])
-    return bool((steps["distance_m"].to_numpy(dtype=float)[estimated] >= end).any())
 
 
 def _require_topic(path: Path, topic: str) -> None:

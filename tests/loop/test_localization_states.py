@@ -289,3 +289,57 @@ def test_a_robot_parked_through_a_long_freeze_is_found_where_it_stood():
     assert all(e.event == FROZEN and e.state == LOCALIZED for e in frozen[:within])
     assert frozen[-1].state == LOST and NOTHING in {e.event for e in frozen}
     assert ests[10 + n].status == LOCALIZED  # the first real frame: where it stood
+
+
+def _completed(frames, route_m, plant_end=None):
+    """Whether the trial of ``frames`` on the straight route (vertices at ``route_m``, their
+    distance along it) completed: each estimate's distance along the route is its x."""
+    from vtr_cli.loop.core import completed
+
+    loc, _ = machine(n_vertices=SHORT)
+    ests = drive(loc, frames)
+    along = [e.pose[0] if e.pose is not None else math.nan for e in ests]
+    return completed([e.status for e in ests], along, route_m, plant_end)
+
+
+END_M = SPACING_M * (SHORT - 1)  # the route's last vertex
+ROUTE_M = SPACING_M * np.arange(SHORT)
+STEP_M = SPEED_MPS * DT_S  # 5 cm a frame
+
+
+def test_frames_lost_at_the_end_after_a_pose_in_reach_of_it_complete_the_route():
+    """The robot was localized within the route's last vertex gap, then its last frames were
+    lost: it was there (a log plays on to its end), and the trial is completed."""
+    frames = route(round((END_M - 8.0) / STEP_M) + 1, 8.0)  # 8 m to the last vertex
+    for f in frames[-3:]:
+        f |= {"fix": False, "motion": False}
+    assert _completed(frames, ROUTE_M)
+
+
+def test_a_loss_that_began_short_of_the_end_leaves_the_route_unfinished():
+    """Lost from 0.4 m before the last vertex (twice the last gap): nothing measured that the
+    robot got to the end, so it did not; nor did a trial that never localized."""
+    frames = route(round((END_M - 8.0) / STEP_M) + 1, 8.0)
+    for f in frames[-9:]:
+        f |= {"fix": False, "motion": False}
+    assert not _completed(frames, ROUTE_M)
+    assert not _completed([f | {"fix": False, "motion": False} for f in frames], ROUTE_M)
+
+
+def test_a_last_vertex_just_past_the_one_before_is_reached_within_a_step():
+    """The teach log's last frame (the last vertex) came 1 cm after a vertex: frames 5 cm
+    apart jump that last gap, and the last one, 4 cm before the end, is within a step of it."""
+    route_m = np.append(ROUTE_M, END_M + 0.01)
+    frames = [f for f in route(60, 7.02) if f["pose"][0] <= END_M + 0.01 - 0.03]
+    assert END_M + 0.01 - frames[-1]["pose"][0] == pytest.approx(0.04)
+    assert _completed(frames, route_m)
+
+
+def test_the_simulator_decides_by_its_robot_passing_the_last_vertex():
+    """Where the plant knows (the simulated robot), its end decides: stopped short (lost,
+    out of time) is not completed even with a pose in reach of the end."""
+    frames = route(round((END_M - 8.0) / STEP_M) + 1, 8.0)
+    assert _completed(frames, ROUTE_M, plant_end=True)
+    assert not _completed(frames, ROUTE_M, plant_end=False)
+    assert not _completed([f | {"fix": False, "motion": False} for f in frames], ROUTE_M,
+                          plant_end=True)

@@ -17,8 +17,10 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Protocol
 
+import numpy as np
+
 from vtr_cli.control.tracker import PathController, StepCommand
-from vtr_cli.loop.states import Estimate, Localization
+from vtr_cli.loop.states import DEAD_RECKONED, LOCALIZED, Estimate, Localization
 from vtr_cli.steps import StepRow
 from vtr_cli.store.experiences import NOT_RELOCALIZED
 
@@ -104,3 +106,30 @@ def drive(plant: Plant, source: Source, ctl: PathController, distance_m,
         if not plant.act(step, c, est):
             break
     return rows
+
+
+def completed(status, distance_m, route_distance_m, plant_end: bool | None = None) -> bool:
+    """Whether a repeat completed the route, the one rule for logs and the simulator: a trial
+    that never localized, or did not reach the route's end, did not (it is no trial to learn
+    from). ``status``, ``distance_m``: the step table's columns (a step's estimated distance
+    along the route, m); ``route_distance_m``: the vertices'.
+
+    Where the plant knows (``plant_end``: the simulator's robot passed the last vertex, True;
+    was stopped short, lost or out of time, False), that decides whether the end was reached.
+    A log's robot plays to the log's end unseen: the end was reached when a pose the trial
+    estimated (localized, or dead-reckoned from a fix) lies within the reach of the last
+    vertex, the larger of the route's last vertex gap (a repeat log of the route, at frame
+    times of its own, stops up to one frame before the teach log's last frame, the last vertex)
+    and the trial's step (the median advance between estimated steps: a teach log whose last
+    frame came just after a vertex leaves a last gap a step can jump). Frames lost after such
+    a pose do not undo it (the robot was there); a loss that began short of it leaves the
+    trial not completed, since nothing measured that the robot got there."""
+    estimated = np.isin(np.asarray(status, dtype=object), (LOCALIZED, DEAD_RECKONED))
+    if plant_end is not None or not estimated.any():
+        return bool(plant_end) and bool(estimated.any())
+    route = np.asarray(route_distance_m, dtype=float)
+    along = np.asarray(distance_m, dtype=float)[estimated]
+    advance = np.diff(along)
+    step_m = float(np.median(advance[advance > 0])) if (advance > 0).any() else 0.0
+    gap_m = float(route[-1] - route[-2]) if route.size > 1 else 0.0
+    return bool((along >= route[-1] - max(gap_m, step_m)).any())

@@ -17,7 +17,7 @@ import pandas as pd
 from vtr_cli.control.deadreckon import relative
 from vtr_cli.control.tracker import PathController
 from vtr_cli.geometry import NearestVertexTracker, planar_errors, wrap_angle
-from vtr_cli.loop.core import Step, Truth, drive
+from vtr_cli.loop.core import Step, Truth, completed, drive
 from vtr_cli.loop.states import FIX, LOCALIZED, LOST, WAITING, Estimate, Localization
 from vtr_cli.params import ControllerParams, IlcParams
 from vtr_cli.sim.robot import Robot, RobotState
@@ -361,5 +361,7 @@ def drive_repeat(
                                     start=WAITING, vertex=0, predict_vertex=False)
         source = _Rendered(localizer, localization, plant.odometry)
     rows = drive(plant, source, ctl, vertices.distance_m, localization)
-    return RepeatRun(step_table(rows, SIM_COLUMNS), plant.interventions + int(plant.lost),
-                     plant.completed and not plant.lost, offset)
+    table = step_table(rows, SIM_COLUMNS)
+    return RepeatRun(table, plant.interventions + int(plant.lost),
+                     completed(table["status"], table["distance_m"], vertices.distance_m,
+                               plant_end=plant.completed and not plant.lost), offset)
