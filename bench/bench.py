@@ -1,5 +1,7 @@
 """Benchmarks of vtr (``make bench``): figures printed, nothing asserted.
 
+- command start-up: ``vtr --help``, ``vtr info --map``, ``vtr report`` as whole processes, and
+  the heavy packages each imports,
 - simulated closed-loop control steps per second (experiment 1 and 2 scenarios),
 - teach (operator drive + vertex cutting) steps per second,
 - ILC memory update time (per-vertex errors + eq. 2 + eq. 3 ramp) for 250, 2,500 and 25,000
@@ -487,6 +489,56 @@ def bench_camera() -> None:
         print(f"  {hh:02d}:{mm:02d} median {1e3 * times[len(times) // 2]:.1f} ms, 95th percentile "
               f"{1e3 * times[int(0.95 * len(times))]:.1f} ms per pair over {len(times)} poses "
               f"(world built once in {world_s:.2f} s, the pass's light in {light_s:.2f} s)")
+
+
+# the packages a command may take long to import: each only where the command needs it
+HEAVY_PACKAGES = ("cv2", "matplotlib", "numba", "scipy", "rosbags", "mcap", "pandas")
+
+
+def _command_start(args: list[str], runs: int = 5) -> tuple[float, float, list[str]]:
+    """(median wall s, median CPU s of the process, heavy packages it imported) of ``vtr ARGS``
+    run as a user runs it (``python -m vtr_cli``), its output thrown away."""
+    import re
+    import resource
+    import subprocess
+
+    walls, cpus = [], []
+    for _ in range(runs):
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "vtr_cli", *args], capture_output=True,
+                       env=os.environ | {"MPLBACKEND": "Agg"}, check=False)
+        walls.append(time.perf_counter() - t0)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpus.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
+    err = subprocess.run([sys.executable, "-X", "importtime", "-m", "vtr_cli", *args],
+                         capture_output=True, text=True, env=os.environ | {"MPLBACKEND": "Agg"},
+                         check=False).stderr
+    names = set(re.findall(r"^import time:\s+\d+ \|\s+\d+ \| {1,}(\w+)$", err, re.M))
+    return float(np.median(walls)), float(np.median(cpus)), [h for h in HEAVY_PACKAGES
+                                                             if h in names]
+
+
+def bench_startup() -> None:
+    """What a command costs before it does its work: ``vtr --help``, ``vtr info --map`` and
+    ``vtr report`` on a map taught from the sample log with one trial, whole processes."""
+    import tempfile
+
+    from vtr_cli.repeat import RepeatConfig, repeat
+    from vtr_cli.teach import TeachConfig, teach
+
+    print("command start-up (whole process, median of 5; heavy packages each one imports)")
+    with tempfile.TemporaryDirectory(prefix="vtr-bench-") as tmp:
+        m = Path(tmp) / "m"
+        teach(TeachConfig(map_dir=m, log=ROOT / "sample_data" / "exp1-teach.mcap"))
+        repeat(RepeatConfig(map_dir=m, trial=1, log=ROOT / "sample_data" / "exp1-repeat.mcap"))
+        for name, args in (("vtr --help", ["--help"]),
+                           ("vtr info --map MAP", ["info", "--map", str(m)]),
+                           ("vtr report --map MAP", ["report", "--map", str(m), "--out",
+                                                     str(Path(tmp) / "r"), "--force"])):
+            wall, cpu, heavy = _command_start(args)
+            print(f"  {name:22s} {wall:5.2f} s wall, {cpu:5.2f} s CPU; imports "
+                  f"{', '.join(heavy) or 'none of ' + ', '.join(HEAVY_PACKAGES)}")
 
 
 def bench_log_read() -> None:
@@ -1209,6 +1261,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _run_all() -> None:
     print(f"vtr benchmarks (python {sys.version.split()[0]}, numpy {np.__version__})")
+    bench_startup()
     bench_sim()
     bench_ilc()
     bench_laws()

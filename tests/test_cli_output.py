@@ -2,6 +2,9 @@
 --json on a failure, the results of ilc tune as a person reads them."""
 
 import json
+import os
+import subprocess
+import sys
 
 import click
 from click.testing import CliRunner
@@ -104,3 +107,32 @@ def test_ilc_tune_prints_its_best_settings_as_words(monkeypatch, tmp_path):
     assert r.exit_code == 0, r.output
     best = [ln for ln in r.output.splitlines() if ln.startswith("best: ")]
     assert best == ["best: gamma_l 1, gamma_h 0.5, lookahead 3"], r.output
+
+
+_IMPORTED = """
+import sys
+from vtr_cli.cli import main
+try:
+    main(sys.argv[1:])
+except SystemExit:
+    pass
+print("imported:", *sorted(m for m in ("cv2", "numba", "scipy", "rosbags", "mcap", "matplotlib")
+                           if m in sys.modules))
+"""
+
+
+def test_commands_on_a_map_import_no_log_reader_and_no_opencv(sample_teach, tmp_path):
+    """Every command paid 2-4 s starting: reading a map checked its disparity offset against
+    the VO's bound, which imported OpenCV, numba and scipy with the VO, and ``info --map``
+    imported the log readers (rosbags, mcap) and OpenCV for a map. What a command imports
+    is what it uses: matplotlib for report alone, no log reader and no OpenCV for a map."""
+    m = sample_teach[0]
+    for args, allowed in ((["info", "--map", m], set()),
+                          (["report", "--map", m, "--out", tmp_path / "r"], {"matplotlib"}),
+                          (["--help"], set())):
+        p = subprocess.run([sys.executable, "-c", _IMPORTED, *map(str, args)],
+                           capture_output=True, text=True, env=os.environ | {"MPLBACKEND": "Agg"})
+        last = p.stdout.strip().splitlines()[-1].split()
+        assert last[0] == "imported:", (args, p.stdout[-300:], p.stderr[-300:])
+        imported = set(last[1:])
+        assert imported <= allowed, (args, imported, p.stderr[-500:])

@@ -4,28 +4,24 @@ map holds (vertices, keyframes, trials, and the experiences of each vertex with 
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from vtr_cli.errors import VtrError
-from vtr_cli.logs.messages import COMPRESSED_IMAGE
-from vtr_cli.logs.reader import open_log
-from vtr_cli.logs.stereo import (
-    DEFAULT_PAIR_TOLERANCE_NS,
-    PairStats,
-    StereoOptions,
-    check_paired,
-    choose_stereo,
-    pair_messages,
-)
 from vtr_cli.store.mapstore import load_map
 from vtr_cli.store.trials import list_trials
+
+if TYPE_CHECKING:
+    from vtr_cli.logs.stereo import StereoOptions
 
 
 @dataclass(frozen=True)
 class InfoConfig:
+    """``stereo``: how to choose the pair (None: the defaults, ``StereoOptions()``)."""
+
     log: Path
-    stereo: StereoOptions = field(default_factory=StereoOptions)
+    stereo: StereoOptions | None = None
 
 
 @dataclass(frozen=True)
@@ -55,6 +51,15 @@ class InfoResult:
 
 def _stereo(log, options: StereoOptions) -> dict:
     """The stereo pair, its calibration and how its frames pair (errors as teach gives them)."""
+    from vtr_cli.logs.messages import COMPRESSED_IMAGE
+    from vtr_cli.logs.stereo import (
+        DEFAULT_PAIR_TOLERANCE_NS,
+        PairStats,
+        check_paired,
+        choose_stereo,
+        pair_messages,
+    )
+
     topics, cal = choose_stereo(log, options)
     first = next(iter(log.messages([topics.left])))
     encoding = getattr(first.msg, "format" if topics.image_type == COMPRESSED_IMAGE
@@ -72,15 +77,20 @@ def _stereo(log, options: StereoOptions) -> dict:
 
 def info(cfg: InfoConfig) -> InfoResult:
     """Storage, files, size, time range, topics with types, counts and mean rates; then the
-    detected stereo pair and its calibration, or (``missing_for_teach``) why teach would stop."""
-    log = open_log(cfg.log, strict=cfg.stereo.strict)
+    detected stereo pair and its calibration, or (``missing_for_teach``) why teach would stop.
+    The log readers are imported here, not with the module: ``info --map`` reads no log."""
+    from vtr_cli.logs.reader import open_log
+    from vtr_cli.logs.stereo import StereoOptions
+
+    options = cfg.stereo if cfg.stereo is not None else StereoOptions()
+    log = open_log(cfg.log, strict=options.strict)
     span = log.time_range_ns()
     duration_s = log.duration_ns() / 1e9
     topics = [{"topic": t.name, "type": t.type, "count": t.count,
                "rate_hz": t.count / duration_s if duration_s > 0 else None}
               for t in log.topics()]
     try:
-        stereo, missing = _stereo(log, cfg.stereo), None
+        stereo, missing = _stereo(log, options), None
     except VtrError as exc:  # the log is listed all the same; the CLI says it as teach would
         stereo, missing = None, str(exc)
     return InfoResult(str(log.path), log.storage, [str(f) for f in log.files],

@@ -48,17 +48,17 @@ _HEADER_MEMBERS = ("format", "version", "map_id", "first_vertex", "offsets")
 class DisparityOffset:
     """The check of map.json's ``camera.disparity_offset_px`` and
     ``keyframes.disparity_offset_px``: a number (px) within the VO's bound,
-    ``vision.vo.MAX_OFFSET_PX`` (imported only when a map has the key: the store needs no
-    OpenCV), which the error message names."""
+    ``vision.limits.MAX_OFFSET_PX`` (imported only when a map has the key), which the error
+    message names."""
 
     def __call__(self, v: Any) -> bool:
-        from vtr_cli.vision.vo import MAX_OFFSET_PX
+        from vtr_cli.vision.limits import MAX_OFFSET_PX
 
         return sc.number(v) and abs(v) <= MAX_OFFSET_PX
 
     @property
     def __name__(self) -> str:  # schema's name of a check
-        from vtr_cli.vision.vo import MAX_OFFSET_PX
+        from vtr_cli.vision.limits import MAX_OFFSET_PX
 
         return f"a number within +-{MAX_OFFSET_PX:g} px (what the VO estimates)"
 

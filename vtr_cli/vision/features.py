@@ -20,9 +20,9 @@ import numpy as np
 from vtr_cli.errors import MapFormatError
 from vtr_cli.logs.calib import StereoCalibration
 from vtr_cli.vision import orb as orbk
+from vtr_cli.vision.limits import MIN_DISPARITY_PX
 
 MAX_ROW_ERROR_PX = 1.0  # at pyramid level 0; a level-l keypoint sits on a grid 1.2^l px coarser
-MIN_DISPARITY_PX = 1.0
 MAX_HAMMING = 50  # of 256 bits: a stereo match must look alike, not only be the best
 STEREO_RATIO = 0.9  # the best right candidate on the row must beat the second by this much
 ORB_SCALE = 1.2

@@ -30,7 +30,6 @@ import numpy as np
 
 from vtr_cli.logs.calib import StereoCalibration
 from vtr_cli.vision.features import (
-    MIN_DISPARITY_PX,
     ORB_SCALE,
     StereoFeatures,
     StereoPoints,
@@ -39,6 +38,7 @@ from vtr_cli.vision.features import (
     hamming,
     unique_matches,
 )
+from vtr_cli.vision.limits import MAX_OFFSET_PX
 
 RATIO = 0.8
 GUIDED_RATIO = 0.9  # in a small window the second-best candidate is rarely the same point
@@ -56,9 +56,7 @@ MAX_TURN_RAD = np.radians(20.0)
 # a few tenths of a pixel, so one pixel is a generous prior that the first frames' evidence
 # outweighs
 OFFSET_PRIOR_PX = 1.0
-# and kept within the smallest disparity triangulated (features.MIN_DISPARITY_PX): an offset
-# that large is not a calibration residual but a wrong calibration
-MAX_OFFSET_PX = MIN_DISPARITY_PX
+# and kept within +-MAX_OFFSET_PX (vision.limits)
 
 
 def to_T(rvec: np.ndarray, tvec: np.ndarray) -> np.ndarray:
