@@ -22,7 +22,7 @@ from vtr_cli.geometry import (
     relative_planar,
     wrap_angle,
 )
-from vtr_cli.loop.core import Step, Truth, drive
+from vtr_cli.loop.core import Step, Truth, completed, drive
 from vtr_cli.loop.states import FIX, LOCALIZED, LOST, WAITING, Estimate, Localization
 from vtr_cli.loop.steps import SIM_COLUMNS, step_table
 from vtr_cli.model.localization import MAX_PRIOR_JUMP_M
@@ -366,5 +366,7 @@ def drive_repeat(
                                     start=WAITING, vertex=0, predict_vertex=False)
         source = _Rendered(localizer, localization, plant.odometry)
     rows = drive(plant, source, ctl, vertices.distance_m, localization)
-    return RepeatRun(step_table(rows, SIM_COLUMNS), plant.interventions + int(plant.lost),
-                     plant.completed and not plant.lost, offset)
+    table = step_table(rows, SIM_COLUMNS)
+    return RepeatRun(table, plant.interventions + int(plant.lost),
+                     completed(table["status"], table["distance_m"], vertices.distance_m,
+                               plant_end=plant.completed and not plant.lost), offset)
