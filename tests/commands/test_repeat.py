@@ -137,7 +137,6 @@ def test_the_result_returned_is_the_summary_read_back(small_map, small_scenario)
     import math
 
     from vtr_cli.commands.repeat import RUN_FIELDS, RepeatResult
-
     from vtr_cli.store.trials import (
         SUMMARY_FIELDS,
         SUMMARY_FIGURES,

@@ -71,10 +71,9 @@ def test_the_same_kitti_log_again_adds_no_view_never_matched(kitti_even_map, tmp
     """The issue's measure on KITTI: kitti-straight's odd frames repeated three times against
     the map of its even frames; trial 2 adds no experience that trial 3 does not match (its
     frames lie midway between the map's vertices, 2.4 m apart)."""
+    from tests.helpers.paths import shared
     from vtr_cli.commands.convert import ConvertConfig, convert
     from vtr_cli.commands.repeat import RepeatConfig, repeat
-
-    from tests.helpers.paths import shared
 
     log = tmp_path / "odd.mcap"
     convert(ConvertConfig("kitti", shared("kitti-straight"), log, first=1, every=2))
