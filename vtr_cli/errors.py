@@ -83,3 +83,8 @@ class LocalizationError(VtrError):
 class LimitError(LogError):
     """An input exceeds a size limit no real sensor reaches (a crafted or damaged file); never
     skipped as a corrupt message, since reading on would only meet the next one."""
+
+
+class HookError(VtrError):
+    """A library vtr reads logs with lacks what vtr's size budget replaces in it (another
+    version): reading would go past the budget unseen, so it is refused."""

@@ -589,3 +589,27 @@ def test_what_a_small_file_keeps_is_bounded_by_its_own_size():
     scratch.keep_chunk(large, data)
     assert scratch.chunk(small) is None and scratch.chunk(large) == data
     scratch.clear()
+
+
+def test_a_ros1_bag_of_more_connections_than_the_limit_is_refused_before_parsing(
+        tmp_path, monkeypatch):
+    """The bag header's connection count is checked before rosbags reads and parses every
+    connection's definition (the limit lowered: a real over-limit bag takes 4,097 topics)."""
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from vtr_cli.errors import LimitError
+    from vtr_cli.logs import budget
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    name = "std_msgs/msg/String"
+    with Writer(tmp_path / "many.bag") as w:
+        for k in range(12):
+            c = w.add_connection(f"/t{k}", name, typestore=ts)
+            w.write(c, 10**9 + k, ts.serialize_ros1(ts.types[name](data="x"), name))
+    monkeypatch.setattr(budget, "MAX_ROS1_CONNECTIONS", 11)
+    with pytest.raises(LimitError, match=r"many\.bag: its header lists 12 connections, more "
+                                         r"than vtr's limit of 11"):
+        open_log(tmp_path / "many.bag")
+    monkeypatch.setattr(budget, "MAX_ROS1_CONNECTIONS", 12)
+    assert len(open_log(tmp_path / "many.bag").topics()) == 12

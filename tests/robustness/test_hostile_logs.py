@@ -116,6 +116,45 @@ def ros1_chunk_listed(path: Path, times: int) -> Path:
     return path
 
 
+def ros1_header_of_many_fields(path: Path, fields: int) -> Path:
+    """A ROS 1 bag (rosbags' writer) whose connection record's second header (type, md5sum,
+    definition) gets ``fields`` more fields of distinct names: rosbags parses a header into a
+    dict of all of them (2 million in 23 MB took 311 MB)."""
+    with Writer1(path) as w:
+        c = w.add_connection("/chatter", STRING, typestore=ROS1)
+        w.write(c, 10**9, _string1("x"))
+    b = path.read_bytes()
+    at = b.index(b"\n") + 1  # the bag header record, after the magic line
+    head = b[at + 4:at + 4 + int.from_bytes(b[at:at + 4], "little")]
+    index = int.from_bytes(head[head.index(b"index_pos=") + 10:][:8], "little")
+    data_at = index + 4 + int.from_bytes(b[index:index + 4], "little")  # the connection's data
+    n = int.from_bytes(b[data_at:data_at + 4], "little")
+    more = b"".join(len(f).to_bytes(4, "little") + f
+                    for f in (b"%x=1" % k for k in range(fields)))
+    data = b[data_at + 4:data_at + 4 + n] + more
+    path.write_bytes(b[:data_at] + len(data).to_bytes(4, "little") + data
+                     + b[data_at + 4 + n:])
+    return path
+
+
+def mcap_chunk_listed(path: Path, times: int) -> Path:
+    """An MCAP (the reference writer) of one chunk of 1,000 String messages whose summary lists
+    that chunk ``times`` times (the writer's chunk indexes repeated before it writes them): the
+    mcap library reads a chunk once per listing, each message yielded again."""
+    with open(path, "wb") as f:
+        w = McapWriter(f)
+        w.start("ros2", "hostile")
+        s = w.register_schema(STRING, "ros2msg", b"string data\n")
+        c = w.register_channel("/chatter", "cdr", s)
+        for k in range(1000):
+            w.add_message(c, log_time=10**9 + k, publish_time=10**9 + k, data=bytes(
+                ROS2.serialize_cdr(ROS2.types[STRING](data=f"m{k}" * 100), STRING)))
+        w._Writer__finalize_chunk()  # the one chunk, its index made
+        w._Writer__chunk_indices *= times
+        w.finish()
+    return path
+
+
 def _chatter_bag(path: Path, n: int = 5, compression: CompressionMode | None = None) -> Path:
     w = Writer2(path, version=8)
     if compression:
@@ -303,6 +342,13 @@ def corpus(tmp_path_factory):
     p = ros1_chunk_listed(root / "listed-60.bag", 60)
     case("ros1-index-lists-one-chunk-60-times", ["convert", "log", p, "--out", out / "l.mcap"],
          {1}, "listed-60.bag")
+    p = ros1_header_of_many_fields(root / "header-fields.bag", 2_000_000)
+    case("ros1-header-of-2-million-fields", ["info", p], {1}, "header-fields.bag")
+    p = mcap_chunk_listed(root / "chunk-listed.mcap", 50)
+    case("mcap-summary-lists-one-chunk-50-times",
+         ["convert", "log", p, "--out", out / "c.mcap"], {1}, "chunk-listed.mcap")
+    p = mcap_chunk_listed(root / "chunk-indexes.mcap", 300_000)  # a 26 MB summary: 303 MB
+    case("mcap-summary-of-300000-chunk-indexes", ["info", p], {1}, "chunk-indexes.mcap")
     p = mcap_wide_schema(root / "wide.mcap")
     case("mcap-schema-of-60000-fields", ["info", p], {1}, "wide.mcap")
     p = ros1_wide_definition(root / "wide.bag")

@@ -3,6 +3,7 @@ each refusal it quotes is what vtr really prints."""
 
 from __future__ import annotations
 
+import io
 import re
 import struct
 import zlib
@@ -16,7 +17,7 @@ from mcap_ros2.writer import Writer
 from vtr_cli.cli import main
 from vtr_cli.convert import MAX_CALIB_BYTES, MAX_STAMP_NS, MAX_TEXT_BYTES, _kitti_times, read_text
 from vtr_cli.errors import LogError
-from vtr_cli.logs import bags, images, reader, stereo
+from vtr_cli.logs import bags, budget, images, reader, stereo
 from vtr_cli.logs.messages import CAMERA_INFO, COMPRESSED_IMAGE, IMAGE, MSGDEFS, header
 from vtr_cli.logs.writer import camera_info_fields
 
@@ -58,10 +59,13 @@ def test_the_values_are_the_code_s():
         f"{reader.REORDER_MESSAGES} messages, {reader.REORDER_BYTES} bytes"
     assert t["time stamps"][0] == f"0 to {MAX_STAMP_NS // 10**9} s"
     assert t["split bag parts read at once"][0] == str(bags.MAX_OPEN_PARTS)
+    assert t["ROS 1 record header"][0] == f"{budget.MAX_ROS1_HEADER_BYTES} bytes"
+    assert t["ROS 1 connections (topics of publishers)"][0] == str(budget.MAX_ROS1_CONNECTIONS)
+    assert t["MCAP summary section"][0] == f"{reader.MAX_SUMMARY_BYTES >> 20} MiB"
     assert t["dataset text file (times.txt, poses.txt, timestamps.txt)"][0] == \
         f"{MAX_TEXT_BYTES} bytes"
     assert t["calibration text file, KITTI oxts record"][0] == f"{MAX_CALIB_BYTES} bytes"
-    assert len(t) == 16  # every row is checked here
+    assert len(t) == 19  # every row is checked here
 
 
 def _matches(says: str, message: str) -> bool:
@@ -112,6 +116,24 @@ def test_the_refusals_are_what_vtr_says(tmp_path):
     with pytest.raises(LogError) as e:
         bags._Scratch().folder(tmp_path / "metadata.yaml", (half, half))
     assert _matches(t["files of a bag compressed by file, together"][1], str(e.value)), e.value
+
+    budget.install()
+    from rosbags.rosbag1.reader import Header, RecordType
+
+    with pytest.raises(LogError) as e:
+        Header.read(io.BytesIO((budget.MAX_ROS1_HEADER_BYTES + 1).to_bytes(4, "little")))
+    assert _matches(t["ROS 1 record header"][1], str(e.value)), e.value
+    fields = b"".join(len(f).to_bytes(4, "little") + f for f in (
+        b"op=\x03", b"conn_count=" + (budget.MAX_ROS1_CONNECTIONS + 1).to_bytes(4, "little")))
+    with pytest.raises(LogError) as e:
+        Header.read(io.BytesIO(len(fields).to_bytes(4, "little") + fields), RecordType.BAGHEADER)
+    assert _matches(t["ROS 1 connections (topics of publishers)"][1], str(e.value)), e.value
+    footer = b"\x02" + (20).to_bytes(8, "little") + (8).to_bytes(8, "little") + bytes(12)
+    (tmp_path / "s.mcap").write_bytes(reader.MCAP_MAGIC + bytes(reader.MAX_SUMMARY_BYTES + 1)
+                                      + footer + reader.MCAP_MAGIC)
+    with pytest.raises(LogError) as e, open(tmp_path / "s.mcap", "rb") as f:
+        reader.check_summary_size(tmp_path / "s.mcap", f)
+    assert _matches(t["MCAP summary section"][1], str(e.value)), e.value
 
     (tmp_path / "huge.txt").write_bytes(bytes(MAX_TEXT_BYTES + 1))
     with pytest.raises(LogError) as e:

@@ -238,24 +238,6 @@ def _bounded(decompressor, key: tuple | None = None):
     return decompress
 
 
-def _read_chunk_info_once(read):
-    """rosbags' ROS 1 ``read_chunk_info``, refusing a chunk the index lists again: rosbags
-    then reads that chunk's index records once per listing (a chunk listed 60 times took 60
-    times the memory, each message read 60 times); ``rosbag record`` lists each chunk once."""
-    def read_chunk_info(self):
-        info = read(self)
-        seen = self.__dict__.setdefault("_vtr_chunks_listed", set())
-        if (id(self.bio), info.pos) in seen:  # per opening of the file
-            raise ros1_reader.ReaderError(f"the index lists the chunk at byte {info.pos} again "
-                                          "(rosbag lists each chunk once)")
-        seen.add((id(self.bio), info.pos))
-        return info
-    return read_chunk_info
-
-
-ros1_reader.Reader.read_chunk_info = _read_chunk_info_once(ros1_reader.Reader.read_chunk_info)
-
-
 def check_file_compressed(file: Path, out: Path | None = None, limit: int | None = None,
                           whose: str = "") -> int:
     """Refuse a zstd-compressed bag file whose decompressed size passes ``limit`` (None:
@@ -358,6 +340,7 @@ class BagLog(_Topics):
 
     def __init__(self, path: Path, storage: str, strict: bool = False,
                  files: tuple[Path, ...] | None = None, read_from: Path | None = None):
+        budget.install()  # every chunk and record rosbags reads: within a budget
         self.path = Path(path)
         self.storage = storage
         self.files = tuple(files) if files else (self.path,)

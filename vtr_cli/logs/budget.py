@@ -17,14 +17,16 @@ charges; outside any budget only the per-part limits hold.
 from __future__ import annotations
 
 import bz2
+import inspect
 import io
+import os
 import zlib
 from pathlib import Path
 
 import lz4.frame
 import zstandard
 
-from vtr_cli.errors import LimitError, quoted
+from vtr_cli.errors import HookError, LimitError, quoted
 from vtr_cli.logs.images import MAX_IMAGE_BYTES
 
 # a chunk decompressed: rosbag record's hold 768 KB and MCAP writers' 1 to 4 MB, and a chunk
@@ -204,16 +206,181 @@ class _MessageZstd:
         return getattr(self._module, name)
 
 
+# a ROS 1 record's header: a connection's carries its topic, type, md5sum and message definition
+# (at most MAX_DEFINITION_BYTES, its dependencies appended), the others a few fields of bytes
+MAX_ROS1_HEADER_BYTES = MAX_DEFINITION_BYTES + 65536
+# a ROS 1 connection is one topic of one publisher, and each carries a definition parsed when
+# the bag opens (rosbags parses every one): a full `rosbag record -a` of a large robot has a
+# few hundred; ten times that leaves room for every real bag and keeps the parsing in seconds
+MAX_ROS1_CONNECTIONS = 4096
+
+
+def _ros1_where(src) -> str:
+    """The file a ROS 1 record is read from: the active budget's, or the handle's name."""
+    if _ACTIVE:
+        return str(_ACTIVE[-1].path)
+    return str(getattr(src, "name", "the bag"))
+
+
+def _left_in(src) -> int | None:
+    """The bytes left to read in ``src`` (a file or an in-memory chunk), None if unknown."""
+    try:
+        if isinstance(src, io.BytesIO):
+            return src.getbuffer().nbytes - src.tell()
+        return os.fstat(src.fileno()).st_size - src.tell()
+    except (OSError, AttributeError, ValueError, io.UnsupportedOperation):
+        return None
+
+
+def _ros1_read_bytes(read_bytes):
+    """rosbags' ROS 1 ``read_bytes``, refusing a size beyond what the file (or the chunk) holds
+    after the read position before anything is allocated (a crafted 4 GiB length was a 4 GiB
+    buffer)."""
+    def bounded(src, size: int) -> bytes:
+        left = _left_in(src)
+        if left is not None and size > left:
+            from rosbags.rosbag1.reader import ReaderError
+
+            raise ReaderError(f"a record declares {size} bytes, {left} are left")
+        return read_bytes(src, size)
+    return bounded
+
+
+def _ros1_header_read(read):
+    """rosbags' ROS 1 ``Header.read``, refusing a header longer than
+    :data:`MAX_ROS1_HEADER_BYTES` before it is read and parsed."""
+    def bounded(cls, src, expect=None):
+        at = src.tell()
+        size = int.from_bytes(src.read(4), "little")
+        src.seek(at)
+        if size > MAX_ROS1_HEADER_BYTES:
+            raise LimitError(f"{_ros1_where(src)}: a record header of {size} bytes at byte {at}, "
+                             f"more than vtr's limit of {MAX_ROS1_HEADER_BYTES} (a connection's "
+                             "with the largest message definition vtr reads); the bag is damaged "
+                             "or crafted: re-record it")
+        header = read.__func__(cls, src, expect)
+        if expect is not None and int(expect) == 3 and "conn_count" in header:  # BAGHEADER
+            conns = header.get_uint32("conn_count")
+            if conns > MAX_ROS1_CONNECTIONS:
+                raise LimitError(
+                    f"{_ros1_where(src)}: its header lists {conns} connections, more than vtr's "
+                    f"limit of {MAX_ROS1_CONNECTIONS} (a connection is one topic of one "
+                    "publisher: a robot's full record has a few hundred); the bag is damaged "
+                    "or crafted: re-record it")
+        return header
+    return classmethod(bounded)
+
+
+def _ros1_chunk_info_once(read):
+    """rosbags' ROS 1 ``read_chunk_info``, refusing a chunk the index lists again (rosbags then
+    reads that chunk's index records once per listing: a chunk listed 60 times took 60 times
+    the memory, each message read 60 times; ``rosbag record`` lists each chunk once) and one
+    that counts messages of more connections than the bag has, before its counts are read."""
+    def read_chunk_info(self):
+        from rosbags.rosbag1.reader import Header, ReaderError
+
+        at = self.bio.tell()
+        header = Header.read(self.bio)
+        self.bio.seek(at)
+
+        if "count" in header and header.get_uint32("count") > len(self.connections):
+            raise ReaderError(f"a chunk's index counts messages of {header.get_uint32('count')} "
+                              f"connections, the bag has {len(self.connections)}")
+        info = read(self)
+        seen = self.__dict__.setdefault("_vtr_chunks_listed", set())
+        if (id(self.bio), info.pos) in seen:  # per opening of the file
+            raise ReaderError(f"the index lists the chunk at byte {info.pos} again "
+                              "(rosbag lists each chunk once)")
+        seen.add((id(self.bio), info.pos))
+        return info
+    return read_chunk_info
+
+
+def _params(f) -> tuple[str, ...] | None:
+    try:
+        return tuple(inspect.signature(f).parameters)
+    except (TypeError, ValueError):
+        return None
+
+
+def _takes(owner, where: str, name: str, params: tuple[str, ...]) -> str | None:
+    """None when ``owner.name`` is a function whose leading parameters are ``params`` ("" for
+    any name); else what is wrong, for the refusal."""
+    f = getattr(owner, name, None)
+    if f is None:
+        return f"{where}.{name} is missing"
+    have = _params(f)
+    if have is None or len(have) < len(params) or any(
+            p and p != h for p, h in zip(params, have, strict=False)):
+        shown = "?" if have is None else ", ".join(have)
+        return (f"{where}.{name} takes ({shown}), the hook expects "
+                f"({', '.join(p or '_' for p in params)})")
+    return None
+
+
+def _holds(mapping, where: str, keys: tuple[str, ...], params: tuple[str, ...]) -> str | None:
+    """None when ``mapping`` is a dict of functions of ``params`` at each of ``keys``."""
+    if not isinstance(mapping, dict):
+        return f"{where} is not a dict"
+    for k in keys:
+        if k not in mapping:
+            return f"{where} has no {k!r}"
+        if params and (have := _params(mapping[k])) is not None and len(have) != len(params):
+            return f"{where}[{k!r}] takes ({', '.join(have)}), the hook expects {len(params)}"
+    return None
+
+
+def _problems() -> list[str]:
+    """What the libraries lack of what :func:`install` replaces (empty: all as expected)."""
+    import mcap.stream_reader
+    from rosbags.highlevel import anyreader
+    from rosbags.rosbag1 import reader as ros1
+    from rosbags.rosbag2 import reader as rosbag2_reader
+    from rosbags.rosbag2 import storage_mcap
+
+    checks = [
+        _takes(mcap.stream_reader, "mcap.stream_reader", "get_chunk_data_stream",
+               ("chunk", "validate_crc")),
+        _holds(getattr(storage_mcap, "DECOMPRESSORS", None),
+               "rosbags.rosbag2.storage_mcap.DECOMPRESSORS", ("lz4", "zstd"), ("", "")),
+        _takes(getattr(rosbag2_reader, "zstd", None), "rosbags.rosbag2.reader.zstd",
+               "decompress", ("data",)),
+        _takes(anyreader, "rosbags.highlevel.anyreader", "get_types_from_msg", ("text", "name")),
+        _takes(anyreader, "rosbags.highlevel.anyreader", "get_types_from_idl", ("text",)),
+        _holds(getattr(ros1, "decompressors", None), "rosbags.rosbag1.reader.decompressors",
+               ("bz2", "lz4"), ()),
+        _takes(ros1, "rosbags.rosbag1.reader", "read_bytes", ("src", "size")),
+        _takes(getattr(ros1, "Header", None), "rosbags.rosbag1.reader.Header", "read",
+               ("src", "expect")),
+        _takes(getattr(ros1, "Reader", None), "rosbags.rosbag1.reader.Reader",
+               "read_chunk_info", ("self",)),
+        None if "decompressor" in getattr(getattr(ros1, "Chunk", None), "_fields", ()) else
+        "rosbags.rosbag1.reader.Chunk has no field 'decompressor'",
+    ]
+    return [c for c in checks if c is not None]
+
+
 _INSTALLED = False
 
 
 def install() -> None:
-    """Point the mcap library's and rosbags' decompression at :func:`decompress` (once)."""
+    """Point the mcap library's and rosbags' decompression and ROS 1 record reading at vtr's
+    bounded versions (once; every reader calls this before it reads). Each attribute replaced
+    is checked first, all before any is changed: a library version that renamed one or changed
+    its parameters would read outside the budget, so reading is refused instead (HookError
+    naming the versions and what is missing)."""
     global _INSTALLED
     if _INSTALLED:
         return
+    if problems := _problems():
+        versions = ", ".join(f"{lib} {_version(lib)}" for lib in ("mcap", "rosbags"))
+        raise HookError(
+            f"vtr cannot read logs with {versions}: its decompression and size budget replaces "
+            f"parts of these libraries, and {'; '.join(problems)}; install the versions vtr "
+            f"was made for ({TESTED_WITH}) or a vtr made for these")
     import mcap.stream_reader
     from rosbags.highlevel import anyreader
+    from rosbags.rosbag1 import reader as ros1
     from rosbags.rosbag2 import reader as rosbag2_reader
     from rosbags.rosbag2 import storage_mcap
 
@@ -224,4 +391,19 @@ def install() -> None:
     rosbag2_reader.zstd = _MessageZstd(rosbag2_reader.zstd)
     anyreader.get_types_from_msg = _checked_parser(anyreader.get_types_from_msg)
     anyreader.get_types_from_idl = _checked_parser(anyreader.get_types_from_idl)
+    ros1.read_bytes = _ros1_read_bytes(ros1.read_bytes)
+    ros1.Header.read = _ros1_header_read(ros1.Header.read)
+    ros1.Reader.read_chunk_info = _ros1_chunk_info_once(ros1.Reader.read_chunk_info)
     _INSTALLED = True
+
+
+TESTED_WITH = "mcap 1.6.0, rosbags 0.11.9"
+
+
+def _version(lib: str) -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(lib)
+    except PackageNotFoundError:
+        return "(version unknown)"

@@ -57,7 +57,6 @@ REPAIR_FIX = {
     "sqlite3": "re-record it, or recover the database with the sqlite3 tool's `.recover`",
     "mcap": "re-record it, or recover what is readable with `mcap recover` of the mcap CLI (a "
             "separate download: https://mcap.dev/guides/cli)"}
-budget.install()  # every chunk the mcap library and rosbags decompress: within a budget
 
 
 def skip_corrupt(log: Any, topic: str, log_time_ns: int, exc: BaseException) -> None:
@@ -386,10 +385,59 @@ def open_log(path: Path, strict: bool = False) -> Log | BagLog | SplitLog:
     return SplitLog(src.path, src.storage, [one(f) for f in src.files], strict)
 
 
+# an MCAP's summary section (schemas, channels, one index a chunk, statistics), parsed whole by
+# the mcap library into objects of about 14 times its size: 4 MiB index 50,000 chunks, 50 GB
+# of log at its writers' 1 MB chunks (rosbag2's: 768 KB)
+MAX_SUMMARY_BYTES = 4 * 2**20
+_FOOTER_BYTES = 1 + 8 + 8 + 8 + 4  # opcode, length, summary_start, summary_offset_start, crc
+
+
+def check_summary_size(path: Path, f) -> None:
+    """Refuse (LimitError) an MCAP whose footer places a summary section of more than
+    :data:`MAX_SUMMARY_BYTES` before it, before the library parses it; a file without a
+    readable footer is left to the library (read linearly)."""
+    size = os.fstat(f.fileno()).st_size
+    if size < len(MCAP_MAGIC) + _FOOTER_BYTES:
+        return
+    f.seek(size - len(MCAP_MAGIC) - _FOOTER_BYTES)
+    footer = f.read(_FOOTER_BYTES)
+    f.seek(0)
+    if footer[0] != 0x02:
+        return
+    start = int.from_bytes(footer[9:17], "little")
+    n = size - len(MCAP_MAGIC) - _FOOTER_BYTES - start
+    if start and n > MAX_SUMMARY_BYTES:
+        raise LimitError(f"{path}: its summary section takes {n} bytes, more than vtr's limit "
+                         f"of {MAX_SUMMARY_BYTES >> 20} MiB (the index of 50,000 chunks, 50 GB "
+                         "of log); the file is damaged or crafted: re-record it")
+
+
+def check_chunk_indexes(path: Path, summary: Any, size: int) -> None:
+    """Refuse (LogError naming ``path``) an MCAP summary whose chunk indexes list a chunk twice,
+    or chunks whose byte ranges overlap or pass the file's ``size``: the mcap library reads a
+    chunk once per listing (each message yielded again, the chunk decompressed again), and a
+    writer lists each chunk of the file once, where it is. So each chunk is decompressed at
+    most once a read, and all of them together at most what the file's chunks declare."""
+    if summary is None:
+        return
+    end, last = 0, None
+    for c in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+        start = c.chunk_start_offset
+        if start < end or start + c.chunk_length > size:
+            what = ("again" if last is not None and start == last else
+                    "past the file's end" if start >= end else
+                    f"overlapping the chunk at byte {last}")
+            raise LogError(f"{path}: its summary lists a chunk at byte {start} {what} (an MCAP "
+                           "writer lists each chunk once, where it is): the summary is damaged "
+                           f"or crafted; {REPAIR_FIX['mcap']}")
+        end, last = start + c.chunk_length, start
+
+
 class Log:
     """An MCAP log opened for reading: topics, and decoded messages of chosen topics."""
 
     def __init__(self, path: Path, strict: bool = False):
+        budget.install()  # every chunk the mcap library decompresses: within a budget
         self.path = resolve_mcap(path)
         self.storage = "mcap"
         self.files = (self.path,)
@@ -409,10 +457,14 @@ class Log:
         self.indexed = False
         try:
             with open(self.path, "rb") as f:
+                check_summary_size(self.path, f)
                 self._summary = SeekingReader(f, validate_crcs=True).get_summary()
             self.indexed = self._summary is not None
+        except VtrError:
+            raise
         except _READ_ERRORS:
             self._summary = None  # truncated: no footer; fall back to a linear scan
+        check_chunk_indexes(self.path, self._summary, self.path.stat().st_size)
         self._topics: list[TopicInfo] | None = None
 
     def topics(self) -> list[TopicInfo]:
@@ -490,8 +542,16 @@ class Log:
         with open(self.path, "rb") as f:
             spent = budget.Budget(self.path, os.fstat(f.fileno()).st_size)
             if self.indexed:  # the index gives log-time order chunk by chunk
-                it = SeekingReader(f, validate_crcs=True).iter_messages(
-                    topics=wanted, log_time_order=True)
+                reader = SeekingReader(f, validate_crcs=True)
+                try:  # the summary the reader goes by (it keeps it), checked first
+                    check_summary_size(self.path, f)
+                    check_chunk_indexes(self.path, reader.get_summary(), spent.size)
+                except VtrError:
+                    raise
+                except _READ_ERRORS as exc:
+                    raise LogError(f"{self.path}: its summary is not readable "
+                                   f"({exc.__class__.__name__}); {REPAIR_FIX['mcap']}") from None
+                it = reader.iter_messages(topics=wanted, log_time_order=True)
             else:  # the library would sort the whole file in memory first: stream it
                 it = _reordered(NonSeekingReader(f, validate_crcs=True).iter_messages(
                     topics=wanted, log_time_order=False))
