@@ -227,8 +227,49 @@ def edit_table_header(path: Path, **changes) -> None:
     path.write_text("# " + json.dumps(meta) + "\n" + rest)
 
 
+def deflated_experiences(m: Path, per: int = 64, features: int = 4000) -> None:
+    """The map ``m`` (of keyframes) given ``per`` experiences of ``features`` features at each
+    vertex, every one within the index's bounds, in one block of zeros deflated to about 1 MB
+    (zipfile writes the .npy members in pieces: the block is never in memory here)."""
+    import zipfile
+
+    doc = json.loads((m / "map.json").read_text())
+    n_v = int(doc["num_vertices"])
+    ids = list(range(n_v * per))
+    (m / "experiences").mkdir()
+    (m / "experiences" / "index.json").write_text(json.dumps({
+        "format": "vtr-experiences", "version": 1, "map_id": doc["map_id"], "block_size": 64,
+        "next_id": len(ids), "experiences": [
+            {"id": i, "vertex": i // per, "trial": 1, "features": features,
+             "matched_frames": 0, "last_matched_trial": 1} for i in ids]}))
+    n = len(ids) * features
+    arrays = {"format": np.array("vtr-experiences"), "version": np.array(1),
+              "map_id": np.array(doc["map_id"]), "ids": np.array(ids, np.int64),
+              "vertex": np.array([i // per for i in ids], np.int64),
+              "offsets": np.arange(len(ids) + 1, dtype=np.int64) * features,
+              "T_vertex_keyframe": np.tile(np.eye(4), (len(ids), 1, 1))}
+    big = {"uv": (np.float32, (n, 2)), "desc": (np.uint8, (n, 32)), "xyz": (np.float32, (n, 3)),
+           "level": (np.uint8, (n,)), "size": (np.float32, (n,)),
+           "response": (np.float32, (n,))}
+    with zipfile.ZipFile(m / "experiences" / "block_000000.npz", "w",
+                         zipfile.ZIP_DEFLATED) as z:
+        for name, a in arrays.items():
+            with z.open(f"{name}.npy", "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, a)
+        for name, (dtype, shape) in big.items():
+            with z.open(f"{name}.npy", "w", force_zip64=True) as f:
+                np.lib.format.write_array_header_1_0(f, {
+                    "descr": np.lib.format.dtype_to_descr(np.dtype(dtype)),
+                    "fortran_order": False, "shape": shape})
+                left = int(np.prod(shape)) * np.dtype(dtype).itemsize
+                zeros = bytes(16 * 2**20)
+                while left:
+                    f.write(zeros[:min(left, len(zeros))])
+                    left -= min(left, len(zeros))
+
+
 @pytest.fixture(scope="module")
-def corpus(tmp_path_factory):
+def corpus(tmp_path_factory, sim_teach):
     """Build every case; return (root, cases): a case is (id, args, what its error must name)."""
     root = tmp_path_factory.mktemp("hostile")
     outside = root / "outside"
@@ -643,6 +684,12 @@ def corpus(tmp_path_factory):
             head + ', "experiences": [' + ",".join(["{}"] * (7 << 20)) + "]}")
     map_case("experiences-index-of-7-million-objects", index_of_empty_objects,
              ["info", "--map", "MAP"], "index.json: larger than")
+    m = root / "map-experiences-block-deflated"  # issue 29: 1 MB within every bound: 1.27 GB
+    shutil.copytree(sim_teach / "map", m)
+    deflated_experiences(m)
+    case("experiences-block-of-1-gb-deflated-to-1-mb",
+         ["repeat", sim_teach / "teach.mcap", "--map", m, "--trial", 1],
+         "block_000000.npz: format is stored compressed")
     notmap = root / "not-a-map"
     notmap.mkdir()
     (notmap / "notes.txt").write_text("mine")

@@ -291,3 +291,73 @@ def test_forgotten_trials_are_not_tried_and_not_written_back(vmap_dir):
     again = load_map(vmap_dir).experiences
     assert [(e.vertex, e.trial) for e in again.entries.values()] == [(3, 1)]
     assert again.keyframe(again.at(3)[0].id) == keyframe(1)
+
+
+def _large_block(vmap_dir, per: int = 64, features: int = 400):
+    """Block 0 (16 vertices here) holding ``per`` experiences at each vertex."""
+    vmap = load_map(vmap_dir)
+    vmap.upgrade()
+    new = [NewExperience(v, keyframe(v * per + j, features), pose(0.01 * j))
+           for v in range(16) for j in range(per)]
+    update_experiences(vmap.experiences, 1, new, {}, per)
+    return per, features
+
+
+def test_one_experience_of_a_large_block_is_read_without_the_block(vmap_dir):
+    """Issue 29: a block within every stated bound (64 experiences of 4,000 features at each of
+    its vertices: 1 GB, a few MB on disk deflated) was loaded whole, 1.27 GB in repeat. An
+    experience is read by its rows: what it takes is its own features and the block's small
+    arrays (ids, vertices, offsets, poses), whatever the block holds besides."""
+    import tracemalloc
+
+    from vtr_cli.store.keyframes import FEATURE_BYTES
+
+    per, features = _large_block(vmap_dir)  # 1,024 experiences, 25 MB of features
+    store = load_map(vmap_dir).experiences
+    e = store.at(7)[3]
+    tracemalloc.start()
+    kf = store.keyframe(e.id)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert kf == keyframe(7 * per + 3, features)
+    np.testing.assert_array_equal(store.pose(e.id), pose(0.03))
+    k = 16 * per
+    own = features * FEATURE_BYTES + k * (ex.POSE_BYTES + 3 * 8)  # the small arrays: k rows
+    assert peak < 4 * own < (k * features * FEATURE_BYTES) / 20
+
+
+def test_a_block_rewritten_holds_one_experience_at_a_time(vmap_dir):
+    """Adding an experience to a large block streams the block's others from the old file
+    into the new one (the written block reads back whole)."""
+    import tracemalloc
+
+    per, features = _large_block(vmap_dir)
+    store = load_map(vmap_dir).experiences
+    tracemalloc.start()
+    update_experiences(store, 2, [NewExperience(2, keyframe(999, features), pose(0.5))], {}, per)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    from vtr_cli.store.keyframes import FEATURE_BYTES
+
+    # the block's feature data is 25 MB (the old rewrite held all of it); streamed, what is
+    # held is one experience (24 KB) and the index of its 1,025 entries (parsed, written as
+    # JSON: a few KB an entry), a fifth of the block's data at most
+    assert peak < (16 * per * features * FEATURE_BYTES) / 5
+    again = load_map(vmap_dir).experiences
+    assert again.keyframe(again.at(2)[-1].id) == keyframe(999, features)
+    kept = again.at(9)[5]
+    assert again.keyframe(kept.id) == keyframe(9 * per + 5, features)
+
+
+def test_a_block_stored_compressed_is_refused_before_it_is_read(vmap_dir):
+    """A deflated block (a few MB that may declare a GB) cannot be read by rows: vtr writes
+    its blocks uncompressed and refuses one that is not."""
+    add(vmap_dir, 1, [NewExperience(5, keyframe(0), pose(0.0))])
+    f = vmap_dir / EXPERIENCES_DIR / block_name(0)
+    with np.load(f) as z:
+        data = {k: z[k] for k in z.files}
+    with open(f, "wb") as fh:
+        np.savez_compressed(fh, **data)
+    store = load_map(vmap_dir).experiences
+    with pytest.raises(MapFormatError, match=f"{block_name(0)}: format is stored compressed"):
+        store.keyframe(next(iter(store.entries)))

@@ -25,6 +25,7 @@ import json
 import os
 import shutil
 import uuid
+import zipfile
 from collections import OrderedDict
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, replace
@@ -49,13 +50,12 @@ from vtr_cli.store.keyframes import (
     FEATURE_BYTES,
     MAX_FEATURES,
     Keyframe,
+    StoredArrays,
     block_name,
     check_block_version,
     check_regular,
     dtype_text,
-    load_block,
     nonfinite_array,
-    refuse_unknown_members,
 )
 from vtr_cli.store.table import dump_json, read_json
 
@@ -209,52 +209,71 @@ class ExperienceStore:
             self.entries[exp.id] = exp
 
     def _block(self, b: int) -> dict:
+        """Block ``b``'s small arrays (ids, vertices, offsets, poses), checked against the
+        index, and its keyframe arrays opened to be read an experience at a time
+        (:class:`~vtr_cli.store.keyframes.StoredArrays`): what a block holds within every
+        bound (64 experiences of 4,000 features at each of 64 vertices, 1 GB) is never in
+        memory at once, only the experiences asked for."""
         if b in self._cache:
             self._cache.move_to_end(b)
             return self._cache[b]
         f = self.regular_block(b)
         ids = sorted(e.id for e in self.on_disk.values() if e.vertex // self.block_size == b)
-        # bounded before reading: what the index's experiences take, plus the small arrays
-        limit = sum(self.on_disk[i].bytes + 64 for i in ids) + 4096
-        data = load_block(f, limit, 7 + len(_ARRAYS),
-                          f"larger than its experiences in {INDEX_FILE} take; {_FIX}", _FIX, _FIX)
-        self._cache[b] = self._validate(f, data, ids)
+        k, n = len(ids), sum(self.on_disk[i].features for i in ids)
+        # each member bounded before reading by what the index's experiences take
+        limits = {"format": 1024, "version": 64, "map_id": 1024, "ids": 8 * k, "vertex": 8 * k,
+                  "offsets": 8 * (k + 1), "T_vertex_keyframe": POSE_BYTES * k,
+                  **{name: n * np.dtype(dtype).itemsize * max(width, 1)
+                     for name, (dtype, width) in _ARRAYS.items()}}
+        arrays = StoredArrays(f, limits, _FIX, f"larger than its experiences in {INDEX_FILE} "
+                                              f"take; {_FIX}")
+        try:
+            data = self._validate(f, arrays, ids)
+        except BaseException:
+            arrays.close()
+            raise
+        self._cache[b] = data
         if len(self._cache) > CACHE_BLOCKS:
-            self._cache.popitem(last=False)
-        return self._cache[b]
+            self._cache.popitem(last=False)[1]["arrays"].close()
+        return data
 
     def regular_block(self, b: int) -> Path:
         """The file of block ``b``, refused unless it is a regular file (a link leads out of
         the map, a FIFO would block the reader forever)."""
         return check_regular(self.folder / block_name(b), _FIX)
 
-    def _validate(self, f: Path, data: dict, ids: list[int]) -> dict:
+    def _validate(self, f: Path, arrays: StoredArrays, ids: list[int]) -> dict:
         """The block checked against the format and the index (a crafted block is an error
-        naming the file, never a traceback or an index past the arrays)."""
+        naming the file, never a traceback or an index past the arrays): its small arrays
+        read, its keyframe arrays' dtypes and shapes from their headers."""
         def bad(what: str) -> MapFormatError:
             return MapFormatError(f"{f}: {what}; {_FIX}")
 
         need = ("format", "version", "map_id", "ids", "vertex", "offsets", "T_vertex_keyframe",
                 *_ARRAYS)
         for k in need:
-            if k not in data:
+            if k not in arrays:
                 raise bad(f"no {k!r} array")
-        if any(data[k].shape != () for k in ("format", "version", "map_id")):
+        if any(arrays.shape(k) != () for k in ("format", "version", "map_id")):
             raise bad("format, version and map_id must be scalars")
+        data = {k: arrays.whole(k) for k in ("format", "version", "map_id")}
         check_block_version(f, data, EXPERIENCES_FORMAT, EXPERIENCES_VERSION, _FIX)
-        refuse_unknown_members(f, data, need, _FIX)
         if str(data["map_id"]) != self.map_id:
             raise MapFormatError(f"{f}: belongs to another map (map_id differs)")
         k = len(ids)
         for name, shape in (("ids", (k,)), ("vertex", (k,)), ("offsets", (k + 1,))):
-            if data[name].dtype.kind not in "iu" or data[name].shape != shape:
+            if arrays.dtype(name).kind not in "iu" or arrays.shape(name) != shape:
                 raise bad(f"{name} must be {shape[0]} integers")
+            data[name] = arrays.whole(name)
         if not np.array_equal(data["ids"], ids):
             raise bad(f"its experiences are not the ones {INDEX_FILE} lists")
         if not np.array_equal(data["vertex"], [self.on_disk[i].vertex for i in ids]):
             raise bad(f"vertices differ from {INDEX_FILE}")
-        T = data["T_vertex_keyframe"]
-        if T.dtype != np.float64 or T.shape != (k, 4, 4) or not np.all(np.isfinite(T)):
+        if arrays.dtype("T_vertex_keyframe") != np.float64 or \
+                arrays.shape("T_vertex_keyframe") != (k, 4, 4):
+            raise bad("T_vertex_keyframe must be finite float64 of shape (n, 4, 4)")
+        T = data["T_vertex_keyframe"] = arrays.whole("T_vertex_keyframe")
+        if not np.all(np.isfinite(T)):
             raise bad("T_vertex_keyframe must be finite float64 of shape (n, 4, 4)")
         offsets = data["offsets"]
         if int(offsets[0]) != 0 or not np.array_equal(np.diff(offsets),
@@ -263,20 +282,34 @@ class ExperienceStore:
         n = int(offsets[-1])
         for name, (dtype, width) in _ARRAYS.items():
             shape = (n, width) if width else (n,)
-            if data[name].dtype != dtype or data[name].shape != shape:
+            if arrays.dtype(name) != dtype or arrays.shape(name) != shape:
                 raise bad(f"{name} must be {dtype_text(dtype)} of shape {shape}, not "
-                          f"{dtype_text(data[name].dtype)} {data[name].shape}")
-        if (where := nonfinite_array(data)) is not None:
-            raise bad(f"{where} is not finite (NaN or infinite)")
+                          f"{dtype_text(arrays.dtype(name))} {arrays.shape(name)}")
+        data["arrays"] = arrays
         data["row"] = {int(i): j for j, i in enumerate(ids)}
         return data
 
-    def keyframe(self, exp_id: int) -> Keyframe:
-        """The keyframe of experience ``exp_id`` (landmarks in its vertex's frame)."""
+    def _rows(self, exp_id: int) -> tuple[dict, int, int]:
         data = self._block(self.on_disk[exp_id].vertex // self.block_size)
         j = data["row"][exp_id]
-        a, b = int(data["offsets"][j]), int(data["offsets"][j + 1])
-        return Keyframe(*(data[k][a:b] for k in _ARRAYS))
+        return data, int(data["offsets"][j]), int(data["offsets"][j + 1])
+
+    def rows(self, exp_id: int, name: str) -> np.ndarray:
+        """Array ``name`` (of the keyframe arrays) of experience ``exp_id``, as stored."""
+        data, a, b = self._rows(exp_id)
+        return data["arrays"].rows(name, a, b)
+
+    def keyframe(self, exp_id: int) -> Keyframe:
+        """The keyframe of experience ``exp_id`` (landmarks in its vertex's frame), read from
+        its block now; refused when a value is not finite (a NaN landmark would give
+        confident wrong fixes)."""
+        data, a, b = self._rows(exp_id)
+        kf = {k: data["arrays"].rows(k, a, b) for k in _ARRAYS}
+        if (where := nonfinite_array(kf)) is not None:
+            name, row = where[:-1].split(" (row ")
+            raise MapFormatError(f"{data['arrays'].path}: {name} (row {a + int(row)}) is not "
+                                 f"finite (NaN or infinite); {_FIX}")
+        return Keyframe(*(kf[k] for k in _ARRAYS))
 
     def pose(self, exp_id: int) -> np.ndarray:
         """``T_vertex_keyframe`` of experience ``exp_id``."""
@@ -361,10 +394,13 @@ def staged_experiences(store: ExperienceStore, trial: int, new: list[NewExperien
                 _keep(store.regular_block(b), tmp / block_name(b))
                 continue
             ids = sorted(i for i, e in entries.items() if e.vertex // store.block_size == b)
-            kfs = [fresh[i].keyframe if i in fresh else store.keyframe(i) for i in ids]
             poses = [fresh[i].T_vertex_keyframe if i in fresh else store.pose(i) for i in ids]
+
+            def rows(i: int, name: str) -> np.ndarray:
+                return getattr(fresh[i].keyframe, name) if i in fresh else store.rows(i, name)
             _write_block(tmp / block_name(b), store.map_id, ids,
-                         [entries[i].vertex for i in ids], kfs, poses)
+                         [entries[i].vertex for i in ids], [entries[i].features for i in ids],
+                         rows, poses)
         atomic_write_text(tmp / INDEX_FILE, dump_json(doc))
         atomic_write_text(tmp / TRIAL_FILE, dump_json(
             {"format": TRIAL_FORMAT, "version": 1, "trial": trial, "set_id": up.set_id}))
@@ -411,14 +447,31 @@ def recover_experiences(map_path: Path,
 
 
 def _write_block(path: Path, map_id: str, ids: list[int], vertices: list[int],
-                 kfs: list[Keyframe], poses: list[np.ndarray]) -> None:
-    counts = np.array([len(k) for k in kfs], dtype=np.int64)
-    arrays = {k: np.concatenate([getattr(kf, k) for kf in kfs]).astype(dtype)
-              for k, (dtype, _) in _ARRAYS.items()}
-    with open(path, "wb") as f:
-        np.savez(f, format=np.array(EXPERIENCES_FORMAT), version=np.array(EXPERIENCES_VERSION),
-                 map_id=np.array(map_id), ids=np.array(ids, dtype=np.int64),
-                 vertex=np.array(vertices, dtype=np.int64),
-                 offsets=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
-                 T_vertex_keyframe=np.array(poses, dtype=np.float64).reshape(-1, 4, 4),
-                 **arrays)
+                 counts: list[int], rows: Callable[[int, str], np.ndarray],
+                 poses: list[np.ndarray]) -> None:
+    """Write an experience block as ``np.savez`` does (uncompressed ``.npy`` members), each
+    keyframe array streamed an experience at a time (``rows(id, name)``: its ``counts`` rows),
+    so that rewriting a block holds one experience in memory, not the block."""
+    n = int(sum(counts))
+    small = {"format": np.array(EXPERIENCES_FORMAT), "version": np.array(EXPERIENCES_VERSION),
+             "map_id": np.array(map_id), "ids": np.array(ids, dtype=np.int64),
+             "vertex": np.array(vertices, dtype=np.int64),
+             "offsets": np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
+             "T_vertex_keyframe": np.array(poses, dtype=np.float64).reshape(-1, 4, 4)}
+    with open(path, "wb") as f, zipfile.ZipFile(f, "w", zipfile.ZIP_STORED,
+                                                allowZip64=True) as z:
+        for name, arr in small.items():
+            with z.open(f"{name}.npy", "w", force_zip64=True) as m:
+                np.lib.format.write_array(m, arr, allow_pickle=False)
+        for name, (dtype, width) in _ARRAYS.items():
+            shape = (n, width) if width else (n,)
+            with z.open(f"{name}.npy", "w", force_zip64=True) as m:
+                np.lib.format.write_array_header_1_0(m, {
+                    "descr": np.lib.format.dtype_to_descr(np.dtype(dtype)),
+                    "fortran_order": False, "shape": shape})
+                for i, c in zip(ids, counts, strict=True):
+                    part = np.ascontiguousarray(rows(i, name), dtype=dtype)
+                    if part.shape != ((c, width) if width else (c,)):
+                        raise ValueError(f"experience {i}: {name} of shape {part.shape}, "
+                                         f"{c} rows expected")
+                    m.write(part.tobytes())

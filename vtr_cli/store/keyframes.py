@@ -162,6 +162,105 @@ def load_block(f: Path, data_bytes: int, members: int, too_big: str, missing: st
         raise MapFormatError(f"{f}: damaged ({exc.__class__.__name__}); {damaged}") from None
 
 
+class StoredArrays:
+    """The arrays of an uncompressed ``.npz`` block (what ``np.savez`` writes), each read by
+    rows where it lies in the file, so that reading one keyframe of a block takes that
+    keyframe's memory, not the block's.
+
+    Opened, every member is checked before any data is read: a known name (the nearest one
+    named), stored uncompressed (a deflated member cannot be read by rows: vtr never writes
+    one), its size at most what ``limits[name]`` allows (the bytes its data may take, from
+    what the block's index states) plus :data:`MEMBER_BYTES` of headers, its ``.npy`` header
+    a C-ordered array of plain numbers whose data fills the member exactly. Raises
+    MapFormatError naming ``f`` and ending in ``fix``.
+    """
+
+    def __init__(self, f: Path, limits: dict[str, int], fix: str, too_big: str):
+        self.path, self.fix = f, fix
+        total = sum(limits.values()) + MEMBER_BYTES * len(limits)
+        self._fh = open_regular(f, "block", 2**62, MapFormatError, missing=f"missing; {fix}")
+        try:
+            if os.fstat(self._fh.fileno()).st_size > total:
+                raise MapFormatError(f"{f}: {too_big}")
+            self.members = self._index(limits, too_big)
+        except BaseException:
+            self._fh.close()
+            raise
+
+    def _bad(self, what: str) -> MapFormatError:
+        return MapFormatError(f"{self.path}: {what}; {self.fix}")
+
+    def _index(self, limits: dict[str, int], too_big: str) -> dict[str, tuple]:
+        fh = self._fh
+        try:
+            with zipfile.ZipFile(fh) as z:
+                infos = z.infolist()
+        except Exception as exc:  # noqa: BLE001 - a damaged zip raises many kinds of error
+            raise self._bad(f"damaged ({exc.__class__.__name__})") from None
+        members = {}
+        for info in infos:
+            name = info.filename.removesuffix(".npy")
+            if name not in limits:
+                raise self._bad(f"unknown array {name!r} (did you mean "
+                                f"{sc.nearest(name, tuple(limits))!r}?)")
+            if info.compress_type != zipfile.ZIP_STORED or info.compress_size != info.file_size:
+                raise self._bad(f"{name} is stored compressed; vtr writes its blocks "
+                                "uncompressed (read a keyframe at a time)")
+            if info.file_size > limits[name] + MEMBER_BYTES:
+                raise MapFormatError(f"{self.path}: {too_big}")
+            fh.seek(info.header_offset)
+            local = fh.read(30)  # the zip local header: its name and extra field follow
+            if len(local) != 30 or local[:4] != b"PK\x03\x04":
+                raise self._bad(f"damaged (the member {name} is not where the zip says)")
+            start = info.header_offset + 30 + int.from_bytes(local[26:28], "little") \
+                + int.from_bytes(local[28:30], "little")
+            fh.seek(start)
+            try:
+                version = np.lib.format.read_magic(fh)
+                read = {(1, 0): np.lib.format.read_array_header_1_0,
+                        (2, 0): np.lib.format.read_array_header_2_0}[version]
+                shape, fortran, dtype = read(fh)
+            except Exception as exc:  # noqa: BLE001 - a crafted header: many kinds of error
+                raise self._bad(f"{name} is not a NumPy array ({exc.__class__.__name__})"
+                                ) from None
+            data = fh.tell()
+            nbytes = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+            if fortran or dtype.hasobject or dtype.itemsize == 0 \
+                    or data - start + nbytes != info.file_size:
+                raise self._bad(f"{name} is not a C-ordered array of numbers filling its member")
+            members[name] = (np.dtype(dtype), tuple(shape), data)
+        return members
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.members
+
+    def dtype(self, name: str) -> np.dtype:
+        return self.members[name][0]
+
+    def shape(self, name: str) -> tuple[int, ...]:
+        return self.members[name][1]
+
+    def rows(self, name: str, a: int, b: int) -> np.ndarray:
+        """Rows ``a`` .. ``b - 1`` of array ``name`` (the whole of a scalar: 0, 1), read from
+        the file now (writable)."""
+        dtype, shape, data = self.members[name]
+        row = int(np.prod(shape[1:], dtype=np.int64)) * dtype.itemsize if shape else \
+            dtype.itemsize
+        n = (b - a) * row
+        buf = bytearray(os.pread(self._fh.fileno(), n, data + a * row)) if n else bytearray()
+        if len(buf) != n:
+            raise self._bad(f"damaged ({name} ends early)")
+        out = np.frombuffer(buf, dtype)
+        return out.reshape(shape) if not shape else out.reshape((b - a, *shape[1:]))
+
+    def whole(self, name: str) -> np.ndarray:
+        shape = self.shape(name)
+        return self.rows(name, 0, shape[0] if shape else 1)
+
+    def close(self) -> None:
+        self._fh.close()
+
+
 def refuse_unknown_members(f: Path, data: dict, known: tuple[str, ...], fix: str) -> None:
     """A block's array no version of its format holds is refused, naming the nearest known one
     (as an unknown key of a JSON document is)."""
