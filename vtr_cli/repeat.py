@@ -474,7 +474,8 @@ def _run_log(cfg: RepeatConfig, vmap: VtrMap, applied: Memory) -> _Run:
                     odometry_topic=cfg.odometry_topic, progress=cfg.progress,
                     ff_speed_mps=_ff_schedule(ilc, applied),
                     understeer_s2pm2=plant.get("understeer", 0.0),
-                    max_yaw_rate_radps=math.radians(max_yaw_dps), experiences=cfg.experiences)
+                    max_yaw_rate_radps=math.radians(max_yaw_dps), experiences=cfg.experiences,
+                    control_rate_hz=plant.get("control_rate_hz"))
     if run.skipped_messages:
         log.warning("%s: skipped %d corrupt messages or image pairs (--strict stops at the "
                     "first)", cfg.log, run.skipped_messages)

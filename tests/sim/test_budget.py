@@ -6,8 +6,8 @@ import pytest
 
 from tests.helpers.paths import EXP1, EXP2
 from tests.helpers.scenarios import SMALL_SCENARIO
+from vtr_cli.budget import TEXTURE_CELL_BYTES, WORK_BYTES, run_cost
 from vtr_cli.errors import ScenarioError
-from vtr_cli.sim.budget import TEXTURE_CELL_BYTES, WORK_BYTES, run_cost
 from vtr_cli.sim.scenario import check_pass_budget, load_scenario, parse_scenario, texture_cells
 
 

@@ -226,6 +226,46 @@ class LogFrames:
         return None, 0
 
 
+def check_log_budget(vmap: VtrMap, log, frames: int, rate_hz: float | None,
+                     cmd_count: int, experiences: int) -> None:
+    """Refuse (LogError, one line naming the log, the option or the map) a repeat of
+    ``frames`` stereo frames of ``log`` on ``vmap`` whose memory, estimated before any work
+    by the estimate simulated passes use (:func:`vtr_cli.budget.run_cost`), is beyond
+    vtr's budget for a run's work: a step a frame; the map's vertices and the lifted band
+    over them at the robot's rate (``rate_hz`` from --params, else the log's ``cmd_count``
+    commands or its frames over its duration) and speed (the route's length over the log's
+    duration); the keyframe blocks a repeat keeps (the largest on disk: stored uncompressed)
+    and the experiences' small arrays (when ``experiences`` > 0)."""
+    from vtr_cli.budget import budget_problem, run_cost
+    from vtr_cli.store.experiences import POSE_BYTES
+    from vtr_cli.store.keyframes import CACHE_BLOCKS
+
+    duration_s = log.duration_ns() / 1e9
+    verts = vmap.vertices
+    length_m = float(verts.distance_m[-1]) if len(verts) else 0.0
+    speed = length_m / duration_s if duration_s > 0 and length_m > 0 else 1.0
+    counted = cmd_count if cmd_count > 1 else frames
+    rate = rate_hz or (counted / duration_s if duration_s > 0 else 1.0)
+    sizes = sorted((f.stat().st_size for f in vmap.keyframes.folder.glob("block_*.npz")
+                    if f.is_file() and not f.is_symlink()), reverse=True) \
+        if vmap.keyframes is not None else []
+    held = len(vmap.experiences) if experiences > 0 else 0
+    cache = sum(sizes[:CACHE_BLOCKS]) + held * (POSE_BYTES + 3 * 8)
+    cost = run_cost(length_m, vmap.info.vertex_spacing_m, speed, rate, steps=frames,
+                    vertices=len(verts), cache_bytes=cache)
+    source = "--params [plant] control_rate_hz" if rate_hz else f"{log.path}: its rate"
+    problem = budget_problem(cost, {
+        "steps": (f"{log.path}: its {frames} stereo frames", "repeat on a shorter log"),
+        "band": (f"{source} of {rate:g} Hz over the map's {len(verts)} vertices "
+                 f"(vertex_spacing_m {vmap.info.vertex_spacing_m:g})",
+                 "give the robot's control rate with --params ([plant] control_rate_hz), or "
+                 "teach the map again with a larger vertex spacing"),
+        "cache": (f"{vmap.path}: its keyframe blocks", "teach the map again (a keyframe of "
+                  "fewer features)")})
+    if problem:
+        raise LogError(problem)
+
+
 def drive_log(
     vmap: VtrMap,
     log_path,
@@ -241,6 +281,7 @@ def drive_log(
     ff_speed_mps: np.ndarray | None = None,
     understeer_s2pm2: float = 0.0,
     experiences: int = 0,
+    control_rate_hz: float | None = None,
 ) -> LogRun:
     """Relocalize every stereo frame of a repeat log against ``vmap`` and compute the commands.
 
@@ -250,8 +291,10 @@ def drive_log(
     the robot was really told) beside the computed command, saturated at
     ``max_yaw_rate_radps`` (the robot's, from ``--params [plant]`` or the log's scenario).
     With ``experiences`` > 0 the frames are relocalized against the map's experiences too, and
-    the run's ``collector`` holds what it saw for new ones. Raises LocalizationError (a map
-    without keyframes), LogError (the log, its pair or its rectification).
+    the run's ``collector`` holds what it saw for new ones. ``control_rate_hz``: the robot's
+    (--params), for the memory estimate checked before the first frame
+    (:func:`check_log_budget`). Raises LocalizationError (a map without keyframes), LogError
+    (the log, its pair or its rectification, or beyond the memory budget).
     """
     if vmap.keyframes is None or not vmap.info.camera:
         raise LocalizationError(f"{vmap.path}: the map has no keyframes; teach it from a stereo "
@@ -277,6 +320,9 @@ def drive_log(
                  else None)
     cmd = _twists(log, cmd_topic) if cmd_topic else None
     total = next((t.count for t in log.topics() if t.name == topics.left), 0)
+    check_log_budget(vmap, log, total, control_rate_hz,
+                     next((t.count for t in log.topics() if t.name == cmd_topic), 0),
+                     experiences)
     # where on the route the log starts is unknown: it starts searching
     localization = Localization(len(verts), verts.T_map_vertex,
                                 lambda x, y: ctl.errors(x, y, 0.0)[0], ctl.relocate,

@@ -18,10 +18,11 @@ from typing import Any
 
 import numpy as np
 
+from vtr_cli.budget import budget_problem, run_cost
 from vtr_cli.control.laws import REGISTRY
 from vtr_cli.errors import ScenarioError
 from vtr_cli.params import PLANT_LIMITS, ControllerParams, IlcParams, TeachParams
-from vtr_cli.sim.budget import budget_problem, ground_grid, run_cost
+from vtr_cli.sim.budget import ground_grid
 from vtr_cli.sim.sun import daylight_hours
 from vtr_cli.store.table import read_text
 
