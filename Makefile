@@ -7,7 +7,7 @@ OUT    := demo_out
 EXP1   := sample_data/exp1-side-slope.toml
 EXP2   := sample_data/exp2-valley-speed.toml
 
-.PHONY: demo demo-truth demo-exp2 samples test test-all bench setup-times lint clean
+.PHONY: demo demo-truth demo-exp2 samples test test-all bench setup-times hostile-table lint clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -75,6 +75,11 @@ bench: $(STAMP)
 # times the README's set-up in a fresh clone and rewrites its set-up block and learning figure
 setup-times: $(STAMP)
 	$(BIN)/python bench/setup_times.py --readme README.md
+
+# runs the hostile suites and the normal runs as fresh processes and rewrites the table of
+# docs/design/hostile-inputs.md (case, exit, seconds, peak MB); minutes
+hostile-table: $(STAMP)
+	$(BIN)/python bench/hostile_table.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check vtr_cli tests bench

@@ -23,10 +23,10 @@ from pathlib import Path
 TIMEOUT_S = 60.0  # issue 29: every case ends within this; a case still running is killed
 
 
-def _wait(pid: int) -> tuple[int, float]:
-    """Wait for the child ``pid`` at most :data:`TIMEOUT_S`, then kill it (a blocked read of a
+def _wait(pid: int, timeout_s: float = TIMEOUT_S) -> tuple[int, float]:
+    """Wait for the child ``pid`` at most ``timeout_s``, then kill it (a blocked read of a
     FIFO, a run that never ends): (exit code, -9 when killed; peak MB)."""
-    deadline = time.monotonic() + TIMEOUT_S
+    deadline = time.monotonic() + timeout_s
     while True:
         done, status, usage = os.wait4(pid, os.WNOHANG)
         if done:
@@ -70,12 +70,13 @@ def run_forked(args: list[str], out: Path, err: Path) -> tuple[int, float]:
     return _wait(pid)
 
 
-def run_exec(args: list[str], out: Path, err: Path) -> tuple[int, float]:
+def run_exec(args: list[str], out: Path, err: Path,
+             timeout_s: float = TIMEOUT_S) -> tuple[int, float]:
     vtr = Path(sys.executable).with_name("vtr")
     cmd = [str(vtr)] if vtr.exists() else [sys.executable, "-m", "vtr_cli"]
     with open(out, "wb") as fo, open(err, "wb") as fe:
         p = subprocess.Popen([*cmd, *args], stdout=fo, stderr=fe, stdin=subprocess.DEVNULL)
-        rc, peak_mb = _wait(p.pid)
+        rc, peak_mb = _wait(p.pid, timeout_s)
         p.returncode = rc
     return rc, peak_mb
 
@@ -97,6 +98,20 @@ def changes(before: dict[str, tuple], after: dict[str, tuple]) -> list[str]:
                   for k in before.keys() | after.keys() if before.get(k) != after.get(k))
 
 
+def record_results(suite: str, results: list[dict]) -> None:
+    """Append each case's id, exit code, seconds and peak (MB) to the JSON-lines file
+    ``VTR_HOSTILE_TABLE`` names, when set (``bench/hostile_table.py`` writes its table from
+    it)."""
+    target = os.environ.get("VTR_HOSTILE_TABLE")
+    if not target:
+        return
+    with open(target, "a") as f:
+        for r in results:
+            f.write(json.dumps({"suite": suite, "id": r["id"], "rc": r["rc"],
+                                "seconds": r.get("time_s", r.get("seconds")),
+                                "peak_mb": r["peak_mb"]}) + "\n")
+
+
 def main() -> None:
     cases = json.loads(Path(sys.argv[1]).read_text())
     out_dir = Path(sys.argv[2])
@@ -114,9 +129,11 @@ def main() -> None:
     before = snapshot(root)
     for case in cases:
         out, err = out_dir / f"{case['id']}.out", out_dir / f"{case['id']}.err"
+        t0 = time.monotonic()
         rc, peak_mb = (run_exec if fresh else run_forked)(case["args"], out, err)
+        seconds = time.monotonic() - t0
         after = snapshot(root)
-        results.append({"id": case["id"], "rc": rc, "peak_mb": peak_mb,
+        results.append({"id": case["id"], "rc": rc, "peak_mb": peak_mb, "seconds": seconds,
                         "changed": changes(before, after),
                         "stdout": out.read_text(errors="replace"),
                         "stderr": err.read_text(errors="replace")})

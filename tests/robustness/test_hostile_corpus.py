@@ -36,6 +36,7 @@ from tests.helpers.hostile import PEAK_LIMIT_MB
 from tests.helpers.logs import H, W, stereo_log
 from tests.helpers.marks import FULL
 from tests.helpers.scenarios import SMALL_SCENARIO
+from tests.robustness.hostile_runner import TIMEOUT_S, record_results
 from vtr_cli.logs.messages import (
     COMPRESSED_IMAGE,
     IMAGE,
@@ -862,6 +863,7 @@ def test_the_hostile_corpus_is_refused_cleanly(corpus, tmp_path):
     root, cases = corpus
     assert len(cases) >= 60  # issue 16
     results = {r["id"]: r for r in run_corpus(root, cases, tmp_path)}
+    record_results("hostile corpus", list(results.values()))
     failures = []
     for cid, _args, names in cases:
         r = results[cid]
@@ -883,6 +885,8 @@ def test_the_hostile_corpus_is_refused_cleanly(corpus, tmp_path):
             problems.append(f"does not name {names!r}")
         if r["peak_mb"] >= PEAK_LIMIT_MB:
             problems.append(f"peak {r['peak_mb']:.0f} MB")
+        if r["seconds"] > TIMEOUT_S:
+            problems.append(f"{r['seconds']:.0f} s")
         if r["changed"]:
             problems.append(f"changed {r['changed']}")
         if problems:

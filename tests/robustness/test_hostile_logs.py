@@ -39,6 +39,7 @@ from tests.helpers.bags import write_ros1_parts
 from tests.helpers.hostile import PEAK_LIMIT_MB
 from tests.helpers.logs import stereo_log
 from tests.helpers.marks import FULL
+from tests.robustness.hostile_runner import record_results
 from vtr_cli.logs.messages import TF_MESSAGE
 
 TIME_LIMIT_S = 60.0  # issue 29: every case ends within a minute
@@ -434,6 +435,7 @@ def run_cases(root: Path, cases, tmp_path: Path) -> list[dict]:
 def test_hostile_logs_are_read_or_refused_cleanly(corpus, tmp_path):
     root, cases = corpus
     results = {r["id"]: r for r in run_cases(root, cases, tmp_path)}
+    record_results("hostile logs", list(results.values()))
     failures = []
     for cid, _args, codes, names, stdout in cases:
         r = results[cid]
