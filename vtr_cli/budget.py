@@ -15,7 +15,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from vtr_cli.control.lifted import BAND_CHUNK, MAX_HORIZON_S, MIN_SPACING_M
+from vtr_cli.control.lifted import (
+    MAX_HORIZON_S,
+    MIN_SPACING_M,
+    SERIES_ENTRY_BYTES,
+    band_chunk,
+)
 
 # every run's peak (normal runs included) stays under 300 MB; of that, the process
 # with numpy, OpenCV, pandas and the log libraries loaded takes about 100 MB (vtr info peaks
@@ -59,7 +64,8 @@ def run_cost(length_m: float, spacing_m: float, speed_mps: float, rate_hz: float
     steps = length_m / speed_mps * rate_hz + 1 if steps is None else steps
     vertices = length_m / spacing_m + 1 if vertices is None else vertices
     reach = min(vertices, MAX_HORIZON_S * speed_mps / max(spacing_m, MIN_SPACING_M) + 2)
-    series = min(vertices, BAND_CHUNK) * (MAX_HORIZON_S * rate_hz + 1) * BAND_ENTRY_BYTES
+    horizon = int(MAX_HORIZON_S * rate_hz) + 1
+    series = min(vertices, band_chunk(horizon)) * (horizon + 1) * SERIES_ENTRY_BYTES
     return Cost(texture_cells * TEXTURE_CELL_BYTES, steps * STEP_BYTES,
                 vertices * (VERTEX_BYTES + reach * BAND_ENTRY_BYTES) + series, cache_bytes)
 

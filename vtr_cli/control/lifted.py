@@ -151,8 +151,9 @@ def lifted_band(spacing_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np.nd
     per_v_at = 1.0 / (v_at * np.maximum(np.cos(heading_rad), MIN_COS_HEADING)[vertex_at])
     gain_at = plant.gain(speed_mps)[vertex_at]
     band = np.zeros((k, length, 2))
-    for lo in range(0, k, BAND_CHUNK):
-        hi = min(lo + BAND_CHUNK, k)
+    chunk = band_chunk(horizon)
+    for lo in range(0, k, chunk):
+        hi = min(lo + chunk, k)
         band[lo:hi] = _band_rows(lo, hi, starts, steps, horizon, length, v_at, per_v_at,
                                  gain_at, controller, plant)
     tail = max(k - length, 0)  # only the last rows reach past the route's end
@@ -162,6 +163,19 @@ def lifted_band(spacing_m: np.ndarray, speed_mps: np.ndarray, heading_rad: np.nd
 
 
 BAND_CHUNK = 2048  # responses stepped together (bounds the memory of their time series)
+# what the time series of the responses stepped together may take: a response's series holds
+# its two errors a step (16 B) and their transposed and padded copies while it is averaged
+# (16 B more); at 10 Hz and 60 s the BAND_CHUNK responses take 38 MB, and at 1000 Hz one
+# response takes 1.9 MB: the chunk is cut so that no rate takes more than at 10 Hz
+SERIES_ENTRY_BYTES = 32
+SERIES_BYTES = 40 * 2**20
+
+
+def band_chunk(horizon_steps: int) -> int:
+    """How many responses followed for ``horizon_steps`` control steps are stepped together:
+    :data:`BAND_CHUNK`, fewer where their time series would pass :data:`SERIES_BYTES`."""
+    per = SERIES_ENTRY_BYTES * (horizon_steps + 1)
+    return max(1, min(BAND_CHUNK, SERIES_BYTES // per))
 
 
 def _band_rows(lo: int, hi: int, starts: np.ndarray, steps: np.ndarray, horizon: int,
