@@ -19,6 +19,7 @@ from typing import Annotated, Any
 import numpy as np
 from annotated_types import Ge, Gt, Le
 
+from vtr_cli.budget import budget_problem, run_cost
 from vtr_cli.control.laws import REGISTRY
 from vtr_cli.errors import ScenarioError
 from vtr_cli.model.vertices import MAX_FRAME_TRAVEL_M
@@ -33,7 +34,7 @@ from vtr_cli.params import (
     Understeer,
     YawGain,
 )
-from vtr_cli.sim.budget import budget_problem, ground_grid, run_cost
+from vtr_cli.sim.budget import ground_grid
 from vtr_cli.sim.route import build_route
 from vtr_cli.sim.sun import daylight_hours
 from vtr_cli.store.table import read_text
