@@ -30,13 +30,19 @@ def _every_command_answers(m, log, tmp_path):
                  ("export", "path", "--map", m, "--trial", 1, "--format", "tum",
                   "--out", tmp_path / "p.tum")):
         p = vtr(*args)
-        assert p.returncode in (0, 3) and "Traceback" not in p.stderr, (args, p.stderr)
+        # the issue's contract for short logs and maps: a result, or one line saying why (an
+        # export of a trial that never localized has nothing to export)
+        assert "Traceback" not in p.stderr, (args, p.stderr)
+        assert p.returncode in (0, 3) or (p.returncode == 1 and len(
+            p.stderr.strip().splitlines()) == 1), (args, p.returncode, p.stderr)
 
 
 def test_one_frame_against_two_vertices_of_the_sample(tmp_path):
-    """Two consecutive sample teach frames (0.27 m apart: two vertices), one repeat frame."""
+    """Two consecutive sample teach frames (0.27 m apart: two vertices), one repeat frame
+    beside them (the repeat runs about 0.5 m to the side there: whether that one frame
+    relocalizes is the front end's call, and both outcomes must leave every command working)."""
     m, log = _short_map_and_log(tmp_path, SAMPLE / "exp1-teach.mcap",
-                                SAMPLE / "exp1-repeat.mcap", (40, 41), 40)
+                                SAMPLE / "exp1-repeat.mcap", (40, 41), 38)
     _every_command_answers(m, log, tmp_path)
 
 
