@@ -62,7 +62,7 @@ TEST_WORKERS ?= 2
 XDIST := -n $(TEST_WORKERS) --dist loadfile
 
 test: $(STAMP)
-	$(BIN)/python -m pytest $(XDIST)
+	$(BIN)/python -m pytest $(XDIST) --durations=15
 
 # The fault-injection suite at its full counts (2,000 fuzzed logs, 90 kill points, ...).
 test-all: $(STAMP)
