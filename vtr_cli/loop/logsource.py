@@ -23,6 +23,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pandas as pd
 
+from vtr_cli.budget import budget_problem, run_cost
 from vtr_cli.control.feedback import MIN_SPEED_MPS
 from vtr_cli.control.tracker import PathController, StepCommand
 from vtr_cli.errors import LocalizationError, LogError
@@ -36,6 +37,8 @@ from vtr_cli.loop.steps import LOG_COLUMNS, step_table
 from vtr_cli.model.keyframe import Keyframe
 from vtr_cli.model.localization import MAX_PRIOR_JUMP_M
 from vtr_cli.params import ControllerParams, IlcParams
+from vtr_cli.store.experiences import POSE_BYTES
+from vtr_cli.store.keyframes import CACHE_BLOCKS
 from vtr_cli.store.mapstore import VtrMap
 from vtr_cli.vision.features import placement_warning, points_ahead
 from vtr_cli.vision.reloc import REPROJECTION_PX, ExperienceCollector, Relocalizer
@@ -230,10 +233,6 @@ def check_log_budget(vmap: VtrMap, log, frames: int, rate_hz: float | None,
     commands or its frames over its duration) and speed (the route's length over the log's
     duration); the keyframe blocks a repeat keeps (the largest on disk: stored uncompressed)
     and the experiences' small arrays (when ``experiences`` > 0)."""
-    from vtr_cli.budget import budget_problem, run_cost
-    from vtr_cli.store.experiences import POSE_BYTES
-    from vtr_cli.store.keyframes import CACHE_BLOCKS
-
     duration_s = log.duration_ns() / 1e9
     verts = vmap.vertices
     length_m = float(verts.distance_m[-1]) if len(verts) else 0.0
