@@ -361,3 +361,61 @@ def test_a_block_stored_compressed_is_refused_before_it_is_read(vmap_dir):
     store = load_map(vmap_dir).experiences
     with pytest.raises(MapFormatError, match=f"{block_name(0)}: format is stored compressed"):
         store.keyframe(next(iter(store.entries)))
+
+
+def _rewrite_block(f, member: str, data: bytes | None = None, twice: bool = False) -> None:
+    """Block ``f`` written again with member ``member``'s bytes replaced by ``data`` (kept when
+    None), stored ``twice`` if asked (the zip's central directory then lists it twice)."""
+    import zipfile
+
+    with zipfile.ZipFile(f) as z:
+        members = [(i.filename, z.read(i.filename)) for i in z.infolist()]
+    with zipfile.ZipFile(f, "w", zipfile.ZIP_STORED) as z:
+        for name, raw in members:
+            if name == member:
+                raw = raw if data is None else data
+                if twice:
+                    z.writestr(name, raw)
+            z.writestr(name, raw)
+
+
+def _npy_header(header: str) -> bytes:
+    """A version 1.0 .npy file of ``header`` (a dict's text) and no data."""
+    text = header.encode("latin1")
+    text += b" " * (64 - (10 + len(text) + 1) % 64) + b"\n"
+    return b"\x93NUMPY\x01\x00" + len(text).to_bytes(2, "little") + text
+
+
+@pytest.mark.parametrize("shape", ["(18446744073709551616, 2)", "(4294967296, 4294967296)"])
+def test_a_block_member_whose_header_claims_an_impossible_shape_is_refused(vmap_dir, shape):
+    """A .npy header may state any Python int as a dimension: one past int64 (what np.prod
+    took it in) was an OverflowError traceback, and dimensions whose product wraps int64 to 0
+    passed as filling an empty member."""
+    import warnings
+
+    add(vmap_dir, 1, [NewExperience(5, keyframe(0), pose(0.0))])
+    f = vmap_dir / EXPERIENCES_DIR / block_name(0)
+    _rewrite_block(f, "uv.npy", _npy_header(
+        f"{{'descr': '<f4', 'fortran_order': False, 'shape': {shape}, }}"))
+    store = load_map(vmap_dir).experiences
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(MapFormatError, match=f"{block_name(0)}: uv is not a C-ordered "
+                           "array of numbers filling its member"):
+            store.keyframe(next(iter(store.entries)))
+
+
+def test_a_block_listing_a_member_twice_is_refused(vmap_dir):
+    """Two members of one name: which one a reader takes is the zip library's choice (the
+    check and the read could see different arrays); vtr writes each once."""
+    import warnings
+
+    add(vmap_dir, 1, [NewExperience(5, keyframe(0), pose(0.0))])
+    f = vmap_dir / EXPERIENCES_DIR / block_name(0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # zipfile warns of the name it writes twice
+        _rewrite_block(f, "version.npy", twice=True)
+    store = load_map(vmap_dir).experiences
+    with pytest.raises(MapFormatError, match=f"{block_name(0)}: damaged .the member version "
+                       "is listed twice"):
+        store.keyframe(next(iter(store.entries)))

@@ -10,6 +10,7 @@ blocks still read, as level 0, size 31 px (ORB's patch) and response 0.
 
 from __future__ import annotations
 
+import math
 import os
 import stat
 import zipfile
@@ -152,6 +153,8 @@ class StoredArrays:
         members = {}
         for info in infos:
             name = info.filename.removesuffix(".npy")
+            if name in members:  # which of two a reader takes is the zip library's choice
+                raise self._bad(f"damaged (the member {name} is listed twice)")
             if name not in limits:
                 raise self._bad(f"unknown array {name!r} (did you mean "
                                 f"{sc.nearest(name, tuple(limits))!r}?)")
@@ -176,7 +179,7 @@ class StoredArrays:
                 raise self._bad(f"{name} is not a NumPy array ({exc.__class__.__name__})"
                                 ) from None
             data = fh.tell()
-            nbytes = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+            nbytes = math.prod(shape) * dtype.itemsize  # Python ints: a header's any size
             if fortran or dtype.hasobject or dtype.itemsize == 0 \
                     or data - start + nbytes != info.file_size:
                 raise self._bad(f"{name} is not a C-ordered array of numbers filling its member")
@@ -196,8 +199,7 @@ class StoredArrays:
         """Rows ``a`` .. ``b - 1`` of array ``name`` (the whole of a scalar: 0, 1), read from
         the file now (writable)."""
         dtype, shape, data = self.members[name]
-        row = int(np.prod(shape[1:], dtype=np.int64)) * dtype.itemsize if shape else \
-            dtype.itemsize
+        row = math.prod(shape[1:]) * dtype.itemsize
         n = (b - a) * row
         buf = bytearray(os.pread(self._fh.fileno(), n, data + a * row)) if n else bytearray()
         if len(buf) != n:
