@@ -131,6 +131,34 @@ def stereo_log(path: Path, *, n: int = 4, image=None, info=None, image_type: str
     return path
 
 
+def mcap_chunk_listed(path: Path, times: int, chunk_length: int | None = None) -> Path:
+    """An MCAP (the reference writer) of one chunk of 1,000 String messages whose summary lists
+    that chunk ``times`` times (the writer's chunk indexes repeated before it writes them), each
+    listing saying the chunk takes ``chunk_length`` bytes (None: what it takes): the mcap
+    library reads a chunk once per listing, each message yielded again."""
+    import dataclasses
+
+    from mcap.writer import Writer as McapWriter
+    from rosbags.typesys import Stores, get_typestore
+
+    ros2, string = get_typestore(Stores.ROS2_HUMBLE), "std_msgs/msg/String"
+    with open(path, "wb") as f:
+        w = McapWriter(f)
+        w.start("ros2", "hostile")
+        s = w.register_schema(string, "ros2msg", b"string data\n")
+        c = w.register_channel("/chatter", "cdr", s)
+        for k in range(1000):
+            w.add_message(c, log_time=10**9 + k, publish_time=10**9 + k, data=bytes(
+                ros2.serialize_cdr(ros2.types[string](data=f"m{k}" * 100), string)))
+        w._Writer__finalize_chunk()  # the one chunk, its index made
+        (index,) = w._Writer__chunk_indices
+        if chunk_length is not None:
+            index = dataclasses.replace(index, chunk_length=chunk_length)
+        w._Writer__chunk_indices[:] = [index] * times
+        w.finish()
+    return path
+
+
 def truth_at(log_path, stamps):
     """Ground-truth base_link poses (4x4) at the given stamps, relative to the first."""
     gt = {}

@@ -11,7 +11,7 @@ from mcap.reader import NonSeekingReader
 from mcap.writer import CompressionType
 from mcap_ros2.writer import Writer
 
-from tests.helpers.logs import write_log
+from tests.helpers.logs import mcap_chunk_listed, write_log
 from vtr_cli.errors import CalibrationError, LogError
 from vtr_cli.logs.messages import IMAGE, MSGDEFS, POSE_STAMPED, header
 from vtr_cli.logs.reader import Log
@@ -272,3 +272,13 @@ def test_ros_camera_info_yaml_pair(tmp_path):
     assert (cal.width, cal.height, cal.fx_px) == (640, 480, 500.0)
     with pytest.raises(CalibrationError, match="two files"):
         load_calibration([tmp_path / "left.yaml"])
+
+
+def test_a_chunk_listed_again_under_a_false_length_is_refused(tmp_path):
+    """A summary listing one chunk 50 times, each listing saying the chunk takes no bytes:
+    the listings did not overlap by their stated lengths, so all passed, and the library read
+    the chunk once per listing (convert wrote 50,000 messages of a 1,000-message log). A
+    listing's length is checked against the chunk record where it points."""
+    path = mcap_chunk_listed(tmp_path / "listed.mcap", 50, 0)
+    with pytest.raises(LogError, match=r"listed.mcap: its summary lists a chunk at byte \d+ "):
+        Log(path)

@@ -37,7 +37,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from tests.helpers.bags import write_ros1_parts
 from tests.helpers.hostile import PEAK_LIMIT_MB
-from tests.helpers.logs import stereo_log
+from tests.helpers.logs import mcap_chunk_listed, stereo_log
 from tests.helpers.marks import FULL
 from tests.robustness.hostile_runner import record_results
 from vtr_cli.logs.messages import TF_MESSAGE
@@ -135,24 +135,6 @@ def ros1_header_of_many_fields(path: Path, fields: int) -> Path:
     data = b[data_at + 4:data_at + 4 + n] + more
     path.write_bytes(b[:data_at] + len(data).to_bytes(4, "little") + data
                      + b[data_at + 4 + n:])
-    return path
-
-
-def mcap_chunk_listed(path: Path, times: int) -> Path:
-    """An MCAP (the reference writer) of one chunk of 1,000 String messages whose summary lists
-    that chunk ``times`` times (the writer's chunk indexes repeated before it writes them): the
-    mcap library reads a chunk once per listing, each message yielded again."""
-    with open(path, "wb") as f:
-        w = McapWriter(f)
-        w.start("ros2", "hostile")
-        s = w.register_schema(STRING, "ros2msg", b"string data\n")
-        c = w.register_channel("/chatter", "cdr", s)
-        for k in range(1000):
-            w.add_message(c, log_time=10**9 + k, publish_time=10**9 + k, data=bytes(
-                ROS2.serialize_cdr(ROS2.types[STRING](data=f"m{k}" * 100), STRING)))
-        w._Writer__finalize_chunk()  # the one chunk, its index made
-        w._Writer__chunk_indices *= times
-        w.finish()
     return path
 
 

@@ -316,21 +316,34 @@ def check_summary_size(path: Path, f) -> None:
                          "of log); the file is damaged or crafted: re-record it")
 
 
-def check_chunk_indexes(path: Path, summary: Any, size: int) -> None:
+_CHUNK_OPCODE = 0x06
+
+
+def check_chunk_indexes(path: Path, summary: Any, f) -> None:
     """Refuse (LogError naming ``path``) an MCAP summary whose chunk indexes list a chunk twice,
-    or chunks whose byte ranges overlap or pass the file's ``size``: the mcap library reads a
-    chunk once per listing (each message yielded again, the chunk decompressed again), and a
-    writer lists each chunk of the file once, where it is. So each chunk is decompressed at
-    most once a read, and all of them together at most what the file's chunks declare."""
+    or chunks whose byte ranges overlap or pass the end of the file ``f``, or a range that is
+    not the chunk record's there (its opcode and length, read from ``f``): the mcap library
+    reads a chunk once per listing (each message yielded again, the chunk decompressed again)
+    and reads the record where a listing points whatever length it states, and a writer lists
+    each chunk of the file once, where it is. So each chunk is decompressed at most once a
+    read, and all of them together at most what the file's chunks declare."""
     if summary is None:
         return
+    size = os.fstat(f.fileno()).st_size
     end, last = 0, None
     for c in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
         start = c.chunk_start_offset
+        what = None
         if start < end or start + c.chunk_length > size:
             what = ("again" if last is not None and start == last else
                     "past the file's end" if start >= end else
                     f"overlapping the chunk at byte {last}")
+        else:
+            head = os.pread(f.fileno(), 9, start)
+            if len(head) != 9 or head[0] != _CHUNK_OPCODE \
+                    or 9 + int.from_bytes(head[1:], "little") != c.chunk_length:
+                what = f"of {c.chunk_length} bytes where no chunk record of that length starts"
+        if what is not None:
             raise LogError(f"{path}: its summary lists a chunk at byte {start} {what} (an MCAP "
                            "writer lists each chunk once, where it is): the summary is damaged "
                            f"or crafted; {REPAIR_FIX['mcap']}")
@@ -362,13 +375,16 @@ class Log:
         try:
             with open(self.path, "rb") as f:
                 check_summary_size(self.path, f)
-                self._summary = SeekingReader(f, validate_crcs=True).get_summary()
+                try:
+                    self._summary = SeekingReader(f, validate_crcs=True).get_summary()
+                except _READ_ERRORS:
+                    self._summary = None  # truncated: no footer; fall back to a linear scan
+                check_chunk_indexes(self.path, self._summary, f)
             self.indexed = self._summary is not None
         except VtrError:
             raise
         except _READ_ERRORS:
-            self._summary = None  # truncated: no footer; fall back to a linear scan
-        check_chunk_indexes(self.path, self._summary, self.path.stat().st_size)
+            self._summary = None
         self._topics: list[TopicInfo] | None = None
 
     def topics(self) -> list[TopicInfo]:
@@ -449,7 +465,7 @@ class Log:
                 reader = SeekingReader(f, validate_crcs=True)
                 try:  # the summary the reader goes by (it keeps it), checked first
                     check_summary_size(self.path, f)
-                    check_chunk_indexes(self.path, reader.get_summary(), spent.size)
+                    check_chunk_indexes(self.path, reader.get_summary(), f)
                 except VtrError:
                     raise
                 except _READ_ERRORS as exc:
