@@ -48,12 +48,16 @@ MAX_NUMBER = 1e15
 
 
 def nearest(key: Any, known: Iterable[str]) -> str:
-    """The known key most like ``key`` (difflib's ratio, ties to the longer common start:
-    ``fx`` is ``fx_px``, not ``fy_px``); some key whatever the likeness, "" of none. The one
-    rule of every "did you mean ...?" vtr prints."""
-    def likeness(k: str) -> tuple[float, int]:
-        return (difflib.SequenceMatcher(None, str(key), k).ratio(),
-                len(os.path.commonprefix([str(key), k])))
+    """The known key most like ``key`` (difflib's ratio of the two in one case, then as they
+    are: ``ILC`` is ``ilc``; ties to the longer common start: ``fx`` is ``fx_px``, not
+    ``fy_px``); some key whatever the likeness, "" of none. The one rule of every "did you
+    mean ...?" vtr prints."""
+    typed = str(key)
+
+    def likeness(k: str) -> tuple[float, float, int]:
+        return (difflib.SequenceMatcher(None, typed.casefold(), k.casefold()).ratio(),
+                difflib.SequenceMatcher(None, typed, k).ratio(),
+                len(os.path.commonprefix([typed.casefold(), k.casefold()])))
     return max(sorted(known), key=likeness, default="")
 
 
