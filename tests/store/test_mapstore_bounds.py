@@ -36,3 +36,27 @@ def test_a_crafted_vertex_spacing_does_not_lift_the_vertex_gap_bound(tmp_path):
     root = Path(__file__).resolve().parents[2]
     assert f"a spacing over {MAX_FRAME_TRAVEL_M:g} m" in (root / "docs/FORMAT.md").read_text()
     assert f"{MAX_FRAME_TRAVEL_M:g} m" in (root / "docs/guide/scenarios.md").read_text()
+
+
+@pytest.mark.parametrize("side", ["width", "height"])
+def test_a_crafted_image_size_in_the_calibration_is_refused_on_read(sim_teach, tmp_path, side):
+    """map.json's calibration took any positive integer as the image's width or height: a
+    width of 1e30 passed every reader and was an OverflowError traceback in a vision repeat.
+    A map's images came from a log, whose images are refused beyond MAX_IMAGE_SIDE a side
+    (or from the simulator, less), so a map's are bounded by it too."""
+    import json
+    import shutil
+
+    from vtr_cli.errors import MapFormatError
+    from vtr_cli.model.camera import MAX_IMAGE_SIDE
+    from vtr_cli.store.mapstore import load_map
+    from vtr_cli.store.table import dump_json
+
+    m = shutil.copytree(sim_teach / "map", tmp_path / "m")
+    doc = json.loads((m / "map.json").read_text())
+    load_map(m)
+    for value in (10**30, MAX_IMAGE_SIDE + 1):
+        doc["camera"]["calibration"][side] = value
+        (m / "map.json").write_text(dump_json({k: v for k, v in doc.items() if k != "sha256"}))
+        with pytest.raises(MapFormatError, match=rf"m/map\.json: .*'{side}'"):
+            load_map(m)

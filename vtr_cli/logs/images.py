@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 
 from vtr_cli.errors import LimitError, LogError, quoted
+from vtr_cli.model.camera import MAX_IMAGE_SIDE
 
 # Limits no real camera reaches, checked before anything is decoded: 8K video is 33 MP, the
 # largest machine-vision sensors about 45 MP; OpenCV's distortion models have at most 14
@@ -21,7 +22,6 @@ from vtr_cli.errors import LimitError, LogError, quoted
 # 16-bit RGBA frame (66.4 MB) or a 45 MP mono8 sensor fits, and keeps a stereo pair with its
 # copies under the 300 MB a run may take.
 MAX_IMAGE_PIXELS = 50_000_000
-MAX_IMAGE_SIDE = 16384
 MAX_IMAGE_BYTES = 64 * 2**20
 MAX_DISTORTION_COEFFS = 14
 _PNG = b"\x89PNG\r\n\x1a\n"

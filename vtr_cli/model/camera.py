@@ -16,6 +16,9 @@ MIN_DISPARITY_PX = 1.0  # the smallest disparity stereo matching triangulates (v
 # the stereo disparity offset the VO estimates (vision.vo) is kept within the smallest disparity
 # triangulated: an offset that large is not a calibration residual but a wrong calibration
 MAX_OFFSET_PX = MIN_DISPARITY_PX
+# the largest side of an image vtr reads (vtr_cli.logs.images refuses a larger one before it is
+# decoded), and so of a map's calibrated images: they came from a log, or from the simulator
+MAX_IMAGE_SIDE = 16384
 
 
 @dataclass(frozen=True)

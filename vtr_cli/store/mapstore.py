@@ -24,7 +24,7 @@ import numpy as np
 
 from vtr_cli import validation as sc
 from vtr_cli.errors import MapFormatError, OutputExistsError, VtrError
-from vtr_cli.model.camera import at_disparity_offset
+from vtr_cli.model.camera import MAX_IMAGE_SIDE, at_disparity_offset
 from vtr_cli.model.keyframe import Keyframe
 from vtr_cli.model.vertices import MAX_FRAME_TRAVEL_M, VERTEX_COLUMNS, Vertices
 from vtr_cli.store.atomic import TMP_PREFIX, atomic_write_text, staged_dir
@@ -138,7 +138,10 @@ CAMERA_FIELDS = {"calibration": sc.mapping, "T_base_camera": sc.numbers(16)}
 # written: 0 px
 CAMERA_OPTIONAL = {"extrinsic_source": sc.text, "left": sc.text, "right": sc.text,
                    "disparity_offset_px": DISPARITY_OFFSET}
-CALIBRATION_FIELDS = {"width": sc.positive_count, "height": sc.positive_count,
+# a side of the images: at most what a log's image may have (the map's images came from one)
+_SIDE = sc.satisfying(sc.positive_count, f"a positive integer <= {MAX_IMAGE_SIDE}",
+                      lambda v: v <= MAX_IMAGE_SIDE)
+CALIBRATION_FIELDS = {"width": _SIDE, "height": _SIDE,
                       "fx_px": sc.positive,
                       "fy_px": sc.positive, "cx_px": sc.number, "cy_px": sc.number,
                       "baseline_m": sc.positive}
