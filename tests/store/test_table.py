@@ -79,3 +79,13 @@ def test_json_documents_are_strict_and_old_nan_ones_still_read(tmp_path):
     f.write_text(json.dumps({**old, "sha256": _sha256(_canonical(old))}))
     assert math.isnan(read_json(f, "vtr-trial", 1, MapFormatError, "fix")["a"])
     assert dumps_strict({"x": math.inf}) == '{"x": null}'
+
+
+@pytest.mark.parametrize("version", [True, 1.0, "1", None, 0])
+def test_a_document_version_that_is_not_a_positive_integer_is_refused(tmp_path, version):
+    """A document's version is an integer: ``true`` passed as 1 (bool is an int in Python),
+    where every other number of a document refuses a bool."""
+    f = tmp_path / "doc.json"
+    f.write_text(json.dumps({"format": "vtr-test", "version": version}))
+    with pytest.raises(MapFormatError, match=r"doc\.json: bad format version"):
+        read_json(f, "vtr-test", 1, MapFormatError, "fix it")

@@ -150,7 +150,7 @@ def check_format(path: Path, doc: Any, format_name: str, max_version: int,
         found = doc.get("format") if isinstance(doc, dict) else None
         raise error(f"{path}: holds {found!r}, expected {format_name!r}")
     version = doc.get("version")
-    if not isinstance(version, int) or version < 1:
+    if type(version) is not int or version < 1:  # a bool (an int subclass) is no version
         raise error(f"{path}: bad format version {version!r}")
     if version > max_version:
         raise error(
