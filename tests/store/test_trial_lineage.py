@@ -124,3 +124,18 @@ def test_vtr_repeat_refuses_to_learn_on_a_history_with_a_trial_replaced(small_ma
                    1, "0002/summary.json", "trial 2 learned from a trial 1 that is not",
                    "--force")
     assert not trial_dir(here, 3).exists()
+
+
+def test_a_crafted_learned_from_trial_is_named_in_a_short_line(small_map):
+    """learned_from.trial of 4,000 digits (a JSON integer Python parses) was printed whole in
+    the error line; it is shown cut, as every other crafted value of a summary is."""
+    vmap = load_map(small_map)
+    _trials(vmap, [0.1, 0.2])
+    f = trial_dir(vmap, 2) / "summary.json"
+    doc = json.loads(f.read_text())
+    doc.pop("sha256")
+    doc["learned_from"]["trial"] = 10**4000
+    f.write_text(dump_json(doc))
+    with pytest.raises(MapFormatError, match="learned_from names trial 1000") as e:
+        read_summary(vmap, 2)
+    assert len(str(e.value)) < 400

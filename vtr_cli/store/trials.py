@@ -392,7 +392,8 @@ def _check_lineage(vmap: VtrMap, trial: int, f: Path, recorded: dict[str, Any]) 
     before it as it is now: a trial copied from another copy of the map (one map_id), or its
     predecessor replaced since, learned from a feedforward this map does not hold."""
     if recorded.get("trial") != trial - 1:
-        raise MapFormatError(f"{f}: damaged (learned_from names trial {recorded.get('trial')}, "
+        raise MapFormatError(f"{f}: damaged (learned_from names trial "
+                             f"{recorded.get('trial')!r:.40}, "
                              f"not {trial - 1}); re-run trial {trial} with --force")
     now = predecessor(vmap, trial)
     differ = [k.removesuffix("_sha256") for k in ("summary_sha256", "memory_sha256")
