@@ -125,6 +125,12 @@ def test_a_crash_while_adding_leaves_the_experiences_as_they_were(vmap_dir, monk
     (lambda d: d["experiences"].append(dict(d["experiences"][0])), "twice"),
     (lambda d: d.update(map_id="another"), "another map"),
     (lambda d: d["experiences"][0].update(features=51), "offsets"),
+    # counts past int64's room (a trial of 10**30, 4,000 digits of matched frames) were read
+    # and written back, an experience never dropped by its use
+    (lambda d: d["experiences"][0].update(trial=10**30), "'trial'"),
+    (lambda d: d["experiences"][0].update(last_matched_trial=10**4000), "'last_matched_trial'"),
+    (lambda d: d["experiences"][0].update(matched_frames=2**63), "'matched_frames'"),
+    (lambda d: d.update(block_size=10**4000), r"block_size 10{39}, this vtr"),  # shown cut
 ])
 def test_a_crafted_index_is_one_error_naming_the_file(vmap_dir, edit, message):
     add(vmap_dir, 1, [NewExperience(5, keyframe(0), pose(0.0))])

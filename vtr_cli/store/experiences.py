@@ -76,8 +76,12 @@ MAX_PER_VERTEX = 64  # --experiences above this is refused: the map would grow w
 POSE_BYTES = 16 * 8  # T_vertex_keyframe, float64
 MAX_INDEX_BYTES = 64 << 20
 MAX_NEXT_ID = 2**62  # ids are int64 in the blocks: room left for every id a repeat adds
-_ENTRY_FIELDS = {"id": sc.count, "vertex": sc.count, "trial": sc.count, "features": sc.count,
-                 "matched_frames": sc.count, "last_matched_trial": sc.count}
+# an entry's numbers: counts within the room ids have (int64, MAX_NEXT_ID), as every trial
+# number and frame count a map reaches is
+_ENTRY_COUNT = sc.satisfying(sc.count, "an integer from 0 to 2**62", lambda v: v <= MAX_NEXT_ID)
+_ENTRY_FIELDS = {"id": _ENTRY_COUNT, "vertex": _ENTRY_COUNT, "trial": _ENTRY_COUNT,
+                 "features": _ENTRY_COUNT, "matched_frames": _ENTRY_COUNT,
+                 "last_matched_trial": _ENTRY_COUNT}
 _FIX = "delete the map's experiences/ folder (the teach keyframes are untouched)"
 _TRIAL_FIELDS = {"trial": sc.count, "set_id": sc.text}  # trial.json besides format and version
 # what one entry of index.json may take: twice what vtr writes for one whose every field is
@@ -188,8 +192,8 @@ class ExperienceStore:
         if doc["map_id"] != self.map_id:
             raise MapFormatError(f"{f}: belongs to another map (map_id differs); {_FIX}")
         if doc["block_size"] != BLOCK_SIZE:
-            raise MapFormatError(f"{f}: block_size {doc['block_size']}, this vtr writes and reads"
-                                 f" {BLOCK_SIZE}; {_FIX}")
+            raise MapFormatError(f"{f}: block_size {doc['block_size']!r:.40}, this vtr writes "
+                                 f"and reads {BLOCK_SIZE}; {_FIX}")
         if len(doc["experiences"]) > self.num_vertices * MAX_PER_VERTEX:
             raise MapFormatError(f"{f}: more than {MAX_PER_VERTEX} experiences a vertex; {_FIX}")
         if doc["next_id"] > MAX_NEXT_ID:
