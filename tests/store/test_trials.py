@@ -90,6 +90,19 @@ def test_half_written_trial_folders_are_not_trials(small_map):
         list_trials(vmap)
 
 
+@pytest.mark.parametrize("kind", ["fifo", "folder"])
+def test_a_summary_that_is_not_a_regular_file_is_named_so_not_missing(small_map, kind):
+    """A trial whose summary.json is a FIFO or a folder was said to be missing, though it is
+    there: the message names what it is, and how the trial comes back."""
+    vmap = load_map(small_map)
+    d = vmap.trials_dir / "0001"
+    d.mkdir(parents=True)
+    os.mkfifo(d / "summary.json") if kind == "fifo" else (d / "summary.json").mkdir()
+    with pytest.raises(MapFormatError, match="0001/summary.json: not a regular file") as e:
+        list_trials(vmap)
+    assert "move" in str(e.value)
+
+
 def _mem(vmap, trial, value):
     n = len(vmap.vertices)
     return Memory(vmap.info.map_id, trial, np.full(n, value), np.zeros(n), np.zeros(n),

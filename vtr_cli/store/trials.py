@@ -144,8 +144,11 @@ def list_trials(vmap: VtrMap) -> list[int]:
                                      "move it out of trials/")
             # trials are renamed into place whole: a numbered folder without its summary has
             # been damaged since (staged ones carry the temporary prefix and are not listed)
-            if not (p / SUMMARY_FILE).is_file():
-                raise MapFormatError(f"{p / SUMMARY_FILE}: missing; the trial is damaged: move "
+            summary = p / SUMMARY_FILE
+            if not summary.is_symlink() and not summary.is_file():  # a link: its reader says
+                what = ("not a regular file (a FIFO, device or folder)" if summary.exists()
+                        else "missing")
+                raise MapFormatError(f"{summary}: {what}; the trial is damaged: move "
                                      f"{p} and the trials after it away, then re-run them")
             found.append(int(p.name))
     for pid, trials in sorted(aside.items()):  # not gone: recover_trials puts them back
