@@ -70,6 +70,16 @@ def test_unknown_keys_and_sections_are_refused_with_the_nearest_known_one():
     bad(SMALL_SCENARIO + "[ilc]\nlookahed = 4\n", "[ilc] lookahed", "lookahead")
 
 
+def test_a_required_key_spelled_in_other_case_is_named_as_typed():
+    """[Robot] for [robot] (or Speed_mps for speed_mps) was 'table [robot] is missing: add
+    it', telling the user to add what they wrote: the key as typed is named, with the one
+    it should be."""
+    bad(SMALL_SCENARIO.replace("[robot]", "[Robot]"), "section [Robot] is not a known key",
+        "did you mean robot?")
+    bad(SMALL_SCENARIO.replace("speed_mps = 0.5", "Speed_mps = 0.5"),
+        "[repeat] Speed_mps is not a known key", "did you mean speed_mps?")
+
+
 def test_unbounded_sizes_are_refused_at_parse_time():
     """A route of 1e9 m was accepted and ran without end (issue 14 defect 7)."""
     bad(SMALL_SCENARIO.replace("[3.0, 0.0]]", "[1e9, 0.0]]"), "segments", "20000 m",

@@ -225,6 +225,17 @@ class _Reader:
     def fail(self, key: str, what: str) -> ScenarioError:
         return ScenarioError(f"{self.source}: {self.prefix}{key} {what}")
 
+    def missing(self, key: str, error: ScenarioError) -> ScenarioError:
+        """The error of a required ``key`` absent: ``error``, or, where the table holds it
+        spelled in other case (``[Robot]``), the unknown key's error naming it."""
+        typed = next((k for k in self.table if k != key and k.casefold() == key.casefold()),
+                     None)
+        if typed is None:
+            return error
+        what = f"section [{typed}]" if isinstance(self.table[typed], dict) else typed
+        return ScenarioError(f"{self.source}: {self.prefix}{what} is not a known key (did you "
+                             f"mean {key}?); fix or remove it")
+
     def has(self, key: str) -> bool:
         self.known.add(key)
         return key in self.table
@@ -255,7 +266,7 @@ class _Reader:
         self.known.add(key)
         if key not in self.table:
             if default is None:
-                raise self.fail(key, "is missing: add it (a number)")
+                raise self.missing(key, self.fail(key, "is missing: add it (a number)"))
             return default
         value = self.table[key]
         kind = bounded("float", 0.0 if positive else minimum, positive or above, maximum)
@@ -268,7 +279,7 @@ class _Reader:
         self.known.add(key)
         if key not in self.table:
             if default is None:
-                raise self.fail(key, "is missing: add it (an integer)")
+                raise self.missing(key, self.fail(key, "is missing: add it (an integer)"))
             return default
         value = self.table[key]
         if (wrong := problem(bounded("int", minimum, False, maximum), value)) is not None:
@@ -279,7 +290,7 @@ class _Reader:
         self.known.add(key)
         if key not in self.table:
             if default is None:
-                raise self.fail(key, "is missing: add it (a string)")
+                raise self.missing(key, self.fail(key, "is missing: add it (a string)"))
             return default
         value = self.table[key]
         if not isinstance(value, str) or not value:
@@ -297,7 +308,8 @@ class _Reader:
         self.known.add(key)
         if key not in self.table:
             if required:
-                raise ScenarioError(f"{self.source}: table [{key}] is missing: add it")
+                raise self.missing(key, ScenarioError(
+                    f"{self.source}: table [{key}] is missing: add it"))
             return _Reader(self.source, {}, f"[{key}] ")
         value = self.table[key]
         if not isinstance(value, dict):
@@ -322,7 +334,8 @@ def _fisheye_distortion(cam: _Reader) -> tuple[float, float, float, float]:
 def _segments(path: _Reader) -> tuple[tuple[float, float], ...]:
     raw = path.raw("segments")
     if raw is None:
-        raise path.fail("segments", "is missing: add [[length_m, curvature_per_m], ...]")
+        raise path.missing("segments", path.fail(
+            "segments", "is missing: add [[length_m, curvature_per_m], ...]"))
     if not isinstance(raw, list) or not raw:
         raise path.fail("segments", "must be a non-empty list of [length_m, curvature_per_m]")
     if len(raw) > MAX_SEGMENTS:
@@ -532,7 +545,8 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
     elif rep.has("speed_mps"):
         speeds = (rep.number("speed_mps", positive=True, maximum=10.0),)
     else:
-        raise rep.fail("speed_mps", "is missing: add speed_mps = 0.35 (or speeds = [...])")
+        raise rep.missing("speed_mps", rep.fail(
+            "speed_mps", "is missing: add speed_mps = 0.35 (or speeds = [...])"))
     if max(speeds) > 10.0:
         raise rep.fail("speeds", "must be <= 10 m/s")
 
