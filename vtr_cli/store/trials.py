@@ -144,8 +144,11 @@ def list_trials(vmap: VtrMap) -> list[int]:
                                      "move it out of trials/")
             # trials are renamed into place whole: a numbered folder without its summary has
             # been damaged since (staged ones carry the temporary prefix and are not listed)
-            if not (p / SUMMARY_FILE).is_file():
-                raise MapFormatError(f"{p / SUMMARY_FILE}: missing; the trial is damaged: move "
+            summary = p / SUMMARY_FILE
+            if not summary.is_symlink() and not summary.is_file():  # a link: its reader says
+                what = ("not a regular file (a FIFO, device or folder)" if summary.exists()
+                        else "missing")
+                raise MapFormatError(f"{summary}: {what}; the trial is damaged: move "
                                      f"{p} and the trials after it away, then re-run them")
             found.append(int(p.name))
     for pid, trials in sorted(aside.items()):  # not gone: recover_trials puts them back
@@ -392,7 +395,8 @@ def _check_lineage(vmap: VtrMap, trial: int, f: Path, recorded: dict[str, Any]) 
     before it as it is now: a trial copied from another copy of the map (one map_id), or its
     predecessor replaced since, learned from a feedforward this map does not hold."""
     if recorded.get("trial") != trial - 1:
-        raise MapFormatError(f"{f}: damaged (learned_from names trial {recorded.get('trial')}, "
+        raise MapFormatError(f"{f}: damaged (learned_from names trial "
+                             f"{recorded.get('trial')!r:.40}, "
                              f"not {trial - 1}); re-run trial {trial} with --force")
     now = predecessor(vmap, trial)
     differ = [k.removesuffix("_sha256") for k in ("summary_sha256", "memory_sha256")
