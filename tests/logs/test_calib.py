@@ -19,7 +19,7 @@ from vtr_cli.logs.calib import (
     load_calibration,
     rectify_pair,
 )
-from vtr_cli.model.camera import CameraModel
+from vtr_cli.model.camera import MAX_IMAGE_SIDE, CameraModel
 
 # a RealSense T265-like pair: 848x800 fisheye, 64 mm baseline, slightly toed in
 W, H = 848, 800
@@ -284,6 +284,11 @@ def test_kalibr_camchain_equidistant_is_rectified_as_fisheye(tmp_path):
      "intrinsics must be 4 numbers"),
     (("resolution: [752, 480]\n  rostopic: /cam0", "resolution: [752, 400]\n  rostopic: /cam0"),
      "differ in resolution"),
+    # a calibrated side beyond what a log image may have (logs.images refuses it) is refused
+    # here too, not first in the map it would be taught into
+    (("resolution: [752, 480]\n  rostopic: /cam0",
+      f"resolution: [{MAX_IMAGE_SIDE + 1}, 480]\n  rostopic: /cam0"),
+     f"each at most {MAX_IMAGE_SIDE}"),
     (("  T_cn_cnm1:\n", "  T_cn_cnm1_x:\n"), "unknown key 'T_cn_cnm1_x'; did you mean 'T_cn_cnm1'"),
     (("[0.9999972564779", "[1.9999972564779"), "not a rigid transform"),
     (("-0.1100738612", "-5.1100738612"), "baseline 5.11.* is implausible"),

@@ -24,7 +24,7 @@ import yaml
 
 from vtr_cli.errors import CalibrationError
 from vtr_cli.geometry import T_from
-from vtr_cli.model.camera import CameraModel, StereoCalibration
+from vtr_cli.model.camera import MAX_IMAGE_SIDE, CameraModel, StereoCalibration
 from vtr_cli.store.regular import read_regular_text
 from vtr_cli.validation import nearest
 
@@ -296,7 +296,6 @@ KALIBR_CAMERA_KEYS = ("camera_model", "intrinsics", "distortion_model", "distort
 KALIBR_CAMERA_MODELS = ("pinhole", "omni", "eucm", "ds")
 KALIBR_DISTORTION = {"radtan": ("plumb_bob", 4), "equidistant": ("equidistant", 4),
                      "none": ("plumb_bob", 0)}
-MAX_IMAGE_SIDE_PX = 20_000
 
 
 @dataclass(frozen=True)
@@ -346,9 +345,9 @@ def _kalibr_camera(cam, name: str, path: Path) -> tuple[CameraModel, str | None]
         raise CalibrationError(f"{where}: intrinsics [fu, fv, cu, cv] need fu, fv > 0")
     D = _kalibr_numbers(cam, "distortion_coeffs", n_coeffs, where)
     res = _kalibr_numbers(cam, "resolution", 2, where)
-    if np.any(res < 1) or np.any(res > MAX_IMAGE_SIDE_PX) or np.any(res != np.round(res)):
-        raise CalibrationError(f"{where}: resolution must be [width, height] in pixels, got "
-                               f"{cam['resolution']!r}")
+    if np.any(res < 1) or np.any(res > MAX_IMAGE_SIDE) or np.any(res != np.round(res)):
+        raise CalibrationError(f"{where}: resolution must be [width, height] in pixels, "
+                               f"each at most {MAX_IMAGE_SIDE}, got {cam['resolution']!r}")
     topic = cam.get("rostopic")
     if topic is not None and not (isinstance(topic, str) and topic):
         raise CalibrationError(f"{where}: rostopic must be a topic name, got {topic!r}")
